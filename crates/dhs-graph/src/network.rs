@@ -1,0 +1,589 @@
+//! The validated network description: nodes, pipes, fluid and ground properties.
+//!
+//! A [`Network`] is built either from the TOML text of CONTRACT §2 with
+//! [`Network::from_toml_str`], or in code with [`Network::new`]. Both paths run the
+//! same validation, so a `Network` value is always valid:
+//!
+//! - exactly one station, unique node ids, every pipe joins two different known nodes;
+//! - every load has a positive `design_power_kw` and a finite `return_setpoint_c`;
+//! - lengths and diameters are positive, roughness and heat transfer coefficients are
+//!   non-negative, fluid properties are positive, all numbers are finite;
+//! - every load is reachable from the station along supply-direction pipes (a
+//!   `bidirectional` pipe counts in both directions).
+//!
+//! Nodes are stored sorted by id; pipes keep their order of declaration and are
+//! addressed by [`PipeId`] (their 0-based index among the `[[pipe]]` entries).
+
+use std::collections::{BTreeMap, VecDeque};
+use std::fmt;
+
+use serde::Deserialize;
+
+use crate::GraphError;
+
+/// Identifier of a node, as written in the `id` field of a `[[node]]` entry.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct NodeId(pub u32);
+
+impl fmt::Display for NodeId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.0)
+    }
+}
+
+/// Identifier of a pipe: its 0-based index among the `[[pipe]]` entries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct PipeId(pub u32);
+
+impl PipeId {
+    /// The index into [`Network::pipes`].
+    pub fn index(self) -> usize {
+        self.0 as usize
+    }
+}
+
+impl fmt::Display for PipeId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.0)
+    }
+}
+
+/// Water properties (CONTRACT §2 `[fluid]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Fluid {
+    /// Density, kg/m³.
+    pub density_kg_m3: f64,
+    /// Specific heat capacity c_w, J/(kg K).
+    pub specific_heat_j_kgk: f64,
+    /// Dynamic viscosity, Pa s.
+    pub viscosity_pa_s: f64,
+}
+
+impl Default for Fluid {
+    /// Water at about 70 °C: 983 kg/m³, 4186 J/(kg K), 4.7e-4 Pa s.
+    fn default() -> Self {
+        Fluid { density_kg_m3: 983.0, specific_heat_j_kgk: 4186.0, viscosity_pa_s: 4.7e-4 }
+    }
+}
+
+/// Ground around the buried pipes (CONTRACT §2 `[ground]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ground {
+    /// Undisturbed ground temperature, °C.
+    pub temperature_c: f64,
+}
+
+impl Default for Ground {
+    /// 10 °C.
+    fn default() -> Self {
+        Ground { temperature_c: 10.0 }
+    }
+}
+
+/// A thermal load (consumer) with its local heat exchanger and flow controller.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LoadSpec {
+    /// Nominal heat demand, kW (> 0).
+    pub design_power_kw: f64,
+    /// Return temperature set-point T_c* tracked by the local flow controller, °C.
+    pub return_setpoint_c: f64,
+    /// Valve limit on the load's mass flow, kg/s (> 0), if any.
+    pub max_flow_kg_s: Option<f64>,
+}
+
+/// What a node is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum NodeKind {
+    /// The heating station (exactly one per network).
+    Station,
+    /// A thermal load.
+    Load(LoadSpec),
+    /// A pure junction of pipes.
+    Junction,
+}
+
+impl NodeKind {
+    /// `"station"`, `"load"` or `"junction"`, as in the TOML schema.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            NodeKind::Station => "station",
+            NodeKind::Load(_) => "load",
+            NodeKind::Junction => "junction",
+        }
+    }
+}
+
+/// A node of the network.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Node {
+    /// The node's id.
+    pub id: NodeId,
+    /// Station, load or junction.
+    pub kind: NodeKind,
+    /// Optional human-readable name.
+    pub name: Option<String>,
+}
+
+impl Node {
+    /// A junction node.
+    pub fn junction(id: u32) -> Node {
+        Node { id: NodeId(id), kind: NodeKind::Junction, name: None }
+    }
+
+    /// The station node.
+    pub fn station(id: u32) -> Node {
+        Node { id: NodeId(id), kind: NodeKind::Station, name: None }
+    }
+
+    /// A load node without valve limit.
+    pub fn load(id: u32, design_power_kw: f64, return_setpoint_c: f64) -> Node {
+        Node {
+            id: NodeId(id),
+            kind: NodeKind::Load(LoadSpec {
+                design_power_kw,
+                return_setpoint_c,
+                max_flow_kg_s: None,
+            }),
+            name: None,
+        }
+    }
+
+    /// The load data, if this node is a load.
+    pub fn load_spec(&self) -> Option<&LoadSpec> {
+        match &self.kind {
+            NodeKind::Load(spec) => Some(spec),
+            _ => None,
+        }
+    }
+
+    /// Whether the node is significant in the sense of the paper (station or load).
+    pub fn is_significant(&self) -> bool {
+        !matches!(self.kind, NodeKind::Junction)
+    }
+}
+
+/// A supply pipe `from -> to` together with its return twin `to -> from`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pipe {
+    /// Upstream node in the declared supply direction.
+    pub from: NodeId,
+    /// Downstream node in the declared supply direction.
+    pub to: NodeId,
+    /// Length, m (> 0).
+    pub length_m: f64,
+    /// Inner diameter, m (> 0).
+    pub diameter_m: f64,
+    /// Absolute wall roughness, m (>= 0). Default [`Pipe::DEFAULT_ROUGHNESS_M`].
+    pub roughness_m: f64,
+    /// Heat transfer coefficient to the ground per m² of pipe wall, W/(m² K) (>= 0).
+    /// Default [`Pipe::DEFAULT_U_W_M2K`].
+    pub u_w_m2k: f64,
+    /// Supply flow direction not known a priori: the oriented graph gets both edges.
+    pub bidirectional: bool,
+}
+
+impl Pipe {
+    /// Default roughness of commercial steel pipe, m.
+    pub const DEFAULT_ROUGHNESS_M: f64 = 1e-4;
+    /// Default heat transfer coefficient, W/(m² K): the AROMA assumption of
+    /// `shared/data/aroma.md` (30-40 kW of ground loss for ~1000 m² of wall at 75 °C).
+    pub const DEFAULT_U_W_M2K: f64 = 0.35;
+
+    /// A one-directional pipe with default roughness and heat transfer coefficient.
+    pub fn new(from: u32, to: u32, length_m: f64, diameter_m: f64) -> Pipe {
+        Pipe {
+            from: NodeId(from),
+            to: NodeId(to),
+            length_m,
+            diameter_m,
+            roughness_m: Self::DEFAULT_ROUGHNESS_M,
+            u_w_m2k: Self::DEFAULT_U_W_M2K,
+            bidirectional: false,
+        }
+    }
+
+    /// The same pipe declared bidirectional.
+    pub fn bidirectional(mut self) -> Pipe {
+        self.bidirectional = true;
+        self
+    }
+
+    /// Cross-section area, m².
+    pub fn area_m2(&self) -> f64 {
+        std::f64::consts::PI * self.diameter_m * self.diameter_m / 4.0
+    }
+}
+
+/// A validated district heating network.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Network {
+    name: String,
+    fluid: Fluid,
+    ground: Ground,
+    nodes: Vec<Node>,
+    pipes: Vec<Pipe>,
+    station: NodeId,
+    index_of: BTreeMap<NodeId, usize>,
+}
+
+impl Network {
+    /// Builds and validates a network. Nodes may come in any order; they are stored sorted by id.
+    pub fn new(
+        name: impl Into<String>,
+        fluid: Fluid,
+        ground: Ground,
+        mut nodes: Vec<Node>,
+        pipes: Vec<Pipe>,
+    ) -> Result<Network, GraphError> {
+        nodes.sort_by_key(|n| n.id);
+        let mut index_of = BTreeMap::new();
+        for (idx, node) in nodes.iter().enumerate() {
+            if index_of.insert(node.id, idx).is_some() {
+                return Err(GraphError::DuplicateNodeId { id: node.id });
+            }
+        }
+        validate_fluid(&fluid, &ground)?;
+        let mut station = None;
+        for node in &nodes {
+            match &node.kind {
+                NodeKind::Station => match station {
+                    None => station = Some(node.id),
+                    Some(first) => {
+                        return Err(GraphError::MultipleStations { first, second: node.id });
+                    }
+                },
+                NodeKind::Load(spec) => validate_load(node.id, spec)?,
+                NodeKind::Junction => {}
+            }
+        }
+        let station = station.ok_or(GraphError::NoStation)?;
+        for (pipe_idx, pipe) in pipes.iter().enumerate() {
+            validate_pipe(pipe_idx, pipe, &index_of)?;
+        }
+        let network = Network { name: name.into(), fluid, ground, nodes, pipes, station, index_of };
+        network.check_reachability()?;
+        Ok(network)
+    }
+
+    /// Parses and validates the TOML description of CONTRACT §2.
+    ///
+    /// Unknown fields are rejected. The error names the offending entry.
+    pub fn from_toml_str(text: &str) -> Result<Network, GraphError> {
+        let raw: RawNetwork =
+            toml::from_str(text).map_err(|e| GraphError::Toml { message: e.to_string() })?;
+        raw.into_network()
+    }
+
+    /// The network's name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Water properties.
+    pub fn fluid(&self) -> &Fluid {
+        &self.fluid
+    }
+
+    /// Ground properties.
+    pub fn ground(&self) -> &Ground {
+        &self.ground
+    }
+
+    /// All nodes, sorted by id.
+    pub fn nodes(&self) -> &[Node] {
+        &self.nodes
+    }
+
+    /// All pipes, in declaration order ([`PipeId`] is the index).
+    pub fn pipes(&self) -> &[Pipe] {
+        &self.pipes
+    }
+
+    /// The pipe with this id. Panics if the id does not belong to this network.
+    pub fn pipe(&self, id: PipeId) -> &Pipe {
+        &self.pipes[id.index()]
+    }
+
+    /// The station's id.
+    pub fn station(&self) -> NodeId {
+        self.station
+    }
+
+    /// The node with this id, if any.
+    pub fn node(&self, id: NodeId) -> Option<&Node> {
+        self.index_of.get(&id).map(|&idx| &self.nodes[idx])
+    }
+
+    /// Position of the node in [`Network::nodes`] (dense index `0..n_nodes`), if any.
+    pub fn node_index(&self, id: NodeId) -> Option<usize> {
+        self.index_of.get(&id).copied()
+    }
+
+    /// Load ids, ascending.
+    pub fn load_ids(&self) -> Vec<NodeId> {
+        self.nodes.iter().filter(|n| n.load_spec().is_some()).map(|n| n.id).collect()
+    }
+
+    /// Loads with their data, ascending by id.
+    pub fn loads(&self) -> impl Iterator<Item = (NodeId, &LoadSpec)> + '_ {
+        self.nodes.iter().filter_map(|n| n.load_spec().map(|spec| (n.id, spec)))
+    }
+
+    /// Significant node ids (station and loads), ascending.
+    pub fn significant_ids(&self) -> Vec<NodeId> {
+        self.nodes.iter().filter(|n| n.is_significant()).map(|n| n.id).collect()
+    }
+
+    /// Every load must be reachable from the station along supply-direction pipes.
+    fn check_reachability(&self) -> Result<(), GraphError> {
+        let n = self.nodes.len();
+        let mut out: Vec<Vec<usize>> = vec![Vec::new(); n];
+        for pipe in &self.pipes {
+            let (a, b) = (self.index_of[&pipe.from], self.index_of[&pipe.to]);
+            out[a].push(b);
+            if pipe.bidirectional {
+                out[b].push(a);
+            }
+        }
+        let mut seen = vec![false; n];
+        let start = self.index_of[&self.station];
+        seen[start] = true;
+        let mut queue = VecDeque::from([start]);
+        while let Some(a) = queue.pop_front() {
+            for &b in &out[a] {
+                if !seen[b] {
+                    seen[b] = true;
+                    queue.push_back(b);
+                }
+            }
+        }
+        for (idx, node) in self.nodes.iter().enumerate() {
+            if node.load_spec().is_some() && !seen[idx] {
+                return Err(GraphError::UnreachableLoad { id: node.id });
+            }
+        }
+        Ok(())
+    }
+}
+
+fn check(
+    ok: bool,
+    entry: impl FnOnce() -> String,
+    field: &'static str,
+    value: f64,
+    expected: &'static str,
+) -> Result<(), GraphError> {
+    if ok {
+        Ok(())
+    } else {
+        Err(GraphError::InvalidValue { entry: entry(), field, value, expected })
+    }
+}
+
+fn positive(
+    value: f64,
+    entry: impl FnOnce() -> String,
+    field: &'static str,
+) -> Result<(), GraphError> {
+    check(value.is_finite() && value > 0.0, entry, field, value, "must be finite and > 0")
+}
+
+fn non_negative(
+    value: f64,
+    entry: impl FnOnce() -> String,
+    field: &'static str,
+) -> Result<(), GraphError> {
+    check(value.is_finite() && value >= 0.0, entry, field, value, "must be finite and >= 0")
+}
+
+fn validate_fluid(fluid: &Fluid, ground: &Ground) -> Result<(), GraphError> {
+    let entry = || "[fluid]".to_string();
+    positive(fluid.density_kg_m3, entry, "density_kg_m3")?;
+    positive(fluid.specific_heat_j_kgk, entry, "specific_heat_j_kgk")?;
+    positive(fluid.viscosity_pa_s, entry, "viscosity_pa_s")?;
+    let t = ground.temperature_c;
+    check(t.is_finite(), || "[ground]".to_string(), "temperature_c", t, "must be finite")
+}
+
+fn validate_load(id: NodeId, spec: &LoadSpec) -> Result<(), GraphError> {
+    let entry = || format!("node {id}");
+    positive(spec.design_power_kw, entry, "design_power_kw")?;
+    let t = spec.return_setpoint_c;
+    check(t.is_finite(), entry, "return_setpoint_c", t, "must be finite")?;
+    if let Some(q) = spec.max_flow_kg_s {
+        positive(q, entry, "max_flow_kg_s")?;
+    }
+    Ok(())
+}
+
+fn validate_pipe(
+    pipe_idx: usize,
+    pipe: &Pipe,
+    index_of: &BTreeMap<NodeId, usize>,
+) -> Result<(), GraphError> {
+    for (field, id) in [("from", pipe.from), ("to", pipe.to)] {
+        if !index_of.contains_key(&id) {
+            return Err(GraphError::UnknownNode { pipe: pipe_idx, field, id });
+        }
+    }
+    if pipe.from == pipe.to {
+        return Err(GraphError::SelfLoop { pipe: pipe_idx, node: pipe.from });
+    }
+    let entry = || format!("pipe {pipe_idx} ({} -> {})", pipe.from, pipe.to);
+    positive(pipe.length_m, entry, "length_m")?;
+    positive(pipe.diameter_m, entry, "diameter_m")?;
+    non_negative(pipe.roughness_m, entry, "roughness_m")?;
+    non_negative(pipe.u_w_m2k, entry, "u_w_m2k")
+}
+
+// ---------------------------------------------------------------------------------------------
+// The TOML form (CONTRACT §2). Serde derives live only on these DTOs.
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawNetwork {
+    name: String,
+    #[serde(default)]
+    fluid: RawFluid,
+    #[serde(default)]
+    ground: RawGround,
+    #[serde(default, rename = "node")]
+    nodes: Vec<RawNode>,
+    #[serde(default, rename = "pipe")]
+    pipes: Vec<RawPipe>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFluid {
+    #[serde(default = "default_density")]
+    density_kg_m3: f64,
+    #[serde(default = "default_specific_heat")]
+    specific_heat_j_kgk: f64,
+    #[serde(default = "default_viscosity")]
+    viscosity_pa_s: f64,
+}
+
+impl Default for RawFluid {
+    fn default() -> Self {
+        let f = Fluid::default();
+        RawFluid {
+            density_kg_m3: f.density_kg_m3,
+            specific_heat_j_kgk: f.specific_heat_j_kgk,
+            viscosity_pa_s: f.viscosity_pa_s,
+        }
+    }
+}
+
+fn default_density() -> f64 {
+    Fluid::default().density_kg_m3
+}
+fn default_specific_heat() -> f64 {
+    Fluid::default().specific_heat_j_kgk
+}
+fn default_viscosity() -> f64 {
+    Fluid::default().viscosity_pa_s
+}
+fn default_ground_temperature() -> f64 {
+    Ground::default().temperature_c
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawGround {
+    #[serde(default = "default_ground_temperature")]
+    temperature_c: f64,
+}
+
+impl Default for RawGround {
+    fn default() -> Self {
+        RawGround { temperature_c: Ground::default().temperature_c }
+    }
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawNode {
+    id: u32,
+    kind: String,
+    name: Option<String>,
+    design_power_kw: Option<f64>,
+    return_setpoint_c: Option<f64>,
+    max_flow_kg_s: Option<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawPipe {
+    from: u32,
+    to: u32,
+    length_m: f64,
+    diameter_m: f64,
+    roughness_m: Option<f64>,
+    u_w_m2k: Option<f64>,
+    #[serde(default)]
+    bidirectional: bool,
+}
+
+impl RawNode {
+    fn into_node(self) -> Result<Node, GraphError> {
+        let id = NodeId(self.id);
+        let kind = match self.kind.as_str() {
+            "load" => {
+                let design_power_kw = self
+                    .design_power_kw
+                    .ok_or(GraphError::MissingField { id, field: "design_power_kw" })?;
+                let return_setpoint_c = self
+                    .return_setpoint_c
+                    .ok_or(GraphError::MissingField { id, field: "return_setpoint_c" })?;
+                NodeKind::Load(LoadSpec {
+                    design_power_kw,
+                    return_setpoint_c,
+                    max_flow_kg_s: self.max_flow_kg_s,
+                })
+            }
+            "station" | "junction" => {
+                let kind: &'static str =
+                    if self.kind == "station" { "station" } else { "junction" };
+                for (field, present) in [
+                    ("design_power_kw", self.design_power_kw.is_some()),
+                    ("return_setpoint_c", self.return_setpoint_c.is_some()),
+                    ("max_flow_kg_s", self.max_flow_kg_s.is_some()),
+                ] {
+                    if present {
+                        return Err(GraphError::FieldNotAllowed { id, kind, field });
+                    }
+                }
+                if kind == "station" { NodeKind::Station } else { NodeKind::Junction }
+            }
+            other => return Err(GraphError::UnknownKind { id, kind: other.to_string() }),
+        };
+        Ok(Node { id, kind, name: self.name })
+    }
+}
+
+impl RawNetwork {
+    fn into_network(self) -> Result<Network, GraphError> {
+        let nodes = self.nodes.into_iter().map(RawNode::into_node).collect::<Result<_, _>>()?;
+        let pipes = self
+            .pipes
+            .into_iter()
+            .map(|p| Pipe {
+                from: NodeId(p.from),
+                to: NodeId(p.to),
+                length_m: p.length_m,
+                diameter_m: p.diameter_m,
+                roughness_m: p.roughness_m.unwrap_or(Pipe::DEFAULT_ROUGHNESS_M),
+                u_w_m2k: p.u_w_m2k.unwrap_or(Pipe::DEFAULT_U_W_M2K),
+                bidirectional: p.bidirectional,
+            })
+            .collect();
+        let fluid = Fluid {
+            density_kg_m3: self.fluid.density_kg_m3,
+            specific_heat_j_kgk: self.fluid.specific_heat_j_kgk,
+            viscosity_pa_s: self.fluid.viscosity_pa_s,
+        };
+        let ground = Ground { temperature_c: self.ground.temperature_c };
+        Network::new(self.name, fluid, ground, nodes, pipes)
+    }
+}

@@ -1,0 +1,3 @@
+//! The one integration binary of the top-level `tests/` crate.
+
+mod aroma_config;
