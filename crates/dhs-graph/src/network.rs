@@ -269,8 +269,7 @@ impl Network {
     ///
     /// Unknown fields are rejected. The error names the offending entry.
     pub fn from_toml_str(text: &str) -> Result<Network, GraphError> {
-        let raw: RawNetwork =
-            toml::from_str(text).map_err(|e| GraphError::Toml { message: e.to_string() })?;
+        let raw: RawNetwork = toml::from_str(text).map_err(|e| toml_error(text, &e))?;
         raw.into_network()
     }
 
@@ -364,6 +363,21 @@ impl Network {
         }
         Ok(())
     }
+}
+
+/// The parser's message on one line, prefixed with the line and column of the offending entry.
+fn toml_error(text: &str, err: &toml::de::Error) -> GraphError {
+    let message = err.message().split_whitespace().collect::<Vec<_>>().join(" ");
+    let message = match err.span() {
+        Some(span) => {
+            let before = text.get(..span.start).unwrap_or(text);
+            let line = before.matches('\n').count() + 1;
+            let column = before.chars().rev().take_while(|&c| c != '\n').count() + 1;
+            format!("line {line}, column {column}: {message}")
+        }
+        None => message,
+    };
+    GraphError::Toml { message }
 }
 
 fn check(
@@ -587,3 +601,6 @@ impl RawNetwork {
         Network::new(self.name, fluid, ground, nodes, pipes)
     }
 }
+
+#[cfg(test)]
+mod tests;

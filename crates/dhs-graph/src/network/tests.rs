@@ -1,0 +1,288 @@
+//! Validation: one test per error of CONTRACT §2, each asserting the variant and that the
+//! message names the entry.
+
+use crate::{Fluid, GraphError, Ground, Network, Node, NodeId, Pipe};
+
+/// A valid base: station 0 -> junction 2 -> load 1. `extra_*` are spliced into the text.
+fn text(extra_top: &str, extra_node1: &str, extra_pipe0: &str, extra: &str) -> String {
+    format!(
+        r#"name = "t"
+{extra_top}
+[[node]]
+id = 0
+kind = "station"
+
+[[node]]
+id = 1
+kind = "load"
+design_power_kw = 100.0
+return_setpoint_c = 45.0
+{extra_node1}
+
+[[node]]
+id = 2
+kind = "junction"
+
+[[pipe]]
+from = 0
+to = 2
+length_m = 100.0
+diameter_m = 0.1
+{extra_pipe0}
+
+[[pipe]]
+from = 2
+to = 1
+length_m = 50.0
+diameter_m = 0.08
+{extra}
+"#
+    )
+}
+
+/// Parses, expects an error, checks it with `matches` and checks the message contains every
+/// fragment of `names`.
+#[track_caller]
+fn check(text: &str, matches: impl Fn(&GraphError) -> bool, names: &[&str]) {
+    let err = Network::from_toml_str(text).expect_err("the text is invalid");
+    assert!(matches(&err), "unexpected variant: {err:?}");
+    let msg = err.to_string();
+    assert!(!msg.contains('\n'), "message is not one line: {msg}");
+    for name in names {
+        assert!(msg.contains(name), "message `{msg}` does not name `{name}`");
+    }
+}
+
+#[test]
+fn the_base_text_is_valid() {
+    let net = Network::from_toml_str(&text("", "", "", "")).unwrap();
+    assert_eq!(net.load_ids(), vec![NodeId(1)]);
+}
+
+// The unknown field `colour` is on line 12 of the text (after `return_setpoint_c`).
+#[test]
+fn unknown_field_on_a_node() {
+    check(
+        &text("", "colour = \"red\"", "", ""),
+        |e| matches!(e, GraphError::Toml { .. }),
+        &["line 12", "colour"],
+    );
+}
+
+#[test]
+fn unknown_field_on_a_pipe_and_at_top_level() {
+    check(
+        &text("", "", "diametre_m = 0.1", ""),
+        |e| matches!(e, GraphError::Toml { .. }),
+        &["line 23", "diametre_m"],
+    );
+    check(&text("version = 2", "", "", ""), |e| matches!(e, GraphError::Toml { .. }), &["version"]);
+}
+
+#[test]
+fn value_of_the_wrong_type() {
+    check(
+        &text("", "", "", "bidirectional = \"yes\""),
+        |e| matches!(e, GraphError::Toml { .. }),
+        &["line 30", "boolean"],
+    );
+}
+
+#[test]
+fn unknown_node_id() {
+    let extra = "[[pipe]]\nfrom = 1\nto = 9\nlength_m = 10.0\ndiameter_m = 0.1";
+    check(
+        &text("", "", "", extra),
+        |e| *e == GraphError::UnknownNode { pipe: 2, field: "to", id: NodeId(9) },
+        &["pipe 2", "`to`", "9"],
+    );
+}
+
+#[test]
+fn duplicate_node_id() {
+    let extra = "[[node]]\nid = 2\nkind = \"junction\"";
+    check(
+        &text("", "", "", extra),
+        |e| *e == GraphError::DuplicateNodeId { id: NodeId(2) },
+        &["node 2", "duplicate"],
+    );
+}
+
+#[test]
+fn missing_station() {
+    let text = text("", "", "", "").replace("kind = \"station\"", "kind = \"junction\"");
+    check(&text, |e| *e == GraphError::NoStation, &["station"]);
+}
+
+#[test]
+fn second_station() {
+    let text = text("", "", "", "").replacen("kind = \"junction\"", "kind = \"station\"", 1);
+    check(
+        &text,
+        |e| *e == GraphError::MultipleStations { first: NodeId(0), second: NodeId(2) },
+        &["node 2", "node 0"],
+    );
+}
+
+#[test]
+fn non_positive_length() {
+    let text = text("", "", "", "").replace("length_m = 50.0", "length_m = 0.0");
+    check(
+        &text,
+        |e| matches!(e, GraphError::InvalidValue { field: "length_m", .. }),
+        &["pipe 1 (2 -> 1)", "length_m"],
+    );
+}
+
+#[test]
+fn non_positive_diameter() {
+    let text = text("", "", "", "").replace("diameter_m = 0.1", "diameter_m = -0.1");
+    check(
+        &text,
+        |e| matches!(e, GraphError::InvalidValue { field: "diameter_m", value, .. } if *value == -0.1),
+        &["pipe 0 (0 -> 2)", "diameter_m", "-0.1"],
+    );
+}
+
+// TOML has `nan` and `inf` literals; neither is a length or a power.
+#[test]
+fn nan_and_infinite_values() {
+    let text_nan = text("", "", "", "").replace("length_m = 50.0", "length_m = nan");
+    check(
+        &text_nan,
+        |e| matches!(e, GraphError::InvalidValue { field: "length_m", value, .. } if value.is_nan()),
+        &["pipe 1", "length_m", "NaN"],
+    );
+    let text_inf = text("", "", "", "").replace("design_power_kw = 100.0", "design_power_kw = inf");
+    check(
+        &text_inf,
+        |e| matches!(e, GraphError::InvalidValue { field: "design_power_kw", .. }),
+        &["node 1", "design_power_kw"],
+    );
+}
+
+#[test]
+fn negative_roughness_and_bad_fluid() {
+    check(
+        &text("", "", "roughness_m = -1e-4", ""),
+        |e| matches!(e, GraphError::InvalidValue { field: "roughness_m", .. }),
+        &["pipe 0", "roughness_m"],
+    );
+    check(
+        &text("[fluid]\ndensity_kg_m3 = 0.0", "", "", ""),
+        |e| matches!(e, GraphError::InvalidValue { field: "density_kg_m3", .. }),
+        &["[fluid]", "density_kg_m3"],
+    );
+}
+
+#[test]
+fn non_positive_valve_limit() {
+    check(
+        &text("", "max_flow_kg_s = 0.0", "", ""),
+        |e| matches!(e, GraphError::InvalidValue { field: "max_flow_kg_s", .. }),
+        &["node 1", "max_flow_kg_s"],
+    );
+}
+
+// Reversing the last pipe (1 -> 2) leaves load 1 without a supply path from the station.
+#[test]
+fn unreachable_load() {
+    let text = text("", "", "", "").replace("from = 2\nto = 1", "from = 1\nto = 2");
+    check(&text, |e| *e == GraphError::UnreachableLoad { id: NodeId(1) }, &["node 1"]);
+}
+
+// A bidirectional pipe counts in both directions, so the same reversed pipe is fine then.
+#[test]
+fn bidirectional_pipe_makes_the_load_reachable() {
+    let text =
+        text("", "", "", "bidirectional = true").replace("from = 2\nto = 1", "from = 1\nto = 2");
+    assert!(Network::from_toml_str(&text).is_ok());
+}
+
+#[test]
+fn load_missing_design_power() {
+    let text = text("", "", "", "").replace("design_power_kw = 100.0\n", "");
+    check(
+        &text,
+        |e| *e == GraphError::MissingField { id: NodeId(1), field: "design_power_kw" },
+        &["node 1", "design_power_kw"],
+    );
+}
+
+#[test]
+fn load_missing_return_setpoint() {
+    let text = text("", "", "", "").replace("return_setpoint_c = 45.0\n", "");
+    check(
+        &text,
+        |e| *e == GraphError::MissingField { id: NodeId(1), field: "return_setpoint_c" },
+        &["node 1", "return_setpoint_c"],
+    );
+}
+
+#[test]
+fn load_field_on_a_junction() {
+    let extra = "[[node]]\nid = 3\nkind = \"junction\"\ndesign_power_kw = 5.0";
+    check(
+        &text("", "", "", extra),
+        |e| {
+            *e == GraphError::FieldNotAllowed {
+                id: NodeId(3),
+                kind: "junction",
+                field: "design_power_kw",
+            }
+        },
+        &["node 3", "design_power_kw", "junction"],
+    );
+}
+
+#[test]
+fn load_field_on_the_station() {
+    let text = text("", "", "", "")
+        .replace("kind = \"station\"", "kind = \"station\"\nmax_flow_kg_s = 1.0");
+    check(
+        &text,
+        |e| {
+            *e == GraphError::FieldNotAllowed {
+                id: NodeId(0),
+                kind: "station",
+                field: "max_flow_kg_s",
+            }
+        },
+        &["node 0", "max_flow_kg_s", "station"],
+    );
+}
+
+#[test]
+fn unknown_kind() {
+    let text = text("", "", "", "").replace("kind = \"junction\"", "kind = \"valve\"");
+    check(
+        &text,
+        |e| *e == GraphError::UnknownKind { id: NodeId(2), kind: "valve".into() },
+        &["node 2", "valve"],
+    );
+}
+
+#[test]
+fn self_loop() {
+    let extra = "[[pipe]]\nfrom = 2\nto = 2\nlength_m = 10.0\ndiameter_m = 0.1";
+    check(
+        &text("", "", "", extra),
+        |e| *e == GraphError::SelfLoop { pipe: 2, node: NodeId(2) },
+        &["pipe 2", "2 -> 2"],
+    );
+}
+
+// The same validation runs for networks built in code.
+#[test]
+fn networks_built_in_code_are_validated() {
+    let err = Network::new(
+        "code",
+        Fluid::default(),
+        Ground::default(),
+        vec![Node::station(0), Node::load(1, f64::NAN, 45.0)],
+        vec![Pipe::new(0, 1, 10.0, 0.1)],
+    )
+    .unwrap_err();
+    assert!(matches!(err, GraphError::InvalidValue { field: "design_power_kw", .. }));
+    assert!(err.to_string().contains("node 1"));
+}
