@@ -7,6 +7,7 @@
 #![allow(clippy::print_stdout)]
 
 mod ci;
+mod graph;
 #[cfg(test)]
 mod tidy;
 
@@ -26,12 +27,16 @@ struct Cli {
 enum Command {
     /// Runs the checks of CI, cheapest first: fmt, clippy, tests, docs.
     Ci(ci::CiArgs),
+    /// Validates a network description and prints its nodes, edges, inlet sets, distances and
+    /// reduced graph (text, `--json` or `--dot`).
+    Graph(graph::GraphArgs),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Ci(args) => ci::run(args),
+        Command::Graph(args) => graph::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
