@@ -454,6 +454,19 @@ fn check_properties(net: &Network) -> Result<(), TestCaseError> {
     let cyclic = reduced.edges().iter().any(|&(i, j)| reaches(reduced.edges(), j, i));
     prop_assert_eq!(cyclic, !reduced.delayed_edges().is_empty());
 
+    // Reducing twice changes nothing: the network of the significant nodes with one pipe per
+    // reduced edge has no junctions, so its reduced edges are its pipes, the same edges.
+    let again = Network::new(
+        "reduced",
+        Fluid::default(),
+        Ground::default(),
+        nodes.iter().filter(|node| node.is_significant()).cloned().collect(),
+        reduced.edges().iter().map(|&(i, j)| Pipe::new(i.0, j.0, 100.0, 0.1)).collect(),
+    )
+    .map_err(|e| TestCaseError::fail(e.to_string()))?;
+    let twice = reduce(&again);
+    prop_assert_eq!(twice.edges(), reduced.edges());
+
     // Distances against Bellman-Ford.
     for (node, brute) in nodes.iter().zip(brute_distances(net)) {
         let got = reduced.distance_m(node.id);
