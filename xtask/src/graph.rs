@@ -51,7 +51,7 @@ fn pair(&(i, j): &(NodeId, NodeId)) -> [u32; 2] {
 }
 
 /// The JSON object of CONTRACT §3, keys in the contract's order, one key per line.
-fn to_json(net: &Network, oriented: &OrientedGraph, reduced: &ReducedGraph) -> String {
+pub(crate) fn to_json(net: &Network, oriented: &OrientedGraph, reduced: &ReducedGraph) -> String {
     let ids = |list: &[NodeId]| list.iter().map(|id| id.0).collect::<Vec<_>>();
     let nodes: Vec<String> = net
         .nodes()
@@ -109,7 +109,7 @@ fn distance(reduced: &ReducedGraph, id: NodeId) -> String {
     reduced.distance_m(id).map_or("unreachable".to_string(), |d| format!("{d:.1} m"))
 }
 
-fn to_text(net: &Network, oriented: &OrientedGraph, reduced: &ReducedGraph) -> String {
+pub(crate) fn to_text(net: &Network, oriented: &OrientedGraph, reduced: &ReducedGraph) -> String {
     let n_loads = net.load_ids().len();
     let n_bidirectional = net.pipes().iter().filter(|p| p.bidirectional).count();
     let mut s = String::new();
@@ -192,7 +192,7 @@ fn node_style(net: &Network, id: NodeId) -> &'static str {
     }
 }
 
-fn to_dot(net: &Network, reduced: &ReducedGraph) -> String {
+pub(crate) fn to_dot(net: &Network, reduced: &ReducedGraph) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "digraph {} {{", quote(net.name()));
     let _ =

@@ -7,7 +7,10 @@
 #![allow(clippy::print_stdout)]
 
 mod ci;
+mod figures;
+mod fsutil;
 mod graph;
+mod reproduce;
 #[cfg(test)]
 mod tidy;
 
@@ -30,6 +33,8 @@ enum Command {
     /// Validates a network description and prints its nodes, edges, inlet sets, distances and
     /// reduced graph (text, `--json` or `--dot`).
     Graph(graph::GraphArgs),
+    /// Every experiment of the paper, `docs/results.md` and `docs/figures/` (resumable).
+    ReproducePaper(reproduce::ReproduceArgs),
 }
 
 fn main() -> ExitCode {
@@ -37,6 +42,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Ci(args) => ci::run(args),
         Command::Graph(args) => graph::run(args),
+        Command::ReproducePaper(args) => reproduce::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

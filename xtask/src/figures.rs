@@ -1,0 +1,185 @@
+//! SVG figures drawn with plotters: the network and its reduced graph, and time series.
+//!
+//! Every function returns the SVG text; the caller writes it (atomically).
+
+use std::collections::BTreeMap;
+
+use anyhow::anyhow;
+use dhs_graph::{Network, NodeId, NodeKind, ReducedGraph};
+use plotters::prelude::*;
+
+const STATION: RGBColor = RGBColor(0xf4, 0xa5, 0x82);
+const LOAD: RGBColor = RGBColor(0xfd, 0xd8, 0x35);
+const JUNCTION: RGBColor = RGBColor(0xbd, 0xbd, 0xbd);
+const DELAYED: RGBColor = RGBColor(0xd6, 0x27, 0x28);
+
+/// Layout of the network for drawing: x is the shortest supply distance from the station,
+/// y comes from a tidy layout of the shortest-path tree (leaves in depth-first order by id,
+/// a parent at the mean of its children). Nodes no supply path reaches go to the far right.
+fn layout(net: &Network, reduced: &ReducedGraph) -> BTreeMap<NodeId, (f64, f64)> {
+    let dist: BTreeMap<NodeId, Option<f64>> = reduced.distances_m().collect();
+    let max_d = dist.values().flatten().fold(0.0_f64, |a, &b| a.max(b));
+    // Shortest-path tree parent: an upstream neighbour j with d(j) + L = d(i).
+    let mut children: BTreeMap<NodeId, Vec<NodeId>> = BTreeMap::new();
+    let mut has_parent = BTreeMap::new();
+    for node in net.nodes() {
+        let Some(di) = dist[&node.id] else { continue };
+        if node.id == net.station() {
+            continue;
+        }
+        let parent = net
+            .pipes()
+            .iter()
+            .flat_map(|p| {
+                let fwd = (p.to == node.id).then_some(p.from);
+                let back = (p.bidirectional && p.from == node.id).then_some(p.to);
+                fwd.into_iter().chain(back).map(move |j| (j, p.length_m))
+            })
+            .filter(|&(j, len)| dist[&j].is_some_and(|dj| (dj + len - di).abs() < 1e-6))
+            .map(|(j, _)| j)
+            .min();
+        if let Some(parent) = parent {
+            children.entry(parent).or_default().push(node.id);
+            has_parent.insert(node.id, parent);
+        }
+    }
+    for list in children.values_mut() {
+        list.sort();
+    }
+    let mut pos = BTreeMap::new();
+    let mut next_leaf = 0.0;
+    fn place(
+        id: NodeId,
+        children: &BTreeMap<NodeId, Vec<NodeId>>,
+        dist: &BTreeMap<NodeId, Option<f64>>,
+        next_leaf: &mut f64,
+        pos: &mut BTreeMap<NodeId, (f64, f64)>,
+    ) -> f64 {
+        let y = match children.get(&id) {
+            Some(list) if !list.is_empty() => {
+                let ys: Vec<f64> =
+                    list.iter().map(|&c| place(c, children, dist, next_leaf, pos)).collect();
+                ys.iter().sum::<f64>() / ys.len() as f64
+            }
+            _ => {
+                let y = *next_leaf;
+                *next_leaf += 1.0;
+                y
+            }
+        };
+        pos.insert(id, (dist[&id].unwrap_or(0.0), y));
+        y
+    }
+    place(net.station(), &children, &dist, &mut next_leaf, &mut pos);
+    for node in net.nodes() {
+        pos.entry(node.id).or_insert_with(|| {
+            let y = next_leaf;
+            next_leaf += 1.0;
+            (max_d * 1.1 + 1.0, y)
+        });
+    }
+    pos
+}
+
+fn node_color(net: &Network, id: NodeId) -> RGBColor {
+    match net.node(id).map(|n| n.kind) {
+        Some(NodeKind::Station) => STATION,
+        Some(NodeKind::Load(_)) => LOAD,
+        _ => JUNCTION,
+    }
+}
+
+type Area<'a> = DrawingArea<SVGBackend<'a>, plotters::coord::Shift>;
+
+fn plot_err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
+    anyhow!("drawing figure: {e:?}")
+}
+
+/// Draws a directed edge from `a` to `b` (pixel coordinates), stopping `r` pixels short of
+/// the node centres, with an arrow head at `b`.
+fn arrow(area: &Area<'_>, a: (i32, i32), b: (i32, i32), r: f64, color: RGBColor, heads: bool) {
+    let (dx, dy) = (f64::from(b.0 - a.0), f64::from(b.1 - a.1));
+    let len = (dx * dx + dy * dy).sqrt().max(1e-9);
+    let (ux, uy) = (dx / len, dy / len);
+    let p =
+        |x: i32, y: i32, s: f64| ((f64::from(x) + ux * s) as i32, (f64::from(y) + uy * s) as i32);
+    let start = p(a.0, a.1, r);
+    let end = p(b.0, b.1, -r);
+    let style = ShapeStyle::from(&color).stroke_width(2);
+    let _ = area.draw(&PathElement::new(vec![start, end], style));
+    let head = |tip: (i32, i32), sx: f64, sy: f64| {
+        let (bx, by) = (f64::from(tip.0) - sx * 10.0, f64::from(tip.1) - sy * 10.0);
+        vec![
+            tip,
+            ((bx - sy * 5.0) as i32, (by + sx * 5.0) as i32),
+            ((bx + sy * 5.0) as i32, (by - sx * 5.0) as i32),
+        ]
+    };
+    let _ = area.draw(&Polygon::new(head(end, ux, uy), color.filled()));
+    if heads {
+        let _ = area.draw(&Polygon::new(head(start, -ux, -uy), color.filled()));
+    }
+}
+
+/// Two panels: the network in supply direction (pipes labelled with their length) and the
+/// reduced graph of `eq:reducededge` on the same positions (delayed edges in red).
+pub(crate) fn graphs_svg(net: &Network, reduced: &ReducedGraph) -> anyhow::Result<String> {
+    let pos = layout(net, reduced);
+    let (w, h) = (1200u32, 520u32);
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_err)?;
+        let panels = root.split_evenly((1, 2));
+        let max_x = pos.values().map(|p| p.0).fold(1.0_f64, f64::max);
+        let max_y = pos.values().map(|p| p.1).fold(0.0_f64, f64::max);
+        let to_px = |(x, y): (f64, f64)| -> (i32, i32) {
+            let px = 40.0 + x / max_x * (f64::from(w) / 2.0 - 80.0);
+            let py = 70.0 + if max_y > 0.0 { y / max_y * (f64::from(h) - 130.0) } else { 0.0 };
+            (px as i32, py as i32)
+        };
+        let font = ("sans-serif", 14).into_font();
+        let title = ("sans-serif", 18).into_font();
+        for (panel_idx, area) in panels.iter().enumerate() {
+            let caption = if panel_idx == 0 {
+                format!("{}: network (supply direction)", net.name())
+            } else {
+                format!("{}: reduced graph (eq:reducededge)", net.name())
+            };
+            area.draw(&Text::new(caption, (20, 15), title.clone())).map_err(plot_err)?;
+            area.draw(&Text::new(
+                "x: shortest supply distance from the station",
+                (20, h as i32 - 25),
+                font.clone(),
+            ))
+            .map_err(plot_err)?;
+            if panel_idx == 0 {
+                for pipe in net.pipes() {
+                    let (a, b) = (to_px(pos[&pipe.from]), to_px(pos[&pipe.to]));
+                    arrow(area, a, b, 14.0, BLACK, pipe.bidirectional);
+                    let mid = ((a.0 + b.0) / 2 + 4, (a.1 + b.1) / 2 - 14);
+                    area.draw(&Text::new(format!("{:.0} m", pipe.length_m), mid, font.clone()))
+                        .map_err(plot_err)?;
+                }
+            } else {
+                for &(i, j) in reduced.edges() {
+                    let color = if reduced.is_delayed(i, j) { DELAYED } else { BLACK };
+                    arrow(area, to_px(pos[&i]), to_px(pos[&j]), 14.0, color, false);
+                }
+            }
+            for node in net.nodes() {
+                if panel_idx == 1 && !node.is_significant() {
+                    continue;
+                }
+                let c = to_px(pos[&node.id]);
+                area.draw(&Circle::new(c, 13, node_color(net, node.id).filled()))
+                    .map_err(plot_err)?;
+                area.draw(&Circle::new(c, 13, BLACK.stroke_width(1))).map_err(plot_err)?;
+                let label = node.id.to_string();
+                area.draw(&Text::new(label, (c.0 - 4, c.1 - 7), font.clone())).map_err(plot_err)?;
+            }
+        }
+        root.present().map_err(plot_err)?;
+    }
+    Ok(svg)
+}
