@@ -1,7 +1,22 @@
 //! `dhs-sim`: the thermo-hydraulic plant simulator of a district heating network and the
 //! multilevel pseudo-random (MPRBS) identification data set.
 //!
-//! It will hold (issue "dhs-sim"): loop hydraulics with Darcy-Weisbach friction, finite-volume
-//! pipes with ground losses, substations with local flow controllers and valve limits, the
-//! heating station, snapshot/restore of the state, and MPRBS input generation. It builds on
-//! `dhs-graph` and never depends on the learning or control crates.
+//! DOC-PLACEHOLDER
+
+mod config;
+mod dataset;
+mod error;
+mod hydraulics;
+mod mprbs;
+mod sim;
+pub mod workload;
+
+pub use config::SimConfig;
+pub use dataset::{Dataset, generate_mprbs, input_columns, output_columns, simulate_table};
+pub use error::SimError;
+pub use hydraulics::HydraulicStatus;
+pub use mprbs::{MprbsConfig, MprbsGenerator, Multilevel};
+pub use sim::{Outputs, Simulator, Snapshot};
+
+#[cfg(test)]
+mod tests;

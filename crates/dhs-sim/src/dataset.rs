@@ -1,0 +1,237 @@
+//! Time-series tables of CONTRACT §4: simulation of a given input table and the MPRBS data set.
+
+use dhs_graph::Network;
+
+use crate::{MprbsConfig, MprbsGenerator, Outputs, SimConfig, SimError, Simulator};
+
+/// A simulated time series: the columns of CONTRACT §4 and run statistics.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Dataset {
+    /// Column names: `time_s, T0s, P_<id>..., T0r, q0, P0, P_loss, Ts_<id>, Tc_<id>, qc_<id>...`.
+    pub columns: Vec<String>,
+    /// Values, row-major (`n_rows * columns.len()`).
+    pub values: Vec<f64>,
+    /// Per pipe (declaration order): fraction of the recorded simulated time with reversed
+    /// supply flow (against the declared `from -> to` direction).
+    pub reversed_fraction: Vec<f64>,
+    /// Whether each pipe was declared `bidirectional`.
+    pub declared_bidirectional: Vec<bool>,
+    /// Per load (ascending id): fraction of recorded samples with the valve at its maximum flow.
+    pub saturated_fraction: Vec<f64>,
+    /// Per load: fraction of recorded samples with the flow at its minimum.
+    pub min_flow_fraction: Vec<f64>,
+    /// Demand that could not be delivered over the recorded samples, kWh.
+    pub unmet_kwh: f64,
+    /// Total demand over the recorded samples, kWh.
+    pub demand_kwh: f64,
+    /// Internal steps simulated (warm-up included).
+    pub internal_steps: u64,
+    /// Finite volumes of the network (supply plus return).
+    pub n_cells: usize,
+    /// Simulated time (warm-up included), s.
+    pub simulated_s: f64,
+    /// Whether every hydraulic solve converged.
+    pub hydraulics_converged: bool,
+}
+
+impl Dataset {
+    /// Number of rows.
+    pub fn n_rows(&self) -> usize {
+        self.values.len() / self.columns.len().max(1)
+    }
+
+    /// Row `k`.
+    pub fn row(&self, k: usize) -> &[f64] {
+        let n = self.columns.len();
+        &self.values[k * n..(k + 1) * n]
+    }
+
+    /// Index of a column by name.
+    pub fn column_index(&self, name: &str) -> Option<usize> {
+        self.columns.iter().position(|c| c == name)
+    }
+
+    /// Values of one column.
+    pub fn column(&self, idx: usize) -> impl Iterator<Item = f64> + '_ {
+        let n = self.columns.len();
+        self.values.iter().skip(idx).step_by(n).copied()
+    }
+}
+
+/// Input columns of CONTRACT §4: `time_s, T0s, P_<id>` (ascending id).
+pub fn input_columns(network: &Network) -> Vec<String> {
+    let mut cols = vec!["time_s".to_string(), "T0s".to_string()];
+    cols.extend(network.load_ids().iter().map(|id| format!("P_{id}")));
+    cols
+}
+
+/// All columns written by `simulate` and `generate-data` (CONTRACT §4).
+pub fn output_columns(network: &Network) -> Vec<String> {
+    let mut cols = input_columns(network);
+    cols.extend(["T0r", "q0", "P0", "P_loss"].map(String::from));
+    for id in network.load_ids() {
+        cols.extend([format!("Ts_{id}"), format!("Tc_{id}"), format!("qc_{id}")]);
+    }
+    cols
+}
+
+struct Recorder {
+    ds: Dataset,
+    sat: Vec<usize>,
+    minf: Vec<usize>,
+    rev_time: Vec<f64>,
+    recorded_s: f64,
+    limits: Vec<(f64, f64)>,
+}
+
+impl Recorder {
+    fn new(network: &Network, sim: &Simulator, capacity_rows: usize) -> Recorder {
+        let columns = output_columns(network);
+        let n_loads = sim.load_ids().len();
+        let n_pipes = network.pipes().len();
+        Recorder {
+            ds: Dataset {
+                values: Vec::with_capacity(capacity_rows * columns.len()),
+                columns,
+                reversed_fraction: vec![0.0; n_pipes],
+                declared_bidirectional: sim.declared_bidirectional().to_vec(),
+                saturated_fraction: vec![0.0; n_loads],
+                min_flow_fraction: vec![0.0; n_loads],
+                unmet_kwh: 0.0,
+                demand_kwh: 0.0,
+                internal_steps: 0,
+                n_cells: sim.n_cells(),
+                simulated_s: 0.0,
+                hydraulics_converged: true,
+            },
+            sat: vec![0; n_loads],
+            minf: vec![0; n_loads],
+            rev_time: vec![0.0; n_pipes],
+            recorded_s: 0.0,
+            limits: (0..n_loads).map(|i| sim.load_flow_limits(i)).collect(),
+        }
+    }
+
+    fn count(&mut self, out: &Outputs, duration_s: f64) {
+        self.ds.internal_steps += out.internal_steps as u64;
+        self.ds.simulated_s += duration_s;
+        self.ds.hydraulics_converged &= out.hydraulic_status.converged;
+    }
+
+    fn record(&mut self, time_s: f64, out: &Outputs, duration_s: f64) {
+        let v = &mut self.ds.values;
+        v.push(time_s);
+        v.push(out.t0s_c);
+        v.extend_from_slice(&out.demand_kw);
+        v.extend_from_slice(&[out.t0r_c, out.q0_kg_s, out.p0_kw, out.p_loss_kw]);
+        for i in 0..out.ts_c.len() {
+            v.extend_from_slice(&[out.ts_c[i], out.tc_c[i], out.qc_kg_s[i]]);
+            let (q_min, q_max) = self.limits[i];
+            if out.qc_kg_s[i] >= q_max * (1.0 - 1e-6) {
+                self.sat[i] += 1;
+            }
+            if out.qc_kg_s[i] <= q_min * (1.0 + 1e-6) {
+                self.minf[i] += 1;
+            }
+        }
+        for (t, f) in self.rev_time.iter_mut().zip(&out.reversed_fraction) {
+            *t += f * duration_s;
+        }
+        self.recorded_s += duration_s;
+        self.ds.unmet_kwh += out.mean_unmet_kw * duration_s / 3600.0;
+        self.ds.demand_kwh += out.demand_kw.iter().sum::<f64>() * duration_s / 3600.0;
+    }
+
+    fn finish(mut self) -> Dataset {
+        let rows = self.ds.n_rows().max(1) as f64;
+        for (f, &n) in self.ds.saturated_fraction.iter_mut().zip(&self.sat) {
+            *f = n as f64 / rows;
+        }
+        for (f, &n) in self.ds.min_flow_fraction.iter_mut().zip(&self.minf) {
+            *f = n as f64 / rows;
+        }
+        let total = self.recorded_s.max(f64::MIN_POSITIVE);
+        for (f, &t) in self.ds.reversed_fraction.iter_mut().zip(&self.rev_time) {
+            *f = t / total;
+        }
+        self.ds
+    }
+}
+
+/// Simulates an input table: `times_s` strictly increasing, `t0s_c[k]` and
+/// `demand_kw[k * n_loads..]` (ascending load id) held from `times_s[k]` to `times_s[k + 1]`
+/// (the last row for the previous interval, or `config.tau_s` for a single row). The plant
+/// starts in the steady state of the first row; each output row holds the values at the end
+/// of its interval.
+pub fn simulate_table(
+    network: &Network,
+    config: SimConfig,
+    times_s: &[f64],
+    t0s_c: &[f64],
+    demand_kw: &[f64],
+) -> Result<Dataset, SimError> {
+    let mut sim = Simulator::new(network, config)?;
+    let n_loads = sim.load_ids().len();
+    let n = times_s.len();
+    if t0s_c.len() != n || demand_kw.len() != n * n_loads {
+        return Err(SimError::DemandCount { expected: n * n_loads, got: demand_kw.len() });
+    }
+    let mut rec = Recorder::new(network, &sim, n);
+    if n == 0 {
+        return Ok(rec.finish());
+    }
+    for k in 1..n {
+        if !(times_s[k] > times_s[k - 1]) {
+            return Err(SimError::NonIncreasingTime { row: k });
+        }
+    }
+    let at_row = |row: usize| move |e: SimError| SimError::Row { row, source: Box::new(e) };
+    sim.init_steady(t0s_c[0], &demand_kw[..n_loads]).map_err(at_row(0))?;
+    for k in 0..n {
+        let duration = if k + 1 < n {
+            times_s[k + 1] - times_s[k]
+        } else if n > 1 {
+            times_s[k] - times_s[k - 1]
+        } else {
+            config.tau_s
+        };
+        let demand = &demand_kw[k * n_loads..(k + 1) * n_loads];
+        let out = sim.step_for(t0s_c[k], demand, duration).map_err(at_row(k))?;
+        rec.count(out, duration);
+        rec.record(times_s[k], out, duration);
+    }
+    Ok(rec.finish())
+}
+
+/// Generates the MPRBS identification data set: `n_samples` rows at `config.sim.tau_s`, after
+/// the steady-state initialisation at the first input and `config.warmup_samples` discarded
+/// samples. `time_s` starts at 0 with the first recorded row. Deterministic in `seed`.
+pub fn generate_mprbs(
+    network: &Network,
+    config: &MprbsConfig,
+    n_samples: usize,
+    seed: u64,
+) -> Result<Dataset, SimError> {
+    config.validate()?;
+    let mut sim = Simulator::new(network, config.sim)?;
+    let design: Vec<f64> = network.loads().map(|(_, s)| s.design_power_kw).collect();
+    let mut generator = MprbsGenerator::new(config, &design, seed)?;
+    let mut demand = vec![0.0; design.len()];
+    let tau = config.sim.tau_s;
+    let mut rec = Recorder::new(network, &sim, n_samples);
+    let mut t0s = generator.next_sample(&mut demand);
+    sim.init_steady(t0s, &demand)?;
+    let total = config.warmup_samples as usize + n_samples;
+    for k in 0..total {
+        if k > 0 {
+            t0s = generator.next_sample(&mut demand);
+        }
+        let out = sim.step(t0s, &demand)?;
+        rec.count(out, tau);
+        if k >= config.warmup_samples as usize {
+            let row = k - config.warmup_samples as usize;
+            rec.record(row as f64 * tau, out, tau);
+        }
+    }
+    Ok(rec.finish())
+}

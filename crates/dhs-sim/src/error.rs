@@ -1,0 +1,73 @@
+//! The error type of `dhs-sim`: invalid configurations and invalid plant inputs.
+
+use dhs_graph::NodeId;
+
+/// Why a simulator could not be built or a step could not be taken.
+///
+/// Outcomes such as "the loop Newton solver hit its iteration limit" are not errors: they are
+/// reported in [`crate::Outputs::hydraulic_status`].
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum SimError {
+    /// A configuration field is out of its range.
+    #[error("config field `{field}` = {value} is invalid: {expected}")]
+    InvalidConfig {
+        /// The field name (as in the TOML schema).
+        field: &'static str,
+        /// The value given.
+        value: f64,
+        /// What was expected.
+        expected: &'static str,
+    },
+    /// The network has no load, so there is nothing to simulate.
+    #[error("network has no load")]
+    NoLoads,
+    /// The number of demands given differs from the number of loads.
+    #[error("expected {expected} load demands (one per load, ascending id), got {got}")]
+    DemandCount {
+        /// Number of loads of the network.
+        expected: usize,
+        /// Number of demands given.
+        got: usize,
+    },
+    /// A load demand is NaN, infinite or negative.
+    #[error("demand of load {load} = {value} kW is invalid: must be finite and >= 0")]
+    InvalidDemand {
+        /// The load.
+        load: NodeId,
+        /// The value given.
+        value: f64,
+    },
+    /// The supply temperature is NaN or infinite.
+    #[error("supply temperature T0s = {value} C is invalid: must be finite")]
+    InvalidSupplyTemperature {
+        /// The value given.
+        value: f64,
+    },
+    /// A sample duration is not positive and finite.
+    #[error("sample duration {value} s is invalid: must be finite and > 0")]
+    InvalidDuration {
+        /// The value given.
+        value: f64,
+    },
+    /// The time of an input row is not larger than the previous row's.
+    #[error("row {row}: time_s is not larger than the previous row's")]
+    NonIncreasingTime {
+        /// The row (0-based data row).
+        row: usize,
+    },
+    /// An input row is invalid.
+    #[error("row {row}: {source}")]
+    Row {
+        /// The row (0-based data row).
+        row: usize,
+        /// What is wrong with it.
+        source: Box<SimError>,
+    },
+    /// A snapshot does not belong to this simulator (different sizes).
+    #[error("snapshot does not match this simulator ({what})")]
+    SnapshotMismatch {
+        /// Which part differs.
+        what: &'static str,
+    },
+}

@@ -1,0 +1,837 @@
+//! The [`Simulator`]: state, internal time stepping, thermal sweeps, substations, station.
+
+use dhs_graph::{Network, NodeId};
+
+use crate::hydraulics::{HydraulicStatus, Hydraulics};
+use crate::{SimConfig, SimError};
+
+/// Flows below this magnitude (kg/s) are treated as stagnant by the thermal model: they carry
+/// less than 1e-9 * 4186 * 100 W = 0.4 mW, far below every reported quantity.
+pub(crate) const FLOW_EPS: f64 = 1e-9;
+
+/// Geometry and heat data of one pipe (the supply pipe and its return twin are identical).
+#[derive(Debug, Clone, Copy)]
+struct PipeThermal {
+    from: usize,
+    to: usize,
+    offset: usize,
+    n_cells: usize,
+    /// Heat capacity of one cell, rho c_w A dx, J/K.
+    cap: f64,
+    /// Ground conductance of one cell, U pi D dx, W/K.
+    g: f64,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct LoadData {
+    node: usize,
+    setpoint_c: f64,
+    q_min: f64,
+    q_max: f64,
+}
+
+/// Everything that one sample of the plant produces (CONTRACT §4 and diagnostics).
+///
+/// Instantaneous values are taken at the end of the sample (`time_s`); `mean_*` values are
+/// averages over the sample's internal steps. Per-load vectors are in ascending load id order,
+/// per-pipe vectors in pipe declaration order.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Outputs {
+    /// Simulation time at the end of the sample, s.
+    pub time_s: f64,
+    /// Supply temperature applied by the station, C.
+    pub t0s_c: f64,
+    /// Return temperature arriving at the station, C.
+    pub t0r_c: f64,
+    /// Station mass flow q0 = sum of load flows, kg/s.
+    pub q0_kg_s: f64,
+    /// Station heat power P0 = c_w q0 (T0s - T0r), kW.
+    pub p0_kw: f64,
+    /// Total heat loss of supply and return pipes to the ground, kW.
+    pub p_loss_kw: f64,
+    /// Supply temperature at each load, C.
+    pub ts_c: Vec<f64>,
+    /// Outlet (return) temperature of each load, C.
+    pub tc_c: Vec<f64>,
+    /// Mass flow of each load, kg/s.
+    pub qc_kg_s: Vec<f64>,
+    /// Heat demand of each load (the input), kW.
+    pub demand_kw: Vec<f64>,
+    /// Heat delivered to each load, kW.
+    pub delivered_kw: Vec<f64>,
+    /// Demand minus delivered heat of each load, kW (>= 0).
+    pub unmet_kw: Vec<f64>,
+    /// Supply flow of each pipe in its declared direction (negative: reversed), kg/s.
+    /// The return twin carries the same flow in the opposite direction.
+    pub pipe_flow_kg_s: Vec<f64>,
+    /// Supply pressure drop of each pipe in its declared direction, Pa (same for the return).
+    pub pipe_dp_pa: Vec<f64>,
+    /// Station pump head: supply and return drops to the critical load plus its minimum
+    /// differential pressure, Pa.
+    pub pump_head_pa: f64,
+    /// Fraction of the sample's internal steps in which each pipe's supply flow was reversed.
+    pub reversed_fraction: Vec<f64>,
+    /// Mean station heat power over the sample, kW.
+    pub mean_p0_kw: f64,
+    /// Mean total heat delivered to the loads over the sample, kW.
+    pub mean_load_kw: f64,
+    /// Mean ground loss over the sample, kW.
+    pub mean_p_loss_kw: f64,
+    /// Mean total unmet demand over the sample, kW.
+    pub mean_unmet_kw: f64,
+    /// Heat stored in the water of all pipes relative to 0 C, kJ.
+    pub stored_heat_kj: f64,
+    /// Worst hydraulic solve of the sample (converged only if all were; largest iteration count).
+    pub hydraulic_status: HydraulicStatus,
+    /// Largest mass imbalance at any node in any internal step of the sample, kg/s.
+    pub max_mass_imbalance_kg_s: f64,
+    /// Internal steps taken in the sample.
+    pub internal_steps: usize,
+}
+
+/// The full dynamic state of a [`Simulator`], for [`Simulator::restore`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Snapshot {
+    supply_cells: Vec<f64>,
+    return_cells: Vec<f64>,
+    node_ts: Vec<f64>,
+    node_tr: Vec<f64>,
+    qc: Vec<f64>,
+    loop_flows: Vec<f64>,
+    time_s: f64,
+    outputs: Outputs,
+}
+
+/// The thermo-hydraulic plant simulator (crate doc for the model).
+///
+/// Built once per network ([`Simulator::new`]); every buffer is allocated there, so
+/// [`Simulator::step`] does not allocate.
+#[derive(Debug, Clone)]
+pub struct Simulator {
+    config: SimConfig,
+    c_w: f64,
+    t_ground: f64,
+    load_ids: Vec<NodeId>,
+    loads: Vec<LoadData>,
+    pipes: Vec<PipeThermal>,
+    declared_bidirectional: Vec<bool>,
+    station: usize,
+    n_nodes: usize,
+    node_start: Vec<usize>,
+    node_pipe: Vec<usize>,
+    hyd: Hydraulics,
+    // State.
+    supply_cells: Vec<f64>,
+    return_cells: Vec<f64>,
+    node_ts: Vec<f64>,
+    node_tr: Vec<f64>,
+    qc: Vec<f64>,
+    time_s: f64,
+    // Buffers.
+    withdrawal: Vec<f64>,
+    inj_q_s: Vec<f64>,
+    inj_t_s: Vec<f64>,
+    inj_q_r: Vec<f64>,
+    inj_t_r: Vec<f64>,
+    dir: Vec<i8>,
+    order: Vec<usize>,
+    order_valid: bool,
+    indeg: Vec<usize>,
+    done: Vec<bool>,
+    sum_s: Vec<f64>,
+    sum_r: Vec<f64>,
+    demand_w: Vec<f64>,
+    tc: Vec<f64>,
+    delivered_w: Vec<f64>,
+    reversed_steps: Vec<usize>,
+    out: Outputs,
+}
+
+impl Simulator {
+    /// Builds the simulator for `network`: cells, loops, buffers. The initial state is water at
+    /// ground temperature everywhere and every load at its minimum flow; call
+    /// [`Simulator::init_steady`] to start from a steady state instead.
+    pub fn new(network: &Network, config: SimConfig) -> Result<Simulator, SimError> {
+        config.validate()?;
+        let fluid = network.fluid();
+        let c_w = fluid.specific_heat_j_kgk;
+        let t_ground = network.ground().temperature_c;
+        let idx = |id| network.node_index(id).expect("validated network");
+        let load_ids = network.load_ids();
+        if load_ids.is_empty() {
+            return Err(SimError::NoLoads);
+        }
+        let loads: Vec<LoadData> = network
+            .loads()
+            .map(|(id, spec)| {
+                let design_flow = spec.design_power_kw * 1e3 / (c_w * config.design_delta_t_k);
+                let q_max =
+                    spec.max_flow_kg_s.unwrap_or(config.unlimited_flow_factor * design_flow);
+                LoadData {
+                    node: idx(id),
+                    setpoint_c: spec.return_setpoint_c,
+                    q_min: config.min_flow_fraction * q_max,
+                    q_max,
+                }
+            })
+            .collect();
+        let mut pipes = Vec::with_capacity(network.pipes().len());
+        let mut offset = 0;
+        for p in network.pipes() {
+            let n_cells = ((p.length_m / config.cell_length_m).round() as usize).max(1);
+            let dx = p.length_m / n_cells as f64;
+            let area = p.area_m2();
+            pipes.push(PipeThermal {
+                from: idx(p.from),
+                to: idx(p.to),
+                offset,
+                n_cells,
+                cap: fluid.density_kg_m3 * c_w * area * dx,
+                g: p.u_w_m2k * std::f64::consts::PI * p.diameter_m * dx,
+            });
+            offset += n_cells;
+        }
+        let n_nodes = network.nodes().len();
+        let mut incident: Vec<Vec<usize>> = vec![Vec::new(); n_nodes];
+        for (k, p) in pipes.iter().enumerate() {
+            incident[p.from].push(k);
+            incident[p.to].push(k);
+        }
+        let mut node_start = vec![0];
+        let mut node_pipe = Vec::new();
+        for list in &incident {
+            node_pipe.extend_from_slice(list);
+            node_start.push(node_pipe.len());
+        }
+        let n_pipes = pipes.len();
+        let n_loads = loads.len();
+        let qc: Vec<f64> = loads.iter().map(|l| l.q_min).collect();
+        let mut sim = Simulator {
+            config,
+            c_w,
+            t_ground,
+            load_ids,
+            loads,
+            declared_bidirectional: network.pipes().iter().map(|p| p.bidirectional).collect(),
+            pipes,
+            station: idx(network.station()),
+            n_nodes,
+            node_start,
+            node_pipe,
+            hyd: Hydraulics::new(network),
+            supply_cells: vec![t_ground; offset],
+            return_cells: vec![t_ground; offset],
+            node_ts: vec![t_ground; n_nodes],
+            node_tr: vec![t_ground; n_nodes],
+            qc,
+            time_s: 0.0,
+            withdrawal: vec![0.0; n_nodes],
+            inj_q_s: vec![0.0; n_nodes],
+            inj_t_s: vec![0.0; n_nodes],
+            inj_q_r: vec![0.0; n_nodes],
+            inj_t_r: vec![0.0; n_nodes],
+            dir: vec![0; n_pipes],
+            order: Vec::with_capacity(n_nodes),
+            order_valid: false,
+            indeg: vec![0; n_nodes],
+            done: vec![false; n_nodes],
+            sum_s: vec![0.0; n_pipes],
+            sum_r: vec![0.0; n_pipes],
+            demand_w: vec![0.0; n_loads],
+            tc: vec![t_ground; n_loads],
+            delivered_w: vec![0.0; n_loads],
+            reversed_steps: vec![0; n_pipes],
+            out: Outputs {
+                ts_c: vec![t_ground; n_loads],
+                tc_c: vec![t_ground; n_loads],
+                qc_kg_s: vec![0.0; n_loads],
+                demand_kw: vec![0.0; n_loads],
+                delivered_kw: vec![0.0; n_loads],
+                unmet_kw: vec![0.0; n_loads],
+                pipe_flow_kg_s: vec![0.0; n_pipes],
+                pipe_dp_pa: vec![0.0; n_pipes],
+                reversed_fraction: vec![0.0; n_pipes],
+                ..Outputs::default()
+            },
+        };
+        for k in 0..n_pipes {
+            sim.sum_s[k] = sim.pipes[k].n_cells as f64 * t_ground;
+            sim.sum_r[k] = sim.sum_s[k];
+        }
+        Ok(sim)
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &SimConfig {
+        &self.config
+    }
+
+    /// Load ids in the order of every per-load vector (ascending).
+    pub fn load_ids(&self) -> &[NodeId] {
+        &self.load_ids
+    }
+
+    /// Minimum and maximum flow (kg/s) of load `i` (ascending id order). Panics if out of range.
+    pub fn load_flow_limits(&self, i: usize) -> (f64, f64) {
+        (self.loads[i].q_min, self.loads[i].q_max)
+    }
+
+    /// Total number of finite volumes (supply plus return).
+    pub fn n_cells(&self) -> usize {
+        2 * self.supply_cells.len()
+    }
+
+    /// Number of independent hydraulic loops.
+    pub fn n_loops(&self) -> usize {
+        self.hyd.n_loops()
+    }
+
+    /// Whether each pipe was declared `bidirectional` (declaration order).
+    pub fn declared_bidirectional(&self) -> &[bool] {
+        &self.declared_bidirectional
+    }
+
+    /// Cell temperatures (C) of the supply and the return pipes, pipe by pipe in declaration
+    /// order, each pipe from its `from` end to its `to` end.
+    pub fn cell_temperatures(&self) -> (&[f64], &[f64]) {
+        (&self.supply_cells, &self.return_cells)
+    }
+
+    /// Ground temperature, C.
+    pub fn ground_temperature_c(&self) -> f64 {
+        self.t_ground
+    }
+
+    /// The outputs of the last step (or of the initialisation).
+    pub fn outputs(&self) -> &Outputs {
+        &self.out
+    }
+
+    /// Simulation time, s.
+    pub fn time_s(&self) -> f64 {
+        self.time_s
+    }
+
+    fn check_input(&mut self, t0s_c: f64, demand_kw: &[f64]) -> Result<(), SimError> {
+        if !t0s_c.is_finite() {
+            return Err(SimError::InvalidSupplyTemperature { value: t0s_c });
+        }
+        if demand_kw.len() != self.loads.len() {
+            return Err(SimError::DemandCount { expected: self.loads.len(), got: demand_kw.len() });
+        }
+        for (i, &p) in demand_kw.iter().enumerate() {
+            if !(p.is_finite() && p >= 0.0) {
+                return Err(SimError::InvalidDemand { load: self.load_ids[i], value: p });
+            }
+            self.demand_w[i] = p * 1e3;
+        }
+        Ok(())
+    }
+
+    /// Advances one sample of `config.tau_s` seconds with the supply temperature `t0s_c` (C)
+    /// and the heat demand of every load `demand_kw` (kW, ascending load id) held constant.
+    pub fn step(&mut self, t0s_c: f64, demand_kw: &[f64]) -> Result<&Outputs, SimError> {
+        self.step_for(t0s_c, demand_kw, self.config.tau_s)
+    }
+
+    /// Like [`Simulator::step`] for a sample of `duration_s` seconds.
+    pub fn step_for(
+        &mut self,
+        t0s_c: f64,
+        demand_kw: &[f64],
+        duration_s: f64,
+    ) -> Result<&Outputs, SimError> {
+        if !(duration_s.is_finite() && duration_s > 0.0) {
+            return Err(SimError::InvalidDuration { value: duration_s });
+        }
+        self.check_input(t0s_c, demand_kw)?;
+        let n_sub = self.config.substeps(duration_s);
+        let dt = duration_s / n_sub as f64;
+        let decay = (-dt / self.config.controller_time_constant_s).exp();
+        let mut acc = Accum::default();
+        self.reversed_steps.fill(0);
+        for _ in 0..n_sub {
+            self.internal_step(t0s_c, Some(dt), &mut acc);
+            self.update_controllers(decay);
+        }
+        self.time_s += duration_s;
+        self.finish_outputs(t0s_c, &acc, n_sub);
+        Ok(&self.out)
+    }
+
+    /// Puts the plant in the steady state of the constant inputs (controllers settled, every
+    /// cell at its discrete steady temperature) and returns its outputs. The time is kept.
+    pub fn init_steady(&mut self, t0s_c: f64, demand_kw: &[f64]) -> Result<&Outputs, SimError> {
+        self.check_input(t0s_c, demand_kw)?;
+        let mut acc = Accum::default();
+        for _ in 0..1000 {
+            self.internal_step(t0s_c, None, &mut acc);
+            let mut change: f64 = 0.0;
+            let mut scale: f64 = 0.0;
+            for i in 0..self.loads.len() {
+                let target = self.flow_target(i);
+                change = change.max((target - self.qc[i]).abs());
+                scale = scale.max(target.abs());
+                self.qc[i] = target;
+            }
+            if change <= 1e-13 * scale.max(1e-300) {
+                break;
+            }
+        }
+        self.reversed_steps.fill(0);
+        let mut acc = Accum::default();
+        self.internal_step(t0s_c, None, &mut acc);
+        self.finish_outputs(t0s_c, &acc, 1);
+        self.out.mean_p0_kw = self.out.p0_kw;
+        self.out.mean_load_kw = self.out.delivered_kw.iter().sum();
+        self.out.mean_p_loss_kw = self.out.p_loss_kw;
+        self.out.mean_unmet_kw = self.out.unmet_kw.iter().sum();
+        Ok(&self.out)
+    }
+
+    /// A copy of the full state.
+    pub fn snapshot(&self) -> Snapshot {
+        Snapshot {
+            supply_cells: self.supply_cells.clone(),
+            return_cells: self.return_cells.clone(),
+            node_ts: self.node_ts.clone(),
+            node_tr: self.node_tr.clone(),
+            qc: self.qc.clone(),
+            loop_flows: self.hyd.x.clone(),
+            time_s: self.time_s,
+            outputs: self.out.clone(),
+        }
+    }
+
+    /// Copies the full state into `snap` without allocating (when `snap` came from this
+    /// simulator).
+    pub fn snapshot_into(&self, snap: &mut Snapshot) {
+        snap.supply_cells.clone_from(&self.supply_cells);
+        snap.return_cells.clone_from(&self.return_cells);
+        snap.node_ts.clone_from(&self.node_ts);
+        snap.node_tr.clone_from(&self.node_tr);
+        snap.qc.clone_from(&self.qc);
+        snap.loop_flows.clone_from(&self.hyd.x);
+        snap.time_s = self.time_s;
+        snap.outputs.clone_from(&self.out);
+    }
+
+    /// Restores a state taken with [`Simulator::snapshot`]: the following steps reproduce the
+    /// original run bit for bit.
+    pub fn restore(&mut self, snap: &Snapshot) -> Result<(), SimError> {
+        if snap.supply_cells.len() != self.supply_cells.len() {
+            return Err(SimError::SnapshotMismatch { what: "number of cells" });
+        }
+        if snap.node_ts.len() != self.n_nodes {
+            return Err(SimError::SnapshotMismatch { what: "number of nodes" });
+        }
+        if snap.qc.len() != self.qc.len() {
+            return Err(SimError::SnapshotMismatch { what: "number of loads" });
+        }
+        if snap.loop_flows.len() != self.hyd.x.len() {
+            return Err(SimError::SnapshotMismatch { what: "number of loops" });
+        }
+        self.supply_cells.copy_from_slice(&snap.supply_cells);
+        self.return_cells.copy_from_slice(&snap.return_cells);
+        self.node_ts.copy_from_slice(&snap.node_ts);
+        self.node_tr.copy_from_slice(&snap.node_tr);
+        self.qc.copy_from_slice(&snap.qc);
+        self.hyd.x.copy_from_slice(&snap.loop_flows);
+        self.time_s = snap.time_s;
+        self.out.clone_from(&snap.outputs);
+        self.order_valid = false;
+        Ok(())
+    }
+
+    /// The flow (kg/s) the controller of load `i` steers to: the flow that makes
+    /// `T_c = T_c*` at the present supply temperature and demand, within the valve limits.
+    fn flow_target(&self, i: usize) -> f64 {
+        let load = &self.loads[i];
+        let p = self.demand_w[i];
+        let dt = self.node_ts[load.node] - load.setpoint_c;
+        let target = if p <= 0.0 {
+            0.0
+        } else if dt <= self.config.controller_min_delta_k {
+            load.q_max
+        } else {
+            p / (self.c_w * dt)
+        };
+        target.clamp(load.q_min, load.q_max)
+    }
+
+    /// First-order closed loop: q <- q* + (q - q*) exp(-dt / tau_c), exact for q* held.
+    fn update_controllers(&mut self, decay: f64) {
+        for i in 0..self.loads.len() {
+            let target = self.flow_target(i);
+            self.qc[i] = target + (self.qc[i] - target) * decay;
+        }
+    }
+
+    /// One internal step of length `dt` (`None`: the steady state for the present flows).
+    fn internal_step(&mut self, t0s_c: f64, dt: Option<f64>, acc: &mut Accum) {
+        let inv_dt = dt.map_or(0.0, |dt| 1.0 / dt);
+        // Hydraulics.
+        self.withdrawal.fill(0.0);
+        let mut q0 = 0.0;
+        for (i, load) in self.loads.iter().enumerate() {
+            self.withdrawal[load.node] += self.qc[i];
+            q0 += self.qc[i];
+        }
+        let status = self.hyd.solve(
+            &self.withdrawal,
+            self.config.newton_tolerance,
+            self.config.newton_max_iterations,
+        );
+        acc.converged &= status.converged;
+        acc.iterations = acc.iterations.max(status.iterations);
+        let mut changed = !self.order_valid;
+        for (k, &q) in self.hyd.q.iter().enumerate() {
+            let d = if q > FLOW_EPS {
+                1
+            } else if q < -FLOW_EPS {
+                -1
+            } else {
+                0
+            };
+            if d < 0 {
+                self.reversed_steps[k] += 1;
+            }
+            if d != self.dir[k] {
+                self.dir[k] = d;
+                changed = true;
+            }
+        }
+        if changed {
+            self.topological_order();
+        }
+        acc.mass = acc.mass.max(self.mass_imbalance(q0));
+        // Supply network: the station injects q0 at T0s.
+        self.inj_q_s.fill(0.0);
+        self.inj_q_s[self.station] = q0;
+        self.inj_t_s[self.station] = t0s_c;
+        let geo = Geometry { pipes: &self.pipes, node_start: &self.node_start, node_pipe: &self.node_pipe };
+        let params = SweepParams { inv_dt, c_w: self.c_w, t_ground: self.t_ground };
+        sweep(
+            &geo,
+            &params,
+            &self.hyd.q,
+            1.0,
+            self.order.iter().copied(),
+            &mut self.supply_cells,
+            &mut self.node_ts,
+            &self.inj_q_s,
+            &self.inj_t_s,
+            &mut self.sum_s,
+        );
+        // Substations (eq:Tci) with the heat exchanger limit.
+        self.inj_q_r.fill(0.0);
+        self.inj_t_r.fill(0.0);
+        let mut load_w = 0.0;
+        for (i, load) in self.loads.iter().enumerate() {
+            let ts = self.node_ts[load.node];
+            let q = self.qc[i];
+            let p = self.demand_w[i];
+            let tc = if p <= 0.0 {
+                ts
+            } else {
+                let floor = self.config.min_outlet_c.min(ts);
+                let raw = if q > 0.0 { ts - p / (q * self.c_w) } else { f64::NEG_INFINITY };
+                raw.max(floor)
+            };
+            self.tc[i] = tc;
+            self.delivered_w[i] = q * self.c_w * (ts - tc);
+            load_w += self.delivered_w[i];
+            // Each load is its own node: it injects its flow at T_c into the return network.
+            self.inj_q_r[load.node] = q;
+            self.inj_t_r[load.node] = tc;
+        }
+        let geo = Geometry { pipes: &self.pipes, node_start: &self.node_start, node_pipe: &self.node_pipe };
+        sweep(
+            &geo,
+            &params,
+            &self.hyd.q,
+            -1.0,
+            self.order.iter().rev().copied(),
+            &mut self.return_cells,
+            &mut self.node_tr,
+            &self.inj_q_r,
+            &self.inj_t_r,
+            &mut self.sum_r,
+        );
+        // Energy bookkeeping.
+        let t0r = self.node_tr[self.station];
+        let mut loss = 0.0;
+        let mut stored = 0.0;
+        for (k, p) in self.pipes.iter().enumerate() {
+            let sum = self.sum_s[k] + self.sum_r[k];
+            loss += p.g * (sum - 2.0 * p.n_cells as f64 * self.t_ground);
+            stored += p.cap * sum;
+        }
+        let demand: f64 = self.demand_w.iter().sum();
+        acc.p0 += self.c_w * q0 * (t0s_c - t0r);
+        acc.load += load_w;
+        acc.loss += loss;
+        acc.unmet += (demand - load_w).max(0.0);
+        acc.last_loss = loss;
+        acc.stored = stored;
+        acc.q0 = q0;
+    }
+
+    fn mass_imbalance(&self, q0: f64) -> f64 {
+        let mut worst: f64 = 0.0;
+        for v in 0..self.n_nodes {
+            let mut net = -self.withdrawal[v];
+            if v == self.station {
+                net += q0;
+            }
+            for &k in &self.node_pipe[self.node_start[v]..self.node_start[v + 1]] {
+                let p = &self.pipes[k];
+                let q = self.hyd.q[k];
+                if p.to == v {
+                    net += q;
+                }
+                if p.from == v {
+                    net -= q;
+                }
+            }
+            worst = worst.max(net.abs());
+        }
+        worst
+    }
+
+    /// Kahn's algorithm on the supply flow directions. A directed cycle cannot occur (flow
+    /// runs from high to low pressure); if round-off ever produced one, the lowest unprocessed
+    /// node is taken next and its inflows are used at their previous values.
+    fn topological_order(&mut self) {
+        self.order.clear();
+        self.indeg.fill(0);
+        self.done.fill(false);
+        for (k, p) in self.pipes.iter().enumerate() {
+            match self.dir[k] {
+                1 => self.indeg[p.to] += 1,
+                -1 => self.indeg[p.from] += 1,
+                _ => {}
+            }
+        }
+        for v in 0..self.n_nodes {
+            if self.indeg[v] == 0 {
+                self.order.push(v);
+                self.done[v] = true;
+            }
+        }
+        let mut head = 0;
+        while self.order.len() < self.n_nodes {
+            if head == self.order.len() {
+                let v = (0..self.n_nodes).find(|&v| !self.done[v]).expect("unprocessed node");
+                self.order.push(v);
+                self.done[v] = true;
+            }
+            let v = self.order[head];
+            head += 1;
+            for &k in &self.node_pipe[self.node_start[v]..self.node_start[v + 1]] {
+                let p = &self.pipes[k];
+                let w = match self.dir[k] {
+                    1 if p.from == v => p.to,
+                    -1 if p.to == v => p.from,
+                    _ => continue,
+                };
+                self.indeg[w] = self.indeg[w].saturating_sub(1);
+                if self.indeg[w] == 0 && !self.done[w] {
+                    self.order.push(w);
+                    self.done[w] = true;
+                }
+            }
+        }
+        self.order_valid = true;
+    }
+
+    fn finish_outputs(&mut self, t0s_c: f64, acc: &Accum, n_sub: usize) {
+        let inv = 1.0 / n_sub as f64;
+        let out = &mut self.out;
+        out.time_s = self.time_s;
+        out.t0s_c = t0s_c;
+        out.t0r_c = self.node_tr[self.station];
+        out.q0_kg_s = acc.q0;
+        out.p0_kw = self.c_w * acc.q0 * (t0s_c - out.t0r_c) * 1e-3;
+        out.p_loss_kw = acc.last_loss * 1e-3;
+        for (i, load) in self.loads.iter().enumerate() {
+            out.ts_c[i] = self.node_ts[load.node];
+            out.tc_c[i] = self.tc[i];
+            // The flow that produced T_c (the controller has already moved on by one step).
+            out.qc_kg_s[i] = self.withdrawal[load.node];
+            out.demand_kw[i] = self.demand_w[i] * 1e-3;
+            out.delivered_kw[i] = self.delivered_w[i] * 1e-3;
+            out.unmet_kw[i] = (out.demand_kw[i] - out.delivered_kw[i]).max(0.0);
+        }
+        out.pipe_flow_kg_s.copy_from_slice(&self.hyd.q);
+        out.pipe_dp_pa.copy_from_slice(&self.hyd.dp);
+        self.hyd.update_pressures();
+        let worst = self
+            .loads
+            .iter()
+            .map(|l| -self.hyd.pressure[l.node])
+            .fold(0.0_f64, f64::max);
+        out.pump_head_pa = 2.0 * worst + self.config.min_substation_dp_pa;
+        for (k, f) in out.reversed_fraction.iter_mut().enumerate() {
+            *f = self.reversed_steps[k] as f64 * inv;
+        }
+        out.mean_p0_kw = acc.p0 * inv * 1e-3;
+        out.mean_load_kw = acc.load * inv * 1e-3;
+        out.mean_p_loss_kw = acc.loss * inv * 1e-3;
+        out.mean_unmet_kw = acc.unmet * inv * 1e-3;
+        out.stored_heat_kj = acc.stored * 1e-3;
+        out.hydraulic_status = HydraulicStatus { converged: acc.converged, iterations: acc.iterations };
+        out.max_mass_imbalance_kg_s = acc.mass;
+        out.internal_steps = n_sub;
+    }
+}
+
+/// Per-sample accumulators.
+#[derive(Debug, Clone, Copy)]
+struct Accum {
+    p0: f64,
+    load: f64,
+    loss: f64,
+    unmet: f64,
+    last_loss: f64,
+    stored: f64,
+    q0: f64,
+    mass: f64,
+    converged: bool,
+    iterations: u32,
+}
+
+impl Default for Accum {
+    fn default() -> Self {
+        Accum {
+            p0: 0.0,
+            load: 0.0,
+            loss: 0.0,
+            unmet: 0.0,
+            last_loss: 0.0,
+            stored: 0.0,
+            q0: 0.0,
+            mass: 0.0,
+            converged: true,
+            iterations: 0,
+        }
+    }
+}
+
+struct Geometry<'a> {
+    pipes: &'a [PipeThermal],
+    node_start: &'a [usize],
+    node_pipe: &'a [usize],
+}
+
+struct SweepParams {
+    /// 1/dt, 1/s (0 for the steady state).
+    inv_dt: f64,
+    c_w: f64,
+    t_ground: f64,
+}
+
+/// Implicit upwind update of one pipe whose water enters at `t_in` and flows with `w` kg/s
+/// (`w > 0`: from the `from` end). Returns the sum of the new cell temperatures.
+///
+/// Cell k (counted from the inlet): `a (T_k - T_k_old) = b (T_{k-1} - T_k) - g (T_k - T_g)`,
+/// `a = C/dt`, `b = c_w |w|`, `g = U pi D dx`, i.e. a convex combination of `T_k_old`,
+/// `T_{k-1}` and `T_g`.
+#[inline]
+fn sweep_pipe(cells: &mut [f64], w: f64, t_in: f64, a: f64, b: f64, g: f64, t_g: f64) -> f64 {
+    let den = a + b + g;
+    if den <= 0.0 {
+        return cells.iter().sum();
+    }
+    let inv = 1.0 / den;
+    let (ca, cb, cg) = (a * inv, b * inv, g * inv * t_g);
+    let mut prev = t_in;
+    let mut sum = 0.0;
+    if w >= 0.0 {
+        for t in cells.iter_mut() {
+            let new = ca * *t + cb * prev + cg;
+            *t = new;
+            prev = new;
+            sum += new;
+        }
+    } else {
+        for t in cells.iter_mut().rev() {
+            let new = ca * *t + cb * prev + cg;
+            *t = new;
+            prev = new;
+            sum += new;
+        }
+    }
+    sum
+}
+
+/// One thermal sweep of the supply (`sign = 1`) or return (`sign = -1`, flows reversed)
+/// network in the topological `order` of its flow directions.
+#[allow(clippy::too_many_arguments)]
+fn sweep(
+    geo: &Geometry<'_>,
+    prm: &SweepParams,
+    q: &[f64],
+    sign: f64,
+    order: impl Iterator<Item = usize>,
+    cells: &mut [f64],
+    node_t: &mut [f64],
+    inj_q: &[f64],
+    inj_t: &[f64],
+    sums: &mut [f64],
+) {
+    // Stagnant pipes first: they only relax towards the ground.
+    for (k, p) in geo.pipes.iter().enumerate() {
+        if q[k].abs() <= FLOW_EPS {
+            let c = &mut cells[p.offset..p.offset + p.n_cells];
+            sums[k] = sweep_pipe(c, 1.0, 0.0, p.cap * prm.inv_dt, 0.0, p.g, prm.t_ground);
+        }
+    }
+    for v in order {
+        let incident = &geo.node_pipe[geo.node_start[v]..geo.node_start[v + 1]];
+        // Ideal mixing of the inflows.
+        let mut m = inj_q[v];
+        let mut e = inj_q[v] * inj_t[v];
+        for &k in incident {
+            let p = &geo.pipes[k];
+            let w = sign * q[k];
+            if p.to == v && w > FLOW_EPS {
+                m += w;
+                e += w * cells[p.offset + p.n_cells - 1];
+            } else if p.from == v && w < -FLOW_EPS {
+                m -= w;
+                e -= w * cells[p.offset];
+            }
+        }
+        if m > FLOW_EPS {
+            node_t[v] = e / m;
+        } else if !incident.is_empty() {
+            // Stagnant node: the water next to it.
+            let mut s = 0.0;
+            for &k in incident {
+                let p = &geo.pipes[k];
+                s += if p.to == v { cells[p.offset + p.n_cells - 1] } else { cells[p.offset] };
+            }
+            node_t[v] = s / incident.len() as f64;
+        } else if inj_q[v] > 0.0 {
+            node_t[v] = inj_t[v];
+        }
+        let t_in = node_t[v];
+        for &k in incident {
+            let p = &geo.pipes[k];
+            let w = sign * q[k];
+            if (p.from == v && w > FLOW_EPS) || (p.to == v && w < -FLOW_EPS) {
+                let c = &mut cells[p.offset..p.offset + p.n_cells];
+                sums[k] = sweep_pipe(
+                    c,
+                    w,
+                    t_in,
+                    p.cap * prm.inv_dt,
+                    prm.c_w * w.abs(),
+                    p.g,
+                    prm.t_ground,
+                );
+            }
+        }
+    }
+}
