@@ -7,6 +7,9 @@
 #![allow(clippy::print_stdout)]
 
 mod ci;
+mod csvio;
+mod generate_data;
+mod simulate;
 #[cfg(test)]
 mod tidy;
 
@@ -26,12 +29,18 @@ struct Cli {
 enum Command {
     /// Runs the checks of CI, cheapest first: fmt, clippy, tests, docs.
     Ci(ci::CiArgs),
+    /// Plant simulation driven by an input CSV (CONTRACT §3, §4).
+    Simulate(simulate::SimulateArgs),
+    /// MPRBS identification data set, its summary and `<out>.meta.json`.
+    GenerateData(generate_data::GenerateDataArgs),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Ci(args) => ci::run(args),
+        Command::Simulate(args) => simulate::run(args),
+        Command::GenerateData(args) => generate_data::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,130 @@
+//! Files shared by `simulate` and `generate-data`: the network TOML, the input CSV of
+//! CONTRACT §4 (validated row by row), the output CSV and atomic writes.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::{Context, bail};
+use dhs_graph::Network;
+use dhs_sim::{Dataset, input_columns};
+
+/// Reads and validates a network description.
+pub(crate) fn read_network(path: &Path) -> anyhow::Result<Network> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+    Network::from_toml_str(&text).with_context(|| format!("{}", path.display()))
+}
+
+/// The inputs of a plant simulation: times, supply temperatures, demands (row-major by load).
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct InputTable {
+    pub(crate) times_s: Vec<f64>,
+    pub(crate) t0s_c: Vec<f64>,
+    pub(crate) demand_kw: Vec<f64>,
+}
+
+/// Parses an input CSV (`time_s, T0s, P_<id>` for every load, any column order). Errors name
+/// the column or the data row (1-based, as counted below the header).
+pub(crate) fn parse_inputs(text: &str, network: &Network) -> anyhow::Result<InputTable> {
+    let expected = input_columns(network);
+    let mut reader = csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(text.as_bytes());
+    let header: Vec<String> =
+        reader.headers().context("header")?.iter().map(str::to_string).collect();
+    let mut position = vec![usize::MAX; expected.len()];
+    for (col, name) in header.iter().enumerate() {
+        match expected.iter().position(|e| e == name) {
+            Some(k) if position[k] != usize::MAX => bail!("column `{name}` appears twice"),
+            Some(k) => position[k] = col,
+            None if name.starts_with("P_") => {
+                bail!("column `{name}`: unknown load (the network's loads are {})", expected[2..].join(", "))
+            }
+            None => bail!("unknown column `{name}` (expected {})", expected.join(", ")),
+        }
+    }
+    for (k, name) in expected.iter().enumerate() {
+        if position[k] == usize::MAX {
+            bail!("missing column `{name}`");
+        }
+    }
+    let n_loads = expected.len() - 2;
+    let mut table = InputTable { times_s: Vec::new(), t0s_c: Vec::new(), demand_kw: Vec::new() };
+    for (row, record) in reader.records().enumerate() {
+        let row = row + 1;
+        let record = record.with_context(|| format!("row {row}"))?;
+        let mut values = vec![0.0; expected.len()];
+        for (k, name) in expected.iter().enumerate() {
+            let field = record.get(position[k]).unwrap_or("");
+            let v: f64 = field
+                .parse()
+                .map_err(|_| anyhow::anyhow!("row {row}: column `{name}`: `{field}` is not a number"))?;
+            if !v.is_finite() {
+                bail!("row {row}: column `{name}`: value {v} is not finite");
+            }
+            if k >= 2 && v < 0.0 {
+                bail!("row {row}: column `{name}`: negative demand {v} kW");
+            }
+            values[k] = v;
+        }
+        if let Some(&prev) = table.times_s.last() {
+            if values[0] <= prev {
+                bail!("row {row}: column `time_s`: {} is not larger than the previous row's {prev}", values[0]);
+            }
+        }
+        table.times_s.push(values[0]);
+        table.t0s_c.push(values[1]);
+        table.demand_kw.extend_from_slice(&values[2..2 + n_loads]);
+    }
+    if table.times_s.is_empty() {
+        bail!("no data rows");
+    }
+    Ok(table)
+}
+
+/// The CSV text of a data set: `time_s` with its shortest exact representation, every other
+/// value with 4 decimals (0.1 mK, 0.1 W, 0.1 g/s). Deterministic.
+pub(crate) fn format_dataset(ds: &Dataset) -> String {
+    let n = ds.columns.len();
+    let mut out = String::with_capacity(ds.n_rows() * n * 10 + 256);
+    out.push_str(&ds.columns.join(","));
+    out.push('\n');
+    for k in 0..ds.n_rows() {
+        let row = ds.row(k);
+        let _ = write!(out, "{}", row[0]);
+        for v in &row[1..] {
+            // Avoid "-0.0000" for tiny negative values.
+            let v = if v.abs() < 5e-5 { 0.0 } else { *v };
+            let _ = write!(out, ",{v:.4}");
+        }
+        out.push('\n');
+    }
+    out
+}
+
+/// Writes `bytes` to `path` atomically: a temporary file in the same directory, then a rename.
+pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("{}", dir.display()))?;
+    }
+    let name = path.file_name().with_context(|| format!("{}: not a file path", path.display()))?;
+    let tmp = path.with_file_name(format!(".{}.tmp.{}", name.to_string_lossy(), std::process::id()));
+    std::fs::write(&tmp, bytes).with_context(|| format!("{}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("{}", path.display()))
+}
+
+/// Mean, standard deviation (population), minimum and maximum of every column.
+pub(crate) fn column_stats(ds: &Dataset) -> Vec<(String, [f64; 4])> {
+    ds.columns
+        .iter()
+        .enumerate()
+        .map(|(c, name)| {
+            let n = ds.n_rows().max(1) as f64;
+            let mean = ds.column(c).sum::<f64>() / n;
+            let var = ds.column(c).map(|v| (v - mean) * (v - mean)).sum::<f64>() / n;
+            let min = ds.column(c).fold(f64::INFINITY, f64::min);
+            let max = ds.column(c).fold(f64::NEG_INFINITY, f64::max);
+            (name.clone(), [mean, var.sqrt(), min, max])
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests;

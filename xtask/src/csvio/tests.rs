@@ -1,0 +1,57 @@
+//! Tests of the input CSV validation and the output format.
+
+use super::*;
+
+fn aroma() -> Network {
+    Network::from_toml_str(include_str!("../../../configs/aroma.toml")).unwrap()
+}
+
+const HEADER: &str = "time_s,T0s,P_1,P_2,P_3,P_4,P_5";
+
+#[track_caller]
+fn check_err(text: &str, needle: &str) {
+    let err = parse_inputs(text, &aroma()).unwrap_err();
+    let msg = format!("{err:#}");
+    assert!(msg.contains(needle), "`{msg}` does not contain `{needle}`");
+}
+
+#[test]
+fn valid_inputs_parse_in_any_column_order() {
+    let text = "T0s,time_s,P_5,P_4,P_3,P_2,P_1\n70,0,5,4,3,2,1\n75,300,50,40,30,20,10\n";
+    let t = parse_inputs(text, &aroma()).unwrap();
+    assert_eq!(t.times_s, [0.0, 300.0]);
+    assert_eq!(t.t0s_c, [70.0, 75.0]);
+    assert_eq!(&t.demand_kw[..5], &[1.0, 2.0, 3.0, 4.0, 5.0]);
+}
+
+#[test]
+fn bad_inputs_name_the_row_or_column() {
+    check_err(&format!("{HEADER}\n0,70,1,2,3,4,NaN\n"), "row 1: column `P_5`");
+    check_err(&format!("{HEADER}\n0,70,1,2,3,4,5\n300,70,1,-2,3,4,5\n"), "row 2: column `P_2`: negative");
+    check_err(&format!("{HEADER}\n0,70,1,2,3,4,5\n0,70,1,2,3,4,5\n"), "row 2: column `time_s`");
+    check_err("time_s,T0s,P_1,P_2,P_3,P_4\n0,70,1,2,3,4\n", "missing column `P_5`");
+    check_err(&format!("{HEADER},P_9\n0,70,1,2,3,4,5,6\n"), "column `P_9`: unknown load");
+    check_err(&format!("{HEADER},foo\n0,70,1,2,3,4,5,6\n"), "unknown column `foo`");
+    check_err(&format!("{HEADER}\n0,70,1,2,3,4,x\n"), "row 1: column `P_5`: `x` is not a number");
+    check_err(&format!("{HEADER}\n0,70,1,2,3,4\n"), "row 1");
+    check_err(&format!("{HEADER}\n"), "no data rows");
+}
+
+#[test]
+fn format_is_deterministic_with_fixed_decimals() {
+    let ds = Dataset {
+        columns: vec!["time_s".into(), "T0s".into()],
+        values: vec![0.0, 70.123456, 300.0, -1e-9],
+        reversed_fraction: vec![],
+        declared_bidirectional: vec![],
+        saturated_fraction: vec![],
+        min_flow_fraction: vec![],
+        unmet_kwh: 0.0,
+        demand_kwh: 0.0,
+        internal_steps: 0,
+        n_cells: 0,
+        simulated_s: 0.0,
+        hydraulics_converged: true,
+    };
+    assert_eq!(format_dataset(&ds), "time_s,T0s\n0,70.1235\n300,0.0000\n");
+}

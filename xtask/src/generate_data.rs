@@ -1,0 +1,157 @@
+//! `cargo xtask generate-data`: the MPRBS identification data set (CONTRACT §3, §4), its
+//! summary and a metadata JSON beside the CSV.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
+use dhs_sim::{MprbsConfig, generate_mprbs};
+use serde_json::json;
+
+use crate::csvio;
+
+/// Options of `cargo xtask generate-data`.
+#[derive(clap::Args)]
+pub(crate) struct GenerateDataArgs {
+    /// Network description (TOML, CONTRACT §2).
+    #[arg(long)]
+    network: PathBuf,
+    /// Number of recorded samples (after the warm-up).
+    #[arg(long, default_value_t = 15690)]
+    samples: usize,
+    /// Seed of the MPRBS sequences.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Output CSV; `<stem>.meta.json` is written beside it.
+    #[arg(long)]
+    out: PathBuf,
+    /// MPRBS experiment (TOML). Default: configs/data/aroma_mprbs.toml of the workspace.
+    #[arg(long)]
+    config: Option<PathBuf>,
+}
+
+fn default_config() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/data/aroma_mprbs.toml")
+}
+
+pub(crate) fn read_mprbs_config(path: &Path) -> anyhow::Result<MprbsConfig> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+    let cfg: MprbsConfig = toml::from_str(&text).with_context(|| format!("{}", path.display()))?;
+    cfg.validate().with_context(|| format!("{}", path.display()))?;
+    Ok(cfg)
+}
+
+fn meta_path(out: &Path) -> PathBuf {
+    let stem = out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    out.with_file_name(format!("{stem}.meta.json"))
+}
+
+pub(crate) fn run(args: GenerateDataArgs) -> anyhow::Result<()> {
+    let network = csvio::read_network(&args.network)?;
+    let config_path = args.config.clone().unwrap_or_else(default_config);
+    let config = read_mprbs_config(&config_path)?;
+    let start = Instant::now();
+    let ds = generate_mprbs(&network, &config, args.samples, args.seed)?;
+    let wall = start.elapsed().as_secs_f64();
+    let stats = csvio::column_stats(&ds);
+
+    println!(
+        "generate-data: {} samples (+{} warm-up) of {} s, seed {}, network `{}`",
+        ds.n_rows(),
+        config.warmup_samples,
+        config.sim.tau_s,
+        args.seed,
+        network.name()
+    );
+    println!("{:<8} {:>12} {:>12} {:>12} {:>12}", "column", "mean", "std", "min", "max");
+    for (name, [mean, std, min, max]) in &stats {
+        println!("{name:<8} {mean:>12.4} {std:>12.4} {min:>12.4} {max:>12.4}");
+    }
+    println!("reversed-flow fraction per pipe (supply flow against the declared direction):");
+    let mut pipes_json = Vec::new();
+    for (k, pipe) in network.pipes().iter().enumerate() {
+        let frac = ds.reversed_fraction[k];
+        let bi = pipe.bidirectional;
+        println!(
+            "  pipe {k} ({} -> {}){}: {frac:.4}",
+            pipe.from,
+            pipe.to,
+            if bi { " [bidirectional]" } else { "" }
+        );
+        if !bi && frac > 0.0 {
+            eprintln!(
+                "warning: pipe {k} ({} -> {}) is not declared bidirectional but its flow reverses \
+                 in {:.2} % of the time: the reduced graph misses a physical path",
+                pipe.from,
+                pipe.to,
+                100.0 * frac
+            );
+        }
+        pipes_json.push(json!({"pipe": k, "from": pipe.from.0, "to": pipe.to.0,
+            "bidirectional": bi, "reversed_fraction": frac}));
+    }
+    let load_ids = network.load_ids();
+    println!(
+        "valve at max flow (fraction of samples): {}",
+        load_ids
+            .iter()
+            .zip(&ds.saturated_fraction)
+            .map(|(id, f)| format!("load {id}: {f:.4}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    println!(
+        "unmet heat: {:.1} kWh of {:.1} kWh demand ({:.3} %)",
+        ds.unmet_kwh,
+        ds.demand_kwh,
+        100.0 * ds.unmet_kwh / ds.demand_kwh.max(f64::MIN_POSITIVE)
+    );
+    println!(
+        "runtime: {wall:.3} s for {:.1} days simulated ({:.3e} x real time), {} cells, {} internal steps",
+        ds.simulated_s / 86400.0,
+        ds.simulated_s / wall.max(1e-12),
+        ds.n_cells,
+        ds.internal_steps
+    );
+    if !ds.hydraulics_converged {
+        eprintln!("warning: some loop hydraulic solves did not reach their tolerance");
+    }
+
+    let columns: serde_json::Map<String, serde_json::Value> = stats
+        .iter()
+        .map(|(name, [mean, std, min, max])| {
+            (name.clone(), json!({"mean": mean, "std": std, "min": min, "max": max}))
+        })
+        .collect();
+    let meta = json!({
+        "format": "dhs-sim-mprbs/1",
+        "network": network.name(),
+        "network_file": args.network.display().to_string(),
+        "config_file": args.config.as_ref().map_or_else(
+            || "configs/data/aroma_mprbs.toml".to_string(),
+            |p| p.display().to_string(),
+        ),
+        "seed": args.seed,
+        "samples": ds.n_rows(),
+        "config": config,
+        "columns": columns,
+        "pipes": pipes_json,
+        "saturated_fraction": load_ids.iter().zip(&ds.saturated_fraction)
+            .map(|(id, f)| (format!("{id}"), json!(f))).collect::<serde_json::Map<_, _>>(),
+        "min_flow_fraction": load_ids.iter().zip(&ds.min_flow_fraction)
+            .map(|(id, f)| (format!("{id}"), json!(f))).collect::<serde_json::Map<_, _>>(),
+        "unmet_kwh": ds.unmet_kwh,
+        "demand_kwh": ds.demand_kwh,
+        "n_cells": ds.n_cells,
+        "internal_steps": ds.internal_steps,
+        "simulated_s": ds.simulated_s,
+        "hydraulics_converged": ds.hydraulics_converged,
+    });
+    let csv = csvio::format_dataset(&ds);
+    let meta_text = serde_json::to_string_pretty(&meta)? + "\n";
+    csvio::write_atomic(&args.out, csv.as_bytes())?;
+    let meta_file = meta_path(&args.out);
+    csvio::write_atomic(&meta_file, meta_text.as_bytes())?;
+    println!("wrote {} and {}", args.out.display(), meta_file.display());
+    Ok(())
+}

@@ -1,0 +1,74 @@
+//! `cargo xtask simulate`: the plant driven by an input CSV (CONTRACT §3, §4).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
+use dhs_sim::{MprbsConfig, SimConfig, simulate_table};
+use serde::Deserialize;
+
+use crate::csvio;
+
+/// Options of `cargo xtask simulate`.
+#[derive(clap::Args)]
+pub(crate) struct SimulateArgs {
+    /// Network description (TOML, CONTRACT §2).
+    #[arg(long)]
+    network: PathBuf,
+    /// Input CSV: `time_s, T0s, P_<id>` for every load (CONTRACT §4). Row k is held from
+    /// its time to the next row's; the plant starts in the steady state of the first row.
+    #[arg(long)]
+    inputs: PathBuf,
+    /// Output CSV: the input columns, then `T0r, q0, P0, P_loss, Ts_<id>, Tc_<id>, qc_<id>`
+    /// at the end of each row's interval.
+    #[arg(long)]
+    out: PathBuf,
+    /// TOML file whose `[sim]` table sets the simulator parameters (e.g. an MPRBS config);
+    /// default: the simulator defaults.
+    #[arg(long)]
+    config: Option<PathBuf>,
+}
+
+/// Only the `[sim]` table of a config file; other tables are allowed and ignored here.
+#[derive(Deserialize)]
+struct SimTable {
+    #[serde(default)]
+    sim: SimConfig,
+}
+
+pub(crate) fn read_sim_config(path: &Path) -> anyhow::Result<SimConfig> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+    // A full MPRBS config is validated strictly; any other file only for its [sim] table.
+    if let Ok(cfg) = toml::from_str::<MprbsConfig>(&text) {
+        return Ok(cfg.sim);
+    }
+    let table: SimTable = toml::from_str(&text).with_context(|| format!("{}", path.display()))?;
+    table.sim.validate().with_context(|| format!("{}: [sim]", path.display()))?;
+    Ok(table.sim)
+}
+
+pub(crate) fn run(args: SimulateArgs) -> anyhow::Result<()> {
+    let network = csvio::read_network(&args.network)?;
+    let config = match &args.config {
+        Some(path) => read_sim_config(path)?,
+        None => SimConfig::default(),
+    };
+    let text = std::fs::read_to_string(&args.inputs)
+        .with_context(|| format!("{}", args.inputs.display()))?;
+    let table = csvio::parse_inputs(&text, &network)
+        .with_context(|| format!("{}", args.inputs.display()))?;
+    let start = Instant::now();
+    let ds = simulate_table(&network, config, &table.times_s, &table.t0s_c, &table.demand_kw)
+        .with_context(|| format!("{}", args.inputs.display()))?;
+    let wall = start.elapsed().as_secs_f64();
+    csvio::write_atomic(&args.out, csvio::format_dataset(&ds).as_bytes())?;
+    eprintln!(
+        "simulated {} rows ({:.1} h) in {wall:.3} s: {} cells, {} internal steps -> {}",
+        ds.n_rows(),
+        ds.simulated_s / 3600.0,
+        ds.n_cells,
+        ds.internal_steps,
+        args.out.display()
+    );
+    Ok(())
+}
