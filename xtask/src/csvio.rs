@@ -35,7 +35,10 @@ pub(crate) fn parse_inputs(text: &str, network: &Network) -> anyhow::Result<Inpu
             Some(k) if position[k] != usize::MAX => bail!("column `{name}` appears twice"),
             Some(k) => position[k] = col,
             None if name.starts_with("P_") => {
-                bail!("column `{name}`: unknown load (the network's loads are {})", expected[2..].join(", "))
+                bail!(
+                    "column `{name}`: unknown load (the network's loads are {})",
+                    expected[2..].join(", ")
+                )
             }
             None => bail!("unknown column `{name}` (expected {})", expected.join(", ")),
         }
@@ -53,9 +56,9 @@ pub(crate) fn parse_inputs(text: &str, network: &Network) -> anyhow::Result<Inpu
         let mut values = vec![0.0; expected.len()];
         for (k, name) in expected.iter().enumerate() {
             let field = record.get(position[k]).unwrap_or("");
-            let v: f64 = field
-                .parse()
-                .map_err(|_| anyhow::anyhow!("row {row}: column `{name}`: `{field}` is not a number"))?;
+            let v: f64 = field.parse().map_err(|_| {
+                anyhow::anyhow!("row {row}: column `{name}`: `{field}` is not a number")
+            })?;
             if !v.is_finite() {
                 bail!("row {row}: column `{name}`: value {v} is not finite");
             }
@@ -64,10 +67,13 @@ pub(crate) fn parse_inputs(text: &str, network: &Network) -> anyhow::Result<Inpu
             }
             values[k] = v;
         }
-        if let Some(&prev) = table.times_s.last() {
-            if values[0] <= prev {
-                bail!("row {row}: column `time_s`: {} is not larger than the previous row's {prev}", values[0]);
-            }
+        if let Some(&prev) = table.times_s.last()
+            && values[0] <= prev
+        {
+            bail!(
+                "row {row}: column `time_s`: {} is not larger than the previous row's {prev}",
+                values[0]
+            );
         }
         table.times_s.push(values[0]);
         table.t0s_c.push(values[1]);
@@ -105,7 +111,8 @@ pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("{}", dir.display()))?;
     }
     let name = path.file_name().with_context(|| format!("{}: not a file path", path.display()))?;
-    let tmp = path.with_file_name(format!(".{}.tmp.{}", name.to_string_lossy(), std::process::id()));
+    let tmp =
+        path.with_file_name(format!(".{}.tmp.{}", name.to_string_lossy(), std::process::id()));
     std::fs::write(&tmp, bytes).with_context(|| format!("{}", tmp.display()))?;
     std::fs::rename(&tmp, path).with_context(|| format!("{}", path.display()))
 }

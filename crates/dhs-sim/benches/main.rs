@@ -1,2 +1,60 @@
-//! b
-fn main(){}
+//! Criterion benchmarks of the simulator: the AROMA MPRBS run (per-sample cost; the full
+//! 15690-sample data set is timed by `cargo xtask generate-data`) and the scaling with the
+//! network size on generated meshed networks (100 and 1000 loads).
+//!
+//! Run with `cargo bench -p dhs-sim --bench main -- --warm-up-time 1 --measurement-time 3`.
+
+use std::hint::black_box;
+
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use dhs_graph::Network;
+use dhs_sim::{SimConfig, Simulator, workload};
+
+/// Samples per AROMA measurement: one day.
+const AROMA_SAMPLES: [usize; 1] = [288];
+/// Loads of the generated networks.
+const NETWORK_LOADS: [usize; 2] = [100, 1000];
+/// Samples per generated-network measurement.
+const GENERATED_SAMPLES: usize = 12;
+
+fn describe(name: &str, net: &Network) {
+    let sim = Simulator::new(net, SimConfig::default()).expect("valid");
+    let steps = SimConfig::default().tau_s / SimConfig::default().internal_step_s;
+    eprintln!(
+        "{name}: {} pipes, {} cells, {} loops, {steps} internal steps per sample",
+        net.pipes().len(),
+        sim.n_cells(),
+        sim.n_loops()
+    );
+}
+
+fn aroma(c: &mut Criterion) {
+    let net = Network::from_toml_str(include_str!("../../../configs/aroma.toml")).expect("valid");
+    describe("aroma", &net);
+    let mut group = c.benchmark_group("aroma_mprbs");
+    group.sample_size(10);
+    for n in AROMA_SAMPLES {
+        group.throughput(Throughput::Elements(n as u64));
+        group.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, &n| {
+            b.iter(|| black_box(workload::simulate_samples(&net, n)));
+        });
+    }
+    group.finish();
+}
+
+fn generated(c: &mut Criterion) {
+    let mut group = c.benchmark_group("generated_network");
+    group.sample_size(10);
+    for n_loads in NETWORK_LOADS {
+        let net = workload::generated_network(n_loads, 1);
+        describe(&format!("generated-{n_loads}"), &net);
+        group.throughput(Throughput::Elements(GENERATED_SAMPLES as u64));
+        group.bench_with_input(BenchmarkId::from_parameter(n_loads), &n_loads, |b, _| {
+            b.iter(|| black_box(workload::simulate_samples(&net, GENERATED_SAMPLES)));
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, aroma, generated);
+criterion_main!(benches);

@@ -65,7 +65,12 @@ impl Default for SimConfig {
     }
 }
 
-fn check(ok: bool, field: &'static str, value: f64, expected: &'static str) -> Result<(), SimError> {
+fn check(
+    ok: bool,
+    field: &'static str,
+    value: f64,
+    expected: &'static str,
+) -> Result<(), SimError> {
     if ok { Ok(()) } else { Err(SimError::InvalidConfig { field, value, expected }) }
 }
 
@@ -81,7 +86,12 @@ impl SimConfig {
         positive(self.cell_length_m, "cell_length_m")?;
         positive(self.controller_time_constant_s, "controller_time_constant_s")?;
         let f = self.min_flow_fraction;
-        check(f.is_finite() && (0.0..=1.0).contains(&f), "min_flow_fraction", f, "must be in [0, 1]")?;
+        check(
+            f.is_finite() && (0.0..=1.0).contains(&f),
+            "min_flow_fraction",
+            f,
+            "must be in [0, 1]",
+        )?;
         positive(self.unlimited_flow_factor, "unlimited_flow_factor")?;
         positive(self.design_delta_t_k, "design_delta_t_k")?;
         let t = self.min_outlet_c;
@@ -90,7 +100,12 @@ impl SimConfig {
         let p = self.min_substation_dp_pa;
         check(p.is_finite() && p >= 0.0, "min_substation_dp_pa", p, "must be finite and >= 0")?;
         let tol = self.newton_tolerance;
-        check(tol.is_finite() && tol > 0.0 && tol < 1e-2, "newton_tolerance", tol, "must be in (0, 1e-2)")?;
+        check(
+            tol.is_finite() && tol > 0.0 && tol < 1e-2,
+            "newton_tolerance",
+            tol,
+            "must be in (0, 1e-2)",
+        )?;
         let it = f64::from(self.newton_max_iterations);
         check(self.newton_max_iterations >= 1, "newton_max_iterations", it, "must be >= 1")
     }

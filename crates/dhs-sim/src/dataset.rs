@@ -181,7 +181,7 @@ pub fn simulate_table(
         return Ok(rec.finish());
     }
     for k in 1..n {
-        if !(times_s[k] > times_s[k - 1]) {
+        if times_s[k].partial_cmp(&times_s[k - 1]) != Some(std::cmp::Ordering::Greater) {
             return Err(SimError::NonIncreasingTime { row: k });
         }
     }

@@ -291,12 +291,7 @@ impl Hydraulics {
 
     /// Solves for the pipe flows given the withdrawal (kg/s) of every node (loads > 0; the
     /// station's injection follows). Warm-starts from the previous loop flows.
-    pub(crate) fn solve(
-        &mut self,
-        withdrawal: &[f64],
-        tol: f64,
-        max_iter: u32,
-    ) -> HydraulicStatus {
+    pub(crate) fn solve(&mut self, withdrawal: &[f64], tol: f64, max_iter: u32) -> HydraulicStatus {
         // Tree flows: the subtree sums of the withdrawals, leaves first.
         let total: f64 = withdrawal.iter().sum();
         self.subtree.copy_from_slice(withdrawal);
@@ -404,8 +399,11 @@ impl Hydraulics {
     pub(crate) fn update_pressures(&mut self) {
         for &v in &self.bfs {
             let p = self.parent_pipe[v];
-            self.pressure[v] =
-                if p == usize::MAX { 0.0 } else { self.pressure[self.parent[v]] - self.tree_sign[v] * self.dp[p] };
+            self.pressure[v] = if p == usize::MAX {
+                0.0
+            } else {
+                self.pressure[self.parent[v]] - self.tree_sign[v] * self.dp[p]
+            };
         }
     }
 }

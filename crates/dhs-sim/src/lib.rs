@@ -1,7 +1,143 @@
 //! `dhs-sim`: the thermo-hydraulic plant simulator of a district heating network and the
 //! multilevel pseudo-random (MPRBS) identification data set.
 //!
-//! DOC-PLACEHOLDER
+//! It replaces the paper's Modelica plant (`sec:dhs`, equations `eq:Tci` to `eq:ssdisc`):
+//! the data of the identification experiments and the closed-loop days come from here. The
+//! entry type is [`Simulator`], built from a validated [`dhs_graph::Network`] and a
+//! [`SimConfig`]; [`generate_mprbs`] and [`simulate_table`] produce the time series of
+//! CONTRACT §4 ([`Dataset`]). The crate does no file I/O and never depends on the learning or
+//! control crates. Units: C, kW (kg/s, m, s, Pa internally also W and J).
+//!
+//! ```
+//! use dhs_graph::Network;
+//! use dhs_sim::{SimConfig, Simulator};
+//! let net = Network::from_toml_str(r#"
+//!     name = "tiny"
+//!     [[node]]
+//!     id = 0
+//!     kind = "station"
+//!     [[node]]
+//!     id = 1
+//!     kind = "load"
+//!     design_power_kw = 100.0
+//!     return_setpoint_c = 45.0
+//!     max_flow_kg_s = 0.8
+//!     [[pipe]]
+//!     from = 0
+//!     to = 1
+//!     length_m = 300.0
+//!     diameter_m = 0.08
+//! "#).unwrap();
+//! let mut sim = Simulator::new(&net, SimConfig::default()).unwrap();
+//! let steady = sim.init_steady(75.0, &[80.0]).unwrap();
+//! assert!((steady.tc_c[0] - 45.0).abs() < 1e-9); // the controller meets its set-point
+//! let out = sim.step(70.0, &[100.0]).unwrap(); // 300 s with T0s = 70 C, P = 100 kW
+//! assert!(out.ts_c[0] < 75.0 && out.qc_kg_s[0] <= 0.8);
+//! ```
+//!
+//! # Model
+//!
+//! ## Hydraulics (incompressible, quasi-static)
+//! Load flows `q_i^c` are the states of the substation controllers. The supply network carries
+//! them from the station (`q0 = sum_i q_i^c`, `eq:q0`) and the return network carries the
+//! same pipe flows reversed (paper assumption 2). Pipe flows `q_p` (kg/s, positive in the
+//! declared `from -> to` direction) are found as
+//! - tree flows: on a BFS spanning tree rooted at the station, the flow into each subtree
+//!   equals the sum of the withdrawals inside it (mass conservation, `eq:qs`);
+//! - loop flows: each pipe outside the tree closes one fundamental loop `l`; the loop flows
+//!   `x_l` are added along it, `q = q_tree + B^T x`, and solve `r(x) = B dp(q) = 0` (head
+//!   losses around every independent loop sum to zero) by Newton,
+//!   `J = B diag(dp'(q)) B^T` (symmetric positive definite because dp' > 0), dense Cholesky,
+//!   backtracking on the scaled residual, warm start from the previous step. Converged when
+//!   `|r_l| <= tol * sum_{p in l} |dp_p| + 1e-9 Pa` (`newton_tolerance`, 1e-12).
+//!   Non-convergence is a status ([`HydraulicStatus`]), not an error.
+//!
+//! Friction (Darcy-Weisbach): `dp = f(Re) (L/D) rho v^2 / 2`, `v = q / (rho A)`,
+//! `Re = 4 |q| / (pi D mu)`. With `phi(Re) = f Re^2`: `dp = sign(q) L phi(Re) /
+//! (2 rho A^2 D (4 / (pi D mu))^2)`. Laminar `f = 64/Re` (`phi = 64 Re`, so `dp` is linear
+//! in `q` and zero flow has a finite positive slope: no NaN, Newton well posed) for
+//! `Re <= 2000`; Swamee-Jain `f = 0.25 / log10(eps/(3.7 D) + 5.74 Re^-0.9)^2` for
+//! `Re >= 4000` (within 2-3 % of Colebrook-White); in between a cubic Hermite interpolant of
+//! `phi` matching values and slopes, so `dp(q)` is odd, C1 and strictly increasing and Newton
+//! converges quadratically everywhere. Because flow runs from high to low pressure, the
+//! flow directions always form a directed acyclic graph; any pipe may reverse, the declared
+//! direction is never assumed.
+//!
+//! Node pressures follow from the tree drops; the station pump head is
+//! `2 max_i (p_0 - p_i) + dp_min` (supply plus identical return drop to the critical load
+//! plus `min_substation_dp_pa`), Pa.
+//!
+//! ## Thermal: finite volumes with implicit upwind
+//! Each pipe (supply and return twin) of length L is cut into `N = max(1, round(L/dx))` equal
+//! cells (`cell_length_m`) for `rho c_w A dT/dt + c_w q dT/dx = -U pi D (T - T_g)`. With the
+//! flows held over an internal step `dt`, cell k counted from the upwind end obeys the
+//! implicit (backward Euler) upwind balance
+//!
+//! `C (T_k - T_k_old)/dt = c_w |q| (T_{k-1} - T_k) - G (T_k - T_g)`,
+//! `C = rho c_w A dx` (J/K), `G = U pi D dx` (W/K),
+//!
+//! so `T_k = (a T_k_old + b T_{k-1} + G T_g) / (a + b + G)`, `a = C/dt`, `b = c_w |q|`:
+//! a lower-bidiagonal system solved exactly by one sweep from the upwind end. Every new value
+//! is a convex combination of old values, the upwind value and `T_g`, which gives
+//! unconditional stability for any flow and any `dt` and the discrete maximum principle (no
+//! new extrema). Summing over the cells telescopes the fluxes, so the scheme conserves energy
+//! exactly: stored heat changes by inflow minus outflow minus ground loss, at round-off.
+//! The price is numerical diffusion `D_num ~ v dx/2 + v^2 dt/2` (m^2/s); the defaults
+//! `dx = 10 m`, `dt <= 15 s` keep the front width on AROMA's longest paths around a minute,
+//! well below the 300 s sample. The steady state of the scheme (`a = 0`) is
+//! `T_k - T_g = (T_{k-1} - T_g)/(1 + G/b)`, which tends to the exact exponential profile as
+//! `dx -> 0` (tests).
+//!
+//! Nodes hold no water and mix ideally: a node's temperature is the mass-weighted mean of its
+//! inflows (pipe outlets, the station's injection `q0` at `T0s` in the supply network, a
+//! load's outflow at `T_c` in the return network). Nodes are processed in a topological order
+//! of the current flow directions (Kahn's algorithm, recomputed whenever a direction changes;
+//! the return network uses the reversed order), each node right before the pipes leaving it,
+//! so one pass solves the whole implicit step. Pipes with `|q| <= 1e-9 kg/s` are stagnant:
+//! their cells only relax towards the ground, `T <- (a T + G T_g)/(a + G)`; a node without
+//! inflow takes the mean of the cells touching it. Should round-off ever produce a directed
+//! cycle, the lowest unprocessed node is taken with its inflows at their previous values
+//! (still a convex combination: bounded, never NaN).
+//!
+//! ## Substations (loads)
+//! `T_c = T_s - P/(q c_w)` (`eq:Tci`), limited below by what a heat exchanger can do:
+//! `T_c >= min(T_min, T_s)` with `T_min = min_outlet_c` (25 C, the building's secondary
+//! return). If the limit binds the load receives `q c_w (T_s - T_c)` and the rest of `P` is
+//! reported as unmet; `P = 0` gives `T_c = T_s`. The local flow controller (`eq:qci`) is a
+//! first-order closed loop with time constant `tau_c = controller_time_constant_s` (600 s):
+//!
+//! `dq/dt = (q* - q)/tau_c`, `q* = clamp(P / (c_w (T_s - T_c*)), q_min, q_max)`,
+//!
+//! integrated exactly over each internal step, `q <- q* + (q - q*) exp(-dt/tau_c)`. `q*` is
+//! the flow that meets `T_c = T_c*` at the present `T_s` and `P`: linearised around the
+//! set-point, a PI controller on `T_c - T_c*` with gain scheduling `K ~ q/(T_s - T_c)`
+//! produces exactly this closed loop. If `T_s - T_c* <= controller_min_delta_k` the
+//! controller opens fully. The valve limits are `q_max = max_flow_kg_s` of the network
+//! (AROMA: the design flow for 75 -> 45 C) or `unlimited_flow_factor` times the design flow
+//! `P_design/(c_w design_delta_t_k)`, and `q_min = min_flow_fraction q_max` (2 %: a bypass
+//! that keeps the service pipe warm; 0 is allowed, then flows decay to zero and the water
+//! cools towards the ground). The lag and the valve limit make `T_c` move by several kelvin
+//! after demand and supply steps, deterministically (issue 3: with an ideal fast controller
+//! the outputs are unidentifiable).
+//!
+//! ## Station and time stepping
+//! `T0s` is an input; `q0 = sum q_i^c`; `T0r` is the mixed return temperature arriving at the
+//! station; `P0 = c_w q0 (T0s - T0r)` (`eq:P0`). Inputs are held over a sample of
+//! `tau_s` (300 s), split into `ceil(tau_s / internal_step_s)` internal steps. Per internal
+//! step: hydraulics for the present controller flows, supply sweep, substations, return sweep,
+//! energy bookkeeping, controller update. [`Outputs`] holds the values at the end of the
+//! sample, sample means of the powers, per-pipe flows, drops and reversal fractions, the pump
+//! head and the largest node mass imbalance. [`Simulator::init_steady`] finds the steady state
+//! of constant inputs (fixed point of controller flows and the `a = 0` sweep);
+//! [`Simulator::snapshot`]/[`Simulator::restore`] copy the full state. Stepping allocates
+//! nothing.
+//!
+//! ## MPRBS data set
+//! [`MprbsGenerator`]: multilevel sequences on `T0s` and on each load's demand as a fraction
+//! of its design power (levels, ranges and hold times in [`MprbsConfig`], defaults in
+//! `configs/data/aroma_mprbs.toml`), one seeded `ChaCha8Rng`. [`generate_mprbs`] initialises at
+//! the steady state of the first input, discards `warmup_samples`, records the rest and the
+//! fraction of time every pipe's flow was reversed.
 
 mod config;
 mod dataset;

@@ -57,7 +57,11 @@ impl Multilevel {
             return Err(invalid(name[1], self.max, "must be finite and >= min"));
         }
         if self.levels == 0 || (self.levels == 1 && self.max > self.min) {
-            return Err(invalid(name[2], f64::from(self.levels), "must be >= 2 (1 only if min == max)"));
+            return Err(invalid(
+                name[2],
+                f64::from(self.levels),
+                "must be >= 2 (1 only if min == max)",
+            ));
         }
         if self.hold_min_samples == 0 {
             return Err(invalid(name[3], 0.0, "hold_min_samples must be >= 1"));
@@ -126,14 +130,15 @@ impl MprbsGenerator {
         seed: u64,
     ) -> Result<MprbsGenerator, SimError> {
         config.validate()?;
-        let mut channels = vec![Channel {
-            level: 0,
-            remaining: 0,
-            spec: config.supply_temperature_c,
-            scale: 1.0,
-        }];
+        let mut channels =
+            vec![Channel { level: 0, remaining: 0, spec: config.supply_temperature_c, scale: 1.0 }];
         for &p in design_power_kw {
-            channels.push(Channel { level: 0, remaining: 0, spec: config.demand_fraction, scale: p });
+            channels.push(Channel {
+                level: 0,
+                remaining: 0,
+                spec: config.demand_fraction,
+                scale: p,
+            });
         }
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         for ch in &mut channels {

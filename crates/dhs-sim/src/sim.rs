@@ -509,7 +509,11 @@ impl Simulator {
         self.inj_q_s.fill(0.0);
         self.inj_q_s[self.station] = q0;
         self.inj_t_s[self.station] = t0s_c;
-        let geo = Geometry { pipes: &self.pipes, node_start: &self.node_start, node_pipe: &self.node_pipe };
+        let geo = Geometry {
+            pipes: &self.pipes,
+            node_start: &self.node_start,
+            node_pipe: &self.node_pipe,
+        };
         let params = SweepParams { inv_dt, c_w: self.c_w, t_ground: self.t_ground };
         sweep(
             &geo,
@@ -545,7 +549,11 @@ impl Simulator {
             self.inj_q_r[load.node] = q;
             self.inj_t_r[load.node] = tc;
         }
-        let geo = Geometry { pipes: &self.pipes, node_start: &self.node_start, node_pipe: &self.node_pipe };
+        let geo = Geometry {
+            pipes: &self.pipes,
+            node_start: &self.node_start,
+            node_pipe: &self.node_pipe,
+        };
         sweep(
             &geo,
             &params,
@@ -666,11 +674,7 @@ impl Simulator {
         out.pipe_flow_kg_s.copy_from_slice(&self.hyd.q);
         out.pipe_dp_pa.copy_from_slice(&self.hyd.dp);
         self.hyd.update_pressures();
-        let worst = self
-            .loads
-            .iter()
-            .map(|l| -self.hyd.pressure[l.node])
-            .fold(0.0_f64, f64::max);
+        let worst = self.loads.iter().map(|l| -self.hyd.pressure[l.node]).fold(0.0_f64, f64::max);
         out.pump_head_pa = 2.0 * worst + self.config.min_substation_dp_pa;
         for (k, f) in out.reversed_fraction.iter_mut().enumerate() {
             *f = self.reversed_steps[k] as f64 * inv;
@@ -680,7 +684,8 @@ impl Simulator {
         out.mean_p_loss_kw = acc.loss * inv * 1e-3;
         out.mean_unmet_kw = acc.unmet * inv * 1e-3;
         out.stored_heat_kj = acc.stored * 1e-3;
-        out.hydraulic_status = HydraulicStatus { converged: acc.converged, iterations: acc.iterations };
+        out.hydraulic_status =
+            HydraulicStatus { converged: acc.converged, iterations: acc.iterations };
         out.max_mass_imbalance_kg_s = acc.mass;
         out.internal_steps = n_sub;
     }

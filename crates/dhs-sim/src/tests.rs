@@ -158,7 +158,11 @@ fn check_energy_and_mass(net: &Network, n_samples: usize, seed: u64) -> Dataset 
         let out = sim.step(t0s, &demand).unwrap();
         assert!(out.hydraulic_status.converged);
         let scale = out.q0_kg_s.max(1.0);
-        assert!(out.max_mass_imbalance_kg_s <= 1e-12 * scale, "mass {}", out.max_mass_imbalance_kg_s);
+        assert!(
+            out.max_mass_imbalance_kg_s <= 1e-12 * scale,
+            "mass {}",
+            out.max_mass_imbalance_kg_s
+        );
         station += out.mean_p0_kw * 300.0;
         balance += (out.mean_p0_kw - out.mean_load_kw - out.mean_p_loss_kw) * 300.0;
         e1 = out.stored_heat_kj;
@@ -188,7 +192,10 @@ fn bounds_check_init(sim: &Simulator) -> ((), f64, f64) {
 fn check_maximum_principle(sim: &Simulator, cold: f64, hot: f64) {
     let (s, r) = sim.cell_temperatures();
     for &t in s.iter().chain(r) {
-        assert!(t.is_finite() && t <= hot + 1e-9 && t >= cold - 1e-9, "{t} outside [{cold}, {hot}]");
+        assert!(
+            t.is_finite() && t <= hot + 1e-9 && t >= cold - 1e-9,
+            "{t} outside [{cold}, {hot}]"
+        );
     }
 }
 
@@ -270,7 +277,11 @@ fn undeclared_reversal_is_simulated_and_reported() {
     let out = sim.init_steady(75.0, &design).unwrap();
     assert!(out.pipe_flow_kg_s[4] < 0.0, "pipe 3 -> 7 flows {}", out.pipe_flow_kg_s[4]);
     let ds = check_energy_and_mass(&net, 600, 3);
-    assert!(!ds.declared_bidirectional[4] && ds.reversed_fraction[4] > 0.2, "{:?}", ds.reversed_fraction);
+    assert!(
+        !ds.declared_bidirectional[4] && ds.reversed_fraction[4] > 0.2,
+        "{:?}",
+        ds.reversed_fraction
+    );
 }
 
 /// Snapshot and restore reproduce a run bit for bit.
@@ -288,7 +299,8 @@ fn snapshot_restore_reproduces_run_exactly() {
         sim.step(*t, d).unwrap();
     }
     let snap = sim.snapshot();
-    let first: Vec<Outputs> = inputs[30..].iter().map(|(t, d)| sim.step(*t, d).unwrap().clone()).collect();
+    let first: Vec<Outputs> =
+        inputs[30..].iter().map(|(t, d)| sim.step(*t, d).unwrap().clone()).collect();
     let mut other = Simulator::new(&net, cfg.sim).unwrap();
     for target in [&mut sim, &mut other] {
         target.restore(&snap).unwrap();
@@ -345,7 +357,10 @@ fn zero_demand_cools_towards_ground_and_recovers() {
     let steady = Simulator::new(&net, cfg).unwrap().init_steady(80.0, &DESIGN).unwrap().clone();
     assert!((dynamic.t0r_c - steady.t0r_c).abs() < 1e-3);
     for i in 0..5 {
-        assert!((dynamic.tc_c[i] - 45.0).abs() < 1e-3 && (dynamic.ts_c[i] - steady.ts_c[i]).abs() < 1e-3);
+        assert!(
+            (dynamic.tc_c[i] - 45.0).abs() < 1e-3
+                && (dynamic.ts_c[i] - steady.ts_c[i]).abs() < 1e-3
+        );
     }
 }
 
@@ -391,10 +406,10 @@ fn saturated_valve_lowers_return_temperature_and_reports_unmet_heat() {
     let net = aroma();
     let mut sim = Simulator::new(&net, SimConfig::default()).unwrap();
     let out = sim.init_steady(65.0, &DESIGN).unwrap().clone();
-    for i in 0..5 {
+    for (i, p) in DESIGN.iter().enumerate() {
         let (_, q_max) = sim.load_flow_limits(i);
         assert_eq!(out.qc_kg_s[i], q_max);
-        let tc = out.ts_c[i] - DESIGN[i] * 1e3 / (q_max * 4186.0);
+        let tc = out.ts_c[i] - p * 1e3 / (q_max * 4186.0);
         assert!((out.tc_c[i] - tc.max(25.0)).abs() < 1e-9 && out.tc_c[i] < 45.0);
     }
     let out = sim.init_steady(50.0, &DESIGN).unwrap();
@@ -441,7 +456,10 @@ fn invalid_inputs_and_configs_are_errors() {
     let net = aroma();
     let mut sim = Simulator::new(&net, SimConfig::default()).unwrap();
     assert!(matches!(sim.step(f64::NAN, &DESIGN), Err(SimError::InvalidSupplyTemperature { .. })));
-    assert!(matches!(sim.step(70.0, &DESIGN[..4]), Err(SimError::DemandCount { expected: 5, got: 4 })));
+    assert!(matches!(
+        sim.step(70.0, &DESIGN[..4]),
+        Err(SimError::DemandCount { expected: 5, got: 4 })
+    ));
     let bad = [100.0, -1.0, 150.0, 300.0, 300.0];
     assert!(matches!(sim.step(70.0, &bad), Err(SimError::InvalidDemand { load: NodeId(2), .. })));
     assert!(matches!(sim.step_for(70.0, &DESIGN, 0.0), Err(SimError::InvalidDuration { .. })));

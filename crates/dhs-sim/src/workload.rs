@@ -43,7 +43,12 @@ pub fn generated_network(n_loads: usize, seed: u64) -> Network {
     let mut pipes = Vec::with_capacity(n + n / 25);
     for i in 1..n {
         let d = (4.0 * subtree_flow[i] / (fluid.density_kg_m3 * std::f64::consts::PI)).sqrt();
-        pipes.push(Pipe::new(parent[i] as u32, i as u32, rng.random_range(50.0..200.0), d.max(0.03)));
+        pipes.push(Pipe::new(
+            parent[i] as u32,
+            i as u32,
+            rng.random_range(50.0..200.0),
+            d.max(0.03),
+        ));
     }
     for _ in 0..n_loads / 25 {
         let a = rng.random_range(1..n);
@@ -52,7 +57,9 @@ pub fn generated_network(n_loads: usize, seed: u64) -> Network {
             b = if a + 1 < n { a + 1 } else { 1 };
         }
         if a != b {
-            pipes.push(Pipe::new(a as u32, b as u32, rng.random_range(50.0..200.0), 0.05).bidirectional());
+            pipes.push(
+                Pipe::new(a as u32, b as u32, rng.random_range(50.0..200.0), 0.05).bidirectional(),
+            );
         }
     }
     Network::new(format!("generated-{n_loads}"), fluid, Ground::default(), nodes, pipes)

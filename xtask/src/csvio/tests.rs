@@ -27,7 +27,10 @@ fn valid_inputs_parse_in_any_column_order() {
 #[test]
 fn bad_inputs_name_the_row_or_column() {
     check_err(&format!("{HEADER}\n0,70,1,2,3,4,NaN\n"), "row 1: column `P_5`");
-    check_err(&format!("{HEADER}\n0,70,1,2,3,4,5\n300,70,1,-2,3,4,5\n"), "row 2: column `P_2`: negative");
+    check_err(
+        &format!("{HEADER}\n0,70,1,2,3,4,5\n300,70,1,-2,3,4,5\n"),
+        "row 2: column `P_2`: negative",
+    );
     check_err(&format!("{HEADER}\n0,70,1,2,3,4,5\n0,70,1,2,3,4,5\n"), "row 2: column `time_s`");
     check_err("time_s,T0s,P_1,P_2,P_3,P_4\n0,70,1,2,3,4\n", "missing column `P_5`");
     check_err(&format!("{HEADER},P_9\n0,70,1,2,3,4,5,6\n"), "column `P_9`: unknown load");
