@@ -11,7 +11,33 @@ use dhs_sim::{Dataset, input_columns};
 /// Reads and validates a network description.
 pub(crate) fn read_network(path: &Path) -> anyhow::Result<Network> {
     let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
-    Network::from_toml_str(&text).with_context(|| format!("{}", path.display()))
+    Network::from_toml_str(&text)
+        .map_err(|e| anyhow::anyhow!("{}: {}", path.display(), one_line(&e.to_string())))
+}
+
+/// A multi-line parser message (TOML errors draw the offending line) as one line.
+pub(crate) fn one_line(message: &str) -> String {
+    message
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.chars().all(|c| matches!(c, '|' | '^' | ' ')))
+        .filter(|l| !l.contains(" | ") && !l.starts_with('|'))
+        .collect::<Vec<_>>()
+        .join(": ")
+}
+
+/// Parses a TOML config; the error is one line with the file, line and column.
+pub(crate) fn parse_toml<T: serde::de::DeserializeOwned>(
+    path: &Path,
+    text: &str,
+) -> anyhow::Result<T> {
+    toml::from_str(text).map_err(|e: toml::de::Error| {
+        let at = e.span().map_or(String::new(), |span| {
+            let line = text[..span.start].matches('\n').count() + 1;
+            format!(" (line {line})")
+        });
+        anyhow::anyhow!("{}{at}: {}", path.display(), one_line(e.message()))
+    })
 }
 
 /// The inputs of a plant simulation: times, supply temperatures, demands (row-major by load).

@@ -36,7 +36,7 @@ fn default_config() -> PathBuf {
 
 pub(crate) fn read_mprbs_config(path: &Path) -> anyhow::Result<MprbsConfig> {
     let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
-    let cfg: MprbsConfig = toml::from_str(&text).with_context(|| format!("{}", path.display()))?;
+    let cfg: MprbsConfig = csvio::parse_toml(path, &text)?;
     cfg.validate().with_context(|| format!("{}", path.display()))?;
     Ok(cfg)
 }

@@ -42,7 +42,7 @@ pub(crate) fn read_sim_config(path: &Path) -> anyhow::Result<SimConfig> {
     if let Ok(cfg) = toml::from_str::<MprbsConfig>(&text) {
         return Ok(cfg.sim);
     }
-    let table: SimTable = toml::from_str(&text).with_context(|| format!("{}", path.display()))?;
+    let table: SimTable = csvio::parse_toml(path, &text)?;
     table.sim.validate().with_context(|| format!("{}: [sim]", path.display()))?;
     Ok(table.sim)
 }

@@ -58,3 +58,39 @@ fn format_is_deterministic_with_fixed_decimals() {
     };
     assert_eq!(format_dataset(&ds), "time_s,T0s\n0,70.1235\n300,0.0000\n");
 }
+
+#[test]
+fn toml_errors_are_one_line_with_the_line_number() {
+    let text = "warmup_samples = 1\nfoo = 1\n";
+    let err = parse_toml::<dhs_sim::MprbsConfig>(Path::new("c.toml"), text).unwrap_err();
+    let msg = err.to_string();
+    assert!(
+        !msg.contains('\n') && msg.starts_with("c.toml (line 2): unknown field `foo`"),
+        "{msg}"
+    );
+}
+
+/// The same seed gives a byte-identical CSV; another seed a different one.
+#[test]
+fn generated_csv_is_byte_identical_for_a_seed() {
+    let net = aroma();
+    let cfg: dhs_sim::MprbsConfig =
+        toml::from_str(include_str!("../../../configs/data/aroma_mprbs.toml")).unwrap();
+    let cfg = dhs_sim::MprbsConfig { warmup_samples: 5, ..cfg };
+    let text = |seed| format_dataset(&dhs_sim::generate_mprbs(&net, &cfg, 40, seed).unwrap());
+    assert_eq!(text(3), text(3));
+    assert_ne!(text(3), text(4));
+}
+
+/// An atomic write leaves no temporary file behind and replaces the target in one step.
+#[test]
+fn atomic_write_replaces_the_file() {
+    let dir = std::env::temp_dir().join(format!("xtask-csvio-{}", std::process::id()));
+    let path = dir.join("sub").join("out.csv");
+    write_atomic(&path, b"a\n").unwrap();
+    write_atomic(&path, b"b\n").unwrap();
+    assert_eq!(std::fs::read_to_string(&path).unwrap(), "b\n");
+    let entries: Vec<_> = std::fs::read_dir(path.parent().unwrap()).unwrap().collect();
+    assert_eq!(entries.len(), 1);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
