@@ -55,11 +55,13 @@ impl SignumOrZero for f64 {
 
 /// Swamee-Jain friction factor and its derivative with respect to Re.
 pub(crate) fn swamee_jain(re: f64, rel_roughness: f64) -> (f64, f64) {
-    let a = rel_roughness / 3.7 + 5.74 * re.powf(-0.9);
+    // Re^-0.9 through one exp and one ln (cheaper than powf, same accuracy).
+    let re_m09 = (-0.9 * re.ln()).exp();
+    let a = rel_roughness / 3.7 + 5.74 * re_m09;
     let ln10 = std::f64::consts::LN_10;
     let l = a.ln() / ln10;
     let f = 0.25 / (l * l);
-    let da = -0.9 * 5.74 * re.powf(-1.9);
+    let da = -0.9 * 5.74 * re_m09 / re;
     let dl = da / (a * ln10);
     (f, -0.5 / (l * l * l) * dl)
 }
@@ -122,6 +124,8 @@ pub(crate) struct Hydraulics {
     pl_start: Vec<usize>,
     pl_loop: Vec<usize>,
     pl_sign: Vec<f64>,
+    /// Pipes that belong to at least one loop (the only drops the Newton solve needs).
+    loop_pipes: Vec<usize>,
     station: usize,
     /// Net withdrawal per node (kg/s), then the subtree sums.
     subtree: Vec<f64>,
@@ -257,6 +261,7 @@ impl Hydraulics {
             pl_start.push(pl_loop.len());
         }
         let n_pipes = ends.len();
+        let loop_pipes = (0..n_pipes).filter(|&p| pl_start[p + 1] > pl_start[p]).collect();
         Hydraulics {
             friction,
             bfs,
@@ -269,6 +274,7 @@ impl Hydraulics {
             pl_start,
             pl_loop,
             pl_sign,
+            loop_pipes,
             station,
             subtree: vec![0.0; n_nodes],
             q_tree: vec![0.0; n_pipes],
@@ -358,7 +364,7 @@ impl Hydraulics {
                 self.q[self.loop_pipe[k]] += self.loop_sign[k] * self.x[l];
             }
         }
-        for p in 0..self.q.len() {
+        for &p in &self.loop_pipes {
             let (dp, ddp) = self.friction[p].dp(self.q[p]);
             self.dp[p] = dp;
             self.ddp[p] = ddp;
@@ -383,7 +389,7 @@ impl Hydraulics {
     fn newton_direction(&mut self) {
         let n = self.n_loops();
         self.jac.fill(0.0);
-        for p in 0..self.q.len() {
+        for &p in &self.loop_pipes {
             let (s, e) = (self.pl_start[p], self.pl_start[p + 1]);
             for i in s..e {
                 for j in s..e {
@@ -395,8 +401,12 @@ impl Hydraulics {
         cholesky_solve_in_place(&mut self.jac, n, &self.r, &mut self.dx);
     }
 
-    /// Supply pressures relative to the station (Pa) from the current drops.
+    /// Drops of every pipe (the solve only updates loop pipes) and the supply pressures
+    /// relative to the station (Pa).
     pub(crate) fn update_pressures(&mut self) {
+        for p in 0..self.q.len() {
+            self.dp[p] = self.friction[p].dp(self.q[p]).0;
+        }
         for &v in &self.bfs {
             let p = self.parent_pipe[v];
             self.pressure[v] = if p == usize::MAX {

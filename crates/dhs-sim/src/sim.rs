@@ -672,8 +672,8 @@ impl Simulator {
             out.unmet_kw[i] = (out.demand_kw[i] - out.delivered_kw[i]).max(0.0);
         }
         out.pipe_flow_kg_s.copy_from_slice(&self.hyd.q);
-        out.pipe_dp_pa.copy_from_slice(&self.hyd.dp);
         self.hyd.update_pressures();
+        out.pipe_dp_pa.copy_from_slice(&self.hyd.dp);
         let worst = self.loads.iter().map(|l| -self.hyd.pressure[l.node]).fold(0.0_f64, f64::max);
         out.pump_head_pa = 2.0 * worst + self.config.min_substation_dp_pa;
         for (k, f) in out.reversed_fraction.iter_mut().enumerate() {
