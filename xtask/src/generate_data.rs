@@ -72,11 +72,14 @@ pub(crate) fn run(args: GenerateDataArgs) -> anyhow::Result<()> {
     for (k, pipe) in network.pipes().iter().enumerate() {
         let frac = ds.reversed_fraction[k];
         let bi = pipe.bidirectional;
+        let [q_lo, q_hi] = ds.pipe_flow_range_kg_s[k];
+        let dp_max = ds.pipe_max_dp_pa[k];
         println!(
-            "  pipe {k} ({} -> {}){}: {frac:.4}",
+            "  pipe {k} ({} -> {}){}: {frac:.4}   flow [{q_lo:.3}, {q_hi:.3}] kg/s, max |dp| {:.1} kPa",
             pipe.from,
             pipe.to,
-            if bi { " [bidirectional]" } else { "" }
+            if bi { " [bidirectional]" } else { "" },
+            dp_max * 1e-3
         );
         if !bi && frac > 0.0 {
             eprintln!(
@@ -88,7 +91,8 @@ pub(crate) fn run(args: GenerateDataArgs) -> anyhow::Result<()> {
             );
         }
         pipes_json.push(json!({"pipe": k, "from": pipe.from.0, "to": pipe.to.0,
-            "bidirectional": bi, "reversed_fraction": frac}));
+            "bidirectional": bi, "reversed_fraction": frac,
+            "flow_min_kg_s": q_lo, "flow_max_kg_s": q_hi, "max_abs_dp_pa": dp_max}));
     }
     let load_ids = network.load_ids();
     println!(
@@ -99,6 +103,11 @@ pub(crate) fn run(args: GenerateDataArgs) -> anyhow::Result<()> {
             .map(|(id, f)| format!("load {id}: {f:.4}"))
             .collect::<Vec<_>>()
             .join(", ")
+    );
+    println!(
+        "station pump head: mean {:.1} kPa, max {:.1} kPa",
+        ds.pump_head_pa[0] * 1e-3,
+        ds.pump_head_pa[1] * 1e-3
     );
     println!(
         "unmet heat: {:.1} kWh of {:.1} kWh demand ({:.3} %)",
@@ -140,6 +149,7 @@ pub(crate) fn run(args: GenerateDataArgs) -> anyhow::Result<()> {
             .map(|(id, f)| (format!("{id}"), json!(f))).collect::<serde_json::Map<_, _>>(),
         "min_flow_fraction": load_ids.iter().zip(&ds.min_flow_fraction)
             .map(|(id, f)| (format!("{id}"), json!(f))).collect::<serde_json::Map<_, _>>(),
+        "pump_head_pa": {"mean": ds.pump_head_pa[0], "max": ds.pump_head_pa[1]},
         "unmet_kwh": ds.unmet_kwh,
         "demand_kwh": ds.demand_kwh,
         "n_cells": ds.n_cells,

@@ -32,6 +32,12 @@ pub struct Dataset {
     pub simulated_s: f64,
     /// Whether every hydraulic solve converged.
     pub hydraulics_converged: bool,
+    /// Per pipe: smallest and largest recorded supply flow (declared direction), kg/s.
+    pub pipe_flow_range_kg_s: Vec<[f64; 2]>,
+    /// Per pipe: largest recorded absolute pressure drop, Pa.
+    pub pipe_max_dp_pa: Vec<f64>,
+    /// Station pump head over the recorded samples: mean and maximum, Pa.
+    pub pump_head_pa: [f64; 2],
 }
 
 impl Dataset {
@@ -103,6 +109,9 @@ impl Recorder {
                 n_cells: sim.n_cells(),
                 simulated_s: 0.0,
                 hydraulics_converged: true,
+                pipe_flow_range_kg_s: vec![[f64::INFINITY, f64::NEG_INFINITY]; n_pipes],
+                pipe_max_dp_pa: vec![0.0; n_pipes],
+                pump_head_pa: [0.0, 0.0],
             },
             sat: vec![0; n_loads],
             minf: vec![0; n_loads],
@@ -134,6 +143,13 @@ impl Recorder {
                 self.minf[i] += 1;
             }
         }
+        for (k, (&q, &dp)) in out.pipe_flow_kg_s.iter().zip(&out.pipe_dp_pa).enumerate() {
+            let r = &mut self.ds.pipe_flow_range_kg_s[k];
+            *r = [r[0].min(q), r[1].max(q)];
+            self.ds.pipe_max_dp_pa[k] = self.ds.pipe_max_dp_pa[k].max(dp.abs());
+        }
+        self.ds.pump_head_pa[0] += out.pump_head_pa;
+        self.ds.pump_head_pa[1] = self.ds.pump_head_pa[1].max(out.pump_head_pa);
         for (t, f) in self.rev_time.iter_mut().zip(&out.reversed_fraction) {
             *t += f * duration_s;
         }
@@ -144,6 +160,7 @@ impl Recorder {
 
     fn finish(mut self) -> Dataset {
         let rows = self.ds.n_rows().max(1) as f64;
+        self.ds.pump_head_pa[0] /= rows;
         for (f, &n) in self.ds.saturated_fraction.iter_mut().zip(&self.sat) {
             *f = n as f64 / rows;
         }

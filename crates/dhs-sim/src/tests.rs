@@ -364,6 +364,27 @@ fn zero_demand_cools_towards_ground_and_recovers() {
     }
 }
 
+/// Fully stagnant water without ground contact (U = 0, no minimum flow, P = 0): the steady
+/// state keeps the temperatures (0/0 is never formed) and the dynamics keep them exactly.
+#[test]
+fn stagnant_pipe_without_ground_contact_stays_finite() {
+    let net = single_pipe(500.0, 0.1, 0.0, 1.0);
+    let cfg = SimConfig { min_flow_fraction: 0.0, ..SimConfig::default() };
+    let mut sim = Simulator::new(&net, cfg).unwrap();
+    let out = sim.init_steady(80.0, &[0.0]).unwrap().clone();
+    assert_eq!(out.q0_kg_s, 0.0);
+    assert!(out.ts_c[0].is_finite() && out.t0r_c.is_finite() && out.p0_kw == 0.0);
+    for _ in 0..10 {
+        let out = sim.step(80.0, &[0.0]).unwrap();
+        assert!(out.ts_c[0] == 10.0 && out.p_loss_kw == 0.0);
+    }
+    // The demand returns: the flow builds up and hot water arrives.
+    for _ in 0..100 {
+        sim.step(80.0, &[50.0]).unwrap();
+    }
+    assert!(sim.outputs().ts_c[0] > 79.9 && (sim.outputs().tc_c[0] - 45.0).abs() < 0.01);
+}
+
 /// A single load switched off with the default minimum flow: it takes no heat, T_c = T_s.
 #[test]
 fn switched_off_load_returns_supply_temperature() {

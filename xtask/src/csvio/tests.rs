@@ -55,6 +55,9 @@ fn format_is_deterministic_with_fixed_decimals() {
         n_cells: 0,
         simulated_s: 0.0,
         hydraulics_converged: true,
+        pipe_flow_range_kg_s: vec![],
+        pipe_max_dp_pa: vec![],
+        pump_head_pa: [0.0, 0.0],
     };
     assert_eq!(format_dataset(&ds), "time_s,T0s\n0,70.1235\n300,0.0000\n");
 }
