@@ -147,7 +147,7 @@ pub(crate) fn run(args: GenerateDataArgs) -> anyhow::Result<()> {
         "pipes": pipes_json,
         "saturated_fraction": load_ids.iter().zip(&ds.saturated_fraction)
             .map(|(id, f)| (format!("{id}"), json!(f))).collect::<serde_json::Map<_, _>>(),
-        "min_flow_fraction": load_ids.iter().zip(&ds.min_flow_fraction)
+        "at_min_flow_fraction": load_ids.iter().zip(&ds.at_min_flow_fraction)
             .map(|(id, f)| (format!("{id}"), json!(f))).collect::<serde_json::Map<_, _>>(),
         "pump_head_pa": {"mean": ds.pump_head_pa[0], "max": ds.pump_head_pa[1]},
         "unmet_kwh": ds.unmet_kwh,

@@ -19,7 +19,7 @@ pub struct Dataset {
     /// Per load (ascending id): fraction of recorded samples with the valve at its maximum flow.
     pub saturated_fraction: Vec<f64>,
     /// Per load: fraction of recorded samples with the flow at its minimum.
-    pub min_flow_fraction: Vec<f64>,
+    pub at_min_flow_fraction: Vec<f64>,
     /// Demand that could not be delivered over the recorded samples, kWh.
     pub unmet_kwh: f64,
     /// Total demand over the recorded samples, kWh.
@@ -102,7 +102,7 @@ impl Recorder {
                 reversed_fraction: vec![0.0; n_pipes],
                 declared_bidirectional: sim.declared_bidirectional().to_vec(),
                 saturated_fraction: vec![0.0; n_loads],
-                min_flow_fraction: vec![0.0; n_loads],
+                at_min_flow_fraction: vec![0.0; n_loads],
                 unmet_kwh: 0.0,
                 demand_kwh: 0.0,
                 internal_steps: 0,
@@ -164,7 +164,7 @@ impl Recorder {
         for (f, &n) in self.ds.saturated_fraction.iter_mut().zip(&self.sat) {
             *f = n as f64 / rows;
         }
-        for (f, &n) in self.ds.min_flow_fraction.iter_mut().zip(&self.minf) {
+        for (f, &n) in self.ds.at_min_flow_fraction.iter_mut().zip(&self.minf) {
             *f = n as f64 / rows;
         }
         let total = self.recorded_s.max(f64::MIN_POSITIVE);

@@ -48,7 +48,7 @@ fn format_is_deterministic_with_fixed_decimals() {
         reversed_fraction: vec![],
         declared_bidirectional: vec![],
         saturated_fraction: vec![],
-        min_flow_fraction: vec![],
+        at_min_flow_fraction: vec![],
         unmet_kwh: 0.0,
         demand_kwh: 0.0,
         internal_steps: 0,
