@@ -7,10 +7,13 @@
 #![allow(clippy::print_stdout)]
 
 mod ci;
+mod csvio;
 mod figures;
 mod fsutil;
+mod generate_data;
 mod graph;
 mod reproduce;
+mod simulate;
 #[cfg(test)]
 mod tidy;
 
@@ -28,13 +31,17 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Runs the checks of CI, cheapest first: fmt, clippy, tests, docs.
-    Ci(ci::CiArgs),
     /// Validates a network description and prints its nodes, edges, inlet sets, distances and
     /// reduced graph (text, `--json` or `--dot`).
     Graph(graph::GraphArgs),
+    /// Plant simulation driven by an input CSV (CONTRACT §3, §4).
+    Simulate(simulate::SimulateArgs),
+    /// MPRBS identification data set, its summary and `<out>.meta.json`.
+    GenerateData(generate_data::GenerateDataArgs),
     /// Every experiment of the paper, `docs/results.md` and `docs/figures/` (resumable).
     ReproducePaper(reproduce::ReproduceArgs),
+    /// Runs the checks of CI, cheapest first: fmt, clippy, tests, docs.
+    Ci(ci::CiArgs),
 }
 
 fn main() -> ExitCode {
@@ -43,6 +50,8 @@ fn main() -> ExitCode {
         Command::Ci(args) => ci::run(args),
         Command::Graph(args) => graph::run(args),
         Command::ReproducePaper(args) => reproduce::run(args),
+        Command::Simulate(args) => simulate::run(args),
+        Command::GenerateData(args) => generate_data::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
