@@ -183,3 +183,94 @@ pub(crate) fn graphs_svg(net: &Network, reduced: &ReducedGraph) -> anyhow::Resul
     }
     Ok(svg)
 }
+
+/// One named line of a time-series panel: (x, y) points.
+pub(crate) struct Series {
+    pub(crate) name: String,
+    pub(crate) points: Vec<(f64, f64)>,
+    /// Draw as a thin black bound line instead of a coloured series.
+    pub(crate) bound: bool,
+}
+
+/// One panel of [`timeseries_svg`]: a title, axis labels and its series.
+pub(crate) struct Panel {
+    pub(crate) title: String,
+    pub(crate) x_label: String,
+    pub(crate) y_label: String,
+    pub(crate) series: Vec<Series>,
+}
+
+const PALETTE: [RGBColor; 8] = [
+    RGBColor(0x1f, 0x77, 0xb4),
+    RGBColor(0x94, 0x67, 0xbd),
+    RGBColor(0xff, 0x7f, 0x0e),
+    RGBColor(0x2c, 0xa0, 0x2c),
+    RGBColor(0xe6, 0xb8, 0x00),
+    RGBColor(0xd6, 0x27, 0x28),
+    RGBColor(0x8c, 0x56, 0x4b),
+    RGBColor(0x17, 0xbe, 0xcf),
+];
+
+/// Panels stacked vertically, each a line chart with a legend. Empty panels are skipped.
+pub(crate) fn timeseries_svg(panels: &[Panel]) -> anyhow::Result<String> {
+    let panels: Vec<&Panel> =
+        panels.iter().filter(|p| p.series.iter().any(|s| !s.points.is_empty())).collect();
+    let (w, h_panel) = (1000u32, 260u32);
+    let mut svg = String::new();
+    {
+        let h = h_panel * panels.len().max(1) as u32;
+        let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_err)?;
+        let areas = root.split_evenly((panels.len().max(1), 1));
+        for (panel, area) in panels.iter().zip(areas.iter()) {
+            let pts = panel.series.iter().flat_map(|s| s.points.iter());
+            let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+            for &(x, y) in pts.filter(|p| p.0.is_finite() && p.1.is_finite()) {
+                (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
+            }
+            if x1 <= x0 {
+                x1 = x0 + 1.0;
+            }
+            let pad = ((y1 - y0) * 0.05).max(1e-6);
+            let (y0, y1) = (y0 - pad, y1 + pad);
+            let mut chart = ChartBuilder::on(area)
+                .caption(&panel.title, ("sans-serif", 16))
+                .margin(8)
+                .x_label_area_size(32)
+                .y_label_area_size(56)
+                .build_cartesian_2d(x0..x1, y0..y1)
+                .map_err(plot_err)?;
+            chart
+                .configure_mesh()
+                .x_desc(panel.x_label.as_str())
+                .y_desc(panel.y_label.as_str())
+                .light_line_style(WHITE.mix(0.0))
+                .draw()
+                .map_err(plot_err)?;
+            let mut color_idx = 0;
+            for series in &panel.series {
+                let style = if series.bound {
+                    BLACK.stroke_width(1)
+                } else {
+                    let c = PALETTE[color_idx % PALETTE.len()];
+                    color_idx += 1;
+                    c.stroke_width(2)
+                };
+                chart
+                    .draw_series(LineSeries::new(series.points.iter().copied(), style))
+                    .map_err(plot_err)?
+                    .label(series.name.as_str())
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], style));
+            }
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::UpperRight)
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .draw()
+                .map_err(plot_err)?;
+        }
+        root.present().map_err(plot_err)?;
+    }
+    Ok(svg)
+}

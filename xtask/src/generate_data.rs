@@ -5,7 +5,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context;
-use dhs_sim::{MprbsConfig, generate_mprbs};
+use dhs_graph::Network;
+use dhs_sim::{Dataset, MprbsConfig, generate_mprbs};
 use serde_json::json;
 
 use crate::csvio;
@@ -68,7 +69,6 @@ pub(crate) fn run(args: GenerateDataArgs) -> anyhow::Result<()> {
         println!("{name:<8} {mean:>12.4} {std:>12.4} {min:>12.4} {max:>12.4}");
     }
     println!("reversed-flow fraction per pipe (supply flow against the declared direction):");
-    let mut pipes_json = Vec::new();
     for (k, pipe) in network.pipes().iter().enumerate() {
         let frac = ds.reversed_fraction[k];
         let bi = pipe.bidirectional;
@@ -90,9 +90,6 @@ pub(crate) fn run(args: GenerateDataArgs) -> anyhow::Result<()> {
                 100.0 * frac
             );
         }
-        pipes_json.push(json!({"pipe": k, "from": pipe.from.0, "to": pipe.to.0,
-            "bidirectional": bi, "reversed_fraction": frac,
-            "flow_min_kg_s": q_lo, "flow_max_kg_s": q_hi, "max_abs_dp_pa": dp_max}));
     }
     let load_ids = network.load_ids();
     println!(
@@ -126,21 +123,62 @@ pub(crate) fn run(args: GenerateDataArgs) -> anyhow::Result<()> {
         eprintln!("warning: some loop hydraulic solves did not reach their tolerance");
     }
 
+    let config_file = args
+        .config
+        .as_ref()
+        .map_or_else(|| "configs/data/aroma_mprbs.toml".to_string(), |p| p.display().to_string());
+    let meta = meta_json(
+        &network,
+        &ds,
+        &args.network.display().to_string(),
+        &config_file,
+        &config,
+        args.seed,
+    );
+    let csv = csvio::format_dataset(&ds);
+    let meta_text = serde_json::to_string_pretty(&meta)? + "\n";
+    csvio::write_atomic(&args.out, csv.as_bytes())?;
+    let meta_file = meta_path(&args.out);
+    csvio::write_atomic(&meta_file, meta_text.as_bytes())?;
+    println!("wrote {} and {}", args.out.display(), meta_file.display());
+    Ok(())
+}
+
+/// The metadata JSON written beside a generated data set: seed, configs, column statistics,
+/// per-pipe reversal fractions and flow ranges, valve saturation, pump head, unmet heat.
+pub(crate) fn meta_json(
+    network: &Network,
+    ds: &Dataset,
+    network_file: &str,
+    config_file: &str,
+    config: &MprbsConfig,
+    seed: u64,
+) -> serde_json::Value {
+    let stats = csvio::column_stats(ds);
+    let load_ids = network.load_ids();
+    let pipes_json: Vec<serde_json::Value> = network
+        .pipes()
+        .iter()
+        .enumerate()
+        .map(|(k, pipe)| {
+            let [q_lo, q_hi] = ds.pipe_flow_range_kg_s[k];
+            json!({"pipe": k, "from": pipe.from.0, "to": pipe.to.0,
+                "bidirectional": pipe.bidirectional, "reversed_fraction": ds.reversed_fraction[k],
+                "flow_min_kg_s": q_lo, "flow_max_kg_s": q_hi, "max_abs_dp_pa": ds.pipe_max_dp_pa[k]})
+        })
+        .collect();
     let columns: serde_json::Map<String, serde_json::Value> = stats
         .iter()
         .map(|(name, [mean, std, min, max])| {
             (name.clone(), json!({"mean": mean, "std": std, "min": min, "max": max}))
         })
         .collect();
-    let meta = json!({
+    json!({
         "format": "dhs-sim-mprbs/1",
         "network": network.name(),
-        "network_file": args.network.display().to_string(),
-        "config_file": args.config.as_ref().map_or_else(
-            || "configs/data/aroma_mprbs.toml".to_string(),
-            |p| p.display().to_string(),
-        ),
-        "seed": args.seed,
+        "network_file": network_file,
+        "config_file": config_file,
+        "seed": seed,
         "samples": ds.n_rows(),
         "config": config,
         "columns": columns,
@@ -156,12 +194,5 @@ pub(crate) fn run(args: GenerateDataArgs) -> anyhow::Result<()> {
         "internal_steps": ds.internal_steps,
         "simulated_s": ds.simulated_s,
         "hydraulics_converged": ds.hydraulics_converged,
-    });
-    let csv = csvio::format_dataset(&ds);
-    let meta_text = serde_json::to_string_pretty(&meta)? + "\n";
-    csvio::write_atomic(&args.out, csv.as_bytes())?;
-    let meta_file = meta_path(&args.out);
-    csvio::write_atomic(&meta_file, meta_text.as_bytes())?;
-    println!("wrote {} and {}", args.out.display(), meta_file.display());
-    Ok(())
+    })
 }

@@ -21,7 +21,10 @@ use anyhow::Context;
 use dhs_graph::{Network, OrientedGraph, ReducedGraph};
 use serde_json::json;
 
+use crate::figures::{Panel, Series, timeseries_svg};
 use crate::fsutil::{read_text, write_atomic};
+use crate::generate_data::{meta_json, read_mprbs_config};
+use dhs_sim::{Dataset, MprbsConfig, generate_mprbs};
 use manifest::{Host, Manifest, UnitRecord, git_state};
 use store::{KeyHasher, Unit, hash_hex, run_unit};
 
@@ -45,11 +48,16 @@ pub(crate) struct ReproduceArgs {
 /// The budgets of one profile.
 struct Profile {
     name: &'static str,
+    /// Samples of the full identification data set (the paper: 15690).
+    data_samples: usize,
+    /// Seed of the MPRBS data set.
+    data_seed: u64,
 }
 
 impl Profile {
     fn new(quick: bool) -> Profile {
-        Profile { name: if quick { "quick" } else { "full" } }
+        // Simulating the data costs seconds, so both profiles use the paper's data set.
+        Profile { name: if quick { "quick" } else { "full" }, data_samples: 15690, data_seed: 1 }
     }
 
     fn key(&self) -> KeyHasher {
@@ -64,9 +72,15 @@ struct Inputs {
     network_path: &'static str,
     network_text: String,
     network: Network,
+    mprbs_path: &'static str,
+    mprbs_text: String,
+    mprbs: MprbsConfig,
 }
 
 const NETWORK_PATH: &str = "configs/aroma.toml";
+const MPRBS_PATH: &str = "configs/data/aroma_mprbs.toml";
+/// The committed data set of `cargo xtask generate-data --samples 15690 --seed 1`.
+const COMMITTED_DATA: &str = "datasets/aroma/mprbs.csv";
 
 /// What one run collects for the manifest and the results document.
 struct Run {
@@ -113,13 +127,24 @@ pub(crate) fn run(args: ReproduceArgs) -> anyhow::Result<()> {
 
     let network_text = read_text(Path::new(NETWORK_PATH))?;
     let network = Network::from_toml_str(&network_text).with_context(|| NETWORK_PATH)?;
-    let inputs = Inputs { network_path: NETWORK_PATH, network_text, network };
+    let mprbs_text = read_text(Path::new(MPRBS_PATH))?;
+    let mprbs = read_mprbs_config(Path::new(MPRBS_PATH))?;
+    let inputs = Inputs {
+        network_path: NETWORK_PATH,
+        network_text,
+        network,
+        mprbs_path: MPRBS_PATH,
+        mprbs_text,
+        mprbs,
+    };
     let mut run = Run { out: out.clone(), force: args.force, units: Vec::new() };
 
     let network_unit = stage_network(&mut run, &profile, &inputs, &args.docs)?;
+    let data_unit = stage_data(&mut run, &profile, &inputs, &args.docs)?;
 
     let mut config_hashes = BTreeMap::new();
     config_hashes.insert(inputs.network_path.to_string(), hash_hex(inputs.network_text.as_bytes()));
+    config_hashes.insert(inputs.mprbs_path.to_string(), hash_hex(inputs.mprbs_text.as_bytes()));
     let (git_revision, git_dirty) = git_state();
     let manifest = Manifest {
         format: "dhs-reproduce/1",
@@ -128,14 +153,14 @@ pub(crate) fn run(args: ReproduceArgs) -> anyhow::Result<()> {
         git_dirty,
         host: Host::current(),
         config_hashes,
-        seeds: Vec::new(),
+        seeds: vec![profile.data_seed],
         units: run.units,
         total_seconds: started.elapsed().as_secs_f64(),
     };
     let manifest_json = serde_json::to_string_pretty(&manifest)?;
     write_atomic(&out.join("manifest.json"), manifest_json.as_bytes())?;
 
-    let doc = results_md(&profile, &out, &manifest, &network_unit.summary);
+    let doc = results_md(&profile, &out, &manifest, &network_unit.summary, &data_unit.summary);
     write_atomic(&args.docs.join("results.md"), doc.as_bytes())?;
     eprintln!(
         "reproduce-paper: wrote {} and {} in {:.1} s",
@@ -189,6 +214,118 @@ fn stage_network(
     Ok(unit)
 }
 
+/// Stage 2: the MPRBS identification data set (paper `sec:results`, data collection), its
+/// first half, their metadata and a figure of the inputs and outputs.
+fn stage_data(
+    run: &mut Run,
+    profile: &Profile,
+    inputs: &Inputs,
+    docs: &Path,
+) -> anyhow::Result<Unit> {
+    let key = profile
+        .key()
+        .str("data/2")
+        .str(&inputs.network_text)
+        .str(&inputs.mprbs_text)
+        .str(&profile.data_samples.to_string())
+        .str(&profile.data_seed.to_string())
+        .finish();
+    let net = &inputs.network;
+    let unit = run.unit("data", key, |dir| {
+        let ds = generate_mprbs(net, &inputs.mprbs, profile.data_samples, profile.data_seed)?;
+        let csv = crate::csvio::format_dataset(&ds);
+        write_atomic(&dir.join("mprbs.csv"), csv.as_bytes())?;
+        let half_rows = ds.n_rows() / 2;
+        let half: String = csv.lines().take(half_rows + 1).flat_map(|l| [l, "\n"]).collect();
+        write_atomic(&dir.join("mprbs_half.csv"), half.as_bytes())?;
+        let meta = meta_json(
+            net,
+            &ds,
+            inputs.network_path,
+            inputs.mprbs_path,
+            &inputs.mprbs,
+            profile.data_seed,
+        );
+        write_atomic(
+            &dir.join("mprbs.meta.json"),
+            serde_json::to_string_pretty(&meta)?.as_bytes(),
+        )?;
+        write_atomic(&dir.join("mprbs.svg"), data_figure(&ds, 7.0)?.as_bytes())?;
+        // The committed data set must be this one (same network, config, samples, seed).
+        let committed = std::fs::read_to_string(COMMITTED_DATA).ok();
+        let matches_committed = committed.as_deref().map(|c| c == csv);
+        Ok(json!({
+            "samples": ds.n_rows(),
+            "half_samples": half_rows,
+            "seed": profile.data_seed,
+            "tau_s": inputs.mprbs.sim.tau_s,
+            "columns": meta["columns"],
+            "column_order": ds.columns,
+            "pipes": meta["pipes"],
+            "unmet_kwh": ds.unmet_kwh,
+            "demand_kwh": ds.demand_kwh,
+            "simulated_s": ds.simulated_s,
+            "matches_committed": matches_committed,
+        }))
+    })?;
+    let svg = read_text(&unit.dir.join("mprbs.svg"))?;
+    write_atomic(&docs.join("figures").join("aroma_mprbs.svg"), svg.as_bytes())?;
+    Ok(unit)
+}
+
+/// Inputs and outputs of the first `days` of a data set, one panel per signal family.
+fn data_figure(ds: &Dataset, days: f64) -> anyhow::Result<String> {
+    let col = |name: &str| ds.columns.iter().position(|c| c == name);
+    let width = ds.columns.len();
+    let t_idx = col("time_s").context("data set has no time_s column")?;
+    let rows = (0..ds.n_rows())
+        .take_while(|&r| ds.values[r * width + t_idx] - ds.values[t_idx] <= days * 86400.0);
+    let rows: Vec<usize> = rows.collect();
+    let series = |prefix: &str, exact: bool| -> Vec<Series> {
+        ds.columns
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| if exact { c.as_str() == prefix } else { c.starts_with(prefix) })
+            .map(|(j, c)| Series {
+                name: c.clone(),
+                points: rows
+                    .iter()
+                    .map(|&r| {
+                        let t = (ds.values[r * width + t_idx] - ds.values[t_idx]) / 3600.0;
+                        (t, ds.values[r * width + j])
+                    })
+                    .collect(),
+                bound: false,
+            })
+            .collect()
+    };
+    let panel = |title: &str, y: &str, series: Vec<Series>| Panel {
+        title: title.to_string(),
+        x_label: "time [h]".to_string(),
+        y_label: y.to_string(),
+        series,
+    };
+    let mut temps = series("T0s", true);
+    temps.extend(series("Ts_", false));
+    let mut ret = series("T0r", true);
+    ret.extend(series("Tc_", false));
+    let mut flows = series("q0", true);
+    flows.extend(series("qc_", false));
+    timeseries_svg(&[
+        panel(
+            "inputs: demands P_i",
+            "kW",
+            series("P_", false)
+                .into_iter()
+                .filter(|s| s.name != "P0" && s.name != "P_loss")
+                .collect(),
+        ),
+        panel("input T0s and load supply temperatures Ts_i", "°C", temps),
+        panel("return T0r and load outlet temperatures Tc_i", "°C", ret),
+        panel("station flow q0 and load flows qc_i", "kg/s", flows),
+    ])
+}
+
 /// The paper's reduced graph of AROMA (Figure `fig:pbrnntot`(a)).
 const PAPER_REDUCED_EDGES: [[u32; 2]; 7] = [[0, 1], [0, 2], [1, 3], [2, 4], [2, 5], [3, 4], [3, 5]];
 
@@ -197,6 +334,7 @@ fn results_md(
     out: &Path,
     manifest: &Manifest,
     network: &serde_json::Value,
+    data: &serde_json::Value,
 ) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "# Results: the paper's experiments reproduced\n");
@@ -249,16 +387,74 @@ fn results_md(
             "The reduced graph differs from the paper's: check `configs/aroma.toml`."
         }
     );
+    data_section(&mut s, data);
     let _ = writeln!(s, "## Stages not yet reproduced\n");
     let _ = writeln!(
         s,
-        "The identification data sets (stage 2), the identification grid (stage 3), the control \
-         day (stage 4) and the speed figures (stage 5) are added to this command as their \
-         layers land; until then this document shows only what was actually computed.\n"
+        "The identification grid (stage 3), the control day (stage 4) and the speed figures \
+         (stage 5) are added to this command as their layers land; until then this document \
+         shows only what was actually computed.\n"
     );
     let _ = writeln!(s, "## Timings\n\n| unit | cached | seconds |\n|---|---|---|");
     for unit in &manifest.units {
         let _ = writeln!(s, "| {} | {} | {:.2} |", unit.unit, unit.cached, unit.seconds);
     }
     s
+}
+
+fn data_section(s: &mut String, data: &serde_json::Value) {
+    let _ = writeln!(s, "## 2. The identification data sets\n");
+    let _ = writeln!(
+        s,
+        "MPRBS on T0s and on every load demand, simulated by `dhs-sim` on `configs/aroma.toml` \
+         with `configs/data/aroma_mprbs.toml` (seed {}): {} samples of {} s (paper: 15690 of \
+         5 min), and the first half ({} samples, paper: 7845). The paper's data came from a \
+         Modelica simulator; ours from our own finite-volume plant, so values differ while the \
+         experiment is the same.{}\n",
+        data["seed"],
+        data["samples"],
+        data["tau_s"],
+        data["half_samples"],
+        match data["matches_committed"].as_bool() {
+            Some(true) => " It is byte-identical to the committed `datasets/aroma/mprbs.csv`.",
+            Some(false) =>
+                " It differs from the committed `datasets/aroma/mprbs.csv`: regenerate it.",
+            None => "",
+        }
+    );
+    let _ = writeln!(s, "| column | mean | std | min | max |\n|---|---|---|---|---|");
+    let order = data["column_order"].as_array().into_iter().flatten().filter_map(|n| n.as_str());
+    for name in order.filter(|&n| n != "time_s") {
+        {
+            let c = &data["columns"][name];
+            let f = |k: &str| c[k].as_f64().unwrap_or(f64::NAN);
+            let _ = writeln!(
+                s,
+                "| {name} | {:.3} | {:.3} | {:.3} | {:.3} |",
+                f("mean"),
+                f("std"),
+                f("min"),
+                f("max")
+            );
+        }
+    }
+    let _ = writeln!(s, "\n| pipe | bidirectional | reversed fraction |\n|---|---|---|");
+    for pipe in data["pipes"].as_array().into_iter().flatten() {
+        let _ = writeln!(
+            s,
+            "| {} -> {} | {} | {:.4} |",
+            pipe["from"],
+            pipe["to"],
+            pipe["bidirectional"],
+            pipe["reversed_fraction"].as_f64().unwrap_or(f64::NAN)
+        );
+    }
+    let unmet = data["unmet_kwh"].as_f64().unwrap_or(f64::NAN);
+    let demand = data["demand_kwh"].as_f64().unwrap_or(f64::NAN);
+    let _ = writeln!(
+        s,
+        "\nUnmet heat (valve saturation): {:.3} % of the demand.\n\n\
+         ![MPRBS inputs and outputs, first week](figures/aroma_mprbs.svg)\n",
+        100.0 * unmet / demand
+    );
 }
