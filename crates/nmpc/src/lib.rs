@@ -1,6 +1,22 @@
-//! `nmpc`: the economic nonlinear model predictive controller of the paper (`sec:MPC`, `eq:mpc`).
-//!
-//! It will hold (issue "nmpc"): a multiple-shooting SQP over any `rnn_core::SequenceModel`,
-//! with input blocking, soft output bounds through slacks, hard input and rate bounds,
-//! condensing to the blocked inputs and QPs solved by clarabel. It never depends on the
-//! simulator: closed loops are assembled in `xtask` and the top-level `tests/`.
+//! `nmpc`: economic NMPC (placeholder doc, replaced below).
+
+mod blocking;
+mod condense;
+mod config;
+mod controller;
+mod error;
+mod problem;
+mod qp;
+mod sqp;
+
+#[cfg(test)]
+mod tests;
+
+#[cfg(any(test, feature = "test-support"))]
+pub mod test_support;
+
+pub use config::{NmpcConfig, SignalMap, SqpSettings};
+pub use controller::{Controller, Fallback, SolveReport};
+pub use error::NmpcError;
+pub use problem::{ObjectiveParts, SolveInput};
+pub use sqp::{KktResidual, PhaseTimings, SolveStatus};

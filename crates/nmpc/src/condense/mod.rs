@@ -1,0 +1,277 @@
+//! Condensing: the multiple-shooting QP of one SQP iteration reduced to the blocked inputs
+//! plus slacks, by the forward sensitivity recursion over the step Jacobians.
+//!
+//! Linearised at the iterate (v, x_1..x_N) with defects d_k = f(x_k, u_k) − x_{k+1}
+//! (x_0 fixed, Δx_0 = 0), the shooting constraints read
+//!
+//! ```text
+//! Δx_{k+1} = A_k Δx_k + b_k Δv_{j(k)} + d_k,      j(k) = ⌊k / N_b⌋,
+//! ```
+//!
+//! with b_k the T0s column of B_k. Hence Δx_k = g_k + G_k Δv with
+//! `[g | G]_{k+1} = A_k [g | G]_k + [d_k | b_k e_{j(k)}ᵀ]`, `[g | G]_0 = 0`; G_k has nonzeros
+//! only in the columns of the blocks before step k, which the product skips. The selected
+//! outputs follow as Δy_k = C_k Δx_k + D_k e_T0s Δv_{j(k)}, so every signal of step k is affine in
+//! Δv: σ(Δv) ≈ σ_0 + σ_m + σ_g Δv, where σ_0 is its value at the iterate and σ_m the effect
+//! of closing the defects. P0 = c_w q0 (T0s − T0r) is linearised the same way (its gradient
+//! from the product rule).
+//!
+//! The QP's objective is the Gauss-Newton model of the quadratic terms plus the linearised
+//! economic term: `Σ_k w_k (P0_0 + P0_m + P0_g Δv)` (w_k = c_el τs / (3600 η) €/MW), the terminal
+//! `c_t Σ_i (Ts_i,0 + Ts_i,m + Ts_i,g Δv − T*)²` expanded exactly (Ts is affine in Δv in the
+//! model, so GN is exact for it), the slack penalties `w1 s + w2 s²` exactly, and the step
+//! regulariser ½ ρ ‖Δv‖². The bilinear economic term contributes no curvature: its exact Hessian
+//! is indefinite (c_w q0 (T0s − T0r) has cross terms ∂q0 ∂(T0s − T0r) of both signs) and the
+//! model's second derivatives are not available, so it is kept linear and the Hessian stays
+//! positive semidefinite (positive definite with ρ > 0 and the quadratic slack weights).
+
+#[cfg(test)]
+mod tests;
+
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, Par};
+use rnn_core::StepJacobians;
+
+use crate::blocking::Blocking;
+use crate::config::{NmpcConfig, SignalMap};
+use crate::problem::{ETA_T0R, ETA_TS, StepData, p0_grad, p0_mw, slack_weights};
+use crate::qp::CondensedQp;
+
+/// The linearisation of the shooting problem at one iterate (filled by the SQP).
+#[derive(Debug, Clone)]
+pub(crate) struct Linearisation {
+    /// Step Jacobians A, B, C, D at (x_k, u_k), k = 0..N−1.
+    pub(crate) jac: Vec<StepJacobians>,
+    /// Defects d_k = f(x_k, u_k) − x_{k+1}, row-major N × n_x.
+    pub(crate) defect: Vec<f64>,
+    /// η_k = [T0s, T0r, q0, Ts_1..] at the iterate, row-major N × (3 + n).
+    pub(crate) eta: Vec<f64>,
+}
+
+/// Scratch and results of condensing.
+#[derive(Debug, Clone)]
+pub(crate) struct Condenser {
+    /// [g | G]_k, n_x × (1 + n_b), and its successor.
+    gg: Mat<f64>,
+    gg_next: Mat<f64>,
+    /// Selected rows of C_k: [T0r, q0, Ts_1..], (2 + n) × n_x.
+    c_sel: Mat<f64>,
+    /// C_sel [g | G]_k, (2 + n) × (1 + n_b).
+    y_sens: Mat<f64>,
+    /// σ sensitivities, row-major N × (2 + n) × (1 + n_b): column 0 is σ_m, columns 1.. σ_g.
+    pub(crate) sig: Vec<f64>,
+    /// σ_0 at the iterate, row-major N × (2 + n).
+    pub(crate) sig0: Vec<f64>,
+}
+
+impl Condenser {
+    pub(crate) fn new(n_x: usize, n_blocks: usize, n_loads: usize, n_steps: usize) -> Condenser {
+        let n_sel = 2 + n_loads;
+        Condenser {
+            gg: Mat::zeros(n_x, 1 + n_blocks),
+            gg_next: Mat::zeros(n_x, 1 + n_blocks),
+            c_sel: Mat::zeros(n_sel, n_x),
+            y_sens: Mat::zeros(n_sel, 1 + n_blocks),
+            sig: vec![0.0; n_steps * n_sel * (1 + n_blocks)],
+            sig0: vec![0.0; n_steps * n_sel],
+        }
+    }
+
+    /// The sensitivity recursion: fills `sig` and `sig0` from the linearisation.
+    pub(crate) fn sensitivities(&mut self, cfg: &NmpcConfig, map: &SignalMap, lin: &Linearisation) {
+        let n = map.n_loads();
+        let n_sel = 2 + n;
+        let ne = 3 + n;
+        let nb = cfg.n_blocks();
+        let ncol = 1 + nb;
+        let n_x = self.gg.nrows();
+        let blocking = Blocking { n_steps: cfg.horizon_steps, block_steps: cfg.block_steps };
+        let c_w = cfg.c_w_j_kgk;
+        self.gg.fill(0.0);
+        for k in 0..cfg.horizon_steps {
+            let j = blocking.block_of(k);
+            // active columns of [g | G]_k: g and the blocks of steps 0..k-1
+            let active = if k == 0 { 1 } else { 2 + blocking.block_of(k - 1) };
+            let jac = &lin.jac[k];
+            for (r, &row) in std::iter::once(&map.y_t0r).chain(std::iter::once(&map.y_q0)).chain(map.y_ts.iter()).enumerate()
+            {
+                for c in 0..n_x {
+                    self.c_sel[(r, c)] = jac.c[(row, c)];
+                }
+            }
+            self.y_sens.fill(0.0);
+            matmul(
+                self.y_sens.as_mut().subcols_mut(0, active),
+                Accum::Replace,
+                self.c_sel.as_ref(),
+                self.gg.as_ref().subcols(0, active),
+                1.0,
+                Par::Seq,
+            );
+            for (r, &row) in std::iter::once(&map.y_t0r).chain(std::iter::once(&map.y_q0)).chain(map.y_ts.iter()).enumerate()
+            {
+                self.y_sens[(r, 1 + j)] += jac.d[(row, map.u_t0s)];
+            }
+            // σ = [T0r, P0, Ts_i]: rows of y_sens (T0r = 0, q0 = 1, Ts_i = 2 + i) and P0 by the
+            // product rule: ∂P0 = p_T0s ∂T0s + p_T0r ∂T0r + p_q0 ∂q0, with ∂T0s = e_j.
+            let eta = &lin.eta[k * ne..(k + 1) * ne];
+            let pg = p0_grad(c_w, eta);
+            let sig = &mut self.sig[k * n_sel * ncol..(k + 1) * n_sel * ncol];
+            for c in 0..ncol {
+                let t0r = self.y_sens[(0, c)];
+                let q0 = self.y_sens[(1, c)];
+                sig[c] = t0r;
+                sig[ncol + c] = pg[1] * t0r + pg[2] * q0;
+                for i in 0..n {
+                    sig[(2 + i) * ncol + c] = self.y_sens[(2 + i, c)];
+                }
+            }
+            sig[ncol + 1 + j] += pg[0];
+            let sig0 = &mut self.sig0[k * n_sel..(k + 1) * n_sel];
+            sig0[0] = eta[ETA_T0R];
+            sig0[1] = p0_mw(c_w, eta);
+            for i in 0..n {
+                sig0[2 + i] = eta[ETA_TS + i];
+            }
+            // [g | G]_{k+1} = A_k [g | G]_k + [d_k | b_k e_jᵀ]
+            self.gg_next.fill(0.0);
+            matmul(
+                self.gg_next.as_mut().subcols_mut(0, active),
+                Accum::Replace,
+                jac.a.as_ref(),
+                self.gg.as_ref().subcols(0, active),
+                1.0,
+                Par::Seq,
+            );
+            let d = &lin.defect[k * n_x..(k + 1) * n_x];
+            for r in 0..n_x {
+                self.gg_next[(r, 0)] += d[r];
+                self.gg_next[(r, 1 + j)] += jac.b[(r, map.u_t0s)];
+            }
+            std::mem::swap(&mut self.gg, &mut self.gg_next);
+        }
+    }
+}
+
+/// Fills the condensed QP's values from the sensitivities.
+///
+/// `v` are the current block values, `last_t0s` the last applied input, `reg` the step
+/// regulariser ρ (€/K²).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn assemble(
+    cfg: &NmpcConfig,
+    steps: &StepData,
+    cond: &Condenser,
+    v: &[f64],
+    last_t0s: f64,
+    reg: f64,
+    qp: &mut CondensedQp,
+) {
+    let layout = qp.layout;
+    let nb = layout.n_blocks;
+    let n = layout.n_loads;
+    let n_sel = 2 + n;
+    let ncol = 1 + nb;
+    let nsr = layout.soft_rows_per_step();
+    let nss = layout.slacks_per_step();
+    let n_steps = layout.n_steps;
+    qp.p_nz.fill(0.0);
+    qp.q.fill(0.0);
+    qp.constant = 0.0;
+    // Economic term (linear).
+    for k in 0..n_steps {
+        let sig = &cond.sig[k * n_sel * ncol..(k + 1) * n_sel * ncol];
+        let w = steps.w_eco[k];
+        qp.constant += w * (cond.sig0[k * n_sel + 1] + sig[ncol]);
+        for j in 0..nb {
+            qp.q[j] += w * sig[ncol + 1 + j];
+        }
+    }
+    // Terminal term, exact in the affine Ts model: c_t Σ (r0 + g Δv)².
+    let k = n_steps - 1;
+    let sig = &cond.sig[k * n_sel * ncol..(k + 1) * n_sel * ncol];
+    let ct = cfg.terminal_weight_eur_per_k2;
+    for i in 0..n {
+        let row = &sig[(2 + i) * ncol..(3 + i) * ncol];
+        let r0 = cond.sig0[k * n_sel + 2 + i] + row[0] - cfg.t_star_c;
+        qp.constant += ct * r0 * r0;
+        for jj in 0..nb {
+            qp.q[jj] += 2.0 * ct * r0 * row[1 + jj];
+            for ii in 0..=jj {
+                let idx = qp.p_vv_index(ii, jj);
+                qp.p_nz[idx] += 2.0 * ct * row[1 + ii] * row[1 + jj];
+            }
+        }
+    }
+    for j in 0..nb {
+        let idx = qp.p_vv_index(j, j);
+        qp.p_nz[idx] += reg;
+    }
+    // Slack penalties: w1 s + w2 s² = ½ (2 w2) s² + w1 s.
+    let p_slack0 = qp.p_colptr[nb];
+    for k in 0..n_steps {
+        for t in 0..nss {
+            let (w1, w2) = slack_weights(cfg, t);
+            let col = nb + k * nss + t;
+            qp.q[col] = w1;
+            qp.p_nz[p_slack0 + (col - nb)] = 2.0 * w2;
+        }
+    }
+    // A values, column by column in the pattern's order.
+    let mut idx = 0;
+    for j in 0..nb {
+        qp.a_nz[idx] = 1.0;
+        qp.a_nz[idx + 1] = -1.0;
+        qp.a_nz[idx + 2] = 1.0;
+        qp.a_nz[idx + 3] = -1.0;
+        idx += 4;
+        if j + 1 < nb {
+            qp.a_nz[idx] = -1.0;
+            qp.a_nz[idx + 1] = 1.0;
+            idx += 2;
+        }
+        for k in j * layout.block_steps..n_steps {
+            let sig = &cond.sig[k * n_sel * ncol..(k + 1) * n_sel * ncol];
+            for r in 0..nsr {
+                let (s, lower) = layout.signal_of_soft_row(r);
+                let g = sig[s * ncol + 1 + j];
+                qp.a_nz[idx] = if lower { -g } else { g };
+                idx += 1;
+            }
+        }
+    }
+    for a in &mut qp.a_nz[idx..] {
+        *a = -1.0;
+    }
+    // b.
+    let rate = cfg.dt0s_max_k;
+    for j in 0..nb {
+        qp.b[2 * j] = cfg.t0s_max_c - v[j];
+        qp.b[2 * j + 1] = v[j] - cfg.t0s_min_c;
+        let prev = if j == 0 { last_t0s } else { v[j - 1] };
+        qp.b[2 * nb + 2 * j] = rate - (v[j] - prev);
+        qp.b[2 * nb + 2 * j + 1] = rate + (v[j] - prev);
+    }
+    for k in 0..n_steps {
+        let sig = &cond.sig[k * n_sel * ncol..(k + 1) * n_sel * ncol];
+        for r in 0..nsr {
+            let (s, lower) = layout.signal_of_soft_row(r);
+            let lin = cond.sig0[k * n_sel + s] + sig[s * ncol];
+            let (lo, hi) = soft_bounds(cfg, steps.ts_lo[k], s);
+            qp.b[layout.soft_row0() + k * nsr + r] = if lower { lin - lo } else { hi - lin };
+        }
+    }
+    let sign0 = layout.sign_row0();
+    for b in &mut qp.b[sign0..] {
+        *b = 0.0;
+    }
+}
+
+/// Bounds of soft signal s (σ = [T0r, P0 (MW), Ts_1..]).
+pub(crate) fn soft_bounds(cfg: &NmpcConfig, ts_lo: f64, s: usize) -> (f64, f64) {
+    match s {
+        0 => (cfg.t0r_min_c, cfg.t0r_max_c),
+        1 => (cfg.p0_min_kw * 1e-3, cfg.p0_max_kw * 1e-3),
+        _ => (ts_lo, cfg.ts_max_c),
+    }
+}

@@ -1,0 +1,368 @@
+//! The optimal-control problem's parameters ([`NmpcConfig`], [`SqpSettings`]) and the map from
+//! the model's input/output vectors to the physical signals the problem uses ([`SignalMap`]).
+
+use serde::Deserialize;
+
+use crate::error::NmpcError;
+
+/// Parameters of the economic NMPC problem (`eq:mpc`) and of its solver.
+///
+/// Every default is the paper's value (Table `tab:NMPC_param`, issue 6). Units: °C, K, kW, s, €.
+/// Deserialised by `xtask` from `configs/control/*.toml`; missing fields take their defaults.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct NmpcConfig {
+    /// Prediction horizon N in steps. Default 72 (6 h at τs = 300 s).
+    pub horizon_steps: usize,
+    /// Input-blocking length N_b in steps: T0s is constant on each block of N_b steps
+    /// (`eq:blocking`, blocks counted from the first step of the horizon; the last block is
+    /// shorter when N_b does not divide N). Default 6, giving 12 free values of T0s.
+    pub block_steps: usize,
+    /// Sampling period τs in s. Default 300.
+    pub tau_s: f64,
+    /// Heating-station efficiency η (heat-pump COP, thermal over electric power), dimensionless.
+    /// Default 2.5.
+    pub eta: f64,
+    /// Specific heat of water c_w in J/(kg K), used in P0 = c_w q0 (T0s − T0r). Default 4186.
+    pub c_w_j_kgk: f64,
+    /// Terminal weight c_t in €/K² on Σ_i (Ts_i(N) − T*)². Default 10.
+    pub terminal_weight_eur_per_k2: f64,
+    /// Terminal reference T* of the load supply temperatures in °C. Default 75.
+    pub t_star_c: f64,
+    /// Hard lower bound of the station supply temperature T0s in °C. Default 65.
+    pub t0s_min_c: f64,
+    /// Hard upper bound of T0s in °C. Default 85.
+    pub t0s_max_c: f64,
+    /// Hard bound on |ΔT0s| in K between consecutive blocks and between the last applied input
+    /// and the first block. Default 5.
+    pub dt0s_max_k: f64,
+    /// Soft lower bound of the return temperature T0r in °C. Default 40.
+    pub t0r_min_c: f64,
+    /// Soft upper bound of T0r in °C. Default 70.
+    pub t0r_max_c: f64,
+    /// Soft lower bound of the station heat power P0 in kW. Default 100 (0.1 MW).
+    pub p0_min_kw: f64,
+    /// Soft upper bound of P0 in kW. Default 10000 (10 MW).
+    pub p0_max_kw: f64,
+    /// Soft upper bound of every load supply temperature Ts_i in °C. Default 85.
+    pub ts_max_c: f64,
+    /// Soft lower bound of Ts_i in °C during the day steps. Default 70.
+    pub ts_min_day_c: f64,
+    /// Soft lower bound of Ts_i in °C outside the day steps. Default 65.
+    pub ts_min_night_c: f64,
+    /// First step of the day (0-based, inclusive) with the day bound. Default 84 (07:00).
+    pub day_first_step: usize,
+    /// Last step of the day (inclusive) with the day bound. Default 228 (19:00).
+    pub day_last_step: usize,
+    /// Steps per day: the step-of-day of horizon step k is (day_step + k) mod this. Default 288.
+    pub steps_per_day: usize,
+    /// Linear penalty of a temperature slack in € per K per step. Default 1000 (the anchor's).
+    pub slack_temp_linear_eur_per_k: f64,
+    /// Quadratic penalty of a temperature slack in € per K² per step. Default 100.
+    pub slack_temp_quadratic_eur_per_k2: f64,
+    /// Linear penalty of a power slack in € per MW per step. Default 1000 (the anchor's).
+    pub slack_power_linear_eur_per_mw: f64,
+    /// Quadratic penalty of a power slack in € per MW² per step. Default 100.
+    pub slack_power_quadratic_eur_per_mw2: f64,
+    /// Rule-based T0s in °C applied when a solve fails and there is no previous plan (clipped to
+    /// the hard bounds and the rate limit from the last applied input); also the cold-start guess.
+    /// Default 75.
+    pub fallback_t0s_c: f64,
+    /// SQP settings.
+    pub sqp: SqpSettings,
+}
+
+impl Default for NmpcConfig {
+    fn default() -> NmpcConfig {
+        NmpcConfig {
+            horizon_steps: 72,
+            block_steps: 6,
+            tau_s: 300.0,
+            eta: 2.5,
+            c_w_j_kgk: 4186.0,
+            terminal_weight_eur_per_k2: 10.0,
+            t_star_c: 75.0,
+            t0s_min_c: 65.0,
+            t0s_max_c: 85.0,
+            dt0s_max_k: 5.0,
+            t0r_min_c: 40.0,
+            t0r_max_c: 70.0,
+            p0_min_kw: 100.0,
+            p0_max_kw: 10_000.0,
+            ts_max_c: 85.0,
+            ts_min_day_c: 70.0,
+            ts_min_night_c: 65.0,
+            day_first_step: 84,
+            day_last_step: 228,
+            steps_per_day: 288,
+            slack_temp_linear_eur_per_k: 1000.0,
+            slack_temp_quadratic_eur_per_k2: 100.0,
+            slack_power_linear_eur_per_mw: 1000.0,
+            slack_power_quadratic_eur_per_mw2: 100.0,
+            fallback_t0s_c: 75.0,
+            sqp: SqpSettings::default(),
+        }
+    }
+}
+
+/// Settings of the SQP iteration.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SqpSettings {
+    /// Maximum number of SQP iterations (QP solves) per call. Default 50.
+    pub max_iterations: usize,
+    /// Relative KKT tolerance: converged when the stationarity and complementarity residuals are
+    /// below `kkt_tol · max(1, ‖q‖∞)` (q the QP gradient, €/K) and the defects below `feas_tol`.
+    /// Default 1e-6.
+    pub kkt_tol: f64,
+    /// Tolerance on the multiple-shooting defects ‖x(k+1) − f(x(k), u(k))‖∞, in state units.
+    /// Default 1e-6.
+    pub feas_tol: f64,
+    /// Wall-clock budget of one solve in s; exceeded means status `TimeBudget` and the fallback
+    /// input. Default 30.
+    pub time_budget_s: f64,
+    /// Initial and smallest Levenberg regularisation ρ in €/K² added to the QP Hessian of the
+    /// blocked inputs (a step regulariser: it does not move the fixed point). Default 1e-3.
+    pub hessian_reg_min: f64,
+    /// Largest regularisation in €/K². Default 1e4.
+    pub hessian_reg_max: f64,
+    /// Armijo constant σ of the merit line search. Default 1e-4.
+    pub armijo: f64,
+    /// Backtracking factor of the line search. Default 0.5.
+    pub backtrack: f64,
+    /// Smallest step length before the line search gives up. Default 1e-6.
+    pub min_step: f64,
+}
+
+impl Default for SqpSettings {
+    fn default() -> SqpSettings {
+        SqpSettings {
+            max_iterations: 50,
+            kkt_tol: 1e-6,
+            feas_tol: 1e-6,
+            time_budget_s: 30.0,
+            hessian_reg_min: 1e-3,
+            hessian_reg_max: 1e4,
+            armijo: 1e-4,
+            backtrack: 0.5,
+            min_step: 1e-6,
+        }
+    }
+}
+
+fn positive(field: &'static str, value: f64) -> Result<(), NmpcError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(NmpcError::InvalidConfig { field, reason: format!("must be finite and > 0, got {value}") })
+    }
+}
+
+fn non_negative(field: &'static str, value: f64) -> Result<(), NmpcError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(NmpcError::InvalidConfig { field, reason: format!("must be finite and >= 0, got {value}") })
+    }
+}
+
+fn ordered(field: &'static str, lo: f64, hi: f64) -> Result<(), NmpcError> {
+    if lo.is_finite() && hi.is_finite() && lo <= hi {
+        Ok(())
+    } else {
+        Err(NmpcError::InvalidConfig { field, reason: format!("needs finite min <= max, got [{lo}, {hi}]") })
+    }
+}
+
+impl NmpcConfig {
+    /// Checks every field; the error names the first offending one.
+    pub fn validate(&self) -> Result<(), NmpcError> {
+        if self.horizon_steps == 0 {
+            return Err(NmpcError::InvalidConfig { field: "horizon_steps", reason: "must be >= 1".into() });
+        }
+        if self.block_steps == 0 || self.block_steps > self.horizon_steps {
+            return Err(NmpcError::InvalidConfig {
+                field: "block_steps",
+                reason: format!("must be in 1..={}, got {}", self.horizon_steps, self.block_steps),
+            });
+        }
+        positive("tau_s", self.tau_s)?;
+        positive("eta", self.eta)?;
+        positive("c_w_j_kgk", self.c_w_j_kgk)?;
+        non_negative("terminal_weight_eur_per_k2", self.terminal_weight_eur_per_k2)?;
+        if !self.t_star_c.is_finite() {
+            return Err(NmpcError::InvalidConfig { field: "t_star_c", reason: "must be finite".into() });
+        }
+        ordered("t0s_min_c/t0s_max_c", self.t0s_min_c, self.t0s_max_c)?;
+        positive("dt0s_max_k", self.dt0s_max_k)?;
+        ordered("t0r_min_c/t0r_max_c", self.t0r_min_c, self.t0r_max_c)?;
+        ordered("p0_min_kw/p0_max_kw", self.p0_min_kw, self.p0_max_kw)?;
+        ordered("ts_min_day_c/ts_max_c", self.ts_min_day_c, self.ts_max_c)?;
+        ordered("ts_min_night_c/ts_max_c", self.ts_min_night_c, self.ts_max_c)?;
+        if self.steps_per_day == 0 {
+            return Err(NmpcError::InvalidConfig { field: "steps_per_day", reason: "must be >= 1".into() });
+        }
+        if self.day_first_step > self.day_last_step || self.day_last_step >= self.steps_per_day {
+            return Err(NmpcError::InvalidConfig {
+                field: "day_first_step/day_last_step",
+                reason: format!(
+                    "needs first <= last < steps_per_day = {}, got {}..={}",
+                    self.steps_per_day, self.day_first_step, self.day_last_step
+                ),
+            });
+        }
+        non_negative("slack_temp_linear_eur_per_k", self.slack_temp_linear_eur_per_k)?;
+        positive("slack_temp_quadratic_eur_per_k2", self.slack_temp_quadratic_eur_per_k2)?;
+        non_negative("slack_power_linear_eur_per_mw", self.slack_power_linear_eur_per_mw)?;
+        positive("slack_power_quadratic_eur_per_mw2", self.slack_power_quadratic_eur_per_mw2)?;
+        if !self.fallback_t0s_c.is_finite() {
+            return Err(NmpcError::InvalidConfig { field: "fallback_t0s_c", reason: "must be finite".into() });
+        }
+        let s = &self.sqp;
+        if s.max_iterations == 0 {
+            return Err(NmpcError::InvalidConfig { field: "sqp.max_iterations", reason: "must be >= 1".into() });
+        }
+        positive("sqp.kkt_tol", s.kkt_tol)?;
+        positive("sqp.feas_tol", s.feas_tol)?;
+        non_negative("sqp.time_budget_s", s.time_budget_s)?;
+        positive("sqp.hessian_reg_min", s.hessian_reg_min)?;
+        ordered("sqp.hessian_reg_min/sqp.hessian_reg_max", s.hessian_reg_min, s.hessian_reg_max)?;
+        if !(s.armijo > 0.0 && s.armijo < 0.5) {
+            return Err(NmpcError::InvalidConfig {
+                field: "sqp.armijo",
+                reason: format!("must be in (0, 0.5), got {}", s.armijo),
+            });
+        }
+        if !(s.backtrack > 0.0 && s.backtrack < 1.0) {
+            return Err(NmpcError::InvalidConfig {
+                field: "sqp.backtrack",
+                reason: format!("must be in (0, 1), got {}", s.backtrack),
+            });
+        }
+        if !(s.min_step > 0.0 && s.min_step < 1.0) {
+            return Err(NmpcError::InvalidConfig {
+                field: "sqp.min_step",
+                reason: format!("must be in (0, 1), got {}", s.min_step),
+            });
+        }
+        Ok(())
+    }
+
+    /// Number of blocks (free values of T0s): ⌈N / N_b⌉.
+    pub fn n_blocks(&self) -> usize {
+        self.horizon_steps.div_ceil(self.block_steps)
+    }
+
+    /// Soft lower bound of the load supply temperatures at a step of the day, in °C.
+    pub fn ts_min_at(&self, step_of_day: usize) -> f64 {
+        let s = step_of_day % self.steps_per_day;
+        if (self.day_first_step..=self.day_last_step).contains(&s) {
+            self.ts_min_day_c
+        } else {
+            self.ts_min_night_c
+        }
+    }
+}
+
+/// Where the problem's signals sit in the model's input and output vectors.
+///
+/// Per CONTRACT §5 the model inputs are `[T0s, P_1..P_n]` and the outputs
+/// `[T0r, q0, Ts_1, Tc_1, qc_1, ...]` ([`SignalMap::contract`]); other orders are given as data
+/// (for instance from a model's `model.json` through [`SignalMap::from_names`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SignalMap {
+    /// Index of T0s (°C) in the input vector.
+    pub u_t0s: usize,
+    /// Indices of the load demands P_i (kW) in the input vector; the demand forecast is given
+    /// in this order. Together with `u_t0s` they must cover every input exactly once.
+    pub u_demand: Vec<usize>,
+    /// Index of the return temperature T0r (°C) in the output vector.
+    pub y_t0r: usize,
+    /// Index of the station mass flow q0 (kg/s) in the output vector.
+    pub y_q0: usize,
+    /// Indices of the load supply temperatures Ts_i (°C) in the output vector (any order; the
+    /// bounds and the terminal cost apply to all of them).
+    pub y_ts: Vec<usize>,
+}
+
+impl SignalMap {
+    /// The CONTRACT §5 layout for `n_loads` loads: inputs `[T0s, P_1..P_n]`, outputs
+    /// `[T0r, q0, (Ts_i, Tc_i, qc_i) for each load]`.
+    pub fn contract(n_loads: usize) -> SignalMap {
+        SignalMap {
+            u_t0s: 0,
+            u_demand: (1..=n_loads).collect(),
+            y_t0r: 0,
+            y_q0: 1,
+            y_ts: (0..n_loads).map(|i| 2 + 3 * i).collect(),
+        }
+    }
+
+    /// Builds the map from column names (`model.json` `inputs`/`outputs`): `T0s`, `P_<id>`,
+    /// `T0r`, `q0`, `Ts_<id>`. Demands keep the order of the inputs; every `P_<id>` needs a
+    /// matching `Ts_<id>`.
+    pub fn from_names<S: AsRef<str>>(inputs: &[S], outputs: &[S]) -> Result<SignalMap, NmpcError> {
+        let find = |names: &[S], want: &str| names.iter().position(|n| n.as_ref() == want);
+        let u_t0s = find(inputs, "T0s").ok_or_else(|| NmpcError::MissingSignal { name: "T0s".into() })?;
+        let y_t0r = find(outputs, "T0r").ok_or_else(|| NmpcError::MissingSignal { name: "T0r".into() })?;
+        let y_q0 = find(outputs, "q0").ok_or_else(|| NmpcError::MissingSignal { name: "q0".into() })?;
+        let mut u_demand = Vec::new();
+        let mut y_ts = Vec::new();
+        for (i, name) in inputs.iter().enumerate() {
+            let name = name.as_ref();
+            if i == u_t0s {
+                continue;
+            }
+            let Some(id) = name.strip_prefix("P_") else {
+                return Err(NmpcError::UnknownSignal { name: name.to_string() });
+            };
+            let ts = format!("Ts_{id}");
+            let j = find(outputs, &ts).ok_or(NmpcError::MissingSignal { name: ts })?;
+            u_demand.push(i);
+            y_ts.push(j);
+        }
+        Ok(SignalMap { u_t0s, u_demand, y_t0r, y_q0, y_ts })
+    }
+
+    /// Number of loads n.
+    pub fn n_loads(&self) -> usize {
+        self.u_demand.len()
+    }
+
+    /// Checks the indices against the model dimensions.
+    pub fn validate(&self, n_u: usize, n_y: usize) -> Result<(), NmpcError> {
+        if self.u_demand.len() + 1 != n_u {
+            return Err(NmpcError::DimensionMismatch {
+                what: "model inputs (T0s plus one per demand)",
+                expected: self.u_demand.len() + 1,
+                got: n_u,
+            });
+        }
+        if self.y_ts.len() != self.u_demand.len() {
+            return Err(NmpcError::DimensionMismatch {
+                what: "supply-temperature outputs (one per demand)",
+                expected: self.u_demand.len(),
+                got: self.y_ts.len(),
+            });
+        }
+        let mut seen = vec![false; n_u];
+        for (what, &i) in std::iter::once(("u_t0s", &self.u_t0s)).chain(self.u_demand.iter().map(|i| ("u_demand", i))) {
+            if i >= n_u {
+                return Err(NmpcError::SignalIndex { what, index: i, len: n_u });
+            }
+            if seen[i] {
+                return Err(NmpcError::DuplicateSignal { what, index: i });
+            }
+            seen[i] = true;
+        }
+        for (what, &i) in [("y_t0r", &self.y_t0r), ("y_q0", &self.y_q0)]
+            .into_iter()
+            .chain(self.y_ts.iter().map(|i| ("y_ts", i)))
+        {
+            if i >= n_y {
+                return Err(NmpcError::SignalIndex { what, index: i, len: n_y });
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,461 @@
+//! The SQP iteration over the multiple-shooting variables (v, x_1..x_N) with a workspace
+//! allocated once per horizon.
+//!
+//! One iteration: linearise (model steps with Jacobians at every shooting node), condense
+//! ([`crate::condense`]), solve the QP with clarabel ([`crate::qp`]), test the KKT residual at
+//! the iterate with the QP's multipliers, and take the step (Δv, Δx) with a backtracking line
+//! search on the l1 merit function
+//!
+//! ```text
+//! φ(v, x) = J(v, x) + μ Σ_k ‖f(x_k, u_k) − x_{k+1}‖₁,
+//! ```
+//!
+//! J being the objective with the slacks eliminated (s = max(0, violation), which is the
+//! optimal slack for given outputs). The penalty μ follows Nocedal & Wright (18.36): with
+//! Δm = m(ζ) − J the model change, μ >= Δm / ((1 − ρ) ‖d‖₁), ρ = ½, so the predicted
+//! decrease pred = −Δm + μ ‖d‖₁ is positive; a step is accepted when
+//! φ(w + αΔw) <= φ(w) − σ α pred. The regulariser ρ_H on the Hessian of Δv acts as a
+//! Levenberg trust region: divided by 10 after a full step, multiplied by 10 after a shortened
+//! one, and by 100 when the line search fails (the iteration gives up at `hessian_reg_max`).
+
+#[cfg(test)]
+mod tests;
+
+use std::time::{Duration, Instant};
+
+use rnn_core::{ModelDims, SequenceModel, StepJacobians};
+
+use crate::blocking::Blocking;
+use crate::condense::{Condenser, Linearisation, assemble};
+use crate::config::{NmpcConfig, SignalMap};
+use crate::problem::{ObjectiveParts, SolveInput, StepData, add_step_objective, gather_eta, violations};
+use crate::qp::{CondensedQp, QpLayout, QpOutcome, QpSolver};
+
+/// How an SQP run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum SolveStatus {
+    /// The KKT residual fell below the tolerances.
+    Converged,
+    /// `max_iterations` reached; the last iterate is returned (hard constraints hold).
+    MaxIterations,
+    /// The line search found no acceptable step even with the largest regularisation; the last
+    /// iterate is returned.
+    LineSearchFailed,
+    /// A QP was reported primal infeasible by clarabel.
+    Infeasible,
+    /// A QP failed (numerical error or iteration limit inside clarabel).
+    QpFailed,
+    /// The wall-clock budget was exceeded.
+    TimeBudget,
+}
+
+impl SolveStatus {
+    /// Whether the iterate may be applied (`Converged`, `MaxIterations`, `LineSearchFailed`);
+    /// otherwise the controller falls back.
+    pub fn is_usable(&self) -> bool {
+        matches!(self, SolveStatus::Converged | SolveStatus::MaxIterations | SolveStatus::LineSearchFailed)
+    }
+}
+
+/// KKT residuals of the NLP at the returned iterate, with the multipliers of the last QP.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct KktResidual {
+    /// ‖Pζ₀ + q + Aᵀz‖∞ at ζ₀ = (0, current slacks), in € per unit of the variable.
+    pub stationarity: f64,
+    /// Largest multiple-shooting defect ‖d‖∞, in state units.
+    pub feasibility: f64,
+    /// max_i |z_i (b − Aζ₀)_i|, in €.
+    pub complementarity: f64,
+    /// The scale max(1, ‖q‖∞) the first and third are compared against.
+    pub scale: f64,
+}
+
+/// Wall-clock time spent in each phase of the SQP, in seconds (summed over iterations).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PhaseTimings {
+    /// Model simulation for merit evaluations (initial point and line search).
+    pub simulation_s: f64,
+    /// Model steps with Jacobians at every shooting node.
+    pub jacobians_s: f64,
+    /// Sensitivity recursion and QP assembly.
+    pub condensing_s: f64,
+    /// Clarabel (including data updates).
+    pub qp_s: f64,
+}
+
+/// Result of one SQP run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct SqpResult {
+    pub(crate) status: SolveStatus,
+    pub(crate) iterations: usize,
+    pub(crate) kkt: KktResidual,
+    pub(crate) objective: ObjectiveParts,
+    pub(crate) timings: PhaseTimings,
+}
+
+/// Merit evaluation of one point.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct PointValue {
+    pub(crate) objective: ObjectiveParts,
+    pub(crate) defect_l1: f64,
+    pub(crate) defect_inf: f64,
+}
+
+/// The last applied input clamped into [T0s_min − ΔT, T0s_max + ΔT], so that the rate limit
+/// from it and the hard box always intersect (a last input outside that range can only come
+/// from outside the controller; the rate limit is then taken from the nearest feasible value).
+pub(crate) fn clamp_last(cfg: &NmpcConfig, last: f64) -> f64 {
+    last.clamp(cfg.t0s_min_c - cfg.dt0s_max_k, cfg.t0s_max_c + cfg.dt0s_max_k)
+}
+
+/// Everything one SQP run needs, allocated once per (model dimensions, config).
+pub(crate) struct Workspace {
+    pub(crate) cfg: NmpcConfig,
+    pub(crate) map: SignalMap,
+    pub(crate) dims: ModelDims,
+    pub(crate) blocking: Blocking,
+    pub(crate) steps: StepData,
+    pub(crate) last_t0s: f64,
+    /// Block values v (°C) of the iterate.
+    pub(crate) v: Vec<f64>,
+    /// Shooting states x_0..x_N, row-major (N + 1) × n_x.
+    pub(crate) xs: Vec<f64>,
+    /// Outputs of the iterate, row-major N × n_y.
+    pub(crate) ys: Vec<f64>,
+    pub(crate) lin: Linearisation,
+    pub(crate) cond: Condenser,
+    pub(crate) qp: CondensedQp,
+    pub(crate) qp_solver: QpSolver,
+    v_trial: Vec<f64>,
+    xs_trial: Vec<f64>,
+    ys_trial: Vec<f64>,
+    dv: Vec<f64>,
+    dx: Vec<f64>,
+    u: Vec<f64>,
+    fx: Vec<f64>,
+    eta: Vec<f64>,
+    viol: Vec<f64>,
+    zeta0: Vec<f64>,
+    resid: Vec<f64>,
+    row_slack: Vec<f64>,
+    scratch: Vec<f64>,
+}
+
+impl std::fmt::Debug for Workspace {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Workspace").field("dims", &self.dims).field("v", &self.v).finish_non_exhaustive()
+    }
+}
+
+impl Workspace {
+    /// `cfg` and `map` must be valid for `dims` (checked by the caller).
+    pub(crate) fn new(cfg: NmpcConfig, map: SignalMap, dims: ModelDims, scratch_len: usize) -> Workspace {
+        let n_steps = cfg.horizon_steps;
+        let nb = cfg.n_blocks();
+        let n = map.n_loads();
+        let layout = QpLayout { n_steps, block_steps: cfg.block_steps, n_blocks: nb, n_loads: n };
+        let qp = CondensedQp::new(layout);
+        let (nx, nu, ny) = (dims.n_x, dims.n_u, dims.n_y);
+        Workspace {
+            blocking: Blocking { n_steps, block_steps: cfg.block_steps },
+            steps: StepData::new(n_steps, nu),
+            last_t0s: cfg.fallback_t0s_c,
+            v: vec![cfg.fallback_t0s_c; nb],
+            xs: vec![0.0; (n_steps + 1) * nx],
+            ys: vec![0.0; n_steps * ny],
+            lin: Linearisation {
+                jac: (0..n_steps).map(|_| StepJacobians::zeros(dims)).collect(),
+                defect: vec![0.0; n_steps * nx],
+                eta: vec![0.0; n_steps * (3 + n)],
+            },
+            cond: Condenser::new(nx, nb, n, n_steps),
+            v_trial: vec![0.0; nb],
+            xs_trial: vec![0.0; (n_steps + 1) * nx],
+            ys_trial: vec![0.0; n_steps * ny],
+            dv: vec![0.0; nb],
+            dx: vec![0.0; (n_steps + 1) * nx],
+            u: vec![0.0; nu],
+            fx: vec![0.0; nx],
+            eta: vec![0.0; 3 + n],
+            viol: vec![0.0; 2 + 2 * n],
+            zeta0: vec![0.0; layout.n_var()],
+            resid: vec![0.0; layout.n_var()],
+            row_slack: vec![0.0; layout.n_con()],
+            scratch: vec![0.0; scratch_len],
+            qp,
+            qp_solver: QpSolver::new(),
+            cfg,
+            map,
+            dims,
+        }
+    }
+
+    /// Loads the per-solve data (x0, prices, demands, bounds); the iterate (v, x_1..x_N) is
+    /// set by the caller.
+    pub(crate) fn load(&mut self, input: &SolveInput<'_>) {
+        self.steps.fill(&self.cfg, &self.map, input);
+        self.last_t0s = clamp_last(&self.cfg, input.last_t0s_c);
+        let nx = self.dims.n_x;
+        self.xs[..nx].copy_from_slice(input.x0);
+    }
+
+    /// Clips the block values onto the hard set, block by block: v_j into
+    /// [T0s_min, T0s_max] ∩ [v_{j−1} − ΔT, v_{j−1} + ΔT] (v_{−1} the last applied input). The
+    /// intersection is never empty once v_{j−1} is in the box, so the result is feasible.
+    pub(crate) fn project_hard(cfg: &NmpcConfig, last: f64, v: &mut [f64]) {
+        let mut prev = clamp_last(cfg, last);
+        for vj in v.iter_mut() {
+            let lo = cfg.t0s_min_c.max(prev - cfg.dt0s_max_k);
+            let hi = cfg.t0s_max_c.min(prev + cfg.dt0s_max_k);
+            *vj = vj.clamp(lo, hi);
+            prev = *vj;
+        }
+    }
+
+    fn write_input(&mut self, k: usize, t0s: f64) {
+        let nu = self.dims.n_u;
+        self.u.copy_from_slice(&self.steps.u_base[k * nu..(k + 1) * nu]);
+        self.u[self.map.u_t0s] = t0s;
+    }
+
+    /// Simulates the model from x_0 with the block values `v`, writing x_1..x_N (zero defects).
+    pub(crate) fn simulate_states<M: SequenceModel + ?Sized>(&mut self, model: &M) {
+        let (nx, ny) = (self.dims.n_x, self.dims.n_y);
+        for k in 0..self.cfg.horizon_steps {
+            let t0s = self.v[self.blocking.block_of(k)];
+            self.write_input(k, t0s);
+            let (head, tail) = self.xs.split_at_mut((k + 1) * nx);
+            model.step(
+                &head[k * nx..],
+                &self.u,
+                &mut tail[..nx],
+                &mut self.ys[k * ny..(k + 1) * ny],
+                &mut self.scratch,
+            );
+        }
+    }
+
+    /// x_N <- f(x_{N−1}, u_{N−1}) (the warm start's extension of the shifted states).
+    pub(crate) fn extend_last_state<M: SequenceModel + ?Sized>(&mut self, model: &M) {
+        let (nx, ny) = (self.dims.n_x, self.dims.n_y);
+        let k = self.cfg.horizon_steps - 1;
+        let t0s = self.v[self.blocking.block_of(k)];
+        self.write_input(k, t0s);
+        let (head, tail) = self.xs.split_at_mut((k + 1) * nx);
+        model.step(&head[k * nx..], &self.u, &mut tail[..nx], &mut self.ys[k * ny..(k + 1) * ny], &mut self.scratch);
+    }
+
+    /// Objective and defects at the trial point (v_trial, xs_trial), outputs into ys_trial.
+    pub(crate) fn evaluate_trial<M: SequenceModel + ?Sized>(&mut self, model: &M) -> PointValue {
+        let (nx, ny) = (self.dims.n_x, self.dims.n_y);
+        let n = self.map.n_loads();
+        let mut pv = PointValue::default();
+        for k in 0..self.cfg.horizon_steps {
+            let t0s = self.v_trial[self.blocking.block_of(k)];
+            self.write_input(k, t0s);
+            let y = &mut self.ys_trial[k * ny..(k + 1) * ny];
+            model.step(&self.xs_trial[k * nx..(k + 1) * nx], &self.u, &mut self.fx, y, &mut self.scratch);
+            for (a, b) in self.fx.iter().zip(&self.xs_trial[(k + 1) * nx..(k + 2) * nx]) {
+                let d = (a - b).abs();
+                pv.defect_l1 += d;
+                pv.defect_inf = pv.defect_inf.max(d);
+            }
+            gather_eta(&self.map, t0s, y, &mut self.eta);
+            add_step_objective(&self.cfg, &self.steps, k, &self.eta, n, &mut self.viol, &mut pv.objective);
+        }
+        pv
+    }
+
+    /// Evaluates the current iterate (copies it into the trial buffers).
+    pub(crate) fn evaluate_current<M: SequenceModel + ?Sized>(&mut self, model: &M) -> PointValue {
+        self.v_trial.copy_from_slice(&self.v);
+        self.xs_trial.copy_from_slice(&self.xs);
+        let pv = self.evaluate_trial(model);
+        self.ys.copy_from_slice(&self.ys_trial);
+        pv
+    }
+
+    /// Model steps with Jacobians at every node: fills the linearisation (defects, η, A..D).
+    pub(crate) fn linearise<M: SequenceModel + ?Sized>(&mut self, model: &M) {
+        let (nx, ny) = (self.dims.n_x, self.dims.n_y);
+        let ne = 3 + self.map.n_loads();
+        for k in 0..self.cfg.horizon_steps {
+            let t0s = self.v[self.blocking.block_of(k)];
+            self.write_input(k, t0s);
+            let y = &mut self.ys[k * ny..(k + 1) * ny];
+            model.step_jacobians(
+                &self.xs[k * nx..(k + 1) * nx],
+                &self.u,
+                &mut self.fx,
+                y,
+                &mut self.lin.jac[k],
+                &mut self.scratch,
+            );
+            let d = &mut self.lin.defect[k * nx..(k + 1) * nx];
+            for ((di, a), b) in d.iter_mut().zip(&self.fx).zip(&self.xs[(k + 1) * nx..(k + 2) * nx]) {
+                *di = a - b;
+            }
+            gather_eta(&self.map, t0s, y, &mut self.lin.eta[k * ne..(k + 1) * ne]);
+        }
+    }
+
+    /// Sensitivities and QP assembly with regulariser `reg`.
+    pub(crate) fn condense(&mut self, reg: f64) {
+        self.cond.sensitivities(&self.cfg, &self.map, &self.lin);
+        assemble(&self.cfg, &self.steps, &self.cond, &self.v, self.last_t0s, reg, &mut self.qp);
+    }
+
+    /// KKT residual at ζ₀ = (0, current slacks) with the last QP's multipliers.
+    fn kkt(&mut self) -> KktResidual {
+        let nb = self.qp.layout.n_blocks;
+        let n = self.map.n_loads();
+        let ne = 3 + n;
+        let nss = self.qp.layout.slacks_per_step();
+        self.zeta0[..nb].fill(0.0);
+        for k in 0..self.cfg.horizon_steps {
+            let off = nb + k * nss;
+            violations(&self.cfg, self.steps.ts_lo[k], &self.lin.eta[k * ne..(k + 1) * ne], n, &mut self.zeta0[off..off + nss]);
+        }
+        let z = self.qp_solver.z();
+        self.qp.stationarity(&self.zeta0, z, &mut self.resid);
+        self.qp.row_slack(&self.zeta0, &mut self.row_slack);
+        let stationarity = self.resid.iter().fold(0.0f64, |m, r| m.max(r.abs()));
+        let complementarity = self.row_slack.iter().zip(z).fold(0.0f64, |m, (s, zi)| m.max((s * zi).abs()));
+        let feasibility = self.lin.defect.iter().fold(0.0f64, |m, d| m.max(d.abs()));
+        let scale = self.qp.q.iter().fold(1.0f64, |m, q| m.max(q.abs()));
+        KktResidual { stationarity, feasibility, complementarity, scale }
+    }
+
+    /// The full-space step Δx from Δv: Δx_0 = 0, Δx_{k+1} = A_k Δx_k + b_k Δv_{j(k)} + d_k.
+    fn expand_step(&mut self) {
+        let nx = self.dims.n_x;
+        self.dx[..nx].fill(0.0);
+        for k in 0..self.cfg.horizon_steps {
+            let jac = &self.lin.jac[k];
+            let dvk = self.dv[self.blocking.block_of(k)];
+            let (head, tail) = self.dx.split_at_mut((k + 1) * nx);
+            let cur = &head[k * nx..];
+            let next = &mut tail[..nx];
+            for r in 0..nx {
+                let mut acc = self.lin.defect[k * nx + r] + jac.b[(r, self.map.u_t0s)] * dvk;
+                for c in 0..nx {
+                    acc += jac.a[(r, c)] * cur[c];
+                }
+                next[r] = acc;
+            }
+        }
+    }
+
+    /// One QP solve on the assembled data.
+    pub(crate) fn solve_qp(&mut self, time_limit_s: f64) -> QpOutcome {
+        self.qp_solver.solve(&self.qp, time_limit_s)
+    }
+
+    /// Runs the SQP from the current iterate (v, xs) until a status is reached.
+    pub(crate) fn run<M: SequenceModel + ?Sized>(&mut self, model: &M, start: Instant) -> SqpResult {
+        let s = self.cfg.sqp.clone();
+        let budget = Duration::from_secs_f64(s.time_budget_s);
+        let nb = self.qp.layout.n_blocks;
+        let mut timings = PhaseTimings::default();
+        let remaining = |t: Instant| budget.saturating_sub(t.elapsed()).as_secs_f64();
+        Self::project_hard(&self.cfg, self.last_t0s, &mut self.v);
+        let t = Instant::now();
+        let mut cur = self.evaluate_current(model);
+        timings.simulation_s += t.elapsed().as_secs_f64();
+        let mut mu = 0.0f64;
+        let mut reg = s.hessian_reg_min;
+        let mut kkt = KktResidual::default();
+        let mut status = SolveStatus::MaxIterations;
+        let mut iterations = 0;
+        while iterations < s.max_iterations {
+            if start.elapsed() > budget {
+                status = SolveStatus::TimeBudget;
+                break;
+            }
+            let t = Instant::now();
+            self.linearise(model);
+            timings.jacobians_s += t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            self.condense(reg);
+            timings.condensing_s += t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            let outcome = self.solve_qp(remaining(start));
+            timings.qp_s += t.elapsed().as_secs_f64();
+            iterations += 1;
+            match outcome {
+                QpOutcome::Solved => {}
+                QpOutcome::Infeasible => {
+                    status = SolveStatus::Infeasible;
+                    break;
+                }
+                QpOutcome::TimeLimit => {
+                    status = SolveStatus::TimeBudget;
+                    break;
+                }
+                QpOutcome::Failed => {
+                    status = SolveStatus::QpFailed;
+                    break;
+                }
+            }
+            kkt = self.kkt();
+            let tol = s.kkt_tol * kkt.scale;
+            if kkt.stationarity <= tol && kkt.complementarity <= tol && kkt.feasibility <= s.feas_tol {
+                status = SolveStatus::Converged;
+                break;
+            }
+            // Step and line search.
+            let zeta = self.qp_solver.x();
+            self.dv.copy_from_slice(&zeta[..nb]);
+            let dm = self.qp.model_value(zeta) - cur.objective.total();
+            self.expand_step();
+            if cur.defect_l1 > 0.0 {
+                mu = mu.max(dm / (0.5 * cur.defect_l1));
+            }
+            let pred = (-dm + mu * cur.defect_l1).max(0.0);
+            let phi0 = cur.objective.total() + mu * cur.defect_l1;
+            let mut alpha = 1.0;
+            let t = Instant::now();
+            let accepted = loop {
+                for j in 0..nb {
+                    self.v_trial[j] = self.v[j] + alpha * self.dv[j];
+                }
+                Self::project_hard(&self.cfg, self.last_t0s, &mut self.v_trial);
+                for (xt, (x, d)) in self.xs_trial.iter_mut().zip(self.xs.iter().zip(&self.dx)) {
+                    *xt = x + alpha * d;
+                }
+                let pv = self.evaluate_trial(model);
+                let phi = pv.objective.total() + mu * pv.defect_l1;
+                if phi.is_finite() && phi <= phi0 - s.armijo * alpha * pred {
+                    break Some(pv);
+                }
+                alpha *= s.backtrack;
+                if alpha < s.min_step || start.elapsed() > budget {
+                    break None;
+                }
+            };
+            timings.simulation_s += t.elapsed().as_secs_f64();
+            match accepted {
+                Some(pv) => {
+                    std::mem::swap(&mut self.v, &mut self.v_trial);
+                    std::mem::swap(&mut self.xs, &mut self.xs_trial);
+                    std::mem::swap(&mut self.ys, &mut self.ys_trial);
+                    cur = pv;
+                    reg = if alpha == 1.0 { (reg * 0.1).max(s.hessian_reg_min) } else { (reg * 10.0).min(s.hessian_reg_max) };
+                }
+                None => {
+                    if start.elapsed() > budget {
+                        status = SolveStatus::TimeBudget;
+                        break;
+                    }
+                    if reg >= s.hessian_reg_max {
+                        status = SolveStatus::LineSearchFailed;
+                        break;
+                    }
+                    reg = (reg * 100.0).min(s.hessian_reg_max);
+                }
+            }
+        }
+        SqpResult { status, iterations, kkt, objective: cur.objective, timings }
+    }
+}
