@@ -1,2 +1,53 @@
-//! benches
-fn main() {}
+//! Criterion benches of the NMPC: one solve cold and warm for the PI-GRU30, GRU54 and GRU90
+//! structures (seeded anchor-scale weights, the anchor's synthetic price and demands, N = 72,
+//! N_b = 6), and one SQP iteration split into simulation, Jacobians, condensing and QP.
+//!
+//! Compare with `python ../shared/anchors/casadi_nmpc.py --arch pigru --sizes 3,3,3,4,8,9`
+//! and `--arch gru --sizes 9,9,9,9,9,9` (CasADi + Ipopt on the same structure and data).
+//! The bodies are `nmpc::test_support::BenchSetup` methods, also run by a unit test at N = 12.
+
+use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
+use nmpc::test_support::{BenchModel, BenchSetup};
+
+const HORIZON: usize = 72;
+const MODELS: [(&str, BenchModel); 3] =
+    [("pigru30", BenchModel::PiGru30), ("gru54", BenchModel::Gru54), ("gru90", BenchModel::Gru90)];
+
+fn solve(c: &mut Criterion) {
+    let mut group = c.benchmark_group("solve");
+    group.sample_size(10);
+    for (name, which) in MODELS {
+        let mut setup = BenchSetup::new(which, HORIZON);
+        group.bench_function(format!("{name}/cold"), |b| b.iter(|| setup.solve_cold()));
+        group.bench_function(format!("{name}/warm"), |b| {
+            b.iter_batched(
+                || {
+                    let mut s = BenchSetup::new(which, HORIZON);
+                    let rep = s.solve_cold();
+                    let x1 = s.next_state(rep.applied_t0s_c);
+                    (s, x1, rep.applied_t0s_c)
+                },
+                |(mut s, x1, applied)| s.solve_warm(&x1, applied),
+                BatchSize::PerIteration,
+            )
+        });
+    }
+    group.finish();
+}
+
+fn sqp_iteration(c: &mut Criterion) {
+    let mut group = c.benchmark_group("sqp_iteration");
+    for (name, which) in MODELS {
+        let mut setup = BenchSetup::new(which, HORIZON);
+        setup.solve_cold();
+        setup.prepare_phases();
+        group.bench_function(format!("{name}/simulation"), |b| b.iter(|| setup.phase_simulation()));
+        group.bench_function(format!("{name}/jacobians"), |b| b.iter(|| setup.phase_jacobians()));
+        group.bench_function(format!("{name}/condensing"), |b| b.iter(|| setup.phase_condensing()));
+        group.bench_function(format!("{name}/qp"), |b| b.iter(|| setup.phase_qp()));
+    }
+    group.finish();
+}
+
+criterion_group!(benches, solve, sqp_iteration);
+criterion_main!(benches);

@@ -154,7 +154,10 @@ fn positive(field: &'static str, value: f64) -> Result<(), NmpcError> {
     if value.is_finite() && value > 0.0 {
         Ok(())
     } else {
-        Err(NmpcError::InvalidConfig { field, reason: format!("must be finite and > 0, got {value}") })
+        Err(NmpcError::InvalidConfig {
+            field,
+            reason: format!("must be finite and > 0, got {value}"),
+        })
     }
 }
 
@@ -162,7 +165,10 @@ fn non_negative(field: &'static str, value: f64) -> Result<(), NmpcError> {
     if value.is_finite() && value >= 0.0 {
         Ok(())
     } else {
-        Err(NmpcError::InvalidConfig { field, reason: format!("must be finite and >= 0, got {value}") })
+        Err(NmpcError::InvalidConfig {
+            field,
+            reason: format!("must be finite and >= 0, got {value}"),
+        })
     }
 }
 
@@ -170,7 +176,10 @@ fn ordered(field: &'static str, lo: f64, hi: f64) -> Result<(), NmpcError> {
     if lo.is_finite() && hi.is_finite() && lo <= hi {
         Ok(())
     } else {
-        Err(NmpcError::InvalidConfig { field, reason: format!("needs finite min <= max, got [{lo}, {hi}]") })
+        Err(NmpcError::InvalidConfig {
+            field,
+            reason: format!("needs finite min <= max, got [{lo}, {hi}]"),
+        })
     }
 }
 
@@ -178,7 +187,10 @@ impl NmpcConfig {
     /// Checks every field; the error names the first offending one.
     pub fn validate(&self) -> Result<(), NmpcError> {
         if self.horizon_steps == 0 {
-            return Err(NmpcError::InvalidConfig { field: "horizon_steps", reason: "must be >= 1".into() });
+            return Err(NmpcError::InvalidConfig {
+                field: "horizon_steps",
+                reason: "must be >= 1".into(),
+            });
         }
         if self.block_steps == 0 || self.block_steps > self.horizon_steps {
             return Err(NmpcError::InvalidConfig {
@@ -191,7 +203,10 @@ impl NmpcConfig {
         positive("c_w_j_kgk", self.c_w_j_kgk)?;
         non_negative("terminal_weight_eur_per_k2", self.terminal_weight_eur_per_k2)?;
         if !self.t_star_c.is_finite() {
-            return Err(NmpcError::InvalidConfig { field: "t_star_c", reason: "must be finite".into() });
+            return Err(NmpcError::InvalidConfig {
+                field: "t_star_c",
+                reason: "must be finite".into(),
+            });
         }
         ordered("t0s_min_c/t0s_max_c", self.t0s_min_c, self.t0s_max_c)?;
         positive("dt0s_max_k", self.dt0s_max_k)?;
@@ -200,7 +215,10 @@ impl NmpcConfig {
         ordered("ts_min_day_c/ts_max_c", self.ts_min_day_c, self.ts_max_c)?;
         ordered("ts_min_night_c/ts_max_c", self.ts_min_night_c, self.ts_max_c)?;
         if self.steps_per_day == 0 {
-            return Err(NmpcError::InvalidConfig { field: "steps_per_day", reason: "must be >= 1".into() });
+            return Err(NmpcError::InvalidConfig {
+                field: "steps_per_day",
+                reason: "must be >= 1".into(),
+            });
         }
         if self.day_first_step > self.day_last_step || self.day_last_step >= self.steps_per_day {
             return Err(NmpcError::InvalidConfig {
@@ -216,11 +234,17 @@ impl NmpcConfig {
         non_negative("slack_power_linear_eur_per_mw", self.slack_power_linear_eur_per_mw)?;
         positive("slack_power_quadratic_eur_per_mw2", self.slack_power_quadratic_eur_per_mw2)?;
         if !self.fallback_t0s_c.is_finite() {
-            return Err(NmpcError::InvalidConfig { field: "fallback_t0s_c", reason: "must be finite".into() });
+            return Err(NmpcError::InvalidConfig {
+                field: "fallback_t0s_c",
+                reason: "must be finite".into(),
+            });
         }
         let s = &self.sqp;
         if s.max_iterations == 0 {
-            return Err(NmpcError::InvalidConfig { field: "sqp.max_iterations", reason: "must be >= 1".into() });
+            return Err(NmpcError::InvalidConfig {
+                field: "sqp.max_iterations",
+                reason: "must be >= 1".into(),
+            });
         }
         positive("sqp.kkt_tol", s.kkt_tol)?;
         positive("sqp.feas_tol", s.feas_tol)?;
@@ -303,9 +327,12 @@ impl SignalMap {
     /// matching `Ts_<id>`.
     pub fn from_names<S: AsRef<str>>(inputs: &[S], outputs: &[S]) -> Result<SignalMap, NmpcError> {
         let find = |names: &[S], want: &str| names.iter().position(|n| n.as_ref() == want);
-        let u_t0s = find(inputs, "T0s").ok_or_else(|| NmpcError::MissingSignal { name: "T0s".into() })?;
-        let y_t0r = find(outputs, "T0r").ok_or_else(|| NmpcError::MissingSignal { name: "T0r".into() })?;
-        let y_q0 = find(outputs, "q0").ok_or_else(|| NmpcError::MissingSignal { name: "q0".into() })?;
+        let u_t0s =
+            find(inputs, "T0s").ok_or_else(|| NmpcError::MissingSignal { name: "T0s".into() })?;
+        let y_t0r =
+            find(outputs, "T0r").ok_or_else(|| NmpcError::MissingSignal { name: "T0r".into() })?;
+        let y_q0 =
+            find(outputs, "q0").ok_or_else(|| NmpcError::MissingSignal { name: "q0".into() })?;
         let mut u_demand = Vec::new();
         let mut y_ts = Vec::new();
         for (i, name) in inputs.iter().enumerate() {
@@ -346,7 +373,9 @@ impl SignalMap {
             });
         }
         let mut seen = vec![false; n_u];
-        for (what, &i) in std::iter::once(("u_t0s", &self.u_t0s)).chain(self.u_demand.iter().map(|i| ("u_demand", i))) {
+        for (what, &i) in std::iter::once(("u_t0s", &self.u_t0s))
+            .chain(self.u_demand.iter().map(|i| ("u_demand", i)))
+        {
             if i >= n_u {
                 return Err(NmpcError::SignalIndex { what, index: i, len: n_u });
             }

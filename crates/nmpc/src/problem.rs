@@ -36,7 +36,12 @@ fn check_len(what: &'static str, expected: usize, got: usize) -> Result<(), Nmpc
 
 impl SolveInput<'_> {
     /// Checks lengths and finiteness.
-    pub(crate) fn validate(&self, n_x: usize, n_loads: usize, n_steps: usize) -> Result<(), NmpcError> {
+    pub(crate) fn validate(
+        &self,
+        n_x: usize,
+        n_loads: usize,
+        n_steps: usize,
+    ) -> Result<(), NmpcError> {
         check_len("x0", n_x, self.x0.len())?;
         check_len("price_eur_mwh", n_steps, self.price_eur_mwh.len())?;
         check_len("demand_kw", n_steps * n_loads, self.demand_kw.len())?;
@@ -61,7 +66,11 @@ pub(crate) struct StepData {
 
 impl StepData {
     pub(crate) fn new(n_steps: usize, n_u: usize) -> StepData {
-        StepData { w_eco: vec![0.0; n_steps], ts_lo: vec![0.0; n_steps], u_base: vec![0.0; n_steps * n_u] }
+        StepData {
+            w_eco: vec![0.0; n_steps],
+            ts_lo: vec![0.0; n_steps],
+            u_base: vec![0.0; n_steps * n_u],
+        }
     }
 
     pub(crate) fn fill(&mut self, cfg: &NmpcConfig, map: &SignalMap, input: &SolveInput<'_>) {

@@ -20,7 +20,8 @@
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
-    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT,
+    SolverStatus,
 };
 
 /// Sizes and index maps of the condensed QP.
@@ -228,7 +229,10 @@ pub(crate) struct QpSolver {
 
 impl std::fmt::Debug for QpSolver {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("QpSolver").field("built", &self.solver.is_some()).field("builds", &self.builds).finish()
+        f.debug_struct("QpSolver")
+            .field("built", &self.solver.is_some())
+            .field("builds", &self.builds)
+            .finish()
     }
 }
 
@@ -284,7 +288,9 @@ impl QpSolver {
                     QpOutcome::Failed
                 }
             }
-            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => QpOutcome::Infeasible,
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+                QpOutcome::Infeasible
+            }
             SolverStatus::MaxTime => QpOutcome::TimeLimit,
             _ => QpOutcome::Failed,
         }

@@ -281,13 +281,21 @@ impl WiredGru {
         for i in 1..=n {
             let mut inputs: Vec<Source> = AROMA_UP[i - 1]
                 .iter()
-                .map(|&j| if j == 0 { Source::Input(vec![(0, 1.0)]) } else { Source::Head { net: j - 1, row: 0 } })
+                .map(|&j| {
+                    if j == 0 {
+                        Source::Input(vec![(0, 1.0)])
+                    } else {
+                        Source::Head { net: j - 1, row: 0 }
+                    }
+                })
                 .collect();
             inputs.push(Source::Input(vec![(i, 1.0)]));
             inputs.push(Source::Input((1..=n).filter(|&l| l != i).map(|l| (l, 1.0)).collect()));
             specs.push((sizes[i - 1], inputs, 3));
         }
-        let ret_in = (0..n).flat_map(|i| [Source::Head { net: i, row: 1 }, Source::Head { net: i, row: 2 }]).collect();
+        let ret_in = (0..n)
+            .flat_map(|i| [Source::Head { net: i, row: 1 }, Source::Head { net: i, row: 2 }])
+            .collect();
         specs.push((sizes[5], ret_in, 2));
         let mut outputs = vec![(5, 0), (5, 1)];
         for i in 0..n {
@@ -307,8 +315,12 @@ impl WiredGru {
             for (i, src) in net.inputs.iter().enumerate() {
                 cur[net.o_in() + i] = match src {
                     Source::Input(lin) => lin.iter().map(|&(j, c)| c * before[j]).sum(),
-                    Source::Hidden { net: m, idx } => before[self.nets[*m].s_off + self.nets[*m].o_h() + idx],
-                    Source::Head { net: m, row } => before[self.nets[*m].s_off + self.nets[*m].o_head() + row],
+                    Source::Hidden { net: m, idx } => {
+                        before[self.nets[*m].s_off + self.nets[*m].o_h() + idx]
+                    }
+                    Source::Head { net: m, row } => {
+                        before[self.nets[*m].s_off + self.nets[*m].o_head() + row]
+                    }
                 };
             }
             let nx = net.nx;
@@ -518,7 +530,8 @@ impl AnchorScenario {
         let phase: Vec<f64> = (0..n_loads).map(|_| rng.random_range(0.0..1.0)).collect();
         let tau = std::f64::consts::TAU;
         let hours = |k: usize| k as f64 * 5.0 / 60.0;
-        let price_eur_mwh = (0..n_steps).map(|k| 60.0 + 40.0 * (tau * (hours(k) - 8.0) / 24.0).sin()).collect();
+        let price_eur_mwh =
+            (0..n_steps).map(|k| 60.0 + 40.0 * (tau * (hours(k) - 8.0) / 24.0).sin()).collect();
         let mut demand_kw = Vec::with_capacity(n_steps * n_loads);
         for k in 0..n_steps {
             for p in &phase {
@@ -570,7 +583,8 @@ impl BenchSetup {
     pub fn new(which: BenchModel, horizon_steps: usize) -> BenchSetup {
         let model = which.build();
         let cfg = NmpcConfig { horizon_steps, ..NmpcConfig::default() };
-        let controller = Controller::new(&model, cfg, SignalMap::contract(5)).expect("valid bench setup");
+        let controller =
+            Controller::new(&model, cfg, SignalMap::contract(5)).expect("valid bench setup");
         let scenario = AnchorScenario::new(horizon_steps + 1, 5, model.dims().n_x, 0);
         BenchSetup { model, controller, scenario, n_loads: 5 }
     }
@@ -633,7 +647,14 @@ impl BenchSetup {
 }
 
 /// The solve data of step `shift` of the scenario.
-fn input_at<'a>(sc: &'a AnchorScenario, n: usize, n_loads: usize, shift: usize, x0: &'a [f64], last: f64) -> SolveInput<'a> {
+fn input_at<'a>(
+    sc: &'a AnchorScenario,
+    n: usize,
+    n_loads: usize,
+    shift: usize,
+    x0: &'a [f64],
+    last: f64,
+) -> SolveInput<'a> {
     SolveInput {
         x0,
         last_t0s_c: last,

@@ -115,16 +115,3 @@ fn bench_bodies_run_at_the_smallest_size() {
     b.phase_condensing();
     assert!(b.phase_qp());
 }
-
-#[test]
-fn diag_full_horizon() {
-    for which in [BenchModel::PiGru30, BenchModel::Gru54] {
-        let mut b = BenchSetup::new(which, 72);
-        let cold = b.solve_cold();
-        eprintln!("{which:?} cold {:?} it {} J {:?} kkt {:?} t {:.3} {:?}", cold.status, cold.iterations, cold.objective, cold.kkt, cold.solve_time_s, cold.timings);
-        eprintln!("plan {:?}", cold.plan_blocks_t0s_c);
-        let x1 = b.next_state(cold.applied_t0s_c);
-        let warm = b.solve_warm(&x1, cold.applied_t0s_c);
-        eprintln!("{which:?} warm {:?} it {} J {:?} t {:.3}", warm.status, warm.iterations, warm.objective.total(), warm.solve_time_s);
-    }
-}

@@ -93,7 +93,10 @@ impl Condenser {
             // active columns of [g | G]_k: g and the blocks of steps 0..k-1
             let active = if k == 0 { 1 } else { 2 + blocking.block_of(k - 1) };
             let jac = &lin.jac[k];
-            for (r, &row) in std::iter::once(&map.y_t0r).chain(std::iter::once(&map.y_q0)).chain(map.y_ts.iter()).enumerate()
+            for (r, &row) in std::iter::once(&map.y_t0r)
+                .chain(std::iter::once(&map.y_q0))
+                .chain(map.y_ts.iter())
+                .enumerate()
             {
                 for c in 0..n_x {
                     self.c_sel[(r, c)] = jac.c[(row, c)];
@@ -108,7 +111,10 @@ impl Condenser {
                 1.0,
                 Par::Seq,
             );
-            for (r, &row) in std::iter::once(&map.y_t0r).chain(std::iter::once(&map.y_q0)).chain(map.y_ts.iter()).enumerate()
+            for (r, &row) in std::iter::once(&map.y_t0r)
+                .chain(std::iter::once(&map.y_q0))
+                .chain(map.y_ts.iter())
+                .enumerate()
             {
                 self.y_sens[(r, 1 + j)] += jac.d[(row, map.u_t0s)];
             }

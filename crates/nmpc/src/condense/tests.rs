@@ -1,1 +1,273 @@
-//! Tests (to be written).
+//! Condensing against the sparse multiple-shooting QP.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, ZeroConeT,
+};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rnn_core::SequenceModel;
+
+use super::soft_bounds;
+use crate::config::{NmpcConfig, SignalMap};
+use crate::problem::{SolveInput, p0_grad, slack_weights};
+use crate::sqp::Workspace;
+use crate::test_support::WiredGru;
+
+/// Dense (row-major, m × n) to CSC; `upper` keeps only i <= j (clarabel's P).
+fn to_csc(m: usize, n: usize, dense: &[f64], upper: bool) -> CscMatrix<f64> {
+    let mut colptr = vec![0];
+    let mut rowval = Vec::new();
+    let mut nzval = Vec::new();
+    for j in 0..n {
+        for i in 0..m {
+            let v = dense[i * n + j];
+            if v != 0.0 && (!upper || i <= j) {
+                rowval.push(i);
+                nzval.push(v);
+            }
+        }
+        colptr.push(rowval.len());
+    }
+    CscMatrix::new(m, n, colptr, rowval, nzval)
+}
+
+/// Clarabel with tight tolerances, so that the comparison measures the QP data, not the IPM
+/// stopping rule.
+fn tight_settings() -> clarabel::solver::DefaultSettings<f64> {
+    DefaultSettingsBuilder::default()
+        .verbose(false)
+        .tol_gap_abs(1e-12)
+        .tol_gap_rel(1e-12)
+        .tol_feas(1e-12)
+        .tol_ktratio(1e-10)
+        .max_iter(400)
+        .build()
+        .expect("settings")
+}
+
+/// Solves the workspace's condensed QP with [`tight_settings`]; returns ζ = (Δv, s).
+fn solve_condensed(ws: &Workspace) -> Vec<f64> {
+    let qp = &ws.qp;
+    let (n, m) = (qp.layout.n_var(), qp.layout.n_con());
+    let p = CscMatrix::new(n, n, qp.p_colptr.clone(), qp.p_rowval.clone(), qp.p_nz.clone());
+    let a = CscMatrix::new(m, n, qp.a_colptr.clone(), qp.a_rowval.clone(), qp.a_nz.clone());
+    let mut solver =
+        DefaultSolver::new(&p, &qp.q, &a, &qp.b, &[NonnegativeConeT(m)], tight_settings())
+            .expect("condensed QP");
+    solver.solve();
+    assert_eq!(solver.solution.status, SolverStatus::Solved);
+    solver.solution.x.clone()
+}
+
+/// Builds the sparse multiple-shooting QP of the workspace's current linearisation in the
+/// variables w = [Δv, Δx_1..Δx_N, s] and solves it with clarabel; returns (Δv, s).
+///
+/// Constraints: Δx_{k+1} − A_k Δx_k − b_k Δv_{j(k)} = d_k (Δx_0 = 0), the same hard rows as the
+/// condensed QP, soft rows ∓σ_k(w) − s <= ±(σ_0 − bound) with σ_k linear in (Δx_k, Δv) through
+/// C_k, D_k and the P0 product rule, and s >= 0. Objective: Σ w_k P0_k(w) + c_t Σ_i (Ts_i(w) − T*)²
+/// + ½ρ‖Δv‖² + Σ (w1 s + w2 s²), the same terms as the condensed QP before eliminating Δx.
+fn solve_sparse(ws: &Workspace, reg: f64) -> (Vec<f64>, Vec<f64>) {
+    let cfg = &ws.cfg;
+    let map = &ws.map;
+    let d = ws.dims;
+    let (nx, n_steps) = (d.n_x, cfg.horizon_steps);
+    let nb = cfg.n_blocks();
+    let n = map.n_loads();
+    let nss = 2 + 2 * n;
+    let ne = 3 + n;
+    let ns = n_steps * nss;
+    let ox = nb;
+    let os = nb + n_steps * nx;
+    let nv = os + ns;
+    let blk = |k: usize| k / cfg.block_steps;
+    // σ rows of each step over w, and σ_0.
+    let mut sig_rows = vec![vec![vec![0.0; nv]; 2 + n]; n_steps];
+    let mut sig0 = vec![vec![0.0; 2 + n]; n_steps];
+    for k in 0..n_steps {
+        let jac = &ws.lin.jac[k];
+        let eta = &ws.lin.eta[k * ne..(k + 1) * ne];
+        let sel: Vec<usize> =
+            [map.y_t0r, map.y_q0].into_iter().chain(map.y_ts.iter().copied()).collect();
+        let mut rows = vec![vec![0.0; nv]; sel.len()];
+        for (r, &yr) in sel.iter().enumerate() {
+            if k >= 1 {
+                for c in 0..nx {
+                    rows[r][ox + (k - 1) * nx + c] = jac.c[(yr, c)];
+                }
+            }
+            rows[r][blk(k)] += jac.d[(yr, map.u_t0s)];
+        }
+        let pg = p0_grad(cfg.c_w_j_kgk, eta);
+        sig_rows[k][0] = rows[0].clone();
+        let mut p0 = vec![0.0; nv];
+        for c in 0..nv {
+            p0[c] = pg[1] * rows[0][c] + pg[2] * rows[1][c];
+        }
+        p0[blk(k)] += pg[0];
+        sig_rows[k][1] = p0;
+        for i in 0..n {
+            sig_rows[k][2 + i] = rows[2 + i].clone();
+        }
+        sig0[k][0] = eta[1];
+        sig0[k][1] = crate::problem::p0_mw(cfg.c_w_j_kgk, eta);
+        for i in 0..n {
+            sig0[k][2 + i] = eta[3 + i];
+        }
+    }
+    // Objective.
+    let mut p = vec![0.0; nv * nv];
+    let mut q = vec![0.0; nv];
+    for k in 0..n_steps {
+        for c in 0..nv {
+            q[c] += ws.steps.w_eco[k] * sig_rows[k][1][c];
+        }
+    }
+    let kl = n_steps - 1;
+    for i in 0..n {
+        let row = &sig_rows[kl][2 + i];
+        let r0 = sig0[kl][2 + i] - cfg.t_star_c;
+        for a in 0..nv {
+            q[a] += 2.0 * cfg.terminal_weight_eur_per_k2 * r0 * row[a];
+            for b in 0..nv {
+                p[a * nv + b] += 2.0 * cfg.terminal_weight_eur_per_k2 * row[a] * row[b];
+            }
+        }
+    }
+    for j in 0..nb {
+        p[j * nv + j] += reg;
+    }
+    for k in 0..n_steps {
+        for t in 0..nss {
+            let (w1, w2) = slack_weights(cfg, t);
+            let c = os + k * nss + t;
+            q[c] = w1;
+            p[c * nv + c] = 2.0 * w2;
+        }
+    }
+    // Constraints: equalities first (zero cone), then inequalities.
+    let mut rows: Vec<Vec<f64>> = Vec::new();
+    let mut b = Vec::new();
+    for k in 0..n_steps {
+        let jac = &ws.lin.jac[k];
+        for r in 0..nx {
+            let mut row = vec![0.0; nv];
+            row[ox + k * nx + r] = 1.0;
+            if k >= 1 {
+                for c in 0..nx {
+                    row[ox + (k - 1) * nx + c] -= jac.a[(r, c)];
+                }
+            }
+            row[blk(k)] -= jac.b[(r, map.u_t0s)];
+            rows.push(row);
+            b.push(ws.lin.defect[k * nx + r]);
+        }
+    }
+    let n_eq = rows.len();
+    let v = &ws.v;
+    for j in 0..nb {
+        let mut up = vec![0.0; nv];
+        up[j] = 1.0;
+        rows.push(up.clone());
+        b.push(cfg.t0s_max_c - v[j]);
+        rows.push(up.iter().map(|x| -x).collect());
+        b.push(v[j] - cfg.t0s_min_c);
+        let prev = if j == 0 { ws.last_t0s } else { v[j - 1] };
+        let mut rate = vec![0.0; nv];
+        rate[j] = 1.0;
+        if j > 0 {
+            rate[j - 1] = -1.0;
+        }
+        rows.push(rate.clone());
+        b.push(cfg.dt0s_max_k - (v[j] - prev));
+        rows.push(rate.iter().map(|x| -x).collect());
+        b.push(cfg.dt0s_max_k + (v[j] - prev));
+    }
+    for k in 0..n_steps {
+        for (s, slack_lo, slack_hi) in
+            [(0, 0, 0), (1, 1, 1)].into_iter().chain((0..n).map(|i| (2 + i, 2 + i, 2 + n + i)))
+        {
+            let (lo, hi) = soft_bounds(cfg, ws.steps.ts_lo[k], s);
+            let mut low: Vec<f64> = sig_rows[k][s].iter().map(|x| -x).collect();
+            low[os + k * nss + slack_lo] = -1.0;
+            rows.push(low);
+            b.push(sig0[k][s] - lo);
+            let mut high = sig_rows[k][s].clone();
+            high[os + k * nss + slack_hi] = -1.0;
+            rows.push(high);
+            b.push(hi - sig0[k][s]);
+        }
+    }
+    for t in 0..ns {
+        let mut row = vec![0.0; nv];
+        row[os + t] = -1.0;
+        rows.push(row);
+        b.push(0.0);
+    }
+    let m = rows.len();
+    let dense_a: Vec<f64> = rows.concat();
+    let a = to_csc(m, nv, &dense_a, false);
+    let pm = to_csc(nv, nv, &p, true);
+    let cones = [ZeroConeT(n_eq), NonnegativeConeT(m - n_eq)];
+    let settings = tight_settings();
+    let mut solver = DefaultSolver::new(&pm, &q, &a, &b, &cones, settings).expect("sparse QP");
+    solver.solve();
+    assert_eq!(solver.solution.status, SolverStatus::Solved);
+    let x = &solver.solution.x;
+    (x[..nb].to_vec(), x[os..].to_vec())
+}
+
+// Condensing eliminates Δx_1..Δx_N through the shooting equalities exactly
+// (Δx_k = g_k + G_k Δv), so the condensed and the sparse QP have the same objective and the
+// same feasible set in (Δv, s); both are strictly convex there (ρ > 0, w2 > 0), hence they
+// have the same unique minimiser. Checked at random iterates with non-zero defects (random
+// shooting states), a horizon not divisible by N_b, and tight soft bounds so that slacks
+// are active.
+#[test]
+fn condensed_qp_equals_sparse_multiple_shooting_qp() {
+    for seed in 0..4u64 {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let model = WiredGru::stacked(&[3, 4], 2, seed + 10);
+        let dims = model.dims();
+        let cfg = NmpcConfig {
+            horizon_steps: 8,
+            block_steps: 3,
+            ts_min_night_c: 78.0,
+            ts_max_c: 79.0,
+            t0r_max_c: 42.0,
+            ..NmpcConfig::default()
+        };
+        let map = SignalMap::contract(2);
+        let mut ws = Workspace::new(cfg.clone(), map, dims, model.scratch_len());
+        let price: Vec<f64> = (0..8).map(|_| rng.random_range(20.0..120.0)).collect();
+        let demand: Vec<f64> = (0..16).map(|_| rng.random_range(400.0..1200.0)).collect();
+        let x0: Vec<f64> = (0..dims.n_x).map(|_| rng.random_range(-0.5..0.5)).collect();
+        let input = SolveInput {
+            x0: &x0,
+            last_t0s_c: 75.0,
+            price_eur_mwh: &price,
+            demand_kw: &demand,
+            day_step: 0,
+        };
+        ws.load(&input);
+        for v in ws.v.iter_mut() {
+            *v = rng.random_range(66.0..84.0);
+        }
+        Workspace::project_hard(&cfg, 75.0, &mut ws.v);
+        for x in ws.xs[dims.n_x..].iter_mut() {
+            *x = rng.random_range(-0.5..0.5);
+        }
+        ws.linearise(&model);
+        let reg = 0.3;
+        ws.condense(reg);
+        let zeta = solve_condensed(&ws);
+        let nb = cfg.n_blocks();
+        let (dv, s) = solve_sparse(&ws, reg);
+        let err_v = dv.iter().zip(&zeta[..nb]).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        let err_s = s.iter().zip(&zeta[nb..]).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        let smax = s.iter().fold(0.0f64, |m, x| m.max(*x));
+        assert!(smax > 1e-3, "seed {seed}: the test should activate slacks, max slack {smax}");
+        assert!(dv.iter().any(|x| x.abs() > 1e-3), "seed {seed}: a non-trivial step");
+        assert!(err_v < 1e-6 && err_s < 1e-7, "seed {seed}: |Δv| err {err_v:e}, |s| err {err_s:e}");
+    }
+}

@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use rnn_core::{ModelDims, SequenceModel};
 
-use crate::config::{NmpcConfig, SignalMap};
+use crate::config::{NmpcConfig, SignalMap, SqpSettings};
 use crate::error::NmpcError;
 use crate::problem::{ObjectiveParts, SolveInput};
 use crate::sqp::{KktResidual, PhaseTimings, SolveStatus, Workspace, clamp_last};
@@ -66,12 +66,20 @@ pub struct Controller {
 
 impl Controller {
     /// A controller for models with the dimensions and scratch size of `model`.
-    pub fn new<M: SequenceModel + ?Sized>(model: &M, config: NmpcConfig, signals: SignalMap) -> Result<Controller, NmpcError> {
+    pub fn new<M: SequenceModel + ?Sized>(
+        model: &M,
+        config: NmpcConfig,
+        signals: SignalMap,
+    ) -> Result<Controller, NmpcError> {
         config.validate()?;
         let dims = model.dims();
         signals.validate(dims.n_u, dims.n_y)?;
         if dims.n_x == 0 {
-            return Err(NmpcError::DimensionMismatch { what: "model states (n_x >= 1)", expected: 1, got: 0 });
+            return Err(NmpcError::DimensionMismatch {
+                what: "model states (n_x >= 1)",
+                expected: 1,
+                got: 0,
+            });
         }
         let n_steps = config.horizon_steps;
         let nb = config.n_blocks();
@@ -100,6 +108,15 @@ impl Controller {
     /// The model dimensions the controller was built for.
     pub fn dims(&self) -> ModelDims {
         self.ws.dims
+    }
+
+    /// Replaces the SQP settings (iteration limit, tolerances, time budget); the problem
+    /// structure is unchanged.
+    pub fn set_sqp_settings(&mut self, sqp: SqpSettings) -> Result<(), NmpcError> {
+        let cfg = NmpcConfig { sqp, ..self.ws.cfg.clone() };
+        cfg.validate()?;
+        self.ws.cfg = cfg;
+        Ok(())
     }
 
     /// Forgets the previous plan and warm start (the next solve is cold).
@@ -133,7 +150,11 @@ impl Controller {
     fn check_model<M: SequenceModel + ?Sized>(&self, model: &M) -> Result<(), NmpcError> {
         let d = model.dims();
         let want = self.ws.dims;
-        for (what, e, g) in [("model n_x", want.n_x, d.n_x), ("model n_u", want.n_u, d.n_u), ("model n_y", want.n_y, d.n_y)] {
+        for (what, e, g) in [
+            ("model n_x", want.n_x, d.n_x),
+            ("model n_u", want.n_u, d.n_u),
+            ("model n_y", want.n_y, d.n_y),
+        ] {
             if e != g {
                 return Err(NmpcError::DimensionMismatch { what, expected: e, got: g });
             }
@@ -152,7 +173,11 @@ impl Controller {
     ///
     /// Invalid data (wrong lengths, NaN) is an error and changes nothing; every solver outcome
     /// is a [`SolveStatus`], and an unusable one applies the [`Fallback`].
-    pub fn solve<M: SequenceModel + ?Sized>(&mut self, model: &M, input: &SolveInput<'_>) -> Result<SolveReport, NmpcError> {
+    pub fn solve<M: SequenceModel + ?Sized>(
+        &mut self,
+        model: &M,
+        input: &SolveInput<'_>,
+    ) -> Result<SolveReport, NmpcError> {
         let start = Instant::now();
         self.check_model(model)?;
         let n_steps = self.ws.cfg.horizon_steps;
@@ -178,7 +203,10 @@ impl Controller {
                 self.plan[0] = clip_to_rate(&self.ws.cfg, last, self.plan[0]);
                 (self.plan[0], Some(Fallback::ShiftedPlan))
             } else {
-                (clip_to_rate(&self.ws.cfg, last, self.ws.cfg.fallback_t0s_c), Some(Fallback::RuleBased))
+                (
+                    clip_to_rate(&self.ws.cfg, last, self.ws.cfg.fallback_t0s_c),
+                    Some(Fallback::RuleBased),
+                )
             }
         };
         let plan_blocks_t0s_c = if fallback.is_none() {

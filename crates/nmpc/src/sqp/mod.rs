@@ -28,7 +28,9 @@ use rnn_core::{ModelDims, SequenceModel, StepJacobians};
 use crate::blocking::Blocking;
 use crate::condense::{Condenser, Linearisation, assemble};
 use crate::config::{NmpcConfig, SignalMap};
-use crate::problem::{ObjectiveParts, SolveInput, StepData, add_step_objective, gather_eta, violations};
+use crate::problem::{
+    ObjectiveParts, SolveInput, StepData, add_step_objective, gather_eta, violations,
+};
 use crate::qp::{CondensedQp, QpLayout, QpOutcome, QpSolver};
 
 /// How an SQP run ended.
@@ -54,7 +56,10 @@ impl SolveStatus {
     /// Whether the iterate may be applied (`Converged`, `MaxIterations`, `LineSearchFailed`);
     /// otherwise the controller falls back.
     pub fn is_usable(&self) -> bool {
-        matches!(self, SolveStatus::Converged | SolveStatus::MaxIterations | SolveStatus::LineSearchFailed)
+        matches!(
+            self,
+            SolveStatus::Converged | SolveStatus::MaxIterations | SolveStatus::LineSearchFailed
+        )
     }
 }
 
@@ -144,13 +149,21 @@ pub(crate) struct Workspace {
 
 impl std::fmt::Debug for Workspace {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Workspace").field("dims", &self.dims).field("v", &self.v).finish_non_exhaustive()
+        f.debug_struct("Workspace")
+            .field("dims", &self.dims)
+            .field("v", &self.v)
+            .finish_non_exhaustive()
     }
 }
 
 impl Workspace {
     /// `cfg` and `map` must be valid for `dims` (checked by the caller).
-    pub(crate) fn new(cfg: NmpcConfig, map: SignalMap, dims: ModelDims, scratch_len: usize) -> Workspace {
+    pub(crate) fn new(
+        cfg: NmpcConfig,
+        map: SignalMap,
+        dims: ModelDims,
+        scratch_len: usize,
+    ) -> Workspace {
         let n_steps = cfg.horizon_steps;
         let nb = cfg.n_blocks();
         let n = map.n_loads();
@@ -243,7 +256,13 @@ impl Workspace {
         let t0s = self.v[self.blocking.block_of(k)];
         self.write_input(k, t0s);
         let (head, tail) = self.xs.split_at_mut((k + 1) * nx);
-        model.step(&head[k * nx..], &self.u, &mut tail[..nx], &mut self.ys[k * ny..(k + 1) * ny], &mut self.scratch);
+        model.step(
+            &head[k * nx..],
+            &self.u,
+            &mut tail[..nx],
+            &mut self.ys[k * ny..(k + 1) * ny],
+            &mut self.scratch,
+        );
     }
 
     /// Objective and defects at the trial point (v_trial, xs_trial), outputs into ys_trial.
@@ -255,14 +274,28 @@ impl Workspace {
             let t0s = self.v_trial[self.blocking.block_of(k)];
             self.write_input(k, t0s);
             let y = &mut self.ys_trial[k * ny..(k + 1) * ny];
-            model.step(&self.xs_trial[k * nx..(k + 1) * nx], &self.u, &mut self.fx, y, &mut self.scratch);
+            model.step(
+                &self.xs_trial[k * nx..(k + 1) * nx],
+                &self.u,
+                &mut self.fx,
+                y,
+                &mut self.scratch,
+            );
             for (a, b) in self.fx.iter().zip(&self.xs_trial[(k + 1) * nx..(k + 2) * nx]) {
                 let d = (a - b).abs();
                 pv.defect_l1 += d;
                 pv.defect_inf = pv.defect_inf.max(d);
             }
             gather_eta(&self.map, t0s, y, &mut self.eta);
-            add_step_objective(&self.cfg, &self.steps, k, &self.eta, n, &mut self.viol, &mut pv.objective);
+            add_step_objective(
+                &self.cfg,
+                &self.steps,
+                k,
+                &self.eta,
+                n,
+                &mut self.viol,
+                &mut pv.objective,
+            );
         }
         pv
     }
@@ -293,7 +326,8 @@ impl Workspace {
                 &mut self.scratch,
             );
             let d = &mut self.lin.defect[k * nx..(k + 1) * nx];
-            for ((di, a), b) in d.iter_mut().zip(&self.fx).zip(&self.xs[(k + 1) * nx..(k + 2) * nx]) {
+            for ((di, a), b) in d.iter_mut().zip(&self.fx).zip(&self.xs[(k + 1) * nx..(k + 2) * nx])
+            {
                 *di = a - b;
             }
             gather_eta(&self.map, t0s, y, &mut self.lin.eta[k * ne..(k + 1) * ne]);
@@ -315,13 +349,20 @@ impl Workspace {
         self.zeta0[..nb].fill(0.0);
         for k in 0..self.cfg.horizon_steps {
             let off = nb + k * nss;
-            violations(&self.cfg, self.steps.ts_lo[k], &self.lin.eta[k * ne..(k + 1) * ne], n, &mut self.zeta0[off..off + nss]);
+            violations(
+                &self.cfg,
+                self.steps.ts_lo[k],
+                &self.lin.eta[k * ne..(k + 1) * ne],
+                n,
+                &mut self.zeta0[off..off + nss],
+            );
         }
         let z = self.qp_solver.z();
         self.qp.stationarity(&self.zeta0, z, &mut self.resid);
         self.qp.row_slack(&self.zeta0, &mut self.row_slack);
         let stationarity = self.resid.iter().fold(0.0f64, |m, r| m.max(r.abs()));
-        let complementarity = self.row_slack.iter().zip(z).fold(0.0f64, |m, (s, zi)| m.max((s * zi).abs()));
+        let complementarity =
+            self.row_slack.iter().zip(z).fold(0.0f64, |m, (s, zi)| m.max((s * zi).abs()));
         let feasibility = self.lin.defect.iter().fold(0.0f64, |m, d| m.max(d.abs()));
         let scale = self.qp.q.iter().fold(1.0f64, |m, q| m.max(q.abs()));
         KktResidual { stationarity, feasibility, complementarity, scale }
@@ -353,7 +394,11 @@ impl Workspace {
     }
 
     /// Runs the SQP from the current iterate (v, xs) until a status is reached.
-    pub(crate) fn run<M: SequenceModel + ?Sized>(&mut self, model: &M, start: Instant) -> SqpResult {
+    pub(crate) fn run<M: SequenceModel + ?Sized>(
+        &mut self,
+        model: &M,
+        start: Instant,
+    ) -> SqpResult {
         let s = self.cfg.sqp.clone();
         let budget = Duration::from_secs_f64(s.time_budget_s);
         let nb = self.qp.layout.n_blocks;
@@ -400,7 +445,10 @@ impl Workspace {
             }
             kkt = self.kkt();
             let tol = s.kkt_tol * kkt.scale;
-            if kkt.stationarity <= tol && kkt.complementarity <= tol && kkt.feasibility <= s.feas_tol {
+            if kkt.stationarity <= tol
+                && kkt.complementarity <= tol
+                && kkt.feasibility <= s.feas_tol
+            {
                 status = SolveStatus::Converged;
                 break;
             }
@@ -441,7 +489,11 @@ impl Workspace {
                     std::mem::swap(&mut self.xs, &mut self.xs_trial);
                     std::mem::swap(&mut self.ys, &mut self.ys_trial);
                     cur = pv;
-                    reg = if alpha == 1.0 { (reg * 0.1).max(s.hessian_reg_min) } else { (reg * 10.0).min(s.hessian_reg_max) };
+                    reg = if alpha == 1.0 {
+                        (reg * 0.1).max(s.hessian_reg_min)
+                    } else {
+                        (reg * 10.0).min(s.hessian_reg_max)
+                    };
                 }
                 None => {
                     if start.elapsed() > budget {
