@@ -20,12 +20,12 @@
 //!       P0(k) = c_w q0(k) (T0s(k) − T0r(k))                     [c_w = 4186 J/(kg K)]
 //!       T0r_min − s_1 <= T0r(k) <= T0r_max + s_1               soft [40, 70] °C
 //!       P0_min − s_2 <= P0(k) <= P0_max + s_2                   soft [0.1, 10] MW
-//!       Ts_min(k) − s_lo,i <= Ts_i(k) <= Ts_max + s_hi,i        soft [70 °C on day steps 84..=228, else 65; 85]
+//!       Ts_min(k) − s_2+i <= Ts_i(k) <= Ts_max + s_2+i          soft [70 °C on day steps 84..=228, else 65; 85]
 //! ```
 //!
 //! with c_el in €/MWh and P0 in MW, so the economic term is in € ([τs = 300 s, η = 2.5]);
 //! [c_t = 10 €/K², T* = 75 °C]; slack weights w1 = 1000 € per K (or MW) and w2 = 100 € per K²
-//! (or MW²) per step. `Ts_i(N)` is the supply temperature predicted at the last step, `y(N−1)`
+//! (or MW²) per step; a signal's two bounds share one slack (at most one side can be violated). `Ts_i(N)` is the supply temperature predicted at the last step, `y(N−1)`
 //! (for a PyTorch-style RNN `y(N−1)` is the read-out of the state `x(N)`). The
 //! lower Ts bound of step k uses the step of the day `(day_step + k) mod 288`.
 //!

@@ -133,8 +133,8 @@ impl ObjectiveParts {
     }
 }
 
-/// Soft-bound violations at one step: [T0r, P0 (MW), Ts_lo_1..n, Ts_hi_1..n] (all >= 0),
-/// in the order of the QP's slack variables.
+/// Soft-bound violations at one step: [T0r, P0 (MW), Ts_1..n] (all >= 0; each the larger of
+/// the violations of its lower and upper bound), in the order of the QP's slack variables.
 pub(crate) fn violations(cfg: &NmpcConfig, ts_lo: f64, eta: &[f64], n: usize, out: &mut [f64]) {
     let t0r = eta[ETA_T0R];
     out[0] = (cfg.t0r_min_c - t0r).max(t0r - cfg.t0r_max_c).max(0.0);
@@ -142,8 +142,7 @@ pub(crate) fn violations(cfg: &NmpcConfig, ts_lo: f64, eta: &[f64], n: usize, ou
     out[1] = (cfg.p0_min_kw * 1e-3 - p0).max(p0 - cfg.p0_max_kw * 1e-3).max(0.0);
     for i in 0..n {
         let ts = eta[ETA_TS + i];
-        out[2 + i] = (ts_lo - ts).max(0.0);
-        out[2 + n + i] = (ts - cfg.ts_max_c).max(0.0);
+        out[2 + i] = (ts_lo - ts).max(ts - cfg.ts_max_c).max(0.0);
     }
 }
 
@@ -157,7 +156,7 @@ pub(crate) fn slack_weights(cfg: &NmpcConfig, t: usize) -> (f64, f64) {
 }
 
 /// Adds the objective contribution of step k with signals η to `parts`; `viol` is scratch of
-/// length 2 + 2n.
+/// length 2 + n.
 pub(crate) fn add_step_objective(
     cfg: &NmpcConfig,
     steps: &StepData,

@@ -2,7 +2,7 @@
 //! iterations and solves.
 //!
 //! Clarabel solves `min ½ ζᵀPζ + qᵀζ  s.t.  Aζ + s = b, s ∈ K`; here every row is in the
-//! nonnegative cone, i.e. `Aζ <= b`. Variables ζ = [Δv (n_b blocks), slacks (N (2 + 2n))];
+//! nonnegative cone, i.e. `Aζ <= b`. Variables ζ = [Δv (n_b blocks), slacks (N (2 + n))];
 //! rows, in order:
 //!
 //! - hard bounds, two per block: `Δv_j <= T0s_max − v_j`, `−Δv_j <= v_j − T0s_min`;
@@ -38,9 +38,10 @@ impl QpLayout {
     pub(crate) fn soft_rows_per_step(&self) -> usize {
         4 + 2 * self.n_loads
     }
-    /// Slacks per step: T0r, P0, Ts lo (n), Ts hi (n).
+    /// Slacks per step: T0r, P0, Ts_i (n). A signal's lower and upper bound share one slack:
+    /// with min <= max at most one side is violated, so this equals separate slacks.
     pub(crate) fn slacks_per_step(&self) -> usize {
-        2 + 2 * self.n_loads
+        2 + self.n_loads
     }
     pub(crate) fn n_slacks(&self) -> usize {
         self.n_steps * self.slacks_per_step()
@@ -65,7 +66,7 @@ impl QpLayout {
         match r {
             0 | 1 => 0,
             2 | 3 => 1,
-            _ => r - 2,
+            _ => 2 + (r - 4) % self.n_loads,
         }
     }
     /// The soft signal (index into σ = [T0r, P0, Ts_1..]) of soft row r, and whether the row

@@ -74,7 +74,7 @@ fn solve_sparse(ws: &Workspace, reg: f64) -> (Vec<f64>, Vec<f64>) {
     let (nx, n_steps) = (d.n_x, cfg.horizon_steps);
     let nb = cfg.n_blocks();
     let n = map.n_loads();
-    let nss = 2 + 2 * n;
+    let nss = 2 + n;
     let ne = 3 + n;
     let ns = n_steps * nss;
     let ox = nb;
@@ -185,7 +185,7 @@ fn solve_sparse(ws: &Workspace, reg: f64) -> (Vec<f64>, Vec<f64>) {
     }
     for k in 0..n_steps {
         for (s, slack_lo, slack_hi) in
-            [(0, 0, 0), (1, 1, 1)].into_iter().chain((0..n).map(|i| (2 + i, 2 + i, 2 + n + i)))
+            [(0, 0, 0), (1, 1, 1)].into_iter().chain((0..n).map(|i| (2 + i, 2 + i, 2 + i)))
         {
             let (lo, hi) = soft_bounds(cfg, ws.steps.ts_lo[k], s);
             let mut low: Vec<f64> = sig_rows[k][s].iter().map(|x| -x).collect();

@@ -85,7 +85,7 @@ fn direct_qp(model: &LinearModel, cfg: &NmpcConfig, case: &Case) -> Vec<f64> {
     let n_steps = cfg.horizon_steps;
     let nb = cfg.n_blocks();
     let n = 2;
-    let nss = 2 + 2 * n;
+    let nss = 2 + n;
     let nv = nb + n_steps * nss;
     let sim = |v: &[f64]| {
         let mut u = Vec::new();
@@ -173,7 +173,7 @@ fn direct_qp(model: &LinearModel, cfg: &NmpcConfig, case: &Case) -> Vec<f64> {
         }
     }
     for k in 0..n_steps {
-        for (s, tl, th) in [(0, 0, 0), (1, 1, 1), (2, 2, 4), (3, 3, 5)] {
+        for (s, tl, th) in [(0, 0, 0), (1, 1, 1), (2, 2, 2), (3, 3, 3)] {
             let (c, g) = sig(k, s);
             let (lo, hi) = soft_bounds(cfg, steps.ts_lo[k], s);
             let mut low: Vec<(usize, f64)> = g.iter().enumerate().map(|(j, x)| (j, -x)).collect();
@@ -281,7 +281,7 @@ fn objective_of(
     let mut y = vec![0.0; d.n_y];
     let mut scratch = vec![0.0; model.scratch_len()];
     let mut eta = vec![0.0; 8];
-    let mut viol = vec![0.0; 12];
+    let mut viol = vec![0.0; 7];
     let mut parts = ObjectiveParts::default();
     for k in 0..cfg.horizon_steps {
         let mut u = steps.u_base[k * d.n_u..(k + 1) * d.n_u].to_vec();

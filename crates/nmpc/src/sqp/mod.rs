@@ -191,7 +191,7 @@ impl Workspace {
             u: vec![0.0; nu],
             fx: vec![0.0; nx],
             eta: vec![0.0; 3 + n],
-            viol: vec![0.0; 2 + 2 * n],
+            viol: vec![0.0; 2 + n],
             zeta0: vec![0.0; layout.n_var()],
             resid: vec![0.0; layout.n_var()],
             row_slack: vec![0.0; layout.n_con()],
