@@ -2,8 +2,9 @@
 //! allocated once per horizon.
 //!
 //! One iteration: linearise (model steps with Jacobians at every shooting node), condense
-//! ([`crate::condense`]), solve the QP with clarabel ([`crate::qp`]), test the KKT residual at
-//! the iterate with the QP's multipliers, and take the step (Δv, Δx) with a backtracking line
+//! ([`crate::condense`]), test the KKT residual at the iterate with the previous QP's
+//! multipliers (after a full step), solve the QP with clarabel ([`crate::qp`]), test the KKT
+//! residual at the iterate with the new QP's multipliers, and take the step (Δv, Δx) with a backtracking line
 //! search on the l1 merit function
 //!
 //! ```text
@@ -413,6 +414,7 @@ impl Workspace {
         let mut kkt = KktResidual::default();
         let mut status = SolveStatus::MaxIterations;
         let mut iterations = 0;
+        let mut have_multipliers = false;
         while iterations < s.max_iterations {
             if start.elapsed() > budget {
                 status = SolveStatus::TimeBudget;
@@ -424,6 +426,19 @@ impl Workspace {
             let t = Instant::now();
             self.condense(reg);
             timings.condensing_s += t.elapsed().as_secs_f64();
+            // After a full step the previous QP's multipliers estimate those at the new
+            // iterate; if they already satisfy the KKT conditions, no further QP is needed.
+            if have_multipliers {
+                kkt = self.kkt();
+                let tol = s.kkt_tol * kkt.scale;
+                if kkt.stationarity <= tol
+                    && kkt.complementarity <= tol
+                    && kkt.feasibility <= s.feas_tol
+                {
+                    status = SolveStatus::Converged;
+                    break;
+                }
+            }
             let t = Instant::now();
             let outcome = self.solve_qp(remaining(start));
             timings.qp_s += t.elapsed().as_secs_f64();
@@ -489,6 +504,7 @@ impl Workspace {
                     std::mem::swap(&mut self.xs, &mut self.xs_trial);
                     std::mem::swap(&mut self.ys, &mut self.ys_trial);
                     cur = pv;
+                    have_multipliers = alpha == 1.0;
                     reg = if alpha == 1.0 {
                         (reg * 0.1).max(s.hessian_reg_min)
                     } else {
@@ -496,6 +512,7 @@ impl Workspace {
                     };
                 }
                 None => {
+                    have_multipliers = false;
                     if start.elapsed() > budget {
                         status = SolveStatus::TimeBudget;
                         break;
