@@ -96,6 +96,9 @@
 //! # Ok::<(), nmpc::NmpcError>(())
 //! ```
 
+// Index loops in the numerical modules mirror the matrix formulas they implement.
+#![allow(clippy::needless_range_loop)]
+
 mod blocking;
 mod condense;
 mod config;

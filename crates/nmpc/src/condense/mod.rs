@@ -136,9 +136,7 @@ impl Condenser {
             let sig0 = &mut self.sig0[k * n_sel..(k + 1) * n_sel];
             sig0[0] = eta[ETA_T0R];
             sig0[1] = p0_mw(c_w, eta);
-            for i in 0..n {
-                sig0[2 + i] = eta[ETA_TS + i];
-            }
+            sig0[2..2 + n].copy_from_slice(&eta[ETA_TS..ETA_TS + n]);
             // [g | G]_{k+1} = A_k [g | G]_k + [d_k | b_k e_jᵀ]
             self.gg_next.fill(0.0);
             matmul(

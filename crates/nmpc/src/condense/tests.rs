@@ -106,14 +106,10 @@ fn solve_sparse(ws: &Workspace, reg: f64) -> (Vec<f64>, Vec<f64>) {
         }
         p0[blk(k)] += pg[0];
         sig_rows[k][1] = p0;
-        for i in 0..n {
-            sig_rows[k][2 + i] = rows[2 + i].clone();
-        }
+        sig_rows[k][2..2 + n].clone_from_slice(&rows[2..2 + n]);
         sig0[k][0] = eta[1];
         sig0[k][1] = crate::problem::p0_mw(cfg.c_w_j_kgk, eta);
-        for i in 0..n {
-            sig0[k][2 + i] = eta[3 + i];
-        }
+        sig0[k][2..2 + n].copy_from_slice(&eta[3..3 + n]);
     }
     // Objective.
     let mut p = vec![0.0; nv * nv];
