@@ -211,49 +211,76 @@ fn anchor_normalisation(n: usize) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
 const AROMA_UP: [&[usize]; 5] = [&[0], &[0], &[1], &[2, 3], &[2, 3]];
 
 impl WiredGru {
-    /// Builds the model from (hidden size, inputs, read-out rows) per sub-network with the
-    /// anchor's random weights: GRU weights and biases U(−k, k), k = 0.5/√nx, read-out U(−0.5, 0.5).
+    /// Builds the model from (hidden size, inputs, read-out rows) per sub-network, drawing the
+    /// weights in the anchor's order (per net W_ih, W_hh, b_ih, b_hh, then its read-out if it
+    /// has one) from `draw(len, k)`.
     fn build(
         specs: Vec<(usize, Vec<Source>, usize)>,
         n_u: usize,
         outputs: Vec<(usize, usize)>,
         norm: (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>),
-        seed: u64,
-    ) -> WiredGru {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        draw: &mut dyn FnMut(usize, f64) -> Option<Vec<f64>>,
+    ) -> Option<WiredGru> {
         let n_x: usize = specs.iter().map(|s| s.0).sum();
         let nz = n_x + n_u;
         let mut nets = Vec::new();
         let mut x_off = 0;
         let mut s_off = n_u;
+        let mut take = |len: usize, k: f64| draw(len, k).filter(|v| v.len() == len);
         for (nx, inputs, n_head) in specs {
             let n_in = inputs.len();
             let k = 0.5 / (nx as f64).sqrt();
-            let net = GruNet {
-                nx,
-                n_in,
-                n_head,
-                wi: uniform(&mut rng, k, 3 * nx * n_in),
-                wh: uniform(&mut rng, k, 3 * nx * nx),
-                bi: uniform(&mut rng, k, 3 * nx),
-                bh: uniform(&mut rng, k, 3 * nx),
-                wo: uniform(&mut rng, 0.5, n_head * nx),
-                inputs,
-                x_off,
-                s_off,
-            };
+            let wi = take(3 * nx * n_in, k)?;
+            let wh = take(3 * nx * nx, k)?;
+            let bi = take(3 * nx, k)?;
+            let bh = take(3 * nx, k)?;
+            let wo = if n_head > 0 { take(n_head * nx, 0.5)? } else { Vec::new() };
+            let net = GruNet { nx, n_in, n_head, wi, wh, bi, bh, wo, inputs, x_off, s_off };
             x_off += nx;
             s_off += net.len(nz);
             nets.push(net);
         }
         let (umu, usd, ymu, ysd) = norm;
-        WiredGru { nets, n_x, n_u, outputs, umu, usd, ymu, ysd, scratch_len: s_off }
+        Some(WiredGru { nets, n_x, n_u, outputs, umu, usd, ymu, ysd, scratch_len: s_off })
+    }
+
+    /// The anchor's random weights: GRU weights and biases U(−k, k), k = 0.5/√nx, read-out
+    /// U(−0.5, 0.5), from a seeded ChaCha8 stream.
+    fn random_draw(seed: u64) -> impl FnMut(usize, f64) -> Option<Vec<f64>> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        move |len, k| Some(uniform(&mut rng, k, len))
+    }
+
+    /// Weights given as flat row-major arrays in the anchor's draw order.
+    fn array_draw(arrays: Vec<Vec<f64>>) -> impl FnMut(usize, f64) -> Option<Vec<f64>> {
+        let mut it = arrays.into_iter();
+        move |_, _| it.next()
     }
 
     /// A stacked GRU (`torch.nn.GRU` with `num_layers = sizes.len()`) and a linear read-out of
     /// the last layer, for `n_loads` loads: inputs `[T0s, P_1..P_n]`, outputs
     /// `[T0r, q0, (Ts_i, Tc_i, qc_i)]` (CONTRACT §5).
     pub fn stacked(sizes: &[usize], n_loads: usize, seed: u64) -> WiredGru {
+        Self::stacked_with(sizes, n_loads, &mut Self::random_draw(seed))
+            .expect("random weights fit")
+    }
+
+    /// [`WiredGru::stacked`] with given weights: per layer `W_ih` (3h × n_in), `W_hh` (3h × h),
+    /// `b_ih`, `b_hh`, then the read-out (n_y × h), flat row-major, in the order
+    /// `casadi_nmpc.py` draws them; `None` if the arrays do not fit.
+    pub fn stacked_from_arrays(
+        sizes: &[usize],
+        n_loads: usize,
+        arrays: Vec<Vec<f64>>,
+    ) -> Option<WiredGru> {
+        Self::stacked_with(sizes, n_loads, &mut Self::array_draw(arrays))
+    }
+
+    fn stacked_with(
+        sizes: &[usize],
+        n_loads: usize,
+        draw: &mut dyn FnMut(usize, f64) -> Option<Vec<f64>>,
+    ) -> Option<WiredGru> {
         let n_u = 1 + n_loads;
         let n_y = 2 + 3 * n_loads;
         let mut specs = Vec::new();
@@ -268,7 +295,7 @@ impl WiredGru {
         }
         let last = sizes.len() - 1;
         let outputs = (0..n_y).map(|r| (last, r)).collect();
-        WiredGru::build(specs, n_u, outputs, anchor_normalisation(n_loads), seed)
+        WiredGru::build(specs, n_u, outputs, anchor_normalisation(n_loads), draw)
     }
 
     /// The AROMA PI-GRU of `casadi_nmpc.py` (`build_model`, arch `pigru`): five load
@@ -276,6 +303,20 @@ impl WiredGru {
     /// demand and the sum of the other demands, each reading out (Ts_i, Tc_i, qc_i); a return
     /// sub-network of size `sizes[5]` fed with all (Tc_i, qc_i), reading out (T0r, q0).
     pub fn aroma_pigru(sizes: [usize; 6], seed: u64) -> WiredGru {
+        Self::aroma_pigru_with(sizes, &mut Self::random_draw(seed)).expect("random weights fit")
+    }
+
+    /// [`WiredGru::aroma_pigru`] with given weights (per sub-network, loads then return:
+    /// `W_ih`, `W_hh`, `b_ih`, `b_hh`, read-out; flat row-major, the draw order of
+    /// `casadi_nmpc.py`); `None` if the arrays do not fit.
+    pub fn aroma_pigru_from_arrays(sizes: [usize; 6], arrays: Vec<Vec<f64>>) -> Option<WiredGru> {
+        Self::aroma_pigru_with(sizes, &mut Self::array_draw(arrays))
+    }
+
+    fn aroma_pigru_with(
+        sizes: [usize; 6],
+        draw: &mut dyn FnMut(usize, f64) -> Option<Vec<f64>>,
+    ) -> Option<WiredGru> {
         let n = 5;
         let mut specs = Vec::new();
         for i in 1..=n {
@@ -301,7 +342,7 @@ impl WiredGru {
         for i in 0..n {
             outputs.extend([(i, 0), (i, 1), (i, 2)]);
         }
-        WiredGru::build(specs, 1 + n, outputs, anchor_normalisation(n), seed)
+        WiredGru::build(specs, 1 + n, outputs, anchor_normalisation(n), draw)
     }
 
     /// Forward pass of all nets into the scratch (values only).

@@ -115,3 +115,22 @@ fn bench_bodies_run_at_the_smallest_size() {
     b.phase_condensing();
     assert!(b.phase_qp());
 }
+
+// Weights from arrays (the anchor's export format): with all weights zero every gate
+// pre-activation is 0, so r = z = σ(0) = ½ and n = tanh(0) = 0, giving h' = ½ h and y = ymu
+// (the read-out is zero); arrays that do not fit give None.
+#[test]
+fn weights_from_arrays() {
+    let (h, n_u, n_y) = (2, 2, 5);
+    let arrays = vec![vec![0.0; 3 * h * n_u], vec![0.0; 3 * h * h], vec![0.0; 3 * h], vec![0.0; 3 * h], vec![0.0; n_y * h]];
+    let m = WiredGru::stacked_from_arrays(&[h], 1, arrays.clone()).expect("fits");
+    let (mut xn, mut y) = (vec![0.0; h], vec![0.0; n_y]);
+    let mut scratch = vec![0.0; m.scratch_len()];
+    m.step(&[0.4, -0.2], &[70.0, 900.0], &mut xn, &mut y, &mut scratch);
+    assert_eq!(xn, vec![0.2, -0.1]);
+    assert_eq!(y, vec![50.0, 30.0, 75.0, 45.0, 6.0]);
+    assert!(WiredGru::stacked_from_arrays(&[h], 1, arrays[..4].to_vec()).is_none());
+    let mut wrong = arrays;
+    wrong[1].pop();
+    assert!(WiredGru::stacked_from_arrays(&[h], 1, wrong).is_none());
+}
