@@ -122,7 +122,13 @@ fn bench_bodies_run_at_the_smallest_size() {
 #[test]
 fn weights_from_arrays() {
     let (h, n_u, n_y) = (2, 2, 5);
-    let arrays = vec![vec![0.0; 3 * h * n_u], vec![0.0; 3 * h * h], vec![0.0; 3 * h], vec![0.0; 3 * h], vec![0.0; n_y * h]];
+    let arrays = vec![
+        vec![0.0; 3 * h * n_u],
+        vec![0.0; 3 * h * h],
+        vec![0.0; 3 * h],
+        vec![0.0; 3 * h],
+        vec![0.0; n_y * h],
+    ];
     let m = WiredGru::stacked_from_arrays(&[h], 1, arrays.clone()).expect("fits");
     let (mut xn, mut y) = (vec![0.0; h], vec![0.0; n_y]);
     let mut scratch = vec![0.0; m.scratch_len()];
@@ -133,4 +139,11 @@ fn weights_from_arrays() {
     let mut wrong = arrays;
     wrong[1].pop();
     assert!(WiredGru::stacked_from_arrays(&[h], 1, wrong).is_none());
+}
+
+// The controller can move to another thread (xtask may run closed loops in parallel).
+#[test]
+fn controller_is_send() {
+    fn assert_send<T: Send>() {}
+    assert_send::<crate::Controller>();
 }

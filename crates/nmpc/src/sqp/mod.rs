@@ -49,7 +49,8 @@ pub enum SolveStatus {
     Infeasible,
     /// A QP failed (numerical error or iteration limit inside clarabel).
     QpFailed,
-    /// The wall-clock budget was exceeded.
+    /// The wall-clock budget was exceeded (also when the SQP finished after the budget: the
+    /// input would come too late, so the controller falls back).
     TimeBudget,
 }
 
