@@ -1,0 +1,2 @@
+//! Benches (placeholder while building).
+fn main() {}

@@ -1,0 +1,174 @@
+//! The `model.json` description of CONTRACT §5 (format `"dhs-rnn/1"`) and the loader of the
+//! standard GRU/LSTM from `model.json` + `model.safetensors` bytes.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use crate::cells::CellKind;
+use crate::error::RnnError;
+use crate::norm::{Normalization, Scaled};
+use crate::stacked::{StackedDims, StackedRnn};
+
+/// The value of the `format` field.
+pub const MODEL_FORMAT: &str = "dhs-rnn/1";
+
+/// Model family (`kind` field).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ModelKind {
+    /// Standard stacked GRU.
+    Gru,
+    /// Standard stacked LSTM.
+    Lstm,
+    /// Physics-informed GRU (sub-networks).
+    PiGru,
+    /// Physics-informed LSTM (sub-networks).
+    PiLstm,
+}
+
+/// One sub-network of a PI model (`subnets` entry), in evaluation order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SubnetSpec {
+    /// Tensor-name prefix, e.g. `"load3."` or `"return."`.
+    pub prefix: String,
+    /// Input signal names, in order.
+    pub inputs: Vec<String>,
+    /// Output signal names, in order.
+    pub outputs: Vec<String>,
+    /// Hidden size.
+    pub hidden: usize,
+    /// Number of stacked layers.
+    pub layers: usize,
+    /// Inputs taken from the previous step (delayed reduced-graph edges).
+    #[serde(default)]
+    pub delayed_inputs: Vec<String>,
+}
+
+/// `model.json` (CONTRACT §5). Unknown fields are ignored (the format allows additions).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelFile {
+    /// Always [`MODEL_FORMAT`].
+    pub format: String,
+    /// Model family.
+    pub kind: ModelKind,
+    /// Sample time, s.
+    pub tau_s: f64,
+    /// Model input columns, in order.
+    pub inputs: Vec<String>,
+    /// Model output columns, in order.
+    pub outputs: Vec<String>,
+    /// Signal name -> `[mean, std]` from the training split.
+    pub signals: BTreeMap<String, [f64; 2]>,
+    /// Sub-networks (PI models only), in evaluation order.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub subnets: Vec<SubnetSpec>,
+    /// Hidden size (standard models only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hidden: Option<usize>,
+    /// Number of layers (standard models only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub layers: Option<usize>,
+    /// Seed of the training run.
+    pub seed: u64,
+}
+
+impl ModelFile {
+    /// Parses and validates `model.json` text.
+    pub fn from_json_str(text: &str) -> Result<ModelFile, RnnError> {
+        let file: ModelFile = serde_json::from_str(text)?;
+        file.validate()?;
+        Ok(file)
+    }
+
+    /// Pretty JSON text (validated first).
+    pub fn to_json_string(&self) -> Result<String, RnnError> {
+        self.validate()?;
+        Ok(serde_json::to_string_pretty(self)?)
+    }
+
+    /// Checks the format tag, the presence of `hidden`/`layers` or `subnets` for the kind,
+    /// and that every input and output has valid statistics.
+    pub fn validate(&self) -> Result<(), RnnError> {
+        let bad = |field, reason: String| Err(RnnError::ModelFile { field, reason });
+        if self.format != MODEL_FORMAT {
+            return bad("format", format!("{:?}, expected {MODEL_FORMAT:?}", self.format));
+        }
+        if !(self.tau_s > 0.0 && self.tau_s.is_finite()) {
+            return bad("tau_s", format!("{} must be positive", self.tau_s));
+        }
+        if self.inputs.is_empty() || self.outputs.is_empty() {
+            return bad("inputs/outputs", "must not be empty".into());
+        }
+        match self.kind {
+            ModelKind::Gru | ModelKind::Lstm => {
+                if !matches!(self.hidden, Some(h) if h > 0) || !matches!(self.layers, Some(l) if l > 0) {
+                    return bad("hidden/layers", "a standard model needs positive hidden and layers".into());
+                }
+            }
+            ModelKind::PiGru | ModelKind::PiLstm => {
+                if self.subnets.is_empty() {
+                    return bad("subnets", "a PI model needs sub-networks".into());
+                }
+            }
+        }
+        for name in self.inputs.iter().chain(&self.outputs) {
+            match self.signals.get(name) {
+                None => return bad("signals", format!("no statistics for {name:?}")),
+                Some([m, s]) if !m.is_finite() || !(*s > 0.0 && s.is_finite()) => {
+                    return bad("signals", format!("{name:?}: mean {m}, std {s}"));
+                }
+                Some(_) => {}
+            }
+        }
+        Ok(())
+    }
+
+    /// The statistics of the named signals, in order.
+    pub fn normalization(&self, names: &[String]) -> Result<Normalization, RnnError> {
+        let mut mean = Vec::with_capacity(names.len());
+        let mut std = Vec::with_capacity(names.len());
+        for n in names {
+            let [m, s] = *self.signals.get(n).ok_or_else(|| RnnError::ModelFile {
+                field: "signals",
+                reason: format!("no statistics for {n:?}"),
+            })?;
+            mean.push(m);
+            std.push(s);
+        }
+        Normalization::new(mean, std)
+    }
+
+    /// Records `norm`'s statistics under `names` in `signals`.
+    pub fn set_signals(&mut self, names: &[String], norm: &Normalization) -> Result<(), RnnError> {
+        if names.len() != norm.len() {
+            return Err(crate::error::shape_err("set_signals", names.len(), norm.len()));
+        }
+        for (i, n) in names.iter().enumerate() {
+            self.signals.insert(n.clone(), [norm.mean()[i], norm.std()[i]]);
+        }
+        Ok(())
+    }
+}
+
+/// Loads a standard GRU/LSTM (`kind` gru or lstm) from `model.json` text and
+/// `model.safetensors` bytes, wrapped to take and return physical units.
+pub fn load_standard(model_json: &str, safetensors: &[u8]) -> Result<Scaled<StackedRnn>, RnnError> {
+    let file = ModelFile::from_json_str(model_json)?;
+    let kind = match file.kind {
+        ModelKind::Gru => CellKind::Gru,
+        ModelKind::Lstm => CellKind::Lstm,
+        other => {
+            return Err(RnnError::ModelFile { field: "kind", reason: format!("{other:?} is not a standard model") });
+        }
+    };
+    let dims = StackedDims {
+        n_u: file.inputs.len(),
+        hidden: file.hidden.unwrap_or(0),
+        layers: file.layers.unwrap_or(0),
+        n_y: file.outputs.len(),
+    };
+    let mut model = StackedRnn::zeros(kind, dims)?;
+    model.load_safetensors_bytes(safetensors)?;
+    Scaled::new(model, file.normalization(&file.inputs)?, file.normalization(&file.outputs)?)
+}

@@ -1,0 +1,575 @@
+//! Truncated back-propagation through time: the [`TrainableModel`] trait, optimizers and the
+//! epoch loop.
+//!
+//! Per epoch (the paper's and ssnet's recipe, and exactly the work of
+//! `shared/anchors/torch_gru_epoch.py`): draw `windows_per_epoch` random window starts in the
+//! training split, cut windows of `window_len` steps, process them in mini-batches of
+//! `batch_size` from a zero initial state, take the mean squared error over all steps after
+//! the first `washout` ones, back-propagate, clip the gradient norm, take an optimizer step.
+//! Then simulate the validation split in free run from a zero state and compute its loss and
+//! FIT after the washout. The parameters of the best validation FIT are kept; training stops
+//! after `patience` epochs without improvement.
+//!
+//! The trainer is single-threaded: on 2 cores the per-step work (a 16 × 9 by 9 × 27 product)
+//! is far too small to split, so parallelism belongs to the caller, across seeds or models
+//! (see the crate doc for the measurement).
+
+use std::fmt::Write as _;
+use std::time::Instant;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{RnnError, shape_err};
+use crate::metrics::fit;
+use crate::params::ParamStore;
+use crate::tape::{NodeId, Tape};
+
+/// A model whose forward pass over a mini-batch of windows is built on a [`Tape`].
+///
+/// The trainer calls [`Tape::begin`] with [`TrainableModel::params`] before
+/// [`TrainableModel::forward_window`], so the model gets its parameter leaves with
+/// [`Tape::param`]. Signals are in normalised units.
+pub trait TrainableModel {
+    /// Number of inputs n_u per step.
+    fn n_inputs(&self) -> usize;
+    /// Number of outputs n_y per step.
+    fn n_outputs(&self) -> usize;
+    /// The parameters.
+    fn params(&self) -> &ParamStore;
+    /// The parameters, mutable (the trainer writes optimizer steps and the best epoch here).
+    fn params_mut(&mut self) -> &mut ParamStore;
+    /// Builds the forward pass of a batch of windows from a zero initial state: for every
+    /// step `k` of `window` it pushes one output node `[B, n_y]` to `outputs` (cleared first).
+    fn forward_window(&self, tape: &mut Tape, window: &WindowInputs<'_>, outputs: &mut Vec<NodeId>) -> Result<(), RnnError>;
+}
+
+/// The inputs of a mini-batch of windows, time-major: `data[(k * batch + b) * n_u + j]` is
+/// input j of batch item b at step k.
+#[derive(Debug, Clone, Copy)]
+pub struct WindowInputs<'a> {
+    data: &'a [f64],
+    batch: usize,
+    steps: usize,
+    n_u: usize,
+}
+
+impl<'a> WindowInputs<'a> {
+    /// Wraps `data` of length `steps * batch * n_u`.
+    pub fn new(data: &'a [f64], batch: usize, steps: usize, n_u: usize) -> Result<WindowInputs<'a>, RnnError> {
+        if data.len() != steps * batch * n_u || batch == 0 || steps == 0 {
+            return Err(shape_err("WindowInputs", format!("{steps} x {batch} x {n_u} values, non-empty"), data.len()));
+        }
+        Ok(WindowInputs { data, batch, steps, n_u })
+    }
+
+    /// Batch size B.
+    pub fn batch(&self) -> usize {
+        self.batch
+    }
+
+    /// Number of steps T.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// Inputs per step.
+    pub fn n_u(&self) -> usize {
+        self.n_u
+    }
+
+    /// The `[B, n_u]` row-major inputs of step `k`.
+    pub fn step(&self, k: usize) -> &'a [f64] {
+        let len = self.batch * self.n_u;
+        &self.data[k * len..(k + 1) * len]
+    }
+
+    /// Error unless the window has `n_u` inputs.
+    pub fn check(&self, n_u: usize) -> Result<(), RnnError> {
+        if self.n_u != n_u {
+            return Err(shape_err("forward_window inputs", n_u, self.n_u));
+        }
+        Ok(())
+    }
+}
+
+/// A sequence of input and output samples, row-major (`u: T × n_u`, `y: T × n_y`), checked
+/// for shape and finiteness.
+#[derive(Debug, Clone, Copy)]
+pub struct SeqData<'a> {
+    u: &'a [f64],
+    y: &'a [f64],
+    n_u: usize,
+    n_y: usize,
+}
+
+impl<'a> SeqData<'a> {
+    /// Checks lengths (`u.len() = T n_u`, `y.len() = T n_y`) and that every value is finite;
+    /// `what` names the data set in errors.
+    pub fn new(what: &'static str, u: &'a [f64], y: &'a [f64], n_u: usize, n_y: usize) -> Result<SeqData<'a>, RnnError> {
+        if n_u == 0 || n_y == 0 || u.len() % n_u != 0 {
+            return Err(shape_err(what, format!("a multiple of n_u = {n_u} inputs"), u.len()));
+        }
+        let t = u.len() / n_u;
+        if y.len() != t * n_y {
+            return Err(shape_err(what, format!("{t} x {n_y} outputs"), y.len()));
+        }
+        for (data, cols) in [(u, n_u), (y, n_y)] {
+            if let Some(i) = data.iter().position(|v| !v.is_finite()) {
+                return Err(RnnError::NonFinite { what, row: i / cols, col: i % cols });
+            }
+        }
+        Ok(SeqData { u, y, n_u, n_y })
+    }
+
+    /// Number of samples T.
+    pub fn len(&self) -> usize {
+        self.u.len() / self.n_u
+    }
+
+    /// True if there are no samples.
+    pub fn is_empty(&self) -> bool {
+        self.u.is_empty()
+    }
+
+    /// Inputs, row-major `T × n_u`.
+    pub fn u(&self) -> &'a [f64] {
+        self.u
+    }
+
+    /// Outputs, row-major `T × n_y`.
+    pub fn y(&self) -> &'a [f64] {
+        self.y
+    }
+}
+
+/// Optimizer and its hyperparameters (PyTorch semantics and defaults).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum OptimizerConfig {
+    /// `torch.optim.Adam`: `m = β1 m + (1-β1) g`, `v = β2 v + (1-β2) g²`,
+    /// `p -= lr (m / (1-β1^t)) / (sqrt(v / (1-β2^t)) + eps)`.
+    Adam {
+        /// Learning rate (paper: 0.003).
+        lr: f64,
+        /// First-moment decay (0.9).
+        beta1: f64,
+        /// Second-moment decay (0.999).
+        beta2: f64,
+        /// Denominator offset (1e-8).
+        eps: f64,
+    },
+    /// `torch.optim.RMSprop`: `v = α v + (1-α) g²`, `p -= lr g / (sqrt(v) + eps)`.
+    RmsProp {
+        /// Learning rate (PyTorch default 0.01).
+        lr: f64,
+        /// Smoothing constant (0.99).
+        alpha: f64,
+        /// Denominator offset (1e-8).
+        eps: f64,
+    },
+}
+
+impl OptimizerConfig {
+    /// Adam with the paper's learning rate 0.003 and PyTorch's other defaults.
+    pub fn adam() -> OptimizerConfig {
+        OptimizerConfig::Adam { lr: 0.003, beta1: 0.9, beta2: 0.999, eps: 1e-8 }
+    }
+
+    /// RMSProp with PyTorch's defaults (lr 0.01, α 0.99, eps 1e-8).
+    pub fn rmsprop() -> OptimizerConfig {
+        OptimizerConfig::RmsProp { lr: 0.01, alpha: 0.99, eps: 1e-8 }
+    }
+
+    fn validate(&self) -> Result<(), RnnError> {
+        let bad = |field, reason: &str| Err(RnnError::InvalidConfig { field, reason: reason.into() });
+        match *self {
+            OptimizerConfig::Adam { lr, beta1, beta2, eps } => {
+                if !(lr > 0.0 && lr.is_finite()) {
+                    return bad("optimizer.lr", "must be positive and finite");
+                }
+                if !(0.0..1.0).contains(&beta1) || !(0.0..1.0).contains(&beta2) {
+                    return bad("optimizer.beta1/beta2", "must be in [0, 1)");
+                }
+                if !(eps > 0.0) {
+                    return bad("optimizer.eps", "must be positive");
+                }
+            }
+            OptimizerConfig::RmsProp { lr, alpha, eps } => {
+                if !(lr > 0.0 && lr.is_finite()) {
+                    return bad("optimizer.lr", "must be positive and finite");
+                }
+                if !(0.0..1.0).contains(&alpha) {
+                    return bad("optimizer.alpha", "must be in [0, 1)");
+                }
+                if !(eps > 0.0) {
+                    return bad("optimizer.eps", "must be positive");
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Optimizer state over a flat parameter vector.
+#[derive(Debug, Clone)]
+pub struct Optimizer {
+    config: OptimizerConfig,
+    m: Vec<f64>,
+    v: Vec<f64>,
+    t: i32,
+}
+
+impl Optimizer {
+    /// Zero state for `n` parameters.
+    pub fn new(config: OptimizerConfig, n: usize) -> Optimizer {
+        Optimizer { config, m: vec![0.0; n], v: vec![0.0; n], t: 0 }
+    }
+
+    /// One update `params -= step(grads)`. Panics if the lengths differ from `n`.
+    pub fn step(&mut self, params: &mut [f64], grads: &[f64]) {
+        assert_eq!(params.len(), self.m.len(), "Optimizer::step: params length");
+        assert_eq!(grads.len(), self.m.len(), "Optimizer::step: grads length");
+        self.t = self.t.saturating_add(1);
+        match self.config {
+            OptimizerConfig::Adam { lr, beta1, beta2, eps } => {
+                let c1 = 1.0 - beta1.powi(self.t);
+                let c2 = 1.0 - beta2.powi(self.t);
+                for (((p, g), m), v) in params.iter_mut().zip(grads).zip(&mut self.m).zip(&mut self.v) {
+                    *m = beta1 * *m + (1.0 - beta1) * g;
+                    *v = beta2 * *v + (1.0 - beta2) * g * g;
+                    *p -= lr * (*m / c1) / ((*v / c2).sqrt() + eps);
+                }
+            }
+            OptimizerConfig::RmsProp { lr, alpha, eps } => {
+                for ((p, g), v) in params.iter_mut().zip(grads).zip(&mut self.v) {
+                    *v = alpha * *v + (1.0 - alpha) * g * g;
+                    *p -= lr * g / (v.sqrt() + eps);
+                }
+            }
+        }
+    }
+}
+
+/// Scales `grads` so that its Euclidean norm is at most `max_norm`; returns the norm before
+/// clipping (as `torch.nn.utils.clip_grad_norm_`).
+pub fn clip_grad_norm(grads: &mut [f64], max_norm: f64) -> f64 {
+    let norm = grads.iter().map(|g| g * g).sum::<f64>().sqrt();
+    if norm > max_norm {
+        let s = max_norm / (norm + 1e-6);
+        for g in grads {
+            *g *= s;
+        }
+    }
+    norm
+}
+
+/// Hyperparameters of [`train`]. Defaults are the paper's and the anchor's values.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    /// Maximum number of epochs (paper: 1500).
+    pub epochs: usize,
+    /// Length of each random training window, in samples (300).
+    pub window_len: usize,
+    /// Windows per epoch; `None` = `train_len / window_len` as ssnet (36 for the paper's split).
+    pub windows_per_epoch: Option<usize>,
+    /// First steps of each window (and of the validation run) excluded from the loss (36).
+    pub washout: usize,
+    /// Windows per mini-batch (16).
+    pub batch_size: usize,
+    /// Optimizer (Adam, lr 0.003).
+    pub optimizer: OptimizerConfig,
+    /// Gradient-norm clipping threshold; `None` disables clipping.
+    pub grad_clip_norm: Option<f64>,
+    /// Stop after this many epochs without a better validation FIT; `None` never stops early.
+    pub patience: Option<usize>,
+    /// Seed of every random choice of the trainer (window starts).
+    pub seed: u64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> TrainConfig {
+        TrainConfig {
+            epochs: 1500,
+            window_len: 300,
+            windows_per_epoch: None,
+            washout: 36,
+            batch_size: 16,
+            optimizer: OptimizerConfig::adam(),
+            grad_clip_norm: None,
+            patience: None,
+            seed: 0,
+        }
+    }
+}
+
+impl TrainConfig {
+    /// Checks ranges: positive sizes, `washout < window_len`, a valid optimizer.
+    pub fn validate(&self) -> Result<(), RnnError> {
+        let bad = |field, reason: String| Err(RnnError::InvalidConfig { field, reason });
+        if self.epochs == 0 {
+            return bad("epochs", "must be positive".into());
+        }
+        if self.window_len == 0 {
+            return bad("window_len", "must be positive".into());
+        }
+        if self.washout >= self.window_len {
+            return bad("washout", format!("{} must be below window_len {}", self.washout, self.window_len));
+        }
+        if self.batch_size == 0 {
+            return bad("batch_size", "must be positive".into());
+        }
+        if self.windows_per_epoch == Some(0) {
+            return bad("windows_per_epoch", "must be positive".into());
+        }
+        if let Some(c) = self.grad_clip_norm
+            && !(c > 0.0 && c.is_finite())
+        {
+            return bad("grad_clip_norm", format!("{c} must be positive and finite"));
+        }
+        self.optimizer.validate()
+    }
+}
+
+/// One row of the training history.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct EpochRecord {
+    /// Epoch number, from 1.
+    pub epoch: usize,
+    /// Mean training loss (MSE after the washout, normalised units) over the epoch's batches.
+    pub train_loss: f64,
+    /// Free-run validation MSE after the washout.
+    pub val_loss: f64,
+    /// Free-run validation FIT (`eq:fit`, %) after the washout.
+    pub val_fit: f64,
+    /// Wall time of this epoch including validation, s.
+    pub wall_s: f64,
+    /// Wall time since the start of training, s.
+    pub elapsed_s: f64,
+}
+
+/// Why training ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopReason {
+    /// All epochs were run.
+    MaxEpochs,
+    /// `patience` epochs passed without improvement.
+    EarlyStopped,
+    /// The training loss became NaN or infinite; the best parameters so far are kept.
+    NonFiniteLoss,
+}
+
+/// The result of [`train`]; the model holds the best epoch's parameters.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TrainReport {
+    /// One record per epoch run.
+    pub history: Vec<EpochRecord>,
+    /// Epoch (from 1) with the best validation FIT; 0 if no epoch produced a finite FIT.
+    pub best_epoch: usize,
+    /// Its validation FIT, %.
+    pub best_val_fit: f64,
+    /// Why training ended.
+    pub stop: StopReason,
+}
+
+impl TrainReport {
+    /// The history as CSV text with header `epoch,train_loss,val_loss,val_fit,wall_s,elapsed_s`.
+    pub fn history_csv(&self) -> String {
+        let mut s = String::from("epoch,train_loss,val_loss,val_fit,wall_s,elapsed_s\n");
+        for r in &self.history {
+            let _ = writeln!(s, "{},{},{},{},{},{}", r.epoch, r.train_loss, r.val_loss, r.val_fit, r.wall_s, r.elapsed_s);
+        }
+        s
+    }
+}
+
+/// Reusable buffers of the trainer (a tape, batch buffers, gradient); allocate once, train
+/// many epochs without allocating.
+#[derive(Debug, Default)]
+pub struct Trainer {
+    tape: Tape,
+    outputs: Vec<NodeId>,
+    u_buf: Vec<f64>,
+    y_buf: Vec<f64>,
+    grads: Vec<f64>,
+    starts: Vec<usize>,
+}
+
+impl Trainer {
+    /// Empty buffers.
+    pub fn new() -> Trainer {
+        Trainer::default()
+    }
+
+    /// One optimizer step on the windows starting at `starts` of `data` (length `window_len`);
+    /// returns the mini-batch loss.
+    pub fn train_batch<M: TrainableModel>(
+        &mut self,
+        model: &mut M,
+        optimizer: &mut Optimizer,
+        data: &SeqData<'_>,
+        starts: &[usize],
+        cfg: &TrainConfig,
+    ) -> Result<f64, RnnError> {
+        let (n_u, n_y, t) = (model.n_inputs(), model.n_outputs(), cfg.window_len);
+        check_dims(model, data)?;
+        let bsz = starts.len();
+        self.u_buf.clear();
+        self.y_buf.clear();
+        for k in 0..t {
+            for &s in starts {
+                if s + t > data.len() {
+                    return Err(RnnError::TooShort { what: "training window", len: data.len(), needed: s + t });
+                }
+                self.u_buf.extend_from_slice(&data.u()[(s + k) * n_u..(s + k + 1) * n_u]);
+                if k >= cfg.washout {
+                    self.y_buf.extend_from_slice(&data.y()[(s + k) * n_y..(s + k + 1) * n_y]);
+                }
+            }
+        }
+        let window = WindowInputs::new(&self.u_buf, bsz, t, n_u)?;
+        self.tape.begin(model.params());
+        model.forward_window(&mut self.tape, &window, &mut self.outputs)?;
+        if self.outputs.len() != t {
+            return Err(shape_err("forward_window outputs", t, self.outputs.len()));
+        }
+        let loss = self.tape.mse(&self.outputs[cfg.washout..], &self.y_buf, None)?;
+        let loss_value = self.tape.value(loss)[0];
+        self.tape.backward(loss)?;
+        self.grads.clear();
+        self.grads.extend_from_slice(self.tape.param_grads());
+        if let Some(c) = cfg.grad_clip_norm {
+            clip_grad_norm(&mut self.grads, c);
+        }
+        optimizer.step(model.params_mut().values_mut(), &self.grads);
+        Ok(loss_value)
+    }
+
+    /// Free-run simulation from a zero state over `data`; returns `(mse, fit)` over the steps
+    /// after `washout` and leaves the predictions (row-major `T × n_y`) in `pred`.
+    pub fn evaluate<M: TrainableModel>(
+        &mut self,
+        model: &M,
+        data: &SeqData<'_>,
+        washout: usize,
+        pred: &mut Vec<f64>,
+    ) -> Result<(f64, f64), RnnError> {
+        check_dims(model, data)?;
+        let n_y = model.n_outputs();
+        if data.len() <= washout {
+            return Err(RnnError::TooShort { what: "validation data", len: data.len(), needed: washout + 1 });
+        }
+        let window = WindowInputs::new(data.u(), 1, data.len(), model.n_inputs())?;
+        self.tape.begin(model.params());
+        model.forward_window(&mut self.tape, &window, &mut self.outputs)?;
+        pred.clear();
+        for &o in &self.outputs {
+            pred.extend_from_slice(self.tape.value(o));
+        }
+        if pred.len() != data.y().len() {
+            return Err(shape_err("forward_window outputs", data.y().len(), pred.len()));
+        }
+        let (p, y) = (&pred[washout * n_y..], &data.y()[washout * n_y..]);
+        let mse = p.iter().zip(y).map(|(a, b)| (a - b) * (a - b)).sum::<f64>() / p.len() as f64;
+        Ok((mse, fit(y, p, n_y)?))
+    }
+
+    /// Trains `model` on `train`, validating on `val` each epoch; see the module doc.
+    /// `progress` is called after every epoch. The model ends with the best epoch's
+    /// parameters.
+    pub fn train<M: TrainableModel>(
+        &mut self,
+        model: &mut M,
+        train: &SeqData<'_>,
+        val: &SeqData<'_>,
+        cfg: &TrainConfig,
+        progress: &mut dyn FnMut(&EpochRecord),
+    ) -> Result<TrainReport, RnnError> {
+        cfg.validate()?;
+        check_dims(model, train)?;
+        check_dims(model, val)?;
+        if train.len() <= cfg.window_len {
+            return Err(RnnError::TooShort { what: "training data", len: train.len(), needed: cfg.window_len + 1 });
+        }
+        if val.len() <= cfg.washout {
+            return Err(RnnError::TooShort { what: "validation data", len: val.len(), needed: cfg.washout + 1 });
+        }
+        let n_windows = cfg.windows_per_epoch.unwrap_or(train.len() / cfg.window_len).max(1);
+        let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+        let mut optimizer = Optimizer::new(cfg.optimizer, model.params().n_values());
+        let mut best_params = model.params().values().to_vec();
+        let (mut best_epoch, mut best_fit) = (0, f64::NEG_INFINITY);
+        let mut history = Vec::with_capacity(cfg.epochs);
+        let mut pred = Vec::new();
+        let t_start = Instant::now();
+        let mut stop = StopReason::MaxEpochs;
+        for epoch in 1..=cfg.epochs {
+            let t0 = Instant::now();
+            let mut starts = std::mem::take(&mut self.starts);
+            starts.clear();
+            starts.extend((0..n_windows).map(|_| rng.random_range(0..train.len() - cfg.window_len)));
+            let (mut loss_sum, mut weight) = (0.0, 0usize);
+            for chunk in starts.chunks(cfg.batch_size) {
+                let l = self.train_batch(model, &mut optimizer, train, chunk, cfg)?;
+                loss_sum += l * chunk.len() as f64;
+                weight += chunk.len();
+            }
+            self.starts = starts;
+            let train_loss = loss_sum / weight as f64;
+            if !train_loss.is_finite() {
+                stop = StopReason::NonFiniteLoss;
+                break;
+            }
+            let (val_loss, val_fit) = self.evaluate(model, val, cfg.washout, &mut pred)?;
+            if val_fit > best_fit {
+                best_fit = val_fit;
+                best_epoch = epoch;
+                best_params.copy_from_slice(model.params().values());
+            }
+            let rec = EpochRecord {
+                epoch,
+                train_loss,
+                val_loss,
+                val_fit,
+                wall_s: t0.elapsed().as_secs_f64(),
+                elapsed_s: t_start.elapsed().as_secs_f64(),
+            };
+            history.push(rec);
+            progress(&rec);
+            if let Some(p) = cfg.patience
+                && epoch - best_epoch > p
+            {
+                stop = StopReason::EarlyStopped;
+                break;
+            }
+        }
+        if best_epoch > 0 {
+            model.params_mut().values_mut().copy_from_slice(&best_params);
+        }
+        Ok(TrainReport { history, best_epoch, best_val_fit: best_fit, stop })
+    }
+}
+
+/// [`Trainer::train`] with fresh buffers.
+pub fn train<M: TrainableModel>(
+    model: &mut M,
+    train: &SeqData<'_>,
+    val: &SeqData<'_>,
+    cfg: &TrainConfig,
+    progress: &mut dyn FnMut(&EpochRecord),
+) -> Result<TrainReport, RnnError> {
+    Trainer::new().train(model, train, val, cfg, progress)
+}
+
+fn check_dims<M: TrainableModel>(model: &M, data: &SeqData<'_>) -> Result<(), RnnError> {
+    if data.n_u != model.n_inputs() {
+        return Err(shape_err("data inputs vs model", model.n_inputs(), data.n_u));
+    }
+    if data.n_y != model.n_outputs() {
+        return Err(shape_err("data outputs vs model", model.n_outputs(), data.n_y));
+    }
+    Ok(())
+}
