@@ -27,3 +27,6 @@ pub use train::{
     EpochRecord, OptimizerConfig, Optimizer, SeqData, StopReason, TrainConfig, TrainReport, TrainableModel, Trainer,
     WindowInputs, clip_grad_norm, train,
 };
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,271 @@
+//! Unit tests across modules: step Jacobians and whole-sequence gradients against finite
+//! differences, the physical-units wrapper, metrics, optimizers, `model.json`.
+//!
+//! Finite differences are central, `(f(v + h) - f(v - h)) / 2h` with `h = 1e-6`: the
+//! truncation error is `O(h²)` and the rounding error `O(ε/h) ≈ 1e-10`, so agreement to
+//! `1e-6 (1 + |J|)` checks the analytic derivatives.
+
+use faer::Mat;
+use proptest::prelude::*;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::*;
+
+fn random(n: usize, rng: &mut ChaCha8Rng, scale: f64) -> Vec<f64> {
+    (0..n).map(|_| scale * rng.random_range(-1.0..1.0)).collect()
+}
+
+/// Central-difference Jacobians of `model.step` at (x, u).
+fn fd_jacobians(model: &dyn SequenceModel, x: &[f64], u: &[f64]) -> StepJacobians {
+    let d = model.dims();
+    let mut jac = StepJacobians::zeros(d);
+    let mut scratch = vec![0.0; model.scratch_len()];
+    let h = 1e-6;
+    let mut eval = |x: &[f64], u: &[f64]| {
+        let (mut xn, mut y) = (vec![0.0; d.n_x], vec![0.0; d.n_y]);
+        model.step(x, u, &mut xn, &mut y, &mut scratch);
+        (xn, y)
+    };
+    for j in 0..d.n_x + d.n_u {
+        let (mut xp, mut up, mut xm, mut um) = (x.to_vec(), u.to_vec(), x.to_vec(), u.to_vec());
+        if j < d.n_x {
+            xp[j] += h;
+            xm[j] -= h;
+        } else {
+            up[j - d.n_x] += h;
+            um[j - d.n_x] -= h;
+        }
+        let ((xnp, yp), (xnm, ym)) = (eval(&xp, &up), eval(&xm, &um));
+        for i in 0..d.n_x {
+            let v = (xnp[i] - xnm[i]) / (2.0 * h);
+            if j < d.n_x { jac.a[(i, j)] = v } else { jac.b[(i, j - d.n_x)] = v }
+        }
+        for i in 0..d.n_y {
+            let v = (yp[i] - ym[i]) / (2.0 * h);
+            if j < d.n_x { jac.c[(i, j)] = v } else { jac.d[(i, j - d.n_x)] = v }
+        }
+    }
+    jac
+}
+
+#[track_caller]
+fn assert_close(name: &str, a: &Mat<f64>, b: &Mat<f64>, tol: f64) {
+    assert_eq!((a.nrows(), a.ncols()), (b.nrows(), b.ncols()), "{name} shape");
+    for i in 0..a.nrows() {
+        for j in 0..a.ncols() {
+            let (x, y) = (a[(i, j)], b[(i, j)]);
+            assert!((x - y).abs() <= tol * (1.0 + x.abs()), "{name}[{i},{j}]: analytic {x}, fd {y}");
+        }
+    }
+}
+
+#[track_caller]
+fn check_jacobians(model: &dyn SequenceModel, seed: u64, x_scale: f64, u_scale: f64) {
+    let d = model.dims();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let x = random(d.n_x, &mut rng, x_scale);
+    let u = random(d.n_u, &mut rng, u_scale);
+    let mut jac = StepJacobians::zeros(d);
+    let mut scratch = vec![0.0; model.scratch_len()];
+    let (mut xn, mut y) = (vec![0.0; d.n_x], vec![0.0; d.n_y]);
+    model.step_jacobians(&x, &u, &mut xn, &mut y, &mut jac, &mut scratch);
+    let (mut xn2, mut y2) = (vec![0.0; d.n_x], vec![0.0; d.n_y]);
+    model.step(&x, &u, &mut xn2, &mut y2, &mut scratch);
+    assert_eq!(xn, xn2, "step_jacobians and step disagree on x_next");
+    assert_eq!(y, y2, "step_jacobians and step disagree on y");
+    let fd = fd_jacobians(model, &x, &u);
+    assert_close("A", &jac.a, &fd.a, 1e-6);
+    assert_close("B", &jac.b, &fd.b, 1e-6);
+    assert_close("C", &jac.c, &fd.c, 1e-6);
+    assert_close("D", &jac.d, &fd.d, 1e-6);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(10))]
+
+    /// Analytic A, B, C, D of stacked GRU/LSTM models of random sizes match finite differences.
+    #[test]
+    fn stacked_jacobians_match_fd(lstm in any::<bool>(), n_u in 1usize..4, hidden in 1usize..5,
+                                  layers in 1usize..4, n_y in 1usize..4, seed in any::<u64>()) {
+        let kind = if lstm { CellKind::Lstm } else { CellKind::Gru };
+        let model = StackedRnn::new(kind, StackedDims { n_u, hidden, layers, n_y }, seed).unwrap();
+        check_jacobians(&model, seed, 1.0, 1.0);
+    }
+
+    /// Whole-sequence gradients (loss over a batch of windows with washout) w.r.t. every
+    /// parameter of a stacked GRU/LSTM match finite differences of the loss.
+    #[test]
+    fn sequence_gradients_match_fd(lstm in any::<bool>(), layers in 1usize..3, seed in any::<u64>()) {
+        let kind = if lstm { CellKind::Lstm } else { CellKind::Gru };
+        let dims = StackedDims { n_u: 2, hidden: 3, layers, n_y: 2 };
+        let mut model = StackedRnn::new(kind, dims, seed).unwrap();
+        let (bsz, t, wash) = (2, 6, 2);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 1);
+        let u = random(t * bsz * 2, &mut rng, 1.0);
+        let target = random((t - wash) * bsz * 2, &mut rng, 1.0);
+        let loss_of = |m: &StackedRnn, tape: &mut Tape| {
+            tape.begin(m.params());
+            let mut outs = Vec::new();
+            m.forward_window(tape, &WindowInputs::new(&u, bsz, t, 2).unwrap(), &mut outs).unwrap();
+            tape.mse(&outs[wash..], &target, None).unwrap()
+        };
+        let mut tape = Tape::new();
+        let l = loss_of(&model, &mut tape);
+        tape.backward(l).unwrap();
+        let g = tape.param_grads().to_vec();
+        let h = 1e-6;
+        for i in 0..g.len() {
+            let v0 = model.params().values()[i];
+            model.params_mut().values_mut()[i] = v0 + h;
+            let lp = { let l = loss_of(&model, &mut tape); tape.value(l)[0] };
+            model.params_mut().values_mut()[i] = v0 - h;
+            let lm = { let l = loss_of(&model, &mut tape); tape.value(l)[0] };
+            model.params_mut().values_mut()[i] = v0;
+            let fd = (lp - lm) / (2.0 * h);
+            prop_assert!((fd - g[i]).abs() <= 1e-6 * (1.0 + g[i].abs()), "param {i}: tape {}, fd {fd}", g[i]);
+        }
+    }
+}
+
+/// Jacobians of the standard models at the benchmark sizes (n_x = 30 and 54).
+#[test]
+fn jacobians_at_bench_sizes() {
+    for hidden in [5, 9] {
+        let model = StackedRnn::new(CellKind::Gru, StackedDims { n_u: 6, hidden, layers: 6, n_y: 17 }, 4).unwrap();
+        check_jacobians(&model, 9, 0.8, 1.0);
+    }
+}
+
+/// The physical-units wrapper: outputs are de-normalised outputs of the normalised model,
+/// and its Jacobians match finite differences in physical units.
+#[test]
+fn scaled_model_units_and_jacobians() {
+    let inner = StackedRnn::new(CellKind::Gru, StackedDims { n_u: 2, hidden: 3, layers: 2, n_y: 2 }, 1).unwrap();
+    let un = Normalization::new(vec![70.0, 400.0], vec![5.0, 150.0]).unwrap();
+    let yn = Normalization::new(vec![45.0, 8.0], vec![3.0, 2.5]).unwrap();
+    let scaled = Scaled::new(inner.clone(), un.clone(), yn.clone()).unwrap();
+    let d = scaled.dims();
+    let x = vec![0.1, -0.2, 0.3, 0.0, 0.5, -0.4];
+    let u_phys = vec![72.0, 250.0];
+    let mut u_n = u_phys.clone();
+    un.normalize_in_place(&mut u_n);
+    let (mut xa, mut ya) = (vec![0.0; d.n_x], vec![0.0; d.n_y]);
+    let (mut xb, mut yb) = (vec![0.0; d.n_x], vec![0.0; d.n_y]);
+    scaled.step(&x, &u_phys, &mut xa, &mut ya, &mut vec![0.0; scaled.scratch_len()]);
+    inner.step(&x, &u_n, &mut xb, &mut yb, &mut vec![0.0; inner.scratch_len()]);
+    yn.denormalize_in_place(&mut yb);
+    assert_eq!(xa, xb);
+    assert!(ya.iter().zip(&yb).all(|(a, b)| (a - b).abs() < 1e-12));
+    let mut jac = StepJacobians::zeros(d);
+    scaled.step_jacobians(&x, &u_phys, &mut xa, &mut ya, &mut jac, &mut vec![0.0; scaled.scratch_len()]);
+    // Finite differences in physical units: step sizes relative to the signal scale.
+    let fd = {
+        let mut jf = StepJacobians::zeros(d);
+        let mut s = vec![0.0; scaled.scratch_len()];
+        for j in 0..d.n_x + d.n_u {
+            let h = if j < d.n_x { 1e-6 } else { 1e-6 * un.std()[j - d.n_x] };
+            let (mut xp, mut up, mut xm, mut um) = (x.clone(), u_phys.clone(), x.clone(), u_phys.clone());
+            if j < d.n_x { xp[j] += h; xm[j] -= h } else { up[j - d.n_x] += h; um[j - d.n_x] -= h }
+            let (mut x1, mut y1, mut x2, mut y2) = (vec![0.0; d.n_x], vec![0.0; d.n_y], vec![0.0; d.n_x], vec![0.0; d.n_y]);
+            scaled.step(&xp, &up, &mut x1, &mut y1, &mut s);
+            scaled.step(&xm, &um, &mut x2, &mut y2, &mut s);
+            for i in 0..d.n_x {
+                let v = (x1[i] - x2[i]) / (2.0 * h);
+                if j < d.n_x { jf.a[(i, j)] = v } else { jf.b[(i, j - d.n_x)] = v }
+            }
+            for i in 0..d.n_y {
+                let v = (y1[i] - y2[i]) / (2.0 * h);
+                if j < d.n_x { jf.c[(i, j)] = v } else { jf.d[(i, j - d.n_x)] = v }
+            }
+        }
+        jf
+    };
+    assert_close("A", &jac.a, &fd.a, 1e-6);
+    assert_close("B", &jac.b, &fd.b, 1e-6);
+    assert_close("C", &jac.c, &fd.c, 1e-5);
+    assert_close("D", &jac.d, &fd.d, 1e-5);
+}
+
+/// FIT and R² on hand-computable cases: a perfect prediction gives 100; predicting the
+/// per-output mean gives 0; for y = (1, 3) and ŷ = (2, 2) the error norm equals the
+/// deviation norm, FIT = R² = 0; for ŷ = (1, 2), FIT = 100 (1 - 1/√2), R² = 100 (1 - 1/2).
+#[test]
+fn metrics_hand_cases() {
+    let y = [1.0, 10.0, 3.0, 20.0];
+    assert!((fit(&y, &y, 2).unwrap() - 100.0).abs() < 1e-12);
+    let mean = [2.0, 15.0, 2.0, 15.0];
+    assert!(fit(&y, &mean, 2).unwrap().abs() < 1e-12);
+    assert!(r2(&y, &mean, 2).unwrap().iter().all(|r| r.abs() < 1e-12));
+    let f = fit(&[1.0, 3.0], &[1.0, 2.0], 1).unwrap();
+    assert!((f - 100.0 * (1.0 - 1.0 / 2f64.sqrt())).abs() < 1e-12);
+    assert!((r2(&[1.0, 3.0], &[1.0, 2.0], 1).unwrap()[0] - 50.0).abs() < 1e-12);
+    assert!(matches!(fit(&y, &y[..2], 2), Err(RnnError::ShapeMismatch { .. })));
+}
+
+/// Adam's first step moves each parameter by `-lr sign(g)` (bias-corrected m/√v = g/|g|);
+/// RMSProp's first step by `-lr g / (√(1-α) |g|)`.
+#[test]
+fn optimizer_first_steps() {
+    let mut p = vec![1.0, -2.0];
+    let g = [0.5, -3.0];
+    Optimizer::new(OptimizerConfig::adam(), 2).step(&mut p, &g);
+    assert!((p[0] - (1.0 - 0.003)).abs() < 1e-9 && (p[1] - (-2.0 + 0.003)).abs() < 1e-9);
+    let mut q = vec![0.0];
+    Optimizer::new(OptimizerConfig::RmsProp { lr: 0.1, alpha: 0.99, eps: 0.0 }, 1).step(&mut q, &[2.0]);
+    assert!((q[0] + 0.1 / 0.01f64.sqrt()).abs() < 1e-12);
+    let mut c = vec![3.0, 4.0];
+    assert_eq!(clip_grad_norm(&mut c, 1.0), 5.0);
+    assert!((c[0] - 0.6).abs() < 1e-6 && (c[1] - 0.8).abs() < 1e-6);
+}
+
+/// Normalisation statistics: population mean/std per column; constant columns get std 1.
+#[test]
+fn normalization_from_data() {
+    let data = [1.0, 5.0, 3.0, 5.0];
+    let n = Normalization::from_data(&data, 2).unwrap();
+    assert_eq!(n.mean(), &[2.0, 5.0]);
+    assert_eq!(n.std(), &[1.0, 1.0]);
+    let mut d = data;
+    n.normalize_in_place(&mut d);
+    assert_eq!(d, [-1.0, 0.0, 1.0, 0.0]);
+    n.denormalize_in_place(&mut d);
+    assert_eq!(d, data);
+    assert!(matches!(Normalization::from_data(&[1.0, f64::NAN], 1), Err(RnnError::NonFinite { row: 1, .. })));
+}
+
+/// model.json: write/read round trip, the contract's fields, and validation errors; the
+/// standard loader rebuilds a physical-units model identical to the original.
+#[test]
+fn model_file_round_trip_and_loader() {
+    let model = StackedRnn::new(CellKind::Gru, StackedDims { n_u: 2, hidden: 3, layers: 2, n_y: 1 }, 8).unwrap();
+    let inputs = vec!["T0s".to_string(), "P_1".to_string()];
+    let outputs = vec!["T0r".to_string()];
+    let mut file = ModelFile {
+        format: MODEL_FORMAT.into(),
+        kind: ModelKind::Gru,
+        tau_s: 300.0,
+        inputs: inputs.clone(),
+        outputs: outputs.clone(),
+        signals: Default::default(),
+        subnets: vec![],
+        hidden: Some(3),
+        layers: Some(2),
+        seed: 8,
+    };
+    let un = Normalization::new(vec![75.0, 300.0], vec![5.0, 100.0]).unwrap();
+    let yn = Normalization::new(vec![45.0], vec![2.0]).unwrap();
+    file.set_signals(&inputs, &un).unwrap();
+    file.set_signals(&outputs, &yn).unwrap();
+    let text = file.to_json_string().unwrap();
+    assert!(text.contains("\"format\": \"dhs-rnn/1\"") && text.contains("\"kind\": \"gru\""));
+    assert_eq!(ModelFile::from_json_str(&text).unwrap(), file);
+    let loaded = load_standard(&text, &model.to_safetensors_bytes().unwrap()).unwrap();
+    assert_eq!(loaded.inner(), &model);
+    assert_eq!(loaded.input_norm(), &un);
+    let bad = text.replace("dhs-rnn/1", "dhs-rnn/2");
+    assert!(matches!(ModelFile::from_json_str(&bad), Err(RnnError::ModelFile { field: "format", .. })));
+    let no_stats = text.replace("\"P_1\": [", "\"P_9\": [");
+    assert!(matches!(ModelFile::from_json_str(&no_stats), Err(RnnError::ModelFile { field: "signals", .. })));
+    assert!(matches!(ModelFile::from_json_str("{"), Err(RnnError::Json(_))));
+}
