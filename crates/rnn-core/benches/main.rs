@@ -1,2 +1,61 @@
-//! Benches (placeholder while building).
-fn main() {}
+//! Criterion benches of `rnn-core`: one training epoch of the anchor's work
+//! (`shared/anchors/torch_gru_epoch.py`), one GRU step and its Jacobians at n_x = 30 and 54,
+//! and the tiny-matmul kernel choice (hand loop vs faer).
+//!
+//! Run with `cargo bench -p rnn-core --bench main -- --warm-up-time 1 --measurement-time 3`.
+
+use std::hint::black_box;
+
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use rnn_core::bench_support::{EpochBench, StepBench, matmul_nt};
+
+fn epoch(c: &mut Criterion) {
+    let mut g = c.benchmark_group("epoch");
+    g.sample_size(10);
+    for (name, hidden) in [("gru54", 9), ("gru30", 5)] {
+        let mut b = EpochBench::new(15690, hidden);
+        g.throughput(Throughput::Elements(b.steps_per_epoch() as u64));
+        g.bench_function(name, |bench| bench.iter(|| black_box(b.run_epoch())));
+    }
+    g.finish();
+}
+
+fn step(c: &mut Criterion) {
+    let mut g = c.benchmark_group("gru_step");
+    for hidden in [5, 9] {
+        let mut b = StepBench::new(hidden);
+        let n_x = b.n_x();
+        g.bench_with_input(BenchmarkId::new("step", n_x), &n_x, |bench, _| {
+            bench.iter(|| black_box(b.step()))
+        });
+        g.bench_with_input(BenchmarkId::new("step_jacobians", n_x), &n_x, |bench, _| {
+            bench.iter(|| black_box(b.step_jacobians()))
+        });
+    }
+    g.finish();
+}
+
+fn matmul(c: &mut Criterion) {
+    let mut g = c.benchmark_group("matmul_nt");
+    // (batch, gate rows, inner): GRU input/hidden products of the 54- and 30-state models,
+    // the head, and two larger shapes around the faer threshold.
+    for (m, n, k) in
+        [(16, 27, 9), (16, 15, 5), (16, 17, 9), (16, 27, 6), (64, 64, 32), (128, 128, 64)]
+    {
+        let a: Vec<f64> = (0..m * k).map(|i| (i as f64 * 0.37).sin()).collect();
+        let b: Vec<f64> = (0..n * k).map(|i| (i as f64 * 0.11).cos()).collect();
+        let mut out = vec![0.0; m * n];
+        for (label, faer) in [("hand", false), ("faer", true)] {
+            g.bench_function(BenchmarkId::new(label, format!("{m}x{n}x{k}")), |bench| {
+                bench.iter(|| {
+                    matmul_nt(&mut out, &a, &b, m, n, k, faer);
+                    black_box(out[0])
+                })
+            });
+        }
+    }
+    g.finish();
+}
+
+criterion_group!(benches, epoch, step, matmul);
+criterion_main!(benches);

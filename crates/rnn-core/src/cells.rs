@@ -147,7 +147,12 @@ impl Cell {
 
     /// The same step as [`Cell::step_tape`] built from elementary ops (linear, slice, add,
     /// mul, sigmoid, tanh, one-minus, concat): the reference the fused op is tested against.
-    pub fn step_tape_composed(&self, tape: &mut Tape, x: NodeId, state: NodeId) -> Result<NodeId, RnnError> {
+    pub fn step_tape_composed(
+        &self,
+        tape: &mut Tape,
+        x: NodeId,
+        state: NodeId,
+    ) -> Result<NodeId, RnnError> {
         let [w_ih, w_hh, b_ih, b_hh] = self.param_ids().map(|p| tape.param(p));
         let hd = self.hidden;
         match self.kind {
@@ -211,7 +216,14 @@ impl Cell {
     /// One step in f64 on one sample: `x` (length I), `state` (length S) -> `state_next`.
     ///
     /// Panics if the slice lengths do not match (programming error).
-    pub fn step(&self, params: &ParamStore, x: &[f64], state: &[f64], state_next: &mut [f64], scratch: &mut [f64]) {
+    pub fn step(
+        &self,
+        params: &ParamStore,
+        x: &[f64],
+        state: &[f64],
+        state_next: &mut [f64],
+        scratch: &mut [f64],
+    ) {
         assert_eq!(x.len(), self.input, "Cell::step: x length");
         assert_eq!(state.len(), self.state_size(), "Cell::step: state length");
         assert_eq!(state_next.len(), self.state_size(), "Cell::step: state_next length");
@@ -253,6 +265,7 @@ impl Cell {
     /// d c'_j/d(h|x) = g_j i_j' W_*i,j + c_j f_j' W_*f,j + i_j (1 - g_j²) W_*g,j,   d c'_j/d c = f_j e_j
     /// d h'_j/d(h|x) = tanh(c'_j) o_j' W_*o,j + κ_j d c'_j/d(h|x),               d h'_j/d c = κ_j f_j e_j
     /// ```
+    #[allow(clippy::too_many_arguments)] // slices in, slices out: the allocation-free hot path
     pub fn step_jacobians(
         &self,
         params: &ParamStore,
@@ -307,7 +320,8 @@ impl Cell {
                     let c_prev = state[hd + j];
                     let tc = state_next[hd + j].tanh();
                     let kappa = o * (1.0 - tc * tc);
-                    let (ci, cf, cg) = (gg * i * (1.0 - i), c_prev * f * (1.0 - f), i * (1.0 - gg * gg));
+                    let (ci, cf, cg) =
+                        (gg * i * (1.0 - i), c_prev * f * (1.0 - f), i * (1.0 - gg * gg));
                     let co = tc * o * (1.0 - o);
                     // Row of c' (index hd + j), then row of h' (index j).
                     for (row, (k_gate, k_o)) in [(hd + j, (1.0, 0.0)), (j, (kappa, co))] {
@@ -341,7 +355,12 @@ pub struct Linear {
 
 impl Linear {
     /// Registers `{prefix}weight` and `{prefix}bias` (zero-valued) in `params`.
-    pub fn new(params: &mut ParamStore, prefix: &str, input: usize, output: usize) -> Result<Linear, RnnError> {
+    pub fn new(
+        params: &mut ParamStore,
+        prefix: &str,
+        input: usize,
+        output: usize,
+    ) -> Result<Linear, RnnError> {
         Ok(Linear {
             input,
             output,

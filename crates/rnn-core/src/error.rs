@@ -72,9 +72,5 @@ pub(crate) fn shape_err(
     expected: impl std::fmt::Display,
     got: impl std::fmt::Display,
 ) -> RnnError {
-    RnnError::ShapeMismatch {
-        op,
-        expected: expected.to_string(),
-        got: got.to_string(),
-    }
+    RnnError::ShapeMismatch { op, expected: expected.to_string(), got: got.to_string() }
 }

@@ -1,7 +1,103 @@
 //! `rnn-core`: recurrent state-space models that know nothing of heating networks.
 //!
-//! CRATE_DOC_PLACEHOLDER
+//! It trains recurrent models on sequences by truncated back-propagation through time and
+//! hands the controller exact step Jacobians. Conventions are PyTorch's, so a model trained
+//! here loads into `torch.nn.GRU`/`torch.nn.LSTM` (CONTRACT §5 names) and gives the same
+//! outputs; this is tested against golden values produced by PyTorch
+//! (`tests/golden/make_golden.py`).
+//!
+//! # Entry types
+//!
+//! - [`Tape`]: reverse-mode autodiff over dense row-major f64 matrices (`[batch, features]`).
+//! - [`Cell`] (GRU or LSTM layer) and [`Linear`] (read-out): usable on the tape (training)
+//!   and in f64 with analytic Jacobians (control); parameters in a [`ParamStore`] under
+//!   PyTorch names, serialised with [`ParamStore::to_safetensors_bytes`].
+//! - [`TrainableModel`]: a model whose forward pass over a mini-batch of windows is built on a
+//!   tape; [`Trainer`]/[`train`] run TBPTT with [`TrainConfig`] on [`SeqData`].
+//! - [`SequenceModel`]: the controller's view, `x(k+1) = f(x, u)`, `y = g(x, u)` with
+//!   Jacobians [`StepJacobians`]; [`Scaled`] exposes a normalised model in physical units.
+//! - [`StackedRnn`]: the standard stacked GRU/LSTM + linear head, implementing both traits.
+//! - [`ModelFile`] (`model.json`), [`Normalization`], [`fit`] and [`r2`].
+//!
+//! # Equations
+//!
+//! GRU (`torch.nn.GRU`, gate rows r, z, n of `weight_ih_l{k}` `[3H, I]`, `weight_hh_l{k}` `[3H, H]`):
+//!
+//! ```text
+//! r  = σ(W_ir u + b_ir + W_hr h + b_hr)
+//! z  = σ(W_iz u + b_iz + W_hz h + b_hz)
+//! n  = tanh(W_in u + b_in + r ⊙ (W_hn h + b_hn))
+//! h' = (1 - z) ⊙ n + z ⊙ h
+//! ```
+//!
+//! LSTM (`torch.nn.LSTM`, gate rows i, f, g, o, `[4H, ·]`), state `[h | c]`:
+//!
+//! ```text
+//! (i, f, g, o) = (σ, σ, tanh, σ)(W_ih u + b_ih + W_hh h + b_hh)
+//! c' = f ⊙ c + i ⊙ g,   h' = o ⊙ tanh(c')
+//! ```
+//!
+//! Stacked: layer l > 0 takes `h'` of layer l-1 of the same step; `y_k = W_o h'_L + b_o`.
+//! Initialisation as PyTorch: every cell parameter from U(-1/√H, 1/√H), the head from
+//! U(-1/√H, 1/√H) (kaiming-uniform with a = √5), drawn from a seeded `ChaCha8Rng`.
+//! As a state-space model the state before step k is `h_{k-1}` of all layers, so
+//! `D = dy/du ≠ 0`.
+//!
+//! # Tape design
+//!
+//! An arena `Vec<Node>` indexed by [`NodeId`] (`u32`), one flat value buffer and one flat
+//! gradient buffer; a closed `Op` enum (matmul, matmul by a transpose, linear, add/sub with
+//! row broadcasting, mul, one-minus, sigmoid, tanh, concat, slice, sum, masked MSE, and fused
+//! GRU and LSTM steps with hand-written backward); all adjoint rules in one `match` in
+//! [`Tape::backward`], each with its derivative in a comment. Parameters are leaves `0..n`
+//! ([`Tape::begin`]), so the parameter gradient is one contiguous slice in the
+//! [`ParamStore`]'s layout ([`Tape::param_grads`]). [`Tape::reset`] truncates without freeing,
+//! so a reused tape stops allocating after the first window. No second-order gradients.
+//!
+//! Precision is f64 throughout (one code path for training and Jacobians; the golden tests
+//! agree with PyTorch float64 to 1e-12). Matmuls of the tiny shapes met here
+//! (16 × 9 by 27 × 9) use a hand loop; from 2^16 multiply-adds on they go through faer
+//! (measured with the `matmul_nt` bench group, see the table in the crate's report: the hand
+//! loop is several times faster below ~10^4 multiply-adds).
+//!
+//! # Speed
+//!
+//! One epoch of the anchor's work (6-layer GRU of 54 states, 36 windows of 300 steps, washout
+//! 36, batch 16, Adam; `cargo bench -p rnn-core --bench main -- epoch`) is compared with
+//! `shared/anchors/torch_gru_epoch.py` run on the same machine; see the benchmark doc
+//! (`benches/main.rs`). The trainer is single-threaded: at these sizes threading across batch
+//! items costs more in synchronisation per step than it saves, so on 2 cores run independent
+//! seeds in parallel (one trainer per thread) instead.
+//!
+//! # Example
+//!
+//! ```
+//! use rnn_core::{CellKind, SeqData, SequenceModel, StackedDims, StackedRnn, StepJacobians, TrainConfig, train};
+//!
+//! // y(k) = 0.5 u(k) + 0.5 y(k-1)-like data, 1 input, 1 output.
+//! let u: Vec<f64> = (0..400).map(|k| if (k / 20) % 2 == 0 { 1.0 } else { -1.0 }).collect();
+//! let mut y = vec![0.0; 400];
+//! for k in 1..400 { y[k] = 0.5 * y[k - 1] + 0.5 * u[k - 1]; }
+//! let tr = SeqData::new("train", &u[..300], &y[..300], 1, 1)?;
+//! let va = SeqData::new("val", &u[300..], &y[300..], 1, 1)?;
+//! let mut model = StackedRnn::new(CellKind::Gru, StackedDims { n_u: 1, hidden: 4, layers: 1, n_y: 1 }, 7)?;
+//! let cfg = TrainConfig { epochs: 3, window_len: 50, washout: 5, batch_size: 4, ..TrainConfig::default() };
+//! let report = train(&mut model, &tr, &va, &cfg, &mut |_epoch| {})?;
+//! assert_eq!(report.history.len(), 3);
+//! let csv = report.history_csv();
+//! assert!(csv.starts_with("epoch,train_loss"));
+//!
+//! // The controller's view: one step with its Jacobians A, B, C, D.
+//! let dims = model.dims();
+//! let (x, mut x_next, mut out) = (vec![0.0; dims.n_x], vec![0.0; dims.n_x], vec![0.0; dims.n_y]);
+//! let mut jac = StepJacobians::zeros(dims);
+//! let mut scratch = vec![0.0; model.scratch_len()];
+//! model.step_jacobians(&x, &[1.0], &mut x_next, &mut out, &mut jac, &mut scratch);
+//! assert_eq!(jac.a.nrows(), 4);
+//! # Ok::<(), rnn_core::RnnError>(())
+//! ```
 
+pub mod bench_support;
 mod cells;
 mod error;
 mod kernels;
@@ -24,8 +120,8 @@ pub use params::{ParamId, ParamStore};
 pub use stacked::{StackedDims, StackedRnn};
 pub use tape::{NodeId, Tape};
 pub use train::{
-    EpochRecord, OptimizerConfig, Optimizer, SeqData, StopReason, TrainConfig, TrainReport, TrainableModel, Trainer,
-    WindowInputs, clip_grad_norm, train,
+    EpochRecord, Optimizer, OptimizerConfig, SeqData, StopReason, TrainConfig, TrainReport,
+    TrainableModel, Trainer, WindowInputs, clip_grad_norm, train,
 };
 
 #[cfg(test)]

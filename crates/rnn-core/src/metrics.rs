@@ -3,7 +3,7 @@
 use crate::error::{RnnError, shape_err};
 
 fn check(y: &[f64], yhat: &[f64], n_y: usize) -> Result<usize, RnnError> {
-    if n_y == 0 || y.len() % n_y != 0 || y.is_empty() {
+    if n_y == 0 || !y.len().is_multiple_of(n_y) || y.is_empty() {
         return Err(shape_err("metric", format!("a non-empty multiple of n_y = {n_y}"), y.len()));
     }
     if yhat.len() != y.len() {

@@ -102,8 +102,13 @@ impl ModelFile {
         }
         match self.kind {
             ModelKind::Gru | ModelKind::Lstm => {
-                if !matches!(self.hidden, Some(h) if h > 0) || !matches!(self.layers, Some(l) if l > 0) {
-                    return bad("hidden/layers", "a standard model needs positive hidden and layers".into());
+                if !matches!(self.hidden, Some(h) if h > 0)
+                    || !matches!(self.layers, Some(l) if l > 0)
+                {
+                    return bad(
+                        "hidden/layers",
+                        "a standard model needs positive hidden and layers".into(),
+                    );
                 }
             }
             ModelKind::PiGru | ModelKind::PiLstm => {
@@ -115,7 +120,7 @@ impl ModelFile {
         for name in self.inputs.iter().chain(&self.outputs) {
             match self.signals.get(name) {
                 None => return bad("signals", format!("no statistics for {name:?}")),
-                Some([m, s]) if !m.is_finite() || !(*s > 0.0 && s.is_finite()) => {
+                Some([m, s]) if !(m.is_finite() && *s > 0.0 && s.is_finite()) => {
                     return bad("signals", format!("{name:?}: mean {m}, std {s}"));
                 }
                 Some(_) => {}
@@ -159,7 +164,10 @@ pub fn load_standard(model_json: &str, safetensors: &[u8]) -> Result<Scaled<Stac
         ModelKind::Gru => CellKind::Gru,
         ModelKind::Lstm => CellKind::Lstm,
         other => {
-            return Err(RnnError::ModelFile { field: "kind", reason: format!("{other:?} is not a standard model") });
+            return Err(RnnError::ModelFile {
+                field: "kind",
+                reason: format!("{other:?} is not a standard model"),
+            });
         }
     };
     let dims = StackedDims {

@@ -18,8 +18,12 @@ impl Normalization {
             return Err(shape_err("Normalization", mean.len(), std.len()));
         }
         for (i, (&m, &s)) in mean.iter().zip(&std).enumerate() {
-            if !m.is_finite() || !(s > 0.0 && s.is_finite()) {
-                return Err(RnnError::NonFinite { what: "normalisation statistics (mean finite, std > 0)", row: 0, col: i });
+            if !(m.is_finite() && s > 0.0 && s.is_finite()) {
+                return Err(RnnError::NonFinite {
+                    what: "normalisation statistics (mean finite, std > 0)",
+                    row: 0,
+                    col: i,
+                });
             }
         }
         Ok(Normalization { mean, std })
@@ -34,8 +38,12 @@ impl Normalization {
     /// row-major `T × n` `data`, which should be the training split only. A constant column
     /// gets std 1 so that it normalises to zero.
     pub fn from_data(data: &[f64], n: usize) -> Result<Normalization, RnnError> {
-        if n == 0 || data.is_empty() || data.len() % n != 0 {
-            return Err(shape_err("Normalization::from_data", format!("a non-empty multiple of {n}"), data.len()));
+        if n == 0 || data.is_empty() || !data.len().is_multiple_of(n) {
+            return Err(shape_err(
+                "Normalization::from_data",
+                format!("a non-empty multiple of {n}"),
+                data.len(),
+            ));
         }
         if let Some(i) = data.iter().position(|v| !v.is_finite()) {
             return Err(RnnError::NonFinite { what: "normalisation data", row: i / n, col: i % n });
@@ -114,7 +122,11 @@ pub struct Scaled<M> {
 
 impl<M: SequenceModel> Scaled<M> {
     /// Wraps `inner`; the statistics must have `n_u` and `n_y` entries.
-    pub fn new(inner: M, u_norm: Normalization, y_norm: Normalization) -> Result<Scaled<M>, RnnError> {
+    pub fn new(
+        inner: M,
+        u_norm: Normalization,
+        y_norm: Normalization,
+    ) -> Result<Scaled<M>, RnnError> {
         let d = inner.dims();
         if u_norm.len() != d.n_u {
             return Err(shape_err("Scaled input statistics", d.n_u, u_norm.len()));

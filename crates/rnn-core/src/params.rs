@@ -49,7 +49,12 @@ impl ParamStore {
     }
 
     /// Adds a `rows × cols` matrix parameter (zeros). Names must be unique.
-    pub fn add_matrix(&mut self, name: &str, rows: usize, cols: usize) -> Result<ParamId, RnnError> {
+    pub fn add_matrix(
+        &mut self,
+        name: &str,
+        rows: usize,
+        cols: usize,
+    ) -> Result<ParamId, RnnError> {
         self.add(name, rows, cols, false)
     }
 
@@ -58,12 +63,15 @@ impl ParamStore {
         self.add(name, 1, n, true)
     }
 
-    fn add(&mut self, name: &str, rows: usize, cols: usize, vector: bool) -> Result<ParamId, RnnError> {
+    fn add(
+        &mut self,
+        name: &str,
+        rows: usize,
+        cols: usize,
+        vector: bool,
+    ) -> Result<ParamId, RnnError> {
         if self.id(name).is_some() {
-            return Err(RnnError::Param {
-                name: name.to_string(),
-                reason: "defined twice".into(),
-            });
+            return Err(RnnError::Param { name: name.to_string(), reason: "defined twice".into() });
         }
         if rows == 0 || cols == 0 {
             return Err(RnnError::Param {
@@ -73,13 +81,7 @@ impl ParamStore {
         }
         let offset = self.values.len();
         self.values.resize(offset + rows * cols, 0.0);
-        self.entries.push(ParamEntry {
-            name: name.to_string(),
-            rows,
-            cols,
-            vector,
-            offset,
-        });
+        self.entries.push(ParamEntry { name: name.to_string(), rows, cols, vector, offset });
         Ok(ParamId(self.entries.len() as u32 - 1))
     }
 
@@ -100,10 +102,7 @@ impl ParamStore {
 
     /// The id of the parameter called `name`.
     pub fn id(&self, name: &str) -> Option<ParamId> {
-        self.entries
-            .iter()
-            .position(|e| e.name == name)
-            .map(|i| ParamId(i as u32))
+        self.entries.iter().position(|e| e.name == name).map(|i| ParamId(i as u32))
     }
 
     /// All ids in storage order.

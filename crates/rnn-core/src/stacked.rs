@@ -56,7 +56,9 @@ impl StackedRnn {
 
     /// A model with all parameters zero (to be filled by [`StackedRnn::load_safetensors_bytes`]).
     pub fn zeros(kind: CellKind, dims: StackedDims) -> Result<StackedRnn, RnnError> {
-        for (field, v) in [("n_u", dims.n_u), ("hidden", dims.hidden), ("layers", dims.layers), ("n_y", dims.n_y)] {
+        for (field, v) in
+            [("n_u", dims.n_u), ("hidden", dims.hidden), ("layers", dims.layers), ("n_y", dims.n_y)]
+        {
             if v == 0 {
                 return Err(RnnError::InvalidConfig { field, reason: "must be positive".into() });
             }
@@ -123,7 +125,12 @@ impl TrainableModel for StackedRnn {
         &mut self.params
     }
 
-    fn forward_window(&self, tape: &mut Tape, window: &WindowInputs<'_>, outputs: &mut Vec<NodeId>) -> Result<(), RnnError> {
+    fn forward_window(
+        &self,
+        tape: &mut Tape,
+        window: &WindowInputs<'_>,
+        outputs: &mut Vec<NodeId>,
+    ) -> Result<(), RnnError> {
         window.check(self.dims.n_u)?;
         let bsz = window.batch();
         let zero = tape.zeros(bsz, self.layer_state());
@@ -143,7 +150,11 @@ impl TrainableModel for StackedRnn {
 
 impl SequenceModel for StackedRnn {
     fn dims(&self) -> ModelDims {
-        ModelDims { n_x: self.dims.layers * self.layer_state(), n_u: self.dims.n_u, n_y: self.dims.n_y }
+        ModelDims {
+            n_x: self.dims.layers * self.layer_state(),
+            n_u: self.dims.n_u,
+            n_y: self.dims.n_y,
+        }
     }
 
     fn scratch_len(&self) -> usize {
@@ -191,7 +202,15 @@ impl SequenceModel for StackedRnn {
             let jx = &mut jxbuf[..s * ni];
             let (done, rest_x) = x_next.split_at_mut(l * s);
             let inp = if l == 0 { u } else { &done[(l - 1) * s..(l - 1) * s + hd] };
-            cell.step_jacobians(&self.params, inp, &x[l * s..(l + 1) * s], &mut rest_x[..s], jx, js, cs);
+            cell.step_jacobians(
+                &self.params,
+                inp,
+                &x[l * s..(l + 1) * s],
+                &mut rest_x[..s],
+                jx,
+                js,
+                cs,
+            );
             let (prev, cur) = m.split_at_mut(l * s * ncol);
             let cur = &mut cur[..s * ncol];
             for i in 0..s {

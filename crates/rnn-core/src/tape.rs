@@ -138,7 +138,10 @@ impl Tape {
     ///
     /// Panics if `id` was not registered (a programming error of the model).
     pub fn param(&self, id: ParamId) -> NodeId {
-        assert!(id.index() < self.n_params, "Tape::param: parameter not registered; call Tape::begin");
+        assert!(
+            id.index() < self.n_params,
+            "Tape::param: parameter not registered; call Tape::begin"
+        );
         NodeId(id.0)
     }
 
@@ -179,13 +182,27 @@ impl Tape {
         &self.grads[..self.n_param_values.min(self.grads.len())]
     }
 
-    fn push_leaf(&mut self, op: Op, rows: usize, cols: usize, data: &[f64], needs_grad: bool) -> NodeId {
+    fn push_leaf(
+        &mut self,
+        op: Op,
+        rows: usize,
+        cols: usize,
+        data: &[f64],
+        needs_grad: bool,
+    ) -> NodeId {
         let off = self.vals.len();
         self.vals.extend_from_slice(&data[..rows * cols]);
         self.push_node(op, rows, cols, off, needs_grad)
     }
 
-    fn push_node(&mut self, op: Op, rows: usize, cols: usize, off: usize, needs_grad: bool) -> NodeId {
+    fn push_node(
+        &mut self,
+        op: Op,
+        rows: usize,
+        cols: usize,
+        off: usize,
+        needs_grad: bool,
+    ) -> NodeId {
         let id = NodeId(u32::try_from(self.nodes.len()).expect("tape has fewer than 2^32 nodes"));
         self.nodes.push(Node { op, rows, cols, off, needs_grad });
         id
@@ -204,7 +221,12 @@ impl Tape {
             .ok_or_else(|| shape_err("tape", format!("node < {}", self.nodes.len()), id.0))
     }
 
-    fn check_data(op: &'static str, rows: usize, cols: usize, data: &[f64]) -> Result<(), RnnError> {
+    fn check_data(
+        op: &'static str,
+        rows: usize,
+        cols: usize,
+        data: &[f64],
+    ) -> Result<(), RnnError> {
         if data.len() != rows * cols {
             return Err(shape_err(op, rows * cols, data.len()));
         }
@@ -234,7 +256,11 @@ impl Tape {
     pub fn matmul(&mut self, a: NodeId, b: NodeId) -> Result<NodeId, RnnError> {
         let (na, nb) = (*self.node(a)?, *self.node(b)?);
         if na.cols != nb.rows {
-            return Err(shape_err("matmul", format!("b with {} rows", na.cols), shape_str(nb.rows, nb.cols)));
+            return Err(shape_err(
+                "matmul",
+                format!("b with {} rows", na.cols),
+                shape_str(nb.rows, nb.cols),
+            ));
         }
         let (m, k, n) = (na.rows, na.cols, nb.cols);
         let off = self.alloc(m, n, 0);
@@ -247,7 +273,11 @@ impl Tape {
     pub fn matmul_t(&mut self, a: NodeId, b: NodeId) -> Result<NodeId, RnnError> {
         let (na, nb) = (*self.node(a)?, *self.node(b)?);
         if na.cols != nb.cols {
-            return Err(shape_err("matmul_t", format!("b with {} cols", na.cols), shape_str(nb.rows, nb.cols)));
+            return Err(shape_err(
+                "matmul_t",
+                format!("b with {} cols", na.cols),
+                shape_str(nb.rows, nb.cols),
+            ));
         }
         let (m, k, n) = (na.rows, na.cols, nb.rows);
         let off = self.alloc(m, n, 0);
@@ -260,10 +290,18 @@ impl Tape {
     pub fn linear(&mut self, x: NodeId, w: NodeId, b: NodeId) -> Result<NodeId, RnnError> {
         let (nx, nw, nbias) = (*self.node(x)?, *self.node(w)?, *self.node(b)?);
         if nx.cols != nw.cols {
-            return Err(shape_err("linear", format!("weight with {} cols", nx.cols), shape_str(nw.rows, nw.cols)));
+            return Err(shape_err(
+                "linear",
+                format!("weight with {} cols", nx.cols),
+                shape_str(nw.rows, nw.cols),
+            ));
         }
         if nbias.rows != 1 || nbias.cols != nw.rows {
-            return Err(shape_err("linear", shape_str(1, nw.rows), shape_str(nbias.rows, nbias.cols)));
+            return Err(shape_err(
+                "linear",
+                shape_str(1, nw.rows),
+                shape_str(nbias.rows, nbias.cols),
+            ));
         }
         let (m, k, n) = (nx.rows, nx.cols, nw.rows);
         let off = self.alloc(m, n, 0);
@@ -278,15 +316,31 @@ impl Tape {
         Ok(self.push_node(Op::Linear { x, w, b }, m, n, off, ng))
     }
 
-    fn broadcast_check(&self, op: &'static str, a: NodeId, b: NodeId) -> Result<(Node, Node), RnnError> {
+    fn broadcast_check(
+        &self,
+        op: &'static str,
+        a: NodeId,
+        b: NodeId,
+    ) -> Result<(Node, Node), RnnError> {
         let (na, nb) = (*self.node(a)?, *self.node(b)?);
         if nb.cols != na.cols || (nb.rows != na.rows && nb.rows != 1) {
-            return Err(shape_err(op, format!("{} or [1, {}]", shape_str(na.rows, na.cols), na.cols), shape_str(nb.rows, nb.cols)));
+            return Err(shape_err(
+                op,
+                format!("{} or [1, {}]", shape_str(na.rows, na.cols), na.cols),
+                shape_str(nb.rows, nb.cols),
+            ));
         }
         Ok((na, nb))
     }
 
-    fn binary(&mut self, op: Op, a: NodeId, b: NodeId, name: &'static str, f: fn(f64, f64) -> f64) -> Result<NodeId, RnnError> {
+    fn binary(
+        &mut self,
+        op: Op,
+        a: NodeId,
+        b: NodeId,
+        name: &'static str,
+        f: fn(f64, f64) -> f64,
+    ) -> Result<NodeId, RnnError> {
         let (na, nb) = self.broadcast_check(name, a, b)?;
         let off = self.alloc(na.rows, na.cols, 0);
         let (inp, out) = self.vals.split_at_mut(off);
@@ -353,7 +407,11 @@ impl Tape {
         for &p in parts {
             let np = self.node(p)?;
             if np.rows != rows {
-                return Err(shape_err("concat", format!("{rows} rows"), shape_str(np.rows, np.cols)));
+                return Err(shape_err(
+                    "concat",
+                    format!("{rows} rows"),
+                    shape_str(np.rows, np.cols),
+                ));
             }
             cols += np.cols;
         }
@@ -366,7 +424,8 @@ impl Tape {
             let (inp, out) = self.vals.split_at_mut(off);
             let src = &inp[np.range()];
             for r in 0..rows {
-                out[r * cols + c0..r * cols + c0 + np.cols].copy_from_slice(&src[r * np.cols..(r + 1) * np.cols]);
+                out[r * cols + c0..r * cols + c0 + np.cols]
+                    .copy_from_slice(&src[r * np.cols..(r + 1) * np.cols]);
             }
             c0 += np.cols;
         }
@@ -380,13 +439,18 @@ impl Tape {
     pub fn slice(&mut self, x: NodeId, start: usize, len: usize) -> Result<NodeId, RnnError> {
         let nx = *self.node(x)?;
         if len == 0 || start + len > nx.cols {
-            return Err(shape_err("slice", format!("columns within 0..{}", nx.cols), format!("{start}..{}", start + len)));
+            return Err(shape_err(
+                "slice",
+                format!("columns within 0..{}", nx.cols),
+                format!("{start}..{}", start + len),
+            ));
         }
         let off = self.alloc(nx.rows, len, 0);
         let (inp, out) = self.vals.split_at_mut(off);
         let src = &inp[nx.range()];
         for r in 0..nx.rows {
-            out[r * len..(r + 1) * len].copy_from_slice(&src[r * nx.cols + start..r * nx.cols + start + len]);
+            out[r * len..(r + 1) * len]
+                .copy_from_slice(&src[r * nx.cols + start..r * nx.cols + start + len]);
         }
         Ok(self.push_node(Op::Slice { x, start: start as u32 }, nx.rows, len, off, nx.needs_grad))
     }
@@ -403,7 +467,12 @@ impl Tape {
     /// (Masked) mean squared error `Σ m (p - t)² / Σ m` over the elements of all `preds`,
     /// `[1, 1]`. `targets` (and `mask`, weights ≥ 0, usually 0/1) hold the nodes' values
     /// concatenated in the order of `preds`, each row-major. Without a mask, `m = 1`.
-    pub fn mse(&mut self, preds: &[NodeId], targets: &[f64], mask: Option<&[f64]>) -> Result<NodeId, RnnError> {
+    pub fn mse(
+        &mut self,
+        preds: &[NodeId],
+        targets: &[f64],
+        mask: Option<&[f64]>,
+    ) -> Result<NodeId, RnnError> {
         let mut total = 0;
         let mut needs_grad = false;
         for &p in preds {
@@ -449,7 +518,13 @@ impl Tape {
         self.vals[off] = acc / count;
         let start = self.extra.len() as u32;
         self.extra.extend_from_slice(preds);
-        let op = Op::Mse { start, len: preds.len() as u32, total: total as u32, masked: mask.is_some(), count };
+        let op = Op::Mse {
+            start,
+            len: preds.len() as u32,
+            total: total as u32,
+            masked: mask.is_some(),
+            count,
+        };
         Ok(self.push_node(op, 1, 1, off, needs_grad))
     }
 
@@ -463,7 +538,8 @@ impl Tape {
         w: [NodeId; 4],
     ) -> Result<[Node; 6], RnnError> {
         let (nx, ns) = (*self.node(x)?, *self.node(state)?);
-        let [w_ih, w_hh, b_ih, b_hh] = [*self.node(w[0])?, *self.node(w[1])?, *self.node(w[2])?, *self.node(w[3])?];
+        let [w_ih, w_hh, b_ih, b_hh] =
+            [*self.node(w[0])?, *self.node(w[1])?, *self.node(w[2])?, *self.node(w[3])?];
         let h = w_hh.cols;
         let want = [
             (w_ih, (gates * h, nx.cols)),
@@ -499,7 +575,8 @@ impl Tape {
         b_ih: NodeId,
         b_hh: NodeId,
     ) -> Result<NodeId, RnnError> {
-        let [nx, nh, nwi, nwh, nbi, nbh] = self.check_cell("gru_step", 3, x, h, 1, [w_ih, w_hh, b_ih, b_hh])?;
+        let [nx, nh, nwi, nwh, nbi, nbh] =
+            self.check_cell("gru_step", 3, x, h, 1, [w_ih, w_hh, b_ih, b_hh])?;
         let (bsz, ni, hd) = (nx.rows, nx.cols, nh.cols);
         let g3 = 3 * hd;
         let bh = bsz * hd;
@@ -557,7 +634,8 @@ impl Tape {
         b_ih: NodeId,
         b_hh: NodeId,
     ) -> Result<NodeId, RnnError> {
-        let [nx, ns, nwi, nwh, nbi, nbh] = self.check_cell("lstm_step", 4, x, s, 2, [w_ih, w_hh, b_ih, b_hh])?;
+        let [nx, ns, nwi, nwh, nbi, nbh] =
+            self.check_cell("lstm_step", 4, x, s, 2, [w_ih, w_hh, b_ih, b_hh])?;
         let (bsz, ni, hd) = (nx.rows, nx.cols, nwh.cols);
         let g4 = 4 * hd;
         let bh = bsz * hd;
@@ -726,7 +804,10 @@ impl Tape {
                         if np.needs_grad {
                             let dp = &mut lo[np.range()];
                             for r in 0..node.rows {
-                                for (d, gi) in dp[r * np.cols..(r + 1) * np.cols].iter_mut().zip(&g[r * cols + c0..]) {
+                                for (d, gi) in dp[r * np.cols..(r + 1) * np.cols]
+                                    .iter_mut()
+                                    .zip(&g[r * cols + c0..])
+                                {
                                     *d += gi;
                                 }
                             }
@@ -740,7 +821,10 @@ impl Tape {
                     let dx = &mut lo[nx.range()];
                     let (s, n) = (start as usize, node.cols);
                     for r in 0..node.rows {
-                        for (d, gi) in dx[r * nx.cols + s..r * nx.cols + s + n].iter_mut().zip(&g[r * n..(r + 1) * n]) {
+                        for (d, gi) in dx[r * nx.cols + s..r * nx.cols + s + n]
+                            .iter_mut()
+                            .zip(&g[r * n..(r + 1) * n])
+                        {
                             *d += gi;
                         }
                     }
@@ -792,7 +876,8 @@ impl Tape {
                     let (bsz, ni, hd) = (nx.rows, nx.cols, nh.cols);
                     let (g3, bh) = (3 * hd, bsz * hd);
                     let sv = &vals[node.off + bh..node.off + 5 * bh];
-                    let (r_s, z_s, n_s, ghn_s) = (&sv[..bh], &sv[bh..2 * bh], &sv[2 * bh..3 * bh], &sv[3 * bh..]);
+                    let (r_s, z_s, n_s, ghn_s) =
+                        (&sv[..bh], &sv[bh..2 * bh], &sv[2 * bh..3 * bh], &sv[3 * bh..]);
                     let hv = &vals[nh.range()];
                     tmp.clear();
                     tmp.resize(2 * bsz * g3, 0.0);
@@ -856,10 +941,12 @@ impl Tape {
                     let (hprev, dhprev) = tmp2.split_at_mut(bh);
                     let ds_prev_needed = ns.needs_grad;
                     for b in 0..bsz {
-                        hprev[b * hd..(b + 1) * hd].copy_from_slice(&sp[b * 2 * hd..b * 2 * hd + hd]);
+                        hprev[b * hd..(b + 1) * hd]
+                            .copy_from_slice(&sp[b * 2 * hd..b * 2 * hd + hd]);
                         for j in 0..hd {
                             let q = b * hd + j;
-                            let (i, f, gg, o, tc) = (sv[q], sv[bh + q], sv[2 * bh + q], sv[3 * bh + q], sv[4 * bh + q]);
+                            let (i, f, gg, o, tc) =
+                                (sv[q], sv[bh + q], sv[2 * bh + q], sv[3 * bh + q], sv[4 * bh + q]);
                             let dh = g[b * 2 * hd + j];
                             let dc = g[b * 2 * hd + hd + j];
                             let dout = dh * tc;

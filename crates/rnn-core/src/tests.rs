@@ -55,7 +55,10 @@ fn assert_close(name: &str, a: &Mat<f64>, b: &Mat<f64>, tol: f64) {
     for i in 0..a.nrows() {
         for j in 0..a.ncols() {
             let (x, y) = (a[(i, j)], b[(i, j)]);
-            assert!((x - y).abs() <= tol * (1.0 + x.abs()), "{name}[{i},{j}]: analytic {x}, fd {y}");
+            assert!(
+                (x - y).abs() <= tol * (1.0 + x.abs()),
+                "{name}[{i},{j}]: analytic {x}, fd {y}"
+            );
         }
     }
 }
@@ -115,7 +118,7 @@ proptest! {
         tape.backward(l).unwrap();
         let g = tape.param_grads().to_vec();
         let h = 1e-6;
-        for i in 0..g.len() {
+        for (i, &gi) in g.iter().enumerate() {
             let v0 = model.params().values()[i];
             model.params_mut().values_mut()[i] = v0 + h;
             let lp = { let l = loss_of(&model, &mut tape); tape.value(l)[0] };
@@ -123,7 +126,7 @@ proptest! {
             let lm = { let l = loss_of(&model, &mut tape); tape.value(l)[0] };
             model.params_mut().values_mut()[i] = v0;
             let fd = (lp - lm) / (2.0 * h);
-            prop_assert!((fd - g[i]).abs() <= 1e-6 * (1.0 + g[i].abs()), "param {i}: tape {}, fd {fd}", g[i]);
+            prop_assert!((fd - gi).abs() <= 1e-6 * (1.0 + gi.abs()), "param {i}: tape {gi}, fd {fd}");
         }
     }
 }
@@ -132,7 +135,9 @@ proptest! {
 #[test]
 fn jacobians_at_bench_sizes() {
     for hidden in [5, 9] {
-        let model = StackedRnn::new(CellKind::Gru, StackedDims { n_u: 6, hidden, layers: 6, n_y: 17 }, 4).unwrap();
+        let model =
+            StackedRnn::new(CellKind::Gru, StackedDims { n_u: 6, hidden, layers: 6, n_y: 17 }, 4)
+                .unwrap();
         check_jacobians(&model, 9, 0.8, 1.0);
     }
 }
@@ -141,7 +146,9 @@ fn jacobians_at_bench_sizes() {
 /// and its Jacobians match finite differences in physical units.
 #[test]
 fn scaled_model_units_and_jacobians() {
-    let inner = StackedRnn::new(CellKind::Gru, StackedDims { n_u: 2, hidden: 3, layers: 2, n_y: 2 }, 1).unwrap();
+    let inner =
+        StackedRnn::new(CellKind::Gru, StackedDims { n_u: 2, hidden: 3, layers: 2, n_y: 2 }, 1)
+            .unwrap();
     let un = Normalization::new(vec![70.0, 400.0], vec![5.0, 150.0]).unwrap();
     let yn = Normalization::new(vec![45.0, 8.0], vec![3.0, 2.5]).unwrap();
     let scaled = Scaled::new(inner.clone(), un.clone(), yn.clone()).unwrap();
@@ -158,16 +165,31 @@ fn scaled_model_units_and_jacobians() {
     assert_eq!(xa, xb);
     assert!(ya.iter().zip(&yb).all(|(a, b)| (a - b).abs() < 1e-12));
     let mut jac = StepJacobians::zeros(d);
-    scaled.step_jacobians(&x, &u_phys, &mut xa, &mut ya, &mut jac, &mut vec![0.0; scaled.scratch_len()]);
+    scaled.step_jacobians(
+        &x,
+        &u_phys,
+        &mut xa,
+        &mut ya,
+        &mut jac,
+        &mut vec![0.0; scaled.scratch_len()],
+    );
     // Finite differences in physical units: step sizes relative to the signal scale.
     let fd = {
         let mut jf = StepJacobians::zeros(d);
         let mut s = vec![0.0; scaled.scratch_len()];
         for j in 0..d.n_x + d.n_u {
             let h = if j < d.n_x { 1e-6 } else { 1e-6 * un.std()[j - d.n_x] };
-            let (mut xp, mut up, mut xm, mut um) = (x.clone(), u_phys.clone(), x.clone(), u_phys.clone());
-            if j < d.n_x { xp[j] += h; xm[j] -= h } else { up[j - d.n_x] += h; um[j - d.n_x] -= h }
-            let (mut x1, mut y1, mut x2, mut y2) = (vec![0.0; d.n_x], vec![0.0; d.n_y], vec![0.0; d.n_x], vec![0.0; d.n_y]);
+            let (mut xp, mut up, mut xm, mut um) =
+                (x.clone(), u_phys.clone(), x.clone(), u_phys.clone());
+            if j < d.n_x {
+                xp[j] += h;
+                xm[j] -= h
+            } else {
+                up[j - d.n_x] += h;
+                um[j - d.n_x] -= h
+            }
+            let (mut x1, mut y1, mut x2, mut y2) =
+                (vec![0.0; d.n_x], vec![0.0; d.n_y], vec![0.0; d.n_x], vec![0.0; d.n_y]);
             scaled.step(&xp, &up, &mut x1, &mut y1, &mut s);
             scaled.step(&xm, &um, &mut x2, &mut y2, &mut s);
             for i in 0..d.n_x {
@@ -212,7 +234,8 @@ fn optimizer_first_steps() {
     Optimizer::new(OptimizerConfig::adam(), 2).step(&mut p, &g);
     assert!((p[0] - (1.0 - 0.003)).abs() < 1e-9 && (p[1] - (-2.0 + 0.003)).abs() < 1e-9);
     let mut q = vec![0.0];
-    Optimizer::new(OptimizerConfig::RmsProp { lr: 0.1, alpha: 0.99, eps: 0.0 }, 1).step(&mut q, &[2.0]);
+    Optimizer::new(OptimizerConfig::RmsProp { lr: 0.1, alpha: 0.99, eps: 0.0 }, 1)
+        .step(&mut q, &[2.0]);
     assert!((q[0] + 0.1 / 0.01f64.sqrt()).abs() < 1e-12);
     let mut c = vec![3.0, 4.0];
     assert_eq!(clip_grad_norm(&mut c, 1.0), 5.0);
@@ -231,14 +254,19 @@ fn normalization_from_data() {
     assert_eq!(d, [-1.0, 0.0, 1.0, 0.0]);
     n.denormalize_in_place(&mut d);
     assert_eq!(d, data);
-    assert!(matches!(Normalization::from_data(&[1.0, f64::NAN], 1), Err(RnnError::NonFinite { row: 1, .. })));
+    assert!(matches!(
+        Normalization::from_data(&[1.0, f64::NAN], 1),
+        Err(RnnError::NonFinite { row: 1, .. })
+    ));
 }
 
 /// model.json: write/read round trip, the contract's fields, and validation errors; the
 /// standard loader rebuilds a physical-units model identical to the original.
 #[test]
 fn model_file_round_trip_and_loader() {
-    let model = StackedRnn::new(CellKind::Gru, StackedDims { n_u: 2, hidden: 3, layers: 2, n_y: 1 }, 8).unwrap();
+    let model =
+        StackedRnn::new(CellKind::Gru, StackedDims { n_u: 2, hidden: 3, layers: 2, n_y: 1 }, 8)
+            .unwrap();
     let inputs = vec!["T0s".to_string(), "P_1".to_string()];
     let outputs = vec!["T0r".to_string()];
     let mut file = ModelFile {
@@ -264,8 +292,34 @@ fn model_file_round_trip_and_loader() {
     assert_eq!(loaded.inner(), &model);
     assert_eq!(loaded.input_norm(), &un);
     let bad = text.replace("dhs-rnn/1", "dhs-rnn/2");
-    assert!(matches!(ModelFile::from_json_str(&bad), Err(RnnError::ModelFile { field: "format", .. })));
+    assert!(matches!(
+        ModelFile::from_json_str(&bad),
+        Err(RnnError::ModelFile { field: "format", .. })
+    ));
     let no_stats = text.replace("\"P_1\": [", "\"P_9\": [");
-    assert!(matches!(ModelFile::from_json_str(&no_stats), Err(RnnError::ModelFile { field: "signals", .. })));
+    assert!(matches!(
+        ModelFile::from_json_str(&no_stats),
+        Err(RnnError::ModelFile { field: "signals", .. })
+    ));
     assert!(matches!(ModelFile::from_json_str("{"), Err(RnnError::Json(_))));
+}
+
+/// The benchmark workloads at their smallest size: an epoch lowers nothing to NaN, and the
+/// step/Jacobian bench agrees with the model.
+#[test]
+fn bench_bodies_smallest_size() {
+    let mut e = bench_support::EpochBench::new(1000, 2);
+    assert_eq!(e.steps_per_epoch(), 2 * 300);
+    assert!(e.run_epoch().is_finite());
+    let mut s = bench_support::StepBench::new(5);
+    assert_eq!(s.n_x(), 30);
+    let y0 = s.step();
+    assert!(s.step_jacobians().is_finite());
+    assert_eq!(s.step(), y0);
+    let (a, b) = ([1.0, 2.0, 3.0, 4.0], [1.0, 0.0, 0.0, 1.0]);
+    let (mut c1, mut c2) = ([0.0; 4], [0.0; 4]);
+    bench_support::matmul_nt(&mut c1, &a, &b, 2, 2, 2, false);
+    bench_support::matmul_nt(&mut c2, &a, &b, 2, 2, 2, true);
+    assert_eq!(c1, a);
+    assert_eq!(c2, a);
 }

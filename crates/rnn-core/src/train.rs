@@ -42,7 +42,12 @@ pub trait TrainableModel {
     fn params_mut(&mut self) -> &mut ParamStore;
     /// Builds the forward pass of a batch of windows from a zero initial state: for every
     /// step `k` of `window` it pushes one output node `[B, n_y]` to `outputs` (cleared first).
-    fn forward_window(&self, tape: &mut Tape, window: &WindowInputs<'_>, outputs: &mut Vec<NodeId>) -> Result<(), RnnError>;
+    fn forward_window(
+        &self,
+        tape: &mut Tape,
+        window: &WindowInputs<'_>,
+        outputs: &mut Vec<NodeId>,
+    ) -> Result<(), RnnError>;
 }
 
 /// The inputs of a mini-batch of windows, time-major: `data[(k * batch + b) * n_u + j]` is
@@ -57,9 +62,18 @@ pub struct WindowInputs<'a> {
 
 impl<'a> WindowInputs<'a> {
     /// Wraps `data` of length `steps * batch * n_u`.
-    pub fn new(data: &'a [f64], batch: usize, steps: usize, n_u: usize) -> Result<WindowInputs<'a>, RnnError> {
+    pub fn new(
+        data: &'a [f64],
+        batch: usize,
+        steps: usize,
+        n_u: usize,
+    ) -> Result<WindowInputs<'a>, RnnError> {
         if data.len() != steps * batch * n_u || batch == 0 || steps == 0 {
-            return Err(shape_err("WindowInputs", format!("{steps} x {batch} x {n_u} values, non-empty"), data.len()));
+            return Err(shape_err(
+                "WindowInputs",
+                format!("{steps} x {batch} x {n_u} values, non-empty"),
+                data.len(),
+            ));
         }
         Ok(WindowInputs { data, batch, steps, n_u })
     }
@@ -107,8 +121,14 @@ pub struct SeqData<'a> {
 impl<'a> SeqData<'a> {
     /// Checks lengths (`u.len() = T n_u`, `y.len() = T n_y`) and that every value is finite;
     /// `what` names the data set in errors.
-    pub fn new(what: &'static str, u: &'a [f64], y: &'a [f64], n_u: usize, n_y: usize) -> Result<SeqData<'a>, RnnError> {
-        if n_u == 0 || n_y == 0 || u.len() % n_u != 0 {
+    pub fn new(
+        what: &'static str,
+        u: &'a [f64],
+        y: &'a [f64],
+        n_u: usize,
+        n_y: usize,
+    ) -> Result<SeqData<'a>, RnnError> {
+        if n_u == 0 || n_y == 0 || !u.len().is_multiple_of(n_u) {
             return Err(shape_err(what, format!("a multiple of n_u = {n_u} inputs"), u.len()));
         }
         let t = u.len() / n_u;
@@ -183,7 +203,8 @@ impl OptimizerConfig {
     }
 
     fn validate(&self) -> Result<(), RnnError> {
-        let bad = |field, reason: &str| Err(RnnError::InvalidConfig { field, reason: reason.into() });
+        let bad =
+            |field, reason: &str| Err(RnnError::InvalidConfig { field, reason: reason.into() });
         match *self {
             OptimizerConfig::Adam { lr, beta1, beta2, eps } => {
                 if !(lr > 0.0 && lr.is_finite()) {
@@ -192,7 +213,7 @@ impl OptimizerConfig {
                 if !(0.0..1.0).contains(&beta1) || !(0.0..1.0).contains(&beta2) {
                     return bad("optimizer.beta1/beta2", "must be in [0, 1)");
                 }
-                if !(eps > 0.0) {
+                if eps.is_nan() || eps <= 0.0 {
                     return bad("optimizer.eps", "must be positive");
                 }
             }
@@ -203,7 +224,7 @@ impl OptimizerConfig {
                 if !(0.0..1.0).contains(&alpha) {
                     return bad("optimizer.alpha", "must be in [0, 1)");
                 }
-                if !(eps > 0.0) {
+                if eps.is_nan() || eps <= 0.0 {
                     return bad("optimizer.eps", "must be positive");
                 }
             }
@@ -236,7 +257,9 @@ impl Optimizer {
             OptimizerConfig::Adam { lr, beta1, beta2, eps } => {
                 let c1 = 1.0 - beta1.powi(self.t);
                 let c2 = 1.0 - beta2.powi(self.t);
-                for (((p, g), m), v) in params.iter_mut().zip(grads).zip(&mut self.m).zip(&mut self.v) {
+                for (((p, g), m), v) in
+                    params.iter_mut().zip(grads).zip(&mut self.m).zip(&mut self.v)
+                {
                     *m = beta1 * *m + (1.0 - beta1) * g;
                     *v = beta2 * *v + (1.0 - beta2) * g * g;
                     *p -= lr * (*m / c1) / ((*v / c2).sqrt() + eps);
@@ -316,7 +339,10 @@ impl TrainConfig {
             return bad("window_len", "must be positive".into());
         }
         if self.washout >= self.window_len {
-            return bad("washout", format!("{} must be below window_len {}", self.washout, self.window_len));
+            return bad(
+                "washout",
+                format!("{} must be below window_len {}", self.washout, self.window_len),
+            );
         }
         if self.batch_size == 0 {
             return bad("batch_size", "must be positive".into());
@@ -380,7 +406,11 @@ impl TrainReport {
     pub fn history_csv(&self) -> String {
         let mut s = String::from("epoch,train_loss,val_loss,val_fit,wall_s,elapsed_s\n");
         for r in &self.history {
-            let _ = writeln!(s, "{},{},{},{},{},{}", r.epoch, r.train_loss, r.val_loss, r.val_fit, r.wall_s, r.elapsed_s);
+            let _ = writeln!(
+                s,
+                "{},{},{},{},{},{}",
+                r.epoch, r.train_loss, r.val_loss, r.val_fit, r.wall_s, r.elapsed_s
+            );
         }
         s
     }
@@ -422,7 +452,11 @@ impl Trainer {
         for k in 0..t {
             for &s in starts {
                 if s + t > data.len() {
-                    return Err(RnnError::TooShort { what: "training window", len: data.len(), needed: s + t });
+                    return Err(RnnError::TooShort {
+                        what: "training window",
+                        len: data.len(),
+                        needed: s + t,
+                    });
                 }
                 self.u_buf.extend_from_slice(&data.u()[(s + k) * n_u..(s + k + 1) * n_u]);
                 if k >= cfg.washout {
@@ -460,7 +494,11 @@ impl Trainer {
         check_dims(model, data)?;
         let n_y = model.n_outputs();
         if data.len() <= washout {
-            return Err(RnnError::TooShort { what: "validation data", len: data.len(), needed: washout + 1 });
+            return Err(RnnError::TooShort {
+                what: "validation data",
+                len: data.len(),
+                needed: washout + 1,
+            });
         }
         let window = WindowInputs::new(data.u(), 1, data.len(), model.n_inputs())?;
         self.tape.begin(model.params());
@@ -492,10 +530,18 @@ impl Trainer {
         check_dims(model, train)?;
         check_dims(model, val)?;
         if train.len() <= cfg.window_len {
-            return Err(RnnError::TooShort { what: "training data", len: train.len(), needed: cfg.window_len + 1 });
+            return Err(RnnError::TooShort {
+                what: "training data",
+                len: train.len(),
+                needed: cfg.window_len + 1,
+            });
         }
         if val.len() <= cfg.washout {
-            return Err(RnnError::TooShort { what: "validation data", len: val.len(), needed: cfg.washout + 1 });
+            return Err(RnnError::TooShort {
+                what: "validation data",
+                len: val.len(),
+                needed: cfg.washout + 1,
+            });
         }
         let n_windows = cfg.windows_per_epoch.unwrap_or(train.len() / cfg.window_len).max(1);
         let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
@@ -510,7 +556,8 @@ impl Trainer {
             let t0 = Instant::now();
             let mut starts = std::mem::take(&mut self.starts);
             starts.clear();
-            starts.extend((0..n_windows).map(|_| rng.random_range(0..train.len() - cfg.window_len)));
+            starts
+                .extend((0..n_windows).map(|_| rng.random_range(0..train.len() - cfg.window_len)));
             let (mut loss_sum, mut weight) = (0.0, 0usize);
             for chunk in starts.chunks(cfg.batch_size) {
                 let l = self.train_batch(model, &mut optimizer, train, chunk, cfg)?;

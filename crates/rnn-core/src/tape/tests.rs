@@ -20,13 +20,16 @@ fn random(n: usize, rng: &mut ChaCha8Rng, scale: f64) -> Vec<f64> {
 }
 
 /// Evaluates `Σ w ⊙ build(vars)`; returns the loss and the gradients of all variables.
-fn eval(shapes: &[(usize, usize)], vals: &[Vec<f64>], build: &Build<'_>, seed: u64, grads: bool) -> (f64, Vec<Vec<f64>>) {
+fn eval(
+    shapes: &[(usize, usize)],
+    vals: &[Vec<f64>],
+    build: &Build<'_>,
+    seed: u64,
+    grads: bool,
+) -> (f64, Vec<Vec<f64>>) {
     let mut tape = Tape::new();
-    let vars: Vec<NodeId> = shapes
-        .iter()
-        .zip(vals)
-        .map(|(&(r, c), v)| tape.variable(r, c, v).unwrap())
-        .collect();
+    let vars: Vec<NodeId> =
+        shapes.iter().zip(vals).map(|(&(r, c), v)| tape.variable(r, c, v).unwrap()).collect();
     let out = build(&mut tape, &vars).unwrap();
     let (r, c) = tape.shape(out);
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xABCD);
@@ -53,9 +56,14 @@ fn check(shapes: &[(usize, usize)], seed: u64, build: &Build) {
             plus[vi][i] += h;
             let mut minus = vals.clone();
             minus[vi][i] -= h;
-            let fd = (eval(shapes, &plus, build, seed, false).0 - eval(shapes, &minus, build, seed, false).0) / (2.0 * h);
+            let fd = (eval(shapes, &plus, build, seed, false).0
+                - eval(shapes, &minus, build, seed, false).0)
+                / (2.0 * h);
             let g = grads[vi][i];
-            assert!((fd - g).abs() <= 1e-6 * (1.0 + g.abs()), "variable {vi} element {i}: tape {g}, fd {fd}");
+            assert!(
+                (fd - g).abs() <= 1e-6 * (1.0 + g.abs()),
+                "variable {vi} element {i}: tape {g}, fd {fd}"
+            );
         }
     }
 }
@@ -126,12 +134,22 @@ fn fused_matches_composed() {
             tape.begin(&params);
             let xv = tape.variable(bsz, ni, &x).unwrap();
             let sv = tape.variable(bsz, cell.state_size(), &s).unwrap();
-            let out = if fused { cell.step_tape(&mut tape, xv, sv) } else { cell.step_tape_composed(&mut tape, xv, sv) }.unwrap();
+            let out = if fused {
+                cell.step_tape(&mut tape, xv, sv)
+            } else {
+                cell.step_tape_composed(&mut tape, xv, sv)
+            }
+            .unwrap();
             let wv = tape.constant(bsz, cell.state_size(), &w).unwrap();
             let p = tape.mul(out, wv).unwrap();
             let l = tape.sum(p).unwrap();
             tape.backward(l).unwrap();
-            results.push((tape.value(out).to_vec(), tape.grad(xv).to_vec(), tape.grad(sv).to_vec(), tape.param_grads().to_vec()));
+            results.push((
+                tape.value(out).to_vec(),
+                tape.grad(xv).to_vec(),
+                tape.grad(sv).to_vec(),
+                tape.param_grads().to_vec(),
+            ));
         }
         let close = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-12);
         let (f, c) = (&results[0], &results[1]);
@@ -157,7 +175,10 @@ fn shape_errors_are_typed() {
     assert!(matches!(tape.mse(&[a], &[0.0; 5], None), Err(RnnError::ShapeMismatch { .. })));
     let w = tape.constant(6, 2, &[0.0; 12]).unwrap();
     let bias = tape.constant(1, 6, &[0.0; 6]).unwrap();
-    assert!(matches!(tape.gru_step(a, b, w, w, bias, bias), Err(RnnError::ShapeMismatch { op: "gru_step", .. })));
+    assert!(matches!(
+        tape.gru_step(a, b, w, w, bias, bias),
+        Err(RnnError::ShapeMismatch { op: "gru_step", .. })
+    ));
 }
 
 /// Reusing a tape: after `reset` the second pass gives identical results and the buffers

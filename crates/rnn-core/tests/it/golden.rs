@@ -6,7 +6,8 @@
 //! gradient w.r.t. every parameter. The same computation here must agree to rounding.
 
 use rnn_core::{
-    CellKind, ParamStore, SequenceModel, StackedDims, StackedRnn, Tape, TrainableModel, WindowInputs,
+    CellKind, ParamStore, SequenceModel, StackedDims, StackedRnn, Tape, TrainableModel,
+    WindowInputs,
 };
 use safetensors::SafeTensors;
 
@@ -14,7 +15,8 @@ const WASH: usize = 2;
 
 fn tensor(st: &SafeTensors<'_>, name: &str) -> (Vec<usize>, Vec<f64>) {
     let v = st.tensor(name).unwrap();
-    let data = v.data().chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap())).collect();
+    let data =
+        v.data().chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap())).collect();
     (v.shape().to_vec(), data)
 }
 
@@ -38,14 +40,20 @@ fn check(kind: CellKind, hidden: usize, weights: &[u8], io: &[u8]) {
     let mut tape = Tape::new();
     tape.begin(model.params());
     let mut outs = Vec::new();
-    model.forward_window(&mut tape, &WindowInputs::new(&u_tm, bsz, t, n_u).unwrap(), &mut outs).unwrap();
+    model
+        .forward_window(&mut tape, &WindowInputs::new(&u_tm, bsz, t, n_u).unwrap(), &mut outs)
+        .unwrap();
     let mut tgt = Vec::new();
     for k in 0..t {
         let yk = tape.value(outs[k]);
         for b in 0..bsz {
             for j in 0..n_y {
                 let r = y_ref[(b * t + k) * n_y + j];
-                assert!((yk[b * n_y + j] - r).abs() < 1e-12, "{kind:?} y[b={b}, k={k}, j={j}]: {} vs torch {r}", yk[b * n_y + j]);
+                assert!(
+                    (yk[b * n_y + j] - r).abs() < 1e-12,
+                    "{kind:?} y[b={b}, k={k}, j={j}]: {} vs torch {r}",
+                    yk[b * n_y + j]
+                );
             }
             if k >= WASH {
                 tgt.extend_from_slice(&target[(b * t + k) * n_y..(b * t + k + 1) * n_y]);
@@ -62,7 +70,11 @@ fn check(kind: CellKind, hidden: usize, weights: &[u8], io: &[u8]) {
         let (_, g_ref) = tensor(&io, &format!("grad.{}", params.name(id)));
         let g = &grads[params.offset(id)..params.offset(id) + g_ref.len()];
         for (i, (a, b)) in g.iter().zip(&g_ref).enumerate() {
-            assert!((a - b).abs() < 1e-12, "{kind:?} grad {}[{i}]: {a} vs torch {b}", params.name(id));
+            assert!(
+                (a - b).abs() < 1e-12,
+                "{kind:?} grad {}[{i}]: {a} vs torch {b}",
+                params.name(id)
+            );
         }
     }
 

@@ -1,10 +1,10 @@
 //! Learning systems with known dynamics to FIT > 95 %, and bad input.
 
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use rnn_core::{
     CellKind, Normalization, RnnError, SeqData, StackedDims, StackedRnn, TrainConfig, Trainer, fit,
 };
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 
 /// A multilevel pseudo-random step input: holds a uniform level in [-1, 1] for 5..30 steps.
 fn mprbs(n: usize, seed: u64) -> Vec<f64> {
@@ -47,20 +47,28 @@ fn learn(wiener: bool) -> f64 {
     yn.normalize_in_place(&mut y_s);
     let train = SeqData::new("train", &u_s[..n_train], &y_s[..n_train], 1, 1).unwrap();
     let val = SeqData::new("val", &u_s[n_train..], &y_s[n_train..], 1, 1).unwrap();
-    let mut model = StackedRnn::new(CellKind::Gru, StackedDims { n_u: 1, hidden: 8, layers: 1, n_y: 1 }, 3).unwrap();
+    let mut model =
+        StackedRnn::new(CellKind::Gru, StackedDims { n_u: 1, hidden: 8, layers: 1, n_y: 1 }, 3)
+            .unwrap();
     let cfg = TrainConfig {
         epochs: 150,
         window_len: 100,
         windows_per_epoch: Some(32),
         washout: 10,
         batch_size: 8,
-        optimizer: rnn_core::OptimizerConfig::Adam { lr: 0.01, beta1: 0.9, beta2: 0.999, eps: 1e-8 },
+        optimizer: rnn_core::OptimizerConfig::Adam {
+            lr: 0.01,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+        },
         grad_clip_norm: Some(1.0),
         patience: Some(40),
         seed: 5,
     };
     let mut epochs = 0;
-    let report = Trainer::new().train(&mut model, &train, &val, &cfg, &mut |_| epochs += 1).unwrap();
+    let report =
+        Trainer::new().train(&mut model, &train, &val, &cfg, &mut |_| epochs += 1).unwrap();
     assert_eq!(epochs, report.history.len());
     assert!(report.history_csv().lines().count() == report.history.len() + 1);
     // The kept parameters reproduce the best epoch's validation FIT.
@@ -88,25 +96,44 @@ fn learns_wiener_system() {
 fn bad_input_is_typed_error() {
     let u = vec![0.0, 1.0, f64::NAN, 2.0];
     let y = vec![0.0; 4];
-    assert!(matches!(SeqData::new("train", &u, &y, 1, 1), Err(RnnError::NonFinite { row: 2, col: 0, .. })));
-    assert!(matches!(SeqData::new("train", &y, &y[..3], 1, 1), Err(RnnError::ShapeMismatch { .. })));
+    assert!(matches!(
+        SeqData::new("train", &u, &y, 1, 1),
+        Err(RnnError::NonFinite { row: 2, col: 0, .. })
+    ));
+    assert!(matches!(
+        SeqData::new("train", &y, &y[..3], 1, 1),
+        Err(RnnError::ShapeMismatch { .. })
+    ));
     let good = vec![0.5; 400];
     let train = SeqData::new("train", &good, &good, 1, 1).unwrap();
     let two = vec![0.5; 800];
     let train2 = SeqData::new("train", &two, &two[..400], 2, 1).unwrap();
-    let mut model = StackedRnn::new(CellKind::Gru, StackedDims { n_u: 1, hidden: 2, layers: 1, n_y: 1 }, 0).unwrap();
+    let mut model =
+        StackedRnn::new(CellKind::Gru, StackedDims { n_u: 1, hidden: 2, layers: 1, n_y: 1 }, 0)
+            .unwrap();
     let cfg = TrainConfig { epochs: 1, window_len: 100, washout: 10, ..TrainConfig::default() };
     let mut t = Trainer::new();
-    assert!(matches!(t.train(&mut model, &train2, &train, &cfg, &mut |_| {}), Err(RnnError::ShapeMismatch { .. })));
+    assert!(matches!(
+        t.train(&mut model, &train2, &train, &cfg, &mut |_| {}),
+        Err(RnnError::ShapeMismatch { .. })
+    ));
     let bad = TrainConfig { washout: 100, ..cfg.clone() };
-    assert!(matches!(t.train(&mut model, &train, &train, &bad, &mut |_| {}), Err(RnnError::InvalidConfig { field: "washout", .. })));
+    assert!(matches!(
+        t.train(&mut model, &train, &train, &bad, &mut |_| {}),
+        Err(RnnError::InvalidConfig { field: "washout", .. })
+    ));
     let long = TrainConfig { window_len: 500, washout: 10, ..cfg.clone() };
-    assert!(matches!(t.train(&mut model, &train, &train, &long, &mut |_| {}), Err(RnnError::TooShort { .. })));
+    assert!(matches!(
+        t.train(&mut model, &train, &train, &long, &mut |_| {}),
+        Err(RnnError::TooShort { .. })
+    ));
     assert!(matches!(
         StackedRnn::new(CellKind::Lstm, StackedDims { n_u: 1, hidden: 0, layers: 1, n_y: 1 }, 0),
         Err(RnnError::InvalidConfig { .. })
     ));
-    let mut other = StackedRnn::new(CellKind::Gru, StackedDims { n_u: 1, hidden: 3, layers: 1, n_y: 1 }, 0).unwrap();
+    let mut other =
+        StackedRnn::new(CellKind::Gru, StackedDims { n_u: 1, hidden: 3, layers: 1, n_y: 1 }, 0)
+            .unwrap();
     let bytes = model.to_safetensors_bytes().unwrap();
     assert!(matches!(other.load_safetensors_bytes(&bytes), Err(RnnError::Param { .. })));
     assert!(matches!(other.load_safetensors_bytes(b"garbage"), Err(RnnError::SafeTensors(_))));
