@@ -7,7 +7,7 @@
 use std::hint::black_box;
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use rnn_core::bench_support::{EpochBench, StepBench, matmul_nt};
+use rnn_core::bench_support::{EpochBench, Kernel, StepBench, matmul_nt};
 
 fn epoch(c: &mut Criterion) {
     let mut g = c.benchmark_group("epoch");
@@ -17,6 +17,26 @@ fn epoch(c: &mut Criterion) {
         g.throughput(Throughput::Elements(b.steps_per_epoch() as u64));
         g.bench_function(name, |bench| bench.iter(|| black_box(b.run_epoch())));
     }
+    g.finish();
+}
+
+/// Parallelism choice on 2 cores: two independent trainings (seeds) on two threads, one
+/// epoch each, against the single-thread epoch above (perfect scaling = same time).
+fn epoch_two_seeds(c: &mut Criterion) {
+    let mut g = c.benchmark_group("epoch_2seeds_2threads");
+    g.sample_size(10);
+    let mut a = EpochBench::new(15690, 9);
+    let mut b = EpochBench::new(15690, 9);
+    g.throughput(Throughput::Elements(2 * a.steps_per_epoch() as u64));
+    g.bench_function("gru54", |bench| {
+        bench.iter(|| {
+            std::thread::scope(|s| {
+                let ha = s.spawn(|| a.run_epoch());
+                let lb = b.run_epoch();
+                black_box(ha.join().expect("thread") + lb)
+            })
+        })
+    });
     g.finish();
 }
 
@@ -45,10 +65,11 @@ fn matmul(c: &mut Criterion) {
         let a: Vec<f64> = (0..m * k).map(|i| (i as f64 * 0.37).sin()).collect();
         let b: Vec<f64> = (0..n * k).map(|i| (i as f64 * 0.11).cos()).collect();
         let mut out = vec![0.0; m * n];
-        for (label, faer) in [("hand", false), ("faer", true)] {
+        let mut tbuf = Vec::new();
+        for (label, kernel) in [("blocked", Kernel::Blocked), ("dot", Kernel::Dot), ("faer", Kernel::Faer)] {
             g.bench_function(BenchmarkId::new(label, format!("{m}x{n}x{k}")), |bench| {
                 bench.iter(|| {
-                    matmul_nt(&mut out, &a, &b, m, n, k, faer);
+                    matmul_nt(&mut out, &a, &b, m, n, k, kernel, &mut tbuf);
                     black_box(out[0])
                 })
             });
@@ -57,5 +78,5 @@ fn matmul(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, epoch, step, matmul);
+criterion_group!(benches, epoch, epoch_two_seeds, step, matmul);
 criterion_main!(benches);

@@ -125,12 +125,33 @@ impl StepBench {
     }
 }
 
-/// `c[m×n] += a[m×k] b[n×k]ᵀ` by the hand loop (`faer = false`) or by faer, for the
-/// kernel-choice measurement.
-pub fn matmul_nt(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize, faer: bool) {
-    if faer {
-        crate::kernels::gemm_nt_faer(c, a, b, m, n, k);
-    } else {
-        crate::kernels::gemm_nt_hand(c, a, b, m, n, k);
+/// Which kernel [`matmul_nt`] uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kernel {
+    /// Transpose of `b`, then the four-row blocked hand loop (the tape's choice below the
+    /// faer threshold).
+    Blocked,
+    /// Plain dot-product loop.
+    Dot,
+    /// faer's `matmul`.
+    Faer,
+}
+
+/// `c[m×n] += a[m×k] b[n×k]ᵀ` by the chosen kernel, for the kernel-choice measurement.
+#[allow(clippy::too_many_arguments)] // a measurement harness mirroring the kernel signature
+pub fn matmul_nt(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize, kernel: Kernel, tbuf: &mut Vec<f64>) {
+    match kernel {
+        Kernel::Faer => crate::kernels::gemm_nt_faer(c, a, b, m, n, k),
+        Kernel::Dot => crate::kernels::gemm_nt_hand(c, a, b, m, n, k),
+        Kernel::Blocked => {
+            tbuf.clear();
+            tbuf.resize(n * k, 0.0);
+            for j in 0..n {
+                for p in 0..k {
+                    tbuf[p * n + j] = b[j * k + p];
+                }
+            }
+            crate::kernels::gemm_nn_hand(c, a, tbuf, m, n, k);
+        }
     }
 }

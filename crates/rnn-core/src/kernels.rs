@@ -40,17 +40,20 @@ fn axpy(y: &mut [f64], alpha: f64, x: &[f64]) {
     }
 }
 
-/// `c[m×n] += a[m×k] · b[n×k]ᵀ` (the `x Wᵀ` of a PyTorch linear layer).
-pub(crate) fn gemm_nt(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize) {
+/// `c[m×n] += a[m×k] · b[n×k]ᵀ` (the `x Wᵀ` of a PyTorch linear layer); `tbuf` holds the
+/// transpose of `b` so that the inner loop runs along the rows of `c`.
+pub(crate) fn gemm_nt(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize, tbuf: &mut Vec<f64>) {
     debug_assert!(c.len() >= m * n && a.len() >= m * k && b.len() >= n * k);
     if m * n * k >= FAER_MIN_MACS {
         gemm_nt_faer(c, a, b, m, n, k);
         return;
     }
-    gemm_nt_hand(c, a, b, m, n, k);
+    transpose(tbuf, b, n, k);
+    gemm_nn_hand(c, a, tbuf, m, n, k);
 }
 
-/// Hand loop of [`gemm_nt`].
+/// Dot-product loop of [`gemm_nt`] without a transpose: the right form for a
+/// matrix-vector product (`n = 1`) in the f64 step functions.
 pub(crate) fn gemm_nt_hand(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize) {
     for i in 0..m {
         let ar = &a[i * k..(i + 1) * k];
@@ -73,6 +76,49 @@ pub(crate) fn gemm_nt_faer(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usi
     );
 }
 
+/// `t[k×n] = b[n×k]ᵀ`.
+fn transpose(t: &mut Vec<f64>, b: &[f64], n: usize, k: usize) {
+    t.clear();
+    t.resize(n * k, 0.0);
+    for (j, row) in b[..n * k].chunks_exact(k).enumerate() {
+        for (p, &v) in row.iter().enumerate() {
+            t[p * n + j] = v;
+        }
+    }
+}
+
+/// `c[m×n] += a[m×k] · b[k×n]`, hand loop: four rows of `c` at a time, inner loop along a
+/// row of `b` (contiguous, vectorised), so each row of `b` is loaded once per four rows.
+pub(crate) fn gemm_nn_hand(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize) {
+    let (c, a, b) = (&mut c[..m * n], &a[..m * k], &b[..k * n]);
+    let mut blocks = c.chunks_exact_mut(4 * n);
+    let mut i = 0;
+    for block in &mut blocks {
+        let (c0, rest) = block.split_at_mut(n);
+        let (c1, rest) = rest.split_at_mut(n);
+        let (c2, c3) = rest.split_at_mut(n);
+        let (a0, a1, a2, a3) = (&a[i * k..], &a[(i + 1) * k..], &a[(i + 2) * k..], &a[(i + 3) * k..]);
+        for (p, br) in b.chunks_exact(n).enumerate() {
+            let (s0, s1, s2, s3) = (a0[p], a1[p], a2[p], a3[p]);
+            for j in 0..n {
+                let bv = br[j];
+                c0[j] += s0 * bv;
+                c1[j] += s1 * bv;
+                c2[j] += s2 * bv;
+                c3[j] += s3 * bv;
+            }
+        }
+        i += 4;
+    }
+    for cr in blocks.into_remainder().chunks_exact_mut(n) {
+        let ar = &a[i * k..(i + 1) * k];
+        for (&s, br) in ar.iter().zip(b.chunks_exact(n)) {
+            axpy(cr, s, br);
+        }
+        i += 1;
+    }
+}
+
 /// `c[m×n] += a[m×k] · b[k×n]`.
 pub(crate) fn gemm_nn(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize) {
     debug_assert!(c.len() >= m * n && a.len() >= m * k && b.len() >= k * n);
@@ -87,19 +133,11 @@ pub(crate) fn gemm_nn(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k
         );
         return;
     }
-    for i in 0..m {
-        let cr = &mut c[i * n..(i + 1) * n];
-        for p in 0..k {
-            let s = a[i * k + p];
-            if s != 0.0 {
-                axpy(cr, s, &b[p * n..(p + 1) * n]);
-            }
-        }
-    }
+    gemm_nn_hand(c, a, b, m, n, k);
 }
 
-/// `c[m×n] += a[k×m]ᵀ · b[k×n]` (weight gradients `dYᵀ X`).
-pub(crate) fn gemm_tn(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize) {
+/// `c[m×n] += a[k×m]ᵀ · b[k×n]` (weight gradients `dYᵀ X`); `tbuf` holds the transpose of `a`.
+pub(crate) fn gemm_tn(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize, tbuf: &mut Vec<f64>) {
     debug_assert!(c.len() >= m * n && a.len() >= k * m && b.len() >= k * n);
     if m * n * k >= FAER_MIN_MACS {
         matmul(
@@ -112,15 +150,8 @@ pub(crate) fn gemm_tn(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k
         );
         return;
     }
-    for p in 0..k {
-        let ar = &a[p * m..(p + 1) * m];
-        let br = &b[p * n..(p + 1) * n];
-        for (i, &s) in ar.iter().enumerate() {
-            if s != 0.0 {
-                axpy(&mut c[i * n..(i + 1) * n], s, br);
-            }
-        }
-    }
+    transpose(tbuf, a, k, m);
+    gemm_nn_hand(c, tbuf, b, m, n, k);
 }
 
 /// Adds the column sums of `a[m×n]` to `c[n]`.

@@ -98,6 +98,7 @@ pub struct Tape {
     extra: Vec<NodeId>,
     tmp: Vec<f64>,
     tmp2: Vec<f64>,
+    tbuf: Vec<f64>,
     n_params: usize,
     n_param_values: usize,
 }
@@ -282,7 +283,7 @@ impl Tape {
         let (m, k, n) = (na.rows, na.cols, nb.rows);
         let off = self.alloc(m, n, 0);
         let (inp, out) = self.vals.split_at_mut(off);
-        gemm_nt(&mut out[..m * n], &inp[na.range()], &inp[nb.range()], m, n, k);
+        gemm_nt(&mut out[..m * n], &inp[na.range()], &inp[nb.range()], m, n, k, &mut self.tbuf);
         Ok(self.push_node(Op::MatMulT(a, b), m, n, off, na.needs_grad || nb.needs_grad))
     }
 
@@ -311,7 +312,7 @@ impl Tape {
         for row in out.chunks_exact_mut(n) {
             row.copy_from_slice(bias);
         }
-        gemm_nt(out, &inp[nx.range()], &inp[nw.range()], m, n, k);
+        gemm_nt(out, &inp[nx.range()], &inp[nw.range()], m, n, k, &mut self.tbuf);
         let ng = nx.needs_grad || nw.needs_grad || nbias.needs_grad;
         Ok(self.push_node(Op::Linear { x, w, b }, m, n, off, ng))
     }
@@ -581,7 +582,7 @@ impl Tape {
         let g3 = 3 * hd;
         let bh = bsz * hd;
         let off = self.alloc(bsz, hd, 4 * bh);
-        let Tape { vals, tmp, .. } = self;
+        let Tape { vals, tmp, tbuf, .. } = self;
         tmp.clear();
         tmp.resize(2 * bsz * g3, 0.0);
         let (gi, gh) = tmp.split_at_mut(bsz * g3);
@@ -590,8 +591,8 @@ impl Tape {
             gi[b * g3..(b + 1) * g3].copy_from_slice(&inp[nbi.range()]);
             gh[b * g3..(b + 1) * g3].copy_from_slice(&inp[nbh.range()]);
         }
-        gemm_nt(gi, &inp[nx.range()], &inp[nwi.range()], bsz, g3, ni);
-        gemm_nt(gh, &inp[nh.range()], &inp[nwh.range()], bsz, g3, hd);
+        gemm_nt(gi, &inp[nx.range()], &inp[nwi.range()], bsz, g3, ni, tbuf);
+        gemm_nt(gh, &inp[nh.range()], &inp[nwh.range()], bsz, g3, hd, tbuf);
         let hv = &inp[nh.range()];
         let (hn, saved) = out.split_at_mut(bh);
         let (r_s, rest) = saved.split_at_mut(bh);
@@ -640,7 +641,7 @@ impl Tape {
         let g4 = 4 * hd;
         let bh = bsz * hd;
         let off = self.alloc(bsz, 2 * hd, 5 * bh);
-        let Tape { vals, tmp, tmp2, .. } = self;
+        let Tape { vals, tmp, tmp2, tbuf, .. } = self;
         tmp.clear();
         tmp.resize(bsz * g4, 0.0);
         tmp2.clear();
@@ -654,8 +655,8 @@ impl Tape {
                 *t = bi + bh_;
             }
         }
-        gemm_nt(tmp, &inp[nx.range()], &inp[nwi.range()], bsz, g4, ni);
-        gemm_nt(tmp, tmp2, &inp[nwh.range()], bsz, g4, hd);
+        gemm_nt(tmp, &inp[nx.range()], &inp[nwi.range()], bsz, g4, ni, tbuf);
+        gemm_nt(tmp, tmp2, &inp[nwh.range()], bsz, g4, hd, tbuf);
         let (sn, saved) = out.split_at_mut(2 * bh);
         for b in 0..bsz {
             let a = &tmp[b * g4..(b + 1) * g4];
@@ -687,7 +688,7 @@ impl Tape {
         if (nl.rows, nl.cols) != (1, 1) {
             return Err(shape_err("backward", "a [1, 1] loss", shape_str(nl.rows, nl.cols)));
         }
-        let Tape { nodes, vals, grads, extra, tmp, tmp2, .. } = self;
+        let Tape { nodes, vals, grads, extra, tmp, tmp2, tbuf, .. } = self;
         grads.clear();
         grads.resize(vals.len(), 0.0);
         grads[nl.off] = 1.0;
@@ -706,10 +707,10 @@ impl Tape {
                     let (na, nb) = (nd(a), nd(b));
                     let (m, k, n) = (na.rows, na.cols, nb.cols);
                     if na.needs_grad {
-                        crate::kernels::gemm_nt(&mut lo[na.range()], g, &vals[nb.range()], m, k, n);
+                        gemm_nt(&mut lo[na.range()], g, &vals[nb.range()], m, k, n, tbuf);
                     }
                     if nb.needs_grad {
-                        gemm_tn(&mut lo[nb.range()], &vals[na.range()], g, k, n, m);
+                        gemm_tn(&mut lo[nb.range()], &vals[na.range()], g, k, n, m, tbuf);
                     }
                 }
                 // y = a bᵀ: da += dy b, db += dyᵀ a.
@@ -720,7 +721,7 @@ impl Tape {
                         gemm_nn(&mut lo[na.range()], g, &vals[nb.range()], m, k, n);
                     }
                     if nb.needs_grad {
-                        gemm_tn(&mut lo[nb.range()], g, &vals[na.range()], n, k, m);
+                        gemm_tn(&mut lo[nb.range()], g, &vals[na.range()], n, k, m, tbuf);
                     }
                 }
                 // y = x wᵀ + 1 b: dx += dy w, dw += dyᵀ x, db += 1ᵀ dy.
@@ -731,7 +732,7 @@ impl Tape {
                         gemm_nn(&mut lo[nx.range()], g, &vals[nw.range()], m, k, n);
                     }
                     if nw.needs_grad {
-                        gemm_tn(&mut lo[nw.range()], g, &vals[nx.range()], n, k, m);
+                        gemm_tn(&mut lo[nw.range()], g, &vals[nx.range()], n, k, m, tbuf);
                     }
                     if nb.needs_grad {
                         add_colsum(&mut lo[nb.range()], g, m, n);
@@ -911,10 +912,10 @@ impl Tape {
                         gemm_nn(&mut lo[nx.range()], gi, &vals[nd(w_ih).range()], bsz, ni, g3);
                     }
                     if nd(w_ih).needs_grad {
-                        gemm_tn(&mut lo[nd(w_ih).range()], gi, &vals[nx.range()], g3, ni, bsz);
+                        gemm_tn(&mut lo[nd(w_ih).range()], gi, &vals[nx.range()], g3, ni, bsz, tbuf);
                     }
                     if nd(w_hh).needs_grad {
-                        gemm_tn(&mut lo[nd(w_hh).range()], gh, hv, g3, hd, bsz);
+                        gemm_tn(&mut lo[nd(w_hh).range()], gh, hv, g3, hd, bsz, tbuf);
                     }
                     if nd(b_ih).needs_grad {
                         add_colsum(&mut lo[nd(b_ih).range()], gi, bsz, g3);
@@ -975,10 +976,10 @@ impl Tape {
                         gemm_nn(&mut lo[nx.range()], gm, &vals[nd(w_ih).range()], bsz, ni, g4);
                     }
                     if nd(w_ih).needs_grad {
-                        gemm_tn(&mut lo[nd(w_ih).range()], gm, &vals[nx.range()], g4, ni, bsz);
+                        gemm_tn(&mut lo[nd(w_ih).range()], gm, &vals[nx.range()], g4, ni, bsz, tbuf);
                     }
                     if nd(w_hh).needs_grad {
-                        gemm_tn(&mut lo[nd(w_hh).range()], gm, hprev, g4, hd, bsz);
+                        gemm_tn(&mut lo[nd(w_hh).range()], gm, hprev, g4, hd, bsz, tbuf);
                     }
                     if nd(b_ih).needs_grad {
                         add_colsum(&mut lo[nd(b_ih).range()], gm, bsz, g4);
