@@ -66,7 +66,9 @@ fn matmul(c: &mut Criterion) {
         let b: Vec<f64> = (0..n * k).map(|i| (i as f64 * 0.11).cos()).collect();
         let mut out = vec![0.0; m * n];
         let mut tbuf = Vec::new();
-        for (label, kernel) in [("blocked", Kernel::Blocked), ("dot", Kernel::Dot), ("faer", Kernel::Faer)] {
+        for (label, kernel) in
+            [("blocked", Kernel::Blocked), ("dot", Kernel::Dot), ("faer", Kernel::Faer)]
+        {
             g.bench_function(BenchmarkId::new(label, format!("{m}x{n}x{k}")), |bench| {
                 bench.iter(|| {
                     matmul_nt(&mut out, &a, &b, m, n, k, kernel, &mut tbuf);

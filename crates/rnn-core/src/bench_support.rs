@@ -139,7 +139,16 @@ pub enum Kernel {
 
 /// `c[m×n] += a[m×k] b[n×k]ᵀ` by the chosen kernel, for the kernel-choice measurement.
 #[allow(clippy::too_many_arguments)] // a measurement harness mirroring the kernel signature
-pub fn matmul_nt(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize, kernel: Kernel, tbuf: &mut Vec<f64>) {
+pub fn matmul_nt(
+    c: &mut [f64],
+    a: &[f64],
+    b: &[f64],
+    m: usize,
+    n: usize,
+    k: usize,
+    kernel: Kernel,
+    tbuf: &mut Vec<f64>,
+) {
     match kernel {
         Kernel::Faer => crate::kernels::gemm_nt_faer(c, a, b, m, n, k),
         Kernel::Dot => crate::kernels::gemm_nt_hand(c, a, b, m, n, k),

@@ -13,7 +13,7 @@
 use rand::Rng;
 
 use crate::error::RnnError;
-use crate::kernels::sigmoid;
+use crate::kernels::{sigmoid, tanh};
 use crate::params::{ParamId, ParamStore};
 use crate::tape::{NodeId, Tape};
 
@@ -236,16 +236,16 @@ impl Cell {
                 for j in 0..hd {
                     let r = sigmoid(gi[j] + gh[j]);
                     let z = sigmoid(gi[hd + j] + gh[hd + j]);
-                    let n = (gi[2 * hd + j] + r * gh[2 * hd + j]).tanh();
+                    let n = tanh(gi[2 * hd + j] + r * gh[2 * hd + j]);
                     state_next[j] = (1.0 - z) * n + z * state[j];
                 }
             }
             CellKind::Lstm => {
                 for j in 0..hd {
                     let a = |q: usize| gi[q * hd + j] + gh[q * hd + j];
-                    let (i, f, gg, o) = (sigmoid(a(0)), sigmoid(a(1)), a(2).tanh(), sigmoid(a(3)));
+                    let (i, f, gg, o) = (sigmoid(a(0)), sigmoid(a(1)), tanh(a(2)), sigmoid(a(3)));
                     let c = f * state[hd + j] + i * gg;
-                    state_next[j] = o * c.tanh();
+                    state_next[j] = o * tanh(c);
                     state_next[hd + j] = c;
                 }
             }
@@ -298,7 +298,7 @@ impl Cell {
                     let r = sigmoid(gi[j] + gh[j]);
                     let z = sigmoid(gi[hd + j] + gh[hd + j]);
                     let ghn = gh[2 * hd + j];
-                    let n = (gi[2 * hd + j] + r * ghn).tanh();
+                    let n = tanh(gi[2 * hd + j] + r * ghn);
                     let cz = (state[j] - n) * z * (1.0 - z);
                     let cn = (1.0 - z) * (1.0 - n * n);
                     let cr = cn * ghn * r * (1.0 - r);
@@ -316,9 +316,9 @@ impl Cell {
             CellKind::Lstm => {
                 for j in 0..hd {
                     let a = |q: usize| gi[q * hd + j] + gh[q * hd + j];
-                    let (i, f, gg, o) = (sigmoid(a(0)), sigmoid(a(1)), a(2).tanh(), sigmoid(a(3)));
+                    let (i, f, gg, o) = (sigmoid(a(0)), sigmoid(a(1)), tanh(a(2)), sigmoid(a(3)));
                     let c_prev = state[hd + j];
-                    let tc = state_next[hd + j].tanh();
+                    let tc = tanh(state_next[hd + j]);
                     let kappa = o * (1.0 - tc * tc);
                     let (ci, cf, cg) =
                         (gg * i * (1.0 - i), c_prev * f * (1.0 - f), i * (1.0 - gg * gg));

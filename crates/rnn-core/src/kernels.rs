@@ -42,7 +42,15 @@ fn axpy(y: &mut [f64], alpha: f64, x: &[f64]) {
 
 /// `c[m×n] += a[m×k] · b[n×k]ᵀ` (the `x Wᵀ` of a PyTorch linear layer); `tbuf` holds the
 /// transpose of `b` so that the inner loop runs along the rows of `c`.
-pub(crate) fn gemm_nt(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize, tbuf: &mut Vec<f64>) {
+pub(crate) fn gemm_nt(
+    c: &mut [f64],
+    a: &[f64],
+    b: &[f64],
+    m: usize,
+    n: usize,
+    k: usize,
+    tbuf: &mut Vec<f64>,
+) {
     debug_assert!(c.len() >= m * n && a.len() >= m * k && b.len() >= n * k);
     if m * n * k >= FAER_MIN_MACS {
         gemm_nt_faer(c, a, b, m, n, k);
@@ -97,9 +105,12 @@ pub(crate) fn gemm_nn_hand(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usi
         let (c0, rest) = block.split_at_mut(n);
         let (c1, rest) = rest.split_at_mut(n);
         let (c2, c3) = rest.split_at_mut(n);
-        let (a0, a1, a2, a3) = (&a[i * k..], &a[(i + 1) * k..], &a[(i + 2) * k..], &a[(i + 3) * k..]);
+        let (a0, a1, a2, a3) =
+            (&a[i * k..], &a[(i + 1) * k..], &a[(i + 2) * k..], &a[(i + 3) * k..]);
+        let (c0, c1, c2, c3) = (&mut c0[..n], &mut c1[..n], &mut c2[..n], &mut c3[..n]);
         for (p, br) in b.chunks_exact(n).enumerate() {
             let (s0, s1, s2, s3) = (a0[p], a1[p], a2[p], a3[p]);
+            let br = &br[..n];
             for j in 0..n {
                 let bv = br[j];
                 c0[j] += s0 * bv;
@@ -137,7 +148,15 @@ pub(crate) fn gemm_nn(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k
 }
 
 /// `c[m×n] += a[k×m]ᵀ · b[k×n]` (weight gradients `dYᵀ X`); `tbuf` holds the transpose of `a`.
-pub(crate) fn gemm_tn(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize, tbuf: &mut Vec<f64>) {
+pub(crate) fn gemm_tn(
+    c: &mut [f64],
+    a: &[f64],
+    b: &[f64],
+    m: usize,
+    n: usize,
+    k: usize,
+    tbuf: &mut Vec<f64>,
+) {
     debug_assert!(c.len() >= m * n && a.len() >= k * m && b.len() >= k * n);
     if m * n * k >= FAER_MIN_MACS {
         matmul(
@@ -161,6 +180,17 @@ pub(crate) fn add_colsum(c: &mut [f64], a: &[f64], m: usize, n: usize) {
             *cj += aj;
         }
     }
+}
+
+/// `tanh x = 1 - 2 / (e^{2x} + 1)`: through `exp`, which is several times cheaper than libm's
+/// `tanh` (an `expm1` inside); the absolute error stays at the level of f64 rounding
+/// (~1e-16), which is what the golden tests against PyTorch check.
+#[inline]
+pub(crate) fn tanh(x: f64) -> f64 {
+    if x.abs() > 20.0 {
+        return x.signum();
+    }
+    1.0 - 2.0 / ((2.0 * x).exp() + 1.0)
 }
 
 /// Logistic sigmoid `1 / (1 + e^{-x})`, overflow-safe.

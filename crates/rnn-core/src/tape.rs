@@ -16,7 +16,7 @@
 use std::ops::Range;
 
 use crate::error::{RnnError, shape_err};
-use crate::kernels::{add_colsum, gemm_nn, gemm_nt, gemm_tn, sigmoid};
+use crate::kernels::{add_colsum, gemm_nn, gemm_nt, gemm_tn, sigmoid, tanh};
 use crate::params::{ParamId, ParamStore};
 
 /// Index of a node on a [`Tape`].
@@ -99,8 +99,31 @@ pub struct Tape {
     tmp: Vec<f64>,
     tmp2: Vec<f64>,
     tbuf: Vec<f64>,
+    /// Transposes of the parameter leaves (same offsets as their values).
+    param_t: Vec<f64>,
     n_params: usize,
     n_param_values: usize,
+}
+
+/// `c[m×n] += x[m×k] · w[n×k]ᵀ`, using the cached transpose when `w` is a parameter leaf.
+#[allow(clippy::too_many_arguments)] // internal kernel dispatch
+fn mul_wt(
+    c: &mut [f64],
+    x: &[f64],
+    w: &Node,
+    w_is_param: bool,
+    vals: &[f64],
+    param_t: &[f64],
+    m: usize,
+    n: usize,
+    k: usize,
+    tbuf: &mut Vec<f64>,
+) {
+    if w_is_param && m * n * k < crate::kernels::FAER_MIN_MACS {
+        crate::kernels::gemm_nn_hand(c, x, &param_t[w.range()], m, n, k);
+    } else {
+        gemm_nt(c, x, &vals[w.range()], m, n, k, tbuf);
+    }
 }
 
 fn shape_str(r: usize, c: usize) -> String {
@@ -133,6 +156,17 @@ impl Tape {
         }
         self.n_params = params.len();
         self.n_param_values = params.n_values();
+        self.param_t.clear();
+        self.param_t.resize(params.n_values(), 0.0);
+        for id in params.ids() {
+            let (r, c) = params.shape(id);
+            let (off, v) = (params.offset(id), params.get(id));
+            for i in 0..r {
+                for j in 0..c {
+                    self.param_t[off + j * r + i] = v[i * c + j];
+                }
+            }
+        }
     }
 
     /// The leaf node of parameter `id` (registered by [`Tape::begin`]).
@@ -312,7 +346,8 @@ impl Tape {
         for row in out.chunks_exact_mut(n) {
             row.copy_from_slice(bias);
         }
-        gemm_nt(out, &inp[nx.range()], &inp[nw.range()], m, n, k, &mut self.tbuf);
+        let w_is_param = w.ix() < self.n_params;
+        mul_wt(out, &inp[nx.range()], &nw, w_is_param, inp, &self.param_t, m, n, k, &mut self.tbuf);
         let ng = nx.needs_grad || nw.needs_grad || nbias.needs_grad;
         Ok(self.push_node(Op::Linear { x, w, b }, m, n, off, ng))
     }
@@ -395,7 +430,7 @@ impl Tape {
 
     /// `tanh`, elementwise.
     pub fn tanh(&mut self, a: NodeId) -> Result<NodeId, RnnError> {
-        self.unary(Op::Tanh(a), a, f64::tanh)
+        self.unary(Op::Tanh(a), a, tanh)
     }
 
     /// Column concatenation `[a | b | …]` of nodes with equal row counts.
@@ -582,7 +617,8 @@ impl Tape {
         let g3 = 3 * hd;
         let bh = bsz * hd;
         let off = self.alloc(bsz, hd, 4 * bh);
-        let Tape { vals, tmp, tbuf, .. } = self;
+        let Tape { vals, tmp, tbuf, param_t, n_params, .. } = self;
+        let (pi, ph) = (w_ih.ix() < *n_params, w_hh.ix() < *n_params);
         tmp.clear();
         tmp.resize(2 * bsz * g3, 0.0);
         let (gi, gh) = tmp.split_at_mut(bsz * g3);
@@ -591,8 +627,8 @@ impl Tape {
             gi[b * g3..(b + 1) * g3].copy_from_slice(&inp[nbi.range()]);
             gh[b * g3..(b + 1) * g3].copy_from_slice(&inp[nbh.range()]);
         }
-        gemm_nt(gi, &inp[nx.range()], &inp[nwi.range()], bsz, g3, ni, tbuf);
-        gemm_nt(gh, &inp[nh.range()], &inp[nwh.range()], bsz, g3, hd, tbuf);
+        mul_wt(gi, &inp[nx.range()], &nwi, pi, inp, param_t, bsz, g3, ni, tbuf);
+        mul_wt(gh, &inp[nh.range()], &nwh, ph, inp, param_t, bsz, g3, hd, tbuf);
         let hv = &inp[nh.range()];
         let (hn, saved) = out.split_at_mut(bh);
         let (r_s, rest) = saved.split_at_mut(bh);
@@ -605,7 +641,7 @@ impl Tape {
                 let r = sigmoid(gib[j] + ghb[j]);
                 let z = sigmoid(gib[hd + j] + ghb[hd + j]);
                 let ghn = ghb[2 * hd + j];
-                let n = (gib[2 * hd + j] + r * ghn).tanh();
+                let n = tanh(gib[2 * hd + j] + r * ghn);
                 hn[q] = (1.0 - z) * n + z * hv[q];
                 r_s[q] = r;
                 z_s[q] = z;
@@ -641,7 +677,8 @@ impl Tape {
         let g4 = 4 * hd;
         let bh = bsz * hd;
         let off = self.alloc(bsz, 2 * hd, 5 * bh);
-        let Tape { vals, tmp, tmp2, tbuf, .. } = self;
+        let Tape { vals, tmp, tmp2, tbuf, param_t, n_params, .. } = self;
+        let (pi, ph) = (w_ih.ix() < *n_params, w_hh.ix() < *n_params);
         tmp.clear();
         tmp.resize(bsz * g4, 0.0);
         tmp2.clear();
@@ -655,8 +692,8 @@ impl Tape {
                 *t = bi + bh_;
             }
         }
-        gemm_nt(tmp, &inp[nx.range()], &inp[nwi.range()], bsz, g4, ni, tbuf);
-        gemm_nt(tmp, tmp2, &inp[nwh.range()], bsz, g4, hd, tbuf);
+        mul_wt(tmp, &inp[nx.range()], &nwi, pi, inp, param_t, bsz, g4, ni, tbuf);
+        mul_wt(tmp, tmp2, &nwh, ph, inp, param_t, bsz, g4, hd, tbuf);
         let (sn, saved) = out.split_at_mut(2 * bh);
         for b in 0..bsz {
             let a = &tmp[b * g4..(b + 1) * g4];
@@ -664,10 +701,10 @@ impl Tape {
                 let q = b * hd + j;
                 let i = sigmoid(a[j]);
                 let f = sigmoid(a[hd + j]);
-                let g = a[2 * hd + j].tanh();
+                let g = tanh(a[2 * hd + j]);
                 let o = sigmoid(a[3 * hd + j]);
                 let c = f * sv[b * 2 * hd + hd + j] + i * g;
-                let tc = c.tanh();
+                let tc = tanh(c);
                 sn[b * 2 * hd + j] = o * tc;
                 sn[b * 2 * hd + hd + j] = c;
                 saved[q] = i;
@@ -912,7 +949,15 @@ impl Tape {
                         gemm_nn(&mut lo[nx.range()], gi, &vals[nd(w_ih).range()], bsz, ni, g3);
                     }
                     if nd(w_ih).needs_grad {
-                        gemm_tn(&mut lo[nd(w_ih).range()], gi, &vals[nx.range()], g3, ni, bsz, tbuf);
+                        gemm_tn(
+                            &mut lo[nd(w_ih).range()],
+                            gi,
+                            &vals[nx.range()],
+                            g3,
+                            ni,
+                            bsz,
+                            tbuf,
+                        );
                     }
                     if nd(w_hh).needs_grad {
                         gemm_tn(&mut lo[nd(w_hh).range()], gh, hv, g3, hd, bsz, tbuf);
@@ -976,7 +1021,15 @@ impl Tape {
                         gemm_nn(&mut lo[nx.range()], gm, &vals[nd(w_ih).range()], bsz, ni, g4);
                     }
                     if nd(w_ih).needs_grad {
-                        gemm_tn(&mut lo[nd(w_ih).range()], gm, &vals[nx.range()], g4, ni, bsz, tbuf);
+                        gemm_tn(
+                            &mut lo[nd(w_ih).range()],
+                            gm,
+                            &vals[nx.range()],
+                            g4,
+                            ni,
+                            bsz,
+                            tbuf,
+                        );
                     }
                     if nd(w_hh).needs_grad {
                         gemm_tn(&mut lo[nd(w_hh).range()], gm, hprev, g4, hd, bsz, tbuf);

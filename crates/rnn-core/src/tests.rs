@@ -318,7 +318,9 @@ fn bench_bodies_smallest_size() {
     assert_eq!(s.step(), y0);
     let (a, b) = ([1.0, 2.0, 3.0, 4.0], [1.0, 0.0, 0.0, 1.0]);
     let mut tbuf = Vec::new();
-    for kernel in [bench_support::Kernel::Blocked, bench_support::Kernel::Dot, bench_support::Kernel::Faer] {
+    for kernel in
+        [bench_support::Kernel::Blocked, bench_support::Kernel::Dot, bench_support::Kernel::Faer]
+    {
         let mut c = [0.0; 4];
         bench_support::matmul_nt(&mut c, &a, &b, 2, 2, 2, kernel, &mut tbuf);
         assert_eq!(c, a, "{kernel:?}");
