@@ -1,8 +1,8 @@
 //! The reverse-mode autodiff tape.
 //!
-//! An arena of [`Node`]s indexed by [`NodeId`]; node values (and the values a fused op saves
-//! for its backward pass) live in one flat `Vec<f64>`, gradients in a second one of the same
-//! length. Every tensor is a dense row-major matrix `rows × cols`; by convention rows are batch
+//! An arena of nodes indexed by [`NodeId`]; node values live in one flat `Vec<f64>`,
+//! gradients in a second one of the same length, and what fused ops save for their backward
+//! pass (gates, targets) in a third, so that zeroing the gradients touches only values. Every tensor is a dense row-major matrix `rows × cols`; by convention rows are batch
 //! items and columns are features (a PyTorch `[B, F]`), parameters use PyTorch's layout
 //! (`weight: [out, in]`, `bias: [1, out]`).
 //!
@@ -62,13 +62,13 @@ enum Op {
     Slice { x: NodeId, start: u32 },
     /// Sum of all elements, `[1,1]`.
     Sum(NodeId),
-    /// `Σ m (p - t)² / Σ m` over the nodes `extra[start..start+len]`; targets (and mask) saved
-    /// after the value.
+    /// `Σ m (p - t)² / Σ m` over the nodes `extra[start..start+len]`; targets (and mask) in the
+    /// saved arena.
     Mse { start: u32, len: u32, total: u32, masked: bool, count: f64 },
-    /// Fused `torch.nn.GRUCell` step; saves `r, z, n, W_hn h + b_hn` after the value.
+    /// Fused `torch.nn.GRUCell` step; saves `r, z, n, W_hn h + b_hn` in the saved arena.
     GruStep { x: NodeId, h: NodeId, w_ih: NodeId, w_hh: NodeId, b_ih: NodeId, b_hh: NodeId },
     /// Fused `torch.nn.LSTMCell` step on the packed state `[h | c]`; saves `i, f, g, o,
-    /// tanh(c')` after the value.
+    /// tanh(c')` in the saved arena.
     LstmStep { x: NodeId, s: NodeId, w_ih: NodeId, w_hh: NodeId, b_ih: NodeId, b_hh: NodeId },
 }
 
@@ -78,8 +78,10 @@ struct Node {
     op: Op,
     rows: usize,
     cols: usize,
-    /// Offset of the value in `vals` (saved data follows it).
+    /// Offset of the value in `vals`.
     off: usize,
+    /// Offset of data saved for the backward pass in `saved` (fused ops, MSE targets).
+    aux: usize,
     needs_grad: bool,
 }
 
@@ -99,6 +101,7 @@ pub struct Tape {
     tmp: Vec<f64>,
     tmp2: Vec<f64>,
     tbuf: Vec<f64>,
+    saved: Vec<f64>,
     /// Transposes of the parameter leaves (same offsets as their values).
     param_t: Vec<f64>,
     n_params: usize,
@@ -142,6 +145,7 @@ impl Tape {
         self.vals.clear();
         self.grads.clear();
         self.extra.clear();
+        self.saved.clear();
         self.n_params = 0;
         self.n_param_values = 0;
     }
@@ -239,15 +243,37 @@ impl Tape {
         needs_grad: bool,
     ) -> NodeId {
         let id = NodeId(u32::try_from(self.nodes.len()).expect("tape has fewer than 2^32 nodes"));
-        self.nodes.push(Node { op, rows, cols, off, needs_grad });
+        self.nodes.push(Node { op, rows, cols, off, aux: self.saved.len(), needs_grad });
         id
     }
 
-    /// Allocates `rows*cols + saved` values for a new node; returns its offset.
-    fn alloc(&mut self, rows: usize, cols: usize, saved: usize) -> usize {
+    /// Allocates `rows*cols` values for a new node; returns its offset.
+    fn alloc(&mut self, rows: usize, cols: usize) -> usize {
         let off = self.vals.len();
-        self.vals.resize(off + rows * cols + saved, 0.0);
+        self.vals.resize(off + rows * cols, 0.0);
         off
+    }
+
+    /// Reserves `n` saved values for the node about to be pushed (see `push_saved_node`);
+    /// returns their offset.
+    fn alloc_saved(&mut self, n: usize) -> usize {
+        let aux = self.saved.len();
+        self.saved.resize(aux + n, 0.0);
+        aux
+    }
+
+    fn push_saved_node(
+        &mut self,
+        op: Op,
+        rows: usize,
+        cols: usize,
+        off: usize,
+        aux: usize,
+        needs_grad: bool,
+    ) -> NodeId {
+        let id = self.push_node(op, rows, cols, off, needs_grad);
+        self.nodes[id.ix()].aux = aux;
+        id
     }
 
     fn node(&self, id: NodeId) -> Result<&Node, RnnError> {
@@ -276,7 +302,7 @@ impl Tape {
 
     /// A constant zero `rows × cols` leaf (for example an initial state).
     pub fn zeros(&mut self, rows: usize, cols: usize) -> NodeId {
-        let off = self.alloc(rows, cols, 0);
+        let off = self.alloc(rows, cols);
         self.push_node(Op::Constant, rows, cols, off, false)
     }
 
@@ -298,7 +324,7 @@ impl Tape {
             ));
         }
         let (m, k, n) = (na.rows, na.cols, nb.cols);
-        let off = self.alloc(m, n, 0);
+        let off = self.alloc(m, n);
         let (inp, out) = self.vals.split_at_mut(off);
         gemm_nn(&mut out[..m * n], &inp[na.range()], &inp[nb.range()], m, n, k);
         Ok(self.push_node(Op::MatMul(a, b), m, n, off, na.needs_grad || nb.needs_grad))
@@ -315,7 +341,7 @@ impl Tape {
             ));
         }
         let (m, k, n) = (na.rows, na.cols, nb.rows);
-        let off = self.alloc(m, n, 0);
+        let off = self.alloc(m, n);
         let (inp, out) = self.vals.split_at_mut(off);
         gemm_nt(&mut out[..m * n], &inp[na.range()], &inp[nb.range()], m, n, k, &mut self.tbuf);
         Ok(self.push_node(Op::MatMulT(a, b), m, n, off, na.needs_grad || nb.needs_grad))
@@ -339,7 +365,7 @@ impl Tape {
             ));
         }
         let (m, k, n) = (nx.rows, nx.cols, nw.rows);
-        let off = self.alloc(m, n, 0);
+        let off = self.alloc(m, n);
         let (inp, out) = self.vals.split_at_mut(off);
         let out = &mut out[..m * n];
         let bias = &inp[nbias.range()];
@@ -378,7 +404,7 @@ impl Tape {
         f: fn(f64, f64) -> f64,
     ) -> Result<NodeId, RnnError> {
         let (na, nb) = self.broadcast_check(name, a, b)?;
-        let off = self.alloc(na.rows, na.cols, 0);
+        let off = self.alloc(na.rows, na.cols);
         let (inp, out) = self.vals.split_at_mut(off);
         let (va, vb) = (&inp[na.range()], &inp[nb.range()]);
         let n = na.cols;
@@ -410,7 +436,7 @@ impl Tape {
 
     fn unary(&mut self, op: Op, a: NodeId, f: fn(f64) -> f64) -> Result<NodeId, RnnError> {
         let na = *self.node(a)?;
-        let off = self.alloc(na.rows, na.cols, 0);
+        let off = self.alloc(na.rows, na.cols);
         let (inp, out) = self.vals.split_at_mut(off);
         for (o, x) in out.iter_mut().zip(&inp[na.range()]) {
             *o = f(*x);
@@ -451,7 +477,7 @@ impl Tape {
             }
             cols += np.cols;
         }
-        let off = self.alloc(rows, cols, 0);
+        let off = self.alloc(rows, cols);
         let mut needs_grad = false;
         let mut c0 = 0;
         for &p in parts {
@@ -481,7 +507,7 @@ impl Tape {
                 format!("{start}..{}", start + len),
             ));
         }
-        let off = self.alloc(nx.rows, len, 0);
+        let off = self.alloc(nx.rows, len);
         let (inp, out) = self.vals.split_at_mut(off);
         let src = &inp[nx.range()];
         for r in 0..nx.rows {
@@ -494,7 +520,7 @@ impl Tape {
     /// Sum of all elements, `[1, 1]`.
     pub fn sum(&mut self, x: NodeId) -> Result<NodeId, RnnError> {
         let nx = *self.node(x)?;
-        let off = self.alloc(1, 1, 0);
+        let off = self.alloc(1, 1);
         let s: f64 = self.vals[nx.range()].iter().sum();
         self.vals[off] = s;
         Ok(self.push_node(Op::Sum(x), 1, 1, off, nx.needs_grad))
@@ -527,20 +553,20 @@ impl Tape {
         if count <= 0.0 || !count.is_finite() {
             return Err(shape_err("mse", "a positive number of weighted elements", count));
         }
-        let saved = if mask.is_some() { 2 * total } else { total };
-        let off = self.alloc(1, 1, saved);
-        self.vals[off + 1..off + 1 + total].copy_from_slice(targets);
+        let off = self.alloc(1, 1);
+        let aux = self.alloc_saved(if mask.is_some() { 2 * total } else { total });
+        self.saved[aux..aux + total].copy_from_slice(targets);
         if let Some(m) = mask {
-            self.vals[off + 1 + total..off + 1 + 2 * total].copy_from_slice(m);
+            self.saved[aux + total..aux + 2 * total].copy_from_slice(m);
         }
         let mut acc = 0.0;
         let mut pos = 0;
         for &p in preds {
             let r = self.nodes[p.ix()].range();
             let len = r.len();
-            let (pv, t) = (&self.vals[r], &self.vals[off + 1 + pos..off + 1 + pos + len]);
+            let (pv, t) = (&self.vals[r], &self.saved[aux + pos..aux + pos + len]);
             if mask.is_some() {
-                let m = &self.vals[off + 1 + total + pos..off + 1 + total + pos + len];
+                let m = &self.saved[aux + total + pos..aux + total + pos + len];
                 for ((a, b), w) in pv.iter().zip(t).zip(m) {
                     acc += w * (a - b) * (a - b);
                 }
@@ -561,7 +587,7 @@ impl Tape {
             masked: mask.is_some(),
             count,
         };
-        Ok(self.push_node(op, 1, 1, off, needs_grad))
+        Ok(self.push_saved_node(op, 1, 1, off, aux, needs_grad))
     }
 
     fn check_cell(
@@ -616,8 +642,9 @@ impl Tape {
         let (bsz, ni, hd) = (nx.rows, nx.cols, nh.cols);
         let g3 = 3 * hd;
         let bh = bsz * hd;
-        let off = self.alloc(bsz, hd, 4 * bh);
-        let Tape { vals, tmp, tbuf, param_t, n_params, .. } = self;
+        let off = self.alloc(bsz, hd);
+        let aux = self.alloc_saved(4 * bh);
+        let Tape { vals, tmp, tbuf, param_t, n_params, saved, .. } = self;
         let (pi, ph) = (w_ih.ix() < *n_params, w_hh.ix() < *n_params);
         tmp.clear();
         tmp.resize(2 * bsz * g3, 0.0);
@@ -630,8 +657,8 @@ impl Tape {
         mul_wt(gi, &inp[nx.range()], &nwi, pi, inp, param_t, bsz, g3, ni, tbuf);
         mul_wt(gh, &inp[nh.range()], &nwh, ph, inp, param_t, bsz, g3, hd, tbuf);
         let hv = &inp[nh.range()];
-        let (hn, saved) = out.split_at_mut(bh);
-        let (r_s, rest) = saved.split_at_mut(bh);
+        let hn = &mut out[..bh];
+        let (r_s, rest) = saved[aux..aux + 4 * bh].split_at_mut(bh);
         let (z_s, rest) = rest.split_at_mut(bh);
         let (n_s, ghn_s) = rest.split_at_mut(bh);
         for b in 0..bsz {
@@ -650,7 +677,14 @@ impl Tape {
             }
         }
         let ng = [nx, nh, nwi, nwh, nbi, nbh].iter().any(|n| n.needs_grad);
-        Ok(self.push_node(Op::GruStep { x, h, w_ih, w_hh, b_ih, b_hh }, bsz, hd, off, ng))
+        Ok(self.push_saved_node(
+            Op::GruStep { x, h, w_ih, w_hh, b_ih, b_hh },
+            bsz,
+            hd,
+            off,
+            aux,
+            ng,
+        ))
     }
 
     /// Fused `torch.nn.LSTMCell` step on a batch with the packed state `s = [h | c]: [B, 2H]`,
@@ -676,8 +710,9 @@ impl Tape {
         let (bsz, ni, hd) = (nx.rows, nx.cols, nwh.cols);
         let g4 = 4 * hd;
         let bh = bsz * hd;
-        let off = self.alloc(bsz, 2 * hd, 5 * bh);
-        let Tape { vals, tmp, tmp2, tbuf, param_t, n_params, .. } = self;
+        let off = self.alloc(bsz, 2 * hd);
+        let aux = self.alloc_saved(5 * bh);
+        let Tape { vals, tmp, tmp2, tbuf, param_t, n_params, saved: saved_arena, .. } = self;
         let (pi, ph) = (w_ih.ix() < *n_params, w_hh.ix() < *n_params);
         tmp.clear();
         tmp.resize(bsz * g4, 0.0);
@@ -694,7 +729,8 @@ impl Tape {
         }
         mul_wt(tmp, &inp[nx.range()], &nwi, pi, inp, param_t, bsz, g4, ni, tbuf);
         mul_wt(tmp, tmp2, &nwh, ph, inp, param_t, bsz, g4, hd, tbuf);
-        let (sn, saved) = out.split_at_mut(2 * bh);
+        let sn = &mut out[..2 * bh];
+        let saved = &mut saved_arena[aux..aux + 5 * bh];
         for b in 0..bsz {
             let a = &tmp[b * g4..(b + 1) * g4];
             for j in 0..hd {
@@ -715,7 +751,14 @@ impl Tape {
             }
         }
         let ng = [nx, ns, nwi, nwh, nbi, nbh].iter().any(|n| n.needs_grad);
-        Ok(self.push_node(Op::LstmStep { x, s, w_ih, w_hh, b_ih, b_hh }, bsz, 2 * hd, off, ng))
+        Ok(self.push_saved_node(
+            Op::LstmStep { x, s, w_ih, w_hh, b_ih, b_hh },
+            bsz,
+            2 * hd,
+            off,
+            aux,
+            ng,
+        ))
     }
 
     /// Reverse sweep from the scalar `loss` (`[1, 1]`): afterwards [`Tape::grad`] and
@@ -725,7 +768,7 @@ impl Tape {
         if (nl.rows, nl.cols) != (1, 1) {
             return Err(shape_err("backward", "a [1, 1] loss", shape_str(nl.rows, nl.cols)));
         }
-        let Tape { nodes, vals, grads, extra, tmp, tmp2, tbuf, .. } = self;
+        let Tape { nodes, vals, grads, extra, tmp, tmp2, tbuf, saved, .. } = self;
         grads.clear();
         grads.resize(vals.len(), 0.0);
         grads[nl.off] = 1.0;
@@ -878,7 +921,7 @@ impl Tape {
                 Op::Mse { start, len, total, masked, count } => {
                     let scale = 2.0 * g[0] / count;
                     let total = total as usize;
-                    let t_off = node.off + 1;
+                    let t_off = node.aux;
                     let mut pos = 0;
                     for &p in &extra[start as usize..(start + len) as usize] {
                         let np = nd(p);
@@ -886,10 +929,10 @@ impl Tape {
                         let n = r.len();
                         if np.needs_grad {
                             let pv = &vals[r.clone()];
-                            let t = &vals[t_off + pos..t_off + pos + n];
+                            let t = &saved[t_off + pos..t_off + pos + n];
                             let dp = &mut lo[r];
                             if masked {
-                                let m = &vals[t_off + total + pos..t_off + total + pos + n];
+                                let m = &saved[t_off + total + pos..t_off + total + pos + n];
                                 for (((d, a), b), w) in dp.iter_mut().zip(pv).zip(t).zip(m) {
                                     *d += scale * w * (a - b);
                                 }
@@ -913,7 +956,7 @@ impl Tape {
                     let (nx, nh) = (nd(x), nd(h));
                     let (bsz, ni, hd) = (nx.rows, nx.cols, nh.cols);
                     let (g3, bh) = (3 * hd, bsz * hd);
-                    let sv = &vals[node.off + bh..node.off + 5 * bh];
+                    let sv = &saved[node.aux..node.aux + 4 * bh];
                     let (r_s, z_s, n_s, ghn_s) =
                         (&sv[..bh], &sv[bh..2 * bh], &sv[2 * bh..3 * bh], &sv[3 * bh..]);
                     let hv = &vals[nh.range()];
@@ -978,7 +1021,7 @@ impl Tape {
                     let (nx, ns) = (nd(x), nd(s));
                     let (bsz, ni, hd) = (nx.rows, nx.cols, node.cols / 2);
                     let (g4, bh) = (4 * hd, bsz * hd);
-                    let sv = &vals[node.off + 2 * bh..node.off + 7 * bh];
+                    let sv = &saved[node.aux..node.aux + 5 * bh];
                     let sp = &vals[ns.range()];
                     tmp.clear();
                     tmp.resize(bsz * g4, 0.0);
