@@ -425,12 +425,9 @@ impl Tape {
         self.binary(Op::Sub(a, b), a, b, "sub", |x, y| x - y)
     }
 
-    /// Elementwise `a * b` (same shape).
+    /// Elementwise `a * b`; `b` is `a`'s shape or one row `[1, cols]` broadcast over the rows
+    /// (for example a per-signal scale).
     pub fn mul(&mut self, a: NodeId, b: NodeId) -> Result<NodeId, RnnError> {
-        let (na, nb) = (*self.node(a)?, *self.node(b)?);
-        if (na.rows, na.cols) != (nb.rows, nb.cols) {
-            return Err(shape_err("mul", shape_str(na.rows, na.cols), shape_str(nb.rows, nb.cols)));
-        }
         self.binary(Op::Mul(a, b), a, b, "mul", |x, y| x * y)
     }
 
@@ -840,19 +837,22 @@ impl Tape {
                         }
                     }
                 }
-                // y = a ⊙ b: da += dy ⊙ b, db += dy ⊙ a.
+                // y = a ⊙ b: da += dy ⊙ b, db += dy ⊙ a (summed over rows when b is broadcast).
                 Op::Mul(a, b) => {
                     let (na, nb) = (nd(a), nd(b));
+                    let bcast = nb.rows == 1 && na.rows != 1;
+                    let cols = node.cols;
                     if na.needs_grad {
                         let vb = &vals[nb.range()];
-                        for ((d, gi), bi) in lo[na.range()].iter_mut().zip(g).zip(vb) {
-                            *d += gi * bi;
+                        for (i, (d, gi)) in lo[na.range()].iter_mut().zip(g).enumerate() {
+                            *d += gi * if bcast { vb[i % cols] } else { vb[i] };
                         }
                     }
                     if nb.needs_grad {
                         let va = &vals[na.range()];
-                        for ((d, gi), ai) in lo[nb.range()].iter_mut().zip(g).zip(va) {
-                            *d += gi * ai;
+                        let db = &mut lo[nb.range()];
+                        for (i, (gi, ai)) in g.iter().zip(va).enumerate() {
+                            db[if bcast { i % cols } else { i }] += gi * ai;
                         }
                     }
                 }

@@ -86,6 +86,7 @@ proptest! {
         check(&[(m, n), (1, n)], seed, &|t, v| t.sub(v[0], v[1]));
         check(&[(m, n), (m, n)], seed, &|t, v| t.mul(v[0], v[1]));
         check(&[(m, n)], seed, &|t, v| t.mul(v[0], v[0]));
+        check(&[(m, n), (1, n)], seed, &|t, v| t.mul(v[0], v[1]));
         check(&[(m, n)], seed, &|t, v| t.one_minus(v[0]));
         check(&[(m, n)], seed, &|t, v| t.sigmoid(v[0]));
         check(&[(m, n)], seed, &|t, v| t.tanh(v[0]));
@@ -169,6 +170,8 @@ fn shape_errors_are_typed() {
     assert!(matches!(tape.matmul(a, b), Err(RnnError::ShapeMismatch { op: "matmul", .. })));
     assert!(matches!(tape.add(a, b), Err(RnnError::ShapeMismatch { op: "add", .. })));
     assert!(matches!(tape.mul(a, b), Err(RnnError::ShapeMismatch { op: "mul", .. })));
+    let row = tape.constant(1, 2, &[0.0; 2]).unwrap();
+    assert!(matches!(tape.mul(a, row), Err(RnnError::ShapeMismatch { op: "mul", .. })));
     assert!(matches!(tape.slice(a, 2, 2), Err(RnnError::ShapeMismatch { op: "slice", .. })));
     assert!(matches!(tape.constant(2, 2, &[0.0; 3]), Err(RnnError::ShapeMismatch { .. })));
     assert!(matches!(tape.backward(a), Err(RnnError::ShapeMismatch { op: "backward", .. })));
