@@ -1,17 +1,15 @@
 //! Dense row-major matrix kernels for the tape and the f64 step functions.
 //!
-//! All kernels accumulate (`c += …`). The shapes met in training are tiny (batch 16, widths
-//! 3..27, gate blocks up to 108 rows), where a call into faer's general matmul costs more in
-//! dispatch than the arithmetic itself. Each kernel therefore uses a hand-written loop below
-//! [`FAER_MIN_MACS`] multiply-adds and faer above it. The threshold comes from
-//! `cargo bench -p rnn-core -- matmul` (see `benches/main.rs` and the crate doc for the
-//! measured numbers).
+//! All kernels accumulate (`c += …`). The tape's matrix products go through faer: a
+//! hand-written four-row blocked loop was measured against it on the shapes of training
+//! (`cargo bench -p rnn-core --bench main -- matmul_nt`: 1.4 µs vs 1.9 µs for 16×27×9 in
+//! isolation) but one whole training epoch of the 54-state GRU was no faster with it
+//! (110 ms vs 107 ms, same load), so the simpler faer path is used. The blocked loop stays
+//! for that measurement ([`crate::bench_support::matmul_nt`]); the dot-product loop
+//! [`gemm_nt_hand`] serves the matrix-vector products of the f64 step functions.
 
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
-
-/// Multiply-add count from which faer is used instead of the hand loop.
-pub(crate) const FAER_MIN_MACS: usize = 1 << 16;
 
 #[inline]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
@@ -40,24 +38,9 @@ fn axpy(y: &mut [f64], alpha: f64, x: &[f64]) {
     }
 }
 
-/// `c[m×n] += a[m×k] · b[n×k]ᵀ` (the `x Wᵀ` of a PyTorch linear layer); `tbuf` holds the
-/// transpose of `b` so that the inner loop runs along the rows of `c`.
-pub(crate) fn gemm_nt(
-    c: &mut [f64],
-    a: &[f64],
-    b: &[f64],
-    m: usize,
-    n: usize,
-    k: usize,
-    tbuf: &mut Vec<f64>,
-) {
-    debug_assert!(c.len() >= m * n && a.len() >= m * k && b.len() >= n * k);
-    if m * n * k >= FAER_MIN_MACS {
-        gemm_nt_faer(c, a, b, m, n, k);
-        return;
-    }
-    transpose(tbuf, b, n, k);
-    gemm_nn_hand(c, a, tbuf, m, n, k);
+/// `c[m×n] += a[m×k] · b[n×k]ᵀ` (the `x Wᵀ` of a PyTorch linear layer), through faer.
+pub(crate) fn gemm_nt(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize) {
+    gemm_nt_faer(c, a, b, m, n, k);
 }
 
 /// Dot-product loop of [`gemm_nt`] without a transpose: the right form for a
@@ -82,17 +65,6 @@ pub(crate) fn gemm_nt_faer(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usi
         1.0,
         Par::Seq,
     );
-}
-
-/// `t[k×n] = b[n×k]ᵀ`.
-fn transpose(t: &mut Vec<f64>, b: &[f64], n: usize, k: usize) {
-    t.clear();
-    t.resize(n * k, 0.0);
-    for (j, row) in b[..n * k].chunks_exact(k).enumerate() {
-        for (p, &v) in row.iter().enumerate() {
-            t[p * n + j] = v;
-        }
-    }
 }
 
 /// `c[m×n] += a[m×k] · b[k×n]`, hand loop: four rows of `c` at a time, inner loop along a
@@ -132,45 +104,26 @@ pub(crate) fn gemm_nn_hand(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usi
 
 /// `c[m×n] += a[m×k] · b[k×n]`.
 pub(crate) fn gemm_nn(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize) {
-    debug_assert!(c.len() >= m * n && a.len() >= m * k && b.len() >= k * n);
-    if m * n * k >= FAER_MIN_MACS {
-        matmul(
-            MatMut::from_row_major_slice_mut(&mut c[..m * n], m, n),
-            Accum::Add,
-            MatRef::from_row_major_slice(&a[..m * k], m, k),
-            MatRef::from_row_major_slice(&b[..k * n], k, n),
-            1.0,
-            Par::Seq,
-        );
-        return;
-    }
-    gemm_nn_hand(c, a, b, m, n, k);
+    matmul(
+        MatMut::from_row_major_slice_mut(&mut c[..m * n], m, n),
+        Accum::Add,
+        MatRef::from_row_major_slice(&a[..m * k], m, k),
+        MatRef::from_row_major_slice(&b[..k * n], k, n),
+        1.0,
+        Par::Seq,
+    );
 }
 
-/// `c[m×n] += a[k×m]ᵀ · b[k×n]` (weight gradients `dYᵀ X`); `tbuf` holds the transpose of `a`.
-pub(crate) fn gemm_tn(
-    c: &mut [f64],
-    a: &[f64],
-    b: &[f64],
-    m: usize,
-    n: usize,
-    k: usize,
-    tbuf: &mut Vec<f64>,
-) {
-    debug_assert!(c.len() >= m * n && a.len() >= k * m && b.len() >= k * n);
-    if m * n * k >= FAER_MIN_MACS {
-        matmul(
-            MatMut::from_row_major_slice_mut(&mut c[..m * n], m, n),
-            Accum::Add,
-            MatRef::from_row_major_slice(&a[..k * m], k, m).transpose(),
-            MatRef::from_row_major_slice(&b[..k * n], k, n),
-            1.0,
-            Par::Seq,
-        );
-        return;
-    }
-    transpose(tbuf, a, k, m);
-    gemm_nn_hand(c, tbuf, b, m, n, k);
+/// `c[m×n] += a[k×m]ᵀ · b[k×n]` (weight gradients `dYᵀ X`), through faer.
+pub(crate) fn gemm_tn(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize) {
+    matmul(
+        MatMut::from_row_major_slice_mut(&mut c[..m * n], m, n),
+        Accum::Add,
+        MatRef::from_row_major_slice(&a[..k * m], k, m).transpose(),
+        MatRef::from_row_major_slice(&b[..k * n], k, n),
+        1.0,
+        Par::Seq,
+    );
 }
 
 /// Adds the column sums of `a[m×n]` to `c[n]`.

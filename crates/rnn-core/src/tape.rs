@@ -100,33 +100,9 @@ pub struct Tape {
     extra: Vec<NodeId>,
     tmp: Vec<f64>,
     tmp2: Vec<f64>,
-    tbuf: Vec<f64>,
     saved: Vec<f64>,
-    /// Transposes of the parameter leaves (same offsets as their values).
-    param_t: Vec<f64>,
     n_params: usize,
     n_param_values: usize,
-}
-
-/// `c[m×n] += x[m×k] · w[n×k]ᵀ`, using the cached transpose when `w` is a parameter leaf.
-#[allow(clippy::too_many_arguments)] // internal kernel dispatch
-fn mul_wt(
-    c: &mut [f64],
-    x: &[f64],
-    w: &Node,
-    w_is_param: bool,
-    vals: &[f64],
-    param_t: &[f64],
-    m: usize,
-    n: usize,
-    k: usize,
-    tbuf: &mut Vec<f64>,
-) {
-    if w_is_param && m * n * k < crate::kernels::FAER_MIN_MACS {
-        crate::kernels::gemm_nn_hand(c, x, &param_t[w.range()], m, n, k);
-    } else {
-        gemm_nt(c, x, &vals[w.range()], m, n, k, tbuf);
-    }
 }
 
 fn shape_str(r: usize, c: usize) -> String {
@@ -160,17 +136,6 @@ impl Tape {
         }
         self.n_params = params.len();
         self.n_param_values = params.n_values();
-        self.param_t.clear();
-        self.param_t.resize(params.n_values(), 0.0);
-        for id in params.ids() {
-            let (r, c) = params.shape(id);
-            let (off, v) = (params.offset(id), params.get(id));
-            for i in 0..r {
-                for j in 0..c {
-                    self.param_t[off + j * r + i] = v[i * c + j];
-                }
-            }
-        }
     }
 
     /// The leaf node of parameter `id` (registered by [`Tape::begin`]).
@@ -343,7 +308,7 @@ impl Tape {
         let (m, k, n) = (na.rows, na.cols, nb.rows);
         let off = self.alloc(m, n);
         let (inp, out) = self.vals.split_at_mut(off);
-        gemm_nt(&mut out[..m * n], &inp[na.range()], &inp[nb.range()], m, n, k, &mut self.tbuf);
+        gemm_nt(&mut out[..m * n], &inp[na.range()], &inp[nb.range()], m, n, k);
         Ok(self.push_node(Op::MatMulT(a, b), m, n, off, na.needs_grad || nb.needs_grad))
     }
 
@@ -372,8 +337,7 @@ impl Tape {
         for row in out.chunks_exact_mut(n) {
             row.copy_from_slice(bias);
         }
-        let w_is_param = w.ix() < self.n_params;
-        mul_wt(out, &inp[nx.range()], &nw, w_is_param, inp, &self.param_t, m, n, k, &mut self.tbuf);
+        gemm_nt(out, &inp[nx.range()], &inp[nw.range()], m, n, k);
         let ng = nx.needs_grad || nw.needs_grad || nbias.needs_grad;
         Ok(self.push_node(Op::Linear { x, w, b }, m, n, off, ng))
     }
@@ -641,8 +605,7 @@ impl Tape {
         let bh = bsz * hd;
         let off = self.alloc(bsz, hd);
         let aux = self.alloc_saved(4 * bh);
-        let Tape { vals, tmp, tbuf, param_t, n_params, saved, .. } = self;
-        let (pi, ph) = (w_ih.ix() < *n_params, w_hh.ix() < *n_params);
+        let Tape { vals, tmp, saved, .. } = self;
         tmp.clear();
         tmp.resize(2 * bsz * g3, 0.0);
         let (gi, gh) = tmp.split_at_mut(bsz * g3);
@@ -651,8 +614,8 @@ impl Tape {
             gi[b * g3..(b + 1) * g3].copy_from_slice(&inp[nbi.range()]);
             gh[b * g3..(b + 1) * g3].copy_from_slice(&inp[nbh.range()]);
         }
-        mul_wt(gi, &inp[nx.range()], &nwi, pi, inp, param_t, bsz, g3, ni, tbuf);
-        mul_wt(gh, &inp[nh.range()], &nwh, ph, inp, param_t, bsz, g3, hd, tbuf);
+        gemm_nt(gi, &inp[nx.range()], &inp[nwi.range()], bsz, g3, ni);
+        gemm_nt(gh, &inp[nh.range()], &inp[nwh.range()], bsz, g3, hd);
         let hv = &inp[nh.range()];
         let hn = &mut out[..bh];
         let (r_s, rest) = saved[aux..aux + 4 * bh].split_at_mut(bh);
@@ -709,8 +672,7 @@ impl Tape {
         let bh = bsz * hd;
         let off = self.alloc(bsz, 2 * hd);
         let aux = self.alloc_saved(5 * bh);
-        let Tape { vals, tmp, tmp2, tbuf, param_t, n_params, saved: saved_arena, .. } = self;
-        let (pi, ph) = (w_ih.ix() < *n_params, w_hh.ix() < *n_params);
+        let Tape { vals, tmp, tmp2, saved: saved_arena, .. } = self;
         tmp.clear();
         tmp.resize(bsz * g4, 0.0);
         tmp2.clear();
@@ -724,8 +686,8 @@ impl Tape {
                 *t = bi + bh_;
             }
         }
-        mul_wt(tmp, &inp[nx.range()], &nwi, pi, inp, param_t, bsz, g4, ni, tbuf);
-        mul_wt(tmp, tmp2, &nwh, ph, inp, param_t, bsz, g4, hd, tbuf);
+        gemm_nt(tmp, &inp[nx.range()], &inp[nwi.range()], bsz, g4, ni);
+        gemm_nt(tmp, tmp2, &inp[nwh.range()], bsz, g4, hd);
         let sn = &mut out[..2 * bh];
         let saved = &mut saved_arena[aux..aux + 5 * bh];
         for b in 0..bsz {
@@ -765,7 +727,7 @@ impl Tape {
         if (nl.rows, nl.cols) != (1, 1) {
             return Err(shape_err("backward", "a [1, 1] loss", shape_str(nl.rows, nl.cols)));
         }
-        let Tape { nodes, vals, grads, extra, tmp, tmp2, tbuf, saved, .. } = self;
+        let Tape { nodes, vals, grads, extra, tmp, tmp2, saved, .. } = self;
         grads.clear();
         grads.resize(vals.len(), 0.0);
         grads[nl.off] = 1.0;
@@ -784,10 +746,10 @@ impl Tape {
                     let (na, nb) = (nd(a), nd(b));
                     let (m, k, n) = (na.rows, na.cols, nb.cols);
                     if na.needs_grad {
-                        gemm_nt(&mut lo[na.range()], g, &vals[nb.range()], m, k, n, tbuf);
+                        gemm_nt(&mut lo[na.range()], g, &vals[nb.range()], m, k, n);
                     }
                     if nb.needs_grad {
-                        gemm_tn(&mut lo[nb.range()], &vals[na.range()], g, k, n, m, tbuf);
+                        gemm_tn(&mut lo[nb.range()], &vals[na.range()], g, k, n, m);
                     }
                 }
                 // y = a bᵀ: da += dy b, db += dyᵀ a.
@@ -798,7 +760,7 @@ impl Tape {
                         gemm_nn(&mut lo[na.range()], g, &vals[nb.range()], m, k, n);
                     }
                     if nb.needs_grad {
-                        gemm_tn(&mut lo[nb.range()], g, &vals[na.range()], n, k, m, tbuf);
+                        gemm_tn(&mut lo[nb.range()], g, &vals[na.range()], n, k, m);
                     }
                 }
                 // y = x wᵀ + 1 b: dx += dy w, dw += dyᵀ x, db += 1ᵀ dy.
@@ -809,7 +771,7 @@ impl Tape {
                         gemm_nn(&mut lo[nx.range()], g, &vals[nw.range()], m, k, n);
                     }
                     if nw.needs_grad {
-                        gemm_tn(&mut lo[nw.range()], g, &vals[nx.range()], n, k, m, tbuf);
+                        gemm_tn(&mut lo[nw.range()], g, &vals[nx.range()], n, k, m);
                     }
                     if nb.needs_grad {
                         add_colsum(&mut lo[nb.range()], g, m, n);
@@ -992,18 +954,10 @@ impl Tape {
                         gemm_nn(&mut lo[nx.range()], gi, &vals[nd(w_ih).range()], bsz, ni, g3);
                     }
                     if nd(w_ih).needs_grad {
-                        gemm_tn(
-                            &mut lo[nd(w_ih).range()],
-                            gi,
-                            &vals[nx.range()],
-                            g3,
-                            ni,
-                            bsz,
-                            tbuf,
-                        );
+                        gemm_tn(&mut lo[nd(w_ih).range()], gi, &vals[nx.range()], g3, ni, bsz);
                     }
                     if nd(w_hh).needs_grad {
-                        gemm_tn(&mut lo[nd(w_hh).range()], gh, hv, g3, hd, bsz, tbuf);
+                        gemm_tn(&mut lo[nd(w_hh).range()], gh, hv, g3, hd, bsz);
                     }
                     if nd(b_ih).needs_grad {
                         add_colsum(&mut lo[nd(b_ih).range()], gi, bsz, g3);
@@ -1064,18 +1018,10 @@ impl Tape {
                         gemm_nn(&mut lo[nx.range()], gm, &vals[nd(w_ih).range()], bsz, ni, g4);
                     }
                     if nd(w_ih).needs_grad {
-                        gemm_tn(
-                            &mut lo[nd(w_ih).range()],
-                            gm,
-                            &vals[nx.range()],
-                            g4,
-                            ni,
-                            bsz,
-                            tbuf,
-                        );
+                        gemm_tn(&mut lo[nd(w_ih).range()], gm, &vals[nx.range()], g4, ni, bsz);
                     }
                     if nd(w_hh).needs_grad {
-                        gemm_tn(&mut lo[nd(w_hh).range()], gm, hprev, g4, hd, bsz, tbuf);
+                        gemm_tn(&mut lo[nd(w_hh).range()], gm, hprev, g4, hd, bsz);
                     }
                     if nd(b_ih).needs_grad {
                         add_colsum(&mut lo[nd(b_ih).range()], gm, bsz, g4);
