@@ -46,28 +46,40 @@
 //! # Tape design
 //!
 //! An arena `Vec<Node>` indexed by [`NodeId`] (`u32`), one flat value buffer and one flat
-//! gradient buffer; a closed `Op` enum (matmul, matmul by a transpose, linear, add/sub with
-//! row broadcasting, mul, one-minus, sigmoid, tanh, concat, slice, sum, masked MSE, and fused
+//! gradient buffer; a closed `Op` enum (matmul, matmul by a transpose, linear, add/sub/mul with
+//! row broadcasting, one-minus, sigmoid, tanh, concat, slice, sum, masked MSE, and fused
 //! GRU and LSTM steps with hand-written backward); all adjoint rules in one `match` in
 //! [`Tape::backward`], each with its derivative in a comment. Parameters are leaves `0..n`
 //! ([`Tape::begin`]), so the parameter gradient is one contiguous slice in the
-//! [`ParamStore`]'s layout ([`Tape::param_grads`]). [`Tape::reset`] truncates without freeing,
-//! so a reused tape stops allocating after the first window. No second-order gradients.
+//! [`ParamStore`]'s layout ([`Tape::param_grads`]). Values a fused op saves for its backward
+//! pass live in a separate arena, so zeroing gradients touches values only. [`Tape::reset`]
+//! truncates without freeing, so a reused tape stops allocating after its largest window.
+//! No second-order gradients.
 //!
-//! Precision is f64 throughout (one code path for training and Jacobians; the golden tests
-//! agree with PyTorch float64 to 1e-12). Matmuls of the tiny shapes met here
-//! (16 × 9 by 27 × 9) use a hand loop; from 2^16 multiply-adds on they go through faer
-//! (measured with the `matmul_nt` bench group, see the table in the crate's report: the hand
-//! loop is several times faster below ~10^4 multiply-adds).
+//! Precision is f64 throughout: one code path for training and Jacobians, and the golden
+//! tests agree with PyTorch float64 to 1e-12. Matrix products go through faer (`Par::Seq`);
+//! a hand-written blocked loop was faster in isolation on 16×27×9 but not over a whole epoch,
+//! see the `kernels` module. `tanh` is evaluated as `1 - 2/(e^{2x}+1)` (libm's `tanh` was a
+//! fifth of the epoch in a profile); the golden tests bound its error.
 //!
-//! # Speed
+//! # Speed (2 shared cores; absolute numbers are noisy, other jobs were compiling)
 //!
-//! One epoch of the anchor's work (6-layer GRU of 54 states, 36 windows of 300 steps, washout
-//! 36, batch 16, Adam; `cargo bench -p rnn-core --bench main -- epoch`) is compared with
-//! `shared/anchors/torch_gru_epoch.py` run on the same machine; see the benchmark doc
-//! (`benches/main.rs`). The trainer is single-threaded: at these sizes threading across batch
-//! items costs more in synchronisation per step than it saves, so on 2 cores run independent
-//! seeds in parallel (one trainer per thread) instead.
+//! `cargo bench -p rnn-core --bench main -- epoch` runs exactly the work of one epoch of
+//! `shared/anchors/torch_gru_epoch.py` (6-layer GRU of 54 states, 15690 × 6 → 17 synthetic
+//! samples, 36 windows of 300, washout 36, batch 16, Adam). Measured side by side, load
+//! average 4–8: this crate 0.11 s per epoch (0.11–0.14 s over several runs); PyTorch 2.15
+//! with 1 thread 2.5 s (≈ 22×); with 2 threads, as the anchor is meant to run, 32–54 s,
+//! because on oversubscribed cores its thread pool spins; on the quieter machine at the start
+//! of the session PyTorch with 2 threads took 1.56 s (≈ 14× our time under load).
+//! One step of the 54-state GRU takes ≈ 5.4 µs, with its A, B, C, D ≈ 33 µs
+//! (30 states: 3.9 µs and 18 µs).
+//!
+//! Parallelism: the trainer is single-threaded. Splitting a mini-batch of 16 across two
+//! threads would halve the already tiny products (16 × 9 by 9 × 27) and add a gradient
+//! reduction per batch; independent trainings are embarrassingly parallel instead, so the
+//! caller runs seeds in parallel (one [`Trainer`] per thread; bench `epoch_2seeds_2threads`).
+//! Measured: two seeds on two threads 165 ms per epoch pair against 2 × 113 ms sequentially
+//! at load ≈ 4.5 (1.4×), and no gain at load ≈ 7 when no core was free.
 //!
 //! # Example
 //!

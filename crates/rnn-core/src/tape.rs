@@ -48,7 +48,7 @@ enum Op {
     Add(NodeId, NodeId),
     /// `a - b`, broadcasting like [`Op::Add`].
     Sub(NodeId, NodeId),
-    /// Elementwise `a * b` (same shape).
+    /// Elementwise `a * b`, broadcasting like [`Op::Add`].
     Mul(NodeId, NodeId),
     /// `1 - a`.
     OneMinus(NodeId),
