@@ -8,6 +8,9 @@
 
 mod ci;
 mod graph;
+mod csvio;
+mod generate_data;
+mod simulate;
 #[cfg(test)]
 mod tidy;
 
@@ -30,6 +33,10 @@ enum Command {
     /// Validates a network description and prints its nodes, edges, inlet sets, distances and
     /// reduced graph (text, `--json` or `--dot`).
     Graph(graph::GraphArgs),
+    /// Plant simulation driven by an input CSV (CONTRACT §3, §4).
+    Simulate(simulate::SimulateArgs),
+    /// MPRBS identification data set, its summary and `<out>.meta.json`.
+    GenerateData(generate_data::GenerateDataArgs),
 }
 
 fn main() -> ExitCode {
@@ -37,6 +44,8 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Ci(args) => ci::run(args),
         Command::Graph(args) => graph::run(args),
+        Command::Simulate(args) => simulate::run(args),
+        Command::GenerateData(args) => generate_data::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
