@@ -1,6 +1,78 @@
-//! `pi-rnn`: the physics-informed recurrent network of the paper (`sec:pbrnn`, `eq:rnni`).
+//! `pi-rnn`: the physics-informed recurrent network of the paper (`sec:pbrnn`, `eq:rnni`) and
+//! the standard stacked-GRU baseline, with their data handling and identification metrics.
 //!
-//! It will hold (issue "pi-rnn"): `PiRnn`, one sub-network per load and one for the return
-//! network, wired from the reduced graph of `dhs-graph` and evaluated in its order; the
-//! standard stacked-GRU baseline; training on the identification data set; FIT (`eq:fit`)
-//! and R² (`eq:r2`) evaluation. Both models implement `rnn_core::SequenceModel`.
+//! # Entry types
+//!
+//! - [`model_file`]: from a [`dhs_graph::Network`], its [`dhs_graph::ReducedGraph`] and a
+//!   [`ModelConfig`] to the `model.json` layout of CONTRACT §5 (inputs `[T0s, P_<id>...]`,
+//!   outputs `[T0r, q0, Ts_<id>, Tc_<id>, qc_<id>, ...]`, and for PI models the sub-networks
+//!   in the reduced graph's evaluation order).
+//! - [`PiRnn`]: the sub-networks wired by signal names, built from that layout, so the same
+//!   description drives training, saving, loading and PyTorch (`tests/golden/pi_gru_torch.py`).
+//! - [`Model`]: a [`PiRnn`] or a standard [`rnn_core::StackedRnn`]; both implement
+//!   [`rnn_core::TrainableModel`] and [`rnn_core::SequenceModel`] with exact step Jacobians.
+//! - [`Table`], [`fill_signals`], [`normalised_io`], [`free_run_metrics`] ([`Metrics`], the JSON
+//!   of CONTRACT §6), [`SplitConfig`].
+//!
+//! # The PI-RNN (`eq:rnni`)
+//!
+//! One RNN per load i and one for the return network, `n_RNN = n_c + 1`, each
+//! `x^[i](k+1) = φ^[i](x^[i](k), u^[i](k))`, `y^[i](k) = ψ^[i](x^[i](k), u^[i](k))` with
+//!
+//! ```text
+//! load i:  u^[i] = [ T_j^s for j : (j, i) in the reduced graph, ascending (T0s for the station),
+//!                    P_i,  Ptot_i = Σ_{l ≠ i} P_l   (remark:pci, optional) ]
+//!          y^[i] = [ Ts_i, Tc_i, qc_i ]
+//! return:  u^[r] = [ Tc_l, qc_l for every load l ascending ],   y^[r] = [ T0r, q0 ]
+//! ```
+//!
+//! Inside a step the sub-networks run in the reduced graph's evaluation order, a load's
+//! predecessors' `Ts_j` being the outputs of the same step; a delayed reduced edge (a cycle
+//! broken by `dhs-graph`) takes the previous step's value, zero before the first step. Every
+//! signal is normalised with its own training statistics, so the sub-networks exchange
+//! normalised values. Hidden sizes come from an explicit list (the paper's AROMA PI-GRU54:
+//! `[6, 6, 6, 8, 12, 16]`, loads 1-5 then return) or from [`HiddenRule`], which grows them
+//! with the distance from the station (`remark:loadorder`). Each sub-network is a
+//! one-layer `torch.nn.GRU` (or `LSTM`) plus `nn.Linear` under `load{id}.gru.*`,
+//! `load{id}.head.*`, `return.gru.*`, `return.head.*`.
+//!
+//! The standard model has `n_loads + 1` layers of equal width (AROMA: 6 × 9 = 54 states).
+//!
+//! # Example
+//!
+//! ```
+//! use pi_rnn::{Hidden, Model, ModelConfig, ModelKind, model_file};
+//! use rnn_core::SequenceModel;
+//!
+//! let net = dhs_graph::generate::random_network(&dhs_graph::generate::GenConfig {
+//!     n_nodes: 8, n_loads: 3, n_extra_loops: 0, n_bidirectional: 0, seed: 2 });
+//! let reduced = dhs_graph::reduce(&net);
+//! let cfg = ModelConfig { kind: ModelKind::PiGru, hidden: Some(Hidden::Uniform(4)),
+//!     hidden_rule: None, layers: None, total_power_input: true };
+//! let mut file = model_file(&net, &reduced, &cfg, 300.0, 1)?;
+//! for name in pi_rnn::signal_names(&file) {
+//!     file.signals.insert(name, [0.0, 1.0]);
+//! }
+//! let model = Model::new(&file, 1)?;
+//! assert_eq!(model.dims().n_x, 4 * 4); // three loads and the return network
+//! # Ok::<(), pi_rnn::PiRnnError>(())
+//! ```
+
+mod config;
+mod data;
+mod error;
+mod model;
+mod pirnn;
+mod wiring;
+
+pub use config::{Hidden, HiddenRule, ModelConfig, ModelKind, Split, SplitConfig};
+pub use data::{Metrics, OutputMetrics, Table, fill_signals, free_run_metrics, normalised_io};
+pub use error::PiRnnError;
+pub use model::Model;
+pub use pirnn::PiRnn;
+pub use wiring::{
+    check_loads, data_load_ids, model_file, model_inputs, model_outputs, rule_hidden, signal_names,
+};
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,170 @@
+//! Model and data-split configurations (DTOs read by xtask from `configs/train/*.toml`).
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{PiRnnError, config_err};
+pub use rnn_core::ModelKind;
+
+/// State sizes of the sub-networks or of the standard model's layers.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Hidden {
+    /// One width: every layer of a standard model (PI models: every sub-network).
+    Uniform(usize),
+    /// PI models: one hidden size per sub-network, loads ascending by id, then the return
+    /// sub-network (AROMA PI-GRU54: `[6, 6, 6, 8, 12, 16]`).
+    List(Vec<usize>),
+}
+
+/// The rule of `remark:loadorder` for networks without an explicit list: the hidden size of
+/// load i grows linearly with its supply-path distance d_i from the station,
+///
+/// ```text
+/// H_i = round(min + (max - min) (d_i - d_min) / (d_max - d_min))   (H_i = max if all d_i are equal)
+/// ```
+///
+/// and the return sub-network gets `return_hidden`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HiddenRule {
+    /// Hidden size of the load nearest to the station.
+    pub min: usize,
+    /// Hidden size of the farthest load.
+    pub max: usize,
+    /// Hidden size of the return sub-network.
+    pub return_hidden: usize,
+}
+
+fn default_true() -> bool {
+    true
+}
+
+/// What model to build (`[model]` of a training config).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelConfig {
+    /// `gru` / `lstm` (standard stacked models) or `pi_gru` / `pi_lstm`.
+    pub kind: ModelKind,
+    /// Hidden sizes (see [`Hidden`]); PI models need this or `hidden_rule`.
+    #[serde(default)]
+    pub hidden: Option<Hidden>,
+    /// PI models: the distance rule instead of an explicit list.
+    #[serde(default)]
+    pub hidden_rule: Option<HiddenRule>,
+    /// Standard models: number of stacked layers; default n_loads + 1 (the paper's n_RNN).
+    #[serde(default)]
+    pub layers: Option<usize>,
+    /// PI models: feed each load sub-network the sum of the other demands `Ptot_i`
+    /// (`remark:pci`); default true.
+    #[serde(default = "default_true")]
+    pub total_power_input: bool,
+}
+
+impl ModelConfig {
+    /// Checks the fields that do not depend on the network.
+    pub fn validate(&self) -> Result<(), PiRnnError> {
+        let pi = matches!(self.kind, ModelKind::PiGru | ModelKind::PiLstm);
+        match (&self.hidden, &self.hidden_rule) {
+            (Some(_), Some(_)) => {
+                return Err(config_err("hidden_rule", "give either `hidden` or `hidden_rule`"));
+            }
+            (None, None) => return Err(config_err("hidden", "is required")),
+            (None, Some(_)) if !pi => {
+                return Err(config_err("hidden_rule", "is for PI models; use `hidden`"));
+            }
+            (Some(Hidden::List(_)), None) if !pi => {
+                return Err(config_err("hidden", "a standard model takes one width"));
+            }
+            _ => {}
+        }
+        if let Some(Hidden::Uniform(0)) = self.hidden {
+            return Err(config_err("hidden", "must be positive"));
+        }
+        if let Some(Hidden::List(l)) = &self.hidden
+            && l.contains(&0)
+        {
+            return Err(config_err("hidden", "every size must be positive"));
+        }
+        if let Some(r) = self.hidden_rule
+            && (r.min == 0 || r.max < r.min || r.return_hidden == 0)
+        {
+            return Err(config_err("hidden_rule", "needs 0 < min <= max and return_hidden > 0"));
+        }
+        if self.layers == Some(0) {
+            return Err(config_err("layers", "must be positive"));
+        }
+        if pi && self.layers.is_some_and(|l| l != 1) {
+            return Err(config_err("layers", "PI sub-networks have one layer"));
+        }
+        Ok(())
+    }
+}
+
+/// A contiguous train/validation/test split of the first `samples` rows of a data set.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SplitConfig {
+    /// Use only the first `samples` rows (the paper's half data set: 7845); default all.
+    #[serde(default)]
+    pub samples: Option<usize>,
+    /// Fraction of the used rows for training (first block).
+    pub train: f64,
+    /// Fraction for validation (second block); the rest is the test set.
+    pub val: f64,
+}
+
+/// Row ranges of the three blocks.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Split {
+    /// Training rows.
+    pub train: [usize; 2],
+    /// Validation rows.
+    pub val: [usize; 2],
+    /// Test rows.
+    pub test: [usize; 2],
+}
+
+impl Split {
+    /// The named block (`"train"`, `"val"` or `"test"`).
+    pub fn block(&self, name: &str) -> Option<std::ops::Range<usize>> {
+        let [a, b] = match name {
+            "train" => self.train,
+            "val" => self.val,
+            "test" => self.test,
+            _ => return None,
+        };
+        Some(a..b)
+    }
+}
+
+impl SplitConfig {
+    /// The row ranges for a data set of `n_rows` rows; every block must hold more than
+    /// `min_block` rows.
+    pub fn split(&self, n_rows: usize, min_block: usize) -> Result<Split, PiRnnError> {
+        let n = self.samples.unwrap_or(n_rows);
+        if n > n_rows {
+            return Err(config_err("split.samples", format!("{n} > {n_rows} rows of data")));
+        }
+        let ok = |f: f64| f > 0.0 && f < 1.0;
+        if !ok(self.train) || !ok(self.val) || self.train + self.val >= 1.0 {
+            return Err(config_err(
+                "split.train/val",
+                "fractions in (0, 1) with train + val < 1 (the rest is the test set)",
+            ));
+        }
+        let a = (self.train * n as f64).round() as usize;
+        let b = a + (self.val * n as f64).round() as usize;
+        let split = Split { train: [0, a], val: [a, b], test: [b, n] };
+        for (name, [s, e]) in [("train", split.train), ("val", split.val), ("test", split.test)] {
+            if e - s <= min_block {
+                return Err(PiRnnError::Data {
+                    reason: format!(
+                        "the {name} block has {} rows, need more than {min_block}",
+                        e - s
+                    ),
+                });
+            }
+        }
+        Ok(split)
+    }
+}

@@ -1,0 +1,174 @@
+//! Data tables, normalisation statistics, and the identification metrics of `sec:results`
+//! (FIT `eq:fit` over all outputs stacked, per-output FIT and R² `eq:r2`) in free run.
+
+use std::collections::BTreeMap;
+use std::ops::Range;
+
+use rnn_core::{ModelFile, Normalization, SequenceModel, fit, r2};
+use serde::Serialize;
+
+use crate::error::PiRnnError;
+
+/// A numeric table: named columns, row-major values (parsed from CSV by the caller).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Table {
+    columns: Vec<String>,
+    data: Vec<f64>,
+}
+
+impl Table {
+    /// Checks that `data` holds whole rows of finite values and that names are unique.
+    pub fn new(columns: Vec<String>, data: Vec<f64>) -> Result<Table, PiRnnError> {
+        let n = columns.len();
+        if n == 0 || !data.len().is_multiple_of(n) {
+            return Err(PiRnnError::Data {
+                reason: format!("{} values do not fill rows of {n} columns", data.len()),
+            });
+        }
+        for (i, c) in columns.iter().enumerate() {
+            if columns[..i].contains(c) {
+                return Err(PiRnnError::Data { reason: format!("column `{c}` appears twice") });
+            }
+        }
+        if let Some(i) = data.iter().position(|v| !v.is_finite()) {
+            return Err(PiRnnError::Data {
+                reason: format!("row {}: column `{}` is not finite", i / n + 1, columns[i % n]),
+            });
+        }
+        Ok(Table { columns, data })
+    }
+
+    /// Column names.
+    pub fn columns(&self) -> &[String] {
+        &self.columns
+    }
+
+    /// Number of rows.
+    pub fn n_rows(&self) -> usize {
+        self.data.len() / self.columns.len()
+    }
+
+    /// Values of a named signal over `rows`: a column, or `Ptot_<id>` = the sum of every
+    /// `P_*` column except `P_<id>` (`remark:pci`).
+    pub fn signal(&self, name: &str, rows: Range<usize>) -> Result<Vec<f64>, PiRnnError> {
+        let n = self.columns.len();
+        let col = |c: &str| {
+            self.columns
+                .iter()
+                .position(|x| x == c)
+                .ok_or_else(|| PiRnnError::MissingColumn { name: c.to_string() })
+        };
+        if let Ok(j) = col(name) {
+            return Ok(rows.map(|r| self.data[r * n + j]).collect());
+        }
+        if let Some(id) = name.strip_prefix("Ptot_") {
+            let own = format!("P_{id}");
+            let others: Vec<usize> = (0..n)
+                .filter(|&j| self.columns[j].starts_with("P_") && self.columns[j] != own)
+                .collect();
+            col(&own)?;
+            return Ok(rows.map(|r| others.iter().map(|&j| self.data[r * n + j]).sum()).collect());
+        }
+        Err(PiRnnError::MissingColumn { name: name.to_string() })
+    }
+
+    /// The named signals over `rows`, row-major `rows × names`.
+    pub fn select(&self, names: &[String], rows: Range<usize>) -> Result<Vec<f64>, PiRnnError> {
+        let t = rows.len();
+        let cols: Vec<Vec<f64>> =
+            names.iter().map(|n| self.signal(n, rows.clone())).collect::<Result<_, _>>()?;
+        let mut out = vec![0.0; t * names.len()];
+        for (j, c) in cols.iter().enumerate() {
+            for (r, v) in c.iter().enumerate() {
+                out[r * names.len() + j] = *v;
+            }
+        }
+        Ok(out)
+    }
+}
+
+/// Mean and population std of each named signal over `rows` (the training split), into
+/// `file.signals`.
+pub fn fill_signals(
+    file: &mut ModelFile,
+    names: &[String],
+    table: &Table,
+    rows: Range<usize>,
+) -> Result<(), PiRnnError> {
+    let data = table.select(names, rows)?;
+    let norm = Normalization::from_data(&data, names.len())?;
+    file.set_signals(names, &norm)?;
+    Ok(())
+}
+
+/// Model inputs and outputs over `rows`, normalised with `file`'s statistics, row-major.
+pub fn normalised_io(
+    file: &ModelFile,
+    table: &Table,
+    rows: Range<usize>,
+) -> Result<(Vec<f64>, Vec<f64>), PiRnnError> {
+    let mut u = table.select(&file.inputs, rows.clone())?;
+    let mut y = table.select(&file.outputs, rows)?;
+    file.normalization(&file.inputs)?.normalize_in_place(&mut u);
+    file.normalization(&file.outputs)?.normalize_in_place(&mut y);
+    Ok((u, y))
+}
+
+/// FIT and R² of one output, %.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct OutputMetrics {
+    /// FIT of this output alone (`eq:fit` with n_y = 1).
+    pub fit: f64,
+    /// R² (`eq:r2`).
+    pub r2: f64,
+}
+
+/// The metrics JSON of CONTRACT §6.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Metrics {
+    /// FIT of all outputs stacked (normalised with the training statistics), %.
+    pub fit_mean: f64,
+    /// Smallest per-output R², %.
+    pub r2_min: f64,
+    /// Largest per-output R², %.
+    pub r2_max: f64,
+    /// Per-output FIT and R².
+    pub per_output: BTreeMap<String, OutputMetrics>,
+}
+
+/// Free run of a normalised model from a zero state over `u` (row-major `T × n_u`); the
+/// metrics compare its outputs with `y` (normalised) after the first `washout` steps.
+/// Returns the metrics and the predictions (normalised, `T × n_y`).
+pub fn free_run_metrics<M: SequenceModel>(
+    model: &M,
+    names: &[String],
+    u: &[f64],
+    y: &[f64],
+    washout: usize,
+) -> Result<(Metrics, Vec<f64>), PiRnnError> {
+    let d = model.dims();
+    if names.len() != d.n_y || !u.len().is_multiple_of(d.n_u) || y.len() != u.len() / d.n_u * d.n_y {
+        return Err(PiRnnError::Data { reason: "inputs/outputs do not match the model".into() });
+    }
+    let t = u.len() / d.n_u;
+    if t <= washout + 1 {
+        return Err(PiRnnError::Data {
+            reason: format!("{t} samples, need more than the washout {washout} + 1"),
+        });
+    }
+    let mut pred = vec![0.0; y.len()];
+    let mut x_final = vec![0.0; d.n_x];
+    model.simulate(&vec![0.0; d.n_x], u, &mut pred, &mut x_final);
+    let (yt, pt) = (&y[washout * d.n_y..], &pred[washout * d.n_y..]);
+    let fit_mean = fit(yt, pt, d.n_y)?;
+    let r2s = r2(yt, pt, d.n_y)?;
+    let mut per_output = BTreeMap::new();
+    for (j, name) in names.iter().enumerate() {
+        let yj: Vec<f64> = yt.iter().skip(j).step_by(d.n_y).copied().collect();
+        let pj: Vec<f64> = pt.iter().skip(j).step_by(d.n_y).copied().collect();
+        per_output.insert(name.clone(), OutputMetrics { fit: fit(&yj, &pj, 1)?, r2: r2s[j] });
+    }
+    let r2_min = r2s.iter().copied().fold(f64::INFINITY, f64::min);
+    let r2_max = r2s.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    Ok((Metrics { fit_mean, r2_min, r2_max, per_output }, pred))
+}

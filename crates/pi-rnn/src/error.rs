@@ -1,0 +1,55 @@
+//! The error type of `pi-rnn`.
+
+use rnn_core::RnnError;
+
+/// Errors of `pi-rnn`: bad model configurations, data that do not fit the model or the
+/// network, and model files whose wiring is inconsistent.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum PiRnnError {
+    /// An error of the recurrent-network layer (shapes, parameters, safetensors, model.json).
+    #[error(transparent)]
+    Rnn(#[from] RnnError),
+    /// A model or split configuration field is invalid.
+    #[error("invalid config field `{field}`: {reason}")]
+    Config {
+        /// Field name.
+        field: &'static str,
+        /// Why it is invalid.
+        reason: String,
+    },
+    /// A signal the model needs is not a column of the data.
+    #[error("missing data column `{name}`")]
+    MissingColumn {
+        /// Column name.
+        name: String,
+    },
+    /// The data table is malformed (ragged rows, non-finite values, too few rows).
+    #[error("data: {reason}")]
+    Data {
+        /// What is wrong.
+        reason: String,
+    },
+    /// The loads of the network and the load columns of the data differ.
+    #[error("the network's loads {network:?} do not match the data's loads {data:?}")]
+    LoadMismatch {
+        /// Load ids of the network, ascending.
+        network: Vec<u32>,
+        /// Load ids found in the data columns (`P_<id>`), ascending.
+        data: Vec<u32>,
+    },
+    /// A sub-network input of `model.json` cannot be resolved.
+    #[error("model.json subnet `{prefix}`, input `{input}`: {reason}")]
+    Wiring {
+        /// Prefix of the sub-network.
+        prefix: String,
+        /// The input or output signal name.
+        input: String,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+pub(crate) fn config_err(field: &'static str, reason: impl Into<String>) -> PiRnnError {
+    PiRnnError::Config { field, reason: reason.into() }
+}

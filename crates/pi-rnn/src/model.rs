@@ -1,0 +1,161 @@
+//! [`Model`]: a PI-RNN or a standard stacked RNN behind one type, built from, saved to and
+//! loaded from `model.json` + `model.safetensors` bytes.
+
+use rnn_core::{
+    CellKind, ModelDims, ModelFile, ModelKind, NodeId, Normalization, ParamStore, Scaled,
+    SequenceModel, StackedDims, StackedRnn, StepJacobians, Tape, TrainableModel, WindowInputs,
+};
+
+use crate::error::PiRnnError;
+use crate::pirnn::PiRnn;
+
+/// A trainable model on normalised signals: the PI-RNN or the standard stacked GRU/LSTM.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Model {
+    /// The physics-informed model (`kind` pi_gru / pi_lstm).
+    Pi(PiRnn),
+    /// The standard stacked model (`kind` gru / lstm), inputs `[T0s, P...]`, all outputs.
+    Standard(StackedRnn),
+}
+
+fn standard_dims(file: &ModelFile) -> StackedDims {
+    StackedDims {
+        n_u: file.inputs.len(),
+        hidden: file.hidden.unwrap_or(0),
+        layers: file.layers.unwrap_or(0),
+        n_y: file.outputs.len(),
+    }
+}
+
+impl Model {
+    /// A freshly initialised model (PyTorch defaults, `ChaCha8Rng::seed_from_u64(seed)`) for
+    /// the layout and statistics of `file` (which must validate).
+    pub fn new(file: &ModelFile, seed: u64) -> Result<Model, PiRnnError> {
+        file.validate()?;
+        Ok(match file.kind {
+            ModelKind::PiGru | ModelKind::PiLstm => {
+                let mut m = PiRnn::from_file(file)?;
+                m.init(seed);
+                Model::Pi(m)
+            }
+            ModelKind::Gru => {
+                Model::Standard(StackedRnn::new(CellKind::Gru, standard_dims(file), seed)?)
+            }
+            ModelKind::Lstm => {
+                Model::Standard(StackedRnn::new(CellKind::Lstm, standard_dims(file), seed)?)
+            }
+        })
+    }
+
+    /// Loads a model from `model.json` text and `model.safetensors` bytes (f32 or f64).
+    pub fn load(model_json: &str, safetensors: &[u8]) -> Result<(ModelFile, Model), PiRnnError> {
+        let file = ModelFile::from_json_str(model_json)?;
+        let mut model = match file.kind {
+            ModelKind::PiGru | ModelKind::PiLstm => Model::Pi(PiRnn::from_file(&file)?),
+            ModelKind::Gru => {
+                Model::Standard(StackedRnn::zeros(CellKind::Gru, standard_dims(&file))?)
+            }
+            ModelKind::Lstm => {
+                Model::Standard(StackedRnn::zeros(CellKind::Lstm, standard_dims(&file))?)
+            }
+        };
+        model.params_mut().load_safetensors_bytes(safetensors)?;
+        Ok((file, model))
+    }
+
+    /// The parameters as f64 safetensors under the PyTorch names of CONTRACT §5.
+    pub fn to_safetensors_bytes(&self) -> Result<Vec<u8>, PiRnnError> {
+        Ok(self.params().to_safetensors_bytes()?)
+    }
+
+    /// The model in physical units (inputs and outputs de-normalised with `file`'s statistics).
+    pub fn into_physical(self, file: &ModelFile) -> Result<Scaled<Model>, PiRnnError> {
+        let (u, y) = (file.normalization(&file.inputs)?, file.normalization(&file.outputs)?);
+        Ok(Scaled::new(self, u, y)?)
+    }
+
+    /// Statistics of the model's inputs and outputs from `file`.
+    pub fn norms(file: &ModelFile) -> Result<(Normalization, Normalization), PiRnnError> {
+        Ok((file.normalization(&file.inputs)?, file.normalization(&file.outputs)?))
+    }
+}
+
+impl TrainableModel for Model {
+    fn n_inputs(&self) -> usize {
+        match self {
+            Model::Pi(m) => m.n_inputs(),
+            Model::Standard(m) => m.n_inputs(),
+        }
+    }
+
+    fn n_outputs(&self) -> usize {
+        match self {
+            Model::Pi(m) => m.n_outputs(),
+            Model::Standard(m) => m.n_outputs(),
+        }
+    }
+
+    fn params(&self) -> &ParamStore {
+        match self {
+            Model::Pi(m) => m.params(),
+            Model::Standard(m) => m.params(),
+        }
+    }
+
+    fn params_mut(&mut self) -> &mut ParamStore {
+        match self {
+            Model::Pi(m) => m.params_mut(),
+            Model::Standard(m) => m.params_mut(),
+        }
+    }
+
+    fn forward_window(
+        &self,
+        tape: &mut Tape,
+        window: &WindowInputs<'_>,
+        outputs: &mut Vec<NodeId>,
+    ) -> Result<(), rnn_core::RnnError> {
+        match self {
+            Model::Pi(m) => m.forward_window(tape, window, outputs),
+            Model::Standard(m) => m.forward_window(tape, window, outputs),
+        }
+    }
+}
+
+impl SequenceModel for Model {
+    fn dims(&self) -> ModelDims {
+        match self {
+            Model::Pi(m) => SequenceModel::dims(m),
+            Model::Standard(m) => SequenceModel::dims(m),
+        }
+    }
+
+    fn scratch_len(&self) -> usize {
+        match self {
+            Model::Pi(m) => m.scratch_len(),
+            Model::Standard(m) => m.scratch_len(),
+        }
+    }
+
+    fn step(&self, x: &[f64], u: &[f64], x_next: &mut [f64], y: &mut [f64], scratch: &mut [f64]) {
+        match self {
+            Model::Pi(m) => m.step(x, u, x_next, y, scratch),
+            Model::Standard(m) => m.step(x, u, x_next, y, scratch),
+        }
+    }
+
+    fn step_jacobians(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        x_next: &mut [f64],
+        y: &mut [f64],
+        jac: &mut StepJacobians,
+        scratch: &mut [f64],
+    ) {
+        match self {
+            Model::Pi(m) => m.step_jacobians(x, u, x_next, y, jac, scratch),
+            Model::Standard(m) => m.step_jacobians(x, u, x_next, y, jac, scratch),
+        }
+    }
+}

@@ -1,0 +1,662 @@
+//! The physics-informed RNN of `sec:pbrnn` (`eq:rnni`): sub-networks wired by signal names.
+//!
+//! A [`PiRnn`] is built from the `subnets` of a [`ModelFile`] (made from a network by
+//! [`crate::model_file`], or read from `model.json`), so that what is trained, what is saved
+//! and what PyTorch re-implements are one and the same description. It works on normalised
+//! signals (CONTRACT §5); wrap it in [`rnn_core::Scaled`] for physical units.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rnn_core::{
+    Cell, CellKind, Linear, ModelDims, ModelFile, ModelKind, NodeId, ParamStore, RnnError,
+    SequenceModel, StepJacobians, Tape, TrainableModel, WindowInputs,
+};
+
+use crate::error::PiRnnError;
+
+/// Where one input of a sub-network comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Src {
+    /// Entry of the extended input vector `[u | Ptot...]`.
+    Ext(usize),
+    /// Output `col` of sub-network `sub`, same step (`sub` is evaluated earlier).
+    Sub { sub: usize, col: usize },
+    /// Output `col` of sub-network `sub` at the previous step, held in delayed slot `slot`.
+    Delayed { sub: usize, col: usize, slot: usize },
+}
+
+/// A run of consecutive columns of one tape node (merged sources, for fewer tape nodes).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Run {
+    Ext { start: usize, len: usize },
+    Sub { sub: usize, start: usize, len: usize },
+    Delayed { sub: usize, start: usize, len: usize },
+}
+
+/// `Ptot_<id>` in normalised units as an affine map of the normalised model inputs:
+/// `Ptot_n = Σ_{j ∈ S} (σ_j / σ_t) u_n[j] + (Σ_{j ∈ S} μ_j - μ_t) / σ_t`, S = the other
+/// loads' demand inputs.
+#[derive(Debug, Clone, PartialEq)]
+struct Ptot {
+    coef: Vec<f64>,
+    offset: f64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+struct Subnet {
+    cell: Cell,
+    head: Linear,
+    sources: Vec<Src>,
+    runs: Vec<Run>,
+    state_off: usize,
+    out_off: usize,
+}
+
+/// The PI-RNN: one single-layer GRU (or LSTM) with a linear head per sub-network, evaluated
+/// in the order of `model.json`'s `subnets` inside each step.
+///
+/// # State order (as a [`SequenceModel`])
+///
+/// `x = [x^[1] | … | x^[n_RNN] | δ]`: the sub-networks' cell states in evaluation order
+/// (`h`, or `[h | c]` for the LSTM; for AROMA loads 1-5, then return), then one entry per
+/// distinct delayed signal (the previous step's value of a delayed input, zero before the
+/// first step; none for an acyclic reduced graph such as AROMA's).
+///
+/// # Jacobians
+///
+/// Per step, for each sub-network s in order, with `M = ∂(·)/∂[x | u]` rows:
+/// `M(u_s) = rows of the sources` (unit rows for model inputs, the affine `Ptot` rows, rows
+/// of earlier outputs, unit rows of delayed slots), `M(x_s') = Js_s E_s + Jx_s M(u_s)`,
+/// `M(y_s) = W_s M(h_s')`; then `[A | B] = M(x')` and `[C | D] = M(y)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PiRnn {
+    kind: CellKind,
+    params: ParamStore,
+    subnets: Vec<Subnet>,
+    n_u: usize,
+    ptot: Vec<Ptot>,
+    /// `(sub, col)` of each delayed slot.
+    delayed: Vec<(usize, usize)>,
+    /// Flat index into the concatenated sub-network outputs of each model output.
+    out_map: Vec<usize>,
+    out_runs: Vec<Run>,
+    n_cell_x: usize,
+    total_out: usize,
+}
+
+fn merge_runs(sources: &[Src]) -> Vec<Run> {
+    let mut runs: Vec<Run> = Vec::new();
+    for &s in sources {
+        let next = match s {
+            Src::Ext(i) => Run::Ext { start: i, len: 1 },
+            Src::Sub { sub, col } => Run::Sub { sub, start: col, len: 1 },
+            Src::Delayed { sub, col, .. } => Run::Delayed { sub, start: col, len: 1 },
+        };
+        let merged = match (runs.last_mut(), next) {
+            (Some(Run::Ext { start, len }), Run::Ext { start: s2, .. }) if *start + *len == s2 => {
+                *len += 1;
+                true
+            }
+            (Some(Run::Sub { sub, start, len }), Run::Sub { sub: b, start: s2, .. })
+            | (Some(Run::Delayed { sub, start, len }), Run::Delayed { sub: b, start: s2, .. })
+                if *sub == b && *start + *len == s2 =>
+            {
+                *len += 1;
+                true
+            }
+            _ => false,
+        };
+        if !merged {
+            runs.push(next);
+        }
+    }
+    runs
+}
+
+impl PiRnn {
+    /// Builds the wiring of a PI model (`kind` pi_gru or pi_lstm) from its `model.json`
+    /// description, with zero parameters. The statistics in `signals` define the `Ptot`
+    /// maps, so they must be final.
+    pub fn from_file(file: &ModelFile) -> Result<PiRnn, PiRnnError> {
+        let kind = match file.kind {
+            ModelKind::PiGru => CellKind::Gru,
+            ModelKind::PiLstm => CellKind::Lstm,
+            other => {
+                return Err(RnnError::ModelFile {
+                    field: "kind",
+                    reason: format!("{other:?} is not a PI model"),
+                }
+                .into());
+            }
+        };
+        file.validate()?;
+        let n_u = file.inputs.len();
+        let wiring = |prefix: &str, input: &str, reason: String| PiRnnError::Wiring {
+            prefix: prefix.to_string(),
+            input: input.to_string(),
+            reason,
+        };
+        let producer = |name: &str| -> Option<(usize, usize)> {
+            file.subnets
+                .iter()
+                .enumerate()
+                .find_map(|(t, sp)| sp.outputs.iter().position(|o| o == name).map(|c| (t, c)))
+        };
+        let stat = |prefix: &str, name: &str| -> Result<[f64; 2], PiRnnError> {
+            file.signals
+                .get(name)
+                .copied()
+                .ok_or_else(|| wiring(prefix, name, "no statistics in `signals`".into()))
+        };
+        // Every output is produced once.
+        let mut seen: Vec<&str> = Vec::new();
+        for sp in &file.subnets {
+            for o in &sp.outputs {
+                if seen.contains(&o.as_str()) || file.inputs.contains(o) {
+                    return Err(wiring(&sp.prefix, o, "produced twice".into()));
+                }
+                seen.push(o);
+                stat(&sp.prefix, o)?;
+            }
+            if sp.layers != 1 {
+                return Err(wiring(&sp.prefix, "layers", format!("{} layers, need 1", sp.layers)));
+            }
+            if sp.outputs.is_empty() || sp.inputs.is_empty() {
+                return Err(wiring(&sp.prefix, "", "needs inputs and outputs".into()));
+            }
+        }
+        let mut params = ParamStore::new();
+        let mut subnets = Vec::with_capacity(file.subnets.len());
+        let mut ptot_names: Vec<String> = Vec::new();
+        let mut ptot = Vec::new();
+        let mut delayed: Vec<(usize, usize)> = Vec::new();
+        let (mut state_off, mut out_off) = (0, 0);
+        for (s, sp) in file.subnets.iter().enumerate() {
+            for d in &sp.delayed_inputs {
+                if !sp.inputs.contains(d) {
+                    return Err(wiring(&sp.prefix, d, "delayed but not an input".into()));
+                }
+            }
+            let mut sources = Vec::with_capacity(sp.inputs.len());
+            for name in &sp.inputs {
+                let src = if sp.delayed_inputs.contains(name) {
+                    let (sub, col) = producer(name).ok_or_else(|| {
+                        wiring(&sp.prefix, name, "delayed input is no sub-network output".into())
+                    })?;
+                    let slot = match delayed.iter().position(|&d| d == (sub, col)) {
+                        Some(p) => p,
+                        None => {
+                            delayed.push((sub, col));
+                            delayed.len() - 1
+                        }
+                    };
+                    Src::Delayed { sub, col, slot }
+                } else if let Some(i) = file.inputs.iter().position(|n| n == name) {
+                    Src::Ext(i)
+                } else if let Some(id) = name.strip_prefix("Ptot_") {
+                    let k = match ptot_names.iter().position(|n| n == name) {
+                        Some(k) => k,
+                        None => {
+                            let own = format!("P_{id}");
+                            let [mt, st] = stat(&sp.prefix, name)?;
+                            let mut coef = vec![0.0; n_u];
+                            let mut offset = -mt / st;
+                            let mut any = false;
+                            for (j, inp) in file.inputs.iter().enumerate() {
+                                if inp.starts_with("P_") && *inp != own {
+                                    let [mj, sj] = stat(&sp.prefix, inp)?;
+                                    coef[j] = sj / st;
+                                    offset += mj / st;
+                                    any = true;
+                                }
+                            }
+                            if !any {
+                                return Err(wiring(
+                                    &sp.prefix,
+                                    name,
+                                    "no other demand input to sum".into(),
+                                ));
+                            }
+                            ptot_names.push(name.clone());
+                            ptot.push(Ptot { coef, offset });
+                            ptot.len() - 1
+                        }
+                    };
+                    Src::Ext(n_u + k)
+                } else if let Some((sub, col)) = producer(name) {
+                    if sub >= s {
+                        return Err(wiring(
+                            &sp.prefix,
+                            name,
+                            "produced by a later sub-network; list it in `delayed_inputs`".into(),
+                        ));
+                    }
+                    Src::Sub { sub, col }
+                } else {
+                    return Err(wiring(
+                        &sp.prefix,
+                        name,
+                        "neither a model input, a `Ptot_<id>` nor a sub-network output".into(),
+                    ));
+                };
+                sources.push(src);
+            }
+            let cell = Cell::new(
+                kind,
+                &mut params,
+                &format!("{}{}", sp.prefix, kind.prefix()),
+                0,
+                sp.inputs.len(),
+                sp.hidden,
+            )?;
+            let head = Linear::new(
+                &mut params,
+                &format!("{}head.", sp.prefix),
+                sp.hidden,
+                sp.outputs.len(),
+            )?;
+            let runs = merge_runs(&sources);
+            let st = cell.state_size();
+            subnets.push(Subnet { cell, head, sources, runs, state_off, out_off });
+            state_off += st;
+            out_off += sp.outputs.len();
+        }
+        let mut out_map = Vec::with_capacity(file.outputs.len());
+        let mut out_src = Vec::with_capacity(file.outputs.len());
+        for name in &file.outputs {
+            let (sub, col) = producer(name).ok_or_else(|| {
+                wiring("(model)", name, "model output produced by no sub-network".into())
+            })?;
+            out_map.push(subnets[sub].out_off + col);
+            out_src.push(Src::Sub { sub, col });
+        }
+        Ok(PiRnn {
+            kind,
+            params,
+            subnets,
+            n_u,
+            ptot,
+            delayed,
+            out_map,
+            out_runs: merge_runs(&out_src),
+            n_cell_x: state_off,
+            total_out: out_off,
+        })
+    }
+
+    /// PyTorch's default initialisation drawn from `ChaCha8Rng::seed_from_u64(seed)`:
+    /// sub-networks in evaluation order, each cell then its head.
+    pub fn init(&mut self, seed: u64) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        for s in &self.subnets {
+            s.cell.init_pytorch(&mut self.params, &mut rng);
+            s.head.init_pytorch(&mut self.params, &mut rng);
+        }
+    }
+
+    /// GRU or LSTM sub-networks.
+    pub fn cell_kind(&self) -> CellKind {
+        self.kind
+    }
+
+    /// Number of sub-networks.
+    pub fn n_subnets(&self) -> usize {
+        self.subnets.len()
+    }
+
+    /// The state range of sub-network `s` (evaluation order) within the model state.
+    pub fn state_range(&self, s: usize) -> std::ops::Range<usize> {
+        let sub = &self.subnets[s];
+        sub.state_off..sub.state_off + sub.cell.state_size()
+    }
+
+    /// Number of delayed-signal state entries (zero for an acyclic reduced graph).
+    pub fn n_delayed(&self) -> usize {
+        self.delayed.len()
+    }
+
+    /// The input vector of sub-network `s` at one step (normalised units) given the model
+    /// state `x` and input `u`, as the wiring computes it; `outputs` are the concatenated
+    /// outputs of the sub-networks evaluated so far. For inspection and tests.
+    fn gather(&self, s: usize, ext: &[f64], outs: &[f64], x: &[f64], dst: &mut [f64]) {
+        for (d, src) in dst.iter_mut().zip(&self.subnets[s].sources) {
+            *d = match *src {
+                Src::Ext(i) => ext[i],
+                Src::Sub { sub, col } => outs[self.subnets[sub].out_off + col],
+                Src::Delayed { slot, .. } => x[self.n_cell_x + slot],
+            };
+        }
+    }
+
+    fn fill_ext(&self, u: &[f64], ext: &mut [f64]) {
+        ext[..self.n_u].copy_from_slice(u);
+        for (k, p) in self.ptot.iter().enumerate() {
+            ext[self.n_u + k] = p.offset + p.coef.iter().zip(u).map(|(c, v)| c * v).sum::<f64>();
+        }
+    }
+
+    /// Runs one step (normalised units) and returns the input vector each sub-network saw,
+    /// in evaluation order. Allocates; for tests and inspection of the wiring.
+    pub fn subnet_inputs(&self, x: &[f64], u: &[f64]) -> Vec<Vec<f64>> {
+        let d = SequenceModel::dims(self);
+        assert_eq!(x.len(), d.n_x, "subnet_inputs: x length");
+        assert_eq!(u.len(), d.n_u, "subnet_inputs: u length");
+        let mut ext = vec![0.0; self.n_u + self.ptot.len()];
+        self.fill_ext(u, &mut ext);
+        let mut outs = vec![0.0; self.total_out];
+        let mut x_next = vec![0.0; d.n_x];
+        let mut scratch = vec![0.0; self.cell_scratch()];
+        let mut res = Vec::with_capacity(self.subnets.len());
+        for (s, sub) in self.subnets.iter().enumerate() {
+            let mut uin = vec![0.0; sub.sources.len()];
+            self.gather(s, &ext, &outs, x, &mut uin);
+            let r = self.state_range(s);
+            sub.cell.step(&self.params, &uin, &x[r.clone()], &mut x_next[r.clone()], &mut scratch);
+            let h = sub.cell.hidden_size();
+            let n_out = sub.head.output_size();
+            sub.head.forward(
+                &self.params,
+                &x_next[r.start..r.start + h],
+                &mut outs[sub.out_off..sub.out_off + n_out],
+            );
+            res.push(uin);
+        }
+        res
+    }
+
+    fn cell_scratch(&self) -> usize {
+        self.subnets.iter().map(|s| s.cell.scratch_len()).max().unwrap_or(0)
+    }
+
+    fn max_in(&self) -> usize {
+        self.subnets.iter().map(|s| s.sources.len()).max().unwrap_or(0)
+    }
+
+    fn ext_len(&self) -> usize {
+        self.n_u + self.ptot.len()
+    }
+
+    fn step_scratch_len(&self) -> usize {
+        self.ext_len() + self.total_out + self.max_in() + self.cell_scratch()
+    }
+
+    fn run_node(
+        &self,
+        tape: &mut Tape,
+        run: Run,
+        ext: NodeId,
+        cur: &[Option<NodeId>],
+        prev: &[NodeId],
+    ) -> Result<NodeId, RnnError> {
+        let (node, start, len) = match run {
+            Run::Ext { start, len } => (ext, start, len),
+            Run::Sub { sub, start, len } => {
+                (cur[sub].expect("wiring: producer evaluated earlier"), start, len)
+            }
+            Run::Delayed { sub, start, len } => (prev[sub], start, len),
+        };
+        if start == 0 && tape.shape(node).1 == len {
+            Ok(node)
+        } else {
+            tape.slice(node, start, len)
+        }
+    }
+}
+
+impl TrainableModel for PiRnn {
+    fn n_inputs(&self) -> usize {
+        self.n_u
+    }
+
+    fn n_outputs(&self) -> usize {
+        self.out_map.len()
+    }
+
+    fn params(&self) -> &ParamStore {
+        &self.params
+    }
+
+    fn params_mut(&mut self) -> &mut ParamStore {
+        &mut self.params
+    }
+
+    fn forward_window(
+        &self,
+        tape: &mut Tape,
+        window: &WindowInputs<'_>,
+        outputs: &mut Vec<NodeId>,
+    ) -> Result<(), RnnError> {
+        window.check(self.n_u)?;
+        let bsz = window.batch();
+        let n_ext = self.ext_len();
+        let mut states: Vec<NodeId> =
+            self.subnets.iter().map(|s| tape.zeros(bsz, s.cell.state_size())).collect();
+        let mut prev: Vec<NodeId> =
+            self.subnets.iter().map(|s| tape.zeros(bsz, s.head.output_size())).collect();
+        let mut cur: Vec<Option<NodeId>> = vec![None; self.subnets.len()];
+        let mut ext_buf = vec![0.0; bsz * n_ext];
+        let mut parts: Vec<NodeId> = Vec::new();
+        outputs.clear();
+        for k in 0..window.steps() {
+            let uk = window.step(k);
+            for b in 0..bsz {
+                self.fill_ext(
+                    &uk[b * self.n_u..(b + 1) * self.n_u],
+                    &mut ext_buf[b * n_ext..(b + 1) * n_ext],
+                );
+            }
+            let ext = tape.constant(bsz, n_ext, &ext_buf)?;
+            cur.iter_mut().for_each(|c| *c = None);
+            for (s, sub) in self.subnets.iter().enumerate() {
+                parts.clear();
+                for &run in &sub.runs {
+                    parts.push(self.run_node(tape, run, ext, &cur, &prev)?);
+                }
+                let inp = if parts.len() == 1 { parts[0] } else { tape.concat(&parts)? };
+                states[s] = sub.cell.step_tape(tape, inp, states[s])?;
+                let h = sub.cell.output_tape(tape, states[s])?;
+                cur[s] = Some(sub.head.forward_tape(tape, h)?);
+            }
+            parts.clear();
+            for &run in &self.out_runs {
+                parts.push(self.run_node(tape, run, ext, &cur, &prev)?);
+            }
+            outputs.push(if parts.len() == 1 { parts[0] } else { tape.concat(&parts)? });
+            for (p, c) in prev.iter_mut().zip(&cur) {
+                *p = c.expect("every sub-network evaluated");
+            }
+        }
+        Ok(())
+    }
+}
+
+impl SequenceModel for PiRnn {
+    fn dims(&self) -> ModelDims {
+        ModelDims {
+            n_x: self.n_cell_x + self.delayed.len(),
+            n_u: self.n_u,
+            n_y: self.out_map.len(),
+        }
+    }
+
+    fn scratch_len(&self) -> usize {
+        let d = SequenceModel::dims(self);
+        let ncol = d.n_x + d.n_u;
+        let (mut jx, mut js) = (0, 0);
+        for s in &self.subnets {
+            let st = s.cell.state_size();
+            jx = jx.max(st * s.sources.len());
+            js = js.max(st * st);
+        }
+        self.step_scratch_len()
+            + jx
+            + js
+            + (self.ext_len() + self.total_out + self.max_in() + d.n_x) * ncol
+    }
+
+    fn step(&self, x: &[f64], u: &[f64], x_next: &mut [f64], y: &mut [f64], scratch: &mut [f64]) {
+        let d = SequenceModel::dims(self);
+        assert_eq!(x.len(), d.n_x, "PiRnn::step: x length");
+        assert_eq!(u.len(), d.n_u, "PiRnn::step: u length");
+        assert_eq!(y.len(), d.n_y, "PiRnn::step: y length");
+        let (ext, rest) = scratch.split_at_mut(self.ext_len());
+        let (outs, rest) = rest.split_at_mut(self.total_out);
+        let (uin, cs) = rest.split_at_mut(self.max_in());
+        self.fill_ext(u, ext);
+        for (s, sub) in self.subnets.iter().enumerate() {
+            let uin = &mut uin[..sub.sources.len()];
+            self.gather(s, ext, outs, x, uin);
+            let r = self.state_range(s);
+            sub.cell.step(&self.params, uin, &x[r.clone()], &mut x_next[r.clone()], cs);
+            let h = sub.cell.hidden_size();
+            let n_out = sub.head.output_size();
+            sub.head.forward(
+                &self.params,
+                &x_next[r.start..r.start + h],
+                &mut outs[sub.out_off..sub.out_off + n_out],
+            );
+        }
+        for (slot, &(sub, col)) in self.delayed.iter().enumerate() {
+            x_next[self.n_cell_x + slot] = outs[self.subnets[sub].out_off + col];
+        }
+        for (yj, &m) in y.iter_mut().zip(&self.out_map) {
+            *yj = outs[m];
+        }
+    }
+
+    fn step_jacobians(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        x_next: &mut [f64],
+        y: &mut [f64],
+        jac: &mut StepJacobians,
+        scratch: &mut [f64],
+    ) {
+        let d = SequenceModel::dims(self);
+        assert_eq!(x.len(), d.n_x, "PiRnn::step_jacobians: x length");
+        assert_eq!(u.len(), d.n_u, "PiRnn::step_jacobians: u length");
+        let ncol = d.n_x + d.n_u;
+        let n_ext = self.ext_len();
+        let (ext, rest) = scratch.split_at_mut(n_ext);
+        let (outs, rest) = rest.split_at_mut(self.total_out);
+        let (uin, rest) = rest.split_at_mut(self.max_in());
+        let (cs, rest) = rest.split_at_mut(self.cell_scratch());
+        let mut jx_len = 0;
+        let mut js_len = 0;
+        for s in &self.subnets {
+            let st = s.cell.state_size();
+            jx_len = jx_len.max(st * s.sources.len());
+            js_len = js_len.max(st * st);
+        }
+        let (jxb, rest) = rest.split_at_mut(jx_len);
+        let (jsb, rest) = rest.split_at_mut(js_len);
+        let (dext, rest) = rest.split_at_mut(n_ext * ncol);
+        let (dout, rest) = rest.split_at_mut(self.total_out * ncol);
+        let (din, rest) = rest.split_at_mut(self.max_in() * ncol);
+        let dxn = &mut rest[..d.n_x * ncol];
+        self.fill_ext(u, ext);
+        // Rows of the extended inputs: unit rows of u, affine rows of Ptot.
+        dext.fill(0.0);
+        for i in 0..self.n_u {
+            dext[i * ncol + d.n_x + i] = 1.0;
+        }
+        for (k, p) in self.ptot.iter().enumerate() {
+            let row = &mut dext[(self.n_u + k) * ncol..(self.n_u + k + 1) * ncol];
+            row[d.n_x..].copy_from_slice(&p.coef);
+        }
+        dxn.fill(0.0);
+        for (s, sub) in self.subnets.iter().enumerate() {
+            let ni = sub.sources.len();
+            let st = sub.cell.state_size();
+            let h = sub.cell.hidden_size();
+            let n_out = sub.head.output_size();
+            let uin = &mut uin[..ni];
+            self.gather(s, ext, outs, x, uin);
+            // M(u_s): the rows of the sources.
+            let din = &mut din[..ni * ncol];
+            for (i, src) in sub.sources.iter().enumerate() {
+                let row = &mut din[i * ncol..(i + 1) * ncol];
+                match *src {
+                    Src::Ext(e) => row.copy_from_slice(&dext[e * ncol..(e + 1) * ncol]),
+                    Src::Sub { sub: t, col } => {
+                        let o = self.subnets[t].out_off + col;
+                        row.copy_from_slice(&dout[o * ncol..(o + 1) * ncol]);
+                    }
+                    Src::Delayed { slot, .. } => {
+                        row.fill(0.0);
+                        row[self.n_cell_x + slot] = 1.0;
+                    }
+                }
+            }
+            let r = self.state_range(s);
+            let (jx, js) = (&mut jxb[..st * ni], &mut jsb[..st * st]);
+            sub.cell.step_jacobians(
+                &self.params,
+                uin,
+                &x[r.clone()],
+                &mut x_next[r.clone()],
+                jx,
+                js,
+                cs,
+            );
+            // M(x_s') = Js E_s + Jx M(u_s).
+            for i in 0..st {
+                let row = &mut dxn[(r.start + i) * ncol..(r.start + i + 1) * ncol];
+                row[r.clone()].copy_from_slice(&js[i * st..(i + 1) * st]);
+                for p in 0..ni {
+                    let a = jx[i * ni + p];
+                    if a != 0.0 {
+                        for (rj, mj) in row.iter_mut().zip(&din[p * ncol..(p + 1) * ncol]) {
+                            *rj += a * mj;
+                        }
+                    }
+                }
+            }
+            sub.head.forward(
+                &self.params,
+                &x_next[r.start..r.start + h],
+                &mut outs[sub.out_off..sub.out_off + n_out],
+            );
+            // M(y_s) = W M(h_s').
+            let w = sub.head.weight(&self.params);
+            for o in 0..n_out {
+                let row = &mut dout[(sub.out_off + o) * ncol..(sub.out_off + o + 1) * ncol];
+                row.fill(0.0);
+                for p in 0..h {
+                    let a = w[o * h + p];
+                    let src = &dxn[(r.start + p) * ncol..(r.start + p + 1) * ncol];
+                    for (rj, mj) in row.iter_mut().zip(src) {
+                        *rj += a * mj;
+                    }
+                }
+            }
+        }
+        for (slot, &(sub, col)) in self.delayed.iter().enumerate() {
+            let o = self.subnets[sub].out_off + col;
+            x_next[self.n_cell_x + slot] = outs[o];
+            let i = self.n_cell_x + slot;
+            let (dst, src) = (i * ncol, o * ncol);
+            dxn[dst..dst + ncol].copy_from_slice(&dout[src..src + ncol]);
+        }
+        for (yj, &m) in y.iter_mut().zip(&self.out_map) {
+            *yj = outs[m];
+        }
+        for i in 0..d.n_x {
+            for j in 0..d.n_x {
+                jac.a[(i, j)] = dxn[i * ncol + j];
+            }
+            for j in 0..d.n_u {
+                jac.b[(i, j)] = dxn[i * ncol + d.n_x + j];
+            }
+        }
+        for (o, &m) in self.out_map.iter().enumerate() {
+            for j in 0..d.n_x {
+                jac.c[(o, j)] = dout[m * ncol + j];
+            }
+            for j in 0..d.n_u {
+                jac.d[(o, j)] = dout[m * ncol + d.n_x + j];
+            }
+        }
+    }
+}

@@ -1,0 +1,522 @@
+//! Unit tests of `pi-rnn`: wiring on AROMA, exact Jacobians against finite differences, the
+//! zero pattern of the Jacobians against reduced-graph reachability, tape/step agreement,
+//! save/load, the state-size rule and the typed errors.
+
+use std::collections::BTreeSet;
+
+use dhs_graph::generate::{GenConfig, random_network};
+use dhs_graph::{Network, NodeId, ReducedGraph, reduce};
+use faer::Mat;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rnn_core::{ModelFile, SequenceModel, StepJacobians, Tape, TrainableModel, WindowInputs};
+
+use crate::{
+    Hidden, HiddenRule, Model, ModelConfig, ModelKind, PiRnn, PiRnnError, SplitConfig, Table,
+    check_loads, free_run_metrics, model_file, rule_hidden, signal_names,
+};
+
+const AROMA: &str = include_str!("../../../configs/aroma.toml");
+
+fn aroma() -> (Network, ReducedGraph) {
+    let net = Network::from_toml_str(AROMA).expect("AROMA config parses");
+    let reduced = reduce(&net);
+    (net, reduced)
+}
+
+fn pi_config(kind: ModelKind, hidden: Hidden, total_power: bool) -> ModelConfig {
+    ModelConfig {
+        kind,
+        hidden: Some(hidden),
+        hidden_rule: None,
+        layers: None,
+        total_power_input: total_power,
+    }
+}
+
+/// A layout with made-up statistics (mean 10 j, std 1 + j/4 for the j-th signal) so that
+/// the `Ptot` maps are not the identity.
+fn layout(net: &Network, reduced: &ReducedGraph, cfg: &ModelConfig) -> ModelFile {
+    let mut file = model_file(net, reduced, cfg, 300.0, 3).expect("layout");
+    for (j, name) in signal_names(&file).into_iter().enumerate() {
+        file.signals.insert(name, [10.0 * j as f64, 1.0 + j as f64 / 4.0]);
+    }
+    file
+}
+
+fn random(n: usize, rng: &mut ChaCha8Rng, scale: f64) -> Vec<f64> {
+    (0..n).map(|_| scale * rng.random_range(-1.0..1.0)).collect()
+}
+
+/// A generated network with at least one delayed reduced edge into a load (a supply cycle).
+fn cyclic_network() -> Network {
+    for seed in 0..500 {
+        let net = random_network(&GenConfig {
+            n_nodes: 9,
+            n_loads: 5,
+            n_extra_loops: 3,
+            n_bidirectional: 2,
+            seed,
+        });
+        let reduced = reduce(&net);
+        if reduced.delayed_edges().iter().any(|&(_, to)| to != reduced.station()) {
+            return net;
+        }
+    }
+    unreachable!("some seed below 500 gives a cyclic reduced graph")
+}
+
+#[test]
+fn aroma_wiring_follows_the_reduced_graph() {
+    // Paper, "PI-RNN modelling applied to the AROMA DHS": v1 = v2 = T0s, v3 = Ts_1,
+    // v4 = v5 = [Ts_2, Ts_3], the return network takes (Tc_l, qc_l) of every load.
+    let (net, reduced) = aroma();
+    let cfg = pi_config(ModelKind::PiGru, Hidden::List(vec![6, 6, 6, 8, 12, 16]), true);
+    let file = model_file(&net, &reduced, &cfg, 300.0, 1).unwrap();
+    let prefixes: Vec<&str> = file.subnets.iter().map(|s| s.prefix.as_str()).collect();
+    assert_eq!(prefixes, ["load1.", "load2.", "load3.", "load4.", "load5.", "return."]);
+    let inputs = |i: usize| file.subnets[i].inputs.clone();
+    assert_eq!(inputs(0), ["T0s", "P_1", "Ptot_1"]);
+    assert_eq!(inputs(1), ["T0s", "P_2", "Ptot_2"]);
+    assert_eq!(inputs(2), ["Ts_1", "P_3", "Ptot_3"]);
+    assert_eq!(inputs(3), ["Ts_2", "Ts_3", "P_4", "Ptot_4"]);
+    assert_eq!(inputs(4), ["Ts_2", "Ts_3", "P_5", "Ptot_5"]);
+    assert_eq!(
+        inputs(5),
+        ["Tc_1", "qc_1", "Tc_2", "qc_2", "Tc_3", "qc_3", "Tc_4", "qc_4", "Tc_5", "qc_5"]
+    );
+    assert_eq!(file.subnets[3].outputs, ["Ts_4", "Tc_4", "qc_4"]);
+    assert_eq!(file.subnets[5].outputs, ["T0r", "q0"]);
+    let hidden: Vec<usize> = file.subnets.iter().map(|s| s.hidden).collect();
+    assert_eq!(hidden, [6, 6, 6, 8, 12, 16]);
+    assert!(file.subnets.iter().all(|s| s.delayed_inputs.is_empty()));
+    assert_eq!(file.inputs, ["T0s", "P_1", "P_2", "P_3", "P_4", "P_5"]);
+    assert_eq!(file.outputs[..5], ["T0r", "q0", "Ts_1", "Tc_1", "qc_1"]);
+    assert_eq!(file.outputs.len(), 17);
+}
+
+#[test]
+fn aroma_load4_sees_ts2_ts3_p4_and_the_other_demands() {
+    // Numerically: at one step the input vector of load 4 (normalised) must be exactly
+    // [Ts_2(k), Ts_3(k), P_4(k), Ptot_4(k)] where Ts_2, Ts_3 are the model's outputs of the
+    // same step and, de-normalised, Ptot_4 = P_1 + P_2 + P_3 + P_5.
+    let (net, reduced) = aroma();
+    let cfg = pi_config(ModelKind::PiGru, Hidden::List(vec![3, 3, 3, 4, 8, 9]), true);
+    let file = layout(&net, &reduced, &cfg);
+    let Model::Pi(model) = Model::new(&file, 5).unwrap() else { unreachable!() };
+    let d = model.dims();
+    assert_eq!(d.n_x, 30);
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let (x, u) = (random(d.n_x, &mut rng, 0.8), random(d.n_u, &mut rng, 1.5));
+    let seen = model.subnet_inputs(&x, &u);
+    let (mut x_next, mut y) = (vec![0.0; d.n_x], vec![0.0; d.n_y]);
+    model.step(&x, &u, &mut x_next, &mut y, &mut vec![0.0; model.scratch_len()]);
+    let out = |name: &str| y[file.outputs.iter().position(|o| o == name).unwrap()];
+    let stat = |name: &str| file.signals[name];
+    let phys = |j: usize| u[j] * stat(&file.inputs[j])[1] + stat(&file.inputs[j])[0];
+    let ptot4_phys = phys(1) + phys(2) + phys(3) + phys(5);
+    let [m, s] = stat("Ptot_4");
+    let want = [out("Ts_2"), out("Ts_3"), u[4], (ptot4_phys - m) / s];
+    assert_eq!(seen[3].len(), 4);
+    for (a, b) in seen[3].iter().zip(want) {
+        assert!((a - b).abs() <= 1e-12 * (1.0 + b.abs()), "load 4 input {a} != {b}");
+    }
+}
+
+fn fd_jacobians(model: &dyn SequenceModel, x: &[f64], u: &[f64]) -> StepJacobians {
+    let d = model.dims();
+    let mut jac = StepJacobians::zeros(d);
+    let mut scratch = vec![0.0; model.scratch_len()];
+    let h = 1e-6;
+    let eval = |x: &[f64], u: &[f64], scratch: &mut [f64]| {
+        let (mut xn, mut y) = (vec![0.0; d.n_x], vec![0.0; d.n_y]);
+        model.step(x, u, &mut xn, &mut y, scratch);
+        (xn, y)
+    };
+    for j in 0..d.n_x + d.n_u {
+        let (mut xp, mut up) = (x.to_vec(), u.to_vec());
+        let (mut xm, mut um) = (x.to_vec(), u.to_vec());
+        if j < d.n_x {
+            xp[j] += h;
+            xm[j] -= h;
+        } else {
+            up[j - d.n_x] += h;
+            um[j - d.n_x] -= h;
+        }
+        let (xnp, yp) = eval(&xp, &up, &mut scratch);
+        let (xnm, ym) = eval(&xm, &um, &mut scratch);
+        for i in 0..d.n_x {
+            let v = (xnp[i] - xnm[i]) / (2.0 * h);
+            if j < d.n_x { jac.a[(i, j)] = v } else { jac.b[(i, j - d.n_x)] = v }
+        }
+        for i in 0..d.n_y {
+            let v = (yp[i] - ym[i]) / (2.0 * h);
+            if j < d.n_x { jac.c[(i, j)] = v } else { jac.d[(i, j - d.n_x)] = v }
+        }
+    }
+    jac
+}
+
+fn exact_jacobians(model: &dyn SequenceModel, x: &[f64], u: &[f64]) -> StepJacobians {
+    let d = model.dims();
+    let mut jac = StepJacobians::zeros(d);
+    let (mut xn, mut y) = (vec![0.0; d.n_x], vec![0.0; d.n_y]);
+    let (mut xn2, mut y2) = (vec![0.0; d.n_x], vec![0.0; d.n_y]);
+    let mut scratch = vec![0.0; model.scratch_len()];
+    model.step_jacobians(x, u, &mut xn, &mut y, &mut jac, &mut scratch);
+    model.step(x, u, &mut xn2, &mut y2, &mut scratch);
+    assert_eq!(xn, xn2, "step_jacobians and step give the same next state");
+    assert_eq!(y, y2, "step_jacobians and step give the same output");
+    jac
+}
+
+#[track_caller]
+fn check_close(name: &str, a: &Mat<f64>, b: &Mat<f64>) {
+    for i in 0..a.nrows() {
+        for j in 0..a.ncols() {
+            let (p, q) = (a[(i, j)], b[(i, j)]);
+            assert!((p - q).abs() <= 1e-6 * (1.0 + q.abs()), "{name}[{i},{j}]: {p} vs fd {q}");
+        }
+    }
+}
+
+#[track_caller]
+fn check_jacobians_fd(model: &dyn SequenceModel, seed: u64) {
+    let d = model.dims();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (x, u) = (random(d.n_x, &mut rng, 0.7), random(d.n_u, &mut rng, 1.5));
+    let (ex, fd) = (exact_jacobians(model, &x, &u), fd_jacobians(model, &x, &u));
+    check_close("A", &ex.a, &fd.a);
+    check_close("B", &ex.b, &fd.b);
+    check_close("C", &ex.c, &fd.c);
+    check_close("D", &ex.d, &fd.d);
+}
+
+#[test]
+fn pi_jacobians_match_finite_differences() {
+    // Central differences with h = 1e-6 have an error O(h²) ≈ 1e-12 times third
+    // derivatives of order one, far below the 1e-6 tolerance.
+    let (net, reduced) = aroma();
+    for (kind, total) in
+        [(ModelKind::PiGru, true), (ModelKind::PiLstm, true), (ModelKind::PiGru, false)]
+    {
+        let cfg = pi_config(kind, Hidden::List(vec![3, 3, 3, 4, 5, 6]), total);
+        let file = layout(&net, &reduced, &cfg);
+        let model = Model::new(&file, 11).unwrap();
+        check_jacobians_fd(&model, 2);
+        // In physical units too (Scaled).
+        check_jacobians_fd(&model.into_physical(&file).unwrap(), 3);
+    }
+    // A cyclic network: delayed edges add state entries.
+    let net = cyclic_network();
+    let reduced = reduce(&net);
+    for kind in [ModelKind::PiGru, ModelKind::PiLstm] {
+        let file = layout(&net, &reduced, &pi_config(kind, Hidden::Uniform(3), true));
+        assert!(file.subnets.iter().any(|s| !s.delayed_inputs.is_empty()));
+        let model = Model::new(&file, 12).unwrap();
+        let Model::Pi(pi) = &model else { unreachable!() };
+        assert!(pi.n_delayed() > 0);
+        check_jacobians_fd(&model, 4);
+    }
+    // The standard GRU of the same layout.
+    let (net, reduced) = aroma();
+    let file = layout(&net, &reduced, &pi_config(ModelKind::Gru, Hidden::Uniform(4), true));
+    assert_eq!(file.layers, Some(6));
+    check_jacobians_fd(&Model::new(&file, 13).unwrap(), 5);
+}
+
+/// Nodes from which `to` can be reached along reduced edges (including `to` itself).
+fn ancestors(reduced: &ReducedGraph, to: NodeId) -> BTreeSet<NodeId> {
+    let mut seen = BTreeSet::from([to]);
+    let mut stack = vec![to];
+    while let Some(n) = stack.pop() {
+        for &p in reduced.predecessors(n) {
+            if seen.insert(p) {
+                stack.push(p);
+            }
+        }
+    }
+    seen
+}
+
+#[test]
+fn jacobian_zeros_are_exactly_where_the_reduced_graph_has_no_path() {
+    // One step: Ts_i, Tc_i, qc_i and the next state of load i depend on the state and the
+    // demand of load j iff j = i or j reaches i in the reduced graph (its Ts_j feeds i through
+    // a chain of same-step inputs); the return outputs and state depend on everything. With
+    // generic random weights every structurally possible entry is non-zero. Without the
+    // Ptot input, the demand P_j enters only load j's sub-network.
+    let (net, reduced) = aroma();
+    let loads = net.load_ids();
+    for total in [false, true] {
+        let cfg = pi_config(ModelKind::PiGru, Hidden::List(vec![2, 2, 3, 3, 4, 4]), total);
+        let file = layout(&net, &reduced, &cfg);
+        let Model::Pi(model) = Model::new(&file, 21).unwrap() else { unreachable!() };
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        let d = model.dims();
+        let (x, u) = (random(d.n_x, &mut rng, 0.7), random(d.n_u, &mut rng, 1.0));
+        let jac = exact_jacobians(&model, &x, &u);
+        // Sub-network s (evaluation order = loads ascending, then return for AROMA).
+        let load_of = |s: usize| loads.get(s).copied();
+        let depends = |s_out: usize, s_src: usize| match (load_of(s_out), load_of(s_src)) {
+            (None, _) => true,
+            (Some(_), None) => false,
+            (Some(i), Some(j)) => ancestors(&reduced, i).contains(&j),
+        };
+        let owner_of_output = |o: usize| {
+            let name = &file.outputs[o];
+            file.subnets.iter().position(|s| s.outputs.contains(name)).unwrap()
+        };
+        for s_src in 0..model.n_subnets() {
+            for col in model.state_range(s_src) {
+                for o in 0..d.n_y {
+                    let want = depends(owner_of_output(o), s_src);
+                    assert_eq!(
+                        jac.c[(o, col)] != 0.0,
+                        want,
+                        "C[{}, x of {s_src}]",
+                        file.outputs[o]
+                    );
+                }
+                for s_dst in 0..model.n_subnets() {
+                    for row in model.state_range(s_dst) {
+                        let want = depends(s_dst, s_src);
+                        assert_eq!(jac.a[(row, col)] != 0.0, want, "A[{s_dst}, {s_src}]");
+                    }
+                }
+            }
+        }
+        // D: T0s reaches every output; P_j reaches load i iff j ~> i (without Ptot), all
+        // outputs with Ptot.
+        for o in 0..d.n_y {
+            assert!(jac.d[(o, 0)] != 0.0, "D[{}, T0s]", file.outputs[o]);
+            for (jl, _) in loads.iter().enumerate() {
+                let want = total || depends(owner_of_output(o), jl);
+                assert_eq!(jac.d[(o, 1 + jl)] != 0.0, want, "D[{}, P_{}]", file.outputs[o], jl + 1);
+            }
+        }
+    }
+}
+
+fn tape_outputs(model: &Model, u: &[f64], batch: usize, steps: usize) -> Vec<f64> {
+    let n_u = model.n_inputs();
+    let window = WindowInputs::new(u, batch, steps, n_u).unwrap();
+    let mut tape = Tape::new();
+    tape.begin(model.params());
+    let mut outs = Vec::new();
+    model.forward_window(&mut tape, &window, &mut outs).unwrap();
+    outs.iter().flat_map(|&o| tape.value(o).to_vec()).collect()
+}
+
+#[test]
+fn tape_forward_equals_free_run_of_the_step() {
+    // The training forward pass (tape, batched, time-major) and the controller's step
+    // (one sample, zero initial state) are two implementations of the same map.
+    let cyclic = cyclic_network();
+    let (aroma_net, aroma_red) = aroma();
+    let cyclic_red = reduce(&cyclic);
+    for (net, reduced) in [(&aroma_net, &aroma_red), (&cyclic, &cyclic_red)] {
+        for kind in [ModelKind::PiGru, ModelKind::PiLstm] {
+            let file = layout(net, reduced, &pi_config(kind, Hidden::Uniform(3), true));
+            let model = Model::new(&file, 31).unwrap();
+            let d = model.dims();
+            let (batch, steps) = (2, 6);
+            let mut rng = ChaCha8Rng::seed_from_u64(9);
+            let u = random(batch * steps * d.n_u, &mut rng, 1.0);
+            let tape = tape_outputs(&model, &u, batch, steps);
+            for b in 0..batch {
+                let ub: Vec<f64> = (0..steps)
+                    .flat_map(|k| u[(k * batch + b) * d.n_u..(k * batch + b + 1) * d.n_u].to_vec())
+                    .collect();
+                let mut y = vec![0.0; steps * d.n_y];
+                model.simulate(&vec![0.0; d.n_x], &ub, &mut y, &mut vec![0.0; d.n_x]);
+                for k in 0..steps {
+                    for j in 0..d.n_y {
+                        let a = tape[(k * batch + b) * d.n_y + j];
+                        let e = y[k * d.n_y + j];
+                        assert!((a - e).abs() < 1e-12, "{kind:?} step {k} batch {b} out {j}");
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn tape_gradient_matches_finite_differences() {
+    // d(loss)/d(theta) of the windowed MSE through the wiring (slices, concats, delayed
+    // edges) against central differences on a few parameters of every tensor.
+    let net = cyclic_network();
+    let reduced = reduce(&net);
+    let file = layout(&net, &reduced, &pi_config(ModelKind::PiGru, Hidden::Uniform(2), true));
+    let mut model = Model::new(&file, 41).unwrap();
+    let (batch, steps, n_u, n_y) = (2, 5, model.n_inputs(), model.n_outputs());
+    let mut rng = ChaCha8Rng::seed_from_u64(10);
+    let u = random(batch * steps * n_u, &mut rng, 1.0);
+    let target = random(batch * steps * n_y, &mut rng, 1.0);
+    let loss = |m: &Model, tape: &mut Tape| {
+        let window = WindowInputs::new(&u, batch, steps, n_u).unwrap();
+        tape.begin(m.params());
+        let mut outs = Vec::new();
+        m.forward_window(tape, &window, &mut outs).unwrap();
+        tape.mse(&outs, &target, None).unwrap()
+    };
+    let mut tape = Tape::new();
+    let l = loss(&model, &mut tape);
+    tape.backward(l).unwrap();
+    let grads = tape.param_grads().to_vec();
+    let ids: Vec<_> = model.params().ids().collect();
+    for id in ids {
+        let off = model.params().offset(id);
+        let len = model.params().get(id).len();
+        for k in [0, len / 2, len - 1] {
+            let i = off + k;
+            let h = 1e-6;
+            let v0 = model.params().values()[i];
+            model.params_mut().values_mut()[i] = v0 + h;
+            let lp = loss(&model, &mut tape);
+            let lp = tape.value(lp)[0];
+            model.params_mut().values_mut()[i] = v0 - h;
+            let lm = loss(&model, &mut tape);
+            let lm = tape.value(lm)[0];
+            model.params_mut().values_mut()[i] = v0;
+            let fd = (lp - lm) / (2.0 * h);
+            let name = model.params().name(id).to_string();
+            assert!(
+                (grads[i] - fd).abs() <= 1e-6 * (1.0 + fd.abs()),
+                "{name}[{k}]: {} vs {fd}",
+                grads[i]
+            );
+        }
+    }
+}
+
+#[test]
+fn parameter_names_follow_the_contract() {
+    let (net, reduced) = aroma();
+    let file = layout(&net, &reduced, &pi_config(ModelKind::PiGru, Hidden::Uniform(2), true));
+    let model = Model::new(&file, 1).unwrap();
+    let p = model.params();
+    let names: Vec<&str> = p.ids().map(|id| p.name(id)).collect();
+    for n in [
+        "load3.gru.weight_ih_l0",
+        "load3.gru.bias_hh_l0",
+        "return.head.bias",
+        "return.gru.weight_hh_l0",
+    ] {
+        assert!(names.contains(&n), "{n} in {names:?}");
+    }
+    // load4 sees 4 inputs: weight_ih [3H, 4]; return sees 10.
+    assert_eq!(p.shape(p.id("load4.gru.weight_ih_l0").unwrap()), (6, 4));
+    assert_eq!(p.shape(p.id("return.gru.weight_ih_l0").unwrap()), (6, 10));
+    assert_eq!(p.shape(p.id("load1.head.weight").unwrap()), (3, 2));
+    let lstm = layout(&net, &reduced, &pi_config(ModelKind::PiLstm, Hidden::Uniform(2), true));
+    let m = Model::new(&lstm, 1).unwrap();
+    assert!(m.params().id("load2.lstm.weight_ih_l0").is_some());
+}
+
+#[test]
+fn save_and_load_round_trip() {
+    let (net, reduced) = aroma();
+    for cfg in [
+        pi_config(ModelKind::PiGru, Hidden::List(vec![3, 3, 3, 4, 8, 9]), true),
+        pi_config(ModelKind::Gru, Hidden::Uniform(5), true),
+    ] {
+        let file = layout(&net, &reduced, &cfg);
+        let model = Model::new(&file, 7).unwrap();
+        let json = file.to_json_string().unwrap();
+        let bytes = model.to_safetensors_bytes().unwrap();
+        let (file2, model2) = Model::load(&json, &bytes).unwrap();
+        assert_eq!(file2, file);
+        assert_eq!(model2, model);
+    }
+}
+
+#[test]
+fn state_size_rule_grows_with_distance() {
+    let (net, reduced) = aroma();
+    let rule = HiddenRule { min: 4, max: 12, return_hidden: 16 };
+    let sizes = rule_hidden(&net, &reduced, &rule);
+    let loads = net.load_ids();
+    assert_eq!(sizes.len(), loads.len() + 1);
+    assert_eq!(sizes[loads.len()], 16);
+    let dist: Vec<f64> = loads.iter().map(|&l| reduced.distance_m(l).unwrap()).collect();
+    for a in 0..loads.len() {
+        for b in 0..loads.len() {
+            if dist[a] < dist[b] {
+                assert!(sizes[a] <= sizes[b], "farther load {b} gets fewer states");
+            }
+        }
+    }
+    assert_eq!(*sizes[..loads.len()].iter().min().unwrap(), 4);
+    assert_eq!(*sizes[..loads.len()].iter().max().unwrap(), 12);
+}
+
+#[test]
+fn free_run_of_the_model_itself_fits_perfectly() {
+    // y = the model's own free-run outputs: FIT and every R² are 100 %.
+    let (net, reduced) = aroma();
+    let file = layout(&net, &reduced, &pi_config(ModelKind::PiGru, Hidden::Uniform(3), true));
+    let model = Model::new(&file, 2).unwrap();
+    let d = model.dims();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let t = 50;
+    let u = random(t * d.n_u, &mut rng, 1.0);
+    let mut y = vec![0.0; t * d.n_y];
+    model.simulate(&vec![0.0; d.n_x], &u, &mut y, &mut vec![0.0; d.n_x]);
+    let (m, _) = free_run_metrics(&model, &file.outputs, &u, &y, 5).unwrap();
+    assert!((m.fit_mean - 100.0).abs() < 1e-9 && (m.r2_min - 100.0).abs() < 1e-9);
+    assert_eq!(m.per_output.len(), 17);
+}
+
+#[test]
+fn typed_errors() {
+    let (net, reduced) = aroma();
+    // Wrong number of hidden sizes.
+    let cfg = pi_config(ModelKind::PiGru, Hidden::List(vec![3, 3, 3]), true);
+    assert!(matches!(
+        model_file(&net, &reduced, &cfg, 300.0, 1),
+        Err(PiRnnError::Config { field: "hidden", .. })
+    ));
+    // Both hidden and rule.
+    let mut cfg = pi_config(ModelKind::PiGru, Hidden::Uniform(3), true);
+    cfg.hidden_rule = Some(HiddenRule { min: 1, max: 2, return_hidden: 3 });
+    assert!(matches!(cfg.validate(), Err(PiRnnError::Config { field: "hidden_rule", .. })));
+    // A sub-network input that nothing produces, and one produced later but not delayed.
+    let good = layout(&net, &reduced, &pi_config(ModelKind::PiGru, Hidden::Uniform(3), true));
+    let mut bad = good.clone();
+    bad.subnets[3].inputs[0] = "Ts_9".into();
+    let err = PiRnn::from_file(&bad).unwrap_err();
+    assert!(
+        matches!(&err, PiRnnError::Wiring { prefix, input, .. } if prefix == "load4." && input == "Ts_9")
+    );
+    assert!(err.to_string().contains("Ts_9"));
+    let mut bad = good.clone();
+    bad.subnets[0].inputs[0] = "Ts_5".into();
+    assert!(matches!(PiRnn::from_file(&bad), Err(PiRnnError::Wiring { .. })));
+    // Missing tensor in safetensors.
+    let std_file = layout(&net, &reduced, &pi_config(ModelKind::Gru, Hidden::Uniform(3), true));
+    let bytes = Model::new(&std_file, 1).unwrap().to_safetensors_bytes().unwrap();
+    assert!(matches!(
+        Model::load(&good.to_json_string().unwrap(), &bytes),
+        Err(PiRnnError::Rnn(_))
+    ));
+    // Data columns for other loads than the network's.
+    let cols: Vec<String> = ["time_s", "T0s", "P_1", "P_2", "P_7"].map(String::from).to_vec();
+    assert!(matches!(check_loads(&net, &cols), Err(PiRnnError::LoadMismatch { .. })));
+    // A missing column, a ragged table, a bad split.
+    let table = Table::new(cols.clone(), vec![0.0; 10]).unwrap();
+    assert!(matches!(table.signal("Ts_1", 0..2), Err(PiRnnError::MissingColumn { .. })));
+    assert!(matches!(Table::new(cols, vec![0.0; 7]), Err(PiRnnError::Data { .. })));
+    let split = SplitConfig { samples: None, train: 0.9, val: 0.2 };
+    assert!(matches!(split.split(100, 5), Err(PiRnnError::Config { .. })));
+}
+
+#[test]
+fn ptot_signal_of_a_table_sums_the_other_demands() {
+    let cols: Vec<String> = ["T0s", "P_1", "P_2", "P_3"].map(String::from).to_vec();
+    let table = Table::new(cols, vec![70.0, 1.0, 2.0, 4.0, 71.0, 10.0, 20.0, 40.0]).unwrap();
+    assert_eq!(table.signal("Ptot_2", 0..2).unwrap(), [5.0, 50.0]);
+    let split = SplitConfig { samples: Some(100), train: 0.7, val: 0.15 }.split(200, 5).unwrap();
+    assert_eq!((split.train, split.val, split.test), ([0, 70], [70, 85], [85, 100]));
+}

@@ -1,0 +1,195 @@
+//! From a network and its reduced graph to the `model.json` layout (CONTRACT §5): model inputs
+//! and outputs, and for PI models the sub-networks in evaluation order with their inputs.
+
+use std::collections::BTreeMap;
+
+use dhs_graph::{Network, NodeId, ReducedGraph};
+use rnn_core::{MODEL_FORMAT, ModelFile, ModelKind, SubnetSpec};
+
+use crate::config::{Hidden, HiddenRule, ModelConfig};
+use crate::error::{PiRnnError, config_err};
+
+/// Model input names `[T0s, P_<id>...]`, loads ascending.
+pub fn model_inputs(net: &Network) -> Vec<String> {
+    let mut v = vec!["T0s".to_string()];
+    v.extend(net.load_ids().iter().map(|id| format!("P_{id}")));
+    v
+}
+
+/// Model output names `[T0r, q0, Ts_<id>, Tc_<id>, qc_<id>, ...]`, loads ascending.
+pub fn model_outputs(net: &Network) -> Vec<String> {
+    let mut v = vec!["T0r".to_string(), "q0".to_string()];
+    for id in net.load_ids() {
+        v.extend([format!("Ts_{id}"), format!("Tc_{id}"), format!("qc_{id}")]);
+    }
+    v
+}
+
+/// Hidden sizes per load (ascending by id) and of the return sub-network from the rule of
+/// [`HiddenRule`].
+pub fn rule_hidden(net: &Network, reduced: &ReducedGraph, rule: &HiddenRule) -> Vec<usize> {
+    let loads = net.load_ids();
+    let d: Vec<f64> = loads.iter().map(|&id| reduced.distance_m(id).unwrap_or(0.0)).collect();
+    let (lo, hi) =
+        d.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
+    let mut out: Vec<usize> = d
+        .iter()
+        .map(|&di| {
+            if hi - lo <= 0.0 {
+                rule.max
+            } else {
+                let t = (di - lo) / (hi - lo);
+                (rule.min as f64 + (rule.max - rule.min) as f64 * t).round() as usize
+            }
+        })
+        .collect();
+    out.push(rule.return_hidden);
+    out
+}
+
+/// The `model.json` layout of the configured model for `net` (statistics `signals` empty,
+/// to be filled from the training split with [`signal_names`]).
+pub fn model_file(
+    net: &Network,
+    reduced: &ReducedGraph,
+    cfg: &ModelConfig,
+    tau_s: f64,
+    seed: u64,
+) -> Result<ModelFile, PiRnnError> {
+    cfg.validate()?;
+    let loads = net.load_ids();
+    if loads.is_empty() {
+        return Err(config_err("network", "has no loads"));
+    }
+    let mut file = ModelFile {
+        format: MODEL_FORMAT.to_string(),
+        kind: cfg.kind,
+        tau_s,
+        inputs: model_inputs(net),
+        outputs: model_outputs(net),
+        signals: BTreeMap::new(),
+        subnets: Vec::new(),
+        hidden: None,
+        layers: None,
+        seed,
+    };
+    match cfg.kind {
+        ModelKind::Gru | ModelKind::Lstm => {
+            let Some(Hidden::Uniform(h)) = cfg.hidden else {
+                return Err(config_err("hidden", "a standard model takes one width"));
+            };
+            file.hidden = Some(h);
+            file.layers = Some(cfg.layers.unwrap_or(loads.len() + 1));
+        }
+        ModelKind::PiGru | ModelKind::PiLstm => {
+            let sizes = match (&cfg.hidden, &cfg.hidden_rule) {
+                (Some(Hidden::List(l)), _) => l.clone(),
+                (Some(Hidden::Uniform(h)), _) => vec![*h; loads.len() + 1],
+                (None, Some(rule)) => rule_hidden(net, reduced, rule),
+                (None, None) => return Err(config_err("hidden", "is required")),
+            };
+            if sizes.len() != loads.len() + 1 {
+                return Err(config_err(
+                    "hidden",
+                    format!(
+                        "{} sizes given, the network needs {} (loads ascending, then return)",
+                        sizes.len(),
+                        loads.len() + 1
+                    ),
+                ));
+            }
+            file.subnets = pi_subnets(net, reduced, &sizes, cfg.total_power_input)?;
+        }
+    }
+    Ok(file)
+}
+
+/// The sub-networks of a PI model in evaluation order: one per load (in the reduced graph's
+/// order), then `return.`. `sizes` = hidden sizes, loads ascending by id, then return.
+fn pi_subnets(
+    net: &Network,
+    reduced: &ReducedGraph,
+    sizes: &[usize],
+    total_power: bool,
+) -> Result<Vec<SubnetSpec>, PiRnnError> {
+    let loads = net.load_ids();
+    let station = reduced.station();
+    let name_of = |p: NodeId| if p == station { "T0s".to_string() } else { format!("Ts_{p}") };
+    let mut subnets = Vec::with_capacity(loads.len() + 1);
+    for &id in reduced.order().iter().filter(|&&id| id != station) {
+        let Ok(pos) = loads.binary_search(&id) else {
+            return Err(config_err("network", format!("node {id} in the order is not a load")));
+        };
+        let preds = reduced.predecessors(id);
+        if preds.is_empty() {
+            return Err(config_err("network", format!("load {id} has no supply predecessor")));
+        }
+        let mut inputs: Vec<String> = preds.iter().map(|&p| name_of(p)).collect();
+        let delayed_inputs =
+            preds.iter().filter(|&&p| reduced.is_delayed(p, id)).map(|&p| name_of(p)).collect();
+        inputs.push(format!("P_{id}"));
+        if total_power && loads.len() > 1 {
+            inputs.push(format!("Ptot_{id}"));
+        }
+        subnets.push(SubnetSpec {
+            prefix: format!("load{id}."),
+            inputs,
+            outputs: vec![format!("Ts_{id}"), format!("Tc_{id}"), format!("qc_{id}")],
+            hidden: sizes[pos],
+            layers: 1,
+            delayed_inputs,
+        });
+    }
+    if subnets.len() != loads.len() {
+        return Err(config_err("network", "the evaluation order does not cover every load"));
+    }
+    let mut inputs = Vec::with_capacity(2 * loads.len());
+    for id in &loads {
+        inputs.extend([format!("Tc_{id}"), format!("qc_{id}")]);
+    }
+    subnets.push(SubnetSpec {
+        prefix: "return.".to_string(),
+        inputs,
+        outputs: vec!["T0r".to_string(), "q0".to_string()],
+        hidden: sizes[loads.len()],
+        layers: 1,
+        delayed_inputs: Vec::new(),
+    });
+    Ok(subnets)
+}
+
+/// Every signal whose statistics the model needs: inputs, outputs and the sub-networks'
+/// derived inputs (`Ptot_<id>`), without duplicates, in first-use order.
+pub fn signal_names(file: &ModelFile) -> Vec<String> {
+    let mut names: Vec<String> = Vec::new();
+    let all = file
+        .inputs
+        .iter()
+        .chain(&file.outputs)
+        .chain(file.subnets.iter().flat_map(|s| s.inputs.iter().chain(&s.outputs)));
+    for n in all {
+        if !names.contains(n) {
+            names.push(n.clone());
+        }
+    }
+    names
+}
+
+/// The load ids named by `P_<id>` columns, ascending.
+pub fn data_load_ids(columns: &[String]) -> Vec<u32> {
+    let mut ids: Vec<u32> =
+        columns.iter().filter_map(|c| c.strip_prefix("P_")?.parse().ok()).collect();
+    ids.sort_unstable();
+    ids.dedup();
+    ids
+}
+
+/// Errors unless the data's `P_<id>` columns name exactly the network's loads.
+pub fn check_loads(net: &Network, columns: &[String]) -> Result<(), PiRnnError> {
+    let network: Vec<u32> = net.load_ids().iter().map(|id| id.0).collect();
+    let data = data_load_ids(columns);
+    if network != data {
+        return Err(PiRnnError::LoadMismatch { network, data });
+    }
+    Ok(())
+}
