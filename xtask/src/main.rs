@@ -7,12 +7,15 @@
 #![allow(clippy::print_stdout)]
 
 mod ci;
-mod graph;
 mod csvio;
+mod evaluate;
 mod generate_data;
+mod graph;
+mod predict;
 mod simulate;
 #[cfg(test)]
 mod tidy;
+mod train;
 
 use std::process::ExitCode;
 
@@ -37,6 +40,13 @@ enum Command {
     Simulate(simulate::SimulateArgs),
     /// MPRBS identification data set, its summary and `<out>.meta.json`.
     GenerateData(generate_data::GenerateDataArgs),
+    /// Trains a PI-GRU/PI-LSTM or a standard GRU/LSTM (CONTRACT §3, §5); several seeds in
+    /// parallel.
+    Train(train::TrainArgs),
+    /// Prints the free-run metrics JSON of a trained model on a data split (CONTRACT §6).
+    Evaluate(evaluate::EvaluateArgs),
+    /// Free-run model simulation over an input CSV (CONTRACT §3, §4).
+    Predict(predict::PredictArgs),
 }
 
 fn main() -> ExitCode {
@@ -46,6 +56,9 @@ fn main() -> ExitCode {
         Command::Graph(args) => graph::run(args),
         Command::Simulate(args) => simulate::run(args),
         Command::GenerateData(args) => generate_data::run(args),
+        Command::Train(args) => train::run(args),
+        Command::Evaluate(args) => evaluate::run(args),
+        Command::Predict(args) => predict::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

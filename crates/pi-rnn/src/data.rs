@@ -147,7 +147,8 @@ pub fn free_run_metrics<M: SequenceModel>(
     washout: usize,
 ) -> Result<(Metrics, Vec<f64>), PiRnnError> {
     let d = model.dims();
-    if names.len() != d.n_y || !u.len().is_multiple_of(d.n_u) || y.len() != u.len() / d.n_u * d.n_y {
+    if names.len() != d.n_y || !u.len().is_multiple_of(d.n_u) || y.len() != u.len() / d.n_u * d.n_y
+    {
         return Err(PiRnnError::Data { reason: "inputs/outputs do not match the model".into() });
     }
     let t = u.len() / d.n_u;

@@ -71,7 +71,8 @@ pub use error::PiRnnError;
 pub use model::Model;
 pub use pirnn::PiRnn;
 pub use wiring::{
-    check_loads, data_load_ids, model_file, model_inputs, model_outputs, rule_hidden, signal_names,
+    check_loads, check_model_loads, data_load_ids, model_file, model_inputs, model_outputs,
+    rule_hidden, signal_names,
 };
 
 #[cfg(test)]

@@ -193,3 +193,13 @@ pub fn check_loads(net: &Network, columns: &[String]) -> Result<(), PiRnnError> 
     }
     Ok(())
 }
+
+/// Errors unless the data's `P_<id>` columns name exactly the loads of a model's inputs.
+pub fn check_model_loads(file: &ModelFile, columns: &[String]) -> Result<(), PiRnnError> {
+    let model = data_load_ids(&file.inputs);
+    let data = data_load_ids(columns);
+    if model != data {
+        return Err(PiRnnError::LoadMismatch { network: model, data });
+    }
+    Ok(())
+}

@@ -1,0 +1,79 @@
+//! `cargo xtask evaluate`: free-run metrics of a trained model on a split of a data set
+//! (CONTRACT §3, §6): FIT of all outputs stacked, per-output FIT and R², after the washout,
+//! on outputs normalised with the training statistics.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+use pi_rnn::{Model, Split};
+use rnn_core::ModelFile;
+use serde::Deserialize;
+
+use crate::train::read_table;
+
+/// Options of `cargo xtask evaluate`.
+#[derive(clap::Args)]
+pub(crate) struct EvaluateArgs {
+    /// Model directory (`model.json` + `model.safetensors`).
+    #[arg(long)]
+    model: PathBuf,
+    /// Data set (CSV of CONTRACT §4) with the model's input and output columns.
+    #[arg(long)]
+    data: PathBuf,
+    /// Rows to evaluate: `train`, `val`, `test` (the split recorded in `model.json`) or `all`.
+    #[arg(long, default_value = "test")]
+    split: String,
+    /// Washout in samples; default: the one recorded in `model.json` (else 36).
+    #[arg(long)]
+    washout: Option<usize>,
+}
+
+/// The extra fields `train` records in `model.json`.
+#[derive(Deserialize)]
+struct Extra {
+    split: Option<Split>,
+    washout: Option<usize>,
+}
+
+/// Reads a model directory; errors name the file.
+pub(crate) fn read_model(dir: &Path) -> anyhow::Result<(ModelFile, Model, Option<Split>, usize)> {
+    if !dir.is_dir() {
+        bail!("{}: not a model directory", dir.display());
+    }
+    let json_path = dir.join("model.json");
+    let st_path = dir.join("model.safetensors");
+    let json =
+        std::fs::read_to_string(&json_path).with_context(|| format!("{}", json_path.display()))?;
+    let bytes = std::fs::read(&st_path).with_context(|| format!("{}", st_path.display()))?;
+    let (file, model) = Model::load(&json, &bytes)
+        .with_context(|| format!("{} + {}", json_path.display(), st_path.display()))?;
+    let extra: Extra =
+        serde_json::from_str(&json).with_context(|| format!("{}", json_path.display()))?;
+    Ok((file, model, extra.split, extra.washout.unwrap_or(36)))
+}
+
+pub(crate) fn run(args: EvaluateArgs) -> anyhow::Result<()> {
+    let (file, model, split, washout) = read_model(&args.model)?;
+    let washout = args.washout.unwrap_or(washout);
+    let table = read_table(&args.data)?;
+    let ctx = || format!("{}", args.data.display());
+    pi_rnn::check_model_loads(&file, table.columns()).with_context(ctx)?;
+    let rows = if args.split == "all" {
+        0..table.n_rows()
+    } else {
+        let split = split.with_context(|| {
+            format!("{}: model.json has no `split`; use --split all", args.model.display())
+        })?;
+        split
+            .block(&args.split)
+            .with_context(|| format!("--split {}: expected train, val, test or all", args.split))?
+    };
+    if rows.end > table.n_rows() {
+        bail!("{}: {} rows, the split needs {}", args.data.display(), table.n_rows(), rows.end);
+    }
+    let (u, y) = pi_rnn::normalised_io(&file, &table, rows).with_context(ctx)?;
+    let (metrics, _) =
+        pi_rnn::free_run_metrics(&model, &file.outputs, &u, &y, washout).with_context(ctx)?;
+    println!("{}", serde_json::to_string(&metrics)?);
+    Ok(())
+}

@@ -1,0 +1,58 @@
+//! `cargo xtask predict`: free-run simulation of a trained model from a zero state over an
+//! input CSV (CONTRACT §3, §4); writes `time_s` (if given) and the model outputs in physical
+//! units under their CONTRACT names.
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use rnn_core::SequenceModel;
+
+use crate::csvio;
+use crate::evaluate::read_model;
+use crate::train::read_table;
+
+/// Options of `cargo xtask predict`.
+#[derive(clap::Args)]
+pub(crate) struct PredictArgs {
+    /// Model directory (`model.json` + `model.safetensors`).
+    #[arg(long)]
+    model: PathBuf,
+    /// Input CSV with the model's input columns (`T0s, P_<id>`; other columns are ignored).
+    #[arg(long)]
+    inputs: PathBuf,
+    /// Output CSV.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+pub(crate) fn run(args: PredictArgs) -> anyhow::Result<()> {
+    let (file, model, _, _) = read_model(&args.model)?;
+    let table = read_table(&args.inputs)?;
+    let ctx = || format!("{}", args.inputs.display());
+    pi_rnn::check_model_loads(&file, table.columns()).with_context(ctx)?;
+    let rows = 0..table.n_rows();
+    let u = table.select(&file.inputs, rows.clone()).with_context(ctx)?;
+    let time = table.signal("time_s", rows).ok();
+    let model = model.into_physical(&file)?;
+    let d = model.dims();
+    let mut y = vec![0.0; table.n_rows() * d.n_y];
+    model.simulate(&vec![0.0; d.n_x], &u, &mut y, &mut vec![0.0; d.n_x]);
+    let mut out = String::new();
+    if time.is_some() {
+        out.push_str("time_s,");
+    }
+    out.push_str(&file.outputs.join(","));
+    out.push('\n');
+    for (k, row) in y.chunks_exact(d.n_y).enumerate() {
+        if let Some(t) = &time {
+            let _ = write!(out, "{},", t[k]);
+        }
+        let vals: Vec<String> = row.iter().map(|v| format!("{v:.4}")).collect();
+        out.push_str(&vals.join(","));
+        out.push('\n');
+    }
+    csvio::write_atomic(&args.out, out.as_bytes())?;
+    println!("predict: {} steps of {} outputs -> {}", table.n_rows(), d.n_y, args.out.display());
+    Ok(())
+}
