@@ -520,3 +520,56 @@ fn ptot_signal_of_a_table_sums_the_other_demands() {
     let split = SplitConfig { samples: Some(100), train: 0.7, val: 0.15 }.split(200, 5).unwrap();
     assert_eq!((split.train, split.val, split.test), ([0, 70], [70, 85], [85, 100]));
 }
+
+/// The two golden models: AROMA's PI-GRU30 wiring and a cyclic generated network (delayed
+/// inputs), with made-up statistics and seeded weights.
+fn golden_models() -> Vec<(&'static str, ModelFile, Model)> {
+    let (net, reduced) = aroma();
+    let aroma_cfg = pi_config(ModelKind::PiGru, Hidden::List(vec![3, 3, 3, 4, 8, 9]), true);
+    let aroma_file = layout(&net, &reduced, &aroma_cfg);
+    let cyclic = cyclic_network();
+    let cyclic_file =
+        layout(&cyclic, &reduce(&cyclic), &pi_config(ModelKind::PiGru, Hidden::Uniform(3), true));
+    let a = Model::new(&aroma_file, 101).unwrap();
+    let c = Model::new(&cyclic_file, 102).unwrap();
+    vec![("aroma", aroma_file, a), ("cyclic", cyclic_file, c)]
+}
+
+#[test]
+fn golden_pytorch_forward() {
+    // tests/golden/pi_gru_torch.py re-implements the forward semantics of CONTRACT §5 in
+    // PyTorch from model.json + model.safetensors and wrote io.safetensors (inputs u and
+    // outputs y, physical units, float64). Both sides compute in f64, so they agree to
+    // rounding (1e-9 on values of order 10-100). With PI_RNN_WRITE_GOLDEN=1 the model files
+    // are (re)written for the script instead.
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden");
+    for (name, file, model) in golden_models() {
+        let d = dir.join(name);
+        if std::env::var_os("PI_RNN_WRITE_GOLDEN").is_some() {
+            std::fs::create_dir_all(&d).unwrap();
+            std::fs::write(d.join("model.json"), file.to_json_string().unwrap()).unwrap();
+            std::fs::write(d.join("model.safetensors"), model.to_safetensors_bytes().unwrap())
+                .unwrap();
+            continue;
+        }
+        // The committed model files are the ones this code builds.
+        let json = std::fs::read_to_string(d.join("model.json")).unwrap();
+        let bytes = std::fs::read(d.join("model.safetensors")).unwrap();
+        let (file2, model2) = Model::load(&json, &bytes).unwrap();
+        assert_eq!(file2, file, "{name}: model.json");
+        assert_eq!(model2, model, "{name}: weights");
+        let io = rnn_core::ParamStore::from_safetensors_bytes(
+            &std::fs::read(d.join("io.safetensors")).unwrap(),
+        )
+        .unwrap();
+        let u = io.get(io.id("u").unwrap()).to_vec();
+        let y_torch = io.get(io.id("y").unwrap()).to_vec();
+        let phys = model.into_physical(&file).unwrap();
+        let dims = phys.dims();
+        let mut y = vec![0.0; y_torch.len()];
+        phys.simulate(&vec![0.0; dims.n_x], &u, &mut y, &mut vec![0.0; dims.n_x]);
+        assert_eq!(y.len(), 40 * dims.n_y);
+        let worst = y.iter().zip(&y_torch).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        assert!(worst < 1e-9, "{name}: max |rust - torch| = {worst}");
+    }
+}
