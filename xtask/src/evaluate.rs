@@ -16,16 +16,16 @@ use crate::train::read_table;
 pub(crate) struct EvaluateArgs {
     /// Model directory (`model.json` + `model.safetensors`).
     #[arg(long)]
-    model: PathBuf,
+    pub(crate) model: PathBuf,
     /// Data set (CSV of CONTRACT §4) with the model's input and output columns.
     #[arg(long)]
-    data: PathBuf,
+    pub(crate) data: PathBuf,
     /// Rows to evaluate: `train`, `val`, `test` (the split recorded in `model.json`) or `all`.
     #[arg(long, default_value = "test")]
-    split: String,
+    pub(crate) split: String,
     /// Washout in samples; default: the one recorded in `model.json` (else 36).
     #[arg(long)]
-    washout: Option<usize>,
+    pub(crate) washout: Option<usize>,
 }
 
 /// The extra fields `train` records in `model.json`.

@@ -17,13 +17,13 @@ use crate::train::read_table;
 pub(crate) struct PredictArgs {
     /// Model directory (`model.json` + `model.safetensors`).
     #[arg(long)]
-    model: PathBuf,
+    pub(crate) model: PathBuf,
     /// Input CSV with the model's input columns (`T0s, P_<id>`; other columns are ignored).
     #[arg(long)]
-    inputs: PathBuf,
+    pub(crate) inputs: PathBuf,
     /// Output CSV.
     #[arg(long)]
-    out: PathBuf,
+    pub(crate) out: PathBuf,
 }
 
 pub(crate) fn run(args: PredictArgs) -> anyhow::Result<()> {

@@ -24,25 +24,25 @@ use crate::csvio;
 pub(crate) struct TrainArgs {
     /// Training config (TOML, `configs/train/*.toml`).
     #[arg(long)]
-    config: PathBuf,
+    pub(crate) config: PathBuf,
     /// Identification data set (CSV of CONTRACT §4).
     #[arg(long)]
-    data: PathBuf,
+    pub(crate) data: PathBuf,
     /// Output directory.
     #[arg(long)]
-    out: PathBuf,
+    pub(crate) out: PathBuf,
     /// First seed.
     #[arg(long, default_value_t = 1)]
-    seed: u64,
+    pub(crate) seed: u64,
     /// Number of seeds (seed, seed + 1, ...), trained in parallel.
     #[arg(long, default_value_t = 1)]
-    seeds: u64,
+    pub(crate) seeds: u64,
     /// Override of `train.epochs` (for bounded runs).
     #[arg(long)]
-    epochs: Option<usize>,
+    pub(crate) epochs: Option<usize>,
     /// Print a progress line every this many epochs (0: never).
     #[arg(long, default_value_t = 10)]
-    log_every: usize,
+    pub(crate) log_every: usize,
 }
 
 /// A training config file.
@@ -265,3 +265,6 @@ pub(crate) fn run(args: TrainArgs) -> anyhow::Result<()> {
     );
     Ok(())
 }
+
+#[cfg(test)]
+mod tests;

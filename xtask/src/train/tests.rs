@@ -1,0 +1,161 @@
+//! `train`, `evaluate` and `predict` end to end on a short AROMA data set, and their errors.
+
+use std::path::{Path, PathBuf};
+
+use crate::evaluate::{EvaluateArgs, read_model};
+use crate::predict::PredictArgs;
+use crate::train::{TrainArgs, read_table};
+use crate::{csvio, evaluate, predict, train};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("xtask-train-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A short AROMA MPRBS data set (CSV text) and a 2-epoch PI-GRU config.
+fn setup(dir: &Path, kind: &str, hidden: &str) -> (PathBuf, PathBuf) {
+    let net = csvio::read_network(&root().join("configs/aroma.toml")).unwrap();
+    let cfg =
+        crate::generate_data::read_mprbs_config(&root().join("configs/data/aroma_mprbs.toml"))
+            .unwrap();
+    let data = dir.join("data.csv");
+    if !data.exists() {
+        let ds = dhs_sim::generate_mprbs(&net, &cfg, 400, 3).unwrap();
+        std::fs::write(&data, csvio::format_dataset(&ds)).unwrap();
+    }
+    let config = dir.join(format!("{kind}.toml"));
+    let network = root().join("configs/aroma.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "network = {:?}\n[model]\nkind = \"{kind}\"\nhidden = {hidden}\n\
+             [split]\ntrain = 0.6\nval = 0.2\n\
+             [train]\nepochs = 2\nwindow_len = 60\nwashout = 10\nbatch_size = 4\n",
+            network.display().to_string()
+        ),
+    )
+    .unwrap();
+    (config, data)
+}
+
+fn train_args(config: &Path, data: &Path, out: &Path) -> TrainArgs {
+    TrainArgs {
+        config: config.to_path_buf(),
+        data: data.to_path_buf(),
+        out: out.to_path_buf(),
+        seed: 1,
+        seeds: 1,
+        epochs: None,
+        log_every: 0,
+    }
+}
+
+fn err_line(r: anyhow::Result<()>) -> String {
+    let e = r.expect_err("an error");
+    e.chain().map(|c| c.to_string()).collect::<Vec<_>>().join(": ")
+}
+
+#[test]
+fn train_evaluate_predict_round_trip() {
+    let dir = scratch("ok");
+    for (kind, hidden) in [("pi_gru", "[3, 3, 3, 4, 8, 9]"), ("gru", "5")] {
+        let (config, data) = setup(&dir, kind, hidden);
+        let out = dir.join(kind);
+        train::run(train_args(&config, &data, &out)).unwrap();
+        for f in ["model.json", "model.safetensors", "history.csv"] {
+            assert!(out.join(f).exists(), "{kind}: {f}");
+        }
+        let history = std::fs::read_to_string(out.join("history.csv")).unwrap();
+        assert_eq!(history.lines().count(), 3, "header + 2 epochs");
+        let (file, _, split, washout) = read_model(&out).unwrap();
+        assert_eq!(washout, 10);
+        assert_eq!(split.unwrap().test, [320, 400]);
+        assert_eq!(file.outputs.len(), 17);
+        evaluate::run(EvaluateArgs {
+            model: out.clone(),
+            data: data.clone(),
+            split: "test".into(),
+            washout: None,
+        })
+        .unwrap();
+        let pred = dir.join(format!("{kind}_pred.csv"));
+        predict::run(PredictArgs { model: out.clone(), inputs: data.clone(), out: pred.clone() })
+            .unwrap();
+        let t = read_table(&pred).unwrap();
+        assert_eq!(t.n_rows(), 400);
+        assert_eq!(t.columns()[..3], ["time_s", "T0r", "q0"]);
+    }
+    // Two seeds in parallel go to seed_K sub-directories.
+    let (config, data) = setup(&dir, "pi_gru", "[3, 3, 3, 4, 8, 9]");
+    let mut args = train_args(&config, &data, &dir.join("multi"));
+    args.seeds = 2;
+    train::run(args).unwrap();
+    assert!(dir.join("multi/seed_1/model.json").exists());
+    assert!(dir.join("multi/seed_2/model.safetensors").exists());
+}
+
+#[test]
+fn errors_are_one_clear_line() {
+    let dir = scratch("err");
+    let (config, data) = setup(&dir, "pi_gru", "[3, 3, 3, 4, 8, 9]");
+    let text = std::fs::read_to_string(&data).unwrap();
+    // Drop a column: Ts_3 (an output) is missing.
+    let drop = |name: &str, path: &Path| {
+        let mut lines = text.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let k: Vec<usize> = (0..header.len()).filter(|&i| !header[i].ends_with(name)).collect();
+        let mut out = String::new();
+        for line in std::iter::once(header.join(",").as_str()).chain(lines) {
+            let f: Vec<&str> = line.split(',').collect();
+            out.push_str(&k.iter().map(|&i| f[i]).collect::<Vec<_>>().join(","));
+            out.push('\n');
+        }
+        std::fs::write(path, out).unwrap();
+    };
+    let no_ts3 = dir.join("no_ts3.csv");
+    drop("Ts_3", &no_ts3);
+    let msg = err_line(train::run(train_args(&config, &no_ts3, &dir.join("a"))));
+    assert!(msg.contains("missing data column `Ts_3`") && msg.contains("no_ts3.csv"), "{msg}");
+    // Data without load 5 (P_5, Ts_5, Tc_5, qc_5): the network's loads do not match.
+    let no_5 = dir.join("no_5.csv");
+    drop("_5", &no_5);
+    let msg = err_line(train::run(train_args(&config, &no_5, &dir.join("b"))));
+    assert!(msg.contains("do not match the data's loads"), "{msg}");
+    // Bad model directories.
+    let eval = |model: PathBuf, data: &Path| {
+        evaluate::run(EvaluateArgs {
+            model,
+            data: data.to_path_buf(),
+            split: "test".into(),
+            washout: None,
+        })
+    };
+    let msg = err_line(eval(dir.join("nowhere"), &data));
+    assert!(msg.contains("not a model directory"), "{msg}");
+    let half = dir.join("half");
+    std::fs::create_dir_all(&half).unwrap();
+    std::fs::write(half.join("model.json"), "{}").unwrap();
+    let msg = err_line(eval(half.clone(), &data));
+    assert!(msg.contains("model.safetensors"), "{msg}");
+    std::fs::write(half.join("model.safetensors"), b"not safetensors").unwrap();
+    let msg = err_line(eval(half, &data));
+    assert!(msg.contains("model.json"), "{msg}");
+    // A good model evaluated on data that lack an output column.
+    let good = dir.join("good");
+    train::run(train_args(&config, &data, &good)).unwrap();
+    let msg = err_line(eval(good.clone(), &no_ts3));
+    assert!(msg.contains("missing data column `Ts_3`"), "{msg}");
+    let msg = err_line(eval(good, &no_5));
+    assert!(msg.contains("do not match"), "{msg}");
+    // Unknown config field.
+    let bad_cfg = dir.join("bad.toml");
+    std::fs::write(&bad_cfg, std::fs::read_to_string(&config).unwrap() + "colour = 1\n").unwrap();
+    let msg = err_line(train::run(train_args(&bad_cfg, &data, &dir.join("c"))));
+    assert!(msg.contains("bad.toml") && msg.contains("colour"), "{msg}");
+}
