@@ -315,9 +315,9 @@ impl PiRnn {
         self.delayed.len()
     }
 
-    /// The input vector of sub-network `s` at one step (normalised units) given the model
-    /// state `x` and input `u`, as the wiring computes it; `outputs` are the concatenated
-    /// outputs of the sub-networks evaluated so far. For inspection and tests.
+    /// Writes the input vector of sub-network `s` (normalised units) into `dst`: entries of
+    /// the extended inputs `ext`, outputs `outs` of the sub-networks evaluated earlier in this
+    /// step (concatenated), or delayed slots of the state `x`.
     fn gather(&self, s: usize, ext: &[f64], outs: &[f64], x: &[f64], dst: &mut [f64]) {
         for (d, src) in dst.iter_mut().zip(&self.subnets[s].sources) {
             *d = match *src {
