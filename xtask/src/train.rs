@@ -14,7 +14,7 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use pi_rnn::{Metrics, Model, ModelConfig, Split, SplitConfig, Table};
 use rayon::prelude::*;
-use rnn_core::{ModelFile, SeqData, TrainConfig, TrainReport};
+use rnn_core::{EpochRecord, ModelFile, SeqData, TrainConfig, TrainReport};
 use serde::Deserialize;
 
 use crate::csvio;
@@ -53,7 +53,7 @@ pub(crate) struct TrainFile {
     network: PathBuf,
     model: ModelConfig,
     split: SplitConfig,
-    train: TrainConfig,
+    pub(crate) train: TrainConfig,
 }
 
 /// Reads a numeric CSV into a [`Table`]; errors name the file, row and column.
@@ -99,7 +99,7 @@ pub(crate) fn tau_s(table: &Table) -> f64 {
     }
 }
 
-fn read_config(path: &Path) -> anyhow::Result<TrainFile> {
+pub(crate) fn read_config(path: &Path) -> anyhow::Result<TrainFile> {
     let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
     let cfg: TrainFile = csvio::parse_toml(path, &text)?;
     cfg.model.validate().with_context(|| format!("{}: [model]", path.display()))?;
@@ -107,18 +107,20 @@ fn read_config(path: &Path) -> anyhow::Result<TrainFile> {
     Ok(cfg)
 }
 
-struct Prepared {
-    file: ModelFile,
-    split: Split,
+/// A model description with its normalisation and the normalised data of the three splits.
+pub(crate) struct Prepared {
+    pub(crate) file: ModelFile,
+    pub(crate) split: Split,
     io: [(Vec<f64>, Vec<f64>); 3],
 }
 
-struct RunResult {
-    seed: u64,
-    report: TrainReport,
-    test: Metrics,
-    wall_s: f64,
-    dir: PathBuf,
+/// One trained seed.
+pub(crate) struct RunResult {
+    pub(crate) seed: u64,
+    pub(crate) report: TrainReport,
+    pub(crate) test: Metrics,
+    pub(crate) wall_s: f64,
+    pub(crate) dir: PathBuf,
 }
 
 /// `model.json` text with the extra fields of a trained model.
@@ -145,12 +147,13 @@ pub(crate) fn model_json(
     Ok(serde_json::to_string_pretty(&v)? + "\n")
 }
 
-fn train_one(
+/// Trains one seed and writes `model.safetensors`, `model.json` and `history.csv` into `dir`.
+pub(crate) fn train_one(
     prep: &Prepared,
     cfg: &TrainConfig,
     seed: u64,
     dir: &Path,
-    log_every: usize,
+    on_epoch: &(dyn Fn(u64, &EpochRecord) + Sync),
 ) -> anyhow::Result<RunResult> {
     let mut file = prep.file.clone();
     file.seed = seed;
@@ -161,14 +164,7 @@ fn train_one(
     let train = SeqData::new("train", &tr.0, &tr.1, n_u, n_y)?;
     let val = SeqData::new("val", &va.0, &va.1, n_u, n_y)?;
     let start = Instant::now();
-    let report = rnn_core::train(&mut model, &train, &val, &cfg, &mut |r| {
-        if log_every > 0 && r.epoch % log_every == 0 {
-            eprintln!(
-                "seed {seed} epoch {:>5}: train loss {:.5}, val FIT {:6.2} %, {:.2} s/epoch, {:.0} s",
-                r.epoch, r.train_loss, r.val_fit, r.wall_s, r.elapsed_s
-            );
-        }
-    })?;
+    let report = rnn_core::train(&mut model, &train, &val, &cfg, &mut |r| on_epoch(seed, r))?;
     let wall_s = start.elapsed().as_secs_f64();
     let (test, _) = pi_rnn::free_run_metrics(&model, &file.outputs, &te.0, &te.1, cfg.washout)?;
     csvio::write_atomic(&dir.join("model.safetensors"), &model.to_safetensors_bytes()?)?;
@@ -178,7 +174,38 @@ fn train_one(
     Ok(RunResult { seed, report, test, wall_s, dir: dir.to_path_buf() })
 }
 
-fn mean_std(v: &[f64]) -> (f64, f64) {
+/// Reads the network and the data of a training config, checks that they match, splits the
+/// data and computes the normalisation on the training split.
+pub(crate) fn prepare(
+    config_path: &Path,
+    cfg: &TrainFile,
+    data_path: &Path,
+    seed: u64,
+) -> anyhow::Result<Prepared> {
+    let net_path = config_path.parent().unwrap_or(Path::new(".")).join(&cfg.network);
+    let network = csvio::read_network(&net_path)?;
+    let reduced = dhs_graph::reduce(&network);
+    let table = read_table(data_path)?;
+    let data_ctx = || format!("{}", data_path.display());
+    pi_rnn::check_loads(&network, table.columns())
+        .with_context(|| format!("{} vs {}", net_path.display(), data_path.display()))?;
+    let split = cfg
+        .split
+        .split(table.n_rows(), cfg.train.window_len.max(cfg.train.washout))
+        .with_context(|| format!("{}: [split]", config_path.display()))?;
+    let mut file = pi_rnn::model_file(&network, &reduced, &cfg.model, tau_s(&table), seed)
+        .with_context(|| format!("{}: [model]", config_path.display()))?;
+    let names = pi_rnn::signal_names(&file);
+    let rows = |r: [usize; 2]| r[0]..r[1];
+    pi_rnn::fill_signals(&mut file, &names, &table, rows(split.train)).with_context(data_ctx)?;
+    let io =
+        [split.train, split.val, split.test].map(|r| pi_rnn::normalised_io(&file, &table, rows(r)));
+    let [a, b, c] = io;
+    let io = [a.with_context(data_ctx)?, b.with_context(data_ctx)?, c.with_context(data_ctx)?];
+    Ok(Prepared { file, split, io })
+}
+
+pub(crate) fn mean_std(v: &[f64]) -> (f64, f64) {
     let n = v.len() as f64;
     let m = v.iter().sum::<f64>() / n;
     let s = if v.len() > 1 {
@@ -198,27 +225,7 @@ pub(crate) fn run(args: TrainArgs) -> anyhow::Result<()> {
     if args.seeds == 0 {
         bail!("--seeds must be positive");
     }
-    let net_path = args.config.parent().unwrap_or(Path::new(".")).join(&cfg.network);
-    let network = csvio::read_network(&net_path)?;
-    let reduced = dhs_graph::reduce(&network);
-    let table = read_table(&args.data)?;
-    let data_ctx = || format!("{}", args.data.display());
-    pi_rnn::check_loads(&network, table.columns())
-        .with_context(|| format!("{} vs {}", net_path.display(), args.data.display()))?;
-    let split = cfg
-        .split
-        .split(table.n_rows(), cfg.train.window_len.max(cfg.train.washout))
-        .with_context(|| format!("{}: [split]", args.config.display()))?;
-    let mut file = pi_rnn::model_file(&network, &reduced, &cfg.model, tau_s(&table), args.seed)
-        .with_context(|| format!("{}: [model]", args.config.display()))?;
-    let names = pi_rnn::signal_names(&file);
-    let rows = |r: [usize; 2]| r[0]..r[1];
-    pi_rnn::fill_signals(&mut file, &names, &table, rows(split.train)).with_context(data_ctx)?;
-    let io =
-        [split.train, split.val, split.test].map(|r| pi_rnn::normalised_io(&file, &table, rows(r)));
-    let [a, b, c] = io;
-    let io = [a.with_context(data_ctx)?, b.with_context(data_ctx)?, c.with_context(data_ctx)?];
-    let prep = Prepared { file, split, io };
+    let prep = prepare(&args.config, &cfg, &args.data, args.seed)?;
     let n_x = rnn_core::SequenceModel::dims(&Model::new(&prep.file, 0)?).n_x;
     println!(
         "train: {:?} with {n_x} states on {} (rows train {:?}, val {:?}, test {:?}), {} epochs max, seeds {}..{}",
@@ -231,13 +238,22 @@ pub(crate) fn run(args: TrainArgs) -> anyhow::Result<()> {
         args.seed,
         args.seed + args.seeds - 1
     );
+    let log_every = args.log_every;
+    let log = |seed: u64, r: &EpochRecord| {
+        if log_every > 0 && r.epoch.is_multiple_of(log_every) {
+            eprintln!(
+                "seed {seed} epoch {:>5}: train loss {:.5}, val FIT {:6.2} %, {:.2} s/epoch, {:.0} s",
+                r.epoch, r.train_loss, r.val_fit, r.wall_s, r.elapsed_s
+            );
+        }
+    };
     let seeds: Vec<u64> = (args.seed..args.seed + args.seeds).collect();
     let results: Vec<anyhow::Result<RunResult>> = seeds
         .par_iter()
         .map(|&s| {
             let dir =
                 if args.seeds == 1 { args.out.clone() } else { args.out.join(format!("seed_{s}")) };
-            train_one(&prep, &cfg.train, s, &dir, args.log_every)
+            train_one(&prep, &cfg.train, s, &dir, &log)
         })
         .collect();
     let results: Vec<RunResult> = results.into_iter().collect::<anyhow::Result<_>>()?;

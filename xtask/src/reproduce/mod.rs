@@ -9,6 +9,7 @@
 //! `--force` redoes them, an interrupt loses at most the running unit. The manifest
 //! (`OUT/manifest.json`) records git revision, host, config hashes, seeds and timings.
 
+mod grid;
 mod manifest;
 mod store;
 
@@ -25,6 +26,7 @@ use crate::figures::{Panel, Series, timeseries_svg};
 use crate::fsutil::{read_text, write_atomic};
 use crate::generate_data::{meta_json, read_mprbs_config};
 use dhs_sim::{Dataset, MprbsConfig, generate_mprbs};
+use grid::{GRID, GridBudget, GridResult, run_grid};
 use manifest::{Host, Manifest, UnitRecord, git_state};
 use store::{KeyHasher, Unit, hash_hex, run_unit};
 
@@ -43,6 +45,10 @@ pub(crate) struct ReproduceArgs {
     /// Redo every stage even when its artefacts are up to date.
     #[arg(long)]
     force: bool,
+    /// Train only the share `i/n` of the identification grid (for a job array), then stop;
+    /// `cargo xtask merge` combines the shards' results.
+    #[arg(long)]
+    shard: Option<grid::Shard>,
 }
 
 /// The budgets of one profile.
@@ -52,12 +58,26 @@ struct Profile {
     data_samples: usize,
     /// Seed of the MPRBS data set.
     data_seed: u64,
+    /// Seeds, epochs and patience of every training of the grid.
+    grid: GridBudget,
 }
 
 impl Profile {
     fn new(quick: bool) -> Profile {
         // Simulating the data costs seconds, so both profiles use the paper's data set.
-        Profile { name: if quick { "quick" } else { "full" }, data_samples: 15690, data_seed: 1 }
+        let grid = if quick {
+            GridBudget { seeds: vec![1], epochs: 150, patience: None }
+        } else {
+            // The paper trains up to 1500 epochs; its PI-GRUs peak by epoch ~400 and overfit
+            // after, so 1000 epochs with a patience of 200 keep the grid under an hour.
+            GridBudget { seeds: vec![1, 2, 3, 4, 5], epochs: 1000, patience: Some(200) }
+        };
+        Profile {
+            name: if quick { "quick" } else { "full" },
+            data_samples: 15690,
+            data_seed: 1,
+            grid,
+        }
     }
 
     fn key(&self) -> KeyHasher {
@@ -140,7 +160,39 @@ pub(crate) fn run(args: ReproduceArgs) -> anyhow::Result<()> {
     let mut run = Run { out: out.clone(), force: args.force, units: Vec::new() };
 
     let network_unit = stage_network(&mut run, &profile, &inputs, &args.docs)?;
-    let data_unit = stage_data(&mut run, &profile, &inputs, &args.docs)?;
+    let (data_unit, data_key) = stage_data(&mut run, &profile, &inputs, &args.docs)?;
+    let grid_results = run_grid(
+        &out,
+        args.force,
+        data_key,
+        &data_unit.dir.join("mprbs.csv"),
+        &profile.grid,
+        args.shard,
+    )?;
+    for r in &grid_results {
+        eprintln!(
+            "[grid] {} seed {}: {} in {:.1} s, test FIT {:.2} %",
+            GRID[r.model].name,
+            r.seed,
+            if r.unit.cached { "up to date" } else { "done" },
+            r.unit.seconds,
+            r.unit.summary["fit"].as_f64().unwrap_or(f64::NAN)
+        );
+        run.units.push(UnitRecord {
+            stage: "grid".to_string(),
+            unit: r
+                .unit
+                .dir
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default(),
+            dir: r.unit.dir.display().to_string(),
+            cached: r.unit.cached,
+            seconds: r.unit.seconds,
+        });
+    }
+    let grid_figures =
+        if args.shard.is_none() { grid_figures(&grid_results, &args.docs)? } else { Vec::new() };
 
     let mut config_hashes = BTreeMap::new();
     config_hashes.insert(inputs.network_path.to_string(), hash_hex(inputs.network_text.as_bytes()));
@@ -153,14 +205,33 @@ pub(crate) fn run(args: ReproduceArgs) -> anyhow::Result<()> {
         git_dirty,
         host: Host::current(),
         config_hashes,
-        seeds: vec![profile.data_seed],
+        seeds: std::iter::once(profile.data_seed)
+            .chain(profile.grid.seeds.iter().copied())
+            .collect(),
         units: run.units,
         total_seconds: started.elapsed().as_secs_f64(),
     };
     let manifest_json = serde_json::to_string_pretty(&manifest)?;
+    if let Some(shard) = args.shard {
+        let name = format!("manifest-shard{}of{}.json", shard.index, shard.count);
+        write_atomic(&out.join(&name), manifest_json.as_bytes())?;
+        eprintln!(
+            "reproduce-paper: shard {}/{} done; combine shards with `cargo xtask merge`",
+            shard.index, shard.count
+        );
+        return Ok(());
+    }
     write_atomic(&out.join("manifest.json"), manifest_json.as_bytes())?;
 
-    let doc = results_md(&profile, &out, &manifest, &network_unit.summary, &data_unit.summary);
+    let doc = results_md(
+        &profile,
+        &out,
+        &manifest,
+        &network_unit.summary,
+        &data_unit.summary,
+        &grid_results,
+        &grid_figures,
+    );
     write_atomic(&args.docs.join("results.md"), doc.as_bytes())?;
     eprintln!(
         "reproduce-paper: wrote {} and {} in {:.1} s",
@@ -221,7 +292,7 @@ fn stage_data(
     profile: &Profile,
     inputs: &Inputs,
     docs: &Path,
-) -> anyhow::Result<Unit> {
+) -> anyhow::Result<(Unit, u64)> {
     let key = profile
         .key()
         .str("data/2")
@@ -270,7 +341,7 @@ fn stage_data(
     })?;
     let svg = read_text(&unit.dir.join("mprbs.svg"))?;
     write_atomic(&docs.join("figures").join("aroma_mprbs.svg"), svg.as_bytes())?;
-    Ok(unit)
+    Ok((unit, key))
 }
 
 /// Inputs and outputs of the first `days` of a data set, one panel per signal family.
@@ -335,6 +406,8 @@ fn results_md(
     manifest: &Manifest,
     network: &serde_json::Value,
     data: &serde_json::Value,
+    grid: &[GridResult],
+    grid_figures: &[(String, String)],
 ) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "# Results: the paper's experiments reproduced\n");
@@ -388,12 +461,12 @@ fn results_md(
         }
     );
     data_section(&mut s, data);
+    grid_section(&mut s, profile, grid, grid_figures);
     let _ = writeln!(s, "## Stages not yet reproduced\n");
     let _ = writeln!(
         s,
-        "The identification grid (stage 3), the control day (stage 4) and the speed figures \
-         (stage 5) are added to this command as their layers land; until then this document \
-         shows only what was actually computed.\n"
+        "The control day (stage 4) and the speed figures (stage 5) are added to this command as \
+         their layers land; until then this document shows only what was actually computed.\n"
     );
     let _ = writeln!(s, "## Timings\n\n| unit | cached | seconds |\n|---|---|---|");
     for unit in &manifest.units {
@@ -457,4 +530,163 @@ fn data_section(s: &mut String, data: &serde_json::Value) {
          ![MPRBS inputs and outputs, first week](figures/aroma_mprbs.svg)\n",
         100.0 * unmet / demand
     );
+}
+
+/// (mean, sample std) of one summary field over the seeds of grid model `m`.
+fn grid_stat(grid: &[GridResult], m: usize, field: &str) -> Option<(f64, f64)> {
+    let v: Vec<f64> = grid
+        .iter()
+        .filter(|r| r.model == m)
+        .filter_map(|r| r.unit.summary[field].as_f64())
+        .collect();
+    (!v.is_empty()).then(|| crate::train::mean_std(&v))
+}
+
+fn grid_section(
+    s: &mut String,
+    profile: &Profile,
+    grid: &[GridResult],
+    figures: &[(String, String)],
+) {
+    let b = &profile.grid;
+    let _ = writeln!(s, "## 3. Identification: PI-GRU against the standard GRU\n");
+    let _ = writeln!(
+        s,
+        "Each model is trained with `configs/train/<name>.toml` (Adam, lr 0.003, TBPTT windows \
+         of 300, washout 36, batches of 16, contiguous 70/15/15 split) for at most {} epochs{} \
+         (the paper: 1500), on {} seed(s) {:?}; the best validation epoch is kept and \
+         evaluated in free run on the test split. Values: mean ± std over seeds, %; paper values \
+         in brackets.\n",
+        b.epochs,
+        b.patience
+            .map_or(String::new(), |p| format!(" (early stop after {p} epochs without progress)")),
+        b.seeds.len(),
+        b.seeds
+    );
+    let _ = writeln!(
+        s,
+        "| model | n_x^[i] | n_v | FIT | R² min | R² max | best epoch | time to best [s] |\n|---|---|---|---|---|---|---|---|"
+    );
+    for (m, model) in GRID.iter().enumerate() {
+        let pm = |k: usize| format!("[{:.1} ± {:.1}]", model.paper[k].0, model.paper[k].1);
+        let ours = |f: &str| {
+            grid_stat(grid, m, f)
+                .map_or("not run".to_string(), |(a, sd)| format!("{a:.1} ± {sd:.1}"))
+        };
+        let n_v = grid.iter().find(|r| r.model == m).and_then(|r| r.unit.summary["n_v"].as_u64());
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} {} | {} {} | {} {} | {} | {} |",
+            model.label,
+            model.sizes,
+            n_v.map_or("-".to_string(), |n| n.to_string()),
+            ours("fit"),
+            pm(0),
+            ours("r2_min"),
+            pm(1),
+            ours("r2_max"),
+            pm(2),
+            ours("best_epoch"),
+            ours("time_to_best_s"),
+        );
+    }
+    let fit = |name: &str| {
+        GRID.iter()
+            .position(|g| g.name == name)
+            .and_then(|m| grid_stat(grid, m, "fit"))
+            .map(|x| x.0)
+    };
+    let mut verdicts = Vec::new();
+    for (pi, std) in [
+        ("pi_gru_30", "gru_30"),
+        ("pi_gru_54", "gru_54"),
+        ("pi_gru_90", "gru_90"),
+        ("pi_gru_54_half", "gru_54_half"),
+    ] {
+        if let (Some(a), Some(b)) = (fit(pi), fit(std)) {
+            verdicts.push(format!("{pi} {a:.1} % vs {std} {b:.1} % ({:+.1} points)", a - b));
+        }
+    }
+    let _ = writeln!(
+        s,
+        "\nPI-GRU against GRU of the same size (test FIT): {}. The paper finds the PI-GRU 20-40 \
+         points higher at every size and on half the data.{}\n",
+        verdicts.join("; "),
+        if profile.name == "quick" {
+            " The quick profile trains far fewer epochs than the paper, so every FIT here is \
+             below its converged value; run the full profile for the paper's budgets."
+        } else {
+            ""
+        }
+    );
+    for (file, caption) in figures {
+        let _ = writeln!(s, "![{caption}](figures/{file})\n");
+    }
+}
+
+/// Validation FIT against epoch for the first seed of each model (paper figures
+/// `fig:fit54neuroni` and `fig:sensitivityneur`).
+fn grid_figures(grid: &[GridResult], docs: &Path) -> anyhow::Result<Vec<(String, String)>> {
+    let curve = |name: &str| -> anyhow::Result<Option<Series>> {
+        let Some(m) = GRID.iter().position(|g| g.name == name) else { return Ok(None) };
+        let Some(r) = grid.iter().filter(|r| r.model == m).min_by_key(|r| r.seed) else {
+            return Ok(None);
+        };
+        let text = read_text(&r.unit.dir.join("history.csv"))?;
+        let points = text
+            .lines()
+            .skip(1)
+            .filter_map(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                Some((f.first()?.parse().ok()?, f.get(3)?.parse().ok()?))
+            })
+            .collect();
+        Ok(Some(Series {
+            name: format!("{} (seed {})", GRID[m].label, r.seed),
+            points,
+            bound: false,
+        }))
+    };
+    let specs: [(&str, &str, &[&str]); 4] = [
+        (
+            "fit_54.svg",
+            "validation FIT against epoch: GRU 54 and PI-GRU 54, full data",
+            &["gru_54", "pi_gru_54"],
+        ),
+        (
+            "fit_gru_sizes.svg",
+            "validation FIT against epoch: standard GRU at 30, 54, 90 states",
+            &["gru_30", "gru_54", "gru_90"],
+        ),
+        (
+            "fit_pigru_sizes.svg",
+            "validation FIT against epoch: PI-GRU at 30, 54, 90 states",
+            &["pi_gru_30", "pi_gru_54", "pi_gru_90"],
+        ),
+        (
+            "fit_54_half.svg",
+            "validation FIT against epoch: GRU 54 and PI-GRU 54, half data",
+            &["gru_54_half", "pi_gru_54_half"],
+        ),
+    ];
+    let mut out = Vec::new();
+    for (file, title, names) in specs {
+        let mut series = Vec::new();
+        for name in names {
+            series.extend(curve(name)?);
+        }
+        if series.is_empty() {
+            continue;
+        }
+        let panel = Panel {
+            title: title.to_string(),
+            x_label: "epoch".to_string(),
+            y_label: "validation FIT [%]".to_string(),
+            series,
+        };
+        let svg = timeseries_svg(&[panel])?;
+        write_atomic(&docs.join("figures").join(file), svg.as_bytes())?;
+        out.push((file.to_string(), title.to_string()));
+    }
+    Ok(out)
 }
