@@ -1,0 +1,205 @@
+//! Dense row-major matrix kernels for the tape and the f64 step functions.
+//!
+//! All kernels accumulate (`c += …`). The shapes met in training are tiny (batch 16, widths
+//! 3..27, gate blocks up to 108 rows), where a call into faer's general matmul costs more in
+//! dispatch than the arithmetic itself. Each kernel therefore uses a hand-written loop below
+//! [`FAER_MIN_MACS`] multiply-adds and faer above it. The threshold comes from
+//! `cargo bench -p rnn-core -- matmul` (see `benches/main.rs` and the crate doc for the
+//! measured numbers).
+
+use faer::linalg::matmul::matmul;
+use faer::{Accum, MatMut, MatRef, Par};
+
+/// Multiply-add count from which faer is used instead of the hand loop.
+pub(crate) const FAER_MIN_MACS: usize = 1 << 16;
+
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f64; 4];
+    let chunks = n / 4;
+    for q in 0..chunks {
+        let i = 4 * q;
+        acc[0] += a[i] * b[i];
+        acc[1] += a[i + 1] * b[i + 1];
+        acc[2] += a[i + 2] * b[i + 2];
+        acc[3] += a[i + 3] * b[i + 3];
+    }
+    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for i in 4 * chunks..n {
+        s += a[i] * b[i];
+    }
+    s
+}
+
+#[inline]
+fn axpy(y: &mut [f64], alpha: f64, x: &[f64]) {
+    for (yi, xi) in y.iter_mut().zip(x) {
+        *yi += alpha * xi;
+    }
+}
+
+/// `c[m×n] += a[m×k] · b[n×k]ᵀ` (the `x Wᵀ` of a PyTorch linear layer); `tbuf` holds the
+/// transpose of `b` so that the inner loop runs along the rows of `c`.
+pub(crate) fn gemm_nt(
+    c: &mut [f64],
+    a: &[f64],
+    b: &[f64],
+    m: usize,
+    n: usize,
+    k: usize,
+    tbuf: &mut Vec<f64>,
+) {
+    debug_assert!(c.len() >= m * n && a.len() >= m * k && b.len() >= n * k);
+    if m * n * k >= FAER_MIN_MACS {
+        gemm_nt_faer(c, a, b, m, n, k);
+        return;
+    }
+    transpose(tbuf, b, n, k);
+    gemm_nn_hand(c, a, tbuf, m, n, k);
+}
+
+/// Dot-product loop of [`gemm_nt`] without a transpose: the right form for a
+/// matrix-vector product (`n = 1`) in the f64 step functions.
+pub(crate) fn gemm_nt_hand(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize) {
+    for i in 0..m {
+        let ar = &a[i * k..(i + 1) * k];
+        let cr = &mut c[i * n..(i + 1) * n];
+        for (j, cj) in cr.iter_mut().enumerate() {
+            *cj += dot(ar, &b[j * k..(j + 1) * k]);
+        }
+    }
+}
+
+/// faer path of [`gemm_nt`].
+pub(crate) fn gemm_nt_faer(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize) {
+    matmul(
+        MatMut::from_row_major_slice_mut(&mut c[..m * n], m, n),
+        Accum::Add,
+        MatRef::from_row_major_slice(&a[..m * k], m, k),
+        MatRef::from_row_major_slice(&b[..n * k], n, k).transpose(),
+        1.0,
+        Par::Seq,
+    );
+}
+
+/// `t[k×n] = b[n×k]ᵀ`.
+fn transpose(t: &mut Vec<f64>, b: &[f64], n: usize, k: usize) {
+    t.clear();
+    t.resize(n * k, 0.0);
+    for (j, row) in b[..n * k].chunks_exact(k).enumerate() {
+        for (p, &v) in row.iter().enumerate() {
+            t[p * n + j] = v;
+        }
+    }
+}
+
+/// `c[m×n] += a[m×k] · b[k×n]`, hand loop: four rows of `c` at a time, inner loop along a
+/// row of `b` (contiguous, vectorised), so each row of `b` is loaded once per four rows.
+pub(crate) fn gemm_nn_hand(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize) {
+    let (c, a, b) = (&mut c[..m * n], &a[..m * k], &b[..k * n]);
+    let mut blocks = c.chunks_exact_mut(4 * n);
+    let mut i = 0;
+    for block in &mut blocks {
+        let (c0, rest) = block.split_at_mut(n);
+        let (c1, rest) = rest.split_at_mut(n);
+        let (c2, c3) = rest.split_at_mut(n);
+        let (a0, a1, a2, a3) =
+            (&a[i * k..], &a[(i + 1) * k..], &a[(i + 2) * k..], &a[(i + 3) * k..]);
+        let (c0, c1, c2, c3) = (&mut c0[..n], &mut c1[..n], &mut c2[..n], &mut c3[..n]);
+        for (p, br) in b.chunks_exact(n).enumerate() {
+            let (s0, s1, s2, s3) = (a0[p], a1[p], a2[p], a3[p]);
+            let br = &br[..n];
+            for j in 0..n {
+                let bv = br[j];
+                c0[j] += s0 * bv;
+                c1[j] += s1 * bv;
+                c2[j] += s2 * bv;
+                c3[j] += s3 * bv;
+            }
+        }
+        i += 4;
+    }
+    for cr in blocks.into_remainder().chunks_exact_mut(n) {
+        let ar = &a[i * k..(i + 1) * k];
+        for (&s, br) in ar.iter().zip(b.chunks_exact(n)) {
+            axpy(cr, s, br);
+        }
+        i += 1;
+    }
+}
+
+/// `c[m×n] += a[m×k] · b[k×n]`.
+pub(crate) fn gemm_nn(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize) {
+    debug_assert!(c.len() >= m * n && a.len() >= m * k && b.len() >= k * n);
+    if m * n * k >= FAER_MIN_MACS {
+        matmul(
+            MatMut::from_row_major_slice_mut(&mut c[..m * n], m, n),
+            Accum::Add,
+            MatRef::from_row_major_slice(&a[..m * k], m, k),
+            MatRef::from_row_major_slice(&b[..k * n], k, n),
+            1.0,
+            Par::Seq,
+        );
+        return;
+    }
+    gemm_nn_hand(c, a, b, m, n, k);
+}
+
+/// `c[m×n] += a[k×m]ᵀ · b[k×n]` (weight gradients `dYᵀ X`); `tbuf` holds the transpose of `a`.
+pub(crate) fn gemm_tn(
+    c: &mut [f64],
+    a: &[f64],
+    b: &[f64],
+    m: usize,
+    n: usize,
+    k: usize,
+    tbuf: &mut Vec<f64>,
+) {
+    debug_assert!(c.len() >= m * n && a.len() >= k * m && b.len() >= k * n);
+    if m * n * k >= FAER_MIN_MACS {
+        matmul(
+            MatMut::from_row_major_slice_mut(&mut c[..m * n], m, n),
+            Accum::Add,
+            MatRef::from_row_major_slice(&a[..k * m], k, m).transpose(),
+            MatRef::from_row_major_slice(&b[..k * n], k, n),
+            1.0,
+            Par::Seq,
+        );
+        return;
+    }
+    transpose(tbuf, a, k, m);
+    gemm_nn_hand(c, tbuf, b, m, n, k);
+}
+
+/// Adds the column sums of `a[m×n]` to `c[n]`.
+pub(crate) fn add_colsum(c: &mut [f64], a: &[f64], m: usize, n: usize) {
+    for i in 0..m {
+        for (cj, aj) in c[..n].iter_mut().zip(&a[i * n..(i + 1) * n]) {
+            *cj += aj;
+        }
+    }
+}
+
+/// `tanh x = 1 - 2 / (e^{2x} + 1)`: through `exp`, which is several times cheaper than libm's
+/// `tanh` (an `expm1` inside); the absolute error stays at the level of f64 rounding
+/// (~1e-16), which is what the golden tests against PyTorch check.
+#[inline]
+pub(crate) fn tanh(x: f64) -> f64 {
+    if x.abs() > 20.0 {
+        return x.signum();
+    }
+    1.0 - 2.0 / ((2.0 * x).exp() + 1.0)
+}
+
+/// Logistic sigmoid `1 / (1 + e^{-x})`, overflow-safe.
+#[inline]
+pub(crate) fn sigmoid(x: f64) -> f64 {
+    if x >= 0.0 {
+        1.0 / (1.0 + (-x).exp())
+    } else {
+        let e = x.exp();
+        e / (1.0 + e)
+    }
+}
