@@ -7,6 +7,7 @@
 #![allow(clippy::print_stdout)]
 
 mod ci;
+mod control;
 mod csvio;
 mod figures;
 mod fsutil;
@@ -38,6 +39,8 @@ enum Command {
     Simulate(simulate::SimulateArgs),
     /// MPRBS identification data set, its summary and `<out>.meta.json`.
     GenerateData(generate_data::GenerateDataArgs),
+    /// The closed-loop day: rule-based or NMPC on the plant (CONTRACT §3, §6).
+    Control(control::ControlArgs),
     /// Every experiment of the paper, `docs/results.md` and `docs/figures/` (resumable).
     ReproducePaper(reproduce::ReproduceArgs),
     /// Runs the checks of CI, cheapest first: fmt, clippy, tests, docs.
@@ -48,6 +51,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Ci(args) => ci::run(args),
+        Command::Control(args) => control::run(args),
         Command::Graph(args) => graph::run(args),
         Command::ReproducePaper(args) => reproduce::run(args),
         Command::Simulate(args) => simulate::run(args),
