@@ -1,3 +1,4 @@
 //! The one integration binary of the top-level `tests/` crate.
 
 mod aroma_config;
+mod closed_loop;
