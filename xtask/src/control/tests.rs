@@ -328,3 +328,102 @@ fn plant_signal_names_map_to_outputs() {
     assert_eq!(PlantSignal::parse("Ts_3", &ids), None);
     assert_eq!(PlantSignal::parse("Xy_1", &ids), None);
 }
+
+/// Writes a seeded, untrained 4-state GRU for the tiny network as a model directory
+/// (CONTRACT §5) under the system's temporary directory.
+fn write_tiny_model(tag: &str) -> std::path::PathBuf {
+    use rnn_core::{CellKind, ModelFile, ModelKind, StackedDims, StackedRnn};
+    let inputs: Vec<String> = ["T0s", "P_1", "P_2"].map(String::from).to_vec();
+    let outputs: Vec<String> =
+        ["T0r", "q0", "Ts_1", "Tc_1", "qc_1", "Ts_2", "Tc_2", "qc_2"].map(String::from).to_vec();
+    let stats = [
+        ("T0s", [75.0, 5.0]),
+        ("P_1", [70.0, 15.0]),
+        ("P_2", [100.0, 25.0]),
+        ("T0r", [45.0, 2.0]),
+        ("q0", [1.5, 0.4]),
+        ("Ts_1", [74.0, 5.0]),
+        ("Tc_1", [45.0, 1.0]),
+        ("qc_1", [0.6, 0.1]),
+        ("Ts_2", [73.0, 5.0]),
+        ("Tc_2", [45.0, 1.0]),
+        ("qc_2", [0.9, 0.2]),
+    ];
+    let dims = StackedDims { n_u: 3, hidden: 4, layers: 1, n_y: 8 };
+    let model = StackedRnn::new(CellKind::Gru, dims, 11).expect("model");
+    let file = ModelFile {
+        format: rnn_core::MODEL_FORMAT.to_string(),
+        kind: ModelKind::Gru,
+        tau_s: 300.0,
+        inputs,
+        outputs,
+        signals: stats.iter().map(|(n, s)| (n.to_string(), *s)).collect(),
+        subnets: Vec::new(),
+        hidden: Some(4),
+        layers: Some(1),
+        seed: 11,
+    };
+    let dir = std::env::temp_dir().join(format!("xtask-control-{tag}-{}", std::process::id()));
+    write_atomic(&dir.join("model.json"), file.to_json_string().expect("json").as_bytes())
+        .expect("write json");
+    write_atomic(&dir.join("model.safetensors"), &model.to_safetensors_bytes().expect("st"))
+        .expect("write weights");
+    dir
+}
+
+/// The NMPC day through `run_day` on a model directory, with both observers: a status per
+/// sample, the hard box and the rate limit hold on every applied T0s (from the pre-run's
+/// 75 °C on), and the plan's first block is the applied value when no fallback was used.
+#[test]
+fn nmpc_day_from_a_model_directory_respects_bounds_with_both_observers() {
+    let dir = write_tiny_model("nmpc");
+    let model = load_model(&dir).expect("model directory loads");
+    assert!(model.description.starts_with("gru (4 states)"), "{}", model.description);
+    let net = Network::from_toml_str(TINY).expect("tiny network");
+    let day = "hour,price_eur_mwh,demand_frac_1,demand_frac_2\n".to_string()
+        + &(0..24)
+            .map(|h| format!("{h},{},0.7,0.8\n", if h < 1 { 40 } else { 200 }))
+            .collect::<String>();
+    let profile = DayProfile::parse(&day, &[1, 2], &[100.0, 150.0], 12).expect("day");
+    for observer in ["open_loop", "ekf"] {
+        let text = SCENARIO
+            .replacen("steps = 288\n", "steps = 8\n", 1)
+            .replacen("[prerun]\nsteps = 288", "[prerun]\nsteps = 12", 1)
+            .replacen("kind = \"open_loop\"", &format!("kind = \"{observer}\""), 1)
+            .replacen("horizon_steps = 72", "horizon_steps = 12", 1)
+            .replacen("block_steps = 6", "block_steps = 3", 1);
+        let sc = Scenario::parse(Path::new("s.toml"), &text).expect("scenario");
+        let run = run_day(&net, &sc, &profile, ControllerKind::Nmpc, Some(&model), &|_, _| {})
+            .expect("nmpc day");
+        assert_eq!(run.records.len(), 8);
+        let mut last = 75.0;
+        for r in &run.records {
+            assert!(r.status != "rule", "{observer}: a solver status per sample");
+            assert!((65.0..=85.0).contains(&r.t0s_c), "{observer}: T0s {}", r.t0s_c);
+            assert!((r.t0s_c - last).abs() <= 5.0 + 1e-9, "{observer}: rate {last} -> {}", r.t0s_c);
+            if r.fallback.is_none() {
+                check_close("plan", r.plan_blocks_t0s_c[0], r.t0s_c, 1e-12);
+                assert_eq!(r.plan_blocks_t0s_c.len(), 4);
+            }
+            last = r.t0s_c;
+        }
+        assert!(run.metrics.energy_residual_mwh.abs() <= 1e-9 * run.metrics.heat_mwh);
+        assert_eq!(run.ekf_skipped, 0);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn model_directory_errors_name_the_file() {
+    let dir = write_tiny_model("bad");
+    std::fs::remove_file(dir.join("model.safetensors")).expect("remove");
+    let msg = load_model(&dir).err().expect("missing weights").to_string();
+    assert!(msg.contains("model.safetensors"), "{msg}");
+    let json = dir.join("model.json");
+    let text = std::fs::read_to_string(&json).expect("json");
+    std::fs::write(&json, text.replace("\"gru\"", "\"pi_gru\"")).expect("write");
+    std::fs::write(dir.join("model.safetensors"), b"").expect("write");
+    let msg = format!("{:#}", load_model(&dir).err().expect("pi kind"));
+    assert!(msg.contains("model.json"), "{msg}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
