@@ -1,8 +1,8 @@
 //! The reverse-mode autodiff tape.
 //!
-//! An arena of [`Node`]s indexed by [`NodeId`]; node values (and the values a fused op saves
-//! for its backward pass) live in one flat `Vec<f64>`, gradients in a second one of the same
-//! length. Every tensor is a dense row-major matrix `rows × cols`; by convention rows are batch
+//! An arena of nodes indexed by [`NodeId`]; node values live in one flat `Vec<f64>`,
+//! gradients in a second one of the same length, and what fused ops save for their backward
+//! pass (gates, targets) in a third, so that zeroing the gradients touches only values. Every tensor is a dense row-major matrix `rows × cols`; by convention rows are batch
 //! items and columns are features (a PyTorch `[B, F]`), parameters use PyTorch's layout
 //! (`weight: [out, in]`, `bias: [1, out]`).
 //!
@@ -48,7 +48,7 @@ enum Op {
     Add(NodeId, NodeId),
     /// `a - b`, broadcasting like [`Op::Add`].
     Sub(NodeId, NodeId),
-    /// Elementwise `a * b` (same shape).
+    /// Elementwise `a * b`, broadcasting like [`Op::Add`].
     Mul(NodeId, NodeId),
     /// `1 - a`.
     OneMinus(NodeId),
@@ -62,13 +62,13 @@ enum Op {
     Slice { x: NodeId, start: u32 },
     /// Sum of all elements, `[1,1]`.
     Sum(NodeId),
-    /// `Σ m (p - t)² / Σ m` over the nodes `extra[start..start+len]`; targets (and mask) saved
-    /// after the value.
+    /// `Σ m (p - t)² / Σ m` over the nodes `extra[start..start+len]`; targets (and mask) in the
+    /// saved arena.
     Mse { start: u32, len: u32, total: u32, masked: bool, count: f64 },
-    /// Fused `torch.nn.GRUCell` step; saves `r, z, n, W_hn h + b_hn` after the value.
+    /// Fused `torch.nn.GRUCell` step; saves `r, z, n, W_hn h + b_hn` in the saved arena.
     GruStep { x: NodeId, h: NodeId, w_ih: NodeId, w_hh: NodeId, b_ih: NodeId, b_hh: NodeId },
     /// Fused `torch.nn.LSTMCell` step on the packed state `[h | c]`; saves `i, f, g, o,
-    /// tanh(c')` after the value.
+    /// tanh(c')` in the saved arena.
     LstmStep { x: NodeId, s: NodeId, w_ih: NodeId, w_hh: NodeId, b_ih: NodeId, b_hh: NodeId },
 }
 
@@ -78,8 +78,10 @@ struct Node {
     op: Op,
     rows: usize,
     cols: usize,
-    /// Offset of the value in `vals` (saved data follows it).
+    /// Offset of the value in `vals`.
     off: usize,
+    /// Offset of data saved for the backward pass in `saved` (fused ops, MSE targets).
+    aux: usize,
     needs_grad: bool,
 }
 
@@ -98,32 +100,9 @@ pub struct Tape {
     extra: Vec<NodeId>,
     tmp: Vec<f64>,
     tmp2: Vec<f64>,
-    tbuf: Vec<f64>,
-    /// Transposes of the parameter leaves (same offsets as their values).
-    param_t: Vec<f64>,
+    saved: Vec<f64>,
     n_params: usize,
     n_param_values: usize,
-}
-
-/// `c[m×n] += x[m×k] · w[n×k]ᵀ`, using the cached transpose when `w` is a parameter leaf.
-#[allow(clippy::too_many_arguments)] // internal kernel dispatch
-fn mul_wt(
-    c: &mut [f64],
-    x: &[f64],
-    w: &Node,
-    w_is_param: bool,
-    vals: &[f64],
-    param_t: &[f64],
-    m: usize,
-    n: usize,
-    k: usize,
-    tbuf: &mut Vec<f64>,
-) {
-    if w_is_param && m * n * k < crate::kernels::FAER_MIN_MACS {
-        crate::kernels::gemm_nn_hand(c, x, &param_t[w.range()], m, n, k);
-    } else {
-        gemm_nt(c, x, &vals[w.range()], m, n, k, tbuf);
-    }
 }
 
 fn shape_str(r: usize, c: usize) -> String {
@@ -142,6 +121,7 @@ impl Tape {
         self.vals.clear();
         self.grads.clear();
         self.extra.clear();
+        self.saved.clear();
         self.n_params = 0;
         self.n_param_values = 0;
     }
@@ -156,17 +136,6 @@ impl Tape {
         }
         self.n_params = params.len();
         self.n_param_values = params.n_values();
-        self.param_t.clear();
-        self.param_t.resize(params.n_values(), 0.0);
-        for id in params.ids() {
-            let (r, c) = params.shape(id);
-            let (off, v) = (params.offset(id), params.get(id));
-            for i in 0..r {
-                for j in 0..c {
-                    self.param_t[off + j * r + i] = v[i * c + j];
-                }
-            }
-        }
     }
 
     /// The leaf node of parameter `id` (registered by [`Tape::begin`]).
@@ -239,15 +208,37 @@ impl Tape {
         needs_grad: bool,
     ) -> NodeId {
         let id = NodeId(u32::try_from(self.nodes.len()).expect("tape has fewer than 2^32 nodes"));
-        self.nodes.push(Node { op, rows, cols, off, needs_grad });
+        self.nodes.push(Node { op, rows, cols, off, aux: self.saved.len(), needs_grad });
         id
     }
 
-    /// Allocates `rows*cols + saved` values for a new node; returns its offset.
-    fn alloc(&mut self, rows: usize, cols: usize, saved: usize) -> usize {
+    /// Allocates `rows*cols` values for a new node; returns its offset.
+    fn alloc(&mut self, rows: usize, cols: usize) -> usize {
         let off = self.vals.len();
-        self.vals.resize(off + rows * cols + saved, 0.0);
+        self.vals.resize(off + rows * cols, 0.0);
         off
+    }
+
+    /// Reserves `n` saved values for the node about to be pushed (see `push_saved_node`);
+    /// returns their offset.
+    fn alloc_saved(&mut self, n: usize) -> usize {
+        let aux = self.saved.len();
+        self.saved.resize(aux + n, 0.0);
+        aux
+    }
+
+    fn push_saved_node(
+        &mut self,
+        op: Op,
+        rows: usize,
+        cols: usize,
+        off: usize,
+        aux: usize,
+        needs_grad: bool,
+    ) -> NodeId {
+        let id = self.push_node(op, rows, cols, off, needs_grad);
+        self.nodes[id.ix()].aux = aux;
+        id
     }
 
     fn node(&self, id: NodeId) -> Result<&Node, RnnError> {
@@ -276,7 +267,7 @@ impl Tape {
 
     /// A constant zero `rows × cols` leaf (for example an initial state).
     pub fn zeros(&mut self, rows: usize, cols: usize) -> NodeId {
-        let off = self.alloc(rows, cols, 0);
+        let off = self.alloc(rows, cols);
         self.push_node(Op::Constant, rows, cols, off, false)
     }
 
@@ -298,7 +289,7 @@ impl Tape {
             ));
         }
         let (m, k, n) = (na.rows, na.cols, nb.cols);
-        let off = self.alloc(m, n, 0);
+        let off = self.alloc(m, n);
         let (inp, out) = self.vals.split_at_mut(off);
         gemm_nn(&mut out[..m * n], &inp[na.range()], &inp[nb.range()], m, n, k);
         Ok(self.push_node(Op::MatMul(a, b), m, n, off, na.needs_grad || nb.needs_grad))
@@ -315,9 +306,9 @@ impl Tape {
             ));
         }
         let (m, k, n) = (na.rows, na.cols, nb.rows);
-        let off = self.alloc(m, n, 0);
+        let off = self.alloc(m, n);
         let (inp, out) = self.vals.split_at_mut(off);
-        gemm_nt(&mut out[..m * n], &inp[na.range()], &inp[nb.range()], m, n, k, &mut self.tbuf);
+        gemm_nt(&mut out[..m * n], &inp[na.range()], &inp[nb.range()], m, n, k);
         Ok(self.push_node(Op::MatMulT(a, b), m, n, off, na.needs_grad || nb.needs_grad))
     }
 
@@ -339,15 +330,14 @@ impl Tape {
             ));
         }
         let (m, k, n) = (nx.rows, nx.cols, nw.rows);
-        let off = self.alloc(m, n, 0);
+        let off = self.alloc(m, n);
         let (inp, out) = self.vals.split_at_mut(off);
         let out = &mut out[..m * n];
         let bias = &inp[nbias.range()];
         for row in out.chunks_exact_mut(n) {
             row.copy_from_slice(bias);
         }
-        let w_is_param = w.ix() < self.n_params;
-        mul_wt(out, &inp[nx.range()], &nw, w_is_param, inp, &self.param_t, m, n, k, &mut self.tbuf);
+        gemm_nt(out, &inp[nx.range()], &inp[nw.range()], m, n, k);
         let ng = nx.needs_grad || nw.needs_grad || nbias.needs_grad;
         Ok(self.push_node(Op::Linear { x, w, b }, m, n, off, ng))
     }
@@ -378,7 +368,7 @@ impl Tape {
         f: fn(f64, f64) -> f64,
     ) -> Result<NodeId, RnnError> {
         let (na, nb) = self.broadcast_check(name, a, b)?;
-        let off = self.alloc(na.rows, na.cols, 0);
+        let off = self.alloc(na.rows, na.cols);
         let (inp, out) = self.vals.split_at_mut(off);
         let (va, vb) = (&inp[na.range()], &inp[nb.range()]);
         let n = na.cols;
@@ -399,18 +389,15 @@ impl Tape {
         self.binary(Op::Sub(a, b), a, b, "sub", |x, y| x - y)
     }
 
-    /// Elementwise `a * b` (same shape).
+    /// Elementwise `a * b`; `b` is `a`'s shape or one row `[1, cols]` broadcast over the rows
+    /// (for example a per-signal scale).
     pub fn mul(&mut self, a: NodeId, b: NodeId) -> Result<NodeId, RnnError> {
-        let (na, nb) = (*self.node(a)?, *self.node(b)?);
-        if (na.rows, na.cols) != (nb.rows, nb.cols) {
-            return Err(shape_err("mul", shape_str(na.rows, na.cols), shape_str(nb.rows, nb.cols)));
-        }
         self.binary(Op::Mul(a, b), a, b, "mul", |x, y| x * y)
     }
 
     fn unary(&mut self, op: Op, a: NodeId, f: fn(f64) -> f64) -> Result<NodeId, RnnError> {
         let na = *self.node(a)?;
-        let off = self.alloc(na.rows, na.cols, 0);
+        let off = self.alloc(na.rows, na.cols);
         let (inp, out) = self.vals.split_at_mut(off);
         for (o, x) in out.iter_mut().zip(&inp[na.range()]) {
             *o = f(*x);
@@ -451,7 +438,7 @@ impl Tape {
             }
             cols += np.cols;
         }
-        let off = self.alloc(rows, cols, 0);
+        let off = self.alloc(rows, cols);
         let mut needs_grad = false;
         let mut c0 = 0;
         for &p in parts {
@@ -481,7 +468,7 @@ impl Tape {
                 format!("{start}..{}", start + len),
             ));
         }
-        let off = self.alloc(nx.rows, len, 0);
+        let off = self.alloc(nx.rows, len);
         let (inp, out) = self.vals.split_at_mut(off);
         let src = &inp[nx.range()];
         for r in 0..nx.rows {
@@ -494,7 +481,7 @@ impl Tape {
     /// Sum of all elements, `[1, 1]`.
     pub fn sum(&mut self, x: NodeId) -> Result<NodeId, RnnError> {
         let nx = *self.node(x)?;
-        let off = self.alloc(1, 1, 0);
+        let off = self.alloc(1, 1);
         let s: f64 = self.vals[nx.range()].iter().sum();
         self.vals[off] = s;
         Ok(self.push_node(Op::Sum(x), 1, 1, off, nx.needs_grad))
@@ -527,20 +514,20 @@ impl Tape {
         if count <= 0.0 || !count.is_finite() {
             return Err(shape_err("mse", "a positive number of weighted elements", count));
         }
-        let saved = if mask.is_some() { 2 * total } else { total };
-        let off = self.alloc(1, 1, saved);
-        self.vals[off + 1..off + 1 + total].copy_from_slice(targets);
+        let off = self.alloc(1, 1);
+        let aux = self.alloc_saved(if mask.is_some() { 2 * total } else { total });
+        self.saved[aux..aux + total].copy_from_slice(targets);
         if let Some(m) = mask {
-            self.vals[off + 1 + total..off + 1 + 2 * total].copy_from_slice(m);
+            self.saved[aux + total..aux + 2 * total].copy_from_slice(m);
         }
         let mut acc = 0.0;
         let mut pos = 0;
         for &p in preds {
             let r = self.nodes[p.ix()].range();
             let len = r.len();
-            let (pv, t) = (&self.vals[r], &self.vals[off + 1 + pos..off + 1 + pos + len]);
+            let (pv, t) = (&self.vals[r], &self.saved[aux + pos..aux + pos + len]);
             if mask.is_some() {
-                let m = &self.vals[off + 1 + total + pos..off + 1 + total + pos + len];
+                let m = &self.saved[aux + total + pos..aux + total + pos + len];
                 for ((a, b), w) in pv.iter().zip(t).zip(m) {
                     acc += w * (a - b) * (a - b);
                 }
@@ -561,7 +548,7 @@ impl Tape {
             masked: mask.is_some(),
             count,
         };
-        Ok(self.push_node(op, 1, 1, off, needs_grad))
+        Ok(self.push_saved_node(op, 1, 1, off, aux, needs_grad))
     }
 
     fn check_cell(
@@ -616,9 +603,9 @@ impl Tape {
         let (bsz, ni, hd) = (nx.rows, nx.cols, nh.cols);
         let g3 = 3 * hd;
         let bh = bsz * hd;
-        let off = self.alloc(bsz, hd, 4 * bh);
-        let Tape { vals, tmp, tbuf, param_t, n_params, .. } = self;
-        let (pi, ph) = (w_ih.ix() < *n_params, w_hh.ix() < *n_params);
+        let off = self.alloc(bsz, hd);
+        let aux = self.alloc_saved(4 * bh);
+        let Tape { vals, tmp, saved, .. } = self;
         tmp.clear();
         tmp.resize(2 * bsz * g3, 0.0);
         let (gi, gh) = tmp.split_at_mut(bsz * g3);
@@ -627,11 +614,11 @@ impl Tape {
             gi[b * g3..(b + 1) * g3].copy_from_slice(&inp[nbi.range()]);
             gh[b * g3..(b + 1) * g3].copy_from_slice(&inp[nbh.range()]);
         }
-        mul_wt(gi, &inp[nx.range()], &nwi, pi, inp, param_t, bsz, g3, ni, tbuf);
-        mul_wt(gh, &inp[nh.range()], &nwh, ph, inp, param_t, bsz, g3, hd, tbuf);
+        gemm_nt(gi, &inp[nx.range()], &inp[nwi.range()], bsz, g3, ni);
+        gemm_nt(gh, &inp[nh.range()], &inp[nwh.range()], bsz, g3, hd);
         let hv = &inp[nh.range()];
-        let (hn, saved) = out.split_at_mut(bh);
-        let (r_s, rest) = saved.split_at_mut(bh);
+        let hn = &mut out[..bh];
+        let (r_s, rest) = saved[aux..aux + 4 * bh].split_at_mut(bh);
         let (z_s, rest) = rest.split_at_mut(bh);
         let (n_s, ghn_s) = rest.split_at_mut(bh);
         for b in 0..bsz {
@@ -650,7 +637,14 @@ impl Tape {
             }
         }
         let ng = [nx, nh, nwi, nwh, nbi, nbh].iter().any(|n| n.needs_grad);
-        Ok(self.push_node(Op::GruStep { x, h, w_ih, w_hh, b_ih, b_hh }, bsz, hd, off, ng))
+        Ok(self.push_saved_node(
+            Op::GruStep { x, h, w_ih, w_hh, b_ih, b_hh },
+            bsz,
+            hd,
+            off,
+            aux,
+            ng,
+        ))
     }
 
     /// Fused `torch.nn.LSTMCell` step on a batch with the packed state `s = [h | c]: [B, 2H]`,
@@ -676,9 +670,9 @@ impl Tape {
         let (bsz, ni, hd) = (nx.rows, nx.cols, nwh.cols);
         let g4 = 4 * hd;
         let bh = bsz * hd;
-        let off = self.alloc(bsz, 2 * hd, 5 * bh);
-        let Tape { vals, tmp, tmp2, tbuf, param_t, n_params, .. } = self;
-        let (pi, ph) = (w_ih.ix() < *n_params, w_hh.ix() < *n_params);
+        let off = self.alloc(bsz, 2 * hd);
+        let aux = self.alloc_saved(5 * bh);
+        let Tape { vals, tmp, tmp2, saved: saved_arena, .. } = self;
         tmp.clear();
         tmp.resize(bsz * g4, 0.0);
         tmp2.clear();
@@ -692,9 +686,10 @@ impl Tape {
                 *t = bi + bh_;
             }
         }
-        mul_wt(tmp, &inp[nx.range()], &nwi, pi, inp, param_t, bsz, g4, ni, tbuf);
-        mul_wt(tmp, tmp2, &nwh, ph, inp, param_t, bsz, g4, hd, tbuf);
-        let (sn, saved) = out.split_at_mut(2 * bh);
+        gemm_nt(tmp, &inp[nx.range()], &inp[nwi.range()], bsz, g4, ni);
+        gemm_nt(tmp, tmp2, &inp[nwh.range()], bsz, g4, hd);
+        let sn = &mut out[..2 * bh];
+        let saved = &mut saved_arena[aux..aux + 5 * bh];
         for b in 0..bsz {
             let a = &tmp[b * g4..(b + 1) * g4];
             for j in 0..hd {
@@ -715,7 +710,14 @@ impl Tape {
             }
         }
         let ng = [nx, ns, nwi, nwh, nbi, nbh].iter().any(|n| n.needs_grad);
-        Ok(self.push_node(Op::LstmStep { x, s, w_ih, w_hh, b_ih, b_hh }, bsz, 2 * hd, off, ng))
+        Ok(self.push_saved_node(
+            Op::LstmStep { x, s, w_ih, w_hh, b_ih, b_hh },
+            bsz,
+            2 * hd,
+            off,
+            aux,
+            ng,
+        ))
     }
 
     /// Reverse sweep from the scalar `loss` (`[1, 1]`): afterwards [`Tape::grad`] and
@@ -725,7 +727,7 @@ impl Tape {
         if (nl.rows, nl.cols) != (1, 1) {
             return Err(shape_err("backward", "a [1, 1] loss", shape_str(nl.rows, nl.cols)));
         }
-        let Tape { nodes, vals, grads, extra, tmp, tmp2, tbuf, .. } = self;
+        let Tape { nodes, vals, grads, extra, tmp, tmp2, saved, .. } = self;
         grads.clear();
         grads.resize(vals.len(), 0.0);
         grads[nl.off] = 1.0;
@@ -744,10 +746,10 @@ impl Tape {
                     let (na, nb) = (nd(a), nd(b));
                     let (m, k, n) = (na.rows, na.cols, nb.cols);
                     if na.needs_grad {
-                        gemm_nt(&mut lo[na.range()], g, &vals[nb.range()], m, k, n, tbuf);
+                        gemm_nt(&mut lo[na.range()], g, &vals[nb.range()], m, k, n);
                     }
                     if nb.needs_grad {
-                        gemm_tn(&mut lo[nb.range()], &vals[na.range()], g, k, n, m, tbuf);
+                        gemm_tn(&mut lo[nb.range()], &vals[na.range()], g, k, n, m);
                     }
                 }
                 // y = a bᵀ: da += dy b, db += dyᵀ a.
@@ -758,7 +760,7 @@ impl Tape {
                         gemm_nn(&mut lo[na.range()], g, &vals[nb.range()], m, k, n);
                     }
                     if nb.needs_grad {
-                        gemm_tn(&mut lo[nb.range()], g, &vals[na.range()], n, k, m, tbuf);
+                        gemm_tn(&mut lo[nb.range()], g, &vals[na.range()], n, k, m);
                     }
                 }
                 // y = x wᵀ + 1 b: dx += dy w, dw += dyᵀ x, db += 1ᵀ dy.
@@ -769,7 +771,7 @@ impl Tape {
                         gemm_nn(&mut lo[nx.range()], g, &vals[nw.range()], m, k, n);
                     }
                     if nw.needs_grad {
-                        gemm_tn(&mut lo[nw.range()], g, &vals[nx.range()], n, k, m, tbuf);
+                        gemm_tn(&mut lo[nw.range()], g, &vals[nx.range()], n, k, m);
                     }
                     if nb.needs_grad {
                         add_colsum(&mut lo[nb.range()], g, m, n);
@@ -797,19 +799,22 @@ impl Tape {
                         }
                     }
                 }
-                // y = a ⊙ b: da += dy ⊙ b, db += dy ⊙ a.
+                // y = a ⊙ b: da += dy ⊙ b, db += dy ⊙ a (summed over rows when b is broadcast).
                 Op::Mul(a, b) => {
                     let (na, nb) = (nd(a), nd(b));
+                    let bcast = nb.rows == 1 && na.rows != 1;
+                    let cols = node.cols;
                     if na.needs_grad {
                         let vb = &vals[nb.range()];
-                        for ((d, gi), bi) in lo[na.range()].iter_mut().zip(g).zip(vb) {
-                            *d += gi * bi;
+                        for (i, (d, gi)) in lo[na.range()].iter_mut().zip(g).enumerate() {
+                            *d += gi * if bcast { vb[i % cols] } else { vb[i] };
                         }
                     }
                     if nb.needs_grad {
                         let va = &vals[na.range()];
-                        for ((d, gi), ai) in lo[nb.range()].iter_mut().zip(g).zip(va) {
-                            *d += gi * ai;
+                        let db = &mut lo[nb.range()];
+                        for (i, (gi, ai)) in g.iter().zip(va).enumerate() {
+                            db[if bcast { i % cols } else { i }] += gi * ai;
                         }
                     }
                 }
@@ -878,7 +883,7 @@ impl Tape {
                 Op::Mse { start, len, total, masked, count } => {
                     let scale = 2.0 * g[0] / count;
                     let total = total as usize;
-                    let t_off = node.off + 1;
+                    let t_off = node.aux;
                     let mut pos = 0;
                     for &p in &extra[start as usize..(start + len) as usize] {
                         let np = nd(p);
@@ -886,10 +891,10 @@ impl Tape {
                         let n = r.len();
                         if np.needs_grad {
                             let pv = &vals[r.clone()];
-                            let t = &vals[t_off + pos..t_off + pos + n];
+                            let t = &saved[t_off + pos..t_off + pos + n];
                             let dp = &mut lo[r];
                             if masked {
-                                let m = &vals[t_off + total + pos..t_off + total + pos + n];
+                                let m = &saved[t_off + total + pos..t_off + total + pos + n];
                                 for (((d, a), b), w) in dp.iter_mut().zip(pv).zip(t).zip(m) {
                                     *d += scale * w * (a - b);
                                 }
@@ -913,7 +918,7 @@ impl Tape {
                     let (nx, nh) = (nd(x), nd(h));
                     let (bsz, ni, hd) = (nx.rows, nx.cols, nh.cols);
                     let (g3, bh) = (3 * hd, bsz * hd);
-                    let sv = &vals[node.off + bh..node.off + 5 * bh];
+                    let sv = &saved[node.aux..node.aux + 4 * bh];
                     let (r_s, z_s, n_s, ghn_s) =
                         (&sv[..bh], &sv[bh..2 * bh], &sv[2 * bh..3 * bh], &sv[3 * bh..]);
                     let hv = &vals[nh.range()];
@@ -949,18 +954,10 @@ impl Tape {
                         gemm_nn(&mut lo[nx.range()], gi, &vals[nd(w_ih).range()], bsz, ni, g3);
                     }
                     if nd(w_ih).needs_grad {
-                        gemm_tn(
-                            &mut lo[nd(w_ih).range()],
-                            gi,
-                            &vals[nx.range()],
-                            g3,
-                            ni,
-                            bsz,
-                            tbuf,
-                        );
+                        gemm_tn(&mut lo[nd(w_ih).range()], gi, &vals[nx.range()], g3, ni, bsz);
                     }
                     if nd(w_hh).needs_grad {
-                        gemm_tn(&mut lo[nd(w_hh).range()], gh, hv, g3, hd, bsz, tbuf);
+                        gemm_tn(&mut lo[nd(w_hh).range()], gh, hv, g3, hd, bsz);
                     }
                     if nd(b_ih).needs_grad {
                         add_colsum(&mut lo[nd(b_ih).range()], gi, bsz, g3);
@@ -978,7 +975,7 @@ impl Tape {
                     let (nx, ns) = (nd(x), nd(s));
                     let (bsz, ni, hd) = (nx.rows, nx.cols, node.cols / 2);
                     let (g4, bh) = (4 * hd, bsz * hd);
-                    let sv = &vals[node.off + 2 * bh..node.off + 7 * bh];
+                    let sv = &saved[node.aux..node.aux + 5 * bh];
                     let sp = &vals[ns.range()];
                     tmp.clear();
                     tmp.resize(bsz * g4, 0.0);
@@ -1021,18 +1018,10 @@ impl Tape {
                         gemm_nn(&mut lo[nx.range()], gm, &vals[nd(w_ih).range()], bsz, ni, g4);
                     }
                     if nd(w_ih).needs_grad {
-                        gemm_tn(
-                            &mut lo[nd(w_ih).range()],
-                            gm,
-                            &vals[nx.range()],
-                            g4,
-                            ni,
-                            bsz,
-                            tbuf,
-                        );
+                        gemm_tn(&mut lo[nd(w_ih).range()], gm, &vals[nx.range()], g4, ni, bsz);
                     }
                     if nd(w_hh).needs_grad {
-                        gemm_tn(&mut lo[nd(w_hh).range()], gm, hprev, g4, hd, bsz, tbuf);
+                        gemm_tn(&mut lo[nd(w_hh).range()], gm, hprev, g4, hd, bsz);
                     }
                     if nd(b_ih).needs_grad {
                         add_colsum(&mut lo[nd(b_ih).range()], gm, bsz, g4);
