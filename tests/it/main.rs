@@ -2,3 +2,4 @@
 
 mod aroma_config;
 mod closed_loop;
+mod pi_rnn_train;

@@ -9,14 +9,17 @@
 mod ci;
 mod control;
 mod csvio;
+mod evaluate;
 mod figures;
 mod fsutil;
 mod generate_data;
 mod graph;
+mod predict;
 mod reproduce;
 mod simulate;
 #[cfg(test)]
 mod tidy;
+mod train;
 
 use std::process::ExitCode;
 
@@ -39,6 +42,13 @@ enum Command {
     Simulate(simulate::SimulateArgs),
     /// MPRBS identification data set, its summary and `<out>.meta.json`.
     GenerateData(generate_data::GenerateDataArgs),
+    /// Trains a PI-GRU/PI-LSTM or a standard GRU/LSTM (CONTRACT §3, §5); several seeds in
+    /// parallel.
+    Train(train::TrainArgs),
+    /// Prints the free-run metrics JSON of a trained model on a data split (CONTRACT §6).
+    Evaluate(evaluate::EvaluateArgs),
+    /// Free-run model simulation over an input CSV (CONTRACT §3, §4).
+    Predict(predict::PredictArgs),
     /// The closed-loop day: rule-based or NMPC on the plant (CONTRACT §3, §6).
     Control(control::ControlArgs),
     /// Every experiment of the paper, `docs/results.md` and `docs/figures/` (resumable).
@@ -56,6 +66,9 @@ fn main() -> ExitCode {
         Command::ReproducePaper(args) => reproduce::run(args),
         Command::Simulate(args) => simulate::run(args),
         Command::GenerateData(args) => generate_data::run(args),
+        Command::Train(args) => train::run(args),
+        Command::Evaluate(args) => evaluate::run(args),
+        Command::Predict(args) => predict::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

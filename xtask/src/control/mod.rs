@@ -87,7 +87,8 @@ pub(crate) struct LoadedModel {
 }
 
 /// Loads `DIR/model.json` and `DIR/model.safetensors`. Kinds `gru` and `lstm` load through
-/// `rnn_core::load_standard`; `pi_gru`/`pi_lstm` are the extension point for `pi-rnn`'s loader.
+/// `rnn_core::load_standard`, `pi_gru`/`pi_lstm` through `pi_rnn::Model::load`; both are
+/// wrapped with the file's statistics so that the controller works in physical units.
 pub(crate) fn load_model(dir: &Path) -> anyhow::Result<LoadedModel> {
     let json_path = dir.join("model.json");
     let st_path = dir.join("model.safetensors");
@@ -100,25 +101,33 @@ pub(crate) fn load_model(dir: &Path) -> anyhow::Result<LoadedModel> {
         ModelKind::Gru | ModelKind::Lstm => Box::new(
             rnn_core::load_standard(&text, &bytes).with_context(|| format!("{}", dir.display()))?,
         ),
-        // Extension point: pi-rnn provides the PI-GRU/PI-LSTM loader (model.json `subnets`).
-        ModelKind::PiGru | ModelKind::PiLstm => bail!(
-            "{}: field `kind` = {:?}: PI models are not supported by this build of `control` \
-             yet (needs pi-rnn's model loader)",
-            json_path.display(),
-            file.kind
-        ),
+        // PI models: pi-rnn's loader (sub-networks of model.json `subnets`).
+        ModelKind::PiGru | ModelKind::PiLstm => {
+            let (file, m) =
+                pi_rnn::Model::load(&text, &bytes).with_context(|| format!("{}", dir.display()))?;
+            Box::new(m.into_physical(&file).with_context(|| format!("{}", dir.display()))?)
+        }
     };
     let output_std = file.normalization(&file.outputs)?.std().to_vec();
     let d = model.dims();
     Ok(LoadedModel {
-        description: format!("{:?} ({} states) from {}", file.kind, d.n_x, dir.display())
-            .to_lowercase(),
+        description: format!("{} ({} states) from {}", kind_name(file.kind), d.n_x, dir.display()),
         model,
         inputs: file.inputs,
         outputs: file.outputs,
         output_std,
         tau_s: file.tau_s,
     })
+}
+
+/// The `model.json` spelling of a model kind.
+fn kind_name(kind: ModelKind) -> &'static str {
+    match kind {
+        ModelKind::Gru => "gru",
+        ModelKind::Lstm => "lstm",
+        ModelKind::PiGru => "pi_gru",
+        ModelKind::PiLstm => "pi_lstm",
+    }
 }
 
 /// One plant signal a model output is measured as.
