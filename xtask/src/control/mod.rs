@@ -550,8 +550,14 @@ pub(crate) fn run(args: ControlArgs) -> anyhow::Result<()> {
     let model_desc = model.as_ref().map_or("none".to_string(), |m| m.description.clone());
     let mut summary = summary_json(&run, args.controller, &model_desc, sc.seed, &hash);
     summary["wall_s"] = json!(start.elapsed().as_secs_f64());
-    summary["observer"] = json!(format!("{:?}", sc.observer.kind).to_lowercase());
-    summary["forecast"] = json!(format!("{:?}", sc.forecast.kind).to_lowercase());
+    summary["observer"] = json!(match sc.observer.kind {
+        ObserverKind::OpenLoop => "open_loop",
+        ObserverKind::Ekf => "ekf",
+    });
+    summary["forecast"] = json!(match sc.forecast.kind {
+        ForecastKind::Perfect => "perfect".to_string(),
+        ForecastKind::Multiplicative => format!("multiplicative({})", sc.forecast.relative_std),
+    });
     let text = serde_json::to_string_pretty(&summary)? + "\n";
     write_atomic(
         &args.out.join("trajectory.csv"),
