@@ -1,4 +1,5 @@
 //! The one integration binary of the top-level `tests/` crate.
 
 mod aroma_config;
+mod closed_loop;
 mod pi_rnn_train;

@@ -7,6 +7,7 @@
 #![allow(clippy::print_stdout)]
 
 mod ci;
+mod control;
 mod csvio;
 mod evaluate;
 mod figures;
@@ -48,6 +49,8 @@ enum Command {
     Evaluate(evaluate::EvaluateArgs),
     /// Free-run model simulation over an input CSV (CONTRACT §3, §4).
     Predict(predict::PredictArgs),
+    /// The closed-loop day: rule-based or NMPC on the plant (CONTRACT §3, §6).
+    Control(control::ControlArgs),
     /// Every experiment of the paper, `docs/results.md` and `docs/figures/` (resumable).
     ReproducePaper(reproduce::ReproduceArgs),
     /// Runs the checks of CI, cheapest first: fmt, clippy, tests, docs.
@@ -58,6 +61,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Graph(args) => graph::run(args),
+        Command::Control(args) => control::run(args),
         Command::Simulate(args) => simulate::run(args),
         Command::GenerateData(args) => generate_data::run(args),
         Command::Train(args) => train::run(args),
