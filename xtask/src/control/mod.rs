@@ -517,6 +517,26 @@ pub(crate) fn trajectory_csv(network: &Network, run: &DayRun, tau_s: f64) -> Str
 }
 
 pub(crate) fn run(args: ControlArgs) -> anyhow::Result<()> {
+    control_day(&args.network, &args.scenario, args.controller, args.model.as_deref(), &args.out)
+        .map(|_| ())
+}
+
+/// One closed-loop day: reads the network, scenario and model, runs the day and writes
+/// `out/summary.json` and `out/trajectory.csv`. Returns the summary.
+pub(crate) fn control_day(
+    network_path: &Path,
+    scenario_path: &Path,
+    controller: ControllerKind,
+    model_dir: Option<&Path>,
+    out: &Path,
+) -> anyhow::Result<serde_json::Value> {
+    let args = ControlArgs {
+        network: network_path.to_path_buf(),
+        scenario: scenario_path.to_path_buf(),
+        controller,
+        model: model_dir.map(Path::to_path_buf),
+        out: out.to_path_buf(),
+    };
     let network = crate::csvio::read_network(&args.network)?;
     let sc_text = read_text(&args.scenario)?;
     let sc = Scenario::parse(&args.scenario, &sc_text)?;
@@ -577,5 +597,5 @@ pub(crate) fn run(args: ControlArgs) -> anyhow::Result<()> {
         summary["mean_solve_s"].as_f64().unwrap_or(0.0),
         args.out.display()
     );
-    Ok(())
+    Ok(summary)
 }

@@ -99,6 +99,7 @@ struct Inputs {
 
 const NETWORK_PATH: &str = "configs/aroma.toml";
 const MPRBS_PATH: &str = "configs/data/aroma_mprbs.toml";
+const SCENARIO_PATH: &str = "configs/control/aroma_day.toml";
 /// The committed data set of `cargo xtask generate-data --samples 15690 --seed 1`.
 const COMMITTED_DATA: &str = "datasets/aroma/mprbs.csv";
 
@@ -193,6 +194,11 @@ pub(crate) fn run(args: ReproduceArgs) -> anyhow::Result<()> {
     }
     let grid_figures =
         if args.shard.is_none() { grid_figures(&grid_results, &args.docs)? } else { Vec::new() };
+    let control = if args.shard.is_none() {
+        stage_control(&mut run, &profile, &inputs, &grid_results, &args.docs)?
+    } else {
+        Vec::new()
+    };
 
     let mut config_hashes = BTreeMap::new();
     config_hashes.insert(inputs.network_path.to_string(), hash_hex(inputs.network_text.as_bytes()));
@@ -223,15 +229,14 @@ pub(crate) fn run(args: ReproduceArgs) -> anyhow::Result<()> {
     }
     write_atomic(&out.join("manifest.json"), manifest_json.as_bytes())?;
 
-    let doc = results_md(
-        &profile,
-        &out,
-        &manifest,
-        &network_unit.summary,
-        &data_unit.summary,
-        &grid_results,
-        &grid_figures,
-    );
+    let results = Results {
+        network: &network_unit.summary,
+        data: &data_unit.summary,
+        grid: &grid_results,
+        grid_figures: &grid_figures,
+        control: &control,
+    };
+    let doc = results_md(&profile, &out, &manifest, &results);
     write_atomic(&args.docs.join("results.md"), doc.as_bytes())?;
     eprintln!(
         "reproduce-paper: wrote {} and {} in {:.1} s",
@@ -400,15 +405,18 @@ fn data_figure(ds: &Dataset, days: f64) -> anyhow::Result<String> {
 /// The paper's reduced graph of AROMA (Figure `fig:pbrnntot`(a)).
 const PAPER_REDUCED_EDGES: [[u32; 2]; 7] = [[0, 1], [0, 2], [1, 3], [2, 4], [2, 5], [3, 4], [3, 5]];
 
-fn results_md(
-    profile: &Profile,
-    out: &Path,
-    manifest: &Manifest,
-    network: &serde_json::Value,
-    data: &serde_json::Value,
-    grid: &[GridResult],
-    grid_figures: &[(String, String)],
-) -> String {
+/// Everything the results document shows.
+struct Results<'a> {
+    network: &'a serde_json::Value,
+    data: &'a serde_json::Value,
+    grid: &'a [GridResult],
+    grid_figures: &'a [(String, String)],
+    control: &'a [ControlRun],
+}
+
+fn results_md(profile: &Profile, out: &Path, manifest: &Manifest, r: &Results<'_>) -> String {
+    let (network, data, grid, grid_figures, control) =
+        (r.network, r.data, r.grid, r.grid_figures, r.control);
     let mut s = String::new();
     let _ = writeln!(s, "# Results: the paper's experiments reproduced\n");
     let _ = writeln!(
@@ -462,11 +470,13 @@ fn results_md(
     );
     data_section(&mut s, data);
     grid_section(&mut s, profile, grid, grid_figures);
+    control_section(&mut s, control);
     let _ = writeln!(s, "## Stages not yet reproduced\n");
     let _ = writeln!(
         s,
-        "The control day (stage 4) and the speed figures (stage 5) are added to this command as \
-         their layers land; until then this document shows only what was actually computed.\n"
+        "The speed figures (stage 5: criterion benchmarks of the simulator, the training epoch \
+         and the NMPC solve) are not yet collected by this command; run `cargo bench` in each \
+         crate. This document shows only what was actually computed.\n"
     );
     let _ = writeln!(s, "## Timings\n\n| unit | cached | seconds |\n|---|---|---|");
     for unit in &manifest.units {
@@ -689,4 +699,213 @@ fn grid_figures(grid: &[GridResult], docs: &Path) -> anyhow::Result<Vec<(String,
         out.push((file.to_string(), title.to_string()));
     }
     Ok(out)
+}
+
+/// One controller of the control day and its summary.
+struct ControlRun {
+    label: &'static str,
+    summary: serde_json::Value,
+}
+
+/// Stage 4: the control day (paper `table:MPCcomp`): NMPC with PI-GRU30, NMPC with GRU54 and
+/// the rule-based policy on the plant, with the first seed's models of the grid.
+fn stage_control(
+    run: &mut Run,
+    profile: &Profile,
+    inputs: &Inputs,
+    grid: &[GridResult],
+    docs: &Path,
+) -> anyhow::Result<Vec<ControlRun>> {
+    let scenario_text = read_text(Path::new(SCENARIO_PATH))?;
+    let day_text = read_text(Path::new("configs/control/day.csv"))?;
+    let model_unit = |name: &str| {
+        let m = GRID.iter().position(|g| g.name == name)?;
+        grid.iter().filter(|r| r.model == m).min_by_key(|r| r.seed)
+    };
+    let cases: [(&'static str, Option<&str>); 3] = [
+        ("NMPC (30-state PI-GRU)", Some("pi_gru_30")),
+        ("NMPC (54-state GRU)", Some("gru_54")),
+        ("rule-based (T0s = 75 °C)", None),
+    ];
+    let mut runs = Vec::new();
+    for (label, model) in cases {
+        let unit_dir = match model {
+            Some(name) => match model_unit(name) {
+                Some(u) => Some(u.unit.dir.clone()),
+                None => continue,
+            },
+            None => None,
+        };
+        let mut key = profile.key();
+        key.str("control/1")
+            .str(&inputs.network_text)
+            .str(&scenario_text)
+            .str(&day_text)
+            .str(label);
+        if let Some(dir) = &unit_dir {
+            key.str(&dir.display().to_string());
+        }
+        let stage = format!("control-{}", model.unwrap_or("rule"));
+        let controller = if model.is_some() {
+            crate::control::ControllerKind::Nmpc
+        } else {
+            crate::control::ControllerKind::Rule
+        };
+        let unit = run.unit(&stage, key.finish(), |dir| {
+            crate::control::control_day(
+                Path::new(inputs.network_path),
+                Path::new(SCENARIO_PATH),
+                controller,
+                unit_dir.as_deref(),
+                dir,
+            )
+        })?;
+        runs.push((label, unit));
+    }
+    control_figures(&runs, &inputs.network, docs)?;
+    Ok(runs.into_iter().map(|(label, unit)| ControlRun { label, summary: unit.summary }).collect())
+}
+
+/// Columns of a trajectory CSV by name.
+fn trajectory_columns(text: &str, names: &[String]) -> Vec<Vec<(f64, f64)>> {
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+    let idx: Vec<Option<usize>> =
+        names.iter().map(|n| header.iter().position(|h| h == n)).collect();
+    let mut cols = vec![Vec::new(); names.len()];
+    for (k, line) in lines.enumerate() {
+        let f: Vec<&str> = line.split(',').collect();
+        let t = k as f64 * 300.0 / 3600.0;
+        for (c, i) in idx.iter().enumerate() {
+            if let Some(v) = i.and_then(|i| f.get(i)).and_then(|v| v.parse::<f64>().ok()) {
+                cols[c].push((t, v));
+            }
+        }
+    }
+    cols
+}
+
+fn control_figures(runs: &[(&str, Unit)], net: &Network, docs: &Path) -> anyhow::Result<()> {
+    let day_bound = |lo: bool| -> Vec<(f64, f64)> {
+        (0..=288)
+            .map(|k| {
+                let v = if lo { if (84..=228).contains(&k) { 70.0 } else { 65.0 } } else { 85.0 };
+                (k as f64 / 12.0, v)
+            })
+            .collect()
+    };
+    let mut t0s = Vec::new();
+    for (label, unit) in runs {
+        let text = read_text(&unit.dir.join("trajectory.csv"))?;
+        let col = trajectory_columns(&text, &["T0s".to_string()]).remove(0);
+        t0s.push(Series { name: label.to_string(), points: col, bound: false });
+    }
+    t0s.push(Series {
+        name: "bounds 65 / 85 °C".into(),
+        points: (0..=288).map(|k| (k as f64 / 12.0, 65.0)).collect(),
+        bound: true,
+    });
+    t0s.push(Series { name: String::new(), points: day_bound(false), bound: true });
+    let mut panels = vec![Panel {
+        title: "station supply temperature T0s over the control day".into(),
+        x_label: "hour of the day".into(),
+        y_label: "°C".into(),
+        series: t0s,
+    }];
+    if let Some((label, unit)) = runs.first() {
+        let names: Vec<String> = net.load_ids().iter().map(|id| format!("Ts_{id}")).collect();
+        let text = read_text(&unit.dir.join("trajectory.csv"))?;
+        let mut series: Vec<Series> = trajectory_columns(&text, &names)
+            .into_iter()
+            .zip(&names)
+            .map(|(points, name)| Series { name: name.clone(), points, bound: false })
+            .collect();
+        series.push(Series {
+            name: "lower bound 65 / 70 °C".into(),
+            points: day_bound(true),
+            bound: true,
+        });
+        series.push(Series {
+            name: "upper bound 85 °C".into(),
+            points: day_bound(false),
+            bound: true,
+        });
+        panels.push(Panel {
+            title: format!("load supply temperatures Ts_i, {label}"),
+            x_label: "hour of the day".into(),
+            y_label: "°C".into(),
+            series,
+        });
+    }
+    let svg = timeseries_svg(&panels)?;
+    write_atomic(&docs.join("figures").join("control_day.svg"), svg.as_bytes())
+}
+
+fn control_section(s: &mut String, runs: &[ControlRun]) {
+    if runs.is_empty() {
+        return;
+    }
+    let _ = writeln!(s, "## 4. The control day\n");
+    let _ = writeln!(
+        s,
+        "288 steps of 5 min on the `dhs-sim` AROMA plant (`configs/control/aroma_day.toml`, the \
+         fixed day `configs/control/day.csv`), after a day of rule-based operation; NMPC with \
+         N = 72, N_b = 6, open-loop observer, perfect demand forecast, models of the grid's first \
+         seed. Metrics are computed on the plant. The paper's numbers in brackets come from its \
+         own plant and day, so compare orderings and relative savings, not euros.\n"
+    );
+    let _ = writeln!(
+        s,
+        "| controller | C_p [€] | t_avg [s] | max solve [s] | P_loss [kW] | ground loss [kW] | stored heat change [MWh] | C_p corrected for storage [€] | violation [K·h] |\n|---|---|---|---|---|---|---|---|---|"
+    );
+    let paper = |label: &str| match label {
+        l if l.contains("PI-GRU") => "[881.4 € / 17 s / 10.4 kW]",
+        l if l.contains("GRU") => "[907.2 € / 40 s / 16.0 kW]",
+        _ => "[936.8 € / - / 32.0 kW]",
+    };
+    for r in runs {
+        let f = |k: &str| r.summary[k].as_f64().unwrap_or(f64::NAN);
+        let _ = writeln!(
+            s,
+            "| {} {} | {:.2} | {:.3} | {:.3} | {:.1} | {:.1} | {:+.3} | {:.2} | {:.3} |",
+            r.label,
+            paper(r.label),
+            f("cost_eur"),
+            f("mean_solve_s"),
+            f("max_solve_s"),
+            f("mean_loss_kw"),
+            f("mean_ground_loss_kw"),
+            f("stored_heat_change_mwh"),
+            f("cost_corrected_eur"),
+            f("violation_kh"),
+        );
+    }
+    let rule = runs.iter().find(|r| r.label.starts_with("rule"));
+    if let Some(rule) = rule {
+        let base = rule.summary["cost_eur"].as_f64().unwrap_or(f64::NAN);
+        let base_c = rule.summary["cost_corrected_eur"].as_f64().unwrap_or(base);
+        let lines: Vec<String> = runs
+            .iter()
+            .filter(|r| !r.label.starts_with("rule"))
+            .map(|r| {
+                let c = r.summary["cost_eur"].as_f64().unwrap_or(f64::NAN);
+                let cc = r.summary["cost_corrected_eur"].as_f64().unwrap_or(c);
+                format!(
+                    "{}: {:+.2} % ({:+.2} % after correcting for the heat drawn from storage; the \
+                     perfect-model bound on this kind of day is about -1.5 %)",
+                    r.label,
+                    100.0 * (c / base - 1.0),
+                    100.0 * (cc / base_c - 1.0)
+                )
+            })
+            .collect();
+        let _ = writeln!(
+            s,
+            "\nCost against the rule-based policy: {}. The paper reports -5.9 % (PI-GRU30) and \
+             -3.2 % (GRU54) on its plant; part of such a saving is heat drawn from the network's \
+             storage by the end of the day, which the corrected column removes.\n",
+            lines.join("; ")
+        );
+    }
+    let _ = writeln!(s, "![control day](figures/control_day.svg)\n");
 }
