@@ -53,6 +53,8 @@ enum Command {
     Control(control::ControlArgs),
     /// Every experiment of the paper, `docs/results.md` and `docs/figures/` (resumable).
     ReproducePaper(reproduce::ReproduceArgs),
+    /// Combines the results directories of `reproduce-paper --shard i/n` runs.
+    Merge(reproduce::merge::MergeArgs),
     /// Runs the checks of CI, cheapest first: fmt, clippy, tests, docs.
     Ci(ci::CiArgs),
 }
@@ -68,6 +70,7 @@ fn main() -> ExitCode {
         Command::Evaluate(args) => evaluate::run(args),
         Command::Predict(args) => predict::run(args),
         Command::ReproducePaper(args) => reproduce::run(args),
+        Command::Merge(args) => reproduce::merge::run(args),
         Command::Ci(args) => ci::run(args),
     };
     match result {

@@ -11,6 +11,7 @@
 
 mod grid;
 mod manifest;
+pub(crate) mod merge;
 mod store;
 
 use std::collections::BTreeMap;
