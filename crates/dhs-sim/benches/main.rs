@@ -1,6 +1,7 @@
 //! Criterion benchmarks of the simulator: the AROMA MPRBS run (per-sample cost; the full
 //! 15690-sample data set is timed by `cargo xtask generate-data`) and the scaling with the
-//! network size on generated meshed networks (100 and 1000 loads).
+//! network size on generated meshed networks (100 and 1000 loads), both from this crate's
+//! hydraulically sized generator and from the dhs-graph generator.
 //!
 //! Run with `cargo bench -p dhs-sim --bench main -- --warm-up-time 1 --measurement-time 3`.
 
@@ -10,8 +11,8 @@ use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_m
 use dhs_graph::Network;
 use dhs_sim::{SimConfig, Simulator, workload};
 
-/// Samples per AROMA measurement: one day.
-const AROMA_SAMPLES: [usize; 1] = [288];
+/// Samples per AROMA measurement: one day, and the whole 15690-sample data set.
+const AROMA_SAMPLES: [usize; 2] = [288, 15690];
 /// Loads of the generated networks.
 const NETWORK_LOADS: [usize; 2] = [100, 1000];
 /// Samples per generated-network measurement.
@@ -56,5 +57,22 @@ fn generated(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, aroma, generated);
+/// The same scaling on networks of the dhs-graph generator (`scale_network`: 30 % loads, one
+/// extra loop per 20 nodes, one bidirectional pipe per 50 nodes), sized for 100 and 1000
+/// loads.
+fn graph_generator(c: &mut Criterion) {
+    let mut group = c.benchmark_group("graph_generator_network");
+    group.sample_size(10);
+    for n_loads in NETWORK_LOADS {
+        let net = dhs_graph::generate::scale_network(n_loads * 10 / 3);
+        describe(&format!("scale_network-{n_loads}-loads"), &net);
+        group.throughput(Throughput::Elements(GENERATED_SAMPLES as u64));
+        group.bench_with_input(BenchmarkId::from_parameter(n_loads), &n_loads, |b, _| {
+            b.iter(|| black_box(workload::simulate_samples(&net, GENERATED_SAMPLES)));
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, aroma, generated, graph_generator);
 criterion_main!(benches);

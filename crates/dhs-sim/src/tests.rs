@@ -511,6 +511,9 @@ fn generated_meshed_network_balances() {
 fn bench_bodies_run() {
     assert!(workload::simulate_samples(&aroma(), 2).is_finite());
     assert!(workload::simulate_samples(&workload::generated_network(100, 1), 2).is_finite());
+    // The dhs-graph generator's networks (the `graph_generator_network` bench group).
+    let scale = dhs_graph::generate::scale_network(334);
+    assert!(workload::simulate_samples(&scale, 2).is_finite());
 }
 
 /// simulate_table on the inputs of a generated data set reproduces its outputs (same
