@@ -77,3 +77,29 @@ pub use wiring::{
 
 #[cfg(test)]
 mod tests;
+
+/// The training-epoch benchmark of the anchor on the AROMA PI-GRU with the given sub-network
+/// sizes (loads 1-5, then return) and `n` synthetic samples: a plain function so that a unit
+/// test runs the benchmark body at its smallest size.
+pub fn aroma_epoch_bench(
+    aroma_toml: &str,
+    sizes: &[usize],
+    n: usize,
+) -> Result<rnn_core::bench_support::EpochBench<Model>, PiRnnError> {
+    let net = dhs_graph::Network::from_toml_str(aroma_toml)
+        .map_err(|e| error::config_err("network", e.to_string()))?;
+    let reduced = dhs_graph::reduce(&net);
+    let cfg = ModelConfig {
+        kind: ModelKind::PiGru,
+        hidden: Some(Hidden::List(sizes.to_vec())),
+        hidden_rule: None,
+        layers: None,
+        total_power_input: true,
+    };
+    let mut file = model_file(&net, &reduced, &cfg, 300.0, 0)?;
+    // Synthetic data is already normalised: identity statistics for every signal.
+    let names = signal_names(&file);
+    let identity = rnn_core::Normalization::new(vec![0.0; names.len()], vec![1.0; names.len()])?;
+    file.set_signals(&names, &identity)?;
+    Ok(rnn_core::bench_support::EpochBench::with_model(n, Model::new(&file, 0)?))
+}

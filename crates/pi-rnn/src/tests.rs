@@ -573,3 +573,13 @@ fn golden_pytorch_forward() {
         assert!(worst < 1e-9, "{name}: max |rust - torch| = {worst}");
     }
 }
+
+/// The epoch benchmark's body (`benches/main.rs`) at its smallest size: 1000 synthetic
+/// samples, two windows; one epoch runs and gives a finite loss.
+#[test]
+fn epoch_bench_body_runs_at_smallest_size() {
+    let aroma = include_str!("../../../configs/aroma.toml");
+    let mut bench = crate::aroma_epoch_bench(aroma, &[3, 3, 3, 4, 8, 9], 1000).unwrap();
+    assert_eq!(bench.steps_per_epoch(), 600);
+    assert!(bench.run_epoch().is_finite());
+}

@@ -12,10 +12,12 @@ use crate::train::{Optimizer, SeqData, TrainConfig, TrainableModel, Trainer};
 /// One training epoch of exactly the work of `shared/anchors/torch_gru_epoch.py`:
 /// synthetic data of `n` samples × 6 inputs → 17 outputs, training split `0.7 n`,
 /// `⌊0.7 n / 300⌋` random windows of 300 steps (36 for n = 15690), washout 36,
-/// mini-batches of 16, Adam (lr 0.003), a 6-layer standard GRU of width `hidden`.
+/// mini-batches of 16, Adam (lr 0.003), a 6-layer standard GRU of width `hidden`
+/// ([`EpochBench::new`]) or any model with 6 inputs and 17 outputs
+/// ([`EpochBench::with_model`], e.g. the AROMA PI-GRU of `pi-rnn`).
 #[derive(Debug)]
-pub struct EpochBench {
-    model: StackedRnn,
+pub struct EpochBench<M = StackedRnn> {
+    model: M,
     trainer: Trainer,
     optimizer: Optimizer,
     u: Vec<f64>,
@@ -29,12 +31,23 @@ pub struct EpochBench {
 impl EpochBench {
     /// Set-up for `n` samples (paper: 15690) and GRU width `hidden` (9: 54 states; 5: 30).
     pub fn new(n: usize, hidden: usize) -> EpochBench {
+        let model =
+            StackedRnn::new(CellKind::Gru, StackedDims { n_u: 6, hidden, layers: 6, n_y: 17 }, 0)
+                .expect("valid dims");
+        EpochBench::with_model(n, model)
+    }
+}
+
+impl<M: TrainableModel> EpochBench<M> {
+    /// Set-up for `n` samples with a given model of 6 inputs and 17 outputs.
+    ///
+    /// Panics if the model does not have 6 inputs and 17 outputs (a benchmark set-up error).
+    pub fn with_model(n: usize, model: M) -> EpochBench<M> {
         let (n_u, n_y) = (6, 17);
+        assert_eq!((model.n_inputs(), model.n_outputs()), (n_u, n_y), "EpochBench needs 6 -> 17");
         let mut rng = ChaCha8Rng::seed_from_u64(0);
         let u = (0..n * n_u).map(|_| rng.random_range(-1.7..1.7)).collect();
         let y = (0..n * n_y).map(|_| rng.random_range(-1.7..1.7)).collect();
-        let model = StackedRnn::new(CellKind::Gru, StackedDims { n_u, hidden, layers: 6, n_y }, 0)
-            .expect("valid dims");
         let cfg = TrainConfig::default();
         let optimizer = Optimizer::new(cfg.optimizer, model.params().n_values());
         let n_train = (0.7 * n as f64) as usize;
