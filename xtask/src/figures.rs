@@ -256,11 +256,15 @@ pub(crate) fn timeseries_svg(panels: &[Panel]) -> anyhow::Result<String> {
                     color_idx += 1;
                     c.stroke_width(2)
                 };
-                chart
+                let drawn = chart
                     .draw_series(LineSeries::new(series.points.iter().copied(), style))
-                    .map_err(plot_err)?
-                    .label(series.name.as_str())
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], style));
+                    .map_err(plot_err)?;
+                // Unnamed series (a second bound line) stay out of the legend.
+                if !series.name.is_empty() {
+                    drawn
+                        .label(series.name.as_str())
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], style));
+                }
             }
             chart
                 .configure_series_labels()
