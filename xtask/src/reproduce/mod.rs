@@ -142,6 +142,8 @@ impl Run {
 
 pub(crate) fn run(args: ReproduceArgs) -> anyhow::Result<()> {
     let started = Instant::now();
+    // Before any stage writes into docs/: the state of the sources this run used.
+    let (git_revision, git_dirty) = git_state();
     let profile = Profile::new(args.quick);
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("results").join(profile.name));
     std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
@@ -204,7 +206,6 @@ pub(crate) fn run(args: ReproduceArgs) -> anyhow::Result<()> {
     let mut config_hashes = BTreeMap::new();
     config_hashes.insert(inputs.network_path.to_string(), hash_hex(inputs.network_text.as_bytes()));
     config_hashes.insert(inputs.mprbs_path.to_string(), hash_hex(inputs.mprbs_text.as_bytes()));
-    let (git_revision, git_dirty) = git_state();
     let manifest = Manifest {
         format: "dhs-reproduce/1",
         profile: profile.name.to_string(),
