@@ -236,25 +236,19 @@ impl Workspace {
 
     /// Simulates the model from x_0 with the block values `v`, writing x_1..x_N (zero defects).
     pub(crate) fn simulate_states<M: SequenceModel + ?Sized>(&mut self, model: &M) {
-        let (nx, ny) = (self.dims.n_x, self.dims.n_y);
         for k in 0..self.cfg.horizon_steps {
-            let t0s = self.v[self.blocking.block_of(k)];
-            self.write_input(k, t0s);
-            let (head, tail) = self.xs.split_at_mut((k + 1) * nx);
-            model.step(
-                &head[k * nx..],
-                &self.u,
-                &mut tail[..nx],
-                &mut self.ys[k * ny..(k + 1) * ny],
-                &mut self.scratch,
-            );
+            self.step_node(model, k);
         }
     }
 
     /// x_N <- f(x_{N−1}, u_{N−1}) (the warm start's extension of the shifted states).
     pub(crate) fn extend_last_state<M: SequenceModel + ?Sized>(&mut self, model: &M) {
+        self.step_node(model, self.cfg.horizon_steps - 1);
+    }
+
+    /// x_{k+1} <- f(x_k, u_k) and y_k <- g(x_k, u_k) with the block value of step k.
+    fn step_node<M: SequenceModel + ?Sized>(&mut self, model: &M, k: usize) {
         let (nx, ny) = (self.dims.n_x, self.dims.n_y);
-        let k = self.cfg.horizon_steps - 1;
         let t0s = self.v[self.blocking.block_of(k)];
         self.write_input(k, t0s);
         let (head, tail) = self.xs.split_at_mut((k + 1) * nx);
