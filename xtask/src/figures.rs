@@ -278,3 +278,80 @@ pub(crate) fn timeseries_svg(panels: &[Panel]) -> anyhow::Result<String> {
     }
     Ok(svg)
 }
+
+/// One bar of [`bars_svg`]: a value with an interval (e.g. a mean and its confidence interval).
+pub(crate) struct Bar {
+    pub(crate) name: String,
+    pub(crate) value: f64,
+    pub(crate) lower: f64,
+    pub(crate) upper: f64,
+}
+
+/// Horizontal bars on a logarithmic value axis (times spanning nanoseconds to seconds), one
+/// row per bar with its name, the interval drawn as a whisker. Values must be positive.
+pub(crate) fn bars_svg(title: &str, x_label: &str, bars: &[Bar]) -> anyhow::Result<String> {
+    if let Some(b) = bars.iter().find(|b| !(b.lower > 0.0 && b.value > 0.0 && b.upper > 0.0)) {
+        return Err(anyhow!("bar `{}`: values must be positive for a log axis", b.name));
+    }
+    let n = bars.len().max(1);
+    let lo = bars.iter().map(|b| b.lower.min(b.value)).fold(f64::MAX, f64::min);
+    let hi = bars.iter().map(|b| b.upper.max(b.value)).fold(f64::MIN, f64::max);
+    let (lo, hi) = if bars.is_empty() { (1e-9, 1.0) } else { (lo / 3.0, hi * 3.0) };
+    let names: Vec<String> = bars.iter().map(|b| b.name.clone()).collect();
+    let longest = names.iter().map(|s| s.chars().count()).max().unwrap_or(4) as u32;
+    let (w, h) = (1000u32, 80 + 28 * n as u32);
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_err)?;
+        let label_fmt = |y: &f64| {
+            let i = y.round();
+            if (y - i).abs() < 1e-6 && i >= 0.0 {
+                names.get(i as usize).cloned().unwrap_or_default()
+            } else {
+                String::new()
+            }
+        };
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 16))
+            .margin(8)
+            .x_label_area_size(32)
+            .y_label_area_size((7 * longest + 16).min(w / 2))
+            .build_cartesian_2d((lo..hi).log_scale(), -0.5..(n as f64 - 0.5))
+            .map_err(plot_err)?;
+        chart
+            .configure_mesh()
+            .x_desc(x_label)
+            .y_labels(n)
+            .y_label_formatter(&label_fmt)
+            .light_line_style(WHITE.mix(0.0))
+            .draw()
+            .map_err(plot_err)?;
+        for (i, b) in bars.iter().enumerate() {
+            let y = i as f64;
+            let color = PALETTE[i % PALETTE.len()];
+            chart
+                .draw_series(std::iter::once(Rectangle::new(
+                    [(lo, y - 0.35), (b.value, y + 0.35)],
+                    color.mix(0.7).filled(),
+                )))
+                .map_err(plot_err)?;
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    vec![(b.lower, y), (b.upper, y)],
+                    BLACK.stroke_width(2),
+                )))
+                .map_err(plot_err)?;
+            for x in [b.lower, b.upper] {
+                chart
+                    .draw_series(std::iter::once(PathElement::new(
+                        vec![(x, y - 0.15), (x, y + 0.15)],
+                        BLACK.stroke_width(2),
+                    )))
+                    .map_err(plot_err)?;
+            }
+        }
+        root.present().map_err(plot_err)?;
+    }
+    Ok(svg)
+}

@@ -56,6 +56,18 @@ pub(crate) struct TrainFile {
     pub(crate) train: TrainConfig,
 }
 
+impl TrainFile {
+    /// The network path as written (relative to the config file).
+    pub(crate) fn network_path(&self) -> &Path {
+        &self.network
+    }
+
+    /// `split.samples`: the first rows the split uses (all rows if `None`).
+    pub(crate) fn split_samples(&self) -> Option<usize> {
+        self.split.samples
+    }
+}
+
 /// Reads a numeric CSV into a [`Table`]; errors name the file, row and column.
 pub(crate) fn read_table(path: &Path) -> anyhow::Result<Table> {
     let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;

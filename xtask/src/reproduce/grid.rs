@@ -1,89 +1,91 @@
 //! Stage 3 of `reproduce-paper`: the identification grid (paper `sec:results`, tables
 //! `table:fit54neuroni`, `table:fit90neuroni`, `table:piccolodataset`).
 //!
-//! Every (training config, seed) pair is one unit of the artefact store, keyed by the config
-//! text, the data set's key, the seed and the profile's epoch budget. Units run in parallel
+//! The grid's entries come from the study (`configs/reproduce/aroma.toml`). Every (entry,
+//! seed) pair is one unit of the artefact store, keyed by the entry name, its config text, the
+//! network text, the data set's key, the seed and the profile's epoch budget. Units run in parallel
 //! with rayon (one single-threaded trainer per unit, the faster choice on 2 cores, see
 //! `rnn-core`). `--shard i/n` keeps the units whose position in the grid is `i` modulo `n`.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
+use anyhow::{Context, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use serde_json::json;
 
 use super::store::{KeyHasher, Unit, run_unit};
-use crate::train::{prepare, read_config, train_one};
+use super::study::{DataShare, GridEntry, Study};
+use crate::train::{TrainFile, prepare, read_config, train_one};
 
-/// One model of the grid: a config of `configs/train/` and what the paper reports for it.
-pub(crate) struct GridModel {
-    /// Config file stem, e.g. `pi_gru_54`.
+/// What the paper reports for one model of its grid (tables fit54neuroni, fit90neuroni,
+/// piccolodataset), keyed by the grid entry name of `configs/reproduce/aroma.toml`.
+pub(crate) struct PaperModel {
+    /// Grid entry name, e.g. `pi_gru_54`.
     pub(crate) name: &'static str,
-    /// Row label as in the paper's tables.
-    pub(crate) label: &'static str,
     /// The paper's FIT, R² min, R² max (mean, std), %.
-    pub(crate) paper: [(f64, f64); 3],
+    pub(crate) values: [(f64, f64); 3],
     /// State sizes as the paper writes them.
     pub(crate) sizes: &'static str,
 }
 
-/// The paper's identification experiments (tables fit54neuroni, fit90neuroni, piccolodataset).
-pub(crate) const GRID: [GridModel; 8] = [
-    GridModel {
+/// The paper's identification results.
+pub(crate) const PAPER: [PaperModel; 8] = [
+    PaperModel {
         name: "gru_54",
-        label: "GRU 54 (full data)",
-        paper: [(51.0, 2.5), (30.3, 5.2), (96.5, 0.9)],
+        values: [(51.0, 2.5), (30.3, 5.2), (96.5, 0.9)],
         sizes: "[9,9,9,9,9,9]",
     },
-    GridModel {
+    PaperModel {
         name: "pi_gru_54",
-        label: "PI-GRU 54 (full data)",
-        paper: [(83.4, 0.1), (87.9, 0.3), (99.3, 0.1)],
+        values: [(83.4, 0.1), (87.9, 0.3), (99.3, 0.1)],
         sizes: "[6,6,6,8,12,16]",
     },
-    GridModel {
+    PaperModel {
         name: "gru_90",
-        label: "GRU 90 (full data)",
-        paper: [(60.4, 6.1), (42.2, 13.9), (97.5, 0.5)],
+        values: [(60.4, 6.1), (42.2, 13.9), (97.5, 0.5)],
         sizes: "[15,15,15,15,15,15]",
     },
-    GridModel {
+    PaperModel {
         name: "pi_gru_90",
-        label: "PI-GRU 90 (full data)",
-        paper: [(83.7, 0.1), (87.1, 0.5), (99.4, 0.1)],
+        values: [(83.7, 0.1), (87.1, 0.5), (99.4, 0.1)],
         sizes: "[9,9,9,16,20,27]",
     },
-    GridModel {
+    PaperModel {
         name: "gru_30",
-        label: "GRU 30 (full data)",
-        paper: [(43.1, 0.9), (11.8, 3.2), (92.2, 1.3)],
+        values: [(43.1, 0.9), (11.8, 3.2), (92.2, 1.3)],
         sizes: "[5,5,5,5,5,5]",
     },
-    GridModel {
+    PaperModel {
         name: "pi_gru_30",
-        label: "PI-GRU 30 (full data)",
-        paper: [(82.3, 0.2), (85.9, 1.6), (98.7, 0.2)],
+        values: [(82.3, 0.2), (85.9, 1.6), (98.7, 0.2)],
         sizes: "[3,3,3,4,8,9]",
     },
-    GridModel {
+    PaperModel {
         name: "gru_54_half",
-        label: "GRU 54 (half data)",
-        paper: [(47.2, 1.4), (10.7, 2.4), (95.4, 1.3)],
+        values: [(47.2, 1.4), (10.7, 2.4), (95.4, 1.3)],
         sizes: "[9,9,9,9,9,9]",
     },
-    GridModel {
+    PaperModel {
         name: "pi_gru_54_half",
-        label: "PI-GRU 54 (half data)",
-        paper: [(82.3, 0.4), (85.3, 1.9), (99.2, 0.1)],
+        values: [(82.3, 0.4), (85.3, 1.9), (99.2, 0.1)],
         sizes: "[6,6,6,8,12,16]",
     },
 ];
 
-/// A deterministic share of the grid: units whose index is `index` modulo `count`.
+/// The paper's values for grid entry `name`, if it has any.
+pub(crate) fn paper_model(name: &str) -> Option<&'static PaperModel> {
+    PAPER.iter().find(|p| p.name == name)
+}
+
+/// A deterministic share of the grid: units whose index is `index` modulo `count`
+/// (`--shard index/count`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub(crate) struct Shard {
-    pub(crate) index: usize,
-    pub(crate) count: usize,
+pub struct Shard {
+    /// This share, `0 <= index < count`.
+    pub index: usize,
+    /// Number of shares.
+    pub count: usize,
 }
 
 impl std::str::FromStr for Shard {
@@ -101,6 +103,7 @@ impl std::str::FromStr for Shard {
 }
 
 /// The training budget of a profile.
+#[derive(Debug, Clone)]
 pub(crate) struct GridBudget {
     pub(crate) seeds: Vec<u64>,
     pub(crate) epochs: usize,
@@ -114,16 +117,75 @@ pub(crate) struct GridResult {
     pub(crate) unit: Unit,
 }
 
+/// The key of one grid unit: the entry name, its config text, the network text, the data
+/// set's key, the seed and the epoch budget. Pinned by a test: the cached units of earlier
+/// runs stay valid as long as these inputs do not change.
+pub(crate) fn grid_key(
+    name: &str,
+    config_text: &str,
+    network_text: &str,
+    data_key: u64,
+    seed: u64,
+    budget: &GridBudget,
+) -> u64 {
+    KeyHasher::new("grid/1")
+        .str(name)
+        .str(config_text)
+        .str(network_text)
+        .str(&format!("{data_key:016x}"))
+        .str(&seed.to_string())
+        .str(&budget.epochs.to_string())
+        .str(&format!("{:?}", budget.patience))
+        .finish()
+}
+
+/// Checks a grid entry's train config against the study: it trains on the study's network
+/// (same text, which the unit key covers) and on the data share the study states.
+fn check_entry(entry: &GridEntry, study: &Study, data_rows: usize) -> anyhow::Result<TrainFile> {
+    let ctx = || format!("grid entry `{}` ({})", entry.name, entry.config.display());
+    let cfg = read_config(&entry.config).with_context(ctx)?;
+    let net_path = entry.config.parent().unwrap_or(Path::new(".")).join(cfg.network_path());
+    let net_text = crate::fsutil::read_text(&net_path).with_context(ctx)?;
+    if net_text != study.network_text {
+        bail!(
+            "{}: its network {} is not the study's {}",
+            ctx(),
+            net_path.display(),
+            study.network_path.display()
+        );
+    }
+    let samples = cfg.split_samples();
+    let ok = match entry.data {
+        DataShare::Full => samples.is_none_or(|n| n == data_rows),
+        DataShare::Half => samples == Some(data_rows / 2),
+    };
+    if !ok {
+        bail!(
+            "{}: `data = \"{}\"` needs `split.samples` = {}, the config has {:?}",
+            ctx(),
+            if entry.data == DataShare::Full { "full" } else { "half" },
+            if entry.data == DataShare::Full { data_rows } else { data_rows / 2 },
+            samples
+        );
+    }
+    Ok(cfg)
+}
+
 /// Trains every unit of the grid (or of the shard) that is not yet done.
 pub(crate) fn run_grid(
     out: &Path,
     force: bool,
+    study: &Study,
     data_key: u64,
     data_csv: &Path,
-    budget: &GridBudget,
+    data_rows: usize,
     shard: Option<Shard>,
 ) -> anyhow::Result<Vec<GridResult>> {
-    let jobs: Vec<(usize, u64)> = (0..GRID.len())
+    let budget = &study.profile.grid;
+    for entry in &study.grid {
+        check_entry(entry, study, data_rows)?;
+    }
+    let jobs: Vec<(usize, u64)> = (0..study.grid.len())
         .flat_map(|m| budget.seeds.iter().map(move |&s| (m, s)))
         .enumerate()
         .filter(|(idx, _)| shard.is_none_or(|sh| idx % sh.count == sh.index))
@@ -140,32 +202,29 @@ pub(crate) fn run_grid(
     let results: Vec<anyhow::Result<GridResult>> = jobs
         .par_iter()
         .map(|&(m, seed)| {
-            let model = &GRID[m];
-            let config_path = PathBuf::from(format!("configs/train/{}.toml", model.name));
-            let config_text = crate::fsutil::read_text(&config_path)?;
-            let network_text = crate::fsutil::read_text(Path::new(super::NETWORK_PATH))?;
-            let key = KeyHasher::new("grid/1")
-                .str(model.name)
-                .str(&config_text)
-                .str(&network_text)
-                .str(&format!("{data_key:016x}"))
-                .str(&seed.to_string())
-                .str(&budget.epochs.to_string())
-                .str(&format!("{:?}", budget.patience))
-                .finish();
+            let entry = &study.grid[m];
+            let config_path = &entry.config;
+            let key = grid_key(
+                &entry.name,
+                &entry.config_text,
+                &study.network_text,
+                data_key,
+                seed,
+                budget,
+            );
             let unit =
-                run_unit(out, &format!("grid-{}-seed{seed}", model.name), key, force, |dir| {
-                    let mut cfg = read_config(&config_path)?;
+                run_unit(out, &format!("grid-{}-seed{seed}", entry.name), key, force, |dir| {
+                    let mut cfg = read_config(config_path)?;
                     cfg.train.epochs = budget.epochs;
                     cfg.train.patience = budget.patience;
                     cfg.train.validate()?;
-                    let prep = prepare(&config_path, &cfg, data_csv, seed)?;
+                    let prep = prepare(config_path, &cfg, data_csv, seed)?;
                     let on_epoch = |_seed: u64, r: &rnn_core::EpochRecord| {
                         bar.inc(1);
                         if r.epoch.is_multiple_of(10) {
                             bar.set_message(format!(
                                 "{} seed {seed}: val FIT {:.1} %",
-                                model.name, r.val_fit
+                                entry.name, r.val_fit
                             ));
                         }
                     };
@@ -179,7 +238,7 @@ pub(crate) fn run_grid(
                         rnn_core::SequenceModel::dims(&pi_rnn::Model::new(&prep.file, 0)?).n_x;
                     let (n_u, n_y) = (prep.file.inputs.len(), prep.file.outputs.len());
                     Ok(json!({
-                        "model": model.name,
+                        "model": entry.name,
                         "config": config_path.display().to_string(),
                         "seed": seed,
                         "fit": res.test.fit_mean,

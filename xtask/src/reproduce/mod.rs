@@ -1,18 +1,23 @@
-//! `cargo xtask reproduce-paper [--quick] [--out DIR] [--force]`: the paper's experiments from
-//! one command, with `docs/results.md` and `docs/figures/*.svg`.
+//! `cargo xtask reproduce-paper [--quick] [--study FILE] [--out DIR] [--force]`: the paper's
+//! experiments from one command, with `docs/results.md` and `docs/figures/*.svg`.
 //!
-//! The run is a sequence of stages (paper order): 1. the AROMA network and its reduced graph,
-//! 2. the identification data sets, and the stages of the layers still to land
-//! (identification grid, control day, speed). Each stage is a unit of the artefact store
-//! ([`store`]): keyed by a hash of its inputs (config texts, profile, upstream keys), built in
-//! a temporary directory and moved into place when complete. A re-run skips done units,
-//! `--force` redoes them, an interrupt loses at most the running unit. The manifest
-//! (`OUT/manifest.json`) records git revision, host, config hashes, seeds and timings.
+//! What runs is a study (`configs/reproduce/aroma.toml` by default, [`study`]): the network,
+//! the MPRBS experiment, the identification grid, the control scenario and the budgets of the
+//! quick and full profiles. The run is a sequence of stages (paper order): 1. the network and
+//! its reduced graph, 2. the identification data sets, 3. the identification grid ([`grid`]),
+//! 4. the control day, 5. speed (the criterion benchmarks found on disk and the run's own
+//! timings, [`speed`]). Each stage is a unit of the artefact store ([`store`]): keyed by a hash
+//! of its inputs (config texts, profile, upstream keys), built in a temporary directory and
+//! moved into place when complete. A re-run skips done units, `--force` redoes them, an
+//! interrupt loses at most the running unit. The manifest (`OUT/manifest.json`) records git
+//! revision, host, config hashes, seeds and timings.
 
 mod grid;
 mod manifest;
 pub(crate) mod merge;
+mod speed;
 mod store;
+mod study;
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -23,86 +28,66 @@ use anyhow::Context;
 use dhs_graph::{Network, OrientedGraph, ReducedGraph};
 use serde_json::json;
 
+use crate::control::Scenario;
 use crate::figures::{Panel, Series, timeseries_svg};
 use crate::fsutil::{read_text, write_atomic};
 use crate::generate_data::{meta_json, read_mprbs_config};
 use dhs_sim::{Dataset, MprbsConfig, generate_mprbs};
-use grid::{GRID, GridBudget, GridResult, run_grid};
+pub use grid::Shard;
+use grid::{GridResult, paper_model, run_grid};
 use manifest::{Host, Manifest, UnitRecord, git_state};
-use store::{KeyHasher, Unit, hash_hex, run_unit};
+use store::{Unit, hash_hex, run_unit};
+use study::{Profile, Study};
 
 /// Options of `cargo xtask reproduce-paper`.
-#[derive(clap::Args)]
-pub(crate) struct ReproduceArgs {
+#[derive(clap::Args, Debug, Clone)]
+pub struct ReproduceArgs {
     /// Reduced budgets (same stages), minutes on 2 cores.
     #[arg(long)]
-    quick: bool,
+    pub quick: bool,
+    /// The study to run (network, data, grid, control day, budgets).
+    #[arg(long, default_value = study::DEFAULT_STUDY)]
+    pub study: PathBuf,
     /// Where results go (default `results/<profile>`).
     #[arg(long)]
-    out: Option<PathBuf>,
+    pub out: Option<PathBuf>,
     /// Where `results.md` and `figures/` go (default `docs`).
     #[arg(long, default_value = "docs")]
-    docs: PathBuf,
+    pub docs: PathBuf,
+    /// Criterion's output directory read by the speed stage (default: `$CARGO_TARGET_DIR/criterion`,
+    /// else `target/criterion`).
+    #[arg(long)]
+    pub criterion: Option<PathBuf>,
     /// Redo every stage even when its artefacts are up to date.
     #[arg(long)]
-    force: bool,
+    pub force: bool,
     /// Train only the share `i/n` of the identification grid (for a job array), then stop;
     /// `cargo xtask merge` combines the shards' results.
     #[arg(long)]
-    shard: Option<grid::Shard>,
+    pub shard: Option<Shard>,
 }
 
-/// The budgets of one profile.
-struct Profile {
-    name: &'static str,
-    /// Samples of the full identification data set (the paper: 15690).
-    data_samples: usize,
-    /// Seed of the MPRBS data set.
-    data_seed: u64,
-    /// Seeds, epochs and patience of every training of the grid.
-    grid: GridBudget,
-}
-
-impl Profile {
-    fn new(quick: bool) -> Profile {
-        // Simulating the data costs seconds, so both profiles use the paper's data set.
-        let grid = if quick {
-            GridBudget { seeds: vec![1], epochs: 150, patience: None }
-        } else {
-            // The paper trains up to 1500 epochs; its PI-GRUs peak by epoch ~400 and overfit
-            // after, so 1000 epochs with a patience of 200 keep the grid under an hour.
-            GridBudget { seeds: vec![1, 2, 3, 4, 5], epochs: 1000, patience: Some(200) }
-        };
-        Profile {
-            name: if quick { "quick" } else { "full" },
-            data_samples: 15690,
-            data_seed: 1,
-            grid,
+impl ReproduceArgs {
+    /// The defaults of the command line: the quick or full profile of the default study,
+    /// results in `results/<profile>`, documents in `docs`.
+    pub fn new(quick: bool) -> ReproduceArgs {
+        ReproduceArgs {
+            quick,
+            study: PathBuf::from(study::DEFAULT_STUDY),
+            out: None,
+            docs: PathBuf::from("docs"),
+            criterion: None,
+            force: false,
+            shard: None,
         }
-    }
-
-    fn key(&self) -> KeyHasher {
-        let mut h = KeyHasher::new("reproduce-paper/1");
-        h.str(self.name);
-        h
     }
 }
 
 /// The inputs every stage reads, loaded once.
 struct Inputs {
-    network_path: &'static str,
-    network_text: String,
     network: Network,
-    mprbs_path: &'static str,
-    mprbs_text: String,
     mprbs: MprbsConfig,
 }
-
-const NETWORK_PATH: &str = "configs/aroma.toml";
-const MPRBS_PATH: &str = "configs/data/aroma_mprbs.toml";
-const SCENARIO_PATH: &str = "configs/control/aroma_day.toml";
-/// The committed data set of `cargo xtask generate-data --samples 15690 --seed 1`.
-const COMMITTED_DATA: &str = "datasets/aroma/mprbs.csv";
 
 /// What one run collects for the manifest and the results document.
 struct Run {
@@ -140,43 +125,51 @@ impl Run {
     }
 }
 
-pub(crate) fn run(args: ReproduceArgs) -> anyhow::Result<()> {
+/// Runs `cargo xtask reproduce-paper` with these options: every stage of the study, the
+/// manifest and the results document (or, with a shard, that share of the grid only).
+pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
     let started = Instant::now();
     // Before any stage writes into docs/: the state of the sources this run used.
     let (git_revision, git_dirty) = git_state();
-    let profile = Profile::new(args.quick);
+    let study = Study::read(&args.study, args.quick)?;
+    let profile = &study.profile;
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("results").join(profile.name));
     std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
-    eprintln!("reproduce-paper: profile {}, results in {}", profile.name, out.display());
+    eprintln!(
+        "reproduce-paper: study {} ({}), profile {}, results in {}{}",
+        study.name,
+        study.path.display(),
+        profile.name,
+        out.display(),
+        profile
+            .expected_minutes
+            .map_or(String::new(), |m| format!(", expected about {m:.0} min on 2 cores"))
+    );
 
-    let network_text = read_text(Path::new(NETWORK_PATH))?;
-    let network = Network::from_toml_str(&network_text).with_context(|| NETWORK_PATH)?;
-    let mprbs_text = read_text(Path::new(MPRBS_PATH))?;
-    let mprbs = read_mprbs_config(Path::new(MPRBS_PATH))?;
-    let inputs = Inputs {
-        network_path: NETWORK_PATH,
-        network_text,
-        network,
-        mprbs_path: MPRBS_PATH,
-        mprbs_text,
-        mprbs,
-    };
+    let network = Network::from_toml_str(&study.network_text)
+        .with_context(|| study.network_path.display().to_string())?;
+    let mprbs = read_mprbs_config(&study.mprbs_path)?;
+    let inputs = Inputs { network, mprbs };
     let mut run = Run { out: out.clone(), force: args.force, units: Vec::new() };
 
-    let network_unit = stage_network(&mut run, &profile, &inputs, &args.docs)?;
-    let (data_unit, data_key) = stage_data(&mut run, &profile, &inputs, &args.docs)?;
+    let network_unit = stage_network(&mut run, &study, &inputs, &args.docs)?;
+    let (data_unit, data_key) = stage_data(&mut run, &study, &inputs, &args.docs)?;
+    let data_rows = data_unit.summary["samples"]
+        .as_u64()
+        .context("data stage summary has no `samples`")? as usize;
     let grid_results = run_grid(
         &out,
         args.force,
+        &study,
         data_key,
         &data_unit.dir.join("mprbs.csv"),
-        &profile.grid,
+        data_rows,
         args.shard,
     )?;
     for r in &grid_results {
         eprintln!(
             "[grid] {} seed {}: {} in {:.1} s, test FIT {:.2} %",
-            GRID[r.model].name,
+            study.grid[r.model].name,
             r.seed,
             if r.unit.cached { "up to date" } else { "done" },
             r.unit.seconds,
@@ -195,17 +188,44 @@ pub(crate) fn run(args: ReproduceArgs) -> anyhow::Result<()> {
             seconds: r.unit.seconds,
         });
     }
-    let grid_figures =
-        if args.shard.is_none() { grid_figures(&grid_results, &args.docs)? } else { Vec::new() };
-    let control = if args.shard.is_none() {
-        stage_control(&mut run, &profile, &inputs, &grid_results, &args.docs)?
+    let grid_figures = if args.shard.is_none() {
+        grid_figures(&study, &grid_results, &args.docs)?
     } else {
         Vec::new()
     };
+    let control = if args.shard.is_none() {
+        stage_control(&mut run, &study, &inputs, &grid_results, &args.docs)?
+    } else {
+        Vec::new()
+    };
+    let speed = if args.shard.is_none() {
+        let criterion = args.criterion.clone().unwrap_or_else(speed::default_criterion_dir);
+        let measured = speed::measured(&study, &data_unit, &grid_results, &control)?;
+        let report = speed::stage_speed(&criterion, measured, &args.docs, &study.slug())?;
+        write_atomic(
+            &out.join("speed.json"),
+            (serde_json::to_string_pretty(&report.to_json())? + "\n").as_bytes(),
+        )?;
+        Some(report)
+    } else {
+        None
+    };
 
     let mut config_hashes = BTreeMap::new();
-    config_hashes.insert(inputs.network_path.to_string(), hash_hex(inputs.network_text.as_bytes()));
-    config_hashes.insert(inputs.mprbs_path.to_string(), hash_hex(inputs.mprbs_text.as_bytes()));
+    let mut hash_file = |path: &Path, text: &str| {
+        config_hashes.insert(path.display().to_string(), hash_hex(text.as_bytes()));
+    };
+    hash_file(&study.path, &read_text(&study.path)?);
+    hash_file(&study.network_path, &study.network_text);
+    hash_file(&study.mprbs_path, &study.mprbs_text);
+    for e in &study.grid {
+        hash_file(&e.config, &e.config_text);
+    }
+    if args.shard.is_none() {
+        let (sc_text, _, day_path, day_text) = read_scenario(&study)?;
+        hash_file(&study.scenario_path, &sc_text);
+        hash_file(&day_path, &day_text);
+    }
     let manifest = Manifest {
         format: "dhs-reproduce/1",
         profile: profile.name.to_string(),
@@ -237,8 +257,9 @@ pub(crate) fn run(args: ReproduceArgs) -> anyhow::Result<()> {
         grid: &grid_results,
         grid_figures: &grid_figures,
         control: &control,
+        speed: speed.as_ref(),
     };
-    let doc = results_md(&profile, &out, &manifest, &results);
+    let doc = results_md(&study, &out, &manifest, &results);
     write_atomic(&args.docs.join("results.md"), doc.as_bytes())?;
     eprintln!(
         "reproduce-paper: wrote {} and {} in {:.1} s",
@@ -252,11 +273,11 @@ pub(crate) fn run(args: ReproduceArgs) -> anyhow::Result<()> {
 /// Stage 1: the network, its oriented and reduced graphs as text, JSON, DOT and SVG.
 fn stage_network(
     run: &mut Run,
-    profile: &Profile,
+    study: &Study,
     inputs: &Inputs,
     docs: &Path,
 ) -> anyhow::Result<Unit> {
-    let key = profile.key().str("network/1").str(&inputs.network_text).finish();
+    let key = network_key(&study.profile, &study.network_text);
     let net = &inputs.network;
     let unit = run.unit("network", key, |dir| {
         let oriented = OrientedGraph::new(net);
@@ -276,7 +297,7 @@ fn stage_network(
         let distances: BTreeMap<String, Option<f64>> =
             reduced.distances_m().map(|(id, d)| (id.to_string(), d)).collect();
         Ok(json!({
-            "network": inputs.network_path,
+            "network": study.network_path.display().to_string(),
             "nodes": net.nodes().len(),
             "loads": net.load_ids().len(),
             "pipes": net.pipes().len(),
@@ -288,26 +309,40 @@ fn stage_network(
         }))
     })?;
     let svg = read_text(&unit.dir.join("graphs.svg"))?;
-    write_atomic(&docs.join("figures").join("aroma_graphs.svg"), svg.as_bytes())?;
+    write_atomic(
+        &docs.join("figures").join(format!("{}_graphs.svg", study.slug())),
+        svg.as_bytes(),
+    )?;
     Ok(unit)
+}
+
+/// The key of the network stage.
+fn network_key(profile: &Profile, network_text: &str) -> u64 {
+    profile.key().str("network/1").str(network_text).finish()
+}
+
+/// The key of the data stage (pinned by a test, like [`grid::grid_key`]).
+fn data_key(profile: &Profile, network_text: &str, mprbs_text: &str) -> u64 {
+    profile
+        .key()
+        .str("data/2")
+        .str(network_text)
+        .str(mprbs_text)
+        .str(&profile.data_samples.to_string())
+        .str(&profile.data_seed.to_string())
+        .finish()
 }
 
 /// Stage 2: the MPRBS identification data set (paper `sec:results`, data collection), its
 /// first half, their metadata and a figure of the inputs and outputs.
 fn stage_data(
     run: &mut Run,
-    profile: &Profile,
+    study: &Study,
     inputs: &Inputs,
     docs: &Path,
 ) -> anyhow::Result<(Unit, u64)> {
-    let key = profile
-        .key()
-        .str("data/2")
-        .str(&inputs.network_text)
-        .str(&inputs.mprbs_text)
-        .str(&profile.data_samples.to_string())
-        .str(&profile.data_seed.to_string())
-        .finish();
+    let profile = &study.profile;
+    let key = data_key(profile, &study.network_text, &study.mprbs_text);
     let net = &inputs.network;
     let unit = run.unit("data", key, |dir| {
         let ds = generate_mprbs(net, &inputs.mprbs, profile.data_samples, profile.data_seed)?;
@@ -319,8 +354,8 @@ fn stage_data(
         let meta = meta_json(
             net,
             &ds,
-            inputs.network_path,
-            inputs.mprbs_path,
+            &study.network_path.display().to_string(),
+            &study.mprbs_path.display().to_string(),
             &inputs.mprbs,
             profile.data_seed,
         );
@@ -330,7 +365,7 @@ fn stage_data(
         )?;
         write_atomic(&dir.join("mprbs.svg"), data_figure(&ds, 7.0)?.as_bytes())?;
         // The committed data set must be this one (same network, config, samples, seed).
-        let committed = std::fs::read_to_string(COMMITTED_DATA).ok();
+        let committed = study.committed_data.as_ref().and_then(|p| std::fs::read_to_string(p).ok());
         let matches_committed = committed.as_deref().map(|c| c == csv);
         Ok(json!({
             "samples": ds.n_rows(),
@@ -347,7 +382,10 @@ fn stage_data(
         }))
     })?;
     let svg = read_text(&unit.dir.join("mprbs.svg"))?;
-    write_atomic(&docs.join("figures").join("aroma_mprbs.svg"), svg.as_bytes())?;
+    write_atomic(
+        &docs.join("figures").join(format!("{}_mprbs.svg", study.slug())),
+        svg.as_bytes(),
+    )?;
     Ok((unit, key))
 }
 
@@ -414,18 +452,27 @@ struct Results<'a> {
     grid: &'a [GridResult],
     grid_figures: &'a [(String, String)],
     control: &'a [ControlRun],
+    speed: Option<&'a speed::SpeedReport>,
 }
 
-fn results_md(profile: &Profile, out: &Path, manifest: &Manifest, r: &Results<'_>) -> String {
+fn results_md(study: &Study, out: &Path, manifest: &Manifest, r: &Results<'_>) -> String {
     let (network, data, grid, grid_figures, control) =
         (r.network, r.data, r.grid, r.grid_figures, r.control);
+    let profile = &study.profile;
     let mut s = String::new();
     let _ = writeln!(s, "# Results: the paper's experiments reproduced\n");
+    let study_flag = if study.path == Path::new(study::DEFAULT_STUDY) {
+        String::new()
+    } else {
+        format!(" --study {}", study.path.display())
+    };
     let _ = writeln!(
         s,
-        "Generated by `cargo xtask reproduce-paper{}` (profile `{}`, git {}{}); never edit by \
-         hand. Machine: {} ({} CPUs). Artefacts and the manifest: `{}/`.\n",
+        "Generated by `cargo xtask reproduce-paper{}{}` (study {}, profile `{}`, git {}{}); \
+         never edit by hand. Machine: {} ({} CPUs). Artefacts and the manifest: `{}/`.\n",
         if profile.name == "quick" { " --quick" } else { "" },
+        study_flag,
+        study.name,
         profile.name,
         &manifest.git_revision[..manifest.git_revision.len().min(12)],
         if manifest.git_dirty { ", dirty work tree" } else { "" },
@@ -433,53 +480,56 @@ fn results_md(profile: &Profile, out: &Path, manifest: &Manifest, r: &Results<'_
         manifest.host.cpus,
         out.display()
     );
-    let _ = writeln!(s, "## 1. The AROMA network and its reduced graph\n");
+    let _ = writeln!(s, "## 1. The {} network and its reduced graph\n", study.name);
     let ours: Vec<[u32; 2]> =
         serde_json::from_value(network["reduced_edges"].clone()).unwrap_or_default();
     let fmt_edges =
         |e: &[[u32; 2]]| e.iter().map(|[i, j]| format!("({i},{j})")).collect::<Vec<_>>().join(" ");
-    let _ = writeln!(s, "| | paper | ours |\n|---|---|---|");
+    let delayed = if network["delayed_edges"].as_array().is_some_and(|a| a.is_empty()) {
+        "none".to_string()
+    } else {
+        network["delayed_edges"].to_string()
+    };
+    let length = 2.0 * network["supply_length_m"].as_f64().unwrap_or(f64::NAN);
+    if study.paper {
+        let _ = writeln!(s, "| | paper | ours |\n|---|---|---|");
+        let _ = writeln!(s, "| total pipe length (supply + return) | 7262.4 m | {length:.1} m |");
+        let _ = writeln!(s, "| loads | 5 | {} |", network["loads"]);
+        let _ = writeln!(
+            s,
+            "| reduced edges | {} | {} |",
+            fmt_edges(&PAPER_REDUCED_EDGES),
+            fmt_edges(&ours)
+        );
+        let _ = writeln!(s, "| delayed edges | none | {delayed} |\n");
+        let _ = writeln!(
+            s,
+            "{}\n",
+            if ours == PAPER_REDUCED_EDGES {
+                "The reduced graph is the paper's (Figure `fig:pbrnntot`(a))."
+            } else {
+                "The reduced graph differs from the paper's: check the network file."
+            }
+        );
+    } else {
+        let _ = writeln!(s, "| | ours |\n|---|---|");
+        let _ = writeln!(s, "| total pipe length (supply + return) | {length:.1} m |");
+        let _ = writeln!(s, "| loads | {} |", network["loads"]);
+        let _ = writeln!(s, "| reduced edges | {} |", fmt_edges(&ours));
+        let _ = writeln!(s, "| delayed edges | {delayed} |\n");
+    }
     let _ = writeln!(
         s,
-        "| total pipe length (supply + return) | 7262.4 m | {:.1} m |",
-        2.0 * network["supply_length_m"].as_f64().unwrap_or(f64::NAN)
+        "Network: `{}`.\n\n![network and reduced graph](figures/{}_graphs.svg)\n",
+        study.network_path.display(),
+        study.slug()
     );
-    let _ = writeln!(s, "| loads | 5 | {} |", network["loads"]);
-    let _ = writeln!(
-        s,
-        "| reduced edges | {} | {} |",
-        fmt_edges(&PAPER_REDUCED_EDGES),
-        fmt_edges(&ours)
-    );
-    let _ = writeln!(
-        s,
-        "| delayed edges | none | {} |\n",
-        if network["delayed_edges"].as_array().is_some_and(|a| a.is_empty()) {
-            "none".to_string()
-        } else {
-            network["delayed_edges"].to_string()
-        }
-    );
-    let same = ours == PAPER_REDUCED_EDGES;
-    let _ = writeln!(
-        s,
-        "{}\n\n![network and reduced graph](figures/aroma_graphs.svg)\n",
-        if same {
-            "The reduced graph is the paper's (Figure `fig:pbrnntot`(a))."
-        } else {
-            "The reduced graph differs from the paper's: check `configs/aroma.toml`."
-        }
-    );
-    data_section(&mut s, data);
-    grid_section(&mut s, profile, grid, grid_figures);
-    control_section(&mut s, control);
-    let _ = writeln!(s, "## Stages not yet reproduced\n");
-    let _ = writeln!(
-        s,
-        "The speed figures (stage 5: criterion benchmarks of the simulator, the training epoch \
-         and the NMPC solve) are not yet collected by this command; run `cargo bench` in each \
-         crate. This document shows only what was actually computed.\n"
-    );
+    data_section(&mut s, study, data);
+    grid_section(&mut s, study, grid, grid_figures);
+    control_section(&mut s, study, control);
+    if let Some(speed) = r.speed {
+        speed.section(&mut s, study);
+    }
     let _ = writeln!(s, "## Timings\n\n| unit | cached | seconds |\n|---|---|---|");
     for unit in &manifest.units {
         let _ = writeln!(s, "| {} | {} | {:.2} |", unit.unit, unit.cached, unit.seconds);
@@ -487,41 +537,47 @@ fn results_md(profile: &Profile, out: &Path, manifest: &Manifest, r: &Results<'_
     s
 }
 
-fn data_section(s: &mut String, data: &serde_json::Value) {
+fn data_section(s: &mut String, study: &Study, data: &serde_json::Value) {
     let _ = writeln!(s, "## 2. The identification data sets\n");
+    let committed = study.committed_data.as_ref().map(|p| p.display().to_string());
     let _ = writeln!(
         s,
-        "MPRBS on T0s and on every load demand, simulated by `dhs-sim` on `configs/aroma.toml` \
-         with `configs/data/aroma_mprbs.toml` (seed {}): {} samples of {} s (paper: 15690 of \
-         5 min), and the first half ({} samples, paper: 7845). The paper's data came from a \
-         Modelica simulator; ours from our own finite-volume plant, so values differ while the \
-         experiment is the same.{}\n",
+        "MPRBS on T0s and on every load demand, simulated by `dhs-sim` on `{}` with `{}` \
+         (seed {}): {} samples of {} s{}, and the first half ({} samples{}).{}{}\n",
+        study.network_path.display(),
+        study.mprbs_path.display(),
         data["seed"],
         data["samples"],
         data["tau_s"],
+        if study.paper { " (paper: 15690 of 5 min)" } else { "" },
         data["half_samples"],
-        match data["matches_committed"].as_bool() {
-            Some(true) => " It is byte-identical to the committed `datasets/aroma/mprbs.csv`.",
-            Some(false) =>
-                " It differs from the committed `datasets/aroma/mprbs.csv`: regenerate it.",
-            None => "",
+        if study.paper { ", paper: 7845" } else { "" },
+        if study.paper {
+            " The paper's data came from a Modelica simulator; ours from our own finite-volume \
+             plant, so values differ while the experiment is the same."
+        } else {
+            ""
+        },
+        match (data["matches_committed"].as_bool(), committed) {
+            (Some(true), Some(c)) => format!(" It is byte-identical to the committed `{c}`."),
+            (Some(false), Some(c)) =>
+                format!(" It differs from the committed `{c}`: regenerate it."),
+            _ => String::new(),
         }
     );
     let _ = writeln!(s, "| column | mean | std | min | max |\n|---|---|---|---|---|");
     let order = data["column_order"].as_array().into_iter().flatten().filter_map(|n| n.as_str());
     for name in order.filter(|&n| n != "time_s") {
-        {
-            let c = &data["columns"][name];
-            let f = |k: &str| c[k].as_f64().unwrap_or(f64::NAN);
-            let _ = writeln!(
-                s,
-                "| {name} | {:.3} | {:.3} | {:.3} | {:.3} |",
-                f("mean"),
-                f("std"),
-                f("min"),
-                f("max")
-            );
-        }
+        let c = &data["columns"][name];
+        let f = |k: &str| c[k].as_f64().unwrap_or(f64::NAN);
+        let _ = writeln!(
+            s,
+            "| {name} | {:.3} | {:.3} | {:.3} | {:.3} |",
+            f("mean"),
+            f("std"),
+            f("min"),
+            f("max")
+        );
     }
     let _ = writeln!(s, "\n| pipe | bidirectional | reversed fraction |\n|---|---|---|");
     for pipe in data["pipes"].as_array().into_iter().flatten() {
@@ -539,8 +595,9 @@ fn data_section(s: &mut String, data: &serde_json::Value) {
     let _ = writeln!(
         s,
         "\nUnmet heat (valve saturation): {:.3} % of the demand.\n\n\
-         ![MPRBS inputs and outputs, first week](figures/aroma_mprbs.svg)\n",
-        100.0 * unmet / demand
+         ![MPRBS inputs and outputs, first week](figures/{}_mprbs.svg)\n",
+        100.0 * unmet / demand,
+        study.slug()
     );
 }
 
@@ -554,43 +611,92 @@ fn grid_stat(grid: &[GridResult], m: usize, field: &str) -> Option<(f64, f64)> {
     (!v.is_empty()).then(|| crate::train::mean_std(&v))
 }
 
-fn grid_section(
-    s: &mut String,
-    profile: &Profile,
-    grid: &[GridResult],
-    figures: &[(String, String)],
-) {
-    let b = &profile.grid;
+/// The first seed's unit of grid model `m`.
+fn first_seed(grid: &[GridResult], m: usize) -> Option<&GridResult> {
+    grid.iter().filter(|r| r.model == m).min_by_key(|r| r.seed)
+}
+
+/// State sizes of a trained model, from its `model.json`: one per sub-network (PI models, in
+/// evaluation order) or one per layer (standard models).
+fn model_sizes(dir: &Path) -> Option<String> {
+    let text = std::fs::read_to_string(dir.join("model.json")).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    let sizes: Vec<u64> = match v["subnets"].as_array() {
+        Some(subnets) if !subnets.is_empty() => {
+            subnets.iter().map(|n| n["hidden"].as_u64()).collect::<Option<_>>()?
+        }
+        _ => vec![v["hidden"].as_u64()?; v["layers"].as_u64()? as usize],
+    };
+    let list: Vec<String> = sizes.iter().map(u64::to_string).collect();
+    Some(format!("[{}]", list.join(",")))
+}
+
+/// The trainer settings shared by every entry of the grid, as a phrase (or a pointer to the
+/// configs when they differ).
+fn trainer_phrase(study: &Study) -> String {
+    let phrases: Vec<String> = study
+        .grid
+        .iter()
+        .map(|e| match crate::train::read_config(&e.config) {
+            Ok(cfg) => {
+                let t = &cfg.train;
+                format!(
+                    "TBPTT windows of {}, washout {}, batches of {}, {:?}",
+                    t.window_len, t.washout, t.batch_size, t.optimizer
+                )
+            }
+            Err(_) => String::new(),
+        })
+        .collect();
+    if phrases.iter().all(|p| !p.is_empty() && *p == phrases[0]) {
+        phrases[0].clone()
+    } else {
+        "settings differ between entries, see the configs".to_string()
+    }
+}
+
+fn grid_section(s: &mut String, study: &Study, grid: &[GridResult], figures: &[(String, String)]) {
+    let b = &study.profile.grid;
     let _ = writeln!(s, "## 3. Identification: PI-GRU against the standard GRU\n");
     let _ = writeln!(
         s,
-        "Each model is trained with `configs/train/<name>.toml` (Adam, lr 0.003, TBPTT windows \
-         of 300, washout 36, batches of 16, contiguous 70/15/15 split) for at most {} epochs{} \
-         (the paper: 1500), on {} seed(s) {:?}; the best validation epoch is kept and \
-         evaluated in free run on the test split. Values: mean ± std over seeds, %; paper values \
-         in brackets.\n",
+        "Each model is trained with its config ({}; contiguous train/validation/test split) for \
+         at most {} epochs{}{}, on {} seed(s) {:?}; the best validation epoch is kept and \
+         evaluated in free run on the test split. Values: mean ± std over seeds, %{}.\n",
+        trainer_phrase(study),
         b.epochs,
         b.patience
             .map_or(String::new(), |p| format!(" (early stop after {p} epochs without progress)")),
+        if study.paper { " (the paper: 1500)" } else { "" },
         b.seeds.len(),
-        b.seeds
+        b.seeds,
+        if study.paper { "; paper values in brackets" } else { "" },
     );
     let _ = writeln!(
         s,
-        "| model | n_x^[i] | n_v | FIT | R² min | R² max | best epoch | time to best [s] |\n|---|---|---|---|---|---|---|---|"
+        "| model | config | sub-network states | n_v | FIT | R² min | R² max | best epoch | time to best [s] |\n|---|---|---|---|---|---|---|---|---|"
     );
-    for (m, model) in GRID.iter().enumerate() {
-        let pm = |k: usize| format!("[{:.1} ± {:.1}]", model.paper[k].0, model.paper[k].1);
+    for (m, entry) in study.grid.iter().enumerate() {
+        let paper = if study.paper { paper_model(&entry.name) } else { None };
+        let pm = |k: usize| {
+            paper.map_or(String::new(), |p| {
+                format!(" [{:.1} ± {:.1}]", p.values[k].0, p.values[k].1)
+            })
+        };
         let ours = |f: &str| {
             grid_stat(grid, m, f)
                 .map_or("not run".to_string(), |(a, sd)| format!("{a:.1} ± {sd:.1}"))
         };
-        let n_v = grid.iter().find(|r| r.model == m).and_then(|r| r.unit.summary["n_v"].as_u64());
+        let first = first_seed(grid, m);
+        let n_v = first.and_then(|r| r.unit.summary["n_v"].as_u64());
+        let sizes = first.and_then(|r| model_sizes(&r.unit.dir));
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} {} | {} {} | {} {} | {} | {} |",
-            model.label,
-            model.sizes,
+            "| {} | `{}` | {}{} | {} | {}{} | {}{} | {}{} | {} | {} |",
+            entry.label,
+            entry.config.display(),
+            sizes.unwrap_or_else(|| "-".to_string()),
+            paper.map_or(String::new(), |p| format!(" [{}]", p.sizes)),
             n_v.map_or("-".to_string(), |n| n.to_string()),
             ours("fit"),
             pm(0),
@@ -602,48 +708,49 @@ fn grid_section(
             ours("time_to_best_s"),
         );
     }
-    let fit = |name: &str| {
-        GRID.iter()
-            .position(|g| g.name == name)
-            .and_then(|m| grid_stat(grid, m, "fit"))
-            .map(|x| x.0)
-    };
-    let mut verdicts = Vec::new();
-    for (pi, std) in [
-        ("pi_gru_30", "gru_30"),
-        ("pi_gru_54", "gru_54"),
-        ("pi_gru_90", "gru_90"),
-        ("pi_gru_54_half", "gru_54_half"),
-    ] {
-        if let (Some(a), Some(b)) = (fit(pi), fit(std)) {
-            verdicts.push(format!("{pi} {a:.1} % vs {std} {b:.1} % ({:+.1} points)", a - b));
-        }
+    let fit = |name: &str| study.entry(name).and_then(|m| grid_stat(grid, m, "fit")).map(|x| x.0);
+    let verdicts: Vec<String> = study
+        .compare
+        .iter()
+        .filter_map(|[pi, std]| {
+            let (a, b) = (fit(pi)?, fit(std)?);
+            Some(format!("{pi} {a:.1} % vs {std} {b:.1} % ({:+.1} points)", a - b))
+        })
+        .collect();
+    if !verdicts.is_empty() {
+        let _ = writeln!(
+            s,
+            "\nPI-GRU against GRU of the same size (test FIT): {}.{}{}\n",
+            verdicts.join("; "),
+            if study.paper {
+                " The paper finds the PI-GRU 20-40 points higher at every size and on half the \
+                 data."
+            } else {
+                ""
+            },
+            if study.profile.name == "quick" {
+                " The quick profile trains far fewer epochs than the full one, so every FIT here \
+                 is below its converged value; run the full profile for the paper's budgets."
+            } else {
+                ""
+            }
+        );
     }
-    let _ = writeln!(
-        s,
-        "\nPI-GRU against GRU of the same size (test FIT): {}. The paper finds the PI-GRU 20-40 \
-         points higher at every size and on half the data.{}\n",
-        verdicts.join("; "),
-        if profile.name == "quick" {
-            " The quick profile trains far fewer epochs than the paper, so every FIT here is \
-             below its converged value; run the full profile for the paper's budgets."
-        } else {
-            ""
-        }
-    );
     for (file, caption) in figures {
         let _ = writeln!(s, "![{caption}](figures/{file})\n");
     }
 }
 
-/// Validation FIT against epoch for the first seed of each model (paper figures
-/// `fig:fit54neuroni` and `fig:sensitivityneur`).
-fn grid_figures(grid: &[GridResult], docs: &Path) -> anyhow::Result<Vec<(String, String)>> {
+/// Validation FIT against epoch for the first seed of each model of every figure of the study
+/// (the paper's figures `fig:fit54neuroni` and `fig:sensitivityneur`).
+fn grid_figures(
+    study: &Study,
+    grid: &[GridResult],
+    docs: &Path,
+) -> anyhow::Result<Vec<(String, String)>> {
     let curve = |name: &str| -> anyhow::Result<Option<Series>> {
-        let Some(m) = GRID.iter().position(|g| g.name == name) else { return Ok(None) };
-        let Some(r) = grid.iter().filter(|r| r.model == m).min_by_key(|r| r.seed) else {
-            return Ok(None);
-        };
+        let Some(m) = study.entry(name) else { return Ok(None) };
+        let Some(r) = first_seed(grid, m) else { return Ok(None) };
         let text = read_text(&r.unit.dir.join("history.csv"))?;
         let points = text
             .lines()
@@ -654,122 +761,137 @@ fn grid_figures(grid: &[GridResult], docs: &Path) -> anyhow::Result<Vec<(String,
             })
             .collect();
         Ok(Some(Series {
-            name: format!("{} (seed {})", GRID[m].label, r.seed),
+            name: format!("{} (seed {})", study.grid[m].label, r.seed),
             points,
             bound: false,
         }))
     };
-    let specs: [(&str, &str, &[&str]); 4] = [
-        (
-            "fit_54.svg",
-            "validation FIT against epoch: GRU 54 and PI-GRU 54, full data",
-            &["gru_54", "pi_gru_54"],
-        ),
-        (
-            "fit_gru_sizes.svg",
-            "validation FIT against epoch: standard GRU at 30, 54, 90 states",
-            &["gru_30", "gru_54", "gru_90"],
-        ),
-        (
-            "fit_pigru_sizes.svg",
-            "validation FIT against epoch: PI-GRU at 30, 54, 90 states",
-            &["pi_gru_30", "pi_gru_54", "pi_gru_90"],
-        ),
-        (
-            "fit_54_half.svg",
-            "validation FIT against epoch: GRU 54 and PI-GRU 54, half data",
-            &["gru_54_half", "pi_gru_54_half"],
-        ),
-    ];
     let mut out = Vec::new();
-    for (file, title, names) in specs {
+    for spec in &study.figures {
         let mut series = Vec::new();
-        for name in names {
+        for name in &spec.entries {
             series.extend(curve(name)?);
         }
         if series.is_empty() {
             continue;
         }
         let panel = Panel {
-            title: title.to_string(),
+            title: spec.title.clone(),
             x_label: "epoch".to_string(),
             y_label: "validation FIT [%]".to_string(),
             series,
         };
         let svg = timeseries_svg(&[panel])?;
-        write_atomic(&docs.join("figures").join(file), svg.as_bytes())?;
-        out.push((file.to_string(), title.to_string()));
+        write_atomic(&docs.join("figures").join(&spec.file), svg.as_bytes())?;
+        out.push((spec.file.clone(), spec.title.clone()));
     }
     Ok(out)
 }
 
 /// One controller of the control day and its summary.
 struct ControlRun {
-    label: &'static str,
+    label: String,
+    /// Grid entry of the NMPC's model; `None` for the rule-based policy.
+    model: Option<String>,
     summary: serde_json::Value,
 }
 
-/// Stage 4: the control day (paper `table:MPCcomp`): NMPC with PI-GRU30, NMPC with GRU54 and
-/// the rule-based policy on the plant, with the first seed's models of the grid.
+/// The study's scenario: its text, parsed form, day file path and day text.
+fn read_scenario(study: &Study) -> anyhow::Result<(String, Scenario, PathBuf, String)> {
+    let text = read_text(&study.scenario_path)?;
+    let sc = Scenario::parse(&study.scenario_path, &text)?;
+    let day_path =
+        study::normalise(&study.scenario_path.parent().unwrap_or(Path::new(".")).join(&sc.day));
+    let day_text = read_text(&day_path).context("scenario field `day`")?;
+    Ok((text, sc, day_path, day_text))
+}
+
+/// The scenario text with `steps` replaced and `day` made absolute, for a profile with its
+/// own day length (the copy lives in the unit's directory, away from the day file).
+fn scenario_with_steps(
+    text: &str,
+    path: &Path,
+    day_path: &Path,
+    steps: usize,
+) -> anyhow::Result<String> {
+    let mut table: toml::Table =
+        toml::from_str(text).with_context(|| format!("{}", path.display()))?;
+    let day = std::fs::canonicalize(day_path)
+        .with_context(|| format!("{}: cannot resolve", day_path.display()))?;
+    table.insert("day".into(), toml::Value::String(day.display().to_string()));
+    table.insert("steps".into(), toml::Value::Integer(i64::try_from(steps)?));
+    Ok(toml::to_string(&table)?)
+}
+
+/// Stage 4: the control day (paper `table:MPCcomp`): the study's control cases (for AROMA:
+/// NMPC with PI-GRU30, NMPC with GRU54 and the rule-based policy) on the plant, with the first
+/// seed's models of the grid.
 fn stage_control(
     run: &mut Run,
-    profile: &Profile,
+    study: &Study,
     inputs: &Inputs,
     grid: &[GridResult],
     docs: &Path,
 ) -> anyhow::Result<Vec<ControlRun>> {
-    let scenario_text = read_text(Path::new(SCENARIO_PATH))?;
-    let day_text = read_text(Path::new("configs/control/day.csv"))?;
-    let model_unit = |name: &str| {
-        let m = GRID.iter().position(|g| g.name == name)?;
-        grid.iter().filter(|r| r.model == m).min_by_key(|r| r.seed)
-    };
-    let cases: [(&'static str, Option<&str>); 3] = [
-        ("NMPC (30-state PI-GRU)", Some("pi_gru_30")),
-        ("NMPC (54-state GRU)", Some("gru_54")),
-        ("rule-based (T0s = 75 °C)", None),
-    ];
+    let (scenario_text, sc, day_path, day_text) = read_scenario(study)?;
+    let steps = study.profile.control_steps;
     let mut runs = Vec::new();
-    for (label, model) in cases {
-        let unit_dir = match model {
-            Some(name) => match model_unit(name) {
+    for case in &study.control {
+        let unit_dir = match &case.model {
+            Some(name) => match study.entry(name).and_then(|m| first_seed(grid, m)) {
                 Some(u) => Some(u.unit.dir.clone()),
                 None => continue,
             },
             None => None,
         };
-        let mut key = profile.key();
+        let mut key = study.profile.key();
         key.str("control/1")
-            .str(&inputs.network_text)
+            .str(&study.network_text)
             .str(&scenario_text)
             .str(&day_text)
-            .str(label);
+            .str(&case.label);
         if let Some(dir) = &unit_dir {
             key.str(&dir.display().to_string());
         }
-        let stage = format!("control-{}", model.unwrap_or("rule"));
-        let controller = if model.is_some() {
+        if let Some(n) = steps {
+            key.str(&format!("steps {n}"));
+        }
+        let stage = format!("control-{}", case.model.as_deref().unwrap_or("rule"));
+        let controller = if case.model.is_some() {
             crate::control::ControllerKind::Nmpc
         } else {
             crate::control::ControllerKind::Rule
         };
         let unit = run.unit(&stage, key.finish(), |dir| {
+            let scenario = match steps {
+                Some(n) => {
+                    let text =
+                        scenario_with_steps(&scenario_text, &study.scenario_path, &day_path, n)?;
+                    let path = dir.join("scenario.toml");
+                    write_atomic(&path, text.as_bytes())?;
+                    path
+                }
+                None => study.scenario_path.clone(),
+            };
             crate::control::control_day(
-                Path::new(inputs.network_path),
-                Path::new(SCENARIO_PATH),
+                &study.network_path,
+                &scenario,
                 controller,
                 unit_dir.as_deref(),
                 dir,
             )
         })?;
-        runs.push((label, unit));
+        runs.push((case.label.clone(), case.model.clone(), unit));
     }
-    control_figures(&runs, &inputs.network, docs)?;
-    Ok(runs.into_iter().map(|(label, unit)| ControlRun { label, summary: unit.summary }).collect())
+    control_figures(&runs, &inputs.network, &sc, docs)?;
+    Ok(runs
+        .into_iter()
+        .map(|(label, model, unit)| ControlRun { label, model, summary: unit.summary })
+        .collect())
 }
 
-/// Columns of a trajectory CSV by name.
-fn trajectory_columns(text: &str, names: &[String]) -> Vec<Vec<(f64, f64)>> {
+/// Columns of a trajectory CSV by name, against the hour of the day.
+fn trajectory_columns(text: &str, names: &[String], tau_s: f64) -> Vec<Vec<(f64, f64)>> {
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
     let idx: Vec<Option<usize>> =
@@ -777,7 +899,7 @@ fn trajectory_columns(text: &str, names: &[String]) -> Vec<Vec<(f64, f64)>> {
     let mut cols = vec![Vec::new(); names.len()];
     for (k, line) in lines.enumerate() {
         let f: Vec<&str> = line.split(',').collect();
-        let t = k as f64 * 300.0 / 3600.0;
+        let t = k as f64 * tau_s / 3600.0;
         for (c, i) in idx.iter().enumerate() {
             if let Some(v) = i.and_then(|i| f.get(i)).and_then(|v| v.parse::<f64>().ok()) {
                 cols[c].push((t, v));
@@ -787,49 +909,54 @@ fn trajectory_columns(text: &str, names: &[String]) -> Vec<Vec<(f64, f64)>> {
     cols
 }
 
-fn control_figures(runs: &[(&str, Unit)], net: &Network, docs: &Path) -> anyhow::Result<()> {
-    let day_bound = |lo: bool| -> Vec<(f64, f64)> {
-        (0..=288)
-            .map(|k| {
-                let v = if lo { if (84..=228).contains(&k) { 70.0 } else { 65.0 } } else { 85.0 };
-                (k as f64 / 12.0, v)
-            })
-            .collect()
+type ControlUnits = [(String, Option<String>, Unit)];
+
+fn control_figures(
+    runs: &ControlUnits,
+    net: &Network,
+    sc: &Scenario,
+    docs: &Path,
+) -> anyhow::Result<()> {
+    let steps = runs.iter().filter_map(|(_, _, u)| u.summary["steps"].as_u64()).max().unwrap_or(0);
+    let hour = |k: u64| k as f64 * sc.tau_s / 3600.0;
+    let bound = |v: &dyn Fn(u64) -> f64| -> Vec<(f64, f64)> {
+        (0..=steps).map(|k| (hour(k), v(k))).collect()
     };
+    let nm = &sc.nmpc;
     let mut t0s = Vec::new();
-    for (label, unit) in runs {
+    for (label, _, unit) in runs {
         let text = read_text(&unit.dir.join("trajectory.csv"))?;
-        let col = trajectory_columns(&text, &["T0s".to_string()]).remove(0);
-        t0s.push(Series { name: label.to_string(), points: col, bound: false });
+        let col = trajectory_columns(&text, &["T0s".to_string()], sc.tau_s).remove(0);
+        t0s.push(Series { name: label.clone(), points: col, bound: false });
     }
     t0s.push(Series {
-        name: "bounds 65 / 85 °C".into(),
-        points: (0..=288).map(|k| (k as f64 / 12.0, 65.0)).collect(),
+        name: format!("bounds {} / {} °C", nm.t0s_min_c, nm.t0s_max_c),
+        points: bound(&|_| nm.t0s_min_c),
         bound: true,
     });
-    t0s.push(Series { name: String::new(), points: day_bound(false), bound: true });
+    t0s.push(Series { name: String::new(), points: bound(&|_| nm.t0s_max_c), bound: true });
     let mut panels = vec![Panel {
         title: "station supply temperature T0s over the control day".into(),
         x_label: "hour of the day".into(),
         y_label: "°C".into(),
         series: t0s,
     }];
-    if let Some((label, unit)) = runs.first() {
+    if let Some((label, _, unit)) = runs.first() {
         let names: Vec<String> = net.load_ids().iter().map(|id| format!("Ts_{id}")).collect();
         let text = read_text(&unit.dir.join("trajectory.csv"))?;
-        let mut series: Vec<Series> = trajectory_columns(&text, &names)
+        let mut series: Vec<Series> = trajectory_columns(&text, &names, sc.tau_s)
             .into_iter()
             .zip(&names)
             .map(|(points, name)| Series { name: name.clone(), points, bound: false })
             .collect();
         series.push(Series {
-            name: "lower bound 65 / 70 °C".into(),
-            points: day_bound(true),
+            name: format!("lower bound {} / {} °C", nm.ts_min_night_c, nm.ts_min_day_c),
+            points: bound(&|k| nm.ts_min_at(k as usize)),
             bound: true,
         });
         series.push(Series {
-            name: "upper bound 85 °C".into(),
-            points: day_bound(false),
+            name: format!("upper bound {} °C", nm.ts_max_c),
+            points: bound(&|_| nm.ts_max_c),
             bound: true,
         });
         panels.push(Panel {
@@ -843,35 +970,63 @@ fn control_figures(runs: &[(&str, Unit)], net: &Network, docs: &Path) -> anyhow:
     write_atomic(&docs.join("figures").join("control_day.svg"), svg.as_bytes())
 }
 
-fn control_section(s: &mut String, runs: &[ControlRun]) {
+/// The paper's C_p / t_avg / P_loss of table `MPCcomp` for a control case of the AROMA study.
+fn paper_control(model: Option<&str>) -> Option<&'static str> {
+    match model {
+        Some("pi_gru_30") => Some(" [881.4 € / 17 s / 10.4 kW]"),
+        Some("gru_54") => Some(" [907.2 € / 40 s / 16.0 kW]"),
+        None => Some(" [936.8 € / - / 32.0 kW]"),
+        Some(_) => None,
+    }
+}
+
+fn control_section(s: &mut String, study: &Study, runs: &[ControlRun]) {
     if runs.is_empty() {
         return;
     }
     let _ = writeln!(s, "## 4. The control day\n");
-    let _ = writeln!(
-        s,
-        "288 steps of 5 min on the `dhs-sim` AROMA plant (`configs/control/aroma_day.toml`, the \
-         fixed day `configs/control/day.csv`), after a day of rule-based operation; NMPC with \
-         N = 72, N_b = 6, open-loop observer, perfect demand forecast, models of the grid's first \
-         seed. Metrics are computed on the plant. The paper's numbers in brackets come from its \
-         own plant and day, so compare orderings and relative savings, not euros.\n"
-    );
+    match read_scenario(study) {
+        Ok((_, sc, day_path, _)) => {
+            let steps = runs.iter().filter_map(|r| r.summary["steps"].as_u64()).max().unwrap_or(0);
+            let _ = writeln!(
+                s,
+                "{} steps of {} s on the `dhs-sim` plant (`{}`, the day `{}`), after {} steps of \
+                 rule-based operation; NMPC with N = {}, N_b = {}, {:?} observer, {:?} demand \
+                 forecast, models of the grid's first seed. Metrics are computed on the \
+                 plant.{}\n",
+                steps,
+                sc.tau_s,
+                study.scenario_path.display(),
+                day_path.display(),
+                sc.prerun.steps,
+                sc.nmpc.horizon_steps,
+                sc.nmpc.block_steps,
+                sc.observer.kind,
+                sc.forecast.kind,
+                if study.paper {
+                    " The paper's numbers in brackets come from its own plant and day, so \
+                     compare orderings and relative savings, not euros."
+                } else {
+                    ""
+                }
+            );
+        }
+        Err(e) => {
+            let _ = writeln!(s, "(scenario unreadable: {e})\n");
+        }
+    }
     let _ = writeln!(
         s,
         "| controller | C_p [€] | t_avg [s] | max solve [s] | P_loss [kW] | ground loss [kW] | stored heat change [MWh] | C_p corrected for storage [€] | violation [K·h] |\n|---|---|---|---|---|---|---|---|---|"
     );
-    let paper = |label: &str| match label {
-        l if l.contains("PI-GRU") => "[881.4 € / 17 s / 10.4 kW]",
-        l if l.contains("GRU") => "[907.2 € / 40 s / 16.0 kW]",
-        _ => "[936.8 € / - / 32.0 kW]",
-    };
     for r in runs {
         let f = |k: &str| r.summary[k].as_f64().unwrap_or(f64::NAN);
+        let paper = if study.paper { paper_control(r.model.as_deref()) } else { None };
         let _ = writeln!(
             s,
-            "| {} {} | {:.2} | {:.3} | {:.3} | {:.1} | {:.1} | {:+.3} | {:.2} | {:.3} |",
+            "| {}{} | {:.2} | {:.3} | {:.3} | {:.1} | {:.1} | {:+.3} | {:.2} | {:.3} |",
             r.label,
-            paper(r.label),
+            paper.unwrap_or(""),
             f("cost_eur"),
             f("mean_solve_s"),
             f("max_solve_s"),
@@ -882,32 +1037,45 @@ fn control_section(s: &mut String, runs: &[ControlRun]) {
             f("violation_kh"),
         );
     }
-    let rule = runs.iter().find(|r| r.label.starts_with("rule"));
-    if let Some(rule) = rule {
+    if let Some(rule) = runs.iter().find(|r| r.model.is_none()) {
         let base = rule.summary["cost_eur"].as_f64().unwrap_or(f64::NAN);
         let base_c = rule.summary["cost_corrected_eur"].as_f64().unwrap_or(base);
         let lines: Vec<String> = runs
             .iter()
-            .filter(|r| !r.label.starts_with("rule"))
+            .filter(|r| r.model.is_some())
             .map(|r| {
                 let c = r.summary["cost_eur"].as_f64().unwrap_or(f64::NAN);
                 let cc = r.summary["cost_corrected_eur"].as_f64().unwrap_or(c);
                 format!(
-                    "{}: {:+.2} % ({:+.2} % after correcting for the heat drawn from storage; the \
-                     perfect-model bound on this kind of day is about -1.5 %)",
+                    "{}: {:+.2} % ({:+.2} % after correcting for the heat drawn from storage{})",
                     r.label,
                     100.0 * (c / base - 1.0),
-                    100.0 * (cc / base_c - 1.0)
+                    100.0 * (cc / base_c - 1.0),
+                    if study.paper {
+                        "; the perfect-model bound on this kind of day is about -1.5 %"
+                    } else {
+                        ""
+                    }
                 )
             })
             .collect();
-        let _ = writeln!(
-            s,
-            "\nCost against the rule-based policy: {}. The paper reports -5.9 % (PI-GRU30) and \
-             -3.2 % (GRU54) on its plant; part of such a saving is heat drawn from the network's \
-             storage by the end of the day, which the corrected column removes.\n",
-            lines.join("; ")
-        );
+        if !lines.is_empty() {
+            let _ = writeln!(
+                s,
+                "\nCost against the rule-based policy: {}.{}\n",
+                lines.join("; "),
+                if study.paper {
+                    " The paper reports -5.9 % (PI-GRU30) and -3.2 % (GRU54) on its plant; part \
+                     of such a saving is heat drawn from the network's storage by the end of the \
+                     day, which the corrected column removes."
+                } else {
+                    ""
+                }
+            );
+        }
     }
     let _ = writeln!(s, "![control day](figures/control_day.svg)\n");
 }
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,91 @@
+//! `cargo xtask`: the single orchestrator of the workspace (CONTRACT §3).
+//!
+//! Only this crate reads and writes files; the library crates take text and data and return
+//! values. Each command lives in its own module with a `run` function. On bad input a
+//! command returns an error; [`cli_main`] prints it as one `error: …` line and exits with
+//! code 1. The binary (`main.rs`) only calls [`cli_main`]; the library exists so that the
+//! end-to-end tests of `tests/` can run [`reproduce_paper`] on their own study.
+
+#![allow(clippy::print_stdout)]
+
+mod ci;
+mod control;
+mod csvio;
+mod evaluate;
+mod figures;
+mod fsutil;
+mod generate_data;
+mod graph;
+mod predict;
+mod reproduce;
+mod simulate;
+#[cfg(test)]
+mod tidy;
+mod train;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+pub use reproduce::{ReproduceArgs, Shard, reproduce_paper};
+
+/// District heating: network graphs, plant simulation, PI-RNN identification and NMPC.
+#[derive(Parser)]
+#[command(name = "cargo xtask", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Validates a network description and prints its nodes, edges, inlet sets, distances and
+    /// reduced graph (text, `--json` or `--dot`).
+    Graph(graph::GraphArgs),
+    /// Plant simulation driven by an input CSV (CONTRACT §3, §4).
+    Simulate(simulate::SimulateArgs),
+    /// MPRBS identification data set, its summary and `<out>.meta.json`.
+    GenerateData(generate_data::GenerateDataArgs),
+    /// Trains a PI-GRU/PI-LSTM or a standard GRU/LSTM (CONTRACT §3, §5); several seeds in
+    /// parallel.
+    Train(train::TrainArgs),
+    /// Prints the free-run metrics JSON of a trained model on a data split (CONTRACT §6).
+    Evaluate(evaluate::EvaluateArgs),
+    /// Free-run model simulation over an input CSV (CONTRACT §3, §4).
+    Predict(predict::PredictArgs),
+    /// The closed-loop day: rule-based or NMPC on the plant (CONTRACT §3, §6).
+    Control(control::ControlArgs),
+    /// Every experiment of the paper, `docs/results.md` and `docs/figures/` (resumable).
+    ReproducePaper(reproduce::ReproduceArgs),
+    /// Combines the results directories of `reproduce-paper --shard i/n` runs.
+    Merge(reproduce::merge::MergeArgs),
+    /// Runs the checks of CI, cheapest first: fmt, clippy, tests, docs.
+    Ci(ci::CiArgs),
+}
+
+/// Parses the command line, runs the command and turns an error into one `error: …` line on
+/// stderr and exit code 1.
+pub fn cli_main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Graph(args) => graph::run(args),
+        Command::Control(args) => control::run(args),
+        Command::Simulate(args) => simulate::run(args),
+        Command::GenerateData(args) => generate_data::run(args),
+        Command::Train(args) => train::run(args),
+        Command::Evaluate(args) => evaluate::run(args),
+        Command::Predict(args) => predict::run(args),
+        Command::ReproducePaper(args) => reproduce::reproduce_paper(args),
+        Command::Merge(args) => reproduce::merge::run(args),
+        Command::Ci(args) => ci::run(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(err) => {
+            // One line: the causes joined, outermost first.
+            let msg = err.chain().map(|c| c.to_string()).collect::<Vec<_>>().join(": ");
+            eprintln!("error: {msg}");
+            ExitCode::FAILURE
+        }
+    }
+}
