@@ -3,3 +3,4 @@
 mod aroma_config;
 mod closed_loop;
 mod pi_rnn_train;
+mod reproduce;

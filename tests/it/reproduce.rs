@@ -1,0 +1,401 @@
+//! `cargo xtask reproduce-paper` end to end on the tiny study (`tests/fixtures/tiny/`: two
+//! loads, 1440 MPRBS samples, three grid entries of 30 epochs, an 8-step control day), through
+//! the `xtask` library.
+//!
+//! - every stage runs and every artefact exists, parses and is consistent: the manifest lists
+//!   every unit directory and each holds the summary of its key; the test FIT in the grid
+//!   summaries is the free-run FIT recomputed here from `model.json` + `model.safetensors` and
+//!   the data CSV; `results.md` shows those numbers; the control days close their energy
+//!   balance; the figures are SVG documents;
+//! - a run killed (SIGKILL) in the middle of the grid and then resumed gives the same results
+//!   as an uninterrupted run: every number except wall times, and the same weight bytes.
+//!
+//! Nothing here asserts a timing.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+fn study() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/tiny/study.toml")
+}
+
+/// A fresh scratch directory for one test.
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("dhs-it-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// The quick profile of the tiny study into `dir/results` and `dir/docs`; no criterion
+/// results (the directory does not exist), so stage 5 reports the run's own timings only.
+fn run_tiny(dir: &Path) {
+    let mut args = xtask::ReproduceArgs::new(true);
+    args.study = study();
+    args.out = Some(dir.join("results"));
+    args.docs = dir.join("docs");
+    args.criterion = Some(dir.join("no-criterion"));
+    xtask::reproduce_paper(args).expect("reproduce-paper on the tiny study");
+}
+
+fn read(path: &Path) -> String {
+    std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+fn json(path: &Path) -> Value {
+    serde_json::from_str(&read(path)).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// A numeric CSV: header and rows.
+fn csv(text: &str) -> (Vec<String>, Vec<Vec<f64>>) {
+    let mut lines = text.lines();
+    let header = lines.next().unwrap().split(',').map(str::to_string).collect();
+    let rows =
+        lines.map(|l| l.split(',').map(|v| v.parse().unwrap_or(f64::NAN)).collect()).collect();
+    (header, rows)
+}
+
+/// Unit directories of a results directory by unit name without the key (`grid-gru-seed1`).
+fn units(results: &Path) -> BTreeMap<String, PathBuf> {
+    let mut map = BTreeMap::new();
+    for e in std::fs::read_dir(results).unwrap().flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if e.path().join("summary.json").is_file() && !name.starts_with('.') {
+            let (stem, key) = name.rsplit_once('-').unwrap();
+            assert_eq!(key.len(), 16, "{name}: unit names end in a 16-digit key");
+            map.insert(stem.to_string(), e.path());
+        }
+    }
+    map
+}
+
+fn assert_svg(path: &Path) {
+    let text = read(path);
+    assert!(
+        text.starts_with("<svg") && text.trim_end().ends_with("</svg>"),
+        "{}: not an SVG document",
+        path.display()
+    );
+    assert!(text.contains("<text") && (text.contains("<path") || text.contains("<polyline")));
+}
+
+/// Free-run test FIT of a trained model, recomputed like `cargo xtask evaluate --split test`.
+fn recomputed_test_fit(model_dir: &Path, data_csv: &Path) -> f64 {
+    let model_json = read(&model_dir.join("model.json"));
+    let bytes = std::fs::read(model_dir.join("model.safetensors")).unwrap();
+    let (file, model) = pi_rnn::Model::load(&model_json, &bytes).expect("model loads");
+    let extra: Value = serde_json::from_str(&model_json).unwrap();
+    let test = &extra["split"]["test"];
+    let rows = test[0].as_u64().unwrap() as usize..test[1].as_u64().unwrap() as usize;
+    let washout = extra["washout"].as_u64().unwrap() as usize;
+    let (columns, data) = csv(&read(data_csv));
+    let table = pi_rnn::Table::new(columns, data.concat()).unwrap();
+    let (u, y) = pi_rnn::normalised_io(&file, &table, rows).unwrap();
+    let (metrics, _) = pi_rnn::free_run_metrics(&model, &file.outputs, &u, &y, washout).unwrap();
+    metrics.fit_mean
+}
+
+#[test]
+fn tiny_study_runs_every_stage_with_consistent_artefacts() {
+    let dir = scratch("reproduce-e2e");
+    run_tiny(&dir);
+    let results = dir.join("results");
+    let docs = dir.join("docs");
+
+    // The manifest lists every unit, each exists with the summary of its own key.
+    let manifest = json(&results.join("manifest.json"));
+    assert_eq!(manifest["format"], "dhs-reproduce/1");
+    assert_eq!(manifest["profile"], "quick");
+    let listed = manifest["units"].as_array().unwrap();
+    let found = units(&results);
+    assert_eq!(listed.len(), found.len(), "manifest lists every unit directory");
+    for u in listed {
+        let unit_dir = PathBuf::from(u["dir"].as_str().unwrap());
+        let record = json(&unit_dir.join("summary.json"));
+        let name = u["unit"].as_str().unwrap();
+        assert!(name.ends_with(record["key"].as_str().unwrap()), "{name}");
+        assert_eq!(
+            format!("{}-{}", record["name"].as_str().unwrap(), record["key"].as_str().unwrap()),
+            name
+        );
+        assert_eq!(u["cached"], false, "a fresh directory computes everything");
+    }
+    let stages: Vec<&str> = found.keys().map(String::as_str).collect();
+    assert_eq!(
+        stages,
+        [
+            "control-gru",
+            "control-pi_gru",
+            "control-rule",
+            "data",
+            "grid-gru-seed1",
+            "grid-pi_gru-seed1",
+            "grid-pi_gru_half-seed1",
+            "network"
+        ]
+    );
+    let hashes = manifest["config_hashes"].as_object().unwrap();
+    for f in ["study.toml", "network.toml", "mprbs.toml", "scenario.toml", "day.csv", "pi_gru.toml"]
+    {
+        assert!(hashes.keys().any(|k| k.ends_with(f)), "config hash of {f}");
+    }
+
+    // Stage 1: the network.
+    let net = json(&found["network"].join("summary.json"))["summary"].clone();
+    assert_eq!(net["loads"], 2);
+    assert_eq!(net["reduced_edges"], serde_json::json!([[0, 1], [1, 2]]));
+    json(&found["network"].join("graph.json"));
+    assert_svg(&found["network"].join("graphs.svg"));
+
+    // Stage 2: the data sets, the half is the first half of the full one.
+    let data = json(&found["data"].join("summary.json"))["summary"].clone();
+    assert_eq!(data["samples"], 1440);
+    assert_eq!(data["half_samples"], 720);
+    let full_csv = found["data"].join("mprbs.csv");
+    let (header, rows) = csv(&read(&full_csv));
+    let (half_header, half_rows) = csv(&read(&found["data"].join("mprbs_half.csv")));
+    assert_eq!(rows.len(), 1440);
+    assert_eq!((half_header, half_rows.len()), (header.clone(), 720));
+    assert_eq!(&rows[..720], &half_rows[..]);
+    for c in ["time_s", "T0s", "P_1", "P_2", "T0r", "q0", "Ts_1", "Tc_1", "qc_2"] {
+        assert!(header.iter().any(|h| h == c), "data column {c}");
+    }
+    assert_eq!(json(&found["data"].join("mprbs.meta.json"))["seed"], 3);
+
+    // Stage 3: the grid. FIT recomputed from the saved model = the summary's.
+    let doc = read(&docs.join("results.md"));
+    for (entry, label) in [
+        ("pi_gru", "PI-GRU 10 (full data)"),
+        ("gru", "GRU 4 (full data)"),
+        ("pi_gru_half", "PI-GRU 10 (half data)"),
+    ] {
+        let unit = &found[&format!("grid-{entry}-seed1")];
+        let s = json(&unit.join("summary.json"))["summary"].clone();
+        let fit = s["fit"].as_f64().unwrap();
+        let again = recomputed_test_fit(unit, &full_csv);
+        assert!((fit - again).abs() < 1e-9, "{entry}: summary FIT {fit}, recomputed {again}");
+        let history = csv(&read(&unit.join("history.csv"))).1;
+        assert_eq!(history.len(), s["epochs_run"].as_u64().unwrap() as usize);
+        assert_eq!(history.len(), 30);
+        // The kept model is the best validation epoch of the history.
+        let best = s["best_epoch"].as_u64().unwrap() as usize;
+        let best_val = history.iter().map(|r| r[3]).fold(f64::MIN, f64::max);
+        assert_eq!(history[best - 1][3], best_val);
+        assert_eq!(s["best_val_fit"].as_f64().unwrap(), best_val);
+        // The table row of results.md shows these numbers.
+        let row = doc.lines().find(|l| l.starts_with(&format!("| {label} |"))).unwrap();
+        assert!(row.contains(&format!("| {fit:.1} ± 0.0 |")), "{row}");
+        assert!(row.contains(&format!("| {} |", s["n_v"])), "{row}");
+        if entry == "pi_gru_half" {
+            assert_eq!(s["split"]["test"][1], 720, "the half entry uses the first half");
+        }
+    }
+    assert_svg(&docs.join("figures/tiny_fit.svg"));
+
+    // Stage 4: the control day, cut to the profile's 8 steps; the energy balance closes.
+    for (stage, label) in [
+        ("control-pi_gru", "NMPC (PI-GRU)"),
+        ("control-gru", "NMPC (GRU)"),
+        ("control-rule", "rule-based (T0s = 75 °C)"),
+    ] {
+        let s = json(&found[stage].join("summary.json"))["summary"].clone();
+        assert_eq!(s["steps"], 8, "{stage}");
+        let (_, traj) = csv(&read(&found[stage].join("trajectory.csv")));
+        assert_eq!(traj.len(), 8, "{stage}");
+        let residual = s["energy_residual_mwh"].as_f64().unwrap();
+        let heat = s["heat_mwh"].as_f64().unwrap();
+        assert!(residual.abs() < 1e-6 * heat.max(1e-3), "{stage}: residual {residual} MWh");
+        let row = doc.lines().find(|l| l.starts_with(&format!("| {label} |"))).unwrap();
+        let cost = s["cost_eur"].as_f64().unwrap();
+        assert!(row.contains(&format!("| {cost:.2} |")), "{row}");
+    }
+
+    // Stage 5: no criterion results, so the document says so and gives the commands; the
+    // run's own timings are those of the units.
+    assert!(doc.contains("No criterion results were found"));
+    assert!(doc.contains("cargo bench -p dhs-sim --bench main"));
+    let speed = json(&results.join("speed.json"));
+    assert_eq!(speed["benches"], serde_json::json!([]));
+    let measured = speed["measured"].as_array().unwrap();
+    let to_best = measured
+        .iter()
+        .find(|t| t["what"].as_str().unwrap().starts_with("GRU 4 (full data): training to"))
+        .unwrap();
+    let s = json(&found["grid-gru-seed1"].join("summary.json"))["summary"].clone();
+    assert_eq!(to_best["ours_s"], s["time_to_best_s"]);
+
+    // Every figure the document shows exists and is SVG.
+    for line in doc.lines().filter(|l| l.starts_with("![")) {
+        let file = line.split("](").nth(1).unwrap().trim_end_matches(')');
+        assert_svg(&docs.join(file));
+    }
+    for f in ["tiny_graphs.svg", "tiny_mprbs.svg", "control_day.svg"] {
+        assert!(doc.contains(&format!("figures/{f}")), "results.md shows {f}");
+    }
+
+    // A second run finds every unit done.
+    run_tiny(&dir);
+    let manifest = json(&results.join("manifest.json"));
+    assert!(manifest["units"].as_array().unwrap().iter().all(|u| u["cached"] == true));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The env var that makes [`killed_child`] run the study into its directory.
+const CHILD_ENV: &str = "DHS_REPRODUCE_CHILD_DIR";
+
+/// Child process of [`killed_run_resumes_to_the_same_results`]: runs the tiny study into
+/// `$DHS_REPRODUCE_CHILD_DIR` and is killed by its parent in the middle of the grid. Without
+/// the variable (an ordinary test run) it does nothing.
+#[test]
+fn killed_child() {
+    if let Some(dir) = std::env::var_os(CHILD_ENV) {
+        run_tiny(Path::new(&dir));
+    }
+}
+
+/// Wall-clock fields, which differ between any two runs.
+const WALL_FIELDS: [&str; 7] =
+    ["seconds", "time_to_best_s", "train_s", "wall_s", "mean_solve_s", "max_solve_s", "elapsed_s"];
+
+/// A JSON value without its wall-clock fields, with the results directory's path replaced.
+fn comparable(v: &Value, results: &Path) -> Value {
+    match v {
+        Value::Object(m) => Value::Object(
+            m.iter()
+                .filter(|(k, _)| !WALL_FIELDS.contains(&k.as_str()))
+                .map(|(k, v)| (k.clone(), comparable(v, results)))
+                .collect(),
+        ),
+        Value::Array(a) => Value::Array(a.iter().map(|v| comparable(v, results)).collect()),
+        Value::String(s) => Value::String(s.replace(&results.display().to_string(), "<OUT>")),
+        v => v.clone(),
+    }
+}
+
+/// A CSV without its wall-clock columns.
+fn comparable_csv(text: &str) -> Vec<Vec<String>> {
+    let mut lines = text.lines().map(|l| l.split(',').map(str::to_string).collect::<Vec<_>>());
+    let header = lines.next().unwrap();
+    let keep: Vec<bool> =
+        header.iter().map(|h| !WALL_FIELDS.contains(&h.as_str()) && h != "solve_s").collect();
+    std::iter::once(header)
+        .chain(lines)
+        .map(|r| r.into_iter().zip(&keep).filter(|(_, k)| **k).map(|(v, _)| v).collect())
+        .collect()
+}
+
+#[test]
+fn killed_run_resumes_to_the_same_results() {
+    let dir = scratch("reproduce-kill");
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    let a_results = a.join("results");
+    // The child: this test binary, only `killed_child`, one rayon thread so the grid units
+    // run one after the other and a kill after the first lands inside the second.
+    let mut child = Command::new(std::env::current_exe().unwrap())
+        .args(["reproduce::killed_child", "--exact", "--nocapture", "--test-threads", "1"])
+        .env(CHILD_ENV, &a)
+        .env("RAYON_NUM_THREADS", "1")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("the test binary re-executes itself");
+    let grid_done =
+        |results: &Path| units(results).keys().filter(|k| k.starts_with("grid-")).count();
+    let partial_grid_unit = |results: &Path| {
+        std::fs::read_dir(results).into_iter().flatten().flatten().any(|e| {
+            let n = e.file_name().to_string_lossy().into_owned();
+            n.starts_with(".grid-") && n.ends_with(".partial")
+        })
+    };
+    // Kill once a grid unit is done and the next one is being computed (its `.partial`
+    // directory exists): an interrupt in the middle of a unit.
+    let started = Instant::now();
+    loop {
+        if a_results.is_dir() && grid_done(&a_results) >= 1 && partial_grid_unit(&a_results) {
+            child.kill().unwrap(); // SIGKILL
+            break;
+        }
+        if let Some(status) = child.try_wait().unwrap() {
+            panic!("the child ended ({status}) before it was seen inside a grid unit");
+        }
+        assert!(started.elapsed() < Duration::from_secs(600), "child made no progress");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let status = child.wait().unwrap();
+    assert!(!status.success(), "the child was killed, not finished");
+    // Killed in the middle: one or two of the three grid units done, no manifest.
+    let done = grid_done(&a_results);
+    assert!((1..3).contains(&done), "{done} grid units done at the kill");
+    assert!(!a_results.join("manifest.json").exists());
+    assert!(partial_grid_unit(&a_results), "the kill left a unit half done");
+
+    // Resume, and an uninterrupted run elsewhere.
+    run_tiny(&a);
+    run_tiny(&b);
+    let b_results = b.join("results");
+    let manifest = json(&a_results.join("manifest.json"));
+    let cached: Vec<&str> = manifest["units"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|u| u["cached"] == true)
+        .map(|u| u["stage"].as_str().unwrap())
+        .collect();
+    assert!(
+        cached.iter().filter(|s| **s == "grid").count() >= done,
+        "the resumed run reuses the units finished before the kill: {cached:?}"
+    );
+    let leftovers: Vec<String> = std::fs::read_dir(&a_results)
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with('.'))
+        .collect();
+    assert!(leftovers.is_empty(), "no partial unit survives the resume: {leftovers:?}");
+
+    let (ua, ub) = (units(&a_results), units(&b_results));
+    assert_eq!(ua.keys().collect::<Vec<_>>(), ub.keys().collect::<Vec<_>>());
+    for (name, da) in &ua {
+        let db = &ub[name];
+        let mut files: Vec<String> = std::fs::read_dir(da)
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect();
+        files.sort();
+        for f in &files {
+            let (pa, pb) = (da.join(f), db.join(f));
+            if f.ends_with(".json") {
+                let (mut ja, mut jb) =
+                    (comparable(&json(&pa), &a_results), comparable(&json(&pb), &b_results));
+                // A control unit's key covers its model's directory path (so it differs
+                // between results directories); everything it computed must not.
+                if name.starts_with("control-") {
+                    for j in [&mut ja, &mut jb] {
+                        j.as_object_mut().map(|o| o.remove("key"));
+                    }
+                }
+                assert_eq!(ja, jb, "{name}/{f}");
+            } else if f.ends_with(".csv") {
+                assert_eq!(comparable_csv(&read(&pa)), comparable_csv(&read(&pb)), "{name}/{f}");
+            } else if f == "scenario.toml"
+                || f.ends_with(".svg")
+                || f.ends_with(".safetensors")
+                || f.ends_with(".txt")
+                || f.ends_with(".dot")
+            {
+                assert!(
+                    std::fs::read(&pa).unwrap() == std::fs::read(&pb).unwrap(),
+                    "{name}/{f}: bytes differ"
+                );
+            } else {
+                panic!("{name}/{f}: a file kind this test does not compare");
+            }
+        }
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
