@@ -11,6 +11,10 @@ use std::process::Command;
 
 const INTERNAL: [&str; 5] = ["dhs-graph", "dhs-sim", "rnn-core", "pi-rnn", "nmpc"];
 
+/// The runner: a library too (for the end-to-end tests of `tests/`), but no library crate
+/// may depend on it, in any kind of dependency: it sits above every layer.
+const RUNNER: &str = "xtask";
+
 /// The allowed internal normal dependencies of each library crate (the layer diagram).
 fn allowed_deps(krate: &str) -> &'static [&'static str] {
     match krate {
@@ -58,7 +62,7 @@ fn internal_deps() -> BTreeMap<(String, String), BTreeSet<String>> {
         let name = pkg["name"].as_str().expect("name").to_string();
         for dep in pkg["dependencies"].as_array().expect("dependencies") {
             let dep_name = dep["name"].as_str().expect("dep name");
-            if !INTERNAL.contains(&dep_name) {
+            if !INTERNAL.contains(&dep_name) && dep_name != RUNNER {
                 continue;
             }
             let kind = dep["kind"].as_str().unwrap_or("normal").to_string();
@@ -84,6 +88,10 @@ fn layer_dependencies_follow_the_architecture() {
             }
         }
         let dev = deps.get(&(krate.to_string(), "dev".to_string())).cloned().unwrap_or_default();
+        assert!(
+            !dev.contains(RUNNER),
+            "Architecture invariant broken: `{krate}` has a dev-dependency on the runner `{RUNNER}`"
+        );
         for dep in &dev {
             assert!(
                 !forbidden_dev_deps(krate).contains(&dep.as_str()),

@@ -141,7 +141,11 @@ pub(crate) fn grid_key(
 
 /// Checks a grid entry's train config against the study: it trains on the study's network
 /// (same text, which the unit key covers) and on the data share the study states.
-fn check_entry(entry: &GridEntry, study: &Study, data_rows: usize) -> anyhow::Result<TrainFile> {
+pub(crate) fn check_entry(
+    entry: &GridEntry,
+    study: &Study,
+    data_rows: usize,
+) -> anyhow::Result<TrainFile> {
     let ctx = || format!("grid entry `{}` ({})", entry.name, entry.config.display());
     let cfg = read_config(&entry.config).with_context(ctx)?;
     let net_path = entry.config.parent().unwrap_or(Path::new(".")).join(cfg.network_path());

@@ -991,7 +991,7 @@ fn control_section(s: &mut String, study: &Study, runs: &[ControlRun]) {
             let _ = writeln!(
                 s,
                 "{} steps of {} s on the `dhs-sim` plant (`{}`, the day `{}`), after {} steps of \
-                 rule-based operation; NMPC with N = {}, N_b = {}, {:?} observer, {:?} demand \
+                 rule-based operation; NMPC with N = {}, N_b = {}, {} observer, {} demand \
                  forecast, models of the grid's first seed. Metrics are computed on the \
                  plant.{}\n",
                 steps,
@@ -1001,8 +1001,14 @@ fn control_section(s: &mut String, study: &Study, runs: &[ControlRun]) {
                 sc.prerun.steps,
                 sc.nmpc.horizon_steps,
                 sc.nmpc.block_steps,
-                sc.observer.kind,
-                sc.forecast.kind,
+                match sc.observer.kind {
+                    crate::control::ObserverKind::OpenLoop => "open-loop",
+                    crate::control::ObserverKind::Ekf => "EKF",
+                },
+                match sc.forecast.kind {
+                    crate::control::ForecastKind::Perfect => "perfect",
+                    crate::control::ForecastKind::Multiplicative => "multiplicative-error",
+                },
                 if study.paper {
                     " The paper's numbers in brackets come from its own plant and day, so \
                      compare orderings and relative savings, not euros."

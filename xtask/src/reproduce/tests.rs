@@ -71,6 +71,15 @@ fn the_default_study_is_the_papers_grid() {
             let half = e.name.ends_with("_half");
             assert_eq!(e.data, if half { DataShare::Half } else { DataShare::Full });
         }
+        for e in &study.grid {
+            // Network and data share of every train config agree with the study.
+            super::grid::check_entry(e, &study, 15690).unwrap();
+            // The other share is an error naming the entry and the field.
+            let mut wrong = e.clone();
+            wrong.data = if e.data == DataShare::Full { DataShare::Half } else { DataShare::Full };
+            let err = format!("{:#}", super::grid::check_entry(&wrong, &study, 15690).unwrap_err());
+            assert!(err.contains(&e.name) && err.contains("split.samples"), "{err}");
+        }
         let p = &study.profile;
         assert_eq!(p.name, if quick { "quick" } else { "full" });
         assert_eq!((p.data_samples, p.data_seed), (15690, 1));
