@@ -31,15 +31,32 @@ fn scratch(name: &str) -> PathBuf {
     dir
 }
 
-/// The quick profile of the tiny study into `dir/results` and `dir/docs`; no criterion
-/// results (the directory does not exist), so stage 5 reports the run's own timings only.
+/// The quick profile of the tiny study into `dir/results` and `dir/docs`, with criterion
+/// results read from `dir/criterion` (none unless a test writes some).
 fn run_tiny(dir: &Path) {
     let mut args = xtask::ReproduceArgs::new(true);
     args.study = study();
     args.out = Some(dir.join("results"));
     args.docs = dir.join("docs");
-    args.criterion = Some(dir.join("no-criterion"));
+    args.criterion = Some(dir.join("criterion"));
     xtask::reproduce_paper(args).expect("reproduce-paper on the tiny study");
+}
+
+/// One benchmark result as criterion 0.8 writes it (`<dir>/new/`, times in ns).
+fn write_criterion_result(criterion: &Path, id: &str, mean_ns: f64) {
+    let new = criterion.join(id).join("new");
+    std::fs::create_dir_all(&new).unwrap();
+    let est = |c: f64| {
+        serde_json::json!({"confidence_interval": {"confidence_level": 0.95,
+            "lower_bound": 0.8 * c, "upper_bound": 1.25 * c},
+            "point_estimate": c, "standard_error": 0.05 * c})
+    };
+    let estimates = serde_json::json!({"mean": est(mean_ns), "median": est(mean_ns),
+        "median_abs_dev": est(0.1 * mean_ns), "slope": est(mean_ns), "std_dev": est(0.1 * mean_ns)});
+    std::fs::write(new.join("estimates.json"), estimates.to_string()).unwrap();
+    let bench = serde_json::json!({"group_id": id, "function_id": null, "value_str": null,
+        "throughput": null, "full_id": id, "directory_name": id, "title": id});
+    std::fs::write(new.join("benchmark.json"), bench.to_string()).unwrap();
 }
 
 fn read(path: &Path) -> String {
@@ -237,10 +254,21 @@ fn tiny_study_runs_every_stage_with_consistent_artefacts() {
         assert!(doc.contains(&format!("figures/{f}")), "results.md shows {f}");
     }
 
-    // A second run finds every unit done.
+    // A second run finds every unit done; with criterion results on disk, stage 5 turns them
+    // into the table and the bar chart.
+    write_criterion_result(&dir.join("criterion"), "sim_step", 2.5e6);
+    write_criterion_result(&dir.join("criterion"), "epoch", 1.5e8);
     run_tiny(&dir);
     let manifest = json(&results.join("manifest.json"));
     assert!(manifest["units"].as_array().unwrap().iter().all(|u| u["cached"] == true));
+    let doc = read(&docs.join("results.md"));
+    assert!(doc.contains("| `epoch` | 150.000 ms | 120.000 ms | 187.500 ms |"), "{doc}");
+    assert!(doc.contains("| `sim_step` | 2.500 ms | 2.000 ms | 3.125 ms |"), "{doc}");
+    assert!(!doc.contains("No criterion results"));
+    let chart = docs.join("figures/tiny_benchmarks.svg");
+    assert_svg(&chart);
+    assert!(read(&chart).contains("sim_step"));
+    assert_eq!(json(&results.join("speed.json"))["benches"].as_array().unwrap().len(), 2);
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

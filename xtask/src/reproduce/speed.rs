@@ -315,7 +315,8 @@ impl SpeedReport {
         }
         let _ = writeln!(
             s,
-            "\nBenches not listed have not been run on this machine: {}.\n",
+            "\nOnly benchmarks that have been run (into this directory) appear; every crate's \
+             benches run with {}.\n",
             BENCH_COMMANDS.map(|c| format!("`{c}`")).join(", ")
         );
         if let Some(file) = &self.figure {
