@@ -130,3 +130,27 @@ fn graph_json_lists_delayed_edges_of_a_cycle() {
     assert_eq!(json["delayed_edges"], serde_json::json!([[2, 1]]));
     assert_eq!(json["order"], serde_json::json!([0, 1, 2]));
 }
+
+/// A study file with an unknown field stops `reproduce-paper` before any stage, with one line
+/// naming the file, the line and the field.
+#[test]
+fn reproduce_paper_reports_an_unknown_study_field() {
+    let study = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/tiny/study.toml");
+    let text = std::fs::read_to_string(&study)
+        .expect("tiny study")
+        .replace("compare = [", "epochz = 3\ncompare = [");
+    let dir = std::env::temp_dir().join(format!("xtask-it-{}-study", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let file = dir.join("study.toml");
+    std::fs::write(&file, text).expect("temp study");
+    let out_dir = dir.join("results");
+    let out = xtask(&[
+        "reproduce-paper",
+        "--study",
+        file.to_str().expect("utf-8 path"),
+        "--out",
+        out_dir.to_str().expect("utf-8 path"),
+    ]);
+    check_error(&out, &["study.toml", "line 8", "unknown field `epochz`"]);
+    assert!(!out_dir.exists(), "no stage ran");
+}
