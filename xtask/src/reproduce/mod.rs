@@ -40,7 +40,7 @@ use store::{Unit, hash_hex, run_unit};
 use study::{Profile, Study};
 
 /// Options of `cargo xtask reproduce-paper`.
-#[derive(clap::Args, Debug, Clone)]
+#[derive(clap::Args, Debug, Clone, PartialEq)]
 pub struct ReproduceArgs {
     /// Reduced budgets (same stages), minutes on 2 cores.
     #[arg(long)]

@@ -126,3 +126,17 @@ fn bad_studies_are_errors_naming_the_field() {
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// `ReproduceArgs::new` (what the tests call) is the command line's defaults.
+#[test]
+fn the_library_defaults_are_the_command_lines() {
+    use clap::Parser;
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: super::ReproduceArgs,
+    }
+    for (argv, quick) in [(vec!["x", "--quick"], true), (vec!["x"], false)] {
+        assert_eq!(Cli::parse_from(argv).args, super::ReproduceArgs::new(quick));
+    }
+}
