@@ -133,6 +133,17 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
     let (git_revision, git_dirty) = git_state();
     let study = Study::read(&args.study, args.quick)?;
     let profile = &study.profile;
+    let network = Network::from_toml_str(&study.network_text)
+        .with_context(|| study.network_path.display().to_string())?;
+    let mprbs = read_mprbs_config(&study.mprbs_path)?;
+    // Fail in seconds, not after hours of training: every train config against the study (the
+    // data stage yields `data_samples` rows), the control day against the network.
+    for entry in &study.grid {
+        grid::check_entry(entry, &study, profile.data_samples)?;
+    }
+    if args.shard.is_none() {
+        check_scenario(&study, &network)?;
+    }
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("results").join(profile.name));
     std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
     eprintln!(
@@ -146,9 +157,14 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
             .map_or(String::new(), |m| format!(", expected about {m:.0} min on 2 cores"))
     );
 
-    let network = Network::from_toml_str(&study.network_text)
-        .with_context(|| study.network_path.display().to_string())?;
-    let mprbs = read_mprbs_config(&study.mprbs_path)?;
+    let b = &profile.grid;
+    eprintln!(
+        "reproduce-paper: grid of {} entries x {} seed(s), up to {} epochs each{}",
+        study.grid.len(),
+        b.seeds.len(),
+        b.epochs,
+        b.patience.map_or(String::new(), |p| format!(" (patience {p})"))
+    );
     let inputs = Inputs { network, mprbs };
     let mut run = Run { out: out.clone(), force: args.force, units: Vec::new() };
 
@@ -804,6 +820,28 @@ fn read_scenario(study: &Study) -> anyhow::Result<(String, Scenario, PathBuf, St
         study::normalise(&study.scenario_path.parent().unwrap_or(Path::new(".")).join(&sc.day));
     let day_text = read_text(&day_path).context("scenario field `day`")?;
     Ok((text, sc, day_path, day_text))
+}
+
+/// Checks the control scenario and its day against the network before any stage runs, so
+/// that a bad scenario fails in seconds, not after the grid: the same checks as
+/// `cargo xtask control` (fields, one demand column per load, a day of `nmpc.steps_per_day`
+/// samples).
+fn check_scenario(study: &Study, network: &Network) -> anyhow::Result<()> {
+    let (_, sc, day_path, day_text) = read_scenario(study)?;
+    let load_ids: Vec<u32> = network.load_ids().iter().map(|id| id.0).collect();
+    let design: Vec<f64> = network.loads().map(|(_, s)| s.design_power_kw).collect();
+    let day = crate::control::DayProfile::parse(&day_text, &load_ids, &design, sc.steps_per_hour())
+        .with_context(|| format!("{}", day_path.display()))?;
+    if day.len() != sc.nmpc.steps_per_day {
+        anyhow::bail!(
+            "{}: the day has {} samples of {} s but `nmpc.steps_per_day` = {}",
+            study.scenario_path.display(),
+            day.len(),
+            sc.tau_s,
+            sc.nmpc.steps_per_day
+        );
+    }
+    Ok(())
 }
 
 /// The scenario text with `steps` replaced and `day` made absolute, for a profile with its

@@ -154,3 +154,34 @@ fn reproduce_paper_reports_an_unknown_study_field() {
     check_error(&out, &["study.toml", "line 8", "unknown field `epochz`"]);
     assert!(!out_dir.exists(), "no stage ran");
 }
+
+/// A control day that misses a load's demand column stops `reproduce-paper` before the first
+/// stage (not after the grid has trained), naming the day file and the column.
+#[test]
+fn reproduce_paper_checks_the_control_day_before_any_stage() {
+    let tiny = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/tiny");
+    let dir = std::env::temp_dir().join(format!("xtask-it-{}-day", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let abs = |p: &str| tiny.join(p).display().to_string();
+    let study = std::fs::read_to_string(tiny.join("study.toml"))
+        .expect("tiny study")
+        .replace("\"network.toml\"", &format!("{:?}", abs("network.toml")))
+        .replace("\"mprbs.toml\"", &format!("{:?}", abs("mprbs.toml")))
+        .replace("\"control/scenario.toml\"", "\"scenario.toml\"")
+        .replace("\"train/", &format!("\"{}/", abs("train")));
+    std::fs::write(dir.join("study.toml"), study).expect("temp study");
+    std::fs::copy(tiny.join("control/scenario.toml"), dir.join("scenario.toml")).expect("copy");
+    std::fs::write(dir.join("day.csv"), "hour,price_eur_mwh,demand_frac_1\n0,95,0.5\n")
+        .expect("day");
+    let out_dir = dir.join("results");
+    let out = xtask(&[
+        "reproduce-paper",
+        "--study",
+        dir.join("study.toml").to_str().expect("utf-8 path"),
+        "--out",
+        out_dir.to_str().expect("utf-8 path"),
+    ]);
+    check_error(&out, &["day.csv", "demand_frac_2"]);
+    let units = std::fs::read_dir(&out_dir).map_or(0, |d| d.count());
+    assert_eq!(units, 0, "no stage ran");
+}
