@@ -80,6 +80,8 @@ fn the_default_study_is_the_papers_grid() {
             let err = format!("{:#}", super::grid::check_entry(&wrong, &study, 15690).unwrap_err());
             assert!(err.contains(&e.name) && err.contains("split.samples"), "{err}");
         }
+        let net = dhs_graph::Network::from_toml_str(&study.network_text).unwrap();
+        super::check_scenario(&study, &net).unwrap();
         let p = &study.profile;
         assert_eq!(p.name, if quick { "quick" } else { "full" });
         assert_eq!((p.data_samples, p.data_seed), (15690, 1));
