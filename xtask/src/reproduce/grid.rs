@@ -28,7 +28,7 @@ pub(crate) struct GridModel {
 }
 
 /// The paper's identification experiments (tables fit54neuroni, fit90neuroni, piccolodataset).
-pub(crate) const GRID: [GridModel; 8] = [
+pub(crate) const GRID: [GridModel; 9] = [
     GridModel {
         name: "gru_54",
         label: "GRU 54 (full data)",
@@ -62,6 +62,14 @@ pub(crate) const GRID: [GridModel; 8] = [
     GridModel {
         name: "pi_gru_30",
         label: "PI-GRU 30 (full data)",
+        paper: [(82.3, 0.2), (85.9, 1.6), (98.7, 0.2)],
+        sizes: "[4,4,4,5,6,7]",
+    },
+    // The paper's own distribution of the 30 states, kept for the comparison: on our plant it
+    // leaves loads 1-3 one state short (configs/train/pi_gru_30.toml, docs/training.md).
+    GridModel {
+        name: "pi_gru_30_paper",
+        label: "PI-GRU 30, paper's sizes (full data)",
         paper: [(82.3, 0.2), (85.9, 1.6), (98.7, 0.2)],
         sizes: "[3,3,3,4,8,9]",
     },

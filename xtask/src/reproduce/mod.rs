@@ -565,7 +565,7 @@ fn grid_section(
     let _ = writeln!(
         s,
         "Each model is trained with `configs/train/<name>.toml` (Adam, lr 0.003, TBPTT windows \
-         of 300, washout 36, batches of 16, contiguous 70/15/15 split) for at most {} epochs{} \
+         of 300, washout 36, batches of 4, contiguous 70/15/15 split) for at most {} epochs{} \
          (the paper: 1500), on {} seed(s) {:?}; the best validation epoch is kept and \
          evaluated in free run on the test split. Values: mean ± std over seeds, %; paper values \
          in brackets.\n",
@@ -672,8 +672,8 @@ fn grid_figures(grid: &[GridResult], docs: &Path) -> anyhow::Result<Vec<(String,
         ),
         (
             "fit_pigru_sizes.svg",
-            "validation FIT against epoch: PI-GRU at 30, 54, 90 states",
-            &["pi_gru_30", "pi_gru_54", "pi_gru_90"],
+            "validation FIT against epoch: PI-GRU at 30 (two size lists), 54, 90 states",
+            &["pi_gru_30", "pi_gru_30_paper", "pi_gru_54", "pi_gru_90"],
         ),
         (
             "fit_54_half.svg",
