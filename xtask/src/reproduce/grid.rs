@@ -29,8 +29,10 @@ pub(crate) struct PaperModel {
     pub(crate) sizes: &'static str,
 }
 
-/// The paper's identification results.
-pub(crate) const PAPER: [PaperModel; 8] = [
+/// The paper's identification results. `pi_gru_30_paper` (the paper's 30 states as it
+/// distributes them) is compared with the same row as `pi_gru_30` (our distribution of the 30
+/// states, `configs/train/pi_gru_30.toml`, `docs/training.md`).
+pub(crate) const PAPER: [PaperModel; 9] = [
     PaperModel {
         name: "gru_54",
         values: [(51.0, 2.5), (30.3, 5.2), (96.5, 0.9)],
@@ -58,6 +60,11 @@ pub(crate) const PAPER: [PaperModel; 8] = [
     },
     PaperModel {
         name: "pi_gru_30",
+        values: [(82.3, 0.2), (85.9, 1.6), (98.7, 0.2)],
+        sizes: "[3,3,3,4,8,9]",
+    },
+    PaperModel {
+        name: "pi_gru_30_paper",
         values: [(82.3, 0.2), (85.9, 1.6), (98.7, 0.2)],
         sizes: "[3,3,3,4,8,9]",
     },

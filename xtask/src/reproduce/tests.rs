@@ -44,7 +44,7 @@ fn unit_keys_are_those_of_the_hard_coded_runner() {
 /// The default study reads exactly the files and budgets the hard-coded runner read, so with
 /// the pinned derivation above its keys are unchanged: network `configs/aroma.toml`, MPRBS
 /// `configs/data/aroma_mprbs.toml`, grid entry `<name>` = `configs/train/<name>.toml` in the
-/// old order, profiles named `quick`/`full` with 15690 samples of seed 1.
+/// order of the old `GRID` (9 entries since `pi_gru_30_paper`), profiles named `quick`/`full` with 15690 samples of seed 1.
 #[test]
 fn the_default_study_is_the_papers_grid() {
     let old = [
@@ -54,6 +54,7 @@ fn the_default_study_is_the_papers_grid() {
         "pi_gru_90",
         "gru_30",
         "pi_gru_30",
+        "pi_gru_30_paper",
         "gru_54_half",
         "pi_gru_54_half",
     ];
