@@ -883,13 +883,17 @@ fn stage_control(
             None => None,
         };
         let mut key = study.profile.key();
-        key.str("control/1")
+        // "control/2": the model is named by its grid unit's directory name (stage, seed and
+        // the unit's own key), not its absolute path, so a moved results directory keeps its
+        // control days. The key holds inputs, not code: bump the version when a change of the
+        // NMPC or of the plant changes the day's results.
+        key.str("control/2")
             .str(&study.network_text)
             .str(&scenario_text)
             .str(&day_text)
             .str(&case.label);
         if let Some(dir) = &unit_dir {
-            key.str(&dir.display().to_string());
+            key.str(&dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default());
         }
         if let Some(n) = steps {
             key.str(&format!("steps {n}"));
