@@ -132,6 +132,21 @@ pub struct SqpSettings {
     pub backtrack: f64,
     /// Smallest step length before the line search gives up. Default 1e-6.
     pub min_step: f64,
+    /// Whether the QP Hessian of Δv adds a damped-BFGS curvature correction to Gauss-Newton
+    /// (learned from the reduced Lagrangian gradients of the accepted steps and kept across
+    /// warm-started solves; the crate doc explains why). Default true; false gives plain
+    /// Gauss-Newton with the linearised economic term.
+    pub quasi_newton: bool,
+    /// Whether the line search's trial points take their states from a model roll-out along
+    /// the step (`x_{k+1} = f(x_k, u_k) − (1 − α) d_k`, tangent to the linearised step Δx at
+    /// α = 0, free of the second-order defects that make the l1 merit reject full steps, the
+    /// Maratos effect) instead of the linear update x + αΔx. Default true.
+    pub rollout_trial: bool,
+    /// Whether a full step that the merit rejects because it violates soft bounds the
+    /// linearisation kept is retried once with a second-order correction (a second QP whose
+    /// soft-row bounds are shifted by the signals' nonlinearity along the step) before
+    /// backtracking. Default true.
+    pub second_order_correction: bool,
 }
 
 impl Default for SqpSettings {
@@ -146,6 +161,9 @@ impl Default for SqpSettings {
             armijo: 1e-4,
             backtrack: 0.5,
             min_step: 1e-6,
+            quasi_newton: true,
+            rollout_trial: true,
+            second_order_correction: true,
         }
     }
 }

@@ -226,6 +226,8 @@ pub(crate) struct QpSolver {
     settings: DefaultSettings<f64>,
     /// Number of times the clarabel solver object was built (1 in normal operation).
     pub(crate) builds: usize,
+    /// Interior-point iterations summed over all solves.
+    pub(crate) ip_iterations: usize,
 }
 
 impl std::fmt::Debug for QpSolver {
@@ -247,7 +249,7 @@ impl QpSolver {
             .max_iter(100)
             .build()
             .expect("static clarabel settings are valid");
-        QpSolver { solver: None, settings, builds: 0 }
+        QpSolver { solver: None, settings, builds: 0, ip_iterations: 0 }
     }
 
     /// Solves the QP within `time_limit_s` seconds.
@@ -281,6 +283,7 @@ impl QpSolver {
         }
         let Some(s) = self.solver.as_mut() else { return QpOutcome::Failed };
         s.solve();
+        self.ip_iterations += s.solution.iterations as usize;
         match s.solution.status {
             SolverStatus::Solved | SolverStatus::AlmostSolved => {
                 if s.solution.x.iter().all(|v| v.is_finite()) {

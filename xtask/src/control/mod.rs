@@ -246,6 +246,10 @@ pub(crate) struct StepRecord {
     pub(crate) fallback: Option<String>,
     /// SQP iterations.
     pub(crate) iterations: usize,
+    /// QP solves (iterations plus second-order corrections).
+    pub(crate) qp_solves: usize,
+    /// Interior-point iterations of clarabel over those QPs.
+    pub(crate) qp_ip_iterations: usize,
     /// Solve time, s.
     pub(crate) solve_s: f64,
 }
@@ -345,6 +349,8 @@ pub(crate) fn run_day(
             status: "rule".into(),
             fallback: None,
             iterations: 0,
+            qp_solves: 0,
+            qp_ip_iterations: 0,
             solve_s: 0.0,
         };
         let mut rec = match nmpc_parts.as_mut() {
@@ -370,6 +376,7 @@ pub(crate) fn run_day(
                     demand_kw: &demand_h,
                     day_step,
                 };
+                let ip_before = ctl.qp_interior_point_iterations();
                 let rep = ctl
                     .solve(m.model.as_ref(), &input)
                     .with_context(|| format!("NMPC at sample {k}"))?;
@@ -378,6 +385,8 @@ pub(crate) fn run_day(
                 r.status = format!("{:?}", rep.status);
                 r.fallback = rep.fallback.map(|f| format!("{f:?}"));
                 r.iterations = rep.iterations;
+                r.qp_solves = rep.qp_solves;
+                r.qp_ip_iterations = ctl.qp_interior_point_iterations() - ip_before;
                 r.solve_s = rep.solve_time_s;
                 r
             }
@@ -446,6 +455,8 @@ pub(crate) fn summary_json(
     let fallbacks = run.records.iter().filter(|r| r.fallback.is_some()).count();
     let m = &run.metrics;
     let total_iterations: usize = run.records.iter().map(|r| r.iterations).sum();
+    let total_qp_solves: usize = run.records.iter().map(|r| r.qp_solves).sum();
+    let total_ip: usize = run.records.iter().map(|r| r.qp_ip_iterations).sum();
     json!({
         "cost_eur": m.cost_eur,
         "mean_solve_s": mean_solve,
@@ -471,6 +482,8 @@ pub(crate) fn summary_json(
         "fallbacks": fallbacks,
         "statuses": statuses,
         "sqp_iterations": total_iterations,
+        "qp_solves": total_qp_solves,
+        "qp_ip_iterations": total_ip,
         "ekf_skipped_updates": run.ekf_skipped,
         "steps": run.records.len(),
         "seed": seed,

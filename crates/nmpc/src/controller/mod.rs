@@ -32,8 +32,11 @@ pub struct SolveReport {
     pub applied_t0s_c: f64,
     /// `Some` when the applied value is not the solution's first input.
     pub fallback: Option<Fallback>,
-    /// SQP iterations (QP solves).
+    /// SQP iterations (one linearisation and QP each).
     pub iterations: usize,
+    /// QP solves: the iterations plus the second-order corrections
+    /// ([`SqpSettings::second_order_correction`]).
+    pub qp_solves: usize,
     /// Objective of the returned iterate, by part, in €.
     pub objective: ObjectiveParts,
     /// KKT residuals with the last QP's multipliers.
@@ -142,6 +145,11 @@ impl Controller {
         self.ws.qp_solver.builds
     }
 
+    /// Interior-point iterations of clarabel summed over every QP this controller solved.
+    pub fn qp_interior_point_iterations(&self) -> usize {
+        self.ws.qp_solver.ip_iterations
+    }
+
     /// Whether the clarabel solver accepts in-place data updates.
     pub fn qp_data_update_allowed(&self) -> bool {
         self.ws.qp_solver.is_data_update_allowed()
@@ -223,6 +231,7 @@ impl Controller {
             applied_t0s_c: applied,
             fallback,
             iterations: res.iterations,
+            qp_solves: res.qp_solves,
             objective: res.objective,
             kkt: res.kkt,
             timings: res.timings,
@@ -251,6 +260,7 @@ impl Controller {
             ws.xs.copy_within(2 * nx..(n_steps + 1) * nx, nx);
             ws.extend_last_state(model);
         } else {
+            ws.reset_curvature();
             ws.simulate_states(model);
         }
     }

@@ -1,11 +1,12 @@
 //! The SQP iteration over the multiple-shooting variables (v, x_1..x_N) with a workspace
 //! allocated once per horizon.
 //!
-//! One iteration: linearise (model steps with Jacobians at every shooting node), condense
-//! ([`crate::condense`]), test the KKT residual at the iterate with the previous QP's
-//! multipliers (after a full step), solve the QP with clarabel ([`crate::qp`]), test the KKT
-//! residual at the iterate with the new QP's multipliers, and take the step (Δv, Δx) with a backtracking line
-//! search on the l1 merit function
+//! One iteration: linearise (model steps with Jacobians at every shooting node), update the
+//! curvature correction M from the last step ([`damped_bfgs`]), condense
+//! ([`crate::condense`]) and add M, test the KKT residual at the iterate with the previous
+//! QP's multipliers (after a full step), solve the QP with clarabel ([`crate::qp`]), test the
+//! KKT residual at the iterate with the new QP's multipliers, and take the step with a
+//! backtracking line search on the l1 merit function
 //!
 //! ```text
 //! φ(v, x) = J(v, x) + μ Σ_k ‖f(x_k, u_k) − x_{k+1}‖₁,
@@ -15,9 +16,13 @@
 //! optimal slack for given outputs). The penalty μ follows Nocedal & Wright (18.36): with
 //! Δm = m(ζ) − J the model change, μ >= Δm / ((1 − ρ) ‖d‖₁), ρ = ½, so the predicted
 //! decrease pred = −Δm + μ ‖d‖₁ is positive; a step is accepted when
-//! φ(w + αΔw) <= φ(w) − σ α pred. The regulariser ρ_H on the Hessian of Δv acts as a
-//! Levenberg trust region: divided by 10 after a full step, multiplied by 10 after a shortened
-//! one, and by 100 when the line search fails (the iteration gives up at `hessian_reg_max`).
+//! φ(w + αΔw) <= φ(w) − σ α pred. Trial states are rolled out by the model along the step
+//! (or x + αΔx with `rollout_trial = false`); a full step rejected for soft-bound violations
+//! is retried once with the second-order correction of the soft rows before backtracking
+//! (the crate doc explains all three devices). The regulariser ρ_H on the Hessian of Δv acts
+//! as a Levenberg trust region: divided by 10 after a full step, multiplied by 10 after a
+//! shortened one, and by 100 when the line search fails (the iteration gives up at
+//! `hessian_reg_max`).
 
 #[cfg(test)]
 mod tests;
@@ -30,7 +35,8 @@ use crate::blocking::Blocking;
 use crate::condense::{Condenser, Linearisation, assemble};
 use crate::config::{NmpcConfig, SignalMap};
 use crate::problem::{
-    ObjectiveParts, SolveInput, StepData, add_step_objective, gather_eta, violations,
+    ETA_T0R, ETA_TS, ObjectiveParts, SolveInput, StepData, add_step_objective, gather_eta, p0_mw,
+    violations,
 };
 use crate::qp::{CondensedQp, QpLayout, QpOutcome, QpSolver};
 
@@ -96,6 +102,8 @@ pub struct PhaseTimings {
 pub(crate) struct SqpResult {
     pub(crate) status: SolveStatus,
     pub(crate) iterations: usize,
+    /// QP solves: one per iteration plus the second-order corrections.
+    pub(crate) qp_solves: usize,
     pub(crate) kkt: KktResidual,
     pub(crate) objective: ObjectiveParts,
     pub(crate) timings: PhaseTimings,
@@ -107,6 +115,65 @@ pub(crate) struct PointValue {
     pub(crate) objective: ObjectiveParts,
     pub(crate) defect_l1: f64,
     pub(crate) defect_inf: f64,
+}
+
+/// Damped BFGS update (Powell; Nocedal & Wright, Procedure 18.2) of the symmetric n × n
+/// matrix `m` (row-major) from the pair (s, y), so that afterwards M s = r with
+/// r = θ y + (1 − θ) M s and θ ∈ (0, 1] the largest value giving sᵀr >= 0.2 sᵀMs (θ = 1 when
+/// sᵀy >= 0.2 sᵀMs: the secant condition M s = y). A positive definite M stays positive
+/// definite. When `m_set` is false, M is first set to (sᵀy / sᵀs) I (needs sᵀy > 0). Pairs
+/// are skipped (returns false, M unchanged) when s vanishes, values are not finite, or the
+/// update would add a curvature rᵀr / sᵀr above `cap` (with `m_set` false, M is not read
+/// and may have been overwritten). `ms` and `r` are scratch of length n.
+pub(crate) fn damped_bfgs(
+    m: &mut [f64],
+    m_set: bool,
+    s: &[f64],
+    y: &[f64],
+    cap: f64,
+    ms: &mut [f64],
+    r: &mut [f64],
+) -> bool {
+    let n = s.len();
+    let ss: f64 = s.iter().map(|x| x * x).sum();
+    let sy: f64 = s.iter().zip(y).map(|(a, b)| a * b).sum();
+    if ss <= 1e-24 || !ss.is_finite() || !sy.is_finite() {
+        return false;
+    }
+    if !m_set {
+        let d = sy / ss;
+        if !(d > 0.0 && d <= cap) {
+            return false;
+        }
+        m.fill(0.0);
+        for i in 0..n {
+            m[i * n + i] = d;
+        }
+    }
+    for i in 0..n {
+        ms[i] = (0..n).map(|j| m[i * n + j] * s[j]).sum();
+    }
+    let sms: f64 = s.iter().zip(ms.iter()).map(|(a, b)| a * b).sum();
+    if sms.is_nan() || sms <= 0.0 {
+        return false;
+    }
+    let theta = if sy >= 0.2 * sms { 1.0 } else { 0.8 * sms / (sms - sy) };
+    for i in 0..n {
+        r[i] = theta * y[i] + (1.0 - theta) * ms[i];
+    }
+    let sr: f64 = s.iter().zip(r.iter()).map(|(a, b)| a * b).sum();
+    // The update adds curvature rᵀr / sᵀr along r; a pair claiming more than the cap is noise
+    // (tiny steps, inexact QP multipliers, kinks of the model) and is skipped, keeping M bounded.
+    let rr: f64 = r.iter().map(|x| x * x).sum();
+    if !(sr > 0.0 && rr <= cap * sr) {
+        return false;
+    }
+    for i in 0..n {
+        for j in 0..n {
+            m[i * n + j] += -ms[i] * ms[j] / sms + r[i] * r[j] / sr;
+        }
+    }
+    true
 }
 
 /// The last applied input clamped into [T0s_min − ΔT, T0s_max + ΔT], so that the rate limit
@@ -147,6 +214,18 @@ pub(crate) struct Workspace {
     resid: Vec<f64>,
     row_slack: Vec<f64>,
     scratch: Vec<f64>,
+    /// Curvature correction M (n_b × n_b, row-major, symmetric positive semidefinite) added to
+    /// the Gauss-Newton Hessian of Δv: a damped BFGS approximation of the part of the reduced
+    /// Lagrangian's Hessian that Gauss-Newton leaves out (see [`Workspace::update_curvature`]).
+    pub(crate) curv: Vec<f64>,
+    /// Whether `curv` holds an approximation (false: M = 0, before the first usable pair).
+    curv_set: bool,
+    /// Reduced Lagrangian gradient q_v + A_vᵀz at the previous iterate with the last QP's z.
+    grad_old: Vec<f64>,
+    /// The step s = v_new − v_old of the last accepted iterate, waiting for its BFGS update.
+    step_v: Vec<f64>,
+    pending_pair: bool,
+    curv_tmp: Vec<f64>,
 }
 
 impl std::fmt::Debug for Workspace {
@@ -198,6 +277,12 @@ impl Workspace {
             resid: vec![0.0; layout.n_var()],
             row_slack: vec![0.0; layout.n_con()],
             scratch: vec![0.0; scratch_len],
+            curv: vec![0.0; nb * nb],
+            curv_set: false,
+            grad_old: vec![0.0; nb],
+            step_v: vec![0.0; nb],
+            pending_pair: false,
+            curv_tmp: vec![0.0; 3 * nb],
             qp,
             qp_solver: QpSolver::new(),
             cfg,
@@ -262,7 +347,15 @@ impl Workspace {
     }
 
     /// Objective and defects at the trial point (v_trial, xs_trial), outputs into ys_trial.
-    pub(crate) fn evaluate_trial<M: SequenceModel + ?Sized>(&mut self, model: &M) -> PointValue {
+    ///
+    /// With `rollout = Some(keep)` the states x_1..x_N of the trial are not read but generated
+    /// on the way, `x_{k+1} = f(x_k, u_k) − keep · d_k` (d_k the defects of the current
+    /// iterate), so that the trial's defects are exactly `keep · d_k`.
+    pub(crate) fn evaluate_trial<M: SequenceModel + ?Sized>(
+        &mut self,
+        model: &M,
+        rollout: Option<f64>,
+    ) -> PointValue {
         let (nx, ny) = (self.dims.n_x, self.dims.n_y);
         let n = self.map.n_loads();
         let mut pv = PointValue::default();
@@ -277,6 +370,12 @@ impl Workspace {
                 y,
                 &mut self.scratch,
             );
+            if let Some(keep) = rollout {
+                let next = &mut self.xs_trial[(k + 1) * nx..(k + 2) * nx];
+                for ((xn, f), d) in next.iter_mut().zip(&self.fx).zip(&self.lin.defect[k * nx..]) {
+                    *xn = f - keep * d;
+                }
+            }
             for (a, b) in self.fx.iter().zip(&self.xs_trial[(k + 1) * nx..(k + 2) * nx]) {
                 let d = (a - b).abs();
                 pv.defect_l1 += d;
@@ -300,7 +399,7 @@ impl Workspace {
     pub(crate) fn evaluate_current<M: SequenceModel + ?Sized>(&mut self, model: &M) -> PointValue {
         self.v_trial.copy_from_slice(&self.v);
         self.xs_trial.copy_from_slice(&self.xs);
-        let pv = self.evaluate_trial(model);
+        let pv = self.evaluate_trial(model, None);
         self.ys.copy_from_slice(&self.ys_trial);
         pv
     }
@@ -330,10 +429,74 @@ impl Workspace {
         }
     }
 
-    /// Sensitivities and QP assembly with regulariser `reg`.
+    /// Sensitivities and QP assembly with regulariser `reg`, plus the curvature correction M
+    /// (updated first from the last step when one is pending).
     pub(crate) fn condense(&mut self, reg: f64) {
         self.cond.sensitivities(&self.cfg, &self.map, &self.lin);
         assemble(&self.cfg, &self.steps, &self.cond, &self.v, self.last_t0s, reg, &mut self.qp);
+        if self.pending_pair {
+            self.pending_pair = false;
+            self.update_curvature(reg);
+        }
+        if self.curv_set {
+            let nb = self.qp.layout.n_blocks;
+            for j in 0..nb {
+                for i in 0..=j {
+                    let idx = self.qp.p_vv_index(i, j);
+                    self.qp.p_nz[idx] += self.curv[i * nb + j];
+                }
+            }
+        }
+    }
+
+    /// Forgets the curvature correction (M = 0), for a cold start.
+    pub(crate) fn reset_curvature(&mut self) {
+        self.curv.fill(0.0);
+        self.curv_set = false;
+        self.pending_pair = false;
+    }
+
+    /// The reduced Lagrangian gradient q_v + A_vᵀz of the assembled QP at Δv = 0 with the
+    /// last QP's multipliers z, into `resid[..n_b]`.
+    fn lagrangian_gradient(&mut self) {
+        self.zeta0.fill(0.0);
+        let z = self.qp_solver.z();
+        self.qp.stationarity(&self.zeta0, z, &mut self.resid);
+    }
+
+    /// Damped BFGS update (Powell; Nocedal & Wright, Procedure 18.2) of the curvature
+    /// correction M from the last step s = Δv taken and
+    /// y = ∇_v L(w_new, z) − ∇_v L(w_old, z) − H_GN(w_new) s,
+    /// the change of the reduced Lagrangian gradient (same QP multipliers z at both points)
+    /// minus what the Gauss-Newton Hessian already predicts ("structured" quasi-Newton: the
+    /// exact quadratic terms stay exact, M learns the curvature of the economic term and of the
+    /// soft-bound rows through the model). The P of the freshly assembled QP holds
+    /// H_GN + `reg` I on Δv at this point. M stays positive semidefinite; the first usable pair
+    /// initialises it to (sᵀy / sᵀs) I.
+    fn update_curvature(&mut self, reg: f64) {
+        let nb = self.qp.layout.n_blocks;
+        self.lagrangian_gradient();
+        let (ms, rest) = self.curv_tmp.split_at_mut(nb);
+        let (hs, r) = rest.split_at_mut(nb);
+        // hs = H_GN s, from the upper triangle of P minus the regulariser.
+        hs.fill(0.0);
+        for j in 0..nb {
+            for i in 0..=j {
+                let pij = self.qp.p_nz[self.qp.p_vv_index(i, j)] - if i == j { reg } else { 0.0 };
+                hs[i] += pij * self.step_v[j];
+                if i != j {
+                    hs[j] += pij * self.step_v[i];
+                }
+            }
+        }
+        for i in 0..nb {
+            self.resid[i] -= self.grad_old[i] + hs[i];
+        }
+        let y = &self.resid[..nb];
+        let cap = self.cfg.sqp.hessian_reg_max;
+        if damped_bfgs(&mut self.curv, self.curv_set, &self.step_v, y, cap, ms, r) {
+            self.curv_set = true;
+        }
     }
 
     /// KKT residual at ζ₀ = (0, current slacks) with the last QP's multipliers.
@@ -362,6 +525,42 @@ impl Workspace {
         let feasibility = self.lin.defect.iter().fold(0.0f64, |m, d| m.max(d.abs()));
         let scale = self.qp.q.iter().fold(1.0f64, |m, q| m.max(q.abs()));
         KktResidual { stationarity, feasibility, complementarity, scale }
+    }
+
+    /// Second-order correction of the soft rows (Nocedal & Wright, 18.3): after the full step
+    /// `dv` was rejected with the trial's outputs in `ys_trial`, shifts each soft row's bound
+    /// by the nonlinearity e = σ(trial) − σ_lin(dv) of its signal, so that the corrected QP
+    /// sees the curvature of the signal along the step; returns the largest |e|.
+    fn correct_soft_rows(&mut self) -> f64 {
+        let layout = self.qp.layout;
+        let (nb, n) = (layout.n_blocks, layout.n_loads);
+        let (ny, n_sel, ncol, nsr) = (self.dims.n_y, 2 + n, 1 + nb, layout.soft_rows_per_step());
+        let c_w = self.cfg.c_w_j_kgk;
+        let mut emax = 0.0f64;
+        for k in 0..layout.n_steps {
+            let t0s = self.v_trial[self.blocking.block_of(k)];
+            gather_eta(&self.map, t0s, &self.ys_trial[k * ny..(k + 1) * ny], &mut self.eta);
+            let sig = &self.cond.sig[k * n_sel * ncol..(k + 1) * n_sel * ncol];
+            let sig0 = &self.cond.sig0[k * n_sel..(k + 1) * n_sel];
+            for r in 0..nsr {
+                let (sg, lower) = layout.signal_of_soft_row(r);
+                let trial = match sg {
+                    0 => self.eta[ETA_T0R],
+                    1 => p0_mw(c_w, &self.eta),
+                    _ => self.eta[ETA_TS + sg - 2],
+                };
+                let row = &sig[sg * ncol..(sg + 1) * ncol];
+                let mut lin = sig0[sg] + row[0];
+                for j in 0..nb {
+                    lin += row[1 + j] * self.dv[j];
+                }
+                let e = trial - lin;
+                emax = emax.max(e.abs());
+                let b = &mut self.qp.b[layout.soft_row0() + k * nsr + r];
+                *b += if lower { e } else { -e };
+            }
+        }
+        emax
     }
 
     /// The full-space step Δx from Δv: Δx_0 = 0, Δx_{k+1} = A_k Δx_k + b_k Δv_{j(k)} + d_k.
@@ -398,9 +597,11 @@ impl Workspace {
         let s = self.cfg.sqp.clone();
         let budget = Duration::from_secs_f64(s.time_budget_s);
         let nb = self.qp.layout.n_blocks;
+        let nx = self.dims.n_x;
         let mut timings = PhaseTimings::default();
         let remaining = |t: Instant| budget.saturating_sub(t.elapsed()).as_secs_f64();
         Self::project_hard(&self.cfg, self.last_t0s, &mut self.v);
+        self.pending_pair = false;
         let t = Instant::now();
         let mut cur = self.evaluate_current(model);
         timings.simulation_s += t.elapsed().as_secs_f64();
@@ -410,6 +611,7 @@ impl Workspace {
         let mut status = SolveStatus::MaxIterations;
         let mut iterations = 0;
         let mut have_multipliers = false;
+        let mut soc_solves = 0usize;
         while iterations < s.max_iterations {
             if start.elapsed() > budget {
                 status = SolveStatus::TimeBudget;
@@ -462,11 +664,17 @@ impl Workspace {
                 status = SolveStatus::Converged;
                 break;
             }
+            if s.quasi_newton {
+                self.lagrangian_gradient();
+                self.grad_old.copy_from_slice(&self.resid[..nb]);
+            }
             // Step and line search.
             let zeta = self.qp_solver.x();
             self.dv.copy_from_slice(&zeta[..nb]);
             let dm = self.qp.model_value(zeta) - cur.objective.total();
-            self.expand_step();
+            if !s.rollout_trial {
+                self.expand_step();
+            }
             if cur.defect_l1 > 0.0 {
                 mu = mu.max(dm / (0.5 * cur.defect_l1));
             }
@@ -479,13 +687,44 @@ impl Workspace {
                     self.v_trial[j] = self.v[j] + alpha * self.dv[j];
                 }
                 Self::project_hard(&self.cfg, self.last_t0s, &mut self.v_trial);
-                for (xt, (x, d)) in self.xs_trial.iter_mut().zip(self.xs.iter().zip(&self.dx)) {
-                    *xt = x + alpha * d;
-                }
-                let pv = self.evaluate_trial(model);
+                let pv = if s.rollout_trial {
+                    self.xs_trial[..nx].copy_from_slice(&self.xs[..nx]);
+                    self.evaluate_trial(model, Some(1.0 - alpha))
+                } else {
+                    for (xt, (x, d)) in self.xs_trial.iter_mut().zip(self.xs.iter().zip(&self.dx)) {
+                        *xt = x + alpha * d;
+                    }
+                    self.evaluate_trial(model, None)
+                };
                 let phi = pv.objective.total() + mu * pv.defect_l1;
                 if phi.is_finite() && phi <= phi0 - s.armijo * alpha * pred {
                     break Some(pv);
+                }
+                if alpha == 1.0 && s.second_order_correction && pv.objective.slack_eur > 0.0 {
+                    // The full step violates soft bounds that the linearisation kept: try the
+                    // step of the QP corrected for the signals' curvature (same P, q, A).
+                    self.correct_soft_rows();
+                    let t_qp = Instant::now();
+                    let outcome = self.solve_qp(remaining(start));
+                    timings.qp_s += t_qp.elapsed().as_secs_f64();
+                    soc_solves += 1;
+                    if outcome == QpOutcome::Solved {
+                        if s.quasi_newton {
+                            self.lagrangian_gradient();
+                            self.grad_old.copy_from_slice(&self.resid[..nb]);
+                        }
+                        let zeta = self.qp_solver.x();
+                        for j in 0..nb {
+                            self.v_trial[j] = self.v[j] + zeta[j];
+                        }
+                        Self::project_hard(&self.cfg, self.last_t0s, &mut self.v_trial);
+                        self.xs_trial[..nx].copy_from_slice(&self.xs[..nx]);
+                        let pc = self.evaluate_trial(model, Some(0.0));
+                        let phi_c = pc.objective.total() + mu * pc.defect_l1;
+                        if phi_c.is_finite() && phi_c <= phi0 - s.armijo * pred {
+                            break Some(pc);
+                        }
+                    }
                 }
                 alpha *= s.backtrack;
                 if alpha < s.min_step || start.elapsed() > budget {
@@ -499,6 +738,10 @@ impl Workspace {
                     std::mem::swap(&mut self.xs, &mut self.xs_trial);
                     std::mem::swap(&mut self.ys, &mut self.ys_trial);
                     cur = pv;
+                    for j in 0..nb {
+                        self.step_v[j] = self.v[j] - self.v_trial[j];
+                    }
+                    self.pending_pair = s.quasi_newton;
                     have_multipliers = alpha == 1.0;
                     reg = if alpha == 1.0 {
                         (reg * 0.1).max(s.hessian_reg_min)
@@ -520,6 +763,13 @@ impl Workspace {
                 }
             }
         }
-        SqpResult { status, iterations, kkt, objective: cur.objective, timings }
+        SqpResult {
+            status,
+            iterations,
+            qp_solves: iterations + soc_solves,
+            kkt,
+            objective: cur.objective,
+            timings,
+        }
     }
 }
