@@ -41,10 +41,14 @@
 //! the iterate, evaluated with the QP's multipliers (stationarity, complementarity, defects).
 //! Outcomes are [`SolveStatus`]es, never panics or errors; invalid data is an [`NmpcError`].
 //!
-//! Three devices, each switchable in [`SqpSettings`], make it converge in few iterations on
-//! models whose economic term is strongly curved (measured on the AROMA day with the trained
-//! PI-GRU30: 4222 SQP iterations over 288 solves with plain Gauss-Newton, 14.7 per solve, of
-//! which 61 % with a shortened step; about half that with all three):
+//! Three devices, each switchable in [`SqpSettings`], make it converge in fewer iterations on
+//! models whose economic term is strongly curved. Measured on the AROMA day (288 solves) with
+//! the trained PI-GRU30: 4222 SQP iterations with plain Gauss-Newton (14.7 per solve, 43 % of
+//! the steps shortened by the line search), 2088 iterations and 2265 QPs with all three
+//! (7.3 per solve, 97 % full steps), the day's cost within 0.02 % and less plant violation.
+//! With the trained GRU54, whose Gauss-Newton model was already good (1307 iterations), the
+//! curvature correction costs iterations while it learns (1907 with all three, 1324 without
+//! it); the other two devices help both models:
 //!
 //! - **Curvature correction** (`quasi_newton`). The exact Hessian of Σ w_k c_w q0 (T0s − T0r)
 //!   needs the model's second derivatives and is indefinite, so Gauss-Newton leaves it out; then
