@@ -48,7 +48,8 @@
 //! (7.3 per solve, 97 % full steps), the day's cost within 0.02 % and less plant violation.
 //! With the trained GRU54, whose Gauss-Newton model was already good (1307 iterations), the
 //! curvature correction costs iterations while it learns (1907 with all three, 1324 without
-//! it); the other two devices help both models:
+//! it; without the second-order correction 3413), so the devices trade a loss on that model
+//! for the gain on the curved one:
 //!
 //! - **Curvature correction** (`quasi_newton`). The exact Hessian of Σ w_k c_w q0 (T0s − T0r)
 //!   needs the model's second derivatives and is indefinite, so Gauss-Newton leaves it out; then

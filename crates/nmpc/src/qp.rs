@@ -247,6 +247,11 @@ impl QpSolver {
             .input_sparse_dropzeros(false)
             .equilibrate_enable(true)
             .max_iter(100)
+            // clarabel's tolerances (1e-8) are kept: 1e-6 on the gap and the feasibility saved
+            // only 6 % of the interior-point iterations on the AROMA day (17.1 instead of 18.1
+            // per QP) and left the SQP unable to meet its KKT test on problems with large
+            // slack penalties (the QP's gap, relative to an objective of 1e4 €, exceeds the
+            // complementarity tolerance). Equilibration off saved nothing either.
             .build()
             .expect("static clarabel settings are valid");
         QpSolver { solver: None, settings, builds: 0, ip_iterations: 0 }
