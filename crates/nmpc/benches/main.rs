@@ -1,13 +1,20 @@
 //! Criterion benches of the NMPC: one solve cold and warm for the PI-GRU30, GRU54 and GRU90
-//! structures (seeded anchor-scale weights, the anchor's synthetic price and demands, N = 72,
-//! N_b = 6), and one SQP iteration split into simulation, Jacobians, condensing and QP.
+//! structures (pi-rnn's AROMA PI-GRU and rnn-core's stacked GRU, freshly initialised, on the
+//! anchor's synthetic price and demands, N = 72, N_b = 6), and one SQP iteration split into
+//! simulation, Jacobians, condensing and QP.
 //!
 //! Compare with `python ../shared/anchors/casadi_nmpc.py --arch pigru --sizes 3,3,3,4,8,9`
-//! and `--arch gru --sizes 9,9,9,9,9,9` (CasADi + Ipopt on the same structure and data).
-//! The bodies are `nmpc::test_support::BenchSetup` methods, also run by a unit test at N = 12.
+//! and `--arch gru --sizes 9,9,9,9,9,9` (CasADi + Ipopt on the same structure and data; the
+//! weights differ: the anchor draws its own). The models come from `src/bench_models.rs`
+//! (shared with the unit tests); the bodies are `nmpc::test_support::BenchSetup` methods, also
+//! run by a unit test at N = 12.
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
-use nmpc::test_support::{BenchModel, BenchSetup};
+use nmpc::test_support::BenchSetup;
+
+#[path = "../src/bench_models.rs"]
+mod bench_models;
+use bench_models::BenchModel;
 
 const HORIZON: usize = 72;
 const MODELS: [(&str, BenchModel); 3] =
@@ -17,12 +24,12 @@ fn solve(c: &mut Criterion) {
     let mut group = c.benchmark_group("solve");
     group.sample_size(10);
     for (name, which) in MODELS {
-        let mut setup = BenchSetup::new(which, HORIZON);
+        let mut setup = BenchSetup::new(which.build(), HORIZON);
         group.bench_function(format!("{name}/cold"), |b| b.iter(|| setup.solve_cold()));
         group.bench_function(format!("{name}/warm"), |b| {
             b.iter_batched(
                 || {
-                    let mut s = BenchSetup::new(which, HORIZON);
+                    let mut s = BenchSetup::new(which.build(), HORIZON);
                     let rep = s.solve_cold();
                     let x1 = s.next_state(rep.applied_t0s_c);
                     (s, x1, rep.applied_t0s_c)
@@ -38,7 +45,7 @@ fn solve(c: &mut Criterion) {
 fn sqp_iteration(c: &mut Criterion) {
     let mut group = c.benchmark_group("sqp_iteration");
     for (name, which) in MODELS {
-        let mut setup = BenchSetup::new(which, HORIZON);
+        let mut setup = BenchSetup::new(which.build(), HORIZON);
         setup.solve_cold();
         setup.prepare_phases();
         group.bench_function(format!("{name}/simulation"), |b| b.iter(|| setup.phase_simulation()));

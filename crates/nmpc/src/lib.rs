@@ -148,6 +148,8 @@ mod qp;
 mod sqp;
 
 #[cfg(test)]
+mod bench_models;
+#[cfg(test)]
 mod tests;
 
 #[cfg(any(test, feature = "test-support"))]

@@ -1,11 +1,12 @@
-//! Tests of the test-support models: analytic step Jacobians against central finite
-//! differences, and the bench bodies at their smallest size.
+//! Tests of the benchmarked models' step Jacobians against central finite differences, and
+//! of the bench bodies at their smallest size.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rnn_core::{SequenceModel, StepJacobians};
 
-use crate::test_support::{BenchModel, BenchSetup, WiredGru};
+use crate::bench_models::BenchModel;
+use crate::test_support::BenchSetup;
 
 /// Checks A, B, C, D of `model` at a random point against central differences of `step`:
 /// (f(z + h e) − f(z − h e)) / 2h has error O(h²) ~ 1e-10 for these smooth maps (h = 1e-5 in
@@ -64,84 +65,34 @@ fn check_jacobians(model: &dyn SequenceModel, seed: u64) {
     assert!(worst < 1e-7, "Jacobian vs finite differences: worst error {worst:e}");
 }
 
+// The controller relies on the models' step Jacobians: those of the benchmarked pi-rnn
+// PI-GRU and rnn-core stacked GRU (in physical units) agree with central differences.
 #[test]
-fn stacked_gru_jacobians_match_finite_differences() {
-    check_jacobians(&WiredGru::stacked(&[5, 9, 15], 5, 3), 11);
-    check_jacobians(&WiredGru::stacked(&[9; 6], 5, 1), 12);
+fn bench_model_jacobians_match_finite_differences() {
+    check_jacobians(&BenchModel::PiGru30.build(), 13);
+    check_jacobians(&BenchModel::Gru54.build(), 12);
+    check_jacobians(&crate::bench_models::stacked_gru(4, 2, 2, 3), 11);
 }
 
-#[test]
-fn pigru_jacobians_match_finite_differences() {
-    check_jacobians(&WiredGru::aroma_pigru([3, 3, 3, 4, 8, 9], 1), 13);
-    check_jacobians(&WiredGru::aroma_pigru([2, 5, 1, 3, 4, 6], 7), 14);
-}
-
-// The PI-GRU's wiring: load 3 takes only load 1's supply temperature (AROMA_UP), so its state
-// and outputs cannot depend on load 2's state; the return net's outputs depend on every load.
-#[test]
-fn pigru_wiring_follows_the_reduced_graph() {
-    let m = WiredGru::aroma_pigru([3, 3, 3, 4, 8, 9], 1);
-    let d = m.dims();
-    let x = vec![0.1; d.n_x];
-    let u = [75.0, 800.0, 800.0, 800.0, 800.0, 800.0];
-    let mut jac = StepJacobians::zeros(d);
-    let mut scratch = vec![0.0; m.scratch_len()];
-    let (mut xn, mut y) = (vec![0.0; d.n_x], vec![0.0; d.n_y]);
-    m.step_jacobians(&x, &u, &mut xn, &mut y, &mut jac, &mut scratch);
-    // states: load1 0..3, load2 3..6, load3 6..9
-    for r in 6..9 {
-        for c in 3..6 {
-            assert_eq!(jac.a[(r, c)], 0.0, "load 3 state must not see load 2's state");
-        }
-        assert_ne!(jac.a[(r, 0)], 0.0, "load 3 state sees load 1's state through Ts_1");
-    }
-    // T0r (output 0) depends on load 5's state (21..29)
-    assert!((21..29).any(|c| jac.c[(0, c)] != 0.0));
-}
-
-// The bench bodies at their smallest size: a cold and a warm solve of PI-GRU30 on a 12-step
-// horizon give usable statuses, and each phase of an SQP iteration runs.
+// The bench bodies at their smallest size: for each benchmarked model a cold and a warm
+// solve on a 12-step horizon give usable statuses, and each phase of an SQP iteration runs.
 #[test]
 fn bench_bodies_run_at_the_smallest_size() {
-    let mut b = BenchSetup::new(BenchModel::PiGru30, 12);
-    let cold = b.solve_cold();
-    assert!(cold.status.is_usable(), "{:?}", cold.status);
-    let x1 = b.next_state(cold.applied_t0s_c);
-    let warm = b.solve_warm(&x1, cold.applied_t0s_c);
-    assert!(warm.status.is_usable(), "{:?}", warm.status);
-    b.prepare_phases();
-    assert!(b.phase_simulation().is_finite());
-    b.phase_jacobians();
-    b.phase_condensing();
-    assert!(b.phase_qp());
+    for which in [BenchModel::PiGru30, BenchModel::Gru54, BenchModel::Gru90] {
+        let mut b = BenchSetup::new(which.build(), 12);
+        let cold = b.solve_cold();
+        assert!(cold.status.is_usable(), "{which:?}: {:?}", cold.status);
+        let x1 = b.next_state(cold.applied_t0s_c);
+        let warm = b.solve_warm(&x1, cold.applied_t0s_c);
+        assert!(warm.status.is_usable(), "{which:?}: {:?}", warm.status);
+        b.prepare_phases();
+        assert!(b.phase_simulation().is_finite());
+        b.phase_jacobians();
+        b.phase_condensing();
+        assert!(b.phase_qp(), "{which:?}");
+    }
 }
 
-// Weights from arrays (the anchor's export format): with all weights zero every gate
-// pre-activation is 0, so r = z = σ(0) = ½ and n = tanh(0) = 0, giving h' = ½ h and y = ymu
-// (the read-out is zero); arrays that do not fit give None.
-#[test]
-fn weights_from_arrays() {
-    let (h, n_u, n_y) = (2, 2, 5);
-    let arrays = vec![
-        vec![0.0; 3 * h * n_u],
-        vec![0.0; 3 * h * h],
-        vec![0.0; 3 * h],
-        vec![0.0; 3 * h],
-        vec![0.0; n_y * h],
-    ];
-    let m = WiredGru::stacked_from_arrays(&[h], 1, arrays.clone()).expect("fits");
-    let (mut xn, mut y) = (vec![0.0; h], vec![0.0; n_y]);
-    let mut scratch = vec![0.0; m.scratch_len()];
-    m.step(&[0.4, -0.2], &[70.0, 900.0], &mut xn, &mut y, &mut scratch);
-    assert_eq!(xn, vec![0.2, -0.1]);
-    assert_eq!(y, vec![50.0, 30.0, 75.0, 45.0, 6.0]);
-    assert!(WiredGru::stacked_from_arrays(&[h], 1, arrays[..4].to_vec()).is_none());
-    let mut wrong = arrays;
-    wrong[1].pop();
-    assert!(WiredGru::stacked_from_arrays(&[h], 1, wrong).is_none());
-}
-
-// The controller can move to another thread (xtask may run closed loops in parallel).
 #[test]
 fn controller_is_send() {
     fn assert_send<T: Send>() {}

@@ -9,10 +9,10 @@ use rand_chacha::ChaCha8Rng;
 use rnn_core::SequenceModel;
 
 use super::soft_bounds;
+use crate::bench_models::stacked_gru;
 use crate::config::{NmpcConfig, SignalMap};
 use crate::problem::{SolveInput, p0_grad, slack_weights};
 use crate::sqp::Workspace;
-use crate::test_support::WiredGru;
 
 /// Dense (row-major, m × n) to CSC; `upper` keeps only i <= j (clarabel's P).
 fn to_csc(m: usize, n: usize, dense: &[f64], upper: bool) -> CscMatrix<f64> {
@@ -223,7 +223,7 @@ fn solve_sparse(ws: &Workspace, reg: f64) -> (Vec<f64>, Vec<f64>) {
 fn condensed_qp_equals_sparse_multiple_shooting_qp() {
     for seed in 0..4u64 {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let model = WiredGru::stacked(&[3, 4], 2, seed + 10);
+        let model = stacked_gru(4, 2, 2, seed + 10);
         let dims = model.dims();
         let cfg = NmpcConfig {
             horizon_steps: 8,

@@ -10,6 +10,7 @@ use faer::Mat;
 use rnn_core::SequenceModel;
 
 use super::{Controller, Fallback};
+use crate::bench_models::BenchModel;
 use crate::condense::soft_bounds;
 use crate::config::{NmpcConfig, SignalMap, SqpSettings};
 use crate::error::NmpcError;
@@ -17,7 +18,7 @@ use crate::problem::{
     ObjectiveParts, SolveInput, StepData, add_step_objective, gather_eta, slack_weights,
 };
 use crate::sqp::SolveStatus;
-use crate::test_support::{AnchorScenario, BenchModel, LinearModel};
+use crate::test_support::{AnchorScenario, LinearModel};
 
 /// An affine two-load network in °C: x = [Ts_1, Ts_2, T0r];
 /// Ts_1+ = 0.8 Ts_1 + 0.2 T0s − 0.002 P_1 (+ 0.8 so that the steady state is about T0s − 4),
@@ -476,7 +477,7 @@ fn statuses_and_fallbacks() {
 // the cold one; the clarabel solver is built once and then only updated in place.
 #[test]
 fn warm_start_and_in_place_qp_updates() {
-    let mut b = crate::test_support::BenchSetup::new(BenchModel::PiGru30, 24);
+    let mut b = crate::test_support::BenchSetup::new(BenchModel::PiGru30.build(), 24);
     let cold = b.solve_cold();
     assert_eq!(cold.status, SolveStatus::Converged);
     let x1 = b.next_state(cold.applied_t0s_c);

@@ -1,0 +1,91 @@
+//! The benchmarked model structures built with the real model crates: the AROMA PI-GRU of
+//! `pi-rnn` (sub-network sizes [3, 3, 3, 4, 8, 9], 30 states) and stacked GRUs of `rnn-core`
+//! (built through `pi-rnn`'s model file: 6 layers of 9, 54 states, or of 15, 90 states), each
+//! freshly initialised (PyTorch defaults, seed 1) and wrapped in physical units with the
+//! anchor's normalisation (`casadi_nmpc.py`: T0s 75 ± 5 °C, demands 800 ± 300 kW, …).
+//!
+//! Compiled into this crate's unit tests (`#[cfg(test)]`, pi-rnn and dhs-graph being
+//! dev-dependencies) and included by `benches/main.rs` with `#[path]`, so that the benches and
+//! the unit test that runs their bodies use the same models.
+
+use pi_rnn::{Hidden, Model, ModelConfig, ModelKind, model_file, signal_names};
+use rnn_core::{CellKind, Normalization, Scaled, StackedDims, StackedRnn};
+
+/// The benchmarked model structures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum BenchModel {
+    /// AROMA PI-GRU with sub-network sizes [3, 3, 3, 4, 8, 9] (30 states).
+    PiGru30,
+    /// Stacked GRU of 6 layers of 9 (54 states).
+    Gru54,
+    /// Stacked GRU of 6 layers of 15 (90 states).
+    Gru90,
+}
+
+/// The anchor's normalisation of a signal by its name: (mean, std).
+fn anchor_stat(name: &str) -> (f64, f64) {
+    let stem = name.split('_').next().unwrap_or(name);
+    match stem {
+        "T0s" | "Ts" => (75.0, 5.0),
+        "T0r" => (50.0, 5.0),
+        "q0" => (30.0, 5.0),
+        "Tc" => (45.0, 3.0),
+        "qc" => (6.0, 1.5),
+        "P" => (800.0, 300.0),
+        "Ptot" => (3200.0, 600.0),
+        _ => (0.0, 1.0),
+    }
+}
+
+impl BenchModel {
+    /// The model in physical units, inputs `[T0s, P_1..P_5]` and outputs
+    /// `[T0r, q0, (Ts_i, Tc_i, qc_i)]` (CONTRACT §5).
+    pub(crate) fn build(self) -> Scaled<Model> {
+        let net = dhs_graph::Network::from_toml_str(include_str!("../../../configs/aroma.toml"))
+            .expect("configs/aroma.toml is valid");
+        let reduced = dhs_graph::reduce(&net);
+        let (kind, hidden, layers) = match self {
+            BenchModel::PiGru30 => (ModelKind::PiGru, Hidden::List(vec![3, 3, 3, 4, 8, 9]), None),
+            BenchModel::Gru54 => (ModelKind::Gru, Hidden::Uniform(9), Some(6)),
+            BenchModel::Gru90 => (ModelKind::Gru, Hidden::Uniform(15), Some(6)),
+        };
+        let cfg = ModelConfig {
+            kind,
+            hidden: Some(hidden),
+            hidden_rule: None,
+            layers,
+            total_power_input: true,
+        };
+        let mut file = model_file(&net, &reduced, &cfg, 300.0, 1).expect("AROMA model file");
+        let names = signal_names(&file);
+        let (mean, std): (Vec<f64>, Vec<f64>) = names.iter().map(|n| anchor_stat(n)).unzip();
+        let norm = Normalization::new(mean, std).expect("positive std");
+        file.set_signals(&names, &norm).expect("one statistic per signal");
+        Model::new(&file, 1).and_then(|m| m.into_physical(&file)).expect("valid model")
+    }
+}
+
+/// A stacked GRU of rnn-core (`layers` × `hidden`, PyTorch initialisation from `seed`) for
+/// `n_loads` loads in physical units with the anchor's normalisation: inputs
+/// `[T0s, P_1..P_n]`, outputs `[T0r, q0, (Ts_i, Tc_i, qc_i)]`.
+#[allow(dead_code)] // used by the unit tests, not by the benches that include this file
+pub(crate) fn stacked_gru(
+    hidden: usize,
+    layers: usize,
+    n_loads: usize,
+    seed: u64,
+) -> Scaled<StackedRnn> {
+    let dims = StackedDims { n_u: 1 + n_loads, hidden, layers, n_y: 2 + 3 * n_loads };
+    let inner = StackedRnn::new(CellKind::Gru, dims, seed).expect("valid dimensions");
+    let mut inputs = vec!["T0s".to_string()];
+    let mut outputs = vec!["T0r".to_string(), "q0".to_string()];
+    for i in 1..=n_loads {
+        inputs.push(format!("P_{i}"));
+        outputs.extend([format!("Ts_{i}"), format!("Tc_{i}"), format!("qc_{i}")]);
+    }
+    let norm = |names: &[String]| {
+        let (m, s): (Vec<f64>, Vec<f64>) = names.iter().map(|n| anchor_stat(n)).unzip();
+        Normalization::new(m, s).expect("positive std")
+    };
+    Scaled::new(inner, norm(&inputs), norm(&outputs)).expect("statistics fit")
+}
