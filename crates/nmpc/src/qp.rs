@@ -226,6 +226,8 @@ pub(crate) struct QpSolver {
     settings: DefaultSettings<f64>,
     /// Number of times the clarabel solver object was built (1 in normal operation).
     pub(crate) builds: usize,
+    /// Interior-point iterations summed over all solves.
+    pub(crate) ip_iterations: usize,
 }
 
 impl std::fmt::Debug for QpSolver {
@@ -245,9 +247,14 @@ impl QpSolver {
             .input_sparse_dropzeros(false)
             .equilibrate_enable(true)
             .max_iter(100)
+            // clarabel's tolerances (1e-8) are kept: 1e-6 on the gap and the feasibility saved
+            // only 6 % of the interior-point iterations on the AROMA day (17.1 instead of 18.1
+            // per QP) and left the SQP unable to meet its KKT test on problems with large
+            // slack penalties (the QP's gap, relative to an objective of 1e4 €, exceeds the
+            // complementarity tolerance). Equilibration off saved nothing either.
             .build()
             .expect("static clarabel settings are valid");
-        QpSolver { solver: None, settings, builds: 0 }
+        QpSolver { solver: None, settings, builds: 0, ip_iterations: 0 }
     }
 
     /// Solves the QP within `time_limit_s` seconds.
@@ -281,6 +288,7 @@ impl QpSolver {
         }
         let Some(s) = self.solver.as_mut() else { return QpOutcome::Failed };
         s.solve();
+        self.ip_iterations += s.solution.iterations as usize;
         match s.solution.status {
             SolverStatus::Solved | SolverStatus::AlmostSolved => {
                 if s.solution.x.iter().all(|v| v.is_finite()) {
