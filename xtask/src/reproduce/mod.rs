@@ -733,16 +733,36 @@ fn grid_section(s: &mut String, study: &Study, grid: &[GridResult], figures: &[(
             Some(format!("{pi} {a:.1} % vs {std} {b:.1} % ({:+.1} points)", a - b))
         })
         .collect();
+    // Pairs where the PI-GRU is not clearly ahead: the paper's finding does not hold there,
+    // and the document says so instead of leaving it to the reader.
+    let close: Vec<String> = study
+        .compare
+        .iter()
+        .filter_map(|[pi, std]| {
+            let (a, b) = (fit(pi)?, fit(std)?);
+            (a - b < 10.0).then(|| format!("{std} ({:+.1} points)", a - b))
+        })
+        .collect();
     if !verdicts.is_empty() {
         let _ = writeln!(
             s,
-            "\nPI-GRU against GRU of the same size (test FIT): {}.{}{}\n",
+            "\nPI-GRU against GRU of the same size (test FIT): {}.{}{}{}\n",
             verdicts.join("; "),
             if study.paper {
                 " The paper finds the PI-GRU 20-40 points higher at every size and on half the \
                  data."
             } else {
                 ""
+            },
+            if close.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    " Less than 10 points apart: {}; a standard GRU that wide learns this plant \
+                     nearly as well as the PI-GRU{}.",
+                    close.join(", "),
+                    if study.paper { " (docs/training.md records what we checked)" } else { "" }
+                )
             },
             if study.profile.name == "quick" {
                 " The quick profile trains far fewer epochs than the full one, so every FIT here \
@@ -1065,14 +1085,14 @@ fn control_section(s: &mut String, study: &Study, runs: &[ControlRun]) {
     }
     let _ = writeln!(
         s,
-        "| controller | C_p [€] | t_avg [s] | max solve [s] | P_loss [kW] | ground loss [kW] | stored heat change [MWh] | C_p corrected for storage [€] | violation [K·h] |\n|---|---|---|---|---|---|---|---|---|"
+        "| controller | C_p [€] | t_avg [s] | max solve [s] | P_loss [kW] | ground loss [kW] | stored heat change [MWh] | C_p corrected for storage [€] | violation [K·h] | max T_s shortfall [K] |\n|---|---|---|---|---|---|---|---|---|---|"
     );
     for r in runs {
         let f = |k: &str| r.summary[k].as_f64().unwrap_or(f64::NAN);
         let paper = if study.paper { paper_control(r.model.as_deref()) } else { None };
         let _ = writeln!(
             s,
-            "| {}{} | {:.2} | {:.3} | {:.3} | {:.1} | {:.1} | {:+.3} | {:.2} | {:.3} |",
+            "| {}{} | {:.2} | {:.3} | {:.3} | {:.1} | {:.1} | {:+.3} | {:.2} | {:.3} | {:.2} |",
             r.label,
             paper.unwrap_or(""),
             f("cost_eur"),
@@ -1083,6 +1103,7 @@ fn control_section(s: &mut String, study: &Study, runs: &[ControlRun]) {
             f("stored_heat_change_mwh"),
             f("cost_corrected_eur"),
             f("violation_kh"),
+            f("max_ts_shortfall_k"),
         );
     }
     if let Some(rule) = runs.iter().find(|r| r.model.is_none()) {
@@ -1100,9 +1121,12 @@ fn control_section(s: &mut String, study: &Study, runs: &[ControlRun]) {
                     100.0 * (c / base - 1.0),
                     100.0 * (cc / base_c - 1.0),
                     if study.paper {
-                        "; the perfect-model bound on this kind of day is about -1.5 %"
+                        format!(
+                            ", {:.0} % of the perfect-model bound of about -1.5 % on this day",
+                            100.0 * (1.0 - cc / base_c) / 0.015
+                        )
                     } else {
-                        ""
+                        String::new()
                     }
                 )
             })
