@@ -324,6 +324,8 @@ pub(crate) fn bars_svg(title: &str, x_label: &str, bars: &[Bar]) -> anyhow::Resu
             .x_desc(x_label)
             .y_labels(n)
             .y_label_formatter(&label_fmt)
+            // Decades as 1e-5 etc., not the float noise of the log axis' key points.
+            .x_label_formatter(&|x: &f64| format!("{x:.0e}"))
             .light_line_style(WHITE.mix(0.0))
             .draw()
             .map_err(plot_err)?;
