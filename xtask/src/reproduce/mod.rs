@@ -1146,8 +1146,35 @@ fn control_section(s: &mut String, study: &Study, runs: &[ControlRun]) {
             );
         }
     }
+    let shortfalls: Vec<String> = runs
+        .iter()
+        .filter(|r| r.model.is_some())
+        .filter_map(|r| {
+            let k = r.summary["max_ts_shortfall_k"].as_f64()?;
+            Some(format!(
+                "{} {k:.2} K ({})",
+                r.label,
+                if k <= TS_SHORTFALL_TOLERANCE_K { "within" } else { "beyond" }
+            ))
+        })
+        .collect();
+    if !shortfalls.is_empty() {
+        let _ = writeln!(
+            s,
+            "Largest load supply temperature below its bound on the plant: {}. The NMPC's \
+             bounds on T_s are soft and enforced on the model's prediction, so a model error \
+             shows up as a small shortfall on the plant; the tolerance is {TS_SHORTFALL_TOLERANCE_K} \
+             K, below the free-run RMS error of the models on T_s (1-2 K on the test split).\n",
+            shortfalls.join("; ")
+        );
+    }
     let _ = writeln!(s, "![control day](figures/control_day.svg)\n");
 }
+
+/// Largest shortfall of a load supply temperature below its lower bound on the plant that the
+/// control day accepts (issue 6: "no plant violation of the 70/65 C supply bounds beyond a
+/// documented tolerance"), K.
+const TS_SHORTFALL_TOLERANCE_K: f64 = 0.5;
 
 #[cfg(test)]
 mod tests;
