@@ -1164,8 +1164,14 @@ fn control_section(s: &mut String, study: &Study, runs: &[ControlRun]) {
             "Largest load supply temperature below its bound on the plant: {}. The NMPC's \
              bounds on T_s are soft and enforced on the model's prediction, so a model error \
              shows up as a small shortfall on the plant; the tolerance is {TS_SHORTFALL_TOLERANCE_K} \
-             K, below the free-run RMS error of the models on T_s (1-2 K on the test split).\n",
-            shortfalls.join("; ")
+             K{}.\n",
+            shortfalls.join("; "),
+            // Measured on AROMA only: (1 - FIT) x std of T_s on the test split.
+            if study.paper {
+                ", below the free-run RMS error of the models on T_s (1-2 K on the test split)"
+            } else {
+                ""
+            }
         );
     }
     let _ = writeln!(s, "![control day](figures/control_day.svg)\n");
