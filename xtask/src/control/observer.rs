@@ -16,6 +16,8 @@
 //! with `R = diag((r σ_y,i)²)` (σ_y the outputs' training std, r the relative measurement
 //! noise), `Q = q² I` and `P(0) = p0² I`; both start from the zero state of a PyTorch-style RNN.
 
+use faer::linalg::solvers::Solve as _;
+use faer::{Mat, Side};
 use rnn_core::{SequenceModel, StepJacobians};
 
 /// The state estimator.
@@ -45,7 +47,7 @@ pub(crate) struct Ekf {
     scratch: Vec<f64>,
     jac: StepJacobians,
     /// Covariance, n × n.
-    p: Vec<f64>,
+    p: Mat<f64>,
     /// Measurement noise variances, m.
     r: Vec<f64>,
     /// Process noise variance per state.
@@ -77,10 +79,8 @@ impl Observer {
     ) -> Observer {
         let d = model.dims();
         assert_eq!(output_std.len(), d.n_y, "Observer::ekf: one std per output");
-        let mut p = vec![0.0; d.n_x * d.n_x];
-        for i in 0..d.n_x {
-            p[i * d.n_x + i] = initial_std * initial_std;
-        }
+        let p =
+            Mat::from_fn(d.n_x, d.n_x, |i, j| if i == j { initial_std * initial_std } else { 0.0 });
         Observer::Ekf(Box::new(Ekf {
             x: vec![0.0; d.n_x],
             x_next: vec![0.0; d.n_x],
@@ -131,7 +131,6 @@ impl Observer {
 impl Ekf {
     fn update<M: SequenceModel + ?Sized>(&mut self, model: &M, u: &[f64], y_meas: &[f64]) {
         let n = self.x.len();
-        let m = self.y.len();
         // Measurement update at x̂(k|k−1).
         model.step_jacobians(
             &self.x,
@@ -143,59 +142,28 @@ impl Ekf {
         );
         let c = &self.jac.c;
         // PCt = P Cᵀ (n × m), S = C PCt + R (m × m).
-        let mut pct = vec![0.0; n * m];
-        for i in 0..n {
-            for j in 0..m {
-                let mut s = 0.0;
-                for l in 0..n {
-                    s += self.p[i * n + l] * c[(j, l)];
-                }
-                pct[i * m + j] = s;
-            }
+        let pct = &self.p * c.transpose();
+        let mut s_mat = c * &pct;
+        for (i, r) in self.r.iter().enumerate() {
+            s_mat[(i, i)] += r;
         }
-        let mut s_mat = vec![0.0; m * m];
-        for i in 0..m {
-            for j in 0..m {
-                let mut s = 0.0;
-                for l in 0..n {
-                    s += c[(i, l)] * pct[l * m + j];
-                }
-                s_mat[i * m + j] = s;
-            }
-            s_mat[i * m + i] += self.r[i];
-        }
-        if cholesky_in_place(&mut s_mat, m) {
-            // K = PCt S⁻¹: solve S Kᵀ = PCtᵀ row by row (S symmetric).
-            let mut k_gain = pct.clone();
-            for i in 0..n {
-                cholesky_solve(&s_mat, m, &mut k_gain[i * m..(i + 1) * m]);
-            }
-            let innov: Vec<f64> = y_meas.iter().zip(&self.y).map(|(a, b)| a - b).collect();
-            for i in 0..n {
-                self.x[i] += (0..m).map(|j| k_gain[i * m + j] * innov[j]).sum::<f64>();
-            }
-            // Joseph form: P = (I − KC) P (I − KC)ᵀ + K R Kᵀ.
-            let mut ikc = vec![0.0; n * n];
-            for i in 0..n {
-                for j in 0..n {
-                    let kc: f64 = (0..m).map(|l| k_gain[i * m + l] * c[(l, j)]).sum();
-                    ikc[i * n + j] = if i == j { 1.0 } else { 0.0 } - kc;
-                }
-            }
-            let tmp = matmul(&ikc, &self.p, n);
-            let mut p_new = matmul_bt(&tmp, &ikc, n);
-            for i in 0..n {
-                for j in 0..n {
-                    p_new[i * n + j] += (0..m)
-                        .map(|l| k_gain[i * m + l] * self.r[l] * k_gain[j * m + l])
+        match s_mat.llt(Side::Lower) {
+            Ok(llt) => {
+                // K = PCt S⁻¹ = (S⁻¹ PCtᵀ)ᵀ, S symmetric.
+                let k_gain = llt.solve(pct.transpose()).transpose().to_owned();
+                for i in 0..n {
+                    self.x[i] += (0..self.y.len())
+                        .map(|j| k_gain[(i, j)] * (y_meas[j] - self.y[j]))
                         .sum::<f64>();
                 }
+                // Joseph form: P = (I − KC) P (I − KC)ᵀ + K R Kᵀ.
+                let ikc = Mat::<f64>::identity(n, n) - &k_gain * c;
+                let kr = Mat::from_fn(n, self.r.len(), |i, j| k_gain[(i, j)] * self.r[j]);
+                self.p = &ikc * &self.p * ikc.transpose() + &kr * k_gain.transpose();
             }
-            self.p = p_new;
-        } else {
-            self.skipped_updates += 1;
+            Err(_) => self.skipped_updates += 1,
         }
-        // Time update at x̂(k|k).
+        // Time update at x̂(k|k): P = A P Aᵀ (symmetrised) + q I.
         model.step_jacobians(
             &self.x,
             u,
@@ -205,95 +173,11 @@ impl Ekf {
             &mut self.scratch,
         );
         let a = &self.jac.a;
-        let mut ap = vec![0.0; n * n];
-        for i in 0..n {
-            for j in 0..n {
-                ap[i * n + j] = (0..n).map(|l| a[(i, l)] * self.p[l * n + j]).sum();
-            }
-        }
-        for i in 0..n {
-            for j in 0..n {
-                let v: f64 = (0..n).map(|l| ap[i * n + l] * a[(j, l)]).sum();
-                self.p[i * n + j] = v;
-            }
-        }
-        for i in 0..n {
-            for j in 0..i {
-                let v = 0.5 * (self.p[i * n + j] + self.p[j * n + i]);
-                self.p[i * n + j] = v;
-                self.p[j * n + i] = v;
-            }
-            self.p[i * n + i] += self.q;
-        }
+        let apa = a * &self.p * a.transpose();
+        let q = self.q;
+        self.p = Mat::from_fn(n, n, |i, j| {
+            0.5 * (apa[(i, j)] + apa[(j, i)]) + if i == j { q } else { 0.0 }
+        });
         std::mem::swap(&mut self.x, &mut self.x_next);
-    }
-}
-
-/// a b, both n × n row-major.
-fn matmul(a: &[f64], b: &[f64], n: usize) -> Vec<f64> {
-    let mut out = vec![0.0; n * n];
-    for i in 0..n {
-        for l in 0..n {
-            let ail = a[i * n + l];
-            if ail != 0.0 {
-                for j in 0..n {
-                    out[i * n + j] += ail * b[l * n + j];
-                }
-            }
-        }
-    }
-    out
-}
-
-/// a bᵀ, both n × n row-major.
-fn matmul_bt(a: &[f64], b: &[f64], n: usize) -> Vec<f64> {
-    let mut out = vec![0.0; n * n];
-    for i in 0..n {
-        for j in 0..n {
-            out[i * n + j] = (0..n).map(|l| a[i * n + l] * b[j * n + l]).sum();
-        }
-    }
-    out
-}
-
-/// Lower Cholesky factor of the symmetric m × m `s` in place (upper part left as is); false
-/// if `s` is not positive definite.
-pub(crate) fn cholesky_in_place(s: &mut [f64], m: usize) -> bool {
-    for j in 0..m {
-        let mut d = s[j * m + j];
-        for l in 0..j {
-            d -= s[j * m + l] * s[j * m + l];
-        }
-        if !(d > 0.0 && d.is_finite()) {
-            return false;
-        }
-        let d = d.sqrt();
-        s[j * m + j] = d;
-        for i in j + 1..m {
-            let mut v = s[i * m + j];
-            for l in 0..j {
-                v -= s[i * m + l] * s[j * m + l];
-            }
-            s[i * m + j] = v / d;
-        }
-    }
-    true
-}
-
-/// Solves L Lᵀ z = b in place with the factor of [`cholesky_in_place`].
-pub(crate) fn cholesky_solve(l: &[f64], m: usize, b: &mut [f64]) {
-    for i in 0..m {
-        let mut v = b[i];
-        for k in 0..i {
-            v -= l[i * m + k] * b[k];
-        }
-        b[i] = v / l[i * m + i];
-    }
-    for i in (0..m).rev() {
-        let mut v = b[i];
-        for k in i + 1..m {
-            v -= l[k * m + i] * b[k];
-        }
-        b[i] = v / l[i * m + i];
     }
 }

@@ -7,7 +7,7 @@ use std::path::Path;
 use rnn_core::{ModelDims, SequenceModel, StepJacobians};
 
 use super::metrics::{MetricParams, StepSample, day_metrics, fnv1a_hex};
-use super::observer::{Observer, cholesky_in_place, cholesky_solve};
+use super::observer::Observer;
 use super::*;
 
 const SCENARIO: &str = include_str!("../../../configs/control/aroma_day.toml");
@@ -213,20 +213,21 @@ fn open_loop_observer_reproduces_the_model_and_ekf_converges() {
     assert_eq!(ekf.skipped_updates(), 0);
 }
 
-/// S = [[4, 2], [2, 3]] = L Lᵀ with L = [[2, 0], [1, √2]]; S z = [2, 1] has z = [0.5, 0].
+/// With no initial uncertainty (P = 0) and exact measurements (R = 0) the innovation
+/// covariance S = C P Cᵀ + R is zero, not positive definite: every measurement update is
+/// skipped and counted, and the estimate follows the model exactly.
 #[test]
-fn cholesky_solves_a_small_system() {
-    let mut s = vec![4.0, 2.0, 2.0, 3.0];
-    assert!(cholesky_in_place(&mut s, 2));
-    check_close("l00", s[0], 2.0, 1e-15);
-    check_close("l10", s[2], 1.0, 1e-15);
-    check_close("l11", s[3], 2f64.sqrt(), 1e-15);
-    let mut b = vec![2.0, 1.0];
-    cholesky_solve(&s, 2, &mut b);
-    check_close("z0", b[0], 0.5, 1e-15);
-    check_close("z1", b[1], 0.0, 1e-15);
-    let mut not_pd = vec![1.0, 2.0, 2.0, 1.0];
-    assert!(!cholesky_in_place(&mut not_pd, 2));
+fn ekf_skips_updates_whose_innovation_covariance_is_singular() {
+    let model = Scalar;
+    let mut ekf = Observer::ekf(&model, &[1.0, 1.0], 0.0, 0.0, 0.0);
+    let mut x = 0.0;
+    for k in 0..5 {
+        let u = [k as f64];
+        ekf.update(&model, &u, &[10.0, 10.0]);
+        x = 0.9 * x + 0.5 * u[0];
+        check_close("ekf without updates", ekf.state()[0], x, 1e-14);
+    }
+    assert_eq!(ekf.skipped_updates(), 5);
 }
 
 const TINY: &str = r#"
