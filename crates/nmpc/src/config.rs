@@ -147,6 +147,11 @@ pub struct SqpSettings {
     /// soft-row bounds are shifted by the signals' nonlinearity along the step) before
     /// backtracking. Default true.
     pub second_order_correction: bool,
+    /// Whether each QP is solved on a working set of its soft rows (those near their bound,
+    /// grown by the rows the solution violates until none is) instead of all of them. The
+    /// result is the same QP minimiser (the crate doc explains why); clarabel's KKT system
+    /// shrinks with the rows left out. Default true.
+    pub qp_screening: bool,
 }
 
 impl Default for SqpSettings {
@@ -164,6 +169,7 @@ impl Default for SqpSettings {
             quasi_newton: true,
             rollout_trial: true,
             second_order_correction: true,
+            qp_screening: true,
         }
     }
 }

@@ -93,8 +93,23 @@
 //!
 //! with P dense on Δv (n_b × n_b) and diagonal on s, and A holding the hard box and rate rows,
 //! one row per soft bound and step (Δv_j enters only the steps k >= j N_b) and the slack signs.
-//! The pattern is fixed per (N, N_b, n): the clarabel solver is built once (presolve off, so that
-//! `is_data_update_allowed()` holds) and each later QP only updates P, q, A and b in place.
+//! The pattern is fixed per (N, N_b, n).
+//!
+//! **Screening of the soft rows** (`qp_screening`, default on). Of the 1008 soft rows of the
+//! AROMA QP (72 steps × 14) only the few near a bound matter, yet they made clarabel's KKT
+//! system 2.4k × 2.4k and cost 80 % of an SQP iteration. Each QP is therefore solved on a
+//! working set: the soft rows that a step of 1 K in every block could violate
+//! (`b_r < 1 K · Σ_j |A_rj|`), with the slacks they use; when the solution violates a row left
+//! out, that row (and every row within the same margin of its bound at the solution) joins
+//! the set and the QP is solved again. Leaving rows and their slacks out relaxes the QP, so a
+//! relaxed minimiser that satisfies every left-out row is the full QP's unique minimiser: the
+//! step is the same, and the multipliers are completed so that the full QP's KKT conditions
+//! hold (a unit test checks both against the full QP at clarabel's tight tolerances). On the
+//! AROMA day with the trained PI-GRU30 the working sets hold 59 soft rows on average, 0.6 % of
+//! the QPs need a second round, and a QP costs 0.18 ms instead of 8 ms (criterion,
+//! `sqp_iteration/pigru30/qp`). The clarabel solver is updated in place while the working set
+//! stays the same (presolve off, so that `is_data_update_allowed()` holds) and rebuilt when it
+//! changes; with screening off it is built once and every later QP is an update.
 //! Each solve starts from the previous plan and shooting states shifted by one step. If a solve
 //! fails or exceeds its time budget, the controller applies the previous plan shifted by one step,
 //! or the rule-based value (default 75 °C) when there is none, and reports the [`Fallback`].

@@ -220,27 +220,236 @@ pub(crate) enum QpOutcome {
     Failed,
 }
 
-/// The clarabel solver of one QP structure, created at the first solve and updated in place.
+/// A soft row left out of the working set counts as violated when its row slack `b − Aζ` is
+/// below −`SCREEN_VIOLATION_TOL` (K or MW) at the working-set solution.
+const SCREEN_VIOLATION_TOL: f64 = 1e-7;
+
+/// Working-set rounds before the QP is solved with every soft row.
+const SCREEN_MAX_ROUNDS: usize = 6;
+
+/// Marks a row or column left out of the working-set QP.
+const OUT: usize = usize::MAX;
+
+/// The working-set QP handed to clarabel: every variable and row of the condensed QP except
+/// the soft rows outside the working set and the slacks none of whose soft rows is in it.
+///
+/// Why this is exact. Leaving soft rows out, together with the slacks that only they use,
+/// gives a relaxation of the condensed QP (a dropped slack only adds its penalty, which is
+/// least at s = 0). If the relaxation's minimiser satisfies every left-out row, it is feasible
+/// for the condensed QP with the same objective, hence its minimiser (unique: P is positive
+/// definite). Otherwise the violated rows join the set and the QP is solved again.
+#[derive(Debug, Clone, Default)]
+struct WorkingSetQp {
+    /// Working set, one flag per soft row (soft-row order of [`QpLayout`]).
+    soft_in: Vec<bool>,
+    /// The set clarabel's solver object was built for.
+    built_for: Vec<bool>,
+    slack_in: Vec<bool>,
+    /// Condensed-QP row / column → working-set row / column, or [`OUT`].
+    row_map: Vec<usize>,
+    col_map: Vec<usize>,
+    p_colptr: Vec<usize>,
+    p_rowval: Vec<usize>,
+    p_nz: Vec<f64>,
+    a_colptr: Vec<usize>,
+    a_rowval: Vec<usize>,
+    a_nz: Vec<f64>,
+    q: Vec<f64>,
+    b: Vec<f64>,
+    /// Σ_j |A_rj| over the Δv columns, per condensed-QP row.
+    row_abs: Vec<f64>,
+    /// b − Aζ of the condensed QP at the working-set solution.
+    row_slack: Vec<f64>,
+}
+
+impl WorkingSetQp {
+    fn resize(&mut self, layout: QpLayout) {
+        let n_soft = layout.n_steps * layout.soft_rows_per_step();
+        if self.soft_in.len() != n_soft || self.row_map.len() != layout.n_con() {
+            *self = WorkingSetQp {
+                soft_in: vec![true; n_soft],
+                slack_in: vec![true; layout.n_slacks()],
+                row_map: vec![OUT; layout.n_con()],
+                col_map: vec![OUT; layout.n_var()],
+                row_abs: vec![0.0; layout.n_con()],
+                row_slack: vec![0.0; layout.n_con()],
+                ..WorkingSetQp::default()
+            };
+        }
+    }
+
+    /// The initial working set: the soft rows that a step of `margin` (K) in every block
+    /// could violate, `b_r < margin Σ_j |A_rj|` (those violated at ζ = 0 among them).
+    fn start(&mut self, qp: &CondensedQp, margin: f64) {
+        let l = qp.layout;
+        self.row_abs.fill(0.0);
+        for j in 0..l.n_blocks {
+            for idx in qp.a_colptr[j]..qp.a_colptr[j + 1] {
+                self.row_abs[qp.a_rowval[idx]] += qp.a_nz[idx].abs();
+            }
+        }
+        let soft0 = l.soft_row0();
+        for (i, flag) in self.soft_in.iter_mut().enumerate() {
+            *flag = qp.b[soft0 + i] < margin * self.row_abs[soft0 + i];
+        }
+    }
+
+    /// Adds the left-out soft rows that the solution `x` violates; when there are any, also
+    /// those within `margin` of their bound (as in [`WorkingSetQp::start`]), to spare rounds.
+    /// Returns the number of violated rows.
+    fn grow(&mut self, qp: &CondensedQp, x: &[f64], margin: f64) -> usize {
+        let l = qp.layout;
+        let soft0 = l.soft_row0();
+        qp.row_slack(x, &mut self.row_slack);
+        let mut violated = 0;
+        for (i, flag) in self.soft_in.iter_mut().enumerate() {
+            if !*flag && self.row_slack[soft0 + i] < -SCREEN_VIOLATION_TOL {
+                *flag = true;
+                violated += 1;
+            }
+        }
+        if violated > 0 {
+            for (i, flag) in self.soft_in.iter_mut().enumerate() {
+                let r = soft0 + i;
+                *flag |= self.row_slack[r] < margin * self.row_abs[r];
+            }
+        }
+        violated
+    }
+
+    /// Copies the working-set QP out of `qp` (pattern and values, in the condensed QP's order).
+    fn extract(&mut self, qp: &CondensedQp) {
+        let l = qp.layout;
+        let (nb, nsr, nss) = (l.n_blocks, l.soft_rows_per_step(), l.slacks_per_step());
+        let (soft0, sign0) = (l.soft_row0(), l.sign_row0());
+        self.slack_in.fill(false);
+        for (i, &inside) in self.soft_in.iter().enumerate() {
+            if inside {
+                self.slack_in[(i / nsr) * nss + l.slack_of_soft_row(i % nsr)] = true;
+            }
+        }
+        let mut m = 0;
+        let mut map_row = |r: usize, keep: bool, row_map: &mut [usize]| {
+            row_map[r] = if keep {
+                m += 1;
+                m - 1
+            } else {
+                OUT
+            };
+        };
+        for r in 0..soft0 {
+            map_row(r, true, &mut self.row_map);
+        }
+        for (i, &inside) in self.soft_in.iter().enumerate() {
+            map_row(soft0 + i, inside, &mut self.row_map);
+        }
+        for (t, &inside) in self.slack_in.iter().enumerate() {
+            map_row(sign0 + t, inside, &mut self.row_map);
+        }
+        let mut n = 0;
+        for c in 0..l.n_var() {
+            let keep = c < nb || self.slack_in[c - nb];
+            self.col_map[c] = if keep {
+                n += 1;
+                n - 1
+            } else {
+                OUT
+            };
+        }
+        for v in [&mut self.p_colptr, &mut self.a_colptr] {
+            v.clear();
+            v.push(0);
+        }
+        for v in [&mut self.p_rowval, &mut self.a_rowval] {
+            v.clear();
+        }
+        for v in [&mut self.p_nz, &mut self.a_nz, &mut self.q] {
+            v.clear();
+        }
+        for c in 0..l.n_var() {
+            if self.col_map[c] == OUT {
+                continue;
+            }
+            for idx in qp.p_colptr[c]..qp.p_colptr[c + 1] {
+                self.p_rowval.push(self.col_map[qp.p_rowval[idx]]);
+                self.p_nz.push(qp.p_nz[idx]);
+            }
+            self.p_colptr.push(self.p_rowval.len());
+            for idx in qp.a_colptr[c]..qp.a_colptr[c + 1] {
+                let r = self.row_map[qp.a_rowval[idx]];
+                if r != OUT {
+                    self.a_rowval.push(r);
+                    self.a_nz.push(qp.a_nz[idx]);
+                }
+            }
+            self.a_colptr.push(self.a_rowval.len());
+            self.q.push(qp.q[c]);
+        }
+        self.b.clear();
+        for (r, &rm) in self.row_map.iter().enumerate() {
+            if rm != OUT {
+                self.b.push(qp.b[r]);
+            }
+        }
+    }
+
+    fn n_var(&self) -> usize {
+        self.q.len()
+    }
+
+    fn n_con(&self) -> usize {
+        self.b.len()
+    }
+}
+
+/// The clarabel solver of the condensed QP, with optional screening of the soft rows.
+///
+/// With screening on (the default), each QP is solved on a working set of soft rows: those
+/// within a margin of their bound at ζ = 0, grown by the rows the solution violates until it
+/// violates none ([`WorkingSetQp`] explains why the result is the condensed QP's minimiser).
+/// On the AROMA problem about 1150 soft rows shrink to the few dozen near the supply-temperature
+/// bounds, and clarabel's KKT system with them. The solver object is kept and updated in place
+/// while the working set stays the same (in particular over the repeated solves of one
+/// iterate, as the second-order correction does) and rebuilt when it changes. With screening
+/// off every soft row is in the set, the pattern never changes, and the solver is built once.
+/// Either way [`QpSolver::x`] and [`QpSolver::z`] are the condensed QP's primal and dual
+/// solutions (left-out rows have z = 0, left-out slacks s = 0 and a sign-row multiplier equal
+/// to their linear weight, which satisfies the condensed QP's KKT conditions).
 pub(crate) struct QpSolver {
     solver: Option<DefaultSolver<f64>>,
     settings: DefaultSettings<f64>,
-    /// Number of times the clarabel solver object was built (1 in normal operation).
+    /// Whether soft rows are screened (see the type's doc).
+    pub(crate) screening: bool,
+    /// Screening margin in K of a step in every block.
+    pub(crate) margin_k: f64,
+    set: WorkingSetQp,
+    x: Vec<f64>,
+    z: Vec<f64>,
+    /// Number of times the clarabel solver object was built.
     pub(crate) builds: usize,
+    /// Number of solves that updated the existing solver object in place.
+    pub(crate) updates: usize,
     /// Interior-point iterations summed over all solves.
     pub(crate) ip_iterations: usize,
+    /// Clarabel solves (working-set rounds) summed over all QPs.
+    pub(crate) rounds: usize,
+    /// Soft rows of the working sets summed over all clarabel solves.
+    pub(crate) soft_rows: usize,
 }
 
 impl std::fmt::Debug for QpSolver {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("QpSolver")
             .field("built", &self.solver.is_some())
+            .field("screening", &self.screening)
             .field("builds", &self.builds)
+            .field("updates", &self.updates)
             .finish()
     }
 }
 
 impl QpSolver {
-    pub(crate) fn new() -> QpSolver {
+    pub(crate) fn new(screening: bool) -> QpSolver {
         let settings = DefaultSettingsBuilder::default()
             .verbose(false)
             .presolve_enable(false)
@@ -254,33 +463,89 @@ impl QpSolver {
             // complementarity tolerance). Equilibration off saved nothing either.
             .build()
             .expect("static clarabel settings are valid");
-        QpSolver { solver: None, settings, builds: 0, ip_iterations: 0 }
+        QpSolver::with_settings(screening, settings)
+    }
+
+    /// A solver with other clarabel settings (presolve must stay off for in-place updates).
+    pub(crate) fn with_settings(screening: bool, settings: DefaultSettings<f64>) -> QpSolver {
+        QpSolver {
+            solver: None,
+            settings,
+            screening,
+            margin_k: 1.0,
+            set: WorkingSetQp::default(),
+            x: Vec::new(),
+            z: Vec::new(),
+            builds: 0,
+            updates: 0,
+            ip_iterations: 0,
+            rounds: 0,
+            soft_rows: 0,
+        }
     }
 
     /// Solves the QP within `time_limit_s` seconds.
     pub(crate) fn solve(&mut self, qp: &CondensedQp, time_limit_s: f64) -> QpOutcome {
+        let start = std::time::Instant::now();
+        let l = qp.layout;
+        self.set.resize(l);
+        self.x.resize(l.n_var(), 0.0);
+        self.z.resize(l.n_con(), 0.0);
+        if self.screening {
+            self.set.start(qp, self.margin_k);
+        } else {
+            self.set.soft_in.fill(true);
+        }
+        for round in 0..SCREEN_MAX_ROUNDS {
+            self.set.extract(qp);
+            let left = time_limit_s - start.elapsed().as_secs_f64();
+            let outcome = self.solve_set(left);
+            if outcome != QpOutcome::Solved {
+                return outcome;
+            }
+            self.scatter(qp);
+            if !self.screening || self.set.soft_in.iter().all(|&f| f) {
+                return outcome;
+            }
+            if self.set.grow(qp, &self.x, self.margin_k) == 0 {
+                return outcome;
+            }
+            if round + 2 == SCREEN_MAX_ROUNDS {
+                self.set.soft_in.fill(true);
+            }
+        }
+        QpOutcome::Solved
+    }
+
+    /// One clarabel solve of the extracted working-set QP.
+    fn solve_set(&mut self, time_limit_s: f64) -> QpOutcome {
         let mut settings = self.settings.clone();
         settings.time_limit = time_limit_s.max(1e-6);
+        let w = &self.set;
+        let same_set = w.built_for == w.soft_in;
         let updated = match self.solver.as_mut() {
-            Some(s) => {
+            Some(s) if same_set => {
                 s.update_settings(settings.clone()).is_ok()
                     && s.is_data_update_allowed()
-                    && s.update_P(&qp.p_nz).is_ok()
-                    && s.update_q(&qp.q).is_ok()
-                    && s.update_A(&qp.a_nz).is_ok()
-                    && s.update_b(&qp.b).is_ok()
+                    && s.update_P(&w.p_nz).is_ok()
+                    && s.update_q(&w.q).is_ok()
+                    && s.update_A(&w.a_nz).is_ok()
+                    && s.update_b(&w.b).is_ok()
             }
-            None => false,
+            _ => false,
         };
-        if !updated {
-            let n = qp.layout.n_var();
-            let m = qp.layout.n_con();
-            let p = CscMatrix::new(n, n, qp.p_colptr.clone(), qp.p_rowval.clone(), qp.p_nz.clone());
-            let a = CscMatrix::new(m, n, qp.a_colptr.clone(), qp.a_rowval.clone(), qp.a_nz.clone());
+        if updated {
+            self.updates += 1;
+        } else {
+            let (n, m) = (w.n_var(), w.n_con());
+            let p = CscMatrix::new(n, n, w.p_colptr.clone(), w.p_rowval.clone(), w.p_nz.clone());
+            let a = CscMatrix::new(m, n, w.a_colptr.clone(), w.a_rowval.clone(), w.a_nz.clone());
             let cones = [NonnegativeConeT(m)];
-            match DefaultSolver::new(&p, &qp.q, &a, &qp.b, &cones, settings) {
+            self.solver = None;
+            match DefaultSolver::new(&p, &w.q, &a, &w.b, &cones, settings) {
                 Ok(s) => {
                     self.solver = Some(s);
+                    self.set.built_for.clone_from(&self.set.soft_in);
                     self.builds += 1;
                 }
                 Err(_) => return QpOutcome::Failed,
@@ -288,6 +553,8 @@ impl QpSolver {
         }
         let Some(s) = self.solver.as_mut() else { return QpOutcome::Failed };
         s.solve();
+        self.rounds += 1;
+        self.soft_rows += self.set.soft_in.iter().filter(|&&f| f).count();
         self.ip_iterations += s.solution.iterations as usize;
         match s.solution.status {
             SolverStatus::Solved | SolverStatus::AlmostSolved => {
@@ -305,14 +572,34 @@ impl QpSolver {
         }
     }
 
-    /// Primal solution ζ of the last solve.
-    pub(crate) fn x(&self) -> &[f64] {
-        self.solver.as_ref().map_or(&[], |s| &s.solution.x)
+    /// The condensed QP's (x, z) from the working-set solution.
+    fn scatter(&mut self, qp: &CondensedQp) {
+        let Some(s) = self.solver.as_ref() else { return };
+        let w = &self.set;
+        for (xc, &cm) in self.x.iter_mut().zip(&w.col_map) {
+            *xc = if cm == OUT { 0.0 } else { s.solution.x[cm] };
+        }
+        for (zr, &rm) in self.z.iter_mut().zip(&w.row_map) {
+            *zr = if rm == OUT { 0.0 } else { s.solution.z[rm] };
+        }
+        // A left-out slack (s = 0, its soft rows out): stationarity q_t − z_sign = 0.
+        let l = qp.layout;
+        let (nb, sign0) = (l.n_blocks, l.sign_row0());
+        for (t, &inside) in w.slack_in.iter().enumerate() {
+            if !inside {
+                self.z[sign0 + t] = qp.q[nb + t];
+            }
+        }
     }
 
-    /// Dual solution z >= 0 of the last solve (KKT: Pζ + q + Aᵀz = 0).
+    /// Primal solution ζ of the last solve (the condensed QP's variables).
+    pub(crate) fn x(&self) -> &[f64] {
+        if self.solver.is_some() { &self.x } else { &[] }
+    }
+
+    /// Dual solution z >= 0 of the last solve (KKT: Pζ + q + Aᵀz = 0; the condensed QP's rows).
     pub(crate) fn z(&self) -> &[f64] {
-        self.solver.as_ref().map_or(&[], |s| &s.solution.z)
+        if self.solver.is_some() { &self.z } else { &[] }
     }
 
     /// Whether clarabel accepts in-place data updates (presolve off, zeros kept).

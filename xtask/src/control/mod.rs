@@ -250,6 +250,9 @@ pub(crate) struct StepRecord {
     pub(crate) qp_solves: usize,
     /// Interior-point iterations of clarabel over those QPs.
     pub(crate) qp_ip_iterations: usize,
+    /// Clarabel solves over those QPs (working-set rounds) and the soft rows they held.
+    pub(crate) qp_rounds: usize,
+    pub(crate) qp_soft_rows: usize,
     /// Solve time, s.
     pub(crate) solve_s: f64,
 }
@@ -351,6 +354,8 @@ pub(crate) fn run_day(
             iterations: 0,
             qp_solves: 0,
             qp_ip_iterations: 0,
+            qp_rounds: 0,
+            qp_soft_rows: 0,
             solve_s: 0.0,
         };
         let mut rec = match nmpc_parts.as_mut() {
@@ -377,6 +382,7 @@ pub(crate) fn run_day(
                     day_step,
                 };
                 let ip_before = ctl.qp_interior_point_iterations();
+                let (rounds_before, rows_before) = ctl.qp_rounds_and_soft_rows();
                 let rep = ctl
                     .solve(m.model.as_ref(), &input)
                     .with_context(|| format!("NMPC at sample {k}"))?;
@@ -387,6 +393,9 @@ pub(crate) fn run_day(
                 r.iterations = rep.iterations;
                 r.qp_solves = rep.qp_solves;
                 r.qp_ip_iterations = ctl.qp_interior_point_iterations() - ip_before;
+                let (rounds, rows) = ctl.qp_rounds_and_soft_rows();
+                r.qp_rounds = rounds - rounds_before;
+                r.qp_soft_rows = rows - rows_before;
                 r.solve_s = rep.solve_time_s;
                 r
             }
@@ -457,6 +466,8 @@ pub(crate) fn summary_json(
     let total_iterations: usize = run.records.iter().map(|r| r.iterations).sum();
     let total_qp_solves: usize = run.records.iter().map(|r| r.qp_solves).sum();
     let total_ip: usize = run.records.iter().map(|r| r.qp_ip_iterations).sum();
+    let total_rounds: usize = run.records.iter().map(|r| r.qp_rounds).sum();
+    let total_soft_rows: usize = run.records.iter().map(|r| r.qp_soft_rows).sum();
     json!({
         "cost_eur": m.cost_eur,
         "mean_solve_s": mean_solve,
@@ -484,6 +495,8 @@ pub(crate) fn summary_json(
         "sqp_iterations": total_iterations,
         "qp_solves": total_qp_solves,
         "qp_ip_iterations": total_ip,
+        "qp_clarabel_solves": total_rounds,
+        "qp_mean_soft_rows": if total_rounds > 0 { total_soft_rows as f64 / total_rounds as f64 } else { 0.0 },
         "ekf_skipped_updates": run.ekf_skipped,
         "steps": run.records.len(),
         "seed": seed,

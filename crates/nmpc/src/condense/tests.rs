@@ -12,6 +12,7 @@ use super::soft_bounds;
 use crate::bench_models::stacked_gru;
 use crate::config::{NmpcConfig, SignalMap};
 use crate::problem::{SolveInput, p0_grad, slack_weights};
+use crate::qp::{QpOutcome, QpSolver};
 use crate::sqp::Workspace;
 
 /// Dense (row-major, m × n) to CSC; `upper` keeps only i <= j (clarabel's P).
@@ -219,43 +220,58 @@ fn solve_sparse(ws: &Workspace, reg: f64) -> (Vec<f64>, Vec<f64>) {
 // have the same unique minimiser. Checked at random iterates with non-zero defects (random
 // shooting states), a horizon not divisible by N_b, and tight soft bounds so that slacks
 // are active.
+/// A workspace linearised at a random iterate with non-zero defects (random shooting states),
+/// a horizon not divisible by N_b and tight soft bounds (so that slacks are active), condensed
+/// with regulariser `reg`.
+fn random_condensed(seed: u64, reg: f64) -> Workspace {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let model = stacked_gru(4, 2, 2, seed + 10);
+    let dims = model.dims();
+    let cfg = NmpcConfig {
+        horizon_steps: 8,
+        block_steps: 3,
+        ts_min_night_c: 78.0,
+        ts_max_c: 79.0,
+        t0r_max_c: 42.0,
+        ..NmpcConfig::default()
+    };
+    let map = SignalMap::contract(2);
+    let mut ws = Workspace::new(cfg.clone(), map, dims, model.scratch_len());
+    let price: Vec<f64> = (0..8).map(|_| rng.random_range(20.0..120.0)).collect();
+    let demand: Vec<f64> = (0..16).map(|_| rng.random_range(400.0..1200.0)).collect();
+    let x0: Vec<f64> = (0..dims.n_x).map(|_| rng.random_range(-0.5..0.5)).collect();
+    let input = SolveInput {
+        x0: &x0,
+        last_t0s_c: 75.0,
+        price_eur_mwh: &price,
+        demand_kw: &demand,
+        day_step: 0,
+    };
+    ws.load(&input);
+    for v in ws.v.iter_mut() {
+        *v = rng.random_range(66.0..84.0);
+    }
+    Workspace::project_hard(&cfg, 75.0, &mut ws.v);
+    for x in ws.xs[dims.n_x..].iter_mut() {
+        *x = rng.random_range(-0.5..0.5);
+    }
+    ws.linearise(&model);
+    ws.condense(reg);
+    ws
+}
+
+// Condensing eliminates Δx_1..Δx_N through the shooting equalities exactly
+// (Δx_k = g_k + G_k Δv), so the condensed and the sparse QP have the same objective and the
+// same feasible set in (Δv, s); both are strictly convex there (ρ > 0, w2 > 0), hence they
+// have the same unique minimiser. Checked at random iterates with non-zero defects (random
+// shooting states), a horizon not divisible by N_b, and tight soft bounds so that slacks
+// are active.
 #[test]
 fn condensed_qp_equals_sparse_multiple_shooting_qp() {
     for seed in 0..4u64 {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let model = stacked_gru(4, 2, 2, seed + 10);
-        let dims = model.dims();
-        let cfg = NmpcConfig {
-            horizon_steps: 8,
-            block_steps: 3,
-            ts_min_night_c: 78.0,
-            ts_max_c: 79.0,
-            t0r_max_c: 42.0,
-            ..NmpcConfig::default()
-        };
-        let map = SignalMap::contract(2);
-        let mut ws = Workspace::new(cfg.clone(), map, dims, model.scratch_len());
-        let price: Vec<f64> = (0..8).map(|_| rng.random_range(20.0..120.0)).collect();
-        let demand: Vec<f64> = (0..16).map(|_| rng.random_range(400.0..1200.0)).collect();
-        let x0: Vec<f64> = (0..dims.n_x).map(|_| rng.random_range(-0.5..0.5)).collect();
-        let input = SolveInput {
-            x0: &x0,
-            last_t0s_c: 75.0,
-            price_eur_mwh: &price,
-            demand_kw: &demand,
-            day_step: 0,
-        };
-        ws.load(&input);
-        for v in ws.v.iter_mut() {
-            *v = rng.random_range(66.0..84.0);
-        }
-        Workspace::project_hard(&cfg, 75.0, &mut ws.v);
-        for x in ws.xs[dims.n_x..].iter_mut() {
-            *x = rng.random_range(-0.5..0.5);
-        }
-        ws.linearise(&model);
         let reg = 0.3;
-        ws.condense(reg);
+        let ws = random_condensed(seed, reg);
+        let cfg = &ws.cfg;
         let zeta = solve_condensed(&ws);
         let nb = cfg.n_blocks();
         let (dv, s) = solve_sparse(&ws, reg);
@@ -266,4 +282,65 @@ fn condensed_qp_equals_sparse_multiple_shooting_qp() {
         assert!(dv.iter().any(|x| x.abs() > 1e-3), "seed {seed}: a non-trivial step");
         assert!(err_v < 1e-6 && err_s < 1e-7, "seed {seed}: |Δv| err {err_v:e}, |s| err {err_s:e}");
     }
+}
+
+// The working-set QP (soft rows screened, grown by the violated ones) has the condensed QP's
+// minimiser, and its scattered multipliers satisfy the condensed QP's KKT conditions:
+// stationarity Pζ + q + Aᵀz = 0, primal feasibility b − Aζ >= 0, z >= 0, complementarity.
+// With margin 0 only the rows violated at ζ = 0 start in the set; on every other seed the
+// bounds of rows that the step moves towards are put between ζ = 0 and the step, so that the
+// growth rounds are exercised. The default margin is checked too.
+#[test]
+fn screened_qp_equals_full_qp_and_satisfies_its_kkt_conditions() {
+    let mut grown = 0;
+    let mut left_out = 0;
+    for seed in 0..6u64 {
+        let ws = random_condensed(seed, 0.3);
+        let mut qp = ws.qp.clone();
+        let mut full = QpSolver::with_settings(false, tight_settings());
+        if seed % 2 == 1 {
+            // Soft rows that are slack at ζ = 0 but that the step Δv* of the full QP pushes
+            // towards their bound get a bound half way: feasible at ζ = 0, violated by Δv*.
+            assert_eq!(full.solve(&qp, f64::INFINITY), QpOutcome::Solved);
+            let mut zeta = full.x().to_vec();
+            zeta[qp.layout.n_blocks..].fill(0.0);
+            let mut rs = vec![0.0; qp.layout.n_con()];
+            qp.row_slack(&zeta, &mut rs);
+            let soft0 = qp.layout.soft_row0();
+            for r in soft0..qp.layout.sign_row0() {
+                let push = qp.b[r] - rs[r];
+                if qp.b[r] > 0.0 && push > 1e-3 {
+                    qp.b[r] = 0.5 * push;
+                }
+            }
+        }
+        let qp = &qp;
+        assert_eq!(full.solve(qp, f64::INFINITY), QpOutcome::Solved);
+        for margin in [0.0, 1.0] {
+            let mut screened = QpSolver::with_settings(true, tight_settings());
+            screened.margin_k = margin;
+            assert_eq!(screened.solve(qp, f64::INFINITY), QpOutcome::Solved);
+            grown += screened.rounds - 1;
+            let n_soft = qp.layout.n_steps * qp.layout.soft_rows_per_step();
+            left_out += screened.rounds * n_soft - screened.soft_rows;
+            let (x, z) = (screened.x(), screened.z());
+            let err = x.iter().zip(full.x()).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+            assert!(err < 1e-8, "seed {seed} margin {margin}: |ζ − ζ_full| = {err:e}");
+            let mut r = vec![0.0; qp.layout.n_var()];
+            qp.stationarity(x, z, &mut r);
+            let scale = qp.q.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+            let stat = r.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            assert!(stat < 1e-9 * scale, "seed {seed} margin {margin}: stationarity {stat:e}");
+            let mut slack = vec![0.0; qp.layout.n_con()];
+            qp.row_slack(x, &mut slack);
+            for (i, (&si, &zi)) in slack.iter().zip(z).enumerate() {
+                assert!(si > -1e-9, "seed {seed} margin {margin}: row {i} violated by {si:e}");
+                assert!(zi > -1e-9, "seed {seed} margin {margin}: z[{i}] = {zi:e}");
+                let sz = (si * zi).abs();
+                assert!(sz < 1e-9 * scale, "seed {seed} margin {margin}: row {i}: s z = {sz:e}");
+            }
+        }
+    }
+    assert!(grown > 0, "no working set had to grow: the growth path is untested");
+    assert!(left_out > 0, "no soft row was ever left out: screening is untested");
 }

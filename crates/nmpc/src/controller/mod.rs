@@ -139,10 +139,22 @@ impl Controller {
         &self.ws.ys
     }
 
-    /// Number of times the clarabel solver object was built (1 after the first solve when
-    /// every later QP is a data update).
+    /// Number of times the clarabel solver object was built: once with
+    /// [`SqpSettings::qp_screening`] off (every later QP is a data update), otherwise once per
+    /// change of the QP's working set.
     pub fn qp_builds(&self) -> usize {
         self.ws.qp_solver.builds
+    }
+
+    /// Number of clarabel solves that updated the solver object's data in place.
+    pub fn qp_in_place_updates(&self) -> usize {
+        self.ws.qp_solver.updates
+    }
+
+    /// Clarabel solves (working-set rounds; one per QP without screening) and the soft rows
+    /// they held, summed over every QP this controller solved.
+    pub fn qp_rounds_and_soft_rows(&self) -> (usize, usize) {
+        (self.ws.qp_solver.rounds, self.ws.qp_solver.soft_rows)
     }
 
     /// Interior-point iterations of clarabel summed over every QP this controller solved.

@@ -474,23 +474,37 @@ fn statuses_and_fallbacks() {
 
 // Warm start: the next step's solve (state advanced by the model under the applied input,
 // data shifted by one step) starts from the shifted plan and needs no more iterations than
-// the cold one; the clarabel solver is built once and then only updated in place.
+// the cold one. Without screening the clarabel solver is built once and then only updated in
+// place; with it, every clarabel solve either builds or updates, and both give the same plan.
 #[test]
 fn warm_start_and_in_place_qp_updates() {
-    let mut b = crate::test_support::BenchSetup::new(BenchModel::PiGru30.build(), 24);
-    let cold = b.solve_cold();
-    assert_eq!(cold.status, SolveStatus::Converged);
-    let x1 = b.next_state(cold.applied_t0s_c);
-    let warm = b.solve_warm(&x1, cold.applied_t0s_c);
-    assert_eq!(warm.status, SolveStatus::Converged);
-    assert!(
-        warm.iterations <= cold.iterations,
-        "warm {} cold {}",
-        warm.iterations,
-        cold.iterations
-    );
-    assert_eq!(b.controller.qp_builds(), 1);
-    assert!(b.controller.qp_data_update_allowed());
+    let mut plans = Vec::new();
+    for screening in [false, true] {
+        let mut b = crate::test_support::BenchSetup::new(BenchModel::PiGru30.build(), 24);
+        let sqp = SqpSettings { qp_screening: screening, ..SqpSettings::default() };
+        b.controller.set_sqp_settings(sqp).expect("valid settings");
+        let cold = b.solve_cold();
+        assert_eq!(cold.status, SolveStatus::Converged);
+        let x1 = b.next_state(cold.applied_t0s_c);
+        let warm = b.solve_warm(&x1, cold.applied_t0s_c);
+        assert_eq!(warm.status, SolveStatus::Converged);
+        assert!(
+            warm.iterations <= cold.iterations,
+            "warm {} cold {}",
+            warm.iterations,
+            cold.iterations
+        );
+        let (rounds, _) = b.controller.qp_rounds_and_soft_rows();
+        assert!(rounds >= cold.qp_solves + warm.qp_solves);
+        assert_eq!(b.controller.qp_builds() + b.controller.qp_in_place_updates(), rounds);
+        if !screening {
+            assert_eq!(b.controller.qp_builds(), 1);
+        }
+        assert!(b.controller.qp_data_update_allowed());
+        plans.push(b.controller.plan_t0s_c().to_vec());
+    }
+    let diff = plans[0].iter().zip(&plans[1]).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    assert!(diff < 1e-4, "screening changed the plan by {diff} K");
 }
 
 // Invalid data is an error naming the input, and leaves the controller usable.

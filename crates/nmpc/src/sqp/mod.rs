@@ -284,7 +284,7 @@ impl Workspace {
             pending_pair: false,
             curv_tmp: vec![0.0; 3 * nb],
             qp,
-            qp_solver: QpSolver::new(),
+            qp_solver: QpSolver::new(cfg.sqp.qp_screening),
             cfg,
             map,
             dims,
@@ -599,6 +599,7 @@ impl Workspace {
         let nb = self.qp.layout.n_blocks;
         let nx = self.dims.n_x;
         let mut timings = PhaseTimings::default();
+        self.qp_solver.screening = s.qp_screening;
         let remaining = |t: Instant| budget.saturating_sub(t.elapsed()).as_secs_f64();
         Self::project_hard(&self.cfg, self.last_t0s, &mut self.v);
         self.pending_pair = false;
