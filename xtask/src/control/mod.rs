@@ -17,6 +17,7 @@
 
 mod metrics;
 mod observer;
+mod prediction;
 mod scenario;
 
 #[cfg(test)]
@@ -39,6 +40,7 @@ use serde_json::json;
 use crate::fsutil::{read_text, write_atomic};
 use metrics::{DayMetrics, MetricParams, StepSample, day_metrics, fnv1a_hex};
 use observer::Observer;
+use prediction::{PredictionError, PredictionLog, prediction_error};
 pub(crate) use scenario::{DayProfile, ForecastKind, ObserverKind, Scenario};
 
 /// Which controller runs the day.
@@ -268,6 +270,8 @@ pub(crate) struct DayRun {
     pub(crate) metrics: DayMetrics,
     /// Skipped EKF updates.
     pub(crate) ekf_skipped: usize,
+    /// The model's prediction error along the applied trajectory (NMPC only).
+    pub(crate) prediction: Option<PredictionError>,
 }
 
 /// Runs the pre-run and the test day. `model` is required for the NMPC.
@@ -340,6 +344,13 @@ pub(crate) fn run_day(
     let mut demand_h = vec![0.0; horizon * n_loads];
     let mut last_t0s = t_pre;
     let mut records = Vec::with_capacity(sc.steps);
+    let mut pred_log = nmpc_parts
+        .as_ref()
+        .map(|(m, ..)| {
+            let d = m.model.dims();
+            PredictionLog::new(d.n_x, d.n_u, d.n_y)
+        })
+        .unwrap_or_default();
     let mut samples = Vec::with_capacity(sc.steps);
     let mut cost_so_far = 0.0;
     for k in 0..sc.steps {
@@ -405,6 +416,7 @@ pub(crate) fn run_day(
         if let Some((m, w, _, obs)) = nmpc_parts.as_mut() {
             w.input(rec.t0s_c, d, &mut u);
             w.measured(out, &mut y);
+            pred_log.push(obs.state(), &u, &y);
             obs.update(m.model.as_ref(), &u, &y);
         }
         last_t0s = rec.t0s_c;
@@ -435,7 +447,10 @@ pub(crate) fn run_day(
     };
     let metrics = day_metrics(&samples, &params, stored_start_kj, sim.outputs().stored_heat_kj);
     let ekf_skipped = nmpc_parts.as_ref().map_or(0, |(_, _, _, o)| o.skipped_updates());
-    Ok(DayRun { records, stored_start_kj, metrics, ekf_skipped })
+    let prediction = nmpc_parts.as_ref().map(|(m, w, _, _)| {
+        prediction_error(m.model.as_ref(), &pred_log, horizon, &w.map.y_ts, w.map.y_t0r)
+    });
+    Ok(DayRun { records, stored_start_kj, metrics, ekf_skipped, prediction })
 }
 
 /// A standard normal draw (Box-Muller on two uniforms).
@@ -498,6 +513,7 @@ pub(crate) fn summary_json(
         "qp_clarabel_solves": total_rounds,
         "qp_mean_soft_rows": if total_rounds > 0 { total_soft_rows as f64 / total_rounds as f64 } else { 0.0 },
         "ekf_skipped_updates": run.ekf_skipped,
+        "prediction": run.prediction.as_ref().map_or(serde_json::Value::Null, PredictionError::to_json),
         "steps": run.records.len(),
         "seed": seed,
         "scenario_hash": scenario_hash,

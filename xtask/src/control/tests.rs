@@ -213,6 +213,37 @@ fn open_loop_observer_reproduces_the_model_and_ekf_converges() {
     assert_eq!(ekf.skipped_updates(), 0);
 }
 
+// The prediction error along a trajectory: zero when the "plant" is the model itself, and
+// when the measured outputs are the model's shifted by δ, a bias of −δ and an RMS of |δ| at
+// every horizon step. A wrong initial estimate (x̂ = x + 1) gives the error the model's
+// dynamics propagate: 2 · 0.9^j on y0 = 2x after j steps.
+#[test]
+fn prediction_error_matches_the_models_own_trajectory() {
+    let model = Scalar;
+    let horizon = 6;
+    for (delta, x_err) in [(0.0, 0.0), (0.25, 0.0), (0.0, 1.0)] {
+        let mut log = super::prediction::PredictionLog::new(1, 1, 2);
+        let mut x = 3.0;
+        for k in 0..20 {
+            let u = [(k as f64 * 0.7).cos()];
+            let y = [2.0 * x + delta, x + u[0]];
+            log.push(&[x + x_err], &u, &y);
+            x = 0.9 * x + 0.5 * u[0];
+        }
+        let e = super::prediction::prediction_error(&model, &log, horizon, &[0], 1);
+        for j in 0..horizon {
+            let y0_err = 2.0 * x_err * 0.9f64.powi(j as i32) - delta;
+            check_close("ts rms", e.ts.rms[j], y0_err.abs(), 1e-12);
+            check_close("ts bias", e.ts.bias[j], y0_err, 1e-12);
+            check_close("t0r bias", e.t0r.bias[j], x_err * 0.9f64.powi(j as i32), 1e-12);
+            assert_eq!(e.ts.count[j], 20 - j, "every start whose j-th step is logged");
+        }
+        let js = e.to_json();
+        assert_eq!(js["horizon_steps"], serde_json::json!([1, 6]));
+        check_close("json", js["ts_bias_k"][1].as_f64().unwrap(), e.ts.bias[5], 0.0);
+    }
+}
+
 /// With no initial uncertainty (P = 0) and exact measurements (R = 0) the innovation
 /// covariance S = C P Cᵀ + R is zero, not positive definite: every measurement update is
 /// skipped and counted, and the estimate follows the model exactly.
@@ -410,6 +441,9 @@ fn nmpc_day_from_a_model_directory_respects_bounds_with_both_observers() {
         }
         assert!(run.metrics.energy_residual_mwh.abs() <= 1e-9 * run.metrics.heat_mwh);
         assert_eq!(run.ekf_skipped, 0);
+        let pred = run.prediction.as_ref().expect("an NMPC day reports its model's prediction");
+        assert_eq!(pred.ts.count[0], 8 * 2, "8 starts, 2 loads");
+        assert!(pred.ts.rms.iter().take(8).all(|r| r.is_finite()));
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -903,11 +903,12 @@ fn stage_control(
             None => None,
         };
         let mut key = study.profile.key();
-        // "control/2": the model is named by its grid unit's directory name (stage, seed and
+        // "control/3": the model is named by its grid unit's directory name (stage, seed and
         // the unit's own key), not its absolute path, so a moved results directory keeps its
         // control days. The key holds inputs, not code: bump the version when a change of the
-        // NMPC or of the plant changes the day's results.
-        key.str("control/2")
+        // NMPC or of the plant changes the day's results (3: QP screening, which moves the
+        // SQP's iterates within its tolerances, and the prediction-error entry).
+        key.str("control/3")
             .str(&study.network_text)
             .str(&scenario_text)
             .str(&day_text)
@@ -1174,7 +1175,63 @@ fn control_section(s: &mut String, study: &Study, runs: &[ControlRun]) {
             }
         );
     }
+    prediction_table(s, runs);
     let _ = writeln!(s, "![control day](figures/control_day.svg)\n");
+}
+
+/// The models' prediction error along the applied trajectory (`summary.json` `prediction`).
+fn prediction_table(s: &mut String, runs: &[ControlRun]) {
+    let rows: Vec<(&ControlRun, &serde_json::Value)> = runs
+        .iter()
+        .filter_map(|r| Some((r, r.summary.get("prediction").filter(|p| !p.is_null())?)))
+        .collect();
+    let Some((_, first)) = rows.first() else { return };
+    let steps: Vec<String> = first["horizon_steps"]
+        .as_array()
+        .map(|a| a.iter().map(|v| v.to_string()).collect())
+        .unwrap_or_default();
+    let _ = writeln!(
+        s,
+        "Prediction error of each NMPC's model along the day it controlled: from every sample \
+         the model runs from the state estimate the NMPC got, with the inputs actually applied \
+         and the true demands, and its outputs after j steps are compared with the plant's \
+         (all loads pooled; bias = model − plant, so a positive T_s bias means the model \
+         expects warmer supply than the plant delivers and its NMPC under-heats).\n"
+    );
+    let head: Vec<String> = steps.iter().map(|j| format!("T_s RMS, {j} [K]")).collect();
+    let bias: Vec<String> = steps.iter().map(|j| format!("T_s bias, {j} [K]")).collect();
+    let _ = writeln!(
+        s,
+        "| model | {} | {} | T0r RMS over the horizon [K] |\n|---|{}---|",
+        head.join(" | "),
+        bias.join(" | "),
+        "---|".repeat(2 * steps.len())
+    );
+    let cells = |v: &serde_json::Value, sign: bool| -> String {
+        v.as_array()
+            .map(|a| {
+                a.iter()
+                    .map(|x| match x.as_f64() {
+                        Some(x) if sign => format!("{x:+.2}"),
+                        Some(x) => format!("{x:.2}"),
+                        None => "–".into(),
+                    })
+                    .collect::<Vec<_>>()
+                    .join(" | ")
+            })
+            .unwrap_or_default()
+    };
+    for (r, p) in rows {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {:.2} |",
+            r.label,
+            cells(&p["ts_rms_k"], false),
+            cells(&p["ts_bias_k"], true),
+            p["t0r_rms_horizon_k"].as_f64().unwrap_or(f64::NAN)
+        );
+    }
+    let _ = writeln!(s);
 }
 
 /// Largest shortfall of a load supply temperature below its lower bound on the plant that the
