@@ -1198,14 +1198,10 @@ fn prediction_table(s: &mut String, runs: &[ControlRun]) {
          (all loads pooled; bias = model − plant, so a positive T_s bias means the model \
          expects warmer supply than the plant delivers and its NMPC under-heats).\n"
     );
-    let head: Vec<String> = steps.iter().map(|j| format!("T_s RMS, {j} [K]")).collect();
-    let bias: Vec<String> = steps.iter().map(|j| format!("T_s bias, {j} [K]")).collect();
+    let steps = steps.join(" / ");
     let _ = writeln!(
         s,
-        "| model | {} | {} | T0r RMS over the horizon [K] |\n|---|{}---|",
-        head.join(" | "),
-        bias.join(" | "),
-        "---|".repeat(2 * steps.len())
+        "| model | T_s RMS [K] after {steps} steps | T_s bias [K] after {steps} steps | T0r RMS over the horizon [K] |\n|---|---|---|---|"
     );
     let cells = |v: &serde_json::Value, sign: bool| -> String {
         v.as_array()
@@ -1217,7 +1213,7 @@ fn prediction_table(s: &mut String, runs: &[ControlRun]) {
                         None => "–".into(),
                     })
                     .collect::<Vec<_>>()
-                    .join(" | ")
+                    .join(" / ")
             })
             .unwrap_or_default()
     };
