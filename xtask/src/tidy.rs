@@ -1,7 +1,7 @@
 //! Tidy tests: the architecture invariants of `ARCHITECTURE.md`, enforced by code.
 //!
 //! - the layer dependencies, read from `cargo metadata` (like rust-analyzer's salsa check);
-//! - library crates do no file I/O (`std::fs` only in `xtask`, tests and benches);
+//! - library crates do no file I/O (`std::fs` only in `xtask`, tests, benches and examples);
 //! - every `.rs` file starts with a `//!` doc comment;
 //! - no `#[should_panic]` and no `#[ignore]` without a FIXME on the line above.
 
@@ -163,7 +163,7 @@ fn no_should_panic_or_ignore_without_fixme() {
     }
 }
 
-/// Library source (not tests, not benches) does no file I/O: only xtask touches files.
+/// Library source (not tests, benches or examples) does no file I/O: only xtask touches files.
 #[test]
 fn library_crates_do_no_file_io() {
     let root = workspace_root();
