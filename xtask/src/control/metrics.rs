@@ -17,6 +17,20 @@
 //!                               + max(0, T0r_min − T0r) + max(0, T0r − T0r_max) ]   (K·h)
 //! ```
 //!
+//! Where the cost goes: by the plant's energy balance P0* = P_del + P_g + Ṡ (Ṡ the rate of
+//! change of the heat stored in the water), C_p splits into
+//!
+//! ```text
+//! C_del      = Σ_k c_el P_del τs / η          heat delivered to the loads
+//! C_ground   = Σ_k c_el P_g τs / η            ground losses
+//! C_net      = ΔE · mean(c_el) / η            the day's net change of stored heat (= C_p − C_corr)
+//! C_timing   = Σ_k c_el Ṡ τs / η − C_net      when heat was stored and drawn: Σ (c_el − mean) Ṡ τs / η
+//! ```
+//!
+//! with Ṡ = P0* − P_del − P_g, so the four parts add up to C_p (C_timing up to the energy
+//! residual times the mean price). Between two controllers that deliver the same heat, the
+//! difference of cost is the difference of ground losses, of timing and of net storage.
+//!
 //! `P0*` is the station power averaged over the sample (the effective power the heat pump
 //! produced), not the end-of-sample value of the CSV's `P0` column.
 
@@ -97,6 +111,12 @@ pub(crate) struct DayMetrics {
     pub(crate) violation_t0r_kh: f64,
     /// Largest shortfall of any load supply temperature below its lower bound, K.
     pub(crate) max_ts_shortfall_k: f64,
+    /// C_p split by where the heat went (module doc): delivered, ground losses, timing of the
+    /// stored heat, net stored-heat change; €.
+    pub(crate) cost_delivered_eur: f64,
+    pub(crate) cost_ground_loss_eur: f64,
+    pub(crate) cost_storage_timing_eur: f64,
+    pub(crate) cost_storage_net_eur: f64,
 }
 
 /// Computes the indexes of `samples`; `stored_start_kj` and `stored_end_kj` are the plant's
@@ -126,9 +146,18 @@ pub(crate) fn day_metrics(
         violation_ts_high_kh: 0.0,
         violation_t0r_kh: 0.0,
         max_ts_shortfall_k: 0.0,
+        cost_delivered_eur: 0.0,
+        cost_ground_loss_eur: 0.0,
+        cost_storage_timing_eur: 0.0,
+        cost_storage_net_eur: 0.0,
     };
+    let mut cost_storage = 0.0;
     for s in samples {
-        m.cost_eur += s.price_eur_mwh * (s.p0_kw / 1000.0) * h / p.eta;
+        let eur_per_kw = s.price_eur_mwh / 1000.0 * h / p.eta;
+        m.cost_eur += eur_per_kw * s.p0_kw;
+        m.cost_delivered_eur += eur_per_kw * s.delivered_kw;
+        m.cost_ground_loss_eur += eur_per_kw * s.ground_loss_kw;
+        cost_storage += eur_per_kw * (s.p0_kw - s.delivered_kw - s.ground_loss_kw);
         m.mean_loss_kw += s.p0_kw - s.demand_kw;
         m.mean_ground_loss_kw += s.ground_loss_kw;
         m.heat_mwh += s.p0_kw * p.tau_s / KWS_PER_MWH;
@@ -151,7 +180,9 @@ pub(crate) fn day_metrics(
     m.violation_kh = m.violation_ts_low_kh + m.violation_ts_high_kh + m.violation_t0r_kh;
     m.energy_residual_mwh =
         m.heat_mwh - m.delivered_mwh - m.ground_loss_mwh - m.stored_heat_change_mwh;
-    m.cost_corrected_eur = m.cost_eur - m.stored_heat_change_mwh * p.mean_price_eur_mwh / p.eta;
+    m.cost_storage_net_eur = m.stored_heat_change_mwh * p.mean_price_eur_mwh / p.eta;
+    m.cost_corrected_eur = m.cost_eur - m.cost_storage_net_eur;
+    m.cost_storage_timing_eur = cost_storage - m.cost_storage_net_eur;
     m
 }
 

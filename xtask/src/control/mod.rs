@@ -505,6 +505,12 @@ pub(crate) fn summary_json(
         "violation_ts_high_kh": m.violation_ts_high_kh,
         "violation_t0r_kh": m.violation_t0r_kh,
         "max_ts_shortfall_k": m.max_ts_shortfall_k,
+        "cost_split_eur": {
+            "delivered": m.cost_delivered_eur,
+            "ground_loss": m.cost_ground_loss_eur,
+            "storage_timing": m.cost_storage_timing_eur,
+            "storage_net": m.cost_storage_net_eur,
+        },
         "fallbacks": fallbacks,
         "statuses": statuses,
         "sqp_iterations": total_iterations,

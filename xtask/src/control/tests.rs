@@ -71,6 +71,19 @@ fn metrics_match_a_hand_computation() {
     check_close("stored", m.stored_heat_change_mwh, -0.01, 1e-12);
     check_close("corrected", m.cost_corrected_eur, 200.0 / 30.0 + 0.4, 1e-12);
     check_close("residual", m.energy_residual_mwh, 0.125 - 2.0 * 0.88 / 12.0 - 0.005 + 0.01, 1e-12);
+    // Split: delivered (100 + 200) €/MWh · 0.88 MW / 12 h / 2.5, ground likewise with 0.03 MW,
+    // stored Ṡ = P0 − 880 − 30 = 90 and −410 kW, net −0.01 MWh at 100 €/MWh / 2.5 = −0.4 €.
+    let per_mw = (1.0 / 12.0) / 2.5;
+    check_close("delivered €", m.cost_delivered_eur, 300.0 * 0.88 * per_mw, 1e-12);
+    check_close("ground €", m.cost_ground_loss_eur, 300.0 * 0.03 * per_mw, 1e-12);
+    check_close("net €", m.cost_storage_net_eur, -0.4, 1e-12);
+    let stored = (100.0 * 0.09 - 200.0 * 0.41) * per_mw;
+    check_close("timing €", m.cost_storage_timing_eur, stored + 0.4, 1e-12);
+    let parts = m.cost_delivered_eur
+        + m.cost_ground_loss_eur
+        + m.cost_storage_timing_eur
+        + m.cost_storage_net_eur;
+    check_close("parts add up", parts, m.cost_eur, 1e-12);
 }
 
 #[test]

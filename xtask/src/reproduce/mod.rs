@@ -907,8 +907,8 @@ fn stage_control(
         // the unit's own key), not its absolute path, so a moved results directory keeps its
         // control days. The key holds inputs, not code: bump the version when a change of the
         // NMPC or of the plant changes the day's results (3: QP screening, which moves the
-        // SQP's iterates within its tolerances, and the prediction-error entry).
-        key.str("control/3")
+        // SQP's iterates within its tolerances, and the prediction-error entry; 4: the cost split).
+        key.str("control/4")
             .str(&study.network_text)
             .str(&scenario_text)
             .str(&day_text)
@@ -1147,6 +1147,7 @@ fn control_section(s: &mut String, study: &Study, runs: &[ControlRun]) {
             );
         }
     }
+    saving_sources(s, runs);
     let shortfalls: Vec<String> = runs
         .iter()
         .filter(|r| r.model.is_some())
@@ -1177,6 +1178,42 @@ fn control_section(s: &mut String, study: &Study, runs: &[ControlRun]) {
     }
     prediction_table(s, runs);
     let _ = writeln!(s, "![control day](figures/control_day.svg)\n");
+}
+
+/// Where each NMPC's cost differs from the rule-based policy's, by the parts of
+/// `summary.json` `cost_split_eur` (plant energy balance; `control::metrics` doc).
+fn saving_sources(s: &mut String, runs: &[ControlRun]) {
+    let Some(rule) = runs.iter().find(|r| r.model.is_none()) else { return };
+    let part = |r: &ControlRun, k: &str| r.summary["cost_split_eur"][k].as_f64();
+    let mut lines = Vec::new();
+    for r in runs.iter().filter(|r| r.model.is_some()) {
+        let d = |k: &str| Some(part(r, k)? - part(rule, k)?);
+        let (Some(g), Some(t), Some(n), Some(del)) =
+            (d("ground_loss"), d("storage_timing"), d("storage_net"), d("delivered"))
+        else {
+            continue;
+        };
+        let dg_kw = r.summary["mean_ground_loss_kw"].as_f64().unwrap_or(f64::NAN)
+            - rule.summary["mean_ground_loss_kw"].as_f64().unwrap_or(f64::NAN);
+        lines.push(format!(
+            "{}: {:+.2} € total = ground losses {g:+.2} € ({dg_kw:+.1} kW on average) + timing of \
+             the stored heat {t:+.2} € + net heat drawn from storage {n:+.2} € + delivered heat \
+             {del:+.2} €",
+            r.label,
+            g + t + n + del
+        ));
+    }
+    if !lines.is_empty() {
+        let _ = writeln!(
+            s,
+            "Where the difference of cost against the rule-based policy comes from, by the \
+             plant's energy balance P0 = delivered + ground loss + change of stored heat, each \
+             valued at the price of its sample (`cost_split_eur` in `summary.json`; timing = \
+             heat stored while cheap and drawn while expensive, relative to the day's mean \
+             price): {}.\n",
+            lines.join("; ")
+        );
+    }
 }
 
 /// The models' prediction error along the applied trajectory (`summary.json` `prediction`).
