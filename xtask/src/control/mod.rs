@@ -272,6 +272,8 @@ pub(crate) struct DayRun {
     pub(crate) ekf_skipped: usize,
     /// The model's prediction error along the applied trajectory (NMPC only).
     pub(crate) prediction: Option<PredictionError>,
+    /// Clarabel solver objects built and in-place data updates over the day (NMPC only).
+    pub(crate) qp_builds_updates: (usize, usize),
 }
 
 /// Runs the pre-run and the test day. `model` is required for the NMPC.
@@ -450,7 +452,9 @@ pub(crate) fn run_day(
     let prediction = nmpc_parts.as_ref().map(|(m, w, _, _)| {
         prediction_error(m.model.as_ref(), &pred_log, horizon, &w.map.y_ts, w.map.y_t0r)
     });
-    Ok(DayRun { records, stored_start_kj, metrics, ekf_skipped, prediction })
+    let qp_builds_updates =
+        nmpc_parts.as_ref().map_or((0, 0), |(_, _, c, _)| (c.qp_builds(), c.qp_in_place_updates()));
+    Ok(DayRun { records, stored_start_kj, metrics, ekf_skipped, prediction, qp_builds_updates })
 }
 
 /// A standard normal draw (Box-Muller on two uniforms).
@@ -516,6 +520,8 @@ pub(crate) fn summary_json(
         "sqp_iterations": total_iterations,
         "qp_solves": total_qp_solves,
         "qp_ip_iterations": total_ip,
+        "qp_solver_builds": run.qp_builds_updates.0,
+        "qp_in_place_updates": run.qp_builds_updates.1,
         "qp_clarabel_solves": total_rounds,
         "qp_mean_soft_rows": if total_rounds > 0 { total_soft_rows as f64 / total_rounds as f64 } else { 0.0 },
         "ekf_skipped_updates": run.ekf_skipped,

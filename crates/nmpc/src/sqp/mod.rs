@@ -122,9 +122,10 @@ pub(crate) struct PointValue {
 /// r = θ y + (1 − θ) M s and θ ∈ (0, 1] the largest value giving sᵀr >= 0.2 sᵀMs (θ = 1 when
 /// sᵀy >= 0.2 sᵀMs: the secant condition M s = y). A positive definite M stays positive
 /// definite. When `m_set` is false, M is first set to (sᵀy / sᵀs) I (needs sᵀy > 0). Pairs
-/// are skipped (returns false, M unchanged) when s vanishes, values are not finite, or the
-/// update would add a curvature rᵀr / sᵀr above `cap` (with `m_set` false, M is not read
-/// and may have been overwritten). `ms` and `r` are scratch of length n.
+/// are skipped (returns false, M unchanged) when s vanishes, values are not finite, the
+/// update would add a curvature rᵀr / sᵀr above `cap`, or its result has no Cholesky factor
+/// (lost definiteness by round-off; with `m_set` false, M is not read and may have been
+/// overwritten). `ms` and `r` are scratch of length n.
 pub(crate) fn damped_bfgs(
     m: &mut [f64],
     m_set: bool,
@@ -168,10 +169,28 @@ pub(crate) fn damped_bfgs(
     if !(sr > 0.0 && rr <= cap * sr) {
         return false;
     }
+    let before = m.to_vec();
     for i in 0..n {
         for j in 0..n {
             m[i * n + j] += -ms[i] * ms[j] / sms + r[i] * r[j] / sr;
         }
+    }
+    // In exact arithmetic the update keeps M positive semidefinite; in floating point it does
+    // not when M is nearly singular (blocks held at a bound leave directions of M at 1e-17 of
+    // its norm, and round-off accumulates there). Measured: on a day of warm-started solves
+    // with a 10 % forecast error and the trained GRU54, M reached an eigenvalue of −8 and the
+    // QP Hessian became indefinite, which clarabel reported as dual infeasible (a fallback).
+    // An update after which M + δI, δ = 1e-8 max(1, max |M_ij|), has no Cholesky factor is
+    // therefore undone and skipped; round-off at the level of δ is covered by the
+    // regulariser ρ >= `hessian_reg_min` that the QP adds.
+    let delta = 1e-8 * m.iter().fold(1.0f64, |a, v| a.max(v.abs()));
+    let factorable =
+        faer::Mat::<f64>::from_fn(n, n, |i, j| m[i * n + j] + if i == j { delta } else { 0.0 })
+            .llt(faer::Side::Lower)
+            .is_ok();
+    if !factorable {
+        m.copy_from_slice(&before);
+        return false;
     }
     true
 }

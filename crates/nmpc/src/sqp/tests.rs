@@ -94,6 +94,30 @@ fn damped_bfgs_secant_damping_and_definiteness() {
     assert!((m[0] - 3.0).abs() < 1e-12 && (m[2] - 1.0).abs() < 1e-12, "M s = y after init");
 }
 
+// The round-off guard: M has drifted to an eigenvalue of −1e-3 along e_3 (what accumulated
+// round-off did on a nearly singular M, see `damped_bfgs`), and a pair along e_1 that the
+// formula accepts would keep that direction negative, M+ = diag(2, 1, −1e-3): the update is
+// refused and M left as it was. The same pair on the semidefinite diag(1, 1, 0) is taken.
+#[test]
+fn damped_bfgs_refuses_updates_that_leave_m_indefinite() {
+    let (s, y) = ([1.0, 0.0, 0.0], [2.0, 0.0, 0.0]);
+    let (mut ms, mut r) = ([0.0; 3], [0.0; 3]);
+    let diag = |d: [f64; 3]| {
+        let mut m = vec![0.0; 9];
+        for i in 0..3 {
+            m[i * 3 + i] = d[i];
+        }
+        m
+    };
+    let drifted = diag([1.0, 1.0, -1e-3]);
+    let mut m = drifted.clone();
+    assert!(!damped_bfgs(&mut m, true, &s, &y, 1e4, &mut ms, &mut r));
+    assert_eq!(m, drifted, "a refused update leaves M unchanged");
+    let mut m = diag([1.0, 1.0, 0.0]);
+    assert!(damped_bfgs(&mut m, true, &s, &y, 1e4, &mut ms, &mut r));
+    assert_eq!(m, diag([2.0, 1.0, 0.0]), "secant along e_1, the null direction kept");
+}
+
 /// One load with curved responses: Ts+ = 0.6 Ts + 0.4 (T0s − 0.03 (T0s − 75)²) (state Ts),
 /// T0r = 45 + 0.2 (Ts − 75), q0 = 30 + 0.05 (T0s − 75)², Tc = 45, qc = 5. Electricity wants
 /// T0s low, so the optimum rides the soft bound Ts >= 70 through a curved response, and the
