@@ -2,6 +2,9 @@
 //! Newton on the loop head-loss equations, Darcy-Weisbach friction (crate doc, "Hydraulics").
 
 use dhs_graph::Network;
+use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+use faer::linalg::cholesky::llt;
+use faer::{Mat, MatMut, Par};
 
 /// Reynolds number below which the flow is laminar (f = 64/Re).
 const RE_LAMINAR: f64 = 2000.0;
@@ -140,7 +143,9 @@ pub(crate) struct Hydraulics {
     x_trial: Vec<f64>,
     r: Vec<f64>,
     scale: Vec<f64>,
-    jac: Vec<f64>,
+    jac: Mat<f64>,
+    /// Scratch of the Cholesky factorisation and solve.
+    chol_mem: CholScratch,
     dx: Vec<f64>,
     /// Supply pressure relative to the station, Pa.
     pub(crate) pressure: Vec<f64>,
@@ -285,7 +290,8 @@ impl Hydraulics {
             x_trial: vec![0.0; n_loops],
             r: vec![0.0; n_loops],
             scale: vec![0.0; n_loops],
-            jac: vec![0.0; n_loops * n_loops],
+            jac: Mat::zeros(n_loops, n_loops),
+            chol_mem: CholScratch::new(n_loops),
             dx: vec![0.0; n_loops],
             pressure: vec![0.0; n_nodes],
         }
@@ -385,7 +391,10 @@ impl Hydraulics {
         if self.n_loops() == 0 { 0.0 } else { worst }
     }
 
-    /// Solves `J dx = r` with `J = B diag(dp') B^T` (symmetric positive definite) by Cholesky.
+    /// Solves `J dx = r` with `J = B diag(dp') B^T` (symmetric positive definite because
+    /// dp' > 0) by faer's in-place Cholesky factorisation (no allocation: the scratch is
+    /// `chol_mem`). A pivot that round-off makes non-positive (impossible in exact arithmetic)
+    /// is replaced by a tiny positive one (faer's dynamic regularisation).
     fn newton_direction(&mut self) {
         let n = self.n_loops();
         self.jac.fill(0.0);
@@ -394,11 +403,30 @@ impl Hydraulics {
             for i in s..e {
                 for j in s..e {
                     let (l, m) = (self.pl_loop[i], self.pl_loop[j]);
-                    self.jac[l * n + m] += self.pl_sign[i] * self.pl_sign[j] * self.ddp[p];
+                    self.jac[(l, m)] += self.pl_sign[i] * self.pl_sign[j] * self.ddp[p];
                 }
             }
         }
-        cholesky_solve_in_place(&mut self.jac, n, &self.r, &mut self.dx);
+        let stack = MemStack::new(&mut self.chol_mem.mem);
+        let reg = llt::factor::LltRegularization {
+            dynamic_regularization_delta: 1e-300,
+            dynamic_regularization_epsilon: 1e-300,
+        };
+        let factored = llt::factor::cholesky_in_place(
+            self.jac.as_mut(),
+            reg,
+            Par::Seq,
+            stack,
+            Default::default(),
+        );
+        self.dx.copy_from_slice(&self.r);
+        if factored.is_err() {
+            // Non-finite J: no direction; the line search then ends the solve unconverged.
+            self.dx.fill(0.0);
+            return;
+        }
+        let rhs = MatMut::from_column_major_slice_mut(&mut self.dx, n, 1);
+        llt::solve::solve_in_place(self.jac.as_ref(), rhs, Par::Seq, stack);
     }
 
     /// Drops of every pipe (the solve only updates loop pipes) and the supply pressures
@@ -418,37 +446,32 @@ impl Hydraulics {
     }
 }
 
-/// In-place Cholesky factorisation of the dense SPD `a` (n x n, row-major) and solve of
-/// `a x = b`. A non-positive pivot (impossible for dp' > 0) is replaced by a tiny positive one.
-fn cholesky_solve_in_place(a: &mut [f64], n: usize, b: &[f64], x: &mut [f64]) {
-    for j in 0..n {
-        let mut d = a[j * n + j];
-        for k in 0..j {
-            d -= a[j * n + k] * a[j * n + k];
-        }
-        let d = if d > 0.0 { d.sqrt() } else { 1e-300_f64.sqrt() };
-        a[j * n + j] = d;
-        for i in j + 1..n {
-            let mut s = a[i * n + j];
-            for k in 0..j {
-                s -= a[i * n + k] * a[j * n + k];
-            }
-            a[i * n + j] = s / d;
-        }
+/// faer's scratch for the Cholesky factorisation and solve of `n` loops (a `MemBuffer`, which
+/// is neither `Clone` nor `Debug`; a clone gets a fresh buffer of the same size).
+struct CholScratch {
+    req: StackReq,
+    mem: MemBuffer,
+}
+
+impl CholScratch {
+    fn new(n: usize) -> CholScratch {
+        let req = StackReq::any_of(&[
+            llt::factor::cholesky_in_place_scratch::<f64>(n, Par::Seq, Default::default()),
+            llt::solve::solve_in_place_scratch::<f64>(n, 1, Par::Seq),
+        ]);
+        CholScratch { req, mem: MemBuffer::new(req) }
     }
-    for i in 0..n {
-        let mut s = b[i];
-        for k in 0..i {
-            s -= a[i * n + k] * x[k];
-        }
-        x[i] = s / a[i * n + i];
+}
+
+impl Clone for CholScratch {
+    fn clone(&self) -> CholScratch {
+        CholScratch { req: self.req, mem: MemBuffer::new(self.req) }
     }
-    for i in (0..n).rev() {
-        let mut s = x[i];
-        for k in i + 1..n {
-            s -= a[k * n + i] * x[k];
-        }
-        x[i] = s / a[i * n + i];
+}
+
+impl std::fmt::Debug for CholScratch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("CholScratch").field("req", &self.req).finish()
     }
 }
 

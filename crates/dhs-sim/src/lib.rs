@@ -47,7 +47,7 @@
 //! - loop flows: each pipe outside the tree closes one fundamental loop `l`; the loop flows
 //!   `x_l` are added along it, `q = q_tree + B^T x`, and solve `r(x) = B dp(q) = 0` (head
 //!   losses around every independent loop sum to zero) by Newton,
-//!   `J = B diag(dp'(q)) B^T` (symmetric positive definite because dp' > 0), dense Cholesky,
+//!   `J = B diag(dp'(q)) B^T` (symmetric positive definite because dp' > 0), faer's Cholesky,
 //!   backtracking on the scaled residual, warm start from the previous step. Converged when
 //!   `|r_l| <= tol * sum_{p in l} |dp_p| + 1e-9 Pa` (`newton_tolerance`, 1e-12).
 //!   Non-convergence is a status ([`HydraulicStatus`]), not an error.
