@@ -12,11 +12,16 @@
 //!   each `∓σ_g Δv − s <= ±(σ_lin − bound)`;
 //! - slack signs, one per slack: `−s <= 0`.
 //!
-//! The sparsity pattern depends only on (N, N_b, n): Δv_j enters the soft rows of the steps
-//! k >= j N_b (causality), each slack its one or two soft rows and its sign row. The pattern is
-//! built once; the values are refilled in place every SQP iteration and passed to clarabel's
+//! The sparsity pattern of this condensed QP depends only on (N, N_b, n): Δv_j enters the soft
+//! rows of the steps k >= j N_b (causality), each slack its one or two soft rows and its sign
+//! row. It is built once; the values are refilled in place every SQP iteration.
+//!
+//! [`QpSolver`] hands clarabel the working-set QP cut out of it ([`WorkingSetQp`]: the soft rows
+//! near their bounds and their slacks) and scatters the solution back. While the working set
+//! stays the same, clarabel's solver object is updated in place with
 //! `update_P`/`update_q`/`update_A`/`update_b` (presolve off, structural zeros kept, so
-//! `is_data_update_allowed()` holds; the equilibration computed at the first build is reused).
+//! `is_data_update_allowed()` holds; the equilibration computed at its build is reused);
+//! otherwise it is rebuilt.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{

@@ -191,7 +191,7 @@ impl<M: SequenceModel> BenchSetup<M> {
         ws.condense(ws.cfg.sqp.hessian_reg_min);
     }
 
-    /// Phase "QP": one clarabel solve with data update; true when solved.
+    /// Phase "QP": one QP solve (working set and clarabel, as the SQP does); true when solved.
     pub fn phase_qp(&mut self) -> bool {
         self.controller.ws.solve_qp(f64::INFINITY) == QpOutcome::Solved
     }

@@ -58,7 +58,7 @@ pub struct SolveReport {
 pub struct Controller {
     pub(crate) ws: Workspace,
     scratch_len: usize,
-    /// Per-step plan aligned with the last solve (plan[0] was applied), length N.
+    /// Per-step plan aligned with the last solve (`plan[0]` was applied), length N.
     plan: Vec<f64>,
     has_plan: bool,
     /// Whether the workspace holds the states of a usable solution to shift.
@@ -278,7 +278,7 @@ impl Controller {
     }
 }
 
-/// out[k] = plan[k + 1], the last value repeated.
+/// `out[k] = plan[k + 1]`, the last value repeated.
 fn shift_one(plan: &[f64], out: &mut [f64]) {
     let n = plan.len();
     out[..n - 1].copy_from_slice(&plan[1..]);
