@@ -1038,6 +1038,7 @@ fn paper_control(model: Option<&str>) -> Option<&'static str> {
     match model {
         Some("pi_gru_30") => Some(" [881.4 € / 17 s / 10.4 kW]"),
         Some("gru_54") => Some(" [907.2 € / 40 s / 16.0 kW]"),
+        Some("gru_90") => Some(" [intractable: about 180 s per iteration]"),
         None => Some(" [936.8 € / - / 32.0 kW]"),
         Some(_) => None,
     }
@@ -1123,7 +1124,7 @@ fn control_section(s: &mut String, study: &Study, runs: &[ControlRun]) {
                     100.0 * (cc / base_c - 1.0),
                     if study.paper {
                         format!(
-                            ", {:.0} % of the perfect-model bound of about -1.5 % on this day",
+                            ", {:.0} % of the perfect-model reference's -1.5 % on this day",
                             100.0 * (1.0 - cc / base_c) / 0.015
                         )
                     } else {
@@ -1140,7 +1141,10 @@ fn control_section(s: &mut String, study: &Study, runs: &[ControlRun]) {
                 if study.paper {
                     " The paper reports -5.9 % (PI-GRU30) and -3.2 % (GRU54) on its plant; part \
                      of such a saving is heat drawn from the network's storage by the end of the \
-                     day, which the corrected column removes."
+                     day, which the corrected column removes. The perfect-model reference \
+                     (issue 6) optimised hourly values of T0s offline with an energy-neutral end; \
+                     the NMPC moves T0s every 30 minutes, so a corrected saving above 100 % of it \
+                     is possible (we have not rerun the reference with 30-minute blocks)."
                 } else {
                     ""
                 }
@@ -1165,15 +1169,9 @@ fn control_section(s: &mut String, study: &Study, runs: &[ControlRun]) {
             s,
             "Largest load supply temperature below its bound on the plant: {}. The NMPC's \
              bounds on T_s are soft and enforced on the model's prediction, so a model error \
-             shows up as a small shortfall on the plant; the tolerance is {TS_SHORTFALL_TOLERANCE_K} \
-             K{}.\n",
+             shows up as a small shortfall on the plant (the next table gives each model's \
+             error along the day); the tolerance is {TS_SHORTFALL_TOLERANCE_K} K.\n",
             shortfalls.join("; "),
-            // Measured on AROMA only: (1 - FIT) x std of T_s on the test split.
-            if study.paper {
-                ", below the free-run RMS error of the models on T_s (1-2 K on the test split)"
-            } else {
-                ""
-            }
         );
     }
     prediction_table(s, runs);

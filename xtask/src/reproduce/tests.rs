@@ -90,7 +90,14 @@ fn the_default_study_is_the_papers_grid() {
         let labels: Vec<&str> = study.control.iter().map(|c| c.label.as_str()).collect();
         assert_eq!(
             labels,
-            ["NMPC (30-state PI-GRU)", "NMPC (54-state GRU)", "rule-based (T0s = 75 °C)"]
+            [
+                "NMPC (30-state PI-GRU)",
+                "NMPC (54-state GRU)",
+                "NMPC (54-state PI-GRU)",
+                "NMPC (90-state GRU)",
+                "NMPC (90-state PI-GRU)",
+                "rule-based (T0s = 75 °C)"
+            ]
         );
     }
 }
