@@ -182,6 +182,19 @@ pub(crate) fn measured(
                 ours_s: c.summary["max_solve_s"].as_f64(),
                 paper: None,
             });
+            // Solve time over the day divided by its SQP iterations.
+            let per_iteration = || {
+                let total = c.summary["mean_solve_s"].as_f64()? * c.summary["steps"].as_f64()?;
+                Some(total / c.summary["sqp_iterations"].as_f64().filter(|&n| n > 0.0)?)
+            };
+            out.push(Timing {
+                what: format!("{}: mean time per SQP iteration", c.label),
+                ours_s: per_iteration(),
+                paper: match c.model.as_deref() {
+                    Some("gru_90") => paper("about 180 (\"almost three minutes per iteration\")"),
+                    _ => None,
+                },
+            });
         }
         out.push(Timing {
             what: format!("{}: control day incl. pre-run (wall)", c.label),
@@ -189,7 +202,7 @@ pub(crate) fn measured(
             paper: None,
         });
     }
-    if study.paper {
+    if study.paper && !control.iter().any(|c| c.model.as_deref() == Some("gru_90")) {
         out.push(Timing {
             what: "NMPC with the 90-state GRU, per solver iteration (not run here)".to_string(),
             ours_s: None,
