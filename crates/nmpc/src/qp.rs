@@ -412,8 +412,8 @@ impl WorkingSetQp {
 /// With screening on (the default), each QP is solved on a working set of soft rows: those
 /// within a margin of their bound at ζ = 0, grown by the rows the solution violates until it
 /// violates none ([`WorkingSetQp`] explains why the result is the condensed QP's minimiser).
-/// On the AROMA problem about 1150 soft rows shrink to the few dozen near the supply-temperature
-/// bounds, and clarabel's KKT system with them. The solver object is kept and updated in place
+/// On the AROMA problem 1008 soft rows (72 steps × 14) shrink to the few dozen near the
+/// supply-temperature bounds, and clarabel's KKT system with them. The solver object is kept and updated in place
 /// while the working set stays the same (in particular over the repeated solves of one
 /// iterate, as the second-order correction does) and rebuilt when it changes. With screening
 /// off every soft row is in the set, the pattern never changes, and the solver is built once.
@@ -597,14 +597,16 @@ impl QpSolver {
         }
     }
 
-    /// Primal solution ζ of the last solve (the condensed QP's variables).
+    /// Primal solution ζ of the last successful solve (the condensed QP's variables; empty
+    /// before the first solve).
     pub(crate) fn x(&self) -> &[f64] {
-        if self.solver.is_some() { &self.x } else { &[] }
+        &self.x
     }
 
-    /// Dual solution z >= 0 of the last solve (KKT: Pζ + q + Aᵀz = 0; the condensed QP's rows).
+    /// Dual solution z >= 0 of the last successful solve (KKT: Pζ + q + Aᵀz = 0; the condensed
+    /// QP's rows; empty before the first solve).
     pub(crate) fn z(&self) -> &[f64] {
-        if self.solver.is_some() { &self.z } else { &[] }
+        &self.z
     }
 
     /// Whether clarabel accepts in-place data updates (presolve off, zeros kept).

@@ -178,8 +178,8 @@ pub(crate) fn damped_bfgs(
     // In exact arithmetic the update keeps M positive semidefinite; in floating point it does
     // not when M is nearly singular (blocks held at a bound leave directions of M at 1e-17 of
     // its norm, and round-off accumulates there). Measured: on a day of warm-started solves
-    // with a 10 % forecast error and the trained GRU54, M reached an eigenvalue of −8 and the
-    // QP Hessian became indefinite, which clarabel reported as dual infeasible (a fallback).
+    // with a 10 % forecast error and the trained GRU54, M drifted until the QP Hessian had an
+    // eigenvalue of −8, which clarabel reported as dual infeasible (a fallback).
     // An update after which M + δI, δ = 1e-8 max(1, max |M_ij|), has no Cholesky factor is
     // therefore undone and skipped; round-off at the level of δ is covered by the
     // regulariser ρ >= `hessian_reg_min` that the QP adds.
