@@ -903,7 +903,7 @@ fn stage_control(
             None => None,
         };
         let mut key = study.profile.key();
-        // "control/3": the model is named by its grid unit's directory name (stage, seed and
+        // "control/4": the model is named by its grid unit's directory name (stage, seed and
         // the unit's own key), not its absolute path, so a moved results directory keeps its
         // control days. The key holds inputs, not code: bump the version when a change of the
         // NMPC or of the plant changes the day's results (3: QP screening, which moves the
@@ -1143,8 +1143,9 @@ fn control_section(s: &mut String, study: &Study, runs: &[ControlRun]) {
                      of such a saving is heat drawn from the network's storage by the end of the \
                      day, which the corrected column removes. The perfect-model reference \
                      (issue 6) optimised hourly values of T0s offline with an energy-neutral end; \
-                     the NMPC moves T0s every 30 minutes, so a corrected saving above 100 % of it \
-                     is possible (we have not rerun the reference with 30-minute blocks)."
+                     the NMPC re-plans at every 5-minute sample and applies its first value, so \
+                     T0s can move 12 times an hour and a corrected saving above 100 % of the \
+                     reference is possible (we have not rerun the reference at that resolution)."
                 } else {
                     ""
                 }
