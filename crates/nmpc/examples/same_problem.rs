@@ -23,7 +23,7 @@ use std::time::Instant;
 
 use nmpc::test_support::AnchorScenario;
 use nmpc::{Controller, NmpcConfig, SignalMap, SolveInput};
-use rnn_core::{ModelFile, ModelKind, SequenceModel};
+use rnn_core::SequenceModel;
 
 const REPEATS: usize = 21;
 
@@ -39,14 +39,9 @@ fn main() -> Result<(), Box<dyn Error>> {
     let dir = std::path::Path::new(dir);
     let text = std::fs::read_to_string(dir.join("model.json"))?;
     let bytes = std::fs::read(dir.join("model.safetensors"))?;
-    let file = ModelFile::from_json_str(&text)?;
-    let model: Box<dyn SequenceModel> = match file.kind {
-        ModelKind::Gru | ModelKind::Lstm => Box::new(rnn_core::load_standard(&text, &bytes)?),
-        ModelKind::PiGru | ModelKind::PiLstm => {
-            let (file, m) = pi_rnn::Model::load(&text, &bytes)?;
-            Box::new(m.into_physical(&file)?)
-        }
-    };
+    // pi-rnn's loader takes every kind (PI models and standard GRU/LSTM).
+    let (file, m) = pi_rnn::Model::load(&text, &bytes)?;
+    let model = m.into_physical(&file)?;
     let map = SignalMap::from_names(&file.inputs, &file.outputs)?;
     let cfg = NmpcConfig::default();
     let n_steps = cfg.horizon_steps;
@@ -84,13 +79,13 @@ fn main() -> Result<(), Box<dyn Error>> {
         demand_kw: &demand[..n_steps * n],
         day_step,
     };
-    let mut ctl = Controller::new(model.as_ref(), cfg.clone(), map.clone())?;
+    let mut ctl = Controller::new(&model, cfg.clone(), map.clone())?;
     let mut times = Vec::with_capacity(REPEATS);
     let mut report = None;
     for _ in 0..REPEATS {
         ctl.reset();
         let t = Instant::now();
-        let r = ctl.solve(model.as_ref(), &input)?;
+        let r = ctl.solve(&model, &input)?;
         times.push(t.elapsed().as_secs_f64());
         report = Some(r);
     }

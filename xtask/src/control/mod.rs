@@ -88,9 +88,9 @@ pub(crate) struct LoadedModel {
     pub(crate) tau_s: f64,
 }
 
-/// Loads `DIR/model.json` and `DIR/model.safetensors`. Kinds `gru` and `lstm` load through
-/// `rnn_core::load_standard`, `pi_gru`/`pi_lstm` through `pi_rnn::Model::load`; both are
-/// wrapped with the file's statistics so that the controller works in physical units.
+/// Loads `DIR/model.json` and `DIR/model.safetensors` through `pi_rnn::Model::load` (every
+/// kind: the PI models and the standard GRU/LSTM), wrapped with the file's statistics so that
+/// the controller works in physical units.
 pub(crate) fn load_model(dir: &Path) -> anyhow::Result<LoadedModel> {
     let json_path = dir.join("model.json");
     let st_path = dir.join("model.safetensors");
@@ -99,17 +99,10 @@ pub(crate) fn load_model(dir: &Path) -> anyhow::Result<LoadedModel> {
         ModelFile::from_json_str(&text).with_context(|| format!("{}", json_path.display()))?;
     let bytes =
         std::fs::read(&st_path).with_context(|| format!("{}: cannot read", st_path.display()))?;
-    let model: Box<dyn SequenceModel> = match file.kind {
-        ModelKind::Gru | ModelKind::Lstm => Box::new(
-            rnn_core::load_standard(&text, &bytes).with_context(|| format!("{}", dir.display()))?,
-        ),
-        // PI models: pi-rnn's loader (sub-networks of model.json `subnets`).
-        ModelKind::PiGru | ModelKind::PiLstm => {
-            let (file, m) =
-                pi_rnn::Model::load(&text, &bytes).with_context(|| format!("{}", dir.display()))?;
-            Box::new(m.into_physical(&file).with_context(|| format!("{}", dir.display()))?)
-        }
-    };
+    let (_, m) =
+        pi_rnn::Model::load(&text, &bytes).with_context(|| format!("{}", dir.display()))?;
+    let model: Box<dyn SequenceModel> =
+        Box::new(m.into_physical(&file).with_context(|| format!("{}", dir.display()))?);
     let output_std = file.normalization(&file.outputs)?.std().to_vec();
     let d = model.dims();
     Ok(LoadedModel {
