@@ -22,7 +22,7 @@ use std::error::Error;
 use std::time::Instant;
 
 use nmpc::test_support::AnchorScenario;
-use nmpc::{Controller, NmpcConfig, SignalMap, SolveInput};
+use nmpc::{Controller, DayNightBound, NmpcConfig, SignalMap, SolveInput};
 use rnn_core::SequenceModel;
 
 const REPEATS: usize = 21;
@@ -72,12 +72,13 @@ fn main() -> Result<(), Box<dyn Error>> {
         model.step(&x0, &u_wash, &mut xn, &mut y, &mut scratch);
         std::mem::swap(&mut x0, &mut xn);
     }
+    let ts_lo = DayNightBound::default().horizon(day_step, n_steps);
     let input = SolveInput {
         x0: &x0,
         last_t0s_c: 75.0,
         price_eur_mwh: price,
         demand_kw: &demand[..n_steps * n],
-        day_step,
+        ts_min_c: &ts_lo,
     };
     let mut ctl = Controller::new(&model, cfg.clone(), map.clone())?;
     let mut times = Vec::with_capacity(REPEATS);
@@ -101,7 +102,6 @@ fn main() -> Result<(), Box<dyn Error>> {
             u
         })
         .collect();
-    let ts_lo: Vec<f64> = (0..n_steps).map(|k| cfg.ts_min_at(day_step + k)).collect();
     let o = &report.objective;
     let json = serde_json::json!({
         "model_dir": dir.canonicalize()?.display().to_string(),

@@ -1,15 +1,18 @@
 //! The optimal-control problem's parameters ([`NmpcConfig`], [`SqpSettings`]) and the map from
 //! the model's input/output vectors to the physical signals the problem uses ([`SignalMap`]).
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::error::NmpcError;
 
 /// Parameters of the economic NMPC problem (`eq:mpc`) and of its solver.
 ///
-/// Every default is the paper's value (Table `tab:NMPC_param`, issue 6). Units: °C, K, kW, s, €.
-/// Deserialised by `xtask` from `configs/control/*.toml`; missing fields take their defaults.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+/// Every default is the paper's value (Table `tab:NMPC_param`). Units: °C, K, kW, s, €.
+/// Deserialised from the `[nmpc]` table of a control scenario; missing fields take their
+/// defaults. The time-varying lower bound of the load supply temperatures is not part of the
+/// configuration: it is an input of every solve ([`crate::SolveInput::ts_min_c`]), and
+/// [`DayNightBound`] produces the paper's schedule.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct NmpcConfig {
     /// Prediction horizon N in steps. Default 72 (6 h at τs = 300 s).
@@ -46,16 +49,6 @@ pub struct NmpcConfig {
     pub p0_max_kw: f64,
     /// Soft upper bound of every load supply temperature Ts_i in °C. Default 85.
     pub ts_max_c: f64,
-    /// Soft lower bound of Ts_i in °C during the day steps. Default 70.
-    pub ts_min_day_c: f64,
-    /// Soft lower bound of Ts_i in °C outside the day steps. Default 65.
-    pub ts_min_night_c: f64,
-    /// First step of the day (0-based, inclusive) with the day bound. Default 84 (07:00).
-    pub day_first_step: usize,
-    /// Last step of the day (inclusive) with the day bound. Default 228 (19:00).
-    pub day_last_step: usize,
-    /// Steps per day: the step-of-day of horizon step k is (day_step + k) mod this. Default 288.
-    pub steps_per_day: usize,
     /// Linear penalty of a temperature slack in € per K per step. Default 1000 (the anchor's).
     pub slack_temp_linear_eur_per_k: f64,
     /// Quadratic penalty of a temperature slack in € per K² per step. Default 100.
@@ -90,11 +83,6 @@ impl Default for NmpcConfig {
             p0_min_kw: 100.0,
             p0_max_kw: 10_000.0,
             ts_max_c: 85.0,
-            ts_min_day_c: 70.0,
-            ts_min_night_c: 65.0,
-            day_first_step: 84,
-            day_last_step: 228,
-            steps_per_day: 288,
             slack_temp_linear_eur_per_k: 1000.0,
             slack_temp_quadratic_eur_per_k2: 100.0,
             slack_power_linear_eur_per_mw: 1000.0,
@@ -106,7 +94,7 @@ impl Default for NmpcConfig {
 }
 
 /// Settings of the SQP iteration.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SqpSettings {
     /// Maximum number of SQP iterations (QP solves) per call. Default 50.
@@ -236,21 +224,10 @@ impl NmpcConfig {
         positive("dt0s_max_k", self.dt0s_max_k)?;
         ordered("t0r_min_c/t0r_max_c", self.t0r_min_c, self.t0r_max_c)?;
         ordered("p0_min_kw/p0_max_kw", self.p0_min_kw, self.p0_max_kw)?;
-        ordered("ts_min_day_c/ts_max_c", self.ts_min_day_c, self.ts_max_c)?;
-        ordered("ts_min_night_c/ts_max_c", self.ts_min_night_c, self.ts_max_c)?;
-        if self.steps_per_day == 0 {
+        if !self.ts_max_c.is_finite() {
             return Err(NmpcError::InvalidConfig {
-                field: "steps_per_day",
-                reason: "must be >= 1".into(),
-            });
-        }
-        if self.day_first_step > self.day_last_step || self.day_last_step >= self.steps_per_day {
-            return Err(NmpcError::InvalidConfig {
-                field: "day_first_step/day_last_step",
-                reason: format!(
-                    "needs first <= last < steps_per_day = {}, got {}..={}",
-                    self.steps_per_day, self.day_first_step, self.day_last_step
-                ),
+                field: "ts_max_c",
+                reason: "must be finite".into(),
             });
         }
         non_negative("slack_temp_linear_eur_per_k", self.slack_temp_linear_eur_per_k)?;
@@ -300,15 +277,90 @@ impl NmpcConfig {
     pub fn n_blocks(&self) -> usize {
         self.horizon_steps.div_ceil(self.block_steps)
     }
+}
 
-    /// Soft lower bound of the load supply temperatures at a step of the day, in °C.
-    pub fn ts_min_at(&self, step_of_day: usize) -> f64 {
-        let s = step_of_day % self.steps_per_day;
+/// The paper's schedule of the soft lower bound of the load supply temperatures (Table
+/// `tab:NMPC_param`): `ts_min_day_c` from 07:00 to 19:00, `ts_min_night_c` otherwise, on a
+/// day of `steps_per_day` samples. It produces the per-step bound that every solve takes
+/// ([`crate::SolveInput::ts_min_c`]); the controller itself knows no clock.
+///
+/// Units: °C; steps are 0-based samples of the day (step s covers `[s τs, (s + 1) τs)`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DayNightBound {
+    /// Bound during the day steps, °C. Default 70.
+    pub ts_min_day_c: f64,
+    /// Bound outside the day steps, °C. Default 65.
+    pub ts_min_night_c: f64,
+    /// First step of the day (0-based, inclusive) with the day bound. Default 84 (07:00 at
+    /// τs = 300 s).
+    pub day_first_step: usize,
+    /// Last step (inclusive) with the day bound. Default 228 (19:00).
+    pub day_last_step: usize,
+    /// Steps per day: horizon step k of a solve starting at step-of-day s has step-of-day
+    /// (s + k) mod this. Default 288.
+    pub steps_per_day: usize,
+}
+
+impl Default for DayNightBound {
+    fn default() -> DayNightBound {
+        DayNightBound {
+            ts_min_day_c: 70.0,
+            ts_min_night_c: 65.0,
+            day_first_step: 84,
+            day_last_step: 228,
+            steps_per_day: 288,
+        }
+    }
+}
+
+impl DayNightBound {
+    /// Checks the fields (and that both bounds are at most `ts_max_c`, the upper bound of the
+    /// problem they are used with); the error names the first offending one.
+    pub fn validate(&self, ts_max_c: f64) -> Result<(), NmpcError> {
+        ordered("ts_min_day_c/ts_max_c", self.ts_min_day_c, ts_max_c)?;
+        ordered("ts_min_night_c/ts_max_c", self.ts_min_night_c, ts_max_c)?;
+        if self.steps_per_day == 0 {
+            return Err(NmpcError::InvalidConfig {
+                field: "steps_per_day",
+                reason: "must be >= 1".into(),
+            });
+        }
+        if self.day_first_step > self.day_last_step || self.day_last_step >= self.steps_per_day {
+            return Err(NmpcError::InvalidConfig {
+                field: "day_first_step/day_last_step",
+                reason: format!(
+                    "needs first <= last < steps_per_day = {}, got {}..={}",
+                    self.steps_per_day, self.day_first_step, self.day_last_step
+                ),
+            });
+        }
+        Ok(())
+    }
+
+    /// The bound at a step of the day (taken modulo `steps_per_day`), °C.
+    pub fn at(&self, step_of_day: usize) -> f64 {
+        let s = step_of_day % self.steps_per_day.max(1);
         if (self.day_first_step..=self.day_last_step).contains(&s) {
             self.ts_min_day_c
         } else {
             self.ts_min_night_c
         }
+    }
+
+    /// Writes the bound of the horizon starting at `first_step_of_day` into `out` (one value
+    /// per horizon step).
+    pub fn fill(&self, first_step_of_day: usize, out: &mut [f64]) {
+        for (k, v) in out.iter_mut().enumerate() {
+            *v = self.at(first_step_of_day + k);
+        }
+    }
+
+    /// The bound of a horizon of `n_steps` steps starting at `first_step_of_day`.
+    pub fn horizon(&self, first_step_of_day: usize, n_steps: usize) -> Vec<f64> {
+        let mut v = vec![0.0; n_steps];
+        self.fill(first_step_of_day, &mut v);
+        v
     }
 }
 

@@ -27,7 +27,9 @@
 //! [c_t = 10 €/K², T* = 75 °C]; slack weights w1 = 1000 € per K (or MW) and w2 = 100 € per K²
 //! (or MW²) per step; a signal's two bounds share one slack (at most one side can be violated). `Ts_i(N)` is the supply temperature predicted at the last step, `y(N−1)`
 //! (for a PyTorch-style RNN `y(N−1)` is the read-out of the state `x(N)`). The
-//! lower Ts bound of step k uses the step of the day `(day_step + k) mod 288`.
+//! lower Ts bound `Ts_min(k)` is an input of each solve ([`SolveInput::ts_min_c`], one value
+//! per horizon step); [`DayNightBound`] produces the paper's schedule (70 °C from 07:00 to
+//! 19:00, 65 °C otherwise), so the controller holds no clock of its own.
 //!
 //! # The SQP
 //!
@@ -143,7 +145,7 @@
 //! let price: Vec<f64> = (0..24).map(|k| if k < 12 { 40.0 } else { 120.0 }).collect();
 //! let demand = vec![800.0; 24];
 //! let input = SolveInput { x0: &[72.0], last_t0s_c: 75.0, price_eur_mwh: &price,
-//!                          demand_kw: &demand, day_step: 0 };
+//!                          demand_kw: &demand, ts_min_c: &[65.0; 24] };
 //! let report = ctl.solve(&Toy, &input)?;
 //! assert_eq!(report.status, SolveStatus::Converged);
 //! assert!((65.0..=80.0).contains(&report.applied_t0s_c));
@@ -158,6 +160,7 @@ mod condense;
 mod config;
 mod controller;
 mod error;
+pub mod observer;
 mod problem;
 mod qp;
 mod sqp;
@@ -170,8 +173,10 @@ mod tests;
 #[cfg(any(test, feature = "test-support"))]
 pub mod test_support;
 
-pub use config::{NmpcConfig, SignalMap, SqpSettings};
+pub use config::{DayNightBound, NmpcConfig, SignalMap, SqpSettings};
 pub use controller::{Controller, Fallback, SolveReport};
 pub use error::NmpcError;
+pub use observer::{EkfConfig, Observer};
 pub use problem::{ObjectiveParts, SolveInput};
+pub use qp::QpStats;
 pub use sqp::{KktResidual, PhaseTimings, SolveStatus};

@@ -19,8 +19,9 @@ pub struct SolveInput<'a> {
     /// Demand forecast P_i(k) in kW, row-major N × n (step-major, loads in the order of
     /// [`SignalMap::u_demand`]).
     pub demand_kw: &'a [f64],
-    /// Step of the day of the first horizon step (selects the time-varying Ts lower bound).
-    pub day_step: usize,
+    /// Soft lower bound of every load supply temperature Ts_i at each horizon step in °C,
+    /// length N (for instance the paper's day/night schedule, [`crate::DayNightBound`]).
+    pub ts_min_c: &'a [f64],
 }
 
 fn check_finite(what: &'static str, v: &[f64]) -> Result<(), NmpcError> {
@@ -45,9 +46,11 @@ impl SolveInput<'_> {
         check_len("x0", n_x, self.x0.len())?;
         check_len("price_eur_mwh", n_steps, self.price_eur_mwh.len())?;
         check_len("demand_kw", n_steps * n_loads, self.demand_kw.len())?;
+        check_len("ts_min_c", n_steps, self.ts_min_c.len())?;
         check_finite("x0", self.x0)?;
         check_finite("price_eur_mwh", self.price_eur_mwh)?;
         check_finite("demand_kw", self.demand_kw)?;
+        check_finite("ts_min_c", self.ts_min_c)?;
         check_finite("last_t0s_c", &[self.last_t0s_c])?;
         Ok(())
     }
@@ -78,7 +81,7 @@ impl StepData {
         let n = map.n_loads();
         for k in 0..cfg.horizon_steps {
             self.w_eco[k] = input.price_eur_mwh[k] * cfg.tau_s / (3600.0 * cfg.eta);
-            self.ts_lo[k] = cfg.ts_min_at(input.day_step + k);
+            self.ts_lo[k] = input.ts_min_c[k];
             let u = &mut self.u_base[k * n_u..(k + 1) * n_u];
             u[map.u_t0s] = 0.0;
             for (i, &ui) in map.u_demand.iter().enumerate() {

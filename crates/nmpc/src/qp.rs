@@ -430,16 +430,38 @@ pub(crate) struct QpSolver {
     set: WorkingSetQp,
     x: Vec<f64>,
     z: Vec<f64>,
-    /// Number of times the clarabel solver object was built.
-    pub(crate) builds: usize,
-    /// Number of solves that updated the existing solver object in place.
-    pub(crate) updates: usize,
-    /// Interior-point iterations summed over all solves.
-    pub(crate) ip_iterations: usize,
-    /// Clarabel solves (working-set rounds) summed over all QPs.
-    pub(crate) rounds: usize,
-    /// Soft rows of the working sets summed over all clarabel solves.
-    pub(crate) soft_rows: usize,
+    /// Counters summed over every QP this solver has solved.
+    pub(crate) stats: QpStats,
+}
+
+/// Counters of the clarabel work behind the QPs of one [`crate::Controller::solve`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct QpStats {
+    /// Clarabel solves: one per QP without screening, one per working-set round with it.
+    pub clarabel_solves: usize,
+    /// Soft rows of the working sets, summed over those clarabel solves (divide by
+    /// `clarabel_solves` for the mean working-set size).
+    pub soft_rows: usize,
+    /// Interior-point iterations of clarabel, summed over those solves.
+    pub interior_point_iterations: usize,
+    /// Clarabel solver objects built (a change of the working set rebuilds it).
+    pub solver_builds: usize,
+    /// Clarabel solves that updated the existing solver object's data in place.
+    pub in_place_updates: usize,
+}
+
+impl QpStats {
+    /// The counts of `self` minus those of an earlier snapshot `before`.
+    pub(crate) fn since(&self, before: &QpStats) -> QpStats {
+        QpStats {
+            clarabel_solves: self.clarabel_solves - before.clarabel_solves,
+            soft_rows: self.soft_rows - before.soft_rows,
+            interior_point_iterations: self.interior_point_iterations
+                - before.interior_point_iterations,
+            solver_builds: self.solver_builds - before.solver_builds,
+            in_place_updates: self.in_place_updates - before.in_place_updates,
+        }
+    }
 }
 
 impl std::fmt::Debug for QpSolver {
@@ -447,8 +469,7 @@ impl std::fmt::Debug for QpSolver {
         f.debug_struct("QpSolver")
             .field("built", &self.solver.is_some())
             .field("screening", &self.screening)
-            .field("builds", &self.builds)
-            .field("updates", &self.updates)
+            .field("stats", &self.stats)
             .finish()
     }
 }
@@ -481,11 +502,7 @@ impl QpSolver {
             set: WorkingSetQp::default(),
             x: Vec::new(),
             z: Vec::new(),
-            builds: 0,
-            updates: 0,
-            ip_iterations: 0,
-            rounds: 0,
-            soft_rows: 0,
+            stats: QpStats::default(),
         }
     }
 
@@ -540,7 +557,7 @@ impl QpSolver {
             _ => false,
         };
         if updated {
-            self.updates += 1;
+            self.stats.in_place_updates += 1;
         } else {
             let (n, m) = (w.n_var(), w.n_con());
             let p = CscMatrix::new(n, n, w.p_colptr.clone(), w.p_rowval.clone(), w.p_nz.clone());
@@ -551,16 +568,16 @@ impl QpSolver {
                 Ok(s) => {
                     self.solver = Some(s);
                     self.set.built_for.clone_from(&self.set.soft_in);
-                    self.builds += 1;
+                    self.stats.solver_builds += 1;
                 }
                 Err(_) => return QpOutcome::Failed,
             }
         }
         let Some(s) = self.solver.as_mut() else { return QpOutcome::Failed };
         s.solve();
-        self.rounds += 1;
-        self.soft_rows += self.set.soft_in.iter().filter(|&&f| f).count();
-        self.ip_iterations += s.solution.iterations as usize;
+        self.stats.clarabel_solves += 1;
+        self.stats.soft_rows += self.set.soft_in.iter().filter(|&&f| f).count();
+        self.stats.interior_point_iterations += s.solution.iterations as usize;
         match s.solution.status {
             SolverStatus::Solved | SolverStatus::AlmostSolved => {
                 if s.solution.x.iter().all(|v| v.is_finite()) {

@@ -93,6 +93,9 @@ pub struct AnchorScenario {
     pub demand_kw: Vec<f64>,
     /// Initial state.
     pub x0: Vec<f64>,
+    /// Lower bound of the load supply temperatures per step (the paper's day/night schedule
+    /// from step 0 = midnight), °C.
+    pub ts_min_c: Vec<f64>,
 }
 
 impl AnchorScenario {
@@ -111,7 +114,8 @@ impl AnchorScenario {
             }
         }
         let x0 = (0..n_x).map(|_| rng.random_range(-0.3..0.3)).collect();
-        AnchorScenario { price_eur_mwh, demand_kw, x0 }
+        let ts_min_c = crate::DayNightBound::default().horizon(0, n_steps);
+        AnchorScenario { price_eur_mwh, demand_kw, x0, ts_min_c }
     }
 }
 
@@ -211,6 +215,6 @@ fn input_at<'a>(
         last_t0s_c: last,
         price_eur_mwh: &sc.price_eur_mwh[shift..shift + n],
         demand_kw: &sc.demand_kw[shift * n_loads..(shift + n) * n_loads],
-        day_step: shift,
+        ts_min_c: &sc.ts_min_c[shift..shift + n],
     }
 }

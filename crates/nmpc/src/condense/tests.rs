@@ -230,7 +230,6 @@ fn random_condensed(seed: u64, reg: f64) -> Workspace {
     let cfg = NmpcConfig {
         horizon_steps: 8,
         block_steps: 3,
-        ts_min_night_c: 78.0,
         ts_max_c: 79.0,
         t0r_max_c: 42.0,
         ..NmpcConfig::default()
@@ -245,7 +244,7 @@ fn random_condensed(seed: u64, reg: f64) -> Workspace {
         last_t0s_c: 75.0,
         price_eur_mwh: &price,
         demand_kw: &demand,
-        day_step: 0,
+        ts_min_c: &[78.0; 8],
     };
     ws.load(&input);
     for v in ws.v.iter_mut() {
@@ -320,9 +319,9 @@ fn screened_qp_equals_full_qp_and_satisfies_its_kkt_conditions() {
             let mut screened = QpSolver::with_settings(true, tight_settings());
             screened.margin_k = margin;
             assert_eq!(screened.solve(qp, f64::INFINITY), QpOutcome::Solved);
-            grown += screened.rounds - 1;
+            grown += screened.stats.clarabel_solves - 1;
             let n_soft = qp.layout.n_steps * qp.layout.soft_rows_per_step();
-            left_out += screened.rounds * n_soft - screened.soft_rows;
+            left_out += screened.stats.clarabel_solves * n_soft - screened.stats.soft_rows;
             let (x, z) = (screened.x(), screened.z());
             let err = x.iter().zip(full.x()).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
             assert!(err < 1e-8, "seed {seed} margin {margin}: |ζ − ζ_full| = {err:e}");

@@ -12,6 +12,7 @@ use rnn_core::{ModelDims, SequenceModel};
 use crate::config::{NmpcConfig, SignalMap, SqpSettings};
 use crate::error::NmpcError;
 use crate::problem::{ObjectiveParts, SolveInput};
+use crate::qp::QpStats;
 use crate::sqp::{KktResidual, PhaseTimings, SolveStatus, Workspace, clamp_last};
 
 /// What the controller applied instead of the solution.
@@ -45,6 +46,8 @@ pub struct SolveReport {
     pub timings: PhaseTimings,
     /// Wall-clock time of the whole solve, in s.
     pub solve_time_s: f64,
+    /// The clarabel work of this solve's QPs.
+    pub qp: QpStats,
     /// The plan's block values of T0s in °C (the solution; after a fallback, the plan that was
     /// applied, or empty when there is none).
     pub plan_blocks_t0s_c: Vec<f64>,
@@ -139,29 +142,6 @@ impl Controller {
         &self.ws.ys
     }
 
-    /// Number of times the clarabel solver object was built: once with
-    /// [`SqpSettings::qp_screening`] off (every later QP is a data update), otherwise once per
-    /// change of the QP's working set.
-    pub fn qp_builds(&self) -> usize {
-        self.ws.qp_solver.builds
-    }
-
-    /// Number of clarabel solves that updated the solver object's data in place.
-    pub fn qp_in_place_updates(&self) -> usize {
-        self.ws.qp_solver.updates
-    }
-
-    /// Clarabel solves (working-set rounds; one per QP without screening) and the soft rows
-    /// they held, summed over every QP this controller solved.
-    pub fn qp_rounds_and_soft_rows(&self) -> (usize, usize) {
-        (self.ws.qp_solver.rounds, self.ws.qp_solver.soft_rows)
-    }
-
-    /// Interior-point iterations of clarabel summed over every QP this controller solved.
-    pub fn qp_interior_point_iterations(&self) -> usize {
-        self.ws.qp_solver.ip_iterations
-    }
-
     /// Whether the clarabel solver accepts in-place data updates.
     pub fn qp_data_update_allowed(&self) -> bool {
         self.ws.qp_solver.is_data_update_allowed()
@@ -202,6 +182,7 @@ impl Controller {
         self.check_model(model)?;
         let n_steps = self.ws.cfg.horizon_steps;
         input.validate(self.ws.dims.n_x, self.ws.map.n_loads(), n_steps)?;
+        let qp_before = self.ws.qp_solver.stats;
         self.ws.load(input);
         self.initial_guess(model);
         let res = self.ws.run(model, start);
@@ -248,6 +229,7 @@ impl Controller {
             kkt: res.kkt,
             timings: res.timings,
             solve_time_s: start.elapsed().as_secs_f64(),
+            qp: self.ws.qp_solver.stats.since(&qp_before),
             plan_blocks_t0s_c,
         })
     }

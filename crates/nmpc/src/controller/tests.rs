@@ -12,7 +12,7 @@ use rnn_core::SequenceModel;
 use super::{Controller, Fallback};
 use crate::bench_models::BenchModel;
 use crate::condense::soft_bounds;
-use crate::config::{NmpcConfig, SignalMap, SqpSettings};
+use crate::config::{DayNightBound, NmpcConfig, SignalMap, SqpSettings};
 use crate::error::NmpcError;
 use crate::problem::{
     ObjectiveParts, SolveInput, StepData, add_step_objective, gather_eta, slack_weights,
@@ -52,7 +52,7 @@ struct Case {
     price: Vec<f64>,
     demand: Vec<f64>,
     x0: Vec<f64>,
-    day_step: usize,
+    ts_min: Vec<f64>,
     last: f64,
 }
 
@@ -60,7 +60,9 @@ fn linear_case(n_steps: usize) -> Case {
     let price = (0..n_steps).map(|k| 60.0 + 40.0 * (k as f64 * 0.4).sin()).collect();
     let demand =
         (0..n_steps).flat_map(|k| [800.0 + 10.0 * k as f64, 900.0 - 5.0 * k as f64]).collect();
-    Case { price, demand, x0: vec![73.0, 70.0, 47.0], day_step: 80, last: 72.0 }
+    // The paper's day/night bound from step 80 of the day (06:40) on.
+    let ts_min = DayNightBound::default().horizon(80, n_steps);
+    Case { price, demand, x0: vec![73.0, 70.0, 47.0], ts_min, last: 72.0 }
 }
 
 impl Case {
@@ -70,7 +72,7 @@ impl Case {
             last_t0s_c: self.last,
             price_eur_mwh: &self.price,
             demand_kw: &self.demand,
-            day_step: self.day_step,
+            ts_min_c: &self.ts_min,
         }
     }
 }
@@ -312,7 +314,7 @@ fn kkt_residual_small_and_solution_stationary() {
             last_t0s_c: 75.0,
             price_eur_mwh: &sc.price_eur_mwh,
             demand_kw: &sc.demand_kw,
-            day_step: 0,
+            ts_min_c: &sc.ts_min_c,
         };
         let mut ctl = Controller::new(&model, cfg.clone(), SignalMap::contract(5)).expect("valid");
         let rep = ctl.solve(&model, &input).expect("valid");
@@ -384,6 +386,7 @@ fn hard_bounds_and_rate_limits_hold_exactly() {
     let cfg = NmpcConfig { horizon_steps: 24, ..NmpcConfig::default() };
     let sc = AnchorScenario::new(24, 5, model.dims().n_x, 5);
     let mut ctl = Controller::new(&model, cfg.clone(), SignalMap::contract(5)).expect("valid");
+    let ts_min = DayNightBound::default().horizon(100, 24);
     for last in [60.0, 65.0, 70.0, 84.0, 85.0, 90.0] {
         for _ in 0..2 {
             let input = SolveInput {
@@ -391,7 +394,7 @@ fn hard_bounds_and_rate_limits_hold_exactly() {
                 last_t0s_c: last,
                 price_eur_mwh: &sc.price_eur_mwh,
                 demand_kw: &sc.demand_kw,
-                day_step: 100,
+                ts_min_c: &ts_min,
             };
             let rep = ctl.solve(&model, &input).expect("valid");
             assert!(rep.status.is_usable(), "last {last}: {:?}", rep.status);
@@ -407,15 +410,9 @@ fn hard_bounds_and_rate_limits_hold_exactly() {
 #[test]
 fn conflicting_soft_bounds_are_resolved_by_slacks() {
     let model = linear_network();
-    let cfg = NmpcConfig {
-        horizon_steps: 24,
-        ts_min_night_c: 84.0,
-        ts_min_day_c: 84.0,
-        t0r_max_c: 41.0,
-        ..NmpcConfig::default()
-    };
+    let cfg = NmpcConfig { horizon_steps: 24, t0r_max_c: 41.0, ..NmpcConfig::default() };
     cfg.validate().expect("conflicting but valid bounds");
-    let case = linear_case(24);
+    let case = Case { ts_min: vec![84.0; 24], ..linear_case(24) };
     let mut ctl = Controller::new(&model, cfg.clone(), SignalMap::contract(2)).expect("valid");
     let rep = ctl.solve(&model, &case.input()).expect("valid data");
     assert_eq!(rep.status, SolveStatus::Converged);
@@ -440,7 +437,7 @@ fn statuses_and_fallbacks() {
         last_t0s_c: 72.0,
         price_eur_mwh: &sc.price_eur_mwh,
         demand_kw: &sc.demand_kw,
-        day_step: 0,
+        ts_min_c: &sc.ts_min_c,
     };
     let mut ctl = Controller::new(&model, cfg.clone(), SignalMap::contract(5)).expect("valid");
     let zero = SqpSettings { time_budget_s: 0.0, ..SqpSettings::default() };
@@ -494,11 +491,20 @@ fn warm_start_and_in_place_qp_updates() {
             warm.iterations,
             cold.iterations
         );
-        let (rounds, _) = b.controller.qp_rounds_and_soft_rows();
-        assert!(rounds >= cold.qp_solves + warm.qp_solves);
-        assert_eq!(b.controller.qp_builds() + b.controller.qp_in_place_updates(), rounds);
+        for rep in [&cold, &warm] {
+            let q = rep.qp;
+            assert!(q.clarabel_solves >= rep.qp_solves, "{q:?}");
+            assert_eq!(q.solver_builds + q.in_place_updates, q.clarabel_solves, "{q:?}");
+            assert!(q.interior_point_iterations >= q.clarabel_solves, "{q:?}");
+            let n_soft = 24 * 2 * (2 + 5); // both bounds of T0r, P0 and five Ts per step
+            assert!(q.soft_rows <= q.clarabel_solves * n_soft, "{q:?}");
+            if !screening {
+                assert_eq!(q.soft_rows, q.clarabel_solves * n_soft, "every soft row, {q:?}");
+            }
+        }
         if !screening {
-            assert_eq!(b.controller.qp_builds(), 1);
+            // One build for the cold solve; every later QP updates the solver in place.
+            assert_eq!(cold.qp.solver_builds + warm.qp.solver_builds, 1);
         }
         assert!(b.controller.qp_data_update_allowed());
         plans.push(b.controller.plan_t0s_c().to_vec());
@@ -593,16 +599,28 @@ fn config_from_toml() {
         (d.horizon_steps, d.n_blocks(), d.tau_s, d.eta, d.terminal_weight_eur_per_k2),
         (72, 12, 300.0, 2.5, 10.0)
     );
+    d.validate().expect("defaults are valid");
+    // The paper's schedule: 70 °C from 07:00 (step 84) to 19:00 (step 228), 65 °C otherwise,
+    // wrapping at midnight.
+    let b = DayNightBound::default();
     assert_eq!(
-        (
-            d.ts_min_at(83),
-            d.ts_min_at(84),
-            d.ts_min_at(228),
-            d.ts_min_at(229),
-            d.ts_min_at(288 + 100)
-        ),
+        (b.at(83), b.at(84), b.at(228), b.at(229), b.at(288 + 100)),
         (65.0, 70.0, 70.0, 65.0, 70.0)
     );
-    d.validate().expect("defaults are valid");
+    assert_eq!(b.horizon(226, 4), vec![70.0, 70.0, 70.0, 65.0]);
+    assert_eq!(b.horizon(286, 3), vec![65.0, 65.0, 65.0]);
+    b.validate(85.0).expect("defaults are valid");
+    assert!(b.validate(68.0).is_err(), "a day bound above Ts_max is an error");
+    let late = DayNightBound { day_last_step: 288, ..b.clone() };
+    assert!(late.validate(85.0).is_err());
+    let parsed: DayNightBound = toml::from_str(
+        "ts_min_day_c = 72.0
+",
+    )
+    .expect("valid toml");
+    assert_eq!((parsed.ts_min_day_c, parsed.day_first_step), (72.0, 84));
+    // Serialisable: a config written out reads back the same.
+    let text = toml::to_string(&d).expect("serialisable");
+    assert_eq!(toml::from_str::<NmpcConfig>(&text).expect("round trip"), d);
     assert!(toml::from_str::<NmpcConfig>("horizon = 3\n").is_err());
 }

@@ -157,13 +157,7 @@ impl SequenceModel for Curved {
 
 fn curved_loop(sqp: SqpSettings, steps: usize) -> Vec<(SolveStatus, usize, f64)> {
     let n = 24;
-    let cfg = NmpcConfig {
-        horizon_steps: n,
-        ts_min_day_c: 70.0,
-        ts_min_night_c: 70.0,
-        sqp,
-        ..NmpcConfig::default()
-    };
+    let cfg = NmpcConfig { horizon_steps: n, sqp, ..NmpcConfig::default() };
     let mut ctl = Controller::new(&Curved, cfg, SignalMap::contract(1)).unwrap();
     let price: Vec<f64> = (0..n + steps).map(|k| 60.0 + 40.0 * (k as f64 * 0.3).sin()).collect();
     let demand = vec![800.0; n + steps];
@@ -171,13 +165,14 @@ fn curved_loop(sqp: SqpSettings, steps: usize) -> Vec<(SolveStatus, usize, f64)>
     let mut last = 75.0;
     let mut out = Vec::new();
     let (mut xn, mut y) = ([0.0], [0.0; 5]);
+    let ts_min = vec![70.0; n];
     for k in 0..steps {
         let input = SolveInput {
             x0: &x,
             last_t0s_c: last,
             price_eur_mwh: &price[k..k + n],
             demand_kw: &demand[k..k + n],
-            day_step: 0,
+            ts_min_c: &ts_min,
         };
         let rep = ctl.solve(&Curved, &input).unwrap();
         out.push((rep.status, rep.iterations, rep.objective.total()));

@@ -1,0 +1,392 @@
+//! [`run_day`]: the pre-run and the test day of a closed loop, sample by sample.
+
+use std::time::Instant;
+
+use dhs_graph::Network;
+use dhs_sim::{Outputs, Simulator};
+use nmpc::{Controller, Fallback, Observer, QpStats, SolveInput, SolveStatus};
+use rnn_core::SequenceModel;
+
+use crate::error::{ControlError, field_err};
+use crate::forecast::DemandForecast;
+use crate::metrics::{DayMetrics, MetricParams, StepSample, day_metrics};
+use crate::prediction::{PredictionError, PredictionLog, prediction_error};
+use crate::profile::DayProfile;
+use crate::scenario::{ObserverKind, Scenario};
+use crate::wiring::ModelWiring;
+
+/// A model for the NMPC in physical units, with the names of its signals (`docs/formats.md`
+/// §5) and what the observer needs to know of it.
+pub struct ControlModel {
+    /// The model: inputs and outputs in physical units.
+    pub model: Box<dyn SequenceModel>,
+    /// Input names, model order (`T0s`, `P_<id>`).
+    pub inputs: Vec<String>,
+    /// Output names, model order (`T0r`, `q0`, `Ts_<id>`, ...).
+    pub outputs: Vec<String>,
+    /// Scale of every output (model order; the training std), the EKF's measurement scales.
+    pub output_std: Vec<f64>,
+    /// Sample time of the model, s.
+    pub tau_s: f64,
+    /// Short description for reports, e.g. `pi_gru (30 states)`.
+    pub description: String,
+}
+
+impl std::fmt::Debug for ControlModel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ControlModel")
+            .field("dims", &self.model.dims())
+            .field("inputs", &self.inputs)
+            .field("outputs", &self.outputs)
+            .field("tau_s", &self.tau_s)
+            .field("description", &self.description)
+            .finish()
+    }
+}
+
+impl ControlModel {
+    /// Loads a model from `model.json` text and `model.safetensors` bytes (every kind: the PI
+    /// models and the standard GRU/LSTM), in physical units with the file's statistics.
+    pub fn from_model_files(
+        model_json: &str,
+        safetensors: &[u8],
+    ) -> Result<ControlModel, ControlError> {
+        let (file, model) = pi_rnn::Model::load(model_json, safetensors)?;
+        let output_std = file
+            .normalization(&file.outputs)
+            .map_err(|e| ControlError::ModelFile(e.into()))?
+            .std()
+            .to_vec();
+        let kind = file.kind;
+        let model = model.into_physical(&file)?;
+        let n_x = model.dims().n_x;
+        Ok(ControlModel {
+            model: Box::new(model),
+            inputs: file.inputs,
+            outputs: file.outputs,
+            output_std,
+            tau_s: file.tau_s,
+            description: format!("{} ({n_x} states)", kind_name(kind)),
+        })
+    }
+}
+
+/// The `model.json` spelling of a model kind.
+fn kind_name(kind: rnn_core::ModelKind) -> &'static str {
+    match kind {
+        rnn_core::ModelKind::Gru => "gru",
+        rnn_core::ModelKind::Lstm => "lstm",
+        rnn_core::ModelKind::PiGru => "pi_gru",
+        rnn_core::ModelKind::PiLstm => "pi_lstm",
+    }
+}
+
+/// Which controller runs the day.
+#[derive(Debug, Clone, Copy)]
+pub enum Policy<'a> {
+    /// The rule-based policy: the scenario's constant T0s.
+    Rule,
+    /// The economic NMPC on a model.
+    Nmpc(&'a ControlModel),
+}
+
+impl Policy<'_> {
+    /// `rule` or `nmpc`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Policy::Rule => "rule",
+            Policy::Nmpc(_) => "nmpc",
+        }
+    }
+}
+
+/// How a sample's T0s was chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StepStatus {
+    /// The rule-based policy.
+    Rule,
+    /// The NMPC's solve ended with this status.
+    Solver(SolveStatus),
+}
+
+impl StepStatus {
+    /// `rule`, or the solver status's name (`Converged`, `MaxIterations`, ...).
+    pub fn label(&self) -> String {
+        match self {
+            StepStatus::Rule => "rule".to_string(),
+            StepStatus::Solver(s) => format!("{s:?}"),
+        }
+    }
+}
+
+/// One sample of the test day.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepRecord {
+    /// The plant's outputs of the sample.
+    pub out: Outputs,
+    /// Price of the sample, €/MWh.
+    pub price_eur_mwh: f64,
+    /// Lower bound of the load supply temperatures at the sample, °C.
+    pub ts_min_c: f64,
+    /// Applied T0s, °C.
+    pub t0s_c: f64,
+    /// The plan's block values of T0s, °C (empty for the rule).
+    pub plan_blocks_t0s_c: Vec<f64>,
+    /// How T0s was chosen.
+    pub status: StepStatus,
+    /// The fallback applied instead of the solution, if any.
+    pub fallback: Option<Fallback>,
+    /// SQP iterations.
+    pub iterations: usize,
+    /// QP solves (iterations plus second-order corrections).
+    pub qp_solves: usize,
+    /// Clarabel work of the solve.
+    pub qp: QpStats,
+    /// Solve time, s.
+    pub solve_s: f64,
+}
+
+/// The outcome of [`run_day`].
+#[derive(Debug, Clone)]
+pub struct DayRun {
+    /// One record per sample of the test day.
+    pub records: Vec<StepRecord>,
+    /// Plant stored heat at the start of the test day, kJ.
+    pub stored_start_kj: f64,
+    /// Plant stored heat at its end, kJ.
+    pub stored_end_kj: f64,
+    /// The day's indexes, computed on the plant.
+    pub metrics: DayMetrics,
+    /// Skipped EKF measurement updates (pre-run and test day).
+    pub ekf_skipped: usize,
+    /// The model's prediction error along the applied trajectory (NMPC only).
+    pub prediction: Option<PredictionError>,
+    /// Wall-clock time of the pre-run and the test day, s.
+    pub wall_s: f64,
+}
+
+impl DayRun {
+    /// The clarabel work summed over the day.
+    pub fn qp_totals(&self) -> QpStats {
+        self.records.iter().fold(QpStats::default(), |a, r| QpStats {
+            clarabel_solves: a.clarabel_solves + r.qp.clarabel_solves,
+            soft_rows: a.soft_rows + r.qp.soft_rows,
+            interior_point_iterations: a.interior_point_iterations + r.qp.interior_point_iterations,
+            solver_builds: a.solver_builds + r.qp.solver_builds,
+            in_place_updates: a.in_place_updates + r.qp.in_place_updates,
+        })
+    }
+}
+
+/// The NMPC's parts during a day.
+struct NmpcParts<'a> {
+    m: &'a ControlModel,
+    wiring: ModelWiring,
+    ctl: Controller,
+    obs: Observer,
+}
+
+/// Runs the pre-run and the test day of `scenario` on the plant of `network`.
+///
+/// 1. Pre-run: the plant starts in the steady state of the day's first sample and is driven
+///    for `prerun.steps` samples at `prerun.t0s_c` over the day profile; the observer follows
+///    (washout of the model state from zero).
+/// 2. Test day, for k = 0..steps: the NMPC gets the observer's x̂(k|k−1), the last applied T0s,
+///    the price, the demand forecast and the lower bound of the load supply temperatures
+///    over its horizon (samples k..k+N−1 of the day, wrapping) and returns T0s(k) (the
+///    rule-based policy returns its constant); the plant runs sample k with T0s(k) and the
+///    true demands; the observer is updated with the applied input, the measured demands and
+///    (EKF) the measured outputs.
+/// 3. The indexes of [`crate::metrics`] on the plant's samples, and (NMPC) the model's
+///    prediction error along the applied trajectory.
+///
+/// `progress(k, cost)` is called after every test-day sample with the samples done and the
+/// cost so far (€).
+pub fn run_day(
+    network: &Network,
+    sc: &Scenario,
+    profile: &DayProfile,
+    policy: Policy<'_>,
+    progress: &mut dyn FnMut(usize, f64),
+) -> Result<DayRun, ControlError> {
+    let start = Instant::now();
+    sc.validate()?;
+    let load_ids: Vec<u32> = network.load_ids().iter().map(|id| id.0).collect();
+    if profile.n_loads() != load_ids.len() {
+        return Err(ControlError::Day {
+            row: None,
+            reason: format!(
+                "the day has {} loads, the network {}",
+                profile.n_loads(),
+                load_ids.len()
+            ),
+        });
+    }
+    let steps_per_day = sc.ts_min.steps_per_day;
+    if profile.len() != steps_per_day {
+        return Err(field_err(
+            "nmpc.steps_per_day",
+            format!("{steps_per_day}, but the day has {} samples of {} s", profile.len(), sc.tau_s),
+        ));
+    }
+    let mut sim = Simulator::new(network, sc.sim).map_err(ControlError::PlantSetup)?;
+    let nmpc_err = |sample: Option<usize>| move |source| ControlError::Nmpc { sample, source };
+    let mut parts = match policy {
+        Policy::Rule => None,
+        Policy::Nmpc(m) => {
+            if (m.tau_s - sc.tau_s).abs() > 1e-9 {
+                return Err(ControlError::Model {
+                    reason: format!(
+                        "tau_s = {} s differs from the scenario's {} s",
+                        m.tau_s, sc.tau_s
+                    ),
+                });
+            }
+            let wiring = ModelWiring::new(&m.inputs, &m.outputs, &load_ids)?;
+            let ctl =
+                Controller::new(m.model.as_ref(), sc.nmpc.clone(), wiring.signal_map().clone())
+                    .map_err(nmpc_err(None))?;
+            let obs = match sc.observer.kind {
+                ObserverKind::OpenLoop => Observer::open_loop(m.model.as_ref()),
+                ObserverKind::Ekf => {
+                    Observer::ekf(m.model.as_ref(), &m.output_std, &sc.observer.ekf)
+                        .map_err(nmpc_err(None))?
+                }
+            };
+            Some(NmpcParts { m, wiring, ctl, obs })
+        }
+    };
+    let (n_u, n_y) = parts.as_ref().map_or((0, 0), |p| {
+        let d = p.m.model.dims();
+        (d.n_u, d.n_y)
+    });
+    let mut u = vec![0.0; n_u];
+    let mut y = vec![0.0; n_y];
+    // Pre-run.
+    let t_pre = sc.prerun.t0s_c;
+    sim.init_steady(t_pre, profile.demand(0)).map_err(ControlError::PlantSetup)?;
+    for k in 0..sc.prerun.steps {
+        let d = profile.demand(k);
+        let out = sim.step(t_pre, d).map_err(|source| ControlError::Plant {
+            phase: "pre-run",
+            sample: k,
+            source,
+        })?;
+        if let Some(p) = parts.as_mut() {
+            p.wiring.input(t_pre, d, &mut u);
+            p.wiring.measured(out, &mut y);
+            p.obs.update(p.m.model.as_ref(), &u, &y).map_err(nmpc_err(None))?;
+        }
+    }
+    let stored_start_kj = sim.outputs().stored_heat_kj;
+    // Test day.
+    let horizon = sc.nmpc.horizon_steps;
+    let n_loads = load_ids.len();
+    let mut forecast = DemandForecast::new(sc.forecast, sc.seed);
+    let mut price_h = vec![0.0; horizon];
+    let mut demand_h = vec![0.0; horizon * n_loads];
+    let mut ts_min_h = vec![0.0; horizon];
+    let mut last_t0s = t_pre;
+    let mut records = Vec::with_capacity(sc.steps);
+    let mut pred_log = parts
+        .as_ref()
+        .map(|p| {
+            let d = p.m.model.dims();
+            PredictionLog::new(d.n_x, d.n_u, d.n_y)
+        })
+        .unwrap_or_default();
+    let mut samples = Vec::with_capacity(sc.steps);
+    let mut cost_so_far = 0.0;
+    for k in 0..sc.steps {
+        let day_step = k % steps_per_day;
+        let mut rec = StepRecord {
+            out: Outputs::default(),
+            price_eur_mwh: profile.price(k),
+            ts_min_c: sc.ts_min.at(day_step),
+            t0s_c: sc.rule.t0s_c,
+            plan_blocks_t0s_c: Vec::new(),
+            status: StepStatus::Rule,
+            fallback: None,
+            iterations: 0,
+            qp_solves: 0,
+            qp: QpStats::default(),
+            solve_s: 0.0,
+        };
+        if let Some(p) = parts.as_mut() {
+            for (j, v) in price_h.iter_mut().enumerate() {
+                *v = profile.price(k + j);
+            }
+            forecast.fill(profile, k, horizon, p.wiring.demand_loads(), &mut demand_h);
+            sc.ts_min.fill(day_step, &mut ts_min_h);
+            let input = SolveInput {
+                x0: p.obs.state(),
+                last_t0s_c: last_t0s,
+                price_eur_mwh: &price_h,
+                demand_kw: &demand_h,
+                ts_min_c: &ts_min_h,
+            };
+            let rep = p.ctl.solve(p.m.model.as_ref(), &input).map_err(nmpc_err(Some(k)))?;
+            rec.t0s_c = rep.applied_t0s_c;
+            rec.status = StepStatus::Solver(rep.status);
+            rec.fallback = rep.fallback;
+            rec.iterations = rep.iterations;
+            rec.qp_solves = rep.qp_solves;
+            rec.qp = rep.qp;
+            rec.solve_s = rep.solve_time_s;
+            rec.plan_blocks_t0s_c = rep.plan_blocks_t0s_c;
+        }
+        let d = profile.demand(k);
+        let out = sim.step(rec.t0s_c, d).map_err(|source| ControlError::Plant {
+            phase: "test-day",
+            sample: k,
+            source,
+        })?;
+        if let Some(p) = parts.as_mut() {
+            p.wiring.input(rec.t0s_c, d, &mut u);
+            p.wiring.measured(out, &mut y);
+            pred_log.push(p.obs.state(), &u, &y);
+            p.obs.update(p.m.model.as_ref(), &u, &y).map_err(nmpc_err(Some(k)))?;
+        }
+        last_t0s = rec.t0s_c;
+        rec.out = out.clone();
+        let s = StepSample {
+            price_eur_mwh: rec.price_eur_mwh,
+            p0_kw: out.mean_p0_kw,
+            demand_kw: d.iter().sum(),
+            delivered_kw: out.mean_load_kw,
+            ground_loss_kw: out.mean_p_loss_kw,
+            unmet_kw: out.mean_unmet_kw,
+            t0r_c: out.t0r_c,
+            ts_c: out.ts_c.clone(),
+            ts_min_c: rec.ts_min_c,
+        };
+        cost_so_far += s.price_eur_mwh * s.p0_kw / 1000.0 * sc.tau_s / 3600.0 / sc.nmpc.eta;
+        samples.push(s);
+        records.push(rec);
+        progress(k + 1, cost_so_far);
+    }
+    let params = MetricParams {
+        tau_s: sc.tau_s,
+        eta: sc.nmpc.eta,
+        ts_max_c: sc.nmpc.ts_max_c,
+        t0r_min_c: sc.nmpc.t0r_min_c,
+        t0r_max_c: sc.nmpc.t0r_max_c,
+        mean_price_eur_mwh: profile.mean_price(),
+    };
+    let stored_end_kj = sim.outputs().stored_heat_kj;
+    let metrics = day_metrics(&samples, &params, stored_start_kj, stored_end_kj);
+    let ekf_skipped = parts.as_ref().map_or(0, |p| p.obs.skipped_updates());
+    let prediction = parts.as_ref().map(|p| {
+        let map = p.wiring.signal_map();
+        prediction_error(p.m.model.as_ref(), &pred_log, horizon, &map.y_ts, map.y_t0r)
+    });
+    Ok(DayRun {
+        records,
+        stored_start_kj,
+        stored_end_kj,
+        metrics,
+        ekf_skipped,
+        prediction,
+        wall_s: start.elapsed().as_secs_f64(),
+    })
+}

@@ -1,0 +1,253 @@
+//! [`Scenario`]: a closed-loop day as configured in a scenario TOML (for instance
+//! `configs/control/aroma_day.toml`, documented in `docs/formats.md`), parsed from text.
+//!
+//! The `[nmpc]` table holds [`nmpc::NmpcConfig`]'s fields and, beside them, the paper's
+//! day/night schedule of the load supply-temperature lower bound ([`nmpc::DayNightBound`]:
+//! `ts_min_day_c`, `ts_min_night_c`, `day_first_step`, `day_last_step`, `steps_per_day`).
+//! The controller takes that bound as an input of every solve; the scenario owns the clock.
+
+use dhs_sim::SimConfig;
+use nmpc::{DayNightBound, EkfConfig, NmpcConfig};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{ControlError, field_err};
+
+/// A closed-loop scenario: the day, the pre-run, the forecast, the observer, both policies and
+/// the plant's numerical parameters. Build it with [`Scenario::from_toml_str`] or in code
+/// (then call [`Scenario::validate`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scenario {
+    /// Path of the day profile CSV as written in the file (relative to the scenario file; the
+    /// caller reads it).
+    pub day: String,
+    /// Closed-loop samples of the test day.
+    pub steps: usize,
+    /// Sample time, s (plant, model and controller).
+    pub tau_s: f64,
+    /// Seed of every random choice (the forecast error).
+    pub seed: u64,
+    /// The rule-based operation before the test day.
+    pub prerun: Prerun,
+    /// Demand forecast handed to the NMPC.
+    pub forecast: ForecastConfig,
+    /// State observer of the NMPC.
+    pub observer: ObserverConfig,
+    /// The rule-based policy.
+    pub rule: RuleConfig,
+    /// The NMPC problem and solver.
+    pub nmpc: NmpcConfig,
+    /// Schedule of the lower bound of every load supply temperature, per sample of the day; the
+    /// NMPC gets it over its horizon and the plant's violation is measured against it.
+    pub ts_min: DayNightBound,
+    /// Plant simulator parameters (defaults: [`SimConfig::default`]).
+    pub sim: SimConfig,
+}
+
+/// The pre-run: rule-based operation before the test day.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Prerun {
+    /// Samples of the pre-run (0: the test day starts from the steady state of its first
+    /// sample).
+    pub steps: usize,
+    /// Constant T0s of the pre-run, °C.
+    pub t0s_c: f64,
+}
+
+/// Kind of demand forecast.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ForecastKind {
+    /// The true demands.
+    Perfect,
+    /// True demand times `1 + e`, `e ~ N(0, relative_std²)`, drawn independently for every
+    /// solve, horizon step and load.
+    Multiplicative,
+}
+
+/// The demand forecast.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ForecastConfig {
+    /// Perfect or multiplicative error.
+    pub kind: ForecastKind,
+    /// Standard deviation of the relative error (multiplicative only), in [0, 1).
+    #[serde(default)]
+    pub relative_std: f64,
+}
+
+/// Kind of state observer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ObserverKind {
+    /// The model driven by the applied inputs (the paper's).
+    OpenLoop,
+    /// Extended Kalman filter on the outputs measured on the plant.
+    Ekf,
+}
+
+/// The observer and the EKF's noise levels.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObserverConfig {
+    /// Open loop or EKF.
+    pub kind: ObserverKind,
+    /// Noise levels of the EKF (measurement noise relative to each output's training std).
+    pub ekf: EkfConfig,
+}
+
+/// The rule-based policy.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RuleConfig {
+    /// Constant station supply temperature, °C.
+    pub t0s_c: f64,
+}
+
+/// The TOML form of [`Scenario`].
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ScenarioFile {
+    day: String,
+    steps: usize,
+    tau_s: f64,
+    seed: u64,
+    prerun: Prerun,
+    forecast: ForecastConfig,
+    observer: ObserverFile,
+    rule: RuleConfig,
+    nmpc: toml::Table,
+    #[serde(default)]
+    sim: SimConfig,
+}
+
+/// The TOML form of [`ObserverConfig`] (flat `ekf_*` keys).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ObserverFile {
+    kind: ObserverKind,
+    #[serde(default)]
+    ekf_measurement_std: Option<f64>,
+    #[serde(default)]
+    ekf_process_std: Option<f64>,
+    #[serde(default)]
+    ekf_initial_std: Option<f64>,
+}
+
+/// The keys of `[nmpc]` that belong to the day/night bound, not to the controller.
+const BOUND_KEYS: [&str; 5] =
+    ["ts_min_day_c", "ts_min_night_c", "day_first_step", "day_last_step", "steps_per_day"];
+
+impl Scenario {
+    /// Parses and validates a scenario; errors name the line (syntax, unknown fields) or the
+    /// field (ranges).
+    pub fn from_toml_str(text: &str) -> Result<Scenario, ControlError> {
+        let file: ScenarioFile = toml::from_str(text).map_err(|e| toml_err(text, &e))?;
+        let mut nmpc_table = file.nmpc;
+        let mut bound_table = toml::Table::new();
+        for key in BOUND_KEYS {
+            if let Some(v) = nmpc_table.remove(key) {
+                bound_table.insert(key.to_string(), v);
+            }
+        }
+        let nmpc: NmpcConfig = toml::Value::Table(nmpc_table)
+            .try_into()
+            .map_err(|e: toml::de::Error| field_err("nmpc", e.message().to_string()))?;
+        let ts_min: DayNightBound = toml::Value::Table(bound_table)
+            .try_into()
+            .map_err(|e: toml::de::Error| field_err("nmpc", e.message().to_string()))?;
+        let d = EkfConfig::default();
+        let o = file.observer;
+        let sc = Scenario {
+            day: file.day,
+            steps: file.steps,
+            tau_s: file.tau_s,
+            seed: file.seed,
+            prerun: file.prerun,
+            forecast: file.forecast,
+            observer: ObserverConfig {
+                kind: o.kind,
+                ekf: EkfConfig {
+                    measurement_std: o.ekf_measurement_std.unwrap_or(d.measurement_std),
+                    process_std: o.ekf_process_std.unwrap_or(d.process_std),
+                    initial_std: o.ekf_initial_std.unwrap_or(d.initial_std),
+                },
+            },
+            rule: file.rule,
+            nmpc,
+            ts_min,
+            sim: file.sim,
+        };
+        sc.validate()?;
+        Ok(sc)
+    }
+
+    /// Range and consistency checks of every field; the error names the first offending one.
+    pub fn validate(&self) -> Result<(), ControlError> {
+        if self.steps == 0 {
+            return Err(field_err("steps", "must be >= 1"));
+        }
+        if !(self.tau_s.is_finite() && self.tau_s > 0.0) {
+            return Err(field_err("tau_s", format!("must be finite and > 0, got {}", self.tau_s)));
+        }
+        let per_hour = 3600.0 / self.tau_s;
+        if (per_hour - per_hour.round()).abs() > 1e-9 || per_hour < 1.0 {
+            return Err(field_err("tau_s", format!("must divide an hour, got {}", self.tau_s)));
+        }
+        if self.nmpc.tau_s != self.tau_s {
+            return Err(field_err(
+                "nmpc.tau_s",
+                format!("{} differs from `tau_s` = {}", self.nmpc.tau_s, self.tau_s),
+            ));
+        }
+        if self.sim.tau_s != self.tau_s {
+            return Err(field_err(
+                "sim.tau_s",
+                format!("{} differs from `tau_s` = {}", self.sim.tau_s, self.tau_s),
+            ));
+        }
+        self.nmpc.validate().map_err(|e| nested("nmpc", e))?;
+        self.ts_min.validate(self.nmpc.ts_max_c).map_err(|e| nested("nmpc", e))?;
+        self.sim.validate().map_err(|e| field_err("sim", e.to_string()))?;
+        if !self.prerun.t0s_c.is_finite() {
+            return Err(field_err("prerun.t0s_c", "must be finite"));
+        }
+        if !self.rule.t0s_c.is_finite() {
+            return Err(field_err("rule.t0s_c", "must be finite"));
+        }
+        let f = &self.forecast;
+        if !(f.relative_std.is_finite() && (0.0..1.0).contains(&f.relative_std)) {
+            return Err(field_err(
+                "forecast.relative_std",
+                format!("must be in [0, 1), got {}", f.relative_std),
+            ));
+        }
+        self.observer.ekf.validate().map_err(|e| match e {
+            nmpc::NmpcError::InvalidConfig { field, reason } => {
+                field_err(format!("observer.ekf_{field}"), reason)
+            }
+            other => field_err("observer", other.to_string()),
+        })?;
+        Ok(())
+    }
+
+    /// Samples per hour (the day profile's hours are held this many samples).
+    pub fn steps_per_hour(&self) -> usize {
+        (3600.0 / self.tau_s).round() as usize
+    }
+}
+
+/// A controller config error as a scenario field error under `table`.
+fn nested(table: &str, e: nmpc::NmpcError) -> ControlError {
+    match e {
+        nmpc::NmpcError::InvalidConfig { field, reason } => {
+            field_err(format!("{table}.{field}"), reason)
+        }
+        other => field_err(table, other.to_string()),
+    }
+}
+
+/// A TOML error with the line of its span.
+fn toml_err(text: &str, e: &toml::de::Error) -> ControlError {
+    let line = e.span().map(|span| text[..span.start.min(text.len())].matches('\n').count() + 1);
+    ControlError::Toml { line, message: e.message().to_string() }
+}

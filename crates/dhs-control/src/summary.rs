@@ -1,0 +1,229 @@
+//! [`DaySummary`]: the `summary.json` of a closed-loop day (`docs/formats.md` §6), typed, and
+//! [`trajectory_csv`], the text of `trajectory.csv`.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+
+use dhs_graph::Network;
+use serde::{Deserialize, Serialize};
+
+use crate::prediction::PredictionSummary;
+use crate::runner::{DayRun, Policy};
+use crate::scenario::{ForecastKind, ObserverKind, Scenario};
+
+/// C_p split by where the heat went (`crate::metrics`), €.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CostSplit {
+    /// Heat delivered to the loads.
+    pub delivered: f64,
+    /// Ground losses.
+    pub ground_loss: f64,
+    /// Timing of the stored heat, Σ (c_el − mean) Ṡ τs / η.
+    pub storage_timing: f64,
+    /// The day's net change of stored heat.
+    pub storage_net: f64,
+}
+
+/// The indexes of a closed-loop day and how the controller got there. The first eight fields
+/// are those of `docs/formats.md` §6; every index is computed on the plant, never on the model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DaySummary {
+    /// Production cost C_p, €.
+    pub cost_eur: f64,
+    /// Mean NMPC solve time, s (0 for the rule).
+    pub mean_solve_s: f64,
+    /// Longest NMPC solve, s.
+    pub max_solve_s: f64,
+    /// The paper's P_loss: mean of station power minus demand, kW.
+    pub mean_loss_kw: f64,
+    /// Plant constraint violation, K·h.
+    pub violation_kh: f64,
+    /// Heat produced at the station, MWh.
+    pub heat_mwh: f64,
+    /// `nmpc` or `rule`.
+    pub controller: String,
+    /// The model's description, `none` for the rule.
+    pub model: String,
+    /// Mean ground loss, kW.
+    pub mean_ground_loss_kw: f64,
+    /// Ground loss, MWh.
+    pub ground_loss_mwh: f64,
+    /// Heat delivered to the loads, MWh.
+    pub delivered_mwh: f64,
+    /// Heat demanded by the loads, MWh.
+    pub demand_mwh: f64,
+    /// Demand not delivered, MWh.
+    pub unmet_mwh: f64,
+    /// Heat stored in the network's water at the start of the test day, MWh.
+    pub stored_heat_start_mwh: f64,
+    /// Stored heat at the end minus at the start, MWh.
+    pub stored_heat_change_mwh: f64,
+    /// heat − delivered − ground loss − stored change, MWh (≈ 0: the plant conserves energy).
+    pub energy_residual_mwh: f64,
+    /// C_p corrected for the stored-heat change at the day's mean price / η, €.
+    pub cost_corrected_eur: f64,
+    /// Violation of the load supply temperatures below their lower bound, K·h.
+    pub violation_ts_low_kh: f64,
+    /// Violation of the load supply temperatures above their upper bound, K·h.
+    pub violation_ts_high_kh: f64,
+    /// Violation of the return temperature bounds, K·h.
+    pub violation_t0r_kh: f64,
+    /// Largest shortfall of any load supply temperature below its bound, K.
+    pub max_ts_shortfall_k: f64,
+    /// C_p by where the heat went.
+    pub cost_split_eur: CostSplit,
+    /// Samples whose applied T0s was a fallback.
+    pub fallbacks: usize,
+    /// Samples per solver status (`rule` for the rule-based policy).
+    pub statuses: BTreeMap<String, usize>,
+    /// SQP iterations over the day.
+    pub sqp_iterations: usize,
+    /// QP solves over the day.
+    pub qp_solves: usize,
+    /// Interior-point iterations of clarabel over the day.
+    pub qp_ip_iterations: usize,
+    /// Clarabel solver objects built.
+    pub qp_solver_builds: usize,
+    /// Clarabel solves that updated the solver in place.
+    pub qp_in_place_updates: usize,
+    /// Clarabel solves (working-set rounds).
+    pub qp_clarabel_solves: usize,
+    /// Mean soft rows per clarabel solve.
+    pub qp_mean_soft_rows: f64,
+    /// Skipped EKF measurement updates.
+    pub ekf_skipped_updates: usize,
+    /// The model's prediction error along the applied trajectory (`null` for the rule).
+    pub prediction: Option<PredictionSummary>,
+    /// Samples of the test day.
+    pub steps: usize,
+    /// The scenario's seed.
+    pub seed: u64,
+    /// Content hash of the scenario and day texts (computed by the caller).
+    pub scenario_hash: String,
+    /// Wall-clock time of the run, s.
+    pub wall_s: f64,
+    /// `open_loop` or `ekf`.
+    pub observer: String,
+    /// `perfect` or `multiplicative(σ)`.
+    pub forecast: String,
+}
+
+impl DaySummary {
+    /// The summary of `run` under `scenario` with `policy`; `scenario_hash` identifies the
+    /// scenario's text (the caller hashes what it read).
+    pub fn new(run: &DayRun, sc: &Scenario, policy: Policy<'_>, scenario_hash: &str) -> DaySummary {
+        let n = run.records.len();
+        let mean_solve_s = run.records.iter().map(|r| r.solve_s).sum::<f64>() / n.max(1) as f64;
+        let max_solve_s = run.records.iter().map(|r| r.solve_s).fold(0.0, f64::max);
+        let mut statuses = BTreeMap::new();
+        for r in &run.records {
+            *statuses.entry(r.status.label()).or_default() += 1;
+        }
+        let qp = run.qp_totals();
+        let m = &run.metrics;
+        DaySummary {
+            cost_eur: m.cost_eur,
+            mean_solve_s,
+            max_solve_s,
+            mean_loss_kw: m.mean_loss_kw,
+            violation_kh: m.violation_kh,
+            heat_mwh: m.heat_mwh,
+            controller: policy.name().to_string(),
+            model: match policy {
+                Policy::Rule => "none".to_string(),
+                Policy::Nmpc(cm) => cm.description.clone(),
+            },
+            mean_ground_loss_kw: m.mean_ground_loss_kw,
+            ground_loss_mwh: m.ground_loss_mwh,
+            delivered_mwh: m.delivered_mwh,
+            demand_mwh: m.demand_mwh,
+            unmet_mwh: m.unmet_mwh,
+            stored_heat_start_mwh: run.stored_start_kj / 3.6e6,
+            stored_heat_change_mwh: m.stored_heat_change_mwh,
+            energy_residual_mwh: m.energy_residual_mwh,
+            cost_corrected_eur: m.cost_corrected_eur,
+            violation_ts_low_kh: m.violation_ts_low_kh,
+            violation_ts_high_kh: m.violation_ts_high_kh,
+            violation_t0r_kh: m.violation_t0r_kh,
+            max_ts_shortfall_k: m.max_ts_shortfall_k,
+            cost_split_eur: CostSplit {
+                delivered: m.cost_delivered_eur,
+                ground_loss: m.cost_ground_loss_eur,
+                storage_timing: m.cost_storage_timing_eur,
+                storage_net: m.cost_storage_net_eur,
+            },
+            fallbacks: run.records.iter().filter(|r| r.fallback.is_some()).count(),
+            statuses,
+            sqp_iterations: run.records.iter().map(|r| r.iterations).sum(),
+            qp_solves: run.records.iter().map(|r| r.qp_solves).sum(),
+            qp_ip_iterations: qp.interior_point_iterations,
+            qp_solver_builds: qp.solver_builds,
+            qp_in_place_updates: qp.in_place_updates,
+            qp_clarabel_solves: qp.clarabel_solves,
+            qp_mean_soft_rows: if qp.clarabel_solves > 0 {
+                qp.soft_rows as f64 / qp.clarabel_solves as f64
+            } else {
+                0.0
+            },
+            ekf_skipped_updates: run.ekf_skipped,
+            prediction: run.prediction.as_ref().map(|p| p.summary()),
+            steps: n,
+            seed: sc.seed,
+            scenario_hash: scenario_hash.to_string(),
+            wall_s: run.wall_s,
+            observer: match sc.observer.kind {
+                ObserverKind::OpenLoop => "open_loop",
+                ObserverKind::Ekf => "ekf",
+            }
+            .to_string(),
+            forecast: match sc.forecast.kind {
+                ForecastKind::Perfect => "perfect".to_string(),
+                ForecastKind::Multiplicative => {
+                    format!("multiplicative({})", sc.forecast.relative_std)
+                }
+            },
+        }
+    }
+}
+
+/// `trajectory.csv` (`docs/formats.md` §6): the plant's columns of §4, then the price, the
+/// sample means of station power, ground loss, delivered and unmet heat (kW), the stored
+/// heat (kWh), the plan's block values of T0s (`;`-separated), the solver status, the
+/// fallback, the SQP iterations and the solve time (s). One row per test-day sample,
+/// `time_s = k τs`.
+pub fn trajectory_csv(network: &Network, run: &DayRun, tau_s: f64) -> String {
+    let mut s = dhs_sim::output_columns(network).join(",");
+    s.push_str(
+        ",price_eur_mwh,mean_P0,mean_P_loss,delivered,unmet,stored_heat_kwh,\
+         T0s_plan,status,fallback,iterations,solve_s\n",
+    );
+    for (k, r) in run.records.iter().enumerate() {
+        let o = &r.out;
+        let _ = write!(s, "{}", k as f64 * tau_s);
+        let _ = write!(s, ",{:.4}", r.t0s_c);
+        for p in &o.demand_kw {
+            let _ = write!(s, ",{p:.4}");
+        }
+        let _ = write!(s, ",{:.4},{:.4},{:.4},{:.4}", o.t0r_c, o.q0_kg_s, o.p0_kw, o.p_loss_kw);
+        for i in 0..o.ts_c.len() {
+            let _ = write!(s, ",{:.4},{:.4},{:.4}", o.ts_c[i], o.tc_c[i], o.qc_kg_s[i]);
+        }
+        let plan: Vec<String> = r.plan_blocks_t0s_c.iter().map(|v| format!("{v:.3}")).collect();
+        let _ = writeln!(
+            s,
+            ",{},{:.4},{:.4},{:.4},{:.4},{:.4},{},{},{},{},{:.6}",
+            r.price_eur_mwh,
+            o.mean_p0_kw,
+            o.mean_p_loss_kw,
+            o.mean_load_kw,
+            o.mean_unmet_kw,
+            o.stored_heat_kj / 3600.0,
+            plan.join(";"),
+            r.status.label(),
+            r.fallback.map(|f| format!("{f:?}")).unwrap_or_default(),
+            r.iterations,
+            r.solve_s
+        );
+    }
+    s
+}

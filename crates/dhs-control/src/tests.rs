@@ -1,0 +1,499 @@
+//! Tests of the closed-loop pieces: the metrics against a hand computation, scenario and day
+//! parsing (values and errors that name the field or row), the forecast's statistics, the
+//! model wiring, the prediction error on a model that is its own plant, a rule-based day whose
+//! energy bookkeeping closes, and NMPC days with both observers on a small GRU.
+
+use dhs_graph::Network;
+use rnn_core::{ModelDims, SequenceModel, StepJacobians};
+
+use crate::metrics::{MetricParams, StepSample, day_metrics};
+use crate::prediction::{PredictionLog, prediction_error};
+use crate::wiring::PlantSignal;
+use crate::*;
+
+const SCENARIO: &str = include_str!("../../../configs/control/aroma_day.toml");
+const DAY: &str = include_str!("../../../configs/control/day.csv");
+
+#[track_caller]
+fn check_close(what: &str, got: f64, want: f64, tol: f64) {
+    assert!((got - want).abs() <= tol * (1.0 + want.abs()), "{what}: got {got}, want {want}");
+}
+
+fn params() -> MetricParams {
+    MetricParams {
+        tau_s: 300.0,
+        eta: 2.5,
+        ts_max_c: 85.0,
+        t0r_min_c: 40.0,
+        t0r_max_c: 70.0,
+        mean_price_eur_mwh: 100.0,
+    }
+}
+
+fn sample(price: f64, p0: f64, ts: Vec<f64>, ts_min: f64, t0r: f64) -> StepSample {
+    StepSample {
+        price_eur_mwh: price,
+        p0_kw: p0,
+        demand_kw: 900.0,
+        delivered_kw: 880.0,
+        ground_loss_kw: 30.0,
+        unmet_kw: 20.0,
+        t0r_c: t0r,
+        ts_c: ts,
+        ts_min_c: ts_min,
+    }
+}
+
+/// Two samples of 5 min = 1/12 h each:
+/// cost = (100 €/MWh · 1 MW + 200 €/MWh · 0.5 MW) · (1/12 h) / 2.5 = 200/30 = 6.6667 €;
+/// P_loss = mean(1000 − 900, 500 − 900) = −150 kW; heat = 1.5 MW · 1/12 h = 0.125 MWh;
+/// ground = 2 · 30 kW · 1/12 h = 0.005 MWh; delivered = 2 · 880 / 12 kWh = 0.146667 MWh;
+/// violations: sample 1 Ts = [68, 86] with lower bound 70: 2 K low + 1 K high, T0r 38: 2 K;
+/// sample 2 Ts = [66] with bound 65: none, T0r 71: 1 K. Total (2 + 1 + 2 + 1) / 12 = 0.5 K h;
+/// stored change −0.01 MWh (−36 000 kJ): corrected cost = 6.6667 + 0.01 · 100 / 2.5 = 7.0667 €.
+#[test]
+fn metrics_match_a_hand_computation() {
+    let s = vec![
+        sample(100.0, 1000.0, vec![68.0, 86.0], 70.0, 38.0),
+        sample(200.0, 500.0, vec![66.0], 65.0, 71.0),
+    ];
+    let m = day_metrics(&s, &params(), 100_000.0, 64_000.0);
+    check_close("cost", m.cost_eur, 200.0 / 30.0, 1e-12);
+    check_close("mean loss", m.mean_loss_kw, -150.0, 1e-12);
+    check_close("heat", m.heat_mwh, 0.125, 1e-12);
+    check_close("ground", m.ground_loss_mwh, 0.005, 1e-12);
+    check_close("delivered", m.delivered_mwh, 2.0 * 880.0 / 12.0 / 1000.0, 1e-12);
+    check_close("unmet", m.unmet_mwh, 2.0 * 20.0 / 12.0 / 1000.0, 1e-12);
+    check_close("ts low", m.violation_ts_low_kh, 2.0 / 12.0, 1e-12);
+    check_close("ts high", m.violation_ts_high_kh, 1.0 / 12.0, 1e-12);
+    check_close("t0r", m.violation_t0r_kh, 3.0 / 12.0, 1e-12);
+    check_close("violation", m.violation_kh, 0.5, 1e-12);
+    check_close("max shortfall", m.max_ts_shortfall_k, 2.0, 1e-12);
+    check_close("stored", m.stored_heat_change_mwh, -0.01, 1e-12);
+    check_close("corrected", m.cost_corrected_eur, 200.0 / 30.0 + 0.4, 1e-12);
+    check_close("residual", m.energy_residual_mwh, 0.125 - 2.0 * 0.88 / 12.0 - 0.005 + 0.01, 1e-12);
+    // Split: delivered (100 + 200) €/MWh · 0.88 MW / 12 h / 2.5, ground likewise with 0.03 MW,
+    // stored Ṡ = P0 − 880 − 30 = 90 and −410 kW, net −0.01 MWh at 100 €/MWh / 2.5 = −0.4 €.
+    let per_mw = (1.0 / 12.0) / 2.5;
+    check_close("delivered €", m.cost_delivered_eur, 300.0 * 0.88 * per_mw, 1e-12);
+    check_close("ground €", m.cost_ground_loss_eur, 300.0 * 0.03 * per_mw, 1e-12);
+    check_close("net €", m.cost_storage_net_eur, -0.4, 1e-12);
+    let stored = (100.0 * 0.09 - 200.0 * 0.41) * per_mw;
+    check_close("timing €", m.cost_storage_timing_eur, stored + 0.4, 1e-12);
+    let parts = m.cost_delivered_eur
+        + m.cost_ground_loss_eur
+        + m.cost_storage_timing_eur
+        + m.cost_storage_net_eur;
+    check_close("parts add up", parts, m.cost_eur, 1e-12);
+}
+
+#[test]
+fn committed_scenario_has_the_papers_numbers() {
+    let sc = Scenario::from_toml_str(SCENARIO).expect("valid scenario");
+    assert_eq!((sc.steps, sc.tau_s, sc.prerun.steps, sc.prerun.t0s_c), (288, 300.0, 288, 75.0));
+    assert_eq!(sc.rule.t0s_c, 75.0);
+    assert_eq!(sc.forecast.kind, ForecastKind::Perfect);
+    assert_eq!(sc.observer.kind, ObserverKind::OpenLoop);
+    assert_eq!(sc.observer.ekf, nmpc::EkfConfig::default());
+    // Every NMPC number equals nmpc's default (the paper's table), and so does the bound's
+    // day/night schedule (70 °C from 07:00 to 19:00, else 65 °C).
+    assert_eq!(sc.nmpc, nmpc::NmpcConfig::default());
+    assert_eq!(sc.ts_min, nmpc::DayNightBound::default());
+    assert_eq!(sc.nmpc.horizon_steps, 72);
+    assert_eq!(sc.nmpc.n_blocks(), 12);
+    assert_eq!(sc.steps_per_hour(), 12);
+}
+
+#[track_caller]
+fn check_scenario_error(edit: (&str, &str), needle: &str) {
+    let text = SCENARIO.replacen(edit.0, edit.1, 1);
+    assert_ne!(text, SCENARIO, "the edit {edit:?} must change the scenario");
+    let msg = Scenario::from_toml_str(&text).expect_err("must fail").to_string();
+    assert!(msg.contains(needle), "message {msg:?} lacks {needle:?}");
+    assert!(!msg.contains('\n'), "one line: {msg:?}");
+}
+
+#[test]
+fn scenario_errors_name_the_field() {
+    check_scenario_error(("steps = 288\n", "steps = 288\nbogus = 1\n"), "bogus");
+    check_scenario_error(("steps = 288\n", "steps = 288\nbogus = 1\n"), "line ");
+    check_scenario_error(("[rule]\nt0s_c = 75.0", "[rule]\nt0s_c = 75.0\nextra = 2"), "extra");
+    check_scenario_error(("kind = \"perfect\"", "kind = \"psychic\""), "psychic");
+    check_scenario_error(("kind = \"open_loop\"", "kind = \"luenberger\""), "luenberger");
+    check_scenario_error(("steps = 288\n", "steps = 0\n"), "steps");
+    check_scenario_error(("tau_s = 300.0\n", "tau_s = 420.0\n"), "tau_s");
+    check_scenario_error(("horizon_steps = 72", "horizon_steps = 0"), "nmpc.horizon_steps");
+    check_scenario_error(("block_steps = 6", "block_steps = 100"), "nmpc.block_steps");
+    check_scenario_error(("block_steps = 6", "block_steps = 6\nblok = 1"), "blok");
+    check_scenario_error(("day_last_step = 228", "day_last_step = 300"), "day_last_step");
+    check_scenario_error(("ts_min_day_c = 70.0", "ts_min_day_c = 90.0"), "ts_min_day_c");
+    check_scenario_error(("relative_std = 0.0", "relative_std = -0.1"), "relative_std");
+    check_scenario_error(("ekf_process_std = 0.01", "ekf_process_std = 0.0"), "ekf_process_std");
+    check_scenario_error(("[prerun]\n", "[prerun]\nsteps_x = 3\n"), "steps_x");
+}
+
+#[test]
+fn day_profile_holds_hours_and_wraps() {
+    let ids = [1, 2, 3, 4, 5];
+    let design = [100.0, 150.0, 150.0, 300.0, 300.0];
+    let p = DayProfile::from_csv_str(DAY, &ids, &design, 12).expect("day.csv parses");
+    assert_eq!(p.len(), 288);
+    // Hour 0: price 95, load 2 fraction 0.494 of 150 kW; hour 23 (samples 276..288): 100.
+    assert_eq!(p.price(0), 95.0);
+    assert_eq!(p.price(11), 95.0);
+    assert_eq!(p.price(12), 90.0);
+    assert_eq!(p.price(287), 100.0);
+    assert_eq!(p.price(288), 95.0, "wraps to the day's start");
+    check_close("demand", p.demand(5)[1], 0.494 * 150.0, 1e-12);
+    assert_eq!(p.demand(288 + 13), p.demand(13));
+    assert!((110.0..120.0).contains(&p.mean_price()), "{}", p.mean_price());
+}
+
+#[test]
+fn day_profile_errors_name_column_or_row() {
+    let ids = [1, 2];
+    let design = [100.0, 100.0];
+    let err = |text: &str| {
+        DayProfile::from_csv_str(text, &ids, &design, 12).expect_err("must fail").to_string()
+    };
+    assert!(err("hour,price_eur_mwh,demand_frac_1\n0,1,0.5\n").contains("demand_frac_2"));
+    let e = err("hour,price_eur_mwh,demand_frac_1,demand_frac_2\n0,1,0.5,0.5\n2,1,0.5,0.5\n");
+    assert!(e.contains("row 2"), "{e}");
+    let e = err("hour,price_eur_mwh,demand_frac_1,demand_frac_2\n0,x,0.5,0.5\n");
+    assert!(e.contains("row 1") && e.contains("price_eur_mwh"), "{e}");
+    let e = err("hour,price_eur_mwh,demand_frac_1,demand_frac_2,demand_frac_9\n0,1,0.5,0.5,0.5\n");
+    assert!(e.contains("demand_frac_9"), "{e}");
+    let e = err("hour,price_eur_mwh,demand_frac_1,demand_frac_2\n0,1,-0.5,0.5\n");
+    assert!(e.contains("negative"), "{e}");
+    assert!(DayProfile::new(vec![1.0; 3], vec![1.0; 5], 2).is_err());
+    assert!(DayProfile::new(vec![1.0], vec![-1.0], 1).is_err());
+}
+
+/// The perfect forecast is the truth; the multiplicative one has, over 40 000 draws, a mean
+/// relative error within 4σ/√n of 0 and a std within 2 % of σ, is reproducible from its seed,
+/// and maps each forecast slot to its plant load.
+#[test]
+fn forecast_is_the_truth_or_seeded_gaussian_noise() {
+    let day = DayProfile::new(
+        vec![50.0; 4],
+        vec![100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0, 800.0],
+        2,
+    )
+    .expect("day");
+    let slot_load = [1, 0];
+    let mut out = vec![0.0; 3 * 2];
+    let perfect = ForecastConfig { kind: ForecastKind::Perfect, relative_std: 0.0 };
+    DemandForecast::new(perfect, 1).fill(&day, 3, 3, &slot_load, &mut out);
+    assert_eq!(out, vec![800.0, 700.0, 200.0, 100.0, 400.0, 300.0], "wrapping, slots swapped");
+    let sigma = 0.1;
+    let noisy = ForecastConfig { kind: ForecastKind::Multiplicative, relative_std: sigma };
+    let mut f = DemandForecast::new(noisy, 7);
+    let mut e = Vec::new();
+    let mut buf = vec![0.0; 4 * 2];
+    for k in 0..5000 {
+        f.fill(&day, k, 4, &[0, 1], &mut buf);
+        for j in 0..4 {
+            for s in 0..2 {
+                e.push(buf[j * 2 + s] / day.demand(k + j)[s] - 1.0);
+            }
+        }
+    }
+    let n = e.len() as f64;
+    let mean = e.iter().sum::<f64>() / n;
+    let std = (e.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt();
+    assert!(mean.abs() < 4.0 * sigma / n.sqrt(), "mean {mean}");
+    assert!((std / sigma - 1.0).abs() < 0.02, "std {std}");
+    let (mut a, mut b) = (vec![0.0; 8], vec![0.0; 8]);
+    DemandForecast::new(noisy, 7).fill(&day, 0, 4, &[0, 1], &mut a);
+    DemandForecast::new(noisy, 7).fill(&day, 0, 4, &[0, 1], &mut b);
+    assert_eq!(a, b, "same seed, same draws");
+}
+
+#[test]
+fn plant_signal_names_map_to_outputs() {
+    let ids = [1, 4];
+    assert_eq!(PlantSignal::parse("T0r", &ids), Some(PlantSignal::T0r));
+    assert_eq!(PlantSignal::parse("Ts_4", &ids), Some(PlantSignal::Ts(1)));
+    assert_eq!(PlantSignal::parse("qc_1", &ids), Some(PlantSignal::Qc(0)));
+    assert_eq!(PlantSignal::parse("Ts_3", &ids), None);
+    assert_eq!(PlantSignal::parse("Xy_1", &ids), None);
+    let names = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+    // Inputs in another order than the plant's: the demand of load 4 comes first.
+    let w = ModelWiring::new(
+        &names(&["P_4", "T0s", "P_1"]),
+        &names(&["Ts_1", "T0r", "q0", "Ts_4"]),
+        &ids,
+    )
+    .expect("valid wiring");
+    assert_eq!(w.demand_loads(), &[1, 0]);
+    let mut u = [0.0; 3];
+    w.input(70.0, &[10.0, 40.0], &mut u);
+    assert_eq!(u, [40.0, 70.0, 10.0]);
+    let bad = ModelWiring::new(&names(&["T0s", "P_1"]), &names(&["T0r", "q0", "Ts_1"]), &ids);
+    assert!(bad.expect_err("load 4 has no demand").to_string().contains("2 loads"));
+    let bad = ModelWiring::new(
+        &names(&["T0s", "P_1", "P_4"]),
+        &names(&["T0r", "q0", "Ts_1", "Ts_4", "Zz_1"]),
+        &ids,
+    );
+    assert!(bad.expect_err("unknown output").to_string().contains("Zz_1"));
+}
+
+/// Scalar linear model x+ = 0.9 x + 0.5 u, y = [2 x, x + u].
+struct Scalar;
+
+impl SequenceModel for Scalar {
+    fn dims(&self) -> ModelDims {
+        ModelDims { n_x: 1, n_u: 1, n_y: 2 }
+    }
+    fn scratch_len(&self) -> usize {
+        0
+    }
+    fn step(&self, x: &[f64], u: &[f64], xn: &mut [f64], y: &mut [f64], _: &mut [f64]) {
+        xn[0] = 0.9 * x[0] + 0.5 * u[0];
+        y[0] = 2.0 * x[0];
+        y[1] = x[0] + u[0];
+    }
+    fn step_jacobians(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        xn: &mut [f64],
+        y: &mut [f64],
+        j: &mut StepJacobians,
+        s: &mut [f64],
+    ) {
+        self.step(x, u, xn, y, s);
+        j.a[(0, 0)] = 0.9;
+        j.b[(0, 0)] = 0.5;
+        j.c[(0, 0)] = 2.0;
+        j.c[(1, 0)] = 1.0;
+        j.d[(1, 0)] = 1.0;
+    }
+}
+
+// The prediction error along a trajectory: zero when the "plant" is the model itself, and
+// when the measured outputs are the model's shifted by δ, a bias of −δ and an RMS of |δ| at
+// every horizon step. A wrong initial estimate (x̂ = x + 1) gives the error the model's
+// dynamics propagate: 2 · 0.9^j on y0 = 2x after j steps.
+#[test]
+fn prediction_error_matches_the_models_own_trajectory() {
+    let model = Scalar;
+    let horizon = 6;
+    for (delta, x_err) in [(0.0, 0.0), (0.25, 0.0), (0.0, 1.0)] {
+        let mut log = PredictionLog::new(1, 1, 2);
+        let mut x = 3.0;
+        for k in 0..20 {
+            let u = [(k as f64 * 0.7).cos()];
+            let y = [2.0 * x + delta, x + u[0]];
+            log.push(&[x + x_err], &u, &y);
+            x = 0.9 * x + 0.5 * u[0];
+        }
+        let e = prediction_error(&model, &log, horizon, &[0], 1);
+        for j in 0..horizon {
+            let y0_err = 2.0 * x_err * 0.9f64.powi(j as i32) - delta;
+            check_close("ts rms", e.ts.rms[j], y0_err.abs(), 1e-12);
+            check_close("ts bias", e.ts.bias[j], y0_err, 1e-12);
+            check_close("t0r bias", e.t0r.bias[j], x_err * 0.9f64.powi(j as i32), 1e-12);
+            assert_eq!(e.ts.count[j], 20 - j, "every start whose j-th step is logged");
+        }
+        let s = e.summary();
+        assert_eq!(s.horizon_steps, vec![1, 6]);
+        assert_eq!(s.ts_bias_k[1], Some(e.ts.bias[5]));
+    }
+}
+
+const TINY: &str = r#"
+name = "tiny"
+[[node]]
+id = 0
+kind = "station"
+[[node]]
+id = 1
+kind = "load"
+design_power_kw = 100.0
+return_setpoint_c = 45.0
+max_flow_kg_s = 0.8
+[[node]]
+id = 2
+kind = "load"
+design_power_kw = 150.0
+return_setpoint_c = 45.0
+max_flow_kg_s = 1.2
+[[pipe]]
+from = 0
+to = 1
+length_m = 300.0
+diameter_m = 0.08
+u_w_m2k = 0.35
+[[pipe]]
+from = 1
+to = 2
+length_m = 200.0
+diameter_m = 0.06
+u_w_m2k = 0.35
+"#;
+
+fn tiny_day(price: impl Fn(usize) -> f64, f1: f64, f2: f64) -> DayProfile {
+    let day = "hour,price_eur_mwh,demand_frac_1,demand_frac_2\n".to_string()
+        + &(0..24).map(|h| format!("{h},{},{f1},{f2}\n", price(h))).collect::<String>();
+    DayProfile::from_csv_str(&day, &[1, 2], &[100.0, 150.0], 12).expect("day")
+}
+
+/// The rule-based day on a two-load network: every sample applies 75 °C, the energy
+/// bookkeeping closes (heat = delivered + ground loss + Δstored, the plant conserves energy
+/// exactly), the cost is Σ c_el P0 τ/η recomputed from the trajectory, the CSV has one row per
+/// sample with the plant's columns first, and the summary holds the documented keys.
+#[test]
+fn rule_day_on_a_tiny_network_closes_the_energy_balance() {
+    let net = Network::from_toml_str(TINY).expect("tiny network");
+    let text = SCENARIO.replacen("steps = 288\n", "steps = 48\n", 1).replacen(
+        "[prerun]\nsteps = 288",
+        "[prerun]\nsteps = 24",
+        1,
+    );
+    let sc = Scenario::from_toml_str(&text).expect("scenario");
+    let profile = tiny_day(|h| 50.0 + 5.0 * h as f64, 0.6, 0.8);
+    let mut calls = 0;
+    let run = run_day(&net, &sc, &profile, Policy::Rule, &mut |k, _| calls = k).expect("run");
+    assert_eq!(calls, 48);
+    assert_eq!(run.records.len(), 48);
+    assert!(run.records.iter().all(|r| r.t0s_c == 75.0 && r.status == StepStatus::Rule));
+    assert!(run.prediction.is_none());
+    let m = &run.metrics;
+    assert!(m.energy_residual_mwh.abs() <= 1e-9 * m.heat_mwh, "{m:?}");
+    let cost: f64 = run
+        .records
+        .iter()
+        .map(|r| r.price_eur_mwh * r.out.mean_p0_kw / 1000.0 * (300.0 / 3600.0) / 2.5)
+        .sum();
+    check_close("cost", m.cost_eur, cost, 1e-12);
+    assert!(m.heat_mwh > m.delivered_mwh && m.ground_loss_mwh > 0.0);
+    let csv = trajectory_csv(&net, &run, 300.0);
+    assert_eq!(csv.lines().count(), 49);
+    assert!(csv.starts_with("time_s,T0s,P_1,P_2,T0r,q0,P0,P_loss,Ts_1,Tc_1,qc_1,Ts_2,Tc_2,qc_2,"));
+    let summary = DaySummary::new(&run, &sc, Policy::Rule, "h");
+    let json = serde_json::to_value(&summary).expect("serialisable");
+    for key in [
+        "cost_eur",
+        "mean_solve_s",
+        "max_solve_s",
+        "mean_loss_kw",
+        "violation_kh",
+        "heat_mwh",
+        "controller",
+        "model",
+    ] {
+        assert!(json.get(key).is_some(), "summary lacks {key}");
+    }
+    assert_eq!(json["statuses"]["rule"], 48);
+    assert_eq!(json["prediction"], serde_json::Value::Null);
+    let back: DaySummary = serde_json::from_value(json).expect("reads back");
+    assert_eq!(back, summary);
+}
+
+/// A seeded, untrained 4-state GRU for the tiny network, as model-directory bytes.
+fn tiny_model() -> ControlModel {
+    use rnn_core::{CellKind, ModelFile, ModelKind, StackedDims, StackedRnn};
+    let inputs: Vec<String> = ["T0s", "P_1", "P_2"].map(String::from).to_vec();
+    let outputs: Vec<String> =
+        ["T0r", "q0", "Ts_1", "Tc_1", "qc_1", "Ts_2", "Tc_2", "qc_2"].map(String::from).to_vec();
+    let stats = [
+        ("T0s", [75.0, 5.0]),
+        ("P_1", [70.0, 15.0]),
+        ("P_2", [100.0, 25.0]),
+        ("T0r", [45.0, 2.0]),
+        ("q0", [1.5, 0.4]),
+        ("Ts_1", [74.0, 5.0]),
+        ("Tc_1", [45.0, 1.0]),
+        ("qc_1", [0.6, 0.1]),
+        ("Ts_2", [73.0, 5.0]),
+        ("Tc_2", [45.0, 1.0]),
+        ("qc_2", [0.9, 0.2]),
+    ];
+    let dims = StackedDims { n_u: 3, hidden: 4, layers: 1, n_y: 8 };
+    let model = StackedRnn::new(CellKind::Gru, dims, 11).expect("model");
+    let file = ModelFile {
+        format: rnn_core::MODEL_FORMAT.to_string(),
+        kind: ModelKind::Gru,
+        tau_s: 300.0,
+        inputs,
+        outputs,
+        signals: stats.iter().map(|(n, s)| (n.to_string(), *s)).collect(),
+        subnets: Vec::new(),
+        hidden: Some(4),
+        layers: Some(1),
+        seed: 11,
+    };
+    let json = file.to_json_string().expect("json");
+    let bytes = model.to_safetensors_bytes().expect("safetensors");
+    ControlModel::from_model_files(&json, &bytes).expect("model files load")
+}
+
+/// The NMPC day on a model from its files, with both observers: a solver status per sample,
+/// the hard box and the rate limit hold on every applied T0s (from the pre-run's 75 °C on),
+/// the plan's first block is the applied value when no fallback was used, the per-solve QP
+/// counts add up, and the energy bookkeeping closes.
+#[test]
+fn nmpc_day_respects_the_hard_bounds_with_both_observers() {
+    let model = tiny_model();
+    assert_eq!(model.description, "gru (4 states)");
+    let net = Network::from_toml_str(TINY).expect("tiny network");
+    let profile = tiny_day(|h| if h < 1 { 40.0 } else { 200.0 }, 0.7, 0.8);
+    for observer in ["open_loop", "ekf"] {
+        let text = SCENARIO
+            .replacen("steps = 288\n", "steps = 8\n", 1)
+            .replacen("[prerun]\nsteps = 288", "[prerun]\nsteps = 12", 1)
+            .replacen("kind = \"open_loop\"", &format!("kind = \"{observer}\""), 1)
+            .replacen("horizon_steps = 72", "horizon_steps = 12", 1)
+            .replacen("block_steps = 6", "block_steps = 3", 1);
+        let sc = Scenario::from_toml_str(&text).expect("scenario");
+        let run =
+            run_day(&net, &sc, &profile, Policy::Nmpc(&model), &mut |_, _| {}).expect("nmpc day");
+        assert_eq!(run.records.len(), 8);
+        let mut last = 75.0;
+        for r in &run.records {
+            assert!(matches!(r.status, StepStatus::Solver(_)), "{observer}: {:?}", r.status);
+            assert!((65.0..=85.0).contains(&r.t0s_c), "{observer}: T0s {}", r.t0s_c);
+            assert!((r.t0s_c - last).abs() <= 5.0 + 1e-9, "{observer}: rate {last} -> {}", r.t0s_c);
+            if r.fallback.is_none() {
+                check_close("plan", r.plan_blocks_t0s_c[0], r.t0s_c, 1e-12);
+                assert_eq!(r.plan_blocks_t0s_c.len(), 4);
+            }
+            assert_eq!(r.qp.solver_builds + r.qp.in_place_updates, r.qp.clarabel_solves);
+            assert!(r.qp.clarabel_solves >= r.qp_solves);
+            last = r.t0s_c;
+        }
+        assert!(run.metrics.energy_residual_mwh.abs() <= 1e-9 * run.metrics.heat_mwh);
+        assert_eq!(run.ekf_skipped, 0);
+        let pred = run.prediction.as_ref().expect("an NMPC day reports its model's prediction");
+        assert_eq!(pred.ts.count[0], 8 * 2, "8 starts, 2 loads");
+        assert!(pred.ts.rms.iter().take(8).all(|r| r.is_finite()));
+        let s = DaySummary::new(&run, &sc, Policy::Nmpc(&model), "h");
+        assert_eq!(s.observer, observer);
+        assert_eq!(s.statuses.values().sum::<usize>(), 8);
+        assert_eq!(
+            s.qp_clarabel_solves,
+            run.records.iter().map(|r| r.qp.clarabel_solves).sum::<usize>()
+        );
+    }
+}
+
+/// A model whose sample time or signals do not fit is an error naming what does not fit.
+#[test]
+fn mismatched_models_are_errors() {
+    let net = Network::from_toml_str(TINY).expect("tiny network");
+    let sc = Scenario::from_toml_str(&SCENARIO.replacen("steps = 288\n", "steps = 2\n", 1))
+        .expect("scenario");
+    let profile = tiny_day(|_| 100.0, 0.6, 0.8);
+    let mut model = tiny_model();
+    model.tau_s = 600.0;
+    let e = run_day(&net, &sc, &profile, Policy::Nmpc(&model), &mut |_, _| {}).expect_err("tau");
+    assert!(e.to_string().contains("tau_s"), "{e}");
+    let mut model = tiny_model();
+    model.inputs[2] = "P_7".into();
+    let e = run_day(&net, &sc, &profile, Policy::Nmpc(&model), &mut |_, _| {}).expect_err("P_7");
+    assert!(e.to_string().contains("_7"), "{e}");
+    let e = ControlModel::from_model_files("{}", &[]).expect_err("not a model file");
+    assert!(e.to_string().contains("model file"), "{e}");
+}
