@@ -23,12 +23,9 @@ fn study() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/tiny/study.toml")
 }
 
-/// A fresh scratch directory for one test.
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("dhs-it-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+/// A fresh scratch directory for one test, removed when the guard drops.
+fn scratch(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new().prefix(&format!("dhs-it-{name}-")).tempdir().unwrap()
 }
 
 /// The quick profile of the tiny study into `dir/results` and `dir/docs`, with criterion
@@ -37,7 +34,7 @@ fn run_tiny(dir: &Path) {
     let mut args = xtask::ReproduceArgs::new(true);
     args.study = study();
     args.out = Some(dir.join("results"));
-    args.docs = dir.join("docs");
+    args.docs = Some(dir.join("docs"));
     args.criterion = Some(dir.join("criterion"));
     xtask::reproduce_paper(args).expect("reproduce-paper on the tiny study");
 }
@@ -67,13 +64,20 @@ fn json(path: &Path) -> Value {
     serde_json::from_str(&read(path)).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
-/// A numeric CSV: header and rows.
-fn csv(text: &str) -> (Vec<String>, Vec<Vec<f64>>) {
-    let mut lines = text.lines();
-    let header = lines.next().unwrap().split(',').map(str::to_string).collect();
-    let rows =
-        lines.map(|l| l.split(',').map(|v| v.parse().unwrap_or(f64::NAN)).collect()).collect();
+/// A numeric CSV: header and rows (a field that is not a number is NaN).
+fn numeric_csv(text: &str) -> (Vec<String>, Vec<Vec<f64>>) {
+    let mut reader = csv::Reader::from_reader(text.as_bytes());
+    let header = reader.headers().unwrap().iter().map(str::to_string).collect();
+    let rows = reader
+        .records()
+        .map(|r| r.unwrap().iter().map(|v| v.parse().unwrap_or(f64::NAN)).collect())
+        .collect();
     (header, rows)
+}
+
+/// Position of column `name` in a CSV header.
+fn column(header: &[String], name: &str) -> usize {
+    header.iter().position(|h| h == name).unwrap_or_else(|| panic!("no column `{name}`"))
 }
 
 /// Unit directories of a results directory by unit name without the key (`grid-gru-seed1`).
@@ -109,7 +113,7 @@ fn recomputed_test_fit(model_dir: &Path, data_csv: &Path) -> f64 {
     let test = &extra["split"]["test"];
     let rows = test[0].as_u64().unwrap() as usize..test[1].as_u64().unwrap() as usize;
     let washout = extra["washout"].as_u64().unwrap() as usize;
-    let (columns, data) = csv(&read(data_csv));
+    let (columns, data) = numeric_csv(&read(data_csv));
     let table = pi_rnn::Table::new(columns, data.concat()).unwrap();
     let (u, y) = pi_rnn::normalised_io(&file, &table, rows).unwrap();
     let (metrics, _) = pi_rnn::free_run_metrics(&model, &file.outputs, &u, &y, washout).unwrap();
@@ -118,8 +122,9 @@ fn recomputed_test_fit(model_dir: &Path, data_csv: &Path) -> f64 {
 
 #[test]
 fn tiny_study_runs_every_stage_with_consistent_artefacts() {
-    let dir = scratch("reproduce-e2e");
-    run_tiny(&dir);
+    let tmp = scratch("reproduce-e2e");
+    let dir = tmp.path();
+    run_tiny(dir);
     let results = dir.join("results");
     let docs = dir.join("docs");
 
@@ -173,8 +178,8 @@ fn tiny_study_runs_every_stage_with_consistent_artefacts() {
     assert_eq!(data["samples"], 1440);
     assert_eq!(data["half_samples"], 720);
     let full_csv = found["data"].join("mprbs.csv");
-    let (header, rows) = csv(&read(&full_csv));
-    let (half_header, half_rows) = csv(&read(&found["data"].join("mprbs_half.csv")));
+    let (header, rows) = numeric_csv(&read(&full_csv));
+    let (half_header, half_rows) = numeric_csv(&read(&found["data"].join("mprbs_half.csv")));
     assert_eq!(rows.len(), 1440);
     assert_eq!((half_header, half_rows.len()), (header.clone(), 720));
     assert_eq!(&rows[..720], &half_rows[..]);
@@ -195,13 +200,14 @@ fn tiny_study_runs_every_stage_with_consistent_artefacts() {
         let fit = s["fit"].as_f64().unwrap();
         let again = recomputed_test_fit(unit, &full_csv);
         assert!((fit - again).abs() < 1e-9, "{entry}: summary FIT {fit}, recomputed {again}");
-        let history = csv(&read(&unit.join("history.csv"))).1;
+        let (history_header, history) = numeric_csv(&read(&unit.join("history.csv")));
+        let val_fit = column(&history_header, "val_fit");
         assert_eq!(history.len(), s["epochs_run"].as_u64().unwrap() as usize);
         assert_eq!(history.len(), 30);
         // The kept model is the best validation epoch of the history.
         let best = s["best_epoch"].as_u64().unwrap() as usize;
-        let best_val = history.iter().map(|r| r[3]).fold(f64::MIN, f64::max);
-        assert_eq!(history[best - 1][3], best_val);
+        let best_val = history.iter().map(|r| r[val_fit]).fold(f64::MIN, f64::max);
+        assert_eq!(history[best - 1][val_fit], best_val);
         assert_eq!(s["best_val_fit"].as_f64().unwrap(), best_val);
         // The table row of results.md shows these numbers.
         let row = doc.lines().find(|l| l.starts_with(&format!("| {label} |"))).unwrap();
@@ -221,7 +227,7 @@ fn tiny_study_runs_every_stage_with_consistent_artefacts() {
     ] {
         let s = json(&found[stage].join("summary.json"))["summary"].clone();
         assert_eq!(s["steps"], 8, "{stage}");
-        let (_, traj) = csv(&read(&found[stage].join("trajectory.csv")));
+        let (_, traj) = numeric_csv(&read(&found[stage].join("trajectory.csv")));
         assert_eq!(traj.len(), 8, "{stage}");
         let residual = s["energy_residual_mwh"].as_f64().unwrap();
         let heat = s["heat_mwh"].as_f64().unwrap();
@@ -258,7 +264,7 @@ fn tiny_study_runs_every_stage_with_consistent_artefacts() {
     // into the table and the bar chart.
     write_criterion_result(&dir.join("criterion"), "sim_step", 2.5e6);
     write_criterion_result(&dir.join("criterion"), "epoch", 1.5e8);
-    run_tiny(&dir);
+    run_tiny(dir);
     let manifest = json(&results.join("manifest.json"));
     assert!(manifest["units"].as_array().unwrap().iter().all(|u| u["cached"] == true));
     let doc = read(&docs.join("results.md"));
@@ -269,7 +275,6 @@ fn tiny_study_runs_every_stage_with_consistent_artefacts() {
     assert_svg(&chart);
     assert!(read(&chart).contains("sim_step"));
     assert_eq!(json(&results.join("speed.json"))["benches"].as_array().unwrap().len(), 2);
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 /// The env var that makes [`killed_child`] run the study into its directory.
@@ -304,21 +309,24 @@ fn comparable(v: &Value, results: &Path) -> Value {
     }
 }
 
-/// A CSV without its wall-clock columns.
+/// A CSV without its wall-clock columns (selected by header name), header first.
 fn comparable_csv(text: &str) -> Vec<Vec<String>> {
-    let mut lines = text.lines().map(|l| l.split(',').map(str::to_string).collect::<Vec<_>>());
-    let header = lines.next().unwrap();
+    let mut reader = csv::Reader::from_reader(text.as_bytes());
+    let header = reader.headers().unwrap().clone();
     let keep: Vec<bool> =
-        header.iter().map(|h| !WALL_FIELDS.contains(&h.as_str()) && h != "solve_s").collect();
-    std::iter::once(header)
-        .chain(lines)
-        .map(|r| r.into_iter().zip(&keep).filter(|(_, k)| **k).map(|(v, _)| v).collect())
-        .collect()
+        header.iter().map(|h| !WALL_FIELDS.contains(&h) && h != "solve_s").collect();
+    let row = |r: &csv::StringRecord| -> Vec<String> {
+        r.iter().zip(&keep).filter(|(_, k)| **k).map(|(v, _)| v.to_string()).collect()
+    };
+    let mut out = vec![row(&header)];
+    out.extend(reader.records().map(|r| row(&r.unwrap())));
+    out
 }
 
 #[test]
 fn killed_run_resumes_to_the_same_results() {
-    let dir = scratch("reproduce-kill");
+    let tmp = scratch("reproduce-kill");
+    let dir = tmp.path();
     let (a, b) = (dir.join("a"), dir.join("b"));
     let a_results = a.join("results");
     // The child: this test binary, only `killed_child`, one rayon thread so the grid units
@@ -425,5 +433,4 @@ fn killed_run_resumes_to_the_same_results() {
             }
         }
     }
-    std::fs::remove_dir_all(&dir).unwrap();
 }

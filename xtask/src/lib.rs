@@ -16,6 +16,7 @@ mod figures;
 mod fsutil;
 mod generate_data;
 mod graph;
+mod hash;
 mod predict;
 mod reproduce;
 mod simulate;

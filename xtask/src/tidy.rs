@@ -1,7 +1,8 @@
 //! Tidy tests: the architecture invariants of `ARCHITECTURE.md`, enforced by code.
 //!
 //! - the layer dependencies, read from `cargo metadata` (like rust-analyzer's salsa check);
-//! - library crates do no file I/O (`std::fs` only in `xtask`, tests, benches and examples);
+//! - library crates do no file I/O: each has the same `clippy.toml` (disallowed `std::fs`
+//!   functions and types) and the workspace denies the two clippy lints;
 //! - every `.rs` file starts with a `//!` doc comment;
 //! - no `#[should_panic]` and no `#[ignore]` without a FIXME on the line above.
 
@@ -163,29 +164,98 @@ fn no_should_panic_or_ignore_without_fixme() {
     }
 }
 
-/// Library source (not tests, benches or examples) does no file I/O: only xtask touches files.
+/// Library crates whose `clippy.toml` is not yet in place, with the reason; their library
+/// source (not tests, benches or examples) is checked by a text search for `std::fs` instead.
+const CLIPPY_TOML_PENDING: [(&str, &str); 1] = [(
+    "pi-rnn",
+    "the golden test of src/tests.rs reads and writes its files and needs an \
+     `#[allow(clippy::disallowed_methods)]` first",
+)];
+
+/// The library crates: every directory under `crates/` with a `Cargo.toml` (so a new crate is
+/// covered without being listed here).
+fn library_crate_dirs() -> Vec<PathBuf> {
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(workspace_root().join("crates"))
+        .expect("crates/ is readable")
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.join("Cargo.toml").is_file())
+        .collect();
+    dirs.sort();
+    dirs
+}
+
+/// Library crates do no file I/O, enforced by clippy: every library crate directory holds the
+/// same `clippy.toml` (disallowed `std::fs` functions and types), and the workspace's lints
+/// deny `clippy::disallowed_methods` and `clippy::disallowed_types`.
 #[test]
-fn library_crates_do_no_file_io() {
+fn library_crates_deny_file_io_through_clippy() {
+    let root = workspace_root();
+    let manifest: toml::Table =
+        toml::from_str(&std::fs::read_to_string(root.join("Cargo.toml")).expect("readable"))
+            .expect("Cargo.toml is TOML");
+    let clippy = &manifest["workspace"]["lints"]["clippy"];
+    for lint in ["disallowed_methods", "disallowed_types"] {
+        assert_eq!(
+            clippy.get(lint).and_then(|v| v.as_str()),
+            Some("deny"),
+            "[workspace.lints.clippy] must set `{lint} = \"deny\"`"
+        );
+    }
+    let canonical_path = root.join("crates").join(INTERNAL[0]).join("clippy.toml");
+    let canonical = std::fs::read_to_string(&canonical_path).expect("dhs-graph has clippy.toml");
+    for needle in ["\"std::fs::read\"", "\"std::fs::write\"", "\"std::fs::File\""] {
+        assert!(canonical.contains(needle), "{}: no {needle}", canonical_path.display());
+    }
+    let dirs = library_crate_dirs();
+    assert!(dirs.len() >= INTERNAL.len(), "library crates found: {dirs:?}");
+    for dir in dirs {
+        let name = dir.file_name().expect("a name").to_string_lossy().into_owned();
+        let path = dir.join("clippy.toml");
+        if CLIPPY_TOML_PENDING.iter().any(|(n, _)| *n == name) {
+            assert!(
+                !path.exists(),
+                "crates/{name}/clippy.toml exists: remove `{name}` from CLIPPY_TOML_PENDING"
+            );
+            library_source_has_no_std_fs(&dir);
+            continue;
+        }
+        let text = std::fs::read_to_string(&path).unwrap_or_else(|_| {
+            panic!(
+                "Architecture invariant broken: crates/{name} has no clippy.toml; copy \
+                 crates/{}/clippy.toml (library crates do no file I/O)",
+                INTERNAL[0]
+            )
+        });
+        assert_eq!(
+            text, canonical,
+            "crates/{name}/clippy.toml differs from crates/{}/clippy.toml",
+            INTERNAL[0]
+        );
+    }
+}
+
+/// The text search of a library crate without `clippy.toml`: no `std::fs` in its library
+/// source (tests, benches and examples may touch files).
+fn library_source_has_no_std_fs(dir: &Path) {
     let root = workspace_root();
     let needles = [concat!("std::", "fs"), concat!("File::", "open"), concat!("File::", "create")];
-    for krate in INTERNAL {
-        let mut files = Vec::new();
-        rust_files(&root.join("crates").join(krate).join("src"), &mut files);
-        for file in files {
-            let is_test = file.file_name().is_some_and(|n| n == "tests.rs")
-                || file.components().any(|c| c.as_os_str() == "tests");
-            if is_test {
-                continue;
-            }
-            let text = std::fs::read_to_string(&file).expect("readable");
-            for needle in needles {
-                assert!(
-                    !text.contains(needle),
-                    "Architecture invariant broken: {} uses `{needle}`; library crates do no \
-                     file I/O (move it to xtask)",
-                    file.strip_prefix(&root).unwrap_or(&file).display()
-                );
-            }
+    let mut files = Vec::new();
+    rust_files(&dir.join("src"), &mut files);
+    for file in files {
+        let is_test = file.file_name().is_some_and(|n| n == "tests.rs")
+            || file.components().any(|c| c.as_os_str() == "tests");
+        if is_test {
+            continue;
+        }
+        let text = std::fs::read_to_string(&file).expect("readable");
+        for needle in needles {
+            assert!(
+                !text.contains(needle),
+                "Architecture invariant broken: {} uses `{needle}`; library crates do no \
+                 file I/O (move it to xtask)",
+                file.strip_prefix(&root).unwrap_or(&file).display()
+            );
         }
     }
 }

@@ -18,6 +18,10 @@
 //! OUT.json holds the problem (per-step inputs, bounds, weights, x0) and our solution (block
 //! values, objective by part, status, iterations, times).
 
+// A developer tool outside the library: it reads the model files and writes the problem, the
+// file I/O that `clippy.toml` forbids in the library itself.
+#![allow(clippy::disallowed_methods, clippy::disallowed_types)]
+
 use std::error::Error;
 use std::time::Instant;
 

@@ -185,15 +185,3 @@ pub(crate) fn day_metrics(
     m.cost_storage_timing_eur = cost_storage - m.cost_storage_net_eur;
     m
 }
-
-/// 64-bit FNV-1a of a byte string, as 16 hex digits (identifies a scenario's text).
-pub(crate) fn fnv1a_hex(parts: &[&[u8]]) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for part in parts {
-        for &b in (part.len() as u64).to_le_bytes().iter().chain(part.iter()) {
-            h ^= u64::from(b);
-            h = h.wrapping_mul(0x0100_0000_01b3);
-        }
-    }
-    format!("{h:016x}")
-}

@@ -38,7 +38,7 @@ use rnn_core::{ModelFile, ModelKind, SequenceModel};
 use serde_json::json;
 
 use crate::fsutil::{read_text, write_atomic};
-use metrics::{DayMetrics, MetricParams, StepSample, day_metrics, fnv1a_hex};
+use metrics::{DayMetrics, MetricParams, StepSample, day_metrics};
 use observer::Observer;
 use prediction::{PredictionError, PredictionLog, prediction_error};
 pub(crate) use scenario::{DayProfile, ForecastKind, ObserverKind, Scenario};
@@ -613,7 +613,7 @@ pub(crate) fn control_day(
         bar.set_message(format!("{cost:.1} EUR"));
     })?;
     bar.finish_and_clear();
-    let hash = fnv1a_hex(&[sc_text.as_bytes(), day_text.as_bytes()]);
+    let hash = crate::hash::hash_hex(&[sc_text.as_bytes(), day_text.as_bytes()]);
     let model_desc = model.as_ref().map_or("none".to_string(), |m| m.description.clone());
     let mut summary = summary_json(&run, args.controller, &model_desc, sc.seed, &hash);
     summary["wall_s"] = json!(start.elapsed().as_secs_f64());

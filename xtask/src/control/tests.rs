@@ -6,7 +6,7 @@ use std::path::Path;
 
 use rnn_core::{ModelDims, SequenceModel, StepJacobians};
 
-use super::metrics::{MetricParams, StepSample, day_metrics, fnv1a_hex};
+use super::metrics::{MetricParams, StepSample, day_metrics};
 use super::observer::Observer;
 use super::*;
 
@@ -84,13 +84,6 @@ fn metrics_match_a_hand_computation() {
         + m.cost_storage_timing_eur
         + m.cost_storage_net_eur;
     check_close("parts add up", parts, m.cost_eur, 1e-12);
-}
-
-#[test]
-fn fnv_hash_is_stable_and_separates_fields() {
-    assert_eq!(fnv1a_hex(&[b"ab", b"c"]), fnv1a_hex(&[b"ab", b"c"]));
-    assert_ne!(fnv1a_hex(&[b"ab", b"c"]), fnv1a_hex(&[b"a", b"bc"]));
-    assert_eq!(fnv1a_hex(&[b""]).len(), 16);
 }
 
 #[test]

@@ -88,12 +88,11 @@ fn generated_csv_is_byte_identical_for_a_seed() {
 /// An atomic write leaves no temporary file behind and replaces the target in one step.
 #[test]
 fn atomic_write_replaces_the_file() {
-    let dir = std::env::temp_dir().join(format!("xtask-csvio-{}", std::process::id()));
-    let path = dir.join("sub").join("out.csv");
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("sub").join("out.csv");
     write_atomic(&path, b"a\n").unwrap();
     write_atomic(&path, b"b\n").unwrap();
     assert_eq!(std::fs::read_to_string(&path).unwrap(), "b\n");
     let entries: Vec<_> = std::fs::read_dir(path.parent().unwrap()).unwrap().collect();
     assert_eq!(entries.len(), 1);
-    std::fs::remove_dir_all(&dir).unwrap();
 }

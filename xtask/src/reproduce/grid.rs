@@ -1,5 +1,5 @@
-//! Stage 3 of `reproduce-paper`: the identification grid (paper `sec:results`, tables
-//! `table:fit54neuroni`, `table:fit90neuroni`, `table:piccolodataset`).
+//! Stage 3 of `reproduce-paper`: the identification grid (paper Section 5.1 "Identification
+//! results", Tables 2-4).
 //!
 //! The grid's entries come from the study (`configs/reproduce/aroma.toml`). Every (entry,
 //! seed) pair is one unit of the artefact store, keyed by the entry name, its config text, the
@@ -9,81 +9,14 @@
 
 use std::path::Path;
 
+use super::store::{Unit, run_unit};
+use super::study::{DataShare, GridEntry, Study};
+use super::summary::{GridSummary, OutputFit};
+use crate::hash::KeyHasher;
+use crate::train::{TrainFile, prepare, read_config, train_one};
 use anyhow::{Context, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
-use serde_json::json;
-
-use super::store::{KeyHasher, Unit, run_unit};
-use super::study::{DataShare, GridEntry, Study};
-use crate::train::{TrainFile, prepare, read_config, train_one};
-
-/// What the paper reports for one model of its grid (tables fit54neuroni, fit90neuroni,
-/// piccolodataset), keyed by the grid entry name of `configs/reproduce/aroma.toml`.
-pub(crate) struct PaperModel {
-    /// Grid entry name, e.g. `pi_gru_54`.
-    pub(crate) name: &'static str,
-    /// The paper's FIT, R² min, R² max (mean, std), %.
-    pub(crate) values: [(f64, f64); 3],
-    /// State sizes as the paper writes them.
-    pub(crate) sizes: &'static str,
-}
-
-/// The paper's identification results. `pi_gru_30_paper` (the paper's 30 states as it
-/// distributes them) is compared with the same row as `pi_gru_30` (our distribution of the 30
-/// states, `configs/train/pi_gru_30.toml`, `docs/training.md`).
-pub(crate) const PAPER: [PaperModel; 9] = [
-    PaperModel {
-        name: "gru_54",
-        values: [(51.0, 2.5), (30.3, 5.2), (96.5, 0.9)],
-        sizes: "[9,9,9,9,9,9]",
-    },
-    PaperModel {
-        name: "pi_gru_54",
-        values: [(83.4, 0.1), (87.9, 0.3), (99.3, 0.1)],
-        sizes: "[6,6,6,8,12,16]",
-    },
-    PaperModel {
-        name: "gru_90",
-        values: [(60.4, 6.1), (42.2, 13.9), (97.5, 0.5)],
-        sizes: "[15,15,15,15,15,15]",
-    },
-    PaperModel {
-        name: "pi_gru_90",
-        values: [(83.7, 0.1), (87.1, 0.5), (99.4, 0.1)],
-        sizes: "[9,9,9,16,20,27]",
-    },
-    PaperModel {
-        name: "gru_30",
-        values: [(43.1, 0.9), (11.8, 3.2), (92.2, 1.3)],
-        sizes: "[5,5,5,5,5,5]",
-    },
-    PaperModel {
-        name: "pi_gru_30",
-        values: [(82.3, 0.2), (85.9, 1.6), (98.7, 0.2)],
-        sizes: "[3,3,3,4,8,9]",
-    },
-    PaperModel {
-        name: "pi_gru_30_paper",
-        values: [(82.3, 0.2), (85.9, 1.6), (98.7, 0.2)],
-        sizes: "[3,3,3,4,8,9]",
-    },
-    PaperModel {
-        name: "gru_54_half",
-        values: [(47.2, 1.4), (10.7, 2.4), (95.4, 1.3)],
-        sizes: "[9,9,9,9,9,9]",
-    },
-    PaperModel {
-        name: "pi_gru_54_half",
-        values: [(82.3, 0.4), (85.3, 1.9), (99.2, 0.1)],
-        sizes: "[6,6,6,8,12,16]",
-    },
-];
-
-/// The paper's values for grid entry `name`, if it has any.
-pub(crate) fn paper_model(name: &str) -> Option<&'static PaperModel> {
-    PAPER.iter().find(|p| p.name == name)
-}
 
 /// A deterministic share of the grid: units whose index is `index` modulo `count`
 /// (`--shard index/count`).
@@ -119,9 +52,15 @@ pub(crate) struct GridBudget {
 
 /// One trained unit of the grid.
 pub(crate) struct GridResult {
+    /// Position of its entry in the study's grid.
     pub(crate) model: usize,
     pub(crate) seed: u64,
-    pub(crate) unit: Unit,
+    pub(crate) unit: Unit<GridSummary>,
+}
+
+/// The first seed's unit of grid model `m`.
+pub(crate) fn first_seed(grid: &[GridResult], m: usize) -> Option<&GridResult> {
+    grid.iter().filter(|r| r.model == m).min_by_key(|r| r.seed)
 }
 
 /// The key of one grid unit: the entry name, its config text, the network text, the data
@@ -248,23 +187,28 @@ pub(crate) fn run_grid(
                     let n_x =
                         rnn_core::SequenceModel::dims(&pi_rnn::Model::new(&prep.file, 0)?).n_x;
                     let (n_u, n_y) = (prep.file.inputs.len(), prep.file.outputs.len());
-                    Ok(json!({
-                        "model": entry.name,
-                        "config": config_path.display().to_string(),
-                        "seed": seed,
-                        "fit": res.test.fit_mean,
-                        "r2_min": res.test.r2_min,
-                        "r2_max": res.test.r2_max,
-                        "per_output": res.test.per_output,
-                        "best_epoch": best,
-                        "epochs_run": res.report.history.len(),
-                        "best_val_fit": res.report.best_val_fit,
-                        "time_to_best_s": time_to_best,
-                        "train_s": res.wall_s,
-                        "n_x": n_x,
-                        "n_v": n_x + n_u + n_y,
-                        "split": prep.split,
-                    }))
+                    Ok(GridSummary {
+                        model: entry.name.clone(),
+                        config: config_path.display().to_string(),
+                        seed,
+                        fit: res.test.fit_mean,
+                        r2_min: res.test.r2_min,
+                        r2_max: res.test.r2_max,
+                        per_output: res
+                            .test
+                            .per_output
+                            .iter()
+                            .map(|(k, m)| (k.clone(), OutputFit { fit: m.fit, r2: m.r2 }))
+                            .collect(),
+                        best_epoch: best,
+                        epochs_run: res.report.history.len(),
+                        best_val_fit: res.report.best_val_fit,
+                        time_to_best_s: time_to_best,
+                        train_s: res.wall_s,
+                        n_x,
+                        n_v: n_x + n_u + n_y,
+                        split: prep.split.clone(),
+                    })
                 })?;
             if unit.cached {
                 bar.inc(budget.epochs as u64);

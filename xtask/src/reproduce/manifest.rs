@@ -55,7 +55,8 @@ impl Host {
     }
 }
 
-/// `git rev-parse HEAD` and whether the work tree has changes; "unknown" outside a checkout.
+/// `git rev-parse HEAD` and whether the work tree differs from it (changed, staged or
+/// untracked files that `.gitignore` does not exclude); "unknown" outside a checkout.
 pub(crate) fn git_state() -> (String, bool) {
     let rev = Command::new("git")
         .args(["rev-parse", "HEAD"])
@@ -65,7 +66,7 @@ pub(crate) fn git_state() -> (String, bool) {
         .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
         .unwrap_or_else(|| "unknown".to_string());
     let dirty = Command::new("git")
-        .args(["status", "--porcelain", "--untracked-files=no"])
+        .args(["status", "--porcelain", "--untracked-files=normal"])
         .output()
         .ok()
         .filter(|o| o.status.success())

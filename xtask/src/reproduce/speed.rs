@@ -11,12 +11,15 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use serde_json::json;
+use serde::Serialize;
 
-use super::grid::GridResult;
+use super::control_stage::ControlRun;
+use super::grid::{GridResult, first_seed};
+use super::shown;
+use super::stages::csv_columns;
 use super::store::Unit;
 use super::study::Study;
-use super::{ControlRun, first_seed};
+use super::summary::DataSummary;
 use crate::fsutil::{read_text, write_atomic};
 
 /// The commands that produce the criterion results this stage reads.
@@ -30,7 +33,7 @@ pub(crate) const BENCH_COMMANDS: [&str; 5] = [
 
 /// One criterion benchmark: its id and the mean time per iteration with its confidence
 /// interval, in seconds.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub(crate) struct Bench {
     pub(crate) id: String,
     pub(crate) mean_s: f64,
@@ -40,14 +43,16 @@ pub(crate) struct Bench {
 }
 
 /// One timing the run measured, with the paper's where it reports one.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize)]
 pub(crate) struct Timing {
     pub(crate) what: String,
     pub(crate) ours_s: Option<f64>,
-    pub(crate) paper: Option<&'static str>,
+    /// The paper's value, s, with its source in words.
+    pub(crate) paper: Option<String>,
 }
 
-/// What stage 5 found and measured.
+/// What stage 5 found and measured (`OUT/speed.json`).
+#[derive(Serialize)]
 pub(crate) struct SpeedReport {
     pub(crate) criterion_dir: PathBuf,
     pub(crate) benches: Vec<Bench>,
@@ -122,94 +127,93 @@ pub(crate) fn read_benches(criterion_dir: &Path) -> anyhow::Result<Vec<Bench>> {
 
 /// Mean of column `wall_s` of a `history.csv`: seconds per epoch.
 fn mean_epoch_s(history: &str) -> Option<f64> {
-    let mut lines = history.lines();
-    let col = lines.next()?.split(',').position(|h| h == "wall_s")?;
-    let v: Vec<f64> =
-        lines.filter_map(|l| l.split(',').nth(col).and_then(|x| x.parse().ok())).collect();
-    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+    let col = csv_columns(history, &["wall_s"]).ok()?.remove(0);
+    (!col.is_empty()).then(|| col.iter().map(|(_, v)| v).sum::<f64>() / col.len() as f64)
 }
 
 /// The timings of this run: data stage, epoch time and time to the best epoch per model
-/// (first seed), NMPC solve times and the day's wall time per controller.
+/// (first seed), NMPC solve times and the day's wall time per controller, beside the paper's
+/// (the study's `[paper]`).
 pub(crate) fn measured(
     study: &Study,
-    data: &Unit,
+    data: &Unit<DataSummary>,
     grid: &[GridResult],
     control: &[ControlRun],
-) -> anyhow::Result<Vec<Timing>> {
-    let paper = |s: &'static str| study.paper.then_some(s);
+) -> Vec<Timing> {
     let mut out = vec![Timing {
         what: format!(
             "data stage: simulate {} MPRBS samples and write the files (wall)",
-            data.summary["samples"]
+            data.summary.samples
         ),
         ours_s: Some(data.seconds),
         paper: None,
     }];
     for (m, entry) in study.grid.iter().enumerate() {
         let Some(r) = first_seed(grid, m) else { continue };
-        let history = read_text(&r.unit.dir.join("history.csv"))?;
+        let history = read_text(&r.unit.dir.join("history.csv")).ok();
         out.push(Timing {
             what: format!("{}: mean epoch (seed {})", entry.label, r.seed),
-            ours_s: mean_epoch_s(&history),
+            ours_s: history.as_deref().and_then(mean_epoch_s),
             paper: None,
         });
-        let to_best = match entry.name.as_str() {
-            "pi_gru_54" => paper("3660 (61 min, 371 epochs)"),
-            "gru_54" => paper("6360 (106 min, 1171 epochs)"),
-            _ => None,
-        };
+        let to_best = study.paper_model(&entry.name).and_then(|p| {
+            let (min, epoch) = (p.time_to_best_min?, p.best_epoch?);
+            Some(format!("{:.0} ({min} min, {epoch} epochs)", 60.0 * min))
+        });
         out.push(Timing {
             what: format!("{}: training to the best epoch (seed {})", entry.label, r.seed),
-            ours_s: r.unit.summary["time_to_best_s"].as_f64(),
+            ours_s: Some(r.unit.summary.time_to_best_s),
             paper: to_best,
         });
     }
+    let per_iteration_paper = |model: &str| {
+        let p = study.paper_control(Some(model))?;
+        let t = p.iteration_s?;
+        Some(match &p.iteration_quote {
+            Some(q) => format!("about {t:.0} (\"{q}\")"),
+            None => format!("about {t:.0}"),
+        })
+    };
     for c in control {
-        let solve_paper = match c.model.as_deref() {
-            Some("pi_gru_30") => paper("17"),
-            Some("gru_54") => paper("40"),
-            _ => None,
-        };
-        if c.model.is_some() {
+        let paper = study.paper_control(c.model.as_deref());
+        let m = &c.summary;
+        if let Some(model) = c.model.as_deref() {
             out.push(Timing {
                 what: format!("{}: mean NMPC solve per step", c.label),
-                ours_s: c.summary["mean_solve_s"].as_f64(),
-                paper: solve_paper,
+                ours_s: Some(m.mean_solve_s),
+                paper: paper.and_then(|p| p.mean_solve_s).map(|t| format!("{t:.0}")),
             });
             out.push(Timing {
                 what: format!("{}: max NMPC solve per step", c.label),
-                ours_s: c.summary["max_solve_s"].as_f64(),
+                ours_s: Some(m.max_solve_s),
                 paper: None,
             });
             // Solve time over the day divided by its SQP iterations.
-            let per_iteration = || {
-                let total = c.summary["mean_solve_s"].as_f64()? * c.summary["steps"].as_f64()?;
-                Some(total / c.summary["sqp_iterations"].as_f64().filter(|&n| n > 0.0)?)
-            };
             out.push(Timing {
                 what: format!("{}: mean time per SQP iteration", c.label),
-                ours_s: per_iteration(),
-                paper: match c.model.as_deref() {
-                    Some("gru_90") => paper("about 180 (\"almost three minutes per iteration\")"),
-                    _ => None,
-                },
+                ours_s: (m.sqp_iterations > 0)
+                    .then(|| m.mean_solve_s * m.steps as f64 / m.sqp_iterations as f64),
+                paper: per_iteration_paper(model),
             });
         }
         out.push(Timing {
             what: format!("{}: control day incl. pre-run (wall)", c.label),
-            ours_s: c.summary["wall_s"].as_f64(),
+            ours_s: Some(m.wall_s),
             paper: None,
         });
     }
-    if study.paper && !control.iter().any(|c| c.model.as_deref() == Some("gru_90")) {
-        out.push(Timing {
-            what: "NMPC with the 90-state GRU, per solver iteration (not run here)".to_string(),
-            ours_s: None,
-            paper: paper("about 180 (\"almost three minutes per iteration\")"),
-        });
+    // The paper's per-iteration times of NMPCs this study does not run.
+    for entry in &study.grid {
+        let run_here = control.iter().any(|c| c.model.as_deref() == Some(entry.name.as_str()));
+        if let Some(paper) = per_iteration_paper(&entry.name).filter(|_| !run_here) {
+            out.push(Timing {
+                what: format!("NMPC with the {}, per solver iteration (not run here)", entry.label),
+                ours_s: None,
+                paper: Some(paper),
+            });
+        }
     }
-    Ok(out)
+    out
 }
 
 /// Stage 5: reads the criterion results, draws their bar chart into `docs/figures/`.
@@ -256,21 +260,6 @@ fn fmt_s(s: f64) -> String {
 }
 
 impl SpeedReport {
-    /// `OUT/speed.json`.
-    pub(crate) fn to_json(&self) -> serde_json::Value {
-        json!({
-            "criterion_dir": self.criterion_dir.display().to_string(),
-            "benches": self.benches.iter().map(|b| json!({
-                "id": b.id, "mean_s": b.mean_s, "lower_s": b.lower_s, "upper_s": b.upper_s,
-                "confidence": b.confidence,
-            })).collect::<Vec<_>>(),
-            "figure": self.figure,
-            "measured": self.measured.iter().map(|t| json!({
-                "what": t.what, "ours_s": t.ours_s, "paper": t.paper,
-            })).collect::<Vec<_>>(),
-        })
-    }
-
     /// Section 5 of `results.md`.
     pub(crate) fn section(&self, s: &mut String, study: &Study) {
         let _ = writeln!(s, "## 5. Speed\n");
@@ -278,8 +267,9 @@ impl SpeedReport {
             s,
             "Timings of this run (wall clock on the machine above, shared with whatever else ran \
              on it, so treat them as indications){}.\n",
-            if study.paper {
-                "; the paper's are from its own hardware (PyTorch training, CasADi/IPOPT NMPC)"
+            if study.paper.is_some() {
+                "; the paper's (Section 5) are from its own hardware (PyTorch training, \
+                 CasADi/IPOPT NMPC)"
             } else {
                 ""
             }
@@ -291,7 +281,7 @@ impl SpeedReport {
                 "| {} | {} | {} |",
                 t.what,
                 t.ours_s.map_or("-".to_string(), fmt_s),
-                t.paper.unwrap_or("-")
+                t.paper.as_deref().unwrap_or("–")
             );
         }
         let _ = writeln!(s);
@@ -300,7 +290,7 @@ impl SpeedReport {
                 s,
                 "No criterion results were found in `{}`, so there is no benchmark table. They \
                  come from (each writes `target/criterion/`, then re-run this command):\n",
-                self.criterion_dir.display()
+                shown(&self.criterion_dir)
             );
             for cmd in BENCH_COMMANDS {
                 let _ = writeln!(s, "    {cmd}");
@@ -312,7 +302,7 @@ impl SpeedReport {
             s,
             "Criterion benchmarks found in `{}` (the latest run of each; mean time per \
              iteration and its {:.0} % confidence interval):\n",
-            self.criterion_dir.display(),
+            shown(&self.criterion_dir),
             100.0 * self.benches[0].confidence
         );
         let _ = writeln!(s, "| bench | mean | CI low | CI high |\n|---|---|---|---|");

@@ -12,7 +12,7 @@ use anyhow::{Context, bail};
 use serde::Deserialize;
 
 use super::grid::GridBudget;
-use super::store::KeyHasher;
+use crate::hash::KeyHasher;
 
 /// The default study: the paper's experiments on AROMA.
 pub(crate) const DEFAULT_STUDY: &str = "configs/reproduce/aroma.toml";
@@ -28,7 +28,9 @@ struct StudyFile {
     #[serde(default)]
     committed_data: Option<PathBuf>,
     #[serde(default)]
-    paper: bool,
+    paper: Option<PaperRef>,
+    #[serde(default)]
+    perfect_model_saving_pct: Option<f64>,
     grid: Vec<EntryFile>,
     #[serde(default)]
     figure: Vec<FigureSpec>,
@@ -104,6 +106,89 @@ struct ProfileFile {
     expected_minutes: Option<f64>,
 }
 
+/// The paper's reference numbers the document shows beside ours (`[paper]` of the study).
+/// Every number is optional; a missing one shows as "–".
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct PaperRef {
+    /// Total pipe length of the supply and return networks, m.
+    #[serde(default)]
+    pub(crate) total_pipe_length_m: Option<f64>,
+    /// Number of thermal loads.
+    #[serde(default)]
+    pub(crate) loads: Option<usize>,
+    /// Edges (i, j) of the reduced graph, node ids of the network file.
+    #[serde(default)]
+    pub(crate) reduced_edges: Option<Vec<[u32; 2]>>,
+    /// Delayed edges of the reduced graph.
+    #[serde(default)]
+    pub(crate) delayed_edges: Option<Vec<[u32; 2]>>,
+    /// Samples of the identification data set, and of its first half.
+    #[serde(default)]
+    pub(crate) data_samples: Option<usize>,
+    #[serde(default)]
+    pub(crate) half_samples: Option<usize>,
+    /// Sampling time, minutes.
+    #[serde(default)]
+    pub(crate) sample_time_min: Option<f64>,
+    /// Training epochs.
+    #[serde(default)]
+    pub(crate) epochs: Option<usize>,
+    /// Identification results per grid entry name.
+    #[serde(default)]
+    pub(crate) grid: std::collections::BTreeMap<String, PaperModel>,
+    /// Control results per grid entry name of the NMPC's model.
+    #[serde(default)]
+    pub(crate) control: std::collections::BTreeMap<String, PaperControl>,
+    /// Control results of the rule-based policy.
+    #[serde(default)]
+    pub(crate) rule: Option<PaperControl>,
+}
+
+/// The paper's identification results for one model: (mean, std) over its seeds, %.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct PaperModel {
+    pub(crate) fit: [f64; 2],
+    pub(crate) r2_min: [f64; 2],
+    pub(crate) r2_max: [f64; 2],
+    /// State sizes per sub-network (PI) or per load (standard, as the paper lists them).
+    pub(crate) sizes: Vec<u32>,
+    /// Training time to the best epoch, minutes, and that epoch.
+    #[serde(default)]
+    pub(crate) time_to_best_min: Option<f64>,
+    #[serde(default)]
+    pub(crate) best_epoch: Option<usize>,
+}
+
+/// The paper's control results for one controller.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct PaperControl {
+    /// Daily production cost C_p, €.
+    #[serde(default)]
+    pub(crate) cost_eur: Option<f64>,
+    /// Average computational time t_avg, s.
+    #[serde(default)]
+    pub(crate) mean_solve_s: Option<f64>,
+    /// Thermal losses P_loss, kW.
+    #[serde(default)]
+    pub(crate) loss_kw: Option<f64>,
+    /// Solver time per iteration of an NMPC the paper did not run, s, and the paper's words.
+    #[serde(default)]
+    pub(crate) iteration_s: Option<f64>,
+    #[serde(default)]
+    pub(crate) iteration_quote: Option<String>,
+}
+
+impl PaperModel {
+    /// The state sizes as the paper writes them, e.g. `[6,6,6,8,12,16]`.
+    pub(crate) fn sizes_text(&self) -> String {
+        let v: Vec<String> = self.sizes.iter().map(u32::to_string).collect();
+        format!("[{}]", v.join(","))
+    }
+}
+
 /// One model of the identification grid.
 #[derive(Debug, Clone)]
 pub(crate) struct GridEntry {
@@ -149,8 +234,11 @@ impl Profile {
 pub(crate) struct Study {
     /// Short name, e.g. `AROMA` (headings; its lower case prefixes figure files).
     pub(crate) name: String,
-    /// Whether the document compares with the paper's numbers.
-    pub(crate) paper: bool,
+    /// The paper's numbers the document compares with (absent: no comparison).
+    pub(crate) paper: Option<PaperRef>,
+    /// Corrected saving of the perfect-model reference on the control day, % (negative: a
+    /// saving).
+    pub(crate) perfect_model_saving_pct: Option<f64>,
     /// The study file.
     pub(crate) path: PathBuf,
     pub(crate) network_path: PathBuf,
@@ -259,6 +347,15 @@ impl Study {
                 bail!("{}: control case `{}`: model `{m}` is not a grid entry", ctx(), c.label);
             }
         }
+        if let Some(paper) = &file.paper {
+            let grid_names: Vec<&String> = paper.grid.keys().collect();
+            let control_names: Vec<&String> = paper.control.keys().collect();
+            for (table, names) in [("paper.grid", grid_names), ("paper.control", control_names)] {
+                if let Some(bad) = names.into_iter().find(|n| !known(n)) {
+                    bail!("{}: `[{table}.{bad}]`: `{bad}` is not a grid entry", ctx());
+                }
+            }
+        }
         let (name, p) =
             if quick { ("quick", &file.profiles.quick) } else { ("full", &file.profiles.full) };
         let field = |f: &str| format!("{}: [profiles.{name}] field `{f}`", ctx());
@@ -285,6 +382,7 @@ impl Study {
         Ok(Study {
             name: file.name.clone(),
             paper: file.paper,
+            perfect_model_saving_pct: file.perfect_model_saving_pct,
             path: normalise(path),
             network_path,
             network_text,
@@ -306,6 +404,20 @@ impl Study {
             .chars()
             .map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_lowercase() } else { '_' })
             .collect()
+    }
+
+    /// The paper's identification results for grid entry `name`.
+    pub(crate) fn paper_model(&self, name: &str) -> Option<&PaperModel> {
+        self.paper.as_ref()?.grid.get(name)
+    }
+
+    /// The paper's control results for a control case (`None`: the rule-based policy).
+    pub(crate) fn paper_control(&self, model: Option<&str>) -> Option<&PaperControl> {
+        let paper = self.paper.as_ref()?;
+        match model {
+            Some(name) => paper.control.get(name),
+            None => paper.rule.as_ref(),
+        }
     }
 
     /// Position of the grid entry `name`.

@@ -1,11 +1,11 @@
-//! Tests of `reproduce-paper`: the unit keys of the AROMA study stay those of the runs before
-//! the study file existed, and the default study is the paper's grid.
+//! Tests of `reproduce-paper`: the unit keys are pinned, the default study is the paper's grid
+//! and bad studies are errors naming the field.
 
 use std::path::Path;
 
 use super::grid::{GridBudget, grid_key};
+use super::stages::{data_key, network_key};
 use super::study::{DataShare, Profile, Study, normalise};
-use super::{data_key, network_key};
 
 /// The workspace root (tests run in `xtask/`).
 fn root() -> &'static Path {
@@ -23,28 +23,27 @@ fn quick_profile() -> Profile {
     }
 }
 
-/// The key derivation is pinned: these values were computed by the code before the study
-/// file existed (commit 2508ec6, hard-coded AROMA paths and budgets) on the same synthetic
-/// texts. A change here re-trains every cached unit of earlier runs: bump the namespaces on
-/// purpose, never by accident.
+/// The key derivation is pinned on synthetic texts (SHA-256 over the length-prefixed fields of
+/// `crate::hash`, first 8 bytes): a change here re-trains every cached unit of earlier runs, so
+/// change the fields or bump the namespaces on purpose, never by accident.
 #[test]
-fn unit_keys_are_those_of_the_hard_coded_runner() {
+fn unit_keys_are_pinned() {
     let (net, mprbs, cfg) = ("network text", "mprbs text", "config text");
     let quick = quick_profile();
-    assert_eq!(format!("{:016x}", network_key(&quick, net)), "6c92d4cbd049d5b8");
+    assert_eq!(format!("{:016x}", network_key(&quick, net)), "9d4d4cc658b78ddb");
     let dk = data_key(&quick, net, mprbs);
-    assert_eq!(format!("{dk:016x}"), "63a3e229424d887b");
+    assert_eq!(format!("{dk:016x}"), "cfd06418dae7be7e");
     let k = grid_key("pi_gru_54", cfg, net, dk, 1, &quick.grid);
-    assert_eq!(format!("{k:016x}"), "b5e8573a9b5e46ec");
+    assert_eq!(format!("{k:016x}"), "a00dfd1d8808acd3");
     let full = GridBudget { seeds: vec![1, 2, 3], epochs: 1000, patience: Some(200) };
     let k = grid_key("pi_gru_54", cfg, net, dk, 3, &full);
-    assert_eq!(format!("{k:016x}"), "98b4a0a756bb5e12");
+    assert_eq!(format!("{k:016x}"), "7b09b367ba4f7c49");
 }
 
-/// The default study reads exactly the files and budgets the hard-coded runner read, so with
-/// the pinned derivation above its keys are unchanged: network `configs/aroma.toml`, MPRBS
-/// `configs/data/aroma_mprbs.toml`, grid entry `<name>` = `configs/train/<name>.toml` in the
-/// order of the old `GRID` (9 entries since `pi_gru_30_paper`), profiles named `quick`/`full` with 15690 samples of seed 1.
+/// The default study reads the paper's files and budgets: network `configs/aroma.toml`, MPRBS
+/// `configs/data/aroma_mprbs.toml`, grid entry `<name>` = `configs/train/<name>.toml` in table
+/// order (9 entries), profiles named `quick`/`full` with 15690 samples of seed 1, and the
+/// paper's numbers for every grid entry.
 #[test]
 fn the_default_study_is_the_papers_grid() {
     let old = [
@@ -81,8 +80,12 @@ fn the_default_study_is_the_papers_grid() {
             let err = format!("{:#}", super::grid::check_entry(&wrong, &study, 15690).unwrap_err());
             assert!(err.contains(&e.name) && err.contains("split.samples"), "{err}");
         }
+        let paper = study.paper.as_ref().expect("the AROMA study has a [paper] section");
+        assert_eq!(paper.grid.len(), old.len());
+        assert_eq!(study.paper_model("pi_gru_54").unwrap().sizes_text(), "[6,6,6,8,12,16]");
+        assert_eq!(study.paper_control(None).and_then(|p| p.cost_eur), Some(936.8));
         let net = dhs_graph::Network::from_toml_str(&study.network_text).unwrap();
-        super::check_scenario(&study, &net).unwrap();
+        super::control_stage::check_scenario(&study, &net).unwrap();
         let p = &study.profile;
         assert_eq!(p.name, if quick { "quick" } else { "full" });
         assert_eq!((p.data_samples, p.data_seed), (15690, 1));
@@ -116,25 +119,27 @@ fn paths_are_normalised_lexically() {
 /// A study with an unknown field, or an entry that is not in the grid, is an error naming it.
 #[test]
 fn bad_studies_are_errors_naming_the_field() {
-    let dir = std::env::temp_dir().join(format!("dhs-study-test-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
     let good = std::fs::read_to_string(root().join(super::study::DEFAULT_STUDY)).unwrap();
     let base = root().join("configs/reproduce");
     let cases = [
-        (good.replace("paper = true", "paper = true\ncolour = 1"), "colour"),
+        (good.replace("[paper]\n", "[paper]\ncolour = 1\n"), "colour"),
+        (good.replace("[paper.grid.gru_30]\n", "[paper.grid.gru_30]\nfitt = 1\n"), "fitt"),
+        (good.replace("[paper.grid.gru_30]", "[paper.grid.gru_31]"), "gru_31"),
         (good.replace("model = \"gru_54\"", "model = \"gru_55\""), "gru_55"),
         (good.replace("seeds = [1]\n", "seeds = []\n"), "seeds"),
     ];
-    for (i, (text, needle)) in cases.iter().enumerate() {
-        // Same directory as the real study, so that its relative paths resolve.
-        let path = base.join(format!(".test-study-{}-{i}.toml", std::process::id()));
-        std::fs::write(&path, text).unwrap();
-        let err = Study::read(&path, true).err().map(|e| format!("{e:#}"));
-        std::fs::remove_file(&path).unwrap();
+    for (text, needle) in &cases {
+        // Same directory as the real study, so that its relative paths resolve; removed on drop.
+        let file = tempfile::Builder::new()
+            .prefix(".test-study-")
+            .suffix(".toml")
+            .tempfile_in(&base)
+            .unwrap();
+        std::fs::write(file.path(), text).unwrap();
+        let err = Study::read(file.path(), true).err().map(|e| format!("{e:#}"));
         let err = err.expect("an error");
         assert!(err.contains(needle), "{err}");
     }
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 /// `ReproduceArgs::new` (what the tests call) is the command line's defaults.
@@ -149,4 +154,30 @@ fn the_library_defaults_are_the_command_lines() {
     for (argv, quick) in [(vec!["x", "--quick"], true), (vec!["x"], false)] {
         assert_eq!(Cli::parse_from(argv).args, super::ReproduceArgs::new(quick));
     }
+}
+
+/// The quick profile keeps its documents beside its artefacts (the committed `docs/` stays
+/// untouched); the full profile writes `docs/`; `--docs` chooses for either.
+#[test]
+fn the_quick_profile_does_not_write_the_committed_docs() {
+    let out = Path::new("results/quick");
+    let quick = super::ReproduceArgs::new(true);
+    assert_eq!(super::docs_dir(&quick, out), Path::new("results/quick/docs"));
+    let full = super::ReproduceArgs::new(false);
+    assert_eq!(super::docs_dir(&full, Path::new("results/full")), Path::new("docs"));
+    for args in [quick, full] {
+        let chosen = super::ReproduceArgs { docs: Some("elsewhere".into()), ..args };
+        assert_eq!(super::docs_dir(&chosen, out), Path::new("elsewhere"));
+    }
+}
+
+/// Documents show paths inside the workspace relative to its root, never the machine's
+/// absolute path; a path outside stays as given.
+#[test]
+fn documents_show_workspace_relative_paths() {
+    let study = root().join("tests/fixtures/tiny/study.toml");
+    assert_eq!(super::shown(&study), "tests/fixtures/tiny/study.toml");
+    assert_eq!(super::shown(Path::new("configs/aroma.toml")), "configs/aroma.toml");
+    let outside = Path::new("/nonexistent-root/results");
+    assert_eq!(super::shown(outside), "/nonexistent-root/results");
 }

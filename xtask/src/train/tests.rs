@@ -11,11 +11,9 @@ fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("xtask-train-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh scratch directory, removed when the returned guard drops.
+fn scratch(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new().prefix(&format!("xtask-train-{name}-")).tempdir().unwrap()
 }
 
 /// A short AROMA MPRBS data set (CSV text) and a 2-epoch PI-GRU config.
@@ -63,9 +61,10 @@ fn err_line(r: anyhow::Result<()>) -> String {
 
 #[test]
 fn train_evaluate_predict_round_trip() {
-    let dir = scratch("ok");
+    let tmp = scratch("ok");
+    let dir = tmp.path();
     for (kind, hidden) in [("pi_gru", "[3, 3, 3, 4, 8, 9]"), ("gru", "5")] {
-        let (config, data) = setup(&dir, kind, hidden);
+        let (config, data) = setup(dir, kind, hidden);
         let out = dir.join(kind);
         train::run(train_args(&config, &data, &out)).unwrap();
         for f in ["model.json", "model.safetensors", "history.csv"] {
@@ -92,7 +91,7 @@ fn train_evaluate_predict_round_trip() {
         assert_eq!(t.columns()[..3], ["time_s", "T0r", "q0"]);
     }
     // Two seeds in parallel go to seed_K sub-directories.
-    let (config, data) = setup(&dir, "pi_gru", "[3, 3, 3, 4, 8, 9]");
+    let (config, data) = setup(dir, "pi_gru", "[3, 3, 3, 4, 8, 9]");
     let mut args = train_args(&config, &data, &dir.join("multi"));
     args.seeds = 2;
     train::run(args).unwrap();
@@ -102,8 +101,9 @@ fn train_evaluate_predict_round_trip() {
 
 #[test]
 fn errors_are_one_clear_line() {
-    let dir = scratch("err");
-    let (config, data) = setup(&dir, "pi_gru", "[3, 3, 3, 4, 8, 9]");
+    let tmp = scratch("err");
+    let dir = tmp.path();
+    let (config, data) = setup(dir, "pi_gru", "[3, 3, 3, 4, 8, 9]");
     let text = std::fs::read_to_string(&data).unwrap();
     // Drop a column: Ts_3 (an output) is missing.
     let drop = |name: &str, path: &Path| {

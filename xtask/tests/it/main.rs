@@ -12,13 +12,13 @@ fn aroma() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/aroma.toml")
 }
 
-/// Writes `text` to a fresh file in a per-test temporary directory.
-fn temp_file(test: &str, text: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("xtask-it-{}-{test}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("temp dir");
-    let path = dir.join("network.toml");
+/// Writes `text` to `network.toml` in a fresh temporary directory (removed when the returned
+/// guard drops).
+fn temp_file(text: &str) -> (tempfile::TempDir, PathBuf) {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("network.toml");
     std::fs::write(&path, text).expect("temp file");
-    path
+    (dir, path)
 }
 
 /// The command failed with exit code 1, printed nothing on stdout and exactly one stderr line
@@ -52,7 +52,7 @@ return_setpoint_c = 45.0
 fn graph_reports_an_unknown_node_in_one_error_line() {
     let text =
         format!("{TWO_NODES}[[pipe]]\nfrom = 0\nto = 9\nlength_m = 10.0\ndiameter_m = 0.1\n");
-    let path = temp_file("unknown-node", &text);
+    let (_dir, path) = temp_file(&text);
     let file = path.display().to_string();
     let out = xtask(&["graph", &file]);
     check_error(&out, &[&format!("error: {file}: "), "pipe 0", "`to`", "unknown node 9"]);
@@ -61,14 +61,15 @@ fn graph_reports_an_unknown_node_in_one_error_line() {
 #[test]
 fn graph_reports_an_unknown_field_with_its_line() {
     let text = format!("{TWO_NODES}colour = \"red\"\n");
-    let path = temp_file("unknown-field", &text);
+    let (_dir, path) = temp_file(&text);
     let file = path.display().to_string();
     check_error(&xtask(&["graph", &file, "--json"]), &[&file, "line 10", "colour"]);
 }
 
 #[test]
 fn graph_reports_a_missing_file() {
-    let file = std::env::temp_dir().join("xtask-it-no-such-dir/network.toml");
+    let dir = tempfile::tempdir().expect("temp dir");
+    let file = dir.path().join("no-such-dir/network.toml");
     let file = file.display().to_string();
     check_error(&xtask(&["graph", &file]), &[&file]);
 }
@@ -122,7 +123,7 @@ fn graph_json_lists_delayed_edges_of_a_cycle() {
          [[pipe]]\nfrom = 0\nto = 2\nlength_m = 300.0\ndiameter_m = 0.1\n\
          [[pipe]]\nfrom = 1\nto = 2\nlength_m = 50.0\ndiameter_m = 0.1\nbidirectional = true\n"
     );
-    let path = temp_file("cycle", &text);
+    let (_dir, path) = temp_file(&text);
     let out = xtask(&["graph", path.to_str().unwrap(), "--json"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
@@ -139,8 +140,8 @@ fn reproduce_paper_reports_an_unknown_study_field() {
     let text = std::fs::read_to_string(&study)
         .expect("tiny study")
         .replace("compare = [", "epochz = 3\ncompare = [");
-    let dir = std::env::temp_dir().join(format!("xtask-it-{}-study", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("temp dir");
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path();
     let file = dir.join("study.toml");
     std::fs::write(&file, text).expect("temp study");
     let out_dir = dir.join("results");
@@ -160,8 +161,8 @@ fn reproduce_paper_reports_an_unknown_study_field() {
 #[test]
 fn reproduce_paper_checks_the_control_day_before_any_stage() {
     let tiny = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/tiny");
-    let dir = std::env::temp_dir().join(format!("xtask-it-{}-day", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("temp dir");
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path();
     let abs = |p: &str| tiny.join(p).display().to_string();
     let study = std::fs::read_to_string(tiny.join("study.toml"))
         .expect("tiny study")

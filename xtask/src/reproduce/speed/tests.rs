@@ -2,6 +2,7 @@
 //! bar chart is an SVG with one bar per benchmark.
 
 use super::*;
+use serde_json::json;
 
 /// Writes `dir/<bench>/new/{estimates,benchmark}.json` as criterion 0.8 does (times in ns).
 fn write_bench(dir: &Path, bench_dir: &str, id: &str, mean_ns: f64) {
@@ -26,42 +27,40 @@ fn write_bench(dir: &Path, bench_dir: &str, id: &str, mean_ns: f64) {
 
 #[test]
 fn criterion_results_become_the_table_and_the_chart() {
-    let dir = std::env::temp_dir().join(format!("dhs-speed-test-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    write_bench(&dir, "sim_step/aroma", "sim_step/aroma", 2.5e6);
-    write_bench(&dir, "epoch", "epoch", 1.2e8);
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    write_bench(dir, "sim_step/aroma", "sim_step/aroma", 2.5e6);
+    write_bench(dir, "epoch", "epoch", 1.2e8);
     std::fs::create_dir_all(dir.join("report")).unwrap();
-    let benches = read_benches(&dir).unwrap();
+    let benches = read_benches(dir).unwrap();
     assert_eq!(benches.len(), 2);
     assert_eq!(benches[0].id, "epoch");
     assert!((benches[0].mean_s - 0.12).abs() < 1e-12);
     assert!((benches[1].lower_s - 2.25e-3).abs() < 1e-12);
     assert!((benches[1].upper_s - 3.0e-3).abs() < 1e-12);
     let docs = dir.join("docs");
-    let report = stage_speed(&dir, Vec::new(), &docs, "t").unwrap();
+    let report = stage_speed(dir, Vec::new(), &docs, "t").unwrap();
     let svg = std::fs::read_to_string(docs.join("figures").join("t_benchmarks.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
     assert!(svg.contains("sim_step/aroma") && svg.contains("epoch"));
-    let v = report.to_json();
+    let v = serde_json::to_value(&report).unwrap();
     assert_eq!(v["benches"].as_array().unwrap().len(), 2);
     assert_eq!(v["figure"], "t_benchmarks.svg");
     // No results: no chart, and `read_benches` of a missing directory is empty, not an error.
     assert!(read_benches(&dir.join("missing")).unwrap().is_empty());
     let none = stage_speed(&dir.join("missing"), Vec::new(), &docs, "u").unwrap();
     assert!(none.figure.is_none());
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
 fn a_corrupt_estimate_is_an_error_naming_the_file() {
-    let dir = std::env::temp_dir().join(format!("dhs-speed-bad-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    write_bench(&dir, "b", "b", 10.0);
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    write_bench(dir, "b", "b", 10.0);
     std::fs::write(dir.join("b/new/estimates.json"), r#"{"mean": {"point_estimate": "x"}}"#)
         .unwrap();
-    let err = format!("{:#}", read_benches(&dir).unwrap_err());
+    let err = format!("{:#}", read_benches(dir).unwrap_err());
     assert!(err.contains("estimates.json") && err.contains("mean.point_estimate"), "{err}");
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]

@@ -1,0 +1,576 @@
+//! Stage 4 of `reproduce-paper`: the control day (paper Section 5.2 "Control results",
+//! Table 6): the study's control cases on the plant with the first seed's models of the grid,
+//! their figure and their section of `results.md`.
+//!
+//! Each case runs `cargo xtask control`'s day ([`crate::control::control_day`]) as a unit of
+//! the artefact store; its `summary.json` is read into a [`ControlSummary`] by
+//! [`control_summary_from_json`] alone.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use dhs_graph::Network;
+use serde::{Deserialize, Deserializer};
+
+use super::grid::{GridResult, first_seed};
+use super::stages::csv_columns;
+use super::study::{self, PaperControl, Study};
+use super::{Inputs, Run, shown};
+use crate::control::Scenario;
+use crate::figures::{Panel, Series, timeseries_svg};
+use crate::fsutil::{read_text, write_atomic};
+
+/// What the report reads of a control day's `summary.json` (written by `cargo xtask
+/// control`). Every field must be present; the file holds more.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub(crate) struct ControlSummary {
+    /// Production cost C_p over the day, €.
+    pub(crate) cost_eur: f64,
+    /// Mean and largest controller time per step, s.
+    pub(crate) mean_solve_s: f64,
+    pub(crate) max_solve_s: f64,
+    /// Mean heat loss (production minus demand), kW.
+    pub(crate) mean_loss_kw: f64,
+    /// Mean loss to the ground, kW.
+    pub(crate) mean_ground_loss_kw: f64,
+    /// Change of the heat stored in the network over the day, MWh.
+    pub(crate) stored_heat_change_mwh: f64,
+    /// C_p corrected for the heat drawn from storage, €.
+    pub(crate) cost_corrected_eur: f64,
+    /// Bound violations, K·h.
+    pub(crate) violation_kh: f64,
+    /// Largest shortfall of a load supply temperature below its bound, K.
+    pub(crate) max_ts_shortfall_k: f64,
+    /// C_p split by the plant's energy balance, €.
+    pub(crate) cost_split_eur: CostSplit,
+    /// The model's prediction error along the day (`null` for the rule-based policy).
+    #[serde(deserialize_with = "present_or_null")]
+    pub(crate) prediction: Option<Prediction>,
+    /// Closed-loop samples.
+    pub(crate) steps: usize,
+    /// SQP iterations over the day.
+    pub(crate) sqp_iterations: usize,
+    /// Wall time of the day including the pre-run, s.
+    pub(crate) wall_s: f64,
+}
+
+/// The parts of C_p (`summary.json` `cost_split_eur`), €.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+pub(crate) struct CostSplit {
+    pub(crate) delivered: f64,
+    pub(crate) ground_loss: f64,
+    pub(crate) storage_timing: f64,
+    pub(crate) storage_net: f64,
+}
+
+/// Prediction error of the NMPC's model (`summary.json` `prediction`); `null` entries are
+/// steps without a sample.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub(crate) struct Prediction {
+    pub(crate) horizon_steps: Vec<usize>,
+    pub(crate) ts_rms_k: Vec<Option<f64>>,
+    pub(crate) ts_bias_k: Vec<Option<f64>>,
+    #[serde(deserialize_with = "present_or_null")]
+    pub(crate) t0r_rms_horizon_k: Option<f64>,
+}
+
+/// An optional value whose field must be present (`null` is `None`, a missing field an error).
+fn present_or_null<'de, D: Deserializer<'de>, T: Deserialize<'de>>(
+    d: D,
+) -> Result<Option<T>, D::Error> {
+    Option::<T>::deserialize(d)
+}
+
+/// The one place that reads a control day's `summary.json` text.
+pub(crate) fn control_summary_from_json(text: &str) -> anyhow::Result<ControlSummary> {
+    serde_json::from_str(text).context("control day summary.json")
+}
+
+/// One controller of the control day and its summary.
+pub(crate) struct ControlRun {
+    pub(crate) label: String,
+    /// Grid entry of the NMPC's model; `None` for the rule-based policy.
+    pub(crate) model: Option<String>,
+    pub(crate) summary: ControlSummary,
+    /// The unit's directory (`trajectory.csv`).
+    pub(crate) dir: PathBuf,
+}
+
+/// The study's scenario as read from disk.
+pub(crate) struct ScenarioFiles {
+    pub(crate) text: String,
+    pub(crate) scenario: Scenario,
+    pub(crate) day_path: PathBuf,
+    pub(crate) day_text: String,
+}
+
+/// The study's scenario: its text, parsed form, day file path and day text.
+pub(crate) fn read_scenario(study: &Study) -> anyhow::Result<ScenarioFiles> {
+    let text = read_text(&study.scenario_path)?;
+    let scenario = Scenario::parse(&study.scenario_path, &text)?;
+    let day_path = study::normalise(
+        &study.scenario_path.parent().unwrap_or(Path::new(".")).join(&scenario.day),
+    );
+    let day_text = read_text(&day_path).context("scenario field `day`")?;
+    Ok(ScenarioFiles { text, scenario, day_path, day_text })
+}
+
+/// Checks the control scenario and its day against the network before any stage runs, so
+/// that a bad scenario fails in seconds, not after the grid: the same checks as
+/// `cargo xtask control` (fields, one demand column per load, a day of `nmpc.steps_per_day`
+/// samples).
+pub(crate) fn check_scenario(study: &Study, network: &Network) -> anyhow::Result<()> {
+    let ScenarioFiles { scenario: sc, day_path, day_text, .. } = read_scenario(study)?;
+    let load_ids: Vec<u32> = network.load_ids().iter().map(|id| id.0).collect();
+    let design: Vec<f64> = network.loads().map(|(_, s)| s.design_power_kw).collect();
+    let day = crate::control::DayProfile::parse(&day_text, &load_ids, &design, sc.steps_per_hour())
+        .with_context(|| format!("{}", day_path.display()))?;
+    if day.len() != sc.nmpc.steps_per_day {
+        anyhow::bail!(
+            "{}: the day has {} samples of {} s but `nmpc.steps_per_day` = {}",
+            study.scenario_path.display(),
+            day.len(),
+            sc.tau_s,
+            sc.nmpc.steps_per_day
+        );
+    }
+    Ok(())
+}
+
+/// The scenario text with `steps` replaced and `day` made absolute, for a profile with its
+/// own day length (the copy lives in the unit's directory, away from the day file).
+fn scenario_with_steps(
+    text: &str,
+    path: &Path,
+    day_path: &Path,
+    steps: usize,
+) -> anyhow::Result<String> {
+    let mut table: toml::Table =
+        toml::from_str(text).with_context(|| format!("{}", path.display()))?;
+    let day = std::fs::canonicalize(day_path)
+        .with_context(|| format!("{}: cannot resolve", day_path.display()))?;
+    table.insert("day".into(), toml::Value::String(day.display().to_string()));
+    table.insert("steps".into(), toml::Value::Integer(i64::try_from(steps)?));
+    Ok(toml::to_string(&table)?)
+}
+
+/// Stage 4: the control day: the study's control cases (for AROMA: NMPC with PI-GRU30, NMPC
+/// with GRU54, ... and the rule-based policy) on the plant, with the first seed's models of
+/// the grid.
+pub(crate) fn stage_control(
+    run: &mut Run,
+    study: &Study,
+    inputs: &Inputs,
+    grid: &[GridResult],
+    docs: &Path,
+) -> anyhow::Result<Vec<ControlRun>> {
+    let ScenarioFiles { text: scenario_text, scenario: sc, day_path, day_text } =
+        read_scenario(study)?;
+    let steps = study.profile.control_steps;
+    let mut runs = Vec::new();
+    for case in &study.control {
+        let unit_dir = match &case.model {
+            Some(name) => match study.entry(name).and_then(|m| first_seed(grid, m)) {
+                Some(u) => Some(u.unit.dir.clone()),
+                None => continue,
+            },
+            None => None,
+        };
+        let mut key = study.profile.key();
+        // "control/4": the model is named by its grid unit's directory name (stage, seed and
+        // the unit's own key), not its absolute path, so a moved results directory keeps its
+        // control days. The key holds inputs, not code: bump the version when a change of the
+        // NMPC or of the plant changes the day's results.
+        key.str("control/4")
+            .str(&study.network_text)
+            .str(&scenario_text)
+            .str(&day_text)
+            .str(&case.label);
+        if let Some(dir) = &unit_dir {
+            key.str(&dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default());
+        }
+        if let Some(n) = steps {
+            key.str(&format!("steps {n}"));
+        }
+        let stage = format!("control-{}", case.model.as_deref().unwrap_or("rule"));
+        let controller = if case.model.is_some() {
+            crate::control::ControllerKind::Nmpc
+        } else {
+            crate::control::ControllerKind::Rule
+        };
+        let unit = run.unit(&stage, key.finish(), |dir| {
+            let scenario = match steps {
+                Some(n) => {
+                    let text =
+                        scenario_with_steps(&scenario_text, &study.scenario_path, &day_path, n)?;
+                    let path = dir.join("scenario.toml");
+                    write_atomic(&path, text.as_bytes())?;
+                    path
+                }
+                None => study.scenario_path.clone(),
+            };
+            crate::control::control_day(
+                &study.network_path,
+                &scenario,
+                controller,
+                unit_dir.as_deref(),
+                dir,
+            )
+        })?;
+        let summary = control_summary_from_json(&unit.summary.to_string())
+            .with_context(|| unit.dir.join("summary.json").display().to_string())?;
+        runs.push(ControlRun {
+            label: case.label.clone(),
+            model: case.model.clone(),
+            summary,
+            dir: unit.dir,
+        });
+    }
+    control_figures(&runs, &inputs.network, &sc, docs)?;
+    Ok(runs)
+}
+
+/// Columns of a trajectory CSV by name, against the hour of the day.
+fn trajectory_columns(path: &Path, names: &[&str], tau_s: f64) -> anyhow::Result<Vec<Series>> {
+    let cols = csv_columns(&read_text(path)?, names).with_context(|| shown(path))?;
+    Ok(cols
+        .into_iter()
+        .zip(names)
+        .map(|(col, name)| Series {
+            name: name.to_string(),
+            points: col.into_iter().map(|(k, v)| (k as f64 * tau_s / 3600.0, v)).collect(),
+            bound: false,
+        })
+        .collect())
+}
+
+fn control_figures(
+    runs: &[ControlRun],
+    net: &Network,
+    sc: &Scenario,
+    docs: &Path,
+) -> anyhow::Result<()> {
+    let steps = runs.iter().map(|r| r.summary.steps).max().unwrap_or(0);
+    let hour = |k: usize| k as f64 * sc.tau_s / 3600.0;
+    let bound = |v: &dyn Fn(usize) -> f64| -> Vec<(f64, f64)> {
+        (0..=steps).map(|k| (hour(k), v(k))).collect()
+    };
+    let nm = &sc.nmpc;
+    let mut t0s = Vec::new();
+    for r in runs {
+        let mut col = trajectory_columns(&r.dir.join("trajectory.csv"), &["T0s"], sc.tau_s)?;
+        t0s.push(Series { name: r.label.clone(), ..col.remove(0) });
+    }
+    t0s.push(Series {
+        name: format!("bounds {} / {} °C", nm.t0s_min_c, nm.t0s_max_c),
+        points: bound(&|_| nm.t0s_min_c),
+        bound: true,
+    });
+    t0s.push(Series { name: String::new(), points: bound(&|_| nm.t0s_max_c), bound: true });
+    let mut panels = vec![Panel {
+        title: "station supply temperature T0s over the control day".into(),
+        x_label: "hour of the day".into(),
+        y_label: "°C".into(),
+        series: t0s,
+    }];
+    if let Some(first) = runs.first() {
+        let names: Vec<String> = net.load_ids().iter().map(|id| format!("Ts_{id}")).collect();
+        let names: Vec<&str> = names.iter().map(String::as_str).collect();
+        let mut series = trajectory_columns(&first.dir.join("trajectory.csv"), &names, sc.tau_s)?;
+        series.push(Series {
+            name: format!("lower bound {} / {} °C", nm.ts_min_night_c, nm.ts_min_day_c),
+            points: bound(&|k| nm.ts_min_at(k)),
+            bound: true,
+        });
+        series.push(Series {
+            name: format!("upper bound {} °C", nm.ts_max_c),
+            points: bound(&|_| nm.ts_max_c),
+            bound: true,
+        });
+        panels.push(Panel {
+            title: format!("load supply temperatures Ts_i, {}", first.label),
+            x_label: "hour of the day".into(),
+            y_label: "°C".into(),
+            series,
+        });
+    }
+    let svg = timeseries_svg(&panels)?;
+    write_atomic(&docs.join("figures").join("control_day.svg"), svg.as_bytes())
+}
+
+/// The paper's C_p / t_avg / P_loss of one controller, in brackets after its label.
+fn paper_bracket(p: &PaperControl) -> Option<String> {
+    if let Some(cost) = p.cost_eur {
+        let solve = p.mean_solve_s.map_or("–".to_string(), |t| format!("{t:.0} s"));
+        let loss = p.loss_kw.map_or("–".to_string(), |l| format!("{l:.1} kW"));
+        return Some(format!(" [{cost:.1} € / {solve} / {loss}]"));
+    }
+    p.iteration_s.map(|t| format!(" [intractable: about {t:.0} s per iteration]"))
+}
+
+/// Section 4 of `results.md`.
+pub(crate) fn control_section(s: &mut String, study: &Study, runs: &[ControlRun]) {
+    if runs.is_empty() {
+        return;
+    }
+    let has_paper = study.paper.is_some();
+    let _ = writeln!(s, "## 4. The control day\n");
+    match read_scenario(study) {
+        Ok(ScenarioFiles { scenario: sc, day_path, .. }) => {
+            let steps = runs.iter().map(|r| r.summary.steps).max().unwrap_or(0);
+            let _ = writeln!(
+                s,
+                "{} steps of {} s on the `dhs-sim` plant (`{}`, the day `{}`), after {} steps of \
+                 rule-based operation; NMPC with N = {}, N_b = {}, {} observer, {} demand \
+                 forecast, models of the grid's first seed. Metrics are computed on the \
+                 plant.{}\n",
+                steps,
+                sc.tau_s,
+                shown(&study.scenario_path),
+                shown(&day_path),
+                sc.prerun.steps,
+                sc.nmpc.horizon_steps,
+                sc.nmpc.block_steps,
+                match sc.observer.kind {
+                    crate::control::ObserverKind::OpenLoop => "open-loop",
+                    crate::control::ObserverKind::Ekf => "EKF",
+                },
+                match sc.forecast.kind {
+                    crate::control::ForecastKind::Perfect => "perfect",
+                    crate::control::ForecastKind::Multiplicative => "multiplicative-error",
+                },
+                if has_paper {
+                    " The paper's numbers in brackets (Table 6) come from its own plant and day, \
+                     so compare orderings and relative savings, not euros."
+                } else {
+                    ""
+                }
+            );
+        }
+        Err(e) => {
+            let _ = writeln!(s, "(scenario unreadable: {e})\n");
+        }
+    }
+    let _ = writeln!(
+        s,
+        "| controller | C_p [€] | t_avg [s] | max solve [s] | P_loss [kW] | ground loss [kW] | stored heat change [MWh] | C_p corrected for storage [€] | violation [K·h] | max T_s shortfall [K] |\n|---|---|---|---|---|---|---|---|---|---|"
+    );
+    for r in runs {
+        let m = &r.summary;
+        let paper = study.paper_control(r.model.as_deref()).and_then(paper_bracket);
+        let _ = writeln!(
+            s,
+            "| {}{} | {:.2} | {:.3} | {:.3} | {:.1} | {:.1} | {:+.3} | {:.2} | {:.3} | {:.2} |",
+            r.label,
+            paper.unwrap_or_default(),
+            m.cost_eur,
+            m.mean_solve_s,
+            m.max_solve_s,
+            m.mean_loss_kw,
+            m.mean_ground_loss_kw,
+            m.stored_heat_change_mwh,
+            m.cost_corrected_eur,
+            m.violation_kh,
+            m.max_ts_shortfall_k,
+        );
+    }
+    if let Some(rule) = runs.iter().find(|r| r.model.is_none()) {
+        savings(s, study, runs, rule);
+    }
+    saving_sources(s, runs);
+    let shortfalls: Vec<String> = runs
+        .iter()
+        .filter(|r| r.model.is_some())
+        .map(|r| {
+            let k = r.summary.max_ts_shortfall_k;
+            format!(
+                "{} {k:.2} K ({})",
+                r.label,
+                if k <= TS_SHORTFALL_TOLERANCE_K { "within" } else { "beyond" }
+            )
+        })
+        .collect();
+    if !shortfalls.is_empty() {
+        let _ = writeln!(
+            s,
+            "Largest load supply temperature below its bound on the plant: {}. The NMPC's \
+             bounds on T_s are soft and enforced on the model's prediction, so a model error \
+             shows up as a small shortfall on the plant (the next table gives each model's \
+             error along the day); the tolerance is {TS_SHORTFALL_TOLERANCE_K} K.\n",
+            shortfalls.join("; "),
+        );
+    }
+    prediction_table(s, runs);
+    let _ = writeln!(s, "![control day](figures/control_day.svg)\n");
+}
+
+/// Each NMPC's cost against the rule-based policy, with the paper's savings and the
+/// perfect-model reference where the study gives them.
+fn savings(s: &mut String, study: &Study, runs: &[ControlRun], rule: &ControlRun) {
+    let base = rule.summary.cost_eur;
+    let base_c = rule.summary.cost_corrected_eur;
+    let reference = study.perfect_model_saving_pct;
+    let lines: Vec<String> = runs
+        .iter()
+        .filter(|r| r.model.is_some())
+        .map(|r| {
+            let (c, cc) = (r.summary.cost_eur, r.summary.cost_corrected_eur);
+            format!(
+                "{}: {:+.2} % ({:+.2} % after correcting for the heat drawn from storage{})",
+                r.label,
+                100.0 * (c / base - 1.0),
+                100.0 * (cc / base_c - 1.0),
+                reference.map_or(String::new(), |p| format!(
+                    ", {:.0} % of the perfect-model reference's {p} % on this day",
+                    100.0 * (1.0 - cc / base_c) / (-p / 100.0)
+                ))
+            )
+        })
+        .collect();
+    if lines.is_empty() {
+        return;
+    }
+    let paper_rule = study.paper_control(None).and_then(|p| p.cost_eur);
+    let paper_savings: Vec<String> = runs
+        .iter()
+        .filter(|r| r.model.is_some())
+        .filter_map(|r| {
+            let cost = study.paper_control(r.model.as_deref())?.cost_eur?;
+            Some(format!("{:+.1} % for {}", 100.0 * (cost / paper_rule? - 1.0), r.label))
+        })
+        .collect();
+    let paper = if paper_savings.is_empty() {
+        String::new()
+    } else {
+        format!(
+            " The paper reports {} on its plant (Table 6); part of such a saving is heat drawn \
+             from the network's storage by the end of the day, which the corrected column \
+             removes.",
+            paper_savings.join(" and ")
+        )
+    };
+    let reference_note = if reference.is_some() {
+        " The perfect-model reference optimised hourly values of T0s offline with an \
+         energy-neutral end; the NMPC re-plans at every 5-minute sample and applies its first \
+         value, so T0s can move 12 times an hour and a corrected saving above 100 % of the \
+         reference is possible (we have not rerun the reference at that resolution)."
+    } else {
+        ""
+    };
+    let _ = writeln!(
+        s,
+        "\nCost against the rule-based policy: {}.{paper}{reference_note}\n",
+        lines.join("; ")
+    );
+}
+
+/// Where each NMPC's cost differs from the rule-based policy's, by the parts of
+/// `summary.json` `cost_split_eur` (plant energy balance; `control::metrics` doc).
+fn saving_sources(s: &mut String, runs: &[ControlRun]) {
+    let Some(rule) = runs.iter().find(|r| r.model.is_none()) else { return };
+    let mut lines = Vec::new();
+    for r in runs.iter().filter(|r| r.model.is_some()) {
+        let (a, b) = (&r.summary.cost_split_eur, &rule.summary.cost_split_eur);
+        let (g, t, n, del) = (
+            a.ground_loss - b.ground_loss,
+            a.storage_timing - b.storage_timing,
+            a.storage_net - b.storage_net,
+            a.delivered - b.delivered,
+        );
+        let dg_kw = r.summary.mean_ground_loss_kw - rule.summary.mean_ground_loss_kw;
+        lines.push(format!(
+            "{}: {:+.2} € total = ground losses {g:+.2} € ({dg_kw:+.1} kW on average) + timing of \
+             the stored heat {t:+.2} € + net heat drawn from storage {n:+.2} € + delivered heat \
+             {del:+.2} €",
+            r.label,
+            g + t + n + del
+        ));
+    }
+    if !lines.is_empty() {
+        let _ = writeln!(
+            s,
+            "Where the difference of cost against the rule-based policy comes from, by the \
+             plant's energy balance P0 = delivered + ground loss + change of stored heat, each \
+             valued at the price of its sample (`cost_split_eur` in `summary.json`; timing = \
+             heat stored while cheap and drawn while expensive, relative to the day's mean \
+             price): {}.\n",
+            lines.join("; ")
+        );
+    }
+}
+
+/// The models' prediction error along the applied trajectory (`summary.json` `prediction`).
+fn prediction_table(s: &mut String, runs: &[ControlRun]) {
+    let rows: Vec<(&ControlRun, &Prediction)> =
+        runs.iter().filter_map(|r| Some((r, r.summary.prediction.as_ref()?))).collect();
+    let Some((_, first)) = rows.first() else { return };
+    let steps: Vec<String> = first.horizon_steps.iter().map(usize::to_string).collect();
+    let _ = writeln!(
+        s,
+        "Prediction error of each NMPC's model along the day it controlled: from every sample \
+         the model runs from the state estimate the NMPC got, with the inputs actually applied \
+         and the true demands, and its outputs after j steps are compared with the plant's \
+         (all loads pooled; bias = model − plant, so a positive T_s bias means the model \
+         expects warmer supply than the plant delivers and its NMPC under-heats).\n"
+    );
+    let steps = steps.join(" / ");
+    let _ = writeln!(
+        s,
+        "| model | T_s RMS [K] after {steps} steps | T_s bias [K] after {steps} steps | T0r RMS over the horizon [K] |\n|---|---|---|---|"
+    );
+    let cells = |v: &[Option<f64>], sign: bool| -> String {
+        v.iter()
+            .map(|x| match x {
+                Some(x) if sign => format!("{x:+.2}"),
+                Some(x) => format!("{x:.2}"),
+                None => "–".into(),
+            })
+            .collect::<Vec<_>>()
+            .join(" / ")
+    };
+    for (r, p) in rows {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} |",
+            r.label,
+            cells(&p.ts_rms_k, false),
+            cells(&p.ts_bias_k, true),
+            p.t0r_rms_horizon_k.map_or("–".to_string(), |x| format!("{x:.2}"))
+        );
+    }
+    let _ = writeln!(s);
+}
+
+/// Largest shortfall of a load supply temperature below its lower bound on the plant that the
+/// control day accepts ("no plant violation of the 70/65 °C supply bounds beyond a documented
+/// tolerance"), K.
+const TS_SHORTFALL_TOLERANCE_K: f64 = 0.5;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A control summary with every field the report reads; `prediction` may be `null`.
+    const SUMMARY: &str = r#"{"cost_eur": 800.5, "mean_solve_s": 0.1, "max_solve_s": 0.3,
+        "mean_loss_kw": 20.0, "mean_ground_loss_kw": 18.0, "stored_heat_change_mwh": -0.2,
+        "cost_corrected_eur": 805.0, "violation_kh": 0.0, "max_ts_shortfall_k": 0.1,
+        "cost_split_eur": {"delivered": 700.0, "ground_loss": 90.0, "storage_timing": 5.0,
+                           "storage_net": 5.5},
+        "prediction": null, "steps": 8, "sqp_iterations": 0, "wall_s": 1.0, "extra": 1}"#;
+
+    #[test]
+    fn the_control_summary_parses_and_a_missing_field_is_an_error() {
+        let s = control_summary_from_json(SUMMARY).unwrap();
+        assert_eq!((s.cost_eur, s.steps, s.prediction), (800.5, 8, None));
+        for field in ["cost_corrected_eur", "prediction", "storage_net"] {
+            let text: String = SUMMARY
+                .lines()
+                .map(|l| if l.contains(field) { l.replace(field, "renamed") } else { l.into() })
+                .collect::<Vec<_>>()
+                .join("\n");
+            let err = format!("{:#}", control_summary_from_json(&text).unwrap_err());
+            assert!(err.contains(&format!("missing field `{field}`")), "{err}");
+        }
+    }
+}
