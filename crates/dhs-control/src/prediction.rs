@@ -163,7 +163,9 @@ pub struct PredictionSummary {
     /// Mean signed error of T0r.
     pub t0r_bias_k: Vec<Option<f64>>,
     /// RMS error of the supply temperatures over the whole horizon.
+    #[serde(deserialize_with = "crate::summary::present_or_null")]
     pub ts_rms_horizon_k: Option<f64>,
     /// RMS error of T0r over the whole horizon.
+    #[serde(deserialize_with = "crate::summary::present_or_null")]
     pub t0r_rms_horizon_k: Option<f64>,
 }

@@ -92,7 +92,9 @@ pub struct DaySummary {
     pub qp_mean_soft_rows: f64,
     /// Skipped EKF measurement updates.
     pub ekf_skipped_updates: usize,
-    /// The model's prediction error along the applied trajectory (`null` for the rule).
+    /// The model's prediction error along the applied trajectory (`null` for the rule; the
+    /// key must be present).
+    #[serde(deserialize_with = "present_or_null")]
     pub prediction: Option<PredictionSummary>,
     /// Samples of the test day.
     pub steps: usize,
@@ -106,6 +108,15 @@ pub struct DaySummary {
     pub observer: String,
     /// `perfect` or `multiplicative(σ)`.
     pub forecast: String,
+}
+
+/// An optional value whose key must be present: `null` is `None`, a missing key an error.
+pub(crate) fn present_or_null<'de, D, T>(d: D) -> Result<Option<T>, D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: Deserialize<'de>,
+{
+    Option::<T>::deserialize(d)
 }
 
 impl DaySummary {

@@ -388,8 +388,15 @@ fn rule_day_on_a_tiny_network_closes_the_energy_balance() {
     }
     assert_eq!(json["statuses"]["rule"], 48);
     assert_eq!(json["prediction"], serde_json::Value::Null);
-    let back: DaySummary = serde_json::from_value(json).expect("reads back");
+    let back: DaySummary = serde_json::from_value(json.clone()).expect("reads back");
     assert_eq!(back, summary);
+    // A missing key is an error, also for the optional prediction (null is not missing).
+    for key in ["cost_corrected_eur", "prediction", "cost_split_eur"] {
+        let mut j = json.clone();
+        j.as_object_mut().expect("an object").remove(key);
+        let e = serde_json::from_value::<DaySummary>(j).expect_err("missing key").to_string();
+        assert!(e.contains(&format!("missing field `{key}`")), "{e}");
+    }
 }
 
 /// A seeded, untrained 4-state GRU for the tiny network, as model-directory bytes.

@@ -9,7 +9,9 @@ mod tests;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
-use dhs_control::{ControlModel, DayProfile, DaySummary, Policy, Scenario, run_day, trajectory_csv};
+use dhs_control::{
+    ControlModel, DayProfile, DaySummary, Policy, Scenario, run_day, trajectory_csv,
+};
 use dhs_graph::Network;
 
 use crate::fsutil::{read_text, write_atomic};
@@ -73,8 +75,8 @@ pub(crate) struct ScenarioFiles {
 /// name the file and the field or row.
 pub(crate) fn read_scenario(path: &Path, network: &Network) -> anyhow::Result<ScenarioFiles> {
     let text = read_text(path)?;
-    let scenario = Scenario::from_toml_str(&text)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let scenario =
+        Scenario::from_toml_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     let day_path = path.parent().unwrap_or(Path::new(".")).join(&scenario.day);
     let day_text = read_text(&day_path).context("scenario field `day`")?;
     let load_ids: Vec<u32> = network.load_ids().iter().map(|id| id.0).collect();
@@ -95,8 +97,15 @@ pub(crate) fn read_scenario(path: &Path, network: &Network) -> anyhow::Result<Sc
 }
 
 pub(crate) fn run(args: ControlArgs) -> anyhow::Result<()> {
-    control_day(&args.network, &args.scenario, args.controller, args.model.as_deref(), None, &args.out)
-        .map(|_| ())
+    control_day(
+        &args.network,
+        &args.scenario,
+        args.controller,
+        args.model.as_deref(),
+        None,
+        &args.out,
+    )
+    .map(|_| ())
 }
 
 /// One closed-loop day: reads the network, scenario and model, runs the day (with
@@ -141,7 +150,7 @@ pub(crate) fn control_day(
     .with_context(|| format!("{}", scenario_path.display()))?;
     bar.finish_and_clear();
     let [sc_text, day_text] = &files.texts;
-    let hash = crate::hash::content_hash_hex(&[sc_text.as_bytes(), day_text.as_bytes()]);
+    let hash = crate::hash::hash_hex(&[sc_text.as_bytes(), day_text.as_bytes()]);
     let summary = DaySummary::new(&run, sc, policy, &hash);
     let text = serde_json::to_string_pretty(&summary)? + "\n";
     write_atomic(&out.join("trajectory.csv"), trajectory_csv(&network, &run, sc.tau_s).as_bytes())?;

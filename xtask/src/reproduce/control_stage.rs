@@ -2,90 +2,28 @@
 //! Table 6): the study's control cases on the plant with the first seed's models of the grid,
 //! their figure and their section of `results.md`.
 //!
-//! Each case runs `cargo xtask control`'s day ([`crate::control::control_day`]) as a unit of
-//! the artefact store; its `summary.json` is read into a [`ControlSummary`] by
-//! [`control_summary_from_json`] alone.
+//! Each case is a unit of the artefact store that runs `cargo xtask control`'s day
+//! ([`crate::control::control_day`], over `dhs_control::run_day`) with the profile's number of
+//! samples; its `summary.json` is the library's typed [`ControlSummary`].
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use dhs_graph::Network;
-use serde::{Deserialize, Deserializer};
 
 use super::grid::{GridResult, first_seed};
 use super::stages::csv_columns;
 use super::study::{self, PaperControl, Study};
 use super::{Inputs, Run, shown};
-use crate::control::Scenario;
+use crate::control::ScenarioFiles;
 use crate::figures::{Panel, Series, timeseries_svg};
 use crate::fsutil::{read_text, write_atomic};
+use dhs_control::Scenario;
 
-/// What the report reads of a control day's `summary.json` (written by `cargo xtask
-/// control`). Every field must be present; the file holds more.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-pub(crate) struct ControlSummary {
-    /// Production cost C_p over the day, €.
-    pub(crate) cost_eur: f64,
-    /// Mean and largest controller time per step, s.
-    pub(crate) mean_solve_s: f64,
-    pub(crate) max_solve_s: f64,
-    /// Mean heat loss (production minus demand), kW.
-    pub(crate) mean_loss_kw: f64,
-    /// Mean loss to the ground, kW.
-    pub(crate) mean_ground_loss_kw: f64,
-    /// Change of the heat stored in the network over the day, MWh.
-    pub(crate) stored_heat_change_mwh: f64,
-    /// C_p corrected for the heat drawn from storage, €.
-    pub(crate) cost_corrected_eur: f64,
-    /// Bound violations, K·h.
-    pub(crate) violation_kh: f64,
-    /// Largest shortfall of a load supply temperature below its bound, K.
-    pub(crate) max_ts_shortfall_k: f64,
-    /// C_p split by the plant's energy balance, €.
-    pub(crate) cost_split_eur: CostSplit,
-    /// The model's prediction error along the day (`null` for the rule-based policy).
-    #[serde(deserialize_with = "present_or_null")]
-    pub(crate) prediction: Option<Prediction>,
-    /// Closed-loop samples.
-    pub(crate) steps: usize,
-    /// SQP iterations over the day.
-    pub(crate) sqp_iterations: usize,
-    /// Wall time of the day including the pre-run, s.
-    pub(crate) wall_s: f64,
-}
-
-/// The parts of C_p (`summary.json` `cost_split_eur`), €.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-pub(crate) struct CostSplit {
-    pub(crate) delivered: f64,
-    pub(crate) ground_loss: f64,
-    pub(crate) storage_timing: f64,
-    pub(crate) storage_net: f64,
-}
-
-/// Prediction error of the NMPC's model (`summary.json` `prediction`); `null` entries are
-/// steps without a sample.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-pub(crate) struct Prediction {
-    pub(crate) horizon_steps: Vec<usize>,
-    pub(crate) ts_rms_k: Vec<Option<f64>>,
-    pub(crate) ts_bias_k: Vec<Option<f64>>,
-    #[serde(deserialize_with = "present_or_null")]
-    pub(crate) t0r_rms_horizon_k: Option<f64>,
-}
-
-/// An optional value whose field must be present (`null` is `None`, a missing field an error).
-fn present_or_null<'de, D: Deserializer<'de>, T: Deserialize<'de>>(
-    d: D,
-) -> Result<Option<T>, D::Error> {
-    Option::<T>::deserialize(d)
-}
-
-/// The one place that reads a control day's `summary.json` text.
-pub(crate) fn control_summary_from_json(text: &str) -> anyhow::Result<ControlSummary> {
-    serde_json::from_str(text).context("control day summary.json")
-}
+/// A control day's `summary.json`: the typed summary of the `dhs-control` library (every key
+/// must be present; `prediction` may be `null`), read by the store like every unit summary.
+pub(crate) type ControlSummary = dhs_control::DaySummary;
 
 /// One controller of the control day and its summary.
 pub(crate) struct ControlRun {
@@ -97,23 +35,11 @@ pub(crate) struct ControlRun {
     pub(crate) dir: PathBuf,
 }
 
-/// The study's scenario as read from disk.
-pub(crate) struct ScenarioFiles {
-    pub(crate) text: String,
-    pub(crate) scenario: Scenario,
-    pub(crate) day_path: PathBuf,
-    pub(crate) day_text: String,
-}
-
-/// The study's scenario: its text, parsed form, day file path and day text.
-pub(crate) fn read_scenario(study: &Study) -> anyhow::Result<ScenarioFiles> {
-    let text = read_text(&study.scenario_path)?;
-    let scenario = Scenario::parse(&study.scenario_path, &text)?;
-    let day_path = study::normalise(
-        &study.scenario_path.parent().unwrap_or(Path::new(".")).join(&scenario.day),
-    );
-    let day_text = read_text(&day_path).context("scenario field `day`")?;
-    Ok(ScenarioFiles { text, scenario, day_path, day_text })
+/// The study's scenario and its day, read and checked against the network.
+pub(crate) fn read_scenario(study: &Study, network: &Network) -> anyhow::Result<ScenarioFiles> {
+    let mut files = crate::control::read_scenario(&study.scenario_path, network)?;
+    files.day_path = study::normalise(&files.day_path);
+    Ok(files)
 }
 
 /// Checks the control scenario and its day against the network before any stage runs, so
@@ -121,38 +47,7 @@ pub(crate) fn read_scenario(study: &Study) -> anyhow::Result<ScenarioFiles> {
 /// `cargo xtask control` (fields, one demand column per load, a day of `nmpc.steps_per_day`
 /// samples).
 pub(crate) fn check_scenario(study: &Study, network: &Network) -> anyhow::Result<()> {
-    let ScenarioFiles { scenario: sc, day_path, day_text, .. } = read_scenario(study)?;
-    let load_ids: Vec<u32> = network.load_ids().iter().map(|id| id.0).collect();
-    let design: Vec<f64> = network.loads().map(|(_, s)| s.design_power_kw).collect();
-    let day = crate::control::DayProfile::parse(&day_text, &load_ids, &design, sc.steps_per_hour())
-        .with_context(|| format!("{}", day_path.display()))?;
-    if day.len() != sc.nmpc.steps_per_day {
-        anyhow::bail!(
-            "{}: the day has {} samples of {} s but `nmpc.steps_per_day` = {}",
-            study.scenario_path.display(),
-            day.len(),
-            sc.tau_s,
-            sc.nmpc.steps_per_day
-        );
-    }
-    Ok(())
-}
-
-/// The scenario text with `steps` replaced and `day` made absolute, for a profile with its
-/// own day length (the copy lives in the unit's directory, away from the day file).
-fn scenario_with_steps(
-    text: &str,
-    path: &Path,
-    day_path: &Path,
-    steps: usize,
-) -> anyhow::Result<String> {
-    let mut table: toml::Table =
-        toml::from_str(text).with_context(|| format!("{}", path.display()))?;
-    let day = std::fs::canonicalize(day_path)
-        .with_context(|| format!("{}: cannot resolve", day_path.display()))?;
-    table.insert("day".into(), toml::Value::String(day.display().to_string()));
-    table.insert("steps".into(), toml::Value::Integer(i64::try_from(steps)?));
-    Ok(toml::to_string(&table)?)
+    read_scenario(study, network).map(|_| ())
 }
 
 /// Stage 4: the control day: the study's control cases (for AROMA: NMPC with PI-GRU30, NMPC
@@ -165,8 +60,8 @@ pub(crate) fn stage_control(
     grid: &[GridResult],
     docs: &Path,
 ) -> anyhow::Result<Vec<ControlRun>> {
-    let ScenarioFiles { text: scenario_text, scenario: sc, day_path, day_text } =
-        read_scenario(study)?;
+    let ScenarioFiles { scenario: sc, texts: [scenario_text, day_text], .. } =
+        read_scenario(study, &inputs.network)?;
     let steps = study.profile.control_steps;
     let mut runs = Vec::new();
     for case in &study.control {
@@ -200,30 +95,19 @@ pub(crate) fn stage_control(
             crate::control::ControllerKind::Rule
         };
         let unit = run.unit(&stage, key.finish(), |dir| {
-            let scenario = match steps {
-                Some(n) => {
-                    let text =
-                        scenario_with_steps(&scenario_text, &study.scenario_path, &day_path, n)?;
-                    let path = dir.join("scenario.toml");
-                    write_atomic(&path, text.as_bytes())?;
-                    path
-                }
-                None => study.scenario_path.clone(),
-            };
             crate::control::control_day(
                 &study.network_path,
-                &scenario,
+                &study.scenario_path,
                 controller,
                 unit_dir.as_deref(),
+                steps,
                 dir,
             )
         })?;
-        let summary = control_summary_from_json(&unit.summary.to_string())
-            .with_context(|| unit.dir.join("summary.json").display().to_string())?;
         runs.push(ControlRun {
             label: case.label.clone(),
             model: case.model.clone(),
-            summary,
+            summary: unit.summary,
             dir: unit.dir,
         });
     }
@@ -257,6 +141,7 @@ fn control_figures(
         (0..=steps).map(|k| (hour(k), v(k))).collect()
     };
     let nm = &sc.nmpc;
+    let bound_rule = &sc.ts_min;
     let mut t0s = Vec::new();
     for r in runs {
         let mut col = trajectory_columns(&r.dir.join("trajectory.csv"), &["T0s"], sc.tau_s)?;
@@ -279,8 +164,11 @@ fn control_figures(
         let names: Vec<&str> = names.iter().map(String::as_str).collect();
         let mut series = trajectory_columns(&first.dir.join("trajectory.csv"), &names, sc.tau_s)?;
         series.push(Series {
-            name: format!("lower bound {} / {} °C", nm.ts_min_night_c, nm.ts_min_day_c),
-            points: bound(&|k| nm.ts_min_at(k)),
+            name: format!(
+                "lower bound {} / {} °C",
+                bound_rule.ts_min_night_c, bound_rule.ts_min_day_c
+            ),
+            points: bound(&|k| bound_rule.at(k)),
             bound: true,
         });
         series.push(Series {
@@ -316,7 +204,14 @@ pub(crate) fn control_section(s: &mut String, study: &Study, runs: &[ControlRun]
     }
     let has_paper = study.paper.is_some();
     let _ = writeln!(s, "## 4. The control day\n");
-    match read_scenario(study) {
+    let network = match crate::csvio::read_network(&study.network_path) {
+        Ok(n) => n,
+        Err(e) => {
+            let _ = writeln!(s, "(network unreadable: {e})\n");
+            return;
+        }
+    };
+    match read_scenario(study, &network) {
         Ok(ScenarioFiles { scenario: sc, day_path, .. }) => {
             let steps = runs.iter().map(|r| r.summary.steps).max().unwrap_or(0);
             let _ = writeln!(
@@ -333,12 +228,12 @@ pub(crate) fn control_section(s: &mut String, study: &Study, runs: &[ControlRun]
                 sc.nmpc.horizon_steps,
                 sc.nmpc.block_steps,
                 match sc.observer.kind {
-                    crate::control::ObserverKind::OpenLoop => "open-loop",
-                    crate::control::ObserverKind::Ekf => "EKF",
+                    dhs_control::ObserverKind::OpenLoop => "open-loop",
+                    dhs_control::ObserverKind::Ekf => "EKF",
                 },
                 match sc.forecast.kind {
-                    crate::control::ForecastKind::Perfect => "perfect",
-                    crate::control::ForecastKind::Multiplicative => "multiplicative-error",
+                    dhs_control::ForecastKind::Perfect => "perfect",
+                    dhs_control::ForecastKind::Multiplicative => "multiplicative-error",
                 },
                 if has_paper {
                     " The paper's numbers in brackets (Table 6) come from its own plant and day, \
@@ -502,7 +397,7 @@ fn saving_sources(s: &mut String, runs: &[ControlRun]) {
 
 /// The models' prediction error along the applied trajectory (`summary.json` `prediction`).
 fn prediction_table(s: &mut String, runs: &[ControlRun]) {
-    let rows: Vec<(&ControlRun, &Prediction)> =
+    let rows: Vec<(&ControlRun, &dhs_control::PredictionSummary)> =
         runs.iter().filter_map(|r| Some((r, r.summary.prediction.as_ref()?))).collect();
     let Some((_, first)) = rows.first() else { return };
     let steps: Vec<String> = first.horizon_steps.iter().map(usize::to_string).collect();
@@ -546,31 +441,3 @@ fn prediction_table(s: &mut String, runs: &[ControlRun]) {
 /// control day accepts ("no plant violation of the 70/65 °C supply bounds beyond a documented
 /// tolerance"), K.
 const TS_SHORTFALL_TOLERANCE_K: f64 = 0.5;
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// A control summary with every field the report reads; `prediction` may be `null`.
-    const SUMMARY: &str = r#"{"cost_eur": 800.5, "mean_solve_s": 0.1, "max_solve_s": 0.3,
-        "mean_loss_kw": 20.0, "mean_ground_loss_kw": 18.0, "stored_heat_change_mwh": -0.2,
-        "cost_corrected_eur": 805.0, "violation_kh": 0.0, "max_ts_shortfall_k": 0.1,
-        "cost_split_eur": {"delivered": 700.0, "ground_loss": 90.0, "storage_timing": 5.0,
-                           "storage_net": 5.5},
-        "prediction": null, "steps": 8, "sqp_iterations": 0, "wall_s": 1.0, "extra": 1}"#;
-
-    #[test]
-    fn the_control_summary_parses_and_a_missing_field_is_an_error() {
-        let s = control_summary_from_json(SUMMARY).unwrap();
-        assert_eq!((s.cost_eur, s.steps, s.prediction), (800.5, 8, None));
-        for field in ["cost_corrected_eur", "prediction", "storage_net"] {
-            let text: String = SUMMARY
-                .lines()
-                .map(|l| if l.contains(field) { l.replace(field, "renamed") } else { l.into() })
-                .collect::<Vec<_>>()
-                .join("\n");
-            let err = format!("{:#}", control_summary_from_json(&text).unwrap_err());
-            assert!(err.contains(&format!("missing field `{field}`")), "{err}");
-        }
-    }
-}

@@ -257,9 +257,9 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
         hash_file(&e.config, &e.config_text);
     }
     if args.shard.is_none() {
-        let sc = control_stage::read_scenario(&study)?;
-        hash_file(&study.scenario_path, &sc.text);
-        hash_file(&sc.day_path, &sc.day_text);
+        let sc = control_stage::read_scenario(&study, &inputs.network)?;
+        hash_file(&study.scenario_path, &sc.texts[0]);
+        hash_file(&sc.day_path, &sc.texts[1]);
     }
     let manifest = Manifest {
         format: "dhs-reproduce/1",

@@ -137,9 +137,11 @@ fn graph_json_lists_delayed_edges_of_a_cycle() {
 #[test]
 fn reproduce_paper_reports_an_unknown_study_field() {
     let study = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/tiny/study.toml");
-    let text = std::fs::read_to_string(&study)
-        .expect("tiny study")
-        .replace("compare = [", "epochz = 3\ncompare = [");
+    let original = std::fs::read_to_string(&study).expect("tiny study");
+    // The inserted field takes the line of `compare = [`.
+    let at = original.find("compare = [").expect("a compare list");
+    let line = format!("line {}", original[..at].matches('\n').count() + 1);
+    let text = original.replace("compare = [", "epochz = 3\ncompare = [");
     let tmp = tempfile::tempdir().expect("temp dir");
     let dir = tmp.path();
     let file = dir.join("study.toml");
@@ -152,7 +154,7 @@ fn reproduce_paper_reports_an_unknown_study_field() {
         "--out",
         out_dir.to_str().expect("utf-8 path"),
     ]);
-    check_error(&out, &["study.toml", "line 8", "unknown field `epochz`"]);
+    check_error(&out, &["study.toml", &line, "unknown field `epochz`"]);
     assert!(!out_dir.exists(), "no stage ran");
 }
 
