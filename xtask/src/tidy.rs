@@ -10,7 +10,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-const INTERNAL: [&str; 5] = ["dhs-graph", "dhs-sim", "rnn-core", "pi-rnn", "nmpc"];
+const INTERNAL: [&str; 6] = ["dhs-graph", "dhs-sim", "rnn-core", "pi-rnn", "nmpc", "dhs-control"];
 
 /// The runner: a library too (for the end-to-end tests of `tests/`), but no library crate
 /// may depend on it, in any kind of dependency: it sits above every layer.
@@ -24,6 +24,7 @@ fn allowed_deps(krate: &str) -> &'static [&'static str] {
         "rnn-core" => &[],
         "pi-rnn" => &["dhs-graph", "rnn-core"],
         "nmpc" => &["rnn-core"],
+        "dhs-control" => &["dhs-graph", "dhs-sim", "rnn-core", "pi-rnn", "nmpc"],
         _ => unreachable!("not a library crate: {krate}"),
     }
 }
@@ -31,11 +32,12 @@ fn allowed_deps(krate: &str) -> &'static [&'static str] {
 /// Internal crates a library crate must never reach, even as a dev-dependency.
 fn forbidden_dev_deps(krate: &str) -> &'static [&'static str] {
     match krate {
-        "dhs-graph" => &["dhs-sim", "rnn-core", "pi-rnn", "nmpc"],
-        "dhs-sim" => &["rnn-core", "pi-rnn", "nmpc"],
-        "rnn-core" => &["dhs-graph", "dhs-sim", "pi-rnn", "nmpc"],
-        "pi-rnn" => &["dhs-sim", "nmpc"],
-        "nmpc" => &["dhs-sim"],
+        "dhs-graph" => &["dhs-sim", "rnn-core", "pi-rnn", "nmpc", "dhs-control"],
+        "dhs-sim" => &["rnn-core", "pi-rnn", "nmpc", "dhs-control"],
+        "rnn-core" => &["dhs-graph", "dhs-sim", "pi-rnn", "nmpc", "dhs-control"],
+        "pi-rnn" => &["dhs-sim", "nmpc", "dhs-control"],
+        "nmpc" => &["dhs-sim", "dhs-control"],
+        "dhs-control" => &[],
         _ => unreachable!("not a library crate: {krate}"),
     }
 }
