@@ -1,10 +1,13 @@
 """The NMPC problem written by `cargo run --release -p nmpc --example same_problem`, solved with
-CasADi + Ipopt on the same model (model.json + model.safetensors, CONTRACT §5) and data.
+CasADi + Ipopt on the same model (model.json + model.safetensors, docs/formats.md §5) and data.
 
-    . ~/anchors-venv/bin/activate      # numpy, casadi, safetensors (see shared/anchors/README.md)
-    python crates/nmpc/examples/same_problem_casadi.py OUT.json [OUT2.json ...]
+Set-up, in a scratch virtual environment (CasADi is not a dependency of the project), and run:
 
-The OCP is ours (crate doc of `nmpc`), written as the anchor `casadi_nmpc.py` writes the paper's:
+    python3 -m venv /tmp/venv && /tmp/venv/bin/pip install numpy casadi safetensors
+    /tmp/venv/bin/python crates/nmpc/examples/same_problem_casadi.py OUT.json [OUT2.json ...]
+
+The OCP is ours (crate doc of `nmpc`), written as `casadi_ipopt_nmpc.py` (next to this file)
+writes the paper's:
 multiple shooting over (X, V, S), input blocking, hard box and rate limits on the blocks (also
 from the last applied input), one slack per signal and step shared by its two bounds with
 penalty w1 s + w2 s^2, economic term sum c_el P0 tau / eta, terminal c_t sum (Ts_i(N-1) - T*)^2.

@@ -1,12 +1,15 @@
-"""PyTorch re-implementation of a PI model from `model.json` + `model.safetensors` (CONTRACT §5).
+"""PyTorch re-implementation of a PI model from `model.json` + `model.safetensors`
+(docs/formats.md §5).
 
-    . ~/anchors-venv/bin/activate
-    python pi_gru_torch.py aroma cyclic     # each DIR holds model.json + model.safetensors
+Set-up, in a scratch virtual environment, and run from this directory:
+
+    python3 -m venv /tmp/venv && /tmp/venv/bin/pip install torch safetensors
+    /tmp/venv/bin/python pi_gru_torch.py aroma cyclic   # each DIR holds model.json + model.safetensors
 
 For each directory it builds one `nn.GRU` (or `nn.LSTM`, one layer) + `nn.Linear` per entry of
 `subnets`, registered under the entry's prefix so that `load_state_dict(strict=True)` checks
 every tensor name and shape of the file, draws seeded physical inputs around the training
-statistics, runs the forward semantics of CONTRACT §5 step by step (normalise, sub-networks in
+statistics, runs the forward semantics of docs/formats.md §5 step by step (normalise, sub-networks in
 the listed order, same-step outputs of earlier sub-networks, previous-step values for
 `delayed_inputs` with zeros before the first step, `Ptot_<id>` = sum of the other `P_*`
 inputs, de-normalise) and writes DIR/io.safetensors with `u` [T, n_u] and `y` [T, n_y], both

@@ -1,6 +1,9 @@
-"""Golden values for rnn-core from torch.nn.GRU / torch.nn.LSTM (run once in a scratch venv).
+"""Golden values for rnn-core from torch.nn.GRU / torch.nn.LSTM.
 
-    python make_golden.py      # writes {gru,lstm}_weights.safetensors and {gru,lstm}_io.safetensors
+Set-up, in a scratch virtual environment, and run from this directory:
+
+    python3 -m venv /tmp/venv && /tmp/venv/bin/pip install torch safetensors
+    /tmp/venv/bin/python make_golden.py   # writes {gru,lstm}_weights.safetensors and {gru,lstm}_io.safetensors
 
 Each model is `rnn = nn.GRU|nn.LSTM(n_u, H, num_layers=2, batch_first=True)` plus
 `head = nn.Linear(H, n_y)`, in float64, with PyTorch's default initialisation under a fixed
