@@ -107,16 +107,16 @@ fn errors_are_one_clear_line() {
     let text = std::fs::read_to_string(&data).unwrap();
     // Drop a column: Ts_3 (an output) is missing.
     let drop = |name: &str, path: &Path| {
-        let mut lines = text.lines();
-        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-        let k: Vec<usize> = (0..header.len()).filter(|&i| !header[i].ends_with(name)).collect();
-        let mut out = String::new();
-        for line in std::iter::once(header.join(",").as_str()).chain(lines) {
-            let f: Vec<&str> = line.split(',').collect();
-            out.push_str(&k.iter().map(|&i| f[i]).collect::<Vec<_>>().join(","));
-            out.push('\n');
+        let mut reader = csv::Reader::from_reader(text.as_bytes());
+        let header = reader.headers().unwrap().clone();
+        let keep: Vec<usize> = (0..header.len()).filter(|&i| !header[i].ends_with(name)).collect();
+        let mut writer = csv::Writer::from_path(path).unwrap();
+        let pick = |r: &csv::StringRecord| keep.iter().map(|&i| r[i].to_string()).collect();
+        writer.write_record::<Vec<String>, _>(pick(&header)).unwrap();
+        for record in reader.records() {
+            writer.write_record::<Vec<String>, _>(pick(&record.unwrap())).unwrap();
         }
-        std::fs::write(path, out).unwrap();
+        writer.flush().unwrap();
     };
     let no_ts3 = dir.join("no_ts3.csv");
     drop("Ts_3", &no_ts3);
