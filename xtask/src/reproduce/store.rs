@@ -112,5 +112,12 @@ mod tests {
         let err = run_unit::<Value>(out, "broken", 1, false, |_| anyhow::bail!("boom"));
         assert!(err.is_err());
         assert!(!out.join(format!("broken-{:016x}", 1)).exists());
+        // A done unit whose summary lacks a field is an error naming the file, not a default.
+        let dir = out.join(format!("stage-{:016x}", 42));
+        let record = r#"{"name": "stage", "key": "x", "seconds": 1.0, "summary": {}}"#;
+        std::fs::write(dir.join("summary.json"), record).unwrap();
+        let err = run_unit::<Value>(out, "stage", 42, false, |_| anyhow::bail!("not run"));
+        let err = format!("{:#}", err.err().expect("a parse error"));
+        assert!(err.contains("summary.json") && err.contains("missing field `value`"), "{err}");
     }
 }
