@@ -46,7 +46,7 @@ fn unit_keys_are_pinned() {
 /// paper's numbers for every grid entry.
 #[test]
 fn the_default_study_is_the_papers_grid() {
-    let old = [
+    let expected = [
         "gru_54",
         "pi_gru_54",
         "gru_90",
@@ -65,7 +65,7 @@ fn the_default_study_is_the_papers_grid() {
         assert_eq!(study.network_path, root().join("configs/aroma.toml"));
         assert_eq!(study.scenario_path, root().join("configs/control/aroma_day.toml"));
         let names: Vec<&str> = study.grid.iter().map(|g| g.name.as_str()).collect();
-        assert_eq!(names, old);
+        assert_eq!(names, expected);
         for e in &study.grid {
             assert_eq!(e.config_text, text(&format!("configs/train/{}.toml", e.name)));
             let half = e.name.ends_with("_half");
@@ -81,7 +81,7 @@ fn the_default_study_is_the_papers_grid() {
             assert!(err.contains(&e.name) && err.contains("split.samples"), "{err}");
         }
         let paper = study.paper.as_ref().expect("the AROMA study has a [paper] section");
-        assert_eq!(paper.grid.len(), old.len());
+        assert_eq!(paper.grid.len(), expected.len());
         assert_eq!(study.paper_model("pi_gru_54").unwrap().sizes_text(), "[6,6,6,8,12,16]");
         assert_eq!(study.paper_control(None).and_then(|p| p.cost_eur), Some(936.8));
         let net = dhs_graph::Network::from_toml_str(&study.network_text).unwrap();
