@@ -44,14 +44,8 @@
 //! Outcomes are [`SolveStatus`]es, never panics or errors; invalid data is an [`NmpcError`].
 //!
 //! Three devices, each switchable in [`SqpSettings`], make it converge in fewer iterations on
-//! models whose economic term is strongly curved. Measured on the AROMA day (288 solves) with
-//! the trained PI-GRU30: 4222 SQP iterations with plain Gauss-Newton (14.7 per solve, 43 % of
-//! the steps shortened by the line search), 2088 iterations and 2265 QPs with all three
-//! (7.3 per solve, 97 % full steps), the day's cost within 0.02 % and less plant violation.
-//! With the trained GRU54, whose Gauss-Newton model was already good (1307 iterations), the
-//! curvature correction costs iterations while it learns (1907 with all three, 1324 without
-//! it; without the second-order correction 3413), so the devices trade a loss on that model
-//! for the gain on the curved one:
+//! models whose economic term is strongly curved (their effect on the AROMA day is measured in
+//! `docs/nmpc.md`):
 //!
 //! - **Curvature correction** (`quasi_newton`). The exact Hessian of Σ w_k c_w q0 (T0s − T0r)
 //!   needs the model's second derivatives and is indefinite, so Gauss-Newton leaves it out; then
@@ -78,10 +72,8 @@
 //!   the corrected step is accepted on the original sufficient-decrease test; otherwise the
 //!   line search backtracks along Δv. [`SolveReport::qp_solves`] counts these QPs.
 //!
-//! The termination test is unchanged (KKT residual, `kkt_tol` relative to max(1, ‖q‖∞)): the
-//! iterations were not spent on a too strict tolerance but on the zig-zag and the rejected
-//! full steps above; a test on the QP's predicted decrease instead would have stopped early
-//! on the poorly modelled steps (objective still falling by up to 0.16 € per solve after it).
+//! The termination test is the KKT residual (`kkt_tol` relative to max(1, ‖q‖∞)), not the
+//! QP's predicted decrease, which stops early on poorly modelled steps.
 //!
 //! # Condensing and the QP
 //!
@@ -97,19 +89,16 @@
 //! one row per soft bound and step (Δv_j enters only the steps k >= j N_b) and the slack signs.
 //! The pattern is fixed per (N, N_b, n).
 //!
-//! **Screening of the soft rows** (`qp_screening`, default on). Of the 1008 soft rows of the
-//! AROMA QP (72 steps × 14) only the few near a bound matter, yet they made clarabel's KKT
-//! system 2.4k × 2.4k and cost 80 % of an SQP iteration. Each QP is therefore solved on a
-//! working set: the soft rows that a step of 1 K in every block could violate
+//! **Screening of the soft rows** (`qp_screening`, default on). Of the soft rows (two per
+//! soft signal and step) only the few near a bound matter, yet all of them enlarge clarabel's
+//! KKT system. Each QP is therefore solved on a working set: the soft rows that a step of 1 K in every block could violate
 //! (`b_r < 1 K · Σ_j |A_rj|`), with the slacks they use; when the solution violates a row left
 //! out, that row (and every row within the same margin of its bound at the solution) joins
 //! the set and the QP is solved again. Leaving rows and their slacks out relaxes the QP, so a
 //! relaxed minimiser that satisfies every left-out row is the full QP's unique minimiser: the
 //! step is the same, and the multipliers are completed so that the full QP's KKT conditions
-//! hold (a unit test checks both against the full QP at clarabel's tight tolerances). On the
-//! AROMA day with the trained PI-GRU30 the working sets hold 59 soft rows on average, 0.6 % of
-//! the QPs need a second round, and a QP costs 0.18 ms instead of 8 ms (criterion,
-//! `sqp_iteration/pigru30/qp`). The clarabel solver is updated in place while the working set
+//! hold (a unit test checks both against the full QP at clarabel's tight tolerances; the
+//! working-set sizes and QP times of the AROMA day are in `docs/nmpc.md`). The clarabel solver is updated in place while the working set
 //! stays the same (presolve off, so that `is_data_update_allowed()` holds) and rebuilt when it
 //! changes; with screening off it is built once and every later QP is an update.
 //! Each solve starts from the previous plan and shooting states shifted by one step. If a solve
