@@ -62,24 +62,17 @@
 //! see the `kernels` module. `tanh` is evaluated as `1 - 2/(e^{2x}+1)` (libm's `tanh` was a
 //! fifth of the epoch in a profile); the golden tests bound its error.
 //!
-//! # Speed (2 shared cores; absolute numbers are noisy, other jobs were compiling)
+//! # Speed
 //!
-//! `cargo bench -p rnn-core --bench main -- epoch` runs exactly the work of one epoch of
-//! `shared/anchors/torch_gru_epoch.py` (6-layer GRU of 54 states, 15690 × 6 → 17 synthetic
-//! samples, 36 windows of 300, washout 36, batch 16, Adam). Measured side by side, load
-//! average 4–8: this crate 0.11 s per epoch (0.11–0.14 s over several runs); PyTorch 2.15
-//! with 1 thread 2.5 s (≈ 22×); with 2 threads, as the anchor is meant to run, 32–54 s,
-//! because on oversubscribed cores its thread pool spins; on the quieter machine at the start
-//! of the session PyTorch with 2 threads took 1.56 s (≈ 14× our time under load).
-//! One step of the 54-state GRU takes ≈ 5.4 µs, with its A, B, C, D ≈ 33 µs
-//! (30 states: 3.9 µs and 18 µs).
+//! `cargo bench -p rnn-core --bench main -- epoch` runs the work of one training epoch of a
+//! 6-layer GRU of 54 states (36 windows of 300, washout 36, batch 16, Adam), the same epoch as
+//! the PyTorch comparison script `crates/rnn-core/examples/pytorch_gru_epoch.py`; the
+//! measurements are in `docs/training.md`.
 //!
 //! Parallelism: the trainer is single-threaded. Splitting a mini-batch of 16 across two
 //! threads would halve the already tiny products (16 × 9 by 9 × 27) and add a gradient
 //! reduction per batch; independent trainings are embarrassingly parallel instead, so the
 //! caller runs seeds in parallel (one [`Trainer`] per thread; bench `epoch_2seeds_2threads`).
-//! Measured: two seeds on two threads 165 ms per epoch pair against 2 × 113 ms sequentially
-//! at load ≈ 4.5 (1.4×), and no gain at load ≈ 7 when no core was free.
 //!
 //! # Example
 //!
