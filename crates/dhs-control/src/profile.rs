@@ -135,6 +135,18 @@ impl DayProfile {
         DayProfile::new(price, demand, n)
     }
 
+    /// [`DayProfile::from_csv_str`] for the loads of `network` (ids and design powers in
+    /// ascending id).
+    pub fn from_csv_for_network(
+        text: &str,
+        network: &dhs_graph::Network,
+        steps_per_hour: usize,
+    ) -> Result<DayProfile, ControlError> {
+        let load_ids: Vec<u32> = network.load_ids().iter().map(|id| id.0).collect();
+        let design: Vec<f64> = network.loads().map(|(_, s)| s.design_power_kw).collect();
+        DayProfile::from_csv_str(text, &load_ids, &design, steps_per_hour)
+    }
+
     /// Samples in the day.
     pub fn len(&self) -> usize {
         self.price_eur_mwh.len()

@@ -79,11 +79,8 @@ pub(crate) fn read_scenario(path: &Path, network: &Network) -> anyhow::Result<Sc
         Scenario::from_toml_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     let day_path = path.parent().unwrap_or(Path::new(".")).join(&scenario.day);
     let day_text = read_text(&day_path).context("scenario field `day`")?;
-    let load_ids: Vec<u32> = network.load_ids().iter().map(|id| id.0).collect();
-    let design: Vec<f64> = network.loads().map(|(_, s)| s.design_power_kw).collect();
-    let profile =
-        DayProfile::from_csv_str(&day_text, &load_ids, &design, scenario.steps_per_hour())
-            .map_err(|e| anyhow::anyhow!("{}: {e}", day_path.display()))?;
+    let profile = DayProfile::from_csv_for_network(&day_text, network, scenario.steps_per_hour())
+        .map_err(|e| anyhow::anyhow!("{}: {e}", day_path.display()))?;
     if profile.len() != scenario.ts_min.steps_per_day {
         bail!(
             "{}: the day has {} samples of {} s but `nmpc.steps_per_day` = {}",
