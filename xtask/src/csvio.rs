@@ -62,7 +62,7 @@ pub(crate) fn parse_inputs(text: &str, network: &Network) -> anyhow::Result<Inpu
         match expected.iter().position(|e| e == name) {
             Some(k) if position[k] != usize::MAX => bail!("column `{name}` appears twice"),
             Some(k) => position[k] = col,
-            None if name.starts_with("P_") => {
+            None if dhs_signals::Signal::demand_id(name).is_some() => {
                 bail!(
                     "column `{name}`: unknown load (the network's loads are {})",
                     expected[2..].join(", ")

@@ -9,7 +9,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-const INTERNAL: [&str; 5] = ["dhs-graph", "dhs-sim", "rnn-core", "pi-rnn", "nmpc"];
+const INTERNAL: [&str; 6] = ["dhs-signals", "dhs-graph", "dhs-sim", "rnn-core", "pi-rnn", "nmpc"];
 
 /// The runner: a library too (for the end-to-end tests of `tests/`), but no library crate
 /// may depend on it, in any kind of dependency: it sits above every layer.
@@ -18,11 +18,12 @@ const RUNNER: &str = "xtask";
 /// The allowed internal normal dependencies of each library crate (the layer diagram).
 fn allowed_deps(krate: &str) -> &'static [&'static str] {
     match krate {
+        "dhs-signals" => &[],
         "dhs-graph" => &[],
-        "dhs-sim" => &["dhs-graph"],
+        "dhs-sim" => &["dhs-signals", "dhs-graph"],
         "rnn-core" => &[],
-        "pi-rnn" => &["dhs-graph", "rnn-core"],
-        "nmpc" => &["rnn-core"],
+        "pi-rnn" => &["dhs-signals", "dhs-graph", "rnn-core"],
+        "nmpc" => &["dhs-signals", "rnn-core"],
         _ => unreachable!("not a library crate: {krate}"),
     }
 }
@@ -30,9 +31,10 @@ fn allowed_deps(krate: &str) -> &'static [&'static str] {
 /// Internal crates a library crate must never reach, even as a dev-dependency.
 fn forbidden_dev_deps(krate: &str) -> &'static [&'static str] {
     match krate {
-        "dhs-graph" => &["dhs-sim", "rnn-core", "pi-rnn", "nmpc"],
+        "dhs-signals" => &["dhs-graph", "dhs-sim", "rnn-core", "pi-rnn", "nmpc"],
+        "dhs-graph" => &["dhs-signals", "dhs-sim", "rnn-core", "pi-rnn", "nmpc"],
         "dhs-sim" => &["rnn-core", "pi-rnn", "nmpc"],
-        "rnn-core" => &["dhs-graph", "dhs-sim", "pi-rnn", "nmpc"],
+        "rnn-core" => &["dhs-signals", "dhs-graph", "dhs-sim", "pi-rnn", "nmpc"],
         "pi-rnn" => &["dhs-sim", "nmpc"],
         "nmpc" => &["dhs-sim"],
         _ => unreachable!("not a library crate: {krate}"),

@@ -66,19 +66,16 @@ impl Dataset {
 
 /// Input columns of CONTRACT §4: `time_s, T0s, P_<id>` (ascending id).
 pub fn input_columns(network: &Network) -> Vec<String> {
-    let mut cols = vec!["time_s".to_string(), "T0s".to_string()];
-    cols.extend(network.load_ids().iter().map(|id| format!("P_{id}")));
-    cols
+    dhs_signals::plant_input_columns(&load_ids(network))
 }
 
 /// All columns written by `simulate` and `generate-data` (CONTRACT §4).
 pub fn output_columns(network: &Network) -> Vec<String> {
-    let mut cols = input_columns(network);
-    cols.extend(["T0r", "q0", "P0", "P_loss"].map(String::from));
-    for id in network.load_ids() {
-        cols.extend([format!("Ts_{id}"), format!("Tc_{id}"), format!("qc_{id}")]);
-    }
-    cols
+    dhs_signals::plant_output_columns(&load_ids(network))
+}
+
+fn load_ids(network: &Network) -> Vec<u32> {
+    network.load_ids().iter().map(|id| id.0).collect()
 }
 
 struct Recorder {

@@ -350,13 +350,15 @@ impl SignalMap {
     /// `T0r`, `q0`, `Ts_<id>`. Demands keep the order of the inputs; every `P_<id>` needs a
     /// matching `Ts_<id>`.
     pub fn from_names<S: AsRef<str>>(inputs: &[S], outputs: &[S]) -> Result<SignalMap, NmpcError> {
-        let find = |names: &[S], want: &str| names.iter().position(|n| n.as_ref() == want);
-        let u_t0s =
-            find(inputs, "T0s").ok_or_else(|| NmpcError::MissingSignal { name: "T0s".into() })?;
-        let y_t0r =
-            find(outputs, "T0r").ok_or_else(|| NmpcError::MissingSignal { name: "T0r".into() })?;
-        let y_q0 =
-            find(outputs, "q0").ok_or_else(|| NmpcError::MissingSignal { name: "q0".into() })?;
+        use dhs_signals::Signal;
+        let find = |names: &[S], want: Signal| {
+            let want = want.to_string();
+            names.iter().position(|n| n.as_ref() == want)
+        };
+        let missing = |s: Signal| NmpcError::MissingSignal { name: s.to_string() };
+        let u_t0s = find(inputs, Signal::T0s).ok_or_else(|| missing(Signal::T0s))?;
+        let y_t0r = find(outputs, Signal::T0r).ok_or_else(|| missing(Signal::T0r))?;
+        let y_q0 = find(outputs, Signal::Q0).ok_or_else(|| missing(Signal::Q0))?;
         let mut u_demand = Vec::new();
         let mut y_ts = Vec::new();
         for (i, name) in inputs.iter().enumerate() {
@@ -364,11 +366,10 @@ impl SignalMap {
             if i == u_t0s {
                 continue;
             }
-            let Some(id) = name.strip_prefix("P_") else {
+            let Some(id) = Signal::demand_id(name) else {
                 return Err(NmpcError::UnknownSignal { name: name.to_string() });
             };
-            let ts = format!("Ts_{id}");
-            let j = find(outputs, &ts).ok_or(NmpcError::MissingSignal { name: ts })?;
+            let j = find(outputs, Signal::Ts(id)).ok_or_else(|| missing(Signal::Ts(id)))?;
             u_demand.push(i);
             y_ts.push(j);
         }

@@ -4,6 +4,7 @@
 use std::collections::BTreeMap;
 use std::ops::Range;
 
+use dhs_signals::Signal;
 use rnn_core::{ModelFile, Normalization, SequenceModel, fit, r2};
 use serde::Serialize;
 
@@ -49,7 +50,7 @@ impl Table {
     }
 
     /// Values of a named signal over `rows`: a column, or `Ptot_<id>` = the sum of every
-    /// `P_*` column except `P_<id>` (`remark:pci`).
+    /// demand column `P_<j>`, j ≠ id (`remark:pci`; `P0` and `P_loss` are not demands).
     pub fn signal(&self, name: &str, rows: Range<usize>) -> Result<Vec<f64>, PiRnnError> {
         let n = self.columns.len();
         let col = |c: &str| {
@@ -61,12 +62,11 @@ impl Table {
         if let Ok(j) = col(name) {
             return Ok(rows.map(|r| self.data[r * n + j]).collect());
         }
-        if let Some(id) = name.strip_prefix("Ptot_") {
-            let own = format!("P_{id}");
+        if let Some(Signal::Ptot(id)) = Signal::parse(name) {
+            col(&Signal::P(id).to_string())?;
             let others: Vec<usize> = (0..n)
-                .filter(|&j| self.columns[j].starts_with("P_") && self.columns[j] != own)
+                .filter(|&j| Signal::demand_id(&self.columns[j]).is_some_and(|other| other != id))
                 .collect();
-            col(&own)?;
             return Ok(rows.map(|r| others.iter().map(|&j| self.data[r * n + j]).sum()).collect());
         }
         Err(PiRnnError::MissingColumn { name: name.to_string() })

@@ -5,6 +5,7 @@
 //! and what PyTorch re-implements are one and the same description. It works on normalised
 //! signals (CONTRACT §5); wrap it in [`rnn_core::Scaled`] for physical units.
 
+use dhs_signals::Signal;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rnn_core::{
@@ -193,17 +194,16 @@ impl PiRnn {
                     Src::Delayed { sub, col, slot }
                 } else if let Some(i) = file.inputs.iter().position(|n| n == name) {
                     Src::Ext(i)
-                } else if let Some(id) = name.strip_prefix("Ptot_") {
+                } else if let Some(Signal::Ptot(id)) = Signal::parse(name) {
                     let k = match ptot_names.iter().position(|n| n == name) {
                         Some(k) => k,
                         None => {
-                            let own = format!("P_{id}");
                             let [mt, st] = stat(&sp.prefix, name)?;
                             let mut coef = vec![0.0; n_u];
                             let mut offset = -mt / st;
                             let mut any = false;
                             for (j, inp) in file.inputs.iter().enumerate() {
-                                if inp.starts_with("P_") && *inp != own {
+                                if Signal::demand_id(inp).is_some_and(|other| other != id) {
                                     let [mj, sj] = stat(&sp.prefix, inp)?;
                                     coef[j] = sj / st;
                                     offset += mj / st;

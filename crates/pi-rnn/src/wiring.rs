@@ -4,6 +4,7 @@
 use std::collections::BTreeMap;
 
 use dhs_graph::{Network, NodeId, ReducedGraph};
+use dhs_signals::Signal;
 use rnn_core::{MODEL_FORMAT, ModelFile, ModelKind, SubnetSpec};
 
 use crate::config::{Hidden, HiddenRule, ModelConfig};
@@ -11,18 +12,21 @@ use crate::error::{PiRnnError, config_err};
 
 /// Model input names `[T0s, P_<id>...]`, loads ascending.
 pub fn model_inputs(net: &Network) -> Vec<String> {
-    let mut v = vec!["T0s".to_string()];
-    v.extend(net.load_ids().iter().map(|id| format!("P_{id}")));
-    v
+    dhs_signals::model_inputs(&load_ids(net))
 }
 
 /// Model output names `[T0r, q0, Ts_<id>, Tc_<id>, qc_<id>, ...]`, loads ascending.
 pub fn model_outputs(net: &Network) -> Vec<String> {
-    let mut v = vec!["T0r".to_string(), "q0".to_string()];
-    for id in net.load_ids() {
-        v.extend([format!("Ts_{id}"), format!("Tc_{id}"), format!("qc_{id}")]);
-    }
-    v
+    dhs_signals::model_outputs(&load_ids(net))
+}
+
+/// The network's load ids as plain numbers, ascending.
+fn load_ids(net: &Network) -> Vec<u32> {
+    net.load_ids().iter().map(|id| id.0).collect()
+}
+
+fn names<const N: usize>(signals: [Signal; N]) -> Vec<String> {
+    signals.iter().map(Signal::to_string).collect()
 }
 
 /// Hidden sizes per load (ascending by id) and of the return sub-network from the rule of
@@ -114,7 +118,7 @@ fn pi_subnets(
 ) -> Result<Vec<SubnetSpec>, PiRnnError> {
     let loads = net.load_ids();
     let station = reduced.station();
-    let name_of = |p: NodeId| if p == station { "T0s".to_string() } else { format!("Ts_{p}") };
+    let name_of = |p: NodeId| if p == station { Signal::T0s } else { Signal::Ts(p.0) }.to_string();
     let mut subnets = Vec::with_capacity(loads.len() + 1);
     for &id in reduced.order().iter().filter(|&&id| id != station) {
         let Ok(pos) = loads.binary_search(&id) else {
@@ -127,14 +131,14 @@ fn pi_subnets(
         let mut inputs: Vec<String> = preds.iter().map(|&p| name_of(p)).collect();
         let delayed_inputs =
             preds.iter().filter(|&&p| reduced.is_delayed(p, id)).map(|&p| name_of(p)).collect();
-        inputs.push(format!("P_{id}"));
+        inputs.push(Signal::P(id.0).to_string());
         if total_power && loads.len() > 1 {
-            inputs.push(format!("Ptot_{id}"));
+            inputs.push(Signal::Ptot(id.0).to_string());
         }
         subnets.push(SubnetSpec {
             prefix: format!("load{id}."),
             inputs,
-            outputs: vec![format!("Ts_{id}"), format!("Tc_{id}"), format!("qc_{id}")],
+            outputs: names(Signal::load_outputs(id.0)),
             hidden: sizes[pos],
             layers: 1,
             delayed_inputs,
@@ -145,12 +149,12 @@ fn pi_subnets(
     }
     let mut inputs = Vec::with_capacity(2 * loads.len());
     for id in &loads {
-        inputs.extend([format!("Tc_{id}"), format!("qc_{id}")]);
+        inputs.extend(names([Signal::Tc(id.0), Signal::Qc(id.0)]));
     }
     subnets.push(SubnetSpec {
         prefix: "return.".to_string(),
         inputs,
-        outputs: vec!["T0r".to_string(), "q0".to_string()],
+        outputs: names([Signal::T0r, Signal::Q0]),
         hidden: sizes[loads.len()],
         layers: 1,
         delayed_inputs: Vec::new(),
@@ -175,13 +179,9 @@ pub fn signal_names(file: &ModelFile) -> Vec<String> {
     names
 }
 
-/// The load ids named by `P_<id>` columns, ascending.
+/// The load ids named by `P_<id>` columns (demands; not `P0` or `P_loss`), ascending.
 pub fn data_load_ids(columns: &[String]) -> Vec<u32> {
-    let mut ids: Vec<u32> =
-        columns.iter().filter_map(|c| c.strip_prefix("P_")?.parse().ok()).collect();
-    ids.sort_unstable();
-    ids.dedup();
-    ids
+    dhs_signals::demand_ids(columns)
 }
 
 /// Errors unless the data's `P_<id>` columns name exactly the network's loads.
