@@ -5,9 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
-use pi_rnn::{Model, Split};
-use rnn_core::ModelFile;
-use serde::Deserialize;
+use pi_rnn::LoadedModel;
 
 use crate::train::read_table;
 
@@ -23,20 +21,14 @@ pub(crate) struct EvaluateArgs {
     /// Rows to evaluate: `train`, `val`, `test` (the split recorded in `model.json`) or `all`.
     #[arg(long, default_value = "test")]
     pub(crate) split: String,
-    /// Washout in samples; default: the one recorded in `model.json` (else 36).
+    /// Washout in samples; default: the one recorded in `model.json` (required when the file
+    /// records none).
     #[arg(long)]
     pub(crate) washout: Option<usize>,
 }
 
-/// The extra fields `train` records in `model.json`.
-#[derive(Deserialize)]
-struct Extra {
-    split: Option<Split>,
-    washout: Option<usize>,
-}
-
-/// Reads a model directory; errors name the file.
-pub(crate) fn read_model(dir: &Path) -> anyhow::Result<(ModelFile, Model, Option<Split>, usize)> {
+/// Reads a model directory through `pi_rnn::LoadedModel::from_bytes`; errors name the file.
+pub(crate) fn read_model(dir: &Path) -> anyhow::Result<LoadedModel> {
     if !dir.is_dir() {
         bail!("{}: not a model directory", dir.display());
     }
@@ -45,23 +37,25 @@ pub(crate) fn read_model(dir: &Path) -> anyhow::Result<(ModelFile, Model, Option
     let json =
         std::fs::read_to_string(&json_path).with_context(|| format!("{}", json_path.display()))?;
     let bytes = std::fs::read(&st_path).with_context(|| format!("{}", st_path.display()))?;
-    let (file, model) = Model::load(&json, &bytes)
-        .with_context(|| format!("{} + {}", json_path.display(), st_path.display()))?;
-    let extra: Extra =
-        serde_json::from_str(&json).with_context(|| format!("{}", json_path.display()))?;
-    Ok((file, model, extra.split, extra.washout.unwrap_or(36)))
+    LoadedModel::from_bytes(&json, &bytes)
+        .with_context(|| format!("{} + {}", json_path.display(), st_path.display()))
 }
 
 pub(crate) fn run(args: EvaluateArgs) -> anyhow::Result<()> {
-    let (file, model, split, washout) = read_model(&args.model)?;
-    let washout = args.washout.unwrap_or(washout);
+    let model = read_model(&args.model)?;
+    let washout = args.washout.or(model.washout()).with_context(|| {
+        format!(
+            "{}: model.json has no `washout`; give it with --washout N (samples)",
+            args.model.display()
+        )
+    })?;
     let table = read_table(&args.data)?;
     let ctx = || format!("{}", args.data.display());
-    pi_rnn::check_model_loads(&file, table.columns()).with_context(ctx)?;
+    pi_rnn::check_model_loads(model.file(), table.columns()).with_context(ctx)?;
     let rows = if args.split == "all" {
         0..table.n_rows()
     } else {
-        let split = split.with_context(|| {
+        let split = model.split().with_context(|| {
             format!("{}: model.json has no `split`; use --split all", args.model.display())
         })?;
         split
@@ -71,9 +65,10 @@ pub(crate) fn run(args: EvaluateArgs) -> anyhow::Result<()> {
     if rows.end > table.n_rows() {
         bail!("{}: {} rows, the split needs {}", args.data.display(), table.n_rows(), rows.end);
     }
-    let (u, y) = pi_rnn::normalised_io(&file, &table, rows).with_context(ctx)?;
+    let (u, y) = pi_rnn::normalised_io(model.file(), &table, rows).with_context(ctx)?;
     let (metrics, _) =
-        pi_rnn::free_run_metrics(&model, &file.outputs, &u, &y, washout).with_context(ctx)?;
+        pi_rnn::free_run_metrics(model.normalised(), model.outputs(), &u, &y, washout)
+            .with_context(ctx)?;
     println!("{}", serde_json::to_string(&metrics)?);
     Ok(())
 }

@@ -6,6 +6,7 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use anyhow::Context;
+use dhs_signals::Signal;
 use rnn_core::SequenceModel;
 
 use crate::csvio;
@@ -27,22 +28,22 @@ pub(crate) struct PredictArgs {
 }
 
 pub(crate) fn run(args: PredictArgs) -> anyhow::Result<()> {
-    let (file, model, _, _) = read_model(&args.model)?;
+    let loaded = read_model(&args.model)?;
     let table = read_table(&args.inputs)?;
     let ctx = || format!("{}", args.inputs.display());
-    pi_rnn::check_model_loads(&file, table.columns()).with_context(ctx)?;
+    pi_rnn::check_model_loads(loaded.file(), table.columns()).with_context(ctx)?;
     let rows = 0..table.n_rows();
-    let u = table.select(&file.inputs, rows.clone()).with_context(ctx)?;
-    let time = table.signal("time_s", rows).ok();
-    let model = model.into_physical(&file)?;
+    let u = table.select(loaded.inputs(), rows.clone()).with_context(ctx)?;
+    let time = table.signal(&Signal::Time.to_string(), rows).ok();
+    let model = loaded.model();
     let d = model.dims();
     let mut y = vec![0.0; table.n_rows() * d.n_y];
     model.simulate(&vec![0.0; d.n_x], &u, &mut y, &mut vec![0.0; d.n_x]);
     let mut out = String::new();
     if time.is_some() {
-        out.push_str("time_s,");
+        let _ = write!(out, "{},", Signal::Time);
     }
-    out.push_str(&file.outputs.join(","));
+    out.push_str(&loaded.outputs().join(","));
     out.push('\n');
     for (k, row) in y.chunks_exact(d.n_y).enumerate() {
         if let Some(t) = &time {

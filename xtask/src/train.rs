@@ -1,20 +1,26 @@
 //! `cargo xtask train`: trains a PI-GRU/PI-LSTM or a standard GRU/LSTM (CONTRACT §3, §5).
 //!
 //! The config (`configs/train/*.toml`) names the network (path relative to the config file),
-//! the model, the contiguous train/validation/test split and the trainer settings. Each seed
+//! the model, the contiguous train/validation/test split and the trainer settings; the
+//! identification itself is `pi_rnn::Identification` (this command reads the files, calls it
+//! and writes the results). The data need a uniformly spaced `time_s` column (the sample
+//! time). Each seed
 //! K seeds both the initialisation and the trainer's window draws (`train.seed` is replaced
 //! by K). Several seeds run in parallel with rayon (one single-threaded trainer per seed).
 //! The model of the best validation epoch is written to `DIR` (one seed) or `DIR/seed_K`
 //! (several): `model.safetensors`, `model.json` (CONTRACT §5 plus `split`, `washout`,
-//! `best_epoch`, `test`), `history.csv`, each atomically.
+//! `best_epoch`, `best_val_fit`, `epochs_run`, `test`: `pi_rnn::TrainedModelFile`),
+//! `history.csv`, each atomically.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, bail};
-use pi_rnn::{Metrics, Model, ModelConfig, Split, SplitConfig, Table};
+use pi_rnn::{
+    Identification, IdentifyConfig, Metrics, Model, ModelConfig, Split, SplitConfig, Table,
+};
 use rayon::prelude::*;
-use rnn_core::{EpochRecord, ModelFile, SeqData, TrainConfig, TrainReport};
+use rnn_core::{EpochRecord, ModelFile, TrainConfig, TrainReport};
 use serde::Deserialize;
 
 use crate::csvio;
@@ -71,44 +77,7 @@ impl TrainFile {
 /// Reads a numeric CSV into a [`Table`]; errors name the file, row and column.
 pub(crate) fn read_table(path: &Path) -> anyhow::Result<Table> {
     let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
-    let ctx = || format!("{}", path.display());
-    let mut reader = csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(text.as_bytes());
-    let columns: Vec<String> =
-        reader.headers().with_context(ctx)?.iter().map(str::to_string).collect();
-    let mut data = Vec::new();
-    for (row, record) in reader.records().enumerate() {
-        let row = row + 1;
-        let record = record.with_context(|| format!("{}: row {row}", path.display()))?;
-        if record.len() != columns.len() {
-            bail!(
-                "{}: row {row}: {} fields, header has {}",
-                path.display(),
-                record.len(),
-                columns.len()
-            );
-        }
-        for (field, name) in record.iter().zip(&columns) {
-            let v: f64 = field.parse().ok().filter(|v: &f64| v.is_finite()).with_context(|| {
-                format!(
-                    "{}: row {row}: column `{name}`: `{field}` is not a finite number",
-                    path.display()
-                )
-            })?;
-            data.push(v);
-        }
-    }
-    if data.is_empty() {
-        bail!("{}: no data rows", path.display());
-    }
-    Table::new(columns, data).with_context(ctx)
-}
-
-/// Sample time from the `time_s` column (300 s without one).
-pub(crate) fn tau_s(table: &Table) -> f64 {
-    match table.signal("time_s", 0..table.n_rows().min(2)) {
-        Ok(t) if t.len() == 2 && t[1] > t[0] => t[1] - t[0],
-        _ => 300.0,
-    }
+    Table::from_csv_str(&text).with_context(|| format!("{}", path.display()))
 }
 
 pub(crate) fn read_config(path: &Path) -> anyhow::Result<TrainFile> {
@@ -119,11 +88,11 @@ pub(crate) fn read_config(path: &Path) -> anyhow::Result<TrainFile> {
     Ok(cfg)
 }
 
-/// A model description with its normalisation and the normalised data of the three splits.
+/// A prepared identification ([`Identification`]) with its model description and split.
 pub(crate) struct Prepared {
     pub(crate) file: ModelFile,
     pub(crate) split: Split,
-    io: [(Vec<f64>, Vec<f64>); 3],
+    ident: Identification,
 }
 
 /// One trained seed.
@@ -135,59 +104,26 @@ pub(crate) struct RunResult {
     pub(crate) dir: PathBuf,
 }
 
-/// `model.json` text with the extra fields of a trained model.
-pub(crate) fn model_json(
-    file: &ModelFile,
-    split: &Split,
-    washout: usize,
-    report: Option<&TrainReport>,
-    test: Option<&Metrics>,
-) -> anyhow::Result<String> {
-    file.validate()?;
-    let mut v = serde_json::to_value(file)?;
-    let obj = v.as_object_mut().context("model.json is an object")?;
-    obj.insert("split".into(), serde_json::to_value(split)?);
-    obj.insert("washout".into(), washout.into());
-    if let Some(r) = report {
-        obj.insert("best_epoch".into(), r.best_epoch.into());
-        obj.insert("best_val_fit".into(), serde_json::to_value(r.best_val_fit)?);
-        obj.insert("epochs_run".into(), r.history.len().into());
-    }
-    if let Some(m) = test {
-        obj.insert("test".into(), serde_json::to_value(m)?);
-    }
-    Ok(serde_json::to_string_pretty(&v)? + "\n")
-}
-
-/// Trains one seed and writes `model.safetensors`, `model.json` and `history.csv` into `dir`.
+/// Trains one seed with the prepared trainer settings (their seed replaced by `seed`) and
+/// writes `model.safetensors`, `model.json` and `history.csv` into `dir`, each atomically.
 pub(crate) fn train_one(
     prep: &Prepared,
-    cfg: &TrainConfig,
     seed: u64,
     dir: &Path,
     on_epoch: &(dyn Fn(u64, &EpochRecord) + Sync),
 ) -> anyhow::Result<RunResult> {
-    let mut file = prep.file.clone();
-    file.seed = seed;
-    let mut model = Model::new(&file, seed)?;
-    let cfg = TrainConfig { seed, ..cfg.clone() };
-    let [tr, va, te] = &prep.io;
-    let (n_u, n_y) = (file.inputs.len(), file.outputs.len());
-    let train = SeqData::new("train", &tr.0, &tr.1, n_u, n_y)?;
-    let val = SeqData::new("val", &va.0, &va.1, n_u, n_y)?;
     let start = Instant::now();
-    let report = rnn_core::train(&mut model, &train, &val, &cfg, &mut |r| on_epoch(seed, r))?;
+    let out = prep.ident.train(seed, &mut |r| on_epoch(seed, r))?;
     let wall_s = start.elapsed().as_secs_f64();
-    let (test, _) = pi_rnn::free_run_metrics(&model, &file.outputs, &te.0, &te.1, cfg.washout)?;
-    csvio::write_atomic(&dir.join("model.safetensors"), &model.to_safetensors_bytes()?)?;
-    let json = model_json(&file, &prep.split, cfg.washout, Some(&report), Some(&test))?;
-    csvio::write_atomic(&dir.join("model.json"), json.as_bytes())?;
-    csvio::write_atomic(&dir.join("history.csv"), report.history_csv().as_bytes())?;
-    Ok(RunResult { seed, report, test, wall_s, dir: dir.to_path_buf() })
+    csvio::write_atomic(&dir.join("model.safetensors"), &out.safetensors()?)?;
+    csvio::write_atomic(&dir.join("model.json"), out.model_json()?.as_bytes())?;
+    csvio::write_atomic(&dir.join("history.csv"), out.report.history_csv().as_bytes())?;
+    Ok(RunResult { seed, report: out.report, test: out.test, wall_s, dir: dir.to_path_buf() })
 }
 
-/// Reads the network and the data of a training config, checks that they match, splits the
-/// data and computes the normalisation on the training split.
+/// Reads the network and the data of a training config and prepares the identification
+/// ([`Identification::prepare`]: loads match, sample time from `time_s`, split, statistics
+/// of the training block).
 pub(crate) fn prepare(
     config_path: &Path,
     cfg: &TrainFile,
@@ -196,25 +132,16 @@ pub(crate) fn prepare(
 ) -> anyhow::Result<Prepared> {
     let net_path = config_path.parent().unwrap_or(Path::new(".")).join(&cfg.network);
     let network = csvio::read_network(&net_path)?;
-    let reduced = dhs_graph::reduce(&network);
     let table = read_table(data_path)?;
-    let data_ctx = || format!("{}", data_path.display());
-    pi_rnn::check_loads(&network, table.columns())
-        .with_context(|| format!("{} vs {}", net_path.display(), data_path.display()))?;
-    let split = cfg
-        .split
-        .split(table.n_rows(), cfg.train.window_len.max(cfg.train.washout))
-        .with_context(|| format!("{}: [split]", config_path.display()))?;
-    let mut file = pi_rnn::model_file(&network, &reduced, &cfg.model, tau_s(&table), seed)
-        .with_context(|| format!("{}: [model]", config_path.display()))?;
-    let names = pi_rnn::signal_names(&file);
-    let rows = |r: [usize; 2]| r[0]..r[1];
-    pi_rnn::fill_signals(&mut file, &names, &table, rows(split.train)).with_context(data_ctx)?;
-    let io =
-        [split.train, split.val, split.test].map(|r| pi_rnn::normalised_io(&file, &table, rows(r)));
-    let [a, b, c] = io;
-    let io = [a.with_context(data_ctx)?, b.with_context(data_ctx)?, c.with_context(data_ctx)?];
-    Ok(Prepared { file, split, io })
+    let icfg = IdentifyConfig {
+        model: cfg.model.clone(),
+        split: cfg.split,
+        train: TrainConfig { seed, ..cfg.train.clone() },
+    };
+    let ident = Identification::prepare(&network, &table, &icfg).with_context(|| {
+        format!("{} with {} and {}", data_path.display(), config_path.display(), net_path.display())
+    })?;
+    Ok(Prepared { file: ident.file().clone(), split: ident.split().clone(), ident })
 }
 
 pub(crate) fn mean_std(v: &[f64]) -> (f64, f64) {
@@ -265,7 +192,7 @@ pub(crate) fn run(args: TrainArgs) -> anyhow::Result<()> {
         .map(|&s| {
             let dir =
                 if args.seeds == 1 { args.out.clone() } else { args.out.join(format!("seed_{s}")) };
-            train_one(&prep, &cfg.train, s, &dir, &log)
+            train_one(&prep, s, &dir, &log)
         })
         .collect();
     let results: Vec<RunResult> = results.into_iter().collect::<anyhow::Result<_>>()?;

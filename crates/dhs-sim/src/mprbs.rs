@@ -44,6 +44,32 @@ pub struct MprbsConfig {
     pub sim: SimConfig,
 }
 
+impl MprbsConfig {
+    /// The paper's MPRBS experiment on AROMA (`configs/data/aroma_mprbs.toml`): one day of
+    /// warm-up; T0s on 9 levels in 65-85 °C held 6-36 samples (30 min to 3 h); demands on 8
+    /// levels in 0.3-1.0 of the design power held 3-24 samples; the default simulator.
+    pub fn aroma() -> MprbsConfig {
+        MprbsConfig {
+            warmup_samples: 288,
+            supply_temperature_c: Multilevel {
+                min: 65.0,
+                max: 85.0,
+                levels: 9,
+                hold_min_samples: 6,
+                hold_max_samples: 36,
+            },
+            demand_fraction: Multilevel {
+                min: 0.3,
+                max: 1.0,
+                levels: 8,
+                hold_min_samples: 3,
+                hold_max_samples: 24,
+            },
+            sim: SimConfig::default(),
+        }
+    }
+}
+
 fn invalid(field: &'static str, value: f64, expected: &'static str) -> SimError {
     SimError::InvalidConfig { field, value, expected }
 }

@@ -571,3 +571,11 @@ proptest! {
         prop_assert!((balance - (e1 - e0)).abs() <= 1e-8 * station.max(1.0));
     }
 }
+
+#[test]
+fn the_aroma_mprbs_preset_is_the_committed_config() {
+    let file: crate::MprbsConfig =
+        toml::from_str(include_str!("../../../configs/data/aroma_mprbs.toml")).unwrap();
+    assert_eq!(crate::MprbsConfig::aroma(), file);
+    crate::MprbsConfig::aroma().validate().unwrap();
+}

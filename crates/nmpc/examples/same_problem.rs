@@ -40,9 +40,9 @@ fn main() -> Result<(), Box<dyn Error>> {
     let text = std::fs::read_to_string(dir.join("model.json"))?;
     let bytes = std::fs::read(dir.join("model.safetensors"))?;
     // pi-rnn's loader takes every kind (PI models and standard GRU/LSTM).
-    let (file, m) = pi_rnn::Model::load(&text, &bytes)?;
-    let model = m.into_physical(&file)?;
-    let map = SignalMap::from_names(&file.inputs, &file.outputs)?;
+    let loaded = pi_rnn::LoadedModel::from_bytes(&text, &bytes)?;
+    let model = loaded.model();
+    let map = SignalMap::from_names(loaded.inputs(), loaded.outputs())?;
     let cfg = NmpcConfig::default();
     let n_steps = cfg.horizon_steps;
     let n = map.n_loads();
@@ -51,8 +51,8 @@ fn main() -> Result<(), Box<dyn Error>> {
     // (800 ± 300 kW) is moved onto each load's training statistics (mean ± std), since a trained
     // model extrapolates poorly outside them.
     let mut day = AnchorScenario::new(day_step + n_steps, n, d.n_x, 0);
-    let p_names: Vec<String> = map.u_demand.iter().map(|&iu| file.inputs[iu].clone()).collect();
-    let stats = file.normalization(&p_names)?;
+    let p_names: Vec<String> = map.u_demand.iter().map(|&iu| loaded.inputs()[iu].clone()).collect();
+    let stats = loaded.normalization(&p_names)?;
     for (i, p) in day.demand_kw.iter_mut().enumerate() {
         let slot = i % n;
         *p = stats.mean()[slot] + stats.std()[slot] * (*p - 800.0) / 300.0;
@@ -79,13 +79,13 @@ fn main() -> Result<(), Box<dyn Error>> {
         demand_kw: &demand[..n_steps * n],
         day_step,
     };
-    let mut ctl = Controller::new(&model, cfg.clone(), map.clone())?;
+    let mut ctl = Controller::new(model, cfg.clone(), map.clone())?;
     let mut times = Vec::with_capacity(REPEATS);
     let mut report = None;
     for _ in 0..REPEATS {
         ctl.reset();
         let t = Instant::now();
-        let r = ctl.solve(&model, &input)?;
+        let r = ctl.solve(model, &input)?;
         times.push(t.elapsed().as_secs_f64());
         report = Some(r);
     }

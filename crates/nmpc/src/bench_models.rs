@@ -8,7 +8,7 @@
 //! dev-dependencies) and included by `benches/main.rs` with `#[path]`, so that the benches and
 //! the unit test that runs their bodies use the same models.
 
-use pi_rnn::{Hidden, Model, ModelConfig, ModelKind, model_file, signal_names};
+use pi_rnn::{HiddenSizes, Model, ModelConfig, ModelKind, model_file, signal_names};
 use rnn_core::{CellKind, Normalization, Scaled, StackedDims, StackedRnn};
 
 /// The benchmarked model structures.
@@ -45,17 +45,13 @@ impl BenchModel {
             .expect("configs/aroma.toml is valid");
         let reduced = dhs_graph::reduce(&net);
         let (kind, hidden, layers) = match self {
-            BenchModel::PiGru30 => (ModelKind::PiGru, Hidden::List(vec![3, 3, 3, 4, 8, 9]), None),
-            BenchModel::Gru54 => (ModelKind::Gru, Hidden::Uniform(9), Some(6)),
-            BenchModel::Gru90 => (ModelKind::Gru, Hidden::Uniform(15), Some(6)),
+            BenchModel::PiGru30 => {
+                (ModelKind::PiGru, HiddenSizes::List(vec![3, 3, 3, 4, 8, 9]), None)
+            }
+            BenchModel::Gru54 => (ModelKind::Gru, HiddenSizes::Uniform(9), Some(6)),
+            BenchModel::Gru90 => (ModelKind::Gru, HiddenSizes::Uniform(15), Some(6)),
         };
-        let cfg = ModelConfig {
-            kind,
-            hidden: Some(hidden),
-            hidden_rule: None,
-            layers,
-            total_power_input: true,
-        };
+        let cfg = ModelConfig { kind, hidden, layers, total_power_input: true };
         let mut file = model_file(&net, &reduced, &cfg, 300.0, 1).expect("AROMA model file");
         let names = signal_names(&file);
         let (mean, std): (Vec<f64>, Vec<f64>) = names.iter().map(|n| anchor_stat(n)).unzip();

@@ -5,15 +5,20 @@ use serde::{Deserialize, Serialize};
 use crate::error::{PiRnnError, config_err};
 pub use rnn_core::ModelKind;
 
-/// State sizes of the sub-networks or of the standard model's layers.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(untagged)]
-pub enum Hidden {
+/// State sizes of the sub-networks (PI models) or of the standard model's layers.
+///
+/// In a training config's `[model]` table: `hidden = 9` ([`HiddenSizes::Uniform`]),
+/// `hidden = [6, 6, 6, 8, 12, 16]` ([`HiddenSizes::List`]) or a `[model.hidden_rule]` table
+/// ([`HiddenSizes::DistanceRule`]), exactly one of them.
+#[derive(Debug, Clone, PartialEq)]
+pub enum HiddenSizes {
     /// One width: every layer of a standard model (PI models: every sub-network).
     Uniform(usize),
     /// PI models: one hidden size per sub-network, loads ascending by id, then the return
     /// sub-network (AROMA PI-GRU54: `[6, 6, 6, 8, 12, 16]`).
     List(Vec<usize>),
+    /// PI models: sizes growing with the distance from the station ([`HiddenRule`]).
+    DistanceRule(HiddenRule),
 }
 
 /// The rule of `remark:loadorder` for networks without an explicit list: the hidden size of
@@ -41,54 +46,103 @@ fn default_true() -> bool {
 
 /// What model to build (`[model]` of a training config).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(try_from = "ModelConfigDto", into = "ModelConfigDto")]
 pub struct ModelConfig {
     /// `gru` / `lstm` (standard stacked models) or `pi_gru` / `pi_lstm`.
     pub kind: ModelKind,
-    /// Hidden sizes (see [`Hidden`]); PI models need this or `hidden_rule`.
-    #[serde(default)]
-    pub hidden: Option<Hidden>,
-    /// PI models: the distance rule instead of an explicit list.
-    #[serde(default)]
-    pub hidden_rule: Option<HiddenRule>,
+    /// Hidden sizes (a standard model takes [`HiddenSizes::Uniform`] only).
+    pub hidden: HiddenSizes,
     /// Standard models: number of stacked layers; default n_loads + 1 (the paper's n_RNN).
-    #[serde(default)]
     pub layers: Option<usize>,
     /// PI models: feed each load sub-network the sum of the other demands `Ptot_i`
     /// (`remark:pci`); default true.
-    #[serde(default = "default_true")]
     pub total_power_input: bool,
+}
+
+/// The TOML form of `hidden`: one width or a list.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+enum HiddenDto {
+    Uniform(usize),
+    List(Vec<usize>),
+}
+
+/// The TOML form of [`ModelConfig`]: `hidden` and `hidden_rule` as two exclusive fields.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ModelConfigDto {
+    kind: ModelKind,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    hidden: Option<HiddenDto>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    hidden_rule: Option<HiddenRule>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    layers: Option<usize>,
+    #[serde(default = "default_true")]
+    total_power_input: bool,
+}
+
+impl TryFrom<ModelConfigDto> for ModelConfig {
+    type Error = PiRnnError;
+
+    fn try_from(d: ModelConfigDto) -> Result<ModelConfig, PiRnnError> {
+        let hidden = match (d.hidden, d.hidden_rule) {
+            (Some(_), Some(_)) => {
+                return Err(config_err("hidden_rule", "give either `hidden` or `hidden_rule`"));
+            }
+            (None, None) => return Err(config_err("hidden", "is required")),
+            (Some(HiddenDto::Uniform(h)), None) => HiddenSizes::Uniform(h),
+            (Some(HiddenDto::List(l)), None) => HiddenSizes::List(l),
+            (None, Some(rule)) => HiddenSizes::DistanceRule(rule),
+        };
+        Ok(ModelConfig {
+            kind: d.kind,
+            hidden,
+            layers: d.layers,
+            total_power_input: d.total_power_input,
+        })
+    }
+}
+
+impl From<ModelConfig> for ModelConfigDto {
+    fn from(c: ModelConfig) -> ModelConfigDto {
+        let (hidden, hidden_rule) = match c.hidden {
+            HiddenSizes::Uniform(h) => (Some(HiddenDto::Uniform(h)), None),
+            HiddenSizes::List(l) => (Some(HiddenDto::List(l)), None),
+            HiddenSizes::DistanceRule(r) => (None, Some(r)),
+        };
+        ModelConfigDto {
+            kind: c.kind,
+            hidden,
+            hidden_rule,
+            layers: c.layers,
+            total_power_input: c.total_power_input,
+        }
+    }
 }
 
 impl ModelConfig {
     /// Checks the fields that do not depend on the network.
     pub fn validate(&self) -> Result<(), PiRnnError> {
         let pi = matches!(self.kind, ModelKind::PiGru | ModelKind::PiLstm);
-        match (&self.hidden, &self.hidden_rule) {
-            (Some(_), Some(_)) => {
-                return Err(config_err("hidden_rule", "give either `hidden` or `hidden_rule`"));
-            }
-            (None, None) => return Err(config_err("hidden", "is required")),
-            (None, Some(_)) if !pi => {
+        match &self.hidden {
+            HiddenSizes::DistanceRule(_) if !pi => {
                 return Err(config_err("hidden_rule", "is for PI models; use `hidden`"));
             }
-            (Some(Hidden::List(_)), None) if !pi => {
+            HiddenSizes::List(_) if !pi => {
                 return Err(config_err("hidden", "a standard model takes one width"));
             }
+            HiddenSizes::Uniform(0) => return Err(config_err("hidden", "must be positive")),
+            HiddenSizes::List(l) if l.contains(&0) => {
+                return Err(config_err("hidden", "every size must be positive"));
+            }
+            HiddenSizes::DistanceRule(r) if r.min == 0 || r.max < r.min || r.return_hidden == 0 => {
+                return Err(config_err(
+                    "hidden_rule",
+                    "needs 0 < min <= max and return_hidden > 0",
+                ));
+            }
             _ => {}
-        }
-        if let Some(Hidden::Uniform(0)) = self.hidden {
-            return Err(config_err("hidden", "must be positive"));
-        }
-        if let Some(Hidden::List(l)) = &self.hidden
-            && l.contains(&0)
-        {
-            return Err(config_err("hidden", "every size must be positive"));
-        }
-        if let Some(r) = self.hidden_rule
-            && (r.min == 0 || r.max < r.min || r.return_hidden == 0)
-        {
-            return Err(config_err("hidden_rule", "needs 0 < min <= max and return_hidden > 0"));
         }
         if self.layers == Some(0) {
             return Err(config_err("layers", "must be positive"));
@@ -101,6 +155,8 @@ impl ModelConfig {
 }
 
 /// A contiguous train/validation/test split of the first `samples` rows of a data set.
+///
+/// The default is the paper's: 70 % training, 15 % validation, 15 % test, of all rows.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SplitConfig {
@@ -111,6 +167,12 @@ pub struct SplitConfig {
     pub train: f64,
     /// Fraction for validation (second block); the rest is the test set.
     pub val: f64,
+}
+
+impl Default for SplitConfig {
+    fn default() -> SplitConfig {
+        SplitConfig { samples: None, train: 0.7, val: 0.15 }
+    }
 }
 
 /// Row ranges of the three blocks.

@@ -6,11 +6,13 @@ use std::ops::Range;
 
 use dhs_signals::Signal;
 use rnn_core::{ModelFile, Normalization, SequenceModel, fit, r2};
-use serde::Serialize;
+use serde::{Deserialize, Deserializer, Serialize};
 
 use crate::error::PiRnnError;
 
-/// A numeric table: named columns, row-major values (parsed from CSV by the caller).
+/// A numeric table: named columns, row-major values. Built from CSV text
+/// ([`Table::from_csv_str`]) or from owned parts ([`Table::new`], which takes the `columns`
+/// and `values` of a `dhs_sim::Dataset` without copying).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Table {
     columns: Vec<String>,
@@ -37,6 +39,78 @@ impl Table {
             });
         }
         Ok(Table { columns, data })
+    }
+
+    /// Parses a numeric CSV text (a header, then one row per sample; fields trimmed). Errors
+    /// name the data row (1-based below the header) and the column.
+    pub fn from_csv_str(text: &str) -> Result<Table, PiRnnError> {
+        let csv_err = |row, column: Option<&String>, reason: String| PiRnnError::Csv {
+            row,
+            column: column.cloned(),
+            reason,
+        };
+        let mut reader =
+            csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(text.as_bytes());
+        let columns: Vec<String> = reader
+            .headers()
+            .map_err(|e| csv_err(0, None, e.to_string()))?
+            .iter()
+            .map(str::to_string)
+            .collect();
+        let mut data = Vec::new();
+        for (row, record) in reader.records().enumerate() {
+            let row = row + 1;
+            let record = record.map_err(|e| csv_err(row, None, e.to_string()))?;
+            if record.len() != columns.len() {
+                let reason = format!("{} fields, header has {}", record.len(), columns.len());
+                return Err(csv_err(row, None, reason));
+            }
+            for (field, name) in record.iter().zip(&columns) {
+                match field.parse::<f64>() {
+                    Ok(v) if v.is_finite() => data.push(v),
+                    _ => {
+                        let reason = format!("`{field}` is not a finite number");
+                        return Err(csv_err(row, Some(name), reason));
+                    }
+                }
+            }
+        }
+        if data.is_empty() {
+            return Err(csv_err(1, None, "no data rows".into()));
+        }
+        Table::new(columns, data)
+    }
+
+    /// Takes the columns and the values (row-major) apart again, without copying.
+    pub fn into_parts(self) -> (Vec<String>, Vec<f64>) {
+        (self.columns, self.data)
+    }
+
+    /// The sample time τs from the `time_s` column: at least two rows, strictly increasing
+    /// and uniformly spaced (to 1e-6 relative); anything else is an error naming the row.
+    pub fn tau_s(&self) -> Result<f64, PiRnnError> {
+        let time = Signal::Time.to_string();
+        let t = self.signal(&time, 0..self.n_rows())?;
+        if t.len() < 2 {
+            return Err(PiRnnError::Data {
+                reason: format!("{} row(s): the sample time needs at least 2", t.len()),
+            });
+        }
+        let tau = t[1] - t[0];
+        for (k, w) in t.windows(2).enumerate() {
+            let dt = w[1] - w[0];
+            if !(dt > 0.0 && (dt - tau).abs() <= 1e-6 * tau) {
+                return Err(PiRnnError::Csv {
+                    row: k + 2,
+                    column: Some(time),
+                    reason: format!(
+                        "step {dt} s after the previous row, the first step is {tau} s \
+                         (samples must be strictly increasing and uniformly spaced)"
+                    ),
+                });
+            }
+        }
+        Ok(tau)
     }
 
     /// Column names.
@@ -114,23 +188,33 @@ pub fn normalised_io(
     Ok((u, y))
 }
 
+/// A metric as written to JSON: a number, or `null` for a non-finite value (read back as NaN).
+fn metric<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
 /// FIT and R² of one output, %.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct OutputMetrics {
     /// FIT of this output alone (`eq:fit` with n_y = 1).
+    #[serde(deserialize_with = "metric")]
     pub fit: f64,
     /// R² (`eq:r2`).
+    #[serde(deserialize_with = "metric")]
     pub r2: f64,
 }
 
 /// The metrics JSON of CONTRACT §6.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
     /// FIT of all outputs stacked (normalised with the training statistics), %.
+    #[serde(deserialize_with = "metric")]
     pub fit_mean: f64,
     /// Smallest per-output R², %.
+    #[serde(deserialize_with = "metric")]
     pub r2_min: f64,
     /// Largest per-output R², %.
+    #[serde(deserialize_with = "metric")]
     pub r2_max: f64,
     /// Per-output FIT and R².
     pub per_output: BTreeMap<String, OutputMetrics>,

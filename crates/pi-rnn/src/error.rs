@@ -30,6 +30,24 @@ pub enum PiRnnError {
         /// What is wrong.
         reason: String,
     },
+    /// A CSV text cannot be read as a numeric table.
+    #[error("{}", csv_message(*row, column.as_deref(), reason))]
+    Csv {
+        /// Data row, 1-based below the header (0: the header itself).
+        row: usize,
+        /// The column, when one is at fault.
+        column: Option<String>,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A trained-model file lacks a field that the caller needs.
+    #[error("model.json has no `{field}`: {hint}")]
+    MissingField {
+        /// The field.
+        field: &'static str,
+        /// What to do instead.
+        hint: &'static str,
+    },
     /// The loads of the network and the load columns of the data differ.
     #[error("the network's loads {network:?} do not match the data's loads {data:?}")]
     LoadMismatch {
@@ -48,6 +66,14 @@ pub enum PiRnnError {
         /// What is wrong.
         reason: String,
     },
+}
+
+fn csv_message(row: usize, column: Option<&str>, reason: &str) -> String {
+    let at = if row == 0 { "header".to_string() } else { format!("row {row}") };
+    match column {
+        Some(c) => format!("{at}: column `{c}`: {reason}"),
+        None => format!("{at}: {reason}"),
+    }
 }
 
 pub(crate) fn config_err(field: &'static str, reason: impl Into<String>) -> PiRnnError {

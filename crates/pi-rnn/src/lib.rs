@@ -3,6 +3,13 @@
 //!
 //! # Entry types
 //!
+//! - [`identify`]: one call from a [`dhs_graph::Network`], a data [`Table`] and an
+//!   [`IdentifyConfig`] (model, split, trainer) to a trained model with its report, test
+//!   metrics and `model.json` ([`Identified`], [`TrainedModelFile`]); [`Identification`]
+//!   prepares once for several seeds.
+//! - [`LoadedModel::from_bytes`]: the one loader of a model directory (`model.json` text and
+//!   `model.safetensors` bytes, any kind) to the model in physical units with its names,
+//!   statistics and recorded split and washout.
 //! - [`model_file`]: from a [`dhs_graph::Network`], its [`dhs_graph::ReducedGraph`] and a
 //!   [`ModelConfig`] to the `model.json` layout of CONTRACT §5 (inputs `[T0s, P_<id>...]`,
 //!   outputs `[T0r, q0, Ts_<id>, Tc_<id>, qc_<id>, ...]`, and for PI models the sub-networks
@@ -11,8 +18,9 @@
 //!   description drives training, saving, loading and PyTorch (`tests/golden/pi_gru_torch.py`).
 //! - [`Model`]: a [`PiRnn`] or a standard [`rnn_core::StackedRnn`]; both implement
 //!   [`rnn_core::TrainableModel`] and [`rnn_core::SequenceModel`] with exact step Jacobians.
-//! - [`Table`], [`fill_signals`], [`normalised_io`], [`free_run_metrics`] ([`Metrics`], the JSON
-//!   of CONTRACT §6), [`SplitConfig`].
+//! - [`Table`] (from CSV text or owned columns and values), [`fill_signals`],
+//!   [`normalised_io`], [`free_run_metrics`] ([`Metrics`], the JSON of CONTRACT §6),
+//!   [`SplitConfig`], [`HiddenSizes`].
 //!
 //! # The PI-RNN (`eq:rnni`)
 //!
@@ -41,14 +49,14 @@
 //! # Example
 //!
 //! ```
-//! use pi_rnn::{Hidden, Model, ModelConfig, ModelKind, model_file};
+//! use pi_rnn::{HiddenSizes, Model, ModelConfig, ModelKind, model_file};
 //! use rnn_core::SequenceModel;
 //!
 //! let net = dhs_graph::generate::random_network(&dhs_graph::generate::GenConfig {
 //!     n_nodes: 8, n_loads: 3, n_extra_loops: 0, n_bidirectional: 0, seed: 2 });
 //! let reduced = dhs_graph::reduce(&net);
-//! let cfg = ModelConfig { kind: ModelKind::PiGru, hidden: Some(Hidden::Uniform(4)),
-//!     hidden_rule: None, layers: None, total_power_input: true };
+//! let cfg = ModelConfig { kind: ModelKind::PiGru, hidden: HiddenSizes::Uniform(4),
+//!     layers: None, total_power_input: true };
 //! let mut file = model_file(&net, &reduced, &cfg, 300.0, 1)?;
 //! for name in pi_rnn::signal_names(&file) {
 //!     file.signals.insert(name, [0.0, 1.0]);
@@ -61,15 +69,19 @@
 mod config;
 mod data;
 mod error;
+mod identify;
 mod model;
 mod pirnn;
+mod trained;
 mod wiring;
 
-pub use config::{Hidden, HiddenRule, ModelConfig, ModelKind, Split, SplitConfig};
+pub use config::{HiddenRule, HiddenSizes, ModelConfig, ModelKind, Split, SplitConfig};
 pub use data::{Metrics, OutputMetrics, Table, fill_signals, free_run_metrics, normalised_io};
 pub use error::PiRnnError;
+pub use identify::{Identification, Identified, IdentifyConfig, identify};
 pub use model::Model;
 pub use pirnn::PiRnn;
+pub use trained::{LoadedModel, TrainedModelFile};
 pub use wiring::{
     check_loads, check_model_loads, data_load_ids, model_file, model_inputs, model_outputs,
     rule_hidden, signal_names,
@@ -91,8 +103,7 @@ pub fn aroma_epoch_bench(
     let reduced = dhs_graph::reduce(&net);
     let cfg = ModelConfig {
         kind: ModelKind::PiGru,
-        hidden: Some(Hidden::List(sizes.to_vec())),
-        hidden_rule: None,
+        hidden: HiddenSizes::List(sizes.to_vec()),
         layers: None,
         total_power_input: true,
     };

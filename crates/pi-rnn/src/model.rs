@@ -48,19 +48,27 @@ impl Model {
     }
 
     /// Loads a model from `model.json` text and `model.safetensors` bytes (f32 or f64).
+    /// [`crate::LoadedModel::from_bytes`] gives the model in physical units with the
+    /// trained-model fields as well.
     pub fn load(model_json: &str, safetensors: &[u8]) -> Result<(ModelFile, Model), PiRnnError> {
         let file = ModelFile::from_json_str(model_json)?;
+        let model = Model::from_parts(&file, safetensors)?;
+        Ok((file, model))
+    }
+
+    /// The model of a (validated) description with the parameters of `safetensors`.
+    pub(crate) fn from_parts(file: &ModelFile, safetensors: &[u8]) -> Result<Model, PiRnnError> {
         let mut model = match file.kind {
-            ModelKind::PiGru | ModelKind::PiLstm => Model::Pi(PiRnn::from_file(&file)?),
+            ModelKind::PiGru | ModelKind::PiLstm => Model::Pi(PiRnn::from_file(file)?),
             ModelKind::Gru => {
-                Model::Standard(StackedRnn::zeros(CellKind::Gru, standard_dims(&file))?)
+                Model::Standard(StackedRnn::zeros(CellKind::Gru, standard_dims(file))?)
             }
             ModelKind::Lstm => {
-                Model::Standard(StackedRnn::zeros(CellKind::Lstm, standard_dims(&file))?)
+                Model::Standard(StackedRnn::zeros(CellKind::Lstm, standard_dims(file))?)
             }
         };
         model.params_mut().load_safetensors_bytes(safetensors)?;
-        Ok((file, model))
+        Ok(model)
     }
 
     /// The parameters as f64 safetensors under the PyTorch names of CONTRACT §5.

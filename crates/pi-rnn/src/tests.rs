@@ -12,7 +12,7 @@ use rand_chacha::ChaCha8Rng;
 use rnn_core::{ModelFile, SequenceModel, StepJacobians, Tape, TrainableModel, WindowInputs};
 
 use crate::{
-    Hidden, HiddenRule, Model, ModelConfig, ModelKind, PiRnn, PiRnnError, SplitConfig, Table,
+    HiddenRule, HiddenSizes, Model, ModelConfig, ModelKind, PiRnn, PiRnnError, SplitConfig, Table,
     check_loads, free_run_metrics, model_file, rule_hidden, signal_names,
 };
 
@@ -24,14 +24,8 @@ fn aroma() -> (Network, ReducedGraph) {
     (net, reduced)
 }
 
-fn pi_config(kind: ModelKind, hidden: Hidden, total_power: bool) -> ModelConfig {
-    ModelConfig {
-        kind,
-        hidden: Some(hidden),
-        hidden_rule: None,
-        layers: None,
-        total_power_input: total_power,
-    }
+fn pi_config(kind: ModelKind, hidden: HiddenSizes, total_power: bool) -> ModelConfig {
+    ModelConfig { kind, hidden, layers: None, total_power_input: total_power }
 }
 
 /// A layout with made-up statistics (mean 10 j, std 1 + j/4 for the j-th signal) so that
@@ -71,7 +65,7 @@ fn aroma_wiring_follows_the_reduced_graph() {
     // Paper, "PI-RNN modelling applied to the AROMA DHS": v1 = v2 = T0s, v3 = Ts_1,
     // v4 = v5 = [Ts_2, Ts_3], the return network takes (Tc_l, qc_l) of every load.
     let (net, reduced) = aroma();
-    let cfg = pi_config(ModelKind::PiGru, Hidden::List(vec![6, 6, 6, 8, 12, 16]), true);
+    let cfg = pi_config(ModelKind::PiGru, HiddenSizes::List(vec![6, 6, 6, 8, 12, 16]), true);
     let file = model_file(&net, &reduced, &cfg, 300.0, 1).unwrap();
     let prefixes: Vec<&str> = file.subnets.iter().map(|s| s.prefix.as_str()).collect();
     assert_eq!(prefixes, ["load1.", "load2.", "load3.", "load4.", "load5.", "return."]);
@@ -101,7 +95,7 @@ fn aroma_load4_sees_ts2_ts3_p4_and_the_other_demands() {
     // [Ts_2(k), Ts_3(k), P_4(k), Ptot_4(k)] where Ts_2, Ts_3 are the model's outputs of the
     // same step and, de-normalised, Ptot_4 = P_1 + P_2 + P_3 + P_5.
     let (net, reduced) = aroma();
-    let cfg = pi_config(ModelKind::PiGru, Hidden::List(vec![3, 3, 3, 4, 8, 9]), true);
+    let cfg = pi_config(ModelKind::PiGru, HiddenSizes::List(vec![3, 3, 3, 4, 8, 9]), true);
     let file = layout(&net, &reduced, &cfg);
     let Model::Pi(model) = Model::new(&file, 5).unwrap() else { unreachable!() };
     let d = model.dims();
@@ -200,7 +194,7 @@ fn pi_jacobians_match_finite_differences() {
     for (kind, total) in
         [(ModelKind::PiGru, true), (ModelKind::PiLstm, true), (ModelKind::PiGru, false)]
     {
-        let cfg = pi_config(kind, Hidden::List(vec![3, 3, 3, 4, 5, 6]), total);
+        let cfg = pi_config(kind, HiddenSizes::List(vec![3, 3, 3, 4, 5, 6]), total);
         let file = layout(&net, &reduced, &cfg);
         let model = Model::new(&file, 11).unwrap();
         check_jacobians_fd(&model, 2);
@@ -211,7 +205,7 @@ fn pi_jacobians_match_finite_differences() {
     let net = cyclic_network();
     let reduced = reduce(&net);
     for kind in [ModelKind::PiGru, ModelKind::PiLstm] {
-        let file = layout(&net, &reduced, &pi_config(kind, Hidden::Uniform(3), true));
+        let file = layout(&net, &reduced, &pi_config(kind, HiddenSizes::Uniform(3), true));
         assert!(file.subnets.iter().any(|s| !s.delayed_inputs.is_empty()));
         let model = Model::new(&file, 12).unwrap();
         let Model::Pi(pi) = &model else { unreachable!() };
@@ -220,7 +214,7 @@ fn pi_jacobians_match_finite_differences() {
     }
     // The standard GRU of the same layout.
     let (net, reduced) = aroma();
-    let file = layout(&net, &reduced, &pi_config(ModelKind::Gru, Hidden::Uniform(4), true));
+    let file = layout(&net, &reduced, &pi_config(ModelKind::Gru, HiddenSizes::Uniform(4), true));
     assert_eq!(file.layers, Some(6));
     check_jacobians_fd(&Model::new(&file, 13).unwrap(), 5);
 }
@@ -249,7 +243,7 @@ fn jacobian_zeros_are_exactly_where_the_reduced_graph_has_no_path() {
     let (net, reduced) = aroma();
     let loads = net.load_ids();
     for total in [false, true] {
-        let cfg = pi_config(ModelKind::PiGru, Hidden::List(vec![2, 2, 3, 3, 4, 4]), total);
+        let cfg = pi_config(ModelKind::PiGru, HiddenSizes::List(vec![2, 2, 3, 3, 4, 4]), total);
         let file = layout(&net, &reduced, &cfg);
         let Model::Pi(model) = Model::new(&file, 21).unwrap() else { unreachable!() };
         let mut rng = ChaCha8Rng::seed_from_u64(8);
@@ -317,7 +311,7 @@ fn tape_forward_equals_free_run_of_the_step() {
     let cyclic_red = reduce(&cyclic);
     for (net, reduced) in [(&aroma_net, &aroma_red), (&cyclic, &cyclic_red)] {
         for kind in [ModelKind::PiGru, ModelKind::PiLstm] {
-            let file = layout(net, reduced, &pi_config(kind, Hidden::Uniform(3), true));
+            let file = layout(net, reduced, &pi_config(kind, HiddenSizes::Uniform(3), true));
             let model = Model::new(&file, 31).unwrap();
             let d = model.dims();
             let (batch, steps) = (2, 6);
@@ -348,7 +342,7 @@ fn tape_gradient_matches_finite_differences() {
     // edges) against central differences on a few parameters of every tensor.
     let net = cyclic_network();
     let reduced = reduce(&net);
-    let file = layout(&net, &reduced, &pi_config(ModelKind::PiGru, Hidden::Uniform(2), true));
+    let file = layout(&net, &reduced, &pi_config(ModelKind::PiGru, HiddenSizes::Uniform(2), true));
     let mut model = Model::new(&file, 41).unwrap();
     let (batch, steps, n_u, n_y) = (2, 5, model.n_inputs(), model.n_outputs());
     let mut rng = ChaCha8Rng::seed_from_u64(10);
@@ -394,7 +388,7 @@ fn tape_gradient_matches_finite_differences() {
 #[test]
 fn parameter_names_follow_the_contract() {
     let (net, reduced) = aroma();
-    let file = layout(&net, &reduced, &pi_config(ModelKind::PiGru, Hidden::Uniform(2), true));
+    let file = layout(&net, &reduced, &pi_config(ModelKind::PiGru, HiddenSizes::Uniform(2), true));
     let model = Model::new(&file, 1).unwrap();
     let p = model.params();
     let names: Vec<&str> = p.ids().map(|id| p.name(id)).collect();
@@ -410,7 +404,7 @@ fn parameter_names_follow_the_contract() {
     assert_eq!(p.shape(p.id("load4.gru.weight_ih_l0").unwrap()), (6, 4));
     assert_eq!(p.shape(p.id("return.gru.weight_ih_l0").unwrap()), (6, 10));
     assert_eq!(p.shape(p.id("load1.head.weight").unwrap()), (3, 2));
-    let lstm = layout(&net, &reduced, &pi_config(ModelKind::PiLstm, Hidden::Uniform(2), true));
+    let lstm = layout(&net, &reduced, &pi_config(ModelKind::PiLstm, HiddenSizes::Uniform(2), true));
     let m = Model::new(&lstm, 1).unwrap();
     assert!(m.params().id("load2.lstm.weight_ih_l0").is_some());
 }
@@ -419,8 +413,8 @@ fn parameter_names_follow_the_contract() {
 fn save_and_load_round_trip() {
     let (net, reduced) = aroma();
     for cfg in [
-        pi_config(ModelKind::PiGru, Hidden::List(vec![3, 3, 3, 4, 8, 9]), true),
-        pi_config(ModelKind::Gru, Hidden::Uniform(5), true),
+        pi_config(ModelKind::PiGru, HiddenSizes::List(vec![3, 3, 3, 4, 8, 9]), true),
+        pi_config(ModelKind::Gru, HiddenSizes::Uniform(5), true),
     ] {
         let file = layout(&net, &reduced, &cfg);
         let model = Model::new(&file, 7).unwrap();
@@ -456,7 +450,7 @@ fn state_size_rule_grows_with_distance() {
 fn free_run_of_the_model_itself_fits_perfectly() {
     // y = the model's own free-run outputs: FIT and every R² are 100 %.
     let (net, reduced) = aroma();
-    let file = layout(&net, &reduced, &pi_config(ModelKind::PiGru, Hidden::Uniform(3), true));
+    let file = layout(&net, &reduced, &pi_config(ModelKind::PiGru, HiddenSizes::Uniform(3), true));
     let model = Model::new(&file, 2).unwrap();
     let d = model.dims();
     let mut rng = ChaCha8Rng::seed_from_u64(3);
@@ -473,17 +467,20 @@ fn free_run_of_the_model_itself_fits_perfectly() {
 fn typed_errors() {
     let (net, reduced) = aroma();
     // Wrong number of hidden sizes.
-    let cfg = pi_config(ModelKind::PiGru, Hidden::List(vec![3, 3, 3]), true);
+    let cfg = pi_config(ModelKind::PiGru, HiddenSizes::List(vec![3, 3, 3]), true);
     assert!(matches!(
         model_file(&net, &reduced, &cfg, 300.0, 1),
         Err(PiRnnError::Config { field: "hidden", .. })
     ));
-    // Both hidden and rule.
-    let mut cfg = pi_config(ModelKind::PiGru, Hidden::Uniform(3), true);
-    cfg.hidden_rule = Some(HiddenRule { min: 1, max: 2, return_hidden: 3 });
+    // A distance rule for a standard model, an inverted rule.
+    let rule = HiddenSizes::DistanceRule(HiddenRule { min: 1, max: 2, return_hidden: 3 });
+    let cfg = pi_config(ModelKind::Gru, rule, true);
+    assert!(matches!(cfg.validate(), Err(PiRnnError::Config { field: "hidden_rule", .. })));
+    let rule = HiddenSizes::DistanceRule(HiddenRule { min: 3, max: 2, return_hidden: 3 });
+    let cfg = pi_config(ModelKind::PiGru, rule, true);
     assert!(matches!(cfg.validate(), Err(PiRnnError::Config { field: "hidden_rule", .. })));
     // A sub-network input that nothing produces, and one produced later but not delayed.
-    let good = layout(&net, &reduced, &pi_config(ModelKind::PiGru, Hidden::Uniform(3), true));
+    let good = layout(&net, &reduced, &pi_config(ModelKind::PiGru, HiddenSizes::Uniform(3), true));
     let mut bad = good.clone();
     bad.subnets[3].inputs[0] = "Ts_9".into();
     let err = PiRnn::from_file(&bad).unwrap_err();
@@ -495,7 +492,8 @@ fn typed_errors() {
     bad.subnets[0].inputs[0] = "Ts_5".into();
     assert!(matches!(PiRnn::from_file(&bad), Err(PiRnnError::Wiring { .. })));
     // Missing tensor in safetensors.
-    let std_file = layout(&net, &reduced, &pi_config(ModelKind::Gru, Hidden::Uniform(3), true));
+    let std_file =
+        layout(&net, &reduced, &pi_config(ModelKind::Gru, HiddenSizes::Uniform(3), true));
     let bytes = Model::new(&std_file, 1).unwrap().to_safetensors_bytes().unwrap();
     assert!(matches!(
         Model::load(&good.to_json_string().unwrap(), &bytes),
@@ -525,11 +523,14 @@ fn ptot_signal_of_a_table_sums_the_other_demands() {
 /// inputs), with made-up statistics and seeded weights.
 fn golden_models() -> Vec<(&'static str, ModelFile, Model)> {
     let (net, reduced) = aroma();
-    let aroma_cfg = pi_config(ModelKind::PiGru, Hidden::List(vec![3, 3, 3, 4, 8, 9]), true);
+    let aroma_cfg = pi_config(ModelKind::PiGru, HiddenSizes::List(vec![3, 3, 3, 4, 8, 9]), true);
     let aroma_file = layout(&net, &reduced, &aroma_cfg);
     let cyclic = cyclic_network();
-    let cyclic_file =
-        layout(&cyclic, &reduce(&cyclic), &pi_config(ModelKind::PiGru, Hidden::Uniform(3), true));
+    let cyclic_file = layout(
+        &cyclic,
+        &reduce(&cyclic),
+        &pi_config(ModelKind::PiGru, HiddenSizes::Uniform(3), true),
+    );
     let a = Model::new(&aroma_file, 101).unwrap();
     let c = Model::new(&cyclic_file, 102).unwrap();
     vec![("aroma", aroma_file, a), ("cyclic", cyclic_file, c)]
@@ -582,4 +583,266 @@ fn epoch_bench_body_runs_at_smallest_size() {
     let mut bench = crate::aroma_epoch_bench(aroma, &[3, 3, 3, 4, 8, 9], 1000).unwrap();
     assert_eq!(bench.steps_per_epoch(), 600);
     assert!(bench.run_epoch().is_finite());
+}
+
+/// A data table on a small generated network: `time_s` every 300 s, multilevel inputs held
+/// for a few samples, and outputs from a seeded teacher PI-GRU, so a student can learn them.
+fn teacher_table(n_rows: usize) -> (Network, Table) {
+    let net = random_network(&GenConfig {
+        n_nodes: 6,
+        n_loads: 3,
+        n_extra_loops: 0,
+        n_bidirectional: 0,
+        seed: 3,
+    });
+    let cfg = pi_config(ModelKind::PiGru, HiddenSizes::Uniform(3), true);
+    let mut file = model_file(&net, &reduce(&net), &cfg, 300.0, 7).unwrap();
+    for name in signal_names(&file) {
+        let stat = match name.as_str() {
+            "T0s" => [75.0, 5.0],
+            n if n.starts_with("Ptot_") => [600.0, 140.0],
+            n if n.starts_with("P_") => [300.0, 100.0],
+            _ => [0.0, 1.0],
+        };
+        file.signals.insert(name, stat);
+    }
+    let teacher = Model::new(&file, 7).unwrap().into_physical(&file).unwrap();
+    let d = teacher.dims();
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let mut u = vec![0.0; n_rows * d.n_u];
+    let mut level = vec![0.0; d.n_u];
+    for k in 0..n_rows {
+        for (j, l) in level.iter_mut().enumerate() {
+            if k % 6 == 0 || rng.random_range(0.0..1.0) < 0.1 {
+                let z = rng.random_range(-1.5..1.5);
+                *l = if j == 0 { 75.0 + 5.0 * z } else { 300.0 + 100.0 * z };
+            }
+        }
+        u[k * d.n_u..(k + 1) * d.n_u].copy_from_slice(&level);
+    }
+    let mut y = vec![0.0; n_rows * d.n_y];
+    teacher.simulate(&vec![0.0; d.n_x], &u, &mut y, &mut vec![0.0; d.n_x]);
+    let mut columns = vec!["time_s".to_string()];
+    columns.extend(file.inputs.iter().cloned());
+    columns.extend(file.outputs.iter().cloned());
+    let mut values = Vec::with_capacity(n_rows * columns.len());
+    for k in 0..n_rows {
+        values.push(300.0 * k as f64);
+        values.extend_from_slice(&u[k * d.n_u..(k + 1) * d.n_u]);
+        values.extend_from_slice(&y[k * d.n_y..(k + 1) * d.n_y]);
+    }
+    (net, Table::new(columns, values).unwrap())
+}
+
+fn identify_config() -> crate::IdentifyConfig {
+    crate::IdentifyConfig {
+        model: pi_config(ModelKind::PiGru, HiddenSizes::Uniform(2), true),
+        split: SplitConfig::default(),
+        train: rnn_core::TrainConfig {
+            epochs: 3,
+            window_len: 30,
+            windows_per_epoch: Some(4),
+            washout: 8,
+            batch_size: 2,
+            ..rnn_core::TrainConfig::default()
+        },
+    }
+}
+
+/// `identify` gives a model whose recorded test FIT is exactly the one of a separate free
+/// run of the model loaded back from the serialised model.json + safetensors bytes.
+#[test]
+fn identify_then_load_reproduces_the_test_metrics_bit_exactly() {
+    let (net, table) = teacher_table(400);
+    let cfg = identify_config();
+    let mut epochs = 0;
+    let out = crate::identify(&net, &table, &cfg, 5, &mut |_| epochs += 1).unwrap();
+    assert_eq!(epochs, out.report.history.len());
+    assert_eq!(out.split, SplitConfig::default().split(400, 30).unwrap());
+    assert_eq!((out.split.train, out.split.test), ([0, 280], [340, 400]));
+    assert_eq!((out.washout, out.file.file.seed, out.file.file.tau_s), (8, 5, 300.0));
+    assert!(out.test.fit_mean.is_finite());
+
+    let json = out.model_json().unwrap();
+    let loaded = crate::LoadedModel::from_bytes(&json, &out.safetensors().unwrap()).unwrap();
+    assert_eq!(loaded.trained_file(), &out.file);
+    assert_eq!((loaded.kind(), loaded.tau_s(), loaded.seed()), (ModelKind::PiGru, 300.0, 5));
+    assert_eq!((loaded.split(), loaded.washout()), (Some(&out.split), Some(8)));
+    assert_eq!(loaded.inputs(), ["T0s", "P_3", "P_4", "P_5"].map(String::from));
+    assert_eq!(loaded.signals(), &out.file.file.signals);
+    let rows = out.split.block("test").unwrap();
+    let (u, y) = crate::normalised_io(loaded.file(), &table, rows.clone()).unwrap();
+    let (test, pred) =
+        free_run_metrics(loaded.normalised(), loaded.outputs(), &u, &y, out.washout).unwrap();
+    assert_eq!(test, out.test, "bit-exact metrics after the JSON + safetensors round trip");
+    assert_eq!(Some(&test), out.file.test.as_ref());
+
+    // The physical model is the normalised one with the file's statistics.
+    let phys = loaded.model();
+    let d = phys.dims();
+    let u_phys = table.select(loaded.inputs(), rows).unwrap();
+    let mut y_phys = vec![0.0; u_phys.len() / d.n_u * d.n_y];
+    phys.simulate(&vec![0.0; d.n_x], &u_phys, &mut y_phys, &mut vec![0.0; d.n_x]);
+    let mut expect = pred;
+    loaded.normalization(loaded.outputs()).unwrap().denormalize_in_place(&mut expect);
+    for (a, b) in y_phys.iter().zip(&expect) {
+        assert!((a - b).abs() <= 1e-9 * (1.0 + b.abs()), "{a} vs {b}");
+    }
+
+    // A second seed from the same preparation trains another model; the same seed again
+    // gives the same bytes.
+    let prep = crate::Identification::prepare(&net, &table, &cfg).unwrap();
+    let again = prep.train(5, &mut |_| {}).unwrap();
+    assert_eq!(again.safetensors().unwrap(), out.safetensors().unwrap());
+    assert_ne!(
+        prep.train(6, &mut |_| {}).unwrap().safetensors().unwrap(),
+        again.safetensors().unwrap()
+    );
+}
+
+/// The trained-model JSON has exactly the keys (and layout) of the former writer, which
+/// merged the extras into the model description's JSON object.
+#[test]
+fn trained_model_json_keeps_the_file_layout() {
+    let (net, table) = teacher_table(300);
+    let mut cfg = identify_config();
+    cfg.train.epochs = 1;
+    let out = crate::identify(&net, &table, &cfg, 1, &mut |_| {}).unwrap();
+    let mut v = serde_json::to_value(&out.file.file).unwrap();
+    let obj = v.as_object_mut().unwrap();
+    obj.insert("split".into(), serde_json::to_value(&out.split).unwrap());
+    obj.insert("washout".into(), out.washout.into());
+    obj.insert("best_epoch".into(), out.report.best_epoch.into());
+    obj.insert("best_val_fit".into(), serde_json::to_value(out.report.best_val_fit).unwrap());
+    obj.insert("epochs_run".into(), out.report.history.len().into());
+    obj.insert("test".into(), serde_json::to_value(&out.test).unwrap());
+    let former = serde_json::to_string_pretty(&v).unwrap() + "\n";
+    assert_eq!(out.model_json().unwrap(), former);
+    // A bare model description (no extras) loads too, without split and washout.
+    let bare = out.file.file.to_json_string().unwrap();
+    let loaded = crate::LoadedModel::from_bytes(&bare, &out.safetensors().unwrap()).unwrap();
+    assert_eq!((loaded.split(), loaded.washout()), (None, None));
+    assert_eq!(loaded.trained_file(), &crate::TrainedModelFile::new(out.file.file.clone()));
+    // Non-finite metrics are written as null and read back.
+    let mut nan = out.file.clone();
+    nan.test.as_mut().unwrap().r2_min = f64::NAN;
+    nan.best_val_fit = Some(f64::NAN);
+    let text = nan.to_json_string().unwrap();
+    assert!(text.contains("\"r2_min\": null"));
+    let back = crate::TrainedModelFile::from_json_str(&text).unwrap();
+    assert!(back.test.unwrap().r2_min.is_nan());
+    assert_eq!(back.best_val_fit, None);
+}
+
+#[test]
+fn identification_needs_a_uniform_time_column() {
+    let (net, table) = teacher_table(300);
+    let cfg = identify_config();
+    let (mut columns, mut values) = table.clone().into_parts();
+    let n = columns.len();
+    // Without time_s.
+    let no_time = Table::new(
+        columns[1..].to_vec(),
+        values.chunks_exact(n).flat_map(|r| r[1..].to_vec()).collect(),
+    )
+    .unwrap();
+    let err = crate::identify(&net, &no_time, &cfg, 1, &mut |_| {}).unwrap_err();
+    assert!(err.to_string().contains("no `time_s` column"), "{err}");
+    // Non-uniform spacing at data row 51.
+    values[50 * n] += 1.0;
+    let bumpy = Table::new(columns.clone(), values.clone()).unwrap();
+    let err = crate::identify(&net, &bumpy, &cfg, 1, &mut |_| {}).unwrap_err();
+    assert!(matches!(&err, PiRnnError::Csv { row: 51, .. }), "{err}");
+    assert!(err.to_string().starts_with("row 51: column `time_s`"), "{err}");
+    // One row only.
+    columns.truncate(n);
+    let one = Table::new(columns, values[..n].to_vec()).unwrap();
+    assert!(matches!(one.tau_s(), Err(PiRnnError::Data { .. })));
+    assert_eq!(table.tau_s().unwrap(), 300.0);
+}
+
+#[test]
+fn csv_tables_and_their_errors_name_the_row() {
+    let t = Table::from_csv_str("time_s, T0s ,P_1\n0,70,1.5\n300,71,2\n").unwrap();
+    assert_eq!(t.columns(), ["time_s", "T0s", "P_1"]);
+    assert_eq!(t.signal("T0s", 0..2).unwrap(), [70.0, 71.0]);
+    let cases = [
+        ("time_s,T0s\n0,70\n300,x\n", "row 2: column `T0s`: `x` is not a finite number"),
+        ("time_s,T0s\n0,70\n300,NaN\n", "row 2: column `T0s`"),
+        ("time_s,T0s\n0,70\n300,71\n600\n", "row 3: "),
+        ("time_s,T0s\n", "row 1: no data rows"),
+        ("time_s,time_s\n0,1\n", "column `time_s` appears twice"),
+    ];
+    for (text, want) in cases {
+        let err = Table::from_csv_str(text).unwrap_err().to_string();
+        assert!(err.contains(want), "{err:?} should contain {want:?}");
+    }
+    assert!(matches!(
+        Table::from_csv_str("a,b\n1,2\n1,inf\n"),
+        Err(PiRnnError::Csv { row: 2, column: Some(c), .. }) if c == "b"
+    ));
+}
+
+#[derive(serde::Deserialize)]
+struct ModelTable {
+    model: ModelConfig,
+}
+
+fn parse_model(text: &str) -> Result<ModelConfig, String> {
+    toml::from_str::<ModelTable>(text).map(|t| t.model).map_err(|e| e.to_string())
+}
+
+#[test]
+fn old_hidden_forms_parse_to_the_enum() {
+    let uniform = parse_model("[model]\nkind = \"gru\"\nhidden = 9\nlayers = 6\n").unwrap();
+    assert_eq!(uniform.hidden, HiddenSizes::Uniform(9));
+    assert_eq!((uniform.layers, uniform.total_power_input), (Some(6), true));
+    let list = parse_model("[model]\nkind = \"pi_gru\"\nhidden = [6, 6, 6, 8, 12, 16]\n").unwrap();
+    assert_eq!(list.hidden, HiddenSizes::List(vec![6, 6, 6, 8, 12, 16]));
+    let rule = parse_model(
+        "[model]\nkind = \"pi_gru\"\ntotal_power_input = false\n\
+         [model.hidden_rule]\nmin = 4\nmax = 12\nreturn_hidden = 16\n",
+    )
+    .unwrap();
+    let want = HiddenRule { min: 4, max: 12, return_hidden: 16 };
+    assert_eq!(rule.hidden, HiddenSizes::DistanceRule(want));
+    assert!(!rule.total_power_input);
+    // Serialising gives the same forms back.
+    for cfg in [uniform, list, rule] {
+        let text = toml::to_string(&cfg).unwrap();
+        assert_eq!(toml::from_str::<ModelConfig>(&text).unwrap(), cfg, "{text}");
+    }
+    let both = "[model]\nkind = \"pi_gru\"\nhidden = 3\n[model.hidden_rule]\n\
+                min = 1\nmax = 2\nreturn_hidden = 3\n";
+    assert!(parse_model(both).unwrap_err().contains("either `hidden` or `hidden_rule`"));
+    assert!(parse_model("[model]\nkind = \"gru\"\n").unwrap_err().contains("`hidden`"));
+    assert!(parse_model("[model]\nkind = \"gru\"\nhidden = 3\nwidth = 2\n").is_err());
+}
+
+/// Every committed training config's `[model]` still parses and validates.
+#[test]
+fn committed_training_configs_parse() {
+    #[derive(serde::Deserialize)]
+    struct Loose {
+        model: ModelConfig,
+        split: SplitConfig,
+    }
+    let files = [
+        include_str!("../../../configs/train/gru_30.toml"),
+        include_str!("../../../configs/train/gru_54.toml"),
+        include_str!("../../../configs/train/gru_54_half.toml"),
+        include_str!("../../../configs/train/gru_90.toml"),
+        include_str!("../../../configs/train/pi_gru_30.toml"),
+        include_str!("../../../configs/train/pi_gru_30_paper.toml"),
+        include_str!("../../../configs/train/pi_gru_54.toml"),
+        include_str!("../../../configs/train/pi_gru_54_half.toml"),
+        include_str!("../../../configs/train/pi_gru_90.toml"),
+    ];
+    for text in files {
+        let mut table: toml::Table = toml::from_str(text).unwrap();
+        table.retain(|k, _| k == "model" || k == "split");
+        let cfg: Loose = table.try_into().unwrap();
+        cfg.model.validate().unwrap();
+        assert!(cfg.split.train > 0.0);
+    }
 }

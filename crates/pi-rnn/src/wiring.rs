@@ -7,7 +7,7 @@ use dhs_graph::{Network, NodeId, ReducedGraph};
 use dhs_signals::Signal;
 use rnn_core::{MODEL_FORMAT, ModelFile, ModelKind, SubnetSpec};
 
-use crate::config::{Hidden, HiddenRule, ModelConfig};
+use crate::config::{HiddenRule, HiddenSizes, ModelConfig};
 use crate::error::{PiRnnError, config_err};
 
 /// Model input names `[T0s, P_<id>...]`, loads ascending.
@@ -79,18 +79,17 @@ pub fn model_file(
     };
     match cfg.kind {
         ModelKind::Gru | ModelKind::Lstm => {
-            let Some(Hidden::Uniform(h)) = cfg.hidden else {
+            let HiddenSizes::Uniform(h) = cfg.hidden else {
                 return Err(config_err("hidden", "a standard model takes one width"));
             };
             file.hidden = Some(h);
             file.layers = Some(cfg.layers.unwrap_or(loads.len() + 1));
         }
         ModelKind::PiGru | ModelKind::PiLstm => {
-            let sizes = match (&cfg.hidden, &cfg.hidden_rule) {
-                (Some(Hidden::List(l)), _) => l.clone(),
-                (Some(Hidden::Uniform(h)), _) => vec![*h; loads.len() + 1],
-                (None, Some(rule)) => rule_hidden(net, reduced, rule),
-                (None, None) => return Err(config_err("hidden", "is required")),
+            let sizes = match &cfg.hidden {
+                HiddenSizes::List(l) => l.clone(),
+                HiddenSizes::Uniform(h) => vec![*h; loads.len() + 1],
+                HiddenSizes::DistanceRule(rule) => rule_hidden(net, reduced, rule),
             };
             if sizes.len() != loads.len() + 1 {
                 return Err(config_err(

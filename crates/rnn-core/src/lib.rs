@@ -126,7 +126,7 @@ pub use cells::{Cell, CellKind, Linear};
 pub use error::RnnError;
 pub use metrics::{fit, r2};
 pub use model::{ModelDims, SequenceModel, StepJacobians};
-pub use model_file::{MODEL_FORMAT, ModelFile, ModelKind, SubnetSpec, load_standard};
+pub use model_file::{MODEL_FORMAT, ModelFile, ModelKind, SubnetSpec};
 pub use norm::{Normalization, Scaled};
 pub use params::{ParamId, ParamStore};
 pub use stacked::{StackedDims, StackedRnn};

@@ -1,14 +1,12 @@
-//! The `model.json` description of CONTRACT §5 (format `"dhs-rnn/1"`) and the loader of the
-//! standard GRU/LSTM from `model.json` + `model.safetensors` bytes.
+//! The `model.json` description of CONTRACT §5 (format `"dhs-rnn/1"`). Models are loaded from
+//! it by `pi-rnn` (every kind, PI and standard).
 
 use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use crate::cells::CellKind;
 use crate::error::RnnError;
-use crate::norm::{Normalization, Scaled};
-use crate::stacked::{StackedDims, StackedRnn};
+use crate::norm::Normalization;
 
 /// The value of the `format` field.
 pub const MODEL_FORMAT: &str = "dhs-rnn/1";
@@ -154,29 +152,4 @@ impl ModelFile {
         }
         Ok(())
     }
-}
-
-/// Loads a standard GRU/LSTM (`kind` gru or lstm) from `model.json` text and
-/// `model.safetensors` bytes, wrapped to take and return physical units.
-pub fn load_standard(model_json: &str, safetensors: &[u8]) -> Result<Scaled<StackedRnn>, RnnError> {
-    let file = ModelFile::from_json_str(model_json)?;
-    let kind = match file.kind {
-        ModelKind::Gru => CellKind::Gru,
-        ModelKind::Lstm => CellKind::Lstm,
-        other => {
-            return Err(RnnError::ModelFile {
-                field: "kind",
-                reason: format!("{other:?} is not a standard model"),
-            });
-        }
-    };
-    let dims = StackedDims {
-        n_u: file.inputs.len(),
-        hidden: file.hidden.unwrap_or(0),
-        layers: file.layers.unwrap_or(0),
-        n_y: file.outputs.len(),
-    };
-    let mut model = StackedRnn::zeros(kind, dims)?;
-    model.load_safetensors_bytes(safetensors)?;
-    Scaled::new(model, file.normalization(&file.inputs)?, file.normalization(&file.outputs)?)
 }

@@ -261,9 +261,9 @@ fn normalization_from_data() {
 }
 
 /// model.json: write/read round trip, the contract's fields, and validation errors; the
-/// standard loader rebuilds a physical-units model identical to the original.
+/// safetensors bytes rebuild a model identical to the original.
 #[test]
-fn model_file_round_trip_and_loader() {
+fn model_file_and_safetensors_round_trip() {
     let model =
         StackedRnn::new(CellKind::Gru, StackedDims { n_u: 2, hidden: 3, layers: 2, n_y: 1 }, 8)
             .unwrap();
@@ -288,9 +288,10 @@ fn model_file_round_trip_and_loader() {
     let text = file.to_json_string().unwrap();
     assert!(text.contains("\"format\": \"dhs-rnn/1\"") && text.contains("\"kind\": \"gru\""));
     assert_eq!(ModelFile::from_json_str(&text).unwrap(), file);
-    let loaded = load_standard(&text, &model.to_safetensors_bytes().unwrap()).unwrap();
-    assert_eq!(loaded.inner(), &model);
-    assert_eq!(loaded.input_norm(), &un);
+    let mut loaded = StackedRnn::zeros(CellKind::Gru, model.stacked_dims()).unwrap();
+    loaded.load_safetensors_bytes(&model.to_safetensors_bytes().unwrap()).unwrap();
+    assert_eq!(loaded, model);
+    assert_eq!(ModelFile::from_json_str(&text).unwrap().normalization(&inputs).unwrap(), un);
     let bad = text.replace("dhs-rnn/1", "dhs-rnn/2");
     assert!(matches!(
         ModelFile::from_json_str(&bad),

@@ -239,7 +239,7 @@ pub(crate) fn run_grid(
                             ));
                         }
                     };
-                    let res = train_one(&prep, &cfg.train, seed, dir, &on_epoch)?;
+                    let res = train_one(&prep, seed, dir, &on_epoch)?;
                     // Epochs cut by early stopping still count as done on the bar.
                     bar.inc((budget.epochs - res.report.history.len().min(budget.epochs)) as u64);
                     let best = res.report.best_epoch;

@@ -73,10 +73,10 @@ fn train_evaluate_predict_round_trip() {
         }
         let history = std::fs::read_to_string(out.join("history.csv")).unwrap();
         assert_eq!(history.lines().count(), 3, "header + 2 epochs");
-        let (file, _, split, washout) = read_model(&out).unwrap();
-        assert_eq!(washout, 10);
-        assert_eq!(split.unwrap().test, [320, 400]);
-        assert_eq!(file.outputs.len(), 17);
+        let model = read_model(&out).unwrap();
+        assert_eq!(model.washout(), Some(10));
+        assert_eq!(model.split().unwrap().test, [320, 400]);
+        assert_eq!(model.outputs().len(), 17);
         evaluate::run(EvaluateArgs {
             model: out.clone(),
             data: data.clone(),
@@ -151,8 +151,36 @@ fn errors_are_one_clear_line() {
     train::run(train_args(&config, &data, &good)).unwrap();
     let msg = err_line(eval(good.clone(), &no_ts3));
     assert!(msg.contains("missing data column `Ts_3`"), "{msg}");
-    let msg = err_line(eval(good, &no_5));
+    let msg = err_line(eval(good.clone(), &no_5));
     assert!(msg.contains("do not match"), "{msg}");
+    // A model.json without `washout` needs --washout.
+    let json = std::fs::read_to_string(good.join("model.json")).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    v.as_object_mut().unwrap().remove("washout");
+    std::fs::write(good.join("model.json"), v.to_string()).unwrap();
+    let msg = err_line(eval(good.clone(), &data));
+    assert!(msg.contains("has no `washout`") && msg.contains("--washout"), "{msg}");
+    evaluate::run(EvaluateArgs {
+        model: good,
+        data: data.clone(),
+        split: "test".into(),
+        washout: Some(10),
+    })
+    .unwrap();
+    // Data without `time_s`: the sample time is not guessed.
+    let no_time = dir.join("no_time.csv");
+    drop("time_s", &no_time);
+    let msg = err_line(train::run(train_args(&config, &no_time, &dir.join("d"))));
+    assert!(msg.contains("no `time_s` column") && msg.contains("no_time.csv"), "{msg}");
+    // A bad number names the file, row and column.
+    let bad_num = dir.join("bad_num.csv");
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    let mut fields: Vec<&str> = lines[3].split(',').collect();
+    fields[1] = "abc";
+    lines[3] = fields.join(",");
+    std::fs::write(&bad_num, lines.join("\n") + "\n").unwrap();
+    let msg = err_line(train::run(train_args(&config, &bad_num, &dir.join("e"))));
+    assert!(msg.contains("bad_num.csv: row 3: column `T0s`: `abc` is not a finite"), "{msg}");
     // Unknown config field.
     let bad_cfg = dir.join("bad.toml");
     std::fs::write(&bad_cfg, std::fs::read_to_string(&config).unwrap() + "colour = 1\n").unwrap();

@@ -1,0 +1,162 @@
+//! Identification as one call: from a network, a data table and the configs to a trained
+//! model with its `model.json` ([`identify`]; [`Identification`] prepares once and trains
+//! several seeds).
+
+use dhs_graph::Network;
+use rnn_core::{EpochRecord, ModelFile, SeqData, TrainConfig, TrainReport};
+
+use crate::config::{ModelConfig, Split, SplitConfig};
+use crate::data::{Metrics, Table, fill_signals, free_run_metrics, normalised_io};
+use crate::error::PiRnnError;
+use crate::model::Model;
+use crate::trained::TrainedModelFile;
+use crate::wiring::{check_loads, model_file, signal_names};
+
+/// The configs of one identification (a training config's `[model]`, `[split]`, `[train]`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct IdentifyConfig {
+    /// What model to build.
+    pub model: ModelConfig,
+    /// The contiguous train/validation/test split.
+    pub split: SplitConfig,
+    /// The trainer's settings (its `seed` is replaced by the identification's seed).
+    pub train: TrainConfig,
+}
+
+/// A prepared identification: the model layout with the statistics of the training block
+/// and the normalised data of the three blocks, ready to train any number of seeds.
+#[derive(Debug, Clone)]
+pub struct Identification {
+    file: ModelFile,
+    split: Split,
+    train: TrainConfig,
+    /// Normalised (inputs, outputs) of the training, validation and test blocks.
+    io: [(Vec<f64>, Vec<f64>); 3],
+}
+
+/// A trained model and everything the identification records about it.
+#[derive(Debug, Clone)]
+pub struct Identified {
+    /// The model of the best validation epoch, on normalised signals.
+    pub model: Model,
+    /// Its `model.json`: description, statistics, split, washout, training outcome, test
+    /// metrics.
+    pub file: TrainedModelFile,
+    /// The trainer's report (history, best epoch, stop reason).
+    pub report: TrainReport,
+    /// Free-run metrics on the test block (CONTRACT §6).
+    pub test: Metrics,
+    /// The split used.
+    pub split: Split,
+    /// The washout of training and of the test metrics, samples.
+    pub washout: usize,
+}
+
+impl Identified {
+    /// `model.json` text.
+    pub fn model_json(&self) -> Result<String, PiRnnError> {
+        self.file.to_json_string()
+    }
+
+    /// `model.safetensors` bytes (f64, PyTorch names).
+    pub fn safetensors(&self) -> Result<Vec<u8>, PiRnnError> {
+        self.model.to_safetensors_bytes()
+    }
+}
+
+impl Identification {
+    /// Checks the configs, that the data's demand columns name the network's loads, takes
+    /// the sample time from `time_s` ([`Table::tau_s`]: required, uniform), splits the rows,
+    /// lays out the model and computes the statistics on the training block.
+    pub fn prepare(
+        network: &Network,
+        table: &Table,
+        cfg: &IdentifyConfig,
+    ) -> Result<Identification, PiRnnError> {
+        cfg.model.validate()?;
+        cfg.train.validate()?;
+        check_loads(network, table.columns())?;
+        let tau_s = table.tau_s().map_err(|e| match e {
+            PiRnnError::MissingColumn { name } => PiRnnError::Data {
+                reason: format!("no `{name}` column: the sample time is taken from it"),
+            },
+            e => e,
+        })?;
+        let split = cfg.split.split(table.n_rows(), cfg.train.window_len.max(cfg.train.washout))?;
+        let reduced = dhs_graph::reduce(network);
+        let mut file = model_file(network, &reduced, &cfg.model, tau_s, cfg.train.seed)?;
+        let names = signal_names(&file);
+        let rows = |r: [usize; 2]| r[0]..r[1];
+        fill_signals(&mut file, &names, table, rows(split.train))?;
+        let io = [
+            normalised_io(&file, table, rows(split.train))?,
+            normalised_io(&file, table, rows(split.val))?,
+            normalised_io(&file, table, rows(split.test))?,
+        ];
+        Ok(Identification { file, split, train: cfg.train.clone(), io })
+    }
+
+    /// The model description with its statistics (seed as configured).
+    pub fn file(&self) -> &ModelFile {
+        &self.file
+    }
+
+    /// The row ranges of the three blocks.
+    pub fn split(&self) -> &Split {
+        &self.split
+    }
+
+    /// The trainer's settings.
+    pub fn train_config(&self) -> &TrainConfig {
+        &self.train
+    }
+
+    /// Trains with `seed` for both the initialisation and the trainer's window draws, keeps
+    /// the best validation epoch and computes the free-run test metrics after the washout.
+    /// `on_epoch` sees every epoch's record.
+    pub fn train(
+        &self,
+        seed: u64,
+        on_epoch: &mut dyn FnMut(&EpochRecord),
+    ) -> Result<Identified, PiRnnError> {
+        let mut file = self.file.clone();
+        file.seed = seed;
+        let mut model = Model::new(&file, seed)?;
+        let cfg = TrainConfig { seed, ..self.train.clone() };
+        let [tr, va, te] = &self.io;
+        let (n_u, n_y) = (file.inputs.len(), file.outputs.len());
+        let train = SeqData::new("train", &tr.0, &tr.1, n_u, n_y)?;
+        let val = SeqData::new("val", &va.0, &va.1, n_u, n_y)?;
+        let report = rnn_core::train(&mut model, &train, &val, &cfg, on_epoch)?;
+        let (test, _) = free_run_metrics(&model, &file.outputs, &te.0, &te.1, cfg.washout)?;
+        let trained = TrainedModelFile {
+            file,
+            split: Some(self.split.clone()),
+            washout: Some(cfg.washout),
+            best_epoch: Some(report.best_epoch),
+            best_val_fit: Some(report.best_val_fit),
+            epochs_run: Some(report.history.len()),
+            test: Some(test.clone()),
+        };
+        Ok(Identified {
+            model,
+            file: trained,
+            report,
+            test,
+            split: self.split.clone(),
+            washout: cfg.washout,
+        })
+    }
+}
+
+/// Identifies one model: [`Identification::prepare`] then [`Identification::train`] with
+/// `seed`.
+pub fn identify(
+    network: &Network,
+    table: &Table,
+    cfg: &IdentifyConfig,
+    seed: u64,
+    on_epoch: &mut dyn FnMut(&EpochRecord),
+) -> Result<Identified, PiRnnError> {
+    Identification::prepare(network, table, cfg)?.train(seed, on_epoch)
+}

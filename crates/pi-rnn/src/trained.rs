@@ -1,0 +1,162 @@
+//! The trained-model file ([`TrainedModelFile`]: `model.json` of CONTRACT §5 plus what the
+//! identification records) and the one loader of a model directory from its bytes
+//! ([`LoadedModel`]).
+
+use std::collections::BTreeMap;
+
+use rnn_core::{ModelFile, ModelKind, Normalization, Scaled};
+use serde::{Deserialize, Serialize};
+
+use crate::config::Split;
+use crate::data::Metrics;
+use crate::error::PiRnnError;
+use crate::model::Model;
+
+/// `model.json` of a trained model: the model description of CONTRACT §5 and, when written
+/// by the identification, the split, the washout and the training outcome. Every extra field
+/// is optional so that files without them (older or hand-written ones) still load.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainedModelFile {
+    /// The model description (CONTRACT §5).
+    #[serde(flatten)]
+    pub file: ModelFile,
+    /// Row ranges of the training, validation and test blocks of the identification data.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub split: Option<Split>,
+    /// Washout (samples) of training and evaluation.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub washout: Option<usize>,
+    /// Epoch whose parameters were kept (best validation FIT).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub best_epoch: Option<usize>,
+    /// Validation FIT of that epoch, %.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub best_val_fit: Option<f64>,
+    /// Number of epochs trained.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub epochs_run: Option<usize>,
+    /// Free-run metrics on the test block.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub test: Option<Metrics>,
+}
+
+impl TrainedModelFile {
+    /// A file with the model description only.
+    pub fn new(file: ModelFile) -> TrainedModelFile {
+        TrainedModelFile {
+            file,
+            split: None,
+            washout: None,
+            best_epoch: None,
+            best_val_fit: None,
+            epochs_run: None,
+            test: None,
+        }
+    }
+
+    /// Parses `model.json` text; the model description must validate.
+    pub fn from_json_str(text: &str) -> Result<TrainedModelFile, PiRnnError> {
+        let trained: TrainedModelFile =
+            serde_json::from_str(text).map_err(rnn_core::RnnError::from)?;
+        trained.file.validate()?;
+        Ok(trained)
+    }
+
+    /// Pretty JSON text with a final newline, keys in alphabetical order (validated first).
+    pub fn to_json_string(&self) -> Result<String, PiRnnError> {
+        self.file.validate()?;
+        // Through a `serde_json::Value`, whose maps sort their keys: the layout of every
+        // model.json written so far.
+        let value = serde_json::to_value(self).map_err(rnn_core::RnnError::from)?;
+        Ok(serde_json::to_string_pretty(&value).map_err(rnn_core::RnnError::from)? + "\n")
+    }
+}
+
+/// A model directory loaded from its two files' contents: the model in physical units, its
+/// signal names and statistics, and the trained-model fields when present.
+#[derive(Debug, Clone)]
+pub struct LoadedModel {
+    trained: TrainedModelFile,
+    model: Scaled<Model>,
+}
+
+impl LoadedModel {
+    /// Loads `model.json` text and `model.safetensors` bytes (f32 or f64 tensors) of any
+    /// kind (PI models and standard GRU/LSTM).
+    pub fn from_bytes(model_json: &str, safetensors: &[u8]) -> Result<LoadedModel, PiRnnError> {
+        let trained = TrainedModelFile::from_json_str(model_json)?;
+        let model = Model::from_parts(&trained.file, safetensors)?;
+        let model = model.into_physical(&trained.file)?;
+        Ok(LoadedModel { trained, model })
+    }
+
+    /// The model in physical units (°C, kW, kg/s in and out).
+    pub fn model(&self) -> &Scaled<Model> {
+        &self.model
+    }
+
+    /// The model in physical units, by value.
+    pub fn into_model(self) -> Scaled<Model> {
+        self.model
+    }
+
+    /// The model on normalised signals (what the identification metrics are computed on).
+    pub fn normalised(&self) -> &Model {
+        self.model.inner()
+    }
+
+    /// The whole `model.json`.
+    pub fn trained_file(&self) -> &TrainedModelFile {
+        &self.trained
+    }
+
+    /// The model description (CONTRACT §5).
+    pub fn file(&self) -> &ModelFile {
+        &self.trained.file
+    }
+
+    /// Model input names, in order.
+    pub fn inputs(&self) -> &[String] {
+        &self.trained.file.inputs
+    }
+
+    /// Model output names, in order.
+    pub fn outputs(&self) -> &[String] {
+        &self.trained.file.outputs
+    }
+
+    /// Signal name -> `[mean, std]` of the training split.
+    pub fn signals(&self) -> &BTreeMap<String, [f64; 2]> {
+        &self.trained.file.signals
+    }
+
+    /// The statistics of the named signals, in order.
+    pub fn normalization(&self, names: &[String]) -> Result<Normalization, PiRnnError> {
+        Ok(self.trained.file.normalization(names)?)
+    }
+
+    /// Model family.
+    pub fn kind(&self) -> ModelKind {
+        self.trained.file.kind
+    }
+
+    /// Sample time, s.
+    pub fn tau_s(&self) -> f64 {
+        self.trained.file.tau_s
+    }
+
+    /// Seed of the training run.
+    pub fn seed(&self) -> u64 {
+        self.trained.file.seed
+    }
+
+    /// The identification split, if recorded.
+    pub fn split(&self) -> Option<&Split> {
+        self.trained.split.as_ref()
+    }
+
+    /// The washout of training, if recorded.
+    pub fn washout(&self) -> Option<usize> {
+        self.trained.washout
+    }
+}
