@@ -30,7 +30,8 @@ pub enum PiRnnError {
         /// What is wrong.
         reason: String,
     },
-    /// A CSV text cannot be read as a numeric table.
+    /// A row of the data (CSV text or table) is invalid: unreadable, ragged, not a finite
+    /// number, or off the uniform `time_s` grid.
     #[error("{}", csv_message(*row, column.as_deref(), reason))]
     Csv {
         /// Data row, 1-based below the header (0: the header itself).
@@ -39,14 +40,6 @@ pub enum PiRnnError {
         column: Option<String>,
         /// What is wrong.
         reason: String,
-    },
-    /// A trained-model file lacks a field that the caller needs.
-    #[error("model.json has no `{field}`: {hint}")]
-    MissingField {
-        /// The field.
-        field: &'static str,
-        /// What to do instead.
-        hint: &'static str,
     },
     /// The loads of the network and the load columns of the data differ.
     #[error("the network's loads {network:?} do not match the data's loads {data:?}")]
