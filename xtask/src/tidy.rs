@@ -10,7 +10,8 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-const INTERNAL: [&str; 6] = ["dhs-graph", "dhs-sim", "rnn-core", "pi-rnn", "nmpc", "dhs-control"];
+const INTERNAL: [&str; 7] =
+    ["dhs-signals", "dhs-graph", "dhs-sim", "rnn-core", "pi-rnn", "nmpc", "dhs-control"];
 
 /// The runner: a library too (for the end-to-end tests of `tests/`), but no library crate
 /// may depend on it, in any kind of dependency: it sits above every layer.
@@ -19,12 +20,13 @@ const RUNNER: &str = "xtask";
 /// The allowed internal normal dependencies of each library crate (the layer diagram).
 fn allowed_deps(krate: &str) -> &'static [&'static str] {
     match krate {
+        "dhs-signals" => &[],
         "dhs-graph" => &[],
-        "dhs-sim" => &["dhs-graph"],
+        "dhs-sim" => &["dhs-signals", "dhs-graph"],
         "rnn-core" => &[],
-        "pi-rnn" => &["dhs-graph", "rnn-core"],
-        "nmpc" => &["rnn-core"],
-        "dhs-control" => &["dhs-graph", "dhs-sim", "rnn-core", "pi-rnn", "nmpc"],
+        "pi-rnn" => &["dhs-signals", "dhs-graph", "rnn-core"],
+        "nmpc" => &["dhs-signals", "rnn-core"],
+        "dhs-control" => &["dhs-signals", "dhs-graph", "dhs-sim", "rnn-core", "pi-rnn", "nmpc"],
         _ => unreachable!("not a library crate: {krate}"),
     }
 }
@@ -32,9 +34,10 @@ fn allowed_deps(krate: &str) -> &'static [&'static str] {
 /// Internal crates a library crate must never reach, even as a dev-dependency.
 fn forbidden_dev_deps(krate: &str) -> &'static [&'static str] {
     match krate {
-        "dhs-graph" => &["dhs-sim", "rnn-core", "pi-rnn", "nmpc", "dhs-control"],
+        "dhs-signals" => &["dhs-graph", "dhs-sim", "rnn-core", "pi-rnn", "nmpc", "dhs-control"],
+        "dhs-graph" => &["dhs-signals", "dhs-sim", "rnn-core", "pi-rnn", "nmpc", "dhs-control"],
         "dhs-sim" => &["rnn-core", "pi-rnn", "nmpc", "dhs-control"],
-        "rnn-core" => &["dhs-graph", "dhs-sim", "pi-rnn", "nmpc", "dhs-control"],
+        "rnn-core" => &["dhs-signals", "dhs-graph", "dhs-sim", "pi-rnn", "nmpc", "dhs-control"],
         "pi-rnn" => &["dhs-sim", "nmpc", "dhs-control"],
         "nmpc" => &["dhs-sim", "dhs-control"],
         "dhs-control" => &[],

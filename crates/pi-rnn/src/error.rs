@@ -30,6 +30,17 @@ pub enum PiRnnError {
         /// What is wrong.
         reason: String,
     },
+    /// A row of the data (CSV text or table) is invalid: unreadable, ragged, not a finite
+    /// number, or off the uniform `time_s` grid.
+    #[error("{}", csv_message(*row, column.as_deref(), reason))]
+    Csv {
+        /// Data row, 1-based below the header (0: the header itself).
+        row: usize,
+        /// The column, when one is at fault.
+        column: Option<String>,
+        /// What is wrong.
+        reason: String,
+    },
     /// The loads of the network and the load columns of the data differ.
     #[error("the network's loads {network:?} do not match the data's loads {data:?}")]
     LoadMismatch {
@@ -48,6 +59,14 @@ pub enum PiRnnError {
         /// What is wrong.
         reason: String,
     },
+}
+
+fn csv_message(row: usize, column: Option<&str>, reason: &str) -> String {
+    let at = if row == 0 { "header".to_string() } else { format!("row {row}") };
+    match column {
+        Some(c) => format!("{at}: column `{c}`: {reason}"),
+        None => format!("{at}: {reason}"),
+    }
 }
 
 pub(crate) fn config_err(field: &'static str, reason: impl Into<String>) -> PiRnnError {
