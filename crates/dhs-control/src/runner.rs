@@ -51,23 +51,30 @@ impl ControlModel {
         model_json: &str,
         safetensors: &[u8],
     ) -> Result<ControlModel, ControlError> {
-        let (file, model) = pi_rnn::Model::load(model_json, safetensors)?;
-        let output_std = file
-            .normalization(&file.outputs)
-            .map_err(|e| ControlError::ModelFile(e.into()))?
-            .std()
-            .to_vec();
-        let kind = file.kind;
-        let model = model.into_physical(&file)?;
+        Ok(ControlModel::from_loaded(pi_rnn::LoadedModel::from_bytes(model_json, safetensors)?)?)
+    }
+
+    /// A model loaded by `pi-rnn` ([`pi_rnn::LoadedModel`]), with its training std as the
+    /// output scales.
+    pub fn from_loaded(loaded: pi_rnn::LoadedModel) -> Result<ControlModel, pi_rnn::PiRnnError> {
+        let output_std = loaded.normalization(loaded.outputs())?.std().to_vec();
+        let (inputs, outputs) = (loaded.inputs().to_vec(), loaded.outputs().to_vec());
+        let (kind, tau_s) = (loaded.kind(), loaded.tau_s());
+        let model = loaded.into_model();
         let n_x = model.dims().n_x;
         Ok(ControlModel {
             model: Box::new(model),
-            inputs: file.inputs,
-            outputs: file.outputs,
+            inputs,
+            outputs,
             output_std,
-            tau_s: file.tau_s,
+            tau_s,
             description: format!("{} ({n_x} states)", kind_name(kind)),
         })
+    }
+
+    /// A freshly identified model ([`pi_rnn::identify`]), in physical units.
+    pub fn from_identified(id: &pi_rnn::Identified) -> Result<ControlModel, ControlError> {
+        ControlModel::from_model_files(&id.model_json()?, &id.safetensors()?)
     }
 }
 

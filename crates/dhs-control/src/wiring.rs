@@ -2,6 +2,7 @@
 //! the plant (signal names of `docs/formats.md` §4-§5: `T0s`, `P_<id>`, `T0r`, `q0`, `P0`,
 //! `P_loss`, `Ts_<id>`, `Tc_<id>`, `qc_<id>`), for any order of the model's signals.
 
+use dhs_signals::Signal;
 use dhs_sim::Outputs;
 use nmpc::SignalMap;
 
@@ -21,24 +22,20 @@ pub(crate) enum PlantSignal {
 }
 
 impl PlantSignal {
+    /// The plant signal a model output name stands for (names parsed by `dhs-signals`);
+    /// `None` for inputs, unknown names and loads not in `load_ids`.
     pub(crate) fn parse(name: &str, load_ids: &[u32]) -> Option<PlantSignal> {
-        let load = |id: &str| load_ids.iter().position(|l| l.to_string() == id);
-        match name {
-            "T0r" => Some(PlantSignal::T0r),
-            "q0" => Some(PlantSignal::Q0),
-            "P0" => Some(PlantSignal::P0),
-            "P_loss" => Some(PlantSignal::PLoss),
-            _ => {
-                let (kind, id) = name.split_once('_')?;
-                let i = load(id)?;
-                match kind {
-                    "Ts" => Some(PlantSignal::Ts(i)),
-                    "Tc" => Some(PlantSignal::Tc(i)),
-                    "qc" => Some(PlantSignal::Qc(i)),
-                    _ => None,
-                }
-            }
-        }
+        let load = |id: u32| load_ids.iter().position(|&l| l == id);
+        Some(match Signal::parse(name)? {
+            Signal::T0r => PlantSignal::T0r,
+            Signal::Q0 => PlantSignal::Q0,
+            Signal::P0 => PlantSignal::P0,
+            Signal::PLoss => PlantSignal::PLoss,
+            Signal::Ts(id) => PlantSignal::Ts(load(id)?),
+            Signal::Tc(id) => PlantSignal::Tc(load(id)?),
+            Signal::Qc(id) => PlantSignal::Qc(load(id)?),
+            Signal::Time | Signal::T0s | Signal::P(_) | Signal::Ptot(_) => return None,
+        })
     }
 
     pub(crate) fn value(self, out: &Outputs) -> f64 {
@@ -79,12 +76,11 @@ impl ModelWiring {
         let mut demand_load = Vec::with_capacity(map.u_demand.len());
         for &ui in &map.u_demand {
             let name = &inputs[ui];
-            let i = name
-                .strip_prefix("P_")
-                .and_then(|id| load_ids.iter().position(|l| l.to_string() == id))
+            let i = Signal::demand_id(name)
+                .and_then(|id| load_ids.iter().position(|&l| l == id))
                 .ok_or_else(|| ControlError::Model {
-                    reason: format!("input `{name}` is not a load of the network"),
-                })?;
+                reason: format!("input `{name}` is not a load of the network"),
+            })?;
             if demand_load.contains(&i) {
                 return Err(ControlError::Model {
                     reason: format!("input `{name}` appears twice"),
