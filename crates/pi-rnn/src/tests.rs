@@ -565,7 +565,12 @@ fn golden_pytorch_forward() {
         .unwrap();
         let u = io.get(io.id("u").unwrap()).to_vec();
         let y_torch = io.get(io.id("y").unwrap()).to_vec();
-        let phys = model.into_physical(&file).unwrap();
+        // The one loader of model directories gives the same model; the PyTorch check runs
+        // on its physical-units model.
+        let loaded = crate::LoadedModel::from_bytes(&json, &bytes).unwrap();
+        assert_eq!((loaded.file(), loaded.normalised()), (&file, &model), "{name}: loader");
+        assert_eq!((loaded.split(), loaded.washout()), (None, None));
+        let phys = loaded.model();
         let dims = phys.dims();
         let mut y = vec![0.0; y_torch.len()];
         phys.simulate(&vec![0.0; dims.n_x], &u, &mut y, &mut vec![0.0; dims.n_x]);
