@@ -169,14 +169,6 @@ fn no_should_panic_or_ignore_without_fixme() {
     }
 }
 
-/// Library crates whose `clippy.toml` is not yet in place, with the reason; their library
-/// source (not tests, benches or examples) is checked by a text search for `std::fs` instead.
-const CLIPPY_TOML_PENDING: [(&str, &str); 1] = [(
-    "pi-rnn",
-    "the golden test of src/tests.rs reads and writes its files and needs an \
-     `#[allow(clippy::disallowed_methods)]` first",
-)];
-
 /// The library crates: every directory under `crates/` with a `Cargo.toml` (so a new crate is
 /// covered without being listed here).
 fn library_crate_dirs() -> Vec<PathBuf> {
@@ -208,7 +200,8 @@ fn library_crates_deny_file_io_through_clippy() {
         );
     }
     let canonical_path = root.join("crates").join(INTERNAL[0]).join("clippy.toml");
-    let canonical = std::fs::read_to_string(&canonical_path).expect("dhs-graph has clippy.toml");
+    let canonical =
+        std::fs::read_to_string(&canonical_path).expect("the first library crate has clippy.toml");
     for needle in ["\"std::fs::read\"", "\"std::fs::write\"", "\"std::fs::File\""] {
         assert!(canonical.contains(needle), "{}: no {needle}", canonical_path.display());
     }
@@ -217,14 +210,6 @@ fn library_crates_deny_file_io_through_clippy() {
     for dir in dirs {
         let name = dir.file_name().expect("a name").to_string_lossy().into_owned();
         let path = dir.join("clippy.toml");
-        if CLIPPY_TOML_PENDING.iter().any(|(n, _)| *n == name) {
-            assert!(
-                !path.exists(),
-                "crates/{name}/clippy.toml exists: remove `{name}` from CLIPPY_TOML_PENDING"
-            );
-            library_source_has_no_std_fs(&dir);
-            continue;
-        }
         let text = std::fs::read_to_string(&path).unwrap_or_else(|_| {
             panic!(
                 "Architecture invariant broken: crates/{name} has no clippy.toml; copy \
@@ -237,30 +222,5 @@ fn library_crates_deny_file_io_through_clippy() {
             "crates/{name}/clippy.toml differs from crates/{}/clippy.toml",
             INTERNAL[0]
         );
-    }
-}
-
-/// The text search of a library crate without `clippy.toml`: no `std::fs` in its library
-/// source (tests, benches and examples may touch files).
-fn library_source_has_no_std_fs(dir: &Path) {
-    let root = workspace_root();
-    let needles = [concat!("std::", "fs"), concat!("File::", "open"), concat!("File::", "create")];
-    let mut files = Vec::new();
-    rust_files(&dir.join("src"), &mut files);
-    for file in files {
-        let is_test = file.file_name().is_some_and(|n| n == "tests.rs")
-            || file.components().any(|c| c.as_os_str() == "tests");
-        if is_test {
-            continue;
-        }
-        let text = std::fs::read_to_string(&file).expect("readable");
-        for needle in needles {
-            assert!(
-                !text.contains(needle),
-                "Architecture invariant broken: {} uses `{needle}`; library crates do no \
-                 file I/O (move it to xtask)",
-                file.strip_prefix(&root).unwrap_or(&file).display()
-            );
-        }
     }
 }

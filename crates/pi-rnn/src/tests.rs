@@ -536,6 +536,9 @@ fn golden_models() -> Vec<(&'static str, ModelFile, Model)> {
     vec![("aroma", aroma_file, a), ("cyclic", cyclic_file, c)]
 }
 
+// The golden test reads (and, to regenerate, writes) the committed PyTorch files under
+// tests/golden/: the one file access of this crate, in a test.
+#[allow(clippy::disallowed_methods, clippy::disallowed_types)]
 #[test]
 fn golden_pytorch_forward() {
     // tests/golden/pi_gru_torch.py re-implements the forward semantics of CONTRACT §5 in
