@@ -1,4 +1,5 @@
-//! The committed AROMA description parses and matches `shared/data/aroma.md`.
+//! The committed AROMA description parses and matches the AROMA benchmark's description (the paper's Section 2.2 and the notes in
+//! `configs/aroma.toml`).
 
 use dhs_graph::Network;
 

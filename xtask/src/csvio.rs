@@ -1,5 +1,5 @@
 //! Files shared by `simulate` and `generate-data`: the network TOML, the input CSV of
-//! CONTRACT §4 (validated row by row), the output CSV and atomic writes.
+//! `docs/formats.md` §4 (validated row by row), the output CSV and atomic writes.
 
 use std::fmt::Write as _;
 use std::path::Path;

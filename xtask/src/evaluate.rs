@@ -1,5 +1,5 @@
 //! `cargo xtask evaluate`: free-run metrics of a trained model on a split of a data set
-//! (CONTRACT §3, §6): FIT of all outputs stacked, per-output FIT and R², after the washout,
+//! (`docs/formats.md` §3, §6): FIT of all outputs stacked, per-output FIT and R², after the washout,
 //! on outputs normalised with the training statistics.
 
 use std::path::{Path, PathBuf};
@@ -15,7 +15,7 @@ pub(crate) struct EvaluateArgs {
     /// Model directory (`model.json` + `model.safetensors`).
     #[arg(long)]
     pub(crate) model: PathBuf,
-    /// Data set (CSV of CONTRACT §4) with the model's input and output columns.
+    /// Data set (CSV of `docs/formats.md` §4) with the model's input and output columns.
     #[arg(long)]
     pub(crate) data: PathBuf,
     /// Rows to evaluate: `train`, `val`, `test` (the split recorded in `model.json`) or `all`.

@@ -1,4 +1,4 @@
-//! `cargo xtask generate-data`: the MPRBS identification data set (CONTRACT §3, §4), its
+//! `cargo xtask generate-data`: the MPRBS identification data set (`docs/formats.md` §3, §4), its
 //! summary and a metadata JSON beside the CSV.
 
 use std::path::{Path, PathBuf};
@@ -14,7 +14,7 @@ use crate::csvio;
 /// Options of `cargo xtask generate-data`.
 #[derive(clap::Args)]
 pub(crate) struct GenerateDataArgs {
-    /// Network description (TOML, CONTRACT §2).
+    /// Network description (TOML, `docs/formats.md` §2).
     #[arg(long)]
     network: PathBuf,
     /// Number of recorded samples (after the warm-up).

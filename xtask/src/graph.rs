@@ -1,8 +1,8 @@
 //! `cargo xtask graph <network.toml> [--json | --dot]`: validates a network description and
-//! prints its oriented graph, inlet sets, distances and reduced graph (CONTRACT §3).
+//! prints its oriented graph, inlet sets, distances and reduced graph (`docs/formats.md` §3).
 //!
 //! - default: a readable text summary;
-//! - `--json`: the JSON object of CONTRACT §3 (`name`, `nodes`, `edges`, `significant`,
+//! - `--json`: the JSON object of `docs/formats.md` §3 (`name`, `nodes`, `edges`, `significant`,
 //!   `reduced_edges`, `delayed_edges`), plus `order` and, per node, `name`, `distance_m`,
 //!   `supply_inlets` and `return_inlets`;
 //! - `--dot`: one Graphviz digraph with two clusters, the network (pipes in supply direction,
@@ -19,9 +19,9 @@ use serde_json::json;
 /// Options of `cargo xtask graph`.
 #[derive(clap::Args)]
 pub(crate) struct GraphArgs {
-    /// The network description (TOML, CONTRACT §2).
+    /// The network description (TOML, `docs/formats.md` §2).
     network: PathBuf,
-    /// Print the JSON object of CONTRACT §3 instead of the text summary.
+    /// Print the JSON object of `docs/formats.md` §3 instead of the text summary.
     #[arg(long, conflicts_with = "dot")]
     json: bool,
     /// Print Graphviz DOT of the network and of its reduced graph.
@@ -50,7 +50,7 @@ fn pair(&(i, j): &(NodeId, NodeId)) -> [u32; 2] {
     [i.0, j.0]
 }
 
-/// The JSON object of CONTRACT §3, keys in the contract's order, one key per line.
+/// The JSON object of `docs/formats.md` §3, keys in the contract's order, one key per line.
 pub(crate) fn to_json(net: &Network, oriented: &OrientedGraph, reduced: &ReducedGraph) -> String {
     let ids = |list: &[NodeId]| list.iter().map(|id| id.0).collect::<Vec<_>>();
     let nodes: Vec<String> = net

@@ -1,4 +1,4 @@
-//! `cargo xtask`: the single orchestrator of the workspace (CONTRACT §3).
+//! `cargo xtask`: the single orchestrator of the workspace (`docs/formats.md` §3).
 //!
 //! Only this crate reads and writes files; the library crates take text and data and return
 //! values. Each command lives in its own module with a `run` function. On bad input a
@@ -43,18 +43,18 @@ enum Command {
     /// Validates a network description and prints its nodes, edges, inlet sets, distances and
     /// reduced graph (text, `--json` or `--dot`).
     Graph(graph::GraphArgs),
-    /// Plant simulation driven by an input CSV (CONTRACT §3, §4).
+    /// Plant simulation driven by an input CSV (`docs/formats.md` §3, §4).
     Simulate(simulate::SimulateArgs),
     /// MPRBS identification data set, its summary and `<out>.meta.json`.
     GenerateData(generate_data::GenerateDataArgs),
-    /// Trains a PI-GRU/PI-LSTM or a standard GRU/LSTM (CONTRACT §3, §5); several seeds in
+    /// Trains a PI-GRU/PI-LSTM or a standard GRU/LSTM (`docs/formats.md` §3, §5); several seeds in
     /// parallel.
     Train(train::TrainArgs),
-    /// Prints the free-run metrics JSON of a trained model on a data split (CONTRACT §6).
+    /// Prints the free-run metrics JSON of a trained model on a data split (`docs/formats.md` §6).
     Evaluate(evaluate::EvaluateArgs),
-    /// Free-run model simulation over an input CSV (CONTRACT §3, §4).
+    /// Free-run model simulation over an input CSV (`docs/formats.md` §3, §4).
     Predict(predict::PredictArgs),
-    /// The closed-loop day: rule-based or NMPC on the plant (CONTRACT §3, §6).
+    /// The closed-loop day: rule-based or NMPC on the plant (`docs/formats.md` §3, §6).
     Control(control::ControlArgs),
     /// Every experiment of the paper, `docs/results.md` and `docs/figures/` (resumable).
     ReproducePaper(reproduce::ReproduceArgs),

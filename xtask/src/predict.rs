@@ -1,6 +1,6 @@
 //! `cargo xtask predict`: free-run simulation of a trained model from a zero state over an
-//! input CSV (CONTRACT §3, §4); writes `time_s` (if given) and the model outputs in physical
-//! units under their CONTRACT names.
+//! input CSV (`docs/formats.md` §3, §4); writes `time_s` (if given) and the model outputs in physical
+//! units under their names of `docs/formats.md` §4.
 
 use std::fmt::Write as _;
 use std::path::PathBuf;

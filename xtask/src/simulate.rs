@@ -1,4 +1,4 @@
-//! `cargo xtask simulate`: the plant driven by an input CSV (CONTRACT §3, §4).
+//! `cargo xtask simulate`: the plant driven by an input CSV (`docs/formats.md` §3, §4).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -12,10 +12,10 @@ use crate::csvio;
 /// Options of `cargo xtask simulate`.
 #[derive(clap::Args)]
 pub(crate) struct SimulateArgs {
-    /// Network description (TOML, CONTRACT §2).
+    /// Network description (TOML, `docs/formats.md` §2).
     #[arg(long)]
     network: PathBuf,
-    /// Input CSV: `time_s, T0s, P_<id>` for every load (CONTRACT §4). Row k is held from
+    /// Input CSV: `time_s, T0s, P_<id>` for every load (`docs/formats.md` §4). Row k is held from
     /// its time to the next row's; the plant starts in the steady state of the first row.
     #[arg(long)]
     inputs: PathBuf,

@@ -1,4 +1,4 @@
-//! `cargo xtask train`: trains a PI-GRU/PI-LSTM or a standard GRU/LSTM (CONTRACT §3, §5).
+//! `cargo xtask train`: trains a PI-GRU/PI-LSTM or a standard GRU/LSTM (`docs/formats.md` §3, §5).
 //!
 //! The config (`configs/train/*.toml`) names the network (path relative to the config file),
 //! the model, the contiguous train/validation/test split and the trainer settings; the
@@ -8,7 +8,7 @@
 //! K seeds both the initialisation and the trainer's window draws (`train.seed` is replaced
 //! by K). Several seeds run in parallel with rayon (one single-threaded trainer per seed).
 //! The model of the best validation epoch is written to `DIR` (one seed) or `DIR/seed_K`
-//! (several): `model.safetensors`, `model.json` (CONTRACT §5 plus `split`, `washout`,
+//! (several): `model.safetensors`, `model.json` (`docs/formats.md` §5 plus `split`, `washout`,
 //! `best_epoch`, `best_val_fit`, `epochs_run`, `test`: `pi_rnn::TrainedModelFile`),
 //! `history.csv`, each atomically.
 
@@ -31,7 +31,7 @@ pub(crate) struct TrainArgs {
     /// Training config (TOML, `configs/train/*.toml`).
     #[arg(long)]
     pub(crate) config: PathBuf,
-    /// Identification data set (CSV of CONTRACT §4).
+    /// Identification data set (CSV of `docs/formats.md` §4).
     #[arg(long)]
     pub(crate) data: PathBuf,
     /// Output directory.

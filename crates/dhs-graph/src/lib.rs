@@ -7,7 +7,7 @@
 //! # Entry types
 //!
 //! - [`Network`]: a validated description, built from TOML text ([`Network::from_toml_str`],
-//!   CONTRACT §2) or in code ([`Network::new`]); errors are [`GraphError`]s naming the entry.
+//!   `docs/formats.md` §2) or in code ([`Network::new`]); errors are [`GraphError`]s naming the entry.
 //! - [`OrientedGraph`]: the oriented supply graph G = (N, E) and its inlet sets.
 //! - [`reduce`] → [`ReducedGraph`]: the reduced graph on the significant nodes, the PI-RNN's
 //!   evaluation order, its delayed edges and the distances from the station (m).

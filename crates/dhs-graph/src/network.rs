@@ -1,6 +1,6 @@
 //! The validated network description: nodes, pipes, fluid and ground properties.
 //!
-//! A [`Network`] is built either from the TOML text of CONTRACT §2 with
+//! A [`Network`] is built either from the TOML text of `docs/formats.md` §2 with
 //! [`Network::from_toml_str`], or in code with [`Network::new`]. Both paths run the
 //! same validation, so a `Network` value is always valid:
 //!
@@ -48,7 +48,7 @@ impl fmt::Display for PipeId {
     }
 }
 
-/// Water properties (CONTRACT §2 `[fluid]`).
+/// Water properties (`docs/formats.md` §2 `[fluid]`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Fluid {
     /// Density, kg/m³.
@@ -66,7 +66,7 @@ impl Default for Fluid {
     }
 }
 
-/// Ground around the buried pipes (CONTRACT §2 `[ground]`).
+/// Ground around the buried pipes (`docs/formats.md` §2 `[ground]`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Ground {
     /// Undisturbed ground temperature, °C.
@@ -186,7 +186,7 @@ impl Pipe {
     /// Default roughness of commercial steel pipe, m.
     pub const DEFAULT_ROUGHNESS_M: f64 = 1e-4;
     /// Default heat transfer coefficient, W/(m² K): the AROMA assumption of
-    /// `shared/data/aroma.md` (30-40 kW of ground loss for ~1000 m² of wall at 75 °C).
+    /// `configs/aroma.toml` (30-40 kW of ground loss for ~1000 m² of wall at 75 °C).
     pub const DEFAULT_U_W_M2K: f64 = 0.35;
 
     /// A one-directional pipe with default roughness and heat transfer coefficient.
@@ -265,7 +265,7 @@ impl Network {
         Ok(network)
     }
 
-    /// Parses and validates the TOML description of CONTRACT §2.
+    /// Parses and validates the TOML description of `docs/formats.md` §2.
     ///
     /// Unknown fields are rejected. The error names the offending entry.
     pub fn from_toml_str(text: &str) -> Result<Network, GraphError> {
@@ -451,7 +451,7 @@ fn validate_pipe(
 }
 
 // ---------------------------------------------------------------------------------------------
-// The TOML form (CONTRACT §2). Serde derives live only on these DTOs.
+// The TOML form (`docs/formats.md` §2). Serde derives live only on these DTOs.
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -5,7 +5,7 @@
 //! - [`arbitrary_network`]: small networks of arbitrary topology (pipes in any direction,
 //!   cycles among junctions and loads, pipes into the station, parallel pipes, unreachable
 //!   junctions, scattered ids), so that properties are not tied to the generator's shapes;
-//! - [`toml_text`]: the CONTRACT §2 text of nodes and pipes in a given order.
+//! - [`toml_text`]: the `docs/formats.md` §2 text of nodes and pipes in a given order.
 
 use std::collections::VecDeque;
 use std::fmt::Write as _;
@@ -101,7 +101,7 @@ fn build_arbitrary(
         .expect("the arbitrary network is valid by construction")
 }
 
-/// The CONTRACT §2 TOML text of a network with these nodes and pipes, in the given order
+/// The `docs/formats.md` §2 TOML text of a network with these nodes and pipes, in the given order
 /// (default fluid and ground).
 pub fn toml_text(name: &str, nodes: &[Node], pipes: &[Pipe]) -> String {
     let mut s = String::new();

@@ -1,5 +1,5 @@
 //! `dhs-signals`: the names of the signals of a district heating network, as they appear in the
-//! time-series CSV (CONTRACT §4) and in `model.json` (CONTRACT §5), in one place.
+//! time-series CSV (`docs/formats.md` §4) and in `model.json` (`docs/formats.md` §5), in one place.
 //!
 //! | signal | name | unit |
 //! |---|---|---|
@@ -169,13 +169,13 @@ fn names(signals: impl IntoIterator<Item = Signal>) -> Vec<String> {
     signals.into_iter().map(|s| s.to_string()).collect()
 }
 
-/// The plant's input columns (CONTRACT §4): `time_s, T0s, P_<id>` for each load ascending.
+/// The plant's input columns (`docs/formats.md` §4): `time_s, T0s, P_<id>` for each load ascending.
 pub fn plant_input_columns(load_ids: &[u32]) -> Vec<String> {
     let ids = ascending(load_ids);
     names([Signal::Time, Signal::T0s].into_iter().chain(ids.iter().map(|&id| Signal::P(id))))
 }
 
-/// The columns written by a plant simulation (CONTRACT §4): the input columns, then
+/// The columns written by a plant simulation (`docs/formats.md` §4): the input columns, then
 /// `T0r, q0, P0, P_loss`, then `Ts_<id>, Tc_<id>, qc_<id>` for each load ascending.
 pub fn plant_output_columns(load_ids: &[u32]) -> Vec<String> {
     let ids = ascending(load_ids);
@@ -185,13 +185,13 @@ pub fn plant_output_columns(load_ids: &[u32]) -> Vec<String> {
     cols
 }
 
-/// The model inputs (CONTRACT §5): `T0s, P_<id>` for each load ascending.
+/// The model inputs (`docs/formats.md` §5): `T0s, P_<id>` for each load ascending.
 pub fn model_inputs(load_ids: &[u32]) -> Vec<String> {
     let ids = ascending(load_ids);
     names(std::iter::once(Signal::T0s).chain(ids.iter().map(|&id| Signal::P(id))))
 }
 
-/// The model outputs (CONTRACT §5): `T0r, q0`, then `Ts_<id>, Tc_<id>, qc_<id>` for each load
+/// The model outputs (`docs/formats.md` §5): `T0r, q0`, then `Ts_<id>, Tc_<id>, qc_<id>` for each load
 /// ascending.
 pub fn model_outputs(load_ids: &[u32]) -> Vec<String> {
     let ids = ascending(load_ids);

@@ -1,5 +1,5 @@
 //! Unit tests of the signal names: round trips, the `P_loss` / `P_<id>` distinction and the
-//! column lists of CONTRACT §4 and §5.
+//! column lists of `docs/formats.md` §4 and §5.
 
 use proptest::prelude::*;
 

@@ -1,10 +1,10 @@
-//! Time-series tables of CONTRACT §4: simulation of a given input table and the MPRBS data set.
+//! Time-series tables of `docs/formats.md` §4: simulation of a given input table and the MPRBS data set.
 
 use dhs_graph::Network;
 
 use crate::{MprbsConfig, MprbsGenerator, Outputs, SimConfig, SimError, Simulator};
 
-/// A simulated time series: the columns of CONTRACT §4 and run statistics.
+/// A simulated time series: the columns of `docs/formats.md` §4 and run statistics.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Dataset {
     /// Column names: `time_s, T0s, P_<id>..., T0r, q0, P0, P_loss, Ts_<id>, Tc_<id>, qc_<id>...`.
@@ -64,12 +64,12 @@ impl Dataset {
     }
 }
 
-/// Input columns of CONTRACT §4: `time_s, T0s, P_<id>` (ascending id).
+/// Input columns of `docs/formats.md` §4: `time_s, T0s, P_<id>` (ascending id).
 pub fn input_columns(network: &Network) -> Vec<String> {
     dhs_signals::plant_input_columns(&load_ids(network))
 }
 
-/// All columns written by `simulate` and `generate-data` (CONTRACT §4).
+/// All columns written by `simulate` and `generate-data` (`docs/formats.md` §4).
 pub fn output_columns(network: &Network) -> Vec<String> {
     dhs_signals::plant_output_columns(&load_ids(network))
 }

@@ -5,7 +5,7 @@
 //! the data of the identification experiments and the closed-loop days come from here. The
 //! entry type is [`Simulator`], built from a validated [`dhs_graph::Network`] and a
 //! [`SimConfig`]; [`generate_mprbs`] and [`simulate_table`] produce the time series of
-//! CONTRACT §4 ([`Dataset`]). The crate does no file I/O and never depends on the learning or
+//! `docs/formats.md` §4 ([`Dataset`]). The crate does no file I/O and never depends on the learning or
 //! control crates. Units: C, kW (kg/s, m, s, Pa internally also W and J).
 //!
 //! ```
@@ -117,8 +117,8 @@
 //! `P_design/(c_w design_delta_t_k)`, and `q_min = min_flow_fraction q_max` (2 %: a bypass
 //! that keeps the service pipe warm; 0 is allowed, then flows decay to zero and the water
 //! cools towards the ground). The lag and the valve limit make `T_c` move by several kelvin
-//! after demand and supply steps, deterministically (issue 3: with an ideal fast controller
-//! the outputs are unidentifiable).
+//! after demand and supply steps, deterministically (with an ideal fast controller the
+//! outputs would be unidentifiable).
 //!
 //! ## Station and time stepping
 //! `T0s` is an input; `q0 = sum q_i^c`; `T0r` is the mixed return temperature arriving at the

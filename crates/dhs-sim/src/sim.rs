@@ -30,7 +30,7 @@ struct LoadData {
     q_max: f64,
 }
 
-/// Everything that one sample of the plant produces (CONTRACT §4 and diagnostics).
+/// Everything that one sample of the plant produces (`docs/formats.md` §4 and diagnostics).
 ///
 /// Instantaneous values are taken at the end of the sample (`time_s`); `mean_*` values are
 /// averages over the sample's internal steps. Per-load vectors are in ascending load id order,

@@ -12,7 +12,7 @@ fn aroma() -> Network {
 
 /// AROMA with the load shares of the public source (0.11/0.38/0.34/0.08/0.08 of 1 MW),
 /// valves at the design flow for 30 K: the pipe 3 -> 7 (pipe 4) then reverses
-/// (`shared/data/aroma.md`) although it is not declared bidirectional.
+/// (as the AROMA notes in `configs/aroma.toml` say) although it is not declared bidirectional.
 fn aroma_public_shares() -> Network {
     let net = aroma();
     let shares = [0.11, 0.38, 0.34, 0.08, 0.08];
@@ -138,7 +138,7 @@ fn transport_delay_converges_to_residence_time() {
 /// Energy balance of a run: the stored heat changes by station heat minus load heat minus
 /// ground losses, sum_k (P0_k - P_load_k - P_loss_k) tau = E_end - E_start. The scheme
 /// conserves it exactly per internal step (telescoping fluxes, conservative mixing), so we
-/// demand 1e-3 of the station heat (the 0.1 %) and in fact get round-off.
+/// demand 1e-3 of the station heat (a 0.1 % tolerance) and in fact get round-off.
 #[track_caller]
 fn check_energy_and_mass(net: &Network, n_samples: usize, seed: u64) -> Dataset {
     let cfg = workload::bench_mprbs_config();

@@ -1,11 +1,11 @@
 //! Criterion benches of the NMPC: one solve cold and warm for the PI-GRU30, GRU54 and GRU90
 //! structures (pi-rnn's AROMA PI-GRU and rnn-core's stacked GRU, freshly initialised, on the
-//! anchor's synthetic price and demands, N = 72, N_b = 6), and one SQP iteration split into
+//! synthetic price and demands of `test_support::SyntheticScenario`, N = 72, N_b = 6), and one SQP iteration split into
 //! simulation, Jacobians, condensing and QP.
 //!
-//! Compare with `python ../shared/anchors/casadi_nmpc.py --arch pigru --sizes 3,3,3,4,8,9`
+//! Compare with `python crates/nmpc/examples/casadi_ipopt_nmpc.py --arch pigru --sizes 3,3,3,4,8,9`
 //! and `--arch gru --sizes 9,9,9,9,9,9` (CasADi + Ipopt on the same structure and data; the
-//! weights differ: the anchor draws its own). The models come from `src/bench_models.rs`
+//! weights differ: the script draws its own). The models come from `src/bench_models.rs`
 //! (shared with the unit tests); the bodies are `nmpc::test_support::BenchSetup` methods, also
 //! run by a unit test at N = 12.
 

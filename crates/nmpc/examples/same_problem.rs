@@ -7,9 +7,9 @@
 //! python crates/nmpc/examples/same_problem_casadi.py OUT.json
 //! ```
 //!
-//! MODEL_DIR holds `model.json` and `model.safetensors` (CONTRACT §5; a standard GRU/LSTM or a
-//! PI model). The data are those of the anchor `casadi_nmpc.py` (price 60 + 40 sin, demands
-//! 800 + 300 sin with seeded phases; `nmpc::test_support::AnchorScenario`), the demands moved
+//! MODEL_DIR holds `model.json` and `model.safetensors` (`docs/formats.md` §5; a standard GRU/LSTM or a
+//! PI model). The data are those of the comparison script `casadi_ipopt_nmpc.py` (price 60 + 40 sin, demands
+//! 800 + 300 sin with seeded phases; `nmpc::test_support::SyntheticScenario`), the demands moved
 //! onto each load's training mean ± std (`model.json` `signals`), the horizon starts
 //! at DAY_STEP (default 48, 04:00, so that the 70 °C day bound begins inside it), and the
 //! initial state is the model's after a washout of one day at T0s = 75 °C and the first
@@ -25,7 +25,7 @@
 use std::error::Error;
 use std::time::Instant;
 
-use nmpc::test_support::AnchorScenario;
+use nmpc::test_support::SyntheticScenario;
 use nmpc::{Controller, DayNightBound, NmpcConfig, SignalMap, SolveInput};
 use rnn_core::SequenceModel;
 
@@ -51,10 +51,10 @@ fn main() -> Result<(), Box<dyn Error>> {
     let n_steps = cfg.horizon_steps;
     let n = map.n_loads();
     let d = model.dims();
-    // Data over the day, the horizon taken from `day_step` on; the anchor's demand shape
+    // Data over the day, the horizon taken from `day_step` on; the script's demand shape
     // (800 ± 300 kW) is moved onto each load's training statistics (mean ± std), since a trained
     // model extrapolates poorly outside them.
-    let mut day = AnchorScenario::new(day_step + n_steps, n, d.n_x, 0);
+    let mut day = SyntheticScenario::new(day_step + n_steps, n, d.n_x, 0);
     let p_names: Vec<String> = map.u_demand.iter().map(|&iu| loaded.inputs()[iu].clone()).collect();
     let stats = loaded.normalization(&p_names)?;
     for (i, p) in day.demand_kw.iter_mut().enumerate() {

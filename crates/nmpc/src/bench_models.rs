@@ -2,7 +2,8 @@
 //! `pi-rnn` (sub-network sizes [3, 3, 3, 4, 8, 9], 30 states) and stacked GRUs of `rnn-core`
 //! (built through `pi-rnn`'s model file: 6 layers of 9, 54 states, or of 15, 90 states), each
 //! freshly initialised (PyTorch defaults, seed 1) and wrapped in physical units with the
-//! anchor's normalisation (`casadi_nmpc.py`: T0s 75 ± 5 °C, demands 800 ± 300 kW, …).
+//! normalisation of the CasADi comparison script (`examples/casadi_ipopt_nmpc.py`: T0s
+//! 75 ± 5 °C, demands 800 ± 300 kW, …).
 //!
 //! Compiled into this crate's unit tests (`#[cfg(test)]`, pi-rnn and dhs-graph being
 //! dev-dependencies) and included by `benches/main.rs` with `#[path]`, so that the benches and
@@ -22,8 +23,8 @@ pub(crate) enum BenchModel {
     Gru90,
 }
 
-/// The anchor's normalisation of a signal by its name: (mean, std).
-fn anchor_stat(name: &str) -> (f64, f64) {
+/// The comparison script's normalisation of a signal by its name: (mean, std).
+fn script_stat(name: &str) -> (f64, f64) {
     let stem = name.split('_').next().unwrap_or(name);
     match stem {
         "T0s" | "Ts" => (75.0, 5.0),
@@ -39,7 +40,7 @@ fn anchor_stat(name: &str) -> (f64, f64) {
 
 impl BenchModel {
     /// The model in physical units, inputs `[T0s, P_1..P_5]` and outputs
-    /// `[T0r, q0, (Ts_i, Tc_i, qc_i)]` (CONTRACT §5).
+    /// `[T0r, q0, (Ts_i, Tc_i, qc_i)]` (`docs/formats.md` §5).
     pub(crate) fn build(self) -> Scaled<Model> {
         let net = dhs_graph::Network::from_toml_str(include_str!("../../../configs/aroma.toml"))
             .expect("configs/aroma.toml is valid");
@@ -54,7 +55,7 @@ impl BenchModel {
         let cfg = ModelConfig { kind, hidden, layers, total_power_input: true };
         let mut file = model_file(&net, &reduced, &cfg, 300.0, 1).expect("AROMA model file");
         let names = signal_names(&file);
-        let (mean, std): (Vec<f64>, Vec<f64>) = names.iter().map(|n| anchor_stat(n)).unzip();
+        let (mean, std): (Vec<f64>, Vec<f64>) = names.iter().map(|n| script_stat(n)).unzip();
         let norm = Normalization::new(mean, std).expect("positive std");
         file.set_signals(&names, &norm).expect("one statistic per signal");
         Model::new(&file, 1).and_then(|m| m.into_physical(&file)).expect("valid model")
@@ -62,7 +63,7 @@ impl BenchModel {
 }
 
 /// A stacked GRU of rnn-core (`layers` × `hidden`, PyTorch initialisation from `seed`) for
-/// `n_loads` loads in physical units with the anchor's normalisation: inputs
+/// `n_loads` loads in physical units with the comparison script's normalisation: inputs
 /// `[T0s, P_1..P_n]`, outputs `[T0r, q0, (Ts_i, Tc_i, qc_i)]`.
 #[allow(dead_code)] // used by the unit tests, not by the benches that include this file
 pub(crate) fn stacked_gru(
@@ -80,7 +81,7 @@ pub(crate) fn stacked_gru(
         outputs.extend([format!("Ts_{i}"), format!("Tc_{i}"), format!("qc_{i}")]);
     }
     let norm = |names: &[String]| {
-        let (m, s): (Vec<f64>, Vec<f64>) = names.iter().map(|n| anchor_stat(n)).unzip();
+        let (m, s): (Vec<f64>, Vec<f64>) = names.iter().map(|n| script_stat(n)).unzip();
         Normalization::new(m, s).expect("positive std")
     };
     Scaled::new(inner, norm(&inputs), norm(&outputs)).expect("statistics fit")

@@ -7,7 +7,9 @@ use crate::error::NmpcError;
 
 /// Parameters of the economic NMPC problem (`eq:mpc`) and of its solver.
 ///
-/// Every default is the paper's value (Table `tab:NMPC_param`). Units: °C, K, kW, s, €.
+/// The problem's defaults are the paper's values (Table 5, `tab:NMPC_param`: horizon,
+/// blocking, sample time, η, c_t, T* and the bounds); the slack weights, c_w, the fallback and
+/// the SQP settings are this implementation's. Units: °C, K, kW, s, €.
 /// Deserialised from the `[nmpc]` table of a control scenario; missing fields take their
 /// defaults. The time-varying lower bound of the load supply temperatures is not part of the
 /// configuration: it is an input of every solve ([`crate::SolveInput::ts_min_c`]), and
@@ -49,11 +51,11 @@ pub struct NmpcConfig {
     pub p0_max_kw: f64,
     /// Soft upper bound of every load supply temperature Ts_i in °C. Default 85.
     pub ts_max_c: f64,
-    /// Linear penalty of a temperature slack in € per K per step. Default 1000 (the anchor's).
+    /// Linear penalty of a temperature slack in € per K per step. Default 1000 (as in the CasADi comparison script).
     pub slack_temp_linear_eur_per_k: f64,
     /// Quadratic penalty of a temperature slack in € per K² per step. Default 100.
     pub slack_temp_quadratic_eur_per_k2: f64,
-    /// Linear penalty of a power slack in € per MW per step. Default 1000 (the anchor's).
+    /// Linear penalty of a power slack in € per MW per step. Default 1000 (as in the CasADi comparison script).
     pub slack_power_linear_eur_per_mw: f64,
     /// Quadratic penalty of a power slack in € per MW² per step. Default 100.
     pub slack_power_quadratic_eur_per_mw2: f64,
@@ -280,7 +282,7 @@ impl NmpcConfig {
 }
 
 /// The paper's schedule of the soft lower bound of the load supply temperatures (Table
-/// `tab:NMPC_param`): `ts_min_day_c` from 07:00 to 19:00, `ts_min_night_c` otherwise, on a
+/// 5, `tab:NMPC_param`): `ts_min_day_c` from 07:00 to 19:00, `ts_min_night_c` otherwise, on a
 /// day of `steps_per_day` samples. It produces the per-step bound that every solve takes
 /// ([`crate::SolveInput::ts_min_c`]); the controller itself knows no clock.
 ///
@@ -366,7 +368,7 @@ impl DayNightBound {
 
 /// Where the problem's signals sit in the model's input and output vectors.
 ///
-/// Per CONTRACT §5 the model inputs are `[T0s, P_1..P_n]` and the outputs
+/// Per `docs/formats.md` §5 the model inputs are `[T0s, P_1..P_n]` and the outputs
 /// `[T0r, q0, Ts_1, Tc_1, qc_1, ...]` ([`SignalMap::contract`]); other orders are given as data
 /// (for instance from a model's `model.json` through [`SignalMap::from_names`]).
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -386,7 +388,7 @@ pub struct SignalMap {
 }
 
 impl SignalMap {
-    /// The CONTRACT §5 layout for `n_loads` loads: inputs `[T0s, P_1..P_n]`, outputs
+    /// The `docs/formats.md` §5 layout for `n_loads` loads: inputs `[T0s, P_1..P_n]`, outputs
     /// `[T0r, q0, (Ts_i, Tc_i, qc_i) for each load]`.
     pub fn contract(n_loads: usize) -> SignalMap {
         SignalMap {

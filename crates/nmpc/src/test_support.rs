@@ -1,9 +1,10 @@
 //! Test support (feature `test-support`, and this crate's own tests): an affine model with
-//! exact Jacobians, the anchor's synthetic scenario, and the bench bodies. Not part of the
+//! exact Jacobians, a synthetic scenario, and the bench bodies. Not part of the
 //! controller's API.
 //!
 //! - [`LinearModel`]: `x+ = A x + B u + e`, `y = C x + D u + f` (known-optimum tests).
-//! - [`AnchorScenario`]: the price, demands and initial state of `casadi_nmpc.py`.
+//! - [`SyntheticScenario`]: the synthetic price, demands and initial state that the CasADi + Ipopt
+//!   comparison script `examples/casadi_ipopt_nmpc.py` also uses.
 //! - [`BenchSetup`]: a controller on any model with the bench bodies (one solve cold or warm,
 //!   the phases of an SQP iteration). The benchmarked models are pi-rnn's PI-GRU and
 //!   rnn-core's stacked GRU, built in `src/bench_models.rs` (dev-dependencies only).
@@ -82,11 +83,11 @@ impl SequenceModel for LinearModel {
     }
 }
 
-/// The anchor's synthetic scenario over `n_steps` steps: price
+/// The synthetic scenario of the CasADi + Ipopt comparison over `n_steps` steps: price
 /// `60 + 40 sin(2π (k·5/60 − 8)/24)` €/MWh, demands `800 + 300 sin(2π (k·5/60 − 6)/24 + φ_i)` kW
 /// with φ_i ~ U(0, 1), and x0 ~ U(−0.3, 0.3), all seeded.
 #[derive(Debug, Clone, PartialEq)]
-pub struct AnchorScenario {
+pub struct SyntheticScenario {
     /// Price per step, €/MWh.
     pub price_eur_mwh: Vec<f64>,
     /// Demands, row-major steps × loads, kW.
@@ -98,9 +99,9 @@ pub struct AnchorScenario {
     pub ts_min_c: Vec<f64>,
 }
 
-impl AnchorScenario {
+impl SyntheticScenario {
     /// The scenario for `n_steps` steps, `n_loads` loads and `n_x` states.
-    pub fn new(n_steps: usize, n_loads: usize, n_x: usize, seed: u64) -> AnchorScenario {
+    pub fn new(n_steps: usize, n_loads: usize, n_x: usize, seed: u64) -> SyntheticScenario {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let phase: Vec<f64> = (0..n_loads).map(|_| rng.random_range(0.0..1.0)).collect();
         let tau = std::f64::consts::TAU;
@@ -115,11 +116,11 @@ impl AnchorScenario {
         }
         let x0 = (0..n_x).map(|_| rng.random_range(-0.3..0.3)).collect();
         let ts_min_c = crate::DayNightBound::default().horizon(0, n_steps);
-        AnchorScenario { price_eur_mwh, demand_kw, x0, ts_min_c }
+        SyntheticScenario { price_eur_mwh, demand_kw, x0, ts_min_c }
     }
 }
 
-/// A controller on a bench model and the anchor scenario (one step longer than the horizon, for
+/// A controller on a bench model and the synthetic scenario (one step longer than the horizon, for
 /// the warm solve of the next step). A bench body; the models are built by the benches and
 /// tests (`src/bench_models.rs`: pi-rnn's PI-GRU and rnn-core's stacked GRU).
 #[derive(Debug)]
@@ -129,18 +130,18 @@ pub struct BenchSetup<M: SequenceModel> {
     /// The controller.
     pub controller: Controller,
     /// The scenario (N + 1 steps).
-    pub scenario: AnchorScenario,
+    pub scenario: SyntheticScenario,
     n_loads: usize,
 }
 
 impl<M: SequenceModel> BenchSetup<M> {
-    /// Builds the setup for `model` (5 loads, CONTRACT §5 signals) with horizon
+    /// Builds the setup for `model` (5 loads, `docs/formats.md` §5 signals) with horizon
     /// `horizon_steps` (blocks of 6).
     pub fn new(model: M, horizon_steps: usize) -> BenchSetup<M> {
         let cfg = NmpcConfig { horizon_steps, ..NmpcConfig::default() };
         let controller =
             Controller::new(&model, cfg, SignalMap::contract(5)).expect("valid bench setup");
-        let scenario = AnchorScenario::new(horizon_steps + 1, 5, model.dims().n_x, 0);
+        let scenario = SyntheticScenario::new(horizon_steps + 1, 5, model.dims().n_x, 0);
         BenchSetup { model, controller, scenario, n_loads: 5 }
     }
 
@@ -203,7 +204,7 @@ impl<M: SequenceModel> BenchSetup<M> {
 
 /// The solve data of step `shift` of the scenario.
 fn input_at<'a>(
-    sc: &'a AnchorScenario,
+    sc: &'a SyntheticScenario,
     n: usize,
     n_loads: usize,
     shift: usize,

@@ -204,7 +204,7 @@ pub struct OutputMetrics {
     pub r2: f64,
 }
 
-/// The metrics JSON of CONTRACT §6.
+/// The metrics JSON of `docs/formats.md` §6.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
     /// FIT of all outputs stacked (normalised with the training statistics), %.

@@ -44,7 +44,7 @@ pub struct Identified {
     pub file: TrainedModelFile,
     /// The trainer's report (history, best epoch, stop reason).
     pub report: TrainReport,
-    /// Free-run metrics on the test block (CONTRACT §6).
+    /// Free-run metrics on the test block (`docs/formats.md` §6).
     pub test: Metrics,
     /// The split used.
     pub split: Split,

@@ -11,7 +11,7 @@
 //!   `model.safetensors` bytes, any kind) to the model in physical units with its names,
 //!   statistics and recorded split and washout.
 //! - [`model_file`]: from a [`dhs_graph::Network`], its [`dhs_graph::ReducedGraph`] and a
-//!   [`ModelConfig`] to the `model.json` layout of CONTRACT §5 (inputs `[T0s, P_<id>...]`,
+//!   [`ModelConfig`] to the `model.json` layout of `docs/formats.md` §5 (inputs `[T0s, P_<id>...]`,
 //!   outputs `[T0r, q0, Ts_<id>, Tc_<id>, qc_<id>, ...]`, and for PI models the sub-networks
 //!   in the reduced graph's evaluation order).
 //! - [`PiRnn`]: the sub-networks wired by signal names, built from that layout, so the same
@@ -19,7 +19,7 @@
 //! - [`Model`]: a [`PiRnn`] or a standard [`rnn_core::StackedRnn`]; both implement
 //!   [`rnn_core::TrainableModel`] and [`rnn_core::SequenceModel`] with exact step Jacobians.
 //! - [`Table`] (from CSV text or owned columns and values), [`fill_signals`],
-//!   [`normalised_io`], [`free_run_metrics`] ([`Metrics`], the JSON of CONTRACT §6),
+//!   [`normalised_io`], [`free_run_metrics`] ([`Metrics`], the JSON of `docs/formats.md` §6),
 //!   [`SplitConfig`], [`HiddenSizes`].
 //!
 //! # The PI-RNN (`eq:rnni`)

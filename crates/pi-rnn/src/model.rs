@@ -71,7 +71,7 @@ impl Model {
         Ok(model)
     }
 
-    /// The parameters as f64 safetensors under the PyTorch names of CONTRACT §5.
+    /// The parameters as f64 safetensors under the PyTorch names of `docs/formats.md` §5.
     pub fn to_safetensors_bytes(&self) -> Result<Vec<u8>, PiRnnError> {
         Ok(self.params().to_safetensors_bytes()?)
     }

@@ -3,7 +3,7 @@
 //! A [`PiRnn`] is built from the `subnets` of a [`ModelFile`] (made from a network by
 //! [`crate::model_file`], or read from `model.json`), so that what is trained, what is saved
 //! and what PyTorch re-implements are one and the same description. It works on normalised
-//! signals (CONTRACT §5); wrap it in [`rnn_core::Scaled`] for physical units.
+//! signals (`docs/formats.md` §5); wrap it in [`rnn_core::Scaled`] for physical units.
 
 use dhs_signals::Signal;
 use rand::SeedableRng;

@@ -541,7 +541,7 @@ fn golden_models() -> Vec<(&'static str, ModelFile, Model)> {
 #[allow(clippy::disallowed_methods, clippy::disallowed_types)]
 #[test]
 fn golden_pytorch_forward() {
-    // tests/golden/pi_gru_torch.py re-implements the forward semantics of CONTRACT §5 in
+    // tests/golden/pi_gru_torch.py re-implements the forward semantics of `docs/formats.md` §5 in
     // PyTorch from model.json + model.safetensors and wrote io.safetensors (inputs u and
     // outputs y, physical units, float64). Both sides compute in f64, so they agree to
     // rounding (1e-9 on values of order 10-100). With PI_RNN_WRITE_GOLDEN=1 the model files

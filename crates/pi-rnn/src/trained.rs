@@ -1,4 +1,4 @@
-//! The trained-model file ([`TrainedModelFile`]: `model.json` of CONTRACT §5 plus what the
+//! The trained-model file ([`TrainedModelFile`]: `model.json` of `docs/formats.md` §5 plus what the
 //! identification records) and the one loader of a model directory from its bytes
 //! ([`LoadedModel`]).
 
@@ -12,12 +12,12 @@ use crate::data::Metrics;
 use crate::error::PiRnnError;
 use crate::model::Model;
 
-/// `model.json` of a trained model: the model description of CONTRACT §5 and, when written
+/// `model.json` of a trained model: the model description of `docs/formats.md` §5 and, when written
 /// by the identification, the split, the washout and the training outcome. Every extra field
 /// is optional so that files without them (older or hand-written ones) still load.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrainedModelFile {
-    /// The model description (CONTRACT §5).
+    /// The model description (`docs/formats.md` §5).
     #[serde(flatten)]
     pub file: ModelFile,
     /// Row ranges of the training, validation and test blocks of the identification data.
@@ -110,7 +110,7 @@ impl LoadedModel {
         &self.trained
     }
 
-    /// The model description (CONTRACT §5).
+    /// The model description (`docs/formats.md` §5).
     pub fn file(&self) -> &ModelFile {
         &self.trained.file
     }

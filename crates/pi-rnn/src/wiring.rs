@@ -1,4 +1,4 @@
-//! From a network and its reduced graph to the `model.json` layout (CONTRACT §5): model inputs
+//! From a network and its reduced graph to the `model.json` layout (`docs/formats.md` §5): model inputs
 //! and outputs, and for PI models the sub-networks in evaluation order with their inputs.
 
 use std::collections::BTreeMap;

@@ -2,7 +2,7 @@
 //!
 //! It trains recurrent models on sequences by truncated back-propagation through time and
 //! hands the controller exact step Jacobians. Conventions are PyTorch's, so a model trained
-//! here loads into `torch.nn.GRU`/`torch.nn.LSTM` (CONTRACT §5 names) and gives the same
+//! here loads into `torch.nn.GRU`/`torch.nn.LSTM` (`docs/formats.md` §5 names) and gives the same
 //! outputs; this is tested against golden values produced by PyTorch
 //! (`tests/golden/make_golden.py`).
 //!

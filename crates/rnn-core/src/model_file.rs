@@ -1,4 +1,4 @@
-//! The `model.json` description of CONTRACT §5 (format `"dhs-rnn/1"`). Models are loaded from
+//! The `model.json` description of `docs/formats.md` §5 (format `"dhs-rnn/1"`). Models are loaded from
 //! it by `pi-rnn` (every kind, PI and standard).
 
 use std::collections::BTreeMap;
@@ -43,7 +43,7 @@ pub struct SubnetSpec {
     pub delayed_inputs: Vec<String>,
 }
 
-/// `model.json` (CONTRACT §5). Unknown fields are ignored (the format allows additions).
+/// `model.json` (`docs/formats.md` §5). Unknown fields are ignored (the format allows additions).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ModelFile {
     /// Always [`MODEL_FORMAT`].

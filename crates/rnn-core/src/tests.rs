@@ -260,7 +260,7 @@ fn normalization_from_data() {
     ));
 }
 
-/// model.json: write/read round trip, the contract's fields, and validation errors; the
+/// model.json: write/read round trip, the fields of `docs/formats.md` §5, and validation errors; the
 /// safetensors bytes rebuild a model identical to the original.
 #[test]
 fn model_file_and_safetensors_round_trip() {

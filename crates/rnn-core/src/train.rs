@@ -1,8 +1,8 @@
 //! Truncated back-propagation through time: the [`TrainableModel`] trait, optimizers and the
 //! epoch loop.
 //!
-//! Per epoch (the paper's and ssnet's recipe, and exactly the work of
-//! `shared/anchors/torch_gru_epoch.py`): draw `windows_per_epoch` random window starts in the
+//! Per epoch (the paper's and ssnet's recipe, and exactly the work of the PyTorch comparison
+//! script `examples/pytorch_gru_epoch.py`): draw `windows_per_epoch` random window starts in the
 //! training split, cut windows of `window_len` steps, process them in mini-batches of
 //! `batch_size` from a zero initial state, take the mean squared error over all steps after
 //! the first `washout` ones, back-propagate, clip the gradient norm, take an optimizer step.
@@ -288,7 +288,8 @@ pub fn clip_grad_norm(grads: &mut [f64], max_norm: f64) -> f64 {
     norm
 }
 
-/// Hyperparameters of [`train`]. Defaults are the paper's and the anchor's values.
+/// Hyperparameters of [`train`]. The paper gives no window length, washout or batch size;
+/// the defaults (300, 36, 16) are those of the PyTorch comparison script.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TrainConfig {

@@ -1,5 +1,5 @@
 //! The `xtask` command line, run as a user runs it: exit codes, the one-line `error:` on bad
-//! input, and the outputs of CONTRACT §3.
+//! input, and the outputs of `docs/formats.md` §3.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -74,7 +74,7 @@ fn graph_reports_a_missing_file() {
     check_error(&xtask(&["graph", &file]), &[&file]);
 }
 
-// CONTRACT §3 and the paper: AROMA's seven reduced edges, no delayed edge.
+// `docs/formats.md` §3 and the paper: AROMA's seven reduced edges, no delayed edge.
 #[test]
 fn graph_json_of_aroma_has_the_papers_reduced_edges() {
     let out = xtask(&["graph", aroma().to_str().unwrap(), "--json"]);

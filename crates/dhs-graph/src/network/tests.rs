@@ -1,4 +1,4 @@
-//! Validation: one test per error of CONTRACT §2, each asserting the variant and that the
+//! Validation: one test per error of `docs/formats.md` §2, each asserting the variant and that the
 //! message names the entry.
 
 use crate::{Fluid, GraphError, Ground, Network, Node, NodeId, Pipe};

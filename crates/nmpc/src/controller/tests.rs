@@ -18,7 +18,7 @@ use crate::problem::{
     ObjectiveParts, SolveInput, StepData, add_step_objective, gather_eta, slack_weights,
 };
 use crate::sqp::SolveStatus;
-use crate::test_support::{AnchorScenario, LinearModel};
+use crate::test_support::{LinearModel, SyntheticScenario};
 
 /// An affine two-load network in °C: x = [Ts_1, Ts_2, T0r];
 /// Ts_1+ = 0.8 Ts_1 + 0.2 T0s − 0.002 P_1 (+ 0.8 so that the steady state is about T0s − 4),
@@ -308,7 +308,7 @@ fn kkt_residual_small_and_solution_stationary() {
     for which in [BenchModel::PiGru30, BenchModel::Gru54] {
         let model = which.build();
         let cfg = NmpcConfig { horizon_steps: 36, ..NmpcConfig::default() };
-        let sc = AnchorScenario::new(36, 5, model.dims().n_x, 3);
+        let sc = SyntheticScenario::new(36, 5, model.dims().n_x, 3);
         let input = SolveInput {
             x0: &sc.x0,
             last_t0s_c: 75.0,
@@ -384,7 +384,7 @@ fn kkt_residual_small_and_solution_stationary() {
 fn hard_bounds_and_rate_limits_hold_exactly() {
     let model = BenchModel::PiGru30.build();
     let cfg = NmpcConfig { horizon_steps: 24, ..NmpcConfig::default() };
-    let sc = AnchorScenario::new(24, 5, model.dims().n_x, 5);
+    let sc = SyntheticScenario::new(24, 5, model.dims().n_x, 5);
     let mut ctl = Controller::new(&model, cfg.clone(), SignalMap::contract(5)).expect("valid");
     let ts_min = DayNightBound::default().horizon(100, 24);
     for last in [60.0, 65.0, 70.0, 84.0, 85.0, 90.0] {
@@ -431,7 +431,7 @@ fn conflicting_soft_bounds_are_resolved_by_slacks() {
 fn statuses_and_fallbacks() {
     let model = BenchModel::PiGru30.build();
     let cfg = NmpcConfig { horizon_steps: 24, ..NmpcConfig::default() };
-    let sc = AnchorScenario::new(24, 5, model.dims().n_x, 2);
+    let sc = SyntheticScenario::new(24, 5, model.dims().n_x, 2);
     let input = SolveInput {
         x0: &sc.x0,
         last_t0s_c: 72.0,
@@ -570,7 +570,7 @@ fn invalid_data_gives_errors() {
     ));
 }
 
-// Names from model.json give the CONTRACT §5 map; a missing Ts is an error naming it.
+// Names from model.json give the `docs/formats.md` §5 map; a missing Ts is an error naming it.
 #[test]
 fn signal_map_from_names() {
     let inputs = ["T0s", "P_1", "P_2"];
@@ -585,7 +585,7 @@ fn signal_map_from_names() {
     );
 }
 
-// The TOML form: omitted fields take the issue-6 defaults, unknown fields are rejected.
+// The TOML form: omitted fields take the defaults, unknown fields are rejected.
 #[test]
 fn config_from_toml() {
     let cfg: NmpcConfig =
