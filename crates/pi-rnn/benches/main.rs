@@ -1,28 +1,50 @@
-//! Criterion benchmark of one TBPTT training epoch of the AROMA PI-GRU, exactly the work of
-//! `shared/anchors/torch_gru_epoch.py` (`pigru30`, `pigru54`): 36 windows of 300 steps,
-//! washout 36, batches of 16, Adam, synthetic data of 15690 × 6 → 17.
+//! Criterion benchmark of one `cargo xtask train` epoch of the AROMA PI-GRU: the committed
+//! configs `configs/train/pi_gru_30.toml` and `pi_gru_54.toml` (state sizes, split, windows of
+//! 300, washout 36, batches of 4, Adam) on the identification data `datasets/aroma/mprbs.csv`,
+//! normalised on the training block, seed 1, with the free-run validation of every epoch;
+//! the time is the one `cargo xtask train` prints as s/epoch. The standard GRU's epoch is in
+//! `rnn-core`'s bench; a PyTorch counterpart is `crates/rnn-core/examples/pytorch_gru_epoch.py`.
 //!
-//! Run with `cargo bench -p pi-rnn --bench main -- --warm-up-time 1 --measurement-time 5` and
-//! the anchor side by side; the standard GRU's epoch is in `rnn-core`'s bench.
+//! Run with `cargo bench -p pi-rnn --bench main -- --warm-up-time 1 --measurement-time 5`.
 
 use std::hint::black_box;
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use pi_rnn::aroma_epoch_bench;
+use pi_rnn::{ModelConfig, SplitConfig, Table, aroma_epoch_bench};
+use rnn_core::TrainConfig;
 
-/// (name, state sizes: loads 1-5, then return), the paper's AROMA lists.
-const SIZES: [(&str, [usize; 6]); 2] =
-    [("pi_gru_30", [3, 3, 3, 4, 8, 9]), ("pi_gru_54", [6, 6, 6, 8, 12, 16])];
+/// The data set `cargo xtask train` reads (3.2 MB).
+const DATA: &str = include_str!("../../../datasets/aroma/mprbs.csv");
+const AROMA: &str = include_str!("../../../configs/aroma.toml");
+const CONFIGS: [(&str, &str); 2] = [
+    ("pi_gru_30", include_str!("../../../configs/train/pi_gru_30.toml")),
+    ("pi_gru_54", include_str!("../../../configs/train/pi_gru_54.toml")),
+];
+
+fn table(csv: &str) -> Table {
+    let mut lines = csv.lines();
+    let columns = lines.next().expect("header").split(',').map(|c| c.trim().to_string()).collect();
+    let data = lines
+        .filter(|l| !l.trim().is_empty())
+        .flat_map(|l| l.split(',').map(|f| f.trim().parse::<f64>().expect("number")))
+        .collect();
+    Table::new(columns, data).expect("rectangular table")
+}
 
 fn epoch(c: &mut Criterion) {
-    let aroma = include_str!("../../../configs/aroma.toml");
+    let table = table(DATA);
     let mut group = c.benchmark_group("pi_gru_epoch");
     group.sample_size(10);
-    for (name, sizes) in SIZES {
-        let mut bench = aroma_epoch_bench(aroma, &sizes, 15690).expect("AROMA PI-GRU");
+    for (name, text) in CONFIGS {
+        let v: toml::Table = toml::from_str(text).expect("training config");
+        let model: ModelConfig = v["model"].clone().try_into().expect("[model]");
+        let split: SplitConfig = v["split"].clone().try_into().expect("[split]");
+        let train: TrainConfig = v["train"].clone().try_into().expect("[train]");
+        let mut bench =
+            aroma_epoch_bench(AROMA, &model, &split, &train, &table, 1).expect("AROMA PI-GRU");
         group.throughput(Throughput::Elements(bench.steps_per_epoch() as u64));
         group.bench_function(BenchmarkId::from_parameter(name), |b| {
-            b.iter(|| black_box(bench.run_epoch()));
+            b.iter(|| black_box(bench.run_epoch().expect("epoch")));
         });
     }
     group.finish();

@@ -78,28 +78,36 @@ pub use wiring::{
 #[cfg(test)]
 mod tests;
 
-/// The training-epoch benchmark of the anchor on the AROMA PI-GRU with the given sub-network
-/// sizes (loads 1-5, then return) and `n` synthetic samples: a plain function so that a unit
-/// test runs the benchmark body at its smallest size.
+/// The training-epoch benchmark (`benches/main.rs`) of a training config on a data table:
+/// the model of `model` on the network of `network_toml`, the contiguous split of `split`,
+/// normalisation on the training block and model seed `seed`, as `cargo xtask train --seed`
+/// prepares them, then [`rnn_core::bench_support::EpochBench`] with `train` (whose seed
+/// becomes `seed`). A plain function so that a unit test runs it at its smallest size.
 pub fn aroma_epoch_bench(
-    aroma_toml: &str,
-    sizes: &[usize],
-    n: usize,
+    network_toml: &str,
+    model: &ModelConfig,
+    split: &SplitConfig,
+    train: &rnn_core::TrainConfig,
+    table: &Table,
+    seed: u64,
 ) -> Result<rnn_core::bench_support::EpochBench<Model>, PiRnnError> {
-    let net = dhs_graph::Network::from_toml_str(aroma_toml)
+    let net = dhs_graph::Network::from_toml_str(network_toml)
         .map_err(|e| error::config_err("network", e.to_string()))?;
     let reduced = dhs_graph::reduce(&net);
-    let cfg = ModelConfig {
-        kind: ModelKind::PiGru,
-        hidden: Some(Hidden::List(sizes.to_vec())),
-        hidden_rule: None,
-        layers: None,
-        total_power_input: true,
+    check_loads(&net, table.columns())?;
+    let split = split.split(table.n_rows(), train.window_len.max(train.washout))?;
+    let tau = match table.signal("time_s", 0..table.n_rows().min(2)) {
+        Ok(t) if t.len() == 2 && t[1] > t[0] => t[1] - t[0],
+        _ => 300.0,
     };
-    let mut file = model_file(&net, &reduced, &cfg, 300.0, 0)?;
-    // Synthetic data is already normalised: identity statistics for every signal.
+    let mut file = model_file(&net, &reduced, model, tau, seed)?;
     let names = signal_names(&file);
-    let identity = rnn_core::Normalization::new(vec![0.0; names.len()], vec![1.0; names.len()])?;
-    file.set_signals(&names, &identity)?;
-    Ok(rnn_core::bench_support::EpochBench::with_model(n, Model::new(&file, 0)?))
+    let rows = |r: [usize; 2]| r[0]..r[1];
+    fill_signals(&mut file, &names, table, rows(split.train))?;
+    let (train_u, train_y) = normalised_io(&file, table, rows(split.train))?;
+    let (val_u, val_y) = normalised_io(&file, table, rows(split.val))?;
+    let (n_u, n_y) = (file.inputs.len(), file.outputs.len());
+    let data = rnn_core::bench_support::EpochData { n_u, n_y, train_u, train_y, val_u, val_y };
+    let cfg = rnn_core::TrainConfig { seed, ..train.clone() };
+    Ok(rnn_core::bench_support::EpochBench::with_model(Model::new(&file, seed)?, data, cfg)?)
 }

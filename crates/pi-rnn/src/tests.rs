@@ -574,12 +574,37 @@ fn golden_pytorch_forward() {
     }
 }
 
-/// The epoch benchmark's body (`benches/main.rs`) at its smallest size: 1000 synthetic
-/// samples, two windows; one epoch runs and gives a finite loss.
+/// The epoch benchmark's body (`benches/main.rs`) at its smallest size: 2100 samples of
+/// smooth synthetic signals (every block of the split longer than a window), four training
+/// windows in one batch, then validation; one epoch runs and gives a finite loss and FIT.
 #[test]
 fn epoch_bench_body_runs_at_smallest_size() {
     let aroma = include_str!("../../../configs/aroma.toml");
-    let mut bench = crate::aroma_epoch_bench(aroma, &[3, 3, 3, 4, 8, 9], 1000).unwrap();
-    assert_eq!(bench.steps_per_epoch(), 600);
-    assert!(bench.run_epoch().is_finite());
+    let mut columns = vec!["time_s".to_string(), "T0s".into(), "T0r".into(), "q0".into()];
+    for i in 1..=5 {
+        columns.extend(["P", "Ts", "Tc", "qc"].map(|s| format!("{s}_{i}")));
+    }
+    let n = 2100;
+    let data = (0..n)
+        .flat_map(|k| {
+            (0..columns.len()).map(move |c| {
+                if c == 0 { 300.0 * k as f64 } else { (0.05 * k as f64 + c as f64).sin() }
+            })
+        })
+        .collect();
+    let table = Table::new(columns, data).unwrap();
+    let model = ModelConfig {
+        kind: ModelKind::PiGru,
+        hidden: Some(Hidden::List(vec![3, 3, 3, 4, 8, 9])),
+        hidden_rule: None,
+        layers: None,
+        total_power_input: true,
+    };
+    let split = SplitConfig { samples: None, train: 0.7, val: 0.15 };
+    let train = rnn_core::TrainConfig { batch_size: 4, ..Default::default() };
+    let mut bench = crate::aroma_epoch_bench(aroma, &model, &split, &train, &table, 1).unwrap();
+    assert_eq!(bench.windows_per_epoch(), 4);
+    assert_eq!(bench.steps_per_epoch(), 4 * 300 + 315);
+    let (loss, fit) = bench.run_epoch().unwrap();
+    assert!(loss.is_finite() && fit.is_finite());
 }

@@ -1,21 +1,100 @@
-//! Criterion benches of `rnn-core`: one training epoch of the anchor's work
-//! (`shared/anchors/torch_gru_epoch.py`), one GRU step and its Jacobians at n_x = 30 and 54,
-//! and the tiny-matmul kernel choice (hand loop vs faer).
+//! Criterion benches of `rnn-core`: one epoch of `cargo xtask train` for the standard GRU
+//! of `configs/train/gru_54.toml` and `gru_30.toml` on the AROMA identification data
+//! `datasets/aroma/mprbs.csv` (same split, normalisation, windows, batches, washout, seed and
+//! validation run as the trainer), the same for two seeds on two threads, one GRU step and
+//! its Jacobians at n_x = 30 and 54, and the tiny-matmul kernel choice (hand loop vs faer).
+//! A PyTorch counterpart of the epoch is `crates/rnn-core/examples/pytorch_gru_epoch.py`.
 //!
-//! Run with `cargo bench -p rnn-core --bench main -- --warm-up-time 1 --measurement-time 3`.
+//! Run with `cargo bench -p rnn-core --bench main -- --warm-up-time 1 --measurement-time 5`.
 
 use std::hint::black_box;
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use rnn_core::bench_support::{EpochBench, Kernel, StepBench, matmul_nt};
+use rnn_core::bench_support::{EpochBench, EpochData, Kernel, StepBench, matmul_nt};
+use rnn_core::{Normalization, TrainConfig};
+
+/// The data set `cargo xtask train` reads (3.2 MB).
+const DATA: &str = include_str!("../../../datasets/aroma/mprbs.csv");
+
+/// A committed training config and its standard-GRU width.
+struct Config {
+    train: TrainConfig,
+    hidden: usize,
+    layers: Option<usize>,
+    split: (f64, f64),
+}
+
+fn config(text: &str) -> Config {
+    let v: toml::Table = toml::from_str(text).expect("training config");
+    let train = v["train"].clone().try_into().expect("[train]");
+    let model = &v["model"];
+    let int = |x: &toml::Value| usize::try_from(x.as_integer().expect("integer")).expect(">= 0");
+    let hidden = int(&model["hidden"]);
+    let layers = model.get("layers").map(int);
+    let split =
+        (v["split"]["train"].as_float().expect("f"), v["split"]["val"].as_float().expect("f"));
+    assert!(v["split"].get("samples").is_none(), "the benches use every row");
+    Config { train, hidden, layers, split }
+}
+
+/// The normalised training and validation blocks of `DATA` for the standard model's signals
+/// (inputs `T0s, P_<id>`; outputs `T0r, q0, Ts_<id>, Tc_<id>, qc_<id>`), split and
+/// normalised as `cargo xtask train` does (contiguous blocks, training-block statistics).
+fn aroma_data(split: (f64, f64)) -> (EpochData, usize) {
+    let mut lines = DATA.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let rows: Vec<Vec<f64>> = lines
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| l.split(',').map(|f| f.trim().parse().expect("number")).collect())
+        .collect();
+    let mut loads: Vec<u32> =
+        header.iter().filter_map(|c| c.strip_prefix("P_")?.parse().ok()).collect();
+    loads.sort_unstable();
+    let mut inputs = vec!["T0s".to_string()];
+    inputs.extend(loads.iter().map(|i| format!("P_{i}")));
+    let mut outputs = vec!["T0r".to_string(), "q0".to_string()];
+    for i in &loads {
+        outputs.extend(["Ts", "Tc", "qc"].map(|s| format!("{s}_{i}")));
+    }
+    let col = |name: &String| header.iter().position(|c| c == name).expect("column");
+    let select = |names: &[String], r: std::ops::Range<usize>| -> Vec<f64> {
+        let cols: Vec<usize> = names.iter().map(col).collect();
+        rows[r].iter().flat_map(|row| cols.iter().map(|&c| row[c])).collect()
+    };
+    let n = rows.len();
+    let a = (split.0 * n as f64).round() as usize;
+    let b = a + (split.1 * n as f64).round() as usize;
+    let norm = |names: &[String], train: Vec<f64>, val: Vec<f64>| {
+        let nm = Normalization::from_data(&train, names.len()).expect("statistics");
+        let (mut t, mut v) = (train, val);
+        nm.normalize_in_place(&mut t);
+        nm.normalize_in_place(&mut v);
+        (t, v)
+    };
+    let (train_u, val_u) = norm(&inputs, select(&inputs, 0..a), select(&inputs, a..b));
+    let (train_y, val_y) = norm(&outputs, select(&outputs, 0..a), select(&outputs, a..b));
+    let data = EpochData { n_u: inputs.len(), n_y: outputs.len(), train_u, train_y, val_u, val_y };
+    (data, loads.len())
+}
+
+/// The epoch bench of a committed config, seed 1 (the default of `cargo xtask train`).
+fn gru_bench(config_text: &str, seed: u64) -> EpochBench {
+    let cfg = config(config_text);
+    let (data, n_loads) = aroma_data(cfg.split);
+    let layers = cfg.layers.unwrap_or(n_loads + 1);
+    EpochBench::new(data, cfg.hidden, layers, cfg.train, seed).expect("AROMA GRU epoch bench")
+}
+
+const GRU_54: &str = include_str!("../../../configs/train/gru_54.toml");
+const GRU_30: &str = include_str!("../../../configs/train/gru_30.toml");
 
 fn epoch(c: &mut Criterion) {
     let mut g = c.benchmark_group("epoch");
     g.sample_size(10);
-    for (name, hidden) in [("gru54", 9), ("gru30", 5)] {
-        let mut b = EpochBench::new(15690, hidden);
+    for (name, text) in [("gru54", GRU_54), ("gru30", GRU_30)] {
+        let mut b = gru_bench(text, 1);
         g.throughput(Throughput::Elements(b.steps_per_epoch() as u64));
-        g.bench_function(name, |bench| bench.iter(|| black_box(b.run_epoch())));
+        g.bench_function(name, |bench| bench.iter(|| black_box(b.run_epoch().expect("epoch"))));
     }
     g.finish();
 }
@@ -25,14 +104,14 @@ fn epoch(c: &mut Criterion) {
 fn epoch_two_seeds(c: &mut Criterion) {
     let mut g = c.benchmark_group("epoch_2seeds_2threads");
     g.sample_size(10);
-    let mut a = EpochBench::new(15690, 9);
-    let mut b = EpochBench::new(15690, 9);
+    let mut a = gru_bench(GRU_54, 1);
+    let mut b = gru_bench(GRU_54, 2);
     g.throughput(Throughput::Elements(2 * a.steps_per_epoch() as u64));
     g.bench_function("gru54", |bench| {
         bench.iter(|| {
             std::thread::scope(|s| {
-                let ha = s.spawn(|| a.run_epoch());
-                let lb = b.run_epoch();
+                let ha = s.spawn(|| a.run_epoch().expect("epoch").0);
+                let lb = b.run_epoch().expect("epoch").0;
                 black_box(ha.join().expect("thread") + lb)
             })
         })

@@ -5,78 +5,147 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::cells::CellKind;
+use crate::error::RnnError;
 use crate::model::{SequenceModel, StepJacobians};
 use crate::stacked::{StackedDims, StackedRnn};
 use crate::train::{Optimizer, SeqData, TrainConfig, TrainableModel, Trainer};
 
-/// One training epoch of exactly the work of `shared/anchors/torch_gru_epoch.py`:
-/// synthetic data of `n` samples × 6 inputs → 17 outputs, training split `0.7 n`,
-/// `⌊0.7 n / 300⌋` random windows of 300 steps (36 for n = 15690), washout 36,
-/// mini-batches of 16, Adam (lr 0.003), a 6-layer standard GRU of width `hidden`
-/// ([`EpochBench::new`]) or any model with 6 inputs and 17 outputs
-/// ([`EpochBench::with_model`], e.g. the AROMA PI-GRU of `pi-rnn`).
+/// Normalised identification data for [`EpochBench`]: the training and validation blocks,
+/// row-major (`u: T × n_u`, `y: T × n_y`), as `cargo xtask train` feeds them to
+/// [`crate::train`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpochData {
+    /// Inputs per sample.
+    pub n_u: usize,
+    /// Outputs per sample.
+    pub n_y: usize,
+    /// Training inputs.
+    pub train_u: Vec<f64>,
+    /// Training outputs.
+    pub train_y: Vec<f64>,
+    /// Validation inputs.
+    pub val_u: Vec<f64>,
+    /// Validation outputs.
+    pub val_y: Vec<f64>,
+}
+
+/// One epoch of [`crate::train`] (the loop body of [`Trainer::train`], with the same calls):
+/// `windows_per_epoch` random window starts (default `train_len / window_len`) drawn from
+/// the trainer's seeded generator, mini-batches of `batch_size` with the washout of `cfg`,
+/// one optimizer step per batch, then the free-run validation. The optimizer state and the
+/// generator carry over from epoch to epoch as in training. A standard stacked GRU
+/// ([`EpochBench::new`]) or any [`TrainableModel`] ([`EpochBench::with_model`], e.g. the
+/// AROMA PI-GRU of `pi-rnn`). A PyTorch counterpart of the epoch is
+/// `crates/rnn-core/examples/pytorch_gru_epoch.py`.
 #[derive(Debug)]
 pub struct EpochBench<M = StackedRnn> {
     model: M,
     trainer: Trainer,
     optimizer: Optimizer,
-    u: Vec<f64>,
-    y: Vec<f64>,
+    data: EpochData,
     cfg: TrainConfig,
     rng: ChaCha8Rng,
-    n_train: usize,
     n_windows: usize,
+    starts: Vec<usize>,
+    pred: Vec<f64>,
 }
 
 impl EpochBench {
-    /// Set-up for `n` samples (paper: 15690) and GRU width `hidden` (9: 54 states; 5: 30).
-    pub fn new(n: usize, hidden: usize) -> EpochBench {
-        let model =
-            StackedRnn::new(CellKind::Gru, StackedDims { n_u: 6, hidden, layers: 6, n_y: 17 }, 0)
-                .expect("valid dims");
-        EpochBench::with_model(n, model)
+    /// A standard GRU of `layers` layers of width `hidden` on `data`, initialised with `seed`
+    /// as `cargo xtask train --seed` does (which also sets `cfg.seed`).
+    pub fn new(
+        data: EpochData,
+        hidden: usize,
+        layers: usize,
+        cfg: TrainConfig,
+        seed: u64,
+    ) -> Result<EpochBench, RnnError> {
+        let dims = StackedDims { n_u: data.n_u, hidden, layers, n_y: data.n_y };
+        let model = StackedRnn::new(CellKind::Gru, dims, seed)?;
+        EpochBench::with_model(model, data, TrainConfig { seed, ..cfg })
     }
 }
 
 impl<M: TrainableModel> EpochBench<M> {
-    /// Set-up for `n` samples with a given model of 6 inputs and 17 outputs.
-    ///
-    /// Panics if the model does not have 6 inputs and 17 outputs (a benchmark set-up error).
-    pub fn with_model(n: usize, model: M) -> EpochBench<M> {
-        let (n_u, n_y) = (6, 17);
-        assert_eq!((model.n_inputs(), model.n_outputs()), (n_u, n_y), "EpochBench needs 6 -> 17");
-        let mut rng = ChaCha8Rng::seed_from_u64(0);
-        let u = (0..n * n_u).map(|_| rng.random_range(-1.7..1.7)).collect();
-        let y = (0..n * n_y).map(|_| rng.random_range(-1.7..1.7)).collect();
-        let cfg = TrainConfig::default();
-        let optimizer = Optimizer::new(cfg.optimizer, model.params().n_values());
-        let n_train = (0.7 * n as f64) as usize;
-        let n_windows = n_train / cfg.window_len;
-        EpochBench { model, trainer: Trainer::new(), optimizer, u, y, cfg, rng, n_train, n_windows }
-    }
-
-    /// Time steps processed per epoch (windows × 300).
-    pub fn steps_per_epoch(&self) -> usize {
-        self.n_windows * self.cfg.window_len
-    }
-
-    /// Runs one epoch; returns the mean mini-batch loss.
-    pub fn run_epoch(&mut self) -> f64 {
-        let data =
-            SeqData::new("bench", &self.u[..self.n_train * 6], &self.y[..self.n_train * 17], 6, 17)
-                .expect("finite synthetic data");
-        let starts: Vec<usize> = (0..self.n_windows)
-            .map(|_| self.rng.random_range(0..self.n_train - self.cfg.window_len))
-            .collect();
-        let mut sum = 0.0;
-        for chunk in starts.chunks(self.cfg.batch_size) {
-            sum += self
-                .trainer
-                .train_batch(&mut self.model, &mut self.optimizer, &data, chunk, &self.cfg)
-                .expect("consistent shapes");
+    /// Set-up for `model` on `data` with the trainer settings `cfg`; errors if the shapes do
+    /// not match, the data are not finite, or the blocks are too short for `cfg`.
+    pub fn with_model(
+        model: M,
+        data: EpochData,
+        cfg: TrainConfig,
+    ) -> Result<EpochBench<M>, RnnError> {
+        cfg.validate()?;
+        let (train, val) = data_sets(&data)?;
+        if (model.n_inputs(), model.n_outputs()) != (data.n_u, data.n_y) {
+            return Err(crate::error::shape_err(
+                "EpochBench model",
+                format!("{} -> {}", data.n_u, data.n_y),
+                format!("{} -> {}", model.n_inputs(), model.n_outputs()),
+            ));
         }
-        sum / starts.len().div_ceil(self.cfg.batch_size) as f64
+        if train.len() <= cfg.window_len || val.len() <= cfg.washout {
+            return Err(RnnError::TooShort {
+                what: "EpochBench data",
+                len: train.len().min(val.len()),
+                needed: cfg.window_len + 1,
+            });
+        }
+        let n_windows = cfg.windows_per_epoch.unwrap_or(train.len() / cfg.window_len).max(1);
+        let optimizer = Optimizer::new(cfg.optimizer, model.params().n_values());
+        let rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+        Ok(EpochBench {
+            model,
+            trainer: Trainer::new(),
+            optimizer,
+            data,
+            cfg,
+            rng,
+            n_windows,
+            starts: Vec::new(),
+            pred: Vec::new(),
+        })
     }
+
+    /// Training windows per epoch.
+    pub fn windows_per_epoch(&self) -> usize {
+        self.n_windows
+    }
+
+    /// Time steps processed per epoch: windows × window length, plus the validation run.
+    pub fn steps_per_epoch(&self) -> usize {
+        self.n_windows * self.cfg.window_len + self.data.val_u.len() / self.data.n_u
+    }
+
+    /// Runs one epoch; returns the training loss as [`crate::EpochRecord::train_loss`]
+    /// (batch losses weighted by their windows) and the validation FIT, %.
+    pub fn run_epoch(&mut self) -> Result<(f64, f64), RnnError> {
+        let (train, val) = data_sets(&self.data)?;
+        let cfg = &self.cfg;
+        self.starts.clear();
+        let span = train.len() - cfg.window_len;
+        self.starts.extend((0..self.n_windows).map(|_| self.rng.random_range(0..span)));
+        let (mut loss_sum, mut weight) = (0.0, 0usize);
+        for chunk in self.starts.chunks(cfg.batch_size) {
+            let l = self.trainer.train_batch(
+                &mut self.model,
+                &mut self.optimizer,
+                &train,
+                chunk,
+                cfg,
+            )?;
+            loss_sum += l * chunk.len() as f64;
+            weight += chunk.len();
+        }
+        let (_, fit) = self.trainer.evaluate(&self.model, &val, cfg.washout, &mut self.pred)?;
+        Ok((loss_sum / weight as f64, fit))
+    }
+}
+
+fn data_sets(d: &EpochData) -> Result<(SeqData<'_>, SeqData<'_>), RnnError> {
+    Ok((
+        SeqData::new("train", &d.train_u, &d.train_y, d.n_u, d.n_y)?,
+        SeqData::new("val", &d.val_u, &d.val_y, d.n_u, d.n_y)?,
+    ))
 }
 
 /// One f64 step and one step with Jacobians of the 6-layer standard GRU of width `hidden`

@@ -57,14 +57,41 @@ pub(crate) fn gemm_nt_hand(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usi
 
 /// faer path of [`gemm_nt`].
 pub(crate) fn gemm_nt_faer(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize) {
-    matmul(
+    matmul_add(
         MatMut::from_row_major_slice_mut(&mut c[..m * n], m, n),
-        Accum::Add,
         MatRef::from_row_major_slice(&a[..m * k], m, k),
         MatRef::from_row_major_slice(&b[..n * k], n, k).transpose(),
-        1.0,
-        Par::Seq,
     );
+}
+
+/// Largest `m·n·k` that faer multiplies with its `nano-gemm` kernels (faer's own threshold).
+/// Above it faer calls the assembly kernels of `private-gemm-x86`, which return without a
+/// `vzeroupper`: the upper halves of the AVX-512 registers stay dirty, and every legacy-SSE
+/// instruction after that (libm's `exp` behind each sigmoid and tanh, this crate's scalar
+/// f64 code) runs several times slower until some AVX function clears the state.
+const NANO_GEMM_MAX_MNK: usize = 16 * 16 * 16;
+
+/// `dst += lhs · rhs` through faer, split along the larger of m and n until every product is
+/// at most [`NANO_GEMM_MAX_MNK`], so that faer always takes its `nano-gemm` path. Splitting
+/// rows or columns of `dst` leaves each entry's sum over k to one kernel call; a product at
+/// or below the threshold is a single unchanged faer call.
+fn matmul_add(dst: MatMut<'_, f64>, lhs: MatRef<'_, f64>, rhs: MatRef<'_, f64>) {
+    let (m, n, k) = (dst.nrows(), dst.ncols(), lhs.ncols());
+    if m * n * k <= NANO_GEMM_MAX_MNK || m * n == 1 {
+        matmul(dst, Accum::Add, lhs, rhs, 1.0, Par::Seq);
+    } else if m >= n {
+        let h = m / 2;
+        let (top, bottom) = dst.split_at_row_mut(h);
+        let (l_top, l_bottom) = lhs.split_at_row(h);
+        matmul_add(top, l_top, rhs);
+        matmul_add(bottom, l_bottom, rhs);
+    } else {
+        let h = n / 2;
+        let (left, right) = dst.split_at_col_mut(h);
+        let (r_left, r_right) = rhs.split_at_col(h);
+        matmul_add(left, lhs, r_left);
+        matmul_add(right, lhs, r_right);
+    }
 }
 
 /// `c[m×n] += a[m×k] · b[k×n]`, hand loop: four rows of `c` at a time, inner loop along a
@@ -104,25 +131,19 @@ pub(crate) fn gemm_nn_hand(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usi
 
 /// `c[m×n] += a[m×k] · b[k×n]`.
 pub(crate) fn gemm_nn(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize) {
-    matmul(
+    matmul_add(
         MatMut::from_row_major_slice_mut(&mut c[..m * n], m, n),
-        Accum::Add,
         MatRef::from_row_major_slice(&a[..m * k], m, k),
         MatRef::from_row_major_slice(&b[..k * n], k, n),
-        1.0,
-        Par::Seq,
     );
 }
 
 /// `c[m×n] += a[k×m]ᵀ · b[k×n]` (weight gradients `dYᵀ X`), through faer.
 pub(crate) fn gemm_tn(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize) {
-    matmul(
+    matmul_add(
         MatMut::from_row_major_slice_mut(&mut c[..m * n], m, n),
-        Accum::Add,
         MatRef::from_row_major_slice(&a[..k * m], k, m).transpose(),
         MatRef::from_row_major_slice(&b[..k * n], k, n),
-        1.0,
-        Par::Seq,
     );
 }
 

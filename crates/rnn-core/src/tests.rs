@@ -304,13 +304,28 @@ fn model_file_round_trip_and_loader() {
     assert!(matches!(ModelFile::from_json_str("{"), Err(RnnError::Json(_))));
 }
 
-/// The benchmark workloads at their smallest size: an epoch lowers nothing to NaN, and the
-/// step/Jacobian bench agrees with the model.
+/// The benchmark workloads at their smallest size: a training epoch (two windows, one
+/// batch, validation) gives a finite loss and FIT, and the step/Jacobian bench agrees with
+/// the model.
 #[test]
 fn bench_bodies_smallest_size() {
-    let mut e = bench_support::EpochBench::new(1000, 2);
-    assert_eq!(e.steps_per_epoch(), 2 * 300);
-    assert!(e.run_epoch().is_finite());
+    let signal = |n: usize, cols: usize, f: f64| -> Vec<f64> {
+        (0..n * cols).map(|i| ((i / cols) as f64 * f + (i % cols) as f64).sin()).collect()
+    };
+    let data = bench_support::EpochData {
+        n_u: 6,
+        n_y: 17,
+        train_u: signal(700, 6, 0.05),
+        train_y: signal(700, 17, 0.03),
+        val_u: signal(100, 6, 0.05),
+        val_y: signal(100, 17, 0.03),
+    };
+    let cfg = TrainConfig { batch_size: 4, ..TrainConfig::default() };
+    let mut e = bench_support::EpochBench::new(data, 2, 6, cfg, 1).unwrap();
+    assert_eq!(e.windows_per_epoch(), 2);
+    assert_eq!(e.steps_per_epoch(), 2 * 300 + 100);
+    let (loss, fit) = e.run_epoch().unwrap();
+    assert!(loss.is_finite() && fit.is_finite());
     let mut s = bench_support::StepBench::new(5);
     assert_eq!(s.n_x(), 30);
     let y0 = s.step();
@@ -324,5 +339,30 @@ fn bench_bodies_smallest_size() {
         let mut c = [0.0; 4];
         bench_support::matmul_nt(&mut c, &a, &b, 2, 2, 2, kernel, &mut tbuf);
         assert_eq!(c, a, "{kernel:?}");
+    }
+}
+
+/// Products above faer's nano-gemm threshold are split into blocks below it: every entry is
+/// still the full sum over k (checked against a plain triple loop) for the three layouts.
+#[test]
+fn split_products_match_the_plain_sum() {
+    let (m, n, k) = (16, 81, 27);
+    let a: Vec<f64> = (0..m * k).map(|i| (i as f64 * 0.37).sin()).collect();
+    let b: Vec<f64> = (0..n * k).map(|i| (i as f64 * 0.11).cos()).collect();
+    let bt: Vec<f64> = (0..k * n).map(|i| b[(i % n) * k + i / n]).collect(); // b as k×n
+    let at: Vec<f64> = (0..k * m).map(|i| a[(i % m) * k + i / m]).collect(); // a as k×m
+    let mut want = vec![0.5; m * n];
+    for i in 0..m {
+        for j in 0..n {
+            want[i * n + j] += (0..k).map(|p| a[i * k + p] * b[j * k + p]).sum::<f64>();
+        }
+    }
+    let (mut nt, mut nn, mut tn) = (vec![0.5; m * n], vec![0.5; m * n], vec![0.5; m * n]);
+    crate::kernels::gemm_nt(&mut nt, &a, &b, m, n, k);
+    crate::kernels::gemm_nn(&mut nn, &a, &bt, m, n, k);
+    crate::kernels::gemm_tn(&mut tn, &at, &bt, m, n, k);
+    for got in [&nt, &nn, &tn] {
+        let worst = got.iter().zip(&want).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+        assert!(worst < 1e-12, "max deviation {worst}");
     }
 }
