@@ -215,7 +215,8 @@ pub enum Kernel {
     Blocked,
     /// Plain dot-product loop.
     Dot,
-    /// faer's `matmul`.
+    /// faer's `matmul` as the tape calls it (split into products of at most faer's
+    /// nano-gemm threshold).
     Faer,
 }
 

@@ -64,13 +64,11 @@
 //!
 //! # Speed (2 shared cores; absolute numbers are noisy, other jobs were compiling)
 //!
-//! `cargo bench -p rnn-core --bench main -- epoch` runs exactly the work of one epoch of
-//! `shared/anchors/torch_gru_epoch.py` (6-layer GRU of 54 states, 15690 × 6 → 17 synthetic
-//! samples, 36 windows of 300, washout 36, batch 16, Adam). Measured side by side, load
-//! average 4–8: this crate 0.11 s per epoch (0.11–0.14 s over several runs); PyTorch 2.15
-//! with 1 thread 2.5 s (≈ 22×); with 2 threads, as the anchor is meant to run, 32–54 s,
-//! because on oversubscribed cores its thread pool spins; on the quieter machine at the start
-//! of the session PyTorch with 2 threads took 1.56 s (≈ 14× our time under load).
+//! `cargo bench -p rnn-core --bench main -- epoch` runs one epoch of `cargo xtask train` with
+//! the committed GRU54 and GRU30 configs on the AROMA data; `docs/training.md` ("Epoch
+//! benchmarks and training") has its numbers and the PyTorch comparison
+//! (`crates/rnn-core/examples/pytorch_gru_epoch.py`).
+//!
 //! One step of the 54-state GRU takes ≈ 5.4 µs, with its A, B, C, D ≈ 33 µs
 //! (30 states: 3.9 µs and 18 µs).
 //!

@@ -1,8 +1,8 @@
 //! Truncated back-propagation through time: the [`TrainableModel`] trait, optimizers and the
 //! epoch loop.
 //!
-//! Per epoch (the paper's and ssnet's recipe, and exactly the work of
-//! `shared/anchors/torch_gru_epoch.py`): draw `windows_per_epoch` random window starts in the
+//! Per epoch (the paper's and ssnet's recipe; `crates/rnn-core/examples/pytorch_gru_epoch.py`
+//! is its PyTorch counterpart): draw `windows_per_epoch` random window starts in the
 //! training split, cut windows of `window_len` steps, process them in mini-batches of
 //! `batch_size` from a zero initial state, take the mean squared error over all steps after
 //! the first `washout` ones, back-propagate, clip the gradient norm, take an optimizer step.
