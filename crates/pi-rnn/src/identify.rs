@@ -111,6 +111,11 @@ impl Identification {
         &self.train
     }
 
+    /// Normalised (inputs, outputs) of the training, validation and test blocks, row-major.
+    pub(crate) fn normalised_blocks(&self) -> &[(Vec<f64>, Vec<f64>); 3] {
+        &self.io
+    }
+
     /// Trains with `seed` for both the initialisation and the trainer's window draws, keeps
     /// the best validation epoch and computes the free-run test metrics after the washout.
     /// `on_epoch` sees every epoch's record.

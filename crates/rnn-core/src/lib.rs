@@ -64,10 +64,10 @@
 //!
 //! # Speed
 //!
-//! `cargo bench -p rnn-core --bench main -- epoch` runs the work of one training epoch of a
-//! 6-layer GRU of 54 states (36 windows of 300, washout 36, batch 16, Adam), the same epoch as
-//! the PyTorch comparison script `crates/rnn-core/examples/pytorch_gru_epoch.py`; the
-//! measurements are in `docs/training.md`.
+//! `cargo bench -p rnn-core --bench main -- epoch` runs one epoch of `cargo xtask train` with
+//! the committed GRU54 and GRU30 configs on the AROMA data; `docs/training.md` ("Epoch
+//! benchmarks and training") has its numbers and the PyTorch comparison
+//! (`crates/rnn-core/examples/pytorch_gru_epoch.py`).
 //!
 //! Parallelism: the trainer is single-threaded. Splitting a mini-batch of 16 across two
 //! threads would halve the already tiny products (16 × 9 by 9 × 27) and add a gradient
