@@ -17,36 +17,8 @@ use rnn_core::{
     CellKind, Normalization, Scaled, SeqData, StackedDims, StackedRnn, TrainConfig, train,
 };
 
-const NET: &str = r#"
-name = "two-loads"
-[[node]]
-id = 0
-kind = "station"
-[[node]]
-id = 1
-kind = "load"
-design_power_kw = 100.0
-return_setpoint_c = 45.0
-max_flow_kg_s = 0.8
-[[node]]
-id = 2
-kind = "load"
-design_power_kw = 150.0
-return_setpoint_c = 45.0
-max_flow_kg_s = 1.2
-[[pipe]]
-from = 0
-to = 1
-length_m = 400.0
-diameter_m = 0.08
-u_w_m2k = 0.35
-[[pipe]]
-from = 1
-to = 2
-length_m = 300.0
-diameter_m = 0.06
-u_w_m2k = 0.35
-"#;
+/// The two-load network of the tiny study (a station and two loads in a line, 400 m and 300 m).
+const NET: &str = include_str!("../fixtures/tiny/network.toml");
 
 /// Identification: 3000 MPRBS samples (T0s 65-85 °C, demands 30-100 % of design), inputs
 /// `[T0s, P_1, P_2]`, outputs `[T0r, q0, Ts_1, Tc_1, qc_1, Ts_2, Tc_2, qc_2]` (`docs/formats.md` §5),

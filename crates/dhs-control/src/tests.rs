@@ -4,7 +4,7 @@
 //! energy bookkeeping closes, and NMPC days with both observers on a small GRU.
 
 use dhs_graph::Network;
-use rnn_core::{ModelDims, SequenceModel, StepJacobians};
+use nmpc::test_support::ScalarModel;
 
 use crate::metrics::{MetricParams, StepSample, day_metrics};
 use crate::prediction::{PredictionLog, prediction_error};
@@ -239,46 +239,13 @@ fn plant_signal_names_map_to_outputs() {
     assert!(bad.expect_err("unknown output").to_string().contains("Zz_1"));
 }
 
-/// Scalar linear model x+ = 0.9 x + 0.5 u, y = [2 x, x + u].
-struct Scalar;
-
-impl SequenceModel for Scalar {
-    fn dims(&self) -> ModelDims {
-        ModelDims { n_x: 1, n_u: 1, n_y: 2 }
-    }
-    fn scratch_len(&self) -> usize {
-        0
-    }
-    fn step(&self, x: &[f64], u: &[f64], xn: &mut [f64], y: &mut [f64], _: &mut [f64]) {
-        xn[0] = 0.9 * x[0] + 0.5 * u[0];
-        y[0] = 2.0 * x[0];
-        y[1] = x[0] + u[0];
-    }
-    fn step_jacobians(
-        &self,
-        x: &[f64],
-        u: &[f64],
-        xn: &mut [f64],
-        y: &mut [f64],
-        j: &mut StepJacobians,
-        s: &mut [f64],
-    ) {
-        self.step(x, u, xn, y, s);
-        j.a[(0, 0)] = 0.9;
-        j.b[(0, 0)] = 0.5;
-        j.c[(0, 0)] = 2.0;
-        j.c[(1, 0)] = 1.0;
-        j.d[(1, 0)] = 1.0;
-    }
-}
-
 // The prediction error along a trajectory: zero when the "plant" is the model itself, and
 // when the measured outputs are the model's shifted by δ, a bias of −δ and an RMS of |δ| at
 // every horizon step. A wrong initial estimate (x̂ = x + 1) gives the error the model's
 // dynamics propagate: 2 · 0.9^j on y0 = 2x after j steps.
 #[test]
 fn prediction_error_matches_the_models_own_trajectory() {
-    let model = Scalar;
+    let model = ScalarModel;
     let horizon = 6;
     for (delta, x_err) in [(0.0, 0.0), (0.25, 0.0), (0.0, 1.0)] {
         let mut log = PredictionLog::new(1, 1, 2);
@@ -303,36 +270,8 @@ fn prediction_error_matches_the_models_own_trajectory() {
     }
 }
 
-const TINY: &str = r#"
-name = "tiny"
-[[node]]
-id = 0
-kind = "station"
-[[node]]
-id = 1
-kind = "load"
-design_power_kw = 100.0
-return_setpoint_c = 45.0
-max_flow_kg_s = 0.8
-[[node]]
-id = 2
-kind = "load"
-design_power_kw = 150.0
-return_setpoint_c = 45.0
-max_flow_kg_s = 1.2
-[[pipe]]
-from = 0
-to = 1
-length_m = 300.0
-diameter_m = 0.08
-u_w_m2k = 0.35
-[[pipe]]
-from = 1
-to = 2
-length_m = 200.0
-diameter_m = 0.06
-u_w_m2k = 0.35
-"#;
+/// The two-load network of the tiny end-to-end study.
+const TINY: &str = include_str!("../../../tests/fixtures/tiny/network.toml");
 
 fn tiny_day(price: impl Fn(usize) -> f64, f1: f64, f2: f64) -> DayProfile {
     let day = "hour,price_eur_mwh,demand_frac_1,demand_frac_2\n".to_string()

@@ -2,6 +2,7 @@
 //! exact Jacobians, a synthetic scenario, and the bench bodies. Not part of the
 //! controller's API.
 //!
+//! - [`ScalarModel`]: a one-state linear model to check observers by hand.
 //! - [`LinearModel`]: `x+ = A x + B u + e`, `y = C x + D u + f` (known-optimum tests).
 //! - [`SyntheticScenario`]: the synthetic price, demands and initial state that the CasADi + Ipopt
 //!   comparison script `examples/casadi_ipopt_nmpc.py` also uses.
@@ -18,6 +19,42 @@ use crate::config::{NmpcConfig, SignalMap};
 use crate::controller::{Controller, SolveReport};
 use crate::problem::SolveInput;
 use crate::qp::QpOutcome;
+
+/// The scalar linear model `x+ = 0.9 x + 0.5 u`, `y = [2 x, x + u]` (one state, one input,
+/// two outputs; observable through y0), with exact Jacobians: observers and trajectory
+/// bookkeeping can be checked against it by hand.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ScalarModel;
+
+impl SequenceModel for ScalarModel {
+    fn dims(&self) -> ModelDims {
+        ModelDims { n_x: 1, n_u: 1, n_y: 2 }
+    }
+    fn scratch_len(&self) -> usize {
+        0
+    }
+    fn step(&self, x: &[f64], u: &[f64], xn: &mut [f64], y: &mut [f64], _: &mut [f64]) {
+        xn[0] = 0.9 * x[0] + 0.5 * u[0];
+        y[0] = 2.0 * x[0];
+        y[1] = x[0] + u[0];
+    }
+    fn step_jacobians(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        xn: &mut [f64],
+        y: &mut [f64],
+        j: &mut StepJacobians,
+        s: &mut [f64],
+    ) {
+        self.step(x, u, xn, y, s);
+        j.a[(0, 0)] = 0.9;
+        j.b[(0, 0)] = 0.5;
+        j.c[(0, 0)] = 2.0;
+        j.c[(1, 0)] = 1.0;
+        j.d[(1, 0)] = 1.0;
+    }
+}
 
 /// An affine state-space model `x+ = A x + B u + e`, `y = C x + D u + f`.
 #[derive(Debug, Clone)]

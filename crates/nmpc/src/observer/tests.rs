@@ -5,48 +5,16 @@
 
 use faer::Mat;
 use faer::linalg::solvers::Solve as _;
-use rnn_core::{ModelDims, SequenceModel, StepJacobians};
+use rnn_core::{SequenceModel, StepJacobians};
 
 use super::{EkfConfig, Observer};
 use crate::bench_models::stacked_gru;
 use crate::error::NmpcError;
+use crate::test_support::ScalarModel;
 
 #[track_caller]
 fn check_close(what: &str, got: f64, want: f64, tol: f64) {
     assert!((got - want).abs() <= tol * (1.0 + want.abs()), "{what}: got {got}, want {want}");
-}
-
-/// Scalar linear model x+ = 0.9 x + 0.5 u, y = [2 x, x + u] (observable through y0).
-struct Scalar;
-
-impl SequenceModel for Scalar {
-    fn dims(&self) -> ModelDims {
-        ModelDims { n_x: 1, n_u: 1, n_y: 2 }
-    }
-    fn scratch_len(&self) -> usize {
-        0
-    }
-    fn step(&self, x: &[f64], u: &[f64], xn: &mut [f64], y: &mut [f64], _: &mut [f64]) {
-        xn[0] = 0.9 * x[0] + 0.5 * u[0];
-        y[0] = 2.0 * x[0];
-        y[1] = x[0] + u[0];
-    }
-    fn step_jacobians(
-        &self,
-        x: &[f64],
-        u: &[f64],
-        xn: &mut [f64],
-        y: &mut [f64],
-        j: &mut StepJacobians,
-        s: &mut [f64],
-    ) {
-        self.step(x, u, xn, y, s);
-        j.a[(0, 0)] = 0.9;
-        j.b[(0, 0)] = 0.5;
-        j.c[(0, 0)] = 2.0;
-        j.c[(1, 0)] = 1.0;
-        j.d[(1, 0)] = 1.0;
-    }
 }
 
 /// The true state starts at 5, both estimates at 0: the open-loop estimate is the model
@@ -54,7 +22,7 @@ impl SequenceModel for Scalar {
 /// true state from the measured outputs.
 #[test]
 fn open_loop_observer_is_the_model_and_the_ekf_converges() {
-    let model = Scalar;
+    let model = ScalarModel;
     let mut ol = Observer::open_loop(&model);
     let cfg = EkfConfig { measurement_std: 0.01, process_std: 1e-4, initial_std: 10.0 };
     let mut ekf = Observer::ekf(&model, &[1.0, 1.0], &cfg).expect("valid EKF");
@@ -79,7 +47,7 @@ fn open_loop_observer_is_the_model_and_the_ekf_converges() {
 /// skipped and counted, and the estimate follows the model exactly.
 #[test]
 fn ekf_skips_updates_whose_innovation_covariance_is_singular() {
-    let model = Scalar;
+    let model = ScalarModel;
     let mut ekf = Observer::ekf(&model, &[1.0, 1.0], &EkfConfig::default()).expect("valid EKF");
     {
         let e = ekf.ekf.as_deref_mut().expect("an EKF");
@@ -163,7 +131,7 @@ fn ekf_equals_the_textbook_formulas_on_a_gru() {
 /// errors, not panics.
 #[test]
 fn wrong_sizes_are_errors() {
-    let model = Scalar;
+    let model = ScalarModel;
     let cfg = EkfConfig::default();
     assert!(matches!(
         Observer::ekf(&model, &[1.0], &cfg),
