@@ -108,15 +108,14 @@ fn assert_svg(path: &Path) {
 fn recomputed_test_fit(model_dir: &Path, data_csv: &Path) -> f64 {
     let model_json = read(&model_dir.join("model.json"));
     let bytes = std::fs::read(model_dir.join("model.safetensors")).unwrap();
-    let (file, model) = pi_rnn::Model::load(&model_json, &bytes).expect("model loads");
-    let extra: Value = serde_json::from_str(&model_json).unwrap();
-    let test = &extra["split"]["test"];
-    let rows = test[0].as_u64().unwrap() as usize..test[1].as_u64().unwrap() as usize;
-    let washout = extra["washout"].as_u64().unwrap() as usize;
-    let (columns, data) = numeric_csv(&read(data_csv));
-    let table = pi_rnn::Table::new(columns, data.concat()).unwrap();
-    let (u, y) = pi_rnn::normalised_io(&file, &table, rows).unwrap();
-    let (metrics, _) = pi_rnn::free_run_metrics(&model, &file.outputs, &u, &y, washout).unwrap();
+    let loaded = pi_rnn::LoadedModel::from_bytes(&model_json, &bytes).expect("model loads");
+    let rows = loaded.split().expect("a trained model records its split").block("test").unwrap();
+    let washout = loaded.washout().expect("a trained model records its washout");
+    let table = pi_rnn::Table::from_csv_str(&read(data_csv)).unwrap();
+    let file = loaded.file();
+    let (u, y) = pi_rnn::normalised_io(file, &table, rows).unwrap();
+    let (metrics, _) =
+        pi_rnn::free_run_metrics(loaded.normalised(), &file.outputs, &u, &y, washout).unwrap();
     metrics.fit_mean
 }
 

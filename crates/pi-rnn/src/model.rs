@@ -47,10 +47,13 @@ impl Model {
         })
     }
 
-    /// Loads a model from `model.json` text and `model.safetensors` bytes (f32 or f64).
-    /// [`crate::LoadedModel::from_bytes`] gives the model in physical units with the
-    /// trained-model fields as well.
-    pub fn load(model_json: &str, safetensors: &[u8]) -> Result<(ModelFile, Model), PiRnnError> {
+    /// Loads a model from `model.json` text and `model.safetensors` bytes (f32 or f64); the
+    /// public loader is [`crate::LoadedModel::from_bytes`]; the tests compare the two.
+    #[cfg(test)]
+    pub(crate) fn load(
+        model_json: &str,
+        safetensors: &[u8],
+    ) -> Result<(ModelFile, Model), PiRnnError> {
         let file = ModelFile::from_json_str(model_json)?;
         let model = Model::from_parts(&file, safetensors)?;
         Ok((file, model))
