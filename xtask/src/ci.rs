@@ -1,4 +1,5 @@
-//! `cargo xtask ci`: the CI gate, cheapest checks first (fmt, clippy, tests, docs).
+//! `cargo xtask ci`: the CI gate, cheapest checks first (fmt, clippy, tests, the library
+//! example, docs).
 
 use std::process::Command;
 
@@ -30,6 +31,7 @@ pub(crate) fn run(args: CiArgs) -> anyhow::Result<()> {
     cargo(&["fmt", "--all", "--", "--check"], &[])?;
     cargo(&["clippy", "--workspace", "--all-targets", "--", "-D", "warnings"], &[])?;
     cargo(&["test", "--workspace"], &[])?;
+    cargo(&["run", "--release", "-p", "dhs-control", "--example", "quickstart"], &[])?;
     if !args.no_doc {
         cargo(&["doc", "--workspace", "--no-deps"], &[("RUSTDOCFLAGS", "-D warnings")])?;
     }

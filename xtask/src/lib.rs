@@ -56,7 +56,8 @@ enum Command {
     Predict(predict::PredictArgs),
     /// The closed-loop day: rule-based or NMPC on the plant (`docs/formats.md` §3, §6).
     Control(control::ControlArgs),
-    /// Every experiment of the paper, `docs/results.md` and `docs/figures/` (resumable).
+    /// Every experiment of the paper, its results document and figures (resumable; the full
+    /// profile writes `docs/`, the quick one `OUT/docs/`).
     ReproducePaper(reproduce::ReproduceArgs),
     /// Combines the results directories of `reproduce-paper --shard i/n` runs.
     Merge(reproduce::merge::MergeArgs),

@@ -24,8 +24,8 @@ pub struct CostSplit {
     pub storage_net: f64,
 }
 
-/// The indexes of a closed-loop day and how the controller got there. The first eight fields
-/// are those of `docs/formats.md` §6; every index is computed on the plant, never on the model.
+/// The indexes of a closed-loop day and how the controller got there (`summary.json`,
+/// `docs/formats.md` §6); every index is computed on the plant, never on the model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DaySummary {
     /// Production cost C_p, €.
