@@ -1,8 +1,9 @@
 //! `nmpc`: the economic nonlinear model predictive controller of the paper (`sec:MPC`,
 //! `eq:mpc`), for any model of the [`rnn_core::SequenceModel`] trait, solved by a
 //! multiple-shooting SQP with input blocking whose QPs are condensed and solved by clarabel.
-//! Entry type: [`Controller`]. It never depends on the simulator: closed loops are assembled in
-//! `xtask` and the top-level `tests/`.
+//! Entry type: [`Controller`]; its state estimate comes from an [`Observer`] (the paper's
+//! open-loop observer or an EKF, module [`observer`]). It never depends on the simulator:
+//! closed loops are assembled in the `dhs-control` crate.
 //!
 //! # The optimal-control problem
 //!
