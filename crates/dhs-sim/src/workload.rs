@@ -7,7 +7,7 @@ use dhs_graph::{Fluid, Ground, LoadSpec, Network, Node, NodeId, NodeKind, Pipe};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::{MprbsConfig, MprbsGenerator, Multilevel, SimConfig, Simulator};
+use crate::{MprbsConfig, MprbsGenerator, Simulator};
 
 /// A random meshed network with `n_loads` loads (every non-station node is a load): a random
 /// tree (node i hangs on a uniformly drawn earlier node), pipes 50-200 m sized for 1 m/s at
@@ -66,26 +66,10 @@ pub fn generated_network(n_loads: usize, seed: u64) -> Network {
         .expect("the generated network is valid")
 }
 
-/// The MPRBS experiment used by the benchmarks (the defaults of `configs/data/aroma_mprbs.toml`).
+/// The MPRBS experiment used by the benchmarks: the paper's ([`MprbsConfig::aroma`]) without
+/// the warm-up.
 pub fn bench_mprbs_config() -> MprbsConfig {
-    MprbsConfig {
-        warmup_samples: 0,
-        supply_temperature_c: Multilevel {
-            min: 65.0,
-            max: 85.0,
-            levels: 9,
-            hold_min_samples: 6,
-            hold_max_samples: 36,
-        },
-        demand_fraction: Multilevel {
-            min: 0.3,
-            max: 1.0,
-            levels: 8,
-            hold_min_samples: 3,
-            hold_max_samples: 24,
-        },
-        sim: SimConfig::default(),
-    }
+    MprbsConfig { warmup_samples: 0, ..MprbsConfig::aroma() }
 }
 
 /// Benchmark body: simulates `n_samples` MPRBS samples on `network` from the steady state
