@@ -7,7 +7,9 @@
 //! hard bounds and the rate limit exactly (also across fallbacks); the plant's energy
 //! bookkeeping closes (station heat = delivered + ground loss + change of stored heat); and on
 //! the price step the NMPC's plant cost is below the rule-based policy's (T0s = 75 °C) on the
-//! same plant, demands and initial state.
+//! same plant, demands and initial state. With the offset-free observer instead of the
+//! open-loop one, the shortfall of the supply temperatures below their bound on the plant
+//! (the identified model's bias) shrinks.
 
 use dhs_control::{ControlModel, DayProfile, DayRun, Policy, Scenario, StepStatus, run_day};
 use dhs_graph::Network;
@@ -176,4 +178,25 @@ fn nmpc_closed_loop_on_a_tiny_network() {
     let applied = t0s(&nmpc);
     let (cheap, dear) = (mean(&applied[..12]), mean(&applied[12..]));
     assert!(cheap > dear, "T0s cheap hour {cheap} <= dear hours {dear}");
+
+    // The same day with the offset-free observer: the identified model's bias shows as a
+    // shortfall of the supply temperatures below 65 °C on the plant with the paper's open-loop
+    // observer; the output disturbances cancel it.
+    let free = SCENARIO.replacen("kind = \"open_loop\"", "kind = \"offset_free\"", 1);
+    let sc_free = Scenario::from_toml_str(&free).expect("offset-free scenario");
+    let of = run_day(&net, &sc_free, &day, Policy::Nmpc(&cm), &mut |_, _| {}).expect("NMPC day");
+    let mf = &of.metrics;
+    eprintln!(
+        "offset-free: violation {:.4} K h (open loop {:.4}), largest shortfall {:.3} K (open loop \
+         {:.3}), cost {:.3} EUR (open loop {:.3})",
+        mf.violation_kh,
+        mn.violation_kh,
+        mf.max_ts_shortfall_k,
+        mn.max_ts_shortfall_k,
+        mf.cost_eur,
+        mn.cost_eur
+    );
+    assert!(mn.max_ts_shortfall_k > 0.2, "the open-loop day shows the bias: {mn:?}");
+    assert!(mf.max_ts_shortfall_k < 0.5 * mn.max_ts_shortfall_k, "offset-free: {mf:?}");
+    assert!(mf.violation_kh < 0.5 * mn.violation_kh, "offset-free: {mf:?}");
 }

@@ -156,7 +156,9 @@ fn tiny_study_runs_every_stage_with_consistent_artefacts() {
             "grid-gru-seed1",
             "grid-pi_gru-seed1",
             "grid-pi_gru_half-seed1",
-            "network"
+            "network",
+            "robustness-pi_gru-seed1-v1",
+            "robustness-pi_gru-seed1-v2",
         ]
     );
     let hashes = manifest["config_hashes"].as_object().unwrap();
@@ -234,6 +236,30 @@ fn tiny_study_runs_every_stage_with_consistent_artefacts() {
         let row = doc.lines().find(|l| l.starts_with(&format!("| {label} |"))).unwrap();
         let cost = s["cost_eur"].as_f64().unwrap();
         assert!(row.contains(&format!("| {cost:.2} |")), "{row}");
+    }
+
+    // Stage 4b: the robustness days. The open-loop variant is the control day of stage 4 (the
+    // tiny scenario's observer is the open-loop one), to the bit; the offset-free one with
+    // measurement noise another day; both rows are in the document.
+    let open = json(&found["robustness-pi_gru-seed1-v1"].join("summary.json"))["summary"].clone();
+    let noisy = json(&found["robustness-pi_gru-seed1-v2"].join("summary.json"))["summary"].clone();
+    let control = json(&found["control-pi_gru"].join("summary.json"))["summary"].clone();
+    assert_eq!(open["cost_eur"], control["cost_eur"]);
+    assert_eq!(open["violation_kh"], control["violation_kh"]);
+    assert_eq!(
+        (open["observer"].as_str(), noisy["observer"].as_str()),
+        (Some("open_loop"), Some("offset_free"))
+    );
+    assert_eq!(noisy["noise"]["temperature_std_k"], 0.1);
+    assert!(noisy["mean_ts_disturbance_k"].as_f64().unwrap().is_finite());
+    assert!(doc.contains("## 4b. Robustness of the supply-temperature bound"));
+    for (variant, s) in [("open loop", &open), ("offset-free, noise", &noisy)] {
+        let row = doc
+            .lines()
+            .find(|l| l.starts_with(&format!("| PI-GRU 10 (full data) | {variant} |")))
+            .unwrap_or_else(|| panic!("a row for {variant}"));
+        let v = s["violation_kh"].as_f64().unwrap();
+        assert!(row.contains(&format!("| {v:.3} |")), "{row}");
     }
 
     // Stage 5: no criterion results, so the document says so and gives the commands; the

@@ -75,6 +75,7 @@
 mod error;
 mod forecast;
 pub mod metrics;
+mod noise;
 mod prediction;
 mod profile;
 mod runner;
@@ -95,7 +96,8 @@ pub use prediction::{
 pub use profile::DayProfile;
 pub use runner::{ControlModel, DayRun, Policy, StepRecord, StepStatus, run_day};
 pub use scenario::{
-    ForecastConfig, ForecastKind, ObserverConfig, ObserverKind, Prerun, RuleConfig, Scenario,
+    Backoff, ForecastConfig, ForecastKind, MeasurementNoise, ObserverConfig, ObserverKind, Prerun,
+    RuleConfig, Scenario,
 };
 pub use summary::{CostSplit, DaySummary, trajectory_csv};
 pub use wiring::ModelWiring;

@@ -1,7 +1,8 @@
 //! The model's prediction error along the applied closed-loop trajectory.
 //!
 //! The NMPC is only as good as its model's predictions over the horizon. After the day, from
-//! every sample k the model is rolled out from the state estimate x̂(k) that the NMPC got,
+//! every sample k the model is rolled out from the state estimate x̂(k) that the NMPC got
+//! (plus, with an offset-free observer, the output disturbances d̂(k) it predicted with),
 //! driven by the inputs that were actually applied and the true demands (not the plan, which
 //! changes from solve to solve), and its outputs after j steps are compared with the plant's
 //! measured outputs of sample k + j. This separates model error from re-planning: it is the
@@ -13,14 +14,16 @@ use serde::{Deserialize, Serialize};
 /// Horizon steps (1 = the first output of the horizon, `y(0) = g(x̂(k), u(k))`) reported.
 pub const REPORTED_STEPS: [usize; 5] = [1, 6, 12, 36, 72];
 
-/// Per-sample log of what the prediction needs: x̂(k), u(k) applied and y(k) measured, in
-/// the model's units and order.
+/// Per-sample log of what the prediction needs: x̂(k), the output offset d̂(k) (zero
+/// without an offset-free observer), u(k) applied and y(k) measured, in the model's units and
+/// order.
 #[derive(Debug, Clone, Default)]
 pub struct PredictionLog {
     n_x: usize,
     n_u: usize,
     n_y: usize,
     xs: Vec<f64>,
+    ds: Vec<f64>,
     us: Vec<f64>,
     ys: Vec<f64>,
 }
@@ -32,9 +35,11 @@ impl PredictionLog {
     }
 
     /// Appends sample k.
-    pub fn push(&mut self, x_hat: &[f64], u: &[f64], y_meas: &[f64]) {
+    pub fn push(&mut self, x_hat: &[f64], offset: &[f64], u: &[f64], y_meas: &[f64]) {
         debug_assert_eq!((x_hat.len(), u.len(), y_meas.len()), (self.n_x, self.n_u, self.n_y));
+        debug_assert_eq!(offset.len(), self.n_y);
         self.xs.extend_from_slice(x_hat);
+        self.ds.extend_from_slice(offset);
         self.us.extend_from_slice(u);
         self.ys.extend_from_slice(y_meas);
     }
@@ -89,6 +94,7 @@ pub fn prediction_error<M: SequenceModel + ?Sized>(
     let n = log.len();
     for k in 0..n {
         x.copy_from_slice(&log.xs[k * n_x..(k + 1) * n_x]);
+        let offset = &log.ds[k * n_y..(k + 1) * n_y];
         for j in 0..horizon.min(n - k) {
             let s = k + j;
             model.step(&x, &log.us[s * n_u..(s + 1) * n_u], &mut x_next, &mut y, &mut scratch);
@@ -97,7 +103,7 @@ pub fn prediction_error<M: SequenceModel + ?Sized>(
             for (group, rows) in [(0, ts_rows), (1, std::slice::from_ref(&t0r_row))] {
                 let (sq, sum, count) = &mut sums[group];
                 for &r in rows {
-                    let e = y[r] - meas[r];
+                    let e = y[r] + offset[r] - meas[r];
                     sq[j] += e * e;
                     sum[j] += e;
                     count[j] += 1;

@@ -4,12 +4,13 @@ use std::time::Instant;
 
 use dhs_graph::Network;
 use dhs_sim::{Outputs, Simulator};
-use nmpc::{Controller, Fallback, Observer, QpStats, SolveInput, SolveStatus};
+use nmpc::{Controller, Fallback, Observer, OutputOffset, QpStats, SolveInput, SolveStatus};
 use rnn_core::SequenceModel;
 
 use crate::error::{ControlError, field_err};
 use crate::forecast::DemandForecast;
 use crate::metrics::{DayMetrics, MetricParams, StepSample, day_metrics};
+use crate::noise::NoiseSource;
 use crate::prediction::{PredictionError, PredictionLog, prediction_error};
 use crate::profile::DayProfile;
 use crate::scenario::{ObserverKind, Scenario};
@@ -24,7 +25,8 @@ pub struct ControlModel {
     pub inputs: Vec<String>,
     /// Output names, model order (`T0r`, `q0`, `Ts_<id>`, ...).
     pub outputs: Vec<String>,
-    /// Scale of every output (model order; the training std), the EKF's measurement scales.
+    /// Scale of every output (model order; the training std), the filters' measurement
+    /// scales.
     pub output_std: Vec<f64>,
     /// Sample time of the model, s.
     pub tau_s: f64,
@@ -151,6 +153,10 @@ pub struct StepRecord {
     pub qp: QpStats,
     /// Solve time, s.
     pub solve_s: f64,
+    /// The offset-free observer's estimate of the supply-temperature disturbances that the
+    /// NMPC predicted with (one per load, plant order, K; empty for the other observers and
+    /// the rule).
+    pub ts_disturbance_k: Vec<f64>,
 }
 
 /// The outcome of [`run_day`].
@@ -191,6 +197,40 @@ struct NmpcParts<'a> {
     wiring: ModelWiring,
     ctl: Controller,
     obs: Observer,
+    noise: Option<NoiseSource>,
+    /// The observer's measurement (noisy when the scenario says so).
+    y_meas: Vec<f64>,
+}
+
+impl NmpcParts<'_> {
+    /// The observer's update with the sample's applied input and the plant's outputs.
+    fn observe(
+        &mut self,
+        t0s: f64,
+        demand: &[f64],
+        out: &Outputs,
+        u: &mut [f64],
+    ) -> Result<(), nmpc::NmpcError> {
+        self.wiring.input(t0s, demand, u);
+        self.wiring.measured(out, &mut self.y_meas);
+        if let Some(n) = self.noise.as_mut() {
+            n.apply(&mut self.y_meas);
+        }
+        self.obs.update(self.m.model.as_ref(), u, &self.y_meas)
+    }
+}
+
+/// The observer of the scenario for `m`.
+fn observer(sc: &Scenario, m: &ControlModel) -> Result<Observer, nmpc::NmpcError> {
+    let (model, scale, o) = (m.model.as_ref(), &m.output_std, &sc.observer);
+    match o.kind {
+        ObserverKind::OpenLoop => Ok(Observer::open_loop(model)),
+        ObserverKind::Ekf => Observer::ekf(model, scale, &o.ekf),
+        ObserverKind::OffsetFree => Observer::offset_free(model, scale, &o.disturbance),
+        ObserverKind::EkfOffsetFree => {
+            Observer::offset_free_ekf(model, scale, &o.ekf, &o.disturbance)
+        }
+    }
 }
 
 /// Runs the pre-run and the test day of `scenario` on the plant of `network`.
@@ -201,9 +241,11 @@ struct NmpcParts<'a> {
 /// 2. Test day, for k = 0..steps: the NMPC gets the observer's x̂(k|k−1), the last applied T0s,
 ///    the price, the demand forecast and the lower bound of the load supply temperatures
 ///    over its horizon (samples k..k+N−1 of the day, wrapping) and returns T0s(k) (the
-///    rule-based policy returns its constant); the plant runs sample k with T0s(k) and the
-///    true demands; the observer is updated with the applied input, the measured demands and
-///    (EKF) the measured outputs.
+///    rule-based policy returns its constant); with an offset-free observer the NMPC predicts
+///    on the model plus the estimated output disturbances ([`nmpc::OutputOffset`]), and the
+///    bound it gets is tightened by `backoff.ts_min_k`. The plant runs sample k with T0s(k)
+///    and the true demands; the observer is updated with the applied input, the measured
+///    demands and the measured outputs (with the scenario's measurement noise, if any).
 /// 3. The indexes of [`crate::metrics`] on the plant's samples, and (NMPC) the model's
 ///    prediction error along the applied trajectory.
 ///
@@ -253,14 +295,10 @@ pub fn run_day(
             let ctl =
                 Controller::new(m.model.as_ref(), sc.nmpc.clone(), wiring.signal_map().clone())
                     .map_err(nmpc_err(None))?;
-            let obs = match sc.observer.kind {
-                ObserverKind::OpenLoop => Observer::open_loop(m.model.as_ref()),
-                ObserverKind::Ekf => {
-                    Observer::ekf(m.model.as_ref(), &m.output_std, &sc.observer.ekf)
-                        .map_err(nmpc_err(None))?
-                }
-            };
-            Some(NmpcParts { m, wiring, ctl, obs })
+            let obs = observer(sc, m).map_err(nmpc_err(None))?;
+            let noise = NoiseSource::new(&sc.noise, &wiring, sc.seed);
+            let y_meas = vec![0.0; m.model.dims().n_y];
+            Some(NmpcParts { m, wiring, ctl, obs, noise, y_meas })
         }
     };
     let (n_u, n_y) = parts.as_ref().map_or((0, 0), |p| {
@@ -269,6 +307,7 @@ pub fn run_day(
     });
     let mut u = vec![0.0; n_u];
     let mut y = vec![0.0; n_y];
+    let zero_offset = vec![0.0; n_y];
     // Pre-run.
     let t_pre = sc.prerun.t0s_c;
     sim.init_steady(t_pre, profile.demand(0)).map_err(ControlError::PlantSetup)?;
@@ -280,9 +319,7 @@ pub fn run_day(
             source,
         })?;
         if let Some(p) = parts.as_mut() {
-            p.wiring.input(t_pre, d, &mut u);
-            p.wiring.measured(out, &mut y);
-            p.obs.update(p.m.model.as_ref(), &u, &y).map_err(nmpc_err(None))?;
+            p.observe(t_pre, d, out, &mut u).map_err(nmpc_err(None))?;
         }
     }
     let stored_start_kj = sim.outputs().stored_heat_kj;
@@ -318,6 +355,7 @@ pub fn run_day(
             qp_solves: 0,
             qp: QpStats::default(),
             solve_s: 0.0,
+            ts_disturbance_k: Vec::new(),
         };
         if let Some(p) = parts.as_mut() {
             for (j, v) in price_h.iter_mut().enumerate() {
@@ -325,6 +363,9 @@ pub fn run_day(
             }
             forecast.fill(profile, k, horizon, p.wiring.demand_loads(), &mut demand_h);
             sc.ts_min.fill(day_step, &mut ts_min_h);
+            for v in &mut ts_min_h {
+                *v += sc.backoff.ts_min_k;
+            }
             let input = SolveInput {
                 x0: p.obs.state(),
                 last_t0s_c: last_t0s,
@@ -332,7 +373,12 @@ pub fn run_day(
                 demand_kw: &demand_h,
                 ts_min_c: &ts_min_h,
             };
-            let rep = p.ctl.solve(p.m.model.as_ref(), &input).map_err(nmpc_err(Some(k)))?;
+            let offset = p.obs.disturbance().unwrap_or(&zero_offset);
+            let pred = OutputOffset::new(p.m.model.as_ref(), offset).map_err(nmpc_err(Some(k)))?;
+            let rep = p.ctl.solve(&pred, &input).map_err(nmpc_err(Some(k)))?;
+            if let Some(dist) = p.obs.disturbance() {
+                rec.ts_disturbance_k = p.wiring.ts_by_load(dist);
+            }
             rec.t0s_c = rep.applied_t0s_c;
             rec.status = StepStatus::Solver(rep.status);
             rec.fallback = rep.fallback;
@@ -349,10 +395,12 @@ pub fn run_day(
             source,
         })?;
         if let Some(p) = parts.as_mut() {
+            // The log holds x̂(k|k−1) and d̂ as the NMPC got them and the plant's true outputs.
+            let offset = p.obs.disturbance().unwrap_or(&zero_offset);
             p.wiring.input(rec.t0s_c, d, &mut u);
             p.wiring.measured(out, &mut y);
-            pred_log.push(p.obs.state(), &u, &y);
-            p.obs.update(p.m.model.as_ref(), &u, &y).map_err(nmpc_err(Some(k)))?;
+            pred_log.push(p.obs.state(), offset, &u, &y);
+            p.observe(rec.t0s_c, d, out, &mut u).map_err(nmpc_err(Some(k)))?;
         }
         last_t0s = rec.t0s_c;
         rec.out = out.clone();

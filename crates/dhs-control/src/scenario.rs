@@ -7,7 +7,7 @@
 //! The controller takes that bound as an input of every solve; the scenario owns the clock.
 
 use dhs_sim::SimConfig;
-use nmpc::{DayNightBound, EkfConfig, NmpcConfig};
+use nmpc::{DayNightBound, DisturbanceConfig, EkfConfig, NmpcConfig};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ControlError, field_err};
@@ -24,7 +24,7 @@ pub struct Scenario {
     pub steps: usize,
     /// Sample time, s (plant, model and controller).
     pub tau_s: f64,
-    /// Seed of every random choice (the forecast error).
+    /// Seed of every random choice (the forecast error, the measurement noise).
     pub seed: u64,
     /// The rule-based operation before the test day.
     pub prerun: Prerun,
@@ -32,6 +32,10 @@ pub struct Scenario {
     pub forecast: ForecastConfig,
     /// State observer of the NMPC.
     pub observer: ObserverConfig,
+    /// Tightening of the NMPC's bounds (none by default).
+    pub backoff: Backoff,
+    /// Noise on the plant's measured outputs handed to the observer (none by default).
+    pub noise: MeasurementNoise,
     /// The rule-based policy.
     pub rule: RuleConfig,
     /// The NMPC problem and solver.
@@ -84,15 +88,68 @@ pub enum ObserverKind {
     OpenLoop,
     /// Extended Kalman filter on the outputs measured on the plant.
     Ekf,
+    /// Offset-free: the open-loop model state and one integrating disturbance per measured
+    /// output ([`nmpc::Observer::offset_free`]); the NMPC predicts with the disturbances.
+    OffsetFree,
+    /// Offset-free with an EKF on the model state and the disturbances
+    /// ([`nmpc::Observer::offset_free_ekf`]).
+    EkfOffsetFree,
 }
 
-/// The observer and the EKF's noise levels.
+impl ObserverKind {
+    /// The TOML spelling: `open_loop`, `ekf`, `offset_free`, `ekf_offset_free`.
+    pub fn name(self) -> &'static str {
+        match self {
+            ObserverKind::OpenLoop => "open_loop",
+            ObserverKind::Ekf => "ekf",
+            ObserverKind::OffsetFree => "offset_free",
+            ObserverKind::EkfOffsetFree => "ekf_offset_free",
+        }
+    }
+}
+
+/// The observer and its noise levels.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ObserverConfig {
-    /// Open loop or EKF.
+    /// Which observer.
     pub kind: ObserverKind,
     /// Noise levels of the EKF (measurement noise relative to each output's training std).
     pub ekf: EkfConfig,
+    /// Output disturbances of the offset-free observers; their measurement noise is the
+    /// EKF's (`ekf.measurement_std`).
+    pub disturbance: DisturbanceConfig,
+}
+
+/// Tightening of the NMPC's lower bound of the load supply temperatures: the controller
+/// gets `Ts_min(k) + ts_min_k`, the plant's violation is measured against `Ts_min(k)`.
+/// A margin for the model's prediction error that the observer does not remove (for
+/// instance a quantile of the multi-step error reported in `summary.json`'s `prediction`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Backoff {
+    /// Added to the lower bound of every load supply temperature, K (>= 0).
+    pub ts_min_k: f64,
+}
+
+/// Gaussian noise on the plant's outputs as the observer measures them (the demands are
+/// measured exactly, and the day's indexes use the plant's true values), drawn for every
+/// sample and output from a stream seeded by the scenario's seed.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MeasurementNoise {
+    /// Std of the temperatures (T0r, Ts, Tc), K.
+    pub temperature_std_k: f64,
+    /// Std of the mass flows (q0, qc), kg/s.
+    pub flow_std_kg_s: f64,
+    /// Std of the powers (P0, P_loss), kW (only for models that output them).
+    pub power_std_kw: f64,
+}
+
+impl MeasurementNoise {
+    /// Whether every std is zero.
+    pub fn is_zero(&self) -> bool {
+        self.temperature_std_k == 0.0 && self.flow_std_kg_s == 0.0 && self.power_std_kw == 0.0
+    }
 }
 
 /// The rule-based policy.
@@ -114,13 +171,17 @@ struct ScenarioFile {
     prerun: Prerun,
     forecast: ForecastConfig,
     observer: ObserverFile,
+    #[serde(default)]
+    backoff: Backoff,
+    #[serde(default)]
+    noise: MeasurementNoise,
     rule: RuleConfig,
     nmpc: toml::Table,
     #[serde(default)]
     sim: SimConfig,
 }
 
-/// The TOML form of [`ObserverConfig`] (flat `ekf_*` keys).
+/// The TOML form of [`ObserverConfig`] (flat `ekf_*` and `disturbance_*` keys).
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct ObserverFile {
@@ -131,6 +192,10 @@ struct ObserverFile {
     ekf_process_std: Option<f64>,
     #[serde(default)]
     ekf_initial_std: Option<f64>,
+    #[serde(default)]
+    disturbance_std: Option<f64>,
+    #[serde(default)]
+    disturbance_initial_std: Option<f64>,
 }
 
 /// The keys of `[nmpc]` that belong to the day/night bound, not to the controller.
@@ -156,7 +221,9 @@ impl Scenario {
             .try_into()
             .map_err(|e: toml::de::Error| field_err("nmpc", e.message().to_string()))?;
         let d = EkfConfig::default();
+        let dd = DisturbanceConfig::default();
         let o = file.observer;
+        let measurement_std = o.ekf_measurement_std.unwrap_or(d.measurement_std);
         let sc = Scenario {
             day: file.day,
             steps: file.steps,
@@ -167,11 +234,18 @@ impl Scenario {
             observer: ObserverConfig {
                 kind: o.kind,
                 ekf: EkfConfig {
-                    measurement_std: o.ekf_measurement_std.unwrap_or(d.measurement_std),
+                    measurement_std,
                     process_std: o.ekf_process_std.unwrap_or(d.process_std),
                     initial_std: o.ekf_initial_std.unwrap_or(d.initial_std),
                 },
+                disturbance: DisturbanceConfig {
+                    measurement_std,
+                    disturbance_std: o.disturbance_std.unwrap_or(dd.disturbance_std),
+                    initial_std: o.disturbance_initial_std.unwrap_or(dd.initial_std),
+                },
             },
+            backoff: file.backoff,
+            noise: file.noise,
             rule: file.rule,
             nmpc,
             ts_min,
@@ -227,6 +301,32 @@ impl Scenario {
             }
             other => field_err("observer", other.to_string()),
         })?;
+        self.observer.disturbance.validate().map_err(|e| match e {
+            nmpc::NmpcError::InvalidConfig { field: "measurement_std", reason } => {
+                field_err("observer.ekf_measurement_std", reason)
+            }
+            nmpc::NmpcError::InvalidConfig { field: "disturbance_std", reason } => {
+                field_err("observer.disturbance_std", reason)
+            }
+            nmpc::NmpcError::InvalidConfig { field, reason } => {
+                field_err(format!("observer.disturbance_{field}"), reason)
+            }
+            other => field_err("observer", other.to_string()),
+        })?;
+        let b = self.backoff.ts_min_k;
+        if !(b.is_finite() && b >= 0.0) {
+            return Err(field_err("backoff.ts_min_k", format!("must be finite and >= 0, got {b}")));
+        }
+        let n = &self.noise;
+        for (field, v) in [
+            ("noise.temperature_std_k", n.temperature_std_k),
+            ("noise.flow_std_kg_s", n.flow_std_kg_s),
+            ("noise.power_std_kw", n.power_std_kw),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(field_err(field, format!("must be finite and >= 0, got {v}")));
+            }
+        }
         Ok(())
     }
 

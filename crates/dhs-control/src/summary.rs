@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::prediction::PredictionSummary;
 use crate::runner::{DayRun, Policy};
-use crate::scenario::{ForecastKind, ObserverKind, Scenario};
+use crate::scenario::{ForecastKind, MeasurementNoise, Scenario};
 
 /// C_p split by where the heat went (`crate::metrics`), €.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -104,10 +104,20 @@ pub struct DaySummary {
     pub scenario_hash: String,
     /// Wall-clock time of the run, s.
     pub wall_s: f64,
-    /// `open_loop` or `ekf`.
+    /// `open_loop`, `ekf`, `offset_free` or `ekf_offset_free`.
     pub observer: String,
     /// `perfect` or `multiplicative(σ)`.
     pub forecast: String,
+    /// Tightening of the NMPC's lower Ts bound, K (0 when absent).
+    #[serde(default)]
+    pub backoff_ts_min_k: f64,
+    /// Measurement noise on the observer's outputs (zero when absent).
+    #[serde(default)]
+    pub noise: MeasurementNoise,
+    /// Mean over the test day and the loads of the offset-free observer's supply-temperature
+    /// disturbance estimate, K (`null` for the other observers and the rule).
+    #[serde(default)]
+    pub mean_ts_disturbance_k: Option<f64>,
 }
 
 /// An optional value whose key must be present: `null` is `None`, a missing key an error.
@@ -182,16 +192,22 @@ impl DaySummary {
             seed: sc.seed,
             scenario_hash: scenario_hash.to_string(),
             wall_s: run.wall_s,
-            observer: match sc.observer.kind {
-                ObserverKind::OpenLoop => "open_loop",
-                ObserverKind::Ekf => "ekf",
-            }
-            .to_string(),
+            observer: sc.observer.kind.name().to_string(),
             forecast: match sc.forecast.kind {
                 ForecastKind::Perfect => "perfect".to_string(),
                 ForecastKind::Multiplicative => {
                     format!("multiplicative({})", sc.forecast.relative_std)
                 }
+            },
+            backoff_ts_min_k: sc.backoff.ts_min_k,
+            noise: sc.noise,
+            mean_ts_disturbance_k: {
+                let d: Vec<f64> = run
+                    .records
+                    .iter()
+                    .flat_map(|r| r.ts_disturbance_k.iter().copied().filter(|v| v.is_finite()))
+                    .collect();
+                (!d.is_empty()).then(|| d.iter().sum::<f64>() / d.len() as f64)
             },
         }
     }

@@ -93,8 +93,9 @@ fn committed_scenario_has_the_papers_numbers() {
     assert_eq!((sc.steps, sc.tau_s, sc.prerun.steps, sc.prerun.t0s_c), (288, 300.0, 288, 75.0));
     assert_eq!(sc.rule.t0s_c, 75.0);
     assert_eq!(sc.forecast.kind, ForecastKind::Perfect);
-    assert_eq!(sc.observer.kind, ObserverKind::OpenLoop);
+    assert_eq!(sc.observer.kind, ObserverKind::OffsetFree);
     assert_eq!(sc.observer.ekf, nmpc::EkfConfig::default());
+    assert_eq!(sc.observer.disturbance, nmpc::DisturbanceConfig::default());
     // Every NMPC number equals nmpc's default (the paper's table), and so does the bound's
     // day/night schedule (70 °C from 07:00 to 19:00, else 65 °C).
     assert_eq!(sc.nmpc, nmpc::NmpcConfig::default());
@@ -119,7 +120,7 @@ fn scenario_errors_name_the_field() {
     check_scenario_error(("steps = 288\n", "steps = 288\nbogus = 1\n"), "line ");
     check_scenario_error(("[rule]\nt0s_c = 75.0", "[rule]\nt0s_c = 75.0\nextra = 2"), "extra");
     check_scenario_error(("kind = \"perfect\"", "kind = \"psychic\""), "psychic");
-    check_scenario_error(("kind = \"open_loop\"", "kind = \"luenberger\""), "luenberger");
+    check_scenario_error(("kind = \"offset_free\"", "kind = \"luenberger\""), "luenberger");
     check_scenario_error(("steps = 288\n", "steps = 0\n"), "steps");
     check_scenario_error(("tau_s = 300.0\n", "tau_s = 420.0\n"), "tau_s");
     check_scenario_error(("horizon_steps = 72", "horizon_steps = 0"), "nmpc.horizon_steps");
@@ -253,7 +254,7 @@ fn prediction_error_matches_the_models_own_trajectory() {
         for k in 0..20 {
             let u = [(k as f64 * 0.7).cos()];
             let y = [2.0 * x + delta, x + u[0]];
-            log.push(&[x + x_err], &u, &y);
+            log.push(&[x + x_err], &[0.0, 0.0], &u, &y);
             x = 0.9 * x + 0.5 * u[0];
         }
         let e = prediction_error(&model, &log, horizon, &[0], 1);
@@ -376,21 +377,22 @@ fn tiny_model() -> ControlModel {
     ControlModel::from_model_files(&json, &bytes).expect("model files load")
 }
 
-/// The NMPC day on a model from its files, with both observers: a solver status per sample,
+/// The NMPC day on a model from its files, with every observer: a solver status per sample,
 /// the hard box and the rate limit hold on every applied T0s (from the pre-run's 75 °C on),
 /// the plan's first block is the applied value when no fallback was used, the per-solve QP
-/// counts add up, and the energy bookkeeping closes.
+/// counts add up, the energy bookkeeping closes, and the offset-free observers report their
+/// supply-temperature disturbance per load.
 #[test]
-fn nmpc_day_respects_the_hard_bounds_with_both_observers() {
+fn nmpc_day_respects_the_hard_bounds_with_every_observer() {
     let model = tiny_model();
     assert_eq!(model.description, "gru (4 states)");
     let net = Network::from_toml_str(TINY).expect("tiny network");
     let profile = tiny_day(|h| if h < 1 { 40.0 } else { 200.0 }, 0.7, 0.8);
-    for observer in ["open_loop", "ekf"] {
+    for observer in ["open_loop", "ekf", "offset_free", "ekf_offset_free"] {
         let text = SCENARIO
             .replacen("steps = 288\n", "steps = 8\n", 1)
             .replacen("[prerun]\nsteps = 288", "[prerun]\nsteps = 12", 1)
-            .replacen("kind = \"open_loop\"", &format!("kind = \"{observer}\""), 1)
+            .replacen("kind = \"offset_free\"", &format!("kind = \"{observer}\""), 1)
             .replacen("horizon_steps = 72", "horizon_steps = 12", 1)
             .replacen("block_steps = 6", "block_steps = 3", 1);
         let sc = Scenario::from_toml_str(&text).expect("scenario");
@@ -415,8 +417,14 @@ fn nmpc_day_respects_the_hard_bounds_with_both_observers() {
         let pred = run.prediction.as_ref().expect("an NMPC day reports its model's prediction");
         assert_eq!(pred.ts.count[0], 8 * 2, "8 starts, 2 loads");
         assert!(pred.ts.rms.iter().take(8).all(|r| r.is_finite()));
+        let offset_free = observer.ends_with("offset_free");
+        for r in &run.records {
+            assert_eq!(r.ts_disturbance_k.len(), if offset_free { 2 } else { 0 });
+            assert!(r.ts_disturbance_k.iter().all(|d| d.is_finite()));
+        }
         let s = DaySummary::new(&run, &sc, Policy::Nmpc(&model), "h");
         assert_eq!(s.observer, observer);
+        assert_eq!(s.mean_ts_disturbance_k.is_some(), offset_free);
         assert_eq!(s.statuses.values().sum::<usize>(), 8);
         assert_eq!(
             s.qp_clarabel_solves,
@@ -442,4 +450,81 @@ fn mismatched_models_are_errors() {
     assert!(e.to_string().contains("_7"), "{e}");
     let e = ControlModel::from_model_files("{}", &[]).expect_err("not a model file");
     assert!(e.to_string().contains("model file"), "{e}");
+}
+
+/// The optional `[backoff]` and `[noise]` tables and the disturbance levels parse, default to
+/// none, and out-of-range values are errors naming the field.
+#[test]
+fn backoff_noise_and_disturbance_fields() {
+    let sc = Scenario::from_toml_str(SCENARIO).expect("scenario");
+    assert_eq!(sc.backoff.ts_min_k, 0.0);
+    assert!(sc.noise.is_zero());
+    assert_eq!(sc.observer.kind, crate::ObserverKind::OffsetFree);
+    let start = SCENARIO.find("[backoff]").expect("a [backoff] table");
+    let end = SCENARIO.find("[rule]").expect("a [rule] table");
+    let bare = Scenario::from_toml_str(&format!("{}{}", &SCENARIO[..start], &SCENARIO[end..]))
+        .expect("scenario without the optional tables");
+    assert_eq!((bare.backoff, bare.noise), (sc.backoff, sc.noise));
+    let text = SCENARIO
+        .replacen("ts_min_k = 0.0", "ts_min_k = 0.2", 1)
+        .replacen("temperature_std_k = 0.0", "temperature_std_k = 0.1", 1)
+        .replacen("flow_std_kg_s = 0.0", "flow_std_kg_s = 0.01", 1);
+    let sc = Scenario::from_toml_str(&text).expect("scenario with backoff and noise");
+    assert_eq!(sc.backoff.ts_min_k, 0.2);
+    assert_eq!((sc.noise.temperature_std_k, sc.noise.flow_std_kg_s), (0.1, 0.01));
+    for (from, to, field) in [
+        ("ts_min_k = 0.0", "ts_min_k = -1.0", "backoff.ts_min_k"),
+        ("flow_std_kg_s = 0.0", "flow_std_kg_s = -0.1", "noise.flow_std_kg_s"),
+        ("disturbance_std = 0.02", "disturbance_std = 0.0", "observer.disturbance_std"),
+        (
+            "disturbance_initial_std = 1.0",
+            "disturbance_initial_std = -2.0",
+            "observer.disturbance_initial_std",
+        ),
+    ] {
+        let e = Scenario::from_toml_str(&SCENARIO.replacen(from, to, 1)).expect_err(field);
+        assert!(e.to_string().contains(field), "{field}: {e}");
+    }
+    let e = Scenario::from_toml_str(&SCENARIO.replacen("power_std_kw", "bogus", 1))
+        .expect_err("unknown field");
+    assert!(e.to_string().contains("bogus"), "{e}");
+}
+
+/// Measurement noise reaches the observer only: the same seed gives the same day, another
+/// seed another one, and the metrics are computed on the plant's true outputs (the energy
+/// balance still closes). A back-off raises the bound the NMPC gets, never the one the
+/// plant's violation is measured against.
+#[test]
+fn measurement_noise_is_seeded_and_backoff_tightens_only_the_controller() {
+    let model = tiny_model();
+    let net = Network::from_toml_str(TINY).expect("tiny network");
+    let profile = tiny_day(|h| if h < 1 { 40.0 } else { 200.0 }, 0.7, 0.8);
+    let base = SCENARIO
+        .replacen("steps = 288\n", "steps = 6\n", 1)
+        .replacen("[prerun]\nsteps = 288", "[prerun]\nsteps = 6", 1)
+        .replacen("horizon_steps = 72", "horizon_steps = 12", 1)
+        .replacen("block_steps = 6", "block_steps = 3", 1);
+    let noisy = |seed: u64| {
+        base.replacen("seed = 1", &format!("seed = {seed}"), 1)
+            .replacen("temperature_std_k = 0.0", "temperature_std_k = 0.5", 1)
+            .replacen("flow_std_kg_s = 0.0", "flow_std_kg_s = 0.05", 1)
+    };
+    let day = |text: &str| {
+        let sc = Scenario::from_toml_str(text).expect("scenario");
+        run_day(&net, &sc, &profile, Policy::Nmpc(&model), &mut |_, _| {}).expect("nmpc day")
+    };
+    let t0s = |run: &crate::DayRun| run.records.iter().map(|r| r.t0s_c).collect::<Vec<_>>();
+    let dist = |run: &crate::DayRun| run.records[5].ts_disturbance_k.clone();
+    let (quiet, a, b, c) = (day(&base), day(&noisy(1)), day(&noisy(1)), day(&noisy(2)));
+    assert_eq!(t0s(&a), t0s(&b), "same seed, same day");
+    assert_eq!(dist(&a), dist(&b));
+    assert_ne!(dist(&a), dist(&c), "another seed, other measurements");
+    assert_ne!(dist(&quiet), dist(&a), "the noise reaches the observer");
+    assert!(a.metrics.energy_residual_mwh.abs() <= 1e-9 * a.metrics.heat_mwh);
+    // A margin large enough to make the bound active on this small model.
+    let backoff = day(&base.replacen("ts_min_k = 0.0", "ts_min_k = 10.0", 1));
+    for (r, q) in backoff.records.iter().zip(&quiet.records) {
+        assert_eq!(r.ts_min_c, q.ts_min_c, "the plant's bound is not tightened");
+    }
+    assert_ne!(t0s(&backoff), t0s(&quiet), "the controller's bound is");
 }

@@ -127,6 +127,24 @@ impl ModelWiring {
         }
     }
 
+    /// The entries of a model-order output vector that are load supply temperatures, by
+    /// plant load (ascending id; a load without a `Ts` output gets NaN).
+    pub fn ts_by_load(&self, y: &[f64]) -> Vec<f64> {
+        let n = self.demand_load.len();
+        let mut ts = vec![f64::NAN; n];
+        for (v, s) in y.iter().zip(&self.outputs) {
+            if let PlantSignal::Ts(i) = s {
+                ts[*i] = *v;
+            }
+        }
+        ts
+    }
+
+    /// The plant signal behind each model output.
+    pub(crate) fn output_signals(&self) -> &[PlantSignal] {
+        &self.outputs
+    }
+
     /// The model output vector as measured on the plant.
     pub fn measured(&self, out: &Outputs, y: &mut [f64]) {
         for (v, s) in y.iter_mut().zip(&self.outputs) {

@@ -2,7 +2,8 @@
 //! `eq:mpc`), for any model of the [`rnn_core::SequenceModel`] trait, solved by a
 //! multiple-shooting SQP with input blocking whose QPs are condensed and solved by clarabel.
 //! Entry type: [`Controller`]; its state estimate comes from an [`Observer`] (the paper's
-//! open-loop observer or an EKF, module [`observer`]). It never depends on the simulator:
+//! open-loop observer, an EKF, or the offset-free observers that also estimate output
+//! disturbances, module [`observer`]; the prediction then runs on [`OutputOffset`]). It never depends on the simulator:
 //! closed loops are assembled in the `dhs-control` crate.
 //!
 //! # The optimal-control problem
@@ -151,6 +152,7 @@ mod config;
 mod controller;
 mod error;
 pub mod observer;
+mod offset;
 mod problem;
 mod qp;
 mod sqp;
@@ -166,7 +168,8 @@ pub mod test_support;
 pub use config::{DayNightBound, NmpcConfig, SignalMap, SqpSettings};
 pub use controller::{Controller, Fallback, SolveReport};
 pub use error::NmpcError;
-pub use observer::{EkfConfig, Observer};
+pub use observer::{DisturbanceConfig, EkfConfig, Observer};
+pub use offset::OutputOffset;
 pub use problem::{ObjectiveParts, SolveInput};
 pub use qp::QpStats;
 pub use sqp::{KktResidual, PhaseTimings, SolveStatus};

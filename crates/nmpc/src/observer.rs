@@ -17,6 +17,40 @@
 //! relative measurement noise), `Q = q² I` and `P(0) = p0² I`. Both start from the zero state
 //! of a PyTorch-style RNN. A measurement update whose innovation covariance S is not positive
 //! definite is skipped and counted ([`Observer::skipped_updates`]).
+//!
+//! # Offset-free estimation: output disturbances
+//!
+//! A model that is biased against the plant keeps its bias under both observers above: the
+//! EKF moves the model's state to explain the measurements, which cannot cancel an error that
+//! the model's structure does not produce. The standard remedy of offset-free MPC (Muske and
+//! Badgwell 2002; Pannocchia and Rawlings 2003) augments the model with one integrating
+//! disturbance per measured output,
+//!
+//! ```text
+//! x(k+1) = f(x(k), u(k)),   d(k+1) = d(k) + w_d(k),   y(k) = g(x(k), u(k)) + d(k),
+//! ```
+//!
+//! estimates `d` from the measurements, and predicts over the horizon with `d` held at its
+//! estimate ([`crate::OutputOffset`]). At a steady state of the closed loop the estimate
+//! equals the plant-model mismatch of every output, so the constraints and the cost are met
+//! on the plant's values, not the model's. With `n_d = n_y` output disturbances the augmented
+//! system is detectable when the model's state is (and `I − A` has no zero eigenvalue, true for
+//! a stable RNN). Two estimators of the augmented state are offered:
+//!
+//! - [`Observer::offset_free`] keeps the model state open loop (the paper's observer) and
+//!   estimates each `d_i` by a scalar Kalman filter of the random walk: with `e = y_meas − g(x̂, u)`,
+//!
+//!   ```text
+//!   S = p + r_i,  L = p / S,  d̂_i ← d̂_i + L (e_i − d̂_i),  p ← (1 − L) p + q_i
+//!   ```
+//!
+//!   `r_i = (r σ_y,i)²`, `q_i = (q_d σ_y,i)²`, `p(0) = (p_d σ_y,i)²` ([`DisturbanceConfig`]).
+//!   The gain converges to `L∞ = P/(P + r)`, `P = (q + √(q² + 4 q r))/2`: a first-order
+//!   filter of the prediction error with time constant about `τs / L∞`. This is exactly the
+//!   EKF below with zero state noise (then `P` has no state block and the filter decouples per
+//!   output; a unit test checks the two against each other).
+//! - [`Observer::offset_free_ekf`] runs the EKF of the first section on `[x; d]`, with
+//!   `A_a = diag(A, I)`, `C_a = [C  I]`, `Q_a = diag(q² I, q_i)`, `P_a(0) = diag(p0² I, p(0))`.
 
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt;
@@ -67,55 +101,151 @@ impl EkfConfig {
     }
 }
 
-/// A state estimator for the controller's `x0`.
+/// The output disturbances of the offset-free observers ([`Observer::offset_free`],
+/// [`Observer::offset_free_ekf`]), as fractions of each output's scale.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DisturbanceConfig {
+    /// Measurement noise std as a fraction of each output's scale. Default 0.05.
+    pub measurement_std: f64,
+    /// Random-walk std of every disturbance per sample. Default 0.02 (with the default
+    /// measurement noise, a steady-state gain of 0.33 per sample: a time constant of about
+    /// three samples).
+    pub disturbance_std: f64,
+    /// Initial std of every disturbance. Default 1.0.
+    pub initial_std: f64,
+}
+
+impl Default for DisturbanceConfig {
+    fn default() -> DisturbanceConfig {
+        DisturbanceConfig { measurement_std: 0.05, disturbance_std: 0.02, initial_std: 1.0 }
+    }
+}
+
+impl DisturbanceConfig {
+    /// Every level must be finite and positive; the error names the field.
+    pub fn validate(&self) -> Result<(), NmpcError> {
+        for (field, v) in [
+            ("measurement_std", self.measurement_std),
+            ("disturbance_std", self.disturbance_std),
+            ("initial_std", self.initial_std),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(NmpcError::InvalidConfig {
+                    field,
+                    reason: format!("must be finite and > 0, got {v}"),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The steady-state gain `L∞` of the scalar filter (the same for every output).
+    pub fn steady_state_gain(&self) -> f64 {
+        let (q, r) = (self.disturbance_std.powi(2), self.measurement_std.powi(2));
+        let p = 0.5 * (q + (q * q + 4.0 * q * r).sqrt());
+        p / (p + r)
+    }
+}
+
+/// A state estimator for the controller's `x0` and, for the offset-free observers, of the
+/// output disturbances the prediction adds ([`Observer::disturbance`]).
 #[derive(Debug, Clone)]
 pub struct Observer {
     dims: ModelDims,
+    /// The estimate: the model state (n_x), then the disturbances (n_d = 0 or n_y).
     x: Vec<f64>,
     x_next: Vec<f64>,
     y: Vec<f64>,
     scratch: Vec<f64>,
-    ekf: Option<Box<Ekf>>,
+    mode: Mode,
 }
 
-/// The EKF's covariance and buffers (every matrix preallocated).
+/// The estimator behind an [`Observer`].
+#[derive(Debug, Clone)]
+enum Mode {
+    OpenLoop,
+    Ekf(Box<Ekf>),
+    /// Open-loop state, scalar Kalman filters of the output disturbances.
+    Disturbance(ScalarFilters),
+}
+
+/// The scalar Kalman filters of [`Observer::offset_free`], one per output.
+#[derive(Debug, Clone)]
+struct ScalarFilters {
+    /// Prior variance of each disturbance.
+    p: Vec<f64>,
+    /// Measurement noise variances.
+    r: Vec<f64>,
+    /// Random-walk variances per sample.
+    q: Vec<f64>,
+}
+
+/// The EKF's covariance and buffers (every matrix preallocated), on the model state or on
+/// the state augmented with the output disturbances (`n_a = n_x + n_d`).
 #[derive(Debug, Clone)]
 struct Ekf {
+    /// Model states n_x and disturbances n_d (0 or n_y).
+    n_x: usize,
+    n_d: usize,
     jac: StepJacobians,
-    /// Covariance, n × n.
+    /// C_a = [C  I] (m × n_a; only with disturbances).
+    c_a: Mat<f64>,
+    /// A_a = diag(A, I) (n_a × n_a; only with disturbances).
+    a_a: Mat<f64>,
+    /// Covariance, n_a × n_a.
     p: Mat<f64>,
     /// Measurement noise variances, m.
     r: Vec<f64>,
-    /// Process noise variance per state.
-    q: f64,
-    /// P Cᵀ, n × m.
+    /// Process noise variance per augmented state, n_a.
+    q: Vec<f64>,
+    /// P Cᵀ, n_a × m.
     pct: Mat<f64>,
     /// Innovation covariance S (its Cholesky factor after factoring), m × m.
     s: Mat<f64>,
-    /// S⁻¹ (P Cᵀ)ᵀ = Kᵀ, m × n.
+    /// S⁻¹ (P Cᵀ)ᵀ = Kᵀ, m × n_a.
     kt: Mat<f64>,
-    /// I − K C, n × n.
+    /// I − K C, n_a × n_a.
     ikc: Mat<f64>,
-    /// Products, n × n.
+    /// Products, n_a × n_a.
     tmp: Mat<f64>,
-    /// K R, n × m.
+    /// K R, n_a × m.
     kr: Mat<f64>,
     chol: CholScratch,
     skipped: usize,
+}
+
+/// Checks the output scales of a filter: length n_y, finite and positive.
+fn check_scales(output_scale: &[f64], n_y: usize, what: &'static str) -> Result<(), NmpcError> {
+    if output_scale.len() != n_y {
+        return Err(NmpcError::DimensionMismatch {
+            what: "observer output scales (one per model output)",
+            expected: n_y,
+            got: output_scale.len(),
+        });
+    }
+    if let Some(index) = output_scale.iter().position(|s| !(s.is_finite() && *s > 0.0)) {
+        return Err(NmpcError::NonFinite { what, index });
+    }
+    Ok(())
 }
 
 impl Observer {
     /// The open-loop observer (the paper's): the model driven by the applied inputs, from the
     /// zero state.
     pub fn open_loop<M: SequenceModel + ?Sized>(model: &M) -> Observer {
+        Observer::with_mode(model, 0, Mode::OpenLoop)
+    }
+
+    fn with_mode<M: SequenceModel + ?Sized>(model: &M, n_d: usize, mode: Mode) -> Observer {
         let d = model.dims();
         Observer {
             dims: d,
-            x: vec![0.0; d.n_x],
-            x_next: vec![0.0; d.n_x],
+            x: vec![0.0; d.n_x + n_d],
+            x_next: vec![0.0; d.n_x + n_d],
             y: vec![0.0; d.n_y],
             scratch: vec![0.0; model.scratch_len()],
-            ekf: None,
+            mode,
         }
     }
 
@@ -129,55 +259,80 @@ impl Observer {
     ) -> Result<Observer, NmpcError> {
         config.validate()?;
         let d = model.dims();
-        if output_scale.len() != d.n_y {
-            return Err(NmpcError::DimensionMismatch {
-                what: "EKF output scales (one per model output)",
-                expected: d.n_y,
-                got: output_scale.len(),
-            });
-        }
-        if let Some(index) = output_scale.iter().position(|s| !(s.is_finite() && *s > 0.0)) {
-            return Err(NmpcError::NonFinite { what: "EKF output scale (finite, > 0)", index });
-        }
-        let (n, m) = (d.n_x, d.n_y);
-        let p0 = config.initial_std * config.initial_std;
-        let ekf = Ekf {
-            jac: StepJacobians::zeros(d),
-            p: Mat::from_fn(n, n, |i, j| if i == j { p0 } else { 0.0 }),
-            r: output_scale.iter().map(|s| (config.measurement_std * s).powi(2)).collect(),
-            q: config.process_std * config.process_std,
-            pct: Mat::zeros(n, m),
-            s: Mat::zeros(m, m),
-            kt: Mat::zeros(m, n),
-            ikc: Mat::zeros(n, n),
-            tmp: Mat::zeros(n, n),
-            kr: Mat::zeros(n, m),
-            chol: CholScratch::new(m, n),
-            skipped: 0,
+        check_scales(output_scale, d.n_y, "EKF output scale (finite, > 0)")?;
+        let ekf = Ekf::new(d, output_scale, config, None);
+        Ok(Observer::with_mode(model, 0, Mode::Ekf(Box::new(ekf))))
+    }
+
+    /// The offset-free observer on the paper's open-loop state: the model runs open loop and
+    /// one disturbance per output is estimated by a scalar Kalman filter (module doc); the
+    /// disturbances start at zero.
+    pub fn offset_free<M: SequenceModel + ?Sized>(
+        model: &M,
+        output_scale: &[f64],
+        config: &DisturbanceConfig,
+    ) -> Result<Observer, NmpcError> {
+        config.validate()?;
+        let d = model.dims();
+        check_scales(output_scale, d.n_y, "disturbance output scale (finite, > 0)")?;
+        let var = |rel: f64| output_scale.iter().map(|s| (rel * s).powi(2)).collect::<Vec<_>>();
+        let filters = ScalarFilters {
+            p: var(config.initial_std),
+            r: var(config.measurement_std),
+            q: var(config.disturbance_std),
         };
-        let mut obs = Observer::open_loop(model);
-        obs.ekf = Some(Box::new(ekf));
-        Ok(obs)
+        Ok(Observer::with_mode(model, d.n_y, Mode::Disturbance(filters)))
     }
 
-    /// Whether this is the EKF.
+    /// The offset-free EKF: the EKF on the model state augmented with one disturbance per
+    /// output (module doc). `state` gives the state's process and initial noise; the
+    /// measurement noise is `disturbance.measurement_std` (`state.measurement_std` is unused).
+    pub fn offset_free_ekf<M: SequenceModel + ?Sized>(
+        model: &M,
+        output_scale: &[f64],
+        state: &EkfConfig,
+        disturbance: &DisturbanceConfig,
+    ) -> Result<Observer, NmpcError> {
+        state.validate()?;
+        disturbance.validate()?;
+        let d = model.dims();
+        check_scales(output_scale, d.n_y, "EKF output scale (finite, > 0)")?;
+        let ekf = Ekf::new(d, output_scale, state, Some(disturbance));
+        Ok(Observer::with_mode(model, d.n_y, Mode::Ekf(Box::new(ekf))))
+    }
+
+    /// Whether this is an EKF (on the state, or on the state and the disturbances).
     pub fn is_ekf(&self) -> bool {
-        self.ekf.is_some()
+        matches!(self.mode, Mode::Ekf(_))
     }
 
-    /// The estimate x̂(k|k−1) for the next sample, length n_x.
+    /// The estimate x̂(k|k−1) of the model state for the next sample, length n_x.
     pub fn state(&self) -> &[f64] {
-        &self.x
+        &self.x[..self.dims.n_x]
     }
 
-    /// The EKF's covariance P (n_x × n_x); `None` for the open-loop observer.
+    /// The estimate d̂ of the output disturbances (length n_y, model order and units) for the
+    /// offset-free observers, to be added to the model's outputs over the horizon
+    /// ([`crate::OutputOffset`]); `None` for the others.
+    pub fn disturbance(&self) -> Option<&[f64]> {
+        (self.x.len() > self.dims.n_x).then(|| &self.x[self.dims.n_x..])
+    }
+
+    /// The EKF's covariance P (n_a × n_a, the state then the disturbances); `None` for the
+    /// others.
     pub fn covariance(&self) -> Option<faer::MatRef<'_, f64>> {
-        self.ekf.as_ref().map(|e| e.p.as_ref())
+        match &self.mode {
+            Mode::Ekf(e) => Some(e.p.as_ref()),
+            _ => None,
+        }
     }
 
-    /// Number of skipped EKF measurement updates (0 for the open-loop observer).
+    /// Number of skipped EKF measurement updates (0 for the other observers).
     pub fn skipped_updates(&self) -> usize {
-        self.ekf.as_ref().map_or(0, |e| e.skipped)
+        match &self.mode {
+            Mode::Ekf(e) => e.skipped,
+            _ => 0,
+        }
     }
 
     /// Advances the estimate over one sample with the applied input `u` (model order and
@@ -211,14 +366,28 @@ impl Observer {
         if let Some(index) = u.iter().position(|v| !v.is_finite()) {
             return Err(NmpcError::NonFinite { what: "observer input u", index });
         }
-        match self.ekf.as_deref_mut() {
-            None => {
+        if !matches!(self.mode, Mode::OpenLoop)
+            && let Some(index) = y_meas.iter().position(|v| !v.is_finite())
+        {
+            return Err(NmpcError::NonFinite { what: "observer measurement y", index });
+        }
+        let n_x = self.dims.n_x;
+        match &mut self.mode {
+            Mode::OpenLoop => {
                 model.step(&self.x, u, &mut self.x_next, &mut self.y, &mut self.scratch);
             }
-            Some(e) => {
-                if let Some(index) = y_meas.iter().position(|v| !v.is_finite()) {
-                    return Err(NmpcError::NonFinite { what: "observer measurement y", index });
+            Mode::Disturbance(f) => {
+                let (x, d) = self.x.split_at_mut(n_x);
+                let (x_next, d_next) = self.x_next.split_at_mut(n_x);
+                model.step(x, u, x_next, &mut self.y, &mut self.scratch);
+                for i in 0..d.len() {
+                    let gain = f.p[i] / (f.p[i] + f.r[i]);
+                    d[i] += gain * (y_meas[i] - self.y[i] - d[i]);
+                    f.p[i] = (1.0 - gain) * f.p[i] + f.q[i];
                 }
+                d_next.copy_from_slice(d);
+            }
+            Mode::Ekf(e) => {
                 e.measurement_update(
                     model,
                     &mut self.x,
@@ -237,6 +406,54 @@ impl Observer {
 }
 
 impl Ekf {
+    /// The EKF of `dims`'s model, augmented with one disturbance per output when
+    /// `disturbance` is given (both configs validated by the caller).
+    fn new(
+        dims: ModelDims,
+        output_scale: &[f64],
+        state: &EkfConfig,
+        disturbance: Option<&DisturbanceConfig>,
+    ) -> Ekf {
+        let (n_x, m) = (dims.n_x, dims.n_y);
+        let n_d = if disturbance.is_some() { m } else { 0 };
+        let n = n_x + n_d;
+        let mut p = Mat::zeros(n, n);
+        let mut q = vec![state.process_std.powi(2); n];
+        for i in 0..n_x {
+            p[(i, i)] = state.initial_std.powi(2);
+        }
+        let measurement_std = disturbance.map_or(state.measurement_std, |c| c.measurement_std);
+        let (mut c_a, mut a_a) = (Mat::zeros(0, 0), Mat::zeros(0, 0));
+        if let Some(c) = disturbance {
+            c_a = Mat::zeros(m, n);
+            a_a = Mat::zeros(n, n);
+            for (i, s) in output_scale.iter().enumerate() {
+                p[(n_x + i, n_x + i)] = (c.initial_std * s).powi(2);
+                q[n_x + i] = (c.disturbance_std * s).powi(2);
+                c_a[(i, n_x + i)] = 1.0;
+                a_a[(n_x + i, n_x + i)] = 1.0;
+            }
+        }
+        Ekf {
+            n_x,
+            n_d,
+            jac: StepJacobians::zeros(dims),
+            c_a,
+            a_a,
+            p,
+            r: output_scale.iter().map(|s| (measurement_std * s).powi(2)).collect(),
+            q,
+            pct: Mat::zeros(n, m),
+            s: Mat::zeros(m, m),
+            kt: Mat::zeros(m, n),
+            ikc: Mat::zeros(n, n),
+            tmp: Mat::zeros(n, n),
+            kr: Mat::zeros(n, m),
+            chol: CholScratch::new(m, n),
+            skipped: 0,
+        }
+    }
+
     /// x̂(k|k) from x̂(k|k−1) and y_meas (x updated in place).
     #[allow(clippy::too_many_arguments)]
     fn measurement_update<M: SequenceModel + ?Sized>(
@@ -249,9 +466,17 @@ impl Ekf {
         x_next: &mut [f64],
         scratch: &mut [f64],
     ) {
-        let (n, m) = (x.len(), y.len());
-        model.step_jacobians(x, u, x_next, y, &mut self.jac, scratch);
-        let c = self.jac.c.as_ref();
+        let (n, m, n_x) = (x.len(), y.len(), self.n_x);
+        model.step_jacobians(&x[..n_x], u, &mut x_next[..n_x], y, &mut self.jac, scratch);
+        let c = if self.n_d > 0 {
+            for (yi, di) in y.iter_mut().zip(&x[n_x..]) {
+                *yi += di;
+            }
+            self.c_a.as_mut().submatrix_mut(0, 0, m, n_x).copy_from(self.jac.c.as_ref());
+            self.c_a.as_ref()
+        } else {
+            self.jac.c.as_ref()
+        };
         // P Cᵀ (n × m), S = C P Cᵀ + R (m × m).
         matmul(self.pct.as_mut(), Accum::Replace, self.p.as_ref(), c.transpose(), 1.0, Par::Seq);
         matmul(self.s.as_mut(), Accum::Replace, c, self.pct.as_ref(), 1.0, Par::Seq);
@@ -310,7 +535,7 @@ impl Ekf {
         matmul(self.p.as_mut(), Accum::Add, self.kr.as_ref(), self.kt.as_ref(), 1.0, Par::Seq);
     }
 
-    /// x̂(k+1|k) = f(x̂(k|k), u) into `x_next`, P = A P Aᵀ (symmetrised) + q I.
+    /// x̂(k+1|k) = f(x̂(k|k), u) (and d̂ unchanged) into `x_next`, P = A P Aᵀ (symmetrised) + Q.
     fn time_update<M: SequenceModel + ?Sized>(
         &mut self,
         model: &M,
@@ -320,9 +545,15 @@ impl Ekf {
         y: &mut [f64],
         scratch: &mut [f64],
     ) {
-        let n = x.len();
-        model.step_jacobians(x, u, x_next, y, &mut self.jac, scratch);
-        let a = self.jac.a.as_ref();
+        let (n, n_x) = (x.len(), self.n_x);
+        model.step_jacobians(&x[..n_x], u, &mut x_next[..n_x], y, &mut self.jac, scratch);
+        let a = if self.n_d > 0 {
+            x_next[n_x..].copy_from_slice(&x[n_x..]);
+            self.a_a.as_mut().submatrix_mut(0, 0, n_x, n_x).copy_from(self.jac.a.as_ref());
+            self.a_a.as_ref()
+        } else {
+            self.jac.a.as_ref()
+        };
         matmul(self.tmp.as_mut(), Accum::Replace, a, self.p.as_ref(), 1.0, Par::Seq);
         matmul(self.p.as_mut(), Accum::Replace, self.tmp.as_ref(), a.transpose(), 1.0, Par::Seq);
         for i in 0..n {
@@ -331,7 +562,7 @@ impl Ekf {
                 self.p[(i, j)] = v;
                 self.p[(j, i)] = v;
             }
-            self.p[(i, i)] += self.q;
+            self.p[(i, i)] += self.q[i];
         }
     }
 }

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 use dhs_control::{
-    ControlModel, DayProfile, DaySummary, Policy, Scenario, run_day, trajectory_csv,
+    ControlModel, DayProfile, DaySummary, ObserverKind, Policy, Scenario, run_day, trajectory_csv,
 };
 use dhs_graph::Network;
 
@@ -43,6 +43,51 @@ pub(crate) struct ControlArgs {
     /// Output directory: `summary.json` and `trajectory.csv`.
     #[arg(long)]
     out: PathBuf,
+    /// Observer, instead of the scenario's `observer.kind` (the paper's is `open-loop`).
+    #[arg(long, value_enum)]
+    observer: Option<ObserverArg>,
+}
+
+/// `--observer`: the scenario's `observer.kind` values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum ObserverArg {
+    /// The model alone (the paper's).
+    OpenLoop,
+    /// EKF on the model state.
+    Ekf,
+    /// Open-loop state and output disturbances.
+    OffsetFree,
+    /// EKF on the model state and the output disturbances.
+    EkfOffsetFree,
+}
+
+impl From<ObserverArg> for ObserverKind {
+    fn from(a: ObserverArg) -> ObserverKind {
+        match a {
+            ObserverArg::OpenLoop => ObserverKind::OpenLoop,
+            ObserverArg::Ekf => ObserverKind::Ekf,
+            ObserverArg::OffsetFree => ObserverKind::OffsetFree,
+            ObserverArg::EkfOffsetFree => ObserverKind::EkfOffsetFree,
+        }
+    }
+}
+
+/// Changes to a scenario after it is read: fewer samples, another observer.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct Adjust {
+    pub(crate) steps: Option<usize>,
+    pub(crate) observer: Option<ObserverKind>,
+}
+
+impl Adjust {
+    pub(crate) fn apply(&self, sc: &mut Scenario) {
+        if let Some(n) = self.steps {
+            sc.steps = n;
+        }
+        if let Some(kind) = self.observer {
+            sc.observer.kind = kind;
+        }
+    }
 }
 
 /// Reads `DIR/model.json` and `DIR/model.safetensors` into a model in physical units; errors
@@ -94,12 +139,13 @@ pub(crate) fn read_scenario(path: &Path, network: &Network) -> anyhow::Result<Sc
 }
 
 pub(crate) fn run(args: ControlArgs) -> anyhow::Result<()> {
+    let adjust = Adjust { steps: None, observer: args.observer.map(ObserverKind::from) };
     control_day(
         &args.network,
         &args.scenario,
         args.controller,
         args.model.as_deref(),
-        None,
+        &|sc| adjust.apply(sc),
         &args.out,
     )
     .map(|_| ())
@@ -113,14 +159,13 @@ pub(crate) fn control_day(
     scenario_path: &Path,
     controller: ControllerKind,
     model_dir: Option<&Path>,
-    steps: Option<usize>,
+    adjust: &dyn Fn(&mut Scenario),
     out: &Path,
 ) -> anyhow::Result<DaySummary> {
     let network = crate::csvio::read_network(network_path)?;
     let mut files = read_scenario(scenario_path, &network)?;
-    if let Some(n) = steps {
-        files.scenario.steps = n;
-    }
+    adjust(&mut files.scenario);
+    files.scenario.validate().with_context(|| format!("{}", scenario_path.display()))?;
     let model = match (model_dir, controller) {
         (Some(dir), ControllerKind::Nmpc) => Some(load_model(dir)?),
         (None, ControllerKind::Nmpc) => bail!("--controller nmpc needs --model DIR"),

@@ -88,6 +88,9 @@ pub(crate) fn stage_control(
         if let Some(n) = steps {
             key.str(&format!("steps {n}"));
         }
+        if let Some(kind) = study.control_observer {
+            key.str(&format!("observer {}", kind.name()));
+        }
         let stage = format!("control-{}", case.model.as_deref().unwrap_or("rule"));
         let controller = if case.model.is_some() {
             crate::control::ControllerKind::Nmpc
@@ -95,12 +98,13 @@ pub(crate) fn stage_control(
             crate::control::ControllerKind::Rule
         };
         let unit = run.unit(&stage, key.finish(), |dir| {
+            let adjust = crate::control::Adjust { steps, observer: study.control_observer };
             crate::control::control_day(
                 &study.network_path,
                 &study.scenario_path,
                 controller,
                 unit_dir.as_deref(),
-                steps,
+                &|sc| adjust.apply(sc),
                 dir,
             )
         })?;
@@ -187,6 +191,16 @@ fn control_figures(
     write_atomic(&docs.join("figures").join("control_day.svg"), svg.as_bytes())
 }
 
+/// The observer as the report names it.
+pub(crate) fn observer_label(kind: dhs_control::ObserverKind) -> &'static str {
+    match kind {
+        dhs_control::ObserverKind::OpenLoop => "open-loop",
+        dhs_control::ObserverKind::Ekf => "EKF",
+        dhs_control::ObserverKind::OffsetFree => "offset-free",
+        dhs_control::ObserverKind::EkfOffsetFree => "offset-free EKF",
+    }
+}
+
 /// The paper's C_p / t_avg / P_loss of one controller, in brackets after its label.
 fn paper_bracket(p: &PaperControl) -> Option<String> {
     if let Some(cost) = p.cost_eur {
@@ -227,10 +241,7 @@ pub(crate) fn control_section(s: &mut String, study: &Study, runs: &[ControlRun]
                 sc.prerun.steps,
                 sc.nmpc.horizon_steps,
                 sc.nmpc.block_steps,
-                match sc.observer.kind {
-                    dhs_control::ObserverKind::OpenLoop => "open-loop",
-                    dhs_control::ObserverKind::Ekf => "EKF",
-                },
+                observer_label(study.control_observer.unwrap_or(sc.observer.kind)),
                 match sc.forecast.kind {
                     dhs_control::ForecastKind::Perfect => "perfect",
                     dhs_control::ForecastKind::Multiplicative => "multiplicative-error",

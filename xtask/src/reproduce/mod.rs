@@ -6,7 +6,8 @@
 //! quick and full profiles and the paper's reference numbers. The run is a sequence of stages
 //! (paper order): 1. the network and its reduced graph, 2. the identification data sets
 //! ([`stages`]), 3. the identification grid ([`grid`]), 4. the control day
-//! ([`control_stage`]), 5. speed (the criterion benchmarks found on disk and the run's own
+//! ([`control_stage`]), 4b. the robustness of the supply-temperature bound over every seed
+//! and observer ([`robustness`]), 5. speed (the criterion benchmarks found on disk and the run's own
 //! timings, [`speed`]). Each stage is a unit of the artefact store ([`store`]): keyed by a
 //! hash of its inputs (config texts, profile, upstream keys), built in a temporary directory
 //! and moved into place when complete, with a typed summary ([`summary`]). A re-run skips done
@@ -23,6 +24,7 @@ mod grid;
 mod manifest;
 pub(crate) mod merge;
 mod report;
+mod robustness;
 mod speed;
 mod stages;
 mod store;
@@ -234,6 +236,7 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
         let figures = stages::grid_figures(&study, &grid_results, &docs)?;
         let control =
             control_stage::stage_control(&mut run, &study, &inputs, &grid_results, &docs)?;
+        let robustness = robustness::stage_robustness(&mut run, &study, &inputs, &grid_results)?;
         let criterion = args.criterion.clone().unwrap_or_else(speed::default_criterion_dir);
         let measured = speed::measured(&study, &data_unit, &grid_results, &control);
         let report = speed::stage_speed(&criterion, measured, &docs, &study.slug())?;
@@ -241,10 +244,11 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
             &out.join("speed.json"),
             (serde_json::to_string_pretty(&report)? + "\n").as_bytes(),
         )?;
-        (figures, control, Some(report))
+        (figures, (control, robustness), Some(report))
     } else {
-        (Vec::new(), Vec::new(), None)
+        (Vec::new(), (Vec::new(), Vec::new()), None)
     };
+    let (control, robustness) = control;
 
     let mut config_hashes = BTreeMap::new();
     let mut hash_file = |path: &Path, text: &str| {
@@ -292,6 +296,7 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
         grid: &grid_results,
         grid_figures: &grid_figures,
         control: &control,
+        robustness: &robustness,
         speed: speed.as_ref(),
     };
     let doc = report::results_md(&study, &out, &manifest, &results);

@@ -21,6 +21,7 @@ pub(crate) struct Results<'a> {
     pub(crate) grid: &'a [GridResult],
     pub(crate) grid_figures: &'a [(String, String)],
     pub(crate) control: &'a [ControlRun],
+    pub(crate) robustness: &'a [super::robustness::RobustnessRun],
     pub(crate) speed: Option<&'a SpeedReport>,
 }
 
@@ -69,6 +70,7 @@ pub(crate) fn results_md(
     data_section(&mut s, study, r.data);
     grid_section(&mut s, study, r.grid, r.grid_figures);
     control_section(&mut s, study, r.control);
+    super::robustness::robustness_section(&mut s, study, r.robustness);
     if let Some(speed) = r.speed {
         speed.section(&mut s, study);
     }

@@ -26,6 +26,8 @@ struct StudyFile {
     mprbs: PathBuf,
     scenario: PathBuf,
     #[serde(default)]
+    control_observer: Option<dhs_control::ObserverKind>,
+    #[serde(default)]
     committed_data: Option<PathBuf>,
     #[serde(default)]
     paper: Option<PaperRef>,
@@ -37,7 +39,38 @@ struct StudyFile {
     #[serde(default)]
     compare: Vec<[String; 2]>,
     control: Vec<ControlCase>,
+    #[serde(default)]
+    robustness: Option<Robustness>,
     profiles: Profiles,
+}
+
+/// The robustness study of the supply-temperature bound (`[robustness]`): the control day
+/// for every seed of `models` under every variant.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct Robustness {
+    /// Grid entries whose models (every seed of the profile) run the day.
+    pub(crate) models: Vec<String>,
+    /// The variants of the day.
+    pub(crate) variant: Vec<RobustnessVariant>,
+}
+
+/// One variant of the robustness study: the scenario with another observer, forecast error
+/// or measurement noise.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RobustnessVariant {
+    /// Row label (also part of the unit key).
+    pub(crate) label: String,
+    /// The observer.
+    pub(crate) observer: dhs_control::ObserverKind,
+    /// Relative std of a multiplicative demand forecast error (absent: the scenario's
+    /// forecast).
+    #[serde(default)]
+    pub(crate) forecast_relative_std: Option<f64>,
+    /// Measurement noise on the observer's outputs (absent: the scenario's).
+    #[serde(default)]
+    pub(crate) noise: Option<dhs_control::MeasurementNoise>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -102,6 +135,8 @@ struct ProfileFile {
     patience: Option<usize>,
     #[serde(default)]
     control_steps: Option<usize>,
+    #[serde(default)]
+    robustness_steps: Option<usize>,
     #[serde(default)]
     expected_minutes: Option<f64>,
 }
@@ -217,6 +252,8 @@ pub(crate) struct Profile {
     pub(crate) grid: GridBudget,
     /// Closed-loop samples of the control day (absent: the scenario's `steps`).
     pub(crate) control_steps: Option<usize>,
+    /// Closed-loop samples of the robustness study's days (absent: `control_steps`).
+    pub(crate) robustness_steps: Option<usize>,
     /// Expected duration printed at the start, minutes.
     pub(crate) expected_minutes: Option<f64>,
 }
@@ -246,12 +283,16 @@ pub(crate) struct Study {
     pub(crate) mprbs_path: PathBuf,
     pub(crate) mprbs_text: String,
     pub(crate) scenario_path: PathBuf,
+    /// The observer of the control days instead of the scenario's (`control_observer`).
+    pub(crate) control_observer: Option<dhs_control::ObserverKind>,
     pub(crate) committed_data: Option<PathBuf>,
     pub(crate) grid: Vec<GridEntry>,
     pub(crate) figures: Vec<FigureSpec>,
     /// Pairs (PI model, standard model) whose FITs the document compares.
     pub(crate) compare: Vec<[String; 2]>,
     pub(crate) control: Vec<ControlCase>,
+    /// The robustness study, if the study has one.
+    pub(crate) robustness: Option<Robustness>,
     pub(crate) profile: Profile,
 }
 
@@ -371,12 +412,33 @@ impl Study {
         if p.control_steps == Some(0) {
             bail!("{}: must be >= 1", field("control_steps"));
         }
+        if p.robustness_steps == Some(0) {
+            bail!("{}: must be >= 1", field("robustness_steps"));
+        }
+        if let Some(r) = &file.robustness {
+            if let Some(bad) = r.models.iter().find(|n| !known(n)) {
+                bail!("{}: `[robustness]` field `models`: `{bad}` is not a grid entry", ctx());
+            }
+            for v in &r.variant {
+                if let Some(std) = v.forecast_relative_std
+                    && !(0.0..1.0).contains(&std)
+                {
+                    bail!(
+                        "{}: `[[robustness.variant]]` `{}`: forecast_relative_std must be in \
+                         [0, 1), got {std}",
+                        ctx(),
+                        v.label
+                    );
+                }
+            }
+        }
         let profile = Profile {
             name,
             data_samples: p.data_samples,
             data_seed: p.data_seed,
             grid: GridBudget { seeds: p.seeds.clone(), epochs: p.epochs, patience: p.patience },
             control_steps: p.control_steps,
+            robustness_steps: p.robustness_steps.or(p.control_steps),
             expected_minutes: p.expected_minutes,
         };
         Ok(Study {
@@ -389,11 +451,13 @@ impl Study {
             mprbs_path,
             mprbs_text,
             scenario_path,
+            control_observer: file.control_observer,
             committed_data: file.committed_data.as_deref().map(resolve),
             grid,
             figures: file.figure,
             compare: file.compare,
             control: file.control,
+            robustness: file.robustness,
             profile,
         })
     }

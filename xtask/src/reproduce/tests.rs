@@ -19,6 +19,7 @@ fn quick_profile() -> Profile {
         data_seed: 1,
         grid: GridBudget { seeds: vec![1], epochs: 150, patience: None },
         control_steps: None,
+        robustness_steps: None,
         expected_minutes: None,
     }
 }

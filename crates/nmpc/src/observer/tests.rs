@@ -1,13 +1,16 @@
 //! Tests of the observers: the open-loop observer is the model; the EKF converges on an
 //! observable model from a wrong initial state, skips updates whose innovation covariance is
 //! singular, equals the textbook (allocating) EKF formulas on a nonlinear GRU, and reports
-//! wrong sizes as errors.
+//! wrong sizes as errors; the offset-free observers estimate a constant output bias (the
+//! scalar filters by their closed form, the augmented EKF with the state as well) and agree
+//! with each other when the state is not corrected.
 
 use faer::Mat;
 use faer::linalg::solvers::Solve as _;
 use rnn_core::{SequenceModel, StepJacobians};
 
-use super::{EkfConfig, Observer};
+use super::{DisturbanceConfig, EkfConfig, Observer};
+use crate::OutputOffset;
 use crate::bench_models::stacked_gru;
 use crate::error::NmpcError;
 use crate::test_support::ScalarModel;
@@ -50,10 +53,10 @@ fn ekf_skips_updates_whose_innovation_covariance_is_singular() {
     let model = ScalarModel;
     let mut ekf = Observer::ekf(&model, &[1.0, 1.0], &EkfConfig::default()).expect("valid EKF");
     {
-        let e = ekf.ekf.as_deref_mut().expect("an EKF");
+        let super::Mode::Ekf(e) = &mut ekf.mode else { panic!("an EKF") };
         e.p.fill(0.0);
         e.r.fill(0.0);
-        e.q = 0.0;
+        e.q.fill(0.0);
     }
     let mut x = 0.0;
     for k in 0..5 {
@@ -161,4 +164,130 @@ fn wrong_sizes_are_errors() {
     ));
     let mut ol = Observer::open_loop(&model);
     assert!(ol.update(&model, &[1.0], &[]).is_err(), "the measurement length is checked too");
+}
+
+/// The plant is the model with a constant output bias. The offset-free observer keeps the
+/// open-loop state and its disturbance estimate converges to the bias; its gain follows the
+/// scalar Riccati recursion to the closed-form steady state.
+#[test]
+fn offset_free_observer_estimates_a_constant_output_bias() {
+    let model = ScalarModel;
+    let bias = [0.7, -1.3];
+    let plant = OutputOffset::new(&model, &bias).expect("two offsets");
+    let cfg = DisturbanceConfig::default();
+    let scale = [2.0, 0.5];
+    let mut obs = Observer::offset_free(&model, &scale, &cfg).expect("valid observer");
+    assert_eq!(obs.disturbance(), Some(&[0.0, 0.0][..]));
+    assert!(!obs.is_ekf() && Observer::open_loop(&model).disturbance().is_none());
+    let (mut x, mut xn, mut y) = ([0.0], [0.0], [0.0; 2]);
+    let mut d_prev = [0.0; 2];
+    for k in 0..60 {
+        let u = [(k as f64 * 0.3).sin()];
+        plant.step(&x, &u, &mut xn, &mut y, &mut []);
+        obs.update(&model, &u, &y).expect("sizes");
+        x = xn;
+        check_close("open-loop state", obs.state()[0], x[0], 1e-14);
+        let d = obs.disturbance().expect("disturbances");
+        if (20..30).contains(&k) {
+            // e − d̂ shrinks by (1 − L∞) per sample once the gain has settled (later, the
+            // difference is so small that round-off dominates the ratio).
+            let l = cfg.steady_state_gain();
+            for i in 0..2 {
+                check_close("gain", (bias[i] - d[i]) / (bias[i] - d_prev[i]), 1.0 - l, 1e-6);
+            }
+        }
+        d_prev.copy_from_slice(d);
+    }
+    let d = obs.disturbance().expect("disturbances");
+    for i in 0..2 {
+        check_close("disturbance", d[i], bias[i], 1e-9);
+    }
+    // The closed form of the steady-state gain for the default levels (module doc).
+    check_close("L∞", cfg.steady_state_gain(), 0.32792, 1e-4);
+}
+
+/// The augmented EKF with (almost) no state noise is the scalar filters: the state block of
+/// P stays (almost) zero and the disturbances decouple per output.
+#[test]
+fn offset_free_ekf_without_state_noise_is_the_scalar_filter() {
+    let model = stacked_gru(4, 2, 2, 3);
+    let plant = stacked_gru(4, 2, 2, 4);
+    let d = model.dims();
+    let scale: Vec<f64> = (0..d.n_y).map(|i| 0.5 + 0.1 * i as f64).collect();
+    let dist = DisturbanceConfig::default();
+    let quiet = EkfConfig { measurement_std: 1.0, process_std: 1e-12, initial_std: 1e-12 };
+    let mut scalar = Observer::offset_free(&model, &scale, &dist).expect("valid");
+    let mut aug = Observer::offset_free_ekf(&model, &scale, &quiet, &dist).expect("valid");
+    assert!(aug.is_ekf());
+    let mut scratch = vec![0.0; plant.scratch_len()];
+    let (mut xp, mut xpn, mut yp) = (vec![0.0; d.n_x], vec![0.0; d.n_x], vec![0.0; d.n_y]);
+    for k in 0..40 {
+        let u = [75.0 + 8.0 * (k as f64 * 0.4).sin(), 700.0, 900.0 + 50.0 * (k as f64).cos()];
+        plant.step(&xp, &u, &mut xpn, &mut yp, &mut scratch);
+        std::mem::swap(&mut xp, &mut xpn);
+        scalar.update(&model, &u, &yp).expect("sizes");
+        aug.update(&model, &u, &yp).expect("sizes");
+        for i in 0..d.n_x {
+            check_close("state", aug.state()[i], scalar.state()[i], 1e-8);
+        }
+        let (da, ds) = (aug.disturbance().expect("d"), scalar.disturbance().expect("d"));
+        for i in 0..d.n_y {
+            check_close("disturbance", da[i], ds[i], 1e-8);
+        }
+    }
+    assert_eq!(aug.covariance().map(|p| p.nrows()), Some(d.n_x + d.n_y));
+}
+
+/// With state noise the augmented EKF estimates the state and the bias together: the true
+/// state starts at 5, the estimate at 0, and the plant's outputs carry a constant bias; the
+/// augmented system is observable (`[I − A, 0; C, I]` has full rank), so both converge.
+#[test]
+fn offset_free_ekf_recovers_state_and_bias() {
+    let model = ScalarModel;
+    let bias = [0.4, -0.6];
+    let plant = OutputOffset::new(&model, &bias).expect("two offsets");
+    let state = EkfConfig { measurement_std: 0.01, process_std: 1e-3, initial_std: 10.0 };
+    let dist = DisturbanceConfig { measurement_std: 0.01, disturbance_std: 1e-3, initial_std: 5.0 };
+    let mut obs = Observer::offset_free_ekf(&model, &[1.0, 1.0], &state, &dist).expect("valid");
+    let (mut x, mut xn, mut y) = ([5.0], [0.0], [0.0; 2]);
+    for k in 0..200 {
+        let u = [(k as f64 * 0.3).sin()];
+        plant.step(&x, &u, &mut xn, &mut y, &mut []);
+        obs.update(&model, &u, &y).expect("sizes");
+        x = xn;
+    }
+    check_close("state", obs.state()[0], x[0], 1e-3);
+    let d = obs.disturbance().expect("disturbances");
+    check_close("bias 0", d[0], bias[0], 1e-3);
+    check_close("bias 1", d[1], bias[1], 1e-3);
+    assert_eq!(obs.skipped_updates(), 0);
+}
+
+/// Offsets of the wrong length or non-finite, and invalid disturbance levels, are errors.
+#[test]
+fn offset_free_sizes_and_levels_are_checked() {
+    let model = ScalarModel;
+    assert!(matches!(
+        OutputOffset::new(&model, &[1.0]),
+        Err(NmpcError::DimensionMismatch { expected: 2, got: 1, .. })
+    ));
+    assert!(matches!(
+        OutputOffset::new(&model, &[1.0, f64::INFINITY]),
+        Err(NmpcError::NonFinite { index: 1, .. })
+    ));
+    let bad = DisturbanceConfig { disturbance_std: 0.0, ..DisturbanceConfig::default() };
+    assert!(matches!(
+        Observer::offset_free(&model, &[1.0, 1.0], &bad),
+        Err(NmpcError::InvalidConfig { field: "disturbance_std", .. })
+    ));
+    assert!(matches!(
+        Observer::offset_free(&model, &[1.0], &DisturbanceConfig::default()),
+        Err(NmpcError::DimensionMismatch { expected: 2, got: 1, .. })
+    ));
+    let mut obs =
+        Observer::offset_free(&model, &[1.0, 1.0], &DisturbanceConfig::default()).expect("valid");
+    assert!(matches!(
+        obs.update(&model, &[1.0], &[f64::NAN, 0.0]),
+        Err(NmpcError::NonFinite { index: 0, .. })
+    ));
 }

@@ -1,0 +1,245 @@
+//! Stage 4b of `reproduce-paper`: robustness of the load supply-temperature bound. The control
+//! day of the study's scenario for every seed of the `[robustness]` models of the grid, under
+//! every variant (the paper's open-loop observer, the EKF, the offset-free observer, and the
+//! offset-free observer under a demand forecast error or measurement noise), with the
+//! violation, the largest shortfall and the costs per model and variant, spread over seeds.
+//!
+//! Each (model, seed, variant) is a unit of the artefact store over `cargo xtask control`'s
+//! day ([`crate::control::control_day`]); the days run in parallel, one per core.
+
+use std::fmt::Write as _;
+
+use dhs_control::{ForecastConfig, ForecastKind};
+
+use rayon::prelude::*;
+
+use super::Run;
+use super::control_stage::{ControlSummary, observer_label, read_scenario};
+use super::grid::GridResult;
+use super::store::{Unit, run_unit};
+use super::study::{RobustnessVariant, Study};
+
+/// One day of the robustness study.
+pub(crate) struct RobustnessRun {
+    /// Grid entry of the model.
+    pub(crate) model: usize,
+    pub(crate) seed: u64,
+    /// Variant index in the study.
+    pub(crate) variant: usize,
+    pub(crate) summary: ControlSummary,
+}
+
+/// The scenario changes of a variant.
+fn adjust(v: &RobustnessVariant, steps: Option<usize>) -> impl Fn(&mut dhs_control::Scenario) {
+    let v = v.clone();
+    move |sc| {
+        if let Some(n) = steps {
+            sc.steps = n;
+        }
+        sc.observer.kind = v.observer;
+        if let Some(std) = v.forecast_relative_std {
+            sc.forecast = ForecastConfig { kind: ForecastKind::Multiplicative, relative_std: std };
+        }
+        if let Some(noise) = v.noise {
+            sc.noise = noise;
+        }
+    }
+}
+
+/// Stage 4b: every (model, seed, variant) day of the study's `[robustness]`, two at a time
+/// (rayon; each day is single-threaded).
+pub(crate) fn stage_robustness(
+    run: &mut Run,
+    study: &Study,
+    inputs: &super::Inputs,
+    grid: &[GridResult],
+) -> anyhow::Result<Vec<RobustnessRun>> {
+    let Some(rob) = &study.robustness else { return Ok(Vec::new()) };
+    let files = read_scenario(study, &inputs.network)?;
+    let [scenario_text, day_text] = &files.texts;
+    let steps = study.profile.robustness_steps;
+    // (model, grid unit, variant, stage name, key) of every day, in table order.
+    let mut jobs = Vec::new();
+    for name in &rob.models {
+        let Some(m) = study.entry(name) else { continue };
+        let mut units: Vec<&GridResult> = grid.iter().filter(|r| r.model == m).collect();
+        units.sort_by_key(|r| r.seed);
+        for g in units {
+            for (vi, v) in rob.variant.iter().enumerate() {
+                let unit_name = g.unit.dir.file_name().map(|n| n.to_string_lossy().into_owned());
+                let mut key = study.profile.key();
+                key.str("robustness/1")
+                    .str(&study.network_text)
+                    .str(scenario_text)
+                    .str(day_text)
+                    .str(&format!("{v:?}"))
+                    .str(&unit_name.unwrap_or_default());
+                if let Some(n) = steps {
+                    key.str(&format!("steps {n}"));
+                }
+                let stage = format!("robustness-{name}-seed{}-v{}", g.seed, vi + 1);
+                jobs.push((m, g, vi, stage, key.finish()));
+            }
+        }
+    }
+    let (out, force) = (run.out.clone(), run.force);
+    let units: Vec<anyhow::Result<_>> = jobs
+        .par_iter()
+        .map(|(_, g, vi, stage, key)| {
+            let f = adjust(&rob.variant[*vi], steps);
+            run_unit(&out, stage, *key, force, |dir| {
+                crate::control::control_day(
+                    &study.network_path,
+                    &study.scenario_path,
+                    crate::control::ControllerKind::Nmpc,
+                    Some(&g.unit.dir),
+                    &f,
+                    dir,
+                )
+            })
+        })
+        .collect();
+    let mut runs = Vec::with_capacity(jobs.len());
+    for ((m, g, vi, stage, _), unit) in jobs.iter().zip(units) {
+        let unit: Unit<ControlSummary> = unit?;
+        eprintln!(
+            "[{stage}] {} in {:.1} s -> {}",
+            if unit.cached { "up to date" } else { "done" },
+            unit.seconds,
+            unit.dir.display()
+        );
+        run.record(stage, &unit);
+        runs.push(RobustnessRun { model: *m, seed: g.seed, variant: *vi, summary: unit.summary });
+    }
+    Ok(runs)
+}
+
+/// Mean, minimum and maximum.
+fn spread(v: &[f64]) -> (f64, f64, f64) {
+    let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    (mean, lo, hi)
+}
+
+/// "mean (min–max)" with `d` decimals, or the value alone for one seed.
+fn cell(v: &[f64], d: usize) -> String {
+    let (mean, lo, hi) = spread(v);
+    if v.len() == 1 { format!("{mean:.d$}") } else { format!("{mean:.d$} ({lo:.d$}–{hi:.d$})") }
+}
+
+/// Goals of the offset-free NMPC on the committed day: the largest shortfall and the
+/// violation of every model at most these (K, K·h).
+const GOAL_SHORTFALL_K: f64 = 0.1;
+const GOAL_VIOLATION_KH: f64 = 0.1;
+
+/// Section 4b of `results.md`.
+pub(crate) fn robustness_section(s: &mut String, study: &Study, runs: &[RobustnessRun]) {
+    let Some(rob) = &study.robustness else { return };
+    if runs.is_empty() {
+        return;
+    }
+    let seeds: std::collections::BTreeSet<u64> = runs.iter().map(|r| r.seed).collect();
+    let steps = runs.iter().map(|r| r.summary.steps).max().unwrap_or(0);
+    let _ = writeln!(s, "## 4b. Robustness of the supply-temperature bound\n");
+    let _ = writeln!(
+        s,
+        "The control day of section 4 ({steps} samples) for every seed of the grid's models \
+         ({} seed(s): {}), under each variant: the observer that gives the NMPC its state, and \
+         for the offset-free observer a demand forecast error or noise on the measured \
+         outputs. The bounds on T_s are soft and enforced on the model's prediction; the \
+         offset-free observer adds an integrating disturbance per model output (nmpc crate, \
+         module `observer`), so a model's bias is cancelled in the bound. Per model and \
+         variant: mean over seeds (min–max). Costs relative to the open-loop variant of the \
+         same model and seed, after correcting for storage.\n",
+        seeds.len(),
+        seeds.iter().map(u64::to_string).collect::<Vec<_>>().join(", ")
+    );
+    let _ = writeln!(
+        s,
+        "| model | variant | violation [K·h] | max T_s shortfall [K] | C_p [€] | C_p corrected [€] | corrected vs open loop [%] | mean solve [ms] |\n|---|---|---|---|---|---|---|---|"
+    );
+    let base = rob.variant.iter().position(|v| {
+        v.observer == dhs_control::ObserverKind::OpenLoop
+            && v.forecast_relative_std.is_none()
+            && v.noise.is_none()
+    });
+    let mut misses = Vec::new();
+    for name in &rob.models {
+        let Some(m) = study.entry(name) else { continue };
+        for (vi, v) in rob.variant.iter().enumerate() {
+            let rows: Vec<&RobustnessRun> =
+                runs.iter().filter(|r| r.model == m && r.variant == vi).collect();
+            if rows.is_empty() {
+                continue;
+            }
+            let get = |f: fn(&ControlSummary) -> f64| {
+                rows.iter().map(|r| f(&r.summary)).collect::<Vec<_>>()
+            };
+            let rel: Vec<f64> = rows
+                .iter()
+                .filter_map(|r| {
+                    let b = runs
+                        .iter()
+                        .find(|o| Some(o.variant) == base && o.model == m && o.seed == r.seed)?;
+                    Some(
+                        100.0 * (r.summary.cost_corrected_eur / b.summary.cost_corrected_eur - 1.0),
+                    )
+                })
+                .collect();
+            let violation = get(|x| x.violation_kh);
+            let shortfall = get(|x| x.max_ts_shortfall_k);
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} | {} | {} | {} | {} |",
+                study.grid[m].label,
+                v.label,
+                cell(&violation, 3),
+                cell(&shortfall, 2),
+                cell(&get(|x| x.cost_eur), 2),
+                cell(&get(|x| x.cost_corrected_eur), 2),
+                if rel.is_empty() { "–".to_string() } else { cell(&rel, 2) },
+                cell(&get(|x| 1000.0 * x.mean_solve_s), 1),
+            );
+            let offset_free = matches!(
+                v.observer,
+                dhs_control::ObserverKind::OffsetFree | dhs_control::ObserverKind::EkfOffsetFree
+            );
+            if offset_free && v.noise.is_none() {
+                for r in &rows {
+                    let x = &r.summary;
+                    if x.max_ts_shortfall_k > GOAL_SHORTFALL_K || x.violation_kh > GOAL_VIOLATION_KH
+                    {
+                        misses.push(format!(
+                            "{} seed {} ({}): {:.3} K·h, {:.2} K",
+                            study.grid[m].label,
+                            r.seed,
+                            v.label,
+                            x.violation_kh,
+                            x.max_ts_shortfall_k
+                        ));
+                    }
+                }
+            }
+        }
+    }
+    let _ = writeln!(s);
+    let goal = format!(
+        "Goal of the offset-free NMPC without measurement noise: every model and seed within \
+         {GOAL_SHORTFALL_K} K of largest shortfall and {GOAL_VIOLATION_KH} K·h of violation"
+    );
+    if misses.is_empty() {
+        let _ = writeln!(s, "{goal}: met by every day above.\n");
+    } else {
+        let _ = writeln!(s, "{goal}: missed by {}.\n", misses.join("; "));
+    }
+    let _ = writeln!(
+        s,
+        "Observers: {}.\n",
+        rob.variant
+            .iter()
+            .map(|v| format!("{} = {}", v.label, observer_label(v.observer)))
+            .collect::<Vec<_>>()
+            .join("; ")
+    );
+}
