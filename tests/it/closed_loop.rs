@@ -7,9 +7,9 @@
 //! hard bounds and the rate limit exactly (also across fallbacks); the plant's energy
 //! bookkeeping closes (station heat = delivered + ground loss + change of stored heat); and on
 //! the price step the NMPC's plant cost is below the rule-based policy's (T0s = 75 °C) on the
-//! same plant, demands and initial state. With the offset-free observer instead of the
-//! open-loop one, the shortfall of the supply temperatures below their bound on the plant
-//! (the identified model's bias) shrinks.
+//! same plant, demands and initial state. On a plant that loses more heat than the one the
+//! model was identified on, the open-loop observer's day falls short of the supply-temperature
+//! bound and the offset-free observer's does not (or by far less).
 
 use dhs_control::{ControlModel, DayProfile, DayRun, Policy, Scenario, StepStatus, run_day};
 use dhs_graph::Network;
@@ -179,24 +179,30 @@ fn nmpc_closed_loop_on_a_tiny_network() {
     let (cheap, dear) = (mean(&applied[..12]), mean(&applied[12..]));
     assert!(cheap > dear, "T0s cheap hour {cheap} <= dear hours {dear}");
 
-    // The same day with the offset-free observer: the identified model's bias shows as a
-    // shortfall of the supply temperatures below 65 °C on the plant with the paper's open-loop
-    // observer; the output disturbances cancel it.
+    // Plant-model mismatch: the same model on a plant whose pipes lose ten times more heat
+    // (U = 3.5 instead of 0.35 W/(m² K)), so the model overestimates the supply temperatures.
+    // With the paper's open-loop observer the NMPC rides the bound on the model's prediction
+    // and the plant falls short of it; the offset-free observer's output disturbances cancel
+    // the bias.
+    let leaky = Network::from_toml_str(&NET.replace("u_w_m2k = 0.35", "u_w_m2k = 3.5"))
+        .expect("leaky network");
     let free = SCENARIO.replacen("kind = \"open_loop\"", "kind = \"offset_free\"", 1);
     let sc_free = Scenario::from_toml_str(&free).expect("offset-free scenario");
-    let of = run_day(&net, &sc_free, &day, Policy::Nmpc(&cm), &mut |_, _| {}).expect("NMPC day");
-    let mf = &of.metrics;
+    let day_on = |sc: &Scenario| {
+        run_day(&leaky, sc, &day, Policy::Nmpc(&cm), &mut |_, _| {}).expect("NMPC day").metrics
+    };
+    let (mo, mf) = (day_on(&sc), day_on(&sc_free));
     eprintln!(
-        "offset-free: violation {:.4} K h (open loop {:.4}), largest shortfall {:.3} K (open loop \
-         {:.3}), cost {:.3} EUR (open loop {:.3})",
+        "leaky plant: violation {:.4} K h open loop, {:.4} offset-free; largest shortfall \
+         {:.3} K / {:.3} K; cost {:.3} / {:.3} EUR",
+        mo.violation_kh,
         mf.violation_kh,
-        mn.violation_kh,
+        mo.max_ts_shortfall_k,
         mf.max_ts_shortfall_k,
-        mn.max_ts_shortfall_k,
-        mf.cost_eur,
-        mn.cost_eur
+        mo.cost_eur,
+        mf.cost_eur
     );
-    assert!(mn.max_ts_shortfall_k > 0.2, "the open-loop day shows the bias: {mn:?}");
-    assert!(mf.max_ts_shortfall_k < 0.5 * mn.max_ts_shortfall_k, "offset-free: {mf:?}");
-    assert!(mf.violation_kh < 0.5 * mn.violation_kh, "offset-free: {mf:?}");
+    assert!(mo.max_ts_shortfall_k > 0.5, "the open-loop day shows the bias: {mo:?}");
+    assert!(mf.max_ts_shortfall_k < 0.2 * mo.max_ts_shortfall_k, "offset-free: {mf:?}");
+    assert!(mf.violation_kh < 0.2 * mo.violation_kh, "offset-free: {mf:?}");
 }

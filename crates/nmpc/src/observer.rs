@@ -85,19 +85,22 @@ impl Default for EkfConfig {
 impl EkfConfig {
     /// Every level must be finite and positive; the error names the field.
     pub fn validate(&self) -> Result<(), NmpcError> {
-        for (field, v) in [
+        positive([
             ("measurement_std", self.measurement_std),
             ("process_std", self.process_std),
             ("initial_std", self.initial_std),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(NmpcError::InvalidConfig {
-                    field,
-                    reason: format!("must be finite and > 0, got {v}"),
-                });
-            }
-        }
-        Ok(())
+        ])
+    }
+}
+
+/// Every level finite and positive; the error names the first field that is not.
+fn positive<const N: usize>(levels: [(&'static str, f64); N]) -> Result<(), NmpcError> {
+    match levels.into_iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
+        Some((field, v)) => Err(NmpcError::InvalidConfig {
+            field,
+            reason: format!("must be finite and > 0, got {v}"),
+        }),
+        None => Ok(()),
     }
 }
 
@@ -125,19 +128,11 @@ impl Default for DisturbanceConfig {
 impl DisturbanceConfig {
     /// Every level must be finite and positive; the error names the field.
     pub fn validate(&self) -> Result<(), NmpcError> {
-        for (field, v) in [
+        positive([
             ("measurement_std", self.measurement_std),
             ("disturbance_std", self.disturbance_std),
             ("initial_std", self.initial_std),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(NmpcError::InvalidConfig {
-                    field,
-                    reason: format!("must be finite and > 0, got {v}"),
-                });
-            }
-        }
-        Ok(())
+        ])
     }
 
     /// The steady-state gain `L∞` of the scalar filter (the same for every output).

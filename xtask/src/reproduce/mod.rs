@@ -137,14 +137,19 @@ impl Run {
         work: impl FnOnce(&Path) -> anyhow::Result<S>,
     ) -> anyhow::Result<Unit<S>> {
         let unit = run_unit(&self.out, stage, key, self.force, work)?;
+        self.report(stage, &unit);
+        Ok(unit)
+    }
+
+    /// Prints a unit's outcome and records it for the manifest.
+    fn report<S>(&mut self, stage: &str, unit: &Unit<S>) {
         eprintln!(
             "[{stage}] {} in {:.1} s -> {}",
             if unit.cached { "up to date" } else { "done" },
             unit.seconds,
             unit.dir.display()
         );
-        self.record(stage, &unit);
-        Ok(unit)
+        self.record(stage, unit);
     }
 
     /// Adds a unit to the manifest's list.

@@ -102,13 +102,7 @@ pub(crate) fn stage_robustness(
     let mut runs = Vec::with_capacity(jobs.len());
     for ((m, g, vi, stage, _), unit) in jobs.iter().zip(units) {
         let unit: Unit<ControlSummary> = unit?;
-        eprintln!(
-            "[{stage}] {} in {:.1} s -> {}",
-            if unit.cached { "up to date" } else { "done" },
-            unit.seconds,
-            unit.dir.display()
-        );
-        run.record(stage, &unit);
+        run.report(stage, &unit);
         runs.push(RobustnessRun { model: *m, seed: g.seed, variant: *vi, summary: unit.summary });
     }
     Ok(runs)

@@ -3,52 +3,32 @@
 //! below its bound by the model's steady-state error; with the offset-free observer and the
 //! prediction on [`OutputOffset`] the bound holds on the plant.
 
-use rnn_core::{ModelDims, SequenceModel, StepJacobians};
+use faer::Mat;
+use rnn_core::SequenceModel;
 
 use crate::observer::{DisturbanceConfig, Observer};
+use crate::test_support::LinearModel;
 use crate::{Controller, NmpcConfig, OutputOffset, SignalMap, SolveInput};
 
 /// One load: `Ts+ = 0.8 Ts + 0.2 T0s − loss · P`; outputs `[T0r, q0, Ts, Tc, qc]` with
 /// `T0r = 0.5 Ts + 10 °C`, `q0 = 30 kg/s`, `Tc = 45 °C`, `qc = 5 kg/s`. At a steady state
 /// T0s − Ts = loss · P / 0.2, so P0 = c_w q0 (T0s − T0r) grows with Ts and the economic
 /// optimum rides the lower bound of Ts.
-struct OneLoad {
-    loss: f64,
-}
-
-impl SequenceModel for OneLoad {
-    fn dims(&self) -> ModelDims {
-        ModelDims { n_x: 1, n_u: 2, n_y: 5 }
-    }
-    fn scratch_len(&self) -> usize {
-        0
-    }
-    fn step(&self, x: &[f64], u: &[f64], xn: &mut [f64], y: &mut [f64], _: &mut [f64]) {
-        xn[0] = 0.8 * x[0] + 0.2 * u[0] - self.loss * u[1];
-        y.copy_from_slice(&[0.5 * x[0] + 10.0, 30.0, x[0], 45.0, 5.0]);
-    }
-    fn step_jacobians(
-        &self,
-        x: &[f64],
-        u: &[f64],
-        xn: &mut [f64],
-        y: &mut [f64],
-        j: &mut StepJacobians,
-        s: &mut [f64],
-    ) {
-        self.step(x, u, xn, y, s);
-        j.a[(0, 0)] = 0.8;
-        j.b[(0, 0)] = 0.2;
-        j.b[(0, 1)] = -self.loss;
-        j.c[(0, 0)] = 0.5;
-        j.c[(2, 0)] = 1.0;
+fn one_load(loss: f64) -> LinearModel {
+    LinearModel {
+        a: Mat::from_fn(1, 1, |_, _| 0.8),
+        b: Mat::from_fn(1, 2, |_, j| [0.2, -loss][j]),
+        c: Mat::from_fn(5, 1, |i, _| [0.5, 0.0, 1.0, 0.0, 0.0][i]),
+        d: Mat::zeros(5, 2),
+        e: vec![0.0],
+        f: vec![10.0, 30.0, 0.0, 45.0, 5.0],
     }
 }
 
 /// Runs `samples` closed-loop samples at constant price and demand with the supply
 /// temperature bounded below by 65 °C and returns the plant's supply temperatures.
 fn closed_loop(offset_free: bool, samples: usize) -> (Vec<f64>, Vec<f64>) {
-    let (model, plant) = (OneLoad { loss: 0.004 }, OneLoad { loss: 0.0045 });
+    let (model, plant) = (one_load(0.004), one_load(0.0045));
     let n = 24;
     // T* = 60 °C, below the bound: the terminal cost pulls Ts down too (with the default
     // 75 °C it would hold Ts above 65 °C).
