@@ -43,6 +43,9 @@ fn adjust(v: &RobustnessVariant, steps: Option<usize>) -> impl Fn(&mut dhs_contr
         if let Some(noise) = v.noise {
             sc.noise = noise;
         }
+        if let Some(b) = v.backoff_ts_min_k {
+            sc.backoff.ts_min_k = b;
+        }
     }
 }
 
@@ -68,7 +71,7 @@ pub(crate) fn stage_robustness(
             for (vi, v) in rob.variant.iter().enumerate() {
                 let unit_name = g.unit.dir.file_name().map(|n| n.to_string_lossy().into_owned());
                 let mut key = study.profile.key();
-                key.str("robustness/1")
+                key.str("robustness/2")
                     .str(&study.network_text)
                     .str(scenario_text)
                     .str(day_text)
@@ -157,6 +160,7 @@ pub(crate) fn robustness_section(s: &mut String, study: &Study, runs: &[Robustne
         v.observer == dhs_control::ObserverKind::OpenLoop
             && v.forecast_relative_std.is_none()
             && v.noise.is_none()
+            && v.backoff_ts_min_k.is_none_or(|b| b == 0.0)
     });
     let mut misses = Vec::new();
     for name in &rob.models {
@@ -199,7 +203,7 @@ pub(crate) fn robustness_section(s: &mut String, study: &Study, runs: &[Robustne
                 v.observer,
                 dhs_control::ObserverKind::OffsetFree | dhs_control::ObserverKind::EkfOffsetFree
             );
-            if offset_free && v.noise.is_none() {
+            if offset_free && v.noise.is_none() && v.backoff_ts_min_k.is_none_or(|b| b == 0.0) {
                 for r in &rows {
                     let x = &r.summary;
                     if x.max_ts_shortfall_k > GOAL_SHORTFALL_K || x.violation_kh > GOAL_VIOLATION_KH
@@ -219,8 +223,9 @@ pub(crate) fn robustness_section(s: &mut String, study: &Study, runs: &[Robustne
     }
     let _ = writeln!(s);
     let goal = format!(
-        "Goal of the offset-free NMPC without measurement noise: every model and seed within \
-         {GOAL_SHORTFALL_K} K of largest shortfall and {GOAL_VIOLATION_KH} K·h of violation"
+        "Goal of the offset-free NMPC (without measurement noise or back-off): every model and \
+         seed within {GOAL_SHORTFALL_K} K of largest shortfall and {GOAL_VIOLATION_KH} K·h of \
+         violation"
     );
     if misses.is_empty() {
         let _ = writeln!(s, "{goal}: met by every day above.\n");

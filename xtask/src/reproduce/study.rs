@@ -71,6 +71,9 @@ pub(crate) struct RobustnessVariant {
     /// Measurement noise on the observer's outputs (absent: the scenario's).
     #[serde(default)]
     pub(crate) noise: Option<dhs_control::MeasurementNoise>,
+    /// Back-off of the NMPC's lower T_s bound, K (absent: the scenario's `backoff.ts_min_k`).
+    #[serde(default)]
+    pub(crate) backoff_ts_min_k: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -420,6 +423,15 @@ impl Study {
                 bail!("{}: `[robustness]` field `models`: `{bad}` is not a grid entry", ctx());
             }
             for v in &r.variant {
+                if let Some(b) = v.backoff_ts_min_k
+                    && !(b.is_finite() && b >= 0.0)
+                {
+                    bail!(
+                        "{}: `[[robustness.variant]]` `{}`: backoff_ts_min_k must be >= 0, got {b}",
+                        ctx(),
+                        v.label
+                    );
+                }
                 if let Some(std) = v.forecast_relative_std
                     && !(0.0..1.0).contains(&std)
                 {
