@@ -241,9 +241,9 @@ fn observer(sc: &Scenario, m: &ControlModel) -> Result<Observer, nmpc::NmpcError
 /// 2. Test day, for k = 0..steps: the NMPC gets the observer's x̂(k|k−1), the last applied T0s,
 ///    the price, the demand forecast and the lower bound of the load supply temperatures
 ///    over its horizon (samples k..k+N−1 of the day, wrapping) and returns T0s(k) (the
-///    rule-based policy returns its constant); with an offset-free observer the NMPC predicts
-///    on the model plus the estimated output disturbances ([`nmpc::OutputOffset`]), and the
-///    bound it gets is tightened by `backoff.ts_min_k`. The plant runs sample k with T0s(k)
+///    rule-based policy returns its constant). With an offset-free observer the NMPC predicts
+///    on the model plus the estimated output disturbances ([`nmpc::OutputOffset`]); with any
+///    observer the bound it gets is the schedule plus `backoff.ts_min_k`. The plant runs sample k with T0s(k)
 ///    and the true demands; the observer is updated with the applied input, the measured
 ///    demands and the measured outputs (with the scenario's measurement noise, if any).
 /// 3. The indexes of [`crate::metrics`] on the plant's samples, and (NMPC) the model's
