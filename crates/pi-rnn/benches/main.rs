@@ -21,18 +21,8 @@ const CONFIGS: [(&str, &str); 2] = [
     ("pi_gru_54", include_str!("../../../configs/train/pi_gru_54.toml")),
 ];
 
-fn table(csv: &str) -> Table {
-    let mut lines = csv.lines();
-    let columns = lines.next().expect("header").split(',').map(|c| c.trim().to_string()).collect();
-    let data = lines
-        .filter(|l| !l.trim().is_empty())
-        .flat_map(|l| l.split(',').map(|f| f.trim().parse::<f64>().expect("number")))
-        .collect();
-    Table::new(columns, data).expect("rectangular table")
-}
-
 fn epoch(c: &mut Criterion) {
-    let table = table(DATA);
+    let table = Table::from_csv_str(DATA).expect("the committed data set");
     let mut group = c.benchmark_group("pi_gru_epoch");
     group.sample_size(10);
     for (name, text) in CONFIGS {

@@ -41,11 +41,12 @@ fn config(text: &str) -> Config {
 /// (inputs `T0s, P_<id>`; outputs `T0r, q0, Ts_<id>, Tc_<id>, qc_<id>`), split and
 /// normalised as `cargo xtask train` does (contiguous blocks, training-block statistics).
 fn aroma_data(split: (f64, f64)) -> (EpochData, usize) {
-    let mut lines = DATA.lines();
-    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
-    let rows: Vec<Vec<f64>> = lines
-        .filter(|l| !l.trim().is_empty())
-        .map(|l| l.split(',').map(|f| f.trim().parse().expect("number")).collect())
+    let mut reader = csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(DATA.as_bytes());
+    let header: Vec<String> =
+        reader.headers().expect("header").iter().map(str::to_string).collect();
+    let rows: Vec<Vec<f64>> = reader
+        .records()
+        .map(|r| r.expect("row").iter().map(|f| f.parse().expect("number")).collect())
         .collect();
     let mut loads: Vec<u32> =
         header.iter().filter_map(|c| c.strip_prefix("P_")?.parse().ok()).collect();
