@@ -1,6 +1,7 @@
-//! State observers for the controller ([`Observer`]): the paper's open-loop observer and an
-//! extended Kalman filter on measured outputs, both over any [`SequenceModel`] in physical
-//! units, with every buffer allocated at construction.
+//! State observers for the controller ([`Observer`]): the paper's open-loop observer, an
+//! extended Kalman filter on measured outputs, and the offset-free observers that also estimate
+//! one disturbance per output (last section), all over any [`SequenceModel`] in physical units,
+//! with every buffer allocated at construction.
 //!
 //! Timing (the model's convention, [`rnn_core::SequenceModel`]): the estimate before sample k
 //! is `x̂(k|k−1)`; the plant then runs sample k with `u(k)` and its outputs at the end of the
