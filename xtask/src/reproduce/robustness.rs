@@ -1,8 +1,9 @@
 //! Stage 4b of `reproduce-paper`: robustness of the load supply-temperature bound. The control
 //! day of the study's scenario for every seed of the `[robustness]` models of the grid, under
-//! every variant (the paper's open-loop observer, the EKF, the offset-free observer, and the
-//! offset-free observer under a demand forecast error or measurement noise), with the
-//! violation, the largest shortfall and the costs per model and variant, spread over seeds.
+//! every variant (for AROMA: the paper's open-loop observer, the EKF, the offset-free
+//! observer, the offset-free observer under a demand forecast error or measurement noise, and
+//! a back-off of the bound), with the violation, the largest shortfall and the costs per model
+//! and variant, spread over seeds.
 //!
 //! Each (model, seed, variant) is a unit of the artefact store over `cargo xtask control`'s
 //! day ([`crate::control::control_day`]); the days run in parallel, one per core.
@@ -49,8 +50,8 @@ fn adjust(v: &RobustnessVariant, steps: Option<usize>) -> impl Fn(&mut dhs_contr
     }
 }
 
-/// Stage 4b: every (model, seed, variant) day of the study's `[robustness]`, two at a time
-/// (rayon; each day is single-threaded).
+/// Stage 4b: every (model, seed, variant) day of the study's `[robustness]`, in parallel
+/// (rayon, one day per thread; each day is single-threaded).
 pub(crate) fn stage_robustness(
     run: &mut Run,
     study: &Study,
