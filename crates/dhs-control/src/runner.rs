@@ -198,21 +198,21 @@ struct NmpcParts<'a> {
     ctl: Controller,
     obs: Observer,
     noise: Option<NoiseSource>,
-    /// The observer's measurement (noisy when the scenario says so).
+    /// The observer's measurement: the true outputs plus the scenario's noise.
     y_meas: Vec<f64>,
 }
 
 impl NmpcParts<'_> {
-    /// The observer's update with the sample's applied input and the plant's outputs.
-    fn observe(
-        &mut self,
-        t0s: f64,
-        demand: &[f64],
-        out: &Outputs,
-        u: &mut [f64],
-    ) -> Result<(), nmpc::NmpcError> {
+    /// The model's input `u` and the plant's true outputs `y` (model order) of a sample.
+    fn sample(&self, t0s: f64, demand: &[f64], out: &Outputs, u: &mut [f64], y: &mut [f64]) {
         self.wiring.input(t0s, demand, u);
-        self.wiring.measured(out, &mut self.y_meas);
+        self.wiring.measured(out, y);
+    }
+
+    /// The observer's update with the applied input and the true outputs, measured with the
+    /// scenario's noise, if any.
+    fn observe(&mut self, u: &[f64], y: &[f64]) -> Result<(), nmpc::NmpcError> {
+        self.y_meas.copy_from_slice(y);
         if let Some(n) = self.noise.as_mut() {
             n.apply(&mut self.y_meas);
         }
@@ -226,7 +226,9 @@ fn observer(sc: &Scenario, m: &ControlModel) -> Result<Observer, nmpc::NmpcError
     match o.kind {
         ObserverKind::OpenLoop => Ok(Observer::open_loop(model)),
         ObserverKind::Ekf => Observer::ekf(model, scale, &o.ekf),
-        ObserverKind::OffsetFree => Observer::offset_free(model, scale, &o.disturbance),
+        ObserverKind::OffsetFree => {
+            Observer::offset_free(model, scale, o.ekf.measurement_std, &o.disturbance)
+        }
         ObserverKind::EkfOffsetFree => {
             Observer::offset_free_ekf(model, scale, &o.ekf, &o.disturbance)
         }
@@ -319,7 +321,8 @@ pub fn run_day(
             source,
         })?;
         if let Some(p) = parts.as_mut() {
-            p.observe(t_pre, d, out, &mut u).map_err(nmpc_err(None))?;
+            p.sample(t_pre, d, out, &mut u, &mut y);
+            p.observe(&u, &y).map_err(nmpc_err(None))?;
         }
     }
     let stored_start_kj = sim.outputs().stored_heat_kj;
@@ -396,11 +399,9 @@ pub fn run_day(
         })?;
         if let Some(p) = parts.as_mut() {
             // The log holds x̂(k|k−1) and d̂ as the NMPC got them and the plant's true outputs.
-            let offset = p.obs.disturbance().unwrap_or(&zero_offset);
-            p.wiring.input(rec.t0s_c, d, &mut u);
-            p.wiring.measured(out, &mut y);
-            pred_log.push(p.obs.state(), offset, &u, &y);
-            p.observe(rec.t0s_c, d, out, &mut u).map_err(nmpc_err(Some(k)))?;
+            p.sample(rec.t0s_c, d, out, &mut u, &mut y);
+            pred_log.push(p.obs.state(), p.obs.disturbance().unwrap_or(&zero_offset), &u, &y);
+            p.observe(&u, &y).map_err(nmpc_err(Some(k)))?;
         }
         last_t0s = rec.t0s_c;
         rec.out = out.clone();

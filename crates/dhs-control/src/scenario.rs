@@ -223,7 +223,6 @@ impl Scenario {
         let d = EkfConfig::default();
         let dd = DisturbanceConfig::default();
         let o = file.observer;
-        let measurement_std = o.ekf_measurement_std.unwrap_or(d.measurement_std);
         let sc = Scenario {
             day: file.day,
             steps: file.steps,
@@ -234,12 +233,11 @@ impl Scenario {
             observer: ObserverConfig {
                 kind: o.kind,
                 ekf: EkfConfig {
-                    measurement_std,
+                    measurement_std: o.ekf_measurement_std.unwrap_or(d.measurement_std),
                     process_std: o.ekf_process_std.unwrap_or(d.process_std),
                     initial_std: o.ekf_initial_std.unwrap_or(d.initial_std),
                 },
                 disturbance: DisturbanceConfig {
-                    measurement_std,
                     disturbance_std: o.disturbance_std.unwrap_or(dd.disturbance_std),
                     initial_std: o.disturbance_initial_std.unwrap_or(dd.initial_std),
                 },
@@ -302,9 +300,6 @@ impl Scenario {
             other => field_err("observer", other.to_string()),
         })?;
         self.observer.disturbance.validate().map_err(|e| match e {
-            nmpc::NmpcError::InvalidConfig { field: "measurement_std", reason } => {
-                field_err("observer.ekf_measurement_std", reason)
-            }
             nmpc::NmpcError::InvalidConfig { field: "disturbance_std", reason } => {
                 field_err("observer.disturbance_std", reason)
             }

@@ -164,7 +164,7 @@ impl Default for SqpSettings {
     }
 }
 
-fn positive(field: &'static str, value: f64) -> Result<(), NmpcError> {
+pub(crate) fn positive(field: &'static str, value: f64) -> Result<(), NmpcError> {
     if value.is_finite() && value > 0.0 {
         Ok(())
     } else {

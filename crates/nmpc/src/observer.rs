@@ -60,6 +60,7 @@ use faer::{Accum, Mat, Par};
 use rnn_core::{ModelDims, SequenceModel, StepJacobians};
 use serde::{Deserialize, Serialize};
 
+use crate::config::positive;
 use crate::error::NmpcError;
 
 #[cfg(test)]
@@ -86,35 +87,22 @@ impl Default for EkfConfig {
 impl EkfConfig {
     /// Every level must be finite and positive; the error names the field.
     pub fn validate(&self) -> Result<(), NmpcError> {
-        positive([
-            ("measurement_std", self.measurement_std),
-            ("process_std", self.process_std),
-            ("initial_std", self.initial_std),
-        ])
-    }
-}
-
-/// Every level finite and positive; the error names the first field that is not.
-fn positive<const N: usize>(levels: [(&'static str, f64); N]) -> Result<(), NmpcError> {
-    match levels.into_iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
-        Some((field, v)) => Err(NmpcError::InvalidConfig {
-            field,
-            reason: format!("must be finite and > 0, got {v}"),
-        }),
-        None => Ok(()),
+        positive("measurement_std", self.measurement_std)?;
+        positive("process_std", self.process_std)?;
+        positive("initial_std", self.initial_std)
     }
 }
 
 /// The output disturbances of the offset-free observers ([`Observer::offset_free`],
-/// [`Observer::offset_free_ekf`]), as fractions of each output's scale.
+/// [`Observer::offset_free_ekf`]), as fractions of each output's scale. The measurement
+/// noise is the filters' own (an argument of [`Observer::offset_free`], the
+/// [`EkfConfig::measurement_std`] of the EKF).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DisturbanceConfig {
-    /// Measurement noise std as a fraction of each output's scale. Default 0.05.
-    pub measurement_std: f64,
-    /// Random-walk std of every disturbance per sample. Default 0.02 (with the default
-    /// measurement noise, a steady-state gain of 0.33 per sample: a time constant of about
-    /// three samples).
+    /// Random-walk std of every disturbance per sample. Default 0.02 (with the EKF's default
+    /// measurement noise of 0.05, a steady-state gain of 0.33 per sample: a time constant of
+    /// about three samples).
     pub disturbance_std: f64,
     /// Initial std of every disturbance. Default 1.0.
     pub initial_std: f64,
@@ -122,23 +110,21 @@ pub struct DisturbanceConfig {
 
 impl Default for DisturbanceConfig {
     fn default() -> DisturbanceConfig {
-        DisturbanceConfig { measurement_std: 0.05, disturbance_std: 0.02, initial_std: 1.0 }
+        DisturbanceConfig { disturbance_std: 0.02, initial_std: 1.0 }
     }
 }
 
 impl DisturbanceConfig {
     /// Every level must be finite and positive; the error names the field.
     pub fn validate(&self) -> Result<(), NmpcError> {
-        positive([
-            ("measurement_std", self.measurement_std),
-            ("disturbance_std", self.disturbance_std),
-            ("initial_std", self.initial_std),
-        ])
+        positive("disturbance_std", self.disturbance_std)?;
+        positive("initial_std", self.initial_std)
     }
 
-    /// The steady-state gain `L∞` of the scalar filter (the same for every output).
-    pub fn steady_state_gain(&self) -> f64 {
-        let (q, r) = (self.disturbance_std.powi(2), self.measurement_std.powi(2));
+    /// The steady-state gain `L∞` of the scalar filter with relative measurement noise
+    /// `measurement_std` (the same for every output).
+    pub fn steady_state_gain(&self, measurement_std: f64) -> f64 {
+        let (q, r) = (self.disturbance_std.powi(2), measurement_std.powi(2));
         let p = 0.5 * (q + (q * q + 4.0 * q * r).sqrt());
         p / (p + r)
     }
@@ -261,28 +247,31 @@ impl Observer {
     }
 
     /// The offset-free observer on the paper's open-loop state: the model runs open loop and
-    /// one disturbance per output is estimated by a scalar Kalman filter (module doc); the
-    /// disturbances start at zero.
+    /// one disturbance per output is estimated by a scalar Kalman filter (module doc) with
+    /// measurement noise `measurement_std` (a fraction of each output's scale, finite and
+    /// positive); the disturbances start at zero.
     pub fn offset_free<M: SequenceModel + ?Sized>(
         model: &M,
         output_scale: &[f64],
+        measurement_std: f64,
         config: &DisturbanceConfig,
     ) -> Result<Observer, NmpcError> {
+        positive("measurement_std", measurement_std)?;
         config.validate()?;
         let d = model.dims();
         check_scales(output_scale, d.n_y, "disturbance output scale (finite, > 0)")?;
         let var = |rel: f64| output_scale.iter().map(|s| (rel * s).powi(2)).collect::<Vec<_>>();
         let filters = ScalarFilters {
             p: var(config.initial_std),
-            r: var(config.measurement_std),
+            r: var(measurement_std),
             q: var(config.disturbance_std),
         };
         Ok(Observer::with_mode(model, d.n_y, Mode::Disturbance(filters)))
     }
 
     /// The offset-free EKF: the EKF on the model state augmented with one disturbance per
-    /// output (module doc). `state` gives the state's process and initial noise; the
-    /// measurement noise is `disturbance.measurement_std` (`state.measurement_std` is unused).
+    /// output (module doc); `state` gives the measurement noise and the state's process and
+    /// initial noise.
     pub fn offset_free_ekf<M: SequenceModel + ?Sized>(
         model: &M,
         output_scale: &[f64],
@@ -418,7 +407,6 @@ impl Ekf {
         for i in 0..n_x {
             p[(i, i)] = state.initial_std.powi(2);
         }
-        let measurement_std = disturbance.map_or(state.measurement_std, |c| c.measurement_std);
         let (mut c_a, mut a_a) = (Mat::zeros(0, 0), Mat::zeros(0, 0));
         if let Some(c) = disturbance {
             c_a = Mat::zeros(m, n);
@@ -437,7 +425,7 @@ impl Ekf {
             c_a,
             a_a,
             p,
-            r: output_scale.iter().map(|s| (measurement_std * s).powi(2)).collect(),
+            r: output_scale.iter().map(|s| (state.measurement_std * s).powi(2)).collect(),
             q,
             pct: Mat::zeros(n, m),
             s: Mat::zeros(m, m),

@@ -10,7 +10,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 use dhs_control::{
-    ControlModel, DayProfile, DaySummary, ObserverKind, Policy, Scenario, run_day, trajectory_csv,
+    ControlModel, DayProfile, DaySummary, ForecastConfig, ForecastKind, MeasurementNoise,
+    ObserverKind, Policy, Scenario, run_day, trajectory_csv,
 };
 use dhs_graph::Network;
 
@@ -72,11 +73,16 @@ impl From<ObserverArg> for ObserverKind {
     }
 }
 
-/// Changes to a scenario after it is read: fewer samples, another observer.
+/// Changes to a scenario after it is read (each `None` leaves the scenario's value): fewer
+/// samples, another observer, a multiplicative demand forecast error, measurement noise, a
+/// back-off of the T_s lower bound.
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct Adjust {
     pub(crate) steps: Option<usize>,
     pub(crate) observer: Option<ObserverKind>,
+    pub(crate) forecast_relative_std: Option<f64>,
+    pub(crate) noise: Option<MeasurementNoise>,
+    pub(crate) backoff_ts_min_k: Option<f64>,
 }
 
 impl Adjust {
@@ -86,6 +92,15 @@ impl Adjust {
         }
         if let Some(kind) = self.observer {
             sc.observer.kind = kind;
+        }
+        if let Some(relative_std) = self.forecast_relative_std {
+            sc.forecast = ForecastConfig { kind: ForecastKind::Multiplicative, relative_std };
+        }
+        if let Some(noise) = self.noise {
+            sc.noise = noise;
+        }
+        if let Some(b) = self.backoff_ts_min_k {
+            sc.backoff.ts_min_k = b;
         }
     }
 }
@@ -139,13 +154,13 @@ pub(crate) fn read_scenario(path: &Path, network: &Network) -> anyhow::Result<Sc
 }
 
 pub(crate) fn run(args: ControlArgs) -> anyhow::Result<()> {
-    let adjust = Adjust { steps: None, observer: args.observer.map(ObserverKind::from) };
+    let adjust = Adjust { observer: args.observer.map(ObserverKind::from), ..Adjust::default() };
     control_day(
         &args.network,
         &args.scenario,
         args.controller,
         args.model.as_deref(),
-        &|sc| adjust.apply(sc),
+        &adjust,
         &args.out,
     )
     .map(|_| ())
@@ -159,12 +174,12 @@ pub(crate) fn control_day(
     scenario_path: &Path,
     controller: ControllerKind,
     model_dir: Option<&Path>,
-    adjust: &dyn Fn(&mut Scenario),
+    adjust: &Adjust,
     out: &Path,
 ) -> anyhow::Result<DaySummary> {
     let network = crate::csvio::read_network(network_path)?;
     let mut files = read_scenario(scenario_path, &network)?;
-    adjust(&mut files.scenario);
+    adjust.apply(&mut files.scenario);
     files.scenario.validate().with_context(|| format!("{}", scenario_path.display()))?;
     let model = match (model_dir, controller) {
         (Some(dir), ControllerKind::Nmpc) => Some(load_model(dir)?),

@@ -66,16 +66,23 @@ fn control_day_writes_its_files_and_errors_name_the_file() {
     let net = root().join("tests/fixtures/tiny/network.toml");
     let sc = root().join("tests/fixtures/tiny/control/scenario.toml");
     let out = tmp.path().join("rule");
-    let s = control_day(&net, &sc, ControllerKind::Rule, None, &|sc| sc.steps = 6, &out)
-        .expect("rule day");
+    let s = control_day(
+        &net,
+        &sc,
+        ControllerKind::Rule,
+        None,
+        &Adjust { steps: Some(6), ..Adjust::default() },
+        &out,
+    )
+    .expect("rule day");
     assert_eq!((s.steps, s.controller.as_str(), s.model.as_str()), (6, "rule", "none"));
     let text = std::fs::read_to_string(out.join("summary.json")).expect("summary");
     let back: dhs_control::DaySummary = serde_json::from_str(&text).expect("typed summary");
     assert_eq!(back, s);
     let csv = std::fs::read_to_string(out.join("trajectory.csv")).expect("trajectory");
     assert_eq!(csv.lines().count(), 7);
-    let e =
-        control_day(&net, &sc, ControllerKind::Nmpc, None, &|_| {}, &out).expect_err("no model");
+    let e = control_day(&net, &sc, ControllerKind::Nmpc, None, &Adjust::default(), &out)
+        .expect_err("no model");
     assert!(e.to_string().contains("--model"), "{e}");
     let bad = tmp.path().join("bad.toml");
     let text = std::fs::read_to_string(&sc).expect("scenario");

@@ -98,13 +98,17 @@ pub(crate) fn stage_control(
             crate::control::ControllerKind::Rule
         };
         let unit = run.unit(&stage, key.finish(), |dir| {
-            let adjust = crate::control::Adjust { steps, observer: study.control_observer };
+            let adjust = crate::control::Adjust {
+                steps,
+                observer: study.control_observer,
+                ..Default::default()
+            };
             crate::control::control_day(
                 &study.network_path,
                 &study.scenario_path,
                 controller,
                 unit_dir.as_deref(),
-                &|sc| adjust.apply(sc),
+                &adjust,
                 dir,
             )
         })?;

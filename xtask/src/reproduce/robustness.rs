@@ -10,8 +10,6 @@
 
 use std::fmt::Write as _;
 
-use dhs_control::{ForecastConfig, ForecastKind};
-
 use rayon::prelude::*;
 
 use super::Run;
@@ -19,6 +17,7 @@ use super::control_stage::{ControlSummary, observer_label, read_scenario};
 use super::grid::GridResult;
 use super::store::{Unit, run_unit};
 use super::study::{RobustnessVariant, Study};
+use crate::control::Adjust;
 
 /// One day of the robustness study.
 pub(crate) struct RobustnessRun {
@@ -31,22 +30,13 @@ pub(crate) struct RobustnessRun {
 }
 
 /// The scenario changes of a variant.
-fn adjust(v: &RobustnessVariant, steps: Option<usize>) -> impl Fn(&mut dhs_control::Scenario) {
-    let v = v.clone();
-    move |sc| {
-        if let Some(n) = steps {
-            sc.steps = n;
-        }
-        sc.observer.kind = v.observer;
-        if let Some(std) = v.forecast_relative_std {
-            sc.forecast = ForecastConfig { kind: ForecastKind::Multiplicative, relative_std: std };
-        }
-        if let Some(noise) = v.noise {
-            sc.noise = noise;
-        }
-        if let Some(b) = v.backoff_ts_min_k {
-            sc.backoff.ts_min_k = b;
-        }
+fn adjust(v: &RobustnessVariant, steps: Option<usize>) -> Adjust {
+    Adjust {
+        steps,
+        observer: Some(v.observer),
+        forecast_relative_std: v.forecast_relative_std,
+        noise: v.noise,
+        backoff_ts_min_k: v.backoff_ts_min_k,
     }
 }
 
@@ -90,14 +80,14 @@ pub(crate) fn stage_robustness(
     let units: Vec<anyhow::Result<_>> = jobs
         .par_iter()
         .map(|(_, g, vi, stage, key)| {
-            let f = adjust(&rob.variant[*vi], steps);
+            let adjust = adjust(&rob.variant[*vi], steps);
             run_unit(&out, stage, *key, force, |dir| {
                 crate::control::control_day(
                     &study.network_path,
                     &study.scenario_path,
                     crate::control::ControllerKind::Nmpc,
                     Some(&g.unit.dir),
-                    &f,
+                    &adjust,
                     dir,
                 )
             })

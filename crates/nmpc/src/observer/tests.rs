@@ -176,7 +176,7 @@ fn offset_free_observer_estimates_a_constant_output_bias() {
     let plant = OutputOffset::new(&model, &bias).expect("two offsets");
     let cfg = DisturbanceConfig::default();
     let scale = [2.0, 0.5];
-    let mut obs = Observer::offset_free(&model, &scale, &cfg).expect("valid observer");
+    let mut obs = Observer::offset_free(&model, &scale, 0.05, &cfg).expect("valid observer");
     assert_eq!(obs.disturbance(), Some(&[0.0, 0.0][..]));
     assert!(!obs.is_ekf() && Observer::open_loop(&model).disturbance().is_none());
     let (mut x, mut xn, mut y) = ([0.0], [0.0], [0.0; 2]);
@@ -191,7 +191,7 @@ fn offset_free_observer_estimates_a_constant_output_bias() {
         if (20..30).contains(&k) {
             // e − d̂ shrinks by (1 − L∞) per sample once the gain has settled (later, the
             // difference is so small that round-off dominates the ratio).
-            let l = cfg.steady_state_gain();
+            let l = cfg.steady_state_gain(0.05);
             for i in 0..2 {
                 check_close("gain", (bias[i] - d[i]) / (bias[i] - d_prev[i]), 1.0 - l, 1e-6);
             }
@@ -203,7 +203,7 @@ fn offset_free_observer_estimates_a_constant_output_bias() {
         check_close("disturbance", d[i], bias[i], 1e-9);
     }
     // The closed form of the steady-state gain for the default levels (module doc).
-    check_close("L∞", cfg.steady_state_gain(), 0.32792, 1e-4);
+    check_close("L∞", cfg.steady_state_gain(0.05), 0.32792, 1e-4);
 }
 
 /// The augmented EKF with (almost) no state noise is the scalar filters: the state block of
@@ -215,8 +215,8 @@ fn offset_free_ekf_without_state_noise_is_the_scalar_filter() {
     let d = model.dims();
     let scale: Vec<f64> = (0..d.n_y).map(|i| 0.5 + 0.1 * i as f64).collect();
     let dist = DisturbanceConfig::default();
-    let quiet = EkfConfig { measurement_std: 1.0, process_std: 1e-12, initial_std: 1e-12 };
-    let mut scalar = Observer::offset_free(&model, &scale, &dist).expect("valid");
+    let quiet = EkfConfig { measurement_std: 0.05, process_std: 1e-12, initial_std: 1e-12 };
+    let mut scalar = Observer::offset_free(&model, &scale, 0.05, &dist).expect("valid");
     let mut aug = Observer::offset_free_ekf(&model, &scale, &quiet, &dist).expect("valid");
     assert!(aug.is_ekf());
     let mut scratch = vec![0.0; plant.scratch_len()];
@@ -247,7 +247,7 @@ fn offset_free_ekf_recovers_state_and_bias() {
     let bias = [0.4, -0.6];
     let plant = OutputOffset::new(&model, &bias).expect("two offsets");
     let state = EkfConfig { measurement_std: 0.01, process_std: 1e-3, initial_std: 10.0 };
-    let dist = DisturbanceConfig { measurement_std: 0.01, disturbance_std: 1e-3, initial_std: 5.0 };
+    let dist = DisturbanceConfig { disturbance_std: 1e-3, initial_std: 5.0 };
     let mut obs = Observer::offset_free_ekf(&model, &[1.0, 1.0], &state, &dist).expect("valid");
     let (mut x, mut xn, mut y) = ([5.0], [0.0], [0.0; 2]);
     for k in 0..200 {
@@ -277,15 +277,15 @@ fn offset_free_sizes_and_levels_are_checked() {
     ));
     let bad = DisturbanceConfig { disturbance_std: 0.0, ..DisturbanceConfig::default() };
     assert!(matches!(
-        Observer::offset_free(&model, &[1.0, 1.0], &bad),
+        Observer::offset_free(&model, &[1.0, 1.0], 0.05, &bad),
         Err(NmpcError::InvalidConfig { field: "disturbance_std", .. })
     ));
     assert!(matches!(
-        Observer::offset_free(&model, &[1.0], &DisturbanceConfig::default()),
+        Observer::offset_free(&model, &[1.0], 0.05, &DisturbanceConfig::default()),
         Err(NmpcError::DimensionMismatch { expected: 2, got: 1, .. })
     ));
-    let mut obs =
-        Observer::offset_free(&model, &[1.0, 1.0], &DisturbanceConfig::default()).expect("valid");
+    let mut obs = Observer::offset_free(&model, &[1.0, 1.0], 0.05, &DisturbanceConfig::default())
+        .expect("valid");
     assert!(matches!(
         obs.update(&model, &[1.0], &[f64::NAN, 0.0]),
         Err(NmpcError::NonFinite { index: 0, .. })

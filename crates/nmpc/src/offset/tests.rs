@@ -36,7 +36,7 @@ fn closed_loop(offset_free: bool, samples: usize) -> (Vec<f64>, Vec<f64>) {
     let mut ctl = Controller::new(&model, cfg, SignalMap::contract(1)).expect("valid setup");
     let scale = [1.0, 1.0, 1.0, 1.0, 1.0];
     let mut obs = if offset_free {
-        Observer::offset_free(&model, &scale, &DisturbanceConfig::default()).expect("valid")
+        Observer::offset_free(&model, &scale, 0.05, &DisturbanceConfig::default()).expect("valid")
     } else {
         Observer::open_loop(&model)
     };
