@@ -122,6 +122,7 @@ fn nmpc_closed_loop_on_a_tiny_network() {
         output_std: y_std,
         tau_s: 300.0,
         description: "GRU12".into(),
+        validation_error: None,
     };
     let t0 = std::time::Instant::now();
     let nmpc = run_day(&net, &sc, &day, Policy::Nmpc(&cm), &mut |_, _| {}).expect("NMPC day");

@@ -159,6 +159,7 @@ fn tiny_study_runs_every_stage_with_consistent_artefacts() {
             "network",
             "robustness-pi_gru-seed1-v1",
             "robustness-pi_gru-seed1-v2",
+            "robustness-pi_gru-seed1-v3",
         ]
     );
     let hashes = manifest["config_hashes"].as_object().unwrap();
@@ -253,6 +254,32 @@ fn tiny_study_runs_every_stage_with_consistent_artefacts() {
     assert_eq!(noisy["noise"]["temperature_std_k"], 0.1);
     assert!(noisy["mean_ts_disturbance_k"].as_f64().unwrap().is_finite());
     assert!(doc.contains("## 4b. Robustness of the supply-temperature bound"));
+    // The validation-error back-off: each load's bound raised by max(0, Q_0.9) of the horizon
+    // statistic that the grid model's model.json records for its T_s.
+    let backed = json(&found["robustness-pi_gru-seed1-v3"].join("summary.json"))["summary"].clone();
+    let model = json(&found["grid-pi_gru-seed1"].join("model.json"));
+    let q = &model["validation_error"];
+    let level = q["levels"].as_array().unwrap().iter().position(|l| l == 0.9).unwrap();
+    let by_load: Vec<f64> = backed["backoff_ts_by_load_k"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    let ids: Vec<String> = model["outputs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|o| o.as_str().unwrap().strip_prefix("Ts_").map(String::from))
+        .collect();
+    assert_eq!(by_load.len(), ids.len());
+    for (b, id) in by_load.iter().zip(&ids) {
+        let qv = q["horizon"][format!("Ts_{id}")][level].as_f64().unwrap();
+        assert_eq!(*b, qv.max(0.0), "load {id}");
+    }
+    assert!(by_load.iter().any(|&b| b > 0.0), "{by_load:?}");
+    assert_eq!(backed["backoff_model_quantile"], 0.9);
+    assert!(doc.contains("- offset-free, validation-error back-off: met on"), "goal line");
     for (variant, s) in [("open loop", &open), ("offset-free, noise", &noisy)] {
         let row = doc
             .lines()

@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use pi_rnn::LoadedModel;
 
+use crate::fsutil::write_atomic;
 use crate::train::read_table;
 
 /// Options of `cargo xtask evaluate`.
@@ -25,6 +26,11 @@ pub(crate) struct EvaluateArgs {
     /// records none).
     #[arg(long)]
     pub(crate) washout: Option<usize>,
+    /// Instead of the metrics: compute the quantiles of the prediction error on the recorded
+    /// validation block (`validation_error` of `docs/formats.md` §5, which the identification
+    /// records) and write them into the model's `model.json` (for a file without them).
+    #[arg(long, conflicts_with_all = ["split", "washout"])]
+    pub(crate) record_validation_error: bool,
 }
 
 /// Reads a model directory through `pi_rnn::LoadedModel::from_bytes`; errors name the file.
@@ -43,6 +49,9 @@ pub(crate) fn read_model(dir: &Path) -> anyhow::Result<LoadedModel> {
 
 pub(crate) fn run(args: EvaluateArgs) -> anyhow::Result<()> {
     let model = read_model(&args.model)?;
+    if args.record_validation_error {
+        return record_validation_error(&args, model);
+    }
     let washout = args.washout.or(model.washout()).with_context(|| {
         format!(
             "{}: model.json has no `washout`; give it with --washout N (samples)",
@@ -70,5 +79,19 @@ pub(crate) fn run(args: EvaluateArgs) -> anyhow::Result<()> {
         pi_rnn::free_run_metrics(model.normalised(), model.outputs(), &u, &y, washout)
             .with_context(ctx)?;
     println!("{}", serde_json::to_string(&metrics)?);
+    Ok(())
+}
+
+/// `--record-validation-error`: the quantiles from the data, written into `model.json`.
+fn record_validation_error(args: &EvaluateArgs, model: LoadedModel) -> anyhow::Result<()> {
+    let table = read_table(&args.data)?;
+    let ctx = || format!("{}", args.data.display());
+    pi_rnn::check_model_loads(model.file(), table.columns()).with_context(ctx)?;
+    let quantiles = model.compute_validation_error(&table).with_context(ctx)?;
+    let mut trained = model.trained_file().clone();
+    trained.validation_error = Some(quantiles);
+    let path = args.model.join("model.json");
+    write_atomic(&path, trained.to_json_string()?.as_bytes())?;
+    println!("{}: validation_error recorded", path.display());
     Ok(())
 }

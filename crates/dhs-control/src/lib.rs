@@ -94,7 +94,7 @@ pub use prediction::{
     prediction_error,
 };
 pub use profile::DayProfile;
-pub use runner::{ControlModel, DayRun, Policy, StepRecord, StepStatus, run_day};
+pub use runner::{ControlModel, DayRun, Policy, StepRecord, StepStatus, run_day, ts_backoff};
 pub use scenario::{
     Backoff, ForecastConfig, ForecastKind, MeasurementNoise, ObserverConfig, ObserverKind, Prerun,
     RuleConfig, Scenario,

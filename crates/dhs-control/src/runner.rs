@@ -32,6 +32,9 @@ pub struct ControlModel {
     pub tau_s: f64,
     /// Short description for reports, e.g. `pi_gru (30 states)`.
     pub description: String,
+    /// The quantiles of the model's prediction error on its validation block (`model.json`'s
+    /// `validation_error`), from which `backoff.model_quantile` sizes the back-off.
+    pub validation_error: Option<pi_rnn::ErrorQuantiles>,
 }
 
 impl std::fmt::Debug for ControlModel {
@@ -62,6 +65,7 @@ impl ControlModel {
         let output_std = loaded.normalization(loaded.outputs())?.std().to_vec();
         let (inputs, outputs) = (loaded.inputs().to_vec(), loaded.outputs().to_vec());
         let (kind, tau_s) = (loaded.kind(), loaded.tau_s());
+        let validation_error = loaded.validation_error().cloned();
         let model = loaded.into_model();
         let n_x = model.dims().n_x;
         Ok(ControlModel {
@@ -71,6 +75,7 @@ impl ControlModel {
             output_std,
             tau_s,
             description: format!("{} ({n_x} states)", kind_name(kind)),
+            validation_error,
         })
     }
 
@@ -176,6 +181,9 @@ pub struct DayRun {
     pub prediction: Option<PredictionError>,
     /// Wall-clock time of the pre-run and the test day, s.
     pub wall_s: f64,
+    /// The back-off of each load's lower Ts bound, K, by load (ascending id; empty for the
+    /// rule-based policy).
+    pub ts_backoff_by_load: Vec<f64>,
 }
 
 impl DayRun {
@@ -200,6 +208,8 @@ struct NmpcParts<'a> {
     noise: Option<NoiseSource>,
     /// The observer's measurement: the true outputs plus the scenario's noise.
     y_meas: Vec<f64>,
+    /// Back-off of each load's lower Ts bound, K, in the controller's order (`y_ts`).
+    ts_backoff: Vec<f64>,
 }
 
 impl NmpcParts<'_> {
@@ -221,6 +231,45 @@ impl NmpcParts<'_> {
 }
 
 /// The observer of the scenario for `m`.
+/// The back-off of each load's lower Ts bound in the controller's order (`y_ts` of the signal
+/// map), K: `backoff.ts_min_k` plus, with `backoff.model_quantile = p`, `max(0, Q_p)` of the
+/// model's validation error for that output ([`pi_rnn::ErrorQuantiles`]): the free-run
+/// statistic with the open-loop observer, the horizon statistic with the others (they correct
+/// the prediction from the measurements).
+pub fn ts_backoff(
+    sc: &Scenario,
+    m: &ControlModel,
+    wiring: &ModelWiring,
+) -> Result<Vec<f64>, ControlError> {
+    let b = &sc.backoff;
+    let y_ts = &wiring.signal_map().y_ts;
+    let Some(p) = b.model_quantile else {
+        return Ok(vec![b.ts_min_k; y_ts.len()]);
+    };
+    let q = m.validation_error.as_ref().ok_or_else(|| ControlError::Model {
+        reason: "`backoff.model_quantile` needs the model's `validation_error`, which its \
+                 model.json does not record"
+            .into(),
+    })?;
+    let statistic = match sc.observer.kind {
+        ObserverKind::OpenLoop => pi_rnn::ErrorStatistic::FreeRun,
+        _ => pi_rnn::ErrorStatistic::Horizon,
+    };
+    y_ts.iter()
+        .map(|&j| {
+            let name = &m.outputs[j];
+            let v = q.quantile(statistic, name, p).ok_or_else(|| ControlError::Model {
+                reason: format!(
+                    "`validation_error` of model.json has no quantile at level {p} for `{name}` \
+                     (levels {:?})",
+                    q.levels
+                ),
+            })?;
+            Ok(b.ts_min_k + v.max(0.0))
+        })
+        .collect()
+}
+
 fn observer(sc: &Scenario, m: &ControlModel) -> Result<Observer, nmpc::NmpcError> {
     let (model, scale, o) = (m.model.as_ref(), &m.output_std, &sc.observer);
     match o.kind {
@@ -245,8 +294,8 @@ fn observer(sc: &Scenario, m: &ControlModel) -> Result<Observer, nmpc::NmpcError
 ///    over its horizon (samples k..k+N−1 of the day, wrapping) and returns T0s(k) (the
 ///    rule-based policy returns its constant). With an offset-free observer the NMPC predicts
 ///    on the model plus the estimated output disturbances ([`nmpc::OutputOffset`]); with any
-///    observer the bound it gets is the schedule plus `backoff.ts_min_k`. The plant runs sample k with T0s(k)
-///    and the true demands; the observer is updated with the applied input, the measured
+///    observer the bound it gets for each load is the schedule plus that load's back-off
+///    ([`ts_backoff`]). The plant runs sample k with T0s(k) and the true demands; the observer is updated with the applied input, the measured
 ///    demands and the measured outputs (with the scenario's measurement noise, if any).
 /// 3. The indexes of [`crate::metrics`] on the plant's samples, and (NMPC) the model's
 ///    prediction error along the applied trajectory.
@@ -300,7 +349,8 @@ pub fn run_day(
             let obs = observer(sc, m).map_err(nmpc_err(None))?;
             let noise = NoiseSource::new(&sc.noise, &wiring, sc.seed);
             let y_meas = vec![0.0; m.model.dims().n_y];
-            Some(NmpcParts { m, wiring, ctl, obs, noise, y_meas })
+            let ts_backoff = ts_backoff(sc, m, &wiring)?;
+            Some(NmpcParts { m, wiring, ctl, obs, noise, y_meas, ts_backoff })
         }
     };
     let (n_u, n_y) = parts.as_ref().map_or((0, 0), |p| {
@@ -333,6 +383,7 @@ pub fn run_day(
     let mut price_h = vec![0.0; horizon];
     let mut demand_h = vec![0.0; horizon * n_loads];
     let mut ts_min_h = vec![0.0; horizon];
+    let mut ts_min_loads = vec![0.0; horizon * n_loads];
     let mut last_t0s = t_pre;
     let mut records = Vec::with_capacity(sc.steps);
     let mut pred_log = parts
@@ -366,15 +417,17 @@ pub fn run_day(
             }
             forecast.fill(profile, k, horizon, p.wiring.demand_loads(), &mut demand_h);
             sc.ts_min.fill(day_step, &mut ts_min_h);
-            for v in &mut ts_min_h {
-                *v += sc.backoff.ts_min_k;
+            for (row, &lo) in ts_min_loads.chunks_exact_mut(n_loads).zip(&ts_min_h) {
+                for (v, b) in row.iter_mut().zip(&p.ts_backoff) {
+                    *v = lo + b;
+                }
             }
             let input = SolveInput {
                 x0: p.obs.state(),
                 last_t0s_c: last_t0s,
                 price_eur_mwh: &price_h,
                 demand_kw: &demand_h,
-                ts_min_c: &ts_min_h,
+                ts_min_c: &ts_min_loads,
             };
             let offset = p.obs.disturbance().unwrap_or(&zero_offset);
             let pred = OutputOffset::new(p.m.model.as_ref(), offset).map_err(nmpc_err(Some(k)))?;
@@ -436,6 +489,13 @@ pub fn run_day(
         let map = p.wiring.signal_map();
         prediction_error(p.m.model.as_ref(), &pred_log, horizon, &map.y_ts, map.y_t0r)
     });
+    let ts_backoff_by_load = parts.as_ref().map_or_else(Vec::new, |p| {
+        let mut by_output = vec![f64::NAN; n_y];
+        for (&j, &b) in p.wiring.signal_map().y_ts.iter().zip(&p.ts_backoff) {
+            by_output[j] = b;
+        }
+        p.wiring.ts_by_load(&by_output)
+    });
     Ok(DayRun {
         records,
         stored_start_kj,
@@ -444,5 +504,6 @@ pub fn run_day(
         ekf_skipped,
         prediction,
         wall_s: start.elapsed().as_secs_f64(),
+        ts_backoff_by_load,
     })
 }

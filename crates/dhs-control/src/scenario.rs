@@ -121,14 +121,19 @@ pub struct ObserverConfig {
 }
 
 /// Tightening of the NMPC's lower bound of the load supply temperatures: the controller
-/// gets `Ts_min(k) + ts_min_k`, the plant's violation is measured against `Ts_min(k)`.
-/// A margin for the model's prediction error that the observer does not remove (for
-/// instance a quantile of the multi-step error reported in `summary.json`'s `prediction`).
+/// gets `Ts_min(k) + b_i` for load i, the plant's violation is measured against `Ts_min(k)`.
+/// A margin for the model's prediction error that the observer does not remove:
+/// `b_i = ts_min_k + max(0, Q_p,i)` with `Q_p,i` the p-quantile (`model_quantile`) of the
+/// model's recorded validation error for `Ts_i` ([`crate::ts_backoff`]), or `ts_min_k` alone.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Backoff {
     /// Added to the lower bound of every load supply temperature, K (>= 0).
     pub ts_min_k: f64,
+    /// Level p of the quantile of the model's validation error added per load (one of the
+    /// levels `model.json` records, `pi_rnn::QUANTILE_LEVELS`); absent: none.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub model_quantile: Option<f64>,
 }
 
 /// Gaussian noise on the plant's outputs as the observer measures them (the demands are
@@ -311,6 +316,11 @@ impl Scenario {
         let b = self.backoff.ts_min_k;
         if !(b.is_finite() && b >= 0.0) {
             return Err(field_err("backoff.ts_min_k", format!("must be finite and >= 0, got {b}")));
+        }
+        if let Some(p) = self.backoff.model_quantile
+            && !(p > 0.0 && p < 1.0)
+        {
+            return Err(field_err("backoff.model_quantile", format!("must be in (0, 1), got {p}")));
         }
         let n = &self.noise;
         for (field, v) in [

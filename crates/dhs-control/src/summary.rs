@@ -108,9 +108,16 @@ pub struct DaySummary {
     pub observer: String,
     /// `perfect` or `multiplicative(σ)`.
     pub forecast: String,
-    /// Tightening of the NMPC's lower Ts bound, K (0 when absent).
+    /// Tightening of the NMPC's lower Ts bound common to every load, K (0 when absent).
     #[serde(default)]
     pub backoff_ts_min_k: f64,
+    /// The level of the model's validation-error quantile in the back-off (`null` when none).
+    #[serde(default)]
+    pub backoff_model_quantile: Option<f64>,
+    /// The whole back-off of each load's lower Ts bound, K, by load (ascending id; empty for
+    /// the rule-based policy).
+    #[serde(default)]
+    pub backoff_ts_by_load_k: Vec<f64>,
     /// Measurement noise on the observer's outputs (zero when absent).
     #[serde(default)]
     pub noise: MeasurementNoise,
@@ -200,6 +207,8 @@ impl DaySummary {
                 }
             },
             backoff_ts_min_k: sc.backoff.ts_min_k,
+            backoff_model_quantile: sc.backoff.model_quantile,
+            backoff_ts_by_load_k: run.ts_backoff_by_load.clone(),
             noise: sc.noise,
             mean_ts_disturbance_k: {
                 let d: Vec<f64> = run

@@ -528,3 +528,52 @@ fn measurement_noise_is_seeded_and_backoff_tightens_only_the_controller() {
     }
     assert_ne!(t0s(&backoff), t0s(&quiet), "the controller's bound is");
 }
+
+/// `backoff.model_quantile` adds each load's quantile of the model's validation error to its
+/// bound: the free-run statistic with the open-loop observer, the horizon statistic with the
+/// offset-free one, negative quantiles clipped at zero; a model without the statistics or a
+/// level it does not record is an error naming what is missing.
+#[test]
+fn model_quantile_backoff_per_load() {
+    let mut model = tiny_model();
+    let net = Network::from_toml_str(TINY).expect("tiny network");
+    let profile = tiny_day(|h| if h < 1 { 40.0 } else { 200.0 }, 0.7, 0.8);
+    let base = SCENARIO
+        .replacen("steps = 288\n", "steps = 4\n", 1)
+        .replacen("[prerun]\nsteps = 288", "[prerun]\nsteps = 6", 1)
+        .replacen("horizon_steps = 72", "horizon_steps = 12", 1)
+        .replacen("block_steps = 6", "block_steps = 3", 1)
+        .replacen("ts_min_k = 0.0", "ts_min_k = 0.5\nmodel_quantile = 0.95", 1);
+    let sc = |observer: &str| {
+        Scenario::from_toml_str(&base.replacen(
+            "kind = \"offset_free\"",
+            &format!("kind = \"{observer}\""),
+            1,
+        ))
+        .expect("scenario")
+    };
+    let wiring = ModelWiring::new(&model.inputs, &model.outputs, &[1, 2]).expect("wiring");
+    let e = crate::ts_backoff(&sc("offset_free"), &model, &wiring).unwrap_err().to_string();
+    assert!(e.contains("validation_error"), "{e}");
+    let q = |a: f64, b: f64| vec![0.0, a, b];
+    model.validation_error = Some(pi_rnn::ErrorQuantiles {
+        levels: vec![0.05, 0.5, 0.95],
+        horizon_steps: 12,
+        free_run: [("Ts_1".to_string(), q(0.1, 2.0)), ("Ts_2".to_string(), q(-0.5, -0.2))].into(),
+        horizon: [("Ts_1".to_string(), q(0.0, 3.0)), ("Ts_2".to_string(), q(0.0, 4.0))].into(),
+    });
+    let b = |o: &str| crate::ts_backoff(&sc(o), &model, &wiring).expect("back-off");
+    assert_eq!(b("open_loop"), [2.5, 0.5]);
+    assert_eq!(b("offset_free"), [3.5, 4.5]);
+    assert_eq!(b("ekf"), [3.5, 4.5]);
+    let mut other = sc("offset_free");
+    other.backoff.model_quantile = Some(0.9);
+    let e = crate::ts_backoff(&other, &model, &wiring).unwrap_err().to_string();
+    assert!(e.contains("level 0.9") && e.contains("Ts_1"), "{e}");
+    let run = run_day(&net, &sc("offset_free"), &profile, Policy::Nmpc(&model), &mut |_, _| {})
+        .expect("nmpc day");
+    assert_eq!(run.ts_backoff_by_load, [3.5, 4.5]);
+    let bad = base.replacen("model_quantile = 0.95", "model_quantile = 1.5", 1);
+    let e = Scenario::from_toml_str(&bad).unwrap_err().to_string();
+    assert!(e.contains("backoff.model_quantile"), "{e}");
+}

@@ -30,7 +30,8 @@
 //! (or MW²) per step; a signal's two bounds share one slack (at most one side can be violated). `Ts_i(N)` is the supply temperature predicted at the last step, `y(N−1)`
 //! (for a PyTorch-style RNN `y(N−1)` is the read-out of the state `x(N)`). The
 //! lower Ts bound `Ts_min(k)` is an input of each solve ([`SolveInput::ts_min_c`], one value
-//! per horizon step); [`DayNightBound`] produces the paper's schedule (70 °C from 07:00 to
+//! per horizon step, or one per step and load, `Ts_min,i(k)`, e.g. a schedule tightened per
+//! load by a back-off); [`DayNightBound`] produces the paper's schedule (70 °C from 07:00 to
 //! 19:00, 65 °C otherwise), so the controller holds no clock of its own.
 //!
 //! # The SQP

@@ -19,8 +19,11 @@ pub struct SolveInput<'a> {
     /// Demand forecast P_i(k) in kW, row-major N × n (step-major, loads in the order of
     /// [`SignalMap::u_demand`]).
     pub demand_kw: &'a [f64],
-    /// Soft lower bound of every load supply temperature Ts_i at each horizon step in °C,
-    /// length N (for instance the paper's day/night schedule, [`crate::DayNightBound`]).
+    /// Soft lower bound of the load supply temperatures at each horizon step in °C: length
+    /// N, one bound for every load (for instance the paper's day/night schedule,
+    /// [`crate::DayNightBound`]), or N × n, step-major with the loads in the order of
+    /// [`SignalMap::y_ts`] (a bound per load, e.g. a schedule tightened per load by a
+    /// back-off).
     pub ts_min_c: &'a [f64],
 }
 
@@ -46,7 +49,9 @@ impl SolveInput<'_> {
         check_len("x0", n_x, self.x0.len())?;
         check_len("price_eur_mwh", n_steps, self.price_eur_mwh.len())?;
         check_len("demand_kw", n_steps * n_loads, self.demand_kw.len())?;
-        check_len("ts_min_c", n_steps, self.ts_min_c.len())?;
+        if self.ts_min_c.len() != n_steps * n_loads {
+            check_len("ts_min_c", n_steps, self.ts_min_c.len())?;
+        }
         check_finite("x0", self.x0)?;
         check_finite("price_eur_mwh", self.price_eur_mwh)?;
         check_finite("demand_kw", self.demand_kw)?;
@@ -61,19 +66,26 @@ impl SolveInput<'_> {
 pub(crate) struct StepData {
     /// Economic weight w_k = c_el(k) τs / (3600 η) in € per MW of P0.
     pub(crate) w_eco: Vec<f64>,
-    /// Lower bound of Ts at each step, °C.
+    /// Lower bound of each Ts at each step, °C (row-major N × n).
     pub(crate) ts_lo: Vec<f64>,
+    n_loads: usize,
     /// Model inputs u(k) with T0s = 0 (row-major N × n_u); T0s is written per iterate.
     pub(crate) u_base: Vec<f64>,
 }
 
 impl StepData {
-    pub(crate) fn new(n_steps: usize, n_u: usize) -> StepData {
+    pub(crate) fn new(n_steps: usize, n_u: usize, n_loads: usize) -> StepData {
         StepData {
             w_eco: vec![0.0; n_steps],
-            ts_lo: vec![0.0; n_steps],
+            ts_lo: vec![0.0; n_steps * n_loads],
+            n_loads,
             u_base: vec![0.0; n_steps * n_u],
         }
+    }
+
+    /// The lower bounds of Ts_1..n at step k.
+    pub(crate) fn ts_lo_at(&self, k: usize) -> &[f64] {
+        &self.ts_lo[k * self.n_loads..(k + 1) * self.n_loads]
     }
 
     pub(crate) fn fill(&mut self, cfg: &NmpcConfig, map: &SignalMap, input: &SolveInput<'_>) {
@@ -81,7 +93,12 @@ impl StepData {
         let n = map.n_loads();
         for k in 0..cfg.horizon_steps {
             self.w_eco[k] = input.price_eur_mwh[k] * cfg.tau_s / (3600.0 * cfg.eta);
-            self.ts_lo[k] = input.ts_min_c[k];
+            let lo = &mut self.ts_lo[k * n..(k + 1) * n];
+            if input.ts_min_c.len() == cfg.horizon_steps * n {
+                lo.copy_from_slice(&input.ts_min_c[k * n..(k + 1) * n]);
+            } else {
+                lo.fill(input.ts_min_c[k]);
+            }
             let u = &mut self.u_base[k * n_u..(k + 1) * n_u];
             u[map.u_t0s] = 0.0;
             for (i, &ui) in map.u_demand.iter().enumerate() {
@@ -138,14 +155,15 @@ impl ObjectiveParts {
 
 /// Soft-bound violations at one step: [T0r, P0 (MW), Ts_1..n] (all >= 0; each the larger of
 /// the violations of its lower and upper bound), in the order of the QP's slack variables.
-pub(crate) fn violations(cfg: &NmpcConfig, ts_lo: f64, eta: &[f64], n: usize, out: &mut [f64]) {
+/// `ts_lo` holds the lower bounds of Ts_1..n at this step.
+pub(crate) fn violations(cfg: &NmpcConfig, ts_lo: &[f64], eta: &[f64], n: usize, out: &mut [f64]) {
     let t0r = eta[ETA_T0R];
     out[0] = (cfg.t0r_min_c - t0r).max(t0r - cfg.t0r_max_c).max(0.0);
     let p0 = p0_mw(cfg.c_w_j_kgk, eta);
     out[1] = (cfg.p0_min_kw * 1e-3 - p0).max(p0 - cfg.p0_max_kw * 1e-3).max(0.0);
     for i in 0..n {
         let ts = eta[ETA_TS + i];
-        out[2 + i] = (ts_lo - ts).max(ts - cfg.ts_max_c).max(0.0);
+        out[2 + i] = (ts_lo[i] - ts).max(ts - cfg.ts_max_c).max(0.0);
     }
 }
 
@@ -170,7 +188,7 @@ pub(crate) fn add_step_objective(
     parts: &mut ObjectiveParts,
 ) {
     parts.economic_eur += steps.w_eco[k] * p0_mw(cfg.c_w_j_kgk, eta);
-    violations(cfg, steps.ts_lo[k], eta, n, viol);
+    violations(cfg, steps.ts_lo_at(k), eta, n, viol);
     for (t, &s) in viol.iter().enumerate() {
         let (w1, w2) = slack_weights(cfg, t);
         parts.slack_eur += w1 * s + w2 * s * s;

@@ -10,6 +10,7 @@ use crate::data::{Metrics, Table, fill_signals, free_run_metrics, normalised_io}
 use crate::error::PiRnnError;
 use crate::model::Model;
 use crate::trained::TrainedModelFile;
+use crate::uncertainty::{ErrorQuantiles, horizon_steps};
 use crate::wiring::{check_loads, model_file, signal_names};
 
 /// The configs of one identification (a training config's `[model]`, `[split]`, `[train]`).
@@ -117,7 +118,9 @@ impl Identification {
     }
 
     /// Trains with `seed` for both the initialisation and the trainer's window draws, keeps
-    /// the best validation epoch and computes the free-run test metrics after the washout.
+    /// the best validation epoch and computes the free-run test metrics after the washout
+    /// and the quantiles of the prediction error on the validation block
+    /// ([`ErrorQuantiles`], recorded in `model.json`).
     /// `on_epoch` sees every epoch's record.
     pub fn train(
         &self,
@@ -134,6 +137,16 @@ impl Identification {
         let val = SeqData::new("val", &va.0, &va.1, n_u, n_y)?;
         let report = rnn_core::train(&mut model, &train, &val, &cfg, on_epoch)?;
         let (test, _) = free_run_metrics(&model, &file.outputs, &te.0, &te.1, cfg.washout)?;
+        let std = file.normalization(&file.outputs)?.std().to_vec();
+        let validation_error = ErrorQuantiles::compute(
+            &model,
+            &file.outputs,
+            &std,
+            &va.0,
+            &va.1,
+            cfg.washout,
+            horizon_steps(file.tau_s),
+        )?;
         let trained = TrainedModelFile {
             file,
             split: Some(self.split.clone()),
@@ -142,6 +155,7 @@ impl Identification {
             best_val_fit: Some(report.best_val_fit),
             epochs_run: Some(report.history.len()),
             test: Some(test.clone()),
+            validation_error: Some(validation_error),
         };
         Ok(Identified {
             model,

@@ -21,6 +21,9 @@
 //! - [`Table`] (from CSV text or owned columns and values), [`fill_signals`],
 //!   [`normalised_io`], [`free_run_metrics`] ([`Metrics`], the JSON of `docs/formats.md` §6),
 //!   [`SplitConfig`], [`HiddenSizes`].
+//! - [`ErrorQuantiles`]: quantiles of the prediction error on the validation block per output
+//!   (free run, and its growth over a horizon), recorded in `model.json` as
+//!   `validation_error`, from which a controller sizes the back-off of its bounds.
 //!
 //! # The PI-RNN (`eq:rnni`)
 //!
@@ -73,6 +76,7 @@ mod identify;
 mod model;
 mod pirnn;
 mod trained;
+mod uncertainty;
 mod wiring;
 
 pub use config::{HiddenRule, HiddenSizes, ModelConfig, ModelKind, Split, SplitConfig};
@@ -82,6 +86,7 @@ pub use identify::{Identification, Identified, IdentifyConfig, identify};
 pub use model::Model;
 pub use pirnn::PiRnn;
 pub use trained::{LoadedModel, TrainedModelFile};
+pub use uncertainty::{ErrorQuantiles, ErrorStatistic, HORIZON_S, QUANTILE_LEVELS, horizon_steps};
 pub use wiring::{
     check_loads, check_model_loads, data_load_ids, model_file, model_inputs, model_outputs,
     rule_hidden, signal_names,

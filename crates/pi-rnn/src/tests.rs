@@ -463,6 +463,66 @@ fn free_run_of_the_model_itself_fits_perfectly() {
     assert_eq!(m.per_output.len(), 17);
 }
 
+/// The error quantiles against data built from the model's own free run: y = ŷ − δ with a
+/// known δ per output, so e = δ σ in physical units. A constant δ gives every free-run
+/// quantile δ σ and a zero horizon statistic; a ramp δ(k) = a k gives the type-7 quantiles of
+/// a k σ over the block, and of a j σ with j = 1..=H taken (n − j) times (the starts that
+/// reach j steps) for the horizon.
+#[test]
+fn error_quantiles_of_a_known_error() {
+    let (net, reduced) = aroma();
+    let file = layout(&net, &reduced, &pi_config(ModelKind::PiGru, HiddenSizes::Uniform(3), true));
+    let model = Model::new(&file, 2).unwrap();
+    let d = model.dims();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let (t, washout, h) = (60, 5, 7);
+    let u = random(t * d.n_u, &mut rng, 1.0);
+    let mut pred = vec![0.0; t * d.n_y];
+    model.simulate(&vec![0.0; d.n_x], &u, &mut pred, &mut vec![0.0; d.n_x]);
+    let std: Vec<f64> = (0..d.n_y).map(|j| 0.5 + j as f64).collect();
+    let (c, a) = (0.3, 0.01);
+    // output 0: constant δ = c; output 1: ramp δ = a (k − washout); the rest exact.
+    let mut y = pred.clone();
+    for k in 0..t {
+        y[k * d.n_y] -= c;
+        y[k * d.n_y + 1] -= a * (k as f64 - washout as f64);
+    }
+    let q =
+        crate::ErrorQuantiles::compute(&model, &file.outputs, &std, &u, &y, washout, h).unwrap();
+    q.validate().unwrap();
+    assert_eq!((q.levels.as_slice(), q.horizon_steps), (&crate::QUANTILE_LEVELS[..], h));
+    let type7 = |mut v: Vec<f64>, p: f64| {
+        v.sort_by(f64::total_cmp);
+        let hh = p * (v.len() - 1) as f64;
+        let lo = hh.floor() as usize;
+        v[lo] + (hh - lo as f64) * (v[(lo + 1).min(v.len() - 1)] - v[lo])
+    };
+    let n = t - washout;
+    let ramp: Vec<f64> = (0..n).map(|k| a * k as f64 * std[1]).collect();
+    let steps: Vec<f64> =
+        (1..=h).flat_map(|j| std::iter::repeat_n(a * j as f64 * std[1], n - j)).collect();
+    use crate::ErrorStatistic::{FreeRun, Horizon};
+    for &p in &crate::QUANTILE_LEVELS {
+        let close = |x: Option<f64>, want: f64| {
+            let x = x.expect("recorded");
+            assert!((x - want).abs() < 1e-9, "level {p}: {x} vs {want}");
+        };
+        close(q.quantile(FreeRun, &file.outputs[0], p), c * std[0]);
+        close(q.quantile(Horizon, &file.outputs[0], p), 0.0);
+        close(q.quantile(FreeRun, &file.outputs[1], p), type7(ramp.clone(), p));
+        close(q.quantile(Horizon, &file.outputs[1], p), type7(steps.clone(), p));
+        close(q.quantile(FreeRun, &file.outputs[2], p), 0.0);
+    }
+    assert_eq!(q.quantile(FreeRun, &file.outputs[0], 0.97), None);
+    assert_eq!(q.quantile(FreeRun, "Ts_99", 0.95), None);
+    assert!(
+        crate::ErrorQuantiles::compute(&model, &file.outputs, &std, &u, &y, washout, 0).is_err()
+    );
+    let mut bad = q.clone();
+    bad.levels[0] = 0.9;
+    assert!(bad.validate().is_err());
+}
+
 #[test]
 fn typed_errors() {
     let (net, reduced) = aroma();
@@ -708,6 +768,10 @@ fn identify_then_load_reproduces_the_test_metrics_bit_exactly() {
         free_run_metrics(loaded.normalised(), loaded.outputs(), &u, &y, out.washout).unwrap();
     assert_eq!(test, out.test, "bit-exact metrics after the JSON + safetensors round trip");
     assert_eq!(Some(&test), out.file.test.as_ref());
+    // The recorded validation error is what the loaded model computes from the data again.
+    let recorded = loaded.validation_error().expect("recorded by the identification");
+    assert_eq!(recorded.horizon_steps, 72);
+    assert_eq!(&loaded.compute_validation_error(&table).unwrap(), recorded);
 
     // The physical model is the normalised one with the file's statistics.
     let phys = loaded.model();
@@ -748,6 +812,8 @@ fn trained_model_json_keeps_the_file_layout() {
     obj.insert("best_val_fit".into(), serde_json::to_value(out.report.best_val_fit).unwrap());
     obj.insert("epochs_run".into(), out.report.history.len().into());
     obj.insert("test".into(), serde_json::to_value(&out.test).unwrap());
+    let q = out.file.validation_error.as_ref().expect("the identification records it");
+    obj.insert("validation_error".into(), serde_json::to_value(q).unwrap());
     let former = serde_json::to_string_pretty(&v).unwrap() + "\n";
     assert_eq!(out.model_json().unwrap(), former);
     // A bare model description (no extras) loads too, without split and washout.

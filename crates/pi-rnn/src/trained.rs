@@ -8,9 +8,10 @@ use rnn_core::{ModelFile, ModelKind, Normalization, Scaled};
 use serde::{Deserialize, Serialize};
 
 use crate::config::Split;
-use crate::data::Metrics;
+use crate::data::{Metrics, Table, normalised_io};
 use crate::error::PiRnnError;
 use crate::model::Model;
+use crate::uncertainty::{ErrorQuantiles, horizon_steps};
 
 /// `model.json` of a trained model: the model description of `docs/formats.md` §5 and, when written
 /// by the identification, the split, the washout and the training outcome. Every extra field
@@ -38,6 +39,9 @@ pub struct TrainedModelFile {
     /// Free-run metrics on the test block.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub test: Option<Metrics>,
+    /// Quantiles of the prediction error on the validation block ([`ErrorQuantiles`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub validation_error: Option<ErrorQuantiles>,
 }
 
 impl TrainedModelFile {
@@ -51,6 +55,7 @@ impl TrainedModelFile {
             best_val_fit: None,
             epochs_run: None,
             test: None,
+            validation_error: None,
         }
     }
 
@@ -59,6 +64,9 @@ impl TrainedModelFile {
         let trained: TrainedModelFile =
             serde_json::from_str(text).map_err(rnn_core::RnnError::from)?;
         trained.file.validate()?;
+        if let Some(q) = &trained.validation_error {
+            q.validate()?;
+        }
         Ok(trained)
     }
 
@@ -158,5 +166,46 @@ impl LoadedModel {
     /// The washout of training, if recorded.
     pub fn washout(&self) -> Option<usize> {
         self.trained.washout
+    }
+
+    /// The quantiles of the prediction error on the validation block, as recorded in
+    /// `model.json`.
+    pub fn validation_error(&self) -> Option<&ErrorQuantiles> {
+        self.trained.validation_error.as_ref()
+    }
+
+    /// Computes the quantiles of the prediction error on the validation block of `table` (the
+    /// identification data) from the recorded split and washout, as the identification does:
+    /// for a model file that does not record them. Errors when the file records no split or
+    /// washout, or the table lacks a signal or rows.
+    pub fn compute_validation_error(&self, table: &Table) -> Result<ErrorQuantiles, PiRnnError> {
+        let (Some(split), Some(washout)) = (self.split(), self.washout()) else {
+            return Err(PiRnnError::Data {
+                reason: "model.json records no split and washout; the validation block is unknown"
+                    .into(),
+            });
+        };
+        let rows = split.val[0]..split.val[1];
+        if rows.end > table.n_rows() {
+            return Err(PiRnnError::Data {
+                reason: format!(
+                    "the validation block ends at row {}, the data have {}",
+                    rows.end,
+                    table.n_rows()
+                ),
+            });
+        }
+        let file = self.file();
+        let (u, y) = normalised_io(file, table, rows)?;
+        let std = file.normalization(&file.outputs)?.std().to_vec();
+        ErrorQuantiles::compute(
+            self.normalised(),
+            &file.outputs,
+            &std,
+            &u,
+            &y,
+            washout,
+            horizon_steps(file.tau_s),
+        )
     }
 }

@@ -77,15 +77,19 @@ impl From<ObserverArg> for ObserverKind {
 /// samples, another observer, a multiplicative demand forecast error, measurement noise, a
 /// back-off of the T_s lower bound.
 #[derive(Debug, Clone, Copy, Default)]
-pub(crate) struct Adjust {
+pub(crate) struct Adjust<'a> {
     pub(crate) steps: Option<usize>,
     pub(crate) observer: Option<ObserverKind>,
     pub(crate) forecast_relative_std: Option<f64>,
     pub(crate) noise: Option<MeasurementNoise>,
     pub(crate) backoff_ts_min_k: Option<f64>,
+    pub(crate) backoff_model_quantile: Option<f64>,
+    /// The model's identification data: its validation-error quantiles are computed from
+    /// them when its `model.json` does not record them.
+    pub(crate) validation_data: Option<&'a pi_rnn::Table>,
 }
 
-impl Adjust {
+impl Adjust<'_> {
     pub(crate) fn apply(&self, sc: &mut Scenario) {
         if let Some(n) = self.steps {
             sc.steps = n;
@@ -102,19 +106,39 @@ impl Adjust {
         if let Some(b) = self.backoff_ts_min_k {
             sc.backoff.ts_min_k = b;
         }
+        if let Some(p) = self.backoff_model_quantile {
+            sc.backoff.model_quantile = Some(p);
+        }
     }
 }
 
 /// Reads `DIR/model.json` and `DIR/model.safetensors` into a model in physical units; errors
-/// name the file.
-pub(crate) fn load_model(dir: &Path) -> anyhow::Result<ControlModel> {
+/// name the file. Without recorded validation-error quantiles and with `validation_data`,
+/// computes them from those data (the model's recorded split and washout).
+pub(crate) fn load_model(
+    dir: &Path,
+    validation_data: Option<&pi_rnn::Table>,
+) -> anyhow::Result<ControlModel> {
     let json_path = dir.join("model.json");
     let st_path = dir.join("model.safetensors");
     let text = read_text(&json_path)?;
     let bytes =
         std::fs::read(&st_path).with_context(|| format!("{}: cannot read", st_path.display()))?;
-    let mut m = ControlModel::from_model_files(&text, &bytes)
+    let loaded = pi_rnn::LoadedModel::from_bytes(&text, &bytes)
         .with_context(|| format!("{} + {}", json_path.display(), st_path.display()))?;
+    let computed = match validation_data {
+        Some(table) if loaded.validation_error().is_none() => Some(
+            loaded
+                .compute_validation_error(table)
+                .with_context(|| format!("{}: validation error", dir.display()))?,
+        ),
+        _ => None,
+    };
+    let mut m = ControlModel::from_loaded(loaded)
+        .with_context(|| format!("{} + {}", json_path.display(), st_path.display()))?;
+    if computed.is_some() {
+        m.validation_error = computed;
+    }
     m.description = format!("{} from {}", m.description, dir.display());
     Ok(m)
 }
@@ -182,7 +206,7 @@ pub(crate) fn control_day(
     adjust.apply(&mut files.scenario);
     files.scenario.validate().with_context(|| format!("{}", scenario_path.display()))?;
     let model = match (model_dir, controller) {
-        (Some(dir), ControllerKind::Nmpc) => Some(load_model(dir)?),
+        (Some(dir), ControllerKind::Nmpc) => Some(load_model(dir, adjust.validation_data)?),
         (None, ControllerKind::Nmpc) => bail!("--controller nmpc needs --model DIR"),
         (_, ControllerKind::Rule) => None,
     };

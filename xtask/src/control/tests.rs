@@ -44,16 +44,16 @@ fn model_directory_errors_name_the_file() {
     let tmp = tempfile::tempdir().expect("temporary directory");
     let dir = tmp.path();
     write_tiny_model(dir);
-    let m = load_model(dir).expect("model directory loads");
+    let m = load_model(dir, None).expect("model directory loads");
     assert!(m.description.starts_with("gru (4 states) from "), "{}", m.description);
     std::fs::remove_file(dir.join("model.safetensors")).expect("remove");
-    let msg = load_model(dir).expect_err("missing weights").to_string();
+    let msg = load_model(dir, None).expect_err("missing weights").to_string();
     assert!(msg.contains("model.safetensors"), "{msg}");
     let json = dir.join("model.json");
     let text = std::fs::read_to_string(&json).expect("json");
     std::fs::write(&json, text.replace("\"gru\"", "\"pi_gru\"")).expect("write");
     std::fs::write(dir.join("model.safetensors"), b"").expect("write");
-    let msg = format!("{:#}", load_model(dir).expect_err("pi kind"));
+    let msg = format!("{:#}", load_model(dir, None).expect_err("pi kind"));
     assert!(msg.contains("model.json"), "{msg}");
 }
 

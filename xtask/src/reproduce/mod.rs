@@ -241,7 +241,9 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
         let figures = stages::grid_figures(&study, &grid_results, &docs)?;
         let control =
             control_stage::stage_control(&mut run, &study, &inputs, &grid_results, &docs)?;
-        let robustness = robustness::stage_robustness(&mut run, &study, &inputs, &grid_results)?;
+        let data_csv = data_unit.dir.join("mprbs.csv");
+        let robustness =
+            robustness::stage_robustness(&mut run, &study, &inputs, &grid_results, &data_csv)?;
         let criterion = args.criterion.clone().unwrap_or_else(speed::default_criterion_dir);
         let measured = speed::measured(&study, &data_unit, &grid_results, &control);
         let report = speed::stage_speed(&criterion, measured, &docs, &study.slug())?;

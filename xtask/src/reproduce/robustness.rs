@@ -29,15 +29,39 @@ pub(crate) struct RobustnessRun {
     pub(crate) summary: ControlSummary,
 }
 
-/// The scenario changes of a variant.
-fn adjust(v: &RobustnessVariant, steps: Option<usize>) -> Adjust {
+/// The scenario changes of a variant; `data` are the identification data, from which the
+/// validation-error quantiles of a model file that does not record them are computed.
+fn adjust<'a>(v: &RobustnessVariant, steps: Option<usize>, data: &'a pi_rnn::Table) -> Adjust<'a> {
     Adjust {
         steps,
         observer: Some(v.observer),
         forecast_relative_std: v.forecast_relative_std,
         noise: v.noise,
         backoff_ts_min_k: v.backoff_ts_min_k,
+        backoff_model_quantile: v.backoff_model_quantile,
+        validation_data: Some(data),
     }
+}
+
+/// The variant's part of a unit key: every field, the quantile back-off appended only when
+/// set (the days of variants without it keep their keys).
+fn variant_key(v: &RobustnessVariant) -> String {
+    let RobustnessVariant {
+        label,
+        observer,
+        forecast_relative_std,
+        noise,
+        backoff_ts_min_k,
+        backoff_model_quantile,
+    } = v;
+    let mut key = format!(
+        "RobustnessVariant {{ label: {label:?}, observer: {observer:?}, forecast_relative_std: \
+         {forecast_relative_std:?}, noise: {noise:?}, backoff_ts_min_k: {backoff_ts_min_k:?} }}"
+    );
+    if let Some(p) = backoff_model_quantile {
+        let _ = write!(key, " backoff_model_quantile {p:?}");
+    }
+    key
 }
 
 /// Stage 4b: every (model, seed, variant) day of the study's `[robustness]`, in parallel
@@ -47,8 +71,10 @@ pub(crate) fn stage_robustness(
     study: &Study,
     inputs: &super::Inputs,
     grid: &[GridResult],
+    data_csv: &std::path::Path,
 ) -> anyhow::Result<Vec<RobustnessRun>> {
     let Some(rob) = &study.robustness else { return Ok(Vec::new()) };
+    let data = crate::train::read_table(data_csv)?;
     let files = read_scenario(study, &inputs.network)?;
     let [scenario_text, day_text] = &files.texts;
     let steps = study.profile.robustness_steps;
@@ -66,7 +92,7 @@ pub(crate) fn stage_robustness(
                     .str(&study.network_text)
                     .str(scenario_text)
                     .str(day_text)
-                    .str(&format!("{v:?}"))
+                    .str(&variant_key(v))
                     .str(&unit_name.unwrap_or_default());
                 if let Some(n) = steps {
                     key.str(&format!("steps {n}"));
@@ -80,7 +106,7 @@ pub(crate) fn stage_robustness(
     let units: Vec<anyhow::Result<_>> = jobs
         .par_iter()
         .map(|(_, g, vi, stage, key)| {
-            let adjust = adjust(&rob.variant[*vi], steps);
+            let adjust = adjust(&rob.variant[*vi], steps, &data);
             run_unit(&out, stage, *key, force, |dir| {
                 crate::control::control_day(
                     &study.network_path,
@@ -117,9 +143,19 @@ fn cell(v: &[f64], d: usize) -> String {
 }
 
 /// Goals of the offset-free NMPC on the committed day: the largest shortfall and the
-/// violation of every model at most these (K, K·h).
+/// violation of every model at most these (K, K·h), at a storage-corrected cost at most this
+/// much above the open-loop day's (%).
 const GOAL_SHORTFALL_K: f64 = 0.1;
 const GOAL_VIOLATION_KH: f64 = 0.1;
+const GOAL_COST_PCT: f64 = 0.5;
+
+/// The goal check of one offset-free variant: days checked, and per model the number of days
+/// that miss with a description.
+struct GoalCheck {
+    variant: usize,
+    days: usize,
+    misses: Vec<(usize, String)>,
+}
 
 /// Section 4b of `results.md`.
 pub(crate) fn robustness_section(s: &mut String, study: &Study, runs: &[RobustnessRun]) {
@@ -152,8 +188,10 @@ pub(crate) fn robustness_section(s: &mut String, study: &Study, runs: &[Robustne
             && v.forecast_relative_std.is_none()
             && v.noise.is_none()
             && v.backoff_ts_min_k.is_none_or(|b| b == 0.0)
+            && v.backoff_model_quantile.is_none()
     });
-    let mut misses = Vec::new();
+    // Per offset-free, noise-free variant: days checked, and per model the seeds that miss.
+    let mut goals: Vec<GoalCheck> = Vec::new();
     for name in &rob.models {
         let Some(m) = study.entry(name) else { continue };
         for (vi, v) in rob.variant.iter().enumerate() {
@@ -165,9 +203,9 @@ pub(crate) fn robustness_section(s: &mut String, study: &Study, runs: &[Robustne
             let get = |f: fn(&ControlSummary) -> f64| {
                 rows.iter().map(|r| f(&r.summary)).collect::<Vec<_>>()
             };
-            let rel: Vec<f64> = rows
+            let rel_of: Vec<Option<f64>> = rows
                 .iter()
-                .filter_map(|r| {
+                .map(|r| {
                     let b = runs
                         .iter()
                         .find(|o| Some(o.variant) == base && o.model == m && o.seed == r.seed)?;
@@ -176,6 +214,7 @@ pub(crate) fn robustness_section(s: &mut String, study: &Study, runs: &[Robustne
                     )
                 })
                 .collect();
+            let rel: Vec<f64> = rel_of.iter().flatten().copied().collect();
             let violation = get(|x| x.violation_kh);
             let shortfall = get(|x| x.max_ts_shortfall_k);
             let _ = writeln!(
@@ -194,35 +233,71 @@ pub(crate) fn robustness_section(s: &mut String, study: &Study, runs: &[Robustne
                 v.observer,
                 dhs_control::ObserverKind::OffsetFree | dhs_control::ObserverKind::EkfOffsetFree
             );
-            if offset_free && v.noise.is_none() && v.backoff_ts_min_k.is_none_or(|b| b == 0.0) {
-                for r in &rows {
-                    let x = &r.summary;
-                    if x.max_ts_shortfall_k > GOAL_SHORTFALL_K || x.violation_kh > GOAL_VIOLATION_KH
-                    {
-                        misses.push(format!(
-                            "{} seed {} ({}): {:.3} K·h, {:.2} K",
-                            study.grid[m].label,
-                            r.seed,
-                            v.label,
-                            x.violation_kh,
-                            x.max_ts_shortfall_k
-                        ));
+            if offset_free && v.noise.is_none() {
+                let entry = match goals.iter_mut().find(|g| g.variant == vi) {
+                    Some(g) => g,
+                    None => {
+                        goals.push(GoalCheck { variant: vi, days: 0, misses: Vec::new() });
+                        goals.last_mut().expect("just pushed")
                     }
+                };
+                let mut missed = Vec::new();
+                for (r, rel) in rows.iter().zip(&rel_of) {
+                    entry.days += 1;
+                    let x = &r.summary;
+                    if x.max_ts_shortfall_k > GOAL_SHORTFALL_K
+                        || x.violation_kh > GOAL_VIOLATION_KH
+                        || rel.is_some_and(|c| c > GOAL_COST_PCT)
+                    {
+                        missed.push((r, rel.unwrap_or(f64::NAN)));
+                    }
+                }
+                if !missed.is_empty() {
+                    let worst = |f: &dyn Fn(&(&&RobustnessRun, f64)) -> f64| {
+                        missed.iter().map(f).fold(f64::NEG_INFINITY, f64::max)
+                    };
+                    entry.misses.push((
+                        missed.len(),
+                        format!(
+                            "{} seed {}: up to {:.3} K·h, {:.2} K, {:+.2} %",
+                            study.grid[m].label,
+                            missed
+                                .iter()
+                                .map(|(r, _)| r.seed.to_string())
+                                .collect::<Vec<_>>()
+                                .join(", "),
+                            worst(&|(r, _)| r.summary.violation_kh),
+                            worst(&|(r, _)| r.summary.max_ts_shortfall_k),
+                            worst(&|(_, c)| *c),
+                        ),
+                    ));
                 }
             }
         }
     }
     let _ = writeln!(s);
-    let goal = format!(
-        "Goal of the offset-free NMPC (without measurement noise or back-off): every model and \
-         seed within {GOAL_SHORTFALL_K} K of largest shortfall and {GOAL_VIOLATION_KH} K·h of \
-         violation"
+    let _ = writeln!(
+        s,
+        "Goal of the offset-free NMPC (without measurement noise): on every day, at most \
+         {GOAL_SHORTFALL_K} K of largest shortfall and {GOAL_VIOLATION_KH} K·h of violation, at a \
+         corrected cost at most {GOAL_COST_PCT} % above the open-loop day's.\n"
     );
-    if misses.is_empty() {
-        let _ = writeln!(s, "{goal}: met by every day above.\n");
-    } else {
-        let _ = writeln!(s, "{goal}: missed by {}.\n", misses.join("; "));
+    for GoalCheck { variant, days, misses } in &goals {
+        let n_missed: usize = misses.iter().map(|(n, _)| n).sum();
+        let label = &rob.variant[*variant].label;
+        if n_missed == 0 {
+            let _ = writeln!(s, "- {label}: met on all {days} days.");
+        } else {
+            let which: Vec<&str> = misses.iter().map(|(_, m)| m.as_str()).collect();
+            let _ = writeln!(
+                s,
+                "- {label}: met on {} of {days} days; missed by {}.",
+                days - n_missed,
+                which.join("; ")
+            );
+        }
     }
+    let _ = writeln!(s);
     let _ = writeln!(
         s,
         "Observers: {}.\n",

@@ -74,6 +74,10 @@ pub(crate) struct RobustnessVariant {
     /// Back-off of the NMPC's lower T_s bound, K (absent: the scenario's `backoff.ts_min_k`).
     #[serde(default)]
     pub(crate) backoff_ts_min_k: Option<f64>,
+    /// Level of the model's validation-error quantile added to each load's bound (absent:
+    /// the scenario's `backoff.model_quantile`).
+    #[serde(default)]
+    pub(crate) backoff_model_quantile: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]

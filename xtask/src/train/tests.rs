@@ -81,8 +81,24 @@ fn train_evaluate_predict_round_trip() {
             data: data.clone(),
             split: "test".into(),
             washout: None,
+            record_validation_error: false,
         })
         .unwrap();
+        // `--record-validation-error` writes back what `train` recorded, into a file without it.
+        let json_path = out.join("model.json");
+        let trained = std::fs::read_to_string(&json_path).unwrap();
+        let mut v: serde_json::Value = serde_json::from_str(&trained).unwrap();
+        assert!(v.as_object_mut().unwrap().remove("validation_error").is_some(), "{kind}");
+        std::fs::write(&json_path, serde_json::to_string_pretty(&v).unwrap() + "\n").unwrap();
+        evaluate::run(EvaluateArgs {
+            model: out.clone(),
+            data: data.clone(),
+            split: "test".into(),
+            washout: None,
+            record_validation_error: true,
+        })
+        .unwrap();
+        assert_eq!(std::fs::read_to_string(&json_path).unwrap(), trained, "{kind}");
         let pred = dir.join(format!("{kind}_pred.csv"));
         predict::run(PredictArgs { model: out.clone(), inputs: data.clone(), out: pred.clone() })
             .unwrap();
@@ -134,6 +150,7 @@ fn errors_are_one_clear_line() {
             data: data.to_path_buf(),
             split: "test".into(),
             washout: None,
+            record_validation_error: false,
         })
     };
     let msg = err_line(eval(dir.join("nowhere"), &data));
@@ -165,6 +182,7 @@ fn errors_are_one_clear_line() {
         data: data.clone(),
         split: "test".into(),
         washout: Some(10),
+        record_validation_error: false,
     })
     .unwrap();
     // Data without `time_s`: the sample time is not guessed.

@@ -261,7 +261,7 @@ pub(crate) fn assemble(
         for r in 0..nsr {
             let (s, lower) = layout.signal_of_soft_row(r);
             let lin = cond.sig0[k * n_sel + s] + sig[s * ncol];
-            let (lo, hi) = soft_bounds(cfg, steps.ts_lo[k], s);
+            let (lo, hi) = soft_bounds(cfg, steps.ts_lo_at(k), s);
             qp.b[layout.soft_row0() + k * nsr + r] = if lower { lin - lo } else { hi - lin };
         }
     }
@@ -271,11 +271,12 @@ pub(crate) fn assemble(
     }
 }
 
-/// Bounds of soft signal s (σ = [T0r, P0 (MW), Ts_1..]).
-pub(crate) fn soft_bounds(cfg: &NmpcConfig, ts_lo: f64, s: usize) -> (f64, f64) {
+/// Bounds of soft signal s (σ = [T0r, P0 (MW), Ts_1..]); `ts_lo` holds the lower bounds of
+/// Ts_1..n at this step.
+pub(crate) fn soft_bounds(cfg: &NmpcConfig, ts_lo: &[f64], s: usize) -> (f64, f64) {
     match s {
         0 => (cfg.t0r_min_c, cfg.t0r_max_c),
         1 => (cfg.p0_min_kw * 1e-3, cfg.p0_max_kw * 1e-3),
-        _ => (ts_lo, cfg.ts_max_c),
+        _ => (ts_lo[s - 2], cfg.ts_max_c),
     }
 }

@@ -184,7 +184,7 @@ fn solve_sparse(ws: &Workspace, reg: f64) -> (Vec<f64>, Vec<f64>) {
         for (s, slack_lo, slack_hi) in
             [(0, 0, 0), (1, 1, 1)].into_iter().chain((0..n).map(|i| (2 + i, 2 + i, 2 + i)))
         {
-            let (lo, hi) = soft_bounds(cfg, ws.steps.ts_lo[k], s);
+            let (lo, hi) = soft_bounds(cfg, ws.steps.ts_lo_at(k), s);
             let mut low: Vec<f64> = sig_rows[k][s].iter().map(|x| -x).collect();
             low[os + k * nss + slack_lo] = -1.0;
             rows.push(low);

@@ -109,7 +109,7 @@ fn direct_qp(model: &LinearModel, cfg: &NmpcConfig, case: &Case) -> Vec<f64> {
             sim(&e).iter().zip(&y0).map(|(a, b)| a - b).collect()
         })
         .collect();
-    let mut steps = StepData::new(n_steps, d.n_u);
+    let mut steps = StepData::new(n_steps, d.n_u, map.n_loads());
     steps.fill(cfg, &map, &case.input());
     // σ(v) = c + g·v for σ = [T0r, P0, Ts_1, Ts_2] at each step
     let sig = |k: usize, s: usize| -> (f64, Vec<f64>) {
@@ -178,7 +178,7 @@ fn direct_qp(model: &LinearModel, cfg: &NmpcConfig, case: &Case) -> Vec<f64> {
     for k in 0..n_steps {
         for (s, tl, th) in [(0, 0, 0), (1, 1, 1), (2, 2, 2), (3, 3, 3)] {
             let (c, g) = sig(k, s);
-            let (lo, hi) = soft_bounds(cfg, steps.ts_lo[k], s);
+            let (lo, hi) = soft_bounds(cfg, steps.ts_lo_at(k), s);
             let mut low: Vec<(usize, f64)> = g.iter().enumerate().map(|(j, x)| (j, -x)).collect();
             low.push((nb + k * nss + tl, -1.0));
             push(low, c - lo, &mut rows);
@@ -268,6 +268,47 @@ fn sqp_on_affine_model_equals_the_direct_qp_solution() {
     }
 }
 
+// Per-load bounds (N × n): the schedule repeated for every load gives the same solve to the
+// last bit as the one bound per step; raising load 2's bound by 3 K changes the optimum, which
+// is still the direct QP's (whose soft rows read the per-load bounds), and the plan's
+// predicted Ts_2 then meets the raised bound (to the slack's tolerance).
+#[test]
+fn per_load_bounds() {
+    let model = linear_network();
+    let cfg = NmpcConfig { horizon_steps: 24, ..NmpcConfig::default() };
+    let case = linear_case(24);
+    let solve = |c: &Case| {
+        let mut ctl = Controller::new(&model, cfg.clone(), SignalMap::contract(2)).expect("valid");
+        ctl.solve(&model, &c.input()).expect("valid data")
+    };
+    let common = solve(&case);
+    let repeated: Vec<f64> = case.ts_min.iter().flat_map(|&b| [b, b]).collect();
+    let per_load = solve(&Case { ts_min: repeated, ..linear_case(24) });
+    assert_eq!(common.plan_blocks_t0s_c, per_load.plan_blocks_t0s_c);
+    assert_eq!(common.objective, per_load.objective);
+    let raised: Vec<f64> = case.ts_min.iter().flat_map(|&b| [b, b + 3.0]).collect();
+    let raised_case = Case { ts_min: raised.clone(), ..linear_case(24) };
+    let rep = solve(&raised_case);
+    assert_eq!(rep.status, SolveStatus::Converged);
+    let v_ref = direct_qp(&model, &cfg, &raised_case);
+    let err =
+        rep.plan_blocks_t0s_c.iter().zip(&v_ref).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    assert!(err < 1e-4, "SQP {:?} vs direct QP {:?}", rep.plan_blocks_t0s_c, v_ref);
+    let gap = rep.plan_blocks_t0s_c.iter().zip(&common.plan_blocks_t0s_c).map(|(a, b)| a - b);
+    assert!(
+        gap.clone().any(|g| g > 0.5),
+        "the raised bound must cost T0s: {:?}",
+        gap.collect::<Vec<_>>()
+    );
+    // wrong length: neither N nor N × n
+    let bad = Case { ts_min: vec![70.0; 30], ..linear_case(24) };
+    let mut ctl = Controller::new(&model, cfg.clone(), SignalMap::contract(2)).expect("valid");
+    assert_eq!(
+        ctl.solve(&model, &bad.input()),
+        Err(NmpcError::DimensionMismatch { what: "ts_min_c", expected: 24, got: 30 })
+    );
+}
+
 /// The single-shooting objective of block values `v` (simulation from x0).
 fn objective_of(
     model: &dyn SequenceModel,
@@ -277,7 +318,7 @@ fn objective_of(
 ) -> f64 {
     let map = SignalMap::contract(5);
     let d = model.dims();
-    let mut steps = StepData::new(cfg.horizon_steps, d.n_u);
+    let mut steps = StepData::new(cfg.horizon_steps, d.n_u, map.n_loads());
     steps.fill(cfg, &map, input);
     let mut x = input.x0.to_vec();
     let mut xn = vec![0.0; d.n_x];

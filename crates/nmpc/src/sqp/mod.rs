@@ -272,7 +272,7 @@ impl Workspace {
         let (nx, nu, ny) = (dims.n_x, dims.n_u, dims.n_y);
         Workspace {
             blocking: Blocking { n_steps, block_steps: cfg.block_steps },
-            steps: StepData::new(n_steps, nu),
+            steps: StepData::new(n_steps, nu, n),
             last_t0s: cfg.fallback_t0s_c,
             v: vec![cfg.fallback_t0s_c; nb],
             xs: vec![0.0; (n_steps + 1) * nx],
@@ -529,7 +529,7 @@ impl Workspace {
             let off = nb + k * nss;
             violations(
                 &self.cfg,
-                self.steps.ts_lo[k],
+                self.steps.ts_lo_at(k),
                 &self.lin.eta[k * ne..(k + 1) * ne],
                 n,
                 &mut self.zeta0[off..off + nss],
