@@ -32,7 +32,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::PiRnnError;
 
 /// The probability levels of the recorded quantiles (both tails, for lower and upper bounds).
-pub const QUANTILE_LEVELS: [f64; 7] = [0.01, 0.05, 0.1, 0.5, 0.9, 0.95, 0.99];
+pub const QUANTILE_LEVELS: [f64; 9] = [0.01, 0.05, 0.1, 0.25, 0.5, 0.75, 0.9, 0.95, 0.99];
 
 /// The horizon of the `horizon` statistic, s (the paper's NMPC horizon, 6 h).
 pub const HORIZON_S: f64 = 6.0 * 3600.0;
