@@ -297,7 +297,11 @@ pub(crate) fn robustness_section(s: &mut String, study: &Study, runs: &[Robustne
             );
         }
     }
-    let _ = writeln!(s);
+    let _ = writeln!(
+        s,
+        "\nWhere and why the days miss, and what was checked: `docs/nmpc.md`, section \"The \
+         supply-temperature bound on the plant\".\n"
+    );
     let _ = writeln!(
         s,
         "Observers: {}.\n",
