@@ -230,7 +230,6 @@ impl NmpcParts<'_> {
     }
 }
 
-/// The observer of the scenario for `m`.
 /// The back-off of each load's lower Ts bound in the controller's order (`y_ts` of the signal
 /// map), K: `backoff.ts_min_k` plus, with `backoff.model_quantile = p`, `max(0, Q_p)` of the
 /// model's validation error for that output ([`pi_rnn::ErrorQuantiles`]): the free-run
@@ -270,6 +269,7 @@ pub fn ts_backoff(
         .collect()
 }
 
+/// The observer of the scenario for `m`.
 fn observer(sc: &Scenario, m: &ControlModel) -> Result<Observer, nmpc::NmpcError> {
     let (model, scale, o) = (m.model.as_ref(), &m.output_std, &sc.observer);
     match o.kind {
@@ -295,8 +295,9 @@ fn observer(sc: &Scenario, m: &ControlModel) -> Result<Observer, nmpc::NmpcError
 ///    rule-based policy returns its constant). With an offset-free observer the NMPC predicts
 ///    on the model plus the estimated output disturbances ([`nmpc::OutputOffset`]); with any
 ///    observer the bound it gets for each load is the schedule plus that load's back-off
-///    ([`ts_backoff`]). The plant runs sample k with T0s(k) and the true demands; the observer is updated with the applied input, the measured
-///    demands and the measured outputs (with the scenario's measurement noise, if any).
+///    ([`ts_backoff`]). The plant runs sample k with T0s(k) and the true demands; the
+///    observer is updated with the applied input, the measured demands and the measured
+///    outputs (with the scenario's measurement noise, if any).
 /// 3. The indexes of [`crate::metrics`] on the plant's samples, and (NMPC) the model's
 ///    prediction error along the applied trajectory.
 ///
