@@ -125,8 +125,8 @@ pub use params::{ParamId, ParamStore};
 pub use stacked::{StackedDims, StackedRnn};
 pub use tape::{NodeId, Tape};
 pub use train::{
-    EpochRecord, Optimizer, OptimizerConfig, SeqData, StopReason, TrainConfig, TrainReport,
-    TrainableModel, Trainer, WindowInputs, clip_grad_norm, train,
+    EpochRecord, Optimizer, OptimizerConfig, OrderPenalty, PhysicsLossConfig, SeqData, StopReason,
+    TrainConfig, TrainReport, TrainableModel, Trainer, WindowInputs, clip_grad_norm, train,
 };
 
 #[cfg(test)]

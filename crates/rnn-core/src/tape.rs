@@ -56,6 +56,8 @@ enum Op {
     Sigmoid(NodeId),
     /// Hyperbolic tangent.
     Tanh(NodeId),
+    /// Rectified linear unit `max(a, 0)`.
+    Relu(NodeId),
     /// Column concatenation of `extra[start..start+len]` (all with the same rows).
     Concat { start: u32, len: u32 },
     /// Columns `start..start+cols` of `x`.
@@ -418,6 +420,12 @@ impl Tape {
     /// `tanh`, elementwise.
     pub fn tanh(&mut self, a: NodeId) -> Result<NodeId, RnnError> {
         self.unary(Op::Tanh(a), a, tanh)
+    }
+
+    /// Rectified linear unit `max(a, 0)`, elementwise (the hinge of an inequality penalty).
+    /// Its derivative is taken as 0 at `a = 0`.
+    pub fn relu(&mut self, a: NodeId) -> Result<NodeId, RnnError> {
+        self.unary(Op::Relu(a), a, |x| x.max(0.0))
     }
 
     /// Column concatenation `[a | b | …]` of nodes with equal row counts.
@@ -836,6 +844,17 @@ impl Tape {
                     let y = &vals[node.range()];
                     for ((d, gi), yi) in lo[nd(a).range()].iter_mut().zip(g).zip(y) {
                         *d += gi * (1.0 - yi * yi);
+                    }
+                }
+                // y = max(a, 0): da += dy [a > 0] (0 at the kink a = 0).
+                Op::Relu(a) => {
+                    let na = nd(a);
+                    for (d, (gi, ai)) in
+                        lo[na.range()].iter_mut().zip(g.iter().zip(&vals[na.range()]))
+                    {
+                        if *ai > 0.0 {
+                            *d += gi;
+                        }
                     }
                 }
                 // y = [a | b | …]: each part receives its block of columns of dy.

@@ -367,3 +367,193 @@ fn split_products_match_the_plain_sum() {
         assert!(worst < 1e-12, "max deviation {worst}");
     }
 }
+
+/// Data for the physics-informed penalty tests: 2 inputs (smooth multilevel signals) and 4
+/// outputs, pairs (upper 0, lower 1) and (upper 2, lower 3). Outputs 0 and 2 follow the
+/// inputs; output 1 is output 0 plus `gap` and output 3 is output 2 minus 1, so with
+/// `gap > 0` the data themselves break the first order and a model fitted to them does too.
+fn penalty_data(n: usize, gap: f64) -> (Vec<f64>, Vec<f64>) {
+    let mut u = Vec::with_capacity(2 * n);
+    let mut y = Vec::with_capacity(4 * n);
+    for k in 0..n {
+        let t = k as f64;
+        let (a, b) = ((0.07 * t).sin(), (0.031 * t).cos());
+        u.extend_from_slice(&[a, b]);
+        let s0 = 0.6 * a + 0.3 * b;
+        let s2 = 0.5 * b - 0.2 * a;
+        y.extend_from_slice(&[s0, s0 + gap, s2, s2 - 1.0]);
+    }
+    (u, y)
+}
+
+fn penalty_model(seed: u64) -> StackedRnn {
+    StackedRnn::new(CellKind::Gru, StackedDims { n_u: 2, hidden: 4, layers: 1, n_y: 4 }, seed)
+        .unwrap()
+}
+
+/// Statistics that make the physical outputs differ from the normalised ones (so the
+/// de-normalisation of the penalty is exercised): y = mean + std ŷ.
+const PEN_MEAN: [f64; 4] = [70.0, 69.5, 60.0, 40.0];
+const PEN_STD: [f64; 4] = [2.0, 1.5, 4.0, 3.0];
+
+fn penalty_pairs() -> OrderPenalty {
+    OrderPenalty::new(&[(0, 1), (2, 3)], &PEN_MEAN, &PEN_STD).unwrap()
+}
+
+/// The penalised loss on the tape has the value of the module doc, `MSE + w Σ relu(v)² /
+/// (B (T - washout) n_pairs)` with `v = y_lower - y_upper` in physical units (checked
+/// against the direct f64 formula of [`OrderPenalty::value`] on the tape's own outputs), and
+/// its parameter gradient matches central finite differences of that loss.
+#[test]
+fn penalised_loss_value_and_gradient() {
+    let (u, y) = penalty_data(120, 0.0);
+    let data = SeqData::new("train", &u, &y, 2, 4).unwrap();
+    let cfg = TrainConfig {
+        window_len: 20,
+        washout: 5,
+        physics_loss: Some(PhysicsLossConfig { weight: 0.3 }),
+        ..TrainConfig::default()
+    };
+    let starts = [3, 40, 77];
+    let mut model = penalty_model(7);
+    let mut trainer = Trainer::with_order_penalty(penalty_pairs());
+    let loss = trainer.batch_loss(&model, &data, &starts, &cfg).unwrap();
+    let total = trainer.tape().value(loss)[0];
+    // The parts, recomputed outside the tape from the predicted outputs.
+    let (mut pred, mut target) = (Vec::new(), Vec::new());
+    for (k, &o) in trainer.outputs().iter().enumerate().skip(cfg.washout) {
+        pred.extend_from_slice(trainer.tape().value(o));
+        for &s in &starts {
+            target.extend_from_slice(&y[(s + k) * 4..(s + k + 1) * 4]);
+        }
+    }
+    let mse =
+        pred.iter().zip(&target).map(|(p, t)| (p - t) * (p - t)).sum::<f64>() / pred.len() as f64;
+    let pen = penalty_pairs().value(&pred).unwrap();
+    let mut direct = 0.0;
+    for row in pred.chunks_exact(4) {
+        let phys: Vec<f64> = (0..4).map(|j| PEN_MEAN[j] + PEN_STD[j] * row[j]).collect();
+        direct += (phys[1] - phys[0]).max(0.0).powi(2) + (phys[3] - phys[2]).max(0.0).powi(2);
+    }
+    direct /= (pred.len() / 4 * 2) as f64;
+    assert!(pen > 0.0, "the case must violate the order somewhere");
+    assert!((pen - direct).abs() <= 1e-12 * (1.0 + direct), "{pen} vs {direct}");
+    assert!((total - (mse + 0.3 * pen)).abs() <= 1e-12 * (1.0 + total), "{total}");
+
+    trainer.tape_mut().backward(loss).unwrap();
+    let grads = trainer.tape().param_grads().to_vec();
+    let h = 1e-6;
+    let mut eval = |model: &StackedRnn| {
+        let l = trainer.batch_loss(model, &data, &starts, &cfg).unwrap();
+        trainer.tape().value(l)[0]
+    };
+    for i in 0..grads.len() {
+        let v0 = model.params().values()[i];
+        model.params_mut().values_mut()[i] = v0 + h;
+        let plus = eval(&model);
+        model.params_mut().values_mut()[i] = v0 - h;
+        let minus = eval(&model);
+        model.params_mut().values_mut()[i] = v0;
+        let fd = (plus - minus) / (2.0 * h);
+        assert!(
+            (fd - grads[i]).abs() <= 1e-6 * (1.0 + grads[i].abs()),
+            "parameter {i}: tape {}, fd {fd}",
+            grads[i]
+        );
+    }
+}
+
+/// Without `physics_loss`, with `weight = 0`, with or without the pairs, training is the plain
+/// MSE training bit for bit; a positive weight changes it; bad settings are typed errors.
+#[test]
+fn physics_loss_absent_or_zero_is_the_plain_loss() {
+    let (u, y) = penalty_data(300, 0.3);
+    let train_data = SeqData::new("train", &u[..2 * 240], &y[..4 * 240], 2, 4).unwrap();
+    let val = SeqData::new("val", &u[2 * 240..], &y[4 * 240..], 2, 4).unwrap();
+    let base = TrainConfig {
+        epochs: 4,
+        window_len: 30,
+        washout: 5,
+        batch_size: 2,
+        seed: 3,
+        ..TrainConfig::default()
+    };
+    let run = |trainer: &mut Trainer, cfg: &TrainConfig| {
+        let mut model = penalty_model(1);
+        let report = trainer.train(&mut model, &train_data, &val, cfg, &mut |_| {}).unwrap();
+        let losses: Vec<u64> = report.history.iter().map(|r| r.train_loss.to_bits()).collect();
+        (losses, model.params().values().to_vec())
+    };
+    let zero =
+        TrainConfig { physics_loss: Some(PhysicsLossConfig { weight: 0.0 }), ..base.clone() };
+    let plain = run(&mut Trainer::new(), &base);
+    assert_eq!(run(&mut Trainer::new(), &zero), plain);
+    assert_eq!(run(&mut Trainer::with_order_penalty(penalty_pairs()), &base), plain);
+    assert_eq!(run(&mut Trainer::with_order_penalty(penalty_pairs()), &zero), plain);
+    let on = TrainConfig { physics_loss: Some(PhysicsLossConfig { weight: 0.1 }), ..base.clone() };
+    assert_ne!(run(&mut Trainer::with_order_penalty(penalty_pairs()), &on).0, plain.0);
+    // A positive weight without pairs, pairs for other outputs, a negative weight.
+    let mut model = penalty_model(1);
+    let err = Trainer::new().train(&mut model, &train_data, &val, &on, &mut |_| {});
+    assert!(matches!(err, Err(RnnError::InvalidConfig { field: "physics_loss", .. })));
+    let three = OrderPenalty::new(&[(0, 1)], &[0.0; 3], &[1.0; 3]).unwrap();
+    let err =
+        Trainer::with_order_penalty(three).train(&mut model, &train_data, &val, &on, &mut |_| {});
+    assert!(matches!(err, Err(RnnError::ShapeMismatch { .. })));
+    let neg = TrainConfig { physics_loss: Some(PhysicsLossConfig { weight: -1.0 }), ..base };
+    assert!(matches!(
+        neg.validate(),
+        Err(RnnError::InvalidConfig { field: "physics_loss.weight", .. })
+    ));
+    for (pairs, std) in
+        [(&[][..], 1.0), (&[(0, 0)][..], 1.0), (&[(0, 4)][..], 1.0), (&[(0, 1)][..], 0.0)]
+    {
+        assert!(OrderPenalty::new(pairs, &[0.0; 4], &[std; 4]).is_err(), "{pairs:?} {std}");
+    }
+}
+
+/// The `[train]` TOML: absent `physics_loss` is `None`, the table form parses, unknown keys
+/// are errors.
+#[test]
+fn physics_loss_toml() {
+    let plain: TrainConfig = toml::from_str("epochs = 3").unwrap();
+    assert_eq!(plain, TrainConfig { epochs: 3, ..TrainConfig::default() });
+    let on: TrainConfig = toml::from_str("physics_loss = { weight = 0.25 }").unwrap();
+    assert_eq!(on.physics_loss, Some(PhysicsLossConfig { weight: 0.25 }));
+    assert!(toml::from_str::<TrainConfig>("physics_loss = { weight = 1, scale = 2 }").is_err());
+    assert!(toml::from_str::<TrainConfig>("physics_loss = {}").is_err());
+}
+
+/// A penalty that the data themselves violate: with the test statistics and output 1 =
+/// output 0 + 0.3 (normalised), `v = 69.5 + 1.5 (ŷ0 + 0.3) - 70 - 2 ŷ0 = -0.05 - 0.5 ŷ0`,
+/// positive wherever `ŷ0 < -0.1` (about 40 % of the samples). Training with a large weight
+/// leaves the free-run prediction with a clearly smaller penalty than training without it,
+/// from the same seed.
+#[test]
+fn penalty_drives_the_violation_down() {
+    let (u, y) = penalty_data(900, 0.3);
+    let train_data = SeqData::new("train", &u[..2 * 700], &y[..4 * 700], 2, 4).unwrap();
+    let val = SeqData::new("val", &u[2 * 700..], &y[4 * 700..], 2, 4).unwrap();
+    let violation = |weight: Option<f64>| {
+        let cfg = TrainConfig {
+            epochs: 40,
+            window_len: 60,
+            washout: 5,
+            batch_size: 4,
+            seed: 2,
+            optimizer: OptimizerConfig::Adam { lr: 0.01, beta1: 0.9, beta2: 0.999, eps: 1e-8 },
+            physics_loss: weight.map(|weight| PhysicsLossConfig { weight }),
+            ..TrainConfig::default()
+        };
+        let mut model = penalty_model(5);
+        let mut trainer = Trainer::with_order_penalty(penalty_pairs());
+        trainer.train(&mut model, &train_data, &val, &cfg, &mut |_| {}).unwrap();
+        let mut pred = Vec::new();
+        trainer.evaluate(&model, &train_data, cfg.washout, &mut pred).unwrap();
+        penalty_pairs().value(&pred[4 * cfg.washout..]).unwrap()
+    };
+    let data_pen = penalty_pairs().value(&y[..4 * 700]).unwrap();
+    let (without, with) = (violation(None), violation(Some(10.0)));
+    assert!(data_pen > 0.0 && without > 0.0, "data {data_pen}, without {without}");
+    assert!(with < 0.5 * without, "with {with}, without {without}");
+}

@@ -10,6 +10,26 @@
 //! FIT after the washout. The parameters of the best validation FIT are kept; training stops
 //! after `patience` epochs without improvement.
 //!
+//! An optional physics-informed term (Karpatne et al., the remark after the paper's
+//! "Sensitivity analysis") penalises outputs that break a known order: for pairs
+//! `(upper, lower)` of outputs that must satisfy `y_upper ≥ y_lower` in physical units, with
+//! `y = mean + std · ŷ` (ŷ the normalised output the model predicts), the violation is
+//! `v = y_lower − y_upper`, and the mini-batch loss becomes
+//!
+//! ```text
+//! L = MSE(ŷ, ŷ_data) + w · Σ relu(v)² / (B · (T − washout) · n_pairs)
+//! ```
+//!
+//! over the same steps after the washout as the MSE (units of the second term: physical
+//! units squared, so `w` is per unit squared, for temperatures 1/K²). The pairs and the
+//! statistics are the caller's ([`OrderPenalty`], given to [`Trainer::with_order_penalty`]);
+//! the weight is [`TrainConfig::physics_loss`]. On the tape `v = ŷ M + c` is one product
+//! with a constant `n_y × n_pairs` matrix `M` (`M[lower, p] = std_lower`,
+//! `M[upper, p] = −std_upper`) plus the constant row `c_p = mean_lower − mean_upper`, so the
+//! de-normalisation is exact and the gradient is the tape's. Without `physics_loss` (or with
+//! `weight = 0`) the trainer builds no penalty node and the loss is the plain MSE, bit for bit.
+//! Validation and the best-epoch choice stay on the free-run FIT.
+//!
 //! The trainer is single-threaded: on 2 cores the per-step work (a 16 × 9 by 9 × 27 product)
 //! is far too small to split, so parallelism belongs to the caller, across seeds or models
 //! (see the crate doc for the measurement).
@@ -288,6 +308,108 @@ pub fn clip_grad_norm(grads: &mut [f64], max_norm: f64) -> f64 {
     norm
 }
 
+/// The physics-informed loss term (`[train] physics_loss = { weight = … }`; module doc).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PhysicsLossConfig {
+    /// Weight `w` of the mean squared order violation, per physical unit squared (1/K² for
+    /// temperatures); ≥ 0, 0 switches the term off.
+    pub weight: f64,
+}
+
+impl PhysicsLossConfig {
+    fn validate(&self) -> Result<(), RnnError> {
+        if !(self.weight >= 0.0 && self.weight.is_finite()) {
+            return Err(RnnError::InvalidConfig {
+                field: "physics_loss.weight",
+                reason: format!("{} must be finite and non-negative", self.weight),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Pairs of outputs that must be ordered, `y_upper ≥ y_lower` in physical units, with the
+/// output statistics that undo the normalisation (`y = mean + std · ŷ`): the penalty of the
+/// module doc, as the constant matrix and row of its one product on the tape.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OrderPenalty {
+    n_y: usize,
+    pairs: Vec<(usize, usize)>,
+    /// `n_y × n_pairs`, row-major.
+    matrix: Vec<f64>,
+    /// `1 × n_pairs`.
+    offset: Vec<f64>,
+}
+
+impl OrderPenalty {
+    /// `pairs` as `(upper, lower)` output indexes; `mean`, `std` of every output (length
+    /// `n_y`, std > 0). Errors on an empty list, an index ≥ `n_y`, `upper == lower` or bad
+    /// statistics.
+    pub fn new(
+        pairs: &[(usize, usize)],
+        mean: &[f64],
+        std: &[f64],
+    ) -> Result<OrderPenalty, RnnError> {
+        let n_y = mean.len();
+        if std.len() != n_y {
+            return Err(shape_err("OrderPenalty std", n_y, std.len()));
+        }
+        let bad = |reason: String| Err(RnnError::InvalidConfig { field: "physics_loss", reason });
+        if pairs.is_empty() {
+            return bad("no output pairs to order".into());
+        }
+        if let Some(j) =
+            (0..n_y).find(|&j| !(mean[j].is_finite() && std[j] > 0.0 && std[j].is_finite()))
+        {
+            return bad(format!("output {j}: mean {} and std {} (need std > 0)", mean[j], std[j]));
+        }
+        let n_p = pairs.len();
+        let mut matrix = vec![0.0; n_y * n_p];
+        let mut offset = vec![0.0; n_p];
+        for (p, &(upper, lower)) in pairs.iter().enumerate() {
+            if upper >= n_y || lower >= n_y || upper == lower {
+                return bad(format!("pair ({upper}, {lower}): need distinct indexes below {n_y}"));
+            }
+            matrix[lower * n_p + p] = std[lower];
+            matrix[upper * n_p + p] = -std[upper];
+            offset[p] = mean[lower] - mean[upper];
+        }
+        Ok(OrderPenalty { n_y, pairs: pairs.to_vec(), matrix, offset })
+    }
+
+    /// The pairs `(upper, lower)`.
+    pub fn pairs(&self) -> &[(usize, usize)] {
+        &self.pairs
+    }
+
+    /// The penalty `Σ relu(v)² / (T n_pairs)` of normalised outputs `y_norm` (row-major
+    /// `T × n_y`), computed directly in f64 (the trainer's term, without the weight).
+    pub fn value(&self, y_norm: &[f64]) -> Result<f64, RnnError> {
+        if y_norm.is_empty() || !y_norm.len().is_multiple_of(self.n_y) {
+            return Err(shape_err(
+                "OrderPenalty::value",
+                format!("T x {}", self.n_y),
+                y_norm.len(),
+            ));
+        }
+        let n_p = self.pairs.len();
+        let mut acc = 0.0;
+        for row in y_norm.chunks_exact(self.n_y) {
+            for p in 0..n_p {
+                let v = self.offset[p]
+                    + row
+                        .iter()
+                        .enumerate()
+                        .map(|(j, y)| y * self.matrix[j * n_p + p])
+                        .sum::<f64>();
+                acc += v.max(0.0).powi(2);
+            }
+        }
+        Ok(acc / (y_norm.len() / self.n_y * n_p) as f64)
+    }
+}
+
 /// Hyperparameters of [`train`]. Defaults are the paper's and the anchor's values.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -310,6 +432,10 @@ pub struct TrainConfig {
     pub patience: Option<usize>,
     /// Seed of every random choice of the trainer (window starts).
     pub seed: u64,
+    /// The physics-informed order penalty of the module doc; `None` (default) = plain MSE.
+    /// A positive weight needs the pairs of [`Trainer::with_order_penalty`].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub physics_loss: Option<PhysicsLossConfig>,
 }
 
 impl Default for TrainConfig {
@@ -324,6 +450,7 @@ impl Default for TrainConfig {
             grad_clip_norm: None,
             patience: None,
             seed: 0,
+            physics_loss: None,
         }
     }
 }
@@ -355,6 +482,9 @@ impl TrainConfig {
         {
             return bad("grad_clip_norm", format!("{c} must be positive and finite"));
         }
+        if let Some(p) = &self.physics_loss {
+            p.validate()?;
+        }
         self.optimizer.validate()
     }
 }
@@ -364,7 +494,8 @@ impl TrainConfig {
 pub struct EpochRecord {
     /// Epoch number, from 1.
     pub epoch: usize,
-    /// Mean training loss (MSE after the washout, normalised units) over the epoch's batches.
+    /// Mean training loss (MSE after the washout, normalised units, plus the weighted
+    /// physics-informed penalty when configured) over the epoch's batches.
     pub train_loss: f64,
     /// Free-run validation MSE after the washout.
     pub val_loss: f64,
@@ -426,12 +557,38 @@ pub struct Trainer {
     y_buf: Vec<f64>,
     grads: Vec<f64>,
     starts: Vec<usize>,
+    penalty: Option<OrderPenalty>,
+    hinges: Vec<NodeId>,
+    zeros: Vec<f64>,
 }
 
 impl Trainer {
     /// Empty buffers.
     pub fn new() -> Trainer {
         Trainer::default()
+    }
+
+    /// Empty buffers and the output pairs of the physics-informed penalty; the penalty is
+    /// applied when the [`TrainConfig`] sets a positive `physics_loss.weight`.
+    pub fn with_order_penalty(penalty: OrderPenalty) -> Trainer {
+        Trainer { penalty: Some(penalty), ..Trainer::default() }
+    }
+
+    /// The penalty and its weight when `cfg` switches it on; an error when it does but the
+    /// trainer has no pairs, or they do not fit the model's outputs.
+    fn active_penalty(&self, cfg: &TrainConfig, n_y: usize) -> Result<Option<f64>, RnnError> {
+        let Some(w) = cfg.physics_loss.map(|p| p.weight).filter(|&w| w != 0.0) else {
+            return Ok(None);
+        };
+        match &self.penalty {
+            None => Err(RnnError::InvalidConfig {
+                field: "physics_loss",
+                reason: "a positive weight needs the output pairs (Trainer::with_order_penalty)"
+                    .into(),
+            }),
+            Some(p) if p.n_y != n_y => Err(shape_err("OrderPenalty outputs", n_y, p.n_y)),
+            Some(_) => Ok(Some(w)),
+        }
     }
 
     /// One optimizer step on the windows starting at `starts` of `data` (length `window_len`);
@@ -444,6 +601,27 @@ impl Trainer {
         starts: &[usize],
         cfg: &TrainConfig,
     ) -> Result<f64, RnnError> {
+        let loss = self.batch_loss(model, data, starts, cfg)?;
+        let loss_value = self.tape.value(loss)[0];
+        self.tape.backward(loss)?;
+        self.grads.clear();
+        self.grads.extend_from_slice(self.tape.param_grads());
+        if let Some(c) = cfg.grad_clip_norm {
+            clip_grad_norm(&mut self.grads, c);
+        }
+        optimizer.step(model.params_mut().values_mut(), &self.grads);
+        Ok(loss_value)
+    }
+
+    /// Builds the mini-batch loss of the module doc on the tape (forward pass, MSE after the
+    /// washout, the penalty when configured) and returns its node.
+    pub(crate) fn batch_loss<M: TrainableModel>(
+        &mut self,
+        model: &M,
+        data: &SeqData<'_>,
+        starts: &[usize],
+        cfg: &TrainConfig,
+    ) -> Result<NodeId, RnnError> {
         let (n_u, n_y, t) = (model.n_inputs(), model.n_outputs(), cfg.window_len);
         check_dims(model, data)?;
         let bsz = starts.len();
@@ -470,16 +648,43 @@ impl Trainer {
         if self.outputs.len() != t {
             return Err(shape_err("forward_window outputs", t, self.outputs.len()));
         }
-        let loss = self.tape.mse(&self.outputs[cfg.washout..], &self.y_buf, None)?;
-        let loss_value = self.tape.value(loss)[0];
-        self.tape.backward(loss)?;
-        self.grads.clear();
-        self.grads.extend_from_slice(self.tape.param_grads());
-        if let Some(c) = cfg.grad_clip_norm {
-            clip_grad_norm(&mut self.grads, c);
+        let mut loss = self.tape.mse(&self.outputs[cfg.washout..], &self.y_buf, None)?;
+        if let (Some(w), Some(pen)) = (self.active_penalty(cfg, n_y)?, &self.penalty) {
+            let n_p = pen.pairs.len();
+            let m = self.tape.constant(n_y, n_p, &pen.matrix)?;
+            let c = self.tape.constant(1, n_p, &pen.offset)?;
+            self.hinges.clear();
+            for &o in &self.outputs[cfg.washout..] {
+                let v = self.tape.matmul(o, m)?;
+                let v = self.tape.add(v, c)?;
+                self.hinges.push(self.tape.relu(v)?);
+            }
+            self.zeros.clear();
+            self.zeros.resize(self.hinges.len() * bsz * n_p, 0.0);
+            let penalty = self.tape.mse(&self.hinges, &self.zeros, None)?;
+            let w = self.tape.constant(1, 1, &[w])?;
+            let weighted = self.tape.mul(penalty, w)?;
+            loss = self.tape.add(loss, weighted)?;
         }
-        optimizer.step(model.params_mut().values_mut(), &self.grads);
-        Ok(loss_value)
+        Ok(loss)
+    }
+
+    /// The tape of the last mini-batch or evaluation.
+    #[cfg(test)]
+    pub(crate) fn tape(&self) -> &Tape {
+        &self.tape
+    }
+
+    /// The mutable tape (tests run backward on a built loss).
+    #[cfg(test)]
+    pub(crate) fn tape_mut(&mut self) -> &mut Tape {
+        &mut self.tape
+    }
+
+    /// The output nodes of the last forward pass, one per step.
+    #[cfg(test)]
+    pub(crate) fn outputs(&self) -> &[NodeId] {
+        &self.outputs
     }
 
     /// Free-run simulation from a zero state over `data`; returns `(mse, fit)` over the steps
@@ -529,6 +734,7 @@ impl Trainer {
         cfg.validate()?;
         check_dims(model, train)?;
         check_dims(model, val)?;
+        self.active_penalty(cfg, model.n_outputs())?;
         if train.len() <= cfg.window_len {
             return Err(RnnError::TooShort {
                 what: "training data",

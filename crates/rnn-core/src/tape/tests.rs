@@ -48,6 +48,13 @@ fn eval(
 fn check(shapes: &[(usize, usize)], seed: u64, build: &Build) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let vals: Vec<Vec<f64>> = shapes.iter().map(|&(r, c)| random(r * c, &mut rng, 1.0)).collect();
+    check_at(shapes, &vals, seed, build);
+}
+
+/// [`check`] at given variable values.
+#[track_caller]
+fn check_at(shapes: &[(usize, usize)], vals: &[Vec<f64>], seed: u64, build: &Build) {
+    let vals = vals.to_vec();
     let (_, grads) = eval(shapes, &vals, build, seed, true);
     let h = 1e-5;
     for (vi, v) in vals.iter().enumerate() {
@@ -90,6 +97,28 @@ proptest! {
         check(&[(m, n)], seed, &|t, v| t.one_minus(v[0]));
         check(&[(m, n)], seed, &|t, v| t.sigmoid(v[0]));
         check(&[(m, n)], seed, &|t, v| t.tanh(v[0]));
+        // relu has a kink at 0: its values are kept at least 0.01 away from it, so the
+        // central difference with h = 1e-5 never straddles it.
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let a: Vec<f64> = random(m * n, &mut rng, 1.0)
+            .into_iter()
+            .map(|x| if x.abs() < 0.01 { 0.01f64.copysign(x) } else { x })
+            .collect();
+        check_at(&[(m, n)], &[a.clone()], seed, &|t, v| t.relu(v[0]));
+        // The penalty of the trainer: mse(relu(y M + c), 0) over two steps. The squared hinge
+        // is continuously differentiable, so a difference across the kink errs by O(h) only
+        // within h of it.
+        let (mm, c) = (random(n * 2, &mut rng, 1.0), random(2, &mut rng, 1.0));
+        check_at(&[(m, n), (m, n)], &[a.clone(), a], seed, &move |t, v| {
+            let (w, b) = (t.constant(n, 2, &mm)?, t.constant(1, 2, &c)?);
+            let mut hinges = Vec::new();
+            for &y in v {
+                let lin = t.matmul(y, w)?;
+                let lin = t.add(lin, b)?;
+                hinges.push(t.relu(lin)?);
+            }
+            t.mse(&hinges, &vec![0.0; 2 * m * 2], None)
+        });
     }
 
     #[test]
