@@ -3,12 +3,13 @@
 //! several seeds).
 
 use dhs_graph::Network;
-use rnn_core::{EpochRecord, ModelFile, SeqData, TrainConfig, TrainReport};
+use rnn_core::{EpochRecord, ModelFile, OrderPenalty, SeqData, TrainConfig, TrainReport, Trainer};
 
 use crate::config::{ModelConfig, Split, SplitConfig};
 use crate::data::{Metrics, Table, fill_signals, free_run_metrics, normalised_io};
 use crate::error::PiRnnError;
 use crate::model::Model;
+use crate::physics::SupplyReturnPairs;
 use crate::trained::TrainedModelFile;
 use crate::wiring::{check_loads, model_file, signal_names};
 
@@ -30,6 +31,8 @@ pub struct Identification {
     file: ModelFile,
     split: Split,
     train: TrainConfig,
+    /// The physics-informed penalty when `train.physics_loss` has a positive weight.
+    penalty: Option<OrderPenalty>,
     /// Normalised (inputs, outputs) of the training, validation and test blocks.
     io: [(Vec<f64>, Vec<f64>); 3],
 }
@@ -67,7 +70,9 @@ impl Identified {
 impl Identification {
     /// Checks the configs, that the data's demand columns name the network's loads, takes
     /// the sample time from `time_s` ([`Table::tau_s`]: required, uniform), splits the rows,
-    /// lays out the model and computes the statistics on the training block.
+    /// lays out the model and computes the statistics on the training block. With a positive
+    /// `train.physics_loss` weight it pairs `Ts_<id>` with `Tc_<id>` among the outputs
+    /// ([`SupplyReturnPairs`]; an error if the model has no pair).
     pub fn prepare(
         network: &Network,
         table: &Table,
@@ -93,7 +98,16 @@ impl Identification {
             normalised_io(&file, table, rows(split.val))?,
             normalised_io(&file, table, rows(split.test))?,
         ];
-        Ok(Identification { file, split, train: cfg.train.clone(), io })
+        let penalty = match cfg.train.physics_loss {
+            Some(p) if p.weight != 0.0 => {
+                let pairs = SupplyReturnPairs::from_outputs(&file.outputs).map_err(|e| {
+                    PiRnnError::Config { field: "train.physics_loss", reason: e.to_string() }
+                })?;
+                Some(pairs.order_penalty(&file.normalization(&file.outputs)?)?)
+            }
+            _ => None,
+        };
+        Ok(Identification { file, split, train: cfg.train.clone(), penalty, io })
     }
 
     /// The model description with its statistics (seed as configured).
@@ -132,7 +146,11 @@ impl Identification {
         let (n_u, n_y) = (file.inputs.len(), file.outputs.len());
         let train = SeqData::new("train", &tr.0, &tr.1, n_u, n_y)?;
         let val = SeqData::new("val", &va.0, &va.1, n_u, n_y)?;
-        let report = rnn_core::train(&mut model, &train, &val, &cfg, on_epoch)?;
+        let mut trainer = match &self.penalty {
+            Some(p) => Trainer::with_order_penalty(p.clone()),
+            None => Trainer::new(),
+        };
+        let report = trainer.train(&mut model, &train, &val, &cfg, on_epoch)?;
         let (test, _) = free_run_metrics(&model, &file.outputs, &te.0, &te.1, cfg.washout)?;
         let trained = TrainedModelFile {
             file,

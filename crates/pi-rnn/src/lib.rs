@@ -21,6 +21,10 @@
 //! - [`Table`] (from CSV text or owned columns and values), [`fill_signals`],
 //!   [`normalised_io`], [`free_run_metrics`] ([`Metrics`], the JSON of `docs/formats.md` §6),
 //!   [`SplitConfig`], [`HiddenSizes`].
+//! - [`SupplyReturnPairs`]: the `(Ts_<id>, Tc_<id>)` output pairs of the physics-informed
+//!   loss (`[train] physics_loss`, the remark after "Sensitivity analysis": the load supply
+//!   temperature is above the load outlet temperature), as the trainer's
+//!   [`rnn_core::OrderPenalty`], and the share of predicted samples that break the order.
 //!
 //! # The PI-RNN (`eq:rnni`)
 //!
@@ -71,6 +75,7 @@ mod data;
 mod error;
 mod identify;
 mod model;
+mod physics;
 mod pirnn;
 mod trained;
 mod wiring;
@@ -80,6 +85,7 @@ pub use data::{Metrics, OutputMetrics, Table, fill_signals, free_run_metrics, no
 pub use error::PiRnnError;
 pub use identify::{Identification, Identified, IdentifyConfig, identify};
 pub use model::Model;
+pub use physics::SupplyReturnPairs;
 pub use pirnn::PiRnn;
 pub use trained::{LoadedModel, TrainedModelFile};
 pub use wiring::{

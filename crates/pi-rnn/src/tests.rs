@@ -878,3 +878,56 @@ fn committed_training_configs_parse() {
         assert!(cfg.split.train > 0.0);
     }
 }
+
+/// The supply/return pairs of the physics-informed loss come from the output names: one per
+/// load (ascending id, whatever the output order), typed errors for a lone temperature or
+/// no pair, and the violation share counts rows where any load has `Tc > Ts`.
+#[test]
+fn supply_return_pairs_from_output_names() {
+    let outputs = dhs_signals::model_outputs(&[2, 1]);
+    let pairs = crate::SupplyReturnPairs::from_outputs(&outputs).unwrap();
+    let at = |name: &str| outputs.iter().position(|n| n == name).unwrap();
+    assert_eq!(pairs.pairs(), &[(1, at("Ts_1"), at("Tc_1")), (2, at("Ts_2"), at("Tc_2"))]);
+    let lone: Vec<String> = ["T0r", "Ts_1", "Tc_1", "Ts_3"].map(String::from).to_vec();
+    let err = crate::SupplyReturnPairs::from_outputs(&lone).unwrap_err().to_string();
+    assert!(err.contains("Tc_3"), "{err}");
+    let none: Vec<String> = ["T0r", "q0"].map(String::from).to_vec();
+    assert!(crate::SupplyReturnPairs::from_outputs(&none).is_err());
+    // Rows of [Ts_1, Tc_1, Ts_3, Tc_3]: ordered, load 3 broken, both broken, equal (allowed).
+    let names: Vec<String> = ["Ts_1", "Tc_1", "Ts_3", "Tc_3"].map(String::from).to_vec();
+    let p = crate::SupplyReturnPairs::from_outputs(&names).unwrap();
+    let y = [
+        70.0, 40.0, 68.0, 41.0, 70.0, 40.0, 40.0, 41.0, 39.0, 40.0, 38.0, 41.0, 50.0, 50.0, 45.0,
+        45.0,
+    ];
+    assert_eq!(p.violation_share(&y).unwrap(), 0.5);
+    assert!(p.violation_share(&y[..3]).is_err());
+}
+
+/// `[train] physics_loss`: absent and `weight = 0` identify the same model bit for bit; a
+/// positive weight trains with the penalty (a different training loss) and its model is
+/// still a valid identification.
+#[test]
+fn identify_with_the_physics_loss() {
+    let (net, table) = teacher_table(400);
+    let cfg = identify_config();
+    let run = |physics_loss| {
+        let mut cfg = cfg.clone();
+        cfg.train.physics_loss = physics_loss;
+        crate::identify(&net, &table, &cfg, 5, &mut |_| {}).unwrap()
+    };
+    let plain = run(None);
+    let zero = run(Some(rnn_core::PhysicsLossConfig { weight: 0.0 }));
+    let losses = |r: &rnn_core::TrainReport| -> Vec<[u64; 3]> {
+        r.history
+            .iter()
+            .map(|e| [e.train_loss.to_bits(), e.val_loss.to_bits(), e.val_fit.to_bits()])
+            .collect()
+    };
+    assert_eq!(losses(&zero.report), losses(&plain.report));
+    assert_eq!(zero.file, plain.file);
+    assert_eq!(zero.safetensors().unwrap(), plain.safetensors().unwrap());
+    let on = run(Some(rnn_core::PhysicsLossConfig { weight: 1.0 }));
+    assert_ne!(on.report.history[0].train_loss, plain.report.history[0].train_loss);
+    assert!(on.test.fit_mean.is_finite());
+}
