@@ -119,6 +119,43 @@ fn recomputed_test_fit(model_dir: &Path, data_csv: &Path) -> f64 {
     metrics.fit_mean
 }
 
+/// Share (%) of the test samples after the washout in which the free-run prediction of a
+/// trained model has `Tc_<id> > Ts_<id>` for some load, and the largest `Tc_<id> − Ts_<id>`
+/// (K), recomputed from the column names without `pi_rnn::SupplyReturnPairs`.
+fn recomputed_violations(model_dir: &Path, data_csv: &Path) -> (f64, f64) {
+    let model_json = read(&model_dir.join("model.json"));
+    let bytes = std::fs::read(model_dir.join("model.safetensors")).unwrap();
+    let loaded = pi_rnn::LoadedModel::from_bytes(&model_json, &bytes).expect("model loads");
+    let rows = loaded.split().unwrap().block("test").unwrap();
+    let washout = loaded.washout().unwrap();
+    let table = pi_rnn::Table::from_csv_str(&read(data_csv)).unwrap();
+    let file = loaded.file();
+    let (u, y) = pi_rnn::normalised_io(file, &table, rows).unwrap();
+    let (_, pred) =
+        pi_rnn::free_run_metrics(loaded.normalised(), &file.outputs, &u, &y, washout).unwrap();
+    let n_y = file.outputs.len();
+    let stats: Vec<[f64; 2]> = file.outputs.iter().map(|n| file.signals[n]).collect();
+    let pairs: Vec<(usize, usize)> = file
+        .outputs
+        .iter()
+        .enumerate()
+        .filter_map(|(i, n)| {
+            let id = n.strip_prefix("Ts_")?;
+            Some((i, file.outputs.iter().position(|m| *m == format!("Tc_{id}"))?))
+        })
+        .collect();
+    assert!(!pairs.is_empty());
+    let (mut bad, mut worst, mut n) = (0, f64::NEG_INFINITY, 0);
+    for row in pred.chunks_exact(n_y).skip(washout) {
+        let phys = |j: usize| stats[j][0] + stats[j][1] * row[j];
+        let gaps: Vec<f64> = pairs.iter().map(|&(ts, tc)| phys(tc) - phys(ts)).collect();
+        bad += usize::from(gaps.iter().any(|&g| g > 0.0));
+        worst = gaps.iter().copied().fold(worst, f64::max);
+        n += 1;
+    }
+    (100.0 * bad as f64 / n as f64, worst)
+}
+
 #[test]
 fn tiny_study_runs_every_stage_with_consistent_artefacts() {
     let tmp = scratch("reproduce-e2e");
@@ -157,13 +194,21 @@ fn tiny_study_runs_every_stage_with_consistent_artefacts() {
             "grid-pi_gru-seed1",
             "grid-pi_gru_half-seed1",
             "network",
+            "physics-gru-seed1",
             "robustness-pi_gru-seed1-v1",
             "robustness-pi_gru-seed1-v2",
         ]
     );
     let hashes = manifest["config_hashes"].as_object().unwrap();
-    for f in ["study.toml", "network.toml", "mprbs.toml", "scenario.toml", "day.csv", "pi_gru.toml"]
-    {
+    for f in [
+        "study.toml",
+        "network.toml",
+        "mprbs.toml",
+        "scenario.toml",
+        "day.csv",
+        "pi_gru.toml",
+        "gru_physics_loss.toml",
+    ] {
         assert!(hashes.keys().any(|k| k.ends_with(f)), "config hash of {f}");
     }
 
@@ -219,6 +264,39 @@ fn tiny_study_runs_every_stage_with_consistent_artefacts() {
         }
     }
     assert_svg(&docs.join("figures/tiny_fit.svg"));
+
+    // Stage 3b: the physics-informed loss. The model without it is the grid's GRU (same FIT),
+    // the one with it is saved in the unit and its FIT and order violations recompute from it.
+    let unit = &found["physics-gru-seed1"];
+    let s = json(&unit.join("summary.json"))["summary"].clone();
+    let grid_gru = json(&found["grid-gru-seed1"].join("summary.json"))["summary"].clone();
+    assert_eq!(s["without"]["fit"], grid_gru["fit"]);
+    assert_eq!(s["weight"], 1.0);
+    // The plant itself keeps every load's supply above its outlet temperature.
+    assert_eq!(s["data_violation_pct"], 0.0);
+    assert!(s["data_max_violation_k"].as_f64().unwrap() < 0.0, "{}", s["data_max_violation_k"]);
+    let with_fit = s["with"]["fit"].as_f64().unwrap();
+    let again = recomputed_test_fit(unit, &full_csv);
+    assert!((with_fit - again).abs() < 1e-9, "physics: summary FIT {with_fit}, recomputed {again}");
+    for (which, dir) in [("with", unit), ("without", &found["grid-gru-seed1"])] {
+        let (share, worst) = recomputed_violations(dir, &full_csv);
+        let got = s[which]["violation_pct"].as_f64().unwrap();
+        assert!((got - share).abs() < 1e-9, "{which}: violation {got} %, recomputed {share} %");
+        assert_eq!(s[which]["max_violation_k"].as_f64().unwrap(), worst, "{which}");
+    }
+    assert!(doc.contains("## 3b. Physics-informed loss"));
+    assert!(doc.contains("On our data the penalty"), "section 3b states the outcome");
+    for (label, which) in
+        [("GRU 4 (full data)", "without"), ("GRU 4 + physics-informed loss (full data)", "with")]
+    {
+        let fit = s[which]["fit"].as_f64().unwrap();
+        let v = s[which]["violation_pct"].as_f64().unwrap();
+        let row = doc
+            .lines()
+            .find(|l| l.starts_with(&format!("| {label} | {fit:.1} ± 0.0 |")))
+            .unwrap_or_else(|| panic!("a section 3b row for {label}"));
+        assert!(row.contains(&format!("| {v:.2} ± 0.00 |")), "{row}");
+    }
 
     // Stage 4: the control day, cut to the profile's 8 steps; the energy balance closes.
     for (stage, label) in [
@@ -281,9 +359,26 @@ fn tiny_study_runs_every_stage_with_consistent_artefacts() {
         let file = line.split("](").nth(1).unwrap().trim_end_matches(')');
         assert_svg(&docs.join(file));
     }
-    for f in ["tiny_graphs.svg", "tiny_mprbs.svg", "control_day.svg"] {
+    for f in [
+        "tiny_graphs.svg",
+        "tiny_mprbs.svg",
+        "control_day.svg",
+        "control_inputs.svg",
+        "tiny_traces.svg",
+    ] {
         assert!(doc.contains(&format!("figures/{f}")), "results.md shows {f}");
     }
+
+    // The trace figure has one panel per signal and model, signals outermost.
+    let traces = read(&docs.join("figures/tiny_traces.svg"));
+    let titles = ["Ts_2, GRU 4", "Ts_2, PI-GRU 10", "qc_2, GRU 4", "qc_2, PI-GRU 10"];
+    let at: Vec<usize> = titles
+        .iter()
+        .map(|t| traces.find(t).unwrap_or_else(|| panic!("trace panel {t}")))
+        .collect();
+    assert!(at.windows(2).all(|w| w[0] < w[1]), "panel order {at:?}");
+    let inputs = read(&docs.join("figures/control_inputs.svg"));
+    assert!(inputs.contains("P_1") && inputs.contains("P_2") && inputs.contains("price"));
 
     // A second run finds every unit done; with criterion results on disk, stage 5 turns them
     // into the table and the bar chart.

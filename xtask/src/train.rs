@@ -68,6 +68,16 @@ impl TrainFile {
         &self.network
     }
 
+    /// Whether `other` trains the same model on the same network and split with the same
+    /// settings, `train.physics_loss` aside.
+    pub(crate) fn same_but_physics_loss(&self, other: &TrainFile) -> bool {
+        let plain = |t: &TrainConfig| TrainConfig { physics_loss: None, ..t.clone() };
+        self.network == other.network
+            && self.model == other.model
+            && self.split == other.split
+            && plain(&self.train) == plain(&other.train)
+    }
+
     /// `split.samples`: the first rows the split uses (all rows if `None`).
     pub(crate) fn split_samples(&self) -> Option<usize> {
         self.split.samples

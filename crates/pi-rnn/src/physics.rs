@@ -68,14 +68,28 @@ impl SupplyReturnPairs {
         Ok(OrderPenalty::new(&pairs, outputs.mean(), outputs.std())?)
     }
 
-    /// The share (0 to 1) of the rows of `y` (physical outputs, row-major `T × n_y`) in which
-    /// some load has `Tc_<id> > Ts_<id>`, and 0 for no rows.
-    pub fn violation_share(&self, y: &[f64]) -> Result<f64, PiRnnError> {
+    /// The largest `Tc_<id> − Ts_<id>` over the loads and the rows of `y` (physical outputs,
+    /// row-major `T × n_y`): positive when the order breaks somewhere, −∞ for no rows.
+    pub fn max_violation(&self, y: &[f64]) -> Result<f64, PiRnnError> {
+        self.check_rows(y)?;
+        Ok(y.chunks_exact(self.n_y)
+            .flat_map(|row| self.pairs.iter().map(move |&(_, ts, tc)| row[tc] - row[ts]))
+            .fold(f64::NEG_INFINITY, f64::max))
+    }
+
+    fn check_rows(&self, y: &[f64]) -> Result<(), PiRnnError> {
         if !y.len().is_multiple_of(self.n_y) {
             return Err(PiRnnError::Data {
                 reason: format!("{} values are not rows of {} outputs", y.len(), self.n_y),
             });
         }
+        Ok(())
+    }
+
+    /// The share (0 to 1) of the rows of `y` (physical outputs, row-major `T × n_y`) in which
+    /// some load has `Tc_<id> > Ts_<id>`, and 0 for no rows.
+    pub fn violation_share(&self, y: &[f64]) -> Result<f64, PiRnnError> {
+        self.check_rows(y)?;
         let rows = y.len() / self.n_y;
         if rows == 0 {
             return Ok(0.0);

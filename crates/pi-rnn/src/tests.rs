@@ -901,6 +901,8 @@ fn supply_return_pairs_from_output_names() {
         45.0,
     ];
     assert_eq!(p.violation_share(&y).unwrap(), 0.5);
+    assert_eq!(p.max_violation(&y).unwrap(), 3.0);
+    assert_eq!(p.max_violation(&y[..4]).unwrap(), -27.0);
     assert!(p.violation_share(&y[..3]).is_err());
 }
 

@@ -447,7 +447,7 @@ fn penalised_loss_value_and_gradient() {
         let l = trainer.batch_loss(model, &data, &starts, &cfg).unwrap();
         trainer.tape().value(l)[0]
     };
-    for i in 0..grads.len() {
+    for (i, &g) in grads.iter().enumerate() {
         let v0 = model.params().values()[i];
         model.params_mut().values_mut()[i] = v0 + h;
         let plus = eval(&model);
@@ -455,11 +455,7 @@ fn penalised_loss_value_and_gradient() {
         let minus = eval(&model);
         model.params_mut().values_mut()[i] = v0;
         let fd = (plus - minus) / (2.0 * h);
-        assert!(
-            (fd - grads[i]).abs() <= 1e-6 * (1.0 + grads[i].abs()),
-            "parameter {i}: tape {}, fd {fd}",
-            grads[i]
-        );
+        assert!((fd - g).abs() <= 1e-6 * (1.0 + g.abs()), "parameter {i}: tape {g}, fd {fd}");
     }
 }
 

@@ -60,7 +60,7 @@ pub(crate) fn stage_control(
     grid: &[GridResult],
     docs: &Path,
 ) -> anyhow::Result<Vec<ControlRun>> {
-    let ScenarioFiles { scenario: sc, texts: [scenario_text, day_text], .. } =
+    let ScenarioFiles { scenario: sc, profile, texts: [scenario_text, day_text], .. } =
         read_scenario(study, &inputs.network)?;
     let steps = study.profile.control_steps;
     let mut runs = Vec::new();
@@ -120,6 +120,7 @@ pub(crate) fn stage_control(
         });
     }
     control_figures(&runs, &inputs.network, &sc, docs)?;
+    inputs_figure(&inputs.network, &sc, &profile, docs)?;
     Ok(runs)
 }
 
@@ -193,6 +194,49 @@ fn control_figures(
     }
     let svg = timeseries_svg(&panels)?;
     write_atomic(&docs.join("figures").join("control_day.svg"), svg.as_bytes())
+}
+
+/// `figures/control_inputs.svg`: the control day's inputs from the scenario's day profile,
+/// every load's demand and the electricity price against the hour of the day (the paper's
+/// Figure 9, "NMPC inputs").
+fn inputs_figure(
+    net: &Network,
+    sc: &Scenario,
+    profile: &dhs_control::DayProfile,
+    docs: &Path,
+) -> anyhow::Result<()> {
+    let hour = |k: usize| k as f64 * sc.tau_s / 3600.0;
+    let demands = net
+        .load_ids()
+        .iter()
+        .enumerate()
+        .map(|(i, id)| Series {
+            name: dhs_signals::Signal::P(id.0).to_string(),
+            points: (0..profile.len()).map(|k| (hour(k), profile.demand(k)[i])).collect(),
+            bound: false,
+        })
+        .collect();
+    let price = Series {
+        name: "electricity price".into(),
+        points: (0..profile.len()).map(|k| (hour(k), profile.price(k))).collect(),
+        bound: false,
+    };
+    let panels = [
+        Panel {
+            title: "thermal demands of the control day".into(),
+            x_label: "hour of the day".into(),
+            y_label: "kW".into(),
+            series: demands,
+        },
+        Panel {
+            title: "electricity price of the control day".into(),
+            x_label: "hour of the day".into(),
+            y_label: "€/MWh".into(),
+            series: vec![price],
+        },
+    ];
+    let svg = timeseries_svg(&panels)?;
+    write_atomic(&docs.join("figures").join("control_inputs.svg"), svg.as_bytes())
 }
 
 /// The observer as the report names it.
@@ -313,6 +357,12 @@ pub(crate) fn control_section(s: &mut String, study: &Study, runs: &[ControlRun]
     }
     prediction_table(s, runs);
     let _ = writeln!(s, "![control day](figures/control_day.svg)\n");
+    let _ = writeln!(
+        s,
+        "The day's inputs{}: every load's demand and the electricity price.\n\n\
+         ![control-day inputs](figures/control_inputs.svg)\n",
+        if has_paper { " (the paper's Figure 9, \"NMPC inputs\")" } else { "" }
+    );
 }
 
 /// Each NMPC's cost against the rule-based policy, with the paper's savings and the

@@ -5,7 +5,8 @@
 //! the MPRBS experiment, the identification grid, the control scenario, the budgets of the
 //! quick and full profiles and the paper's reference numbers. The run is a sequence of stages
 //! (paper order): 1. the network and its reduced graph, 2. the identification data sets
-//! ([`stages`]), 3. the identification grid ([`grid`]), 4. the control day
+//! ([`stages`]), 3. the identification grid ([`grid`]), 3b. the physics-informed loss
+//! against the grid's model without it ([`physics`]), 4. the control day
 //! ([`control_stage`]), 4b. the robustness of the supply-temperature bound over every seed
 //! and observer ([`robustness`]), 5. speed (the criterion benchmarks found on disk and the run's own
 //! timings, [`speed`]). Each stage is a unit of the artefact store ([`store`]): keyed by a
@@ -23,6 +24,7 @@ mod control_stage;
 mod grid;
 mod manifest;
 pub(crate) mod merge;
+mod physics;
 mod report;
 mod robustness;
 mod speed;
@@ -184,6 +186,7 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
     for entry in &study.grid {
         grid::check_entry(entry, &study, profile.data_samples)?;
     }
+    physics::check(&study, profile.data_samples)?;
     if args.shard.is_none() {
         control_stage::check_scenario(&study, &network)?;
     }
@@ -236,9 +239,19 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
         );
         run.record("grid", &r.unit);
     }
-    // Stages 4 and 5 (not for a shard).
-    let (grid_figures, control, speed) = if args.shard.is_none() {
-        let figures = stages::grid_figures(&study, &grid_results, &docs)?;
+    // Stages 3b, 4 and 5 (not for a shard).
+    let (grid_figures, physics, control, speed) = if args.shard.is_none() {
+        let mut figures = stages::grid_figures(&study, &grid_results, &docs)?;
+        let data_csv = data_unit.dir.join("mprbs.csv");
+        figures.extend(stages::trace_figure(&study, &grid_results, &data_csv, &docs)?);
+        let physics = physics::stage_physics(
+            &mut run,
+            &study,
+            data_key,
+            &data_unit.dir.join("mprbs.csv"),
+            data_unit.summary.samples,
+            &grid_results,
+        )?;
         let control =
             control_stage::stage_control(&mut run, &study, &inputs, &grid_results, &docs)?;
         let robustness = robustness::stage_robustness(&mut run, &study, &inputs, &grid_results)?;
@@ -249,9 +262,9 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
             &out.join("speed.json"),
             (serde_json::to_string_pretty(&report)? + "\n").as_bytes(),
         )?;
-        (figures, (control, robustness), Some(report))
+        (figures, physics, (control, robustness), Some(report))
     } else {
-        (Vec::new(), (Vec::new(), Vec::new()), None)
+        (Vec::new(), Vec::new(), (Vec::new(), Vec::new()), None)
     };
     let (control, robustness) = control;
 
@@ -264,6 +277,9 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
     hash_file(&study.mprbs_path, &study.mprbs_text);
     for e in &study.grid {
         hash_file(&e.config, &e.config_text);
+    }
+    if let Some(p) = &study.physics_loss {
+        hash_file(&p.config, &p.config_text);
     }
     if args.shard.is_none() {
         let sc = control_stage::read_scenario(&study, &inputs.network)?;
@@ -300,6 +316,7 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
         data: &data_unit.summary,
         grid: &grid_results,
         grid_figures: &grid_figures,
+        physics: &physics,
         control: &control,
         robustness: &robustness,
         speed: speed.as_ref(),

@@ -1,5 +1,6 @@
 //! Stages 1 and 2 of `reproduce-paper` (the network and the identification data sets) and the
-//! figures of stage 3 (validation FIT against epoch). The grid itself is [`super::grid`], the
+//! figures of stage 3 (validation FIT against epoch, and the study's `[traces]`: measured and
+//! free-run predicted outputs on the test split). The grid itself is [`super::grid`], the
 //! control day [`super::control_stage`], speed [`super::speed`].
 
 use std::collections::BTreeMap;
@@ -253,4 +254,78 @@ pub(crate) fn grid_figures(
         out.push((spec.file.clone(), spec.title.clone()));
     }
     Ok(out)
+}
+
+/// The study's `[traces]` figure: for every signal and grid entry (its first seed) the
+/// measured signal and the model's free-run prediction over the test split (the first `days`
+/// of it when the study says so), against the day of the test split (samples after the
+/// model's washout; the free run starts at the split's first sample). Returns its (file, caption).
+pub(crate) fn trace_figure(
+    study: &Study,
+    grid: &[GridResult],
+    data_csv: &Path,
+    docs: &Path,
+) -> anyhow::Result<Option<(String, String)>> {
+    let Some(spec) = &study.traces else { return Ok(None) };
+    let table = crate::train::read_table(data_csv)?;
+    // Per entry: (label, seed, tau_s, washout, test rows' predictions and measurements of
+    // every signal).
+    let mut runs = Vec::new();
+    for name in &spec.entries {
+        let Some(m) = study.entry(name) else { continue };
+        let Some(r) = first_seed(grid, m) else { continue };
+        let loaded = crate::evaluate::read_model(&r.unit.dir)?;
+        let ctx = || r.unit.dir.display().to_string();
+        let file = loaded.file();
+        let rows = loaded.split().and_then(|s| s.block("test")).context("no split")?;
+        let washout = loaded.washout().context("no washout")?;
+        let (u, y) = pi_rnn::normalised_io(file, &table, rows.clone()).with_context(ctx)?;
+        let (_, mut pred) =
+            pi_rnn::free_run_metrics(loaded.normalised(), &file.outputs, &u, &y, washout)
+                .with_context(ctx)?;
+        file.normalization(&file.outputs)?.denormalize_in_place(&mut pred);
+        let n_y = file.outputs.len();
+        let mut columns = Vec::new();
+        for signal in &spec.signals {
+            let j = file.outputs.iter().position(|o| o == signal).with_context(|| {
+                format!("`[traces]`: `{signal}` is not an output of grid entry `{name}`")
+            })?;
+            let measured = table.signal(signal, rows.start + washout..rows.end)?;
+            let predicted: Vec<f64> =
+                pred.chunks_exact(n_y).skip(washout).map(|row| row[j]).collect();
+            columns.push((measured, predicted));
+        }
+        runs.push((study.grid[m].label.clone(), r.seed, file.tau_s, washout, columns));
+    }
+    if runs.is_empty() {
+        return Ok(None);
+    }
+    let mut panels = Vec::new();
+    for (si, signal) in spec.signals.iter().enumerate() {
+        for (label, seed, tau_s, washout, columns) in &runs {
+            let day = |k: usize| (k + washout) as f64 * tau_s / 86_400.0;
+            let (measured, predicted) = &columns[si];
+            let shown = |k: &usize| spec.days.is_none_or(|d| day(*k) - day(0) <= d);
+            let line = |name: &str, v: &[f64]| Series {
+                name: name.to_string(),
+                points: v
+                    .iter()
+                    .enumerate()
+                    .take_while(|(k, _)| shown(k))
+                    .map(|(k, &x)| (day(k), x))
+                    .collect(),
+                bound: false,
+            };
+            let unit = if signal.starts_with('q') { "kg/s" } else { "°C" };
+            panels.push(Panel {
+                title: format!("{signal}, {label} (seed {seed}), test split"),
+                x_label: "day of the test split".into(),
+                y_label: unit.into(),
+                series: vec![line("measured", measured), line("free-run prediction", predicted)],
+            });
+        }
+    }
+    let svg = timeseries_svg(&panels)?;
+    write_atomic(&docs.join("figures").join(&spec.file), svg.as_bytes())?;
+    Ok(Some((spec.file.clone(), spec.title.clone())))
 }

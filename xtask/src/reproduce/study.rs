@@ -41,7 +41,54 @@ struct StudyFile {
     control: Vec<ControlCase>,
     #[serde(default)]
     robustness: Option<Robustness>,
+    #[serde(default)]
+    physics_loss: Option<PhysicsLossFile>,
+    #[serde(default)]
+    traces: Option<TraceSpec>,
     profiles: Profiles,
+}
+
+/// A figure of measured and free-run predicted outputs on the test split (`[traces]`): one
+/// panel per signal and grid entry (the entry's first seed), signals outermost.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct TraceSpec {
+    /// File name under `figures/`.
+    pub(crate) file: String,
+    /// Caption.
+    pub(crate) title: String,
+    /// Grid entry names.
+    pub(crate) entries: Vec<String>,
+    /// Model outputs, e.g. `Ts_5`.
+    pub(crate) signals: Vec<String>,
+    /// Show only the first this many days of the test split (after the washout); absent: all.
+    #[serde(default)]
+    pub(crate) days: Option<f64>,
+}
+
+/// `[physics_loss]` as written: a grid entry and the same model's train config with the
+/// physics-informed penalty.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PhysicsLossFile {
+    baseline: String,
+    config: PathBuf,
+    label: String,
+}
+
+/// The physics-informed loss comparison (stage 3b): the grid entry `baseline` (every seed of
+/// the profile, its grid units) against `config`, the same train config plus
+/// `[train] physics_loss`, on the same seeds and budget.
+#[derive(Debug, Clone)]
+pub(crate) struct PhysicsLoss {
+    /// Grid entry without the penalty.
+    pub(crate) baseline: String,
+    /// Train config with the penalty (normalised path).
+    pub(crate) config: PathBuf,
+    /// Its text (part of the unit key).
+    pub(crate) config_text: String,
+    /// Row label of the model with the penalty.
+    pub(crate) label: String,
 }
 
 /// The robustness study of the supply-temperature bound (`[robustness]`): the control day
@@ -296,6 +343,10 @@ pub(crate) struct Study {
     pub(crate) control: Vec<ControlCase>,
     /// The robustness study, if the study has one.
     pub(crate) robustness: Option<Robustness>,
+    /// The physics-informed loss comparison, if the study has one.
+    pub(crate) physics_loss: Option<PhysicsLoss>,
+    /// The prediction-trace figure, if the study has one.
+    pub(crate) traces: Option<TraceSpec>,
     pub(crate) profile: Profile,
 }
 
@@ -376,6 +427,27 @@ impl Study {
                 bail!("{}: figure `{}`: `file` must be a plain `*.svg` name", ctx(), f.file);
             }
         }
+        if let Some(t) = &file.traces {
+            if let Some(bad) = t.entries.iter().find(|n| !known(n)) {
+                bail!("{}: `[traces]` field `entries`: `{bad}` is not a grid entry", ctx());
+            }
+            if t.file.contains('/') || !t.file.ends_with(".svg") {
+                bail!("{}: `[traces]` field `file`: a plain `*.svg` name", ctx());
+            }
+            use dhs_signals::Signal;
+            let output = |n: &str| {
+                matches!(
+                    Signal::parse(n),
+                    Some(Signal::T0r | Signal::Q0 | Signal::Ts(_) | Signal::Tc(_) | Signal::Qc(_))
+                )
+            };
+            if t.days.is_some_and(|d| !(d > 0.0 && d.is_finite())) {
+                bail!("{}: `[traces]` field `days`: must be positive", ctx());
+            }
+            if let Some(bad) = t.signals.iter().find(|n| !output(n)) {
+                bail!("{}: `[traces]` field `signals`: `{bad}` is not a model output", ctx());
+            }
+        }
         for pair in &file.compare {
             if let Some(bad) = pair.iter().find(|n| !known(n)) {
                 bail!("{}: `compare`: `{bad}` is not a grid entry", ctx());
@@ -444,6 +516,27 @@ impl Study {
                 }
             }
         }
+        let physics_loss = match &file.physics_loss {
+            None => None,
+            Some(p) => {
+                if !known(&p.baseline) {
+                    bail!(
+                        "{}: `[physics_loss]` field `baseline`: `{}` is not a grid entry",
+                        ctx(),
+                        p.baseline
+                    );
+                }
+                let config = resolve(&p.config);
+                let config_text = crate::fsutil::read_text(&config)
+                    .with_context(|| format!("{}: `[physics_loss]` field `config`", ctx()))?;
+                Some(PhysicsLoss {
+                    baseline: p.baseline.clone(),
+                    config,
+                    config_text,
+                    label: p.label.clone(),
+                })
+            }
+        };
         let profile = Profile {
             name,
             data_samples: p.data_samples,
@@ -470,6 +563,8 @@ impl Study {
             compare: file.compare,
             control: file.control,
             robustness: file.robustness,
+            physics_loss,
+            traces: file.traces,
             profile,
         })
     }

@@ -111,6 +111,48 @@ pub(crate) struct GridSummary {
     pub(crate) split: pi_rnn::Split,
 }
 
+/// Test metrics of one model of the physics-informed loss stage (free run on the test split,
+/// after the washout).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub(crate) struct PhysicsEval {
+    /// Test FIT of all outputs, %.
+    #[serde(with = "nan_as_null")]
+    pub(crate) fit: f64,
+    #[serde(with = "nan_as_null")]
+    pub(crate) r2_min: f64,
+    #[serde(with = "nan_as_null")]
+    pub(crate) r2_max: f64,
+    /// Share of the test samples in which the prediction has `Tc_<id> > Ts_<id>` for some
+    /// load, %.
+    pub(crate) violation_pct: f64,
+    /// Largest predicted `Tc_<id> − Ts_<id>` over loads and test samples, K (negative: the
+    /// order always holds, by that margin).
+    pub(crate) max_violation_k: f64,
+    /// The kept (best validation) epoch.
+    pub(crate) best_epoch: usize,
+}
+
+/// Stage 3b: one seed of the physics-informed loss comparison, the grid's model without the
+/// penalty against the same model trained with it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub(crate) struct PhysicsSummary {
+    pub(crate) seed: u64,
+    /// The grid entry without the penalty.
+    pub(crate) baseline: String,
+    /// The train config with the penalty.
+    pub(crate) config: String,
+    /// Its `physics_loss.weight`, 1/K².
+    pub(crate) weight: f64,
+    pub(crate) without: PhysicsEval,
+    pub(crate) with: PhysicsEval,
+    /// The same share on the measured test outputs, %.
+    pub(crate) data_violation_pct: f64,
+    /// The largest measured `Tc_<id> − Ts_<id>` on the test split, K.
+    pub(crate) data_max_violation_k: f64,
+    /// Wall time of the training with the penalty, s.
+    pub(crate) train_s: f64,
+}
+
 /// An `f64` that may be non-finite: written as JSON `null` (what `serde_json` writes for a
 /// NaN or an infinity) and read back from `null` as NaN; the field must be present.
 pub(crate) mod nan_as_null {

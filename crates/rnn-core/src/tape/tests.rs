@@ -104,7 +104,7 @@ proptest! {
             .into_iter()
             .map(|x| if x.abs() < 0.01 { 0.01f64.copysign(x) } else { x })
             .collect();
-        check_at(&[(m, n)], &[a.clone()], seed, &|t, v| t.relu(v[0]));
+        check_at(&[(m, n)], std::slice::from_ref(&a), seed, &|t, v| t.relu(v[0]));
         // The penalty of the trainer: mse(relu(y M + c), 0) over two steps. The squared hinge
         // is continuously differentiable, so a difference across the kink errs by O(h) only
         // within h of it.

@@ -65,6 +65,7 @@ fn learn(wiener: bool) -> f64 {
         grad_clip_norm: Some(1.0),
         patience: Some(40),
         seed: 5,
+        physics_loss: None,
     };
     let mut epochs = 0;
     let report =
