@@ -13,7 +13,8 @@
 //!   and in f64 with analytic Jacobians (control); parameters in a [`ParamStore`] under
 //!   PyTorch names, serialised with [`ParamStore::to_safetensors_bytes`].
 //! - [`TrainableModel`]: a model whose forward pass over a mini-batch of windows is built on a
-//!   tape; [`Trainer`]/[`train`] run TBPTT with [`TrainConfig`] on [`SeqData`].
+//!   tape; [`Trainer`]/[`train`] run TBPTT with [`TrainConfig`] on [`SeqData`], optionally
+//!   with the order penalty of [`OrderPenalty`] ([`Trainer::with_order_penalty`]).
 //! - [`SequenceModel`]: the controller's view, `x(k+1) = f(x, u)`, `y = g(x, u)` with
 //!   Jacobians [`StepJacobians`]; [`Scaled`] exposes a normalised model in physical units.
 //! - [`StackedRnn`]: the standard stacked GRU/LSTM + linear head, implementing both traits.
@@ -37,6 +38,15 @@
 //! c' = f ⊙ c + i ⊙ g,   h' = o ⊙ tanh(c')
 //! ```
 //!
+//! Training loss on a mini-batch of B windows of T steps, over the steps after the washout,
+//! with the optional physics-informed term (weight `w` = [`TrainConfig::physics_loss`], pairs
+//! `(upper, lower)` of outputs that must satisfy `y_upper ≥ y_lower` in physical units,
+//! `y = mean + std · ŷ` with the caller's statistics; absent or `w = 0`: the plain MSE):
+//!
+//! ```text
+//! L = Σ (ŷ - ŷ_data)² / (B (T - washout) n_y) + w Σ relu(y_lower - y_upper)² / (B (T - washout) n_pairs)
+//! ```
+//!
 //! Stacked: layer l > 0 takes `h'` of layer l-1 of the same step; `y_k = W_o h'_L + b_o`.
 //! Initialisation as PyTorch: every cell parameter from U(-1/√H, 1/√H), the head from
 //! U(-1/√H, 1/√H) (kaiming-uniform with a = √5), drawn from a seeded `ChaCha8Rng`.
@@ -47,7 +57,7 @@
 //!
 //! An arena `Vec<Node>` indexed by [`NodeId`] (`u32`), one flat value buffer and one flat
 //! gradient buffer; a closed `Op` enum (matmul, matmul by a transpose, linear, add/sub/mul with
-//! row broadcasting, one-minus, sigmoid, tanh, concat, slice, sum, masked MSE, and fused
+//! row broadcasting, one-minus, sigmoid, tanh, relu, concat, slice, sum, masked MSE, and fused
 //! GRU and LSTM steps with hand-written backward); all adjoint rules in one `match` in
 //! [`Tape::backward`], each with its derivative in a comment. Parameters are leaves `0..n`
 //! ([`Tape::begin`]), so the parameter gradient is one contiguous slice in the
