@@ -5,8 +5,10 @@
 //! - every stage runs and every artefact exists, parses and is consistent: the manifest lists
 //!   every unit directory and each holds the summary of its key; the test FIT in the grid
 //!   summaries is the free-run FIT recomputed here from `model.json` + `model.safetensors` and
-//!   the data CSV; `results.md` shows those numbers; the control days close their energy
-//!   balance; the figures are SVG documents;
+//!   the data CSV; `results.md` shows those numbers; the physics-informed loss stage compares
+//!   the grid's GRU with its penalised twin, whose FIT and order violations recompute from
+//!   the saved models; the control days close their energy balance; the figures (FIT curves,
+//!   prediction traces, the control day and its inputs) are SVG documents;
 //! - a run killed (SIGKILL) in the middle of the grid and then resumed gives the same results
 //!   as an uninterrupted run: every number except wall times, and the same weight bytes.
 //!
