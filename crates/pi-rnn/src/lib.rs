@@ -24,6 +24,10 @@
 //! - [`ErrorQuantiles`]: quantiles of the prediction error on the validation block per output
 //!   (free run, and its growth over a horizon), recorded in `model.json` as
 //!   `validation_error`, from which a controller sizes the back-off of its bounds.
+//! - [`SupplyReturnPairs`]: the `(Ts_<id>, Tc_<id>)` output pairs of the physics-informed
+//!   loss (`[train] physics_loss`, the remark after "Sensitivity analysis": the load supply
+//!   temperature is above the load outlet temperature), as the trainer's
+//!   [`rnn_core::OrderPenalty`], and the share of predicted samples that break the order.
 //!
 //! # The PI-RNN (`eq:rnni`)
 //!
@@ -74,6 +78,7 @@ mod data;
 mod error;
 mod identify;
 mod model;
+mod physics;
 mod pirnn;
 mod trained;
 mod uncertainty;
@@ -84,6 +89,7 @@ pub use data::{Metrics, OutputMetrics, Table, fill_signals, free_run_metrics, no
 pub use error::PiRnnError;
 pub use identify::{Identification, Identified, IdentifyConfig, identify};
 pub use model::Model;
+pub use physics::SupplyReturnPairs;
 pub use pirnn::PiRnn;
 pub use trained::{LoadedModel, TrainedModelFile};
 pub use uncertainty::{ErrorQuantiles, ErrorStatistic, HORIZON_S, QUANTILE_LEVELS, horizon_steps};
