@@ -220,19 +220,17 @@ pub struct Metrics {
     pub per_output: BTreeMap<String, OutputMetrics>,
 }
 
-/// Free run of a normalised model from a zero state over `u` (row-major `T × n_u`); the
-/// metrics compare its outputs with `y` (normalised) after the first `washout` steps.
-/// Returns the metrics and the predictions (normalised, `T × n_y`).
-pub fn free_run_metrics<M: SequenceModel>(
+/// The free run of `model` from a zero state over `u` (row-major `T × n_u`), after checking
+/// that `u` and `y` fit the model and that more than `washout + 1` samples remain: the
+/// predictions, `T × n_y`.
+pub(crate) fn free_run<M: SequenceModel + ?Sized>(
     model: &M,
-    names: &[String],
     u: &[f64],
     y: &[f64],
     washout: usize,
-) -> Result<(Metrics, Vec<f64>), PiRnnError> {
+) -> Result<Vec<f64>, PiRnnError> {
     let d = model.dims();
-    if names.len() != d.n_y || !u.len().is_multiple_of(d.n_u) || y.len() != u.len() / d.n_u * d.n_y
-    {
+    if !u.len().is_multiple_of(d.n_u) || y.len() != u.len() / d.n_u * d.n_y {
         return Err(PiRnnError::Data { reason: "inputs/outputs do not match the model".into() });
     }
     let t = u.len() / d.n_u;
@@ -244,6 +242,24 @@ pub fn free_run_metrics<M: SequenceModel>(
     let mut pred = vec![0.0; y.len()];
     let mut x_final = vec![0.0; d.n_x];
     model.simulate(&vec![0.0; d.n_x], u, &mut pred, &mut x_final);
+    Ok(pred)
+}
+
+/// Free run of a normalised model from a zero state over `u` (row-major `T × n_u`); the
+/// metrics compare its outputs with `y` (normalised) after the first `washout` steps.
+/// Returns the metrics and the predictions (normalised, `T × n_y`).
+pub fn free_run_metrics<M: SequenceModel>(
+    model: &M,
+    names: &[String],
+    u: &[f64],
+    y: &[f64],
+    washout: usize,
+) -> Result<(Metrics, Vec<f64>), PiRnnError> {
+    let d = model.dims();
+    if names.len() != d.n_y {
+        return Err(PiRnnError::Data { reason: "inputs/outputs do not match the model".into() });
+    }
+    let pred = free_run(model, u, y, washout)?;
     let (yt, pt) = (&y[washout * d.n_y..], &pred[washout * d.n_y..]);
     let fit_mean = fit(yt, pt, d.n_y)?;
     let r2s = r2(yt, pt, d.n_y)?;

@@ -29,6 +29,7 @@ use std::collections::BTreeMap;
 use rnn_core::SequenceModel;
 use serde::{Deserialize, Serialize};
 
+use crate::data::free_run;
 use crate::error::PiRnnError;
 
 /// The probability levels of the recorded quantiles (both tails, for lower and upper bounds).
@@ -80,27 +81,14 @@ impl ErrorQuantiles {
         horizon_steps: usize,
     ) -> Result<ErrorQuantiles, PiRnnError> {
         let d = model.dims();
-        if outputs.len() != d.n_y
-            || output_std.len() != d.n_y
-            || !u.len().is_multiple_of(d.n_u)
-            || y.len() != u.len() / d.n_u * d.n_y
-        {
-            return Err(PiRnnError::Data {
-                reason: "inputs/outputs do not match the model".into(),
-            });
+        if outputs.len() != d.n_y || output_std.len() != d.n_y {
+            return Err(PiRnnError::Data { reason: "outputs do not match the model".into() });
         }
         if horizon_steps == 0 {
             return Err(PiRnnError::Data { reason: "error horizon of 0 steps".into() });
         }
+        let pred = free_run(model, u, y, washout)?;
         let t = u.len() / d.n_u;
-        if t <= washout + 1 {
-            return Err(PiRnnError::Data {
-                reason: format!("{t} samples, need more than the washout {washout} + 1"),
-            });
-        }
-        let mut pred = vec![0.0; y.len()];
-        let mut x_final = vec![0.0; d.n_x];
-        model.simulate(&vec![0.0; d.n_x], u, &mut pred, &mut x_final);
         let n = t - washout;
         let mut e = vec![0.0; n];
         let mut pool = Vec::with_capacity(n * horizon_steps.min(n));
