@@ -17,6 +17,7 @@ mod fsutil;
 mod generate_data;
 mod graph;
 mod hash;
+mod import;
 mod predict;
 mod reproduce;
 mod simulate;
@@ -43,6 +44,9 @@ enum Command {
     /// Validates a network description and prints its nodes, edges, inlet sets, distances and
     /// reduced graph (text, `--json` or `--dot`).
     Graph(graph::GraphArgs),
+    /// A network TOML from a DHNx CSV folder or a GeoJSON file, assumptions commented
+    /// (`docs/formats.md` §3).
+    Import(import::ImportArgs),
     /// Plant simulation driven by an input CSV (`docs/formats.md` §3, §4).
     Simulate(simulate::SimulateArgs),
     /// MPRBS identification data set, its summary and `<out>.meta.json`.
@@ -71,6 +75,7 @@ pub fn cli_main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Graph(args) => graph::run(args),
+        Command::Import(args) => import::run(args),
         Command::Control(args) => control::run(args),
         Command::Simulate(args) => simulate::run(args),
         Command::GenerateData(args) => generate_data::run(args),

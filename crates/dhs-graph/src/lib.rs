@@ -11,6 +11,8 @@
 //! - [`OrientedGraph`]: the oriented supply graph G = (N, E) and its inlet sets.
 //! - [`reduce`] → [`ReducedGraph`]: the reduced graph on the significant nodes, the PI-RNN's
 //!   evaluation order, its delayed edges and the distances from the station (m).
+//! - [`import`]: networks from a DHNx CSV folder or a GeoJSON FeatureCollection, with the
+//!   assumed values (lengths, orientation, diameters, heat transfer) stated;
 //! - [`generate`]: seeded random networks for tests and scale benchmarks;
 //!   `test_support` (feature `test-support`): proptest strategies.
 //!
@@ -99,6 +101,7 @@
 
 mod error;
 pub mod generate;
+pub mod import;
 mod network;
 mod oriented;
 mod reduced;
