@@ -40,8 +40,11 @@ pub(crate) struct ImportArgs {
     #[arg(long, default_value_t = 30.0)]
     pub(crate) design_delta_t_k: f64,
     /// Velocity limit at the design flow for sizing pipes, m/s.
-    #[arg(long, default_value_t = 1.5)]
+    #[arg(long, default_value_t = 2.5)]
     pub(crate) max_velocity_m_s: f64,
+    /// Friction-gradient limit at the design flow for sizing pipes, Pa/m.
+    #[arg(long, default_value_t = 150.0)]
+    pub(crate) max_pressure_gradient_pa_m: f64,
     /// GeoJSON: largest distance at which a line's end snaps to a Point, m.
     #[arg(long, default_value_t = 1.0)]
     pub(crate) snap_tolerance_m: f64,
@@ -58,6 +61,7 @@ pub(crate) fn run(args: ImportArgs) -> anyhow::Result<()> {
         return_setpoint_c: args.return_setpoint_c,
         design_delta_t_k: args.design_delta_t_k,
         max_velocity_m_s: args.max_velocity_m_s,
+        max_pressure_gradient_pa_m: args.max_pressure_gradient_pa_m,
         snap_tolerance_m: args.snap_tolerance_m,
         coordinates: match args.coordinates {
             CoordinatesArg::Auto => Coordinates::Auto,
@@ -118,7 +122,8 @@ mod tests {
             name: None,
             return_setpoint_c: 45.0,
             design_delta_t_k: 30.0,
-            max_velocity_m_s: 1.5,
+            max_velocity_m_s: 2.5,
+            max_pressure_gradient_pa_m: 150.0,
             snap_tolerance_m: 1.0,
             coordinates: CoordinatesArg::Auto,
         }

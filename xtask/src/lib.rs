@@ -12,6 +12,7 @@ mod ci;
 mod control;
 mod csvio;
 mod evaluate;
+mod export;
 mod figures;
 mod fsutil;
 mod generate_data;
@@ -47,6 +48,9 @@ enum Command {
     /// A network TOML from a DHNx CSV folder or a GeoJSON file, assumptions commented
     /// (`docs/formats.md` §3).
     Import(import::ImportArgs),
+    /// The network as GeoJSON for a GIS viewer, optionally with a steady state of the plant
+    /// (`docs/formats.md` §3).
+    Export(export::ExportArgs),
     /// Plant simulation driven by an input CSV (`docs/formats.md` §3, §4).
     Simulate(simulate::SimulateArgs),
     /// MPRBS identification data set, its summary and `<out>.meta.json`.
@@ -76,6 +80,7 @@ pub fn cli_main() -> ExitCode {
     let result = match cli.command {
         Command::Graph(args) => graph::run(args),
         Command::Import(args) => import::run(args),
+        Command::Export(args) => export::run(args),
         Command::Control(args) => control::run(args),
         Command::Simulate(args) => simulate::run(args),
         Command::GenerateData(args) => generate_data::run(args),

@@ -58,8 +58,8 @@ pub enum GraphError {
         /// The node at both ends.
         node: NodeId,
     },
-    /// A load lacks a field it needs.
-    #[error("node {id}: load needs field `{field}`")]
+    /// A node lacks a field it needs (a load's data, the other half of a position).
+    #[error("node {id}: needs field `{field}`")]
     MissingField {
         /// The load.
         id: NodeId,

@@ -30,8 +30,12 @@
 //!   below it in the tree; for a pipe closing a cycle, the larger of its two end nodes' tree
 //!   flows (a conservative size for a ring closure).
 //! - **Diameter**: the smallest inner diameter of the EN 253 steel series ([`DN_SERIES`]) at
-//!   which the design flow runs at most [`ImportOptions::max_velocity_m_s`] (the largest of
-//!   the series when even that is too small, which the comment says).
+//!   which the design flow runs at most [`ImportOptions::max_velocity_m_s`] and with a friction
+//!   gradient of at most [`ImportOptions::max_pressure_gradient_pa_m`] (the usual design rule
+//!   of distribution networks, 100-200 Pa/m): Darcy-Weisbach `dp/dx = f ρ v² / (2 d)` with the
+//!   friction factor of Swamee and Jain, `f = 0.25 / log10(ε / (3.7 d) + 5.74 / Re^0.9)²`
+//!   (`64 / Re` below Re = 2300), roughness ε = 0.1 mm and the default fluid. The largest of
+//!   the series when even that is too small, which the comment says.
 //! - **Heat transfer coefficient**: of a series-1 pre-insulated single pipe of that DN buried
 //!   0.6 m deep (to the top of the casing): polyurethane insulation between the steel pipe and
 //!   the casing (λ = 0.027 W/(m K)) in series with the ground (λ = 1.5 W/(m K)),
@@ -47,7 +51,8 @@
 //! - **Loads**: the return set-point [`ImportOptions::return_setpoint_c`]; no valve limit.
 //!
 //! Node ids are assigned in the order station, then the source's nodes in file order; each
-//! node's `name` is its id in the source. Several producers are an error: the model of the
+//! node's `name` is its id in the source and its position is kept (`lon`/`lat`, or `x_m`/`y_m`
+//! for projected coordinates). Several producers are an error: the model of the
 //! paper has one heating station.
 
 use std::collections::BTreeMap;
@@ -100,8 +105,10 @@ pub struct ImportOptions {
     pub return_setpoint_c: f64,
     /// Design temperature difference supply − return, K [30].
     pub design_delta_t_k: f64,
-    /// Velocity limit at the design flow, m/s [1.5].
+    /// Velocity limit at the design flow, m/s [2.5].
     pub max_velocity_m_s: f64,
+    /// Limit of the friction pressure gradient at the design flow, Pa/m [150].
+    pub max_pressure_gradient_pa_m: f64,
     /// Largest distance at which a GeoJSON line end snaps to a Point, m [1].
     pub snap_tolerance_m: f64,
     /// How GeoJSON coordinates are read [auto].
@@ -114,7 +121,8 @@ impl Default for ImportOptions {
             name: "imported".into(),
             return_setpoint_c: 45.0,
             design_delta_t_k: 30.0,
-            max_velocity_m_s: 1.5,
+            max_velocity_m_s: 2.5,
+            max_pressure_gradient_pa_m: 150.0,
             snap_tolerance_m: 1.0,
             coordinates: Coordinates::Auto,
         }
@@ -126,6 +134,7 @@ impl ImportOptions {
         for (field, v) in [
             ("design_delta_t_k", self.design_delta_t_k),
             ("max_velocity_m_s", self.max_velocity_m_s),
+            ("max_pressure_gradient_pa_m", self.max_pressure_gradient_pa_m),
             ("snap_tolerance_m", self.snap_tolerance_m),
         ] {
             if !(v.is_finite() && v > 0.0) {
@@ -389,7 +398,7 @@ pub fn from_dhnx(t: &DhnxTables<'_>, opts: &ImportOptions) -> Result<Imported, I
             roughness_m: opt(rough)?.map(|mm| mm * 1e-3),
         });
     }
-    build(nodes, pipes, opts, "a DHNx CSV folder")
+    build(nodes, pipes, opts, "a DHNx CSV folder", true)
 }
 
 /// Imports a GeoJSON FeatureCollection (module doc).
@@ -516,7 +525,7 @@ pub fn from_geojson(text: &str, opts: &ImportOptions) -> Result<Imported, Import
             roughness_m: None,
         });
     }
-    build(nodes, pipes, opts, "a GeoJSON FeatureCollection")
+    build(nodes, pipes, opts, "a GeoJSON FeatureCollection", lonlat)
 }
 
 fn id_string(v: &serde_json::Value) -> Option<String> {
@@ -564,6 +573,7 @@ fn build(
     pipes: Vec<RawPipe>,
     opts: &ImportOptions,
     source: &str,
+    lonlat: bool,
 ) -> Result<Imported, ImportError> {
     let stations: Vec<&RawNode> = nodes.iter().filter(|n| n.kind == Kind::Station).collect();
     let station = match stations.as_slice() {
@@ -646,21 +656,15 @@ fn build(
         if bidirectional {
             notes.push("bidirectional: on a cycle of the network".into());
         }
-        let size = sized(flow, fluid.density_kg_m3, opts.max_velocity_m_s);
         let diameter_m = match p.diameter_m {
             Some(d) => d,
             None => {
-                let velocity = flow
-                    / fluid.density_kg_m3
-                    / (std::f64::consts::PI * size.inner_m().powi(2) / 4.0);
-                let largest = if velocity > opts.max_velocity_m_s {
-                    " (the largest of the series: over the velocity limit)"
-                } else {
-                    ""
-                };
+                let (size, fits) = sized(flow, &fluid, opts);
+                let (velocity, gradient) = flow_state(flow, size.inner_m(), &fluid);
+                let largest = if fits { "" } else { " (the largest of the series: over a limit)" };
                 notes.push(format!(
                     "diameter: DN {}{largest} for the design flow {flow:.3} kg/s ({heat_kw:.0} kW \
-                     at {} K), {velocity:.2} m/s",
+                     at {} K): {velocity:.2} m/s, {gradient:.0} Pa/m",
                     size.dn, opts.design_delta_t_k
                 ));
                 size.inner_m()
@@ -698,18 +702,39 @@ fn build(
             next += 1;
         }
     }
-    let text = write_toml(&nodes, &ids, &out, opts, source);
+    let text = write_toml(&nodes, &ids, &out, opts, source, lonlat);
     let network = Network::from_toml_str(&text)?;
     Ok(Imported { network, toml: text })
 }
 
-fn sized(flow_kg_s: f64, density: f64, v_max: f64) -> PipeSize {
-    let d_min = (4.0 * flow_kg_s / (density * std::f64::consts::PI * v_max)).sqrt();
+/// Roughness assumed for sizing, m.
+const SIZING_ROUGHNESS_M: f64 = 1e-4;
+
+/// Velocity (m/s) and friction gradient (Pa/m) of `flow` in a pipe of inner diameter `d`.
+fn flow_state(flow_kg_s: f64, d: f64, fluid: &Fluid) -> (f64, f64) {
+    let v = flow_kg_s / fluid.density_kg_m3 / (std::f64::consts::PI * d * d / 4.0);
+    let re = fluid.density_kg_m3 * v * d / fluid.viscosity_pa_s;
+    if re <= 0.0 {
+        return (v, 0.0);
+    }
+    let f = if re < 2300.0 {
+        64.0 / re
+    } else {
+        0.25 / (SIZING_ROUGHNESS_M / (3.7 * d) + 5.74 / re.powf(0.9)).log10().powi(2)
+    };
+    (v, f * fluid.density_kg_m3 * v * v / (2.0 * d))
+}
+
+/// The smallest size within both limits and `true`, or the largest and `false`.
+fn sized(flow_kg_s: f64, fluid: &Fluid, opts: &ImportOptions) -> (PipeSize, bool) {
     DN_SERIES
         .iter()
         .copied()
-        .find(|s| s.inner_m() >= d_min)
-        .unwrap_or(DN_SERIES[DN_SERIES.len() - 1])
+        .find(|s| {
+            let (v, g) = flow_state(flow_kg_s, s.inner_m(), fluid);
+            v <= opts.max_velocity_m_s && g <= opts.max_pressure_gradient_pa_m
+        })
+        .map_or((DN_SERIES[DN_SERIES.len() - 1], false), |s| (s, true))
 }
 
 fn nearest_size(d: f64) -> PipeSize {
@@ -819,15 +844,19 @@ fn write_toml(
     pipes: &[PipeOut],
     opts: &ImportOptions,
     source: &str,
+    lonlat: bool,
 ) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
         "# Imported from {source} by `cargo xtask import`. Values the source does not give are \
          assumed\n# and say so in a comment (crate dhs-graph, module `import`): design ΔT {} K, \
-         velocity limit\n# {} m/s, EN 253 series-1 pipes, return set-point {} °C. Fluid and \
-         ground: the defaults.",
-        opts.design_delta_t_k, opts.max_velocity_m_s, opts.return_setpoint_c
+         limits {} m/s and\n# {} Pa/m, EN 253 series-1 pipes, return set-point {} °C. Fluid \
+         and ground: the defaults.",
+        opts.design_delta_t_k,
+        opts.max_velocity_m_s,
+        opts.max_pressure_gradient_pa_m,
+        opts.return_setpoint_c
     );
     let _ = writeln!(s, "name = {}", toml_str(&opts.name));
     let mut order: Vec<usize> = (0..nodes.len()).collect();
@@ -841,6 +870,15 @@ fn write_toml(
             Kind::Junction => "junction",
         };
         let _ = writeln!(s, "kind = \"{kind}\"\nname = {}", toml_str(&nd.key));
+        match nd.pos {
+            Some([x, y]) if lonlat => {
+                let _ = writeln!(s, "lon = {:?}\nlat = {:?}", x, y);
+            }
+            Some([x, y]) => {
+                let _ = writeln!(s, "x_m = {:?}\ny_m = {:?}", x, y);
+            }
+            None => {}
+        }
         if nd.kind == Kind::Load {
             let _ = writeln!(s, "design_power_kw = {:?}", nd.power_kw.unwrap_or(0.0));
             let _ = writeln!(s, "return_setpoint_c = {:?}   # assumed", opts.return_setpoint_c);

@@ -13,6 +13,7 @@
 //!   evaluation order, its delayed edges and the distances from the station (m).
 //! - [`import`]: networks from a DHNx CSV folder or a GeoJSON FeatureCollection, with the
 //!   assumed values (lengths, orientation, diameters, heat transfer) stated;
+//! - [`export`]: a network and a state of it as GeoJSON for GIS viewers;
 //! - [`generate`]: seeded random networks for tests and scale benchmarks;
 //!   `test_support` (feature `test-support`): proptest strategies.
 //!
@@ -100,6 +101,7 @@
 //! ```
 
 mod error;
+pub mod export;
 pub mod generate;
 pub mod import;
 mod network;
@@ -109,6 +111,8 @@ mod reduced;
 pub mod test_support;
 
 pub use error::GraphError;
-pub use network::{Fluid, Ground, LoadSpec, Network, Node, NodeId, NodeKind, Pipe, PipeId};
+pub use network::{
+    Fluid, Ground, LoadSpec, Network, Node, NodeId, NodeKind, Pipe, PipeId, Position,
+};
 pub use oriented::{Edge, OrientedGraph};
 pub use reduced::{ReducedGraph, reduce};

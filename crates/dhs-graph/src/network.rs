@@ -113,6 +113,25 @@ impl NodeKind {
     }
 }
 
+/// Where a node is, for maps and GIS export (the physics does not use it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Position {
+    /// WGS 84 longitude and latitude, degrees (`lon`, `lat` in the TOML).
+    LonLat {
+        /// Longitude, degrees in [−180, 180].
+        lon: f64,
+        /// Latitude, degrees in [−90, 90].
+        lat: f64,
+    },
+    /// Projected coordinates, m (`x_m`, `y_m` in the TOML).
+    Planar {
+        /// Easting, m.
+        x_m: f64,
+        /// Northing, m.
+        y_m: f64,
+    },
+}
+
 /// A node of the network.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Node {
@@ -122,17 +141,19 @@ pub struct Node {
     pub kind: NodeKind,
     /// Optional human-readable name.
     pub name: Option<String>,
+    /// Optional position.
+    pub position: Option<Position>,
 }
 
 impl Node {
     /// A junction node.
     pub fn junction(id: u32) -> Node {
-        Node { id: NodeId(id), kind: NodeKind::Junction, name: None }
+        Node { id: NodeId(id), kind: NodeKind::Junction, name: None, position: None }
     }
 
     /// The station node.
     pub fn station(id: u32) -> Node {
-        Node { id: NodeId(id), kind: NodeKind::Station, name: None }
+        Node { id: NodeId(id), kind: NodeKind::Station, name: None, position: None }
     }
 
     /// A load node without valve limit.
@@ -145,6 +166,7 @@ impl Node {
                 max_flow_kg_s: None,
             }),
             name: None,
+            position: None,
         }
     }
 
@@ -524,6 +546,10 @@ struct RawNode {
     design_power_kw: Option<f64>,
     return_setpoint_c: Option<f64>,
     max_flow_kg_s: Option<f64>,
+    lon: Option<f64>,
+    lat: Option<f64>,
+    x_m: Option<f64>,
+    y_m: Option<f64>,
 }
 
 #[derive(Deserialize)]
@@ -572,7 +598,55 @@ impl RawNode {
             }
             other => return Err(GraphError::UnknownKind { id, kind: other.to_string() }),
         };
-        Ok(Node { id, kind, name: self.name })
+        let position = self.position(id)?;
+        Ok(Node { id, kind, name: self.name, position })
+    }
+
+    /// `lon`/`lat` or `x_m`/`y_m`, both of a pair or neither, not both pairs.
+    fn position(&self, id: NodeId) -> Result<Option<Position>, GraphError> {
+        let entry = || format!("node {id}");
+        let check = |field: &'static str, v: f64, lim: f64| {
+            if v.is_finite() && v.abs() <= lim {
+                Ok(v)
+            } else {
+                Err(GraphError::InvalidValue {
+                    entry: entry(),
+                    field,
+                    value: v,
+                    expected: if lim.is_finite() {
+                        "must be a finite angle within its range (±180 / ±90 degrees)"
+                    } else {
+                        "must be finite"
+                    },
+                })
+            }
+        };
+        let pair = |a: Option<f64>, b: Option<f64>, fa: &'static str, fb: &'static str| match (a, b)
+        {
+            (Some(a), Some(b)) => Ok(Some((a, b))),
+            (None, None) => Ok(None),
+            (Some(_), None) => Err(GraphError::MissingField { id, field: fb }),
+            (None, Some(_)) => Err(GraphError::MissingField { id, field: fa }),
+        };
+        let geo = pair(self.lon, self.lat, "lon", "lat")?;
+        let planar = pair(self.x_m, self.y_m, "x_m", "y_m")?;
+        match (geo, planar) {
+            (Some(_), Some((x, _))) => Err(GraphError::InvalidValue {
+                entry: entry(),
+                field: "x_m",
+                value: x,
+                expected: "give `lon`/`lat` or `x_m`/`y_m`, not both",
+            }),
+            (Some((lon, lat)), None) => Ok(Some(Position::LonLat {
+                lon: check("lon", lon, 180.0)?,
+                lat: check("lat", lat, 90.0)?,
+            })),
+            (None, Some((x, y))) => Ok(Some(Position::Planar {
+                x_m: check("x_m", x, f64::INFINITY)?,
+                y_m: check("y_m", y, f64::INFINITY)?,
+            })),
+            (None, None) => Ok(None),
+        }
     }
 }
 

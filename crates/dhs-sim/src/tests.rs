@@ -37,6 +37,7 @@ fn load(id: u32, power: f64, max_flow: f64) -> Node {
             max_flow_kg_s: Some(max_flow),
         }),
         name: None,
+        position: None,
     }
 }
 

@@ -33,6 +33,7 @@ pub fn generated_network(n_loads: usize, seed: u64) -> Network {
                 max_flow_kg_s: Some(design_flow),
             }),
             name: None,
+            position: None,
         });
     }
     let mut subtree_flow: Vec<f64> = power.iter().map(|p| p * 1e3 / (c_w * 30.0)).collect();

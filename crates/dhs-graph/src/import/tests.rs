@@ -1,3 +1,6 @@
+//! Import checks: distances, sizing hydraulics, the pipe series, both sources end to end
+//! against hand-computed values, and the errors.
+
 use super::*;
 use crate::{NodeId, OrientedGraph};
 
@@ -45,6 +48,10 @@ fn dhnx_folder_imports_with_its_assumptions_stated() {
         ["consumers-0", "consumers-1", "forks-0", "forks-1", "forks-2"]
     );
     assert_eq!(net.load_ids(), [NodeId(1), NodeId(2)]);
+    assert_eq!(
+        net.node(NodeId(1)).unwrap().position,
+        Some(crate::Position::LonLat { lon: 12.3894, lat: 51.347 })
+    );
     let p = net.pipes();
     assert_eq!(
         (p[0].from, p[0].to, p[0].length_m, p[0].diameter_m),
@@ -57,14 +64,14 @@ fn dhnx_folder_imports_with_its_assumptions_stated() {
     assert!(p[1..=3].iter().all(|q| q.bidirectional), "pipes 1-3 are on the ring");
     assert_eq!((p[4].from, p[4].to), (NodeId(4), NodeId(1)), "oriented away from the station");
     assert!(!p[4].bidirectional && !p[5].bidirectional);
-    // consumers-0: 150 kW at 30 K = 1.194 kg/s; at 1.5 m/s it needs 32.1 mm: DN 32 (36.0 mm),
-    // 1.19 m/s.
-    assert!((p[4].diameter_m - 0.036).abs() < 1e-12, "{}", p[4].diameter_m);
+    // consumers-0: 150 kW at 30 K = 1.194 kg/s; DN 32 and 40 exceed 150 Pa/m (532, 243),
+    // DN 50 (53.9 mm) runs it at 0.53 m/s and 67 Pa/m.
+    assert!((p[4].diameter_m - 0.0539).abs() < 1e-12, "{}", p[4].diameter_m);
     assert_eq!(p[5].diameter_m, 0.040);
     let toml = imp.toml();
     assert!(
         toml.contains(
-            "# diameter: DN 32 for the design flow 1.194 kg/s (150 kW at 30 K), 1.19 m/s"
+            "# diameter: DN 50 for the design flow 1.194 kg/s (150 kW at 30 K): 0.53 m/s, 67 Pa/m"
         ),
         "{toml}"
     );
@@ -147,6 +154,8 @@ fn geojson_lines_by_ids_or_snapping() {
     assert!((p[1].length_m - (0.4f64.hypot(300.0) + 299.6)).abs() <= 0.005, "{}", p[1].length_m);
     assert_eq!(p[1].diameter_m, 0.05);
     assert!(imp.toml().contains("# length: planar length of its geometry"));
+    let b1 = imp.network.nodes().iter().find(|n| n.name.as_deref() == Some("b1")).unwrap();
+    assert_eq!(b1.position, Some(crate::Position::Planar { x_m: 300.0, y_m: 1000.0 }));
     // Too far to snap: the error names the feature and the distance.
     let far = geojson(
         r#"{"type": "Feature", "geometry": {"type": "LineString", "coordinates": [[0, 0], [305, 400]]},
@@ -172,4 +181,26 @@ fn bridges_of_a_multigraph() {
         adj[b].push((a, e));
     }
     assert_eq!(bridges(&adj, edges.len(), 0), [true, false, false, false, true, false, false]);
+}
+
+/// The sizing hydraulics: laminar flow gives Hagen-Poiseuille, dp/dx = 128 μ Q / (π d⁴),
+/// exactly; turbulent flow in DN 50 at 1.194 kg/s is within 2 % of Colebrook's friction
+/// factor (solved by fixed-point iteration here).
+#[test]
+fn sizing_hydraulics() {
+    let f = Fluid::default();
+    let (d, m) = (0.05, 0.01);
+    let q = m / f.density_kg_m3;
+    let (_, g) = flow_state(m, d, &f);
+    let hp = 128.0 * f.viscosity_pa_s * q / (std::f64::consts::PI * d.powi(4));
+    assert!((g - hp).abs() <= 1e-12 * hp, "{g} vs {hp}");
+    let d = DN_SERIES[4].inner_m();
+    let (v, g) = flow_state(1.194, d, &f);
+    let re = f.density_kg_m3 * v * d / f.viscosity_pa_s;
+    let mut x: f64 = 0.02;
+    for _ in 0..50 {
+        x = (-2.0 * (1e-4 / (3.7 * d) + 2.51 / (re * x.sqrt())).log10()).powi(-2);
+    }
+    let colebrook = x * f.density_kg_m3 * v * v / (2.0 * d);
+    assert!((g / colebrook - 1.0).abs() < 0.02, "{g} vs {colebrook}");
 }

@@ -286,3 +286,34 @@ fn networks_built_in_code_are_validated() {
     assert!(matches!(err, GraphError::InvalidValue { field: "design_power_kw", .. }));
     assert!(err.to_string().contains("node 1"));
 }
+
+/// Node positions: a `lon`/`lat` or `x_m`/`y_m` pair is kept; half a pair, both pairs or an
+/// angle out of range is an error naming the node and field.
+#[test]
+fn node_positions() {
+    let net = Network::from_toml_str(&text("", "lon = 12.39\nlat = 51.35", "", "")).unwrap();
+    assert_eq!(
+        net.node(NodeId(1)).unwrap().position,
+        Some(crate::Position::LonLat { lon: 12.39, lat: 51.35 })
+    );
+    let net = Network::from_toml_str(&text("", "x_m = 300.0\ny_m = -5.5", "", "")).unwrap();
+    assert_eq!(
+        net.node(NodeId(1)).unwrap().position,
+        Some(crate::Position::Planar { x_m: 300.0, y_m: -5.5 })
+    );
+    check(
+        &text("", "lon = 12.39", "", ""),
+        |e| *e == GraphError::MissingField { id: NodeId(1), field: "lat" },
+        &["node 1", "lat"],
+    );
+    check(
+        &text("", "lon = 12.0\nlat = 51.0\nx_m = 1.0\ny_m = 2.0", "", ""),
+        |e| matches!(e, GraphError::InvalidValue { field: "x_m", .. }),
+        &["node 1", "not both"],
+    );
+    check(
+        &text("", "lon = 12.0\nlat = 91.0", "", ""),
+        |e| matches!(e, GraphError::InvalidValue { field: "lat", .. }),
+        &["node 1", "lat"],
+    );
+}
