@@ -16,6 +16,7 @@ mod export;
 mod figures;
 mod fsutil;
 mod generate_data;
+mod generate_network;
 mod graph;
 mod hash;
 mod import;
@@ -53,6 +54,9 @@ enum Command {
     Export(export::ExportArgs),
     /// Plant simulation driven by an input CSV (`docs/formats.md` §3, §4).
     Simulate(simulate::SimulateArgs),
+    /// A synthetic district network (trunk, streets, service pipes, rings), sized by design
+    /// flow (`docs/formats.md` §3).
+    GenerateNetwork(generate_network::GenerateNetworkArgs),
     /// MPRBS identification data set, its summary and `<out>.meta.json`.
     GenerateData(generate_data::GenerateDataArgs),
     /// Trains a PI-GRU/PI-LSTM or a standard GRU/LSTM (`docs/formats.md` §3, §5); several seeds in
@@ -84,6 +88,7 @@ pub fn cli_main() -> ExitCode {
         Command::Control(args) => control::run(args),
         Command::Simulate(args) => simulate::run(args),
         Command::GenerateData(args) => generate_data::run(args),
+        Command::GenerateNetwork(args) => generate_network::run(args),
         Command::Train(args) => train::run(args),
         Command::Evaluate(args) => evaluate::run(args),
         Command::Predict(args) => predict::run(args),

@@ -14,11 +14,17 @@
 //! - loop pipes point from the end nearer the station (fewer tree pipes) to the farther one,
 //!   ties from the lower id to the higher;
 //! - loads draw 50-500 kW at design (1 kW resolution) and track a 45 °C return set-point.
+//!
+//! [`district`] lays out a synthetic district as real ones look (trunk, streets, service
+//! pipes, rings), sized by the rules of [`crate::import`].
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::{Fluid, Ground, Network, Node, Pipe};
+
+mod district;
+pub use district::{DistrictConfig, district};
 
 /// What [`random_network`] builds. Counts that are too large are clamped.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -234,32 +234,32 @@ impl Imported {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Kind {
+pub(crate) enum Kind {
     Station,
     Load,
     Junction,
 }
 
 #[derive(Debug, Clone)]
-struct RawNode {
-    key: String,
-    kind: Kind,
+pub(crate) struct RawNode {
+    pub(crate) key: String,
+    pub(crate) kind: Kind,
     /// (x or longitude, y or latitude).
-    pos: Option<[f64; 2]>,
-    power_kw: Option<f64>,
+    pub(crate) pos: Option<[f64; 2]>,
+    pub(crate) power_kw: Option<f64>,
 }
 
 #[derive(Debug, Clone)]
-struct RawPipe {
-    place: String,
-    a: usize,
-    b: usize,
-    length_m: Option<f64>,
+pub(crate) struct RawPipe {
+    pub(crate) place: String,
+    pub(crate) a: usize,
+    pub(crate) b: usize,
+    pub(crate) length_m: Option<f64>,
     /// Length of the geometry, with how it was measured.
-    geometry_m: Option<(f64, &'static str)>,
-    diameter_m: Option<f64>,
-    loss_w_mk: Option<f64>,
-    roughness_m: Option<f64>,
+    pub(crate) geometry_m: Option<(f64, &'static str)>,
+    pub(crate) diameter_m: Option<f64>,
+    pub(crate) loss_w_mk: Option<f64>,
+    pub(crate) roughness_m: Option<f64>,
 }
 
 /// The texts of a DHNx-style CSV folder.
@@ -568,7 +568,7 @@ struct PipeOut {
     notes: Vec<String>,
 }
 
-fn build(
+pub(crate) fn build(
     nodes: Vec<RawNode>,
     pipes: Vec<RawPipe>,
     opts: &ImportOptions,
