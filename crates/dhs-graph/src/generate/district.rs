@@ -55,7 +55,7 @@ pub fn district(cfg: &DistrictConfig) -> Result<Imported, ImportError> {
         power_kw: None,
     }];
     let mut pipes = Vec::new();
-    let mut pipe = |a: usize, b: usize, place: String, nodes: &[RawNode]| {
+    let pipe = |a: usize, b: usize, place: String, nodes: &[RawNode]| {
         let (p, q) = (nodes[a].pos.expect("placed"), nodes[b].pos.expect("placed"));
         let len = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt();
         RawPipe {
