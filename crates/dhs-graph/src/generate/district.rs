@@ -42,7 +42,10 @@ const PER_BRANCH: usize = 12;
 /// A synthetic district (module doc), with its TOML text.
 pub fn district(cfg: &DistrictConfig) -> Result<Imported, ImportError> {
     if cfg.loads == 0 {
-        return Err(ImportError::Station("a district needs at least one load".into()));
+        return Err(ImportError::Source {
+            place: "district".into(),
+            reason: "needs at least one load".into(),
+        });
     }
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let power = LogNormal::new(40f64.ln(), 0.7).expect("valid parameters");
@@ -141,11 +144,14 @@ pub fn district(cfg: &DistrictConfig) -> Result<Imported, ImportError> {
         pipes.push(pipe(a, b, format!("loop {i}"), &nodes));
     }
     if cfg.loops > pairs.len() {
-        return Err(ImportError::Station(format!(
-            "{} loops asked, the layout has {} pairs of neighbouring branches to join",
-            cfg.loops,
-            pairs.len()
-        )));
+        return Err(ImportError::Source {
+            place: "district".into(),
+            reason: format!(
+                "{} loops asked, the layout has {} pairs of neighbouring streets to join",
+                cfg.loops,
+                pairs.len()
+            ),
+        });
     }
     build(nodes, pipes, &cfg.options, "the district generator", false)
 }
