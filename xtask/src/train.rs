@@ -102,6 +102,19 @@ pub(crate) struct RunResult {
     pub(crate) test: Metrics,
     pub(crate) wall_s: f64,
     pub(crate) dir: PathBuf,
+    /// Linear models: their orders as written in `model.json` (`na=2 nb=4 nk=0`, ...).
+    pub(crate) orders: Option<String>,
+}
+
+/// The orders of a linear model file, for the summary lines.
+pub(crate) fn linear_orders(file: &ModelFile) -> Option<String> {
+    if let Some(o) = file.arx {
+        return Some(format!("na={} nb={} nk={}", o.na, o.nb, o.nk));
+    }
+    if let Some(o) = file.oe {
+        return Some(format!("nb={} nf={} nk={}", o.nb, o.nf, o.nk));
+    }
+    file.ss.map(|o| format!("order={}", o.order))
 }
 
 /// Trains one seed with the prepared trainer settings (their seed replaced by `seed`) and
@@ -118,7 +131,15 @@ pub(crate) fn train_one(
     csvio::write_atomic(&dir.join("model.safetensors"), &out.safetensors()?)?;
     csvio::write_atomic(&dir.join("model.json"), out.model_json()?.as_bytes())?;
     csvio::write_atomic(&dir.join("history.csv"), out.report.history_csv().as_bytes())?;
-    Ok(RunResult { seed, report: out.report, test: out.test, wall_s, dir: dir.to_path_buf() })
+    let orders = linear_orders(&out.file.file);
+    Ok(RunResult {
+        seed,
+        report: out.report,
+        test: out.test,
+        wall_s,
+        dir: dir.to_path_buf(),
+        orders,
+    })
 }
 
 /// Reads the network and the data of a training config and prepares the identification
@@ -165,9 +186,13 @@ pub(crate) fn run(args: TrainArgs) -> anyhow::Result<()> {
         bail!("--seeds must be positive");
     }
     let prep = prepare(&args.config, &cfg, &args.data, args.seed)?;
-    let n_x = rnn_core::SequenceModel::dims(&Model::new(&prep.file, 0)?).n_x;
+    // An ARX grid's orders, and so its state, are chosen by the identification.
+    let n_x = match Model::new(&prep.file, 0) {
+        Ok(m) => format!("{} states", rnn_core::SequenceModel::dims(&m).n_x),
+        Err(_) => "orders chosen on validation".to_string(),
+    };
     println!(
-        "train: {:?} with {n_x} states on {} (rows train {:?}, val {:?}, test {:?}), {} epochs max, seeds {}..{}",
+        "train: {:?} with {n_x} on {} (rows train {:?}, val {:?}, test {:?}), {} epochs max, seeds {}..{}",
         prep.file.kind,
         args.data.display(),
         prep.split.train,
@@ -197,6 +222,9 @@ pub(crate) fn run(args: TrainArgs) -> anyhow::Result<()> {
         .collect();
     let results: Vec<RunResult> = results.into_iter().collect::<anyhow::Result<_>>()?;
     for r in &results {
+        if let Some(o) = &r.orders {
+            println!("seed {}: orders {o}", r.seed);
+        }
         println!(
             "seed {}: best epoch {} of {} (val FIT {:.2} %), test FIT {:.2} %, R2 min {:.2} %, max {:.2} %, {:.1} s -> {}",
             r.seed,

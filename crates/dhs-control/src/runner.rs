@@ -92,6 +92,9 @@ fn kind_name(kind: rnn_core::ModelKind) -> &'static str {
         rnn_core::ModelKind::Lstm => "lstm",
         rnn_core::ModelKind::PiGru => "pi_gru",
         rnn_core::ModelKind::PiLstm => "pi_lstm",
+        rnn_core::ModelKind::Arx => "arx",
+        rnn_core::ModelKind::Oe => "oe",
+        rnn_core::ModelKind::Ss => "ss",
     }
 }
 

@@ -370,6 +370,9 @@ fn tiny_model() -> ControlModel {
         subnets: Vec::new(),
         hidden: Some(4),
         layers: Some(1),
+        arx: None,
+        oe: None,
+        ss: None,
         seed: 11,
     };
     let json = file.to_json_string().expect("json");

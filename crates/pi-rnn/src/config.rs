@@ -4,6 +4,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{PiRnnError, config_err};
 pub use rnn_core::ModelKind;
+use rnn_core::{ArxGrid, OeOrders, SsOrder};
 
 /// State sizes of the sub-networks (PI models) or of the standard model's layers.
 ///
@@ -19,6 +20,26 @@ pub enum HiddenSizes {
     List(Vec<usize>),
     /// PI models: sizes growing with the distance from the station ([`HiddenRule`]).
     DistanceRule(HiddenRule),
+    /// Linear models (kinds `arx`, `oe`, `ss`): the orders, which fix the state
+    /// (`[model.arx]`, `[model.oe]` or `[model.ss]`).
+    Linear(LinearOrders),
+}
+
+/// The orders of a linear model (crate `rnn-core`, module `linear`, for the equations).
+#[derive(Debug, Clone, PartialEq)]
+pub enum LinearOrders {
+    /// ARX: every combination of the grid is fitted by least squares and the best free-run
+    /// FIT on the validation block is kept (one value per list: fixed orders).
+    Arx(ArxGrid),
+    /// OE: one MISO transfer function per output, trained on the simulation error.
+    Oe(OeOrders),
+    /// Linear state space of this order, trained on the simulation error.
+    Ss(SsOrder),
+}
+
+/// True for the linear baselines `arx`, `oe`, `ss`.
+pub(crate) fn is_linear(kind: ModelKind) -> bool {
+    matches!(kind, ModelKind::Arx | ModelKind::Oe | ModelKind::Ss)
 }
 
 /// The rule of `remark:loadorder` for networks without an explicit list: the hidden size of
@@ -48,9 +69,11 @@ fn default_true() -> bool {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "ModelConfigDto", into = "ModelConfigDto")]
 pub struct ModelConfig {
-    /// `gru` / `lstm` (standard stacked models) or `pi_gru` / `pi_lstm`.
+    /// `gru` / `lstm` (standard stacked models), `pi_gru` / `pi_lstm`, or the linear
+    /// baselines `arx`, `oe`, `ss`.
     pub kind: ModelKind,
-    /// Hidden sizes (a standard model takes [`HiddenSizes::Uniform`] only).
+    /// Hidden sizes (a standard model takes [`HiddenSizes::Uniform`] only; a linear model
+    /// [`HiddenSizes::Linear`]).
     pub hidden: HiddenSizes,
     /// Standard models: number of stacked layers; default n_loads + 1 (the paper's n_RNN).
     pub layers: Option<usize>,
@@ -67,11 +90,48 @@ enum HiddenDto {
     List(Vec<usize>),
 }
 
-/// The TOML form of [`ModelConfig`]: `hidden` and `hidden_rule` as two exclusive fields.
+/// One order or a list of candidates (`na = 2` or `na = [1, 2, 3]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+enum OneOrList {
+    One(usize),
+    List(Vec<usize>),
+}
+
+impl OneOrList {
+    fn into_vec(self) -> Vec<usize> {
+        match self {
+            OneOrList::One(v) => vec![v],
+            OneOrList::List(l) => l,
+        }
+    }
+
+    fn from_vec(mut v: Vec<usize>) -> OneOrList {
+        if v.len() == 1 { OneOrList::One(v.remove(0)) } else { OneOrList::List(v) }
+    }
+}
+
+/// `[model.arx]`: `na`, `nb`, `nk`, each one order or a list of candidates.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ArxGridDto {
+    na: OneOrList,
+    nb: OneOrList,
+    nk: OneOrList,
+}
+
+/// The TOML form of [`ModelConfig`]: `hidden` and `hidden_rule` as two exclusive fields,
+/// and the linear kinds' `arx`, `oe`, `ss` tables.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct ModelConfigDto {
     kind: ModelKind,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    arx: Option<ArxGridDto>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    oe: Option<OeOrders>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    ss: Option<SsOrder>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     hidden: Option<HiddenDto>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -86,6 +146,33 @@ impl TryFrom<ModelConfigDto> for ModelConfig {
     type Error = PiRnnError;
 
     fn try_from(d: ModelConfigDto) -> Result<ModelConfig, PiRnnError> {
+        let linear = match (d.kind, d.arx, d.oe, d.ss) {
+            (ModelKind::Arx, Some(g), None, None) => Some(LinearOrders::Arx(ArxGrid {
+                na: g.na.into_vec(),
+                nb: g.nb.into_vec(),
+                nk: g.nk.into_vec(),
+            })),
+            (ModelKind::Oe, None, Some(o), None) => Some(LinearOrders::Oe(o)),
+            (ModelKind::Ss, None, None, Some(o)) => Some(LinearOrders::Ss(o)),
+            (ModelKind::Arx, ..) => {
+                return Err(config_err("arx", "kind arx needs [model.arx] only"));
+            }
+            (ModelKind::Oe, ..) => return Err(config_err("oe", "kind oe needs [model.oe] only")),
+            (ModelKind::Ss, ..) => return Err(config_err("ss", "kind ss needs [model.ss] only")),
+            (_, None, None, None) => None,
+            _ => return Err(config_err("arx/oe/ss", "are for the linear kinds arx, oe, ss")),
+        };
+        if let Some(orders) = linear {
+            if d.hidden.is_some() || d.hidden_rule.is_some() || d.layers.is_some() {
+                return Err(config_err("hidden", "a linear model takes its orders, not sizes"));
+            }
+            return Ok(ModelConfig {
+                kind: d.kind,
+                hidden: HiddenSizes::Linear(orders),
+                layers: None,
+                total_power_input: d.total_power_input,
+            });
+        }
         let hidden = match (d.hidden, d.hidden_rule) {
             (Some(_), Some(_)) => {
                 return Err(config_err("hidden_rule", "give either `hidden` or `hidden_rule`"));
@@ -106,13 +193,33 @@ impl TryFrom<ModelConfigDto> for ModelConfig {
 
 impl From<ModelConfig> for ModelConfigDto {
     fn from(c: ModelConfig) -> ModelConfigDto {
+        let (mut arx, mut oe, mut ss) = (None, None, None);
         let (hidden, hidden_rule) = match c.hidden {
             HiddenSizes::Uniform(h) => (Some(HiddenDto::Uniform(h)), None),
             HiddenSizes::List(l) => (Some(HiddenDto::List(l)), None),
             HiddenSizes::DistanceRule(r) => (None, Some(r)),
+            HiddenSizes::Linear(LinearOrders::Arx(g)) => {
+                arx = Some(ArxGridDto {
+                    na: OneOrList::from_vec(g.na),
+                    nb: OneOrList::from_vec(g.nb),
+                    nk: OneOrList::from_vec(g.nk),
+                });
+                (None, None)
+            }
+            HiddenSizes::Linear(LinearOrders::Oe(o)) => {
+                oe = Some(o);
+                (None, None)
+            }
+            HiddenSizes::Linear(LinearOrders::Ss(o)) => {
+                ss = Some(o);
+                (None, None)
+            }
         };
         ModelConfigDto {
             kind: c.kind,
+            arx,
+            oe,
+            ss,
             hidden,
             hidden_rule,
             layers: c.layers,
@@ -125,6 +232,36 @@ impl ModelConfig {
     /// Checks the fields that do not depend on the network.
     pub fn validate(&self) -> Result<(), PiRnnError> {
         let pi = matches!(self.kind, ModelKind::PiGru | ModelKind::PiLstm);
+        match (self.kind, &self.hidden) {
+            (ModelKind::Arx, HiddenSizes::Linear(LinearOrders::Arx(g))) => {
+                if g.na.is_empty() || g.nb.is_empty() || g.nk.is_empty() {
+                    return Err(config_err("arx", "na, nb and nk need at least one value each"));
+                }
+                if g.na.contains(&0) || g.nb.contains(&0) {
+                    return Err(config_err("arx", "na and nb must be positive"));
+                }
+                return Ok(());
+            }
+            (ModelKind::Oe, HiddenSizes::Linear(LinearOrders::Oe(o))) => {
+                if o.nb == 0 || o.nf == 0 {
+                    return Err(config_err("oe", "nb and nf must be positive"));
+                }
+                return Ok(());
+            }
+            (ModelKind::Ss, HiddenSizes::Linear(LinearOrders::Ss(o))) => {
+                if o.order == 0 {
+                    return Err(config_err("ss", "order must be positive"));
+                }
+                return Ok(());
+            }
+            (k, _) if is_linear(k) => {
+                return Err(config_err("kind", "the orders do not match the linear kind"));
+            }
+            (_, HiddenSizes::Linear(_)) => {
+                return Err(config_err("hidden", "orders are for the linear kinds arx, oe, ss"));
+            }
+            _ => {}
+        }
         match &self.hidden {
             HiddenSizes::DistanceRule(_) if !pi => {
                 return Err(config_err("hidden_rule", "is for PI models; use `hidden`"));

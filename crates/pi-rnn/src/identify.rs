@@ -3,9 +3,11 @@
 //! several seeds).
 
 use dhs_graph::Network;
-use rnn_core::{EpochRecord, ModelFile, SeqData, TrainConfig, TrainReport};
+use rnn_core::{
+    EpochRecord, LagModel, LinearSs, ModelFile, SeqData, StopReason, TrainConfig, TrainReport,
+};
 
-use crate::config::{ModelConfig, Split, SplitConfig};
+use crate::config::{HiddenSizes, LinearOrders, ModelConfig, Split, SplitConfig};
 use crate::data::{Metrics, Table, fill_signals, free_run_metrics, normalised_io};
 use crate::error::PiRnnError;
 use crate::model::Model;
@@ -31,6 +33,7 @@ pub struct Identification {
     file: ModelFile,
     split: Split,
     train: TrainConfig,
+    model: ModelConfig,
     /// Normalised (inputs, outputs) of the training, validation and test blocks.
     io: [(Vec<f64>, Vec<f64>); 3],
 }
@@ -94,10 +97,11 @@ impl Identification {
             normalised_io(&file, table, rows(split.val))?,
             normalised_io(&file, table, rows(split.test))?,
         ];
-        Ok(Identification { file, split, train: cfg.train.clone(), io })
+        Ok(Identification { file, split, train: cfg.train.clone(), model: cfg.model.clone(), io })
     }
 
-    /// The model description with its statistics (seed as configured).
+    /// The model description with its statistics (seed as configured; an ARX grid's orders,
+    /// `arx`, are absent until [`Identification::train`] chooses them).
     pub fn file(&self) -> &ModelFile {
         &self.file
     }
@@ -122,6 +126,13 @@ impl Identification {
     /// and the quantiles of the prediction error on the validation block
     /// ([`ErrorQuantiles`], recorded in `model.json`).
     /// `on_epoch` sees every epoch's record.
+    ///
+    /// Linear kinds (`rnn_core` module `linear`): ARX is fitted by least squares for every
+    /// order of its grid on the training block, the best free-run FIT on the validation block
+    /// chosen (no epochs: an empty history, `best_epoch` 0, every candidate in
+    /// `arx_search`); OE starts from its equation-error estimate and SS from its
+    /// seeded initialisation, then both are trained on the simulation error
+    /// ([`rnn_core::refine`]: `best_epoch` 0 when no epoch beats the initial estimate).
     pub fn train(
         &self,
         seed: u64,
@@ -129,13 +140,42 @@ impl Identification {
     ) -> Result<Identified, PiRnnError> {
         let mut file = self.file.clone();
         file.seed = seed;
-        let mut model = Model::new(&file, seed)?;
         let cfg = TrainConfig { seed, ..self.train.clone() };
         let [tr, va, te] = &self.io;
         let (n_u, n_y) = (file.inputs.len(), file.outputs.len());
         let train = SeqData::new("train", &tr.0, &tr.1, n_u, n_y)?;
         let val = SeqData::new("val", &va.0, &va.1, n_u, n_y)?;
-        let report = rnn_core::train(&mut model, &train, &val, &cfg, on_epoch)?;
+        let mut arx_search = None;
+        let (model, report) = match &self.model.hidden {
+            HiddenSizes::Linear(LinearOrders::Arx(grid)) => {
+                let (arx, trials) = rnn_core::identify_arx(&train, &val, grid, cfg.washout)?;
+                file.arx = Some(arx.arx_orders());
+                let best_val_fit = rnn_core::free_run_fit(&arx, &val, cfg.washout)?;
+                arx_search = Some(trials);
+                let report = TrainReport {
+                    history: Vec::new(),
+                    best_epoch: 0,
+                    best_val_fit,
+                    stop: StopReason::MaxEpochs,
+                };
+                (Model::Lag(arx), report)
+            }
+            HiddenSizes::Linear(LinearOrders::Oe(orders)) => {
+                let mut oe = LagModel::oe_init(&train, *orders)?;
+                let report = rnn_core::refine(&mut oe, &train, &val, &cfg, on_epoch)?;
+                (Model::Lag(oe), report)
+            }
+            HiddenSizes::Linear(LinearOrders::Ss(order)) => {
+                let mut ss = LinearSs::init(&train, *order, cfg.washout, seed)?;
+                let report = rnn_core::refine(&mut ss, &train, &val, &cfg, on_epoch)?;
+                (Model::Ss(ss), report)
+            }
+            _ => {
+                let mut model = Model::new(&file, seed)?;
+                let report = rnn_core::train(&mut model, &train, &val, &cfg, on_epoch)?;
+                (model, report)
+            }
+        };
         let (test, _) = free_run_metrics(&model, &file.outputs, &te.0, &te.1, cfg.washout)?;
         let std = file.normalization(&file.outputs)?.std().to_vec();
         let validation_error = ErrorQuantiles::compute(
@@ -156,6 +196,7 @@ impl Identification {
             epochs_run: Some(report.history.len()),
             test: Some(test.clone()),
             validation_error: Some(validation_error),
+            arx_search,
         };
         Ok(Identified {
             model,

@@ -16,8 +16,12 @@
 //!   in the reduced graph's evaluation order).
 //! - [`PiRnn`]: the sub-networks wired by signal names, built from that layout, so the same
 //!   description drives training, saving, loading and PyTorch (`tests/golden/pi_gru_torch.py`).
-//! - [`Model`]: a [`PiRnn`] or a standard [`rnn_core::StackedRnn`]; both implement
+//! - [`Model`]: a [`PiRnn`], a standard [`rnn_core::StackedRnn`], or a linear baseline
+//!   ([`rnn_core::LagModel`] for ARX and OE, [`rnn_core::LinearSs`]); all implement
 //!   [`rnn_core::TrainableModel`] and [`rnn_core::SequenceModel`] with exact step Jacobians.
+//!   The linear kinds (`[model] kind = "arx" | "oe" | "ss"`, [`LinearOrders`]) use the same
+//!   data, split, statistics, outputs and free-run metrics as the RNNs; their equations are
+//!   in the `rnn-core` crate doc.
 //! - [`Table`] (from CSV text or owned columns and values), [`fill_signals`],
 //!   [`normalised_io`], [`free_run_metrics`] ([`Metrics`], the JSON of `docs/formats.md` §6),
 //!   [`SplitConfig`], [`HiddenSizes`].
@@ -79,7 +83,9 @@ mod trained;
 mod uncertainty;
 mod wiring;
 
-pub use config::{HiddenRule, HiddenSizes, ModelConfig, ModelKind, Split, SplitConfig};
+pub use config::{
+    HiddenRule, HiddenSizes, LinearOrders, ModelConfig, ModelKind, Split, SplitConfig,
+};
 pub use data::{Metrics, OutputMetrics, Table, fill_signals, free_run_metrics, normalised_io};
 pub use error::PiRnnError;
 pub use identify::{Identification, Identified, IdentifyConfig, identify};

@@ -2,20 +2,41 @@
 //! loaded from `model.json` + `model.safetensors` bytes.
 
 use rnn_core::{
-    CellKind, ModelDims, ModelFile, ModelKind, NodeId, Normalization, ParamStore, Scaled,
-    SequenceModel, StackedDims, StackedRnn, StepJacobians, Tape, TrainableModel, WindowInputs,
+    CellKind, LagModel, LinearSs, ModelDims, ModelFile, ModelKind, NodeId, Normalization,
+    ParamStore, Scaled, SequenceModel, StackedDims, StackedRnn, StepJacobians, Tape,
+    TrainableModel, WindowInputs,
 };
 
 use crate::error::PiRnnError;
 use crate::pirnn::PiRnn;
 
-/// A trainable model on normalised signals: the PI-RNN or the standard stacked GRU/LSTM.
+/// A trainable model on normalised signals: the PI-RNN, the standard stacked GRU/LSTM, or a
+/// linear baseline (ARX, OE, SS).
 #[derive(Debug, Clone, PartialEq)]
 pub enum Model {
     /// The physics-informed model (`kind` pi_gru / pi_lstm).
     Pi(PiRnn),
     /// The standard stacked model (`kind` gru / lstm), inputs `[T0s, P...]`, all outputs.
     Standard(StackedRnn),
+    /// An ARX (`kind` arx) or OE (`kind` oe) model in companion form.
+    Lag(LagModel),
+    /// A linear state-space model (`kind` ss).
+    Ss(LinearSs),
+}
+
+/// A linear model of `file`'s kind and orders with zero parameters.
+fn linear_zeros(file: &ModelFile) -> Result<Model, PiRnnError> {
+    let (n_u, n_y) = (file.inputs.len(), file.outputs.len());
+    let missing = |field| rnn_core::RnnError::ModelFile { field, reason: "missing".into() };
+    Ok(match file.kind {
+        ModelKind::Arx => {
+            Model::Lag(LagModel::arx_zeros(n_u, n_y, file.arx.ok_or_else(|| missing("arx"))?)?)
+        }
+        ModelKind::Oe => {
+            Model::Lag(LagModel::oe_zeros(n_u, n_y, file.oe.ok_or_else(|| missing("oe"))?)?)
+        }
+        _ => Model::Ss(LinearSs::zeros(n_u, n_y, file.ss.ok_or_else(|| missing("ss"))?)?),
+    })
 }
 
 fn standard_dims(file: &ModelFile) -> StackedDims {
@@ -29,7 +50,8 @@ fn standard_dims(file: &ModelFile) -> StackedDims {
 
 impl Model {
     /// A freshly initialised model (PyTorch defaults, `ChaCha8Rng::seed_from_u64(seed)`) for
-    /// the layout and statistics of `file` (which must validate).
+    /// the layout and statistics of `file` (which must validate). A linear model starts with
+    /// zero parameters: its initial estimate comes from the data ([`crate::Identification`]).
     pub fn new(file: &ModelFile, seed: u64) -> Result<Model, PiRnnError> {
         file.validate()?;
         Ok(match file.kind {
@@ -44,6 +66,7 @@ impl Model {
             ModelKind::Lstm => {
                 Model::Standard(StackedRnn::new(CellKind::Lstm, standard_dims(file), seed)?)
             }
+            ModelKind::Arx | ModelKind::Oe | ModelKind::Ss => linear_zeros(file)?,
         })
     }
 
@@ -69,6 +92,7 @@ impl Model {
             ModelKind::Lstm => {
                 Model::Standard(StackedRnn::zeros(CellKind::Lstm, standard_dims(file))?)
             }
+            ModelKind::Arx | ModelKind::Oe | ModelKind::Ss => linear_zeros(file)?,
         };
         model.params_mut().load_safetensors_bytes(safetensors)?;
         Ok(model)
@@ -96,6 +120,8 @@ impl TrainableModel for Model {
         match self {
             Model::Pi(m) => m.n_inputs(),
             Model::Standard(m) => m.n_inputs(),
+            Model::Lag(m) => m.n_inputs(),
+            Model::Ss(m) => m.n_inputs(),
         }
     }
 
@@ -103,6 +129,8 @@ impl TrainableModel for Model {
         match self {
             Model::Pi(m) => m.n_outputs(),
             Model::Standard(m) => m.n_outputs(),
+            Model::Lag(m) => m.n_outputs(),
+            Model::Ss(m) => m.n_outputs(),
         }
     }
 
@@ -110,6 +138,8 @@ impl TrainableModel for Model {
         match self {
             Model::Pi(m) => m.params(),
             Model::Standard(m) => m.params(),
+            Model::Lag(m) => m.params(),
+            Model::Ss(m) => m.params(),
         }
     }
 
@@ -117,6 +147,8 @@ impl TrainableModel for Model {
         match self {
             Model::Pi(m) => m.params_mut(),
             Model::Standard(m) => m.params_mut(),
+            Model::Lag(m) => m.params_mut(),
+            Model::Ss(m) => m.params_mut(),
         }
     }
 
@@ -129,6 +161,8 @@ impl TrainableModel for Model {
         match self {
             Model::Pi(m) => m.forward_window(tape, window, outputs),
             Model::Standard(m) => m.forward_window(tape, window, outputs),
+            Model::Lag(m) => m.forward_window(tape, window, outputs),
+            Model::Ss(m) => m.forward_window(tape, window, outputs),
         }
     }
 }
@@ -138,6 +172,8 @@ impl SequenceModel for Model {
         match self {
             Model::Pi(m) => SequenceModel::dims(m),
             Model::Standard(m) => SequenceModel::dims(m),
+            Model::Lag(m) => SequenceModel::dims(m),
+            Model::Ss(m) => SequenceModel::dims(m),
         }
     }
 
@@ -145,6 +181,8 @@ impl SequenceModel for Model {
         match self {
             Model::Pi(m) => m.scratch_len(),
             Model::Standard(m) => m.scratch_len(),
+            Model::Lag(m) => m.scratch_len(),
+            Model::Ss(m) => m.scratch_len(),
         }
     }
 
@@ -152,6 +190,8 @@ impl SequenceModel for Model {
         match self {
             Model::Pi(m) => m.step(x, u, x_next, y, scratch),
             Model::Standard(m) => m.step(x, u, x_next, y, scratch),
+            Model::Lag(m) => m.step(x, u, x_next, y, scratch),
+            Model::Ss(m) => m.step(x, u, x_next, y, scratch),
         }
     }
 
@@ -167,6 +207,8 @@ impl SequenceModel for Model {
         match self {
             Model::Pi(m) => m.step_jacobians(x, u, x_next, y, jac, scratch),
             Model::Standard(m) => m.step_jacobians(x, u, x_next, y, jac, scratch),
+            Model::Lag(m) => m.step_jacobians(x, u, x_next, y, jac, scratch),
+            Model::Ss(m) => m.step_jacobians(x, u, x_next, y, jac, scratch),
         }
     }
 }

@@ -935,6 +935,9 @@ fn committed_training_configs_parse() {
         include_str!("../../../configs/train/pi_gru_54.toml"),
         include_str!("../../../configs/train/pi_gru_54_half.toml"),
         include_str!("../../../configs/train/pi_gru_90.toml"),
+        include_str!("../../../configs/train/arx.toml"),
+        include_str!("../../../configs/train/oe.toml"),
+        include_str!("../../../configs/train/ss.toml"),
     ];
     for text in files {
         let mut table: toml::Table = toml::from_str(text).unwrap();
@@ -942,5 +945,93 @@ fn committed_training_configs_parse() {
         let cfg: Loose = table.try_into().unwrap();
         cfg.model.validate().unwrap();
         assert!(cfg.split.train > 0.0);
+    }
+}
+
+/// The linear kinds through the whole path: `[model]` TOML, identification on the teacher
+/// data, `model.json` + safetensors bytes, the loader (bit-exact test metrics again), exact
+/// step Jacobians of the physical model, and the ARX order search on the validation block.
+#[test]
+fn linear_kinds_identify_save_and_load() {
+    let (net, table) = teacher_table(400);
+    let cases = [
+        (
+            "[model]\nkind = \"arx\"\n[model.arx]\nna = [1, 2]\nnb = 2\nnk = [0, 1]\n",
+            ModelKind::Arx,
+        ),
+        ("[model]\nkind = \"oe\"\n[model.oe]\nnb = 2\nnf = 1\nnk = 0\n", ModelKind::Oe),
+        ("[model]\nkind = \"ss\"\n[model.ss]\norder = 3\n", ModelKind::Ss),
+    ];
+    for (text, kind) in cases {
+        let mut cfg = identify_config();
+        cfg.model = parse_model(text).unwrap();
+        let mut epochs = 0;
+        let out = crate::identify(&net, &table, &cfg, 3, &mut |_| epochs += 1).unwrap();
+        assert_eq!(out.file.file.kind, kind);
+        let json = out.model_json().unwrap();
+        let loaded = crate::LoadedModel::from_bytes(&json, &out.safetensors().unwrap()).unwrap();
+        assert_eq!(loaded.trained_file(), &out.file, "{kind:?}");
+        let rows = out.split.block("test").unwrap();
+        let (u, y) = crate::normalised_io(loaded.file(), &table, rows).unwrap();
+        let (test, _) =
+            free_run_metrics(loaded.normalised(), loaded.outputs(), &u, &y, out.washout).unwrap();
+        assert_eq!(test, out.test, "{kind:?}: bit-exact metrics after the round trip");
+        check_jacobians_fd(loaded.model(), 4);
+        match kind {
+            ModelKind::Arx => {
+                let trials = out.file.arx_search.as_ref().expect("ARX records its search");
+                assert_eq!(trials.len(), 4);
+                let best = trials.iter().map(|t| t.val_fit).fold(f64::NEG_INFINITY, f64::max);
+                assert_eq!(out.report.best_val_fit, best);
+                let chosen = out.file.file.arx.unwrap();
+                let t = trials.iter().find(|t| t.val_fit == best).unwrap();
+                assert_eq!((chosen.na, chosen.nb, chosen.nk), (t.na, t.nb, t.nk));
+                assert_eq!((epochs, out.report.best_epoch), (0, 0));
+                assert!(json.contains("\"arx_search\""));
+            }
+            ModelKind::Oe => {
+                assert_eq!(out.file.file.oe.map(|o| (o.nb, o.nf, o.nk)), Some((2, 1, 0)));
+                assert_eq!(epochs, cfg.train.epochs);
+            }
+            _ => {
+                assert_eq!(out.file.file.ss.map(|o| o.order), Some(3));
+                assert_eq!(SequenceModel::dims(loaded.normalised()).n_x, 3);
+                assert_eq!(epochs, cfg.train.epochs);
+            }
+        }
+    }
+}
+
+#[test]
+fn linear_model_tables_parse_and_round_trip() {
+    let grid =
+        parse_model("[model]\nkind = \"arx\"\n[model.arx]\nna = [1, 2]\nnb = 3\nnk = 0\n").unwrap();
+    let want = rnn_core::ArxGrid { na: vec![1, 2], nb: vec![3], nk: vec![0] };
+    assert_eq!(grid.hidden, HiddenSizes::Linear(crate::LinearOrders::Arx(want)));
+    let oe = parse_model("[model]\nkind = \"oe\"\n[model.oe]\nnb = 4\nnf = 2\nnk = 1\n").unwrap();
+    let ss = parse_model("[model]\nkind = \"ss\"\n[model.ss]\norder = 8\n").unwrap();
+    for cfg in [grid, oe, ss] {
+        cfg.validate().unwrap();
+        let text = toml::to_string(&cfg).unwrap();
+        assert_eq!(toml::from_str::<ModelConfig>(&text).unwrap(), cfg, "{text}");
+    }
+    let errors = [
+        ("[model]\nkind = \"arx\"\n", "[model.arx]"),
+        ("[model]\nkind = \"ss\"\nhidden = 3\n[model.ss]\norder = 2\n", "orders, not sizes"),
+        ("[model]\nkind = \"gru\"\nhidden = 3\n[model.ss]\norder = 2\n", "linear kinds"),
+        ("[model]\nkind = \"oe\"\n[model.ss]\norder = 2\n", "[model.oe]"),
+    ];
+    for (text, want) in errors {
+        let err = parse_model(text).unwrap_err();
+        assert!(err.contains(want), "{err:?} should contain {want:?}");
+    }
+    assert!(parse_model("[model]\nkind = \"ss\"\n[model.ss]\norder = 2\nn = 1\n").is_err());
+    for text in [
+        "[model]\nkind = \"arx\"\n[model.arx]\nna = []\nnb = 1\nnk = 0\n",
+        "[model]\nkind = \"arx\"\n[model.arx]\nna = 0\nnb = 1\nnk = 0\n",
+        "[model]\nkind = \"oe\"\n[model.oe]\nnb = 0\nnf = 1\nnk = 0\n",
+        "[model]\nkind = \"ss\"\n[model.ss]\norder = 0\n",
+    ] {
+        assert!(parse_model(text).unwrap().validate().is_err(), "{text}");
     }
 }

@@ -4,7 +4,7 @@
 
 use std::collections::BTreeMap;
 
-use rnn_core::{ModelFile, ModelKind, Normalization, Scaled};
+use rnn_core::{ArxTrial, ModelFile, ModelKind, Normalization, Scaled};
 use serde::{Deserialize, Serialize};
 
 use crate::config::Split;
@@ -42,6 +42,9 @@ pub struct TrainedModelFile {
     /// Quantiles of the prediction error on the validation block ([`ErrorQuantiles`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub validation_error: Option<ErrorQuantiles>,
+    /// ARX only: every order of the grid with its free-run validation FIT, in grid order.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub arx_search: Option<Vec<ArxTrial>>,
 }
 
 impl TrainedModelFile {
@@ -56,6 +59,7 @@ impl TrainedModelFile {
             epochs_run: None,
             test: None,
             validation_error: None,
+            arx_search: None,
         }
     }
 
@@ -90,7 +94,7 @@ pub struct LoadedModel {
 
 impl LoadedModel {
     /// Loads `model.json` text and `model.safetensors` bytes (f32 or f64 tensors) of any
-    /// kind (PI models and standard GRU/LSTM).
+    /// kind (PI models, standard GRU/LSTM, ARX, OE, SS).
     pub fn from_bytes(model_json: &str, safetensors: &[u8]) -> Result<LoadedModel, PiRnnError> {
         let trained = TrainedModelFile::from_json_str(model_json)?;
         let model = Model::from_parts(&trained.file, safetensors)?;

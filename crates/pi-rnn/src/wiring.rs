@@ -7,7 +7,7 @@ use dhs_graph::{Network, NodeId, ReducedGraph};
 use dhs_signals::Signal;
 use rnn_core::{MODEL_FORMAT, ModelFile, ModelKind, SubnetSpec};
 
-use crate::config::{HiddenRule, HiddenSizes, ModelConfig};
+use crate::config::{HiddenRule, HiddenSizes, LinearOrders, ModelConfig};
 use crate::error::{PiRnnError, config_err};
 
 /// Model input names `[T0s, P_<id>...]`, loads ascending.
@@ -75,6 +75,9 @@ pub fn model_file(
         subnets: Vec::new(),
         hidden: None,
         layers: None,
+        arx: None,
+        oe: None,
+        ss: None,
         seed,
     };
     match cfg.kind {
@@ -85,8 +88,21 @@ pub fn model_file(
             file.hidden = Some(h);
             file.layers = Some(cfg.layers.unwrap_or(loads.len() + 1));
         }
+        ModelKind::Arx | ModelKind::Oe | ModelKind::Ss => match &cfg.hidden {
+            HiddenSizes::Linear(LinearOrders::Arx(g)) => {
+                // Fixed orders are known now; a grid's are chosen by the identification.
+                let orders = g.orders();
+                file.arx = (orders.len() == 1).then(|| orders[0]);
+            }
+            HiddenSizes::Linear(LinearOrders::Oe(o)) => file.oe = Some(*o),
+            HiddenSizes::Linear(LinearOrders::Ss(o)) => file.ss = Some(*o),
+            _ => return Err(config_err("kind", "a linear model needs its orders")),
+        },
         ModelKind::PiGru | ModelKind::PiLstm => {
             let sizes = match &cfg.hidden {
+                HiddenSizes::Linear(_) => {
+                    return Err(config_err("hidden", "a PI model takes sizes, not orders"));
+                }
                 HiddenSizes::List(l) => l.clone(),
                 HiddenSizes::Uniform(h) => vec![*h; loads.len() + 1],
                 HiddenSizes::DistanceRule(rule) => rule_hidden(net, reduced, rule),

@@ -18,6 +18,12 @@
 //!   Jacobians [`StepJacobians`]; [`Scaled`] exposes a normalised model in physical units.
 //! - [`StackedRnn`]: the standard stacked GRU/LSTM + linear head, implementing both traits.
 //! - [`ModelFile`] (`model.json`), [`Normalization`], [`fit`] and [`r2`].
+//! - The linear baselines of the paper's comparison (`sec:results`): [`LagModel`] (ARX
+//!   fitted by least squares, [`fit_arx`], with the order search [`identify_arx`]; OE from
+//!   its equation-error estimate [`LagModel::oe_init`]) and [`LinearSs`] ([`LinearSs::init`]);
+//!   OE and SS are trained on the simulation error by the same TBPTT trainer
+//!   ([`refine`]). Both implement [`TrainableModel`] and [`SequenceModel`] with exact
+//!   (constant) step Jacobians.
 //!
 //! # Equations
 //!
@@ -42,6 +48,19 @@
 //! U(-1/√H, 1/√H) (kaiming-uniform with a = √5), drawn from a seeded `ChaCha8Rng`.
 //! As a state-space model the state before step k is `h_{k-1}` of all layers, so
 //! `D = dy/du ≠ 0`.
+//!
+//! Linear baselines (signals normalised as for the RNNs; `m = nk + nb − 1`):
+//!
+//! ```text
+//! ARX:  y(k) = Σ_{i=1..na} A_i y(k−i) + Σ_{j=nk..nk+nb−1} B_j u(k−j) + c
+//! OE:   w_j(k) = −Σ_{l=1..nf} f_jl w_j(k−l) + Σ_i Σ_{m=nk..nk+nb−1} b_jim u_i(k−m),
+//!       y_j(k) = w_j(k) + c_j          (y_j = Σ_i B_ji(q)/F_j(q) u_i + c_j, one per output)
+//! SS:   x(k+1) = A x(k) + B u(k) + b_x,   y(k) = C x(k) + D u(k) + b_y
+//! ```
+//!
+//! ARX and OE take the companion state `x(k) = [v(k−1); …; v(k−na); u(k−1); …; u(k−m)]`
+//! (`v = y` for ARX, `w` for OE), so their step Jacobians are their coefficients. The ARX
+//! least squares and the ridge are documented in the `linear` module ([`fit_arx`]).
 //!
 //! # Tape design
 //!
@@ -106,6 +125,7 @@ pub mod bench_support;
 mod cells;
 mod error;
 mod kernels;
+mod linear;
 mod metrics;
 mod model;
 mod model_file;
@@ -117,6 +137,10 @@ mod train;
 
 pub use cells::{Cell, CellKind, Linear};
 pub use error::RnnError;
+pub use linear::{
+    ArxGrid, ArxOrders, ArxTrial, LagKind, LagModel, LinearSs, OeOrders, SsOrder, fit_arx,
+    free_run_fit, identify_arx, refine,
+};
 pub use metrics::{fit, r2};
 pub use model::{ModelDims, SequenceModel, StepJacobians};
 pub use model_file::{MODEL_FORMAT, ModelFile, ModelKind, SubnetSpec};

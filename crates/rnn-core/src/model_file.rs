@@ -6,6 +6,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use crate::error::RnnError;
+use crate::linear::{ArxOrders, OeOrders, SsOrder};
 use crate::norm::Normalization;
 
 /// The value of the `format` field.
@@ -23,6 +24,12 @@ pub enum ModelKind {
     PiGru,
     /// Physics-informed LSTM (sub-networks).
     PiLstm,
+    /// Linear ARX model (orders in `arx`).
+    Arx,
+    /// Linear output-error model, one MISO transfer function per output (orders in `oe`).
+    Oe,
+    /// Linear state-space model (order in `ss`).
+    Ss,
 }
 
 /// One sub-network of a PI model (`subnets` entry), in evaluation order.
@@ -67,6 +74,15 @@ pub struct ModelFile {
     /// Number of layers (standard models only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub layers: Option<usize>,
+    /// ARX orders (kind `arx` only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub arx: Option<ArxOrders>,
+    /// OE orders (kind `oe` only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub oe: Option<OeOrders>,
+    /// State-space order (kind `ss` only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ss: Option<SsOrder>,
     /// Seed of the training run.
     pub seed: u64,
 }
@@ -85,7 +101,8 @@ impl ModelFile {
         Ok(serde_json::to_string_pretty(self)?)
     }
 
-    /// Checks the format tag, the presence of `hidden`/`layers` or `subnets` for the kind,
+    /// Checks the format tag, the presence of `hidden`/`layers`, `subnets` or the linear
+    /// orders (`arx`, `oe`, `ss`) for the kind,
     /// and that every input and output has valid statistics.
     pub fn validate(&self) -> Result<(), RnnError> {
         let bad = |field, reason: String| Err(RnnError::ModelFile { field, reason });
@@ -114,6 +131,18 @@ impl ModelFile {
                     return bad("subnets", "a PI model needs sub-networks".into());
                 }
             }
+            ModelKind::Arx => match self.arx {
+                Some(o) if o.na > 0 && o.nb > 0 => {}
+                _ => return bad("arx", "an ARX model needs orders na > 0, nb > 0, nk".into()),
+            },
+            ModelKind::Oe => match self.oe {
+                Some(o) if o.nf > 0 && o.nb > 0 => {}
+                _ => return bad("oe", "an OE model needs orders nb > 0, nf > 0, nk".into()),
+            },
+            ModelKind::Ss => match self.ss {
+                Some(o) if o.order > 0 => {}
+                _ => return bad("ss", "a state-space model needs an order > 0".into()),
+            },
         }
         for name in self.inputs.iter().chain(&self.outputs) {
             match self.signals.get(name) {

@@ -279,6 +279,9 @@ fn model_file_and_safetensors_round_trip() {
         subnets: vec![],
         hidden: Some(3),
         layers: Some(2),
+        arx: None,
+        oe: None,
+        ss: None,
         seed: 8,
     };
     let un = Normalization::new(vec![75.0, 300.0], vec![5.0, 100.0]).unwrap();

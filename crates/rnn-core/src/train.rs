@@ -153,6 +153,16 @@ impl<'a> SeqData<'a> {
         self.u.is_empty()
     }
 
+    /// Inputs per sample n_u.
+    pub fn n_u(&self) -> usize {
+        self.n_u
+    }
+
+    /// Outputs per sample n_y.
+    pub fn n_y(&self) -> usize {
+        self.n_y
+    }
+
     /// Inputs, row-major `T × n_u`.
     pub fn u(&self) -> &'a [f64] {
         self.u

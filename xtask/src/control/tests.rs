@@ -31,6 +31,9 @@ fn write_tiny_model(dir: &Path) {
         subnets: Vec::new(),
         hidden: Some(4),
         layers: Some(1),
+        arx: None,
+        oe: None,
+        ss: None,
         seed: 11,
     };
     write_atomic(&dir.join("model.json"), file.to_json_string().expect("json").as_bytes())
