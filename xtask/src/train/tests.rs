@@ -16,8 +16,9 @@ fn scratch(name: &str) -> tempfile::TempDir {
     tempfile::Builder::new().prefix(&format!("xtask-train-{name}-")).tempdir().unwrap()
 }
 
-/// A short AROMA MPRBS data set (CSV text) and a 2-epoch PI-GRU config.
-fn setup(dir: &Path, kind: &str, hidden: &str) -> (PathBuf, PathBuf) {
+/// A short AROMA MPRBS data set (CSV text) and a 2-epoch config of `kind` whose `[model]`
+/// table ends with `body` (`hidden = ...`, or a linear model's orders table).
+fn setup(dir: &Path, kind: &str, body: &str) -> (PathBuf, PathBuf) {
     let net = csvio::read_network(&root().join("configs/aroma.toml")).unwrap();
     let cfg =
         crate::generate_data::read_mprbs_config(&root().join("configs/data/aroma_mprbs.toml"))
@@ -32,7 +33,7 @@ fn setup(dir: &Path, kind: &str, hidden: &str) -> (PathBuf, PathBuf) {
     std::fs::write(
         &config,
         format!(
-            "network = {:?}\n[model]\nkind = \"{kind}\"\nhidden = {hidden}\n\
+            "network = {:?}\n[model]\nkind = \"{kind}\"\n{body}\n\
              [split]\ntrain = 0.6\nval = 0.2\n\
              [train]\nepochs = 2\nwindow_len = 60\nwashout = 10\nbatch_size = 4\n",
             network.display().to_string()
@@ -63,15 +64,24 @@ fn err_line(r: anyhow::Result<()>) -> String {
 fn train_evaluate_predict_round_trip() {
     let tmp = scratch("ok");
     let dir = tmp.path();
-    for (kind, hidden) in [("pi_gru", "[3, 3, 3, 4, 8, 9]"), ("gru", "5")] {
-        let (config, data) = setup(dir, kind, hidden);
+    let kinds = [
+        ("pi_gru", "hidden = [3, 3, 3, 4, 8, 9]"),
+        ("gru", "hidden = 5"),
+        ("arx", "[model.arx]\nna = [1, 2]\nnb = 2\nnk = [0, 1]"),
+        ("oe", "[model.oe]\nnb = 2\nnf = 1\nnk = 0"),
+        ("ss", "[model.ss]\norder = 4"),
+    ];
+    for (kind, body) in kinds {
+        let (config, data) = setup(dir, kind, body);
         let out = dir.join(kind);
         train::run(train_args(&config, &data, &out)).unwrap();
         for f in ["model.json", "model.safetensors", "history.csv"] {
             assert!(out.join(f).exists(), "{kind}: {f}");
         }
         let history = std::fs::read_to_string(out.join("history.csv")).unwrap();
-        assert_eq!(history.lines().count(), 3, "header + 2 epochs");
+        // ARX is fitted by least squares: no epochs.
+        let epochs = if kind == "arx" { 0 } else { 2 };
+        assert_eq!(history.lines().count(), 1 + epochs, "{kind}: header + epochs");
         let model = read_model(&out).unwrap();
         assert_eq!(model.washout(), Some(10));
         assert_eq!(model.split().unwrap().test, [320, 400]);
@@ -107,7 +117,7 @@ fn train_evaluate_predict_round_trip() {
         assert_eq!(t.columns()[..3], ["time_s", "T0r", "q0"]);
     }
     // Two seeds in parallel go to seed_K sub-directories.
-    let (config, data) = setup(dir, "pi_gru", "[3, 3, 3, 4, 8, 9]");
+    let (config, data) = setup(dir, "pi_gru", "hidden = [3, 3, 3, 4, 8, 9]");
     let mut args = train_args(&config, &data, &dir.join("multi"));
     args.seeds = 2;
     train::run(args).unwrap();
@@ -119,7 +129,7 @@ fn train_evaluate_predict_round_trip() {
 fn errors_are_one_clear_line() {
     let tmp = scratch("err");
     let dir = tmp.path();
-    let (config, data) = setup(dir, "pi_gru", "[3, 3, 3, 4, 8, 9]");
+    let (config, data) = setup(dir, "pi_gru", "hidden = [3, 3, 3, 4, 8, 9]");
     let text = std::fs::read_to_string(&data).unwrap();
     // Drop a column: Ts_3 (an output) is missing.
     let drop = |name: &str, path: &Path| {
