@@ -156,6 +156,7 @@ fn tiny_study_runs_every_stage_with_consistent_artefacts() {
             "grid-gru-seed1",
             "grid-pi_gru-seed1",
             "grid-pi_gru_half-seed1",
+            "linear",
             "network",
             "robustness-pi_gru-seed1-v1",
             "robustness-pi_gru-seed1-v2",
@@ -220,6 +221,33 @@ fn tiny_study_runs_every_stage_with_consistent_artefacts() {
         }
     }
     assert_svg(&docs.join("figures/tiny_fit.svg"));
+
+    // Stage 3b: the linear baselines. FIT recomputed from each saved model = the summary's,
+    // and results.md shows the row with the recorded orders.
+    let lin = json(&found["linear"].join("summary.json"))["summary"].clone();
+    assert_eq!(lin["seed"], 1);
+    assert!(doc.contains("## 3b. Linear baselines"));
+    for (r, (name, label, epochs)) in lin["rows"].as_array().unwrap().iter().zip([
+        ("arx", "ARX", 0),
+        ("oe", "OE", 30),
+        ("ss", "SS 4", 30),
+    ]) {
+        assert_eq!(r["name"], name);
+        let model = found["linear"].join(name);
+        let fit = r["fit"].as_f64().unwrap();
+        let again = recomputed_test_fit(&model, &full_csv);
+        assert!((fit - again).abs() < 1e-9, "{name}: summary FIT {fit}, recomputed {again}");
+        assert_eq!(r["epochs_run"], epochs, "{name}");
+        let file = json(&model.join("model.json"));
+        assert_eq!(file["kind"], name);
+        let row = doc.lines().find(|l| l.starts_with(&format!("| {label} |"))).unwrap();
+        let orders = r["orders"].as_str().unwrap();
+        assert!(row.contains(&format!("| {orders} | {fit:.1} |")), "{row}");
+    }
+    assert_eq!(
+        json(&found["linear"].join("arx/model.json"))["arx_search"].as_array().unwrap().len(),
+        4
+    );
 
     // Stage 4: the control day, cut to the profile's 8 steps; the energy balance closes.
     for (stage, label) in [
@@ -448,41 +476,48 @@ fn killed_run_resumes_to_the_same_results() {
     let (ua, ub) = (units(&a_results), units(&b_results));
     assert_eq!(ua.keys().collect::<Vec<_>>(), ub.keys().collect::<Vec<_>>());
     for (name, da) in &ua {
-        let db = &ub[name];
-        let mut files: Vec<String> = std::fs::read_dir(da)
-            .unwrap()
-            .flatten()
-            .map(|e| e.file_name().to_string_lossy().into_owned())
-            .collect();
-        files.sort();
-        for f in &files {
-            let (pa, pb) = (da.join(f), db.join(f));
-            if f.ends_with(".json") {
-                let (mut ja, mut jb) =
-                    (comparable(&json(&pa), &a_results), comparable(&json(&pb), &b_results));
-                // A control unit's key covers its model's directory path (so it differs
-                // between results directories); everything it computed must not.
-                if name.starts_with("control-") {
-                    for j in [&mut ja, &mut jb] {
-                        j.as_object_mut().map(|o| o.remove("key"));
-                    }
+        compare_unit(name, da, &ub[name], &a_results, &b_results);
+    }
+}
+
+/// Every file of unit `name` in run a against run b (and of its model sub-directories, as the
+/// linear stage writes them), by kind: JSON and CSV without wall times, the rest byte for byte.
+fn compare_unit(name: &str, da: &Path, db: &Path, a_results: &Path, b_results: &Path) {
+    let mut files: Vec<String> = std::fs::read_dir(da)
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    files.sort();
+    for f in &files {
+        let (pa, pb) = (da.join(f), db.join(f));
+        if pa.is_dir() {
+            compare_unit(&format!("{name}/{f}"), &pa, &pb, a_results, b_results);
+        } else if f.ends_with(".json") {
+            let (mut ja, mut jb) =
+                (comparable(&json(&pa), a_results), comparable(&json(&pb), b_results));
+            // A control unit's key covers its model's directory path (so it differs
+            // between results directories); everything it computed must not.
+            if name.starts_with("control-") {
+                for j in [&mut ja, &mut jb] {
+                    j.as_object_mut().map(|o| o.remove("key"));
                 }
-                assert_eq!(ja, jb, "{name}/{f}");
-            } else if f.ends_with(".csv") {
-                assert_eq!(comparable_csv(&read(&pa)), comparable_csv(&read(&pb)), "{name}/{f}");
-            } else if f == "scenario.toml"
-                || f.ends_with(".svg")
-                || f.ends_with(".safetensors")
-                || f.ends_with(".txt")
-                || f.ends_with(".dot")
-            {
-                assert!(
-                    std::fs::read(&pa).unwrap() == std::fs::read(&pb).unwrap(),
-                    "{name}/{f}: bytes differ"
-                );
-            } else {
-                panic!("{name}/{f}: a file kind this test does not compare");
             }
+            assert_eq!(ja, jb, "{name}/{f}");
+        } else if f.ends_with(".csv") {
+            assert_eq!(comparable_csv(&read(&pa)), comparable_csv(&read(&pb)), "{name}/{f}");
+        } else if f == "scenario.toml"
+            || f.ends_with(".svg")
+            || f.ends_with(".safetensors")
+            || f.ends_with(".txt")
+            || f.ends_with(".dot")
+        {
+            assert!(
+                std::fs::read(&pa).unwrap() == std::fs::read(&pb).unwrap(),
+                "{name}/{f}: bytes differ"
+            );
+        } else {
+            panic!("{name}/{f}: a file kind this test does not compare");
         }
     }
 }

@@ -68,6 +68,11 @@ impl TrainFile {
         &self.network
     }
 
+    /// True for the linear kinds `arx`, `oe`, `ss`.
+    pub(crate) fn is_linear(&self) -> bool {
+        matches!(self.model.hidden, pi_rnn::HiddenSizes::Linear(_))
+    }
+
     /// `split.samples`: the first rows the split uses (all rows if `None`).
     pub(crate) fn split_samples(&self) -> Option<usize> {
         self.split.samples

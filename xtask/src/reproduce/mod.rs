@@ -5,7 +5,8 @@
 //! the MPRBS experiment, the identification grid, the control scenario, the budgets of the
 //! quick and full profiles and the paper's reference numbers. The run is a sequence of stages
 //! (paper order): 1. the network and its reduced graph, 2. the identification data sets
-//! ([`stages`]), 3. the identification grid ([`grid`]), 4. the control day
+//! ([`stages`]), 3. the identification grid ([`grid`]), 3b. the linear baselines
+//! ([`linear`]), 4. the control day
 //! ([`control_stage`]), 4b. the robustness of the supply-temperature bound over every seed
 //! and observer ([`robustness`]), 5. speed (the criterion benchmarks found on disk and the run's own
 //! timings, [`speed`]). Each stage is a unit of the artefact store ([`store`]): keyed by a
@@ -21,6 +22,7 @@
 
 mod control_stage;
 mod grid;
+mod linear;
 mod manifest;
 pub(crate) mod merge;
 mod report;
@@ -186,6 +188,7 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
     }
     if args.shard.is_none() {
         control_stage::check_scenario(&study, &network)?;
+        linear::check_entries(&study)?;
     }
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("results").join(profile.name));
     let docs = docs_dir(&args, &out);
@@ -236,12 +239,16 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
         );
         run.record("grid", &r.unit);
     }
-    // Stages 4 and 5 (not for a shard).
+    // Stage 3b, then stages 4 and 5 (not for a shard).
+    let data_csv = data_unit.dir.join("mprbs.csv");
+    let linear_unit = match args.shard {
+        None => linear::stage_linear(&mut run, &study, data_key, &data_csv)?,
+        Some(_) => None,
+    };
     let (grid_figures, control, speed) = if args.shard.is_none() {
         let figures = stages::grid_figures(&study, &grid_results, &docs)?;
         let control =
             control_stage::stage_control(&mut run, &study, &inputs, &grid_results, &docs)?;
-        let data_csv = data_unit.dir.join("mprbs.csv");
         let robustness =
             robustness::stage_robustness(&mut run, &study, &inputs, &grid_results, &data_csv)?;
         let criterion = args.criterion.clone().unwrap_or_else(speed::default_criterion_dir);
@@ -265,6 +272,9 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
     hash_file(&study.network_path, &study.network_text);
     hash_file(&study.mprbs_path, &study.mprbs_text);
     for e in &study.grid {
+        hash_file(&e.config, &e.config_text);
+    }
+    for e in &study.linear {
         hash_file(&e.config, &e.config_text);
     }
     if args.shard.is_none() {
@@ -302,6 +312,7 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
         data: &data_unit.summary,
         grid: &grid_results,
         grid_figures: &grid_figures,
+        linear: linear_unit.as_ref().map(|u| &u.summary),
         control: &control,
         robustness: &robustness,
         speed: speed.as_ref(),

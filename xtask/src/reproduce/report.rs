@@ -1,6 +1,7 @@
 //! `results.md` of `reproduce-paper`: the sections of stages 1-3 and the frame of the
-//! document; stage 4 writes its own section ([`super::control_stage::control_section`]),
-//! stage 5 too ([`super::speed::SpeedReport::section`]). The paper's numbers come from the
+//! document; stage 3b writes its own section ([`super::linear::linear_section`]), so do
+//! stage 4 ([`super::control_stage::control_section`]) and stage 5
+//! ([`super::speed::SpeedReport::section`]). The paper's numbers come from the
 //! study's `[paper]` section; one the study lacks shows as "–".
 
 use std::fmt::Write as _;
@@ -20,6 +21,7 @@ pub(crate) struct Results<'a> {
     pub(crate) data: &'a DataSummary,
     pub(crate) grid: &'a [GridResult],
     pub(crate) grid_figures: &'a [(String, String)],
+    pub(crate) linear: Option<&'a super::linear::LinearSummary>,
     pub(crate) control: &'a [ControlRun],
     pub(crate) robustness: &'a [super::robustness::RobustnessRun],
     pub(crate) speed: Option<&'a SpeedReport>,
@@ -69,6 +71,7 @@ pub(crate) fn results_md(
     network_section(&mut s, study, r.network);
     data_section(&mut s, study, r.data);
     grid_section(&mut s, study, r.grid, r.grid_figures);
+    super::linear::linear_section(&mut s, study, r.grid, r.linear);
     control_section(&mut s, study, r.control);
     super::robustness::robustness_section(&mut s, study, r.robustness);
     if let Some(speed) = r.speed {

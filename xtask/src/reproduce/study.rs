@@ -41,7 +41,38 @@ struct StudyFile {
     control: Vec<ControlCase>,
     #[serde(default)]
     robustness: Option<Robustness>,
+    #[serde(default)]
+    linear: Option<LinearFile>,
     profiles: Profiles,
+}
+
+/// `[linear]`: the linear baselines of stage 3b (`super::linear`).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LinearFile {
+    models: Vec<LinearEntryFile>,
+}
+
+/// One entry of `[linear] models`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LinearEntryFile {
+    name: String,
+    label: String,
+    config: PathBuf,
+}
+
+/// A linear baseline of stage 3b, read.
+#[derive(Debug, Clone)]
+pub(crate) struct LinearEntry {
+    /// Name (its model directory in the unit).
+    pub(crate) name: String,
+    /// Row label.
+    pub(crate) label: String,
+    /// Train config path (normalised).
+    pub(crate) config: PathBuf,
+    /// Its text (part of the unit key).
+    pub(crate) config_text: String,
 }
 
 /// The robustness study of the supply-temperature bound (`[robustness]`): the control day
@@ -300,6 +331,8 @@ pub(crate) struct Study {
     pub(crate) control: Vec<ControlCase>,
     /// The robustness study, if the study has one.
     pub(crate) robustness: Option<Robustness>,
+    /// The linear baselines of stage 3b (empty: no such stage).
+    pub(crate) linear: Vec<LinearEntry>,
     pub(crate) profile: Profile,
 }
 
@@ -448,6 +481,23 @@ impl Study {
                 }
             }
         }
+        let mut linear = Vec::new();
+        for e in file.linear.iter().flat_map(|l| &l.models) {
+            let valid_name = !e.name.is_empty()
+                && e.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+            if !valid_name || linear.iter().any(|l: &LinearEntry| l.name == e.name) {
+                bail!("{}: `[linear]` model `{}`: a new name of [A-Za-z0-9_-]", ctx(), e.name);
+            }
+            let config = resolve(&e.config);
+            let config_text = crate::fsutil::read_text(&config)
+                .with_context(|| format!("{}: `[linear]` model `{}`", ctx(), e.name))?;
+            linear.push(LinearEntry {
+                name: e.name.clone(),
+                label: e.label.clone(),
+                config,
+                config_text,
+            });
+        }
         let profile = Profile {
             name,
             data_samples: p.data_samples,
@@ -474,6 +524,7 @@ impl Study {
             compare: file.compare,
             control: file.control,
             robustness: file.robustness,
+            linear,
             profile,
         })
     }
