@@ -339,9 +339,9 @@ fn rule_day_on_a_tiny_network_closes_the_energy_balance() {
     }
 }
 
-/// A seeded, untrained 4-state GRU for the tiny network, as model-directory bytes.
-fn tiny_model() -> ControlModel {
-    use rnn_core::{CellKind, ModelFile, ModelKind, StackedDims, StackedRnn};
+/// The `model.json` description of a 4-state GRU for the tiny network.
+fn tiny_file() -> rnn_core::ModelFile {
+    use rnn_core::{ModelFile, ModelKind};
     let inputs: Vec<String> = ["T0s", "P_1", "P_2"].map(String::from).to_vec();
     let outputs: Vec<String> =
         ["T0r", "q0", "Ts_1", "Tc_1", "qc_1", "Ts_2", "Tc_2", "qc_2"].map(String::from).to_vec();
@@ -358,9 +358,7 @@ fn tiny_model() -> ControlModel {
         ("Tc_2", [45.0, 1.0]),
         ("qc_2", [0.9, 0.2]),
     ];
-    let dims = StackedDims { n_u: 3, hidden: 4, layers: 1, n_y: 8 };
-    let model = StackedRnn::new(CellKind::Gru, dims, 11).expect("model");
-    let file = ModelFile {
+    ModelFile {
         format: rnn_core::MODEL_FORMAT.to_string(),
         kind: ModelKind::Gru,
         tau_s: 300.0,
@@ -374,7 +372,15 @@ fn tiny_model() -> ControlModel {
         oe: None,
         ss: None,
         seed: 11,
-    };
+    }
+}
+
+/// A seeded, untrained 4-state GRU for the tiny network, as model-directory bytes.
+fn tiny_model() -> ControlModel {
+    use rnn_core::{CellKind, StackedDims, StackedRnn};
+    let dims = StackedDims { n_u: 3, hidden: 4, layers: 1, n_y: 8 };
+    let model = StackedRnn::new(CellKind::Gru, dims, 11).expect("model");
+    let file = tiny_file();
     let json = file.to_json_string().expect("json");
     let bytes = model.to_safetensors_bytes().expect("safetensors");
     ControlModel::from_model_files(&json, &bytes).expect("model files load")
@@ -433,6 +439,76 @@ fn nmpc_day_respects_the_hard_bounds_with_every_observer() {
             s.qp_clarabel_solves,
             run.records.iter().map(|r| r.qp.clarabel_solves).sum::<usize>()
         );
+    }
+}
+
+/// A linear baseline (`arx`, `oe` or `ss`) of the tiny network from its files, with small
+/// deterministic parameters (lag coefficients of at most 0.05 in magnitude: stable), as
+/// `tiny_model` builds the GRU.
+fn tiny_linear_model(kind: rnn_core::ModelKind) -> ControlModel {
+    use rnn_core::TrainableModel;
+    use rnn_core::{ArxOrders, LagModel, LinearSs, ModelFile, ModelKind, OeOrders, SsOrder};
+    let mut file: ModelFile = tiny_file();
+    file.kind = kind;
+    (file.hidden, file.layers) = (None, None);
+    let (n_u, n_y) = (file.inputs.len(), file.outputs.len());
+    let mut params = match kind {
+        ModelKind::Arx => {
+            let o = ArxOrders { na: 2, nb: 2, nk: 0 };
+            file.arx = Some(o);
+            LagModel::arx_zeros(n_u, n_y, o).expect("arx").params().clone()
+        }
+        ModelKind::Oe => {
+            let o = OeOrders { nb: 2, nf: 2, nk: 0 };
+            file.oe = Some(o);
+            LagModel::oe_zeros(n_u, n_y, o).expect("oe").params().clone()
+        }
+        _ => {
+            let o = SsOrder { order: 3 };
+            file.ss = Some(o);
+            LinearSs::zeros(n_u, n_y, o).expect("ss").params().clone()
+        }
+    };
+    for (i, v) in params.values_mut().iter_mut().enumerate() {
+        *v = 0.05 * ((i as f64) * 0.7).sin();
+    }
+    let json = file.to_json_string().expect("json");
+    let bytes = params.to_safetensors_bytes().expect("safetensors");
+    ControlModel::from_model_files(&json, &bytes).expect("model files load")
+}
+
+/// The NMPC runs on the linear baselines through the same files and trait: a solver status
+/// per sample, the hard box and the rate limit on every applied T0s, the energy bookkeeping.
+#[test]
+fn nmpc_day_runs_on_linear_models() {
+    use rnn_core::ModelKind;
+    let net = Network::from_toml_str(TINY).expect("tiny network");
+    let profile = tiny_day(|h| if h < 1 { 40.0 } else { 200.0 }, 0.7, 0.8);
+    let text = SCENARIO
+        .replacen("steps = 288\n", "steps = 6\n", 1)
+        .replacen("[prerun]\nsteps = 288", "[prerun]\nsteps = 12", 1)
+        .replacen("horizon_steps = 72", "horizon_steps = 12", 1)
+        .replacen("block_steps = 6", "block_steps = 3", 1);
+    let sc = Scenario::from_toml_str(&text).expect("scenario");
+    // n_x = na n_y + (nk + nb - 1) n_u = 2 * 8 + 1 * 3 for ARX and OE.
+    for (kind, description) in [
+        (ModelKind::Arx, "arx (19 states)"),
+        (ModelKind::Oe, "oe (19 states)"),
+        (ModelKind::Ss, "ss (3 states)"),
+    ] {
+        let model = tiny_linear_model(kind);
+        assert_eq!(model.description, description);
+        let run =
+            run_day(&net, &sc, &profile, Policy::Nmpc(&model), &mut |_, _| {}).expect("nmpc day");
+        assert_eq!(run.records.len(), 6);
+        let mut last = 75.0;
+        for r in &run.records {
+            assert!(matches!(r.status, StepStatus::Solver(_)), "{kind:?}: {:?}", r.status);
+            assert!((65.0..=85.0).contains(&r.t0s_c), "{kind:?}: T0s {}", r.t0s_c);
+            assert!((r.t0s_c - last).abs() <= 5.0 + 1e-9, "{kind:?}: rate {last} -> {}", r.t0s_c);
+            last = r.t0s_c;
+        }
+        assert!(run.metrics.energy_residual_mwh.abs() <= 1e-9 * run.metrics.heat_mwh);
     }
 }
 

@@ -253,7 +253,8 @@ impl LagModel {
     /// The OE initial estimate: per output j the equation-error least squares of
     /// `y_j(k) = −Σ_l f_jl y_j(k−l) + Σ_i Σ_m b_jim u_i(k−m) + d_j` on `data` (normalised), then
     /// `c_j = d_j / F_j(1)` (0 when |F_j(1)| < 1e-3). If the free run of that estimate on
-    /// `data` is not finite, the denominators are reset to 1 (f = 0), which is stable.
+    /// `data` is not finite or leaves ±1e6 (normalised units: diverged), the denominators are
+    /// reset to 1 (f = 0), which is stable.
     pub fn oe_init(data: &SeqData<'_>, orders: OeOrders) -> Result<LagModel, RnnError> {
         let (n_u, n_y) = (data.n_u(), data.n_y());
         let mut model = LagModel::oe_zeros(n_u, n_y, orders)?;
