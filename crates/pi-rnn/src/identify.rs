@@ -3,9 +3,12 @@
 //! several seeds).
 
 use dhs_graph::Network;
-use rnn_core::{EpochRecord, ModelFile, OrderPenalty, SeqData, TrainConfig, TrainReport, Trainer};
+use rnn_core::{
+    EpochRecord, LagModel, LinearSs, ModelFile, OrderPenalty, SeqData, StopReason, TrainConfig,
+    TrainReport, Trainer,
+};
 
-use crate::config::{ModelConfig, Split, SplitConfig};
+use crate::config::{HiddenSizes, LinearOrders, ModelConfig, Split, SplitConfig};
 use crate::data::{Metrics, Table, fill_signals, free_run_metrics, normalised_io};
 use crate::error::PiRnnError;
 use crate::model::Model;
@@ -34,6 +37,7 @@ pub struct Identification {
     train: TrainConfig,
     /// The physics-informed penalty when `train.physics_loss` has a positive weight.
     penalty: Option<OrderPenalty>,
+    model: ModelConfig,
     /// Normalised (inputs, outputs) of the training, validation and test blocks.
     io: [(Vec<f64>, Vec<f64>); 3],
 }
@@ -101,6 +105,12 @@ impl Identification {
         ];
         let penalty = match cfg.train.physics_loss {
             Some(p) if p.weight != 0.0 => {
+                if matches!(cfg.model.hidden, HiddenSizes::Linear(_)) {
+                    return Err(PiRnnError::Config {
+                        field: "train.physics_loss",
+                        reason: "the penalty trains the RNN kinds only, not arx, oe or ss".into(),
+                    });
+                }
                 let pairs = SupplyReturnPairs::from_outputs(&file.outputs).map_err(|e| {
                     PiRnnError::Config { field: "train.physics_loss", reason: e.to_string() }
                 })?;
@@ -108,10 +118,18 @@ impl Identification {
             }
             _ => None,
         };
-        Ok(Identification { file, split, train: cfg.train.clone(), penalty, io })
+        Ok(Identification {
+            file,
+            split,
+            train: cfg.train.clone(),
+            penalty,
+            model: cfg.model.clone(),
+            io,
+        })
     }
 
-    /// The model description with its statistics (seed as configured).
+    /// The model description with its statistics (seed as configured; an ARX grid's orders,
+    /// `arx`, are absent until [`Identification::train`] chooses them).
     pub fn file(&self) -> &ModelFile {
         &self.file
     }
@@ -136,6 +154,13 @@ impl Identification {
     /// and the quantiles of the prediction error on the validation block
     /// ([`ErrorQuantiles`], recorded in `model.json`).
     /// `on_epoch` sees every epoch's record.
+    ///
+    /// Linear kinds (`rnn_core` module `linear`): ARX is fitted by least squares for every
+    /// order of its grid on the training block, the best free-run FIT on the validation block
+    /// chosen (no epochs: an empty history, `best_epoch` 0, every candidate in
+    /// `arx_search`); OE starts from its equation-error estimate and SS from its
+    /// seeded initialisation, then both are trained on the simulation error
+    /// ([`rnn_core::refine`]: `best_epoch` 0 when no epoch beats the initial estimate).
     pub fn train(
         &self,
         seed: u64,
@@ -143,17 +168,46 @@ impl Identification {
     ) -> Result<Identified, PiRnnError> {
         let mut file = self.file.clone();
         file.seed = seed;
-        let mut model = Model::new(&file, seed)?;
         let cfg = TrainConfig { seed, ..self.train.clone() };
         let [tr, va, te] = &self.io;
         let (n_u, n_y) = (file.inputs.len(), file.outputs.len());
         let train = SeqData::new("train", &tr.0, &tr.1, n_u, n_y)?;
         let val = SeqData::new("val", &va.0, &va.1, n_u, n_y)?;
-        let mut trainer = match &self.penalty {
-            Some(p) => Trainer::with_order_penalty(p.clone()),
-            None => Trainer::new(),
+        let mut arx_search = None;
+        let (model, report) = match &self.model.hidden {
+            HiddenSizes::Linear(LinearOrders::Arx(grid)) => {
+                let (arx, trials) = rnn_core::identify_arx(&train, &val, grid, cfg.washout)?;
+                file.arx = Some(arx.arx_orders());
+                let best_val_fit = rnn_core::free_run_fit(&arx, &val, cfg.washout)?;
+                arx_search = Some(trials);
+                let report = TrainReport {
+                    history: Vec::new(),
+                    best_epoch: 0,
+                    best_val_fit,
+                    stop: StopReason::MaxEpochs,
+                };
+                (Model::Lag(arx), report)
+            }
+            HiddenSizes::Linear(LinearOrders::Oe(orders)) => {
+                let mut oe = LagModel::oe_init(&train, *orders)?;
+                let report = rnn_core::refine(&mut oe, &train, &val, &cfg, on_epoch)?;
+                (Model::Lag(oe), report)
+            }
+            HiddenSizes::Linear(LinearOrders::Ss(order)) => {
+                let mut ss = LinearSs::init(&train, *order, cfg.washout, seed)?;
+                let report = rnn_core::refine(&mut ss, &train, &val, &cfg, on_epoch)?;
+                (Model::Ss(ss), report)
+            }
+            _ => {
+                let mut model = Model::new(&file, seed)?;
+                let mut trainer = match &self.penalty {
+                    Some(p) => Trainer::with_order_penalty(p.clone()),
+                    None => Trainer::new(),
+                };
+                let report = trainer.train(&mut model, &train, &val, &cfg, on_epoch)?;
+                (model, report)
+            }
         };
-        let report = trainer.train(&mut model, &train, &val, &cfg, on_epoch)?;
         let (test, _) = free_run_metrics(&model, &file.outputs, &te.0, &te.1, cfg.washout)?;
         let std = file.normalization(&file.outputs)?.std().to_vec();
         let validation_error = ErrorQuantiles::compute(
@@ -174,6 +228,7 @@ impl Identification {
             epochs_run: Some(report.history.len()),
             test: Some(test.clone()),
             validation_error: Some(validation_error),
+            arx_search,
         };
         Ok(Identified {
             model,

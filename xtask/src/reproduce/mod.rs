@@ -6,7 +6,8 @@
 //! quick and full profiles and the paper's reference numbers. The run is a sequence of stages
 //! (paper order): 1. the network and its reduced graph, 2. the identification data sets
 //! ([`stages`]), 3. the identification grid ([`grid`]), 3b. the physics-informed loss
-//! against the grid's model without it ([`physics`]), 4. the control day
+//! against the grid's model without it ([`physics`]), 3c. the linear baselines
+//! ([`linear`]), 4. the control day
 //! ([`control_stage`]), 4b. the robustness of the supply-temperature bound over every seed
 //! and observer ([`robustness`]), 5. speed (the criterion benchmarks found on disk and the run's own
 //! timings, [`speed`]). Each stage is a unit of the artefact store ([`store`]): keyed by a
@@ -22,6 +23,7 @@
 
 mod control_stage;
 mod grid;
+mod linear;
 mod manifest;
 pub(crate) mod merge;
 mod physics;
@@ -189,6 +191,7 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
     physics::check(&study, profile.data_samples)?;
     if args.shard.is_none() {
         control_stage::check_scenario(&study, &network)?;
+        linear::check_entries(&study)?;
     }
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("results").join(profile.name));
     let docs = docs_dir(&args, &out);
@@ -239,22 +242,25 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
         );
         run.record("grid", &r.unit);
     }
-    // Stages 3b, 4 and 5 (not for a shard).
+    // Stages 3b, 3c, 4 and 5 (not for a shard).
+    let data_csv = data_unit.dir.join("mprbs.csv");
+    let linear_unit = match args.shard {
+        None => linear::stage_linear(&mut run, &study, data_key, &data_csv)?,
+        Some(_) => None,
+    };
     let (grid_figures, physics, control, speed) = if args.shard.is_none() {
         let mut figures = stages::grid_figures(&study, &grid_results, &docs)?;
-        let data_csv = data_unit.dir.join("mprbs.csv");
         figures.extend(stages::trace_figure(&study, &grid_results, &data_csv, &docs)?);
         let physics = physics::stage_physics(
             &mut run,
             &study,
             data_key,
-            &data_unit.dir.join("mprbs.csv"),
+            &data_csv,
             data_unit.summary.samples,
             &grid_results,
         )?;
         let control =
             control_stage::stage_control(&mut run, &study, &inputs, &grid_results, &docs)?;
-        let data_csv = data_unit.dir.join("mprbs.csv");
         let robustness =
             robustness::stage_robustness(&mut run, &study, &inputs, &grid_results, &data_csv)?;
         let criterion = args.criterion.clone().unwrap_or_else(speed::default_criterion_dir);
@@ -282,6 +288,9 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
     }
     if let Some(p) = &study.physics_loss {
         hash_file(&p.config, &p.config_text);
+    }
+    for e in &study.linear {
+        hash_file(&e.config, &e.config_text);
     }
     if args.shard.is_none() {
         let sc = control_stage::read_scenario(&study, &inputs.network)?;
@@ -319,6 +328,7 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
         grid: &grid_results,
         grid_figures: &grid_figures,
         physics: &physics,
+        linear: linear_unit.as_ref().map(|u| &u.summary),
         control: &control,
         robustness: &robustness,
         speed: speed.as_ref(),

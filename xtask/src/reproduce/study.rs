@@ -45,6 +45,8 @@ struct StudyFile {
     physics_loss: Option<PhysicsLossFile>,
     #[serde(default)]
     traces: Option<TraceSpec>,
+    #[serde(default)]
+    linear: Option<LinearFile>,
     profiles: Profiles,
 }
 
@@ -89,6 +91,35 @@ pub(crate) struct PhysicsLoss {
     pub(crate) config_text: String,
     /// Row label of the model with the penalty.
     pub(crate) label: String,
+}
+
+/// `[linear]`: the linear baselines of stage 3c (`super::linear`).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LinearFile {
+    models: Vec<LinearEntryFile>,
+}
+
+/// One entry of `[linear] models`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LinearEntryFile {
+    name: String,
+    label: String,
+    config: PathBuf,
+}
+
+/// A linear baseline of stage 3c, read.
+#[derive(Debug, Clone)]
+pub(crate) struct LinearEntry {
+    /// Name (its model directory in the unit).
+    pub(crate) name: String,
+    /// Row label.
+    pub(crate) label: String,
+    /// Train config path (normalised).
+    pub(crate) config: PathBuf,
+    /// Its text (part of the unit key).
+    pub(crate) config_text: String,
 }
 
 /// The robustness study of the supply-temperature bound (`[robustness]`): the control day
@@ -351,6 +382,8 @@ pub(crate) struct Study {
     pub(crate) physics_loss: Option<PhysicsLoss>,
     /// The prediction-trace figure, if the study has one.
     pub(crate) traces: Option<TraceSpec>,
+    /// The linear baselines of stage 3c (empty: no such stage).
+    pub(crate) linear: Vec<LinearEntry>,
     pub(crate) profile: Profile,
 }
 
@@ -541,6 +574,23 @@ impl Study {
                 })
             }
         };
+        let mut linear = Vec::new();
+        for e in file.linear.iter().flat_map(|l| &l.models) {
+            let valid_name = !e.name.is_empty()
+                && e.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+            if !valid_name || linear.iter().any(|l: &LinearEntry| l.name == e.name) {
+                bail!("{}: `[linear]` model `{}`: a new name of [A-Za-z0-9_-]", ctx(), e.name);
+            }
+            let config = resolve(&e.config);
+            let config_text = crate::fsutil::read_text(&config)
+                .with_context(|| format!("{}: `[linear]` model `{}`", ctx(), e.name))?;
+            linear.push(LinearEntry {
+                name: e.name.clone(),
+                label: e.label.clone(),
+                config,
+                config_text,
+            });
+        }
         let profile = Profile {
             name,
             data_samples: p.data_samples,
@@ -569,6 +619,7 @@ impl Study {
             robustness: file.robustness,
             physics_loss,
             traces: file.traces,
+            linear,
             profile,
         })
     }
