@@ -190,7 +190,25 @@ pub(crate) fn linear_section(
         };
         let _ = writeln!(
             s,
-            "\nOn this plant the linear models reach {lo:.1}-{hi:.1} % test FIT, {verdict}.\n"
+            "\nOn this plant the linear models reach {lo:.1}-{hi:.1} % test FIT, {verdict}."
         );
+        // The grid's models (first seed) that the best linear model beats: where "very low"
+        // does not hold on this plant.
+        let beaten: Vec<String> = (0..study.grid.len())
+            .filter_map(|m| first_seed(grid, m).map(|r| (m, r.unit.summary.fit)))
+            .filter(|&(_, f)| f < hi)
+            .map(|(m, f)| format!("{} {f:.1} %", study.grid[m].label))
+            .collect();
+        if beaten.is_empty() {
+            let _ = writeln!(s, "Every model of the grid is above them.\n");
+        } else {
+            let _ = writeln!(
+                s,
+                "That is not \"very low\" here: the best of them is above {} of the grid ({}); \
+                 on our plant a linear model with a direct term does better than these.\n",
+                beaten.len(),
+                beaten.join(", ")
+            );
+        }
     }
 }
