@@ -375,6 +375,16 @@ fn tiny_file() -> rnn_core::ModelFile {
     }
 }
 
+/// The committed scenario cut to a short test day of `steps` samples after a `prerun`-sample
+/// pre-run, with a 12-step horizon in blocks of 3.
+fn short_day(steps: usize, prerun: usize) -> String {
+    SCENARIO
+        .replacen("steps = 288\n", &format!("steps = {steps}\n"), 1)
+        .replacen("[prerun]\nsteps = 288", &format!("[prerun]\nsteps = {prerun}"), 1)
+        .replacen("horizon_steps = 72", "horizon_steps = 12", 1)
+        .replacen("block_steps = 6", "block_steps = 3", 1)
+}
+
 /// A seeded, untrained 4-state GRU for the tiny network, as model-directory bytes.
 fn tiny_model() -> ControlModel {
     use rnn_core::{CellKind, StackedDims, StackedRnn};
@@ -398,12 +408,11 @@ fn nmpc_day_respects_the_hard_bounds_with_every_observer() {
     let net = Network::from_toml_str(TINY).expect("tiny network");
     let profile = tiny_day(|h| if h < 1 { 40.0 } else { 200.0 }, 0.7, 0.8);
     for observer in ["open_loop", "ekf", "offset_free", "ekf_offset_free"] {
-        let text = SCENARIO
-            .replacen("steps = 288\n", "steps = 8\n", 1)
-            .replacen("[prerun]\nsteps = 288", "[prerun]\nsteps = 12", 1)
-            .replacen("kind = \"offset_free\"", &format!("kind = \"{observer}\""), 1)
-            .replacen("horizon_steps = 72", "horizon_steps = 12", 1)
-            .replacen("block_steps = 6", "block_steps = 3", 1);
+        let text = short_day(8, 12).replacen(
+            "kind = \"offset_free\"",
+            &format!("kind = \"{observer}\""),
+            1,
+        );
         let sc = Scenario::from_toml_str(&text).expect("scenario");
         let run =
             run_day(&net, &sc, &profile, Policy::Nmpc(&model), &mut |_, _| {}).expect("nmpc day");
@@ -484,11 +493,7 @@ fn nmpc_day_runs_on_linear_models() {
     use rnn_core::ModelKind;
     let net = Network::from_toml_str(TINY).expect("tiny network");
     let profile = tiny_day(|h| if h < 1 { 40.0 } else { 200.0 }, 0.7, 0.8);
-    let text = SCENARIO
-        .replacen("steps = 288\n", "steps = 6\n", 1)
-        .replacen("[prerun]\nsteps = 288", "[prerun]\nsteps = 12", 1)
-        .replacen("horizon_steps = 72", "horizon_steps = 12", 1)
-        .replacen("block_steps = 6", "block_steps = 3", 1);
+    let text = short_day(6, 12);
     let sc = Scenario::from_toml_str(&text).expect("scenario");
     // n_x = na n_y + (nk + nb - 1) n_u = 2 * 8 + 1 * 3 for ARX and OE.
     for (kind, description) in [
@@ -578,11 +583,7 @@ fn measurement_noise_is_seeded_and_backoff_tightens_only_the_controller() {
     let model = tiny_model();
     let net = Network::from_toml_str(TINY).expect("tiny network");
     let profile = tiny_day(|h| if h < 1 { 40.0 } else { 200.0 }, 0.7, 0.8);
-    let base = SCENARIO
-        .replacen("steps = 288\n", "steps = 6\n", 1)
-        .replacen("[prerun]\nsteps = 288", "[prerun]\nsteps = 6", 1)
-        .replacen("horizon_steps = 72", "horizon_steps = 12", 1)
-        .replacen("block_steps = 6", "block_steps = 3", 1);
+    let base = short_day(6, 6);
     let noisy = |seed: u64| {
         base.replacen("seed = 1", &format!("seed = {seed}"), 1)
             .replacen("temperature_std_k = 0.0", "temperature_std_k = 0.5", 1)
@@ -617,12 +618,8 @@ fn model_quantile_backoff_per_load() {
     let mut model = tiny_model();
     let net = Network::from_toml_str(TINY).expect("tiny network");
     let profile = tiny_day(|h| if h < 1 { 40.0 } else { 200.0 }, 0.7, 0.8);
-    let base = SCENARIO
-        .replacen("steps = 288\n", "steps = 4\n", 1)
-        .replacen("[prerun]\nsteps = 288", "[prerun]\nsteps = 6", 1)
-        .replacen("horizon_steps = 72", "horizon_steps = 12", 1)
-        .replacen("block_steps = 6", "block_steps = 3", 1)
-        .replacen("ts_min_k = 0.0", "ts_min_k = 0.5\nmodel_quantile = 0.95", 1);
+    let base =
+        short_day(4, 6).replacen("ts_min_k = 0.0", "ts_min_k = 0.5\nmodel_quantile = 0.95", 1);
     let sc = |observer: &str| {
         Scenario::from_toml_str(&base.replacen(
             "kind = \"offset_free\"",

@@ -14,7 +14,7 @@ use crate::error::PiRnnError;
 use crate::model::Model;
 use crate::physics::SupplyReturnPairs;
 use crate::trained::TrainedModelFile;
-use crate::uncertainty::{ErrorQuantiles, horizon_steps};
+use crate::uncertainty::ErrorQuantiles;
 use crate::wiring::{check_loads, model_file, signal_names};
 
 /// The configs of one identification (a training config's `[model]`, `[split]`, `[train]`).
@@ -209,16 +209,7 @@ impl Identification {
             }
         };
         let (test, _) = free_run_metrics(&model, &file.outputs, &te.0, &te.1, cfg.washout)?;
-        let std = file.normalization(&file.outputs)?.std().to_vec();
-        let validation_error = ErrorQuantiles::compute(
-            &model,
-            &file.outputs,
-            &std,
-            &va.0,
-            &va.1,
-            cfg.washout,
-            horizon_steps(file.tau_s),
-        )?;
+        let validation_error = ErrorQuantiles::for_file(&model, &file, &va.0, &va.1, cfg.washout)?;
         let trained = TrainedModelFile {
             file,
             split: Some(self.split.clone()),

@@ -11,7 +11,7 @@ use crate::config::Split;
 use crate::data::{Metrics, Table, normalised_io};
 use crate::error::PiRnnError;
 use crate::model::Model;
-use crate::uncertainty::{ErrorQuantiles, horizon_steps};
+use crate::uncertainty::ErrorQuantiles;
 
 /// `model.json` of a trained model: the model description of `docs/formats.md` §5 and, when written
 /// by the identification, the split, the washout and the training outcome. Every extra field
@@ -201,15 +201,6 @@ impl LoadedModel {
         }
         let file = self.file();
         let (u, y) = normalised_io(file, table, rows)?;
-        let std = file.normalization(&file.outputs)?.std().to_vec();
-        ErrorQuantiles::compute(
-            self.normalised(),
-            &file.outputs,
-            &std,
-            &u,
-            &y,
-            washout,
-            horizon_steps(file.tau_s),
-        )
+        ErrorQuantiles::for_file(self.normalised(), file, &u, &y, washout)
     }
 }

@@ -110,6 +110,28 @@ impl ErrorQuantiles {
         Ok(ErrorQuantiles { levels: QUANTILE_LEVELS.to_vec(), horizon_steps, free_run, horizon })
     }
 
+    /// The statistics of a normalised model described by `file` (its outputs, their training
+    /// std, H from its sample time) on the normalised `u`, `y`, as the identification records
+    /// them.
+    pub fn for_file<M: SequenceModel + ?Sized>(
+        model: &M,
+        file: &rnn_core::ModelFile,
+        u: &[f64],
+        y: &[f64],
+        washout: usize,
+    ) -> Result<ErrorQuantiles, PiRnnError> {
+        let std = file.normalization(&file.outputs)?.std().to_vec();
+        ErrorQuantiles::compute(
+            model,
+            &file.outputs,
+            &std,
+            u,
+            y,
+            washout,
+            horizon_steps(file.tau_s),
+        )
+    }
+
     /// The quantile of `statistic` at `level` for `output`; `None` when the output or the
     /// level (to 1e-9) is not recorded.
     pub fn quantile(&self, statistic: ErrorStatistic, output: &str, level: f64) -> Option<f64> {

@@ -17,7 +17,7 @@ fn random(n: usize, rng: &mut ChaCha8Rng, scale: f64) -> Vec<f64> {
 }
 
 /// Central-difference Jacobians of `model.step` at (x, u).
-fn fd_jacobians(model: &dyn SequenceModel, x: &[f64], u: &[f64]) -> StepJacobians {
+pub(crate) fn fd_jacobians(model: &dyn SequenceModel, x: &[f64], u: &[f64]) -> StepJacobians {
     let d = model.dims();
     let mut jac = StepJacobians::zeros(d);
     let mut scratch = vec![0.0; model.scratch_len()];

@@ -112,32 +112,23 @@ fn check_jacobians<M: SequenceModel>(model: &M, seed: u64) {
     let (mut xn2, mut y2) = (vec![0.0; d.n_x], vec![0.0; d.n_y]);
     model.step(&x, &u, &mut xn2, &mut y2, &mut s);
     assert_eq!((&xn, &y), (&xn2, &y2), "step_jacobians and step disagree");
-    let h = 1e-6;
-    let eval = |x: &[f64], u: &[f64]| {
-        let (mut xn, mut y, mut s) =
-            (vec![0.0; d.n_x], vec![0.0; d.n_y], vec![0.0; model.scratch_len()]);
-        model.step(x, u, &mut xn, &mut y, &mut s);
-        (xn, y)
-    };
+    let fd = crate::tests::fd_jacobians(model, &x, &u);
     for j in 0..d.n_x + d.n_u {
-        let (mut xp, mut up, mut xm, mut um) = (x.clone(), u.clone(), x.clone(), u.clone());
-        if j < d.n_x {
-            xp[j] += h;
-            xm[j] -= h;
-        } else {
-            up[j - d.n_x] += h;
-            um[j - d.n_x] -= h;
-        }
-        let ((xnp, yp), (xnm, ym)) = (eval(&xp, &up), eval(&xm, &um));
         for i in 0..d.n_x {
-            let fd = (xnp[i] - xnm[i]) / (2.0 * h);
-            let an = if j < d.n_x { jac.a[(i, j)] } else { jac.b[(i, j - d.n_x)] };
-            assert!((fd - an).abs() < 1e-8, "dx+[{i}]/d[{j}]: fd {fd} vs {an}");
+            let (f, an) = if j < d.n_x {
+                (fd.a[(i, j)], jac.a[(i, j)])
+            } else {
+                (fd.b[(i, j - d.n_x)], jac.b[(i, j - d.n_x)])
+            };
+            assert!((f - an).abs() < 1e-8, "dx+[{i}]/d[{j}]: fd {f} vs {an}");
         }
         for i in 0..d.n_y {
-            let fd = (yp[i] - ym[i]) / (2.0 * h);
-            let an = if j < d.n_x { jac.c[(i, j)] } else { jac.d[(i, j - d.n_x)] };
-            assert!((fd - an).abs() < 1e-8, "dy[{i}]/d[{j}]: fd {fd} vs {an}");
+            let (f, an) = if j < d.n_x {
+                (fd.c[(i, j)], jac.c[(i, j)])
+            } else {
+                (fd.d[(i, j - d.n_x)], jac.d[(i, j - d.n_x)])
+            };
+            assert!((f - an).abs() < 1e-8, "dy[{i}]/d[{j}]: fd {f} vs {an}");
         }
     }
 }
