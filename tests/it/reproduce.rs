@@ -201,6 +201,9 @@ fn tiny_study_runs_every_stage_with_consistent_artefacts() {
             "robustness-pi_gru-seed1-v1",
             "robustness-pi_gru-seed1-v2",
             "robustness-pi_gru-seed1-v3",
+            "selection-gru-rmsprop-seed1",
+            "selection-lstm-adam-seed1",
+            "selection-lstm-rmsprop-seed1",
         ]
     );
     let hashes = manifest["config_hashes"].as_object().unwrap();
@@ -212,6 +215,7 @@ fn tiny_study_runs_every_stage_with_consistent_artefacts() {
         "day.csv",
         "pi_gru.toml",
         "gru_physics_loss.toml",
+        "lstm.toml",
     ] {
         assert!(hashes.keys().any(|k| k.ends_with(f)), "config hash of {f}");
     }
@@ -268,6 +272,45 @@ fn tiny_study_runs_every_stage_with_consistent_artefacts() {
         }
     }
     assert_svg(&docs.join("figures/tiny_fit.svg"));
+
+    // Stage 3a: the model selection. The GRU with Adam is the grid's unit (no
+    // `selection-gru-adam`); the others are trained with the optimizer of the study, so the
+    // GRU with RMSProp is another model than the grid's; their rows show their numbers.
+    let grid_gru = json(&found["grid-gru-seed1"].join("summary.json"))["summary"].clone();
+    for (unit, kind, label) in [
+        ("selection-gru-rmsprop-seed1", "gru", "| GRU | `tests/fixtures/tiny/train/gru.toml` |"),
+        ("selection-lstm-adam-seed1", "lstm", "| LSTM | `tests/fixtures/tiny/train/lstm.toml` |"),
+        (
+            "selection-lstm-rmsprop-seed1",
+            "lstm",
+            "| LSTM | `tests/fixtures/tiny/train/lstm.toml` |",
+        ),
+    ] {
+        let dir = &found[unit];
+        let s = json(&dir.join("summary.json"))["summary"].clone();
+        let fit = s["fit"].as_f64().unwrap();
+        let again = recomputed_test_fit(dir, &full_csv);
+        assert!((fit - again).abs() < 1e-9, "{unit}: summary FIT {fit}, recomputed {again}");
+        assert_eq!(json(&dir.join("model.json"))["kind"], kind, "{unit}");
+        assert_eq!(s["n_x"], 4, "{unit}");
+        let optimizer = if unit.contains("rmsprop") { "RMSProp" } else { "Adam" };
+        let row = doc
+            .lines()
+            .find(|l| l.starts_with(label) && l.contains(&format!("| {optimizer} |")))
+            .unwrap_or_else(|| panic!("{unit}: no row in section 3a"));
+        assert!(row.contains(&format!("| {fit:.1} ± 0.0 |")), "{row}");
+    }
+    let rms = json(&found["selection-gru-rmsprop-seed1"].join("summary.json"))["summary"].clone();
+    assert_ne!(rms["fit"], grid_gru["fit"], "RMSProp trains another GRU than the grid's Adam");
+    let adam_row = doc
+        .lines()
+        .find(|l| {
+            l.starts_with("| GRU | `tests/fixtures/tiny/train/gru.toml` |")
+                && l.contains("Adam (grid `gru`)")
+        })
+        .expect("the GRU with Adam is the grid's unit");
+    assert!(adam_row.contains(&format!("| {:.1} ± 0.0 |", grid_gru["fit"].as_f64().unwrap())));
+    assert!(doc.contains("## 3a. Model selection"), "section 3a");
 
     // Stage 3b: the physics-informed loss. The model without it is the grid's GRU (same FIT),
     // the one with it is saved in the unit and its FIT and order violations recompute from it.

@@ -79,6 +79,21 @@ impl TrainFile {
     }
 
     /// True for the linear kinds `arx`, `oe`, `ss`.
+    /// The model kind.
+    pub(crate) fn model_kind(&self) -> pi_rnn::ModelKind {
+        self.model.kind
+    }
+
+    /// Standard models: `model.layers` as written (absent: loads + 1).
+    pub(crate) fn model_layers(&self) -> Option<usize> {
+        self.model.layers
+    }
+
+    /// The optimizer of `[train]`.
+    pub(crate) fn train_optimizer(&self) -> rnn_core::OptimizerConfig {
+        self.train.optimizer
+    }
+
     pub(crate) fn is_linear(&self) -> bool {
         matches!(self.model.hidden, pi_rnn::HiddenSizes::Linear(_))
     }

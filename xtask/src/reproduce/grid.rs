@@ -121,6 +121,59 @@ pub(crate) fn check_entry(
     Ok(cfg)
 }
 
+/// Trains the config at `config_path` (its optimizer replaced by `optimizer` when given) with
+/// the profile's epochs and patience on seed `seed` into `dir` (`model.json`,
+/// `model.safetensors`, `history.csv`) and evaluates it in free run on the test split. Returns
+/// the unit summary (named `name`) and the epochs run.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn train_summary(
+    name: &str,
+    config_path: &Path,
+    optimizer: Option<rnn_core::OptimizerConfig>,
+    budget: &GridBudget,
+    data_csv: &Path,
+    seed: u64,
+    dir: &Path,
+    on_epoch: &(dyn Fn(u64, &rnn_core::EpochRecord) + Sync),
+) -> anyhow::Result<(GridSummary, usize)> {
+    let mut cfg = read_config(config_path)?;
+    cfg.train.epochs = budget.epochs;
+    cfg.train.patience = budget.patience;
+    if let Some(opt) = optimizer {
+        cfg.train.optimizer = opt;
+    }
+    cfg.train.validate()?;
+    let prep = prepare(config_path, &cfg, data_csv, seed)?;
+    let res = train_one(&prep, seed, dir, on_epoch)?;
+    let best = res.report.best_epoch;
+    let time_to_best: f64 = res.report.history.iter().take(best).map(|r| r.wall_s).sum();
+    let n_x = rnn_core::SequenceModel::dims(&pi_rnn::Model::new(&prep.file, 0)?).n_x;
+    let (n_u, n_y) = (prep.file.inputs.len(), prep.file.outputs.len());
+    let summary = GridSummary {
+        model: name.to_string(),
+        config: config_path.display().to_string(),
+        seed,
+        fit: res.test.fit_mean,
+        r2_min: res.test.r2_min,
+        r2_max: res.test.r2_max,
+        per_output: res
+            .test
+            .per_output
+            .iter()
+            .map(|(k, m)| (k.clone(), OutputFit { fit: m.fit, r2: m.r2 }))
+            .collect(),
+        best_epoch: best,
+        epochs_run: res.report.history.len(),
+        best_val_fit: res.report.best_val_fit,
+        time_to_best_s: time_to_best,
+        train_s: res.wall_s,
+        n_x,
+        n_v: n_x + n_u + n_y,
+        split: prep.split.clone(),
+    };
+    Ok((summary, res.report.history.len()))
+}
+
 /// Trains every unit of the grid (or of the shard) that is not yet done.
 pub(crate) fn run_grid(
     out: &Path,
@@ -164,11 +217,6 @@ pub(crate) fn run_grid(
             );
             let unit =
                 run_unit(out, &format!("grid-{}-seed{seed}", entry.name), key, force, |dir| {
-                    let mut cfg = read_config(config_path)?;
-                    cfg.train.epochs = budget.epochs;
-                    cfg.train.patience = budget.patience;
-                    cfg.train.validate()?;
-                    let prep = prepare(config_path, &cfg, data_csv, seed)?;
                     let on_epoch = |_seed: u64, r: &rnn_core::EpochRecord| {
                         bar.inc(1);
                         if r.epoch.is_multiple_of(10) {
@@ -178,37 +226,19 @@ pub(crate) fn run_grid(
                             ));
                         }
                     };
-                    let res = train_one(&prep, seed, dir, &on_epoch)?;
-                    // Epochs cut by early stopping still count as done on the bar.
-                    bar.inc((budget.epochs - res.report.history.len().min(budget.epochs)) as u64);
-                    let best = res.report.best_epoch;
-                    let time_to_best: f64 =
-                        res.report.history.iter().take(best).map(|r| r.wall_s).sum();
-                    let n_x =
-                        rnn_core::SequenceModel::dims(&pi_rnn::Model::new(&prep.file, 0)?).n_x;
-                    let (n_u, n_y) = (prep.file.inputs.len(), prep.file.outputs.len());
-                    Ok(GridSummary {
-                        model: entry.name.clone(),
-                        config: config_path.display().to_string(),
+                    let (summary, epochs_run) = train_summary(
+                        &entry.name,
+                        config_path,
+                        None,
+                        budget,
+                        data_csv,
                         seed,
-                        fit: res.test.fit_mean,
-                        r2_min: res.test.r2_min,
-                        r2_max: res.test.r2_max,
-                        per_output: res
-                            .test
-                            .per_output
-                            .iter()
-                            .map(|(k, m)| (k.clone(), OutputFit { fit: m.fit, r2: m.r2 }))
-                            .collect(),
-                        best_epoch: best,
-                        epochs_run: res.report.history.len(),
-                        best_val_fit: res.report.best_val_fit,
-                        time_to_best_s: time_to_best,
-                        train_s: res.wall_s,
-                        n_x,
-                        n_v: n_x + n_u + n_y,
-                        split: prep.split.clone(),
-                    })
+                        dir,
+                        &on_epoch,
+                    )?;
+                    // Epochs cut by early stopping still count as done on the bar.
+                    bar.inc((budget.epochs - epochs_run.min(budget.epochs)) as u64);
+                    Ok(summary)
                 })?;
             if unit.cached {
                 bar.inc(budget.epochs as u64);

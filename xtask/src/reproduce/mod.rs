@@ -29,6 +29,7 @@ pub(crate) mod merge;
 mod physics;
 mod report;
 mod robustness;
+mod selection;
 mod speed;
 mod stages;
 mod store;
@@ -189,6 +190,7 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
         grid::check_entry(entry, &study, profile.data_samples)?;
     }
     physics::check(&study, profile.data_samples)?;
+    let selection_shapes = selection::check(&study, profile.data_samples)?;
     if args.shard.is_none() {
         control_stage::check_scenario(&study, &network)?;
         linear::check_entries(&study)?;
@@ -242,6 +244,15 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
         );
         run.record("grid", &r.unit);
     }
+    let selection = selection::stage_selection(
+        &mut run,
+        &study,
+        data_key,
+        &data_unit.dir.join("mprbs.csv"),
+        data_unit.summary.samples,
+        &grid_results,
+        args.shard,
+    )?;
     // Stages 3b, 3c, 4 and 5 (not for a shard).
     let data_csv = data_unit.dir.join("mprbs.csv");
     let linear_unit = match args.shard {
@@ -292,6 +303,9 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
     for e in &study.linear {
         hash_file(&e.config, &e.config_text);
     }
+    for m in study.selection.iter().flat_map(|s| &s.models) {
+        hash_file(&m.config, &m.config_text);
+    }
     if args.shard.is_none() {
         let sc = control_stage::read_scenario(&study, &inputs.network)?;
         hash_file(&study.scenario_path, &sc.texts[0]);
@@ -327,6 +341,7 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
         data: &data_unit.summary,
         grid: &grid_results,
         grid_figures: &grid_figures,
+        selection: (&selection_shapes, &selection),
         physics: &physics,
         linear: linear_unit.as_ref().map(|u| &u.summary),
         control: &control,

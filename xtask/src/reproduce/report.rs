@@ -22,6 +22,9 @@ pub(crate) struct Results<'a> {
     pub(crate) data: &'a DataSummary,
     pub(crate) grid: &'a [GridResult],
     pub(crate) grid_figures: &'a [(String, String)],
+    /// Stage 3a: the models' shapes and the results.
+    pub(crate) selection:
+        (&'a [super::selection::ModelShape], &'a [super::selection::SelectionResult]),
     pub(crate) physics: &'a [super::summary::PhysicsSummary],
     pub(crate) linear: Option<&'a super::linear::LinearSummary>,
     pub(crate) control: &'a [ControlRun],
@@ -73,6 +76,7 @@ pub(crate) fn results_md(
     network_section(&mut s, study, r.network);
     data_section(&mut s, study, r.data);
     grid_section(&mut s, study, r.grid, r.grid_figures);
+    super::selection::selection_section(&mut s, study, r.selection.0, r.selection.1);
     super::physics::physics_section(&mut s, study, r.physics);
     super::linear::linear_section(&mut s, study, r.grid, r.linear);
     control_section(&mut s, study, r.control);

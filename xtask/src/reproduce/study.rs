@@ -47,7 +47,58 @@ struct StudyFile {
     traces: Option<TraceSpec>,
     #[serde(default)]
     linear: Option<LinearFile>,
+    #[serde(default)]
+    selection: Option<SelectionFile>,
     profiles: Profiles,
+}
+
+/// `[selection]` as written: the architectures and optimizers of the model-selection stage.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SelectionFile {
+    model: Vec<SelectionModelFile>,
+    optimizer: Vec<SelectionOptimizer>,
+}
+
+/// One `[[selection.model]]`: a train config whose optimizer the stage replaces.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SelectionModelFile {
+    name: String,
+    label: String,
+    config: PathBuf,
+}
+
+/// One `[[selection.optimizer]]`: the optimizer every model of the stage is trained with.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct SelectionOptimizer {
+    /// Name (unit names), e.g. `adam`.
+    pub(crate) name: String,
+    /// Column label, e.g. `Adam`.
+    pub(crate) label: String,
+    /// The optimizer and its hyperparameters, in the train config's form.
+    pub(crate) optimizer: rnn_core::OptimizerConfig,
+}
+
+/// One architecture of the model-selection stage, read.
+#[derive(Debug, Clone)]
+pub(crate) struct SelectionModel {
+    /// Name (unit names).
+    pub(crate) name: String,
+    /// Row label.
+    pub(crate) label: String,
+    /// Train config path (normalised).
+    pub(crate) config: PathBuf,
+    /// Its text (part of the unit key).
+    pub(crate) config_text: String,
+}
+
+/// The model-selection stage (`super::selection`): every model with every optimizer.
+#[derive(Debug, Clone)]
+pub(crate) struct Selection {
+    pub(crate) models: Vec<SelectionModel>,
+    pub(crate) optimizers: Vec<SelectionOptimizer>,
 }
 
 /// A figure of measured and free-run predicted outputs on the test split (`[traces]`): one
@@ -223,6 +274,8 @@ struct ProfileFile {
     #[serde(default)]
     robustness_steps: Option<usize>,
     #[serde(default)]
+    selection_seeds: Option<usize>,
+    #[serde(default)]
     expected_minutes: Option<f64>,
 }
 
@@ -339,6 +392,8 @@ pub(crate) struct Profile {
     pub(crate) control_steps: Option<usize>,
     /// Closed-loop samples of the robustness study's days (absent: `control_steps`).
     pub(crate) robustness_steps: Option<usize>,
+    /// Seeds of the model-selection stage: the first `selection_seeds` of the grid's.
+    pub(crate) selection_seeds: Vec<u64>,
     /// Expected duration printed at the start, minutes.
     pub(crate) expected_minutes: Option<f64>,
 }
@@ -384,7 +439,55 @@ pub(crate) struct Study {
     pub(crate) traces: Option<TraceSpec>,
     /// The linear baselines of stage 3c (empty: no such stage).
     pub(crate) linear: Vec<LinearEntry>,
+    /// The model-selection stage, if the study has one.
+    pub(crate) selection: Option<Selection>,
     pub(crate) profile: Profile,
+}
+
+/// A name of units and files: non-empty, `[A-Za-z0-9_-]`.
+fn valid_name(name: &str) -> bool {
+    !name.is_empty() && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+}
+
+/// Reads `[selection]`: unique valid names, at least one model and one optimizer, each
+/// optimizer's hyperparameters in range, the configs' texts.
+fn read_selection(
+    sel: &SelectionFile,
+    ctx: &str,
+    resolve: &dyn Fn(&Path) -> PathBuf,
+) -> anyhow::Result<Selection> {
+    if sel.model.is_empty() || sel.optimizer.is_empty() {
+        bail!(
+            "{ctx}: `[selection]`: at least one `[[selection.model]]` and one `[[selection.optimizer]]`"
+        );
+    }
+    let mut models: Vec<SelectionModel> = Vec::new();
+    for m in &sel.model {
+        if !valid_name(&m.name) || models.iter().any(|e| e.name == m.name) {
+            bail!("{ctx}: `[[selection.model]]` `{}`: a new name of [A-Za-z0-9_-]", m.name);
+        }
+        let config = resolve(&m.config);
+        let config_text = crate::fsutil::read_text(&config)
+            .with_context(|| format!("{ctx}: `[[selection.model]]` `{}`", m.name))?;
+        models.push(SelectionModel {
+            name: m.name.clone(),
+            label: m.label.clone(),
+            config,
+            config_text,
+        });
+    }
+    let mut optimizers: Vec<SelectionOptimizer> = Vec::new();
+    for o in &sel.optimizer {
+        if !valid_name(&o.name) || optimizers.iter().any(|e| e.name == o.name) {
+            bail!("{ctx}: `[[selection.optimizer]]` `{}`: a new name of [A-Za-z0-9_-]", o.name);
+        }
+        let probe = rnn_core::TrainConfig { optimizer: o.optimizer, ..Default::default() };
+        probe
+            .validate()
+            .with_context(|| format!("{ctx}: `[[selection.optimizer]]` `{}`", o.name))?;
+        optimizers.push(o.clone());
+    }
+    Ok(Selection { models, optimizers })
 }
 
 /// `a/b/../c` -> `a/c`, `./a` -> `a` (no file system access).
@@ -436,9 +539,7 @@ impl Study {
         }
         let mut grid = Vec::new();
         for (i, e) in file.grid.iter().enumerate() {
-            let valid_name = !e.name.is_empty()
-                && e.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
-            if !valid_name {
+            if !valid_name(&e.name) {
                 bail!("{}: grid entry {}: `name` = {:?}: use [A-Za-z0-9_-]", ctx(), i + 1, e.name);
             }
             if grid.iter().any(|g: &GridEntry| g.name == e.name) {
@@ -527,6 +628,15 @@ impl Study {
         if p.robustness_steps == Some(0) {
             bail!("{}: must be >= 1", field("robustness_steps"));
         }
+        if let Some(n) = p.selection_seeds
+            && !(1..=p.seeds.len()).contains(&n)
+        {
+            bail!(
+                "{}: must be in 1..={} (the profile's seeds)",
+                field("selection_seeds"),
+                p.seeds.len()
+            );
+        }
         if let Some(r) = &file.robustness {
             if let Some(bad) = r.models.iter().find(|n| !known(n)) {
                 bail!("{}: `[robustness]` field `models`: `{bad}` is not a grid entry", ctx());
@@ -576,9 +686,7 @@ impl Study {
         };
         let mut linear = Vec::new();
         for e in file.linear.iter().flat_map(|l| &l.models) {
-            let valid_name = !e.name.is_empty()
-                && e.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
-            if !valid_name || linear.iter().any(|l: &LinearEntry| l.name == e.name) {
+            if !valid_name(&e.name) || linear.iter().any(|l: &LinearEntry| l.name == e.name) {
                 bail!("{}: `[linear]` model `{}`: a new name of [A-Za-z0-9_-]", ctx(), e.name);
             }
             let config = resolve(&e.config);
@@ -591,6 +699,11 @@ impl Study {
                 config_text,
             });
         }
+        let selection = match &file.selection {
+            None => None,
+            Some(sel) => Some(read_selection(sel, &ctx(), &resolve)?),
+        };
+        let selection_seeds = p.seeds[..p.selection_seeds.unwrap_or(p.seeds.len())].to_vec();
         let profile = Profile {
             name,
             data_samples: p.data_samples,
@@ -598,6 +711,7 @@ impl Study {
             grid: GridBudget { seeds: p.seeds.clone(), epochs: p.epochs, patience: p.patience },
             control_steps: p.control_steps,
             robustness_steps: p.robustness_steps.or(p.control_steps),
+            selection_seeds,
             expected_minutes: p.expected_minutes,
         };
         Ok(Study {
@@ -620,6 +734,7 @@ impl Study {
             physics_loss,
             traces: file.traces,
             linear,
+            selection,
             profile,
         })
     }

@@ -20,6 +20,7 @@ fn quick_profile() -> Profile {
         grid: GridBudget { seeds: vec![1], epochs: 150, patience: None },
         control_steps: None,
         robustness_steps: None,
+        selection_seeds: vec![1],
         expected_minutes: None,
     }
 }
@@ -87,7 +88,32 @@ fn the_default_study_is_the_papers_grid() {
         assert_eq!(study.paper_control(None).and_then(|p| p.cost_eur), Some(936.8));
         let net = dhs_graph::Network::from_toml_str(&study.network_text).unwrap();
         super::control_stage::check_scenario(&study, &net).unwrap();
+        // The model selection: eight models of 54 states (the 6-layer LSTM 60), the 6-layer
+        // GRU and the PI-GRU being grid configs, with Adam and RMSProp.
+        let shapes = super::selection::check(&study, 15690).unwrap();
+        let sel = study.selection.as_ref().expect("the AROMA study has a model selection");
+        let kinds: Vec<(pi_rnn::ModelKind, usize)> =
+            shapes.iter().map(|s| (s.kind, s.layers)).collect();
+        use pi_rnn::ModelKind::{Gru, Lstm, PiGru, PiLstm};
+        assert_eq!(
+            kinds,
+            [
+                (Gru, 1),
+                (Gru, 3),
+                (Gru, 6),
+                (Lstm, 1),
+                (Lstm, 3),
+                (Lstm, 6),
+                (PiGru, 1),
+                (PiLstm, 1)
+            ]
+        );
+        let names: Vec<&str> = sel.optimizers.iter().map(|o| o.name.as_str()).collect();
+        assert_eq!(names, ["adam", "rmsprop"]);
+        assert_eq!(sel.models[2].config_text, text("configs/train/gru_54.toml"));
+        assert_eq!(sel.models[6].config_text, text("configs/train/pi_gru_54.toml"));
         let p = &study.profile;
+        assert_eq!(p.selection_seeds, if quick { vec![1] } else { vec![1, 2, 3] });
         assert_eq!(p.name, if quick { "quick" } else { "full" });
         assert_eq!((p.data_samples, p.data_seed), (15690, 1));
         assert_eq!(p.control_steps, None);
@@ -128,6 +154,9 @@ fn bad_studies_are_errors_naming_the_field() {
         (good.replace("[paper.grid.gru_30]", "[paper.grid.gru_31]"), "gru_31"),
         (good.replace("model = \"gru_54\"", "model = \"gru_55\""), "gru_55"),
         (good.replace("seeds = [1]\n", "seeds = []\n"), "seeds"),
+        (good.replace("seeds = [1]\n", "seeds = [1]\nselection_seeds = 2\n"), "selection_seeds"),
+        (good.replace("lr = 0.003, alpha", "lr = -1.0, alpha"), "rmsprop"),
+        (good.replace("name = \"lstm_3x9\"", "name = \"lstm_1x27\""), "lstm_1x27"),
     ];
     for (text, needle) in &cases {
         // Same directory as the real study, so that its relative paths resolve; removed on drop.
