@@ -62,6 +62,49 @@ impl BenchModel {
     }
 }
 
+/// The comparison script's statistics scaled to a network of `n_loads` loads: a demand of
+/// 800 ± 300 kW per load, so the sum of the others `Ptot_i` is (n − 1) 800 ± √(n − 1) 300 kW;
+/// the rest as [`script_stat`].
+fn city_stat(name: &str, n_loads: usize) -> (f64, f64) {
+    let others = n_loads.saturating_sub(1).max(1) as f64;
+    match name.split('_').next().unwrap_or(name) {
+        "Ptot" => (800.0 * others, 300.0 * others.sqrt()),
+        "q0" => (6.0 * n_loads as f64, 1.5 * (n_loads as f64).sqrt()),
+        _ => script_stat(name),
+    }
+}
+
+/// A PI-GRU on a synthetic district of `n_loads` loads (`dhs_graph::generate::district`, 4
+/// rings, seed 1): one sub-network per load sized by the distance rule from 2 to 4 states, a
+/// return sub-network of 16 (464 states at 150 loads), freshly initialised (seed 1), in
+/// physical units with [`city_stat`]. Inputs `[T0s, P_1..P_n]`, outputs
+/// `[T0r, q0, (Ts_i, Tc_i, qc_i)]` with the loads renumbered 1..n in id order.
+#[allow(dead_code)] // used by the benches, not by every unit test build
+pub(crate) fn city_pi_gru(n_loads: usize) -> Scaled<Model> {
+    use dhs_graph::generate::{DistrictConfig, district};
+    let cfg = DistrictConfig {
+        loads: n_loads,
+        loops: 4,
+        seed: 1,
+        options: dhs_graph::import::ImportOptions::default(),
+    };
+    let net = district(&cfg).expect("a valid district").network;
+    let reduced = dhs_graph::reduce(&net);
+    let rule = pi_rnn::HiddenRule { min: 2, max: 4, return_hidden: 16 };
+    let cfg = ModelConfig {
+        kind: ModelKind::PiGru,
+        hidden: HiddenSizes::DistanceRule(rule),
+        layers: None,
+        total_power_input: true,
+    };
+    let mut file = model_file(&net, &reduced, &cfg, 300.0, 1).expect("district model file");
+    let names = signal_names(&file);
+    let (mean, std): (Vec<f64>, Vec<f64>) = names.iter().map(|n| city_stat(n, n_loads)).unzip();
+    let norm = Normalization::new(mean, std).expect("positive std");
+    file.set_signals(&names, &norm).expect("one statistic per signal");
+    Model::new(&file, 1).and_then(|m| m.into_physical(&file)).expect("valid model")
+}
+
 /// A stacked GRU of rnn-core (`layers` × `hidden`, PyTorch initialisation from `seed`) for
 /// `n_loads` loads in physical units with the comparison script's normalisation: inputs
 /// `[T0s, P_1..P_n]`, outputs `[T0r, q0, (Ts_i, Tc_i, qc_i)]`.

@@ -175,11 +175,17 @@ impl<M: SequenceModel> BenchSetup<M> {
     /// Builds the setup for `model` (5 loads, `docs/formats.md` §5 signals) with horizon
     /// `horizon_steps` (blocks of 6).
     pub fn new(model: M, horizon_steps: usize) -> BenchSetup<M> {
+        BenchSetup::with_loads(model, horizon_steps, 5)
+    }
+
+    /// The setup for a model of `n_loads` loads (inputs `[T0s, P_1..P_n]`, outputs of
+    /// [`SignalMap::contract`]).
+    pub fn with_loads(model: M, horizon_steps: usize, n_loads: usize) -> BenchSetup<M> {
         let cfg = NmpcConfig { horizon_steps, ..NmpcConfig::default() };
         let controller =
-            Controller::new(&model, cfg, SignalMap::contract(5)).expect("valid bench setup");
-        let scenario = SyntheticScenario::new(horizon_steps + 1, 5, model.dims().n_x, 0);
-        BenchSetup { model, controller, scenario, n_loads: 5 }
+            Controller::new(&model, cfg, SignalMap::contract(n_loads)).expect("valid bench setup");
+        let scenario = SyntheticScenario::new(horizon_steps + 1, n_loads, model.dims().n_x, 0);
+        BenchSetup { model, controller, scenario, n_loads }
     }
 
     /// A cold solve at step 0 (previous plan forgotten, last input 75 °C).

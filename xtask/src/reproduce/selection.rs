@@ -418,6 +418,46 @@ pub(crate) fn selection_section(
             );
         }
     }
+    // The best standard model against the best PI model: whether the wiring or the layout of
+    // the standard model makes the difference the grid shows.
+    let best_where = |pi: bool| {
+        (0..sel.models.len())
+            .filter(|&m| is_pi(shapes[m].kind) == pi)
+            .flat_map(|m| (0..sel.optimizers.len()).map(move |o| (m, o)))
+            .filter_map(|(m, o)| fit(m, o).map(|f| (m, o, f)))
+            .max_by(|a, b| a.2.total_cmp(&b.2))
+    };
+    if let (Some(st), Some(pi)) = (best_where(false), best_where(true)) {
+        let worst_std = (0..sel.models.len())
+            .filter(|&m| {
+                !is_pi(shapes[m].kind) && family(shapes[m].kind) == family(shapes[pi.0].kind)
+            })
+            .flat_map(|m| (0..sel.optimizers.len()).map(move |o| (m, o)))
+            .filter_map(|(m, o)| fit(m, o).map(|f| (m, o, f)))
+            .min_by(|a, b| a.2.total_cmp(&b.2));
+        let _ = write!(
+            verdict,
+            " The best standard model, {}, is {} the best PI model, {}{}.",
+            describe(st),
+            if st.2 >= pi.2 {
+                format!("{:.1} points above", st.2 - pi.2)
+            } else {
+                format!("{:.1} points below", pi.2 - st.2)
+            },
+            describe(pi),
+            match worst_std {
+                Some(w) if st.2 - w.2 > 10.0 => format!(
+                    "; the standard {} ranges from {:.1} to {:.1} % with its layout alone, so a \
+                     PI-against-standard comparison at equal states depends on the standard \
+                     model's layers as much as on the wiring",
+                    family(shapes[pi.0].kind),
+                    w.2,
+                    st.2
+                ),
+                _ => String::new(),
+            }
+        );
+    }
     let _ = writeln!(
         s,
         "\n{verdict}{}\n",
