@@ -1,7 +1,7 @@
 //! [`OutputOffset`]: a model whose outputs carry constant additive disturbances, the
 //! prediction model of offset-free NMPC (module [`crate::observer`]).
 
-use rnn_core::{ModelDims, SequenceModel, StepJacobians};
+use rnn_core::{ModelDims, SequenceModel, StepJacobians, Tangents};
 
 use crate::error::NmpcError;
 
@@ -68,6 +68,25 @@ impl<M: SequenceModel + ?Sized> SequenceModel for OutputOffset<'_, M> {
         scratch: &mut [f64],
     ) {
         self.model.step_jacobians(x, u, x_next, y, jac, scratch);
+        for (yi, di) in y.iter_mut().zip(self.offset) {
+            *yi += di;
+        }
+    }
+
+    fn tangent_scratch_len(&self, width: usize) -> usize {
+        self.model.tangent_scratch_len(width)
+    }
+
+    fn step_tangents(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        x_next: &mut [f64],
+        y: &mut [f64],
+        tan: Tangents<'_>,
+        scratch: &mut [f64],
+    ) {
+        self.model.step_tangents(x, u, x_next, y, tan, scratch);
         for (yi, di) in y.iter_mut().zip(self.offset) {
             *yi += di;
         }

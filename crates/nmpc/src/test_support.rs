@@ -228,12 +228,13 @@ impl<M: SequenceModel> BenchSetup<M> {
         self.controller.ws.evaluate_current(&self.model).objective.total()
     }
 
-    /// Phase "Jacobians": N model steps with Jacobians.
+    /// Phase "Jacobians": N model steps with their directional derivatives (the sensitivity
+    /// recursion).
     pub fn phase_jacobians(&mut self) {
         self.controller.ws.linearise(&self.model);
     }
 
-    /// Phase "condensing": sensitivity recursion and QP assembly.
+    /// Phase "condensing": QP assembly from the sensitivities.
     pub fn phase_condensing(&mut self) {
         let ws = &mut self.controller.ws;
         ws.condense(ws.cfg.sqp.hessian_reg_min);

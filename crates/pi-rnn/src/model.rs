@@ -3,7 +3,7 @@
 
 use rnn_core::{
     CellKind, LagModel, LinearSs, ModelDims, ModelFile, ModelKind, NodeId, Normalization,
-    ParamStore, Scaled, SequenceModel, StackedDims, StackedRnn, StepJacobians, Tape,
+    ParamStore, Scaled, SequenceModel, StackedDims, StackedRnn, StepJacobians, Tangents, Tape,
     TrainableModel, WindowInputs,
 };
 
@@ -209,6 +209,32 @@ impl SequenceModel for Model {
             Model::Standard(m) => m.step_jacobians(x, u, x_next, y, jac, scratch),
             Model::Lag(m) => m.step_jacobians(x, u, x_next, y, jac, scratch),
             Model::Ss(m) => m.step_jacobians(x, u, x_next, y, jac, scratch),
+        }
+    }
+
+    fn tangent_scratch_len(&self, width: usize) -> usize {
+        match self {
+            Model::Pi(m) => m.tangent_scratch_len(width),
+            Model::Standard(m) => m.tangent_scratch_len(width),
+            Model::Lag(m) => m.tangent_scratch_len(width),
+            Model::Ss(m) => m.tangent_scratch_len(width),
+        }
+    }
+
+    fn step_tangents(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        x_next: &mut [f64],
+        y: &mut [f64],
+        tan: Tangents<'_>,
+        scratch: &mut [f64],
+    ) {
+        match self {
+            Model::Pi(m) => m.step_tangents(x, u, x_next, y, tan, scratch),
+            Model::Standard(m) => m.step_tangents(x, u, x_next, y, tan, scratch),
+            Model::Lag(m) => m.step_tangents(x, u, x_next, y, tan, scratch),
+            Model::Ss(m) => m.step_tangents(x, u, x_next, y, tan, scratch),
         }
     }
 }

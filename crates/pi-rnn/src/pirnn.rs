@@ -10,7 +10,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rnn_core::{
     Cell, CellKind, Linear, ModelDims, ModelFile, ModelKind, NodeId, ParamStore, RnnError,
-    SequenceModel, StepJacobians, Tape, TrainableModel, WindowInputs,
+    SequenceModel, StepJacobians, Tangents, Tape, TrainableModel, WindowInputs, axpy,
 };
 
 use crate::error::PiRnnError;
@@ -36,11 +36,18 @@ enum Run {
 
 /// `Ptot_<id>` in normalised units as an affine map of the normalised model inputs:
 /// `Ptot_n = Σ_{j ∈ S} (σ_j / σ_t) u_n[j] + (Σ_{j ∈ S} μ_j - μ_t) / σ_t`, S = the other
-/// loads' demand inputs.
+/// loads' demand inputs. The f64 paths evaluate it as
+/// `offset + (Σ_{j ∈ D} σ_j u_n[j] − σ_own u_n[own]) / σ_t` (D = every demand input, `own` the
+/// load's own demand if it is an input): one sum shared by all loads, O(n) per step instead
+/// of O(n²) on networks of many loads; the tape path of the identification sums term by term.
 #[derive(Debug, Clone, PartialEq)]
 struct Ptot {
     coef: Vec<f64>,
     offset: f64,
+    /// 1 / σ_t.
+    inv_std: f64,
+    /// The input index of the load's own demand, if it is a model input.
+    own: Option<usize>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -76,6 +83,8 @@ pub struct PiRnn {
     subnets: Vec<Subnet>,
     n_u: usize,
     ptot: Vec<Ptot>,
+    /// σ_j of every demand input j that some Ptot sums (0 elsewhere).
+    demand_std: Vec<f64>,
     /// `(sub, col)` of each delayed slot.
     delayed: Vec<(usize, usize)>,
     /// Flat index into the concatenated sub-network outputs of each model output.
@@ -170,6 +179,7 @@ impl PiRnn {
         let mut subnets = Vec::with_capacity(file.subnets.len());
         let mut ptot_names: Vec<String> = Vec::new();
         let mut ptot = Vec::new();
+        let mut demand_std = vec![0.0; n_u];
         let mut delayed: Vec<(usize, usize)> = Vec::new();
         let (mut state_off, mut out_off) = (0, 0);
         for (s, sp) in file.subnets.iter().enumerate() {
@@ -206,6 +216,7 @@ impl PiRnn {
                                 if Signal::demand_id(inp).is_some_and(|other| other != id) {
                                     let [mj, sj] = stat(&sp.prefix, inp)?;
                                     coef[j] = sj / st;
+                                    demand_std[j] = sj;
                                     offset += mj / st;
                                     any = true;
                                 }
@@ -218,7 +229,9 @@ impl PiRnn {
                                 ));
                             }
                             ptot_names.push(name.clone());
-                            ptot.push(Ptot { coef, offset });
+                            let own =
+                                file.inputs.iter().position(|n| Signal::demand_id(n) == Some(id));
+                            ptot.push(Ptot { coef, offset, inv_std: 1.0 / st, own });
                             ptot.len() - 1
                         }
                     };
@@ -276,6 +289,7 @@ impl PiRnn {
             subnets,
             n_u,
             ptot,
+            demand_std,
             delayed,
             out_map,
             out_runs: merge_runs(&out_src),
@@ -328,7 +342,18 @@ impl PiRnn {
         }
     }
 
+    /// The extended inputs [u, Ptot...] of the f64 paths (the shared-sum form of [`Ptot`]).
     fn fill_ext(&self, u: &[f64], ext: &mut [f64]) {
+        ext[..self.n_u].copy_from_slice(u);
+        let total: f64 = self.demand_std.iter().zip(u).map(|(s, v)| s * v).sum();
+        for (k, p) in self.ptot.iter().enumerate() {
+            let own = p.own.map_or(0.0, |o| self.demand_std[o] * u[o]);
+            ext[self.n_u + k] = p.offset + p.inv_std * (total - own);
+        }
+    }
+
+    /// The extended inputs of the tape path: every Ptot summed term by term.
+    fn fill_ext_terms(&self, u: &[f64], ext: &mut [f64]) {
         ext[..self.n_u].copy_from_slice(u);
         for (k, p) in self.ptot.iter().enumerate() {
             ext[self.n_u + k] = p.offset + p.coef.iter().zip(u).map(|(c, v)| c * v).sum::<f64>();
@@ -440,7 +465,7 @@ impl TrainableModel for PiRnn {
         for k in 0..window.steps() {
             let uk = window.step(k);
             for b in 0..bsz {
-                self.fill_ext(
+                self.fill_ext_terms(
                     &uk[b * self.n_u..(b + 1) * self.n_u],
                     &mut ext_buf[b * n_ext..(b + 1) * n_ext],
                 );
@@ -482,16 +507,11 @@ impl SequenceModel for PiRnn {
     fn scratch_len(&self) -> usize {
         let d = SequenceModel::dims(self);
         let ncol = d.n_x + d.n_u;
-        let (mut jx, mut js) = (0, 0);
-        for s in &self.subnets {
-            let st = s.cell.state_size();
-            jx = jx.max(st * s.sources.len());
-            js = js.max(st * st);
-        }
-        self.step_scratch_len()
-            + jx
-            + js
-            + (self.ext_len() + self.total_out + self.max_in() + d.n_x) * ncol
+        self.forward_rows_len(ncol) + d.n_x * ncol
+    }
+
+    fn tangent_scratch_len(&self, width: usize) -> usize {
+        self.forward_rows_len(width)
     }
 
     fn step(&self, x: &[f64], u: &[f64], x_next: &mut [f64], y: &mut [f64], scratch: &mut [f64]) {
@@ -534,9 +554,96 @@ impl SequenceModel for PiRnn {
         scratch: &mut [f64],
     ) {
         let d = SequenceModel::dims(self);
-        assert_eq!(x.len(), d.n_x, "PiRnn::step_jacobians: x length");
-        assert_eq!(u.len(), d.n_u, "PiRnn::step_jacobians: u length");
         let ncol = d.n_x + d.n_u;
+        let (dxn, rest) = scratch.split_at_mut(d.n_x * ncol);
+        let dout = self.forward_rows(x, u, x_next, y, Seed::Identity, ncol, dxn, rest);
+        for i in 0..d.n_x {
+            for j in 0..d.n_x {
+                jac.a[(i, j)] = dxn[i * ncol + j];
+            }
+            for j in 0..d.n_u {
+                jac.b[(i, j)] = dxn[i * ncol + d.n_x + j];
+            }
+        }
+        for (o, &m) in self.out_map.iter().enumerate() {
+            for j in 0..d.n_x {
+                jac.c[(o, j)] = dout[m * ncol + j];
+            }
+            for j in 0..d.n_u {
+                jac.d[(o, j)] = dout[m * ncol + d.n_x + j];
+            }
+        }
+    }
+
+    fn step_tangents(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        x_next: &mut [f64],
+        y: &mut [f64],
+        tan: Tangents<'_>,
+        scratch: &mut [f64],
+    ) {
+        tan.check(SequenceModel::dims(self));
+        let w = tan.width;
+        let seed = Seed::Directions { dx: tan.dx, du: tan.du };
+        let dout = self.forward_rows(x, u, x_next, y, seed, w, tan.dx_next, scratch);
+        for (row, &m) in tan.dy.chunks_exact_mut(w).zip(&self.out_map) {
+            row.copy_from_slice(&dout[m * w..(m + 1) * w]);
+        }
+    }
+}
+
+/// The seed of [`PiRnn::forward_rows`]: unit directions (every column of x and u, for the
+/// Jacobians) or given ones.
+#[derive(Clone, Copy)]
+enum Seed<'a> {
+    /// `ncol = n_x + n_u` directions [I 0; 0 I].
+    Identity,
+    /// `ncol` directions: dx (n_x × ncol) and du (n_u × ncol), row-major.
+    Directions { dx: &'a [f64], du: &'a [f64] },
+}
+
+impl PiRnn {
+    /// Scratch of [`PiRnn::forward_rows`] with `ncol` directions.
+    fn forward_rows_len(&self, ncol: usize) -> usize {
+        let (mut jx, mut js) = (0, 0);
+        for s in &self.subnets {
+            let st = s.cell.state_size();
+            jx = jx.max(st * s.sources.len());
+            js = js.max(st * st);
+        }
+        let rows = self.ext_len() + 1 + self.total_out + self.max_in();
+        self.step_scratch_len() + jx + js + rows * ncol
+    }
+
+    /// Forward-mode directional derivatives of one step along `ncol` directions: the step's
+    /// `x_next` and `y`, the directions of the next state in `dxn` (n_x × ncol, row-major),
+    /// and returns those of every sub-network output (`total_out` × ncol, in `scratch`).
+    ///
+    /// Sub-network by sub-network in evaluation order, with M(·) the direction rows of a
+    /// signal: M(u_s) gathered from the extended inputs (unit or given rows of u, affine rows
+    /// of Ptot), the outputs of the sub-networks evaluated before and the delayed slots of x;
+    /// M(x_s') = Js M(x_s) + Jx M(u_s) from the cell's step Jacobians; M(y_s) = W M(h_s').
+    /// Only the rows a sub-network touches are visited, so the cost is the sum over the
+    /// sub-networks of their local Jacobian sizes times `ncol`.
+    #[allow(clippy::too_many_arguments)] // slices in, slices out: the allocation-free hot path
+    fn forward_rows<'s>(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        x_next: &mut [f64],
+        y: &mut [f64],
+        seed: Seed<'_>,
+        ncol: usize,
+        dxn: &mut [f64],
+        scratch: &'s mut [f64],
+    ) -> &'s [f64] {
+        let d = SequenceModel::dims(self);
+        assert_eq!(x.len(), d.n_x, "PiRnn::forward_rows: x length");
+        assert_eq!(u.len(), d.n_u, "PiRnn::forward_rows: u length");
+        assert_eq!(y.len(), d.n_y, "PiRnn::forward_rows: y length");
+        assert_eq!(dxn.len(), d.n_x * ncol, "PiRnn::forward_rows: dxn length");
         let n_ext = self.ext_len();
         let (ext, rest) = scratch.split_at_mut(n_ext);
         let (outs, rest) = rest.split_at_mut(self.total_out);
@@ -551,21 +658,49 @@ impl SequenceModel for PiRnn {
         }
         let (jxb, rest) = rest.split_at_mut(jx_len);
         let (jsb, rest) = rest.split_at_mut(js_len);
-        let (dext, rest) = rest.split_at_mut(n_ext * ncol);
+        // The rows of the extended inputs, and one for the shared sum of the Ptot rows.
+        let (dext, rest) = rest.split_at_mut((n_ext + 1) * ncol);
         let (dout, rest) = rest.split_at_mut(self.total_out * ncol);
-        let (din, rest) = rest.split_at_mut(self.max_in() * ncol);
-        let dxn = &mut rest[..d.n_x * ncol];
+        let din = &mut rest[..self.max_in() * ncol];
         self.fill_ext(u, ext);
-        // Rows of the extended inputs: unit rows of u, affine rows of Ptot.
+        // Rows of the extended inputs: the rows of u, then the affine rows of Ptot.
         dext.fill(0.0);
-        for i in 0..self.n_u {
-            dext[i * ncol + d.n_x + i] = 1.0;
+        match seed {
+            Seed::Identity => {
+                for i in 0..self.n_u {
+                    dext[i * ncol + d.n_x + i] = 1.0;
+                }
+                for (k, p) in self.ptot.iter().enumerate() {
+                    let row = &mut dext[(self.n_u + k) * ncol..(self.n_u + k + 1) * ncol];
+                    row[d.n_x..].copy_from_slice(&p.coef);
+                }
+            }
+            Seed::Directions { du, .. } => {
+                let (du_rows, rest) = dext.split_at_mut(self.n_u * ncol);
+                let (ptot_rows, total) = rest.split_at_mut(self.ptot.len() * ncol);
+                du_rows.copy_from_slice(du);
+                // The directions of the shared sum, then of each Ptot.
+                let total = &mut total[..ncol];
+                total.fill(0.0);
+                for (&s, du_j) in self.demand_std.iter().zip(du.chunks_exact(ncol)) {
+                    axpy(s, du_j, total);
+                }
+                for (p, row) in self.ptot.iter().zip(ptot_rows.chunks_exact_mut(ncol)) {
+                    row.copy_from_slice(total);
+                    if let Some(o) = p.own {
+                        axpy(-self.demand_std[o], &du[o * ncol..(o + 1) * ncol], row);
+                    }
+                    row.iter_mut().for_each(|v| *v *= p.inv_std);
+                }
+            }
         }
-        for (k, p) in self.ptot.iter().enumerate() {
-            let row = &mut dext[(self.n_u + k) * ncol..(self.n_u + k + 1) * ncol];
-            row[d.n_x..].copy_from_slice(&p.coef);
-        }
-        dxn.fill(0.0);
+        let x_row = |i: usize, row: &mut [f64]| match seed {
+            Seed::Identity => {
+                row.fill(0.0);
+                row[i] = 1.0;
+            }
+            Seed::Directions { dx, .. } => row.copy_from_slice(&dx[i * ncol..(i + 1) * ncol]),
+        };
         for (s, sub) in self.subnets.iter().enumerate() {
             let ni = sub.sources.len();
             let st = sub.cell.state_size();
@@ -583,10 +718,7 @@ impl SequenceModel for PiRnn {
                         let o = self.subnets[t].out_off + col;
                         row.copy_from_slice(&dout[o * ncol..(o + 1) * ncol]);
                     }
-                    Src::Delayed { slot, .. } => {
-                        row.fill(0.0);
-                        row[self.n_cell_x + slot] = 1.0;
-                    }
+                    Src::Delayed { slot, .. } => x_row(self.n_cell_x + slot, row),
                 }
             }
             let r = self.state_range(s);
@@ -600,17 +732,24 @@ impl SequenceModel for PiRnn {
                 js,
                 cs,
             );
-            // M(x_s') = Js E_s + Jx M(u_s).
+            // M(x_s') = Js M(x_s) + Jx M(u_s).
             for i in 0..st {
                 let row = &mut dxn[(r.start + i) * ncol..(r.start + i + 1) * ncol];
-                row[r.clone()].copy_from_slice(&js[i * st..(i + 1) * st]);
-                for p in 0..ni {
-                    let a = jx[i * ni + p];
-                    if a != 0.0 {
-                        for (rj, mj) in row.iter_mut().zip(&din[p * ncol..(p + 1) * ncol]) {
-                            *rj += a * mj;
+                match seed {
+                    Seed::Identity => {
+                        row.fill(0.0);
+                        row[r.clone()].copy_from_slice(&js[i * st..(i + 1) * st]);
+                    }
+                    Seed::Directions { dx, .. } => {
+                        row.fill(0.0);
+                        for p in 0..st {
+                            let src = &dx[(r.start + p) * ncol..(r.start + p + 1) * ncol];
+                            axpy(js[i * st + p], src, row);
                         }
                     }
+                }
+                for p in 0..ni {
+                    axpy(jx[i * ni + p], &din[p * ncol..(p + 1) * ncol], row);
                 }
             }
             sub.head.forward(
@@ -624,11 +763,7 @@ impl SequenceModel for PiRnn {
                 let row = &mut dout[(sub.out_off + o) * ncol..(sub.out_off + o + 1) * ncol];
                 row.fill(0.0);
                 for p in 0..h {
-                    let a = w[o * h + p];
-                    let src = &dxn[(r.start + p) * ncol..(r.start + p + 1) * ncol];
-                    for (rj, mj) in row.iter_mut().zip(src) {
-                        *rj += a * mj;
-                    }
+                    axpy(w[o * h + p], &dxn[(r.start + p) * ncol..(r.start + p + 1) * ncol], row);
                 }
             }
         }
@@ -642,21 +777,6 @@ impl SequenceModel for PiRnn {
         for (yj, &m) in y.iter_mut().zip(&self.out_map) {
             *yj = outs[m];
         }
-        for i in 0..d.n_x {
-            for j in 0..d.n_x {
-                jac.a[(i, j)] = dxn[i * ncol + j];
-            }
-            for j in 0..d.n_u {
-                jac.b[(i, j)] = dxn[i * ncol + d.n_x + j];
-            }
-        }
-        for (o, &m) in self.out_map.iter().enumerate() {
-            for j in 0..d.n_x {
-                jac.c[(o, j)] = dout[m * ncol + j];
-            }
-            for j in 0..d.n_u {
-                jac.d[(o, j)] = dout[m * ncol + d.n_x + j];
-            }
-        }
+        dout
     }
 }

@@ -184,6 +184,11 @@ fn check_jacobians_fd(model: &dyn SequenceModel, seed: u64) {
     check_close("B", &ex.b, &fd.b);
     check_close("C", &ex.c, &fd.c);
     check_close("D", &ex.d, &fd.d);
+    // The forward-mode directions of the controller against the dense Jacobians.
+    let w = 4;
+    let (dx, du) = (random(d.n_x * w, &mut rng, 1.0), random(d.n_u * w, &mut rng, 1.0));
+    let err = rnn_core::tangent_mismatch(model, &x, &u, w, &dx, &du);
+    assert!(err < 1e-12, "step_tangents against the Jacobians: {err:e}");
 }
 
 #[test]

@@ -49,6 +49,43 @@ impl StepJacobians {
     }
 }
 
+/// The directions of [`SequenceModel::step_tangents`]: `width` tangent columns, every
+/// matrix row-major (row i of `dx` is the direction of state i).
+#[derive(Debug)]
+pub struct Tangents<'a> {
+    /// Number of directions.
+    pub width: usize,
+    /// State directions, n_x × width.
+    pub dx: &'a [f64],
+    /// Input directions, n_u × width.
+    pub du: &'a [f64],
+    /// Output: next-state directions A dx + B du, n_x × width.
+    pub dx_next: &'a mut [f64],
+    /// Output: output directions C dx + D du, n_y × width.
+    pub dy: &'a mut [f64],
+}
+
+impl Tangents<'_> {
+    /// Panics unless the four matrices have the shapes of `dims` and `width`.
+    pub fn check(&self, dims: ModelDims) {
+        let w = self.width;
+        assert_eq!(self.dx.len(), dims.n_x * w, "step_tangents: dx shape");
+        assert_eq!(self.du.len(), dims.n_u * w, "step_tangents: du shape");
+        assert_eq!(self.dx_next.len(), dims.n_x * w, "step_tangents: dx_next shape");
+        assert_eq!(self.dy.len(), dims.n_y * w, "step_tangents: dy shape");
+    }
+}
+
+/// `dst += a src`, skipped when a = 0 (the inner loop of forward-mode directional
+/// derivatives).
+pub fn axpy(a: f64, src: &[f64], dst: &mut [f64]) {
+    if a != 0.0 {
+        for (d, s) in dst.iter_mut().zip(src) {
+            *d += a * s;
+        }
+    }
+}
+
 /// A recurrent state-space model evaluated in f64, with exact step Jacobians.
 ///
 /// Signals are in the model's own units: a model that normalises its signals internally
@@ -78,6 +115,59 @@ pub trait SequenceModel: Send + Sync {
         scratch: &mut [f64],
     );
 
+    /// Length of the scratch buffer [`SequenceModel::step_tangents`] needs for `width`
+    /// tangent directions. The default is [`SequenceModel::scratch_len`], enough for the
+    /// default `step_tangents`.
+    fn tangent_scratch_len(&self, width: usize) -> usize {
+        let _ = width;
+        self.scratch_len()
+    }
+
+    /// One step with forward-mode directional derivatives at (x, u): same outputs as
+    /// [`SequenceModel::step`], plus, for the `width` directions held in `tan`,
+    ///
+    /// ```text
+    /// dx_next = A dx + B du,    dy = C dx + D du.
+    /// ```
+    ///
+    /// This is what a shooting method needs when the directions are few (the blocked inputs
+    /// of a controller) and the state is large: a model whose Jacobians are sparse (a PI model
+    /// along the reduced graph) propagates the directions through its layers in about `width`
+    /// times the cost of a step, without forming A. The default forms the dense Jacobians with
+    /// [`SequenceModel::step_jacobians`] (allocating them on each call) and multiplies; the
+    /// models of this workspace override it. `scratch` has at least
+    /// [`SequenceModel::tangent_scratch_len`] values.
+    fn step_tangents(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        x_next: &mut [f64],
+        y: &mut [f64],
+        tan: Tangents<'_>,
+        scratch: &mut [f64],
+    ) {
+        let dims = self.dims();
+        tan.check(dims);
+        let mut jac = StepJacobians::zeros(dims);
+        self.step_jacobians(x, u, x_next, y, &mut jac, &mut scratch[..self.scratch_len()]);
+        let w = tan.width;
+        for (rows_out, m_x, m_u, n_out) in [
+            (&mut *tan.dx_next, &jac.a, &jac.b, dims.n_x),
+            (&mut *tan.dy, &jac.c, &jac.d, dims.n_y),
+        ] {
+            for i in 0..n_out {
+                let row = &mut rows_out[i * w..(i + 1) * w];
+                row.fill(0.0);
+                for (j, src) in tan.dx.chunks_exact(w).enumerate() {
+                    axpy(m_x[(i, j)], src, row);
+                }
+                for (j, src) in tan.du.chunks_exact(w).enumerate() {
+                    axpy(m_u[(i, j)], src, row);
+                }
+            }
+        }
+    }
+
     /// Free-run simulation from state `x0` over the inputs `u` (row-major, T × n_u); writes the
     /// outputs into `y` (row-major, T × n_y) and leaves the final state in `x_final`.
     fn simulate(&self, x0: &[f64], u: &[f64], y: &mut [f64], x_final: &mut [f64]) {
@@ -98,4 +188,50 @@ pub trait SequenceModel: Send + Sync {
         }
         x_final.copy_from_slice(&x);
     }
+}
+
+/// The largest difference between `model`'s [`SequenceModel::step_tangents`] along the
+/// `width` directions `dx`, `du` (row-major, as in [`Tangents`]) and the same directional
+/// derivatives formed from its dense [`SequenceModel::step_jacobians`], relative to
+/// `1 + |value|`; also checks that both give the outputs of [`SequenceModel::step`] exactly
+/// (returns infinity if not). For implementations of `step_tangents`; allocates.
+pub fn tangent_mismatch(
+    model: &dyn SequenceModel,
+    x: &[f64],
+    u: &[f64],
+    width: usize,
+    dx: &[f64],
+    du: &[f64],
+) -> f64 {
+    let d = model.dims();
+    let w = width;
+    let len = model.scratch_len().max(model.tangent_scratch_len(w));
+    let mut scratch = vec![0.0; len];
+    let (mut xn, mut y) = (vec![0.0; d.n_x], vec![0.0; d.n_y]);
+    let (mut xn_t, mut y_t) = (vec![0.0; d.n_x], vec![0.0; d.n_y]);
+    let (mut dxn, mut dy) = (vec![0.0; d.n_x * w], vec![0.0; d.n_y * w]);
+    model.step(x, u, &mut xn, &mut y, &mut scratch);
+    let tan = Tangents { width: w, dx, du, dx_next: &mut dxn, dy: &mut dy };
+    model.step_tangents(x, u, &mut xn_t, &mut y_t, tan, &mut scratch);
+    if xn != xn_t || y != y_t {
+        return f64::INFINITY;
+    }
+    let mut jac = StepJacobians::zeros(d);
+    model.step_jacobians(x, u, &mut xn_t, &mut y_t, &mut jac, &mut scratch);
+    let mut worst = 0.0f64;
+    for (got, m_x, m_u) in [(&dxn, &jac.a, &jac.b), (&dy, &jac.c, &jac.d)] {
+        for (i, row) in got.chunks_exact(w).enumerate() {
+            for (c, &g) in row.iter().enumerate() {
+                let mut want = 0.0;
+                for (j, r) in dx.chunks_exact(w).enumerate() {
+                    want += m_x[(i, j)] * r[c];
+                }
+                for (j, r) in du.chunks_exact(w).enumerate() {
+                    want += m_u[(i, j)] * r[c];
+                }
+                worst = worst.max((g - want).abs() / (1.0 + want.abs()));
+            }
+        }
+    }
+    worst
 }

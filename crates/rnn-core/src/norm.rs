@@ -2,7 +2,7 @@
 //! normalised signals in physical units.
 
 use crate::error::{RnnError, shape_err};
-use crate::model::{ModelDims, SequenceModel, StepJacobians};
+use crate::model::{ModelDims, SequenceModel, StepJacobians, Tangents};
 
 /// Per-signal mean and standard deviation; `normalised = (value - mean) / std`.
 #[derive(Debug, Clone, PartialEq)]
@@ -203,6 +203,39 @@ impl<M: SequenceModel> SequenceModel for Scaled<M> {
             for j in 0..d.n_x {
                 jac.c[(i, j)] *= self.y_norm.std[i];
             }
+        }
+    }
+
+    fn tangent_scratch_len(&self, width: usize) -> usize {
+        let n_u = self.inner.dims().n_u;
+        n_u * (1 + width) + self.inner.tangent_scratch_len(width)
+    }
+
+    fn step_tangents(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        x_next: &mut [f64],
+        y: &mut [f64],
+        tan: Tangents<'_>,
+        scratch: &mut [f64],
+    ) {
+        tan.check(self.inner.dims());
+        let w = tan.width;
+        let (un, rest) = self.split(u, scratch);
+        let (dun, rest) = rest.split_at_mut(tan.du.len());
+        for ((dst, src), s) in
+            dun.chunks_exact_mut(w).zip(tan.du.chunks_exact(w)).zip(&self.u_norm.std)
+        {
+            for (a, b) in dst.iter_mut().zip(src) {
+                *a = b / s;
+            }
+        }
+        let inner = Tangents { width: w, dx: tan.dx, du: dun, dx_next: tan.dx_next, dy: tan.dy };
+        self.inner.step_tangents(x, un, x_next, y, inner, rest);
+        self.y_norm.denormalize_in_place(y);
+        for (row, s) in tan.dy.chunks_exact_mut(w).zip(&self.y_norm.std) {
+            row.iter_mut().for_each(|v| *v *= s);
         }
     }
 }

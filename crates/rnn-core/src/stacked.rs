@@ -7,7 +7,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::cells::{Cell, CellKind, Linear};
 use crate::error::RnnError;
-use crate::model::{ModelDims, SequenceModel, StepJacobians};
+use crate::model::{ModelDims, SequenceModel, StepJacobians, Tangents, axpy};
 use crate::params::ParamStore;
 use crate::tape::{NodeId, Tape};
 use crate::train::{TrainableModel, WindowInputs};
@@ -163,6 +163,68 @@ impl SequenceModel for StackedRnn {
         let cell = self.cells.iter().map(Cell::scratch_len).max().unwrap_or(0);
         let jx = s * self.dims.n_u.max(self.dims.hidden);
         cell + jx + s * s + d.n_x * (d.n_x + d.n_u)
+    }
+
+    fn tangent_scratch_len(&self, _width: usize) -> usize {
+        let s = self.layer_state();
+        let cell = self.cells.iter().map(Cell::scratch_len).max().unwrap_or(0);
+        cell + s * self.dims.n_u.max(self.dims.hidden) + s * s
+    }
+
+    fn step_tangents(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        x_next: &mut [f64],
+        y: &mut [f64],
+        tan: Tangents<'_>,
+        scratch: &mut [f64],
+    ) {
+        let d = SequenceModel::dims(self);
+        tan.check(d);
+        let (s, hd, w) = (self.layer_state(), self.dims.hidden, tan.width);
+        let cell_len = self.cells.iter().map(Cell::scratch_len).max().unwrap_or(0);
+        let (cs, rest) = scratch.split_at_mut(cell_len);
+        let (jxbuf, rest) = rest.split_at_mut(s * d.n_u.max(hd));
+        let js = &mut rest[..s * s];
+        // Layer by layer: dh_l' = Js_l dh_l + Jx_l (du for l = 0, dh_{l-1}' rows 0..H else).
+        for (l, cell) in self.cells.iter().enumerate() {
+            let ni = cell.input_size();
+            let jx = &mut jxbuf[..s * ni];
+            let (done, rest_x) = x_next.split_at_mut(l * s);
+            let inp = if l == 0 { u } else { &done[(l - 1) * s..(l - 1) * s + hd] };
+            cell.step_jacobians(
+                &self.params,
+                inp,
+                &x[l * s..(l + 1) * s],
+                &mut rest_x[..s],
+                jx,
+                js,
+                cs,
+            );
+            let (prev, cur) = tan.dx_next.split_at_mut(l * s * w);
+            let din = if l == 0 { tan.du } else { &prev[(l - 1) * s * w..] };
+            let dx_l = &tan.dx[l * s * w..(l + 1) * s * w];
+            for (i, row) in cur[..s * w].chunks_exact_mut(w).enumerate() {
+                row.fill(0.0);
+                for (p, src) in dx_l.chunks_exact(w).enumerate() {
+                    axpy(js[i * s + p], src, row);
+                }
+                for (p, src) in din.chunks_exact(w).take(ni).enumerate() {
+                    axpy(jx[i * ni + p], src, row);
+                }
+            }
+        }
+        let last = (self.dims.layers - 1) * s;
+        self.head.forward(&self.params, &x_next[last..last + hd], y);
+        let wh = self.head.weight(&self.params);
+        let h_rows = &tan.dx_next[last * w..(last + hd) * w];
+        for (o, row) in tan.dy.chunks_exact_mut(w).enumerate() {
+            row.fill(0.0);
+            for (p, src) in h_rows.chunks_exact(w).enumerate() {
+                axpy(wh[o * hd + p], src, row);
+            }
+        }
     }
 
     fn step(&self, x: &[f64], u: &[f64], x_next: &mut [f64], y: &mut [f64], scratch: &mut [f64]) {

@@ -82,6 +82,22 @@ fn check_jacobians(model: &dyn SequenceModel, seed: u64, x_scale: f64, u_scale: 
     assert_close("B", &jac.b, &fd.b, 1e-6);
     assert_close("C", &jac.c, &fd.c, 1e-6);
     assert_close("D", &jac.d, &fd.d, 1e-6);
+    check_tangents(model, seed);
+}
+
+/// `step_tangents` along random directions (three, one of them zero in u) against the dense
+/// Jacobians.
+#[track_caller]
+pub(crate) fn check_tangents(model: &dyn SequenceModel, seed: u64) {
+    let d = model.dims();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x7a);
+    let (x, u) = (random(d.n_x, &mut rng, 0.8), random(d.n_u, &mut rng, 1.0));
+    let w = 3;
+    let dx = random(d.n_x * w, &mut rng, 1.0);
+    let mut du = random(d.n_u * w, &mut rng, 1.0);
+    du.chunks_exact_mut(w).for_each(|r| r[0] = 0.0);
+    let err = tangent_mismatch(model, &x, &u, w, &dx, &du);
+    assert!(err < 1e-12, "step_tangents against the Jacobians: {err:e}");
 }
 
 proptest! {

@@ -1,5 +1,6 @@
 //! Condensing: the multiple-shooting QP of one SQP iteration reduced to the blocked inputs
-//! plus slacks, by the forward sensitivity recursion over the step Jacobians.
+//! plus slacks, by the forward sensitivity recursion, evaluated as directional derivatives of
+//! the model step (the state Jacobians A_k are never formed).
 //!
 //! Linearised at the iterate (v, x_1..x_N) with defects d_k = f(x_k, u_k) − x_{k+1}
 //! (x_0 fixed, Δx_0 = 0), the shooting constraints read
@@ -28,11 +29,8 @@
 #[cfg(test)]
 mod tests;
 
-use faer::linalg::matmul::matmul;
-use faer::{Accum, Mat, Par};
-use rnn_core::StepJacobians;
+use rnn_core::Tangents;
 
-use crate::blocking::Blocking;
 use crate::config::{NmpcConfig, SignalMap};
 use crate::problem::{ETA_T0R, ETA_TS, StepData, p0_grad, p0_mw, slack_weights};
 use crate::qp::CondensedQp;
@@ -40,8 +38,6 @@ use crate::qp::CondensedQp;
 /// The linearisation of the shooting problem at one iterate (filled by the SQP).
 #[derive(Debug, Clone)]
 pub(crate) struct Linearisation {
-    /// Step Jacobians A, B, C, D at (x_k, u_k), k = 0..N−1.
-    pub(crate) jac: Vec<StepJacobians>,
     /// Defects d_k = f(x_k, u_k) − x_{k+1}, row-major N × n_x.
     pub(crate) defect: Vec<f64>,
     /// η_k = [T0s, T0r, q0, Ts_1..] at the iterate, row-major N × (3 + n).
@@ -49,15 +45,27 @@ pub(crate) struct Linearisation {
 }
 
 /// Scratch and results of condensing.
+///
+/// The recursion `[g | G]_{k+1} = A_k [g | G]_k + [d_k | b_k e_jᵀ]` is evaluated without
+/// forming A_k: it is the model's forward-mode step ([`rnn_core::SequenceModel::step_tangents`])
+/// along the directions `dx = [g | G]_k`, `du = e_T0s e_{1+j}ᵀ`, plus the defect, and the same
+/// call gives `C_k [g | G]_k + D_k e_T0s e_{1+j}ᵀ`. Only the columns that can be non-zero at
+/// step k (g and the blocks 0..=j(k)) are propagated: width 2 + j(k).
 #[derive(Debug, Clone)]
 pub(crate) struct Condenser {
-    /// [g | G]_k, n_x × (1 + n_b), and its successor.
-    gg: Mat<f64>,
-    gg_next: Mat<f64>,
-    /// Selected rows of C_k: [T0r, q0, Ts_1..], (2 + n) × n_x.
-    c_sel: Mat<f64>,
-    /// C_sel [g | G]_k, (2 + n) × (1 + n_b).
-    y_sens: Mat<f64>,
+    n_x: usize,
+    n_u: usize,
+    n_y: usize,
+    /// 1 + n_b.
+    ncol: usize,
+    /// [g | G]_k for k = 0..N, row-major (N + 1) × n_x × (1 + n_b): Δx_k = g_k + G_k Δv.
+    pub(crate) gg: Vec<f64>,
+    /// The directions of one step at its width w: dx (n_x × w), du (n_u × w), and the
+    /// results dx' (n_x × w), dy (n_y × w).
+    dx: Vec<f64>,
+    du: Vec<f64>,
+    dxn: Vec<f64>,
+    dy: Vec<f64>,
     /// σ sensitivities, row-major N × (2 + n) × (1 + n_b): column 0 is σ_m, columns 1.. σ_g.
     pub(crate) sig: Vec<f64>,
     /// σ_0 at the iterate, row-major N × (2 + n).
@@ -65,94 +73,100 @@ pub(crate) struct Condenser {
 }
 
 impl Condenser {
-    pub(crate) fn new(n_x: usize, n_blocks: usize, n_loads: usize, n_steps: usize) -> Condenser {
+    pub(crate) fn new(
+        dims: rnn_core::ModelDims,
+        n_blocks: usize,
+        n_loads: usize,
+        n_steps: usize,
+    ) -> Condenser {
         let n_sel = 2 + n_loads;
+        let ncol = 1 + n_blocks;
+        let (n_x, n_u, n_y) = (dims.n_x, dims.n_u, dims.n_y);
         Condenser {
-            gg: Mat::zeros(n_x, 1 + n_blocks),
-            gg_next: Mat::zeros(n_x, 1 + n_blocks),
-            c_sel: Mat::zeros(n_sel, n_x),
-            y_sens: Mat::zeros(n_sel, 1 + n_blocks),
-            sig: vec![0.0; n_steps * n_sel * (1 + n_blocks)],
+            n_x,
+            n_u,
+            n_y,
+            ncol,
+            gg: vec![0.0; (n_steps + 1) * n_x * ncol],
+            dx: vec![0.0; n_x * ncol],
+            du: vec![0.0; n_u * ncol],
+            dxn: vec![0.0; n_x * ncol],
+            dy: vec![0.0; n_y * ncol],
+            sig: vec![0.0; n_steps * n_sel * ncol],
             sig0: vec![0.0; n_steps * n_sel],
         }
     }
 
-    /// The sensitivity recursion: fills `sig` and `sig0` from the linearisation.
-    pub(crate) fn sensitivities(&mut self, cfg: &NmpcConfig, map: &SignalMap, lin: &Linearisation) {
+    /// The width of the directions at step k: g and the blocks 0..=j(k).
+    fn width(j: usize) -> usize {
+        2 + j
+    }
+
+    /// The directions of step k (block j, T0s input `u_t0s`) from [g | G]_k, for the model's
+    /// `step_tangents`.
+    pub(crate) fn tangents(&mut self, k: usize, j: usize, u_t0s: usize) -> Tangents<'_> {
+        let (nx, ncol) = (self.n_x, self.ncol);
+        let w = Self::width(j);
+        let gg = &self.gg[k * nx * ncol..(k + 1) * nx * ncol];
+        for (dst, src) in self.dx.chunks_exact_mut(w).zip(gg.chunks_exact(ncol)) {
+            dst.copy_from_slice(&src[..w]);
+        }
+        let du = &mut self.du[..self.n_u * w];
+        du.fill(0.0);
+        du[u_t0s * w + 1 + j] = 1.0;
+        Tangents {
+            width: w,
+            dx: &self.dx[..nx * w],
+            du,
+            dx_next: &mut self.dxn[..nx * w],
+            dy: &mut self.dy[..self.n_y * w],
+        }
+    }
+
+    /// After the model's `step_tangents` on [`Condenser::tangents`]: [g | G]_{k+1} from the
+    /// step's directions and its defect `d`, and the σ rows of step k with η_k = `eta`.
+    pub(crate) fn finish_step(
+        &mut self,
+        cfg: &NmpcConfig,
+        map: &SignalMap,
+        (k, j): (usize, usize),
+        eta: &[f64],
+        d: &[f64],
+    ) {
         let n = map.n_loads();
         let n_sel = 2 + n;
-        let ne = 3 + n;
-        let nb = cfg.n_blocks();
-        let ncol = 1 + nb;
-        let n_x = self.gg.nrows();
-        let blocking = Blocking { n_steps: cfg.horizon_steps, block_steps: cfg.block_steps };
-        let c_w = cfg.c_w_j_kgk;
-        self.gg.fill(0.0);
-        for k in 0..cfg.horizon_steps {
-            let j = blocking.block_of(k);
-            // active columns of [g | G]_k: g and the blocks of steps 0..k-1
-            let active = if k == 0 { 1 } else { 2 + blocking.block_of(k - 1) };
-            let jac = &lin.jac[k];
-            for (r, &row) in std::iter::once(&map.y_t0r)
-                .chain(std::iter::once(&map.y_q0))
-                .chain(map.y_ts.iter())
-                .enumerate()
-            {
-                for c in 0..n_x {
-                    self.c_sel[(r, c)] = jac.c[(row, c)];
-                }
-            }
-            self.y_sens.fill(0.0);
-            matmul(
-                self.y_sens.as_mut().subcols_mut(0, active),
-                Accum::Replace,
-                self.c_sel.as_ref(),
-                self.gg.as_ref().subcols(0, active),
-                1.0,
-                Par::Seq,
-            );
-            for (r, &row) in std::iter::once(&map.y_t0r)
-                .chain(std::iter::once(&map.y_q0))
-                .chain(map.y_ts.iter())
-                .enumerate()
-            {
-                self.y_sens[(r, 1 + j)] += jac.d[(row, map.u_t0s)];
-            }
-            // σ = [T0r, P0, Ts_i]: rows of y_sens (T0r = 0, q0 = 1, Ts_i = 2 + i) and P0 by the
-            // product rule: ∂P0 = p_T0s ∂T0s + p_T0r ∂T0r + p_q0 ∂q0, with ∂T0s = e_j.
-            let eta = &lin.eta[k * ne..(k + 1) * ne];
-            let pg = p0_grad(c_w, eta);
-            let sig = &mut self.sig[k * n_sel * ncol..(k + 1) * n_sel * ncol];
-            for c in 0..ncol {
-                let t0r = self.y_sens[(0, c)];
-                let q0 = self.y_sens[(1, c)];
-                sig[c] = t0r;
-                sig[ncol + c] = pg[1] * t0r + pg[2] * q0;
-                for i in 0..n {
-                    sig[(2 + i) * ncol + c] = self.y_sens[(2 + i, c)];
-                }
-            }
-            sig[ncol + 1 + j] += pg[0];
-            let sig0 = &mut self.sig0[k * n_sel..(k + 1) * n_sel];
-            sig0[0] = eta[ETA_T0R];
-            sig0[1] = p0_mw(c_w, eta);
-            sig0[2..2 + n].copy_from_slice(&eta[ETA_TS..ETA_TS + n]);
-            // [g | G]_{k+1} = A_k [g | G]_k + [d_k | b_k e_jᵀ]
-            self.gg_next.fill(0.0);
-            matmul(
-                self.gg_next.as_mut().subcols_mut(0, active),
-                Accum::Replace,
-                jac.a.as_ref(),
-                self.gg.as_ref().subcols(0, active),
-                1.0,
-                Par::Seq,
-            );
-            let d = &lin.defect[k * n_x..(k + 1) * n_x];
-            for r in 0..n_x {
-                self.gg_next[(r, 0)] += d[r];
-                self.gg_next[(r, 1 + j)] += jac.b[(r, map.u_t0s)];
-            }
-            std::mem::swap(&mut self.gg, &mut self.gg_next);
+        let (nx, ncol) = (self.n_x, self.ncol);
+        let w = Self::width(j);
+        let next = &mut self.gg[(k + 1) * nx * ncol..(k + 2) * nx * ncol];
+        for ((dst, src), dr) in next.chunks_exact_mut(ncol).zip(self.dxn.chunks_exact(w)).zip(d) {
+            dst[..w].copy_from_slice(src);
+            dst[w..].fill(0.0);
+            dst[0] += dr;
+        }
+        // σ = [T0r, P0, Ts_i]: rows of dy (T0r, q0, Ts_i) and P0 by the product rule:
+        // ∂P0 = p_T0s ∂T0s + p_T0r ∂T0r + p_q0 ∂q0, with ∂T0s = e_j.
+        let dy = |row: usize| &self.dy[row * w..(row + 1) * w];
+        let pg = p0_grad(cfg.c_w_j_kgk, eta);
+        let sig = &mut self.sig[k * n_sel * ncol..(k + 1) * n_sel * ncol];
+        sig.fill(0.0);
+        for (c, (&t0r, &q0)) in dy(map.y_t0r).iter().zip(dy(map.y_q0)).enumerate() {
+            sig[c] = t0r;
+            sig[ncol + c] = pg[1] * t0r + pg[2] * q0;
+        }
+        for (i, &row) in map.y_ts.iter().enumerate() {
+            sig[(2 + i) * ncol..(2 + i) * ncol + w].copy_from_slice(dy(row));
+        }
+        sig[ncol + 1 + j] += pg[0];
+        let sig0 = &mut self.sig0[k * n_sel..(k + 1) * n_sel];
+        sig0[0] = eta[ETA_T0R];
+        sig0[1] = p0_mw(cfg.c_w_j_kgk, eta);
+        sig0[2..2 + n].copy_from_slice(&eta[ETA_TS..ETA_TS + n]);
+    }
+
+    /// Δx_k = g_k + G_k Δv for k = 0..N into `dx` (row-major (N + 1) × n_x).
+    pub(crate) fn expand(&self, dv: &[f64], dx: &mut [f64]) {
+        for (out, rows) in dx.iter_mut().zip(self.gg.chunks_exact(self.ncol)) {
+            *out = rows[0] + rows[1..].iter().zip(dv).map(|(g, v)| g * v).sum::<f64>();
         }
     }
 }

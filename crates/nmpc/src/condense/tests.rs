@@ -6,7 +6,7 @@ use clarabel::solver::{
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rnn_core::SequenceModel;
+use rnn_core::{SequenceModel, StepJacobians};
 
 use super::soft_bounds;
 use crate::bench_models::stacked_gru;
@@ -68,7 +68,7 @@ fn solve_condensed(ws: &Workspace) -> Vec<f64> {
 /// condensed QP, soft rows ∓σ_k(w) − s <= ±(σ_0 − bound) with σ_k linear in (Δx_k, Δv) through
 /// C_k, D_k and the P0 product rule, and s >= 0. Objective: Σ w_k P0_k(w) + c_t Σ_i (Ts_i(w) − T*)²
 /// + ½ρ‖Δv‖² + Σ (w1 s + w2 s²), the same terms as the condensed QP before eliminating Δx.
-fn solve_sparse(ws: &Workspace, reg: f64) -> (Vec<f64>, Vec<f64>) {
+fn solve_sparse(ws: &Workspace, jacs: &[StepJacobians], reg: f64) -> (Vec<f64>, Vec<f64>) {
     let cfg = &ws.cfg;
     let map = &ws.map;
     let d = ws.dims;
@@ -86,7 +86,7 @@ fn solve_sparse(ws: &Workspace, reg: f64) -> (Vec<f64>, Vec<f64>) {
     let mut sig_rows = vec![vec![vec![0.0; nv]; 2 + n]; n_steps];
     let mut sig0 = vec![vec![0.0; 2 + n]; n_steps];
     for k in 0..n_steps {
-        let jac = &ws.lin.jac[k];
+        let jac = &jacs[k];
         let eta = &ws.lin.eta[k * ne..(k + 1) * ne];
         let sel: Vec<usize> =
             [map.y_t0r, map.y_q0].into_iter().chain(map.y_ts.iter().copied()).collect();
@@ -146,7 +146,7 @@ fn solve_sparse(ws: &Workspace, reg: f64) -> (Vec<f64>, Vec<f64>) {
     let mut rows: Vec<Vec<f64>> = Vec::new();
     let mut b = Vec::new();
     for k in 0..n_steps {
-        let jac = &ws.lin.jac[k];
+        let jac = &jacs[k];
         for r in 0..nx {
             let mut row = vec![0.0; nv];
             row[ox + k * nx + r] = 1.0;
@@ -222,8 +222,8 @@ fn solve_sparse(ws: &Workspace, reg: f64) -> (Vec<f64>, Vec<f64>) {
 // are active.
 /// A workspace linearised at a random iterate with non-zero defects (random shooting states),
 /// a horizon not divisible by N_b and tight soft bounds (so that slacks are active), condensed
-/// with regulariser `reg`.
-fn random_condensed(seed: u64, reg: f64) -> Workspace {
+/// with regulariser `reg`; with the dense step Jacobians at its nodes.
+fn random_condensed(seed: u64, reg: f64) -> (Workspace, Vec<StepJacobians>) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let model = stacked_gru(4, 2, 2, seed + 10);
     let dims = model.dims();
@@ -235,7 +235,12 @@ fn random_condensed(seed: u64, reg: f64) -> Workspace {
         ..NmpcConfig::default()
     };
     let map = SignalMap::contract(2);
-    let mut ws = Workspace::new(cfg.clone(), map, dims, model.scratch_len());
+    let mut ws = Workspace::new(
+        cfg.clone(),
+        map,
+        dims,
+        model.scratch_len().max(model.tangent_scratch_len(1 + cfg.n_blocks())),
+    );
     let price: Vec<f64> = (0..8).map(|_| rng.random_range(20.0..120.0)).collect();
     let demand: Vec<f64> = (0..16).map(|_| rng.random_range(400.0..1200.0)).collect();
     let x0: Vec<f64> = (0..dims.n_x).map(|_| rng.random_range(-0.5..0.5)).collect();
@@ -256,7 +261,8 @@ fn random_condensed(seed: u64, reg: f64) -> Workspace {
     }
     ws.linearise(&model);
     ws.condense(reg);
-    ws
+    let jacs = ws.dense_jacobians(&model);
+    (ws, jacs)
 }
 
 // Condensing eliminates Δx_1..Δx_N through the shooting equalities exactly
@@ -269,11 +275,11 @@ fn random_condensed(seed: u64, reg: f64) -> Workspace {
 fn condensed_qp_equals_sparse_multiple_shooting_qp() {
     for seed in 0..4u64 {
         let reg = 0.3;
-        let ws = random_condensed(seed, reg);
+        let (ws, jacs) = random_condensed(seed, reg);
         let cfg = &ws.cfg;
         let zeta = solve_condensed(&ws);
         let nb = cfg.n_blocks();
-        let (dv, s) = solve_sparse(&ws, reg);
+        let (dv, s) = solve_sparse(&ws, &jacs, reg);
         let err_v = dv.iter().zip(&zeta[..nb]).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
         let err_s = s.iter().zip(&zeta[nb..]).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
         let smax = s.iter().fold(0.0f64, |m, x| m.max(*x));
@@ -294,7 +300,7 @@ fn screened_qp_equals_full_qp_and_satisfies_its_kkt_conditions() {
     let mut grown = 0;
     let mut left_out = 0;
     for seed in 0..6u64 {
-        let ws = random_condensed(seed, 0.3);
+        let (ws, _) = random_condensed(seed, 0.3);
         let mut qp = ws.qp.clone();
         let mut full = QpSolver::with_settings(false, tight_settings());
         if seed % 2 == 1 {

@@ -89,7 +89,7 @@ impl Controller {
         }
         let n_steps = config.horizon_steps;
         let nb = config.n_blocks();
-        let scratch_len = model.scratch_len();
+        let scratch_len = sqp_scratch_len(model, nb);
         Ok(Controller {
             ws: Workspace::new(config, signals, dims, scratch_len),
             scratch_len,
@@ -159,11 +159,12 @@ impl Controller {
                 return Err(NmpcError::DimensionMismatch { what, expected: e, got: g });
             }
         }
-        if model.scratch_len() > self.scratch_len {
+        let needed = sqp_scratch_len(model, self.ws.cfg.n_blocks());
+        if needed > self.scratch_len {
             return Err(NmpcError::DimensionMismatch {
                 what: "model scratch_len (at most the one at construction)",
                 expected: self.scratch_len,
-                got: model.scratch_len(),
+                got: needed,
             });
         }
         Ok(())
@@ -261,6 +262,12 @@ impl Controller {
 }
 
 /// `out[k] = plan[k + 1]`, the last value repeated.
+/// The scratch the SQP needs from `model` with `n_blocks` blocks: its steps and its
+/// directional derivatives along g and the blocks.
+fn sqp_scratch_len<M: SequenceModel + ?Sized>(model: &M, n_blocks: usize) -> usize {
+    model.scratch_len().max(model.tangent_scratch_len(1 + n_blocks))
+}
+
 fn shift_one(plan: &[f64], out: &mut [f64]) {
     let n = plan.len();
     out[..n - 1].copy_from_slice(&plan[1..]);

@@ -29,7 +29,7 @@ mod tests;
 
 use std::time::{Duration, Instant};
 
-use rnn_core::{ModelDims, SequenceModel, StepJacobians};
+use rnn_core::{ModelDims, SequenceModel};
 
 use crate::blocking::Blocking;
 use crate::condense::{Condenser, Linearisation, assemble};
@@ -89,9 +89,11 @@ pub struct KktResidual {
 pub struct PhaseTimings {
     /// Model simulation for merit evaluations (initial point and line search).
     pub simulation_s: f64,
-    /// Model steps with Jacobians at every shooting node.
+    /// Model steps with their directional derivatives at every shooting node: the
+    /// sensitivity recursion of the condensing (the step Jacobians are not formed; the name
+    /// is kept for the solve statistics' field `jacobians_s`).
     pub jacobians_s: f64,
-    /// Sensitivity recursion and QP assembly.
+    /// QP assembly from the sensitivities.
     pub condensing_s: f64,
     /// Clarabel (including data updates).
     pub qp_s: f64,
@@ -278,11 +280,10 @@ impl Workspace {
             xs: vec![0.0; (n_steps + 1) * nx],
             ys: vec![0.0; n_steps * ny],
             lin: Linearisation {
-                jac: (0..n_steps).map(|_| StepJacobians::zeros(dims)).collect(),
                 defect: vec![0.0; n_steps * nx],
                 eta: vec![0.0; n_steps * (3 + n)],
             },
-            cond: Condenser::new(nx, nb, n, n_steps),
+            cond: Condenser::new(dims, nb, n, n_steps),
             v_trial: vec![0.0; nb],
             xs_trial: vec![0.0; (n_steps + 1) * nx],
             ys_trial: vec![0.0; n_steps * ny],
@@ -330,6 +331,32 @@ impl Workspace {
             *vj = vj.clamp(lo, hi);
             prev = *vj;
         }
+    }
+
+    /// The dense step Jacobians at the nodes of the iterate (for tests against the
+    /// condensing, which never forms them).
+    #[cfg(test)]
+    pub(crate) fn dense_jacobians<M: SequenceModel + ?Sized>(
+        &mut self,
+        model: &M,
+    ) -> Vec<rnn_core::StepJacobians> {
+        let (nx, ny) = (self.dims.n_x, self.dims.n_y);
+        let mut y = vec![0.0; ny];
+        (0..self.cfg.horizon_steps)
+            .map(|k| {
+                self.write_input(k, self.v[self.blocking.block_of(k)]);
+                let mut jac = rnn_core::StepJacobians::zeros(self.dims);
+                model.step_jacobians(
+                    &self.xs[k * nx..(k + 1) * nx],
+                    &self.u,
+                    &mut self.fx,
+                    &mut y,
+                    &mut jac,
+                    &mut self.scratch,
+                );
+                jac
+            })
+            .collect()
     }
 
     fn write_input(&mut self, k: usize, t0s: f64) {
@@ -423,20 +450,23 @@ impl Workspace {
         pv
     }
 
-    /// Model steps with Jacobians at every node: fills the linearisation (defects, η, A..D).
+    /// Model steps with their directional derivatives at every node: fills the linearisation
+    /// (defects, η) and the condensing's sensitivities ([`Condenser`]).
     pub(crate) fn linearise<M: SequenceModel + ?Sized>(&mut self, model: &M) {
         let (nx, ny) = (self.dims.n_x, self.dims.n_y);
         let ne = 3 + self.map.n_loads();
+        self.cond.gg[..nx * (1 + self.cfg.n_blocks())].fill(0.0);
         for k in 0..self.cfg.horizon_steps {
-            let t0s = self.v[self.blocking.block_of(k)];
+            let j = self.blocking.block_of(k);
+            let t0s = self.v[j];
             self.write_input(k, t0s);
             let y = &mut self.ys[k * ny..(k + 1) * ny];
-            model.step_jacobians(
+            model.step_tangents(
                 &self.xs[k * nx..(k + 1) * nx],
                 &self.u,
                 &mut self.fx,
                 y,
-                &mut self.lin.jac[k],
+                self.cond.tangents(k, j, self.map.u_t0s),
                 &mut self.scratch,
             );
             let d = &mut self.lin.defect[k * nx..(k + 1) * nx];
@@ -444,14 +474,15 @@ impl Workspace {
             {
                 *di = a - b;
             }
-            gather_eta(&self.map, t0s, y, &mut self.lin.eta[k * ne..(k + 1) * ne]);
+            let eta = &mut self.lin.eta[k * ne..(k + 1) * ne];
+            gather_eta(&self.map, t0s, y, eta);
+            self.cond.finish_step(&self.cfg, &self.map, (k, j), eta, d);
         }
     }
 
     /// Sensitivities and QP assembly with regulariser `reg`, plus the curvature correction M
     /// (updated first from the last step when one is pending).
     pub(crate) fn condense(&mut self, reg: f64) {
-        self.cond.sensitivities(&self.cfg, &self.map, &self.lin);
         assemble(&self.cfg, &self.steps, &self.cond, &self.v, self.last_t0s, reg, &mut self.qp);
         if self.pending_pair {
             self.pending_pair = false;
@@ -582,24 +613,10 @@ impl Workspace {
         emax
     }
 
-    /// The full-space step Δx from Δv: Δx_0 = 0, Δx_{k+1} = A_k Δx_k + b_k Δv_{j(k)} + d_k.
+    /// The full-space step Δx from Δv: Δx_k = g_k + G_k Δv (Δx_0 = 0), the linearised
+    /// shooting constraints Δx_{k+1} = A_k Δx_k + b_k Δv_{j(k)} + d_k solved by the condensing.
     fn expand_step(&mut self) {
-        let nx = self.dims.n_x;
-        self.dx[..nx].fill(0.0);
-        for k in 0..self.cfg.horizon_steps {
-            let jac = &self.lin.jac[k];
-            let dvk = self.dv[self.blocking.block_of(k)];
-            let (head, tail) = self.dx.split_at_mut((k + 1) * nx);
-            let cur = &head[k * nx..];
-            let next = &mut tail[..nx];
-            for r in 0..nx {
-                let mut acc = self.lin.defect[k * nx + r] + jac.b[(r, self.map.u_t0s)] * dvk;
-                for c in 0..nx {
-                    acc += jac.a[(r, c)] * cur[c];
-                }
-                next[r] = acc;
-            }
-        }
+        self.cond.expand(&self.dv, &mut self.dx);
     }
 
     /// One QP solve on the assembled data.

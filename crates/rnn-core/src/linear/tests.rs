@@ -131,6 +131,7 @@ fn check_jacobians<M: SequenceModel>(model: &M, seed: u64) {
             assert!((f - an).abs() < 1e-8, "dy[{i}]/d[{j}]: fd {f} vs {an}");
         }
     }
+    crate::tests::check_tangents(model, seed);
 }
 
 fn randomise(params: &mut ParamStore, seed: u64, scale: f64) {
