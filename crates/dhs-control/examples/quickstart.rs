@@ -23,6 +23,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         hidden: HiddenSizes::List(vec![4, 4, 4, 5, 6, 7]),
         layers: None,
         total_power_input: true,
+        clusters: None,
     };
     let train = rnn_core::TrainConfig { epochs: 300, batch_size: 4, ..Default::default() };
     let cfg = IdentifyConfig { model, split: SplitConfig::default(), train };

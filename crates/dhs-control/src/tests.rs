@@ -517,6 +517,45 @@ fn nmpc_day_runs_on_linear_models() {
     }
 }
 
+/// The NMPC on a clustered PI-GRU (`[model] clusters = 1`: both loads of the tiny network in
+/// one sub-network) from its files: the model keeps an output per load, so the controller
+/// holds its bound on each; a solver status per sample and the hard box and rate limit hold.
+#[test]
+fn nmpc_day_runs_on_a_clustered_pi_model() {
+    use pi_rnn::{HiddenSizes, Model, ModelConfig, ModelKind};
+    let net = Network::from_toml_str(TINY).expect("tiny network");
+    let cfg = ModelConfig {
+        kind: ModelKind::PiGru,
+        hidden: HiddenSizes::Uniform(3),
+        layers: None,
+        total_power_input: true,
+        clusters: Some(1),
+    };
+    let mut file =
+        pi_rnn::model_file(&net, &dhs_graph::reduce(&net), &cfg, 300.0, 11).expect("layout");
+    assert_eq!(file.subnets.len(), 2, "one cluster, then return");
+    assert_eq!(file.subnets[0].loads, [1, 2]);
+    file.signals = tiny_file().signals;
+    let model = Model::new(&file, 11).expect("model");
+    let json = file.to_json_string().expect("json");
+    let bytes = model.to_safetensors_bytes().expect("safetensors");
+    let model = ControlModel::from_model_files(&json, &bytes).expect("model files load");
+    assert_eq!(model.description, "pi_gru (6 states)");
+    let profile = tiny_day(|h| if h < 1 { 40.0 } else { 200.0 }, 0.7, 0.8);
+    let sc = Scenario::from_toml_str(&short_day(6, 12)).expect("scenario");
+    let run = run_day(&net, &sc, &profile, Policy::Nmpc(&model), &mut |_, _| {}).expect("day");
+    assert_eq!(run.records.len(), 6);
+    let mut last = 75.0;
+    for r in &run.records {
+        assert!(matches!(r.status, StepStatus::Solver(_)), "{:?}", r.status);
+        assert!((65.0..=85.0).contains(&r.t0s_c), "T0s {}", r.t0s_c);
+        assert!((r.t0s_c - last).abs() <= 5.0 + 1e-9, "rate {last} -> {}", r.t0s_c);
+        last = r.t0s_c;
+    }
+    let pred = run.prediction.as_ref().expect("an NMPC day reports its model's prediction");
+    assert_eq!(pred.ts.count[0], 6 * 2, "6 starts, 2 loads");
+}
+
 /// A model whose sample time or signals do not fit is an error naming what does not fit.
 #[test]
 fn mismatched_models_are_errors() {

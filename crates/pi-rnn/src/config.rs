@@ -15,8 +15,9 @@ use rnn_core::{ArxGrid, OeOrders, SsOrder};
 pub enum HiddenSizes {
     /// One width: every layer of a standard model (PI models: every sub-network).
     Uniform(usize),
-    /// PI models: one hidden size per sub-network, loads ascending by id, then the return
-    /// sub-network (AROMA PI-GRU54: `[6, 6, 6, 8, 12, 16]`).
+    /// PI models: one hidden size per sub-network, loads ascending by id (clustered models:
+    /// clusters ascending by their lowest load id), then the return sub-network (AROMA
+    /// PI-GRU54: `[6, 6, 6, 8, 12, 16]`).
     List(Vec<usize>),
     /// PI models: sizes growing with the distance from the station ([`HiddenRule`]).
     DistanceRule(HiddenRule),
@@ -80,6 +81,9 @@ pub struct ModelConfig {
     /// PI models: feed each load sub-network the sum of the other demands `Ptot_i`
     /// (`remark:pci`); default true.
     pub total_power_input: bool,
+    /// PI models: group the loads into this many clusters, one sub-network per cluster
+    /// (`remark:loadcluster`, [`crate::cluster_loads`]); `None`: one sub-network per load.
+    pub clusters: Option<usize>,
 }
 
 /// The TOML form of `hidden`: one width or a list.
@@ -140,6 +144,8 @@ struct ModelConfigDto {
     layers: Option<usize>,
     #[serde(default = "default_true")]
     total_power_input: bool,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    clusters: Option<usize>,
 }
 
 impl TryFrom<ModelConfigDto> for ModelConfig {
@@ -171,6 +177,7 @@ impl TryFrom<ModelConfigDto> for ModelConfig {
                 hidden: HiddenSizes::Linear(orders),
                 layers: None,
                 total_power_input: d.total_power_input,
+                clusters: d.clusters,
             });
         }
         let hidden = match (d.hidden, d.hidden_rule) {
@@ -187,6 +194,7 @@ impl TryFrom<ModelConfigDto> for ModelConfig {
             hidden,
             layers: d.layers,
             total_power_input: d.total_power_input,
+            clusters: d.clusters,
         })
     }
 }
@@ -224,6 +232,7 @@ impl From<ModelConfig> for ModelConfigDto {
             hidden_rule,
             layers: c.layers,
             total_power_input: c.total_power_input,
+            clusters: c.clusters,
         }
     }
 }
@@ -232,6 +241,13 @@ impl ModelConfig {
     /// Checks the fields that do not depend on the network.
     pub fn validate(&self) -> Result<(), PiRnnError> {
         let pi = matches!(self.kind, ModelKind::PiGru | ModelKind::PiLstm);
+        match self.clusters {
+            Some(_) if !pi => {
+                return Err(config_err("clusters", "is for the PI kinds pi_gru, pi_lstm"));
+            }
+            Some(0) => return Err(config_err("clusters", "must be positive")),
+            _ => {}
+        }
         match (self.kind, &self.hidden) {
             (ModelKind::Arx, HiddenSizes::Linear(LinearOrders::Arx(g))) => {
                 if g.na.is_empty() || g.nb.is_empty() || g.nk.is_empty() {

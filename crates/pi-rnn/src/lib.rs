@@ -13,7 +13,7 @@
 //! - [`model_file`]: from a [`dhs_graph::Network`], its [`dhs_graph::ReducedGraph`] and a
 //!   [`ModelConfig`] to the `model.json` layout of `docs/formats.md` §5 (inputs `[T0s, P_<id>...]`,
 //!   outputs `[T0r, q0, Ts_<id>, Tc_<id>, qc_<id>, ...]`, and for PI models the sub-networks
-//!   in the reduced graph's evaluation order).
+//!   in the reduced graph's evaluation order, one per load or per cluster of loads).
 //! - [`PiRnn`]: the sub-networks wired by signal names, built from that layout, so the same
 //!   description drives training, saving, loading and PyTorch (`tests/golden/pi_gru_torch.py`).
 //! - [`Model`]: a [`PiRnn`], a standard [`rnn_core::StackedRnn`], or a linear baseline
@@ -55,6 +55,26 @@
 //! one-layer `torch.nn.GRU` (or `LSTM`) plus `nn.Linear` under `load{id}.gru.*`,
 //! `load{id}.head.*`, `return.gru.*`, `return.head.*`.
 //!
+//! # Load clusters (`remark:loadcluster`)
+//!
+//! With [`ModelConfig::clusters`] = K the loads are grouped into K clusters by
+//! [`cluster_loads`] (agglomerative merging of reduced-graph neighbours: an equal share of
+//! the design power and short supply-path links between the loads of a cluster; the module
+//! `cluster` states the rule) and each cluster gets one sub-network:
+//!
+//! ```text
+//! cluster C:  u^[C] = [ T_j^s for every inlet j ∉ C feeding a load of C (T0s for the station),
+//!                       P_i for i ∈ C,  Ptot_r (r = lowest load of C, optional) ]
+//!             y^[C] = [ Ts_i, Tc_i, qc_i for i ∈ C ]
+//! ```
+//!
+//! under `cluster<r>.gru.*`, `cluster<r>.head.*` (a one-load cluster is `load<id>.` exactly
+//! as without clustering). The cluster sub-networks run in the reduced graph's order
+//! contracted to clusters, an inlet from a cluster that runs later taking its previous-step
+//! value. The model's inputs and outputs are those of the unclustered model, so the
+//! controller keeps a bound on every load; the state is Σ_C H_C + H_r instead of
+//! Σ_i H_i + H_r. K = number of loads gives the unclustered model.
+//!
 //! The standard model has `n_loads + 1` layers of equal width (AROMA: 6 × 9 = 54 states).
 //!
 //! # Example
@@ -67,7 +87,7 @@
 //!     n_nodes: 8, n_loads: 3, n_extra_loops: 0, n_bidirectional: 0, seed: 2 });
 //! let reduced = dhs_graph::reduce(&net);
 //! let cfg = ModelConfig { kind: ModelKind::PiGru, hidden: HiddenSizes::Uniform(4),
-//!     layers: None, total_power_input: true };
+//!     layers: None, total_power_input: true, clusters: None };
 //! let mut file = model_file(&net, &reduced, &cfg, 300.0, 1)?;
 //! for name in pi_rnn::signal_names(&file) {
 //!     file.signals.insert(name, [0.0, 1.0]);
@@ -77,6 +97,7 @@
 //! # Ok::<(), pi_rnn::PiRnnError>(())
 //! ```
 
+mod cluster;
 mod config;
 mod data;
 mod error;
@@ -88,6 +109,7 @@ mod trained;
 mod uncertainty;
 mod wiring;
 
+pub use cluster::cluster_loads;
 pub use config::{
     HiddenRule, HiddenSizes, LinearOrders, ModelConfig, ModelKind, Split, SplitConfig,
 };

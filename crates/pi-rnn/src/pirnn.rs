@@ -174,6 +174,17 @@ impl PiRnn {
             if sp.outputs.is_empty() || sp.inputs.is_empty() {
                 return Err(wiring(&sp.prefix, "", "needs inputs and outputs".into()));
             }
+            if !sp.loads.is_empty() {
+                let want: Vec<String> =
+                    sp.loads.iter().flat_map(|&id| Signal::load_outputs(id)).map(|s| s.to_string()).collect();
+                if sp.outputs != want {
+                    return Err(wiring(
+                        &sp.prefix,
+                        "loads",
+                        format!("loads {:?} need the outputs {want:?}", sp.loads),
+                    ));
+                }
+            }
         }
         let mut params = ParamStore::new();
         let mut subnets = Vec::with_capacity(file.subnets.len());

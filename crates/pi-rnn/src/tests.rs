@@ -18,19 +18,19 @@ use crate::{
 
 const AROMA: &str = include_str!("../../../configs/aroma.toml");
 
-fn aroma() -> (Network, ReducedGraph) {
+pub(crate) fn aroma() -> (Network, ReducedGraph) {
     let net = Network::from_toml_str(AROMA).expect("AROMA config parses");
     let reduced = reduce(&net);
     (net, reduced)
 }
 
-fn pi_config(kind: ModelKind, hidden: HiddenSizes, total_power: bool) -> ModelConfig {
-    ModelConfig { kind, hidden, layers: None, total_power_input: total_power }
+pub(crate) fn pi_config(kind: ModelKind, hidden: HiddenSizes, total_power: bool) -> ModelConfig {
+    ModelConfig { kind, hidden, layers: None, total_power_input: total_power, clusters: None }
 }
 
 /// A layout with made-up statistics (mean 10 j, std 1 + j/4 for the j-th signal) so that
 /// the `Ptot` maps are not the identity.
-fn layout(net: &Network, reduced: &ReducedGraph, cfg: &ModelConfig) -> ModelFile {
+pub(crate) fn layout(net: &Network, reduced: &ReducedGraph, cfg: &ModelConfig) -> ModelFile {
     let mut file = model_file(net, reduced, cfg, 300.0, 3).expect("layout");
     for (j, name) in signal_names(&file).into_iter().enumerate() {
         file.signals.insert(name, [10.0 * j as f64, 1.0 + j as f64 / 4.0]);
@@ -38,12 +38,12 @@ fn layout(net: &Network, reduced: &ReducedGraph, cfg: &ModelConfig) -> ModelFile
     file
 }
 
-fn random(n: usize, rng: &mut ChaCha8Rng, scale: f64) -> Vec<f64> {
+pub(crate) fn random(n: usize, rng: &mut ChaCha8Rng, scale: f64) -> Vec<f64> {
     (0..n).map(|_| scale * rng.random_range(-1.0..1.0)).collect()
 }
 
 /// A generated network with at least one delayed reduced edge into a load (a supply cycle).
-fn cyclic_network() -> Network {
+pub(crate) fn cyclic_network() -> Network {
     for seed in 0..500 {
         let net = random_network(&GenConfig {
             n_nodes: 9,
@@ -151,7 +151,7 @@ fn fd_jacobians(model: &dyn SequenceModel, x: &[f64], u: &[f64]) -> StepJacobian
     jac
 }
 
-fn exact_jacobians(model: &dyn SequenceModel, x: &[f64], u: &[f64]) -> StepJacobians {
+pub(crate) fn exact_jacobians(model: &dyn SequenceModel, x: &[f64], u: &[f64]) -> StepJacobians {
     let d = model.dims();
     let mut jac = StepJacobians::zeros(d);
     let (mut xn, mut y) = (vec![0.0; d.n_x], vec![0.0; d.n_y]);
@@ -175,7 +175,7 @@ fn check_close(name: &str, a: &Mat<f64>, b: &Mat<f64>) {
 }
 
 #[track_caller]
-fn check_jacobians_fd(model: &dyn SequenceModel, seed: u64) {
+pub(crate) fn check_jacobians_fd(model: &dyn SequenceModel, seed: u64) {
     let d = model.dims();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let (x, u) = (random(d.n_x, &mut rng, 0.7), random(d.n_u, &mut rng, 1.5));
@@ -297,7 +297,7 @@ fn jacobian_zeros_are_exactly_where_the_reduced_graph_has_no_path() {
     }
 }
 
-fn tape_outputs(model: &Model, u: &[f64], batch: usize, steps: usize) -> Vec<f64> {
+pub(crate) fn tape_outputs(model: &Model, u: &[f64], batch: usize, steps: usize) -> Vec<f64> {
     let n_u = model.n_inputs();
     let window = WindowInputs::new(u, batch, steps, n_u).unwrap();
     let mut tape = Tape::new();
@@ -672,6 +672,7 @@ fn epoch_bench_body_runs_at_smallest_size() {
         hidden: HiddenSizes::List(vec![3, 3, 3, 4, 8, 9]),
         layers: None,
         total_power_input: true,
+        clusters: None,
     };
     let split = SplitConfig { samples: None, train: 0.7, val: 0.15 };
     let train = rnn_core::TrainConfig { batch_size: 4, ..Default::default() };

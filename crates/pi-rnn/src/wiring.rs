@@ -7,6 +7,7 @@ use dhs_graph::{Network, NodeId, ReducedGraph};
 use dhs_signals::Signal;
 use rnn_core::{MODEL_FORMAT, ModelFile, ModelKind, SubnetSpec};
 
+use crate::cluster::{cluster_distances, cluster_loads, cluster_order};
 use crate::config::{HiddenRule, HiddenSizes, LinearOrders, ModelConfig};
 use crate::error::{PiRnnError, config_err};
 
@@ -32,8 +33,13 @@ fn names<const N: usize>(signals: [Signal; N]) -> Vec<String> {
 /// Hidden sizes per load (ascending by id) and of the return sub-network from the rule of
 /// [`HiddenRule`].
 pub fn rule_hidden(net: &Network, reduced: &ReducedGraph, rule: &HiddenRule) -> Vec<usize> {
-    let loads = net.load_ids();
-    let d: Vec<f64> = loads.iter().map(|&id| reduced.distance_m(id).unwrap_or(0.0)).collect();
+    let d: Vec<f64> =
+        net.load_ids().iter().map(|&id| reduced.distance_m(id).unwrap_or(0.0)).collect();
+    rule_sizes(&d, rule)
+}
+
+/// The sizes of [`HiddenRule`] for sub-networks at distances `d` (m), then the return size.
+fn rule_sizes(d: &[f64], rule: &HiddenRule) -> Vec<usize> {
     let (lo, hi) =
         d.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
     let mut out: Vec<usize> = d
@@ -98,6 +104,32 @@ pub fn model_file(
             HiddenSizes::Linear(LinearOrders::Ss(o)) => file.ss = Some(*o),
             _ => return Err(config_err("kind", "a linear model needs its orders")),
         },
+        ModelKind::PiGru | ModelKind::PiLstm if cfg.clusters.is_some() => {
+            let clusters = cluster_loads(net, reduced, cfg.clusters.unwrap_or(loads.len()))?;
+            let sizes = match &cfg.hidden {
+                HiddenSizes::Linear(_) => {
+                    return Err(config_err("hidden", "a PI model takes sizes, not orders"));
+                }
+                HiddenSizes::List(l) => l.clone(),
+                HiddenSizes::Uniform(h) => vec![*h; clusters.len() + 1],
+                HiddenSizes::DistanceRule(rule) => {
+                    rule_sizes(&cluster_distances(net, reduced, &clusters), rule)
+                }
+            };
+            if sizes.len() != clusters.len() + 1 {
+                return Err(config_err(
+                    "hidden",
+                    format!(
+                        "{} sizes given, the model needs {} (clusters by lowest load id, then \
+                         return)",
+                        sizes.len(),
+                        clusters.len() + 1
+                    ),
+                ));
+            }
+            file.subnets =
+                cluster_subnets(net, reduced, &clusters, &sizes, cfg.total_power_input)?;
+        }
         ModelKind::PiGru | ModelKind::PiLstm => {
             let sizes = match &cfg.hidden {
                 HiddenSizes::Linear(_) => {
@@ -157,23 +189,109 @@ fn pi_subnets(
             hidden: sizes[pos],
             layers: 1,
             delayed_inputs,
+            loads: Vec::new(),
         });
     }
     if subnets.len() != loads.len() {
         return Err(config_err("network", "the evaluation order does not cover every load"));
     }
+    subnets.push(return_subnet(&loads, sizes[loads.len()]));
+    Ok(subnets)
+}
+
+/// The return sub-network: `Tc_<id>, qc_<id>` of every load ascending to `T0r, q0`.
+fn return_subnet(loads: &[NodeId], hidden: usize) -> SubnetSpec {
     let mut inputs = Vec::with_capacity(2 * loads.len());
-    for id in &loads {
+    for id in loads {
         inputs.extend(names([Signal::Tc(id.0), Signal::Qc(id.0)]));
     }
-    subnets.push(SubnetSpec {
+    SubnetSpec {
         prefix: "return.".to_string(),
         inputs,
         outputs: names([Signal::T0r, Signal::Q0]),
-        hidden: sizes[loads.len()],
+        hidden,
         layers: 1,
         delayed_inputs: Vec::new(),
-    });
+        loads: Vec::new(),
+    }
+}
+
+/// The sub-networks of a clustered PI model: one per cluster in the order of
+/// [`crate::cluster`]'s module doc, then `return.`. `clusters` ascending by lowest load id
+/// ([`cluster_loads`]), `sizes` one per cluster in that order, then return.
+///
+/// A cluster's loads run in the reduced graph's evaluation order; its inputs are the supply
+/// temperatures of the cluster inlets (`T0s` or `Ts_<j>` of every reduced-graph predecessor
+/// of a member outside the cluster, in the members' order, each once), the members' demands
+/// `P_<id>` and, unless disabled or the cluster holds every load, `Ptot_<r>` of its lowest
+/// load r; its outputs are `Ts_<id>, Tc_<id>, qc_<id>` of every member. A one-load cluster is
+/// exactly the sub-network of that load in the unclustered model (prefix `load<id>.`); a
+/// larger one has prefix `cluster<r>.` and records its loads.
+fn cluster_subnets(
+    net: &Network,
+    reduced: &ReducedGraph,
+    clusters: &[Vec<NodeId>],
+    sizes: &[usize],
+    total_power: bool,
+) -> Result<Vec<SubnetSpec>, PiRnnError> {
+    let loads = net.load_ids();
+    let station = reduced.station();
+    let name_of = |p: NodeId| if p == station { Signal::T0s } else { Signal::Ts(p.0) }.to_string();
+    let order = cluster_order(reduced, clusters)?;
+    let mut rank = vec![0; clusters.len()];
+    for (r, &c) in order.iter().enumerate() {
+        rank[c] = r;
+    }
+    let owner: BTreeMap<NodeId, usize> =
+        clusters.iter().enumerate().flat_map(|(c, m)| m.iter().map(move |&id| (id, c))).collect();
+    if owner.len() != loads.len() || loads.iter().any(|id| !owner.contains_key(id)) {
+        return Err(config_err("clusters", "every load must be in exactly one cluster"));
+    }
+    let pos: BTreeMap<NodeId, usize> =
+        reduced.order().iter().enumerate().map(|(i, &id)| (id, i)).collect();
+    let mut subnets = Vec::with_capacity(clusters.len() + 1);
+    for &c in &order {
+        let mut members = clusters[c].clone();
+        members.sort_by_key(|id| pos.get(id).copied().unwrap_or(usize::MAX));
+        let mut inputs: Vec<String> = Vec::new();
+        let mut delayed_inputs = Vec::new();
+        for &id in &members {
+            let preds = reduced.predecessors(id);
+            if preds.is_empty() {
+                return Err(config_err("network", format!("load {id} has no supply predecessor")));
+            }
+            for &p in preds {
+                let from = owner.get(&p).copied();
+                if from == Some(c) {
+                    continue;
+                }
+                let name = name_of(p);
+                if inputs.contains(&name) {
+                    continue;
+                }
+                if from.is_some_and(|f| rank[f] > rank[c]) {
+                    delayed_inputs.push(name.clone());
+                }
+                inputs.push(name);
+            }
+        }
+        inputs.extend(members.iter().map(|id| Signal::P(id.0).to_string()));
+        let lowest = clusters[c][0];
+        if total_power && members.len() < loads.len() {
+            inputs.push(Signal::Ptot(lowest.0).to_string());
+        }
+        let single = members.len() == 1;
+        subnets.push(SubnetSpec {
+            prefix: if single { format!("load{lowest}.") } else { format!("cluster{lowest}.") },
+            inputs,
+            outputs: members.iter().flat_map(|id| names(Signal::load_outputs(id.0))).collect(),
+            hidden: sizes[c],
+            layers: 1,
+            delayed_inputs,
+            loads: if single { Vec::new() } else { members.iter().map(|id| id.0).collect() },
+        });
+    }
+    subnets.push(return_subnet(&loads, sizes[clusters.len()]));
     Ok(subnets)
 }
 

@@ -35,7 +35,7 @@ pub enum ModelKind {
 /// One sub-network of a PI model (`subnets` entry), in evaluation order.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SubnetSpec {
-    /// Tensor-name prefix, e.g. `"load3."` or `"return."`.
+    /// Tensor-name prefix, e.g. `"load3."`, `"cluster2."` or `"return."`.
     pub prefix: String,
     /// Input signal names, in order.
     pub inputs: Vec<String>,
@@ -48,6 +48,11 @@ pub struct SubnetSpec {
     /// Inputs taken from the previous step (delayed reduced-graph edges).
     #[serde(default)]
     pub delayed_inputs: Vec<String>,
+    /// Clustered PI models: the ids of the loads a cluster sub-network models, in the order
+    /// of its outputs (`Ts`, `Tc`, `qc` of each in turn). Empty (and not written) for a
+    /// sub-network of one load or the return network.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub loads: Vec<u32>,
 }
 
 /// `model.json` (`docs/formats.md` §5). Unknown fields are ignored (the format allows additions).

@@ -125,6 +125,35 @@ fn train_evaluate_predict_round_trip() {
     assert!(dir.join("multi/seed_2/model.safetensors").exists());
 }
 
+/// A clustered PI-GRU (`clusters = 2` on AROMA's five loads) through `train`, `evaluate`
+/// and `predict`: `model.json` records the clusters, the outputs are every load's.
+#[test]
+fn clustered_pi_gru_trains_evaluates_and_predicts() {
+    let tmp = scratch("clusters");
+    let dir = tmp.path();
+    let (config, data) = setup(dir, "pi_gru", "hidden = [3, 4, 5]\nclusters = 2");
+    let out = dir.join("clustered");
+    train::run(train_args(&config, &data, &out)).unwrap();
+    let model = read_model(&out).unwrap();
+    assert_eq!(model.outputs().len(), 17);
+    let subnets = &model.file().subnets;
+    assert_eq!(subnets.len(), 3, "two clusters, then return");
+    let members: usize = subnets[..2].iter().map(|s| s.outputs.len() / 3).sum();
+    assert_eq!(members, 5);
+    assert!(subnets.iter().any(|s| !s.loads.is_empty()), "clusters recorded");
+    evaluate::run(EvaluateArgs {
+        model: out.clone(),
+        data: data.clone(),
+        split: "test".into(),
+        washout: None,
+        record_validation_error: false,
+    })
+    .unwrap();
+    let pred = dir.join("clustered_pred.csv");
+    predict::run(PredictArgs { model: out, inputs: data, out: pred.clone() }).unwrap();
+    assert_eq!(read_table(&pred).unwrap().n_rows(), 400);
+}
+
 #[test]
 fn errors_are_one_clear_line() {
     let tmp = scratch("err");
