@@ -96,6 +96,7 @@ pub(crate) fn city_pi_gru(n_loads: usize) -> Scaled<Model> {
         hidden: HiddenSizes::DistanceRule(rule),
         layers: None,
         total_power_input: true,
+        clusters: None,
     };
     let mut file = model_file(&net, &reduced, &cfg, 300.0, 1).expect("district model file");
     let names = signal_names(&file);

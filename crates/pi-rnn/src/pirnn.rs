@@ -175,8 +175,12 @@ impl PiRnn {
                 return Err(wiring(&sp.prefix, "", "needs inputs and outputs".into()));
             }
             if !sp.loads.is_empty() {
-                let want: Vec<String> =
-                    sp.loads.iter().flat_map(|&id| Signal::load_outputs(id)).map(|s| s.to_string()).collect();
+                let want: Vec<String> = sp
+                    .loads
+                    .iter()
+                    .flat_map(|&id| Signal::load_outputs(id))
+                    .map(|s| s.to_string())
+                    .collect();
                 if sp.outputs != want {
                     return Err(wiring(
                         &sp.prefix,

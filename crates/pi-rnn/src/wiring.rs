@@ -127,8 +127,7 @@ pub fn model_file(
                     ),
                 ));
             }
-            file.subnets =
-                cluster_subnets(net, reduced, &clusters, &sizes, cfg.total_power_input)?;
+            file.subnets = cluster_subnets(net, reduced, &clusters, &sizes, cfg.total_power_input)?;
         }
         ModelKind::PiGru | ModelKind::PiLstm => {
             let sizes = match &cfg.hidden {

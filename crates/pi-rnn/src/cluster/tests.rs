@@ -8,7 +8,7 @@ use dhs_graph::generate::{GenConfig, random_network, scale_network};
 use dhs_graph::{Fluid, Ground, Network, Node, NodeId, Pipe, ReducedGraph, reduce};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rnn_core::{ModelFile, SequenceModel, SubnetSpec};
+use rnn_core::{ModelFile, SequenceModel, SubnetSpec, TrainableModel};
 
 use super::cluster_loads;
 use crate::tests::{
@@ -69,16 +69,14 @@ fn two_branches_by_hand() {
 
     let cfg = clustered(ModelKind::PiGru, HiddenSizes::List(vec![5, 6, 7]), 2);
     let file = model_file(&net, &reduced, &cfg, 300.0, 1).unwrap();
-    let sub = |prefix: &str, inputs: &[&str], outputs: &[&str], hidden, loads: &[u32]| {
-        SubnetSpec {
-            prefix: prefix.into(),
-            inputs: strings(inputs),
-            outputs: strings(outputs),
-            hidden,
-            layers: 1,
-            delayed_inputs: Vec::new(),
-            loads: loads.to_vec(),
-        }
+    let sub = |prefix: &str, inputs: &[&str], outputs: &[&str], hidden, loads: &[u32]| SubnetSpec {
+        prefix: prefix.into(),
+        inputs: strings(inputs),
+        outputs: strings(outputs),
+        hidden,
+        layers: 1,
+        delayed_inputs: Vec::new(),
+        loads: loads.to_vec(),
     };
     let want = vec![
         sub(
@@ -119,7 +117,8 @@ fn two_branches_by_hand() {
 /// predecessor: the relation the neighbours of the clustering are drawn from.
 fn related(reduced: &ReducedGraph, a: NodeId, b: NodeId) -> bool {
     let pa = reduced.predecessors(a);
-    pa.contains(&b) || reduced.predecessors(b).contains(&a)
+    pa.contains(&b)
+        || reduced.predecessors(b).contains(&a)
         || reduced.predecessors(b).iter().any(|p| pa.contains(p))
 }
 
@@ -172,14 +171,9 @@ fn clustering_is_a_deterministic_partition_into_connected_groups() {
             // The same network rebuilt from its TOML-independent parts (nodes reversed).
             let mut nodes = net.nodes().to_vec();
             nodes.reverse();
-            let again = Network::new(
-                net.name(),
-                *net.fluid(),
-                *net.ground(),
-                nodes,
-                net.pipes().to_vec(),
-            )
-            .unwrap();
+            let again =
+                Network::new(net.name(), *net.fluid(), *net.ground(), nodes, net.pipes().to_vec())
+                    .unwrap();
             assert_eq!(cluster_loads(&again, &reduce(&again), k).unwrap(), clusters);
         }
     }
@@ -235,7 +229,9 @@ fn clustered_wiring_keeps_the_outputs_and_takes_the_inlets() {
     let mut seen_clusters = Vec::new();
     for (s, sp) in file.subnets[..k].iter().enumerate() {
         let members: Vec<NodeId> = if sp.loads.is_empty() {
-            vec![NodeId(sp.prefix.trim_start_matches("load").trim_end_matches('.').parse().unwrap())]
+            vec![NodeId(
+                sp.prefix.trim_start_matches("load").trim_end_matches('.').parse().unwrap(),
+            )]
         } else {
             ids(&sp.loads)
         };
@@ -269,7 +265,8 @@ fn clustered_wiring_keeps_the_outputs_and_takes_the_inlets() {
     assert_eq!(seen_clusters, clusters);
     let model = Model::new(&file, 3).unwrap();
     assert_eq!(model.dims().n_x, 8 * (k + 1));
-    let unclustered = layout(&net, &reduced, &pi_config(ModelKind::PiGru, HiddenSizes::Uniform(8), true));
+    let unclustered =
+        layout(&net, &reduced, &pi_config(ModelKind::PiGru, HiddenSizes::Uniform(8), true));
     assert_eq!(Model::new(&unclustered, 3).unwrap().dims().n_x, 8 * (n + 1));
 }
 
@@ -283,7 +280,8 @@ fn cluster_sizes_follow_the_distance_rule() {
     let rule = HiddenRule { min: 3, max: 11, return_hidden: 7 };
     let clusters = cluster_loads(&net, &reduced, k).unwrap();
     let dist = super::cluster_distances(&net, &reduced, &clusters);
-    let file = layout(&net, &reduced, &clustered(ModelKind::PiGru, HiddenSizes::DistanceRule(rule), k));
+    let file =
+        layout(&net, &reduced, &clustered(ModelKind::PiGru, HiddenSizes::DistanceRule(rule), k));
     let size_of = |c: &Vec<NodeId>| {
         let first = format!("Ts_{}", c[0]);
         file.subnets.iter().find(|s| s.outputs.contains(&first)).unwrap().hidden
@@ -302,10 +300,13 @@ fn cluster_sizes_follow_the_distance_rule() {
     // An explicit list: one size per cluster by lowest load id, then return.
     let list: Vec<usize> = (1..=k + 1).collect();
     let file = layout(&net, &reduced, &clustered(ModelKind::PiGru, HiddenSizes::List(list), k));
-    let sizes: Vec<usize> = clusters.iter().map(|c| {
-        let first = format!("Ts_{}", c[0]);
-        file.subnets.iter().find(|s| s.outputs.contains(&first)).unwrap().hidden
-    }).collect();
+    let sizes: Vec<usize> = clusters
+        .iter()
+        .map(|c| {
+            let first = format!("Ts_{}", c[0]);
+            file.subnets.iter().find(|s| s.outputs.contains(&first)).unwrap().hidden
+        })
+        .collect();
     assert_eq!(sizes, (1..=k).collect::<Vec<_>>());
 }
 
