@@ -56,28 +56,22 @@ fn sqp_iteration(c: &mut Criterion) {
     group.finish();
 }
 
-/// City scale: the PI-GRU of a synthetic district of 150 loads (450 states, soft T_s bounds on
-/// every load), one cold solve and the phases of one SQP iteration.
+/// City scale: the PI-GRU of a synthetic district of 150 loads (450 states, one sub-network
+/// per load) and of 1000 loads in 50 load clusters (452 states), soft T_s bounds on every
+/// load: one cold solve and the phases of one SQP iteration.
 fn scale(c: &mut Criterion) {
     let mut group = c.benchmark_group("scale");
     group.sample_size(10);
-    {
-        let n_loads = 150;
-        let mut setup =
-            BenchSetup::with_loads(bench_models::city_pi_gru(n_loads), HORIZON, n_loads);
-        group.bench_function(format!("pigru{n_loads}/cold"), |b| b.iter(|| setup.solve_cold()));
+    for (n_loads, clusters, name) in [(150, None, "pigru150"), (1000, Some(50), "pigru1000_k50")] {
+        let model = bench_models::city_pi_gru(n_loads, clusters);
+        let mut setup = BenchSetup::with_loads(model, HORIZON, n_loads);
+        group.bench_function(format!("{name}/cold"), |b| b.iter(|| setup.solve_cold()));
         setup.solve_cold();
         setup.prepare_phases();
-        group.bench_function(format!("pigru{n_loads}/simulation"), |b| {
-            b.iter(|| setup.phase_simulation())
-        });
-        group.bench_function(format!("pigru{n_loads}/jacobians"), |b| {
-            b.iter(|| setup.phase_jacobians())
-        });
-        group.bench_function(format!("pigru{n_loads}/condensing"), |b| {
-            b.iter(|| setup.phase_condensing())
-        });
-        group.bench_function(format!("pigru{n_loads}/qp"), |b| b.iter(|| setup.phase_qp()));
+        group.bench_function(format!("{name}/simulation"), |b| b.iter(|| setup.phase_simulation()));
+        group.bench_function(format!("{name}/jacobians"), |b| b.iter(|| setup.phase_jacobians()));
+        group.bench_function(format!("{name}/condensing"), |b| b.iter(|| setup.phase_condensing()));
+        group.bench_function(format!("{name}/qp"), |b| b.iter(|| setup.phase_qp()));
     }
     group.finish();
 }

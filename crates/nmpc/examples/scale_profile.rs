@@ -1,10 +1,12 @@
 //! Where an NMPC solve spends its time at city scale: the PI-GRU of a synthetic district
 //! (`src/bench_models.rs`, `city_pi_gru`) on the synthetic scenario of the benches, N = 72,
 //! N_b = 6; a cold solve and the warm solve of the next step, each with its SQP iterations, QP statistics and
-//! the time of every phase. A developer tool (`docs/nmpc.md`):
+//! the time of every phase. A developer tool (`docs/nmpc.md`); the optional second argument
+//! is a number of load clusters:
 //!
 //! ```text
 //! cargo run --release -p nmpc --example scale_profile -- 150
+//! cargo run --release -p nmpc --example scale_profile -- 1000 50
 //! ```
 
 #![allow(clippy::print_stdout)]
@@ -16,10 +18,15 @@ use nmpc::test_support::BenchSetup;
 mod bench_models;
 
 fn main() {
-    let n_loads: usize = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(150);
-    let model = bench_models::city_pi_gru(n_loads);
+    let mut args = std::env::args().skip(1).map(|a| a.parse::<usize>().ok());
+    let n_loads = args.next().flatten().unwrap_or(150);
+    let clusters = args.next().flatten();
+    let model = bench_models::city_pi_gru(n_loads, clusters);
     let dims = rnn_core::SequenceModel::dims(&model);
-    println!("{n_loads} loads: n_x {}, n_u {}, n_y {}", dims.n_x, dims.n_u, dims.n_y);
+    println!(
+        "{n_loads} loads, clusters {clusters:?}: n_x {}, n_u {}, n_y {}",
+        dims.n_x, dims.n_u, dims.n_y
+    );
     let mut setup = BenchSetup::with_loads(model, 72, n_loads);
     let cold = setup.solve_cold();
     let x1 = setup.next_state(cold.applied_t0s_c);

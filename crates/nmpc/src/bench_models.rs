@@ -75,28 +75,30 @@ fn city_stat(name: &str, n_loads: usize) -> (f64, f64) {
 }
 
 /// A PI-GRU on a synthetic district of `n_loads` loads (`dhs_graph::generate::district`, 4
-/// rings, seed 1): one sub-network per load sized by the distance rule from 2 to 4 states, a
-/// return sub-network of 16 (464 states at 150 loads), freshly initialised (seed 1), in
-/// physical units with [`city_stat`]. Inputs `[T0s, P_1..P_n]`, outputs
+/// rings from 100 loads, a tree below; seed 1), freshly initialised (seed 1), in physical units with [`city_stat`]: one
+/// sub-network per load sized by the distance rule from 2 to 4 states (450 states at 150
+/// loads), or with `clusters` = K one per load cluster (`[model] clusters`) from 4 to 12
+/// states; a return sub-network of 16. Inputs `[T0s, P_1..P_n]`, outputs
 /// `[T0r, q0, (Ts_i, Tc_i, qc_i)]` with the loads renumbered 1..n in id order.
 #[allow(dead_code)] // used by the benches, not by every unit test build
-pub(crate) fn city_pi_gru(n_loads: usize) -> Scaled<Model> {
+pub(crate) fn city_pi_gru(n_loads: usize, clusters: Option<usize>) -> Scaled<Model> {
     use dhs_graph::generate::{DistrictConfig, district};
     let cfg = DistrictConfig {
         loads: n_loads,
-        loops: 4,
+        loops: if n_loads >= 100 { 4 } else { 0 },
         seed: 1,
         options: dhs_graph::import::ImportOptions::default(),
     };
     let net = district(&cfg).expect("a valid district").network;
     let reduced = dhs_graph::reduce(&net);
-    let rule = pi_rnn::HiddenRule { min: 2, max: 4, return_hidden: 16 };
+    let (min, max) = if clusters.is_some() { (4, 12) } else { (2, 4) };
+    let rule = pi_rnn::HiddenRule { min, max, return_hidden: 16 };
     let cfg = ModelConfig {
         kind: ModelKind::PiGru,
         hidden: HiddenSizes::DistanceRule(rule),
         layers: None,
         total_power_input: true,
-        clusters: None,
+        clusters,
     };
     let mut file = model_file(&net, &reduced, &cfg, 300.0, 1).expect("district model file");
     let names = signal_names(&file);

@@ -93,6 +93,34 @@ fn bench_bodies_run_at_the_smallest_size() {
     }
 }
 
+// The city-scale bench bodies at a small size: the district PI-GRU with one sub-network per
+// load and with load clusters has exact step Jacobians and directional derivatives, and the
+// controller solves on it.
+#[test]
+fn city_bench_bodies_run_at_a_small_size() {
+    for clusters in [None, Some(3)] {
+        let model = crate::bench_models::city_pi_gru(12, clusters);
+        check_jacobians(&model, 14);
+        let d = model.dims();
+        let mut rng = ChaCha8Rng::seed_from_u64(15);
+        let x: Vec<f64> = (0..d.n_x).map(|_| rng.random_range(-0.8..0.8)).collect();
+        let mut u = vec![75.0];
+        u.extend((1..d.n_u).map(|_| rng.random_range(400.0..1200.0)));
+        let w = 5;
+        let dx: Vec<f64> = (0..d.n_x * w).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let du: Vec<f64> = (0..d.n_u * w).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let err = rnn_core::tangent_mismatch(&model, &x, &u, w, &dx, &du);
+        assert!(err < 1e-10, "{clusters:?}: step_tangents against the Jacobians: {err:e}");
+        let mut b = BenchSetup::with_loads(model, 12, 12);
+        let cold = b.solve_cold();
+        assert!(cold.status.is_usable(), "{clusters:?}: {:?}", cold.status);
+        b.prepare_phases();
+        b.phase_jacobians();
+        b.phase_condensing();
+        assert!(b.phase_qp(), "{clusters:?}");
+    }
+}
+
 #[test]
 fn controller_is_send() {
     fn assert_send<T: Send>() {}
