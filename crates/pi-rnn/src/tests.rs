@@ -694,12 +694,26 @@ fn teacher_table(n_rows: usize) -> (Network, Table) {
         seed: 3,
     });
     let cfg = pi_config(ModelKind::PiGru, HiddenSizes::Uniform(3), true);
-    let mut file = model_file(&net, &reduce(&net), &cfg, 300.0, 7).unwrap();
+    let file = model_file(&net, &reduce(&net), &cfg, 300.0, 7).unwrap();
+    let table = teacher_rows(file, n_rows, [600.0, 140.0], [300.0, 100.0]);
+    (net, table)
+}
+
+/// The rows of [`teacher_table`] for the teacher layout `file`: statistics T0s [75, 5],
+/// Ptot_* `ptot`, P_* `demand` ([mean, std]), others [0, 1]; weights from seed 7; inputs
+/// T0s = 75 + 5 z and P = mean + std z with z uniform in [-1.5, 1.5), redrawn every 6 samples
+/// and with probability 0.1 in between (seed 11).
+pub(crate) fn teacher_rows(
+    mut file: ModelFile,
+    n_rows: usize,
+    ptot: [f64; 2],
+    demand: [f64; 2],
+) -> Table {
     for name in signal_names(&file) {
         let stat = match name.as_str() {
             "T0s" => [75.0, 5.0],
-            n if n.starts_with("Ptot_") => [600.0, 140.0],
-            n if n.starts_with("P_") => [300.0, 100.0],
+            n if n.starts_with("Ptot_") => ptot,
+            n if n.starts_with("P_") => demand,
             _ => [0.0, 1.0],
         };
         file.signals.insert(name, stat);
@@ -713,7 +727,7 @@ fn teacher_table(n_rows: usize) -> (Network, Table) {
         for (j, l) in level.iter_mut().enumerate() {
             if k % 6 == 0 || rng.random_range(0.0..1.0) < 0.1 {
                 let z = rng.random_range(-1.5..1.5);
-                *l = if j == 0 { 75.0 + 5.0 * z } else { 300.0 + 100.0 * z };
+                *l = if j == 0 { 75.0 + 5.0 * z } else { demand[0] + demand[1] * z };
             }
         }
         u[k * d.n_u..(k + 1) * d.n_u].copy_from_slice(&level);
@@ -729,7 +743,7 @@ fn teacher_table(n_rows: usize) -> (Network, Table) {
         values.extend_from_slice(&u[k * d.n_u..(k + 1) * d.n_u]);
         values.extend_from_slice(&y[k * d.n_y..(k + 1) * d.n_y]);
     }
-    (net, Table::new(columns, values).unwrap())
+    Table::new(columns, values).unwrap()
 }
 
 fn identify_config() -> crate::IdentifyConfig {

@@ -148,6 +148,28 @@ impl TrainableModel for StackedRnn {
     }
 }
 
+impl StackedRnn {
+    /// Steps layer `l` (input: `u` for l = 0, else the new h of the layer below, already in
+    /// `x_next`) and writes the cell's local Jacobians into `jx` and `js`.
+    #[allow(clippy::too_many_arguments)] // slices in, slices out: the allocation-free hot path
+    fn layer_jacobians(
+        &self,
+        l: usize,
+        u: &[f64],
+        x: &[f64],
+        x_next: &mut [f64],
+        jx: &mut [f64],
+        js: &mut [f64],
+        cs: &mut [f64],
+    ) {
+        let (s, hd) = (self.layer_state(), self.dims.hidden);
+        let (done, rest_x) = x_next.split_at_mut(l * s);
+        let inp = if l == 0 { u } else { &done[(l - 1) * s..(l - 1) * s + hd] };
+        let (x_l, x_next_l) = (&x[l * s..(l + 1) * s], &mut rest_x[..s]);
+        self.cells[l].step_jacobians(&self.params, inp, x_l, x_next_l, jx, js, cs);
+    }
+}
+
 impl SequenceModel for StackedRnn {
     fn dims(&self) -> ModelDims {
         ModelDims {
@@ -191,17 +213,7 @@ impl SequenceModel for StackedRnn {
         for (l, cell) in self.cells.iter().enumerate() {
             let ni = cell.input_size();
             let jx = &mut jxbuf[..s * ni];
-            let (done, rest_x) = x_next.split_at_mut(l * s);
-            let inp = if l == 0 { u } else { &done[(l - 1) * s..(l - 1) * s + hd] };
-            cell.step_jacobians(
-                &self.params,
-                inp,
-                &x[l * s..(l + 1) * s],
-                &mut rest_x[..s],
-                jx,
-                js,
-                cs,
-            );
+            self.layer_jacobians(l, u, x, x_next, jx, js, cs);
             let (prev, cur) = tan.dx_next.split_at_mut(l * s * w);
             let din = if l == 0 { tan.du } else { &prev[(l - 1) * s * w..] };
             let dx_l = &tan.dx[l * s * w..(l + 1) * s * w];
@@ -262,17 +274,7 @@ impl SequenceModel for StackedRnn {
         for (l, cell) in self.cells.iter().enumerate() {
             let ni = cell.input_size();
             let jx = &mut jxbuf[..s * ni];
-            let (done, rest_x) = x_next.split_at_mut(l * s);
-            let inp = if l == 0 { u } else { &done[(l - 1) * s..(l - 1) * s + hd] };
-            cell.step_jacobians(
-                &self.params,
-                inp,
-                &x[l * s..(l + 1) * s],
-                &mut rest_x[..s],
-                jx,
-                js,
-                cs,
-            );
+            self.layer_jacobians(l, u, x, x_next, jx, js, cs);
             let (prev, cur) = m.split_at_mut(l * s * ncol);
             let cur = &mut cur[..s * ncol];
             for i in 0..s {

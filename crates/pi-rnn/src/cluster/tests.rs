@@ -6,7 +6,7 @@ use std::collections::BTreeSet;
 
 use dhs_graph::generate::{GenConfig, random_network, scale_network};
 use dhs_graph::{Fluid, Ground, Network, Node, NodeId, Pipe, ReducedGraph, reduce};
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rnn_core::{ModelFile, SequenceModel, SubnetSpec, TrainableModel};
 
@@ -15,8 +15,8 @@ use crate::tests::{
     aroma, check_jacobians_fd, cyclic_network, layout, pi_config, random, tape_outputs,
 };
 use crate::{
-    HiddenRule, HiddenSizes, Model, ModelConfig, ModelKind, PiRnn, PiRnnError, SplitConfig, Table,
-    free_run_metrics, model_file, model_outputs, signal_names,
+    HiddenRule, HiddenSizes, Model, ModelConfig, ModelKind, PiRnn, PiRnnError, SplitConfig,
+    free_run_metrics, model_file, model_outputs,
 };
 
 fn clustered(kind: ModelKind, hidden: HiddenSizes, k: usize) -> ModelConfig {
@@ -461,43 +461,9 @@ fn identify_a_clustered_model_end_to_end() {
     });
     let reduced = reduce(&net);
     let teacher_cfg = pi_config(ModelKind::PiGru, HiddenSizes::Uniform(3), true);
-    let mut tfile = model_file(&net, &reduced, &teacher_cfg, 300.0, 7).unwrap();
-    for name in signal_names(&tfile) {
-        let stat = match name.as_str() {
-            "T0s" => [75.0, 5.0],
-            n if n.starts_with("Ptot_") => [2000.0, 300.0],
-            n if n.starts_with("P_") => [250.0, 80.0],
-            _ => [0.0, 1.0],
-        };
-        tfile.signals.insert(name, stat);
-    }
-    let teacher = Model::new(&tfile, 7).unwrap().into_physical(&tfile).unwrap();
-    let d = teacher.dims();
-    let n_rows = 400;
-    let mut rng = ChaCha8Rng::seed_from_u64(11);
-    let mut u = vec![0.0; n_rows * d.n_u];
-    let mut level = vec![0.0; d.n_u];
-    for k in 0..n_rows {
-        for (j, l) in level.iter_mut().enumerate() {
-            if k % 6 == 0 || rng.random_range(0.0..1.0) < 0.1 {
-                let z = rng.random_range(-1.5..1.5);
-                *l = if j == 0 { 75.0 + 5.0 * z } else { 250.0 + 80.0 * z };
-            }
-        }
-        u[k * d.n_u..(k + 1) * d.n_u].copy_from_slice(&level);
-    }
-    let mut y = vec![0.0; n_rows * d.n_y];
-    teacher.simulate(&vec![0.0; d.n_x], &u, &mut y, &mut vec![0.0; d.n_x]);
-    let mut columns = vec!["time_s".to_string()];
-    columns.extend(tfile.inputs.iter().cloned());
-    columns.extend(tfile.outputs.iter().cloned());
-    let mut values = Vec::new();
-    for k in 0..n_rows {
-        values.push(300.0 * k as f64);
-        values.extend_from_slice(&u[k * d.n_u..(k + 1) * d.n_u]);
-        values.extend_from_slice(&y[k * d.n_y..(k + 1) * d.n_y]);
-    }
-    let table = Table::new(columns, values).unwrap();
+    let tfile = model_file(&net, &reduced, &teacher_cfg, 300.0, 7).unwrap();
+    let teacher_outputs = tfile.outputs.clone();
+    let table = crate::tests::teacher_rows(tfile, 400, [2000.0, 300.0], [250.0, 80.0]);
 
     let cfg = crate::IdentifyConfig {
         model: clustered(ModelKind::PiGru, HiddenSizes::Uniform(4), 3),
@@ -515,7 +481,7 @@ fn identify_a_clustered_model_end_to_end() {
     assert_eq!(out.report.history.len(), 3);
     assert!(out.test.fit_mean.is_finite());
     let file = &out.file.file;
-    assert_eq!(file.outputs, tfile.outputs, "the same outputs as the unclustered model");
+    assert_eq!(file.outputs, teacher_outputs, "the same outputs as the unclustered model");
     assert_eq!(file.subnets.len(), 4);
     assert!(file.subnets.iter().any(|s| !s.loads.is_empty()));
     assert_eq!(out.model.dims().n_x, 4 * 4);
