@@ -134,8 +134,9 @@ pub trait SequenceModel: Send + Sync {
     /// of a controller) and the state is large: a model whose Jacobians are sparse (a PI model
     /// along the reduced graph) propagates the directions through its layers in about `width`
     /// times the cost of a step, without forming A. The default forms the dense Jacobians with
-    /// [`SequenceModel::step_jacobians`] (allocating them on each call) and multiplies; the
-    /// models of this workspace override it. `scratch` has at least
+    /// [`SequenceModel::step_jacobians`] (allocating them on each call) and multiplies;
+    /// `StackedRnn`, `Scaled` and pi-rnn's models override it (the small linear baselines
+    /// keep the default). `scratch` has at least
     /// [`SequenceModel::tangent_scratch_len`] values.
     fn step_tangents(
         &self,
