@@ -9,8 +9,10 @@
 //! (shared with the unit tests); the bodies are `nmpc::test_support::BenchSetup` methods, also
 //! run by a unit test at N = 12.
 
-use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
+use criterion::measurement::WallTime;
+use criterion::{BatchSize, BenchmarkGroup, Criterion, criterion_group, criterion_main};
 use nmpc::test_support::BenchSetup;
+use rnn_core::SequenceModel;
 
 #[path = "../src/bench_models.rs"]
 mod bench_models;
@@ -42,16 +44,26 @@ fn solve(c: &mut Criterion) {
     group.finish();
 }
 
+/// The phases of one SQP iteration of `setup` (prepared with `prepare_phases`) as
+/// `{name}/simulation`, `/jacobians`, `/condensing` and `/qp`.
+fn bench_phases<M: SequenceModel>(
+    group: &mut BenchmarkGroup<'_, WallTime>,
+    name: &str,
+    setup: &mut BenchSetup<M>,
+) {
+    group.bench_function(format!("{name}/simulation"), |b| b.iter(|| setup.phase_simulation()));
+    group.bench_function(format!("{name}/jacobians"), |b| b.iter(|| setup.phase_jacobians()));
+    group.bench_function(format!("{name}/condensing"), |b| b.iter(|| setup.phase_condensing()));
+    group.bench_function(format!("{name}/qp"), |b| b.iter(|| setup.phase_qp()));
+}
+
 fn sqp_iteration(c: &mut Criterion) {
     let mut group = c.benchmark_group("sqp_iteration");
     for (name, which) in MODELS {
         let mut setup = BenchSetup::new(which.build(), HORIZON);
         setup.solve_cold();
         setup.prepare_phases();
-        group.bench_function(format!("{name}/simulation"), |b| b.iter(|| setup.phase_simulation()));
-        group.bench_function(format!("{name}/jacobians"), |b| b.iter(|| setup.phase_jacobians()));
-        group.bench_function(format!("{name}/condensing"), |b| b.iter(|| setup.phase_condensing()));
-        group.bench_function(format!("{name}/qp"), |b| b.iter(|| setup.phase_qp()));
+        bench_phases(&mut group, name, &mut setup);
     }
     group.finish();
 }
@@ -68,10 +80,7 @@ fn scale(c: &mut Criterion) {
         group.bench_function(format!("{name}/cold"), |b| b.iter(|| setup.solve_cold()));
         setup.solve_cold();
         setup.prepare_phases();
-        group.bench_function(format!("{name}/simulation"), |b| b.iter(|| setup.phase_simulation()));
-        group.bench_function(format!("{name}/jacobians"), |b| b.iter(|| setup.phase_jacobians()));
-        group.bench_function(format!("{name}/condensing"), |b| b.iter(|| setup.phase_condensing()));
-        group.bench_function(format!("{name}/qp"), |b| b.iter(|| setup.phase_qp()));
+        bench_phases(&mut group, name, &mut setup);
     }
     group.finish();
 }

@@ -620,14 +620,17 @@ enum Seed<'a> {
 }
 
 impl PiRnn {
+    /// The largest local Jacobians of a sub-network cell: (state × inputs, state × state).
+    fn cell_jacobian_lens(&self) -> (usize, usize) {
+        self.subnets.iter().fold((0, 0), |(jx, js), s| {
+            let st = s.cell.state_size();
+            (jx.max(st * s.sources.len()), js.max(st * st))
+        })
+    }
+
     /// Scratch of [`PiRnn::forward_rows`] with `ncol` directions.
     fn forward_rows_len(&self, ncol: usize) -> usize {
-        let (mut jx, mut js) = (0, 0);
-        for s in &self.subnets {
-            let st = s.cell.state_size();
-            jx = jx.max(st * s.sources.len());
-            js = js.max(st * st);
-        }
+        let (jx, js) = self.cell_jacobian_lens();
         let rows = self.ext_len() + 1 + self.total_out + self.max_in();
         self.step_scratch_len() + jx + js + rows * ncol
     }
@@ -664,13 +667,7 @@ impl PiRnn {
         let (outs, rest) = rest.split_at_mut(self.total_out);
         let (uin, rest) = rest.split_at_mut(self.max_in());
         let (cs, rest) = rest.split_at_mut(self.cell_scratch());
-        let mut jx_len = 0;
-        let mut js_len = 0;
-        for s in &self.subnets {
-            let st = s.cell.state_size();
-            jx_len = jx_len.max(st * s.sources.len());
-            js_len = js_len.max(st * st);
-        }
+        let (jx_len, js_len) = self.cell_jacobian_lens();
         let (jxb, rest) = rest.split_at_mut(jx_len);
         let (jsb, rest) = rest.split_at_mut(js_len);
         // The rows of the extended inputs, and one for the shared sum of the Ptot rows.

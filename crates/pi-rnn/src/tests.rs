@@ -317,25 +317,30 @@ fn tape_forward_equals_free_run_of_the_step() {
     for (net, reduced) in [(&aroma_net, &aroma_red), (&cyclic, &cyclic_red)] {
         for kind in [ModelKind::PiGru, ModelKind::PiLstm] {
             let file = layout(net, reduced, &pi_config(kind, HiddenSizes::Uniform(3), true));
-            let model = Model::new(&file, 31).unwrap();
-            let d = model.dims();
-            let (batch, steps) = (2, 6);
-            let mut rng = ChaCha8Rng::seed_from_u64(9);
-            let u = random(batch * steps * d.n_u, &mut rng, 1.0);
-            let tape = tape_outputs(&model, &u, batch, steps);
-            for b in 0..batch {
-                let ub: Vec<f64> = (0..steps)
-                    .flat_map(|k| u[(k * batch + b) * d.n_u..(k * batch + b + 1) * d.n_u].to_vec())
-                    .collect();
-                let mut y = vec![0.0; steps * d.n_y];
-                model.simulate(&vec![0.0; d.n_x], &ub, &mut y, &mut vec![0.0; d.n_x]);
-                for k in 0..steps {
-                    for j in 0..d.n_y {
-                        let a = tape[(k * batch + b) * d.n_y + j];
-                        let e = y[k * d.n_y + j];
-                        assert!((a - e).abs() < 1e-12, "{kind:?} step {k} batch {b} out {j}");
-                    }
-                }
+            check_tape_matches_step(&Model::new(&file, 31).unwrap(), &format!("{kind:?}"));
+        }
+    }
+}
+
+/// The tape forward of `model` over a random batch of 2 windows of 6 steps equals, sample by
+/// sample, the free run of its f64 step from the zero state (to 1e-12).
+#[track_caller]
+pub(crate) fn check_tape_matches_step(model: &Model, label: &str) {
+    let d = model.dims();
+    let (batch, steps) = (2, 6);
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let u = random(batch * steps * d.n_u, &mut rng, 1.0);
+    let tape = tape_outputs(model, &u, batch, steps);
+    for b in 0..batch {
+        let ub: Vec<f64> = (0..steps)
+            .flat_map(|k| u[(k * batch + b) * d.n_u..(k * batch + b + 1) * d.n_u].to_vec())
+            .collect();
+        let mut y = vec![0.0; steps * d.n_y];
+        model.simulate(&vec![0.0; d.n_x], &ub, &mut y, &mut vec![0.0; d.n_x]);
+        for k in 0..steps {
+            for j in 0..d.n_y {
+                let (a, e) = (tape[(k * batch + b) * d.n_y + j], y[k * d.n_y + j]);
+                assert!((a - e).abs() < 1e-12, "{label} step {k} batch {b} out {j}");
             }
         }
     }
@@ -746,7 +751,9 @@ pub(crate) fn teacher_rows(
     Table::new(columns, values).unwrap()
 }
 
-fn identify_config() -> crate::IdentifyConfig {
+/// The small identification of these tests: 3 epochs of 4 windows of 30 samples (washout 8,
+/// batches of 2) of a PI-GRU with 2 states per sub-network.
+pub(crate) fn identify_config() -> crate::IdentifyConfig {
     crate::IdentifyConfig {
         model: pi_config(ModelKind::PiGru, HiddenSizes::Uniform(2), true),
         split: SplitConfig::default(),

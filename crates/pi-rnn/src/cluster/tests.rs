@@ -6,17 +6,15 @@ use std::collections::BTreeSet;
 
 use dhs_graph::generate::{GenConfig, random_network, scale_network};
 use dhs_graph::{Fluid, Ground, Network, Node, NodeId, Pipe, ReducedGraph, reduce};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 use rnn_core::{ModelFile, SequenceModel, SubnetSpec, TrainableModel};
 
 use super::cluster_loads;
 use crate::tests::{
-    aroma, check_jacobians_fd, cyclic_network, layout, pi_config, random, tape_outputs,
+    aroma, check_jacobians_fd, check_tape_matches_step, cyclic_network, layout, pi_config,
 };
 use crate::{
-    HiddenRule, HiddenSizes, Model, ModelConfig, ModelKind, PiRnn, PiRnnError, SplitConfig,
-    free_run_metrics, model_file, model_outputs,
+    HiddenRule, HiddenSizes, Model, ModelConfig, ModelKind, PiRnn, PiRnnError, free_run_metrics,
+    model_file, model_outputs,
 };
 
 fn clustered(kind: ModelKind, hidden: HiddenSizes, k: usize) -> ModelConfig {
@@ -356,26 +354,10 @@ fn clustered_tape_forward_equals_free_run_of_the_step() {
     let (aroma_net, aroma_red) = aroma();
     let aroma_file =
         layout(&aroma_net, &aroma_red, &clustered(ModelKind::PiGru, HiddenSizes::Uniform(3), 2));
-    for file in [aroma_file, cyclic_clustered(ModelKind::PiLstm).1] {
-        let model = Model::new(&file, 31).unwrap();
-        let d = model.dims();
-        let (batch, steps) = (2, 6);
-        let mut rng = ChaCha8Rng::seed_from_u64(9);
-        let u = random(batch * steps * d.n_u, &mut rng, 1.0);
-        let tape = tape_outputs(&model, &u, batch, steps);
-        for b in 0..batch {
-            let ub: Vec<f64> = (0..steps)
-                .flat_map(|k| u[(k * batch + b) * d.n_u..(k * batch + b + 1) * d.n_u].to_vec())
-                .collect();
-            let mut y = vec![0.0; steps * d.n_y];
-            model.simulate(&vec![0.0; d.n_x], &ub, &mut y, &mut vec![0.0; d.n_x]);
-            for k in 0..steps {
-                for j in 0..d.n_y {
-                    let (a, e) = (tape[(k * batch + b) * d.n_y + j], y[k * d.n_y + j]);
-                    assert!((a - e).abs() < 1e-12, "step {k} batch {b} out {j}");
-                }
-            }
-        }
+    for (label, file) in
+        [("AROMA PI-GRU", aroma_file), ("cyclic PI-LSTM", cyclic_clustered(ModelKind::PiLstm).1)]
+    {
+        check_tape_matches_step(&Model::new(&file, 31).unwrap(), label);
     }
 }
 
@@ -467,15 +449,7 @@ fn identify_a_clustered_model_end_to_end() {
 
     let cfg = crate::IdentifyConfig {
         model: clustered(ModelKind::PiGru, HiddenSizes::Uniform(4), 3),
-        split: SplitConfig::default(),
-        train: rnn_core::TrainConfig {
-            epochs: 3,
-            window_len: 30,
-            windows_per_epoch: Some(4),
-            washout: 8,
-            batch_size: 2,
-            ..rnn_core::TrainConfig::default()
-        },
+        ..crate::tests::identify_config()
     };
     let out = crate::identify(&net, &table, &cfg, 5, &mut |_| {}).unwrap();
     assert_eq!(out.report.history.len(), 3);
