@@ -88,6 +88,34 @@ pub enum GraphError {
         /// What was expected, e.g. `must be > 0`.
         expected: &'static str,
     },
+    /// A load names a substation type that does not exist.
+    #[error("node {id}: unknown substation `{substation}` (expected return_control or fixed_delta_t)")]
+    UnknownSubstation {
+        /// The load.
+        id: NodeId,
+        /// The value given.
+        substation: String,
+    },
+    /// A load field that its substation type does not take.
+    #[error("node {id}: field `{field}` does not apply to substation = \"{substation}\"")]
+    SubstationField {
+        /// The load.
+        id: NodeId,
+        /// The field.
+        field: &'static str,
+        /// The load's substation type, as in the TOML.
+        substation: &'static str,
+    },
+    /// Two fields that are alternatives to each other were both given.
+    #[error("{entry}: give `{field}` or `{other}`, not both")]
+    ConflictingFields {
+        /// The entry, e.g. `pipe 2 (1 -> 3)`.
+        entry: String,
+        /// The first field.
+        field: &'static str,
+        /// The field it excludes.
+        other: &'static str,
+    },
     /// A load cannot be reached from the station along supply-direction pipes.
     #[error("node {id}: load is not reachable from the station along supply pipes")]
     UnreachableLoad {

@@ -165,7 +165,11 @@ pub struct PipeSize {
     pub casing_mm: f64,
 }
 
-/// The EN 253 pre-insulated steel series used to size pipes, DN 20 to DN 600.
+/// The EN 253 pre-insulated steel series used to size pipes, DN 20 to DN 600: steel service
+/// pipe outer diameters and wall thicknesses of the bonded single pipes of EN 253 (steel pipe,
+/// polyurethane insulation, polyethylene casing) with the casing diameters of insulation
+/// series 1. The network's pipe-wall model takes its default steel wall thickness from this
+/// table too ([`crate::Pipe::wall_thickness_or_default_m`]).
 pub const DN_SERIES: [PipeSize; 18] = [
     PipeSize { dn: 20, outer_mm: 26.9, wall_mm: 2.6, casing_mm: 90.0 },
     PipeSize { dn: 25, outer_mm: 33.7, wall_mm: 3.2, casing_mm: 90.0 },
@@ -188,13 +192,23 @@ pub const DN_SERIES: [PipeSize; 18] = [
 ];
 
 /// Conductivity of the polyurethane insulation, W/(m K).
-const LAMBDA_PUR: f64 = 0.027;
+pub(crate) const LAMBDA_PUR: f64 = 0.027;
 /// Conductivity of the ground, W/(m K).
 const LAMBDA_SOIL: f64 = 1.5;
 /// Soil cover above the casing, m.
 const COVER_M: f64 = 0.6;
 /// Mean Earth radius, m.
 const EARTH_RADIUS_M: f64 = 6_371_008.8;
+
+/// Heat loss coefficient per m of a buried single pipe, W/(m K) (module doc): steel outer
+/// diameter `ds` and casing outer diameter `dc` (m), insulation conductivity `lambda_ins`
+/// (W/(m K)), the casing [`COVER_M`] below the surface in soil of [`LAMBDA_SOIL`].
+pub(crate) fn buried_loss_w_mk(ds: f64, dc: f64, lambda_ins: f64) -> f64 {
+    let depth = COVER_M + dc / 2.0;
+    let r_ins = (dc / ds).ln() / (2.0 * std::f64::consts::PI * lambda_ins);
+    let r_soil = (4.0 * depth / dc).ln() / (2.0 * std::f64::consts::PI * LAMBDA_SOIL);
+    1.0 / (r_ins + r_soil)
+}
 
 impl PipeSize {
     /// Inner diameter, m.
@@ -204,11 +218,7 @@ impl PipeSize {
 
     /// Heat loss coefficient per m of pipe, W/(m K), buried single pipe (module doc).
     pub fn loss_w_mk(&self) -> f64 {
-        let (ds, dc) = (self.outer_mm * 1e-3, self.casing_mm * 1e-3);
-        let depth = COVER_M + dc / 2.0;
-        let r_ins = (dc / ds).ln() / (2.0 * std::f64::consts::PI * LAMBDA_PUR);
-        let r_soil = (4.0 * depth / dc).ln() / (2.0 * std::f64::consts::PI * LAMBDA_SOIL);
-        1.0 / (r_ins + r_soil)
+        buried_loss_w_mk(self.outer_mm * 1e-3, self.casing_mm * 1e-3, LAMBDA_PUR)
     }
 
     /// Heat transfer coefficient per m² of inner wall, W/(m² K).
@@ -737,7 +747,8 @@ fn sized(flow_kg_s: f64, fluid: &Fluid, opts: &ImportOptions) -> (PipeSize, bool
         .map_or((DN_SERIES[DN_SERIES.len() - 1], false), |s| (s, true))
 }
 
-fn nearest_size(d: f64) -> PipeSize {
+/// The size of the series whose inner diameter is nearest to `d` (m).
+pub(crate) fn nearest_size(d: f64) -> PipeSize {
     DN_SERIES
         .iter()
         .copied()

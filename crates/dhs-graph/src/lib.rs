@@ -112,7 +112,8 @@ pub mod test_support;
 
 pub use error::GraphError;
 pub use network::{
-    Fluid, Ground, LoadSpec, Network, Node, NodeId, NodeKind, Pipe, PipeId, Position,
+    Fluid, Ground, LoadSpec, Network, Node, NodeId, NodeKind, Pipe, PipeId, PipeWall, Position,
+    Substation,
 };
 pub use oriented::{Edge, OrientedGraph};
 pub use reduced::{ReducedGraph, reduce};

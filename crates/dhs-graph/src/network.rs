@@ -85,10 +85,42 @@ impl Default for Ground {
 pub struct LoadSpec {
     /// Nominal heat demand, kW (> 0).
     pub design_power_kw: f64,
-    /// Return temperature set-point T_c* tracked by the local flow controller, °C.
+    /// Return temperature set-point T_c* tracked by the local flow controller, °C (used by
+    /// [`Substation::ReturnControl`]).
     pub return_setpoint_c: f64,
     /// Valve limit on the load's mass flow, kg/s (> 0), if any.
     pub max_flow_kg_s: Option<f64>,
+    /// Minimum (bypass) flow of the load, kg/s (>= 0, at most `max_flow_kg_s`), if any;
+    /// without it the simulator's global fraction of the maximum flow applies.
+    pub min_flow_kg_s: Option<f64>,
+    /// How the substation sets its flow and its outlet temperature.
+    pub substation: Substation,
+}
+
+/// The substation model of a load (`substation` in the TOML; the equations are in the
+/// `dhs-sim` crate doc).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum Substation {
+    /// A flow controller that tracks the return set-point T_c* (`"return_control"`, the
+    /// default).
+    #[default]
+    ReturnControl,
+    /// A consumer with a fixed cooling (`"fixed_delta_t"`): flow `P / (c_w ΔT)`, outlet
+    /// `T_s - ΔT`.
+    FixedDeltaT {
+        /// The cooling ΔT, K (> 0).
+        delta_t_k: f64,
+    },
+}
+
+impl Substation {
+    /// `"return_control"` or `"fixed_delta_t"`, as in the TOML schema.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Substation::ReturnControl => "return_control",
+            Substation::FixedDeltaT { .. } => "fixed_delta_t",
+        }
+    }
 }
 
 /// What a node is.
@@ -164,6 +196,8 @@ impl Node {
                 design_power_kw,
                 return_setpoint_c,
                 max_flow_kg_s: None,
+                min_flow_kg_s: None,
+                substation: Substation::ReturnControl,
             }),
             name: None,
             position: None,
@@ -202,6 +236,32 @@ pub struct Pipe {
     pub u_w_m2k: f64,
     /// Supply flow direction not known a priori: the oriented graph gets both edges.
     pub bidirectional: bool,
+    /// Thickness of the steel wall, m (> 0), if given; else the EN 253 series value
+    /// ([`Pipe::wall_thickness_or_default_m`]). Used by the wall model of [`PipeWall`] and by
+    /// the insulation form of the heat transfer coefficient ([`Pipe::insulated_u_w_m2k`]).
+    pub wall_thickness_m: Option<f64>,
+}
+
+/// The heat capacity of the pipe walls (`[pipe_wall]` of the TOML, optional). When a network
+/// has it, the simulator gives every pipe cell a steel wall temperature between the water and
+/// the ground (the `dhs-sim` crate doc); without it only the water stores heat.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PipeWall {
+    /// Water-side film coefficient h between the water and the wall, per m² of inner wall,
+    /// W/(m² K) (> every pipe's `u_w_m2k`). Default 2000.
+    pub film_coefficient_w_m2k: f64,
+    /// Density of the wall (steel), kg/m³ (> 0). Default 7850.
+    pub density_kg_m3: f64,
+    /// Specific heat capacity of the wall (steel), J/(kg K) (> 0). Default 480.
+    pub specific_heat_j_kgk: f64,
+}
+
+impl Default for PipeWall {
+    /// Steel (7850 kg/m³, 480 J/(kg K)) and h = 2000 W/(m² K), the Dittus-Boelter film
+    /// coefficient of water at 70 °C in DN 50-DN 200 pipes at 0.3-0.6 m/s.
+    fn default() -> Self {
+        PipeWall { film_coefficient_w_m2k: 2000.0, density_kg_m3: 7850.0, specific_heat_j_kgk: 480.0 }
+    }
 }
 
 impl Pipe {
@@ -221,7 +281,29 @@ impl Pipe {
             roughness_m: Self::DEFAULT_ROUGHNESS_M,
             u_w_m2k: Self::DEFAULT_U_W_M2K,
             bidirectional: false,
+            wall_thickness_m: None,
         }
+    }
+
+    /// The steel wall thickness, m: `wall_thickness_m` if given, else the wall of the EN 253
+    /// size ([`crate::import::DN_SERIES`]) whose inner diameter is nearest to `diameter_m`.
+    pub fn wall_thickness_or_default_m(&self) -> f64 {
+        self.wall_thickness_m
+            .unwrap_or_else(|| crate::import::nearest_size(self.diameter_m).wall_mm * 1e-3)
+    }
+
+    /// The heat transfer coefficient per m² of inner wall, W/(m² K), of this pipe with a
+    /// polyurethane-type insulation of `thickness_m` (m) and conductivity
+    /// `conductivity_w_mk` (W/(m K)) around its steel wall, buried as the pipes of `import`:
+    /// `U' = 1 / (ln(D_c / D_s) / (2π λ) + ln(4 H / D_c) / (2π λ_soil))`, `u = U' / (π d)` with
+    /// `D_s = d + 2 s` (s: [`Pipe::wall_thickness_or_default_m`]), `D_c = D_s + 2 thickness_m`
+    /// (the casing's own wall neglected), the casing 0.6 m below the surface, λ_soil = 1.5
+    /// W/(m K). Film and steel resistances are negligible next to the insulation's and left out.
+    pub fn insulated_u_w_m2k(&self, thickness_m: f64, conductivity_w_mk: f64) -> f64 {
+        let ds = self.diameter_m + 2.0 * self.wall_thickness_or_default_m();
+        let dc = ds + 2.0 * thickness_m;
+        crate::import::buried_loss_w_mk(ds, dc, conductivity_w_mk)
+            / (std::f64::consts::PI * self.diameter_m)
     }
 
     /// The same pipe declared bidirectional.
@@ -246,6 +328,7 @@ pub struct Network {
     pipes: Vec<Pipe>,
     station: NodeId,
     index_of: BTreeMap<NodeId, usize>,
+    pipe_wall: Option<PipeWall>,
 }
 
 impl Network {
@@ -282,7 +365,16 @@ impl Network {
         for (pipe_idx, pipe) in pipes.iter().enumerate() {
             validate_pipe(pipe_idx, pipe, &index_of)?;
         }
-        let network = Network { name: name.into(), fluid, ground, nodes, pipes, station, index_of };
+        let network = Network {
+            name: name.into(),
+            fluid,
+            ground,
+            nodes,
+            pipes,
+            station,
+            index_of,
+            pipe_wall: None,
+        };
         network.check_reachability()?;
         Ok(network)
     }
@@ -293,6 +385,35 @@ impl Network {
     pub fn from_toml_str(text: &str) -> Result<Network, GraphError> {
         let raw: RawNetwork = toml::from_str(text).map_err(|e| toml_error(text, &e))?;
         raw.into_network()
+    }
+
+    /// The same network with the pipe-wall model `pipe_wall` (`None`: without it), validated:
+    /// positive, finite values and a film coefficient above every pipe's `u_w_m2k` (the
+    /// overall coefficient includes the film's resistance).
+    pub fn with_pipe_wall(mut self, pipe_wall: Option<PipeWall>) -> Result<Network, GraphError> {
+        if let Some(wall) = &pipe_wall {
+            let entry = || "[pipe_wall]".to_string();
+            let h = wall.film_coefficient_w_m2k;
+            positive(h, entry, "film_coefficient_w_m2k")?;
+            positive(wall.density_kg_m3, entry, "density_kg_m3")?;
+            positive(wall.specific_heat_j_kgk, entry, "specific_heat_j_kgk")?;
+            for (pipe_idx, pipe) in self.pipes.iter().enumerate() {
+                check(
+                    pipe.u_w_m2k < h,
+                    || format!("pipe {pipe_idx} ({} -> {})", pipe.from, pipe.to),
+                    "u_w_m2k",
+                    pipe.u_w_m2k,
+                    "must be below the film_coefficient_w_m2k of [pipe_wall]",
+                )?;
+            }
+        }
+        self.pipe_wall = pipe_wall;
+        Ok(self)
+    }
+
+    /// The pipe-wall model, if the network has one.
+    pub fn pipe_wall(&self) -> Option<&PipeWall> {
+        self.pipe_wall.as_ref()
     }
 
     /// The network's name.
@@ -449,6 +570,15 @@ fn validate_load(id: NodeId, spec: &LoadSpec) -> Result<(), GraphError> {
     if let Some(q) = spec.max_flow_kg_s {
         positive(q, entry, "max_flow_kg_s")?;
     }
+    if let Some(q) = spec.min_flow_kg_s {
+        non_negative(q, entry, "min_flow_kg_s")?;
+        if let Some(max) = spec.max_flow_kg_s {
+            check(q <= max, entry, "min_flow_kg_s", q, "must be <= max_flow_kg_s")?;
+        }
+    }
+    if let Substation::FixedDeltaT { delta_t_k } = spec.substation {
+        positive(delta_t_k, entry, "delta_t_k")?;
+    }
     Ok(())
 }
 
@@ -469,7 +599,11 @@ fn validate_pipe(
     positive(pipe.length_m, entry, "length_m")?;
     positive(pipe.diameter_m, entry, "diameter_m")?;
     non_negative(pipe.roughness_m, entry, "roughness_m")?;
-    non_negative(pipe.u_w_m2k, entry, "u_w_m2k")
+    non_negative(pipe.u_w_m2k, entry, "u_w_m2k")?;
+    if let Some(s) = pipe.wall_thickness_m {
+        positive(s, entry, "wall_thickness_m")?;
+    }
+    Ok(())
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -487,6 +621,26 @@ struct RawNetwork {
     nodes: Vec<RawNode>,
     #[serde(default, rename = "pipe")]
     pipes: Vec<RawPipe>,
+    pipe_wall: Option<RawPipeWall>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawPipeWall {
+    film_coefficient_w_m2k: Option<f64>,
+    density_kg_m3: Option<f64>,
+    specific_heat_j_kgk: Option<f64>,
+}
+
+impl RawPipeWall {
+    fn into_pipe_wall(self) -> PipeWall {
+        let d = PipeWall::default();
+        PipeWall {
+            film_coefficient_w_m2k: self.film_coefficient_w_m2k.unwrap_or(d.film_coefficient_w_m2k),
+            density_kg_m3: self.density_kg_m3.unwrap_or(d.density_kg_m3),
+            specific_heat_j_kgk: self.specific_heat_j_kgk.unwrap_or(d.specific_heat_j_kgk),
+        }
+    }
 }
 
 #[derive(Deserialize)]
@@ -546,6 +700,9 @@ struct RawNode {
     design_power_kw: Option<f64>,
     return_setpoint_c: Option<f64>,
     max_flow_kg_s: Option<f64>,
+    min_flow_kg_s: Option<f64>,
+    substation: Option<String>,
+    delta_t_k: Option<f64>,
     lon: Option<f64>,
     lat: Option<f64>,
     x_m: Option<f64>,
@@ -563,6 +720,57 @@ struct RawPipe {
     u_w_m2k: Option<f64>,
     #[serde(default)]
     bidirectional: bool,
+    wall_thickness_m: Option<f64>,
+    insulation_thickness_m: Option<f64>,
+    insulation_conductivity_w_mk: Option<f64>,
+}
+
+impl RawPipe {
+    /// The pipe; `pipe_idx` names it in errors. The insulation fields are the alternative to
+    /// `u_w_m2k` ([`Pipe::insulated_u_w_m2k`]).
+    fn into_pipe(self, pipe_idx: usize) -> Result<Pipe, GraphError> {
+        let mut pipe = Pipe {
+            from: NodeId(self.from),
+            to: NodeId(self.to),
+            length_m: self.length_m,
+            diameter_m: self.diameter_m,
+            roughness_m: self.roughness_m.unwrap_or(Pipe::DEFAULT_ROUGHNESS_M),
+            u_w_m2k: self.u_w_m2k.unwrap_or(Pipe::DEFAULT_U_W_M2K),
+            bidirectional: self.bidirectional,
+            wall_thickness_m: self.wall_thickness_m,
+        };
+        let entry = || format!("pipe {pipe_idx} ({} -> {})", pipe.from, pipe.to);
+        match (self.insulation_thickness_m, self.insulation_conductivity_w_mk) {
+            (None, None) => {}
+            (None, Some(lambda)) => {
+                return Err(GraphError::InvalidValue {
+                    entry: entry(),
+                    field: "insulation_conductivity_w_mk",
+                    value: lambda,
+                    expected: "needs insulation_thickness_m",
+                });
+            }
+            (Some(thickness), lambda) => {
+                if self.u_w_m2k.is_some() {
+                    return Err(GraphError::ConflictingFields {
+                        entry: entry(),
+                        field: "u_w_m2k",
+                        other: "insulation_thickness_m",
+                    });
+                }
+                let lambda = lambda.unwrap_or(crate::import::LAMBDA_PUR);
+                positive(thickness, entry, "insulation_thickness_m")?;
+                positive(lambda, entry, "insulation_conductivity_w_mk")?;
+                // The geometry must be valid before it enters the logarithms.
+                positive(pipe.diameter_m, entry, "diameter_m")?;
+                if let Some(s) = pipe.wall_thickness_m {
+                    positive(s, entry, "wall_thickness_m")?;
+                }
+                pipe.u_w_m2k = pipe.insulated_u_w_m2k(thickness, lambda);
+            }
+        }
+        Ok(pipe)
+    }
 }
 
 impl RawNode {
@@ -576,10 +784,35 @@ impl RawNode {
                 let return_setpoint_c = self
                     .return_setpoint_c
                     .ok_or(GraphError::MissingField { id, field: "return_setpoint_c" })?;
+                let substation = match self.substation.as_deref() {
+                    None | Some("return_control") => {
+                        if self.delta_t_k.is_some() {
+                            return Err(GraphError::SubstationField {
+                                id,
+                                field: "delta_t_k",
+                                substation: "return_control",
+                            });
+                        }
+                        Substation::ReturnControl
+                    }
+                    Some("fixed_delta_t") => Substation::FixedDeltaT {
+                        delta_t_k: self
+                            .delta_t_k
+                            .ok_or(GraphError::MissingField { id, field: "delta_t_k" })?,
+                    },
+                    Some(other) => {
+                        return Err(GraphError::UnknownSubstation {
+                            id,
+                            substation: other.to_string(),
+                        });
+                    }
+                };
                 NodeKind::Load(LoadSpec {
                     design_power_kw,
                     return_setpoint_c,
                     max_flow_kg_s: self.max_flow_kg_s,
+                    min_flow_kg_s: self.min_flow_kg_s,
+                    substation,
                 })
             }
             "station" | "junction" => {
@@ -589,6 +822,9 @@ impl RawNode {
                     ("design_power_kw", self.design_power_kw.is_some()),
                     ("return_setpoint_c", self.return_setpoint_c.is_some()),
                     ("max_flow_kg_s", self.max_flow_kg_s.is_some()),
+                    ("min_flow_kg_s", self.min_flow_kg_s.is_some()),
+                    ("substation", self.substation.is_some()),
+                    ("delta_t_k", self.delta_t_k.is_some()),
                 ] {
                     if present {
                         return Err(GraphError::FieldNotAllowed { id, kind, field });
@@ -656,23 +892,17 @@ impl RawNetwork {
         let pipes = self
             .pipes
             .into_iter()
-            .map(|p| Pipe {
-                from: NodeId(p.from),
-                to: NodeId(p.to),
-                length_m: p.length_m,
-                diameter_m: p.diameter_m,
-                roughness_m: p.roughness_m.unwrap_or(Pipe::DEFAULT_ROUGHNESS_M),
-                u_w_m2k: p.u_w_m2k.unwrap_or(Pipe::DEFAULT_U_W_M2K),
-                bidirectional: p.bidirectional,
-            })
-            .collect();
+            .enumerate()
+            .map(|(pipe_idx, p)| p.into_pipe(pipe_idx))
+            .collect::<Result<_, _>>()?;
         let fluid = Fluid {
             density_kg_m3: self.fluid.density_kg_m3,
             specific_heat_j_kgk: self.fluid.specific_heat_j_kgk,
             viscosity_pa_s: self.fluid.viscosity_pa_s,
         };
         let ground = Ground { temperature_c: self.ground.temperature_c };
-        Network::new(self.name, fluid, ground, nodes, pipes)
+        Network::new(self.name, fluid, ground, nodes, pipes)?
+            .with_pipe_wall(self.pipe_wall.map(RawPipeWall::into_pipe_wall))
     }
 }
 

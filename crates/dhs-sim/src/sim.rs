@@ -22,6 +22,19 @@ struct PipeThermal {
     g: f64,
 }
 
+/// Wall data of one pipe's cells (the supply pipe and its return twin are identical), when the
+/// network has a [`dhs_graph::PipeWall`].
+#[derive(Debug, Clone, Copy)]
+struct WallThermal {
+    /// Heat capacity of the wall of one cell, rho_s c_s pi s (d + s) dx, J/K.
+    cap: f64,
+    /// Film conductance between the water and the wall of one cell, h pi d dx, W/K.
+    film: f64,
+    /// Conductance from the wall of one cell to the ground, W/K: in series with `film` it
+    /// gives the cell's overall `U pi D dx`.
+    g: f64,
+}
+
 #[derive(Debug, Clone, Copy)]
 struct LoadData {
     node: usize,
@@ -94,6 +107,8 @@ pub struct Outputs {
 pub struct Snapshot {
     supply_cells: Vec<f64>,
     return_cells: Vec<f64>,
+    supply_walls: Vec<f64>,
+    return_walls: Vec<f64>,
     node_ts: Vec<f64>,
     node_tr: Vec<f64>,
     qc: Vec<f64>,
@@ -114,6 +129,8 @@ pub struct Simulator {
     load_ids: Vec<NodeId>,
     loads: Vec<LoadData>,
     pipes: Vec<PipeThermal>,
+    /// One entry per pipe with a wall model, else empty.
+    walls: Vec<WallThermal>,
     declared_bidirectional: Vec<bool>,
     station: usize,
     n_nodes: usize,
@@ -123,6 +140,9 @@ pub struct Simulator {
     // State.
     supply_cells: Vec<f64>,
     return_cells: Vec<f64>,
+    /// Wall temperature of every cell (same layout as the cells; empty without a wall model).
+    supply_walls: Vec<f64>,
+    return_walls: Vec<f64>,
     node_ts: Vec<f64>,
     node_tr: Vec<f64>,
     qc: Vec<f64>,
@@ -140,6 +160,9 @@ pub struct Simulator {
     done: Vec<bool>,
     sum_s: Vec<f64>,
     sum_r: Vec<f64>,
+    /// Per pipe: sums of the wall temperatures (empty without a wall model).
+    wsum_s: Vec<f64>,
+    wsum_r: Vec<f64>,
     demand_w: Vec<f64>,
     tc: Vec<f64>,
     delivered_w: Vec<f64>,
@@ -176,21 +199,40 @@ impl Simulator {
             })
             .collect();
         let mut pipes = Vec::with_capacity(network.pipes().len());
+        let mut walls = Vec::new();
         let mut offset = 0;
         for p in network.pipes() {
             let n_cells = ((p.length_m / config.cell_length_m).round() as usize).max(1);
             let dx = p.length_m / n_cells as f64;
             let area = p.area_m2();
+            let g = p.u_w_m2k * std::f64::consts::PI * p.diameter_m * dx;
             pipes.push(PipeThermal {
                 from: idx(p.from),
                 to: idx(p.to),
                 offset,
                 n_cells,
                 cap: fluid.density_kg_m3 * c_w * area * dx,
-                g: p.u_w_m2k * std::f64::consts::PI * p.diameter_m * dx,
+                g,
             });
+            if let Some(wall) = network.pipe_wall() {
+                let s = p.wall_thickness_or_default_m();
+                let film = wall.film_coefficient_w_m2k * std::f64::consts::PI * p.diameter_m * dx;
+                // 1/g = 1/film + 1/g_wall; the network guarantees u_w_m2k < h, so film > g.
+                let g_wall = g * film / (film - g);
+                walls.push(WallThermal {
+                    cap: wall.density_kg_m3
+                        * wall.specific_heat_j_kgk
+                        * std::f64::consts::PI
+                        * s
+                        * (p.diameter_m + s)
+                        * dx,
+                    film,
+                    g: g_wall,
+                });
+            }
             offset += n_cells;
         }
+        let n_wall_cells = if walls.is_empty() { 0 } else { offset };
         let n_nodes = network.nodes().len();
         let mut incident: Vec<Vec<usize>> = vec![Vec::new(); n_nodes];
         for (k, p) in pipes.iter().enumerate() {
@@ -214,6 +256,7 @@ impl Simulator {
             loads,
             declared_bidirectional: network.pipes().iter().map(|p| p.bidirectional).collect(),
             pipes,
+            walls,
             station: idx(network.station()),
             n_nodes,
             node_start,
@@ -221,6 +264,8 @@ impl Simulator {
             hyd: Hydraulics::new(network),
             supply_cells: vec![t_ground; offset],
             return_cells: vec![t_ground; offset],
+            supply_walls: vec![t_ground; n_wall_cells],
+            return_walls: vec![t_ground; n_wall_cells],
             node_ts: vec![t_ground; n_nodes],
             node_tr: vec![t_ground; n_nodes],
             qc,
@@ -237,6 +282,8 @@ impl Simulator {
             done: vec![false; n_nodes],
             sum_s: vec![0.0; n_pipes],
             sum_r: vec![0.0; n_pipes],
+            wsum_s: vec![0.0; if n_wall_cells > 0 { n_pipes } else { 0 }],
+            wsum_r: vec![0.0; if n_wall_cells > 0 { n_pipes } else { 0 }],
             demand_w: vec![0.0; n_loads],
             tc: vec![t_ground; n_loads],
             delivered_w: vec![0.0; n_loads],
@@ -258,6 +305,9 @@ impl Simulator {
             sim.sum_s[k] = sim.pipes[k].n_cells as f64 * t_ground;
             sim.sum_r[k] = sim.sum_s[k];
         }
+        let n_walls = sim.wsum_s.len();
+        sim.wsum_s.copy_from_slice(&sim.sum_s[..n_walls]);
+        sim.wsum_r.copy_from_slice(&sim.sum_s[..n_walls]);
         Ok(sim)
     }
 
@@ -295,6 +345,12 @@ impl Simulator {
     /// order, each pipe from its `from` end to its `to` end.
     pub fn cell_temperatures(&self) -> (&[f64], &[f64]) {
         (&self.supply_cells, &self.return_cells)
+    }
+
+    /// Wall temperatures (C) of the supply and the return pipes in the layout of
+    /// [`Simulator::cell_temperatures`]; empty slices when the network has no pipe-wall model.
+    pub fn wall_temperatures(&self) -> (&[f64], &[f64]) {
+        (&self.supply_walls, &self.return_walls)
     }
 
     /// Ground temperature, C.
@@ -394,6 +450,8 @@ impl Simulator {
         Snapshot {
             supply_cells: self.supply_cells.clone(),
             return_cells: self.return_cells.clone(),
+            supply_walls: self.supply_walls.clone(),
+            return_walls: self.return_walls.clone(),
             node_ts: self.node_ts.clone(),
             node_tr: self.node_tr.clone(),
             qc: self.qc.clone(),
@@ -408,6 +466,8 @@ impl Simulator {
     pub fn snapshot_into(&self, snap: &mut Snapshot) {
         snap.supply_cells.clone_from(&self.supply_cells);
         snap.return_cells.clone_from(&self.return_cells);
+        snap.supply_walls.clone_from(&self.supply_walls);
+        snap.return_walls.clone_from(&self.return_walls);
         snap.node_ts.clone_from(&self.node_ts);
         snap.node_tr.clone_from(&self.node_tr);
         snap.qc.clone_from(&self.qc);
@@ -422,6 +482,9 @@ impl Simulator {
         if snap.supply_cells.len() != self.supply_cells.len() {
             return Err(SimError::SnapshotMismatch { what: "number of cells" });
         }
+        if snap.supply_walls.len() != self.supply_walls.len() {
+            return Err(SimError::SnapshotMismatch { what: "number of wall cells" });
+        }
         if snap.node_ts.len() != self.n_nodes {
             return Err(SimError::SnapshotMismatch { what: "number of nodes" });
         }
@@ -433,6 +496,8 @@ impl Simulator {
         }
         self.supply_cells.copy_from_slice(&snap.supply_cells);
         self.return_cells.copy_from_slice(&snap.return_cells);
+        self.supply_walls.copy_from_slice(&snap.supply_walls);
+        self.return_walls.copy_from_slice(&snap.return_walls);
         self.node_ts.copy_from_slice(&snap.node_ts);
         self.node_tr.copy_from_slice(&snap.node_tr);
         self.qc.copy_from_slice(&snap.qc);
@@ -515,6 +580,7 @@ impl Simulator {
             node_pipe: &self.node_pipe,
         };
         let params = SweepParams { inv_dt, c_w: self.c_w, t_ground: self.t_ground };
+        let wall = WallSweep::new(&self.walls, &mut self.supply_walls, &mut self.wsum_s);
         sweep(
             &geo,
             &params,
@@ -522,6 +588,7 @@ impl Simulator {
             1.0,
             self.order.iter().copied(),
             &mut self.supply_cells,
+            wall,
             &mut self.node_ts,
             &self.inj_q_s,
             &self.inj_t_s,
@@ -554,6 +621,7 @@ impl Simulator {
             node_start: &self.node_start,
             node_pipe: &self.node_pipe,
         };
+        let wall = WallSweep::new(&self.walls, &mut self.return_walls, &mut self.wsum_r);
         sweep(
             &geo,
             &params,
@@ -561,6 +629,7 @@ impl Simulator {
             -1.0,
             self.order.iter().rev().copied(),
             &mut self.return_cells,
+            wall,
             &mut self.node_tr,
             &self.inj_q_r,
             &self.inj_t_r,
@@ -570,10 +639,20 @@ impl Simulator {
         let t0r = self.node_tr[self.station];
         let mut loss = 0.0;
         let mut stored = 0.0;
-        for (k, p) in self.pipes.iter().enumerate() {
-            let sum = self.sum_s[k] + self.sum_r[k];
-            loss += p.g * (sum - 2.0 * p.n_cells as f64 * self.t_ground);
-            stored += p.cap * sum;
+        if self.walls.is_empty() {
+            for (k, p) in self.pipes.iter().enumerate() {
+                let sum = self.sum_s[k] + self.sum_r[k];
+                loss += p.g * (sum - 2.0 * p.n_cells as f64 * self.t_ground);
+                stored += p.cap * sum;
+            }
+        } else {
+            // The water exchanges heat with its wall only; the wall loses it to the ground.
+            for (k, (p, w)) in self.pipes.iter().zip(&self.walls).enumerate() {
+                let sum = self.sum_s[k] + self.sum_r[k];
+                let wall_sum = self.wsum_s[k] + self.wsum_r[k];
+                loss += w.g * (wall_sum - 2.0 * p.n_cells as f64 * self.t_ground);
+                stored += p.cap * sum + w.cap * wall_sum;
+            }
         }
         let demand: f64 = self.demand_w.iter().sum();
         acc.p0 += self.c_w * q0 * (t0s_c - t0r);
@@ -770,6 +849,111 @@ fn sweep_pipe(cells: &mut [f64], w: f64, t_in: f64, a: f64, b: f64, g: f64, t_g:
     sum
 }
 
+/// Implicit upwind update of one pipe with wall temperatures `walls` (crate doc, "Pipe
+/// walls"). Returns the sums of the new water and wall temperatures.
+///
+/// Cell k: `a (T_k - T_k_old) = b (T_{k-1} - T_k) - h (T_k - W_k)` and
+/// `a_w (W_k - W_k_old) = h (T_k - W_k) - g_w (W_k - T_g)`, `a_w = C_w/dt`. Eliminating
+/// `W_k = (a_w W_k_old + h T_k + g_w T_g) / d_w`, `d_w = a_w + h + g_w`, leaves
+/// `(a + b + h a_w/d_w + h g_w/d_w) T_k = a T_k_old + b T_{k-1} + (h a_w/d_w) W_k_old +
+/// (h g_w/d_w) T_g`: both new values are convex combinations of old values, the upwind value
+/// and `T_g`.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn sweep_pipe_wall(
+    cells: &mut [f64],
+    walls: &mut [f64],
+    w: f64,
+    t_in: f64,
+    a: f64,
+    b: f64,
+    wall: &WallThermal,
+    inv_dt: f64,
+    t_g: f64,
+) -> (f64, f64) {
+    let aw = wall.cap * inv_dt;
+    let dw = aw + wall.film + wall.g;
+    let inv_w = 1.0 / dw;
+    let (wa, wh, wg) = (aw * inv_w, wall.film * inv_w, wall.g * inv_w * t_g);
+    let alpha = wall.film * wa;
+    let beta = wall.film * wall.g * inv_w;
+    let den = a + b + alpha + beta;
+    if den <= 0.0 {
+        return (cells.iter().sum(), walls.iter().sum());
+    }
+    let inv = 1.0 / den;
+    let (ca, cb, cw, cg) = (a * inv, b * inv, alpha * inv, beta * inv * t_g);
+    let mut prev = t_in;
+    let (mut sum, mut wall_sum) = (0.0, 0.0);
+    let mut update = |t: &mut f64, wt: &mut f64| {
+        let new = ca * *t + cb * prev + cw * *wt + cg;
+        let new_wall = wa * *wt + wh * new + wg;
+        *t = new;
+        *wt = new_wall;
+        prev = new;
+        sum += new;
+        wall_sum += new_wall;
+    };
+    if w >= 0.0 {
+        for (t, wt) in cells.iter_mut().zip(walls.iter_mut()) {
+            update(t, wt);
+        }
+    } else {
+        for (t, wt) in cells.iter_mut().zip(walls.iter_mut()).rev() {
+            update(t, wt);
+        }
+    }
+    (sum, wall_sum)
+}
+
+/// The wall state of one network (supply or return) for [`sweep`]: per-pipe wall data, the
+/// wall temperatures and their per-pipe sums.
+struct WallSweep<'a> {
+    data: &'a [WallThermal],
+    temps: &'a mut [f64],
+    sums: &'a mut [f64],
+}
+
+impl<'a> WallSweep<'a> {
+    /// `None` when there is no wall model.
+    fn new(
+        data: &'a [WallThermal],
+        temps: &'a mut [f64],
+        sums: &'a mut [f64],
+    ) -> Option<WallSweep<'a>> {
+        (!data.is_empty()).then_some(WallSweep { data, temps, sums })
+    }
+}
+
+/// Updates the cells of pipe `k` (water entering at `t_in` with `w` kg/s), with its wall when
+/// `wall` is given, and records the sums.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn update_pipe(
+    p: &PipeThermal,
+    k: usize,
+    prm: &SweepParams,
+    w: f64,
+    t_in: f64,
+    b: f64,
+    cells: &mut [f64],
+    wall: &mut Option<WallSweep<'_>>,
+    sums: &mut [f64],
+) {
+    let c = &mut cells[p.offset..p.offset + p.n_cells];
+    let a = p.cap * prm.inv_dt;
+    match wall {
+        None => sums[k] = sweep_pipe(c, w, t_in, a, b, p.g, prm.t_ground),
+        Some(ws) => {
+            let wt = &mut ws.temps[p.offset..p.offset + p.n_cells];
+            let (sum, wall_sum) =
+                sweep_pipe_wall(c, wt, w, t_in, a, b, &ws.data[k], prm.inv_dt, prm.t_ground);
+            sums[k] = sum;
+            ws.sums[k] = wall_sum;
+        }
+    }
+}
+
 /// One thermal sweep of the supply (`sign = 1`) or return (`sign = -1`, flows reversed)
 /// network in the topological `order` of its flow directions.
 #[allow(clippy::too_many_arguments)]
@@ -780,6 +964,7 @@ fn sweep(
     sign: f64,
     order: impl Iterator<Item = usize>,
     cells: &mut [f64],
+    mut wall: Option<WallSweep<'_>>,
     node_t: &mut [f64],
     inj_q: &[f64],
     inj_t: &[f64],
@@ -788,8 +973,7 @@ fn sweep(
     // Stagnant pipes first: they only relax towards the ground.
     for (k, p) in geo.pipes.iter().enumerate() {
         if q[k].abs() <= FLOW_EPS {
-            let c = &mut cells[p.offset..p.offset + p.n_cells];
-            sums[k] = sweep_pipe(c, 1.0, 0.0, p.cap * prm.inv_dt, 0.0, p.g, prm.t_ground);
+            update_pipe(p, k, prm, 1.0, 0.0, 0.0, cells, &mut wall, sums);
         }
     }
     for v in order {
@@ -826,16 +1010,7 @@ fn sweep(
             let p = &geo.pipes[k];
             let w = sign * q[k];
             if (p.from == v && w > FLOW_EPS) || (p.to == v && w < -FLOW_EPS) {
-                let c = &mut cells[p.offset..p.offset + p.n_cells];
-                sums[k] = sweep_pipe(
-                    c,
-                    w,
-                    t_in,
-                    p.cap * prm.inv_dt,
-                    prm.c_w * w.abs(),
-                    p.g,
-                    prm.t_ground,
-                );
+                update_pipe(p, k, prm, w, t_in, prm.c_w * w.abs(), cells, &mut wall, sums);
             }
         }
     }

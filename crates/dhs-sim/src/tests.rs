@@ -1,7 +1,7 @@
 //! Tests of the simulator against physics: analytic pipe solutions, conservation laws, loop
 //! hydraulics, the discrete maximum principle, determinism.
 
-use dhs_graph::{Fluid, Ground, LoadSpec, Network, Node, NodeId, NodeKind, Pipe};
+use dhs_graph::{Fluid, Ground, LoadSpec, Network, Node, NodeId, NodeKind, Pipe, Substation};
 use proptest::prelude::*;
 
 use super::*;
@@ -35,6 +35,8 @@ fn load(id: u32, power: f64, max_flow: f64) -> Node {
             design_power_kw: power,
             return_setpoint_c: 45.0,
             max_flow_kg_s: Some(max_flow),
+            min_flow_kg_s: None,
+            substation: Substation::ReturnControl,
         }),
         name: None,
         position: None,

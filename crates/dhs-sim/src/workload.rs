@@ -3,7 +3,7 @@
 //!
 //! The generator here is a stand-in until the `dhs-graph` network generator is available.
 
-use dhs_graph::{Fluid, Ground, LoadSpec, Network, Node, NodeId, NodeKind, Pipe};
+use dhs_graph::{Fluid, Ground, LoadSpec, Network, Node, NodeId, NodeKind, Pipe, Substation};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -31,6 +31,8 @@ pub fn generated_network(n_loads: usize, seed: u64) -> Network {
                 design_power_kw: power[i],
                 return_setpoint_c: 45.0,
                 max_flow_kg_s: Some(design_flow),
+                min_flow_kg_s: None,
+                substation: Substation::ReturnControl,
             }),
             name: None,
             position: None,
