@@ -13,7 +13,7 @@ use std::io::Write as _;
 use std::path::PathBuf;
 
 use anyhow::Context;
-use dhs_graph::{Network, NodeId, NodeKind, OrientedGraph, ReducedGraph};
+use dhs_graph::{Network, NodeId, NodeKind, OrientedGraph, ReducedGraph, Substation};
 use serde_json::json;
 
 /// Options of `cargo xtask graph`.
@@ -126,10 +126,20 @@ pub(crate) fn to_text(net: &Network, oriented: &OrientedGraph, reduced: &Reduced
     let _ = writeln!(s, "\nnodes (distance = shortest supply path from the station):");
     for node in net.nodes() {
         let what = match &node.kind {
-            NodeKind::Load(spec) => format!(
-                "load      {:.1} kW, T_c* {:.1} C",
-                spec.design_power_kw, spec.return_setpoint_c
-            ),
+            NodeKind::Load(spec) => match spec.substation {
+                Substation::ReturnControl { setpoint_c } => {
+                    format!("load      {:.1} kW, T_c* {setpoint_c:.1} C", spec.design_power_kw)
+                }
+                Substation::FixedDeltaT { delta_t_k } => {
+                    format!("load      {:.1} kW, fixed dT {delta_t_k:.1} K", spec.design_power_kw)
+                }
+                Substation::HeatExchanger { secondary_supply_c, secondary_return_c, .. } => {
+                    format!(
+                        "load      {:.1} kW, heat exchanger to {secondary_supply_c:.1}/{secondary_return_c:.1} C",
+                        spec.design_power_kw
+                    )
+                }
+            },
             kind => kind.as_str().to_string(),
         };
         let name = node.name.as_deref().map(|n| format!("  {n:?}")).unwrap_or_default();

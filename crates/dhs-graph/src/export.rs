@@ -16,7 +16,7 @@ use std::collections::BTreeMap;
 
 use serde_json::{Map, Value, json};
 
-use crate::{Network, NodeKind, Position};
+use crate::{Network, NodeKind, Position, Substation};
 
 /// Values attached to the features: per node id, per pipe (by index), name → value.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -80,7 +80,23 @@ pub fn to_geojson(network: &Network, state: &State) -> Result<String, ExportErro
         }
         if let Some(spec) = n.load_spec() {
             props.insert("design_power_kw".into(), json!(spec.design_power_kw));
-            props.insert("return_setpoint_c".into(), json!(spec.return_setpoint_c));
+            match spec.substation {
+                Substation::ReturnControl { setpoint_c } => {
+                    props.insert("return_setpoint_c".into(), json!(setpoint_c));
+                }
+                Substation::FixedDeltaT { delta_t_k } => {
+                    props.insert("substation".into(), json!(spec.substation.as_str()));
+                    props.insert("delta_t_k".into(), json!(delta_t_k));
+                }
+                Substation::HeatExchanger { secondary_supply_c, secondary_return_c, ua_kw_k } => {
+                    props.insert("substation".into(), json!(spec.substation.as_str()));
+                    props.insert("secondary_supply_c".into(), json!(secondary_supply_c));
+                    props.insert("secondary_return_c".into(), json!(secondary_return_c));
+                    if let Some(ua) = ua_kw_k {
+                        props.insert("ua_kw_k".into(), json!(ua));
+                    }
+                }
+            }
         }
         extra(&mut props, state.nodes.get(&n.id.0));
         features.push(json!({

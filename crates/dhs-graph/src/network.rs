@@ -85,9 +85,6 @@ impl Default for Ground {
 pub struct LoadSpec {
     /// Nominal heat demand, kW (> 0).
     pub design_power_kw: f64,
-    /// Return temperature set-point T_c* tracked by the local flow controller, °C (used by
-    /// [`Substation::ReturnControl`]).
-    pub return_setpoint_c: f64,
     /// Valve limit on the load's mass flow, kg/s (> 0), if any.
     pub max_flow_kg_s: Option<f64>,
     /// Minimum (bypass) flow of the load, kg/s (>= 0, at most `max_flow_kg_s`), if any;
@@ -97,28 +94,53 @@ pub struct LoadSpec {
     pub substation: Substation,
 }
 
+impl LoadSpec {
+    /// The return set-point T_c* of a [`Substation::ReturnControl`] load, °C.
+    pub fn return_setpoint_c(&self) -> Option<f64> {
+        match self.substation {
+            Substation::ReturnControl { setpoint_c } => Some(setpoint_c),
+            _ => None,
+        }
+    }
+}
+
 /// The substation model of a load (`substation` in the TOML; the equations are in the
 /// `dhs-sim` crate doc).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Substation {
     /// A flow controller that tracks the return set-point T_c* (`"return_control"`, the
-    /// default).
-    #[default]
-    ReturnControl,
-    /// A consumer with a fixed cooling (`"fixed_delta_t"`): flow `P / (c_w ΔT)`, outlet
-    /// `T_s - ΔT`.
+    /// default; the paper's `eq:qci`).
+    ReturnControl {
+        /// The return set-point T_c*, °C (`return_setpoint_c`).
+        setpoint_c: f64,
+    },
+    /// A consumer with a fixed cooling (`"fixed_delta_t"`, the usual benchmark consumer):
+    /// flow `P / (c_w ΔT)`, outlet `T_s - ΔT`.
     FixedDeltaT {
-        /// The cooling ΔT, K (> 0).
+        /// The cooling ΔT, K (> 0, `delta_t_k`).
         delta_t_k: f64,
+    },
+    /// A counter-flow heat exchanger to a secondary (building) circuit held at its supply and
+    /// return set-points, with a primary valve whose flow controller tracks the demand
+    /// (`"heat_exchanger"`, effectiveness-NTU).
+    HeatExchanger {
+        /// Secondary supply set-point, °C (`secondary_supply_c`).
+        secondary_supply_c: f64,
+        /// Secondary return temperature, °C (`secondary_return_c`, below the supply).
+        secondary_return_c: f64,
+        /// The exchanger's UA, kW/K (> 0, `ua_kw_k`); if not given the simulator sizes it at
+        /// the load's design point (`dhs-sim` crate doc).
+        ua_kw_k: Option<f64>,
     },
 }
 
 impl Substation {
-    /// `"return_control"` or `"fixed_delta_t"`, as in the TOML schema.
+    /// `"return_control"`, `"fixed_delta_t"` or `"heat_exchanger"`, as in the TOML schema.
     pub fn as_str(&self) -> &'static str {
         match self {
-            Substation::ReturnControl => "return_control",
+            Substation::ReturnControl { .. } => "return_control",
             Substation::FixedDeltaT { .. } => "fixed_delta_t",
+            Substation::HeatExchanger { .. } => "heat_exchanger",
         }
     }
 }
@@ -194,10 +216,9 @@ impl Node {
             id: NodeId(id),
             kind: NodeKind::Load(LoadSpec {
                 design_power_kw,
-                return_setpoint_c,
                 max_flow_kg_s: None,
                 min_flow_kg_s: None,
-                substation: Substation::ReturnControl,
+                substation: Substation::ReturnControl { setpoint_c: return_setpoint_c },
             }),
             name: None,
             position: None,
@@ -565,8 +586,6 @@ fn validate_fluid(fluid: &Fluid, ground: &Ground) -> Result<(), GraphError> {
 fn validate_load(id: NodeId, spec: &LoadSpec) -> Result<(), GraphError> {
     let entry = || format!("node {id}");
     positive(spec.design_power_kw, entry, "design_power_kw")?;
-    let t = spec.return_setpoint_c;
-    check(t.is_finite(), entry, "return_setpoint_c", t, "must be finite")?;
     if let Some(q) = spec.max_flow_kg_s {
         positive(q, entry, "max_flow_kg_s")?;
     }
@@ -576,8 +595,25 @@ fn validate_load(id: NodeId, spec: &LoadSpec) -> Result<(), GraphError> {
             check(q <= max, entry, "min_flow_kg_s", q, "must be <= max_flow_kg_s")?;
         }
     }
-    if let Substation::FixedDeltaT { delta_t_k } = spec.substation {
-        positive(delta_t_k, entry, "delta_t_k")?;
+    match spec.substation {
+        Substation::ReturnControl { setpoint_c: t } => {
+            check(t.is_finite(), entry, "return_setpoint_c", t, "must be finite")?;
+        }
+        Substation::FixedDeltaT { delta_t_k } => positive(delta_t_k, entry, "delta_t_k")?,
+        Substation::HeatExchanger { secondary_supply_c, secondary_return_c, ua_kw_k } => {
+            let (ts, tr) = (secondary_supply_c, secondary_return_c);
+            check(ts.is_finite(), entry, "secondary_supply_c", ts, "must be finite")?;
+            check(
+                tr.is_finite() && tr < ts,
+                entry,
+                "secondary_return_c",
+                tr,
+                "must be finite and below secondary_supply_c",
+            )?;
+            if let Some(ua) = ua_kw_k {
+                positive(ua, entry, "ua_kw_k")?;
+            }
+        }
     }
     Ok(())
 }
@@ -703,6 +739,9 @@ struct RawNode {
     min_flow_kg_s: Option<f64>,
     substation: Option<String>,
     delta_t_k: Option<f64>,
+    secondary_supply_c: Option<f64>,
+    secondary_return_c: Option<f64>,
+    ua_kw_k: Option<f64>,
     lon: Option<f64>,
     lat: Option<f64>,
     x_m: Option<f64>,
@@ -774,6 +813,49 @@ impl RawPipe {
 }
 
 impl RawNode {
+    /// The substation of a load: its type and the fields that type takes (and no others).
+    fn parse_substation(&self, id: NodeId) -> Result<Substation, GraphError> {
+        let kind = self.substation.as_deref().unwrap_or("return_control");
+        let fields: [(&'static str, Option<f64>); 5] = [
+            ("return_setpoint_c", self.return_setpoint_c),
+            ("delta_t_k", self.delta_t_k),
+            ("secondary_supply_c", self.secondary_supply_c),
+            ("secondary_return_c", self.secondary_return_c),
+            ("ua_kw_k", self.ua_kw_k),
+        ];
+        let (substation, takes): (&'static str, &[&str]) = match kind {
+            "return_control" => ("return_control", &["return_setpoint_c"]),
+            "fixed_delta_t" => ("fixed_delta_t", &["delta_t_k"]),
+            "heat_exchanger" => {
+                ("heat_exchanger", &["secondary_supply_c", "secondary_return_c", "ua_kw_k"])
+            }
+            other => {
+                return Err(GraphError::UnknownSubstation { id, substation: other.to_string() });
+            }
+        };
+        for (field, value) in fields {
+            if value.is_some() && !takes.contains(&field) {
+                return Err(GraphError::SubstationField { id, field, substation });
+            }
+        }
+        let required = |field: &'static str, value: Option<f64>| {
+            value.ok_or(GraphError::MissingField { id, field })
+        };
+        Ok(match substation {
+            "return_control" => Substation::ReturnControl {
+                setpoint_c: required("return_setpoint_c", self.return_setpoint_c)?,
+            },
+            "fixed_delta_t" => {
+                Substation::FixedDeltaT { delta_t_k: required("delta_t_k", self.delta_t_k)? }
+            }
+            _ => Substation::HeatExchanger {
+                secondary_supply_c: required("secondary_supply_c", self.secondary_supply_c)?,
+                secondary_return_c: required("secondary_return_c", self.secondary_return_c)?,
+                ua_kw_k: self.ua_kw_k,
+            },
+        })
+    }
+
     fn into_node(self) -> Result<Node, GraphError> {
         let id = NodeId(self.id);
         let kind = match self.kind.as_str() {
@@ -781,35 +863,9 @@ impl RawNode {
                 let design_power_kw = self
                     .design_power_kw
                     .ok_or(GraphError::MissingField { id, field: "design_power_kw" })?;
-                let return_setpoint_c = self
-                    .return_setpoint_c
-                    .ok_or(GraphError::MissingField { id, field: "return_setpoint_c" })?;
-                let substation = match self.substation.as_deref() {
-                    None | Some("return_control") => {
-                        if self.delta_t_k.is_some() {
-                            return Err(GraphError::SubstationField {
-                                id,
-                                field: "delta_t_k",
-                                substation: "return_control",
-                            });
-                        }
-                        Substation::ReturnControl
-                    }
-                    Some("fixed_delta_t") => Substation::FixedDeltaT {
-                        delta_t_k: self
-                            .delta_t_k
-                            .ok_or(GraphError::MissingField { id, field: "delta_t_k" })?,
-                    },
-                    Some(other) => {
-                        return Err(GraphError::UnknownSubstation {
-                            id,
-                            substation: other.to_string(),
-                        });
-                    }
-                };
+                let substation = self.parse_substation(id)?;
                 NodeKind::Load(LoadSpec {
                     design_power_kw,
-                    return_setpoint_c,
                     max_flow_kg_s: self.max_flow_kg_s,
                     min_flow_kg_s: self.min_flow_kg_s,
                     substation,
@@ -825,6 +881,9 @@ impl RawNode {
                     ("min_flow_kg_s", self.min_flow_kg_s.is_some()),
                     ("substation", self.substation.is_some()),
                     ("delta_t_k", self.delta_t_k.is_some()),
+                    ("secondary_supply_c", self.secondary_supply_c.is_some()),
+                    ("secondary_return_c", self.secondary_return_c.is_some()),
+                    ("ua_kw_k", self.ua_kw_k.is_some()),
                 ] {
                     if present {
                         return Err(GraphError::FieldNotAllowed { id, kind, field });

@@ -13,7 +13,7 @@ use std::fmt::Write as _;
 use proptest::prelude::*;
 
 use crate::generate::{GenConfig, random_network};
-use crate::{Fluid, Ground, Network, Node, NodeKind, Pipe};
+use crate::{Fluid, Ground, Network, Node, NodeKind, Pipe, Substation};
 
 /// Generator configurations with 1..=`max_nodes` nodes.
 pub fn gen_config(max_nodes: usize) -> impl Strategy<Value = GenConfig> {
@@ -114,7 +114,26 @@ pub fn toml_text(name: &str, nodes: &[Node], pipes: &[Pipe]) -> String {
         }
         if let NodeKind::Load(spec) = &node.kind {
             let _ = writeln!(s, "design_power_kw = {:?}", spec.design_power_kw);
-            let _ = writeln!(s, "return_setpoint_c = {:?}", spec.return_setpoint_c);
+            match spec.substation {
+                Substation::ReturnControl { setpoint_c } => {
+                    let _ = writeln!(s, "return_setpoint_c = {setpoint_c:?}");
+                }
+                Substation::FixedDeltaT { delta_t_k } => {
+                    let _ = writeln!(s, "substation = \"fixed_delta_t\"\ndelta_t_k = {delta_t_k:?}");
+                }
+                Substation::HeatExchanger { secondary_supply_c, secondary_return_c, ua_kw_k } => {
+                    let _ = writeln!(
+                        s,
+                        "substation = \"heat_exchanger\"\nsecondary_supply_c = {secondary_supply_c:?}\nsecondary_return_c = {secondary_return_c:?}"
+                    );
+                    if let Some(ua) = ua_kw_k {
+                        let _ = writeln!(s, "ua_kw_k = {ua:?}");
+                    }
+                }
+            }
+            if let Some(q) = spec.min_flow_kg_s {
+                let _ = writeln!(s, "min_flow_kg_s = {q:?}");
+            }
             if let Some(q) = spec.max_flow_kg_s {
                 let _ = writeln!(s, "max_flow_kg_s = {q:?}");
             }

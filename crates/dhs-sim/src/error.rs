@@ -64,6 +64,14 @@ pub enum SimError {
         /// What is wrong with it.
         source: Box<SimError>,
     },
+    /// A load's parameters do not give a working substation with this configuration.
+    #[error("load {load}: {reason}")]
+    InvalidLoad {
+        /// The load.
+        load: NodeId,
+        /// What is wrong.
+        reason: String,
+    },
     /// A snapshot does not belong to this simulator (different sizes).
     #[error("snapshot does not match this simulator ({what})")]
     SnapshotMismatch {

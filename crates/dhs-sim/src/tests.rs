@@ -33,10 +33,9 @@ fn load(id: u32, power: f64, max_flow: f64) -> Node {
         id: NodeId(id),
         kind: NodeKind::Load(LoadSpec {
             design_power_kw: power,
-            return_setpoint_c: 45.0,
             max_flow_kg_s: Some(max_flow),
             min_flow_kg_s: None,
-            substation: Substation::ReturnControl,
+            substation: Substation::ReturnControl { setpoint_c: 45.0 },
         }),
         name: None,
         position: None,
@@ -582,3 +581,5 @@ fn the_aroma_mprbs_preset_is_the_committed_config() {
     assert_eq!(crate::MprbsConfig::aroma(), file);
     crate::MprbsConfig::aroma().validate().unwrap();
 }
+
+mod fidelity;

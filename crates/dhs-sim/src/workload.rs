@@ -29,10 +29,9 @@ pub fn generated_network(n_loads: usize, seed: u64) -> Network {
             id: NodeId(i as u32),
             kind: NodeKind::Load(LoadSpec {
                 design_power_kw: power[i],
-                return_setpoint_c: 45.0,
                 max_flow_kg_s: Some(design_flow),
                 min_flow_kg_s: None,
-                substation: Substation::ReturnControl,
+                substation: Substation::ReturnControl { setpoint_c: 45.0 },
             }),
             name: None,
             position: None,
