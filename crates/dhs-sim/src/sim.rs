@@ -710,20 +710,20 @@ impl Simulator {
             let ts = self.node_ts[load.node];
             let q = self.qc[i];
             let p = self.demand_w[i];
-            let tc = if p <= 0.0 || q <= 0.0 {
-                ts
-            } else {
-                let c = q * self.c_w;
-                match load.model {
-                    SubModel::ReturnControl { .. } => {
-                        (ts - p / c).max(self.config.min_outlet_c.min(ts))
-                    }
-                    // The consumer takes P / (c_w dT) at T_s - dT; flow above that bypasses it.
-                    SubModel::FixedDeltaT { delta_t_k } => ts - p.min(c * delta_t_k) / c,
-                    SubModel::HeatExchanger { ua_w_k, sec_supply_c, sec_return_c } => {
-                        let q_hx = hx_heat(c, p, ts, ua_w_k, sec_supply_c, sec_return_c);
-                        ts - p.min(q_hx) / c
-                    }
+            let c = q * self.c_w;
+            let tc = match load.model {
+                _ if p <= 0.0 => ts,
+                // Without flow the exchanger's outlet sits at its lowest temperature.
+                SubModel::ReturnControl { .. } => {
+                    let raw = if q > 0.0 { ts - p / c } else { f64::NEG_INFINITY };
+                    raw.max(self.config.min_outlet_c.min(ts))
+                }
+                _ if q <= 0.0 => ts,
+                // The consumer takes P / (c_w dT) at T_s - dT; flow above that bypasses it.
+                SubModel::FixedDeltaT { delta_t_k } => ts - p.min(c * delta_t_k) / c,
+                SubModel::HeatExchanger { ua_w_k, sec_supply_c, sec_return_c } => {
+                    let q_hx = hx_heat(c, p, ts, ua_w_k, sec_supply_c, sec_return_c);
+                    ts - p.min(q_hx) / c
                 }
             };
             self.tc[i] = tc;
