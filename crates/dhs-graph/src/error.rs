@@ -89,7 +89,9 @@ pub enum GraphError {
         expected: &'static str,
     },
     /// A load names a substation type that does not exist.
-    #[error("node {id}: unknown substation `{substation}` (expected return_control, fixed_delta_t or heat_exchanger)")]
+    #[error(
+        "node {id}: unknown substation `{substation}` (expected return_control, fixed_delta_t or heat_exchanger)"
+    )]
     UnknownSubstation {
         /// The load.
         id: NodeId,

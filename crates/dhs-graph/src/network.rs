@@ -281,7 +281,11 @@ impl Default for PipeWall {
     /// Steel (7850 kg/m³, 480 J/(kg K)) and h = 2000 W/(m² K), the Dittus-Boelter film
     /// coefficient of water at 70 °C in DN 50-DN 200 pipes at 0.3-0.6 m/s.
     fn default() -> Self {
-        PipeWall { film_coefficient_w_m2k: 2000.0, density_kg_m3: 7850.0, specific_heat_j_kgk: 480.0 }
+        PipeWall {
+            film_coefficient_w_m2k: 2000.0,
+            density_kg_m3: 7850.0,
+            specific_heat_j_kgk: 480.0,
+        }
     }
 }
 

@@ -119,7 +119,8 @@ pub fn toml_text(name: &str, nodes: &[Node], pipes: &[Pipe]) -> String {
                     let _ = writeln!(s, "return_setpoint_c = {setpoint_c:?}");
                 }
                 Substation::FixedDeltaT { delta_t_k } => {
-                    let _ = writeln!(s, "substation = \"fixed_delta_t\"\ndelta_t_k = {delta_t_k:?}");
+                    let _ =
+                        writeln!(s, "substation = \"fixed_delta_t\"\ndelta_t_k = {delta_t_k:?}");
                 }
                 Substation::HeatExchanger { secondary_supply_c, secondary_return_c, ua_kw_k } => {
                     let _ = writeln!(

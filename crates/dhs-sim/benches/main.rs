@@ -29,18 +29,26 @@ fn describe(name: &str, net: &Network) {
     );
 }
 
+/// AROMA as the paper's plant (`aroma_mprbs`) and with the heat capacity of its pipe walls
+/// (`aroma_walls_mprbs`, `configs/aroma_walls.toml`).
 fn aroma(c: &mut Criterion) {
-    let net = Network::from_toml_str(include_str!("../../../configs/aroma.toml")).expect("valid");
-    describe("aroma", &net);
-    let mut group = c.benchmark_group("aroma_mprbs");
-    group.sample_size(10);
-    for n in AROMA_SAMPLES {
-        group.throughput(Throughput::Elements(n as u64));
-        group.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, &n| {
-            b.iter(|| black_box(workload::simulate_samples(&net, n)));
-        });
+    let plants = [
+        ("aroma_mprbs", include_str!("../../../configs/aroma.toml")),
+        ("aroma_walls_mprbs", include_str!("../../../configs/aroma_walls.toml")),
+    ];
+    for (name, text) in plants {
+        let net = Network::from_toml_str(text).expect("valid");
+        describe(name, &net);
+        let mut group = c.benchmark_group(name);
+        group.sample_size(10);
+        for n in AROMA_SAMPLES {
+            group.throughput(Throughput::Elements(n as u64));
+            group.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, &n| {
+                b.iter(|| black_box(workload::simulate_samples(&net, n)));
+            });
+        }
+        group.finish();
     }
-    group.finish();
 }
 
 fn generated(c: &mut Criterion) {

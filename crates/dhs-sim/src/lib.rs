@@ -99,7 +99,32 @@
 //! cycle, the lowest unprocessed node is taken with its inflows at their previous values
 //! (still a convex combination: bounded, never NaN).
 //!
+//! ## Pipe walls (optional: `[pipe_wall]` in the network)
+//! With a pipe-wall model every cell also has a steel wall temperature `W_k` between its
+//! water and the ground, as the plug-flow pipes of the Modelica district heating libraries
+//! (Buildings, AixLib) carry the heat capacity of the pipe wall:
+//!
+//! `C (T_k - T_k_old)/dt = b (T_{k-1} - T_k) - H (T_k - W_k)`,
+//! `C_w (W_k - W_k_old)/dt = H (T_k - W_k) - G_w (W_k - T_g)`,
+//!
+//! `C_w = rho_s c_s pi s (d + s) dx` (steel of thickness s around the bore d; `s` is the
+//! pipe's `wall_thickness_m`, default the EN 253 wall of the nearest size), `H = h pi d dx`
+//! (water-side film coefficient h), and `1/G_w = 1/G - 1/H`: film and wall-to-ground
+//! conductances in series give back the pipe's overall `G = U pi D dx`, so the steady state
+//! (`a = 0`) is exactly the wall-less one and only the dynamics change. Eliminating
+//! `W_k = (a_w W_k_old + H T_k + G_w T_g)/(a_w + H + G_w)`, `a_w = C_w/dt`, leaves one
+//! equation per cell of the same lower-bidiagonal form, again solved by one upwind sweep with
+//! every new water and wall value a convex combination of old values, the upwind value and
+//! `T_g` (stability, maximum principle). The ground loss is `G_w (W - T_g)` summed over the
+//! walls, the stored heat includes `C_w W`, and the energy balance holds at round-off as
+//! before (tests: the two-node step response of a one-cell pipe against its matrix
+//! exponential, first order in `dt`; the steady state; energy and extrema over an MPRBS run).
+//!
 //! ## Substations (loads)
+//! Each load has one of three substation types (`substation` in the network TOML), and a
+//! valve range `[q_min, q_max]` (below).
+//!
+//! **Return control** (`return_control`, the default; the paper's `eq:Tci`-`eq:qci`):
 //! `T_c = T_s - P/(q c_w)` (`eq:Tci`), limited below by what a heat exchanger can do:
 //! `T_c >= min(T_min, T_s)` with `T_min = min_outlet_c` (25 C, the building's secondary
 //! return). If the limit binds the load receives `q c_w (T_s - T_c)` and the rest of `P` is
@@ -118,7 +143,30 @@
 //! that keeps the service pipe warm; 0 is allowed, then flows decay to zero and the water
 //! cools towards the ground). The lag and the valve limit make `T_c` move by several kelvin
 //! after demand and supply steps, deterministically (with an ideal fast controller the
-//! outputs would be unidentifiable).
+//! outputs would be unidentifiable). A load's `min_flow_kg_s`, when given, replaces
+//! `min_flow_fraction q_max` as its `q_min` (a minimum above `q_max` is an error).
+//!
+//! **Fixed cooling** (`fixed_delta_t`, the consumer of the usual multi-tool benchmarks): the
+//! flow follows the demand without lag, `q = clamp(P/(c_w dT), q_min, q_max)`, and the
+//! consumer takes `min(P, c_w q dT)` at `T_s - dT`; flow above `P/(c_w dT)` bypasses it, so
+//! `T_c = T_s - min(P, c_w q dT)/(c_w q)`: `T_s - dT` within the valve range, warmer on the
+//! bypass flow, and at `q_max` the rest of `P` is unmet. No `min_outlet_c` floor.
+//!
+//! **Heat exchanger** (`heat_exchanger`): a counter-flow exchanger of conductance UA to a
+//! secondary circuit held at its supply and return set-points `T_ss`, `T_sr`, whose capacity
+//! flow is therefore `C_s = P/(T_ss - T_sr)`. With the primary capacity flow `C_p = c_w q`,
+//! effectiveness-NTU gives the heat it can pass,
+//!
+//! `Q(q) = eps C_min (T_s - T_sr)`, `eps = (1 - e)/(1 - C_r e)`, `e = exp(-NTU (1 - C_r))`,
+//! `NTU = UA/C_min`, `C_r = C_min/C_max` (`NTU/(1 + NTU)` when balanced),
+//!
+//! and the load takes `min(P, Q(q))`, `T_c = T_s - min(P, Q(q))/(c_w q)` (never below
+//! `T_sr`). The primary valve's flow controller steers, with the same first-order lag, to the
+//! `q*` at which `Q(q*) = P` (strictly increasing in q: regula falsi on `[0, q_max]`), or to
+//! `q_max` if even that cannot pass P. Without `ua_kw_k` the exchanger is sized at the
+//! design point: `P_design` with the secondary at its set-points and the primary at the
+//! design flow `P_design/(c_w design_delta_t_k)` leaving at `T_sr + 5 K`, so
+//! `UA = P_design / LMTD` (tested against an RK4 integration of the exchanger's ODEs).
 //!
 //! ## Station and time stepping
 //! `T0s` is an input; `q0 = sum q_i^c`; `T0r` is the mixed return temperature arriving at the

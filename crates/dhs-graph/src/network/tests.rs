@@ -317,3 +317,142 @@ fn node_positions() {
         &["node 1", "lat"],
     );
 }
+
+#[test]
+fn substation_types_and_their_fields() {
+    use crate::Substation;
+    let fixed = text("", "substation = \"fixed_delta_t\"\ndelta_t_k = 30.0", "", "");
+    // `return_setpoint_c` belongs to the return controller only.
+    check(
+        &fixed,
+        |e| matches!(e, GraphError::SubstationField { field: "return_setpoint_c", .. }),
+        &["node 1", "return_setpoint_c", "fixed_delta_t"],
+    );
+    let fixed = fixed.replace("return_setpoint_c = 45.0\n", "");
+    let net = Network::from_toml_str(&fixed).unwrap();
+    let spec = net.loads().next().unwrap().1;
+    assert_eq!(spec.substation, Substation::FixedDeltaT { delta_t_k: 30.0 });
+    assert_eq!(spec.return_setpoint_c(), None);
+    check(
+        &fixed.replace("delta_t_k = 30.0", "delta_t_k = 0.0"),
+        |e| matches!(e, GraphError::InvalidValue { field: "delta_t_k", .. }),
+        &["node 1", "delta_t_k"],
+    );
+    check(
+        &fixed.replace("delta_t_k = 30.0\n", ""),
+        |e| matches!(e, GraphError::MissingField { field: "delta_t_k", .. }),
+        &["node 1", "delta_t_k"],
+    );
+    let hx = text(
+        "",
+        "substation = \"heat_exchanger\"\nsecondary_supply_c = 60.0\nsecondary_return_c = 40.0",
+        "",
+        "",
+    )
+    .replace("return_setpoint_c = 45.0\n", "");
+    let net = Network::from_toml_str(&hx).unwrap();
+    assert_eq!(
+        net.loads().next().unwrap().1.substation,
+        Substation::HeatExchanger {
+            secondary_supply_c: 60.0,
+            secondary_return_c: 40.0,
+            ua_kw_k: None
+        }
+    );
+    check(
+        &hx.replace("secondary_return_c = 40.0", "secondary_return_c = 65.0"),
+        |e| matches!(e, GraphError::InvalidValue { field: "secondary_return_c", .. }),
+        &["node 1", "secondary_return_c", "below secondary_supply_c"],
+    );
+    check(
+        &format!("{hx}\n")
+            .replace("secondary_return_c = 40.0", "secondary_return_c = 40.0\nua_kw_k = -1.0"),
+        |e| matches!(e, GraphError::InvalidValue { field: "ua_kw_k", .. }),
+        &["node 1", "ua_kw_k"],
+    );
+    check(
+        &text("", "substation = \"radiator\"", "", ""),
+        |e| matches!(e, GraphError::UnknownSubstation { .. }),
+        &["node 1", "radiator", "heat_exchanger"],
+    );
+    check(
+        &text("", "delta_t_k = 30.0", "", ""),
+        |e| matches!(e, GraphError::SubstationField { field: "delta_t_k", .. }),
+        &["node 1", "delta_t_k", "return_control"],
+    );
+    check(
+        &text("", "", "", "")
+            .replace("kind = \"junction\"", "kind = \"junction\"\nsubstation = \"fixed_delta_t\""),
+        |e| matches!(e, GraphError::FieldNotAllowed { field: "substation", .. }),
+        &["node 2", "substation"],
+    );
+}
+
+#[test]
+fn minimum_flow_of_a_load() {
+    let net = Network::from_toml_str(&text("", "max_flow_kg_s = 1.0\nmin_flow_kg_s = 0.1", "", ""))
+        .unwrap();
+    assert_eq!(net.loads().next().unwrap().1.min_flow_kg_s, Some(0.1));
+    check(
+        &text("", "max_flow_kg_s = 1.0\nmin_flow_kg_s = 1.5", "", ""),
+        |e| matches!(e, GraphError::InvalidValue { field: "min_flow_kg_s", .. }),
+        &["node 1", "min_flow_kg_s", "max_flow_kg_s"],
+    );
+    check(
+        &text("", "min_flow_kg_s = -0.1", "", ""),
+        |e| matches!(e, GraphError::InvalidValue { field: "min_flow_kg_s", .. }),
+        &["node 1", "min_flow_kg_s"],
+    );
+}
+
+/// The insulation form of the heat transfer coefficient gives the importer's EN 253 value
+/// for an EN 253 pipe, and excludes `u_w_m2k`; a thicker insulation loses less.
+#[test]
+fn pipe_wall_and_insulation_fields() {
+    use crate::PipeWall;
+    use crate::import::DN_SERIES;
+    let dn100 = DN_SERIES.iter().find(|s| s.dn == 100).unwrap();
+    let d = dn100.inner_m();
+    let thickness = (dn100.casing_mm - dn100.outer_mm) / 2.0 * 1e-3;
+    let pipe0 = format!(
+        "wall_thickness_m = {}\ninsulation_thickness_m = {thickness}",
+        dn100.wall_mm * 1e-3
+    );
+    let t = text("[pipe_wall]", "", &pipe0, "")
+        .replace("diameter_m = 0.1\n", &format!("diameter_m = {d}\n"));
+    let net = Network::from_toml_str(&t).unwrap();
+    let pipe = &net.pipes()[0];
+    assert!(
+        (pipe.u_w_m2k - dn100.u_w_m2k()).abs() < 1e-12,
+        "{} vs {}",
+        pipe.u_w_m2k,
+        dn100.u_w_m2k()
+    );
+    assert_eq!(net.pipe_wall(), Some(&PipeWall::default()));
+    assert!(Network::from_toml_str(&text("", "", "", "")).unwrap().pipe_wall().is_none());
+    // Without a given wall thickness the EN 253 wall of the nearest size is taken.
+    let mut bare = Pipe::new(0, 1, 10.0, d);
+    assert!((bare.wall_thickness_or_default_m() - 3.6e-3).abs() < 1e-15);
+    bare.wall_thickness_m = Some(5e-3);
+    assert!(bare.insulated_u_w_m2k(0.08, 0.027) < bare.insulated_u_w_m2k(0.04, 0.027));
+    check(
+        &text("", "", "u_w_m2k = 0.4\ninsulation_thickness_m = 0.04", ""),
+        |e| matches!(e, GraphError::ConflictingFields { .. }),
+        &["pipe 0", "u_w_m2k", "insulation_thickness_m"],
+    );
+    check(
+        &text("", "", "insulation_conductivity_w_mk = 0.03", ""),
+        |e| matches!(e, GraphError::InvalidValue { field: "insulation_conductivity_w_mk", .. }),
+        &["pipe 0", "insulation_thickness_m"],
+    );
+    check(
+        &text("[pipe_wall]\nfilm_coefficient_w_m2k = 0.2", "", "", ""),
+        |e| matches!(e, GraphError::InvalidValue { field: "u_w_m2k", .. }),
+        &["pipe 0", "film_coefficient_w_m2k"],
+    );
+    check(
+        &text("[pipe_wall]\ndensity = 7000.0", "", "", ""),
+        |e| matches!(e, GraphError::Toml { .. }),
+        &["density"],
+    );
+}
