@@ -69,7 +69,7 @@ fn wall_step_response_matches_the_two_node_closed_form() {
     };
     let wall = PipeWall::default();
     let rc = Substation::ReturnControl { setpoint_c: 45.0 };
-    let net = one_pipe(pipe.clone(), load_with(1, 100.0, q, rc), Some(wall));
+    let net = one_pipe(pipe, load_with(1, 100.0, q, rc), Some(wall));
     let fluid = Fluid::default();
     let c_w = fluid.specific_heat_j_kgk;
     let tg = Ground::default().temperature_c;
@@ -250,11 +250,11 @@ fn fixed_delta_t_consumer_meets_its_energy_identity() {
         let demand =
             [150.0 + 40.0 * ((k as f64) * 0.2).cos(), 60.0 + 30.0 * ((k as f64) * 0.5).sin()];
         let out = sim.step(t0s, &demand).unwrap();
-        for i in 0..2 {
-            let q = demand[i] * 1e3 / (c_w * 25.0);
+        for (i, &p) in demand.iter().enumerate() {
+            let q = p * 1e3 / (c_w * 25.0);
             assert!((out.qc_kg_s[i] - q).abs() < 1e-12 * q, "flow {} vs {q}", out.qc_kg_s[i]);
             assert!((out.tc_c[i] - (out.ts_c[i] - 25.0)).abs() < 1e-9);
-            assert!((out.delivered_kw[i] - demand[i]).abs() < 1e-9 * demand[i]);
+            assert!((out.delivered_kw[i] - p).abs() < 1e-9 * p);
             assert!(out.unmet_kw[i] < 1e-9);
         }
         station += out.mean_p0_kw * 300.0;
@@ -331,7 +331,7 @@ fn heat_exchanger_matches_the_integrated_counterflow_exchanger() {
     let c_w = fluid.specific_heat_j_kgk;
     for (q_max, demand, saturated) in [(4.0, 120.0, false), (4.0, 40.0, false), (0.6, 150.0, true)]
     {
-        let net = one_pipe(pipe.clone(), load_with(1, 150.0, q_max, hx), None);
+        let net = one_pipe(pipe, load_with(1, 150.0, q_max, hx), None);
         let mut sim = Simulator::new(&net, SimConfig::default()).unwrap();
         let out = sim.init_steady(78.0, &[demand]).unwrap();
         let (ts, q) = (out.ts_c[0], out.qc_kg_s[0]);
