@@ -629,20 +629,31 @@ impl Simulator {
     }
 
     /// Controlled loads follow the first-order closed loop q <- q* + (q - q*) exp(-dt / tau_c),
-    /// exact for q* held; fixed-cooling loads take their flow at once.
+    /// exact for q* held; fixed-cooling loads take their flow at the start of each internal
+    /// step ([`Simulator::set_uncontrolled_flows`]).
     fn update_controllers(&mut self, decay: f64) {
         for i in 0..self.loads.len() {
-            let target = self.flow_target(i);
-            self.qc[i] = match self.loads[i].model {
-                SubModel::FixedDeltaT { .. } => target,
-                _ => target + (self.qc[i] - target) * decay,
-            };
+            if !matches!(self.loads[i].model, SubModel::FixedDeltaT { .. }) {
+                let target = self.flow_target(i);
+                self.qc[i] = target + (self.qc[i] - target) * decay;
+            }
+        }
+    }
+
+    /// Fixed-cooling loads draw `P / (c_w dT)` of the present demand at once (no controller,
+    /// no dependence on the supply temperature).
+    fn set_uncontrolled_flows(&mut self) {
+        for i in 0..self.loads.len() {
+            if matches!(self.loads[i].model, SubModel::FixedDeltaT { .. }) {
+                self.qc[i] = self.flow_target(i);
+            }
         }
     }
 
     /// One internal step of length `dt` (`None`: the steady state for the present flows).
     fn internal_step(&mut self, t0s_c: f64, dt: Option<f64>, acc: &mut Accum) {
         let inv_dt = dt.map_or(0.0, |dt| 1.0 / dt);
+        self.set_uncontrolled_flows();
         // Hydraulics.
         self.withdrawal.fill(0.0);
         let mut q0 = 0.0;

@@ -257,6 +257,9 @@ fn fixed_delta_t_consumer_meets_its_energy_identity() {
             assert!((out.delivered_kw[i] - p).abs() < 1e-9 * p);
             assert!(out.unmet_kw[i] < 1e-9);
         }
+        // No lag: the demand is met from the sample's first internal step on.
+        let total: f64 = demand.iter().sum();
+        assert!((out.mean_load_kw - total).abs() < 1e-9 * total, "{}", out.mean_load_kw);
         station += out.mean_p0_kw * 300.0;
         balance += (out.mean_p0_kw - out.mean_load_kw - out.mean_p_loss_kw) * 300.0;
         e1 = out.stored_heat_kj;
