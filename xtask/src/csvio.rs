@@ -6,9 +6,47 @@ use std::path::Path;
 
 use anyhow::{Context, bail};
 use dhs_graph::Network;
-use dhs_sim::{Dataset, input_columns};
+use dhs_sim::{Dataset, OutputSelection, input_columns};
 
 pub(crate) use crate::fsutil::write_atomic;
+
+/// `--outputs` of `simulate` and `generate-data`: which output columns are written
+/// (`docs/formats.md` §4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub(crate) enum OutputsArg {
+    /// The input columns, `T0r, q0, P0, P_loss` and `Ts_<id>, Tc_<id>, qc_<id>` per load.
+    #[default]
+    Standard,
+    /// The standard columns, then pump head, per-load pressures and delivered and unmet
+    /// heat, per-pipe heat loss and junction temperatures.
+    Full,
+}
+
+impl OutputsArg {
+    /// The simulator's selection.
+    pub(crate) fn selection(self) -> OutputSelection {
+        match self {
+            OutputsArg::Standard => OutputSelection::Standard,
+            OutputsArg::Full => OutputSelection::Full,
+        }
+    }
+}
+
+/// Total unmet heat of a data set and its worst load: `"<total> kWh unmet (worst: load <id>,
+/// <kWh> kWh)"`, or `"no unmet heat"`.
+pub(crate) fn unmet_summary(network: &Network, ds: &Dataset) -> String {
+    let worst = network
+        .load_ids()
+        .into_iter()
+        .zip(ds.unmet_kwh_by_load.iter().copied())
+        .max_by(|a, b| a.1.total_cmp(&b.1));
+    match worst {
+        Some((id, kwh)) if ds.unmet_kwh > 0.0 && kwh > 0.0 => {
+            format!("{:.3} kWh unmet (worst: load {id}, {kwh:.3} kWh)", ds.unmet_kwh)
+        }
+        _ => "no unmet heat".to_string(),
+    }
+}
 
 /// Reads and validates a network description.
 pub(crate) fn read_network(path: &Path) -> anyhow::Result<Network> {

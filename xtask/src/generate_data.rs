@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use dhs_graph::Network;
-use dhs_sim::{Dataset, MprbsConfig, generate_mprbs};
+use dhs_sim::{Dataset, MprbsConfig, generate_mprbs_with};
 use serde_json::json;
 
 use crate::csvio;
@@ -29,6 +29,10 @@ pub(crate) struct GenerateDataArgs {
     /// MPRBS experiment (TOML). Default: configs/data/aroma_mprbs.toml of the workspace.
     #[arg(long)]
     config: Option<PathBuf>,
+    /// Output columns: `standard` (the identification data set) or `full` (`docs/formats.md`
+    /// §4).
+    #[arg(long, value_enum, default_value_t = csvio::OutputsArg::Standard)]
+    outputs: csvio::OutputsArg,
 }
 
 fn default_config() -> PathBuf {
@@ -52,7 +56,8 @@ pub(crate) fn run(args: GenerateDataArgs) -> anyhow::Result<()> {
     let config_path = args.config.clone().unwrap_or_else(default_config);
     let config = read_mprbs_config(&config_path)?;
     let start = Instant::now();
-    let ds = generate_mprbs(&network, &config, args.samples, args.seed)?;
+    let ds =
+        generate_mprbs_with(&network, &config, args.samples, args.seed, args.outputs.selection())?;
     let wall = start.elapsed().as_secs_f64();
     let stats = csvio::column_stats(&ds);
 

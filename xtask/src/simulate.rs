@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context;
-use dhs_sim::{MprbsConfig, SimConfig, simulate_table};
+use dhs_sim::{MprbsConfig, SimConfig, simulate_table_with};
 use serde::Deserialize;
 
 use crate::csvio;
@@ -15,14 +15,19 @@ pub(crate) struct SimulateArgs {
     /// Network description (TOML, `docs/formats.md` §2).
     #[arg(long)]
     network: PathBuf,
-    /// Input CSV: `time_s, T0s, P_<id>` for every load (`docs/formats.md` §4). Row k is held from
-    /// its time to the next row's; the plant starts in the steady state of the first row.
+    /// Input CSV: `time_s, T0s, P_<id>` for every load (`docs/formats.md` §4). Row k is applied
+    /// from its time to the next row's (held, or ramped to the next row with `[sim]
+    /// input_interpolation = "linear"`); the plant starts in the steady state of the first row.
     #[arg(long)]
     inputs: PathBuf,
-    /// Output CSV: the input columns, then `T0r, q0, P0, P_loss, Ts_<id>, Tc_<id>, qc_<id>`
-    /// at the end of each row's interval.
+    /// Output CSV: row k has row k's time and inputs, then `T0r, q0, P0, P_loss, Ts_<id>,
+    /// Tc_<id>, qc_<id>` at the end of the row's interval (more with `--outputs full`).
     #[arg(long)]
     out: PathBuf,
+    /// Output columns: `standard` or `full` (adds pump head, load pressures, delivered and
+    /// unmet heat, pipe losses, junction temperatures; `docs/formats.md` §4).
+    #[arg(long, value_enum, default_value_t = csvio::OutputsArg::Standard)]
+    outputs: csvio::OutputsArg,
     /// TOML file whose `[sim]` table sets the simulator parameters (e.g. an MPRBS config);
     /// default: the simulator defaults.
     #[arg(long)]
@@ -58,16 +63,24 @@ pub(crate) fn run(args: SimulateArgs) -> anyhow::Result<()> {
     let table = csvio::parse_inputs(&text, &network)
         .with_context(|| format!("{}", args.inputs.display()))?;
     let start = Instant::now();
-    let ds = simulate_table(&network, config, &table.times_s, &table.t0s_c, &table.demand_kw)
-        .with_context(|| format!("{}", args.inputs.display()))?;
+    let ds = simulate_table_with(
+        &network,
+        config,
+        args.outputs.selection(),
+        &table.times_s,
+        &table.t0s_c,
+        &table.demand_kw,
+    )
+    .with_context(|| format!("{}", args.inputs.display()))?;
     let wall = start.elapsed().as_secs_f64();
     csvio::write_atomic(&args.out, csvio::format_dataset(&ds).as_bytes())?;
     eprintln!(
-        "simulated {} rows ({:.1} h) in {wall:.3} s: {} cells, {} internal steps -> {}",
+        "simulated {} rows ({:.1} h) in {wall:.3} s: {} cells, {} internal steps, {} -> {}",
         ds.n_rows(),
         ds.simulated_s / 3600.0,
         ds.n_cells,
         ds.internal_steps,
+        csvio::unmet_summary(&network, &ds),
         args.out.display()
     );
     Ok(())

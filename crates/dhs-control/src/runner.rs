@@ -139,7 +139,8 @@ impl StepStatus {
 /// One sample of the test day.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StepRecord {
-    /// The plant's outputs of the sample.
+    /// The plant's outputs of the sample: the values at its end, (k + 1) τs, and the means
+    /// over it (the time convention of `docs/formats.md` §4).
     pub out: Outputs,
     /// Price of the sample, €/MWh.
     pub price_eur_mwh: f64,

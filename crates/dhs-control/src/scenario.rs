@@ -285,6 +285,12 @@ impl Scenario {
         self.nmpc.validate().map_err(|e| nested("nmpc", e))?;
         self.ts_min.validate(self.nmpc.ts_max_c).map_err(|e| nested("nmpc", e))?;
         self.sim.validate().map_err(|e| field_err("sim", e.to_string()))?;
+        if !self.sim.input_interpolation.is_hold() {
+            return Err(field_err(
+                "sim.input_interpolation",
+                "must be `hold`: the closed loop holds T0s and the demands over every sample",
+            ));
+        }
         if !self.prerun.t0s_c.is_finite() {
             return Err(field_err("prerun.t0s_c", "must be finite"));
         }

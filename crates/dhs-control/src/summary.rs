@@ -225,8 +225,9 @@ impl DaySummary {
 /// `trajectory.csv` (`docs/formats.md` §6): the plant's columns of §4, then the price, the
 /// sample means of station power, ground loss, delivered and unmet heat (kW), the stored
 /// heat (kWh), the plan's block values of T0s (`;`-separated), the solver status, the
-/// fallback, the SQP iterations and the solve time (s). One row per test-day sample,
-/// `time_s = k τs`.
+/// fallback, the SQP iterations and the solve time (s). One row per test-day sample k:
+/// `time_s = k τs`, the T0s and demands applied from k τs to (k + 1) τs and the plant values at
+/// (k + 1) τs, the time convention of `simulate` and `generate-data` (`docs/formats.md` §4).
 pub fn trajectory_csv(network: &Network, run: &DayRun, tau_s: f64) -> String {
     let mut s = dhs_sim::output_columns(network).join(",");
     s.push_str(

@@ -692,3 +692,42 @@ fn model_quantile_backoff_per_load() {
     let e = Scenario::from_toml_str(&bad).unwrap_err().to_string();
     assert!(e.contains("backoff.model_quantile"), "{e}");
 }
+
+/// The time stamp convention, the same as `simulate`'s and `generate-data`'s
+/// (`docs/formats.md` §4): record k and `trajectory.csv` row k have `time_s = k τs`, the T0s
+/// and the demands applied from k τs to (k + 1) τs and the plant outputs at (k + 1) τs. The
+/// plant is replayed here sample by sample; demands that change every sample make a row
+/// shifted by one sample differ.
+#[test]
+fn trajectory_rows_hold_the_sample_inputs_and_the_outputs_at_its_end() {
+    let net = Network::from_toml_str(TINY).expect("tiny network");
+    let text = SCENARIO.replacen("steps = 288\n", "steps = 6\n", 1).replacen(
+        "[prerun]\nsteps = 288",
+        "[prerun]\nsteps = 3",
+        1,
+    );
+    let sc = Scenario::from_toml_str(&text).expect("scenario");
+    let demand: Vec<f64> = (0..288)
+        .flat_map(|k| [40.0 + 5.0 * (k % 7) as f64, 120.0 - 9.0 * (k % 5) as f64])
+        .collect();
+    let profile = DayProfile::new(vec![50.0; 288], demand, 2).expect("profile");
+    let run = run_day(&net, &sc, &profile, Policy::Rule, &mut |_, _| {}).expect("run");
+    let mut sim = dhs_sim::Simulator::new(&net, sc.sim).expect("plant");
+    sim.init_steady(sc.prerun.t0s_c, profile.demand(0)).expect("steady");
+    for k in 0..sc.prerun.steps {
+        sim.step(sc.prerun.t0s_c, profile.demand(k)).expect("pre-run");
+    }
+    let csv = trajectory_csv(&net, &run, sc.tau_s);
+    for (k, (rec, line)) in run.records.iter().zip(csv.lines().skip(1)).enumerate() {
+        let out = sim.step(rec.t0s_c, profile.demand(k)).expect("sample");
+        assert_eq!(rec.out, *out, "record {k}");
+        let fields: Vec<f64> =
+            line.split(',').take(11).map(|f| f.parse().expect("number")).collect();
+        let d = profile.demand(k);
+        assert_eq!(fields[..4], [k as f64 * sc.tau_s, rec.t0s_c, d[0], d[1]]);
+        assert_eq!(format!("{:.4}", fields[8]), format!("{:.4}", out.ts_c[0]), "row {k}");
+    }
+    let text = text.replacen("[prerun]", "[sim]\ninput_interpolation = \"linear\"\n\n[prerun]", 1);
+    let err = Scenario::from_toml_str(&text).expect_err("linear is not for the closed loop");
+    assert!(err.to_string().contains("sim.input_interpolation"), "{err}");
+}

@@ -44,6 +44,41 @@ pub struct SimConfig {
     pub newton_tolerance: f64,
     /// Iteration limit of the loop Newton solver. Default 50.
     pub newton_max_iterations: u32,
+    /// How [`crate::simulate_table`] applies an input row over its interval: held (the
+    /// default) or ramped linearly towards the next row ([`InputInterpolation`]). Only input
+    /// tables can be interpolated: the MPRBS generator and the closed loop hold their inputs
+    /// and reject `linear`. Left out of the serialised form when it is `hold`.
+    #[serde(skip_serializing_if = "InputInterpolation::is_hold")]
+    pub input_interpolation: InputInterpolation,
+}
+
+/// How the inputs of a table row (`T0s` and the demands) vary over the row's interval, from
+/// its `time_s` to the next row's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum InputInterpolation {
+    /// Zero-order hold: the row's values over the whole interval.
+    #[default]
+    Hold,
+    /// Linear from the row's values to the next row's: internal step j of n takes the inputs
+    /// interpolated at its midpoint, fraction `(j + 1/2) / n` of the interval, so a linear
+    /// demand ramp delivers its trapezoid integral. The last row, without a next one, is held.
+    Linear,
+}
+
+impl InputInterpolation {
+    /// Whether this is [`InputInterpolation::Hold`].
+    pub fn is_hold(&self) -> bool {
+        *self == InputInterpolation::Hold
+    }
+
+    /// `"hold"` or `"linear"`, as in the TOML schema.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            InputInterpolation::Hold => "hold",
+            InputInterpolation::Linear => "linear",
+        }
+    }
 }
 
 impl Default for SimConfig {
@@ -61,6 +96,7 @@ impl Default for SimConfig {
             min_substation_dp_pa: 50_000.0,
             newton_tolerance: 1e-12,
             newton_max_iterations: 50,
+            input_interpolation: InputInterpolation::Hold,
         }
     }
 }

@@ -1,13 +1,33 @@
 //! Time-series tables of `docs/formats.md` §4: simulation of a given input table and the MPRBS data set.
+//!
+//! Time stamps: a row at `time_s = t` holds the inputs applied from `t` to the next row's time
+//! (`t + tau_s` for the MPRBS data set) and the plant outputs at the end of that interval;
+//! sample means (`mean_*` of [`Outputs`], the unmet heat) are over the interval.
 
-use dhs_graph::Network;
+use dhs_graph::{Network, NodeKind};
 
-use crate::{MprbsConfig, MprbsGenerator, Outputs, SimConfig, SimError, Simulator};
+use crate::{
+    InputInterpolation, MprbsConfig, MprbsGenerator, Outputs, SimConfig, SimError, Simulator,
+};
+
+/// Which output columns a [`Dataset`] records (`docs/formats.md` §4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum OutputSelection {
+    /// The input columns and the plant outputs `T0r, q0, P0, P_loss, Ts_<id>, Tc_<id>,
+    /// qc_<id>` ([`output_columns`]).
+    #[default]
+    Standard,
+    /// The standard columns, then the pump head, per load the supply pressure, the
+    /// differential pressure, the delivered and the unmet heat, per pipe the heat loss and
+    /// per junction the supply and return temperatures ([`full_output_columns`]).
+    Full,
+}
 
 /// A simulated time series: the columns of `docs/formats.md` §4 and run statistics.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Dataset {
-    /// Column names: `time_s, T0s, P_<id>..., T0r, q0, P0, P_loss, Ts_<id>, Tc_<id>, qc_<id>...`.
+    /// Column names: `time_s, T0s, P_<id>..., T0r, q0, P0, P_loss, Ts_<id>, Tc_<id>, qc_<id>...`,
+    /// for [`OutputSelection::Full`] followed by the columns of [`full_output_columns`].
     pub columns: Vec<String>,
     /// Values, row-major (`n_rows * columns.len()`).
     pub values: Vec<f64>,
@@ -22,6 +42,9 @@ pub struct Dataset {
     pub at_min_flow_fraction: Vec<f64>,
     /// Demand that could not be delivered over the recorded samples, kWh.
     pub unmet_kwh: f64,
+    /// Per load (ascending id): demand that could not be delivered over the recorded samples,
+    /// kWh (their sum is `unmet_kwh`, up to round-off).
+    pub unmet_kwh_by_load: Vec<f64>,
     /// Total demand over the recorded samples, kWh.
     pub demand_kwh: f64,
     /// Internal steps simulated (warm-up included).
@@ -69,17 +92,56 @@ pub fn input_columns(network: &Network) -> Vec<String> {
     dhs_signals::plant_input_columns(&load_ids(network))
 }
 
-/// All columns written by `simulate` and `generate-data` (`docs/formats.md` §4).
+/// All columns written by `simulate` and `generate-data` (`docs/formats.md` §4) for the
+/// standard selection.
 pub fn output_columns(network: &Network) -> Vec<String> {
     dhs_signals::plant_output_columns(&load_ids(network))
+}
+
+/// All columns of [`OutputSelection::Full`]: the [`output_columns`], then `pump_head_pa`;
+/// per load (ascending id) `ps_<id>, dp_<id>, Pdel_<id>, Punmet_<id>`; per pipe (declaration
+/// order, 0-based) `Ploss_pipe<k>`; per junction (neither station nor load, declaration
+/// order) `Ts_node<id>, Tr_node<id>`. None of the added names is a signal of `dhs-signals`.
+pub fn full_output_columns(network: &Network) -> Vec<String> {
+    let mut columns = output_columns(network);
+    columns.push("pump_head_pa".to_string());
+    for id in load_ids(network) {
+        columns.extend(["ps", "dp", "Pdel", "Punmet"].map(|prefix| format!("{prefix}_{id}")));
+    }
+    columns.extend((0..network.pipes().len()).map(|k| format!("Ploss_pipe{k}")));
+    for (_, node) in junctions(network) {
+        columns.extend(["Ts", "Tr"].map(|prefix| format!("{prefix}_node{}", node.0)));
+    }
+    columns
+}
+
+/// The columns of a selection.
+pub fn output_columns_for(network: &Network, selection: OutputSelection) -> Vec<String> {
+    match selection {
+        OutputSelection::Standard => output_columns(network),
+        OutputSelection::Full => full_output_columns(network),
+    }
 }
 
 fn load_ids(network: &Network) -> Vec<u32> {
     network.load_ids().iter().map(|id| id.0).collect()
 }
 
+/// Node index and id of every junction, in declaration order.
+fn junctions(network: &Network) -> impl Iterator<Item = (usize, dhs_graph::NodeId)> + '_ {
+    network
+        .nodes()
+        .iter()
+        .enumerate()
+        .filter(|(_, n)| matches!(n.kind, NodeKind::Junction))
+        .map(|(v, n)| (v, n.id))
+}
+
 struct Recorder {
     ds: Dataset,
+    /// Node indices of the junctions, for [`OutputSelection::Full`] (else empty).
+    junctions: Vec<usize>,
+    full: bool,
     sat: Vec<usize>,
     minf: Vec<usize>,
     rev_time: Vec<f64>,
@@ -88,8 +150,14 @@ struct Recorder {
 }
 
 impl Recorder {
-    fn new(network: &Network, sim: &Simulator, capacity_rows: usize) -> Recorder {
-        let columns = output_columns(network);
+    fn new(
+        network: &Network,
+        sim: &Simulator,
+        capacity_rows: usize,
+        selection: OutputSelection,
+    ) -> Recorder {
+        let columns = output_columns_for(network, selection);
+        let full = selection == OutputSelection::Full;
         let n_loads = sim.load_ids().len();
         let n_pipes = network.pipes().len();
         Recorder {
@@ -101,6 +169,7 @@ impl Recorder {
                 saturated_fraction: vec![0.0; n_loads],
                 at_min_flow_fraction: vec![0.0; n_loads],
                 unmet_kwh: 0.0,
+                unmet_kwh_by_load: vec![0.0; n_loads],
                 demand_kwh: 0.0,
                 internal_steps: 0,
                 n_cells: sim.n_cells(),
@@ -110,6 +179,8 @@ impl Recorder {
                 pipe_max_dp_pa: vec![0.0; n_pipes],
                 pump_head_pa: [0.0, 0.0],
             },
+            junctions: if full { junctions(network).map(|(v, _)| v).collect() } else { Vec::new() },
+            full,
             sat: vec![0; n_loads],
             minf: vec![0; n_loads],
             rev_time: vec![0.0; n_pipes],
@@ -124,11 +195,13 @@ impl Recorder {
         self.ds.hydraulics_converged &= out.hydraulic_status.converged;
     }
 
-    fn record(&mut self, time_s: f64, out: &Outputs, duration_s: f64) {
+    /// Records one row: its time, its inputs (`t0s_c`, `demand_kw`), the outputs at the end of
+    /// its interval, the interval's length and its mean total demand (kW).
+    fn record(&mut self, row: RowInputs<'_>, out: &Outputs, duration_s: f64) {
         let v = &mut self.ds.values;
-        v.push(time_s);
-        v.push(out.t0s_c);
-        v.extend_from_slice(&out.demand_kw);
+        v.push(row.time_s);
+        v.push(row.t0s_c);
+        v.extend_from_slice(row.demand_kw);
         v.extend_from_slice(&[out.t0r_c, out.q0_kg_s, out.p0_kw, out.p_loss_kw]);
         for i in 0..out.ts_c.len() {
             v.extend_from_slice(&[out.ts_c[i], out.tc_c[i], out.qc_kg_s[i]]);
@@ -138,6 +211,21 @@ impl Recorder {
             }
             if out.qc_kg_s[i] <= q_min * (1.0 + 1e-6) {
                 self.minf[i] += 1;
+            }
+        }
+        if self.full {
+            v.push(out.pump_head_pa);
+            for i in 0..out.ts_c.len() {
+                v.extend_from_slice(&[
+                    out.load_supply_pressure_pa[i],
+                    out.load_dp_pa[i],
+                    out.delivered_kw[i],
+                    out.unmet_kw[i],
+                ]);
+            }
+            v.extend_from_slice(&out.pipe_loss_kw);
+            for &node in &self.junctions {
+                v.extend_from_slice(&[out.node_ts_c[node], out.node_tr_c[node]]);
             }
         }
         for (k, (&q, &dp)) in out.pipe_flow_kg_s.iter().zip(&out.pipe_dp_pa).enumerate() {
@@ -152,7 +240,10 @@ impl Recorder {
         }
         self.recorded_s += duration_s;
         self.ds.unmet_kwh += out.mean_unmet_kw * duration_s / 3600.0;
-        self.ds.demand_kwh += out.demand_kw.iter().sum::<f64>() * duration_s / 3600.0;
+        for (e, &p) in self.ds.unmet_kwh_by_load.iter_mut().zip(&out.mean_unmet_load_kw) {
+            *e += p * duration_s / 3600.0;
+        }
+        self.ds.demand_kwh += row.mean_demand_kw * duration_s / 3600.0;
     }
 
     fn finish(mut self) -> Dataset {
@@ -172,14 +263,49 @@ impl Recorder {
     }
 }
 
+/// The time and the inputs of one recorded row.
+struct RowInputs<'a> {
+    time_s: f64,
+    t0s_c: f64,
+    demand_kw: &'a [f64],
+    /// Total demand averaged over the row's interval, kW.
+    mean_demand_kw: f64,
+}
+
+impl<'a> RowInputs<'a> {
+    /// A row whose inputs were held: those the plant reports it applied.
+    fn held(time_s: f64, out: &'a Outputs) -> RowInputs<'a> {
+        RowInputs {
+            time_s,
+            t0s_c: out.t0s_c,
+            demand_kw: &out.demand_kw,
+            mean_demand_kw: out.demand_kw.iter().sum(),
+        }
+    }
+}
+
 /// Simulates an input table: `times_s` strictly increasing, `t0s_c[k]` and
-/// `demand_kw[k * n_loads..]` (ascending load id) held from `times_s[k]` to `times_s[k + 1]`
-/// (the last row for the previous interval, or `config.tau_s` for a single row). The plant
-/// starts in the steady state of the first row; each output row holds the values at the end
-/// of its interval.
+/// `demand_kw[k * n_loads..]` (ascending load id) applied from `times_s[k]` to `times_s[k + 1]`
+/// (the last row for the previous interval, or `config.tau_s` for a single row), held or, with
+/// `config.input_interpolation = Linear`, ramped linearly to row k + 1's values (the last row
+/// held). The plant starts in the steady state of the first row; output row k has row k's
+/// time and inputs and the plant outputs at the end of its interval. The standard columns
+/// ([`simulate_table_with`] for a selection).
 pub fn simulate_table(
     network: &Network,
     config: SimConfig,
+    times_s: &[f64],
+    t0s_c: &[f64],
+    demand_kw: &[f64],
+) -> Result<Dataset, SimError> {
+    simulate_table_with(network, config, OutputSelection::Standard, times_s, t0s_c, demand_kw)
+}
+
+/// [`simulate_table`] recording the columns of `selection`.
+pub fn simulate_table_with(
+    network: &Network,
+    config: SimConfig,
+    selection: OutputSelection,
     times_s: &[f64],
     t0s_c: &[f64],
     demand_kw: &[f64],
@@ -190,7 +316,7 @@ pub fn simulate_table(
     if t0s_c.len() != n || demand_kw.len() != n * n_loads {
         return Err(SimError::DemandCount { expected: n * n_loads, got: demand_kw.len() });
     }
-    let mut rec = Recorder::new(network, &sim, n);
+    let mut rec = Recorder::new(network, &sim, n, selection);
     if n == 0 {
         return Ok(rec.finish());
     }
@@ -210,21 +336,52 @@ pub fn simulate_table(
             config.tau_s
         };
         let demand = &demand_kw[k * n_loads..(k + 1) * n_loads];
-        let out = sim.step_for(t0s_c[k], demand, duration).map_err(at_row(k))?;
-        rec.count(out, duration);
-        rec.record(times_s[k], out, duration);
+        if config.input_interpolation == InputInterpolation::Linear && k + 1 < n {
+            let next = &demand_kw[(k + 1) * n_loads..(k + 2) * n_loads];
+            sim.validate_input(t0s_c[k + 1], next).map_err(at_row(k + 1))?;
+            let out = sim
+                .step_linear_for(t0s_c[k], demand, t0s_c[k + 1], next, duration)
+                .map_err(at_row(k))?;
+            rec.count(out, duration);
+            // The trapezoid: the mean of the midpoint values of a linear ramp.
+            let mean_demand = 0.5 * (demand.iter().sum::<f64>() + next.iter().sum::<f64>());
+            let row = RowInputs {
+                time_s: times_s[k],
+                t0s_c: t0s_c[k],
+                demand_kw: demand,
+                mean_demand_kw: mean_demand,
+            };
+            rec.record(row, out, duration);
+        } else {
+            let out = sim.step_for(t0s_c[k], demand, duration).map_err(at_row(k))?;
+            rec.count(out, duration);
+            rec.record(RowInputs::held(times_s[k], out), out, duration);
+        }
     }
     Ok(rec.finish())
 }
 
 /// Generates the MPRBS identification data set: `n_samples` rows at `config.sim.tau_s`, after
 /// the steady-state initialisation at the first input and `config.warmup_samples` discarded
-/// samples. `time_s` starts at 0 with the first recorded row. Deterministic in `seed`.
+/// samples. `time_s` starts at 0 with the first recorded row: row k holds the inputs applied
+/// from `k tau_s` to `(k + 1) tau_s` and the outputs at `(k + 1) tau_s`. Deterministic in
+/// `seed`. The standard columns ([`generate_mprbs_with`] for a selection).
 pub fn generate_mprbs(
     network: &Network,
     config: &MprbsConfig,
     n_samples: usize,
     seed: u64,
+) -> Result<Dataset, SimError> {
+    generate_mprbs_with(network, config, n_samples, seed, OutputSelection::Standard)
+}
+
+/// [`generate_mprbs`] recording the columns of `selection`.
+pub fn generate_mprbs_with(
+    network: &Network,
+    config: &MprbsConfig,
+    n_samples: usize,
+    seed: u64,
+    selection: OutputSelection,
 ) -> Result<Dataset, SimError> {
     config.validate()?;
     let mut sim = Simulator::new(network, config.sim)?;
@@ -232,7 +389,7 @@ pub fn generate_mprbs(
     let mut generator = MprbsGenerator::new(config, &design, seed)?;
     let mut demand = vec![0.0; design.len()];
     let tau = config.sim.tau_s;
-    let mut rec = Recorder::new(network, &sim, n_samples);
+    let mut rec = Recorder::new(network, &sim, n_samples, selection);
     let mut t0s = generator.next_sample(&mut demand);
     sim.init_steady(t0s, &demand)?;
     let total = config.warmup_samples as usize + n_samples;
@@ -244,7 +401,7 @@ pub fn generate_mprbs(
         rec.count(out, tau);
         if k >= config.warmup_samples as usize {
             let row = k - config.warmup_samples as usize;
-            rec.record(row as f64 * tau, out, tau);
+            rec.record(RowInputs::held(row as f64 * tau, out), out, tau);
         }
     }
     Ok(rec.finish())

@@ -19,6 +19,15 @@ pub enum SimError {
         /// What was expected.
         expected: &'static str,
     },
+    /// `input_interpolation = "linear"` where the inputs come one sample at a time and are
+    /// held (the MPRBS generator, the closed loop).
+    #[error(
+        "`input_interpolation = \"linear\"` is not supported by {context}: its inputs are held over every sample"
+    )]
+    HeldInputsOnly {
+        /// What holds its inputs.
+        context: &'static str,
+    },
     /// The network has no load, so there is nothing to simulate.
     #[error("network has no load")]
     NoLoads,

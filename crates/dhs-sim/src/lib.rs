@@ -125,9 +125,21 @@
 //! station; `P0 = c_w q0 (T0s - T0r)` (`eq:P0`). Inputs are held over a sample of
 //! `tau_s` (300 s), split into `ceil(tau_s / internal_step_s)` internal steps. Per internal
 //! step: hydraulics for the present controller flows, supply sweep, substations, return sweep,
-//! energy bookkeeping, controller update. [`Outputs`] holds the values at the end of the
-//! sample, sample means of the powers, per-pipe flows, drops and reversal fractions, the pump
-//! head and the largest node mass imbalance. [`Simulator::init_steady`] finds the steady state
+//! energy bookkeeping, controller update. [`Simulator::step_linear_for`] instead ramps the
+//! inputs linearly over the sample, internal step j of n taking the values at its midpoint
+//! `(j + 1/2)/n` (exactly n held samples of `tau/n`; the midpoint rule integrates a linear
+//! demand ramp exactly); [`simulate_table`] uses it between rows with
+//! `input_interpolation = "linear"` ([`InputInterpolation`]). [`Outputs`] holds the values at
+//! the end of the sample, sample means of the powers, per-pipe flows, drops, heat losses and
+//! reversal fractions, per-load pressures and delivered and unmet heat, every node's supply and
+//! return temperature, the pump head and the largest node mass imbalance. Pressures are
+//! relative to the station (supply outlet 0 in the supply network, return inlet 0 in the
+//! return network); a load's differential pressure is `pump head - 2 x supply drop`.
+//!
+//! Time stamps of the tables ([`Dataset`], and the closed loop's trajectory of `dhs-control`):
+//! the row at `time_s = t` holds the inputs applied from t to the next row's time and the
+//! outputs at the end of that interval; [`Outputs::time_s`] is that end time on the
+//! simulator's clock. [`OutputSelection`] chooses the standard or the full columns. [`Simulator::init_steady`] finds the steady state
 //! of constant inputs (fixed point of controller flows and the `a = 0` sweep);
 //! [`Simulator::snapshot`]/[`Simulator::restore`] copy the full state. Stepping allocates
 //! nothing.
@@ -147,8 +159,11 @@ mod mprbs;
 mod sim;
 pub mod workload;
 
-pub use config::SimConfig;
-pub use dataset::{Dataset, generate_mprbs, input_columns, output_columns, simulate_table};
+pub use config::{InputInterpolation, SimConfig};
+pub use dataset::{
+    Dataset, OutputSelection, full_output_columns, generate_mprbs, generate_mprbs_with,
+    input_columns, output_columns, output_columns_for, simulate_table, simulate_table_with,
+};
 pub use error::SimError;
 pub use hydraulics::HydraulicStatus;
 pub use mprbs::{MprbsConfig, MprbsGenerator, Multilevel};

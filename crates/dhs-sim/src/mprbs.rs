@@ -129,6 +129,9 @@ impl MprbsConfig {
         if self.demand_fraction.min < 0.0 {
             return Err(invalid("demand_fraction.min", self.demand_fraction.min, "must be >= 0"));
         }
+        if !self.sim.input_interpolation.is_hold() {
+            return Err(SimError::HeldInputsOnly { context: "the MPRBS data set" });
+        }
         self.sim.validate()
     }
 }

@@ -45,9 +45,14 @@ struct LoadData {
 
 /// Everything that one sample of the plant produces (`docs/formats.md` §4 and diagnostics).
 ///
-/// Instantaneous values are taken at the end of the sample (`time_s`); `mean_*` values are
-/// averages over the sample's internal steps. Per-load vectors are in ascending load id order,
-/// per-pipe vectors in pipe declaration order.
+/// Instantaneous values are taken at the end of the sample (`time_s`): those of the sample's
+/// last internal step, whose inputs are the applied `t0s_c` and `demand_kw` (for a ramp,
+/// [`Simulator::step_linear_for`], the values interpolated at that step's midpoint); `mean_*`
+/// values are averages over the sample's internal steps. Per-load vectors are in ascending
+/// load id order, per-pipe vectors in pipe declaration order, per-node vectors in node
+/// declaration order. Pressures are relative to the station: its supply outlet is at 0 in the
+/// supply network and its return inlet at 0 in the return network, so the station's
+/// differential pressure (supply minus return) is the pump head.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Outputs {
     /// Simulation time at the end of the sample, s.
@@ -82,6 +87,23 @@ pub struct Outputs {
     /// Station pump head: supply and return drops to the critical load plus its minimum
     /// differential pressure, Pa.
     pub pump_head_pa: f64,
+    /// Heat loss of each pipe (supply plus return twin) to the ground, kW; the same
+    /// bookkeeping as `p_loss_kw`, which is their sum.
+    pub pipe_loss_kw: Vec<f64>,
+    /// Supply pressure at each load relative to the station's supply outlet, Pa (<= 0: minus
+    /// the supply drop from the station).
+    pub load_supply_pressure_pa: Vec<f64>,
+    /// Differential pressure of each load, supply minus return, Pa: the pump head minus the
+    /// supply and the (identical) return drop, `pump_head_pa + 2 load_supply_pressure_pa`;
+    /// `min_substation_dp_pa` at the critical load.
+    pub load_dp_pa: Vec<f64>,
+    /// Supply temperature at every node (loads, junctions and the station), C.
+    pub node_ts_c: Vec<f64>,
+    /// Return temperature at every node (mixed inflows of the return network), C.
+    pub node_tr_c: Vec<f64>,
+    /// Mean unmet demand of each load over the sample, kW (their sum is `mean_unmet_kw`,
+    /// up to round-off).
+    pub mean_unmet_load_kw: Vec<f64>,
     /// Fraction of the sample's internal steps in which each pipe's supply flow was reversed.
     pub reversed_fraction: Vec<f64>,
     /// Mean station heat power over the sample, kW.
@@ -167,6 +189,13 @@ pub struct Simulator {
     tc: Vec<f64>,
     delivered_w: Vec<f64>,
     reversed_steps: Vec<usize>,
+    /// Per pipe: ground loss of the last internal step, W.
+    pipe_loss_w: Vec<f64>,
+    /// Per load: unmet demand summed over the sample's internal steps, W.
+    unmet_sum_w: Vec<f64>,
+    /// Per load: the demands at the start and the end of a ramp, kW.
+    ramp_from_kw: Vec<f64>,
+    ramp_to_kw: Vec<f64>,
     out: Outputs,
 }
 
@@ -288,6 +317,10 @@ impl Simulator {
             tc: vec![t_ground; n_loads],
             delivered_w: vec![0.0; n_loads],
             reversed_steps: vec![0; n_pipes],
+            pipe_loss_w: vec![0.0; n_pipes],
+            unmet_sum_w: vec![0.0; n_loads],
+            ramp_from_kw: vec![0.0; n_loads],
+            ramp_to_kw: vec![0.0; n_loads],
             out: Outputs {
                 ts_c: vec![t_ground; n_loads],
                 tc_c: vec![t_ground; n_loads],
@@ -298,6 +331,12 @@ impl Simulator {
                 pipe_flow_kg_s: vec![0.0; n_pipes],
                 pipe_dp_pa: vec![0.0; n_pipes],
                 reversed_fraction: vec![0.0; n_pipes],
+                pipe_loss_kw: vec![0.0; n_pipes],
+                load_supply_pressure_pa: vec![0.0; n_loads],
+                load_dp_pa: vec![0.0; n_loads],
+                node_ts_c: vec![t_ground; n_nodes],
+                node_tr_c: vec![t_ground; n_nodes],
+                mean_unmet_load_kw: vec![0.0; n_loads],
                 ..Outputs::default()
             },
         };
@@ -368,7 +407,8 @@ impl Simulator {
         self.time_s
     }
 
-    fn check_input(&mut self, t0s_c: f64, demand_kw: &[f64]) -> Result<(), SimError> {
+    /// Checks one input (supply temperature and demands) without applying it.
+    pub(crate) fn validate_input(&self, t0s_c: f64, demand_kw: &[f64]) -> Result<(), SimError> {
         if !t0s_c.is_finite() {
             return Err(SimError::InvalidSupplyTemperature { value: t0s_c });
         }
@@ -379,7 +419,14 @@ impl Simulator {
             if !(p.is_finite() && p >= 0.0) {
                 return Err(SimError::InvalidDemand { load: self.load_ids[i], value: p });
             }
-            self.demand_w[i] = p * 1e3;
+        }
+        Ok(())
+    }
+
+    fn check_input(&mut self, t0s_c: f64, demand_kw: &[f64]) -> Result<(), SimError> {
+        self.validate_input(t0s_c, demand_kw)?;
+        for (w, &p) in self.demand_w.iter_mut().zip(demand_kw) {
+            *w = p * 1e3;
         }
         Ok(())
     }
@@ -401,18 +448,65 @@ impl Simulator {
             return Err(SimError::InvalidDuration { value: duration_s });
         }
         self.check_input(t0s_c, demand_kw)?;
+        Ok(self.run_sample(t0s_c, None, duration_s))
+    }
+
+    /// Advances one sample of `duration_s` seconds with the inputs varying linearly from
+    /// (`t0s_start_c`, `demand_start_kw`) at its start to (`t0s_end_c`, `demand_end_kw`) at its
+    /// end: internal step j of n applies the values interpolated at its midpoint, fraction
+    /// `(j + 1/2) / n` of the sample (`SimConfig::input_interpolation`). The result is exactly
+    /// that of n held samples of `duration_s / n` with those midpoint values, and a linear
+    /// demand ramp that is met delivers its trapezoid integral.
+    pub fn step_linear_for(
+        &mut self,
+        t0s_start_c: f64,
+        demand_start_kw: &[f64],
+        t0s_end_c: f64,
+        demand_end_kw: &[f64],
+        duration_s: f64,
+    ) -> Result<&Outputs, SimError> {
+        if !(duration_s.is_finite() && duration_s > 0.0) {
+            return Err(SimError::InvalidDuration { value: duration_s });
+        }
+        self.validate_input(t0s_end_c, demand_end_kw)?;
+        self.check_input(t0s_start_c, demand_start_kw)?;
+        self.ramp_from_kw.copy_from_slice(demand_start_kw);
+        self.ramp_to_kw.copy_from_slice(demand_end_kw);
+        Ok(self.run_sample(t0s_start_c, Some(t0s_end_c), duration_s))
+    }
+
+    /// One sample: the internal steps with the inputs held (`ramp_to = None`, the demands in
+    /// `demand_w`) or ramped from `t0s_c` to `ramp_to` (the demands from `ramp_from_kw` to
+    /// `ramp_to_kw`).
+    fn run_sample(&mut self, t0s_c: f64, ramp_to: Option<f64>, duration_s: f64) -> &Outputs {
         let n_sub = self.config.substeps(duration_s);
         let dt = duration_s / n_sub as f64;
         let decay = (-dt / self.config.controller_time_constant_s).exp();
         let mut acc = Accum::default();
         self.reversed_steps.fill(0);
-        for _ in 0..n_sub {
-            self.internal_step(t0s_c, Some(dt), &mut acc);
+        self.unmet_sum_w.fill(0.0);
+        let mut t0s = t0s_c;
+        for j in 0..n_sub {
+            if let Some(t0s_end) = ramp_to {
+                t0s = self.ramp_inputs(t0s_c, t0s_end, (j as f64 + 0.5) / n_sub as f64);
+            }
+            self.internal_step(t0s, Some(dt), &mut acc);
             self.update_controllers(decay);
         }
         self.time_s += duration_s;
-        self.finish_outputs(t0s_c, &acc, n_sub);
-        Ok(&self.out)
+        self.finish_outputs(t0s, &acc, n_sub);
+        &self.out
+    }
+
+    /// Sets the demands to the ramp's values at fraction `s` of the sample and returns the
+    /// supply temperature there (`a + (b - a) s` for every input).
+    fn ramp_inputs(&mut self, t0s_start: f64, t0s_end: f64, s: f64) -> f64 {
+        for (w, (&a, &b)) in
+            self.demand_w.iter_mut().zip(self.ramp_from_kw.iter().zip(&self.ramp_to_kw))
+        {
+            *w = (a + (b - a) * s) * 1e3;
+        }
+        t0s_start + (t0s_end - t0s_start) * s
     }
 
     /// Puts the plant in the steady state of the constant inputs (controllers settled, every
@@ -435,6 +529,7 @@ impl Simulator {
             }
         }
         self.reversed_steps.fill(0);
+        self.unmet_sum_w.fill(0.0);
         let mut acc = Accum::default();
         self.internal_step(t0s_c, None, &mut acc);
         self.finish_outputs(t0s_c, &acc, 1);
@@ -442,6 +537,7 @@ impl Simulator {
         self.out.mean_load_kw = self.out.delivered_kw.iter().sum();
         self.out.mean_p_loss_kw = self.out.p_loss_kw;
         self.out.mean_unmet_kw = self.out.unmet_kw.iter().sum();
+        self.out.mean_unmet_load_kw.copy_from_slice(&self.out.unmet_kw);
         Ok(&self.out)
     }
 
@@ -642,7 +738,9 @@ impl Simulator {
         if self.walls.is_empty() {
             for (k, p) in self.pipes.iter().enumerate() {
                 let sum = self.sum_s[k] + self.sum_r[k];
-                loss += p.g * (sum - 2.0 * p.n_cells as f64 * self.t_ground);
+                let pipe_loss = p.g * (sum - 2.0 * p.n_cells as f64 * self.t_ground);
+                self.pipe_loss_w[k] = pipe_loss;
+                loss += pipe_loss;
                 stored += p.cap * sum;
             }
         } else {
@@ -650,9 +748,16 @@ impl Simulator {
             for (k, (p, w)) in self.pipes.iter().zip(&self.walls).enumerate() {
                 let sum = self.sum_s[k] + self.sum_r[k];
                 let wall_sum = self.wsum_s[k] + self.wsum_r[k];
-                loss += w.g * (wall_sum - 2.0 * p.n_cells as f64 * self.t_ground);
+                let pipe_loss = w.g * (wall_sum - 2.0 * p.n_cells as f64 * self.t_ground);
+                self.pipe_loss_w[k] = pipe_loss;
+                loss += pipe_loss;
                 stored += p.cap * sum + w.cap * wall_sum;
             }
+        }
+        for (u, (&p, &d)) in
+            self.unmet_sum_w.iter_mut().zip(self.demand_w.iter().zip(&self.delivered_w))
+        {
+            *u += (p - d).max(0.0);
         }
         let demand: f64 = self.demand_w.iter().sum();
         acc.p0 += self.c_w * q0 * (t0s_c - t0r);
@@ -755,6 +860,17 @@ impl Simulator {
         out.pipe_dp_pa.copy_from_slice(&self.hyd.dp);
         let worst = self.loads.iter().map(|l| -self.hyd.pressure[l.node]).fold(0.0_f64, f64::max);
         out.pump_head_pa = 2.0 * worst + self.config.min_substation_dp_pa;
+        for (i, load) in self.loads.iter().enumerate() {
+            let p = self.hyd.pressure[load.node];
+            out.load_supply_pressure_pa[i] = p;
+            out.load_dp_pa[i] = out.pump_head_pa + 2.0 * p;
+            out.mean_unmet_load_kw[i] = self.unmet_sum_w[i] * inv * 1e-3;
+        }
+        for (o, &w) in out.pipe_loss_kw.iter_mut().zip(&self.pipe_loss_w) {
+            *o = w * 1e-3;
+        }
+        out.node_ts_c.copy_from_slice(&self.node_ts);
+        out.node_tr_c.copy_from_slice(&self.node_tr);
         for (k, f) in out.reversed_fraction.iter_mut().enumerate() {
             *f = self.reversed_steps[k] as f64 * inv;
         }

@@ -50,6 +50,7 @@ fn format_is_deterministic_with_fixed_decimals() {
         saturated_fraction: vec![],
         at_min_flow_fraction: vec![],
         unmet_kwh: 0.0,
+        unmet_kwh_by_load: vec![],
         demand_kwh: 0.0,
         internal_steps: 0,
         n_cells: 0,
@@ -95,4 +96,82 @@ fn atomic_write_replaces_the_file() {
     assert_eq!(std::fs::read_to_string(&path).unwrap(), "b\n");
     let entries: Vec<_> = std::fs::read_dir(path.parent().unwrap()).unwrap().collect();
     assert_eq!(entries.len(), 1);
+}
+
+/// Runs `cargo xtask simulate` with `args` (after the subcommand).
+fn simulate_cli(args: &[&str]) -> anyhow::Result<()> {
+    use clap::Parser;
+    let cli = crate::Cli::try_parse_from(["xtask", "simulate"].iter().chain(args))?;
+    match cli.command {
+        crate::Command::Simulate(a) => crate::simulate::run(a),
+        _ => unreachable!("parsed as simulate"),
+    }
+}
+
+/// `simulate` writes the library's standard table by default, the same table as the first
+/// columns of `--outputs full`, and reads `[sim] input_interpolation` from `--config`.
+#[test]
+fn simulate_outputs_standard_by_default_and_full_on_request() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = |name: &str| dir.path().join(name).display().to_string();
+    let net_text = include_str!("../../../tests/fixtures/tiny/network.toml");
+    std::fs::write(path("net.toml"), net_text).unwrap();
+    let inputs = "time_s,T0s,P_1,P_2\n0,75,60,90\n300,70,100,150\n600,80,20,150\n900,72,50,40\n";
+    std::fs::write(path("in.csv"), inputs).unwrap();
+    let (net_p, in_p) = (path("net.toml"), path("in.csv"));
+    let base = ["--network", &net_p, "--inputs", &in_p, "--out"];
+    let (std_p, full_p, lin_p) = (path("std.csv"), path("full.csv"), path("lin.csv"));
+    simulate_cli(&[&base[..], &[&std_p]].concat()).unwrap();
+    simulate_cli(&[&base[..], &[&full_p, "--outputs", "full"]].concat()).unwrap();
+    let net = Network::from_toml_str(net_text).unwrap();
+    let table = parse_inputs(inputs, &net).unwrap();
+    let ds = dhs_sim::simulate_table(
+        &net,
+        dhs_sim::SimConfig::default(),
+        &table.times_s,
+        &table.t0s_c,
+        &table.demand_kw,
+    )
+    .unwrap();
+    let standard = std::fs::read_to_string(&std_p).unwrap();
+    assert_eq!(standard, format_dataset(&ds));
+    let full = std::fs::read_to_string(&full_p).unwrap();
+    assert_eq!(full.lines().count(), standard.lines().count());
+    for (f, s) in full.lines().zip(standard.lines()) {
+        assert!(f.starts_with(&format!("{s},")), "{f} does not extend {s}");
+    }
+    assert!(full.lines().next().unwrap().ends_with(
+        ",pump_head_pa,ps_1,dp_1,Pdel_1,Punmet_1,ps_2,dp_2,Pdel_2,Punmet_2,Ploss_pipe0,Ploss_pipe1"
+    ));
+    assert!(simulate_cli(&[&base[..], &[&full_p, "--outputs", "all"]].concat()).is_err());
+    std::fs::write(path("lin.toml"), "[sim]\ninput_interpolation = \"linear\"\n").unwrap();
+    let lin_cfg = path("lin.toml");
+    simulate_cli(&[&base[..], &[&lin_p, "--config", &lin_cfg]].concat()).unwrap();
+    let linear = std::fs::read_to_string(&lin_p).unwrap();
+    assert_ne!(linear, standard);
+    // Every row keeps its own inputs.
+    let inputs_of = |text: &str, k: usize| -> Vec<String> {
+        text.lines().nth(k + 1).unwrap().split(',').take(4).map(str::to_string).collect()
+    };
+    for k in 0..4 {
+        assert_eq!(inputs_of(&linear, k), inputs_of(&standard, k));
+    }
+}
+
+/// The unmet-heat summary of `simulate` names the total and the worst load.
+#[test]
+fn unmet_summary_names_the_worst_load() {
+    let net = aroma();
+    let mut ds = dhs_sim::simulate_table(
+        &net,
+        dhs_sim::SimConfig::default(),
+        &[0.0],
+        &[75.0],
+        &[10.0, 10.0, 10.0, 10.0, 10.0],
+    )
+    .unwrap();
+    assert_eq!(unmet_summary(&net, &ds), "no unmet heat");
+    ds.unmet_kwh_by_load = vec![0.0, 2.0, 0.5, 0.0, 0.0];
+    ds.unmet_kwh = 2.5;
+    assert_eq!(unmet_summary(&net, &ds), "2.500 kWh unmet (worst: load 2, 2.000 kWh)");
 }
