@@ -7,7 +7,9 @@
 //!   summaries is the free-run FIT recomputed here from `model.json` + `model.safetensors` and
 //!   the data CSV; `results.md` shows those numbers; the physics-informed loss stage compares
 //!   the grid's GRU with its penalised twin, whose FIT and order violations recompute from
-//!   the saved models; the control days close their energy balance; the figures (FIT curves,
+//!   the saved models; the plant-fidelity stage trains the grid's models on the data of the
+//!   tiny network with pipe walls, whose differences from stage 2's data recompute from the
+//!   two CSVs; the control days close their energy balance; the figures (FIT curves,
 //!   prediction traces, the control day and its inputs) are SVG documents;
 //! - a run killed (SIGKILL) in the middle of the grid and then resumed gives the same results
 //!   as an uninterrupted run: every number except wall times, and the same weight bytes.
@@ -192,6 +194,9 @@ fn tiny_study_runs_every_stage_with_consistent_artefacts() {
             "control-pi_gru",
             "control-rule",
             "data",
+            "fidelity-data",
+            "fidelity-gru-seed1",
+            "fidelity-pi_gru-seed1",
             "grid-gru-seed1",
             "grid-pi_gru-seed1",
             "grid-pi_gru_half-seed1",
@@ -216,6 +221,7 @@ fn tiny_study_runs_every_stage_with_consistent_artefacts() {
         "pi_gru.toml",
         "gru_physics_loss.toml",
         "lstm.toml",
+        "network_walls.toml",
     ] {
         assert!(hashes.keys().any(|k| k.ends_with(f)), "config hash of {f}");
     }
@@ -370,6 +376,65 @@ fn tiny_study_runs_every_stage_with_consistent_artefacts() {
         json(&found["linear"].join("arx/model.json"))["arx_search"].as_array().unwrap().len(),
         4
     );
+
+    // Stage 3d: plant fidelity. The data set of the network with pipe walls has stage 2's
+    // inputs and other outputs; the recorded differences recompute from the two CSVs; each
+    // model trained on it is saved in its unit (FIT recomputed on the fidelity data), and the
+    // section shows both plants' FITs and the PI-minus-standard gap of each plant.
+    let fid = json(&found["fidelity-data"].join("summary.json"))["summary"].clone();
+    assert!(fid["network"].as_str().unwrap().ends_with("network_walls.toml"));
+    assert_eq!(fid["data"]["samples"], 1440);
+    assert_eq!(fid["data"]["seed"], 3);
+    let walls_csv = found["fidelity-data"].join("mprbs.csv");
+    let (walls_header, walls_rows) = numeric_csv(&read(&walls_csv));
+    assert_eq!(walls_header, header);
+    assert_eq!(walls_rows.len(), rows.len());
+    let diff: BTreeMap<String, (f64, f64)> = fid["difference"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| {
+            let d = &e[1];
+            (
+                e[0].as_str().unwrap().to_string(),
+                (d["mean_abs"].as_f64().unwrap(), d["max_abs"].as_f64().unwrap()),
+            )
+        })
+        .collect();
+    for c in ["T0s", "P_1", "P_2", "T0r", "q0", "Ts_1", "Tc_1", "qc_1", "Ts_2", "Tc_2", "qc_2"] {
+        let j = column(&header, c);
+        let d: Vec<f64> = rows.iter().zip(&walls_rows).map(|(a, b)| (a[j] - b[j]).abs()).collect();
+        let mean = d.iter().sum::<f64>() / d.len() as f64;
+        let max = d.iter().copied().fold(0.0, f64::max);
+        let (m, x) = diff[c];
+        assert!((m - mean).abs() < 1e-9 && (x - max).abs() < 1e-9, "{c}: {m} {x} vs {mean} {max}");
+        if c == "T0s" || c.starts_with("P_") {
+            assert_eq!(max, 0.0, "{c}: both plants get the same inputs");
+        }
+    }
+    assert!(diff["Ts_2"].0 > 0.0, "the pipe walls change the load supply temperature");
+    assert!(doc.contains("## 3d. Plant fidelity: the grid on tiny with pipe walls"));
+    assert!(doc.contains("Both data sets have the same inputs"), "section 3d states the inputs");
+    let mut fits = BTreeMap::new();
+    for (entry, label) in [("pi_gru", "PI-GRU 10 (full data)"), ("gru", "GRU 4 (full data)")] {
+        let unit = &found[&format!("fidelity-{entry}-seed1")];
+        let s = json(&unit.join("summary.json"))["summary"].clone();
+        let fit = s["fit"].as_f64().unwrap();
+        let again = recomputed_test_fit(unit, &walls_csv);
+        assert!((fit - again).abs() < 1e-9, "fidelity {entry}: FIT {fit}, recomputed {again}");
+        assert_eq!(s["epochs_run"], 30);
+        let grid_fit = json(&found[&format!("grid-{entry}-seed1")].join("summary.json"))["summary"]
+            ["fit"]
+            .as_f64()
+            .unwrap();
+        assert_ne!(fit, grid_fit, "{entry}: another data set, another model");
+        let row = format!("| {label} | {} | {grid_fit:.1} ± 0.0 | {fit:.1} ± 0.0 | – |", s["n_x"]);
+        assert!(doc.contains(&row), "section 3d row {row}");
+        fits.insert(entry, (grid_fit, fit));
+    }
+    let (pi, gru) = (fits["pi_gru"], fits["gru"]);
+    let gaps = format!("| pi_gru − gru | {:+.1} | {:+.1} | – |", pi.0 - gru.0, pi.1 - gru.1);
+    assert!(doc.contains(&gaps), "section 3d gap row {gaps}");
 
     // Stage 4: the control day, cut to the profile's 8 steps; the energy balance closes.
     for (stage, label) in [

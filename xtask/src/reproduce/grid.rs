@@ -5,7 +5,8 @@
 //! seed) pair is one unit of the artefact store, keyed by the entry name, its config text, the
 //! network text, the data set's key, the seed and the profile's epoch budget. Units run in parallel
 //! with rayon (one single-threaded trainer per unit, the faster choice on 2 cores, see
-//! `rnn-core`). `--shard i/n` keeps the units whose position in the grid is `i` modulo `n`.
+//! `rnn-core`; [`train_units`], which the selection and fidelity stages use too). `--shard i/n`
+//! keeps the units whose position in the grid is `i` modulo `n`.
 
 use std::path::Path;
 
@@ -174,6 +175,75 @@ pub(crate) fn train_summary(
     Ok((summary, res.report.history.len()))
 }
 
+/// One training unit of the artefact store: the config (optionally with another optimizer)
+/// trained with the profile's budget on seed `seed` by [`train_summary`].
+pub(crate) struct TrainJob<'a> {
+    /// Unit name, e.g. `grid-gru_54-seed1`.
+    pub(crate) unit: String,
+    pub(crate) key: u64,
+    /// The summary's model name (and the progress bar's).
+    pub(crate) name: String,
+    pub(crate) config: &'a Path,
+    pub(crate) optimizer: Option<rnn_core::OptimizerConfig>,
+    pub(crate) seed: u64,
+}
+
+/// Trains (or finds done) every job in parallel with rayon (one single-threaded trainer per
+/// unit), on the data set `data_csv` with the budget `budget`, behind one progress bar named
+/// `stage`; returns the units in job order.
+pub(crate) fn train_units(
+    out: &Path,
+    force: bool,
+    stage: &str,
+    budget: &GridBudget,
+    data_csv: &Path,
+    jobs: &[TrainJob<'_>],
+) -> anyhow::Result<Vec<Unit<GridSummary>>> {
+    let bar = ProgressBar::new((jobs.len() * budget.epochs) as u64);
+    bar.set_style(
+        ProgressStyle::with_template(&format!(
+            "[{stage}] {{bar:30}} {{pos}}/{{len}} epochs, {{elapsed}} elapsed, eta {{eta}} {{msg}}"
+        ))
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let units: Vec<anyhow::Result<Unit<GridSummary>>> = jobs
+        .par_iter()
+        .map(|job| {
+            let seed = job.seed;
+            let unit = run_unit(out, &job.unit, job.key, force, |dir| {
+                let on_epoch = |_seed: u64, r: &rnn_core::EpochRecord| {
+                    bar.inc(1);
+                    if r.epoch.is_multiple_of(10) {
+                        bar.set_message(format!(
+                            "{} seed {seed}: val FIT {:.1} %",
+                            job.name, r.val_fit
+                        ));
+                    }
+                };
+                let (summary, epochs_run) = train_summary(
+                    &job.name,
+                    job.config,
+                    job.optimizer,
+                    budget,
+                    data_csv,
+                    seed,
+                    dir,
+                    &on_epoch,
+                )?;
+                // Epochs cut by early stopping still count as done on the bar.
+                bar.inc((budget.epochs - epochs_run.min(budget.epochs)) as u64);
+                Ok(summary)
+            })?;
+            if unit.cached {
+                bar.inc(budget.epochs as u64);
+            }
+            Ok(unit)
+        })
+        .collect();
+    bar.finish_and_clear();
+    units.into_iter().collect()
+}
+
 /// Trains every unit of the grid (or of the shard) that is not yet done.
 pub(crate) fn run_grid(
     out: &Path,
@@ -188,64 +258,37 @@ pub(crate) fn run_grid(
     for entry in &study.grid {
         check_entry(entry, study, data_rows)?;
     }
-    let jobs: Vec<(usize, u64)> = (0..study.grid.len())
+    let picked: Vec<(usize, u64)> = (0..study.grid.len())
         .flat_map(|m| budget.seeds.iter().map(move |&s| (m, s)))
         .enumerate()
         .filter(|(idx, _)| shard.is_none_or(|sh| idx % sh.count == sh.index))
         .map(|(_, job)| job)
         .collect();
-    let total_epochs = (jobs.len() * budget.epochs) as u64;
-    let bar = ProgressBar::new(total_epochs);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "[grid] {bar:30} {pos}/{len} epochs, {elapsed} elapsed, eta {eta} {msg}",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    let results: Vec<anyhow::Result<GridResult>> = jobs
-        .par_iter()
+    let jobs: Vec<TrainJob<'_>> = picked
+        .iter()
         .map(|&(m, seed)| {
             let entry = &study.grid[m];
-            let config_path = &entry.config;
-            let key = grid_key(
-                &entry.name,
-                &entry.config_text,
-                &study.network_text,
-                data_key,
+            TrainJob {
+                unit: format!("grid-{}-seed{seed}", entry.name),
+                key: grid_key(
+                    &entry.name,
+                    &entry.config_text,
+                    &study.network_text,
+                    data_key,
+                    seed,
+                    budget,
+                ),
+                name: entry.name.clone(),
+                config: &entry.config,
+                optimizer: None,
                 seed,
-                budget,
-            );
-            let unit =
-                run_unit(out, &format!("grid-{}-seed{seed}", entry.name), key, force, |dir| {
-                    let on_epoch = |_seed: u64, r: &rnn_core::EpochRecord| {
-                        bar.inc(1);
-                        if r.epoch.is_multiple_of(10) {
-                            bar.set_message(format!(
-                                "{} seed {seed}: val FIT {:.1} %",
-                                entry.name, r.val_fit
-                            ));
-                        }
-                    };
-                    let (summary, epochs_run) = train_summary(
-                        &entry.name,
-                        config_path,
-                        None,
-                        budget,
-                        data_csv,
-                        seed,
-                        dir,
-                        &on_epoch,
-                    )?;
-                    // Epochs cut by early stopping still count as done on the bar.
-                    bar.inc((budget.epochs - epochs_run.min(budget.epochs)) as u64);
-                    Ok(summary)
-                })?;
-            if unit.cached {
-                bar.inc(budget.epochs as u64);
             }
-            Ok(GridResult { model: m, seed, unit })
         })
         .collect();
-    bar.finish_and_clear();
-    results.into_iter().collect()
+    let units = train_units(out, force, "grid", budget, data_csv, &jobs)?;
+    Ok(picked
+        .into_iter()
+        .zip(units)
+        .map(|((model, seed), unit)| GridResult { model, seed, unit })
+        .collect())
 }

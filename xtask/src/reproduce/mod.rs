@@ -5,9 +5,11 @@
 //! the MPRBS experiment, the identification grid, the control scenario, the budgets of the
 //! quick and full profiles and the paper's reference numbers. The run is a sequence of stages
 //! (paper order): 1. the network and its reduced graph, 2. the identification data sets
-//! ([`stages`]), 3. the identification grid ([`grid`]), 3b. the physics-informed loss
-//! against the grid's model without it ([`physics`]), 3c. the linear baselines
-//! ([`linear`]), 4. the control day
+//! ([`stages`]), 3. the identification grid ([`grid`]), 3a. the model selection
+//! ([`selection`]), 3b. the physics-informed loss against the grid's model without it
+//! ([`physics`]), 3c. the linear baselines ([`linear`]), 3d. plant fidelity: grid entries
+//! identified on the data of a higher-fidelity plant of the same topology ([`fidelity`]),
+//! 4. the control day
 //! ([`control_stage`]), 4b. the robustness of the supply-temperature bound over every seed
 //! and observer ([`robustness`]), 5. speed (the criterion benchmarks found on disk and the run's own
 //! timings, [`speed`]). Each stage is a unit of the artefact store ([`store`]): keyed by a
@@ -22,6 +24,7 @@
 //! documents alone. `--docs DIR` chooses the directory for either.
 
 mod control_stage;
+mod fidelity;
 mod grid;
 mod linear;
 mod manifest;
@@ -191,6 +194,7 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
     }
     physics::check(&study, profile.data_samples)?;
     let selection_shapes = selection::check(&study, profile.data_samples)?;
+    fidelity::check(&study, profile.data_samples)?;
     if args.shard.is_none() {
         control_stage::check_scenario(&study, &network)?;
         linear::check_entries(&study)?;
@@ -253,8 +257,17 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
         &grid_results,
         args.shard,
     )?;
-    // Stages 3b, 3c, 4 and 5 (not for a shard).
     let data_csv = data_unit.dir.join("mprbs.csv");
+    let fidelity = fidelity::stage_fidelity(
+        &mut run,
+        &study,
+        &inputs,
+        data_key,
+        &data_csv,
+        data_unit.summary.samples,
+        args.shard,
+    )?;
+    // Stages 3b, 3c, 4 and 5 (not for a shard).
     let linear_unit = match args.shard {
         None => linear::stage_linear(&mut run, &study, data_key, &data_csv)?,
         Some(_) => None,
@@ -306,6 +319,9 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
     for m in study.selection.iter().flat_map(|s| &s.models) {
         hash_file(&m.config, &m.config_text);
     }
+    if let Some(f) = &study.fidelity {
+        hash_file(&f.network_path, &f.network_text);
+    }
     if args.shard.is_none() {
         let sc = control_stage::read_scenario(&study, &inputs.network)?;
         hash_file(&study.scenario_path, &sc.texts[0]);
@@ -344,6 +360,7 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
         selection: (&selection_shapes, &selection),
         physics: &physics,
         linear: linear_unit.as_ref().map(|u| &u.summary),
+        fidelity: fidelity.as_ref(),
         control: &control,
         robustness: &robustness,
         speed: speed.as_ref(),

@@ -1,6 +1,7 @@
 //! `results.md` of `reproduce-paper`: the sections of stages 1-3 and the frame of the
 //! document; stage 3b writes its own section ([`super::physics::physics_section`]), so do
-//! stage 3c ([`super::linear::linear_section`]), stage 4
+//! stage 3c ([`super::linear::linear_section`]), stage 3d
+//! ([`super::fidelity::fidelity_section`]), stage 4
 //! ([`super::control_stage::control_section`]) and stage 5
 //! ([`super::speed::SpeedReport::section`]). The paper's numbers come from the
 //! study's `[paper]` section; one the study lacks shows as "–".
@@ -27,6 +28,7 @@ pub(crate) struct Results<'a> {
         (&'a [super::selection::ModelShape], &'a [super::selection::SelectionResult]),
     pub(crate) physics: &'a [super::summary::PhysicsSummary],
     pub(crate) linear: Option<&'a super::linear::LinearSummary>,
+    pub(crate) fidelity: Option<&'a super::fidelity::FidelityRun>,
     pub(crate) control: &'a [ControlRun],
     pub(crate) robustness: &'a [super::robustness::RobustnessRun],
     pub(crate) speed: Option<&'a SpeedReport>,
@@ -79,6 +81,7 @@ pub(crate) fn results_md(
     super::selection::selection_section(&mut s, study, r.selection.0, r.selection.1);
     super::physics::physics_section(&mut s, study, r.physics);
     super::linear::linear_section(&mut s, study, r.grid, r.linear);
+    super::fidelity::fidelity_section(&mut s, study, r.grid, r.fidelity);
     control_section(&mut s, study, r.control);
     super::robustness::robustness_section(&mut s, study, r.robustness);
     if let Some(speed) = r.speed {

@@ -18,12 +18,9 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
-use indicatif::{ProgressBar, ProgressStyle};
 use pi_rnn::ModelKind;
-use rayon::prelude::*;
 
-use super::grid::{GridResult, Shard, check_entry, train_summary};
-use super::store::run_unit;
+use super::grid::{GridResult, Shard, TrainJob, check_entry, train_units};
 use super::study::{DataShare, GridEntry, Study};
 use super::summary::GridSummary;
 use super::{Run, shown};
@@ -123,6 +120,14 @@ fn grid_twin<'s>(
     study.grid.iter().enumerate().find(|(_, e)| e.config_text == *text)
 }
 
+/// Units of the grid and of the selection (reused grid units included) in the order of
+/// `--shard`: the position the stages after them count from.
+pub(crate) fn shard_positions(study: &Study) -> usize {
+    let per_seed = study.selection.as_ref().map_or(0, |s| s.models.len() * s.optimizers.len());
+    study.grid.len() * study.profile.grid.seeds.len()
+        + per_seed * study.profile.selection_seeds.len()
+}
+
 /// Stage 3a (module doc). `grid` holds the grid's units of this run (or shard); `shard`
 /// keeps the units whose position, counted after the grid's, falls in it.
 #[allow(clippy::too_many_arguments)]
@@ -171,51 +176,19 @@ pub(crate) fn stage_selection(
             format!("selection-{}-{}-seed{seed}", sel.models[m].name, sel.optimizers[o].name);
         jobs.push((m, o, seed, stage, k));
     }
-    let bar = ProgressBar::new((jobs.len() * budget.epochs) as u64);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "[selection] {bar:30} {pos}/{len} epochs, {elapsed} elapsed, eta {eta} {msg}",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    let (out, force) = (run.out.clone(), run.force);
-    let units: Vec<anyhow::Result<_>> = jobs
-        .par_iter()
-        .map(|(m, o, seed, stage, k)| {
-            let (model, opt) = (&sel.models[*m], &sel.optimizers[*o]);
-            let unit = run_unit(&out, stage, *k, force, |dir| {
-                let on_epoch = |_seed: u64, r: &rnn_core::EpochRecord| {
-                    bar.inc(1);
-                    if r.epoch.is_multiple_of(10) {
-                        bar.set_message(format!(
-                            "{} {} seed {seed}: val FIT {:.1} %",
-                            model.name, opt.name, r.val_fit
-                        ));
-                    }
-                };
-                let name = format!("{}/{}", model.name, opt.name);
-                let (summary, epochs_run) = train_summary(
-                    &name,
-                    &model.config,
-                    Some(opt.optimizer),
-                    budget,
-                    data_csv,
-                    *seed,
-                    dir,
-                    &on_epoch,
-                )?;
-                bar.inc((budget.epochs - epochs_run.min(budget.epochs)) as u64);
-                Ok(summary)
-            })?;
-            if unit.cached {
-                bar.inc(budget.epochs as u64);
-            }
-            Ok(unit)
+    let train: Vec<TrainJob<'_>> = jobs
+        .iter()
+        .map(|(m, o, seed, stage, k)| TrainJob {
+            unit: stage.clone(),
+            key: *k,
+            name: format!("{}/{}", sel.models[*m].name, sel.optimizers[*o].name),
+            config: &sel.models[*m].config,
+            optimizer: Some(sel.optimizers[*o].optimizer),
+            seed: *seed,
         })
         .collect();
-    bar.finish_and_clear();
+    let units = train_units(&run.out, run.force, "selection", budget, data_csv, &train)?;
     for ((m, o, seed, stage, _), unit) in jobs.iter().zip(units) {
-        let unit = unit?;
         run.report(stage, &unit);
         results.push(SelectionResult {
             model: *m,

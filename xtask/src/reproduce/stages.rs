@@ -1,4 +1,5 @@
-//! Stages 1 and 2 of `reproduce-paper` (the network and the identification data sets) and the
+//! Stages 1 and 2 of `reproduce-paper` (the network and the identification data sets, whose
+//! simulation [`write_data_set`] stage 3d repeats on its own network) and the
 //! figures of stage 3 (validation FIT against epoch, and the study's `[traces]`: measured and
 //! free-run predicted outputs on the test split). The grid itself is [`super::grid`], the
 //! control day [`super::control_stage`], speed [`super::speed`].
@@ -85,53 +86,16 @@ pub(crate) fn stage_data(
     inputs: &Inputs,
     docs: &Path,
 ) -> anyhow::Result<(Unit<DataSummary>, u64)> {
-    let profile = &study.profile;
-    let key = data_key(profile, &study.network_text, &study.mprbs_text);
-    let net = &inputs.network;
+    let key = data_key(&study.profile, &study.network_text, &study.mprbs_text);
     let unit = run.unit("data", key, |dir| {
-        let ds = generate_mprbs(net, &inputs.mprbs, profile.data_samples, profile.data_seed)?;
-        let csv = crate::csvio::format_dataset(&ds);
-        write_atomic(&dir.join("mprbs.csv"), csv.as_bytes())?;
-        let half_rows = ds.n_rows() / 2;
-        let half: String = csv.lines().take(half_rows + 1).flat_map(|l| [l, "\n"]).collect();
-        write_atomic(&dir.join("mprbs_half.csv"), half.as_bytes())?;
-        let meta = meta_json(
-            net,
-            &ds,
-            &study.network_path.display().to_string(),
-            &study.mprbs_path.display().to_string(),
-            &inputs.mprbs,
-            profile.data_seed,
-        );
-        write_atomic(
-            &dir.join("mprbs.meta.json"),
-            serde_json::to_string_pretty(&meta)?.as_bytes(),
-        )?;
-        write_atomic(&dir.join("mprbs.svg"), data_figure(&ds, 7.0)?.as_bytes())?;
-        // The committed data set must be this one (same network, config, samples, seed).
-        let committed = study.committed_data.as_ref().and_then(|p| std::fs::read_to_string(p).ok());
-        let matches_committed = committed.as_deref().map(|c| c == csv);
-        let stats = crate::csvio::column_stats(&ds);
-        let pipes =
-            serde_json::from_value(meta["pipes"].clone()).context("mprbs.meta.json `pipes`")?;
-        Ok(DataSummary {
-            samples: ds.n_rows(),
-            half_samples: half_rows,
-            seed: profile.data_seed,
-            tau_s: inputs.mprbs.sim.tau_s,
-            columns: stats
-                .into_iter()
-                .map(|(name, [mean, std, min, max])| {
-                    (name, super::summary::ColumnStats { mean, std, min, max })
-                })
-                .collect::<BTreeMap<_, _>>(),
-            column_order: ds.columns.clone(),
-            pipes,
-            unmet_kwh: ds.unmet_kwh,
-            demand_kwh: ds.demand_kwh,
-            simulated_s: ds.simulated_s,
-            matches_committed,
-        })
+        write_data_set(
+            dir,
+            study,
+            inputs,
+            &inputs.network,
+            &study.network_path,
+            study.committed_data.as_deref(),
+        )
     })?;
     let svg = read_text(&unit.dir.join("mprbs.svg"))?;
     write_atomic(
@@ -139,6 +103,60 @@ pub(crate) fn stage_data(
         svg.as_bytes(),
     )?;
     Ok((unit, key))
+}
+
+/// The study's MPRBS experiment (its config, the profile's samples and data seed) simulated
+/// on `net` (read from `network_path`) into `dir`: `mprbs.csv`, its first half
+/// `mprbs_half.csv`, `mprbs.meta.json` and `mprbs.svg` (the first week). Returns its summary;
+/// `committed`: a data set this one should equal byte for byte.
+pub(crate) fn write_data_set(
+    dir: &Path,
+    study: &Study,
+    inputs: &Inputs,
+    net: &dhs_graph::Network,
+    network_path: &Path,
+    committed: Option<&Path>,
+) -> anyhow::Result<DataSummary> {
+    let profile = &study.profile;
+    let ds = generate_mprbs(net, &inputs.mprbs, profile.data_samples, profile.data_seed)?;
+    let csv = crate::csvio::format_dataset(&ds);
+    write_atomic(&dir.join("mprbs.csv"), csv.as_bytes())?;
+    let half_rows = ds.n_rows() / 2;
+    let half: String = csv.lines().take(half_rows + 1).flat_map(|l| [l, "\n"]).collect();
+    write_atomic(&dir.join("mprbs_half.csv"), half.as_bytes())?;
+    let meta = meta_json(
+        net,
+        &ds,
+        &network_path.display().to_string(),
+        &study.mprbs_path.display().to_string(),
+        &inputs.mprbs,
+        profile.data_seed,
+    );
+    write_atomic(&dir.join("mprbs.meta.json"), serde_json::to_string_pretty(&meta)?.as_bytes())?;
+    write_atomic(&dir.join("mprbs.svg"), data_figure(&ds, 7.0)?.as_bytes())?;
+    // The committed data set must be this one (same network, config, samples, seed).
+    let committed = committed.and_then(|p| std::fs::read_to_string(p).ok());
+    let matches_committed = committed.as_deref().map(|c| c == csv);
+    let stats = crate::csvio::column_stats(&ds);
+    let pipes = serde_json::from_value(meta["pipes"].clone()).context("mprbs.meta.json `pipes`")?;
+    Ok(DataSummary {
+        samples: ds.n_rows(),
+        half_samples: half_rows,
+        seed: profile.data_seed,
+        tau_s: inputs.mprbs.sim.tau_s,
+        columns: stats
+            .into_iter()
+            .map(|(name, [mean, std, min, max])| {
+                (name, super::summary::ColumnStats { mean, std, min, max })
+            })
+            .collect::<BTreeMap<_, _>>(),
+        column_order: ds.columns.clone(),
+        pipes,
+        unmet_kwh: ds.unmet_kwh,
+        demand_kwh: ds.demand_kwh,
+        simulated_s: ds.simulated_s,
+        matches_committed,
+    })
 }
 
 /// Inputs and outputs of the first `days` of a data set, one panel per signal family.

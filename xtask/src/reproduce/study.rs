@@ -49,7 +49,32 @@ struct StudyFile {
     linear: Option<LinearFile>,
     #[serde(default)]
     selection: Option<SelectionFile>,
+    #[serde(default)]
+    fidelity: Option<FidelityFile>,
     profiles: Profiles,
+}
+
+/// `[fidelity]` as written: the higher-fidelity plant and the grid entries identified on it.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FidelityFile {
+    network: PathBuf,
+    label: String,
+    entries: Vec<String>,
+}
+
+/// The plant-fidelity stage (`super::fidelity`): grid entries identified on the data of
+/// another plant of the same topology.
+#[derive(Debug, Clone)]
+pub(crate) struct Fidelity {
+    /// The higher-fidelity network (normalised path).
+    pub(crate) network_path: PathBuf,
+    /// Its text (part of the unit keys).
+    pub(crate) network_text: String,
+    /// How the document names that plant.
+    pub(crate) label: String,
+    /// Grid entry names (full data), in table order.
+    pub(crate) entries: Vec<String>,
 }
 
 /// `[selection]` as written: the architectures and optimizers of the model-selection stage.
@@ -276,6 +301,8 @@ struct ProfileFile {
     #[serde(default)]
     selection_seeds: Option<usize>,
     #[serde(default)]
+    fidelity_seeds: Option<usize>,
+    #[serde(default)]
     expected_minutes: Option<f64>,
 }
 
@@ -394,6 +421,8 @@ pub(crate) struct Profile {
     pub(crate) robustness_steps: Option<usize>,
     /// Seeds of the model-selection stage: the first `selection_seeds` of the grid's.
     pub(crate) selection_seeds: Vec<u64>,
+    /// Seeds of the plant-fidelity stage: the first `fidelity_seeds` of the grid's.
+    pub(crate) fidelity_seeds: Vec<u64>,
     /// Expected duration printed at the start, minutes.
     pub(crate) expected_minutes: Option<f64>,
 }
@@ -441,6 +470,8 @@ pub(crate) struct Study {
     pub(crate) linear: Vec<LinearEntry>,
     /// The model-selection stage, if the study has one.
     pub(crate) selection: Option<Selection>,
+    /// The plant-fidelity stage, if the study has one.
+    pub(crate) fidelity: Option<Fidelity>,
     pub(crate) profile: Profile,
 }
 
@@ -488,6 +519,40 @@ fn read_selection(
         optimizers.push(o.clone());
     }
     Ok(Selection { models, optimizers })
+}
+
+/// Reads `[fidelity]`: a readable network, a non-empty label, at least one entry, every entry
+/// a grid entry on the full data, none twice.
+fn read_fidelity(
+    f: &FidelityFile,
+    ctx: &str,
+    grid: &[GridEntry],
+    resolve: &dyn Fn(&Path) -> PathBuf,
+) -> anyhow::Result<Fidelity> {
+    if f.label.trim().is_empty() {
+        bail!("{ctx}: `[fidelity]` field `label`: must not be empty");
+    }
+    if f.entries.is_empty() {
+        bail!("{ctx}: `[fidelity]` field `entries`: at least one grid entry");
+    }
+    for (i, name) in f.entries.iter().enumerate() {
+        let Some(e) = grid.iter().find(|g| g.name == *name) else {
+            bail!("{ctx}: `[fidelity]` field `entries`: `{name}` is not a grid entry");
+        };
+        if e.data != DataShare::Full {
+            bail!(
+                "{ctx}: `[fidelity]` field `entries`: `{name}` trains on half the data; the \
+                 stage needs grid entries with `data = \"full\"`"
+            );
+        }
+        if f.entries[..i].contains(name) {
+            bail!("{ctx}: `[fidelity]` field `entries`: `{name}` named twice");
+        }
+    }
+    let network_path = resolve(&f.network);
+    let network_text = crate::fsutil::read_text(&network_path)
+        .with_context(|| format!("{ctx}: `[fidelity]` field `network`"))?;
+    Ok(Fidelity { network_path, network_text, label: f.label.clone(), entries: f.entries.clone() })
 }
 
 /// `a/b/../c` -> `a/c`, `./a` -> `a` (no file system access).
@@ -637,6 +702,15 @@ impl Study {
                 p.seeds.len()
             );
         }
+        if let Some(n) = p.fidelity_seeds
+            && !(1..=p.seeds.len()).contains(&n)
+        {
+            bail!(
+                "{}: must be in 1..={} (the profile's seeds)",
+                field("fidelity_seeds"),
+                p.seeds.len()
+            );
+        }
         if let Some(r) = &file.robustness {
             if let Some(bad) = r.models.iter().find(|n| !known(n)) {
                 bail!("{}: `[robustness]` field `models`: `{bad}` is not a grid entry", ctx());
@@ -703,7 +777,12 @@ impl Study {
             None => None,
             Some(sel) => Some(read_selection(sel, &ctx(), &resolve)?),
         };
+        let fidelity = match &file.fidelity {
+            None => None,
+            Some(f) => Some(read_fidelity(f, &ctx(), &grid, &resolve)?),
+        };
         let selection_seeds = p.seeds[..p.selection_seeds.unwrap_or(p.seeds.len())].to_vec();
+        let fidelity_seeds = p.seeds[..p.fidelity_seeds.unwrap_or(p.seeds.len())].to_vec();
         let profile = Profile {
             name,
             data_samples: p.data_samples,
@@ -712,6 +791,7 @@ impl Study {
             control_steps: p.control_steps,
             robustness_steps: p.robustness_steps.or(p.control_steps),
             selection_seeds,
+            fidelity_seeds,
             expected_minutes: p.expected_minutes,
         };
         Ok(Study {
@@ -735,6 +815,7 @@ impl Study {
             traces: file.traces,
             linear,
             selection,
+            fidelity,
             profile,
         })
     }

@@ -72,6 +72,28 @@ pub(crate) struct DataSummary {
     pub(crate) matches_committed: Option<bool>,
 }
 
+/// How far one column of a data set is from the same column of another data set on the same
+/// rows.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub(crate) struct ColumnDifference {
+    /// Mean absolute difference over the rows (the column's unit).
+    pub(crate) mean_abs: f64,
+    /// Largest absolute difference.
+    pub(crate) max_abs: f64,
+}
+
+/// Stage 3d: the identification data set of the higher-fidelity plant.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub(crate) struct FidelityDataSummary {
+    /// The fidelity network file as the study names it.
+    pub(crate) network: String,
+    /// The data set, as stage 2 describes its own.
+    pub(crate) data: DataSummary,
+    /// Per model input and output (the study network's, in model order): this data set against
+    /// stage 2's, row by row.
+    pub(crate) difference: Vec<(String, ColumnDifference)>,
+}
+
 /// FIT and R² of one output, %.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub(crate) struct OutputFit {

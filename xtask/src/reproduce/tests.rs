@@ -3,6 +3,7 @@
 
 use std::path::Path;
 
+use super::fidelity::{check_topology, fidelity_data_key, fidelity_key};
 use super::grid::{GridBudget, grid_key};
 use super::stages::{data_key, network_key};
 use super::study::{DataShare, Profile, Study, normalise};
@@ -21,6 +22,7 @@ fn quick_profile() -> Profile {
         control_steps: None,
         robustness_steps: None,
         selection_seeds: vec![1],
+        fidelity_seeds: vec![1],
         expected_minutes: None,
     }
 }
@@ -40,6 +42,14 @@ fn unit_keys_are_pinned() {
     let full = GridBudget { seeds: vec![1, 2, 3], epochs: 1000, patience: Some(200) };
     let k = grid_key("pi_gru_54", cfg, net, dk, 3, &full);
     assert_eq!(format!("{k:016x}"), "7b09b367ba4f7c49");
+    // Stage 3d: the fidelity data set and one of its trainings.
+    let walls = "walls network text";
+    let fk = fidelity_data_key(&quick, walls, mprbs, dk);
+    assert_eq!(format!("{fk:016x}"), "fe28f4eb689648af");
+    let k = fidelity_key("pi_gru_54", cfg, net, walls, fk, 1, &quick.grid);
+    assert_eq!(format!("{k:016x}"), "b907bf9998d33ab1");
+    let k = fidelity_key("pi_gru_54", cfg, net, walls, fk, 3, &full);
+    assert_eq!(format!("{k:016x}"), "5e588018523c8dca");
 }
 
 /// The default study reads the paper's files and budgets: network `configs/aroma.toml`, MPRBS
@@ -114,6 +124,16 @@ fn the_default_study_is_the_papers_grid() {
         assert_eq!(sel.models[6].config_text, text("configs/train/pi_gru_54.toml"));
         let p = &study.profile;
         assert_eq!(p.selection_seeds, if quick { vec![1] } else { vec![1, 2, 3] });
+        // Plant fidelity: the GRU and PI-GRU at 30, 54 and 90 states on AROMA with pipe walls,
+        // whose topology is the study network's.
+        let fid = study.fidelity.as_ref().expect("the AROMA study has a plant-fidelity stage");
+        assert_eq!(fid.network_text, text("configs/aroma_walls.toml"));
+        assert_eq!(
+            fid.entries,
+            ["gru_30", "pi_gru_30", "gru_54", "pi_gru_54", "gru_90", "pi_gru_90"]
+        );
+        assert!(super::fidelity::check(&study, 15690).unwrap().unwrap().pipe_wall().is_some());
+        assert_eq!(p.fidelity_seeds, if quick { vec![1] } else { vec![1, 2, 3] });
         assert_eq!(p.name, if quick { "quick" } else { "full" });
         assert_eq!((p.data_samples, p.data_seed), (15690, 1));
         assert_eq!(p.control_steps, None);
@@ -157,6 +177,20 @@ fn bad_studies_are_errors_naming_the_field() {
         (good.replace("seeds = [1]\n", "seeds = [1]\nselection_seeds = 2\n"), "selection_seeds"),
         (good.replace("lr = 0.003, alpha", "lr = -1.0, alpha"), "rmsprop"),
         (good.replace("name = \"lstm_3x9\"", "name = \"lstm_1x27\""), "lstm_1x27"),
+        (good.replace("seeds = [1]\n", "seeds = [1]\nfidelity_seeds = 0\n"), "fidelity_seeds"),
+        (good.replace("entries = [\"gru_30\", \"pi_gru_30\",", "entries = [\"gru_31\","), "gru_31"),
+        (
+            good.replace("entries = [\"gru_30\", \"pi_gru_30\",", "entries = [\"gru_54_half\","),
+            "gru_54_half",
+        ),
+        (
+            good.replace("label = \"AROMA with pipe-wall", "labels = \"AROMA with pipe-wall"),
+            "labels",
+        ),
+        (
+            good.replace("network = \"../aroma_walls.toml\"", "network = \"../none.toml\""),
+            "none.toml",
+        ),
     ];
     for (text, needle) in &cases {
         // Same directory as the real study, so that its relative paths resolve; removed on drop.
@@ -210,4 +244,44 @@ fn documents_show_workspace_relative_paths() {
     assert_eq!(super::shown(Path::new("configs/aroma.toml")), "configs/aroma.toml");
     let outside = Path::new("/nonexistent-root/results");
     assert_eq!(super::shown(outside), "/nonexistent-root/results");
+}
+
+/// The fidelity network must have the study network's nodes (ids and kinds) and pipes (from,
+/// to, in order); a mismatch is an error naming the node or pipe and both files.
+#[test]
+fn a_fidelity_network_of_another_topology_is_an_error_naming_the_element() {
+    let read = |p: &str| std::fs::read_to_string(root().join(p)).unwrap();
+    let net = |text: &str| dhs_graph::Network::from_toml_str(text).unwrap();
+    let (a, b) = (Path::new("study.toml"), Path::new("walls.toml"));
+    let aroma = net(&read("configs/aroma.toml"));
+    let walls_text = read("configs/aroma_walls.toml");
+    check_topology(&aroma, a, &net(&walls_text), b).unwrap();
+    // A pipe with another start.
+    let moved = walls_text.replace("from = 7\nto = 5\n", "from = 8\nto = 5\n");
+    assert_ne!(moved, walls_text);
+    let err = format!("{:#}", check_topology(&aroma, a, &net(&moved), b).unwrap_err());
+    assert!(err.contains("pipe 7 is 7 -> 5 in study.toml and 8 -> 5 in walls.toml"), "{err}");
+    // A load that became a junction, a node more, a node less (the tiny network).
+    let tiny_text = read("tests/fixtures/tiny/network.toml");
+    let tiny = net(&tiny_text);
+    let junction = tiny_text.replace(
+        "id = 1\nkind = \"load\"\ndesign_power_kw = 100.0\nreturn_setpoint_c = 45.0\nmax_flow_kg_s = 0.8\n",
+        "id = 1\nkind = \"junction\"\n",
+    );
+    assert_ne!(junction, tiny_text);
+    let err = format!("{:#}", check_topology(&tiny, a, &net(&junction), b).unwrap_err());
+    assert!(err.contains("node 1 is a load in study.toml and a junction in walls.toml"), "{err}");
+    let longer = format!(
+        "{tiny_text}\n[[node]]\nid = 3\nkind = \"load\"\ndesign_power_kw = 50.0\n\
+         return_setpoint_c = 45.0\n\n[[pipe]]\nfrom = 2\nto = 3\nlength_m = 100.0\n\
+         diameter_m = 0.05\n"
+    );
+    let longer = net(&longer);
+    let err = format!("{:#}", check_topology(&tiny, a, &longer, b).unwrap_err());
+    assert!(err.contains("node 3 (load) of walls.toml is not in study.toml"), "{err}");
+    let err = format!("{:#}", check_topology(&longer, a, &tiny, b).unwrap_err());
+    assert!(err.contains("node 3 (load) of study.toml is missing"), "{err}");
+    // The tiny study's own fidelity network passes.
+    let tiny_walls = net(&read("tests/fixtures/tiny/network_walls.toml"));
+    check_topology(&tiny, a, &tiny_walls, b).unwrap();
 }

@@ -169,6 +169,7 @@ fn reproduce_paper_checks_the_control_day_before_any_stage() {
     let study = std::fs::read_to_string(tiny.join("study.toml"))
         .expect("tiny study")
         .replace("\"network.toml\"", &format!("{:?}", abs("network.toml")))
+        .replace("\"network_walls.toml\"", &format!("{:?}", abs("network_walls.toml")))
         .replace("\"mprbs.toml\"", &format!("{:?}", abs("mprbs.toml")))
         .replace("\"control/scenario.toml\"", "\"scenario.toml\"")
         .replace("\"train/", &format!("\"{}/", abs("train")));
