@@ -29,13 +29,18 @@ fn aroma_public_shares() -> Network {
 }
 
 fn load(id: u32, power: f64, max_flow: f64) -> Node {
+    load_with(id, power, max_flow, Substation::ReturnControl { setpoint_c: 45.0 })
+}
+
+/// A load with a valve limit and the given substation.
+fn load_with(id: u32, power: f64, max_flow: f64, substation: Substation) -> Node {
     Node {
         id: NodeId(id),
         kind: NodeKind::Load(LoadSpec {
             design_power_kw: power,
             max_flow_kg_s: Some(max_flow),
             min_flow_kg_s: None,
-            substation: Substation::ReturnControl { setpoint_c: 45.0 },
+            substation,
         }),
         name: None,
         position: None,
@@ -543,18 +548,7 @@ proptest! {
         inputs in proptest::collection::vec((60.0..90.0f64, proptest::collection::vec(prop_oneof![Just(0.0), 0.0..200.0f64], 2)), 5..25),
         min_flow in prop_oneof![Just(0.0), Just(0.02)],
     ) {
-        let net = Network::new(
-            "loop2",
-            Fluid::default(),
-            Ground::default(),
-            vec![Node::station(0), Node::junction(1), load(2, 150.0, 1.5), load(3, 150.0, 1.5)],
-            vec![
-                Pipe::new(0, 1, 200.0, 0.08),
-                Pipe::new(1, 2, 300.0, 0.06),
-                Pipe::new(1, 3, 250.0, 0.06),
-                Pipe::new(2, 3, 150.0, 0.05),
-            ],
-        ).unwrap();
+        let net = loop2();
         let cfg = SimConfig { min_flow_fraction: min_flow, ..SimConfig::default() };
         let mut sim = Simulator::new(&net, cfg).unwrap();
         let e0 = sim.init_steady(inputs[0].0, &inputs[0].1).unwrap().stored_heat_kj;

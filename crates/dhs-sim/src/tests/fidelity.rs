@@ -3,25 +3,9 @@
 //! consumer's energy identity, the heat exchanger against an integration of its ODEs, and the
 //! per-load minimum flow.
 
-use dhs_graph::{
-    Fluid, Ground, LoadSpec, Network, Node, NodeId, NodeKind, Pipe, PipeWall, Substation,
-};
+use dhs_graph::{Fluid, Ground, Network, Node, NodeId, Pipe, PipeWall, Substation};
 
 use super::*;
-
-fn load_with(id: u32, power: f64, max_flow: f64, substation: Substation) -> Node {
-    Node {
-        id: NodeId(id),
-        kind: NodeKind::Load(LoadSpec {
-            design_power_kw: power,
-            max_flow_kg_s: Some(max_flow),
-            min_flow_kg_s: None,
-            substation,
-        }),
-        name: None,
-        position: None,
-    }
-}
 
 fn one_pipe(pipe: Pipe, load: Node, wall: Option<PipeWall>) -> Network {
     Network::new(
