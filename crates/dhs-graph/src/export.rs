@@ -97,6 +97,12 @@ pub fn to_geojson(network: &Network, state: &State) -> Result<String, ExportErro
                     }
                 }
             }
+            if let Some(q) = spec.max_flow_kg_s {
+                props.insert("max_flow_kg_s".into(), json!(q));
+            }
+            if let Some(q) = spec.min_flow_kg_s {
+                props.insert("min_flow_kg_s".into(), json!(q));
+            }
         }
         extra(&mut props, state.nodes.get(&n.id.0));
         features.push(json!({
@@ -129,6 +135,7 @@ pub fn to_geojson(network: &Network, state: &State) -> Result<String, ExportErro
 mod tests {
     use super::*;
     use crate::import::{DhnxTables, ImportOptions, from_dhnx, from_geojson};
+    use crate::{LoadSpec, NodeKind};
 
     /// Export then import: the same nodes (kinds, design powers, positions) and pipes (ends,
     /// lengths, diameters) come back; state values appear as properties; a node without a
@@ -143,6 +150,44 @@ mod tests {
                     1,forks-0,consumers-0,\n2,forks-0,consumers-1,\n",
         };
         let net = from_dhnx(&tables, &ImportOptions::default()).unwrap().network;
+        // Loads of every substation type, with valve limits, come back as they were.
+        let mut nodes = net.nodes().to_vec();
+        let specs = [
+            LoadSpec {
+                design_power_kw: 150.0,
+                max_flow_kg_s: Some(2.0),
+                min_flow_kg_s: Some(0.05),
+                substation: Substation::FixedDeltaT { delta_t_k: 25.0 },
+            },
+            LoadSpec {
+                design_power_kw: 250.0,
+                max_flow_kg_s: None,
+                min_flow_kg_s: None,
+                substation: Substation::HeatExchanger {
+                    secondary_supply_c: 60.0,
+                    secondary_return_c: 40.0,
+                    ua_kw_k: Some(12.5),
+                },
+            },
+        ];
+        let mut k = 0;
+        for node in &mut nodes {
+            if let NodeKind::Load(spec) = &mut node.kind {
+                *spec = specs[k];
+                k += 1;
+            }
+        }
+        assert_eq!(k, 2);
+        let mixed =
+            Network::new("m", *net.fluid(), *net.ground(), nodes, net.pipes().to_vec()).unwrap();
+        let text = to_geojson(&mixed, &State::default()).unwrap();
+        let back = from_geojson(&text, &ImportOptions::default()).unwrap().network;
+        for (a, b) in mixed.nodes().iter().zip(back.nodes()) {
+            assert_eq!(a.kind, b.kind);
+        }
+        let bad = text.replace("\"delta_t_k\": 25.0", "\"delta_t_k\": \"25\"");
+        let e = from_geojson(&bad, &ImportOptions::default()).unwrap_err().to_string();
+        assert!(e.contains("delta_t_k") && e.contains("not a number"), "{e}");
         let mut state = State::default();
         state.pipes.insert(1, vec![("flow_kg_s".into(), 1.25)]);
         state.nodes.insert(1, vec![("ts_c".into(), 71.5)]);

@@ -11,7 +11,10 @@
 //!   (inner, mm), `heat_transfer_coeff` (W/(m K), per m of pipe) and `roughness` (mm).
 //! - [`from_geojson`]: a GeoJSON FeatureCollection. Point features with the properties `id`
 //!   (string or number), `kind` (`station`; `building` or `load`; `junction`) and, for loads,
-//!   `design_power_kw`; LineString features for pipes, with `from` and `to` naming Point ids
+//!   `design_power_kw` (and optionally the load fields of the network TOML that `export`
+//!   writes: `substation`, `return_setpoint_c`, `delta_t_k`, `secondary_supply_c`,
+//!   `secondary_return_c`, `ua_kw_k`, `max_flow_kg_s`, `min_flow_kg_s`, taken over as given);
+//!   LineString features for pipes, with `from` and `to` naming Point ids
 //!   (without them the line's end points snap to the nearest Point within
 //!   [`ImportOptions::snap_tolerance_m`]) and the optional `length_m` and `diameter_m`.
 //!   Coordinates are longitude/latitude in degrees (RFC 7946) or projected metres
@@ -48,7 +51,8 @@
 //!   with D_s the steel outer diameter, D_c the casing diameter, H the depth of the pipe
 //!   axis and d the inner diameter (the TOML's `u_w_m2k` is per m² of inner wall). A given
 //!   DHNx `heat_transfer_coeff` is converted by the same `u = U' / (π d)`.
-//! - **Loads**: the return set-point [`ImportOptions::return_setpoint_c`]; no valve limit.
+//! - **Loads**: a return-controlled substation with the return set-point
+//!   [`ImportOptions::return_setpoint_c`] and no valve limit, where the source gives none.
 //!
 //! Node ids are assigned in the order station, then the source's nodes in file order; each
 //! node's `name` is its id in the source and its position is kept (`lon`/`lat`, or `x_m`/`y_m`
@@ -257,7 +261,24 @@ pub(crate) struct RawNode {
     /// (x or longitude, y or latitude).
     pub(crate) pos: Option<[f64; 2]>,
     pub(crate) power_kw: Option<f64>,
+    /// A load's substation and valve fields given by the source, as TOML `name = value`
+    /// lines ([`LOAD_PROPERTIES`]).
+    pub(crate) load_fields: Vec<String>,
 }
+
+/// The load properties a GeoJSON Point may carry besides `design_power_kw` (those `export`
+/// writes), taken over into the TOML as they are (`docs/formats.md` §2 validates them):
+/// `substation` is a string, the others numbers.
+pub(crate) const LOAD_PROPERTIES: [&str; 8] = [
+    "substation",
+    "return_setpoint_c",
+    "delta_t_k",
+    "secondary_supply_c",
+    "secondary_return_c",
+    "ua_kw_k",
+    "max_flow_kg_s",
+    "min_flow_kg_s",
+];
 
 #[derive(Debug, Clone)]
 pub(crate) struct RawPipe {
@@ -373,7 +394,7 @@ pub fn from_dhnx(t: &DhnxTables<'_>, opts: &ImportOptions) -> Result<Imported, I
             if index.insert(key.clone(), nodes.len()).is_some() {
                 return Err(source_err(place, format!("duplicate id `{key}`")));
             }
-            nodes.push(RawNode { key, kind, pos, power_kw });
+            nodes.push(RawNode { key, kind, pos, power_kw, load_fields: Vec::new() });
         }
     }
     let tab = Table::parse("pipes.csv", t.pipes)?;
@@ -470,10 +491,33 @@ pub fn from_geojson(text: &str, opts: &ImportOptions) -> Result<Imported, Import
                 if kind == Kind::Load && power_kw.is_none_or(|p| !p.is_finite()) {
                     return Err(source_err(&place, "load without a numeric `design_power_kw`"));
                 }
+                let mut load_fields = Vec::new();
+                if kind == Kind::Load {
+                    for name in LOAD_PROPERTIES {
+                        let value = &props[name];
+                        if value.is_null() {
+                            continue;
+                        }
+                        let text = match (name, value.as_str(), value.as_f64()) {
+                            ("substation", Some(s), _) => toml_str(s),
+                            (_, None, Some(x)) if name != "substation" => format!("{x:?}"),
+                            _ => {
+                                return Err(source_err(
+                                    &place,
+                                    format!(
+                                        "property `{name}` is not a {}",
+                                        if name == "substation" { "string" } else { "number" }
+                                    ),
+                                ));
+                            }
+                        };
+                        load_fields.push(format!("{name} = {text}"));
+                    }
+                }
                 if index.insert(key.clone(), nodes.len()).is_some() {
                     return Err(source_err(place, format!("duplicate id `{key}`")));
                 }
-                nodes.push(RawNode { key, kind, pos: Some(c), power_kw });
+                nodes.push(RawNode { key, kind, pos: Some(c), power_kw, load_fields });
             }
             Some("LineString") => lines.push(i),
             other => {
@@ -892,7 +936,19 @@ fn write_toml(
         }
         if nd.kind == Kind::Load {
             let _ = writeln!(s, "design_power_kw = {:?}", nd.power_kw.unwrap_or(0.0));
-            let _ = writeln!(s, "return_setpoint_c = {:?}   # assumed", opts.return_setpoint_c);
+            for line in &nd.load_fields {
+                let _ = writeln!(s, "{line}");
+            }
+            // Only a return-controlled load without its own set-point gets the assumed one.
+            let given =
+                |name: &str| nd.load_fields.iter().any(|l| l.starts_with(&format!("{name} =")));
+            let return_control = nd
+                .load_fields
+                .iter()
+                .all(|l| !l.starts_with("substation =") || l == "substation = \"return_control\"");
+            if return_control && !given("return_setpoint_c") {
+                let _ = writeln!(s, "return_setpoint_c = {:?}   # assumed", opts.return_setpoint_c);
+            }
         }
     }
     for p in pipes {

@@ -56,6 +56,7 @@ pub fn district(cfg: &DistrictConfig) -> Result<Imported, ImportError> {
         kind: Kind::Station,
         pos: Some([0.0, 0.0]),
         power_kw: None,
+        load_fields: Vec::new(),
     }];
     let mut pipes = Vec::new();
     let pipe = |a: usize, b: usize, place: String, nodes: &[RawNode]| {
@@ -83,6 +84,7 @@ pub fn district(cfg: &DistrictConfig) -> Result<Imported, ImportError> {
             kind: Kind::Junction,
             pos: Some([x, 0.0]),
             power_kw: None,
+            load_fields: Vec::new(),
         });
         let v = nodes.len() - 1;
         pipes.push(pipe(prev, v, format!("trunk pipe {t}"), &nodes));
@@ -108,6 +110,7 @@ pub fn district(cfg: &DistrictConfig) -> Result<Imported, ImportError> {
                 kind: Kind::Junction,
                 pos: Some([base[0], side * y]),
                 power_kw: None,
+                load_fields: Vec::new(),
             });
             let j = nodes.len() - 1;
             pipes.push(pipe(prev, j, format!("street {b} pipe {k}"), &nodes));
@@ -119,6 +122,7 @@ pub fn district(cfg: &DistrictConfig) -> Result<Imported, ImportError> {
                 kind: Kind::Load,
                 pos: Some([base[0] + east * service, side * y]),
                 power_kw: Some(kw),
+                load_fields: Vec::new(),
             });
             let h = nodes.len() - 1;
             pipes.push(pipe(j, h, format!("service {b}-{k}"), &nodes));
