@@ -56,12 +56,12 @@ enum SubModel {
 
 /// Design approach of a sized heat exchanger: the primary leaves it this much above the
 /// secondary return at the design point, K.
-pub(crate) const HX_DESIGN_APPROACH_K: f64 = 5.0;
+const HX_DESIGN_APPROACH_K: f64 = 5.0;
 
 /// Effectiveness of a counter-flow heat exchanger with capacity flows `c_min <= c_max` (W/K)
 /// and conductance `ua` (W/K): `eps = (1 - e) / (1 - Cr e)`, `e = exp(-NTU (1 - Cr))`,
 /// `NTU = ua / c_min`, `Cr = c_min / c_max`; `NTU / (1 + NTU)` for balanced flows.
-pub(crate) fn counterflow_effectiveness(ua: f64, c_min: f64, c_max: f64) -> f64 {
+fn counterflow_effectiveness(ua: f64, c_min: f64, c_max: f64) -> f64 {
     if c_min <= 0.0 {
         return 1.0;
     }
@@ -863,24 +863,21 @@ impl Simulator {
         let t0r = self.node_tr[self.station];
         let mut loss = 0.0;
         let mut stored = 0.0;
-        if self.walls.is_empty() {
-            for (k, p) in self.pipes.iter().enumerate() {
-                let sum = self.sum_s[k] + self.sum_r[k];
-                let pipe_loss = p.g * (sum - 2.0 * p.n_cells as f64 * self.t_ground);
-                self.pipe_loss_w[k] = pipe_loss;
-                loss += pipe_loss;
-                stored += p.cap * sum;
-            }
-        } else {
-            // The water exchanges heat with its wall only; the wall loses it to the ground.
-            for (k, (p, w)) in self.pipes.iter().zip(&self.walls).enumerate() {
-                let sum = self.sum_s[k] + self.sum_r[k];
-                let wall_sum = self.wsum_s[k] + self.wsum_r[k];
-                let pipe_loss = w.g * (wall_sum - 2.0 * p.n_cells as f64 * self.t_ground);
-                self.pipe_loss_w[k] = pipe_loss;
-                loss += pipe_loss;
-                stored += p.cap * sum + w.cap * wall_sum;
-            }
+        for (k, p) in self.pipes.iter().enumerate() {
+            let sum = self.sum_s[k] + self.sum_r[k];
+            // With a wall model the water exchanges heat with its wall only and the wall loses
+            // it to the ground: the loss goes through the wall's conductance and temperatures.
+            let (g, ground_side, wall_stored) = match self.walls.get(k) {
+                None => (p.g, sum, 0.0),
+                Some(w) => {
+                    let wall_sum = self.wsum_s[k] + self.wsum_r[k];
+                    (w.g, wall_sum, w.cap * wall_sum)
+                }
+            };
+            let pipe_loss = g * (ground_side - 2.0 * p.n_cells as f64 * self.t_ground);
+            self.pipe_loss_w[k] = pipe_loss;
+            loss += pipe_loss;
+            stored += p.cap * sum + wall_stored;
         }
         for (u, (&p, &d)) in
             self.unmet_sum_w.iter_mut().zip(self.demand_w.iter().zip(&self.delivered_w))
