@@ -119,8 +119,19 @@ pub(crate) fn stage_control(
             dir: unit.dir,
         });
     }
-    control_figures(&runs, &inputs.network, &sc, docs)?;
-    inputs_figure(&inputs.network, &sc, &profile, docs)?;
+    let figures = docs.join("figures");
+    control_figures(
+        &runs,
+        &inputs.network,
+        &sc,
+        &figures.join(study.figure_file("control_day.svg")),
+    )?;
+    inputs_figure(
+        &inputs.network,
+        &sc,
+        &profile,
+        &figures.join(study.figure_file("control_inputs.svg")),
+    )?;
     Ok(runs)
 }
 
@@ -142,7 +153,7 @@ fn control_figures(
     runs: &[ControlRun],
     net: &Network,
     sc: &Scenario,
-    docs: &Path,
+    file: &Path,
 ) -> anyhow::Result<()> {
     let steps = runs.iter().map(|r| r.summary.steps).max().unwrap_or(0);
     let hour = |k: usize| k as f64 * sc.tau_s / 3600.0;
@@ -193,7 +204,7 @@ fn control_figures(
         });
     }
     let svg = timeseries_svg(&panels)?;
-    write_atomic(&docs.join("figures").join("control_day.svg"), svg.as_bytes())
+    write_atomic(file, svg.as_bytes())
 }
 
 /// `figures/control_inputs.svg`: the control day's inputs from the scenario's day profile,
@@ -203,7 +214,7 @@ fn inputs_figure(
     net: &Network,
     sc: &Scenario,
     profile: &dhs_control::DayProfile,
-    docs: &Path,
+    file: &Path,
 ) -> anyhow::Result<()> {
     let hour = |k: usize| k as f64 * sc.tau_s / 3600.0;
     let demands = net
@@ -236,7 +247,7 @@ fn inputs_figure(
         },
     ];
     let svg = timeseries_svg(&panels)?;
-    write_atomic(&docs.join("figures").join("control_inputs.svg"), svg.as_bytes())
+    write_atomic(file, svg.as_bytes())
 }
 
 /// The observer as the report names it.
@@ -356,12 +367,13 @@ pub(crate) fn control_section(s: &mut String, study: &Study, runs: &[ControlRun]
         );
     }
     prediction_table(s, runs);
-    let _ = writeln!(s, "![control day](figures/control_day.svg)\n");
+    let _ = writeln!(s, "![control day](figures/{})\n", study.figure_file("control_day.svg"));
     let _ = writeln!(
         s,
         "The day's inputs{}: every load's demand and the electricity price.\n\n\
-         ![control-day inputs](figures/control_inputs.svg)\n",
-        if has_paper { " (the paper's Figure 9, \"NMPC inputs\")" } else { "" }
+         ![control-day inputs](figures/{})\n",
+        if has_paper { " (the paper's Figure 9, \"NMPC inputs\")" } else { "" },
+        study.figure_file("control_inputs.svg")
     );
 }
 

@@ -199,7 +199,16 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
         control_stage::check_scenario(&study, &network)?;
         linear::check_entries(&study)?;
     }
-    let out = args.out.clone().unwrap_or_else(|| PathBuf::from("results").join(profile.name));
+    // The default study's results in `results/<profile>`, another study's in
+    // `results/<slug>/<profile>`, so that two studies never share a manifest.
+    let out = args.out.clone().unwrap_or_else(|| {
+        let base = PathBuf::from("results");
+        if study.path == Path::new(study::DEFAULT_STUDY) {
+            base.join(profile.name)
+        } else {
+            base.join(study.slug()).join(profile.name)
+        }
+    });
     let docs = docs_dir(&args, &out);
     std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
     eprintln!(
@@ -366,10 +375,10 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
         speed: speed.as_ref(),
     };
     let doc = report::results_md(&study, &out, &manifest, &results);
-    write_atomic(&docs.join("results.md"), doc.as_bytes())?;
+    write_atomic(&docs.join(&study.document), doc.as_bytes())?;
     eprintln!(
         "reproduce-paper: wrote {} and {} in {:.1} s",
-        docs.join("results.md").display(),
+        docs.join(&study.document).display(),
         out.join("manifest.json").display(),
         started.elapsed().as_secs_f64()
     );

@@ -43,6 +43,16 @@ fn fmt_edges(e: &[[u32; 2]]) -> String {
     if e.is_empty() {
         return "none".to_string();
     }
+    if e.len() > MAX_LISTED_COLUMNS {
+        // A city network: the counts say what the list would.
+        let targets: std::collections::BTreeSet<u32> = e.iter().map(|[_, j]| *j).collect();
+        let between_loads = e.iter().filter(|[i, _]| targets.contains(i)).count();
+        return format!(
+            "{} edges into {} loads, {between_loads} of them between loads",
+            e.len(),
+            targets.len()
+        );
+    }
     e.iter().map(|[i, j]| format!("({i},{j})")).collect::<Vec<_>>().join(" ")
 }
 
@@ -55,7 +65,11 @@ pub(crate) fn results_md(
 ) -> String {
     let profile = &study.profile;
     let mut s = String::new();
-    let _ = writeln!(s, "# Results: the paper's experiments reproduced\n");
+    if study.paper.is_some() {
+        let _ = writeln!(s, "# Results: the paper's experiments reproduced\n");
+    } else {
+        let _ = writeln!(s, "# Results: the {} study\n", study.name);
+    }
     let study_flag = if study.path == Path::new(study::DEFAULT_STUDY) {
         String::new()
     } else {
@@ -177,18 +191,48 @@ fn data_section(s: &mut String, study: &Study, data: &DataSummary) {
             _ => String::new(),
         }
     );
-    let _ = writeln!(s, "| column | mean | std | min | max |\n|---|---|---|---|---|");
-    for name in data.column_order.iter().filter(|n| n.as_str() != "time_s") {
-        let Some(c) = data.columns.get(name) else { continue };
-        let _ =
-            writeln!(s, "| {name} | {:.3} | {:.3} | {:.3} | {:.3} |", c.mean, c.std, c.min, c.max);
+    let columns: Vec<&String> =
+        data.column_order.iter().filter(|n| n.as_str() != "time_s").collect();
+    if columns.len() <= MAX_LISTED_COLUMNS {
+        let _ = writeln!(s, "| column | mean | std | min | max |\n|---|---|---|---|---|");
+        for name in columns {
+            let Some(c) = data.columns.get(name) else { continue };
+            let _ = writeln!(
+                s,
+                "| {name} | {:.3} | {:.3} | {:.3} | {:.3} |",
+                c.mean, c.std, c.min, c.max
+            );
+        }
+    } else {
+        column_groups(s, data, &columns);
     }
-    let _ = writeln!(s, "\n| pipe | bidirectional | reversed fraction |\n|---|---|---|");
-    for pipe in &data.pipes {
+    if data.pipes.len() <= MAX_LISTED_COLUMNS {
+        let _ = writeln!(s, "\n| pipe | bidirectional | reversed fraction |\n|---|---|---|");
+        for pipe in &data.pipes {
+            let _ = writeln!(
+                s,
+                "| {} -> {} | {} | {:.4} |",
+                pipe.from, pipe.to, pipe.bidirectional, pipe.reversed_fraction
+            );
+        }
+    } else {
+        let bidirectional = data.pipes.iter().filter(|p| p.bidirectional).count();
+        let reversing: Vec<&super::summary::PipeStats> =
+            data.pipes.iter().filter(|p| p.reversed_fraction > 0.0).collect();
+        let most =
+            data.pipes.iter().max_by(|a, b| a.reversed_fraction.total_cmp(&b.reversed_fraction));
         let _ = writeln!(
             s,
-            "| {} -> {} | {} | {:.4} |",
-            pipe.from, pipe.to, pipe.bidirectional, pipe.reversed_fraction
+            "\n{} pipes, {bidirectional} of them bidirectional; the flow reverses in {} of \
+             them{}.",
+            data.pipes.len(),
+            reversing.len(),
+            most.filter(|p| p.reversed_fraction > 0.0).map_or(String::new(), |p| format!(
+                ", most often in {} -> {} ({:.1} % of the samples)",
+                p.from,
+                p.to,
+                100.0 * p.reversed_fraction
+            ))
         );
     }
     let _ = writeln!(
@@ -198,6 +242,53 @@ fn data_section(s: &mut String, study: &Study, data: &DataSummary) {
         100.0 * data.unmet_kwh / data.demand_kwh,
         study.slug()
     );
+}
+
+/// Up to this many data columns (or bidirectional pipes) the data section lists one by one;
+/// a larger network's columns are grouped by signal (`Ts_<id>` of every load in one row).
+const MAX_LISTED_COLUMNS: usize = 40;
+
+/// The data columns grouped by signal name (the part before `_<id>`), one row per group in
+/// file order: how many columns, the range of their means and stds, the lowest minimum and
+/// the highest maximum.
+fn column_groups(s: &mut String, data: &DataSummary, columns: &[&String]) {
+    let group_of = |name: &str| match name.rsplit_once('_') {
+        Some((head, id)) if !id.is_empty() && id.bytes().all(|b| b.is_ascii_digit()) => {
+            format!("{head}_<id>")
+        }
+        _ => name.to_string(),
+    };
+    let mut groups: Vec<(String, Vec<&super::summary::ColumnStats>)> = Vec::new();
+    for name in columns {
+        let Some(c) = data.columns.get(name.as_str()) else { continue };
+        let g = group_of(name);
+        match groups.iter_mut().find(|(n, _)| *n == g) {
+            Some((_, v)) => v.push(c),
+            None => groups.push((g, vec![c])),
+        }
+    }
+    let _ = writeln!(
+        s,
+        "| columns | count | mean, lowest – highest | std, lowest – highest | min | max |\n\
+         |---|---|---|---|---|---|"
+    );
+    for (name, stats) in &groups {
+        let range = |f: fn(&super::summary::ColumnStats) -> f64| {
+            let lo = stats.iter().map(|c| f(c)).fold(f64::INFINITY, f64::min);
+            let hi = stats.iter().map(|c| f(c)).fold(f64::NEG_INFINITY, f64::max);
+            (lo, hi)
+        };
+        let (mean_lo, mean_hi) = range(|c| c.mean);
+        let (std_lo, std_hi) = range(|c| c.std);
+        let (min, _) = range(|c| c.min);
+        let (_, max) = range(|c| c.max);
+        let _ = writeln!(
+            s,
+            "| {name} | {} | {mean_lo:.3} – {mean_hi:.3} | {std_lo:.3} – {std_hi:.3} | {min:.3} | \
+             {max:.3} |",
+            stats.len()
+        );
+    }
 }
 
 /// (mean, sample std) of one summary value over the seeds of grid model `m`.
@@ -221,9 +312,32 @@ fn model_sizes(dir: &Path) -> Option<String> {
     } else {
         file.subnets.iter().map(|n| n.hidden).collect()
     };
+    if sizes.len() > MAX_LISTED_SIZES {
+        // Runs of equal sizes as `size×count`, then the total.
+        let mut runs: Vec<(usize, usize)> = Vec::new();
+        for &h in &sizes {
+            match runs.last_mut() {
+                Some((last, n)) if *last == h => *n += 1,
+                _ => runs.push((h, 1)),
+            }
+        }
+        let list: Vec<String> = runs
+            .iter()
+            .map(|&(h, n)| if n == 1 { h.to_string() } else { format!("{h}×{n}") })
+            .collect();
+        return Some(format!(
+            "[{}]: {} sub-networks, {} states",
+            list.join(","),
+            sizes.len(),
+            sizes.iter().sum::<usize>()
+        ));
+    }
     let list: Vec<String> = sizes.iter().map(usize::to_string).collect();
     Some(format!("[{}]", list.join(",")))
 }
+
+/// Up to this many sub-networks the grid table lists every state size.
+const MAX_LISTED_SIZES: usize = 20;
 
 /// The trainer settings shared by every entry of the grid, as a phrase (or a pointer to the
 /// configs when they differ).
@@ -316,7 +430,7 @@ fn grid_section(s: &mut String, study: &Study, grid: &[GridResult], figures: &[(
         .iter()
         .filter_map(|[pi, std]| {
             let (a, b) = (fit(pi)?, fit(std)?);
-            (a - b < 10.0).then(|| format!("{std} ({:+.1} points)", a - b))
+            (a - b < 10.0).then(|| format!("{pi} vs {std} ({:+.1} points)", a - b))
         })
         .collect();
     if !verdicts.is_empty() {

@@ -22,6 +22,8 @@ pub(crate) const DEFAULT_STUDY: &str = "configs/reproduce/aroma.toml";
 #[serde(deny_unknown_fields)]
 struct StudyFile {
     name: String,
+    #[serde(default)]
+    document: Option<String>,
     network: PathBuf,
     mprbs: PathBuf,
     scenario: PathBuf,
@@ -440,6 +442,9 @@ impl Profile {
 pub(crate) struct Study {
     /// Short name, e.g. `AROMA` (headings; its lower case prefixes figure files).
     pub(crate) name: String,
+    /// File name of the results document in the documents directory (`results.md` unless
+    /// the study's `document` names another).
+    pub(crate) document: String,
     /// The paper's numbers the document compares with (absent: no comparison).
     pub(crate) paper: Option<PaperRef>,
     /// Corrected saving of the perfect-model reference on the control day, % (negative: a
@@ -586,6 +591,10 @@ impl Study {
         let resolve = |p: &Path| normalise(&dir.join(p));
         if file.name.trim().is_empty() {
             bail!("{}: field `name`: must not be empty", path.display());
+        }
+        let document = file.document.clone().unwrap_or_else(|| "results.md".to_string());
+        if document.contains('/') || !document.ends_with(".md") || document.len() < 4 {
+            bail!("{}: field `document`: a plain `*.md` file name, got {document:?}", ctx());
         }
         let network_path = resolve(&file.network);
         let network_text = crate::fsutil::read_text(&network_path).context("field `network`")?;
@@ -796,6 +805,7 @@ impl Study {
         };
         Ok(Study {
             name: file.name.clone(),
+            document,
             paper: file.paper,
             perfect_model_saving_pct: file.perfect_model_saving_pct,
             path: normalise(path),
@@ -826,6 +836,17 @@ impl Study {
             .chars()
             .map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_lowercase() } else { '_' })
             .collect()
+    }
+
+    /// File name under `figures/` of a figure every study draws (`control_day.svg`): the name
+    /// itself for a study writing `results.md`, prefixed by the slug (`city150_control_day.svg`)
+    /// for one writing its own document, so two studies' figures never overwrite each other.
+    pub(crate) fn figure_file(&self, base: &str) -> String {
+        if self.document == "results.md" {
+            base.to_string()
+        } else {
+            format!("{}_{base}", self.slug())
+        }
     }
 
     /// The paper's identification results for grid entry `name`.
