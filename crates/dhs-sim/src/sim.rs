@@ -35,6 +35,66 @@ struct WallThermal {
     g: f64,
 }
 
+/// The sweep coefficients of one pipe's wall cells for one internal step length (the
+/// elimination of [`sweep_pipe_wall`]): they depend on the pipe and the step only.
+#[derive(Debug, Clone, Copy)]
+struct WallCoef {
+    /// `a_w/d_w`, `h/d_w` and `(g_w/d_w) T_g`: the new wall temperature's weights.
+    wa: f64,
+    wh: f64,
+    wg: f64,
+    /// `h a_w/d_w` and `h g_w/d_w`.
+    alpha: f64,
+    beta: f64,
+}
+
+impl WallCoef {
+    /// The coefficients of `wall` for `1/dt = inv_dt` and the ground at `t_g`.
+    fn new(wall: &WallThermal, inv_dt: f64, t_g: f64) -> WallCoef {
+        let aw = wall.cap * inv_dt;
+        let dw = aw + wall.film + wall.g;
+        let inv_w = 1.0 / dw;
+        let (wa, wh, wg) = (aw * inv_w, wall.film * inv_w, wall.g * inv_w * t_g);
+        WallCoef { wa, wh, wg, alpha: wall.film * wa, beta: wall.film * wall.g * inv_w }
+    }
+}
+
+/// One pipe end at a node in a [`Schedule`]: the pipe and its cell at that end.
+#[derive(Debug, Clone, Copy)]
+struct Port {
+    pipe: usize,
+    cell: usize,
+}
+
+/// The node-by-node work of the two thermal sweeps for one set of flow directions: the nodes
+/// in the topological order of the supply flows and, for the node at each position, the pipes
+/// whose supply water enters it (`inflow`) and leaves it (`outflow`), in the node's incidence
+/// order. The return network's flows are reversed: a node's supply outflows are its return
+/// inflows and the other way round. Pipes without a direction are listed apart.
+#[derive(Debug, Clone)]
+struct Schedule {
+    /// `in_start[i]..in_start[i + 1]` into `inflow`: the inflows of the node at position i.
+    in_start: Vec<usize>,
+    inflow: Vec<Port>,
+    /// `out_start[i]..out_start[i + 1]` into `outflow`.
+    out_start: Vec<usize>,
+    outflow: Vec<Port>,
+    /// Pipes whose flow has no direction, ascending.
+    stagnant: Vec<usize>,
+}
+
+impl Schedule {
+    fn with_capacity(n_nodes: usize, n_pipes: usize) -> Schedule {
+        Schedule {
+            in_start: Vec::with_capacity(n_nodes + 1),
+            inflow: Vec::with_capacity(n_pipes),
+            out_start: Vec::with_capacity(n_nodes + 1),
+            outflow: Vec::with_capacity(n_pipes),
+            stagnant: Vec::with_capacity(n_pipes),
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy)]
 struct LoadData {
     node: usize,
@@ -255,6 +315,8 @@ pub struct Simulator {
     dir: Vec<i8>,
     order: Vec<usize>,
     order_valid: bool,
+    /// The sweeps' work for the present flow directions, rebuilt with `order`.
+    schedule: Schedule,
     indeg: Vec<usize>,
     done: Vec<bool>,
     sum_s: Vec<f64>,
@@ -273,6 +335,14 @@ pub struct Simulator {
     /// Per load: the demands at the start and the end of a ramp, kW.
     ramp_from_kw: Vec<f64>,
     ramp_to_kw: Vec<f64>,
+    /// Per node: the mass balance of the last internal step, kg/s.
+    node_net: Vec<f64>,
+    /// Loads with a fixed cooling and the controlled ones, ascending.
+    fixed_loads: Vec<usize>,
+    controlled_loads: Vec<usize>,
+    /// Per pipe with a wall: the sweep coefficients for `1/dt = wall_coef_inv_dt`.
+    wall_coef: Vec<WallCoef>,
+    wall_coef_inv_dt: f64,
     out: Outputs,
 }
 
@@ -359,6 +429,9 @@ impl Simulator {
         let n_pipes = pipes.len();
         let n_loads = loads.len();
         let qc: Vec<f64> = loads.iter().map(|l| l.q_min).collect();
+        let (fixed_loads, controlled_loads): (Vec<usize>, Vec<usize>) =
+            (0..n_loads).partition(|&i| matches!(loads[i].model, SubModel::FixedDeltaT { .. }));
+        let wall_coef = walls.iter().map(|w| WallCoef::new(w, 0.0, t_ground)).collect();
         let mut sim = Simulator {
             config,
             c_w,
@@ -389,6 +462,7 @@ impl Simulator {
             dir: vec![0; n_pipes],
             order: Vec::with_capacity(n_nodes),
             order_valid: false,
+            schedule: Schedule::with_capacity(n_nodes, n_pipes),
             indeg: vec![0; n_nodes],
             done: vec![false; n_nodes],
             sum_s: vec![0.0; n_pipes],
@@ -403,6 +477,11 @@ impl Simulator {
             unmet_sum_w: vec![0.0; n_loads],
             ramp_from_kw: vec![0.0; n_loads],
             ramp_to_kw: vec![0.0; n_loads],
+            node_net: vec![0.0; n_nodes],
+            fixed_loads,
+            controlled_loads,
+            wall_coef,
+            wall_coef_inv_dt: f64::NAN,
             out: Outputs {
                 ts_c: vec![t_ground; n_loads],
                 tc_c: vec![t_ground; n_loads],
@@ -728,21 +807,19 @@ impl Simulator {
     /// exact for q* held; fixed-cooling loads take their flow at the start of each internal
     /// step ([`Simulator::set_uncontrolled_flows`]).
     fn update_controllers(&mut self, decay: f64) {
-        for i in 0..self.loads.len() {
-            if !matches!(self.loads[i].model, SubModel::FixedDeltaT { .. }) {
-                let target = self.flow_target(i);
-                self.qc[i] = target + (self.qc[i] - target) * decay;
-            }
+        for j in 0..self.controlled_loads.len() {
+            let i = self.controlled_loads[j];
+            let target = self.flow_target(i);
+            self.qc[i] = target + (self.qc[i] - target) * decay;
         }
     }
 
     /// Fixed-cooling loads draw `P / (c_w dT)` of the present demand at once (no controller,
     /// no dependence on the supply temperature).
     fn set_uncontrolled_flows(&mut self) {
-        for i in 0..self.loads.len() {
-            if matches!(self.loads[i].model, SubModel::FixedDeltaT { .. }) {
-                self.qc[i] = self.flow_target(i);
-            }
+        for j in 0..self.fixed_loads.len() {
+            let i = self.fixed_loads[j];
+            self.qc[i] = self.flow_target(i);
         }
     }
 
@@ -795,13 +872,20 @@ impl Simulator {
             node_pipe: &self.node_pipe,
         };
         let params = SweepParams { inv_dt, c_w: self.c_w, t_ground: self.t_ground };
-        let wall = WallSweep::new(&self.walls, &mut self.supply_walls, &mut self.wsum_s);
+        if !self.walls.is_empty() && self.wall_coef_inv_dt.to_bits() != inv_dt.to_bits() {
+            for (c, w) in self.wall_coef.iter_mut().zip(&self.walls) {
+                *c = WallCoef::new(w, inv_dt, self.t_ground);
+            }
+            self.wall_coef_inv_dt = inv_dt;
+        }
+        let wall = WallSweep::new(&self.wall_coef, &mut self.supply_walls, &mut self.wsum_s);
         sweep(
             &geo,
             &params,
             &self.hyd.q,
-            1.0,
-            self.order.iter().copied(),
+            true,
+            &self.schedule,
+            &self.order,
             &mut self.supply_cells,
             wall,
             &mut self.node_ts,
@@ -845,13 +929,14 @@ impl Simulator {
             node_start: &self.node_start,
             node_pipe: &self.node_pipe,
         };
-        let wall = WallSweep::new(&self.walls, &mut self.return_walls, &mut self.wsum_r);
+        let wall = WallSweep::new(&self.wall_coef, &mut self.return_walls, &mut self.wsum_r);
         sweep(
             &geo,
             &params,
             &self.hyd.q,
-            -1.0,
-            self.order.iter().rev().copied(),
+            false,
+            &self.schedule,
+            &self.order,
             &mut self.return_cells,
             wall,
             &mut self.node_tr,
@@ -894,26 +979,18 @@ impl Simulator {
         acc.q0 = q0;
     }
 
-    fn mass_imbalance(&self, q0: f64) -> f64 {
-        let mut worst: f64 = 0.0;
-        for v in 0..self.n_nodes {
-            let mut net = -self.withdrawal[v];
-            if v == self.station {
-                net += q0;
-            }
-            for &k in &self.node_pipe[self.node_start[v]..self.node_start[v + 1]] {
-                let p = &self.pipes[k];
-                let q = self.hyd.q[k];
-                if p.to == v {
-                    net += q;
-                }
-                if p.from == v {
-                    net -= q;
-                }
-            }
-            worst = worst.max(net.abs());
+    /// The largest net mass flow into a node (kg/s): the station's injection `q0`, minus the
+    /// withdrawal, plus the pipe flows in ascending pipe order.
+    fn mass_imbalance(&mut self, q0: f64) -> f64 {
+        for (n, &w) in self.node_net.iter_mut().zip(&self.withdrawal) {
+            *n = -w;
         }
-        worst
+        self.node_net[self.station] += q0;
+        for (p, &q) in self.pipes.iter().zip(&self.hyd.q) {
+            self.node_net[p.to] += q;
+            self.node_net[p.from] -= q;
+        }
+        self.node_net.iter().fold(0.0_f64, |worst, n| worst.max(n.abs()))
     }
 
     /// Kahn's algorithm on the supply flow directions. A directed cycle cannot occur (flow
@@ -960,6 +1037,36 @@ impl Simulator {
             }
         }
         self.order_valid = true;
+        self.build_schedule();
+    }
+
+    /// Fills `schedule` for `order` and the flow directions `dir`.
+    fn build_schedule(&mut self) {
+        let s = &mut self.schedule;
+        s.in_start.clear();
+        s.inflow.clear();
+        s.out_start.clear();
+        s.outflow.clear();
+        s.stagnant.clear();
+        s.in_start.push(0);
+        s.out_start.push(0);
+        for &v in &self.order {
+            for &k in &self.node_pipe[self.node_start[v]..self.node_start[v + 1]] {
+                let p = &self.pipes[k];
+                // The cell at v's end, and the direction in which supply water enters v there.
+                let (cell, entering) =
+                    if p.to == v { (p.offset + p.n_cells - 1, 1) } else { (p.offset, -1) };
+                let port = Port { pipe: k, cell };
+                match self.dir[k] {
+                    0 => {}
+                    d if d == entering => s.inflow.push(port),
+                    _ => s.outflow.push(port),
+                }
+            }
+            s.in_start.push(s.inflow.len());
+            s.out_start.push(s.outflow.len());
+        }
+        s.stagnant.extend((0..self.pipes.len()).filter(|&k| self.dir[k] == 0));
     }
 
     fn finish_outputs(&mut self, t0s_c: f64, acc: &Accum, n_sub: usize) {
@@ -1163,16 +1270,10 @@ fn sweep_pipe_wall(
     t_in: f64,
     a: f64,
     b: f64,
-    wall: &WallThermal,
-    inv_dt: f64,
+    coef: &WallCoef,
     t_g: f64,
 ) -> (f64, f64) {
-    let aw = wall.cap * inv_dt;
-    let dw = aw + wall.film + wall.g;
-    let inv_w = 1.0 / dw;
-    let (wa, wh, wg) = (aw * inv_w, wall.film * inv_w, wall.g * inv_w * t_g);
-    let alpha = wall.film * wa;
-    let beta = wall.film * wall.g * inv_w;
+    let WallCoef { wa, wh, wg, alpha, beta } = *coef;
     let den = a + b + alpha + beta;
     if den <= 0.0 {
         return (cells.iter().sum(), walls.iter().sum());
@@ -1202,10 +1303,10 @@ fn sweep_pipe_wall(
     (sum, wall_sum)
 }
 
-/// The wall state of one network (supply or return) for [`sweep`]: per-pipe wall data, the
-/// wall temperatures and their per-pipe sums.
+/// The wall state of one network (supply or return) for [`sweep`]: per-pipe wall coefficients
+/// for the step, the wall temperatures and their per-pipe sums.
 struct WallSweep<'a> {
-    data: &'a [WallThermal],
+    data: &'a [WallCoef],
     temps: &'a mut [f64],
     sums: &'a mut [f64],
 }
@@ -1213,7 +1314,7 @@ struct WallSweep<'a> {
 impl<'a> WallSweep<'a> {
     /// `None` when there is no wall model.
     fn new(
-        data: &'a [WallThermal],
+        data: &'a [WallCoef],
         temps: &'a mut [f64],
         sums: &'a mut [f64],
     ) -> Option<WallSweep<'a>> {
@@ -1242,23 +1343,23 @@ fn update_pipe(
         None => sums[k] = sweep_pipe(c, w, t_in, a, b, p.g, prm.t_ground),
         Some(ws) => {
             let wt = &mut ws.temps[p.offset..p.offset + p.n_cells];
-            let (sum, wall_sum) =
-                sweep_pipe_wall(c, wt, w, t_in, a, b, &ws.data[k], prm.inv_dt, prm.t_ground);
+            let (sum, wall_sum) = sweep_pipe_wall(c, wt, w, t_in, a, b, &ws.data[k], prm.t_ground);
             sums[k] = sum;
             ws.sums[k] = wall_sum;
         }
     }
 }
 
-/// One thermal sweep of the supply (`sign = 1`) or return (`sign = -1`, flows reversed)
-/// network in the topological `order` of its flow directions.
+/// One thermal sweep of the supply (`supply`) or the return network (flows reversed, the
+/// nodes in the reverse of the supply's topological `order`), with the work of `sched`.
 #[allow(clippy::too_many_arguments)]
 fn sweep(
     geo: &Geometry<'_>,
     prm: &SweepParams,
     q: &[f64],
-    sign: f64,
-    order: impl Iterator<Item = usize>,
+    supply: bool,
+    sched: &Schedule,
+    order: &[usize],
     cells: &mut [f64],
     mut wall: Option<WallSweep<'_>>,
     node_t: &mut [f64],
@@ -1266,48 +1367,50 @@ fn sweep(
     inj_t: &[f64],
     sums: &mut [f64],
 ) {
+    let sign = if supply { 1.0 } else { -1.0 };
     // Stagnant pipes first: they only relax towards the ground.
-    for (k, p) in geo.pipes.iter().enumerate() {
+    for &k in &sched.stagnant {
         if q[k].abs() <= FLOW_EPS {
-            update_pipe(p, k, prm, 1.0, 0.0, 0.0, cells, &mut wall, sums);
+            update_pipe(&geo.pipes[k], k, prm, 1.0, 0.0, 0.0, cells, &mut wall, sums);
         }
     }
-    for v in order {
-        let incident = &geo.node_pipe[geo.node_start[v]..geo.node_start[v + 1]];
-        // Ideal mixing of the inflows.
+    let n = order.len();
+    for j in 0..n {
+        let i = if supply { j } else { n - 1 - j };
+        let v = order[i];
+        let supply_in = &sched.inflow[sched.in_start[i]..sched.in_start[i + 1]];
+        let supply_out = &sched.outflow[sched.out_start[i]..sched.out_start[i + 1]];
+        let (inflow, outflow) =
+            if supply { (supply_in, supply_out) } else { (supply_out, supply_in) };
+        // Ideal mixing of the inflows (each enters with |q|).
         let mut m = inj_q[v];
         let mut e = inj_q[v] * inj_t[v];
-        for &k in incident {
-            let p = &geo.pipes[k];
-            let w = sign * q[k];
-            if p.to == v && w > FLOW_EPS {
-                m += w;
-                e += w * cells[p.offset + p.n_cells - 1];
-            } else if p.from == v && w < -FLOW_EPS {
-                m -= w;
-                e -= w * cells[p.offset];
-            }
+        for port in inflow {
+            let w = q[port.pipe].abs();
+            m += w;
+            e += w * cells[port.cell];
         }
         if m > FLOW_EPS {
             node_t[v] = e / m;
-        } else if !incident.is_empty() {
-            // Stagnant node: the water next to it.
-            let mut s = 0.0;
-            for &k in incident {
-                let p = &geo.pipes[k];
-                s += if p.to == v { cells[p.offset + p.n_cells - 1] } else { cells[p.offset] };
+        } else {
+            let incident = &geo.node_pipe[geo.node_start[v]..geo.node_start[v + 1]];
+            if !incident.is_empty() {
+                // Stagnant node: the water next to it.
+                let mut s = 0.0;
+                for &k in incident {
+                    let p = &geo.pipes[k];
+                    s += if p.to == v { cells[p.offset + p.n_cells - 1] } else { cells[p.offset] };
+                }
+                node_t[v] = s / incident.len() as f64;
+            } else if inj_q[v] > 0.0 {
+                node_t[v] = inj_t[v];
             }
-            node_t[v] = s / incident.len() as f64;
-        } else if inj_q[v] > 0.0 {
-            node_t[v] = inj_t[v];
         }
         let t_in = node_t[v];
-        for &k in incident {
-            let p = &geo.pipes[k];
+        for port in outflow {
+            let k = port.pipe;
             let w = sign * q[k];
-            if (p.from == v && w > FLOW_EPS) || (p.to == v && w < -FLOW_EPS) {
-                update_pipe(p, k, prm, w, t_in, prm.c_w * w.abs(), cells, &mut wall, sums);
-            }
+            update_pipe(&geo.pipes[k], k, prm, w, t_in, prm.c_w * w.abs(), cells, &mut wall, sums);
         }
     }
 }
