@@ -1325,7 +1325,7 @@ impl<'a> WallSweep<'a> {
 /// Updates the cells of pipe `k` (water entering at `t_in` with `w` kg/s), with its wall when
 /// `wall` is given, and records the sums.
 #[allow(clippy::too_many_arguments)]
-#[inline]
+#[inline(always)]
 fn update_pipe(
     p: &PipeThermal,
     k: usize,
