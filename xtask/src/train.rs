@@ -80,6 +80,11 @@ impl TrainFile {
 
     /// True for the linear kinds `arx`, `oe`, `ss`.
     /// The model kind.
+    /// The `[model]` table.
+    pub(crate) fn model(&self) -> &ModelConfig {
+        &self.model
+    }
+
     pub(crate) fn model_kind(&self) -> pi_rnn::ModelKind {
         self.model.kind
     }

@@ -285,3 +285,87 @@ fn a_fidelity_network_of_another_topology_is_an_error_naming_the_element() {
     let tiny_walls = net(&read("tests/fixtures/tiny/network_walls.toml"));
     check_topology(&tiny, a, &tiny_walls, b).unwrap();
 }
+
+/// The city-scale study reads: its three grid configs on its network (`check_entry` against
+/// both profiles' data lengths), its own document and figure names, its scenario on the
+/// network; the standard GRU has the clustered PI-GRU's state count; and its day profile is
+/// the rule its scenario states: AROMA's prices, and for the load with the j-th smallest id
+/// the fractions of AROMA load (j mod 5) + 1. A `document` that is not a plain `*.md` name is
+/// an error naming the field.
+#[test]
+fn the_city_study_reads_and_its_day_follows_its_rule() {
+    let path = root().join("configs/reproduce/city150.toml");
+    for quick in [true, false] {
+        let study = Study::read(&path, quick).unwrap();
+        assert_eq!(study.document, "scale_study.md");
+        assert_eq!(study.figure_file("control_day.svg"), "city150_control_day.svg");
+        let net = dhs_graph::Network::from_toml_str(&study.network_text).unwrap();
+        assert_eq!(net.load_ids().len(), 150);
+        for e in &study.grid {
+            super::grid::check_entry(e, &study, study.profile.data_samples).unwrap();
+        }
+        super::control_stage::check_scenario(&study, &net).unwrap();
+    }
+    let aroma = Study::read(&root().join(super::study::DEFAULT_STUDY), true).unwrap();
+    assert_eq!(aroma.document, "results.md");
+    assert_eq!(aroma.figure_file("control_day.svg"), "control_day.svg");
+
+    // The GRU's width is the clustered model's state count.
+    let study = Study::read(&path, true).unwrap();
+    let net = dhs_graph::Network::from_toml_str(&study.network_text).unwrap();
+    let states = |name: &str| {
+        let e = &study.grid[study.entry(name).unwrap()];
+        let cfg = crate::train::read_config(&e.config).unwrap();
+        let reduced = dhs_graph::reduce(&net);
+        let file = pi_rnn::model_file(&net, &reduced, cfg.model(), 300.0, 1).unwrap();
+        if file.subnets.is_empty() {
+            file.hidden.unwrap() * file.layers.unwrap()
+        } else {
+            file.subnets.iter().map(|n| n.hidden).sum()
+        }
+    };
+    assert_eq!(states("gru"), states("pi_gru_k12"));
+
+    // The day profile.
+    let read = |p: &str| {
+        let text = std::fs::read_to_string(root().join(p)).unwrap();
+        let mut rdr = csv::Reader::from_reader(text.as_bytes());
+        let header: Vec<String> = rdr.headers().unwrap().iter().map(str::to_string).collect();
+        let rows: Vec<Vec<String>> =
+            rdr.records().map(|r| r.unwrap().iter().map(str::to_string).collect()).collect();
+        (header, rows)
+    };
+    let (ah, arows) = read("configs/control/day.csv");
+    let (ch, crows) = read("configs/control/city150_day.csv");
+    let mut ids = net.load_ids();
+    ids.sort_unstable();
+    let expected: Vec<String> = ["hour".to_string(), "price_eur_mwh".to_string()]
+        .into_iter()
+        .chain(ids.iter().map(|id| format!("demand_frac_{id}")))
+        .collect();
+    assert_eq!(ch, expected);
+    assert_eq!(crows.len(), arows.len());
+    let col = |h: &[String], name: &str| h.iter().position(|c| c == name).unwrap();
+    for (a, c) in arows.iter().zip(&crows) {
+        assert_eq!(c[..2], a[..2]);
+        for (j, id) in ids.iter().enumerate() {
+            let src = &a[col(&ah, &format!("demand_frac_{}", j % 5 + 1))];
+            assert_eq!(&c[col(&ch, &format!("demand_frac_{id}"))], src, "load {id}");
+        }
+    }
+
+    // A bad document name.
+    let text = std::fs::read_to_string(&path).unwrap();
+    let file = tempfile::Builder::new()
+        .prefix(".test-study-")
+        .suffix(".toml")
+        .tempfile_in(path.parent().unwrap())
+        .unwrap();
+    std::fs::write(
+        file.path(),
+        text.replace("document = \"scale_study.md\"", "document = \"../scale.md\""),
+    )
+    .unwrap();
+    let err = format!("{:#}", Study::read(file.path(), true).err().expect("an error"));
+    assert!(err.contains("document"), "{err}");
+}
