@@ -81,6 +81,7 @@ impl TrainFile {
     /// True for the linear kinds `arx`, `oe`, `ss`.
     /// The model kind.
     /// The `[model]` table.
+    #[cfg(test)]
     pub(crate) fn model(&self) -> &ModelConfig {
         &self.model
     }

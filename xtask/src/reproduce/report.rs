@@ -235,11 +235,18 @@ fn data_section(s: &mut String, study: &Study, data: &DataSummary) {
             ))
         );
     }
+    let loads = data.column_order.iter().filter(|c| c.starts_with("Ts_")).count();
+    let drawn = super::stages::MAX_PLOTTED_LOADS;
     let _ = writeln!(
         s,
         "\nUnmet heat (valve saturation): {:.3} % of the demand.\n\n\
-         ![MPRBS inputs and outputs, first week](figures/{}_mprbs.svg)\n",
+         ![MPRBS inputs and outputs, first week{}](figures/{}_mprbs.svg)\n",
         100.0 * data.unmet_kwh / data.demand_kwh,
+        if loads > drawn {
+            format!(", {drawn} of the {loads} loads spread over the file's order")
+        } else {
+            String::new()
+        },
         study.slug()
     );
 }

@@ -160,6 +160,9 @@ pub(crate) fn write_data_set(
 }
 
 /// Inputs and outputs of the first `days` of a data set, one panel per signal family.
+/// Most loads whose signals the data figure draws.
+pub(crate) const MAX_PLOTTED_LOADS: usize = 6;
+
 fn data_figure(ds: &Dataset, days: f64) -> anyhow::Result<String> {
     let col = |name: &str| ds.columns.iter().position(|c| c == name);
     let width = ds.columns.len();
@@ -167,11 +170,23 @@ fn data_figure(ds: &Dataset, days: f64) -> anyhow::Result<String> {
     let rows = (0..ds.n_rows())
         .take_while(|&r| ds.values[r * width + t_idx] - ds.values[t_idx] <= days * 86400.0);
     let rows: Vec<usize> = rows.collect();
+    // Loads whose signals are drawn: all of them, or on a network of many loads
+    // MAX_PLOTTED_LOADS spread evenly over the file order (a figure of hundreds of curves is
+    // unreadable and megabytes large).
+    let mut load_ids: Vec<&str> = ds.columns.iter().filter_map(|c| c.strip_prefix("Ts_")).collect();
+    if load_ids.len() > MAX_PLOTTED_LOADS {
+        let n = load_ids.len();
+        load_ids = (0..MAX_PLOTTED_LOADS)
+            .map(|i| load_ids[i * (n - 1) / (MAX_PLOTTED_LOADS - 1)])
+            .collect();
+    }
+    let drawn = |c: &str| c.rsplit_once('_').is_none_or(|(_, id)| load_ids.contains(&id));
     let series = |prefix: &str, exact: bool| -> Vec<Series> {
         ds.columns
             .iter()
             .enumerate()
             .filter(|(_, c)| if exact { c.as_str() == prefix } else { c.starts_with(prefix) })
+            .filter(|(_, c)| exact || drawn(c))
             .map(|(j, c)| Series {
                 name: c.clone(),
                 points: rows
