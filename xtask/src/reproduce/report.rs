@@ -251,8 +251,9 @@ fn data_section(s: &mut String, study: &Study, data: &DataSummary) {
     );
 }
 
-/// Up to this many data columns (or bidirectional pipes) the data section lists one by one;
-/// a larger network's columns are grouped by signal (`Ts_<id>` of every load in one row).
+/// Up to this many data columns (or pipes, or reduced edges) the data and network sections list
+/// one by one; a larger network's columns are grouped by signal (`Ts_<id>` of every load in
+/// one row), its pipes and edges counted.
 const MAX_LISTED_COLUMNS: usize = 40;
 
 /// The data columns grouped by signal name (the part before `_<id>`), one row per group in

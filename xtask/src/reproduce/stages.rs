@@ -159,10 +159,11 @@ pub(crate) fn write_data_set(
     })
 }
 
-/// Inputs and outputs of the first `days` of a data set, one panel per signal family.
 /// Most loads whose signals the data figure draws.
 pub(crate) const MAX_PLOTTED_LOADS: usize = 6;
 
+/// Inputs and outputs of the first `days` of a data set, one panel per signal family (on a
+/// network of more than [`MAX_PLOTTED_LOADS`] loads, that many of them).
 fn data_figure(ds: &Dataset, days: f64) -> anyhow::Result<String> {
     let col = |name: &str| ds.columns.iter().position(|c| c == name);
     let width = ds.columns.len();
