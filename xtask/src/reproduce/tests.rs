@@ -288,7 +288,7 @@ fn a_fidelity_network_of_another_topology_is_an_error_naming_the_element() {
 
 /// The city-scale study reads: its three grid configs on its network (`check_entry` against
 /// both profiles' data lengths), its own document and figure names, its scenario on the
-/// network; the standard GRU has the clustered PI-GRU's state count; and its day profile is
+/// network; each standard GRU has the state count of a clustered PI-GRU; and its day profile is
 /// the rule its scenario states: AROMA's prices, and for the load with the j-th smallest id
 /// the fractions of AROMA load (j mod 5) + 1. A `document` that is not a plain `*.md` name is
 /// an error naming the field.
@@ -325,6 +325,8 @@ fn the_city_study_reads_and_its_day_follows_its_rule() {
         }
     };
     assert_eq!(states("gru"), states("pi_gru_k12"));
+    assert_eq!(states("gru_214"), states("pi_gru_k12_members"));
+    assert_eq!(states("gru_214"), 214);
 
     // The day profile.
     let read = |p: &str| {
