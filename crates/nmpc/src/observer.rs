@@ -19,6 +19,21 @@
 //! of a PyTorch-style RNN. A measurement update whose innovation covariance S is not positive
 //! definite is skipped and counted ([`Observer::skipped_updates`]).
 //!
+//! With more outputs than states (`n_y > n`, `n` the filtered states: the PI-RNN of a large
+//! network predicts three signals per load from a few states per cluster), the measurement
+//! update is computed in information form instead, which gives the same estimate and
+//! covariance in exact arithmetic without the `n_y × n_y` matrix S:
+//!
+//! ```text
+//! P = L Lᵀ,  W = R^(−1/2) C L,  M = I + Wᵀ W = G Gᵀ,
+//! x̂ ← x̂ + L M⁻¹ Wᵀ R^(−1/2) (y_meas − g(x̂, u)),   P ← L M⁻¹ Lᵀ = (G⁻¹ Lᵀ)ᵀ (G⁻¹ Lᵀ),
+//! ```
+//!
+//! `O(n³ + n_y n²)` per sample instead of `O(n_y³ + n_y² n)`; M has every eigenvalue at least
+//! 1, and the new P is a Gram matrix, positive semidefinite by construction. An update where
+//! P is not positive definite or a measurement variance is zero is skipped and counted (with
+//! `n_y > n`, S is then singular as well).
+//!
 //! # Offset-free estimation: output disturbances
 //!
 //! A model that is biased against the plant keeps its bias under both observers above: the
@@ -194,7 +209,133 @@ struct Ekf {
     /// K R, n_a × m.
     kr: Mat<f64>,
     chol: CholScratch,
+    /// The buffers of the information form, when it is used (`m > n_a`; then `s`, `kt`,
+    /// `ikc`, `kr` and `chol` are empty).
+    info: Option<Box<InfoUpdate>>,
     skipped: usize,
+}
+
+/// The measurement update in information form (module doc) and its buffers, for n filtered
+/// states and m > n outputs.
+#[derive(Debug, Clone)]
+struct InfoUpdate {
+    /// L, the lower Cholesky factor of P (n × n, upper triangle zero).
+    l: Mat<f64>,
+    /// Wᵀ = Lᵀ Cᵀ R^(−1/2), n × m.
+    wt: Mat<f64>,
+    /// M = I + Wᵀ W, then its Cholesky factor G (lower triangle), n × n.
+    g: Mat<f64>,
+    /// Lᵀ, then G⁻¹ Lᵀ, n × n.
+    x: Mat<f64>,
+    /// Wᵀ R^(−1/2) e, then M⁻¹ of it, n × 1.
+    t: Mat<f64>,
+    /// R^(−1/2), m.
+    inv_sqrt_r: Vec<f64>,
+    chol: CholScratch,
+}
+
+impl InfoUpdate {
+    fn new(n: usize, m: usize) -> InfoUpdate {
+        InfoUpdate {
+            l: Mat::zeros(n, n),
+            wt: Mat::zeros(n, m),
+            g: Mat::zeros(n, n),
+            x: Mat::zeros(n, n),
+            t: Mat::zeros(n, 1),
+            inv_sqrt_r: vec![0.0; m],
+            chol: CholScratch::new(n, 1),
+        }
+    }
+
+    /// Updates `x` and `p` from the innovation `y_meas − y` with output Jacobian `c` and
+    /// measurement variances `r`; false (nothing changed) when P is not positive definite or
+    /// a variance is not positive.
+    fn update(
+        &mut self,
+        c: faer::MatRef<'_, f64>,
+        p: &mut Mat<f64>,
+        r: &[f64],
+        x: &mut [f64],
+        y_meas: &[f64],
+        y: &[f64],
+    ) -> bool {
+        let n = p.nrows();
+        for (s, &ri) in self.inv_sqrt_r.iter_mut().zip(r) {
+            if ri.is_nan() || ri <= 0.0 {
+                return false;
+            }
+            *s = 1.0 / ri.sqrt();
+        }
+        self.l.copy_from(p.as_ref());
+        let factored = llt::factor::cholesky_in_place(
+            self.l.as_mut(),
+            Default::default(),
+            Par::Seq,
+            MemStack::new(&mut self.chol.mem),
+            Default::default(),
+        );
+        if factored.is_err() {
+            return false;
+        }
+        for j in 1..n {
+            for i in 0..j {
+                self.l[(i, j)] = 0.0;
+            }
+        }
+        // Wᵀ = Lᵀ Cᵀ R^(−1/2).
+        matmul(self.wt.as_mut(), Accum::Replace, self.l.transpose(), c.transpose(), 1.0, Par::Seq);
+        for (j, &s) in self.inv_sqrt_r.iter().enumerate() {
+            for i in 0..n {
+                self.wt[(i, j)] *= s;
+            }
+        }
+        // M = I + Wᵀ W = G Gᵀ (positive definite whenever the entries are finite).
+        matmul(
+            self.g.as_mut(),
+            Accum::Replace,
+            self.wt.as_ref(),
+            self.wt.transpose(),
+            1.0,
+            Par::Seq,
+        );
+        for i in 0..n {
+            self.g[(i, i)] += 1.0;
+        }
+        let factored = llt::factor::cholesky_in_place(
+            self.g.as_mut(),
+            Default::default(),
+            Par::Seq,
+            MemStack::new(&mut self.chol.mem),
+            Default::default(),
+        );
+        if factored.is_err() {
+            return false;
+        }
+        // x̂ += L M⁻¹ Wᵀ R^(−1/2) e.
+        for i in 0..n {
+            self.t[(i, 0)] = (0..y.len())
+                .map(|j| self.wt[(i, j)] * self.inv_sqrt_r[j] * (y_meas[j] - y[j]))
+                .sum::<f64>();
+        }
+        llt::solve::solve_in_place(
+            self.g.as_ref(),
+            self.t.as_mut(),
+            Par::Seq,
+            MemStack::new(&mut self.chol.mem),
+        );
+        for (i, xi) in x.iter_mut().enumerate() {
+            *xi += (0..=i).map(|j| self.l[(i, j)] * self.t[(j, 0)]).sum::<f64>();
+        }
+        // P = L M⁻¹ Lᵀ = Xᵀ X, X = G⁻¹ Lᵀ.
+        self.x.copy_from(self.l.transpose());
+        faer::linalg::triangular_solve::solve_lower_triangular_in_place(
+            self.g.as_ref(),
+            self.x.as_mut(),
+            Par::Seq,
+        );
+        matmul(p.as_mut(), Accum::Replace, self.x.transpose(), self.x.as_ref(), 1.0, Par::Seq);
+        true
+    }
 }
 
 /// Checks the output scales of a filter: length n_y, finite and positive.
@@ -418,6 +559,9 @@ impl Ekf {
                 a_a[(n_x + i, n_x + i)] = 1.0;
             }
         }
+        let information = m > n;
+        // The covariance form's m × m buffers, unless the information form replaces it.
+        let (mc, nc) = if information { (0, 0) } else { (m, n) };
         Ekf {
             n_x,
             n_d,
@@ -427,15 +571,30 @@ impl Ekf {
             p,
             r: output_scale.iter().map(|s| (state.measurement_std * s).powi(2)).collect(),
             q,
-            pct: Mat::zeros(n, m),
-            s: Mat::zeros(m, m),
-            kt: Mat::zeros(m, n),
-            ikc: Mat::zeros(n, n),
+            pct: Mat::zeros(nc, mc),
+            s: Mat::zeros(mc, mc),
+            kt: Mat::zeros(mc, nc),
+            ikc: Mat::zeros(nc, nc),
             tmp: Mat::zeros(n, n),
-            kr: Mat::zeros(n, m),
-            chol: CholScratch::new(m, n),
+            kr: Mat::zeros(nc, mc),
+            chol: CholScratch::new(mc, nc),
+            info: information.then(|| Box::new(InfoUpdate::new(n, m))),
             skipped: 0,
         }
+    }
+
+    /// Switches to the covariance form whatever the sizes (for the tests that compare the
+    /// two forms).
+    #[cfg(test)]
+    fn use_covariance_form(&mut self) {
+        let (n, m) = (self.p.nrows(), self.r.len());
+        self.info = None;
+        self.pct = Mat::zeros(n, m);
+        self.s = Mat::zeros(m, m);
+        self.kt = Mat::zeros(m, n);
+        self.ikc = Mat::zeros(n, n);
+        self.kr = Mat::zeros(n, m);
+        self.chol = CholScratch::new(m, n);
     }
 
     /// x̂(k|k) from x̂(k|k−1) and y_meas (x updated in place).
@@ -461,6 +620,12 @@ impl Ekf {
         } else {
             self.jac.c.as_ref()
         };
+        if let Some(info) = &mut self.info {
+            if !info.update(c, &mut self.p, &self.r, x, y_meas, y) {
+                self.skipped += 1;
+            }
+            return;
+        }
         // P Cᵀ (n × m), S = C P Cᵀ + R (m × m).
         matmul(self.pct.as_mut(), Accum::Replace, self.p.as_ref(), c.transpose(), 1.0, Par::Seq);
         matmul(self.s.as_mut(), Accum::Replace, c, self.pct.as_ref(), 1.0, Par::Seq);

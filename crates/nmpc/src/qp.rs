@@ -185,6 +185,10 @@ impl CondensedQp {
     }
 
     /// r = Pζ + q + Aᵀz (the QP's stationarity residual at ζ with multipliers z).
+    ///
+    /// The rows with z = 0 are skipped: with screening, the multipliers of the soft rows far
+    /// from their bounds (most of them on a large network) are exactly zero, and their terms
+    /// would add nothing.
     pub(crate) fn stationarity(&self, zeta: &[f64], z: &[f64], out: &mut [f64]) {
         out.copy_from_slice(&self.q);
         for j in 0..zeta.len() {
@@ -195,16 +199,24 @@ impl CondensedQp {
                     out[j] += self.p_nz[idx] * zeta[i];
                 }
             }
-            for idx in self.a_colptr[j]..self.a_colptr[j + 1] {
-                out[j] += self.a_nz[idx] * z[self.a_rowval[idx]];
+            let range = self.a_colptr[j]..self.a_colptr[j + 1];
+            for (&a, &row) in self.a_nz[range.clone()].iter().zip(&self.a_rowval[range]) {
+                let zr = z[row];
+                if zr != 0.0 {
+                    out[j] += a * zr;
+                }
             }
         }
     }
 
-    /// out = b − Aζ (the row slacks, >= 0 when feasible).
+    /// out = b − Aζ (the row slacks, >= 0 when feasible). The columns with ζ_j = 0 are
+    /// skipped (the blocked inputs at ζ₀ = (0, s) of the KKT test).
     pub(crate) fn row_slack(&self, zeta: &[f64], out: &mut [f64]) {
         out.copy_from_slice(&self.b);
         for (j, &zj) in zeta.iter().enumerate() {
+            if zj == 0.0 {
+                continue;
+            }
             for idx in self.a_colptr[j]..self.a_colptr[j + 1] {
                 out[self.a_rowval[idx]] -= self.a_nz[idx] * zj;
             }

@@ -10,7 +10,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rnn_core::{
     Cell, CellKind, Linear, ModelDims, ModelFile, ModelKind, NodeId, ParamStore, RnnError,
-    SequenceModel, StepJacobians, Tangents, Tape, TrainableModel, WindowInputs, axpy,
+    SequenceModel, StepJacobians, Tangents, Tape, TrainableModel, WindowInputs, axpy, madd_rows,
 };
 
 use crate::error::PiRnnError;
@@ -745,25 +745,19 @@ impl PiRnn {
                 cs,
             );
             // M(x_s') = Js M(x_s) + Jx M(u_s).
-            for i in 0..st {
-                let row = &mut dxn[(r.start + i) * ncol..(r.start + i + 1) * ncol];
-                match seed {
-                    Seed::Identity => {
-                        row.fill(0.0);
+            let block = &mut dxn[r.start * ncol..r.end * ncol];
+            block.fill(0.0);
+            match seed {
+                Seed::Identity => {
+                    for (i, row) in block.chunks_exact_mut(ncol).enumerate() {
                         row[r.clone()].copy_from_slice(&js[i * st..(i + 1) * st]);
                     }
-                    Seed::Directions { dx, .. } => {
-                        row.fill(0.0);
-                        for p in 0..st {
-                            let src = &dx[(r.start + p) * ncol..(r.start + p + 1) * ncol];
-                            axpy(js[i * st + p], src, row);
-                        }
-                    }
                 }
-                for p in 0..ni {
-                    axpy(jx[i * ni + p], &din[p * ncol..(p + 1) * ncol], row);
+                Seed::Directions { dx, .. } => {
+                    madd_rows(block, js, &dx[r.start * ncol..r.end * ncol], ncol);
                 }
             }
+            madd_rows(block, jx, din, ncol);
             sub.head.forward(
                 &self.params,
                 &x_next[r.start..r.start + h],
@@ -771,13 +765,9 @@ impl PiRnn {
             );
             // M(y_s) = W M(h_s').
             let w = sub.head.weight(&self.params);
-            for o in 0..n_out {
-                let row = &mut dout[(sub.out_off + o) * ncol..(sub.out_off + o + 1) * ncol];
-                row.fill(0.0);
-                for p in 0..h {
-                    axpy(w[o * h + p], &dxn[(r.start + p) * ncol..(r.start + p + 1) * ncol], row);
-                }
-            }
+            let rows = &mut dout[sub.out_off * ncol..(sub.out_off + n_out) * ncol];
+            rows.fill(0.0);
+            madd_rows(rows, &w[..n_out * h], &dxn[r.start * ncol..(r.start + h) * ncol], ncol);
         }
         for (slot, &(sub, col)) in self.delayed.iter().enumerate() {
             let o = self.subnets[sub].out_off + col;

@@ -45,14 +45,62 @@ pub(crate) fn gemm_nt(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k
 
 /// Dot-product loop of [`gemm_nt`] without a transpose: the right form for a
 /// matrix-vector product (`n = 1`) in the f64 step functions.
+///
+/// Four rows of `a` are taken at once against each row of `b` ([`dot_rows`]): four
+/// independent accumulation chains instead of one, each summed exactly as [`dot`] sums it, so
+/// the result is the same to the bit.
 pub(crate) fn gemm_nt_hand(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize) {
-    for i in 0..m {
-        let ar = &a[i * k..(i + 1) * k];
-        let cr = &mut c[i * n..(i + 1) * n];
-        for (j, cj) in cr.iter_mut().enumerate() {
-            *cj += dot(ar, &b[j * k..(j + 1) * k]);
+    let quads = m / 4;
+    for j in 0..n {
+        let bj = &b[j * k..(j + 1) * k];
+        for q in 0..quads {
+            let i = 4 * q;
+            let rows = [
+                &a[i * k..(i + 1) * k],
+                &a[(i + 1) * k..(i + 2) * k],
+                &a[(i + 2) * k..(i + 3) * k],
+                &a[(i + 3) * k..(i + 4) * k],
+            ];
+            let d = dot_rows(rows, bj);
+            for (r, dr) in d.into_iter().enumerate() {
+                c[(i + r) * n + j] += dr;
+            }
+        }
+        for i in 4 * quads..m {
+            c[i * n + j] += dot(&a[i * k..(i + 1) * k], bj);
         }
     }
+}
+
+/// The dot products of four rows with `b`, each accumulated as [`dot`] does (four partial
+/// sums over the stride-4 lanes, combined pairwise, then the tail), interleaved for
+/// instruction-level parallelism.
+#[inline]
+fn dot_rows(a: [&[f64]; 4], b: &[f64]) -> [f64; 4] {
+    let n = b.len();
+    let a = a.map(|r| &r[..n]);
+    let mut acc = [[0.0f64; 4]; 4];
+    let chunks = n / 4;
+    for q in 0..chunks {
+        let i = 4 * q;
+        let bq = &b[i..i + 4];
+        for (acc_r, a_r) in acc.iter_mut().zip(&a) {
+            let aq = &a_r[i..i + 4];
+            acc_r[0] += aq[0] * bq[0];
+            acc_r[1] += aq[1] * bq[1];
+            acc_r[2] += aq[2] * bq[2];
+            acc_r[3] += aq[3] * bq[3];
+        }
+    }
+    let mut out = [0.0f64; 4];
+    for ((o, acc_r), a_r) in out.iter_mut().zip(&acc).zip(&a) {
+        let mut s = (acc_r[0] + acc_r[1]) + (acc_r[2] + acc_r[3]);
+        for i in 4 * chunks..n {
+            s += a_r[i] * b[i];
+        }
+        *o = s;
+    }
+    out
 }
 
 /// faer path of [`gemm_nt`].

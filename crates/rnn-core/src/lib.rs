@@ -152,7 +152,9 @@ pub use linear::{
     free_run_fit, identify_arx, refine,
 };
 pub use metrics::{fit, r2};
-pub use model::{ModelDims, SequenceModel, StepJacobians, Tangents, axpy, tangent_mismatch};
+pub use model::{
+    ModelDims, SequenceModel, StepJacobians, Tangents, axpy, madd_rows, tangent_mismatch,
+};
 pub use model_file::{MODEL_FORMAT, ModelFile, ModelKind, SubnetSpec};
 pub use norm::{Normalization, Scaled};
 pub use params::{ParamId, ParamStore};

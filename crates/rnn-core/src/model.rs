@@ -78,10 +78,46 @@ impl Tangents<'_> {
 
 /// `dst += a src`, skipped when a = 0 (the inner loop of forward-mode directional
 /// derivatives).
+#[inline]
 pub fn axpy(a: f64, src: &[f64], dst: &mut [f64]) {
     if a != 0.0 {
         for (d, s) in dst.iter_mut().zip(src) {
             *d += a * s;
+        }
+    }
+}
+
+/// Rows of `dst` that share one pass over the rows of `src` in [`madd_rows`].
+const MADD_ROW_BLOCK: usize = 8;
+
+/// `dst[i, :] += Σ_p a[i, p] src[p, :]` for row-major `dst` (m × ncol), `a` (m × k) and `src`
+/// (k × ncol), m = `dst.len() / ncol`, k = `a.len() / m`: the directions of m signals from
+/// those of k signals they depend on. Each entry is summed over p in ascending order with the
+/// zero coefficients skipped, exactly as m · k calls of [`axpy`] would, so the result is the
+/// same to the bit; a block of rows of `dst` shares each row of `src`, which matters when
+/// `src` is larger than the first-level cache (a sub-network reading thousands of signals).
+#[inline]
+pub fn madd_rows(dst: &mut [f64], a: &[f64], src: &[f64], ncol: usize) {
+    if ncol == 0 || dst.is_empty() {
+        return;
+    }
+    let m = dst.len() / ncol;
+    let k = a.len() / m;
+    debug_assert_eq!(dst.len(), m * ncol, "madd_rows: dst shape");
+    debug_assert_eq!(a.len(), m * k, "madd_rows: a shape");
+    debug_assert!(src.len() >= k * ncol, "madd_rows: src shape");
+    for (blk_i, blk) in dst.chunks_mut(MADD_ROW_BLOCK * ncol).enumerate() {
+        let i0 = blk_i * MADD_ROW_BLOCK;
+        let rows = blk.len() / ncol;
+        for (p, s) in src.chunks_exact(ncol).take(k).enumerate() {
+            for (r, row) in blk.chunks_exact_mut(ncol).enumerate().take(rows) {
+                let c = a[(i0 + r) * k + p];
+                if c != 0.0 {
+                    for (d, sv) in row.iter_mut().zip(s) {
+                        *d += c * sv;
+                    }
+                }
+            }
         }
     }
 }

@@ -387,6 +387,59 @@ fn split_products_match_the_plain_sum() {
     }
 }
 
+/// The row-blocked kernels of the f64 step functions give, to the bit, what their one-row
+/// forms give: `gemm_nt_hand` (four rows per pass) against one dot product per entry, and
+/// `madd_rows` (a block of rows per pass over `src`) against one `axpy` per coefficient, on
+/// shapes with remainders and with zero coefficients.
+#[test]
+fn blocked_step_kernels_match_their_one_row_forms_bitwise() {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    for (m, n, k) in [(1, 1, 1), (3, 1, 5), (4, 1, 4), (11, 1, 2003), (9, 3, 7)] {
+        let a = random(m * k, &mut rng, 1.0);
+        let b = random(n * k, &mut rng, 1.0);
+        let mut got = random(m * n, &mut rng, 1.0);
+        let mut want = got.clone();
+        crate::kernels::gemm_nt_hand(&mut got, &a, &b, m, n, k);
+        for i in 0..m {
+            for j in 0..n {
+                let (ar, bj) = (&a[i * k..(i + 1) * k], &b[j * k..(j + 1) * k]);
+                let mut acc = [0.0f64; 4];
+                for q in 0..k / 4 {
+                    for l in 0..4 {
+                        acc[l] += ar[4 * q + l] * bj[4 * q + l];
+                    }
+                }
+                let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+                for p in 4 * (k / 4)..k {
+                    s += ar[p] * bj[p];
+                }
+                want[i * n + j] += s;
+            }
+        }
+        assert_eq!(got, want, "gemm_nt_hand {m}x{n}x{k}");
+    }
+    for (m, k, ncol) in [(1, 1, 1), (7, 3, 13), (8, 5, 4), (19, 2000, 13)] {
+        let mut a = random(m * k, &mut rng, 1.0);
+        for v in a.iter_mut().step_by(3) {
+            *v = 0.0;
+        }
+        let src = random(k * ncol, &mut rng, 1.0);
+        let mut got = random(m * ncol, &mut rng, 1.0);
+        let mut want = got.clone();
+        madd_rows(&mut got, &a, &src, ncol);
+        for i in 0..m {
+            for p in 0..k {
+                axpy(
+                    a[i * k + p],
+                    &src[p * ncol..(p + 1) * ncol],
+                    &mut want[i * ncol..(i + 1) * ncol],
+                );
+            }
+        }
+        assert_eq!(got, want, "madd_rows {m}x{k}x{ncol}");
+    }
+}
+
 /// Data for the physics-informed penalty tests: 2 inputs (smooth multilevel signals) and 4
 /// outputs, pairs (upper 0, lower 1) and (upper 2, lower 3). Outputs 0 and 2 follow the
 /// inputs; output 1 is output 0 plus `gap` and output 3 is output 2 minus 1, so with

@@ -1,7 +1,8 @@
 //! Tests of the observers: the open-loop observer is the model; the EKF converges on an
 //! observable model from a wrong initial state, skips updates whose innovation covariance is
-//! singular, equals the textbook (allocating) EKF formulas on a nonlinear GRU, and reports
-//! wrong sizes as errors; the offset-free observers estimate a constant output bias (the
+//! singular, equals the textbook (allocating) EKF formulas on a nonlinear GRU, gives the same
+//! in information form when there are more outputs than states, and reports wrong sizes as
+//! errors; the offset-free observers estimate a constant output bias (the
 //! scalar filters by their closed form, the augmented EKF with the state as well) and agree
 //! with each other when the state is not corrected.
 
@@ -66,6 +67,59 @@ fn ekf_skips_updates_whose_innovation_covariance_is_singular() {
         check_close("ekf without updates", ekf.state()[0], x, 1e-14);
     }
     assert_eq!(ekf.skipped_updates(), 5);
+}
+
+/// With more outputs than states the measurement update runs in information form: on a GRU
+/// of 4 states for three loads (n_y = 11), with measurements from a second GRU, its states
+/// and covariances agree with those of the covariance form over 25 samples. Both forms are
+/// exact, so they differ by round-off only.
+#[test]
+fn information_form_equals_the_covariance_form() {
+    let model = stacked_gru(4, 1, 3, 5);
+    let plant = stacked_gru(4, 1, 3, 6);
+    let d = model.dims();
+    assert!(d.n_y > d.n_x, "more outputs than states");
+    let scale: Vec<f64> = (0..d.n_y).map(|i| 0.5 + 0.1 * i as f64).collect();
+    let cfg = EkfConfig { measurement_std: 0.05, process_std: 0.02, initial_std: 0.3 };
+    let mut info = Observer::ekf(&model, &scale, &cfg).expect("valid EKF");
+    let mut cov = info.clone();
+    {
+        let super::Mode::Ekf(e) = &info.mode else { panic!("an EKF") };
+        assert!(e.info.is_some(), "information form chosen");
+        let super::Mode::Ekf(e) = &mut cov.mode else { panic!("an EKF") };
+        e.use_covariance_form();
+    }
+    let mut scratch = vec![0.0; plant.scratch_len()];
+    let (mut xp, mut xpn, mut yp) = (vec![0.0; d.n_x], vec![0.0; d.n_x], vec![0.0; d.n_y]);
+    for k in 0..25 {
+        let u: Vec<f64> =
+            (0..d.n_u)
+                .map(|i| {
+                    if i == 0 {
+                        75.0 + 8.0 * (k as f64 * 0.4).sin()
+                    } else {
+                        600.0 + 40.0 * i as f64
+                    }
+                })
+                .collect();
+        plant.step(&xp, &u, &mut xpn, &mut yp, &mut scratch);
+        std::mem::swap(&mut xp, &mut xpn);
+        info.update(&model, &u, &yp).expect("sizes");
+        cov.update(&model, &u, &yp).expect("sizes");
+        for i in 0..d.n_x {
+            check_close("state", info.state()[i], cov.state()[i], 1e-9);
+        }
+        let (pi, pc) = (info.covariance().expect("EKF"), cov.covariance().expect("EKF"));
+        for i in 0..d.n_x {
+            for j in 0..d.n_x {
+                check_close("covariance", pi[(i, j)], pc[(i, j)], 1e-9);
+            }
+        }
+    }
+    assert_eq!(info.skipped_updates(), 0);
+    assert_eq!(cov.skipped_updates(), 0);
+    let moved = info.state().iter().any(|v| v.abs() > 1e-3);
+    assert!(moved, "the measurements moved the estimate");
 }
 
 /// The preallocated EKF against the formulas of the module doc written with allocating faer
