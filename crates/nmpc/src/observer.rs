@@ -374,7 +374,8 @@ impl Observer {
 
     /// An extended Kalman filter from the zero state; `output_scale` gives each output's scale
     /// (length n_y, finite and positive; for instance its training std), to which the
-    /// relative measurement noise applies.
+    /// relative measurement noise applies. With n_y > n_x its measurement update is in
+    /// information form (module doc).
     pub fn ekf<M: SequenceModel + ?Sized>(
         model: &M,
         output_scale: &[f64],
@@ -412,7 +413,9 @@ impl Observer {
 
     /// The offset-free EKF: the EKF on the model state augmented with one disturbance per
     /// output (module doc); `state` gives the measurement noise and the state's process and
-    /// initial noise.
+    /// initial noise. It filters n_x + n_y states, more than its outputs, so its update stays
+    /// in covariance form, O((n_x + n_y)³) per sample: on networks of hundreds of loads
+    /// [`Observer::offset_free`] is the practical choice.
     pub fn offset_free_ekf<M: SequenceModel + ?Sized>(
         model: &M,
         output_scale: &[f64],
