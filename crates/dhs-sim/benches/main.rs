@@ -1,15 +1,19 @@
 //! Criterion benchmarks of the simulator: the AROMA MPRBS run (per-sample cost; the full
 //! 15690-sample data set is timed by `cargo xtask generate-data`) and the scaling with the
 //! network size on generated meshed networks (100 and 1000 loads), both from this crate's
-//! hydraulically sized generator and from the dhs-graph generator.
+//! hydraulically sized generator and from the dhs-graph generator, and the realistic districts
+//! of `cargo xtask generate-network` (150 and 1000 loads, `docs/scale.md`).
 //!
-//! Run with `cargo bench -p dhs-sim --bench main -- --warm-up-time 1 --measurement-time 3`.
+//! Run with `cargo bench -p dhs-sim --bench main -- --warm-up-time 1 --measurement-time 3`
+//! (`... -- district` for the districts only).
 
 use std::hint::black_box;
 
-use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use criterion::{BatchSize, BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use dhs_graph::Network;
-use dhs_sim::{SimConfig, Simulator, workload};
+use dhs_graph::generate::DistrictConfig;
+use dhs_graph::import::ImportOptions;
+use dhs_sim::{MprbsGenerator, SimConfig, Simulator, workload};
 
 /// Samples per AROMA measurement: one day, and the whole 15690-sample data set.
 const AROMA_SAMPLES: [usize; 2] = [288, 15690];
@@ -17,6 +21,10 @@ const AROMA_SAMPLES: [usize; 2] = [288, 15690];
 const NETWORK_LOADS: [usize; 2] = [100, 1000];
 /// Samples per generated-network measurement.
 const GENERATED_SAMPLES: usize = 12;
+/// Loads of the districts (`generate-network --loads N --loops 4 --seed 1`).
+const DISTRICT_LOADS: [usize; 2] = [150, 1000];
+/// Samples per district measurement.
+const DISTRICT_SAMPLES: usize = 8;
 
 fn describe(name: &str, net: &Network) {
     let sim = Simulator::new(net, SimConfig::default()).expect("valid");
@@ -82,5 +90,47 @@ fn graph_generator(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, aroma, generated, graph_generator);
+/// The plant on the districts of `cargo xtask generate-network --loads N --loops 4 --seed 1`
+/// (`dhs_graph::generate::district`), the networks of `docs/scale.md`: `DISTRICT_SAMPLES`
+/// MPRBS samples of the benchmark experiment ([`workload::bench_mprbs_config`]) from the
+/// steady state, which is prepared outside the timing. The throughput is the simulated time
+/// in seconds, so criterion's `elem/s` is the factor over real time.
+fn district(c: &mut Criterion) {
+    let mut group = c.benchmark_group("district");
+    group.sample_size(10);
+    for n_loads in DISTRICT_LOADS {
+        let options =
+            ImportOptions { name: format!("district-{n_loads}-loads-seed1"), ..Default::default() };
+        let cfg = DistrictConfig { loads: n_loads, loops: 4, seed: 1, options };
+        let net = dhs_graph::generate::district(&cfg).expect("valid district").network;
+        describe(&format!("district-{n_loads}"), &net);
+        let config = workload::bench_mprbs_config();
+        let design: Vec<f64> = net.loads().map(|(_, s)| s.design_power_kw).collect();
+        let mut generator = MprbsGenerator::new(&config, &design, 1).expect("valid config");
+        let mut demand = vec![0.0; design.len()];
+        let mut sim = Simulator::new(&net, config.sim).expect("valid config");
+        let t0s = generator.next_sample(&mut demand);
+        sim.init_steady(t0s, &demand).expect("valid input");
+        let inputs: Vec<(f64, Vec<f64>)> = (0..DISTRICT_SAMPLES)
+            .map(|_| (generator.next_sample(&mut demand), demand.clone()))
+            .collect();
+        let simulated_s = DISTRICT_SAMPLES as f64 * config.sim.tau_s;
+        group.throughput(Throughput::Elements(simulated_s as u64));
+        group.bench_with_input(BenchmarkId::from_parameter(n_loads), &n_loads, |b, _| {
+            b.iter_batched(
+                || sim.clone(),
+                |mut sim| {
+                    for (t0s, demand) in &inputs {
+                        black_box(sim.step(*t0s, demand).expect("valid input").t0r_c);
+                    }
+                    sim
+                },
+                BatchSize::LargeInput,
+            );
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, aroma, generated, graph_generator, district);
 criterion_main!(benches);

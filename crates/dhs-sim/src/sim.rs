@@ -59,11 +59,39 @@ impl WallCoef {
     }
 }
 
-/// One pipe end at a node in a [`Schedule`]: the pipe and its cell at that end.
+/// One pipe end at a node in a [`Schedule`]: the pipe, its cells and its cell at that end.
 #[derive(Debug, Clone, Copy)]
 struct Port {
-    pipe: usize,
-    cell: usize,
+    /// The pipe (declaration index).
+    pipe: u32,
+    /// The pipe's cell at this end.
+    cell: u32,
+    /// The pipe's cells are `offset..offset + n_cells`.
+    offset: u32,
+    n_cells: u32,
+    /// Whether this end is the pipe's `from` end (its first cell).
+    at_from: bool,
+}
+
+impl Port {
+    /// The end of pipe `k` (`p`) at its `to` end (`at_to`) or its `from` end.
+    fn new(k: usize, p: &PipeThermal, at_to: bool) -> Port {
+        let index = |i: usize| u32::try_from(i).expect("cell and pipe counts fit in u32");
+        let cell = if at_to { p.offset + p.n_cells - 1 } else { p.offset };
+        Port {
+            pipe: index(k),
+            cell: index(cell),
+            offset: index(p.offset),
+            n_cells: index(p.n_cells),
+            at_from: !at_to,
+        }
+    }
+
+    /// The pipe's cells.
+    #[inline]
+    fn range(&self) -> std::ops::Range<usize> {
+        self.offset as usize..(self.offset + self.n_cells) as usize
+    }
 }
 
 /// The node-by-node work of the two thermal sweeps for one set of flow directions: the nodes
@@ -79,8 +107,8 @@ struct Schedule {
     /// `out_start[i]..out_start[i + 1]` into `outflow`.
     out_start: Vec<usize>,
     outflow: Vec<Port>,
-    /// Pipes whose flow has no direction, ascending.
-    stagnant: Vec<usize>,
+    /// Pipes whose flow has no direction, ascending, each by its `from` end.
+    stagnant: Vec<Port>,
 }
 
 impl Schedule {
@@ -343,6 +371,15 @@ pub struct Simulator {
     /// Per pipe with a wall: the sweep coefficients for `1/dt = wall_coef_inv_dt`.
     wall_coef: Vec<WallCoef>,
     wall_coef_inv_dt: f64,
+    /// Per pipe: the sweep coefficients of the present internal step and of the step whose
+    /// return sweep is pending.
+    cell_coef: Vec<CellCoef>,
+    cell_coef_prev: Vec<CellCoef>,
+    /// The supply sums (`sum_s`, `wsum_s`) of the step whose return sweep is pending.
+    sum_s_prev: Vec<f64>,
+    wsum_s_prev: Vec<f64>,
+    /// The step whose return sweep is still to be done, if any ([`Simulator::internal_step`]).
+    pending: Option<PendingReturn>,
     out: Outputs,
 }
 
@@ -482,6 +519,11 @@ impl Simulator {
             controlled_loads,
             wall_coef,
             wall_coef_inv_dt: f64::NAN,
+            cell_coef: vec![CellCoef::default(); n_pipes],
+            cell_coef_prev: vec![CellCoef::default(); n_pipes],
+            sum_s_prev: vec![0.0; n_pipes],
+            wsum_s_prev: vec![0.0; if n_wall_cells > 0 { n_pipes } else { 0 }],
+            pending: None,
             out: Outputs {
                 ts_c: vec![t_ground; n_loads],
                 tc_c: vec![t_ground; n_loads],
@@ -661,7 +703,8 @@ impl Simulator {
             if let Some(t0s_end) = ramp_to {
                 t0s = self.ramp_inputs(t0s_c, t0s_end, (j as f64 + 0.5) / n_sub as f64);
             }
-            self.internal_step(t0s, Some(dt), &mut acc);
+            // The last step's return sweep is not deferred: the sample's outputs need it.
+            self.internal_step(t0s, Some(dt), &mut acc, j + 1 < n_sub);
             self.update_controllers(decay);
         }
         self.time_s += duration_s;
@@ -686,7 +729,7 @@ impl Simulator {
         self.check_input(t0s_c, demand_kw)?;
         let mut acc = Accum::default();
         for _ in 0..1000 {
-            self.internal_step(t0s_c, None, &mut acc);
+            self.internal_step(t0s_c, None, &mut acc, false);
             let mut change: f64 = 0.0;
             let mut scale: f64 = 0.0;
             for i in 0..self.loads.len() {
@@ -702,7 +745,7 @@ impl Simulator {
         self.reversed_steps.fill(0);
         self.unmet_sum_w.fill(0.0);
         let mut acc = Accum::default();
-        self.internal_step(t0s_c, None, &mut acc);
+        self.internal_step(t0s_c, None, &mut acc, false);
         self.finish_outputs(t0s_c, &acc, 1);
         self.out.mean_p0_kw = self.out.p0_kw;
         self.out.mean_load_kw = self.out.delivered_kw.iter().sum();
@@ -824,7 +867,13 @@ impl Simulator {
     }
 
     /// One internal step of length `dt` (`None`: the steady state for the present flows).
-    fn internal_step(&mut self, t0s_c: f64, dt: Option<f64>, acc: &mut Accum) {
+    ///
+    /// With `defer`, the step's return sweep and the bookkeeping that needs it are left
+    /// pending: the next internal step does them interleaved with its supply sweep (the two
+    /// are independent, and two independent recurrences run faster side by side than one
+    /// after the other), or [`Simulator::finish_pending`] does them alone. Either way every
+    /// value is computed by the same operations from the same operands as without `defer`.
+    fn internal_step(&mut self, t0s_c: f64, dt: Option<f64>, acc: &mut Accum, defer: bool) {
         let inv_dt = dt.map_or(0.0, |dt| 1.0 / dt);
         self.set_uncontrolled_flows();
         // Hydraulics.
@@ -859,6 +908,8 @@ impl Simulator {
             }
         }
         if changed {
+            // The pending return sweep needs the schedule of its own flow directions.
+            self.finish_pending(acc);
             self.topological_order();
         }
         acc.mass = acc.mass.max(self.mass_imbalance(q0));
@@ -866,33 +917,25 @@ impl Simulator {
         self.inj_q_s.fill(0.0);
         self.inj_q_s[self.station] = q0;
         self.inj_t_s[self.station] = t0s_c;
-        let geo = Geometry {
-            pipes: &self.pipes,
-            node_start: &self.node_start,
-            node_pipe: &self.node_pipe,
-        };
-        let params = SweepParams { inv_dt, c_w: self.c_w, t_ground: self.t_ground };
         if !self.walls.is_empty() && self.wall_coef_inv_dt.to_bits() != inv_dt.to_bits() {
+            self.finish_pending(acc);
             for (c, w) in self.wall_coef.iter_mut().zip(&self.walls) {
                 *c = WallCoef::new(w, inv_dt, self.t_ground);
             }
             self.wall_coef_inv_dt = inv_dt;
         }
-        let wall = WallSweep::new(&self.wall_coef, &mut self.supply_walls, &mut self.wsum_s);
-        sweep(
-            &geo,
-            &params,
-            &self.hyd.q,
-            true,
-            &self.schedule,
-            &self.order,
-            &mut self.supply_cells,
-            wall,
-            &mut self.node_ts,
-            &self.inj_q_s,
-            &self.inj_t_s,
-            &mut self.sum_s,
-        );
+        self.update_cell_coefficients(inv_dt);
+        match self.pending.take() {
+            None => {
+                let (geo, sched, order, mut supply, _) = self.sweep_sides();
+                sweep(&geo, sched, order, &mut supply);
+            }
+            Some(pending) => {
+                let (geo, sched, order, mut supply, mut ret) = self.sweep_sides();
+                sweep_pair(&geo, sched, order, &mut supply, &mut ret);
+                self.return_bookkeeping(&pending, acc);
+            }
+        }
         // Substations (eq:Tci) with the heat exchanger limit.
         self.inj_q_r.fill(0.0);
         self.inj_t_r.fill(0.0);
@@ -924,59 +967,130 @@ impl Simulator {
             self.inj_q_r[load.node] = q;
             self.inj_t_r[load.node] = tc;
         }
-        let geo = Geometry {
-            pipes: &self.pipes,
-            node_start: &self.node_start,
-            node_pipe: &self.node_pipe,
-        };
-        let wall = WallSweep::new(&self.wall_coef, &mut self.return_walls, &mut self.wsum_r);
-        sweep(
-            &geo,
-            &params,
-            &self.hyd.q,
-            false,
-            &self.schedule,
-            &self.order,
-            &mut self.return_cells,
-            wall,
-            &mut self.node_tr,
-            &self.inj_q_r,
-            &self.inj_t_r,
-            &mut self.sum_r,
-        );
-        // Energy bookkeeping.
-        let t0r = self.node_tr[self.station];
-        let mut loss = 0.0;
-        let mut stored = 0.0;
-        for (k, p) in self.pipes.iter().enumerate() {
-            let sum = self.sum_s[k] + self.sum_r[k];
-            // With a wall model the water exchanges heat with its wall only and the wall loses
-            // it to the ground: the loss goes through the wall's conductance and temperatures.
-            let (g, ground_side, wall_stored) = match self.walls.get(k) {
-                None => (p.g, sum, 0.0),
-                Some(w) => {
-                    let wall_sum = self.wsum_s[k] + self.wsum_r[k];
-                    (w.g, wall_sum, w.cap * wall_sum)
-                }
-            };
-            let pipe_loss = g * (ground_side - 2.0 * p.n_cells as f64 * self.t_ground);
-            self.pipe_loss_w[k] = pipe_loss;
-            loss += pipe_loss;
-            stored += p.cap * sum + wall_stored;
-        }
         for (u, (&p, &d)) in
             self.unmet_sum_w.iter_mut().zip(self.demand_w.iter().zip(&self.delivered_w))
         {
             *u += (p - d).max(0.0);
         }
         let demand: f64 = self.demand_w.iter().sum();
-        acc.p0 += self.c_w * q0 * (t0s_c - t0r);
         acc.load += load_w;
-        acc.loss += loss;
         acc.unmet += (demand - load_w).max(0.0);
-        acc.last_loss = loss;
-        acc.stored = stored;
         acc.q0 = q0;
+        // The return sweep of this step: its coefficients and the supply sums it needs move to
+        // the `_prev` buffers, where the next supply sweep does not overwrite them.
+        std::mem::swap(&mut self.cell_coef, &mut self.cell_coef_prev);
+        std::mem::swap(&mut self.sum_s, &mut self.sum_s_prev);
+        std::mem::swap(&mut self.wsum_s, &mut self.wsum_s_prev);
+        self.pending = Some(PendingReturn { q0, t0s_c, last: !defer });
+        if !defer {
+            self.finish_pending(acc);
+        }
+    }
+
+    /// Does the pending return sweep, if any, and its bookkeeping.
+    fn finish_pending(&mut self, acc: &mut Accum) {
+        if let Some(pending) = self.pending.take() {
+            let (geo, sched, order, _, mut ret) = self.sweep_sides();
+            sweep(&geo, sched, order, &mut ret);
+            self.return_bookkeeping(&pending, acc);
+        }
+    }
+
+    /// The energy bookkeeping of the step whose return sweep has just been done: ground
+    /// losses, station power and, for the last step of a sample, the stored heat.
+    fn return_bookkeeping(&mut self, pending: &PendingReturn, acc: &mut Accum) {
+        let t0r = self.node_tr[self.station];
+        let mut loss = 0.0;
+        for (k, p) in self.pipes.iter().enumerate() {
+            let sum = self.sum_s_prev[k] + self.sum_r[k];
+            // With a wall model the water exchanges heat with its wall only and the wall loses
+            // it to the ground: the loss goes through the wall's conductance and temperatures.
+            let (g, ground_side) = match self.walls.get(k) {
+                None => (p.g, sum),
+                Some(w) => (w.g, self.wsum_s_prev[k] + self.wsum_r[k]),
+            };
+            let pipe_loss = g * (ground_side - 2.0 * p.n_cells as f64 * self.t_ground);
+            self.pipe_loss_w[k] = pipe_loss;
+            loss += pipe_loss;
+        }
+        acc.p0 += self.c_w * pending.q0 * (pending.t0s_c - t0r);
+        acc.loss += loss;
+        acc.last_loss = loss;
+        if pending.last {
+            let mut stored = 0.0;
+            for (k, p) in self.pipes.iter().enumerate() {
+                let sum = self.sum_s_prev[k] + self.sum_r[k];
+                let wall_stored = match self.walls.get(k) {
+                    None => 0.0,
+                    Some(w) => w.cap * (self.wsum_s_prev[k] + self.wsum_r[k]),
+                };
+                stored += p.cap * sum + wall_stored;
+            }
+            acc.stored = stored;
+        }
+    }
+
+    /// The fixed geometry, the schedule and the two sides of the thermal sweeps: the supply
+    /// network with the present coefficients and the return network with those of the
+    /// pending step (`_prev`).
+    fn sweep_sides(&mut self) -> (Geometry<'_>, &Schedule, &[usize], Side<'_>, Side<'_>) {
+        let geo = Geometry {
+            pipes: &self.pipes,
+            node_start: &self.node_start,
+            node_pipe: &self.node_pipe,
+        };
+        let has_walls = !self.walls.is_empty();
+        let supply = Side {
+            supply: true,
+            coef: &self.cell_coef,
+            cells: &mut self.supply_cells,
+            node_t: &mut self.node_ts,
+            inj_q: &self.inj_q_s,
+            inj_t: &self.inj_t_s,
+            sums: &mut self.sum_s,
+            wall: has_walls.then_some(WallSide {
+                coef: &self.wall_coef,
+                temps: &mut self.supply_walls,
+                sums: &mut self.wsum_s,
+            }),
+        };
+        let ret = Side {
+            supply: false,
+            coef: &self.cell_coef_prev,
+            cells: &mut self.return_cells,
+            node_t: &mut self.node_tr,
+            inj_q: &self.inj_q_r,
+            inj_t: &self.inj_t_r,
+            sums: &mut self.sum_r,
+            wall: has_walls.then_some(WallSide {
+                coef: &self.wall_coef,
+                temps: &mut self.return_walls,
+                sums: &mut self.wsum_r,
+            }),
+        };
+        (geo, &self.schedule, &self.order, supply, ret)
+    }
+
+    /// Fills `cell_coef` for the present flows and `1/dt = inv_dt`: the work of both sweeps
+    /// that does not depend on the temperatures, done once per internal step. A pipe without
+    /// a flow direction gets `b = 0` (it only relaxes towards the ground).
+    fn update_cell_coefficients(&mut self, inv_dt: f64) {
+        let t_g = self.t_ground;
+        let c_w = self.c_w;
+        let flows = self.pipes.iter().zip(&self.hyd.q).zip(&self.dir);
+        if self.walls.is_empty() {
+            for (c, ((p, &q), &d)) in self.cell_coef.iter_mut().zip(flows) {
+                let b = if d == 0 { 0.0 } else { c_w * q.abs() };
+                *c = CellCoef::new(p.cap * inv_dt, b, None, p.g, t_g, q.abs());
+            }
+        } else {
+            for ((c, ((p, &q), &d)), wc) in
+                self.cell_coef.iter_mut().zip(flows).zip(&self.wall_coef)
+            {
+                let b = if d == 0 { 0.0 } else { c_w * q.abs() };
+                *c = CellCoef::new(p.cap * inv_dt, b, Some(wc.alpha), wc.beta, t_g, q.abs());
+            }
+        }
     }
 
     /// The largest net mass flow into a node (kg/s): the station's injection `q0`, minus the
@@ -1054,9 +1168,8 @@ impl Simulator {
             for &k in &self.node_pipe[self.node_start[v]..self.node_start[v + 1]] {
                 let p = &self.pipes[k];
                 // The cell at v's end, and the direction in which supply water enters v there.
-                let (cell, entering) =
-                    if p.to == v { (p.offset + p.n_cells - 1, 1) } else { (p.offset, -1) };
-                let port = Port { pipe: k, cell };
+                let entering = if p.to == v { 1 } else { -1 };
+                let port = Port::new(k, p, p.to == v);
                 match self.dir[k] {
                     0 => {}
                     d if d == entering => s.inflow.push(port),
@@ -1066,7 +1179,8 @@ impl Simulator {
             s.in_start.push(s.inflow.len());
             s.out_start.push(s.outflow.len());
         }
-        s.stagnant.extend((0..self.pipes.len()).filter(|&k| self.dir[k] == 0));
+        let stagnant = (0..self.pipes.len()).filter(|&k| self.dir[k] == 0);
+        s.stagnant.extend(stagnant.map(|k| Port::new(k, &self.pipes[k], false)));
     }
 
     fn finish_outputs(&mut self, t0s_c: f64, acc: &Accum, n_sub: usize) {
@@ -1205,84 +1319,115 @@ impl Default for Accum {
     }
 }
 
+/// The fixed geometry the sweeps need besides their [`Schedule`]: the pipes and each node's
+/// incident pipes (for a node without inflow, which takes the water next to it).
 struct Geometry<'a> {
     pipes: &'a [PipeThermal],
     node_start: &'a [usize],
     node_pipe: &'a [usize],
 }
 
-struct SweepParams {
-    /// 1/dt, 1/s (0 for the steady state).
-    inv_dt: f64,
-    c_w: f64,
-    t_ground: f64,
+/// The coefficients of the implicit upwind update of one pipe's cells in one internal step.
+/// They depend on the step length and on `|q|` only, so the supply pipe and its return twin
+/// share them (see [`sweep_pipe`] and [`sweep_pipe_wall`] for the equations).
+#[derive(Debug, Clone, Copy, Default)]
+struct CellCoef {
+    /// `a/den`: the weight of the cell's old temperature.
+    ca: f64,
+    /// `b/den`: the weight of the upwind (new) temperature.
+    cb: f64,
+    /// `(h a_w/d_w)/den`: the weight of the cell's old wall temperature (0 without walls).
+    cw: f64,
+    /// `(g/den) T_g`, with a wall `((h g_w/d_w)/den) T_g`: the ground's share.
+    cg: f64,
+    /// `|q|`, kg/s: the weight of the pipe's water where it enters a node.
+    w: f64,
+    /// `den > 0`; otherwise (no heat capacity, flow or ground contact) the cells keep their
+    /// temperatures.
+    live: bool,
 }
 
-/// Implicit upwind update of one pipe whose water enters at `t_in` and flows with `w` kg/s
-/// (`w > 0`: from the `from` end). Returns the sum of the new cell temperatures.
+impl CellCoef {
+    /// The coefficients for `a = C/dt`, `b = c_w |q|`, flow `w = |q|` and the ground terms:
+    /// `g` and `g T_g` weights without a wall (`alpha = None`), or `alpha = h a_w/d_w` and
+    /// `g = h g_w/d_w` with one. The same operations, in the same order, as the update of a
+    /// single pipe, so the results are identical to computing them there.
+    #[inline]
+    fn new(a: f64, b: f64, alpha: Option<f64>, g: f64, t_g: f64, w: f64) -> CellCoef {
+        let den = match alpha {
+            None => a + b + g,
+            Some(alpha) => a + b + alpha + g,
+        };
+        if den <= 0.0 {
+            return CellCoef { w, ..CellCoef::default() };
+        }
+        let inv = 1.0 / den;
+        CellCoef {
+            ca: a * inv,
+            cb: b * inv,
+            cw: alpha.map_or(0.0, |alpha| alpha * inv),
+            cg: g * inv * t_g,
+            w,
+            live: true,
+        }
+    }
+}
+
+/// Implicit upwind update of one pipe's `cells`, the water entering at `t_in` at the first
+/// cell (`forward`) or at the last. Returns the sum of the new cell temperatures, in cell
+/// order from the inlet (from the first cell when the coefficients are not live).
 ///
 /// Cell k (counted from the inlet): `a (T_k - T_k_old) = b (T_{k-1} - T_k) - g (T_k - T_g)`,
-/// `a = C/dt`, `b = c_w |w|`, `g = U pi D dx`, i.e. a convex combination of `T_k_old`,
-/// `T_{k-1}` and `T_g`.
+/// `a = C/dt`, `b = c_w |q|`, `g = U pi D dx`, i.e. the convex combination
+/// `T_k = ca T_k_old + cb T_{k-1} + cg` of `T_k_old`, `T_{k-1}` and `T_g` ([`CellCoef`]).
 #[inline]
-fn sweep_pipe(cells: &mut [f64], w: f64, t_in: f64, a: f64, b: f64, g: f64, t_g: f64) -> f64 {
-    let den = a + b + g;
-    if den <= 0.0 {
+fn sweep_pipe(cells: &mut [f64], forward: bool, t_in: f64, c: &CellCoef) -> f64 {
+    if !c.live {
         return cells.iter().sum();
     }
-    let inv = 1.0 / den;
-    let (ca, cb, cg) = (a * inv, b * inv, g * inv * t_g);
+    let (ca, cb, cg) = (c.ca, c.cb, c.cg);
     let mut prev = t_in;
     let mut sum = 0.0;
-    if w >= 0.0 {
-        for t in cells.iter_mut() {
-            let new = ca * *t + cb * prev + cg;
-            *t = new;
-            prev = new;
-            sum += new;
-        }
+    let mut update = |t: &mut f64| {
+        let new = ca * *t + cb * prev + cg;
+        *t = new;
+        prev = new;
+        sum += new;
+    };
+    if forward {
+        cells.iter_mut().for_each(&mut update);
     } else {
-        for t in cells.iter_mut().rev() {
-            let new = ca * *t + cb * prev + cg;
-            *t = new;
-            prev = new;
-            sum += new;
-        }
+        cells.iter_mut().rev().for_each(&mut update);
     }
     sum
 }
 
 /// Implicit upwind update of one pipe with wall temperatures `walls` (crate doc, "Pipe
-/// walls"). Returns the sums of the new water and wall temperatures.
+/// walls"), as [`sweep_pipe`]. Returns the sums of the new water and wall temperatures.
 ///
 /// Cell k: `a (T_k - T_k_old) = b (T_{k-1} - T_k) - h (T_k - W_k)` and
 /// `a_w (W_k - W_k_old) = h (T_k - W_k) - g_w (W_k - T_g)`, `a_w = C_w/dt`. Eliminating
 /// `W_k = (a_w W_k_old + h T_k + g_w T_g) / d_w`, `d_w = a_w + h + g_w`, leaves
 /// `(a + b + h a_w/d_w + h g_w/d_w) T_k = a T_k_old + b T_{k-1} + (h a_w/d_w) W_k_old +
 /// (h g_w/d_w) T_g`: both new values are convex combinations of old values, the upwind value
-/// and `T_g`.
-#[allow(clippy::too_many_arguments)]
+/// and `T_g` ([`CellCoef`] for the water, [`WallCoef`] for the wall).
 #[inline]
 fn sweep_pipe_wall(
     cells: &mut [f64],
     walls: &mut [f64],
-    w: f64,
+    forward: bool,
     t_in: f64,
-    a: f64,
-    b: f64,
-    coef: &WallCoef,
-    t_g: f64,
+    c: &CellCoef,
+    wc: &WallCoef,
 ) -> (f64, f64) {
-    let WallCoef { wa, wh, wg, alpha, beta } = *coef;
-    let den = a + b + alpha + beta;
-    if den <= 0.0 {
+    if !c.live {
         return (cells.iter().sum(), walls.iter().sum());
     }
-    let inv = 1.0 / den;
-    let (ca, cb, cw, cg) = (a * inv, b * inv, alpha * inv, beta * inv * t_g);
+    let (ca, cb, cw, cg) = (c.ca, c.cb, c.cw, c.cg);
+    let WallCoef { wa, wh, wg, .. } = *wc;
     let mut prev = t_in;
     let (mut sum, mut wall_sum) = (0.0, 0.0);
-    let mut update = |t: &mut f64, wt: &mut f64| {
+    let mut update = |(t, wt): (&mut f64, &mut f64)| {
         let new = ca * *t + cb * prev + cw * *wt + cg;
         let new_wall = wa * *wt + wh * new + wg;
         *t = new;
@@ -1291,107 +1436,103 @@ fn sweep_pipe_wall(
         sum += new;
         wall_sum += new_wall;
     };
-    if w >= 0.0 {
-        for (t, wt) in cells.iter_mut().zip(walls.iter_mut()) {
-            update(t, wt);
-        }
+    if forward {
+        cells.iter_mut().zip(walls.iter_mut()).for_each(&mut update);
     } else {
-        for (t, wt) in cells.iter_mut().zip(walls.iter_mut()).rev() {
-            update(t, wt);
-        }
+        cells.iter_mut().zip(walls.iter_mut()).rev().for_each(&mut update);
     }
     (sum, wall_sum)
 }
 
-/// The wall state of one network (supply or return) for [`sweep`]: per-pipe wall coefficients
-/// for the step, the wall temperatures and their per-pipe sums.
-struct WallSweep<'a> {
-    data: &'a [WallCoef],
+/// A step whose return sweep is pending: what its bookkeeping needs besides the sweep.
+#[derive(Debug, Clone, Copy)]
+struct PendingReturn {
+    /// Station flow, kg/s, and supply temperature, C.
+    q0: f64,
+    t0s_c: f64,
+    /// Whether the step is the last of its sample (or of a steady-state iteration), the only
+    /// one whose stored heat is reported.
+    last: bool,
+}
+
+/// The wall state of one network for a [`Side`]: the step's wall coefficients, the wall
+/// temperatures and their per-pipe sums.
+struct WallSide<'a> {
+    coef: &'a [WallCoef],
     temps: &'a mut [f64],
     sums: &'a mut [f64],
 }
 
-impl<'a> WallSweep<'a> {
-    /// `None` when there is no wall model.
-    fn new(
-        data: &'a [WallCoef],
-        temps: &'a mut [f64],
-        sums: &'a mut [f64],
-    ) -> Option<WallSweep<'a>> {
-        (!data.is_empty()).then_some(WallSweep { data, temps, sums })
-    }
-}
-
-/// Updates the cells of pipe `k` (water entering at `t_in` with `w` kg/s), with its wall when
-/// `wall` is given, and records the sums.
-#[allow(clippy::too_many_arguments)]
-#[inline(always)]
-fn update_pipe(
-    p: &PipeThermal,
-    k: usize,
-    prm: &SweepParams,
-    w: f64,
-    t_in: f64,
-    b: f64,
-    cells: &mut [f64],
-    wall: &mut Option<WallSweep<'_>>,
-    sums: &mut [f64],
-) {
-    let c = &mut cells[p.offset..p.offset + p.n_cells];
-    let a = p.cap * prm.inv_dt;
-    match wall {
-        None => sums[k] = sweep_pipe(c, w, t_in, a, b, p.g, prm.t_ground),
-        Some(ws) => {
-            let wt = &mut ws.temps[p.offset..p.offset + p.n_cells];
-            let (sum, wall_sum) = sweep_pipe_wall(c, wt, w, t_in, a, b, &ws.data[k], prm.t_ground);
-            sums[k] = sum;
-            ws.sums[k] = wall_sum;
-        }
-    }
-}
-
-/// One thermal sweep of the supply (`supply`) or the return network (flows reversed, the
-/// nodes in the reverse of the supply's topological `order`), with the work of `sched`.
-#[allow(clippy::too_many_arguments)]
-fn sweep(
-    geo: &Geometry<'_>,
-    prm: &SweepParams,
-    q: &[f64],
+/// One network's part of a thermal sweep: the supply network (`supply`: its nodes in the
+/// schedule's order) or the return network (flows reversed, the nodes in the reverse order),
+/// with the step's coefficients, its temperatures and injections, and the per-pipe sums it
+/// records.
+struct Side<'a> {
     supply: bool,
-    sched: &Schedule,
-    order: &[usize],
-    cells: &mut [f64],
-    mut wall: Option<WallSweep<'_>>,
-    node_t: &mut [f64],
-    inj_q: &[f64],
-    inj_t: &[f64],
-    sums: &mut [f64],
-) {
-    let sign = if supply { 1.0 } else { -1.0 };
-    // Stagnant pipes first: they only relax towards the ground.
-    for &k in &sched.stagnant {
-        if q[k].abs() <= FLOW_EPS {
-            update_pipe(&geo.pipes[k], k, prm, 1.0, 0.0, 0.0, cells, &mut wall, sums);
+    coef: &'a [CellCoef],
+    cells: &'a mut [f64],
+    node_t: &'a mut [f64],
+    inj_q: &'a [f64],
+    inj_t: &'a [f64],
+    sums: &'a mut [f64],
+    /// `None` without a wall model.
+    wall: Option<WallSide<'a>>,
+}
+
+impl Side<'_> {
+    /// Updates the cells of the port's pipe, the water entering at `t_in` at the port's cell
+    /// and flowing towards the pipe's `to` end when `forward`, and records its sums.
+    #[inline(always)]
+    fn update_pipe(&mut self, port: &Port, forward: bool, t_in: f64) {
+        let k = port.pipe as usize;
+        let range = port.range();
+        match &mut self.wall {
+            None => {
+                self.sums[k] = sweep_pipe(&mut self.cells[range], forward, t_in, &self.coef[k]);
+            }
+            Some(wall) => {
+                let (sum, wall_sum) = sweep_pipe_wall(
+                    &mut self.cells[range.clone()],
+                    &mut wall.temps[range],
+                    forward,
+                    t_in,
+                    &self.coef[k],
+                    &wall.coef[k],
+                );
+                self.sums[k] = sum;
+                wall.sums[k] = wall_sum;
+            }
         }
     }
-    let n = order.len();
-    for j in 0..n {
-        let i = if supply { j } else { n - 1 - j };
+
+    /// The pipes without a flow direction, first: they only relax towards the ground (no
+    /// inflow, coefficients of `b = 0`).
+    fn stagnant(&mut self, sched: &Schedule) {
+        for port in &sched.stagnant {
+            self.update_pipe(port, true, 0.0);
+        }
+    }
+
+    /// The `j`-th node of this side's order: mixes its inflows and updates its outflow pipes.
+    #[inline(always)]
+    fn visit(&mut self, geo: &Geometry<'_>, sched: &Schedule, order: &[usize], j: usize) {
+        let i = if self.supply { j } else { order.len() - 1 - j };
         let v = order[i];
         let supply_in = &sched.inflow[sched.in_start[i]..sched.in_start[i + 1]];
         let supply_out = &sched.outflow[sched.out_start[i]..sched.out_start[i + 1]];
         let (inflow, outflow) =
-            if supply { (supply_in, supply_out) } else { (supply_out, supply_in) };
+            if self.supply { (supply_in, supply_out) } else { (supply_out, supply_in) };
         // Ideal mixing of the inflows (each enters with |q|).
-        let mut m = inj_q[v];
-        let mut e = inj_q[v] * inj_t[v];
+        let (inj_q, inj_t) = (self.inj_q[v], self.inj_t[v]);
+        let mut m = inj_q;
+        let mut e = inj_q * inj_t;
         for port in inflow {
-            let w = q[port.pipe].abs();
+            let w = self.coef[port.pipe as usize].w;
             m += w;
-            e += w * cells[port.cell];
+            e += w * self.cells[port.cell as usize];
         }
         if m > FLOW_EPS {
-            node_t[v] = e / m;
+            self.node_t[v] = e / m;
         } else {
             let incident = &geo.node_pipe[geo.node_start[v]..geo.node_start[v + 1]];
             if !incident.is_empty() {
@@ -1399,18 +1540,46 @@ fn sweep(
                 let mut s = 0.0;
                 for &k in incident {
                     let p = &geo.pipes[k];
-                    s += if p.to == v { cells[p.offset + p.n_cells - 1] } else { cells[p.offset] };
+                    s += if p.to == v {
+                        self.cells[p.offset + p.n_cells - 1]
+                    } else {
+                        self.cells[p.offset]
+                    };
                 }
-                node_t[v] = s / incident.len() as f64;
-            } else if inj_q[v] > 0.0 {
-                node_t[v] = inj_t[v];
+                self.node_t[v] = s / incident.len() as f64;
+            } else if inj_q > 0.0 {
+                self.node_t[v] = inj_t;
             }
         }
-        let t_in = node_t[v];
+        let t_in = self.node_t[v];
         for port in outflow {
-            let k = port.pipe;
-            let w = sign * q[k];
-            update_pipe(&geo.pipes[k], k, prm, w, t_in, prm.c_w * w.abs(), cells, &mut wall, sums);
+            // The water leaves v at the port's cell: forward from the pipe's `from` end.
+            self.update_pipe(port, port.at_from, t_in);
         }
+    }
+}
+
+/// One thermal sweep of `side` with the work of `sched` (nodes in `order`).
+fn sweep(geo: &Geometry<'_>, sched: &Schedule, order: &[usize], side: &mut Side<'_>) {
+    side.stagnant(sched);
+    for j in 0..order.len() {
+        side.visit(geo, sched, order, j);
+    }
+}
+
+/// Two independent thermal sweeps with the same schedule, node by node in turn: each value is
+/// computed as by [`sweep`], and the two dependency chains overlap in the processor.
+fn sweep_pair(
+    geo: &Geometry<'_>,
+    sched: &Schedule,
+    order: &[usize],
+    a: &mut Side<'_>,
+    b: &mut Side<'_>,
+) {
+    a.stagnant(sched);
+    b.stagnant(sched);
+    for j in 0..order.len() {
+        a.visit(geo, sched, order, j);
+        b.visit(geo, sched, order, j);
     }
 }
