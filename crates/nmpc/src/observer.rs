@@ -267,14 +267,7 @@ impl InfoUpdate {
             *s = 1.0 / ri.sqrt();
         }
         self.l.copy_from(p.as_ref());
-        let factored = llt::factor::cholesky_in_place(
-            self.l.as_mut(),
-            Default::default(),
-            Par::Seq,
-            MemStack::new(&mut self.chol.mem),
-            Default::default(),
-        );
-        if factored.is_err() {
+        if !cholesky(self.l.as_mut(), &mut self.chol) {
             return false;
         }
         for j in 1..n {
@@ -301,14 +294,7 @@ impl InfoUpdate {
         for i in 0..n {
             self.g[(i, i)] += 1.0;
         }
-        let factored = llt::factor::cholesky_in_place(
-            self.g.as_mut(),
-            Default::default(),
-            Par::Seq,
-            MemStack::new(&mut self.chol.mem),
-            Default::default(),
-        );
-        if factored.is_err() {
+        if !cholesky(self.g.as_mut(), &mut self.chol) {
             return false;
         }
         // x̂ += L M⁻¹ Wᵀ R^(−1/2) e.
@@ -717,6 +703,14 @@ impl Ekf {
             self.p[(i, i)] += self.q[i];
         }
     }
+}
+
+/// The lower Cholesky factor of `a` in place (faer's, without regularisation); false when `a`
+/// is not positive definite.
+fn cholesky(a: faer::MatMut<'_, f64>, chol: &mut CholScratch) -> bool {
+    let stack = MemStack::new(&mut chol.mem);
+    llt::factor::cholesky_in_place(a, Default::default(), Par::Seq, stack, Default::default())
+        .is_ok()
 }
 
 /// faer's scratch for the Cholesky factorisation of the m × m innovation covariance and the

@@ -292,6 +292,60 @@ fn a_fidelity_network_of_another_topology_is_an_error_naming_the_element() {
 /// the rule its scenario states: AROMA's prices, and for the load with the j-th smallest id
 /// the fractions of AROMA load (j mod 5) + 1. A `document` that is not a plain `*.md` name is
 /// an error naming the field.
+/// The day profile `csv` of a generated district follows the rule its scenario states: the
+/// prices of `configs/control/day.csv`, and for the load with the j-th smallest id the demand
+/// fractions of AROMA load (j mod 5) + 1.
+fn assert_day_follows_the_rule(net: &dhs_graph::Network, csv: &str) {
+    let read = |p: &str| {
+        let text = std::fs::read_to_string(root().join(p)).unwrap();
+        let mut rdr = csv::Reader::from_reader(text.as_bytes());
+        let header: Vec<String> = rdr.headers().unwrap().iter().map(str::to_string).collect();
+        let rows: Vec<Vec<String>> =
+            rdr.records().map(|r| r.unwrap().iter().map(str::to_string).collect()).collect();
+        (header, rows)
+    };
+    let (ah, arows) = read("configs/control/day.csv");
+    let (ch, crows) = read(csv);
+    let mut ids = net.load_ids();
+    ids.sort_unstable();
+    let expected: Vec<String> = ["hour".to_string(), "price_eur_mwh".to_string()]
+        .into_iter()
+        .chain(ids.iter().map(|id| format!("demand_frac_{id}")))
+        .collect();
+    assert_eq!(ch, expected, "{csv}");
+    assert_eq!(crows.len(), arows.len(), "{csv}");
+    let col = |h: &[String], name: &str| h.iter().position(|c| c == name).unwrap();
+    for (a, c) in arows.iter().zip(&crows) {
+        assert_eq!(c[..2], a[..2], "{csv}");
+        for (j, id) in ids.iter().enumerate() {
+            let src = &a[col(&ah, &format!("demand_frac_{}", j % 5 + 1))];
+            assert_eq!(&c[col(&ch, &format!("demand_frac_{id}"))], src, "{csv}: load {id}");
+        }
+    }
+}
+
+/// The 1000-load run of docs/nmpc.md: its scenario reads against the district that
+/// `generate-network --loads 1000 --loops 4 --seed 1` writes, its day follows the rule it
+/// states, and its training config gives the documented 50 clusters of 493 states.
+#[test]
+fn the_city1000_scenario_and_config_match_their_district() {
+    let cfg = dhs_graph::generate::DistrictConfig {
+        loads: 1000,
+        loops: 4,
+        seed: 1,
+        options: dhs_graph::import::ImportOptions::default(),
+    };
+    let net = dhs_graph::generate::district(&cfg).unwrap().network;
+    crate::control::read_scenario(&root().join("configs/control/city1000_day.toml"), &net).unwrap();
+    assert_day_follows_the_rule(&net, "configs/control/city1000_day.csv");
+    let train =
+        crate::train::read_config(&root().join("configs/train/city1000/pi_gru_k50.toml")).unwrap();
+    let reduced = dhs_graph::reduce(&net);
+    let file = pi_rnn::model_file(&net, &reduced, train.model(), 300.0, 1).unwrap();
+    assert_eq!(file.subnets.len(), 51, "50 clusters and the return network");
+    assert_eq!(file.subnets.iter().map(|n| n.hidden).sum::<usize>(), 493);
+}
+
 #[test]
 fn the_city_study_reads_and_its_day_follows_its_rule() {
     let path = root().join("configs/reproduce/city150.toml");
@@ -329,32 +383,7 @@ fn the_city_study_reads_and_its_day_follows_its_rule() {
     assert_eq!(states("gru_214"), 214);
 
     // The day profile.
-    let read = |p: &str| {
-        let text = std::fs::read_to_string(root().join(p)).unwrap();
-        let mut rdr = csv::Reader::from_reader(text.as_bytes());
-        let header: Vec<String> = rdr.headers().unwrap().iter().map(str::to_string).collect();
-        let rows: Vec<Vec<String>> =
-            rdr.records().map(|r| r.unwrap().iter().map(str::to_string).collect()).collect();
-        (header, rows)
-    };
-    let (ah, arows) = read("configs/control/day.csv");
-    let (ch, crows) = read("configs/control/city150_day.csv");
-    let mut ids = net.load_ids();
-    ids.sort_unstable();
-    let expected: Vec<String> = ["hour".to_string(), "price_eur_mwh".to_string()]
-        .into_iter()
-        .chain(ids.iter().map(|id| format!("demand_frac_{id}")))
-        .collect();
-    assert_eq!(ch, expected);
-    assert_eq!(crows.len(), arows.len());
-    let col = |h: &[String], name: &str| h.iter().position(|c| c == name).unwrap();
-    for (a, c) in arows.iter().zip(&crows) {
-        assert_eq!(c[..2], a[..2]);
-        for (j, id) in ids.iter().enumerate() {
-            let src = &a[col(&ah, &format!("demand_frac_{}", j % 5 + 1))];
-            assert_eq!(&c[col(&ch, &format!("demand_frac_{id}"))], src, "load {id}");
-        }
-    }
+    assert_day_follows_the_rule(&net, "configs/control/city150_day.csv");
 
     // A bad document name.
     let text = std::fs::read_to_string(&path).unwrap();
