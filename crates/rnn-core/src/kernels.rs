@@ -50,7 +50,7 @@ pub(crate) fn gemm_nt(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k
 /// independent accumulation chains instead of one, each summed exactly as [`dot`] sums it, so
 /// the result is the same to the bit.
 pub(crate) fn gemm_nt_hand(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize) {
-    let quads = if k >= DOT_ROWS_MIN_K { m / 4 } else { 0 };
+    let quads = m / 4;
     for j in 0..n {
         let bj = &b[j * k..(j + 1) * k];
         for q in 0..quads {
@@ -71,10 +71,6 @@ pub(crate) fn gemm_nt_hand(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usi
         }
     }
 }
-
-/// Shortest rows that [`gemm_nt_hand`] takes four at a time: below it, the one-row loop's
-/// smaller set-up wins (the many small sub-networks of a PI-RNN without clusters).
-const DOT_ROWS_MIN_K: usize = 32;
 
 /// The dot products of four rows with `b`, each accumulated as [`dot`] does (four partial
 /// sums over the stride-4 lanes, combined pairwise, then the tail), interleaved for
