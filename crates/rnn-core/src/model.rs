@@ -108,9 +108,8 @@ pub fn madd_rows(dst: &mut [f64], a: &[f64], src: &[f64], ncol: usize) {
     debug_assert!(src.len() >= k * ncol, "madd_rows: src shape");
     for (blk_i, blk) in dst.chunks_mut(MADD_ROW_BLOCK * ncol).enumerate() {
         let i0 = blk_i * MADD_ROW_BLOCK;
-        let rows = blk.len() / ncol;
         for (p, s) in src.chunks_exact(ncol).take(k).enumerate() {
-            for (r, row) in blk.chunks_exact_mut(ncol).enumerate().take(rows) {
+            for (r, row) in blk.chunks_exact_mut(ncol).enumerate() {
                 let c = a[(i0 + r) * k + p];
                 if c != 0.0 {
                     for (d, sv) in row.iter_mut().zip(s) {
