@@ -621,15 +621,7 @@ impl Ekf {
         for (i, r) in self.r.iter().enumerate() {
             self.s[(i, i)] += r;
         }
-        let stack = MemStack::new(&mut self.chol.mem);
-        let factored = llt::factor::cholesky_in_place(
-            self.s.as_mut(),
-            Default::default(),
-            Par::Seq,
-            stack,
-            Default::default(),
-        );
-        if factored.is_err() {
+        if !cholesky(self.s.as_mut(), &mut self.chol) {
             self.skipped += 1;
             return;
         }
@@ -639,6 +631,7 @@ impl Ekf {
                 self.kt[(i, j)] = self.pct[(j, i)];
             }
         }
+        let stack = MemStack::new(&mut self.chol.mem);
         llt::solve::solve_in_place(self.s.as_ref(), self.kt.as_mut(), Par::Seq, stack);
         for (i, xi) in x.iter_mut().enumerate() {
             *xi += (0..m).map(|j| self.kt[(j, i)] * (y_meas[j] - y[j])).sum::<f64>();
