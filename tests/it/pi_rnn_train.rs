@@ -24,7 +24,14 @@ fn check(kind: ModelKind, hidden: HiddenSizes, epochs: usize, min_fit: f64) -> f
     let table = Table::new(ds.columns, ds.values).unwrap();
     let washout = 20;
     let cfg = IdentifyConfig {
-        model: ModelConfig { kind, hidden, layers: None, total_power_input: true, clusters: None },
+        model: ModelConfig {
+            kind,
+            hidden,
+            layers: None,
+            total_power_input: true,
+            clusters: None,
+            substation_hidden: None,
+        },
         split: pi_rnn::SplitConfig::default(),
         train: TrainConfig {
             epochs,

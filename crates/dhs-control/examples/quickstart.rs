@@ -24,6 +24,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         layers: None,
         total_power_input: true,
         clusters: None,
+        substation_hidden: None,
     };
     let train = rnn_core::TrainConfig { epochs: 300, batch_size: 4, ..Default::default() };
     let cfg = IdentifyConfig { model, split: SplitConfig::default(), train };

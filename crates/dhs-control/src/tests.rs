@@ -530,6 +530,7 @@ fn nmpc_day_runs_on_a_clustered_pi_model() {
         layers: None,
         total_power_input: true,
         clusters: Some(1),
+        substation_hidden: None,
     };
     let mut file =
         pi_rnn::model_file(&net, &dhs_graph::reduce(&net), &cfg, 300.0, 11).expect("layout");

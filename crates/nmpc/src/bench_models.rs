@@ -52,7 +52,14 @@ impl BenchModel {
             BenchModel::Gru54 => (ModelKind::Gru, HiddenSizes::Uniform(9), Some(6)),
             BenchModel::Gru90 => (ModelKind::Gru, HiddenSizes::Uniform(15), Some(6)),
         };
-        let cfg = ModelConfig { kind, hidden, layers, total_power_input: true, clusters: None };
+        let cfg = ModelConfig {
+            kind,
+            hidden,
+            layers,
+            total_power_input: true,
+            clusters: None,
+            substation_hidden: None,
+        };
         let mut file = model_file(&net, &reduced, &cfg, 300.0, 1).expect("AROMA model file");
         let names = signal_names(&file);
         let (mean, std): (Vec<f64>, Vec<f64>) = names.iter().map(|n| script_stat(n)).unzip();
@@ -99,6 +106,7 @@ pub(crate) fn city_pi_gru(n_loads: usize, clusters: Option<usize>) -> Scaled<Mod
         layers: None,
         total_power_input: true,
         clusters,
+        substation_hidden: None,
     };
     let mut file = model_file(&net, &reduced, &cfg, 300.0, 1).expect("district model file");
     let names = signal_names(&file);

@@ -84,6 +84,11 @@ pub struct ModelConfig {
     /// PI models: group the loads into this many clusters, one sub-network per cluster
     /// (`remark:loadcluster`, [`crate::cluster_loads`]); `None`: one sub-network per load.
     pub clusters: Option<usize>,
+    /// Clustered PI models: give every load's substation its own sub-network of this many
+    /// states, fed by the load's supply temperature and demand and predicting its `Tc_<id>`
+    /// and `qc_<id>`; the cluster sub-networks then predict the members' `Ts_<id>` only.
+    /// `None`: the clusters predict all three signals of their members.
+    pub substation_hidden: Option<usize>,
 }
 
 /// The TOML form of `hidden`: one width or a list.
@@ -146,6 +151,8 @@ struct ModelConfigDto {
     total_power_input: bool,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     clusters: Option<usize>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    substation_hidden: Option<usize>,
 }
 
 impl TryFrom<ModelConfigDto> for ModelConfig {
@@ -178,6 +185,7 @@ impl TryFrom<ModelConfigDto> for ModelConfig {
                 layers: None,
                 total_power_input: d.total_power_input,
                 clusters: d.clusters,
+                substation_hidden: d.substation_hidden,
             });
         }
         let hidden = match (d.hidden, d.hidden_rule) {
@@ -195,6 +203,7 @@ impl TryFrom<ModelConfigDto> for ModelConfig {
             layers: d.layers,
             total_power_input: d.total_power_input,
             clusters: d.clusters,
+            substation_hidden: d.substation_hidden,
         })
     }
 }
@@ -233,6 +242,7 @@ impl From<ModelConfig> for ModelConfigDto {
             layers: c.layers,
             total_power_input: c.total_power_input,
             clusters: c.clusters,
+            substation_hidden: c.substation_hidden,
         }
     }
 }
@@ -246,6 +256,17 @@ impl ModelConfig {
                 return Err(config_err("clusters", "is for the PI kinds pi_gru, pi_lstm"));
             }
             Some(0) => return Err(config_err("clusters", "must be positive")),
+            _ => {}
+        }
+        match self.substation_hidden {
+            Some(_) if self.clusters.is_none() => {
+                return Err(config_err(
+                    "substation_hidden",
+                    "is for clustered PI models (`clusters`); without clusters every load \
+                     has its own sub-network already",
+                ));
+            }
+            Some(0) => return Err(config_err("substation_hidden", "must be positive")),
             _ => {}
         }
         match (self.kind, &self.hidden) {

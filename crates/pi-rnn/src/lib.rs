@@ -87,7 +87,7 @@
 //!     n_nodes: 8, n_loads: 3, n_extra_loops: 0, n_bidirectional: 0, seed: 2 });
 //! let reduced = dhs_graph::reduce(&net);
 //! let cfg = ModelConfig { kind: ModelKind::PiGru, hidden: HiddenSizes::Uniform(4),
-//!     layers: None, total_power_input: true, clusters: None };
+//!     layers: None, total_power_input: true, clusters: None, substation_hidden: None };
 //! let mut file = model_file(&net, &reduced, &cfg, 300.0, 1)?;
 //! for name in pi_rnn::signal_names(&file) {
 //!     file.signals.insert(name, [0.0, 1.0]);

@@ -175,17 +175,21 @@ impl PiRnn {
                 return Err(wiring(&sp.prefix, "", "needs inputs and outputs".into()));
             }
             if !sp.loads.is_empty() {
+                // All three signals of every member, or their supply temperatures only (the
+                // members' substations being sub-networks of their own).
                 let want: Vec<String> = sp
                     .loads
                     .iter()
                     .flat_map(|&id| Signal::load_outputs(id))
                     .map(|s| s.to_string())
                     .collect();
-                if sp.outputs != want {
+                let ts: Vec<String> =
+                    sp.loads.iter().map(|&id| Signal::Ts(id).to_string()).collect();
+                if sp.outputs != want && sp.outputs != ts {
                     return Err(wiring(
                         &sp.prefix,
                         "loads",
-                        format!("loads {:?} need the outputs {want:?}", sp.loads),
+                        format!("loads {:?} need the outputs {want:?} or {ts:?}", sp.loads),
                     ));
                 }
             }

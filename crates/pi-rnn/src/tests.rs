@@ -25,7 +25,14 @@ pub(crate) fn aroma() -> (Network, ReducedGraph) {
 }
 
 pub(crate) fn pi_config(kind: ModelKind, hidden: HiddenSizes, total_power: bool) -> ModelConfig {
-    ModelConfig { kind, hidden, layers: None, total_power_input: total_power, clusters: None }
+    ModelConfig {
+        kind,
+        hidden,
+        layers: None,
+        total_power_input: total_power,
+        clusters: None,
+        substation_hidden: None,
+    }
 }
 
 /// A layout with made-up statistics (mean 10 j, std 1 + j/4 for the j-th signal) so that
@@ -678,6 +685,7 @@ fn epoch_bench_body_runs_at_smallest_size() {
         layers: None,
         total_power_input: true,
         clusters: None,
+        substation_hidden: None,
     };
     let split = SplitConfig { samples: None, train: 0.7, val: 0.15 };
     let train = rnn_core::TrainConfig { batch_size: 4, ..Default::default() };

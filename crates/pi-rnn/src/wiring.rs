@@ -127,7 +127,14 @@ pub fn model_file(
                     ),
                 ));
             }
-            file.subnets = cluster_subnets(net, reduced, &clusters, &sizes, cfg.total_power_input)?;
+            file.subnets = cluster_subnets(
+                net,
+                reduced,
+                &clusters,
+                &sizes,
+                cfg.total_power_input,
+                cfg.substation_hidden,
+            )?;
         }
         ModelKind::PiGru | ModelKind::PiLstm => {
             let sizes = match &cfg.hidden {
@@ -226,12 +233,18 @@ fn return_subnet(loads: &[NodeId], hidden: usize) -> SubnetSpec {
 /// load r; its outputs are `Ts_<id>, Tc_<id>, qc_<id>` of every member. A one-load cluster is
 /// exactly the sub-network of that load in the unclustered model (prefix `load<id>.`); a
 /// larger one has prefix `cluster<r>.` and records its loads.
+///
+/// With `substation = Some(h)` a cluster's outputs are its members' `Ts_<id>` only, and right
+/// after it comes one sub-network `substation<id>.` of h states per member (members' order),
+/// inputs `Ts_<id>, P_<id>`, outputs `Tc_<id>, qc_<id>`: the substation controller between
+/// the load's supply temperature and demand and its return temperature and flow.
 fn cluster_subnets(
     net: &Network,
     reduced: &ReducedGraph,
     clusters: &[Vec<NodeId>],
     sizes: &[usize],
     total_power: bool,
+    substation: Option<usize>,
 ) -> Result<Vec<SubnetSpec>, PiRnnError> {
     let loads = net.load_ids();
     let station = reduced.station();
@@ -280,15 +293,32 @@ fn cluster_subnets(
             inputs.push(Signal::Ptot(lowest.0).to_string());
         }
         let single = members.len() == 1;
+        let outputs = match substation {
+            None => members.iter().flat_map(|id| names(Signal::load_outputs(id.0))).collect(),
+            Some(_) => members.iter().map(|id| Signal::Ts(id.0).to_string()).collect(),
+        };
         subnets.push(SubnetSpec {
             prefix: if single { format!("load{lowest}.") } else { format!("cluster{lowest}.") },
             inputs,
-            outputs: members.iter().flat_map(|id| names(Signal::load_outputs(id.0))).collect(),
+            outputs,
             hidden: sizes[c],
             layers: 1,
             delayed_inputs,
             loads: if single { Vec::new() } else { members.iter().map(|id| id.0).collect() },
         });
+        if let Some(hidden) = substation {
+            for id in &members {
+                subnets.push(SubnetSpec {
+                    prefix: format!("substation{id}."),
+                    inputs: names([Signal::Ts(id.0), Signal::P(id.0)]),
+                    outputs: names([Signal::Tc(id.0), Signal::Qc(id.0)]),
+                    hidden,
+                    layers: 1,
+                    delayed_inputs: Vec::new(),
+                    loads: Vec::new(),
+                });
+            }
+        }
     }
     subnets.push(return_subnet(&loads, sizes[clusters.len()]));
     Ok(subnets)

@@ -381,6 +381,7 @@ fn the_city_study_reads_and_its_day_follows_its_rule() {
     assert_eq!(states("gru"), states("pi_gru_k12"));
     assert_eq!(states("gru_214"), states("pi_gru_k12_members"));
     assert_eq!(states("gru_214"), 214);
+    assert_eq!(states("pi_gru_k12_substations"), states("pi_gru_k12") + 150 * 2);
 
     // The day profile.
     assert_day_follows_the_rule(&net, "configs/control/city150_day.csv");

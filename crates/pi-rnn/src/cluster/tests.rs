@@ -111,6 +111,55 @@ fn two_branches_by_hand() {
     assert!(file.subnets[2].loads.is_empty());
 }
 
+/// With `substation_hidden`, the clusters of [`two_branches_by_hand`] predict their members'
+/// Ts only, and each member's substation follows its cluster: Ts_i and P_i in, Tc_i and qc_i
+/// out. The model's outputs and the return sub-network do not change.
+#[test]
+fn substation_sub_networks_by_hand() {
+    let net = two_branches();
+    let reduced = reduce(&net);
+    let cfg = ModelConfig {
+        substation_hidden: Some(2),
+        ..clustered(ModelKind::PiGru, HiddenSizes::List(vec![5, 6, 7]), 2)
+    };
+    let file = model_file(&net, &reduced, &cfg, 300.0, 1).unwrap();
+    let sub = |prefix: &str, inputs: &[&str], outputs: &[&str], hidden, loads: &[u32]| SubnetSpec {
+        prefix: prefix.into(),
+        inputs: strings(inputs),
+        outputs: strings(outputs),
+        hidden,
+        layers: 1,
+        delayed_inputs: Vec::new(),
+        loads: loads.to_vec(),
+    };
+    let station = |id: u32| SubnetSpec {
+        prefix: format!("substation{id}."),
+        inputs: vec![format!("Ts_{id}"), format!("P_{id}")],
+        outputs: vec![format!("Tc_{id}"), format!("qc_{id}")],
+        ..sub("", &[], &[], 2, &[])
+    };
+    let want = vec![
+        sub("cluster1.", &["T0s", "P_1", "P_2", "Ptot_1"], &["Ts_1", "Ts_2"], 5, &[1, 2]),
+        station(1),
+        station(2),
+        sub("cluster3.", &["T0s", "P_3", "P_4", "Ptot_3"], &["Ts_3", "Ts_4"], 6, &[3, 4]),
+        station(3),
+        station(4),
+        sub(
+            "return.",
+            &["Tc_1", "qc_1", "Tc_2", "qc_2", "Tc_3", "qc_3", "Tc_4", "qc_4"],
+            &["T0r", "q0"],
+            7,
+            &[],
+        ),
+    ];
+    assert_eq!(file.subnets, want);
+    assert_eq!(file.outputs, model_outputs(&net));
+    let file = layout(&net, &reduced, &cfg);
+    let model = Model::new(&file, 3).unwrap();
+    assert_eq!(model.dims().n_x, 5 + 6 + 7 + 4 * 2);
+}
+
 /// Loads reachable from each other along reduced edges between loads or sharing a
 /// predecessor: the relation the neighbours of the clustering are drawn from.
 fn related(reduced: &ReducedGraph, a: NodeId, b: NodeId) -> bool {
@@ -334,8 +383,18 @@ fn cyclic_clustered(kind: ModelKind) -> (Network, ModelFile) {
 fn clustered_jacobians_match_finite_differences() {
     // As `pi_jacobians_match_finite_differences`: central differences, h = 1e-6, tol 1e-6.
     let (net, reduced) = aroma();
-    for (kind, k) in [(ModelKind::PiGru, 2), (ModelKind::PiLstm, 3), (ModelKind::PiGru, 1)] {
-        let file = layout(&net, &reduced, &clustered(kind, HiddenSizes::Uniform(3), k));
+    for (kind, k, substation) in [
+        (ModelKind::PiGru, 2, None),
+        (ModelKind::PiLstm, 3, None),
+        (ModelKind::PiGru, 1, None),
+        (ModelKind::PiGru, 2, Some(2)),
+        (ModelKind::PiLstm, 3, Some(1)),
+    ] {
+        let cfg = ModelConfig {
+            substation_hidden: substation,
+            ..clustered(kind, HiddenSizes::Uniform(3), k)
+        };
+        let file = layout(&net, &reduced, &cfg);
         let model = Model::new(&file, 11).unwrap();
         check_jacobians_fd(&model, 2);
         check_jacobians_fd(&model.into_physical(&file).unwrap(), 3);
@@ -354,9 +413,16 @@ fn clustered_tape_forward_equals_free_run_of_the_step() {
     let (aroma_net, aroma_red) = aroma();
     let aroma_file =
         layout(&aroma_net, &aroma_red, &clustered(ModelKind::PiGru, HiddenSizes::Uniform(3), 2));
-    for (label, file) in
-        [("AROMA PI-GRU", aroma_file), ("cyclic PI-LSTM", cyclic_clustered(ModelKind::PiLstm).1)]
-    {
+    let substations = ModelConfig {
+        substation_hidden: Some(2),
+        ..clustered(ModelKind::PiGru, HiddenSizes::Uniform(3), 2)
+    };
+    let substation_file = layout(&aroma_net, &aroma_red, &substations);
+    for (label, file) in [
+        ("AROMA PI-GRU", aroma_file),
+        ("AROMA PI-GRU with substations", substation_file),
+        ("cyclic PI-LSTM", cyclic_clustered(ModelKind::PiLstm).1),
+    ] {
         check_tape_matches_step(&Model::new(&file, 31).unwrap(), label);
     }
 }
@@ -380,6 +446,25 @@ fn clustered_save_and_load_round_trip() {
     // An unclustered file writes no `loads`.
     let plain = layout(&net, &reduced, &pi_config(ModelKind::PiGru, HiddenSizes::Uniform(3), true));
     assert!(!plain.to_json_string().unwrap().contains("\"loads\""));
+    // With substations, a cluster records its loads beside outputs of Ts only; the file
+    // round-trips the same way.
+    let cfg = ModelConfig {
+        substation_hidden: Some(1),
+        ..clustered(ModelKind::PiGru, HiddenSizes::Uniform(3), 2)
+    };
+    let sfile = layout(&net, &reduced, &cfg);
+    let smodel = Model::new(&sfile, 7).unwrap();
+    let (sfile2, smodel2) =
+        Model::load(&sfile.to_json_string().unwrap(), &smodel.to_safetensors_bytes().unwrap())
+            .unwrap();
+    assert_eq!((sfile2, smodel2), (sfile.clone(), smodel));
+    let station = sfile.subnets.iter().find(|s| s.prefix.starts_with("substation")).unwrap();
+    let w = p.id(&format!("{}gru.weight_hh_l0", cluster.prefix)).unwrap();
+    assert_eq!(p.shape(w), (9, 3));
+    let sp = Model::new(&sfile, 7).unwrap();
+    let sp = sp.params();
+    let w = sp.id(&format!("{}gru.weight_ih_l0", station.prefix)).expect("PyTorch-like name");
+    assert_eq!(sp.shape(w), (3, 2));
     // `loads` that do not match the outputs are a wiring error naming the sub-network.
     let mut bad = file.clone();
     let s = bad.subnets.iter().position(|s| !s.loads.is_empty()).unwrap();
@@ -427,6 +512,20 @@ fn cluster_config_errors_name_the_field() {
     assert_eq!(plain.clusters, None);
     assert!(!toml::to_string(&plain).unwrap().contains("clusters"));
     assert!(parse_model("kind = \"pi_gru\"\nhidden = 4\ncluster = 2\n").is_err());
+    // `substation_hidden` needs clusters and a positive size; it round-trips.
+    let cfg = ModelConfig {
+        substation_hidden: Some(1),
+        ..pi_config(ModelKind::PiGru, HiddenSizes::Uniform(3), true)
+    };
+    assert!(matches!(cfg.validate(), Err(PiRnnError::Config { field: "substation_hidden", .. })));
+    assert_eq!(field(model_file(&net, &reduced, &cfg, 300.0, 1)), "substation_hidden");
+    let cfg = ModelConfig { clusters: Some(2), substation_hidden: Some(0), ..cfg };
+    assert!(matches!(cfg.validate(), Err(PiRnnError::Config { field: "substation_hidden", .. })));
+    let cfg = parse_model("kind = \"pi_gru\"\nhidden = 4\nclusters = 2\nsubstation_hidden = 1\n")
+        .unwrap();
+    assert_eq!(cfg.substation_hidden, Some(1));
+    assert_eq!(parse_model(&toml::to_string(&cfg).unwrap()).unwrap(), cfg);
+    assert!(!toml::to_string(&plain).unwrap().contains("substation"));
 }
 
 /// A teacher PI-GRU (one sub-network per load) on a generated network of 9 loads makes the
