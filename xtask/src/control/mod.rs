@@ -84,6 +84,8 @@ pub(crate) struct Adjust<'a> {
     pub(crate) noise: Option<MeasurementNoise>,
     pub(crate) backoff_ts_min_k: Option<f64>,
     pub(crate) backoff_model_quantile: Option<f64>,
+    /// The rule-based policy's supply temperature, instead of the scenario's `rule.t0s_c`.
+    pub(crate) rule_t0s_c: Option<f64>,
     /// The model's identification data: its validation-error quantiles are computed from
     /// them when its `model.json` does not record them.
     pub(crate) validation_data: Option<&'a pi_rnn::Table>,
@@ -108,6 +110,9 @@ impl Adjust<'_> {
         }
         if let Some(p) = self.backoff_model_quantile {
             sc.backoff.model_quantile = Some(p);
+        }
+        if let Some(t) = self.rule_t0s_c {
+            sc.rule.t0s_c = t;
         }
     }
 }

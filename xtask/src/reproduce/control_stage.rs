@@ -91,6 +91,9 @@ pub(crate) fn stage_control(
         if let Some(kind) = study.control_observer {
             key.str(&format!("observer {}", kind.name()));
         }
+        if let Some(t) = case.t0s_c {
+            key.str(&format!("rule t0s {t}"));
+        }
         let stage = format!("control-{}", case.model.as_deref().unwrap_or("rule"));
         let controller = if case.model.is_some() {
             crate::control::ControllerKind::Nmpc
@@ -101,6 +104,7 @@ pub(crate) fn stage_control(
             let adjust = crate::control::Adjust {
                 steps,
                 observer: study.control_observer,
+                rule_t0s_c: case.t0s_c,
                 ..Default::default()
             };
             crate::control::control_day(
@@ -340,8 +344,14 @@ pub(crate) fn control_section(s: &mut String, study: &Study, runs: &[ControlRun]
             m.max_ts_shortfall_k,
         );
     }
-    if let Some(rule) = runs.iter().find(|r| r.model.is_none()) {
-        savings(s, study, runs, rule);
+    let rules: Vec<&ControlRun> = runs.iter().filter(|r| r.model.is_none()).collect();
+    for rule in &rules {
+        let against = if rules.len() == 1 {
+            "the rule-based policy".to_string()
+        } else {
+            format!("the {}", rule.label)
+        };
+        savings(s, study, runs, rule, &against);
     }
     saving_sources(s, runs);
     let shortfalls: Vec<String> = runs
@@ -379,7 +389,7 @@ pub(crate) fn control_section(s: &mut String, study: &Study, runs: &[ControlRun]
 
 /// Each NMPC's cost against the rule-based policy, with the paper's savings and the
 /// perfect-model reference where the study gives them.
-fn savings(s: &mut String, study: &Study, runs: &[ControlRun], rule: &ControlRun) {
+fn savings(s: &mut String, study: &Study, runs: &[ControlRun], rule: &ControlRun, against: &str) {
     let base = rule.summary.cost_eur;
     let base_c = rule.summary.cost_corrected_eur;
     let reference = study.perfect_model_saving_pct;
@@ -430,17 +440,18 @@ fn savings(s: &mut String, study: &Study, runs: &[ControlRun], rule: &ControlRun
     } else {
         ""
     };
-    let _ = writeln!(
-        s,
-        "\nCost against the rule-based policy: {}.{paper}{reference_note}\n",
-        lines.join("; ")
-    );
+    let _ = writeln!(s, "\nCost against {against}: {}.{paper}{reference_note}\n", lines.join("; "));
 }
 
-/// Where each NMPC's cost differs from the rule-based policy's, by the parts of
+/// Where each NMPC's cost differs from the (first) rule-based policy's, by the parts of
 /// `summary.json` `cost_split_eur` (plant energy balance; `control::metrics` doc).
 fn saving_sources(s: &mut String, runs: &[ControlRun]) {
     let Some(rule) = runs.iter().find(|r| r.model.is_none()) else { return };
+    let against = if runs.iter().filter(|r| r.model.is_none()).count() == 1 {
+        "the rule-based policy".to_string()
+    } else {
+        format!("the {}", rule.label)
+    };
     let mut lines = Vec::new();
     for r in runs.iter().filter(|r| r.model.is_some()) {
         let (a, b) = (&r.summary.cost_split_eur, &rule.summary.cost_split_eur);
@@ -462,7 +473,7 @@ fn saving_sources(s: &mut String, runs: &[ControlRun]) {
     if !lines.is_empty() {
         let _ = writeln!(
             s,
-            "Where the difference of cost against the rule-based policy comes from, by the \
+            "Where the difference of cost against {against} comes from, by the \
              plant's energy balance P0 = delivered + ground loss + change of stored heat, each \
              valued at the price of its sample (`cost_split_eur` in `summary.json`; timing = \
              heat stored while cheap and drawn while expensive, relative to the day's mean \

@@ -278,6 +278,10 @@ pub(crate) struct ControlCase {
     /// Grid entry whose first seed the NMPC uses; absent: the rule-based policy.
     #[serde(default)]
     pub(crate) model: Option<String>,
+    /// Rule-based cases: the constant supply temperature, °C, instead of the scenario's
+    /// `rule.t0s_c`.
+    #[serde(default)]
+    pub(crate) t0s_c: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -673,6 +677,17 @@ impl Study {
                 && !known(m)
             {
                 bail!("{}: control case `{}`: model `{m}` is not a grid entry", ctx(), c.label);
+            }
+            match (c.t0s_c, &c.model) {
+                (Some(_), Some(_)) => bail!(
+                    "{}: control case `{}`: `t0s_c` is for rule-based cases (no `model`)",
+                    ctx(),
+                    c.label
+                ),
+                (Some(t), None) if !t.is_finite() => {
+                    bail!("{}: control case `{}`: `t0s_c` must be finite", ctx(), c.label)
+                }
+                _ => {}
             }
         }
         if let Some(paper) = &file.paper {

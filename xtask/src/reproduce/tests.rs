@@ -400,4 +400,21 @@ fn the_city_study_reads_and_its_day_follows_its_rule() {
     .unwrap();
     let err = format!("{:#}", Study::read(file.path(), true).err().expect("an error"));
     assert!(err.contains("document"), "{err}");
+
+    // The tuned rule's set-point reaches the scenario; on an NMPC case it is an error.
+    let tuned = study.control.iter().find(|c| c.t0s_c.is_some()).expect("a tuned rule case");
+    assert!(tuned.model.is_none());
+    let mut sc = dhs_control::Scenario::from_toml_str(
+        &std::fs::read_to_string(&study.scenario_path).unwrap(),
+    )
+    .unwrap();
+    crate::control::Adjust { rule_t0s_c: tuned.t0s_c, ..Default::default() }.apply(&mut sc);
+    assert_eq!(Some(sc.rule.t0s_c), tuned.t0s_c);
+    std::fs::write(
+        file.path(),
+        text.replace("model = \"pi_gru_k12\"\n", "model = \"pi_gru_k12\"\nt0s_c = 80.0\n"),
+    )
+    .unwrap();
+    let err = format!("{:#}", Study::read(file.path(), true).err().expect("an error"));
+    assert!(err.contains("`t0s_c` is for rule-based cases"), "{err}");
 }
