@@ -349,7 +349,7 @@ pub(crate) fn control_section(s: &mut String, study: &Study, runs: &[ControlRun]
         let against = if rules.len() == 1 {
             "the rule-based policy".to_string()
         } else {
-            format!("the {}", rule.label)
+            format!("the {} policy", rule.label)
         };
         savings(s, study, runs, rule, &against);
     }
