@@ -450,7 +450,7 @@ fn saving_sources(s: &mut String, runs: &[ControlRun]) {
     let against = if runs.iter().filter(|r| r.model.is_none()).count() == 1 {
         "the rule-based policy".to_string()
     } else {
-        format!("the {}", rule.label)
+        format!("the {} policy", rule.label)
     };
     let mut lines = Vec::new();
     for r in runs.iter().filter(|r| r.model.is_some()) {
