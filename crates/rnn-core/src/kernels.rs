@@ -11,6 +11,30 @@
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 
+mod fma;
+
+/// True when a product of this size goes to the kernels of [`fma`]: one that [`matmul_add`]
+/// would split, into pieces that faer all hands to `nano-gemm`'s matrix kernels. A piece of
+/// one row or one column goes to faer's matrix-vector products and a depth of one to its
+/// rank-one update instead, which sum in another order; those products stay with faer.
+fn use_fma(m: usize, n: usize, k: usize) -> bool {
+    /// Whether every piece of `matmul_add`'s split of an m × n destination is at least 2 × 2
+    /// (its two halves differ by at most one, so each level has at most two shapes).
+    fn blocks(m: usize, n: usize, k: usize) -> bool {
+        if m * n * k <= NANO_GEMM_MAX_MNK {
+            return m >= 2 && n >= 2;
+        }
+        if m >= n {
+            let h = m / 2;
+            blocks(h, n, k) && (m - h == h || blocks(m - h, n, k))
+        } else {
+            let h = n / 2;
+            blocks(m, h, k) && (n - h == h || blocks(m, n - h, k))
+        }
+    }
+    k >= 2 && m * n * k > NANO_GEMM_MAX_MNK && blocks(m, n, k)
+}
+
 #[inline]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
@@ -40,6 +64,9 @@ fn axpy(y: &mut [f64], alpha: f64, x: &[f64]) {
 
 /// `c[m×n] += a[m×k] · b[n×k]ᵀ` (the `x Wᵀ` of a PyTorch linear layer), through faer.
 pub(crate) fn gemm_nt(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize) {
+    if use_fma(m, n, k) && fma::gemm_nt(c, a, b, m, n, k) {
+        return;
+    }
     gemm_nt_faer(c, a, b, m, n, k);
 }
 
@@ -179,6 +206,9 @@ pub(crate) fn gemm_nn_hand(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usi
 
 /// `c[m×n] += a[m×k] · b[k×n]`.
 pub(crate) fn gemm_nn(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize) {
+    if use_fma(m, n, k) && fma::gemm_nn(c, a, b, m, n, k) {
+        return;
+    }
     matmul_add(
         MatMut::from_row_major_slice_mut(&mut c[..m * n], m, n),
         MatRef::from_row_major_slice(&a[..m * k], m, k),
@@ -188,6 +218,9 @@ pub(crate) fn gemm_nn(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k
 
 /// `c[m×n] += a[k×m]ᵀ · b[k×n]` (weight gradients `dYᵀ X`), through faer.
 pub(crate) fn gemm_tn(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize) {
+    if use_fma(m, n, k) && fma::gemm_tn(c, a, b, m, n, k) {
+        return;
+    }
     matmul_add(
         MatMut::from_row_major_slice_mut(&mut c[..m * n], m, n),
         MatRef::from_row_major_slice(&a[..k * m], k, m).transpose(),

@@ -29,6 +29,31 @@ fn strings(v: &[&str]) -> Vec<String> {
     v.iter().map(|s| s.to_string()).collect()
 }
 
+/// A sub-network entry without delayed inputs.
+fn spec(
+    prefix: &str,
+    inputs: &[&str],
+    outputs: &[&str],
+    hidden: usize,
+    loads: &[u32],
+) -> SubnetSpec {
+    SubnetSpec {
+        prefix: prefix.into(),
+        inputs: strings(inputs),
+        outputs: strings(outputs),
+        hidden,
+        layers: 1,
+        delayed_inputs: Vec::new(),
+        loads: loads.to_vec(),
+    }
+}
+
+/// The return sub-network of [`two_branches`].
+fn two_branches_return(hidden: usize) -> SubnetSpec {
+    let inputs = ["Tc_1", "qc_1", "Tc_2", "qc_2", "Tc_3", "qc_3", "Tc_4", "qc_4"];
+    spec("return.", &inputs, &["T0r", "q0"], hidden, &[])
+}
+
 /// Two branches of two loads of 100 kW each, every pipe 100 m: 0 -> 1 -> 2 and 0 -> 3 -> 4.
 fn two_branches() -> Network {
     let nodes = vec![
@@ -67,37 +92,22 @@ fn two_branches_by_hand() {
 
     let cfg = clustered(ModelKind::PiGru, HiddenSizes::List(vec![5, 6, 7]), 2);
     let file = model_file(&net, &reduced, &cfg, 300.0, 1).unwrap();
-    let sub = |prefix: &str, inputs: &[&str], outputs: &[&str], hidden, loads: &[u32]| SubnetSpec {
-        prefix: prefix.into(),
-        inputs: strings(inputs),
-        outputs: strings(outputs),
-        hidden,
-        layers: 1,
-        delayed_inputs: Vec::new(),
-        loads: loads.to_vec(),
-    };
     let want = vec![
-        sub(
+        spec(
             "cluster1.",
             &["T0s", "P_1", "P_2", "Ptot_1"],
             &["Ts_1", "Tc_1", "qc_1", "Ts_2", "Tc_2", "qc_2"],
             5,
             &[1, 2],
         ),
-        sub(
+        spec(
             "cluster3.",
             &["T0s", "P_3", "P_4", "Ptot_3"],
             &["Ts_3", "Tc_3", "qc_3", "Ts_4", "Tc_4", "qc_4"],
             6,
             &[3, 4],
         ),
-        sub(
-            "return.",
-            &["Tc_1", "qc_1", "Tc_2", "qc_2", "Tc_3", "qc_3", "Tc_4", "qc_4"],
-            &["T0r", "q0"],
-            7,
-            &[],
-        ),
+        two_branches_return(7),
     ];
     assert_eq!(file.subnets, want);
     assert_eq!(file.outputs, model_outputs(&net));
@@ -123,35 +133,20 @@ fn substation_sub_networks_by_hand() {
         ..clustered(ModelKind::PiGru, HiddenSizes::List(vec![5, 6, 7]), 2)
     };
     let file = model_file(&net, &reduced, &cfg, 300.0, 1).unwrap();
-    let sub = |prefix: &str, inputs: &[&str], outputs: &[&str], hidden, loads: &[u32]| SubnetSpec {
-        prefix: prefix.into(),
-        inputs: strings(inputs),
-        outputs: strings(outputs),
-        hidden,
-        layers: 1,
-        delayed_inputs: Vec::new(),
-        loads: loads.to_vec(),
-    };
     let station = |id: u32| SubnetSpec {
         prefix: format!("substation{id}."),
         inputs: vec![format!("Ts_{id}"), format!("P_{id}")],
         outputs: vec![format!("Tc_{id}"), format!("qc_{id}")],
-        ..sub("", &[], &[], 2, &[])
+        ..spec("", &[], &[], 2, &[])
     };
     let want = vec![
-        sub("cluster1.", &["T0s", "P_1", "P_2", "Ptot_1"], &["Ts_1", "Ts_2"], 5, &[1, 2]),
+        spec("cluster1.", &["T0s", "P_1", "P_2", "Ptot_1"], &["Ts_1", "Ts_2"], 5, &[1, 2]),
         station(1),
         station(2),
-        sub("cluster3.", &["T0s", "P_3", "P_4", "Ptot_3"], &["Ts_3", "Ts_4"], 6, &[3, 4]),
+        spec("cluster3.", &["T0s", "P_3", "P_4", "Ptot_3"], &["Ts_3", "Ts_4"], 6, &[3, 4]),
         station(3),
         station(4),
-        sub(
-            "return.",
-            &["Tc_1", "qc_1", "Tc_2", "qc_2", "Tc_3", "qc_3", "Tc_4", "qc_4"],
-            &["T0r", "q0"],
-            7,
-            &[],
-        ),
+        two_branches_return(7),
     ];
     assert_eq!(file.subnets, want);
     assert_eq!(file.outputs, model_outputs(&net));
