@@ -6,7 +6,9 @@
 //! isolation) but one whole training epoch of the 54-state GRU was no faster with it
 //! (110 ms vs 107 ms, same load), so the simpler faer path is used. The blocked loop stays
 //! for that measurement ([`crate::bench_support::matmul_nt`]); the dot-product loop
-//! [`gemm_nt_hand`] serves the matrix-vector products of the f64 step functions.
+//! [`gemm_nt_hand`] serves the matrix-vector products of the f64 step functions. Products
+//! that faer would be given in many small pieces (see [`matmul_add`]) go to the AVX2/FMA
+//! kernels of [`fma`], which give the same bits ([`use_fma`] says which).
 
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
