@@ -344,14 +344,8 @@ pub(crate) fn control_section(s: &mut String, study: &Study, runs: &[ControlRun]
             m.max_ts_shortfall_k,
         );
     }
-    let rules: Vec<&ControlRun> = runs.iter().filter(|r| r.model.is_none()).collect();
-    for rule in &rules {
-        let against = if rules.len() == 1 {
-            "the rule-based policy".to_string()
-        } else {
-            format!("the {} policy", rule.label)
-        };
-        savings(s, study, runs, rule, &against);
+    for rule in runs.iter().filter(|r| r.model.is_none()) {
+        savings(s, study, runs, rule, &policy_name(runs, rule));
     }
     saving_sources(s, runs);
     let shortfalls: Vec<String> = runs
@@ -385,6 +379,16 @@ pub(crate) fn control_section(s: &mut String, study: &Study, runs: &[ControlRun]
         if has_paper { " (the paper's Figure 9, \"NMPC inputs\")" } else { "" },
         study.figure_file("control_inputs.svg")
     );
+}
+
+/// How the text names the rule-based run `rule`: "the rule-based policy" when it is the only
+/// one, else by its label.
+fn policy_name(runs: &[ControlRun], rule: &ControlRun) -> String {
+    if runs.iter().filter(|r| r.model.is_none()).count() == 1 {
+        "the rule-based policy".to_string()
+    } else {
+        format!("the {} policy", rule.label)
+    }
 }
 
 /// Each NMPC's cost against the rule-based policy, with the paper's savings and the
@@ -447,11 +451,7 @@ fn savings(s: &mut String, study: &Study, runs: &[ControlRun], rule: &ControlRun
 /// `summary.json` `cost_split_eur` (plant energy balance; `control::metrics` doc).
 fn saving_sources(s: &mut String, runs: &[ControlRun]) {
     let Some(rule) = runs.iter().find(|r| r.model.is_none()) else { return };
-    let against = if runs.iter().filter(|r| r.model.is_none()).count() == 1 {
-        "the rule-based policy".to_string()
-    } else {
-        format!("the {} policy", rule.label)
-    };
+    let against = policy_name(runs, rule);
     let mut lines = Vec::new();
     for r in runs.iter().filter(|r| r.model.is_some()) {
         let (a, b) = (&r.summary.cost_split_eur, &rule.summary.cost_split_eur);

@@ -393,12 +393,12 @@ fn the_city_study_reads_and_its_day_follows_its_rule() {
         .suffix(".toml")
         .tempfile_in(path.parent().unwrap())
         .unwrap();
-    std::fs::write(
-        file.path(),
-        text.replace("document = \"scale_study.md\"", "document = \"../scale.md\""),
-    )
-    .unwrap();
-    let err = format!("{:#}", Study::read(file.path(), true).err().expect("an error"));
+    // The error of the study file with `from` replaced by `to`.
+    let error_with = |from: &str, to: &str| {
+        std::fs::write(file.path(), text.replace(from, to)).unwrap();
+        format!("{:#}", Study::read(file.path(), true).err().expect("an error"))
+    };
+    let err = error_with("document = \"scale_study.md\"", "document = \"../scale.md\"");
     assert!(err.contains("document"), "{err}");
 
     // The tuned rule's set-point reaches the scenario; on an NMPC case it is an error.
@@ -410,11 +410,6 @@ fn the_city_study_reads_and_its_day_follows_its_rule() {
     .unwrap();
     crate::control::Adjust { rule_t0s_c: tuned.t0s_c, ..Default::default() }.apply(&mut sc);
     assert_eq!(Some(sc.rule.t0s_c), tuned.t0s_c);
-    std::fs::write(
-        file.path(),
-        text.replace("model = \"pi_gru_k12\"\n", "model = \"pi_gru_k12\"\nt0s_c = 80.0\n"),
-    )
-    .unwrap();
-    let err = format!("{:#}", Study::read(file.path(), true).err().expect("an error"));
+    let err = error_with("model = \"pi_gru_k12\"\n", "model = \"pi_gru_k12\"\nt0s_c = 80.0\n");
     assert!(err.contains("`t0s_c` is for rule-based cases"), "{err}");
 }
