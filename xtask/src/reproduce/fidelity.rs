@@ -239,12 +239,13 @@ pub(crate) fn stage_fidelity(
                     &f.network_text,
                     dkey,
                     seed,
-                    budget,
+                    &entry.budget(budget),
                 ),
                 name: entry.name.clone(),
                 config: &entry.config,
                 optimizer: None,
                 seed,
+                max_epochs: entry.max_epochs,
             }
         })
         .collect();

@@ -186,6 +186,16 @@ pub(crate) struct TrainJob<'a> {
     pub(crate) config: &'a Path,
     pub(crate) optimizer: Option<rnn_core::OptimizerConfig>,
     pub(crate) seed: u64,
+    /// At most this many epochs, below the stage's budget (a grid entry's `max_epochs`).
+    pub(crate) max_epochs: Option<usize>,
+}
+
+impl TrainJob<'_> {
+    /// The stage's budget with this job's epoch cap applied.
+    fn budget(&self, stage: &GridBudget) -> GridBudget {
+        let epochs = self.max_epochs.map_or(stage.epochs, |m| m.min(stage.epochs));
+        GridBudget { epochs, ..stage.clone() }
+    }
 }
 
 /// Trains (or finds done) every job in parallel with rayon (one single-threaded trainer per
@@ -199,7 +209,8 @@ pub(crate) fn train_units(
     data_csv: &Path,
     jobs: &[TrainJob<'_>],
 ) -> anyhow::Result<Vec<Unit<GridSummary>>> {
-    let bar = ProgressBar::new((jobs.len() * budget.epochs) as u64);
+    let total: usize = jobs.iter().map(|j| j.budget(budget).epochs).sum();
+    let bar = ProgressBar::new(total as u64);
     bar.set_style(
         ProgressStyle::with_template(&format!(
             "[{stage}] {{bar:30}} {{pos}}/{{len}} epochs, {{elapsed}} elapsed, eta {{eta}} {{msg}}"
@@ -210,6 +221,7 @@ pub(crate) fn train_units(
         .par_iter()
         .map(|job| {
             let seed = job.seed;
+            let budget = &job.budget(budget);
             let unit = run_unit(out, &job.unit, job.key, force, |dir| {
                 let on_epoch = |_seed: u64, r: &rnn_core::EpochRecord| {
                     bar.inc(1);
@@ -276,12 +288,13 @@ pub(crate) fn run_grid(
                     &study.network_text,
                     data_key,
                     seed,
-                    budget,
+                    &entry.budget(budget),
                 ),
                 name: entry.name.clone(),
                 config: &entry.config,
                 optimizer: None,
                 seed,
+                max_epochs: entry.max_epochs,
             }
         })
         .collect();

@@ -371,6 +371,19 @@ fn trainer_phrase(study: &Study) -> String {
     }
 }
 
+/// ` (name: at most n)` for the grid entries whose `max_epochs` cuts the profile's budget.
+fn epoch_caps(study: &Study) -> String {
+    let caps: Vec<String> = study
+        .grid
+        .iter()
+        .filter_map(|e| {
+            let n = e.budget(&study.profile.grid).epochs;
+            (n < study.profile.grid.epochs).then(|| format!("{}: at most {n}", e.name))
+        })
+        .collect();
+    if caps.is_empty() { String::new() } else { format!(" ({})", caps.join(", ")) }
+}
+
 fn grid_section(s: &mut String, study: &Study, grid: &[GridResult], figures: &[(String, String)]) {
     let b = &study.profile.grid;
     let paper = study.paper.as_ref();
@@ -378,10 +391,11 @@ fn grid_section(s: &mut String, study: &Study, grid: &[GridResult], figures: &[(
     let _ = writeln!(
         s,
         "Each model is trained with its config ({}; contiguous train/validation/test split) for \
-         at most {} epochs{}{}, on {} seed(s) {:?}; the best validation epoch is kept and \
+         at most {} epochs{}{}{}, on {} seed(s) {:?}; the best validation epoch is kept and \
          evaluated in free run on the test split. Values: mean ± std over seeds, %{}.\n",
         trainer_phrase(study),
         b.epochs,
+        epoch_caps(study),
         b.patience
             .map_or(String::new(), |p| format!(" (early stop after {p} epochs without progress)")),
         paper.and_then(|p| p.epochs).map_or(String::new(), |n| format!(" (the paper: {n})")),

@@ -65,6 +65,7 @@ pub(crate) fn check(study: &Study, data_rows: usize) -> anyhow::Result<Vec<Model
                 config: m.config.clone(),
                 config_text: m.config_text.clone(),
                 data: DataShare::Full,
+                max_epochs: None,
             };
             let cfg = check_entry(&as_entry, study, data_rows)
                 .with_context(|| "`[[selection.model]]`".to_string())?;
@@ -185,6 +186,7 @@ pub(crate) fn stage_selection(
             config: &sel.models[*m].config,
             optimizer: Some(sel.optimizers[*o].optimizer),
             seed: *seed,
+            max_epochs: None,
         })
         .collect();
     let units = train_units(&run.out, run.force, "selection", budget, data_csv, &train)?;

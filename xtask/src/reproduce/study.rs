@@ -243,6 +243,8 @@ struct EntryFile {
     label: String,
     config: PathBuf,
     data: DataShare,
+    #[serde(default)]
+    max_epochs: Option<usize>,
 }
 
 /// Which share of the identification data set a grid entry trains on. The share itself is
@@ -408,6 +410,16 @@ pub(crate) struct GridEntry {
     pub(crate) config_text: String,
     /// Data share the config trains on.
     pub(crate) data: DataShare,
+    /// At most this many epochs, below the profile's (absent: the profile's).
+    pub(crate) max_epochs: Option<usize>,
+}
+
+impl GridEntry {
+    /// The profile's budget with this entry's epoch cap applied.
+    pub(crate) fn budget(&self, profile: &GridBudget) -> GridBudget {
+        let epochs = self.max_epochs.map_or(profile.epochs, |m| m.min(profile.epochs));
+        GridBudget { epochs, ..profile.clone() }
+    }
 }
 
 /// The budgets of one profile.
@@ -623,6 +635,9 @@ impl Study {
             if grid.iter().any(|g: &GridEntry| g.name == e.name) {
                 bail!("{}: grid entry `{}`: name used twice", ctx(), e.name);
             }
+            if e.max_epochs == Some(0) {
+                bail!("{}: grid entry `{}`: `max_epochs` must be at least 1", ctx(), e.name);
+            }
             let config = resolve(&e.config);
             let config_text = crate::fsutil::read_text(&config)
                 .with_context(|| format!("{}: grid entry `{}`", ctx(), e.name))?;
@@ -632,6 +647,7 @@ impl Study {
                 config,
                 config_text,
                 data: e.data,
+                max_epochs: e.max_epochs,
             });
         }
         let known = |name: &str| grid.iter().any(|g| g.name == name);

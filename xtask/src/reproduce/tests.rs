@@ -6,7 +6,7 @@ use std::path::Path;
 use super::fidelity::{check_topology, fidelity_data_key, fidelity_key};
 use super::grid::{GridBudget, grid_key};
 use super::stages::{data_key, network_key};
-use super::study::{DataShare, Profile, Study, normalise};
+use super::study::{DataShare, GridEntry, Profile, Study, normalise};
 
 /// The workspace root (tests run in `xtask/`).
 fn root() -> &'static Path {
@@ -382,6 +382,24 @@ fn the_city_study_reads_and_its_day_follows_its_rule() {
     assert_eq!(states("gru_214"), states("pi_gru_k12_members"));
     assert_eq!(states("gru_214"), 214);
     assert_eq!(states("pi_gru_k12_substations"), states("pi_gru_k12") + 150 * 2);
+    assert_eq!(states("gru_424"), states("pi_gru_k12_substations"));
+
+    // `max_epochs` cuts the full profile's budget only, and the key follows the budget: the
+    // quick profile's units and every uncapped entry keep the keys they had without it.
+    let full = Study::read(&path, false).unwrap();
+    for s in [&study, &full] {
+        for e in &s.grid {
+            let b = e.budget(&s.profile.grid);
+            let uncapped = GridEntry { max_epochs: None, ..e.clone() };
+            assert_eq!(b.epochs, s.profile.grid.epochs.min(e.max_epochs.unwrap_or(usize::MAX)));
+            let same = b.epochs == uncapped.budget(&s.profile.grid).epochs;
+            let key = |b: &GridBudget| grid_key(&e.name, &e.config_text, "net", 1, 1, b);
+            assert_eq!(key(&b) == key(&s.profile.grid), same, "{}", e.name);
+        }
+    }
+    let capped = &full.grid[full.entry("gru_424").unwrap()];
+    assert_eq!(capped.budget(&full.profile.grid).epochs, 60);
+    assert_eq!(full.profile.grid.epochs, 500);
 
     // The day profile.
     assert_day_follows_the_rule(&net, "configs/control/city150_day.csv");
@@ -412,4 +430,8 @@ fn the_city_study_reads_and_its_day_follows_its_rule() {
     assert_eq!(Some(sc.rule.t0s_c), tuned.t0s_c);
     let err = error_with("model = \"pi_gru_k12\"\n", "model = \"pi_gru_k12\"\nt0s_c = 80.0\n");
     assert!(err.contains("`t0s_c` is for rule-based cases"), "{err}");
+    let err = error_with("max_epochs = 60", "max_epochs = 0");
+    assert!(err.contains("grid entry `gru_424`: `max_epochs` must be at least 1"), "{err}");
+    let err = error_with("max_epochs = 60", "max_epochs = -1");
+    assert!(err.contains("(line ") && err.contains("expected usize"), "{err}");
 }
