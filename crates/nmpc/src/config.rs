@@ -30,6 +30,9 @@ pub struct NmpcConfig {
     pub eta: f64,
     /// Specific heat of water c_w in J/(kg K), used in P0 = c_w q0 (T0s − T0r). Default 4186.
     pub c_w_j_kgk: f64,
+    /// How the OCP computes the station's heat power P0 from the model's outputs, in the cost
+    /// and its soft bounds. Default [`PowerForm::Station`], the paper's.
+    pub p0_form: PowerForm,
     /// Terminal weight c_t in €/K² on Σ_i (Ts_i(N) − T*)². Default 10.
     pub terminal_weight_eur_per_k2: f64,
     /// Terminal reference T* of the load supply temperatures in °C. Default 75.
@@ -75,6 +78,7 @@ impl Default for NmpcConfig {
             tau_s: 300.0,
             eta: 2.5,
             c_w_j_kgk: 4186.0,
+            p0_form: PowerForm::Station,
             terminal_weight_eur_per_k2: 10.0,
             t_star_c: 75.0,
             t0s_min_c: 65.0,
@@ -93,6 +97,27 @@ impl Default for NmpcConfig {
             sqp: SqpSettings::default(),
         }
     }
+}
+
+/// The station heat power P0 of the OCP as a function of the model's outputs.
+///
+/// Both forms are the same quantity on the plant; they differ in which model errors reach the
+/// cost's gradient in T0s. On a district the true gradient is small: at a fixed demand, a
+/// hotter supply costs only its extra pipe losses and the heat it stores, a few kW per K
+/// against a station power of MW, less than a model's error in q0 (T0s − T0r).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PowerForm {
+    /// P0 = c_w q0 (T0s − T0r) (`eq:P0`), from the model's station outputs.
+    #[default]
+    Station,
+    /// The supply network's energy balance: P0 = Σ_i P_i + c_w Σ_i qc_i (T0s − Ts_i), the
+    /// demand (known to the NMPC, delivered by every substation's controller) plus the heat the
+    /// supply pipes lose or store between the station and the loads, from the loads' predicted
+    /// flows and supply temperatures (mass balance: q0 = Σ_i qc_i). The return network's
+    /// losses and storage are left out, a nearly constant term. Needs the models' `qc_<id>`
+    /// outputs ([`SignalMap::y_qc`]).
+    SupplyBalance,
 }
 
 /// Settings of the SQP iteration.
@@ -385,6 +410,9 @@ pub struct SignalMap {
     /// Indices of the load supply temperatures Ts_i (°C) in the output vector (any order; the
     /// bounds and the terminal cost apply to all of them).
     pub y_ts: Vec<usize>,
+    /// Indices of the load flows qc_i (kg/s) in the output vector, in the order of `y_ts`, or
+    /// empty when the model has none; [`PowerForm::SupplyBalance`] needs them.
+    pub y_qc: Vec<usize>,
 }
 
 impl SignalMap {
@@ -397,12 +425,13 @@ impl SignalMap {
             y_t0r: 0,
             y_q0: 1,
             y_ts: (0..n_loads).map(|i| 2 + 3 * i).collect(),
+            y_qc: (0..n_loads).map(|i| 4 + 3 * i).collect(),
         }
     }
 
     /// Builds the map from column names (`model.json` `inputs`/`outputs`): `T0s`, `P_<id>`,
-    /// `T0r`, `q0`, `Ts_<id>`. Demands keep the order of the inputs; every `P_<id>` needs a
-    /// matching `Ts_<id>`.
+    /// `T0r`, `q0`, `Ts_<id>`, `qc_<id>`. Demands keep the order of the inputs; every `P_<id>`
+    /// needs a matching `Ts_<id>`; `y_qc` is filled when every load has a `qc_<id>`.
     pub fn from_names<S: AsRef<str>>(inputs: &[S], outputs: &[S]) -> Result<SignalMap, NmpcError> {
         use dhs_signals::Signal;
         let find = |names: &[S], want: Signal| {
@@ -415,6 +444,7 @@ impl SignalMap {
         let y_q0 = find(outputs, Signal::Q0).ok_or_else(|| missing(Signal::Q0))?;
         let mut u_demand = Vec::new();
         let mut y_ts = Vec::new();
+        let mut y_qc = Vec::new();
         for (i, name) in inputs.iter().enumerate() {
             let name = name.as_ref();
             if i == u_t0s {
@@ -426,8 +456,10 @@ impl SignalMap {
             let j = find(outputs, Signal::Ts(id)).ok_or_else(|| missing(Signal::Ts(id)))?;
             u_demand.push(i);
             y_ts.push(j);
+            y_qc.push(find(outputs, Signal::Qc(id)));
         }
-        Ok(SignalMap { u_t0s, u_demand, y_t0r, y_q0, y_ts })
+        let y_qc = y_qc.into_iter().collect::<Option<Vec<usize>>>().unwrap_or_default();
+        Ok(SignalMap { u_t0s, u_demand, y_t0r, y_q0, y_ts, y_qc })
     }
 
     /// Number of loads n.
@@ -463,9 +495,17 @@ impl SignalMap {
             }
             seen[i] = true;
         }
+        if !self.y_qc.is_empty() && self.y_qc.len() != self.y_ts.len() {
+            return Err(NmpcError::DimensionMismatch {
+                what: "load-flow outputs (none, or one per demand)",
+                expected: self.y_ts.len(),
+                got: self.y_qc.len(),
+            });
+        }
         for (what, &i) in [("y_t0r", &self.y_t0r), ("y_q0", &self.y_q0)]
             .into_iter()
             .chain(self.y_ts.iter().map(|i| ("y_ts", i)))
+            .chain(self.y_qc.iter().map(|i| ("y_qc", i)))
         {
             if i >= n_y {
                 return Err(NmpcError::SignalIndex { what, index: i, len: n_y });

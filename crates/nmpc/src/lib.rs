@@ -166,7 +166,7 @@ mod tests;
 #[cfg(any(test, feature = "test-support"))]
 pub mod test_support;
 
-pub use config::{DayNightBound, NmpcConfig, SignalMap, SqpSettings};
+pub use config::{DayNightBound, NmpcConfig, PowerForm, SignalMap, SqpSettings};
 pub use controller::{Controller, Fallback, SolveReport};
 pub use error::NmpcError;
 pub use observer::{DisturbanceConfig, EkfConfig, Observer};

@@ -1,10 +1,11 @@
 //! Per-solve data ([`SolveInput`]), its validation, and the evaluation of the OCP's objective
 //! on a predicted trajectory.
 //!
-//! Signals of one step are gathered in the vector η = [T0s, T0r, q0, Ts_1..Ts_n] (°C, °C, kg/s,
-//! °C); the soft-constrained signals are σ = [T0r, P0, Ts_1..Ts_n] with P0 in MW.
+//! Signals of one step are gathered in the vector η = [T0s, T0r, q0, P0, Ts_1..Ts_n,
+//! qc_1..qc_n] (°C, °C, kg/s, MW, °C, kg/s; qc zero when the model has none); the
+//! soft-constrained signals are σ = [T0r, P0, Ts_1..Ts_n] with P0 in MW.
 
-use crate::config::{NmpcConfig, SignalMap};
+use crate::config::{NmpcConfig, PowerForm, SignalMap};
 use crate::error::NmpcError;
 
 /// The data of one solve.
@@ -71,6 +72,8 @@ pub(crate) struct StepData {
     n_loads: usize,
     /// Model inputs u(k) with T0s = 0 (row-major N × n_u); T0s is written per iterate.
     pub(crate) u_base: Vec<f64>,
+    /// Σ_i P_i(k) in kW, the demand forecast summed over the loads.
+    pub(crate) demand_sum_kw: Vec<f64>,
 }
 
 impl StepData {
@@ -80,6 +83,7 @@ impl StepData {
             ts_lo: vec![0.0; n_steps * n_loads],
             n_loads,
             u_base: vec![0.0; n_steps * n_u],
+            demand_sum_kw: vec![0.0; n_steps],
         }
     }
 
@@ -104,32 +108,70 @@ impl StepData {
             for (i, &ui) in map.u_demand.iter().enumerate() {
                 u[ui] = input.demand_kw[k * n + i];
             }
+            self.demand_sum_kw[k] = input.demand_kw[k * n..(k + 1) * n].iter().sum();
         }
     }
 }
 
-/// Index of T0s, T0r, q0 and the first Ts in η.
+/// Index of T0s, T0r, q0, P0 and the first Ts in η; the flows follow the n supply
+/// temperatures ([`eta_qc`]).
 pub(crate) const ETA_T0S: usize = 0;
 pub(crate) const ETA_T0R: usize = 1;
 pub(crate) const ETA_Q0: usize = 2;
-pub(crate) const ETA_TS: usize = 3;
+pub(crate) const ETA_P0: usize = 3;
+pub(crate) const ETA_TS: usize = 4;
 
-/// Gathers η = [T0s, T0r, q0, Ts_1..] from an output vector.
-pub(crate) fn gather_eta(map: &SignalMap, t0s: f64, y: &[f64], eta: &mut [f64]) {
+/// Length of η with n loads.
+pub(crate) const fn eta_len(n: usize) -> usize {
+    ETA_TS + 2 * n
+}
+
+/// Index of the first qc in η with n loads.
+pub(crate) const fn eta_qc(n: usize) -> usize {
+    ETA_TS + n
+}
+
+/// Gathers η from an output vector, P0 in the configured form with the step's summed demand
+/// `demand_sum_kw` (used by [`PowerForm::SupplyBalance`] only).
+pub(crate) fn gather_eta(
+    cfg: &NmpcConfig,
+    map: &SignalMap,
+    demand_sum_kw: f64,
+    t0s: f64,
+    y: &[f64],
+    eta: &mut [f64],
+) {
+    let n = map.n_loads();
     eta[ETA_T0S] = t0s;
     eta[ETA_T0R] = y[map.y_t0r];
     eta[ETA_Q0] = y[map.y_q0];
     for (i, &j) in map.y_ts.iter().enumerate() {
         eta[ETA_TS + i] = y[j];
     }
+    let qc = &mut eta[eta_qc(n)..eta_len(n)];
+    if map.y_qc.is_empty() {
+        qc.fill(0.0);
+    } else {
+        for (e, &j) in qc.iter_mut().zip(&map.y_qc) {
+            *e = y[j];
+        }
+    }
+    eta[ETA_P0] = match cfg.p0_form {
+        PowerForm::Station => cfg.c_w_j_kgk * eta[ETA_Q0] * (eta[ETA_T0S] - eta[ETA_T0R]) * 1e-6,
+        PowerForm::SupplyBalance => {
+            let (ts, qc) = (&eta[ETA_TS..ETA_TS + n], &eta[eta_qc(n)..eta_len(n)]);
+            let drop: f64 = ts.iter().zip(qc).map(|(t, q)| q * (t0s - t)).sum();
+            demand_sum_kw * 1e-3 + cfg.c_w_j_kgk * drop * 1e-6
+        }
+    };
 }
 
-/// P0 in MW from η: c_w q0 (T0s − T0r) / 1e6.
-pub(crate) fn p0_mw(c_w: f64, eta: &[f64]) -> f64 {
-    c_w * eta[ETA_Q0] * (eta[ETA_T0S] - eta[ETA_T0R]) * 1e-6
+/// P0 in MW from η.
+pub(crate) fn p0_mw(eta: &[f64]) -> f64 {
+    eta[ETA_P0]
 }
 
-/// Gradient of P0 (MW) with respect to (T0s, T0r, q0).
+/// Gradient of the station form of P0 (MW) with respect to (T0s, T0r, q0).
 pub(crate) fn p0_grad(c_w: f64, eta: &[f64]) -> [f64; 3] {
     let s = c_w * 1e-6;
     [s * eta[ETA_Q0], -s * eta[ETA_Q0], s * (eta[ETA_T0S] - eta[ETA_T0R])]
@@ -159,7 +201,7 @@ impl ObjectiveParts {
 pub(crate) fn violations(cfg: &NmpcConfig, ts_lo: &[f64], eta: &[f64], n: usize, out: &mut [f64]) {
     let t0r = eta[ETA_T0R];
     out[0] = (cfg.t0r_min_c - t0r).max(t0r - cfg.t0r_max_c).max(0.0);
-    let p0 = p0_mw(cfg.c_w_j_kgk, eta);
+    let p0 = p0_mw(eta);
     out[1] = (cfg.p0_min_kw * 1e-3 - p0).max(p0 - cfg.p0_max_kw * 1e-3).max(0.0);
     for i in 0..n {
         let ts = eta[ETA_TS + i];
@@ -187,7 +229,7 @@ pub(crate) fn add_step_objective(
     viol: &mut [f64],
     parts: &mut ObjectiveParts,
 ) {
-    parts.economic_eur += steps.w_eco[k] * p0_mw(cfg.c_w_j_kgk, eta);
+    parts.economic_eur += steps.w_eco[k] * p0_mw(eta);
     violations(cfg, steps.ts_lo_at(k), eta, n, viol);
     for (t, &s) in viol.iter().enumerate() {
         let (w1, w2) = slack_weights(cfg, t);

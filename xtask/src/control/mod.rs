@@ -75,7 +75,7 @@ impl From<ObserverArg> for ObserverKind {
 
 /// Changes to a scenario after it is read (each `None` leaves the scenario's value): fewer
 /// samples, another observer, a multiplicative demand forecast error, measurement noise, a
-/// back-off of the T_s lower bound.
+/// back-off of the T_s lower bound, the rule's set-point, the NMPC's form of P0.
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct Adjust<'a> {
     pub(crate) steps: Option<usize>,
@@ -86,6 +86,8 @@ pub(crate) struct Adjust<'a> {
     pub(crate) backoff_model_quantile: Option<f64>,
     /// The rule-based policy's supply temperature, instead of the scenario's `rule.t0s_c`.
     pub(crate) rule_t0s_c: Option<f64>,
+    /// The NMPC's form of P0, instead of the scenario's `nmpc.p0_form`.
+    pub(crate) p0_form: Option<nmpc::PowerForm>,
     /// The model's identification data: its validation-error quantiles are computed from
     /// them when its `model.json` does not record them.
     pub(crate) validation_data: Option<&'a pi_rnn::Table>,
@@ -113,6 +115,9 @@ impl Adjust<'_> {
         }
         if let Some(t) = self.rule_t0s_c {
             sc.rule.t0s_c = t;
+        }
+        if let Some(f) = self.p0_form {
+            sc.nmpc.p0_form = f;
         }
     }
 }

@@ -94,6 +94,9 @@ pub(crate) fn stage_control(
         if let Some(t) = case.t0s_c {
             key.str(&format!("rule t0s {t}"));
         }
+        if let Some(f) = case.p0_form {
+            key.str(&format!("p0_form {f:?}"));
+        }
         let stage = format!("control-{}", case.model.as_deref().unwrap_or("rule"));
         let controller = if case.model.is_some() {
             crate::control::ControllerKind::Nmpc
@@ -105,6 +108,7 @@ pub(crate) fn stage_control(
                 steps,
                 observer: study.control_observer,
                 rule_t0s_c: case.t0s_c,
+                p0_form: case.p0_form,
                 ..Default::default()
             };
             crate::control::control_day(

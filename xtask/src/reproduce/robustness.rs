@@ -40,6 +40,7 @@ fn adjust<'a>(v: &RobustnessVariant, steps: Option<usize>, data: &'a pi_rnn::Tab
         backoff_ts_min_k: v.backoff_ts_min_k,
         backoff_model_quantile: v.backoff_model_quantile,
         rule_t0s_c: None,
+        p0_form: None,
         validation_data: Some(data),
     }
 }

@@ -284,6 +284,9 @@ pub(crate) struct ControlCase {
     /// `rule.t0s_c`.
     #[serde(default)]
     pub(crate) t0s_c: Option<f64>,
+    /// NMPC cases: the form of P0 in the NMPC, instead of the scenario's `nmpc.p0_form`.
+    #[serde(default)]
+    pub(crate) p0_form: Option<nmpc::PowerForm>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -704,6 +707,13 @@ impl Study {
                     bail!("{}: control case `{}`: `t0s_c` must be finite", ctx(), c.label)
                 }
                 _ => {}
+            }
+            if c.p0_form.is_some() && c.model.is_none() {
+                bail!(
+                    "{}: control case `{}`: `p0_form` is for NMPC cases (with `model`)",
+                    ctx(),
+                    c.label
+                );
             }
         }
         if let Some(paper) = &file.paper {

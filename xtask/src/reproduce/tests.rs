@@ -430,6 +430,17 @@ fn the_city_study_reads_and_its_day_follows_its_rule() {
     assert_eq!(Some(sc.rule.t0s_c), tuned.t0s_c);
     let err = error_with("model = \"pi_gru_k12\"\n", "model = \"pi_gru_k12\"\nt0s_c = 80.0\n");
     assert!(err.contains("`t0s_c` is for rule-based cases"), "{err}");
+    // An NMPC case's form of P0 reaches the scenario; on a rule-based case it is an error.
+    let balance = study.control.iter().find(|c| c.p0_form.is_some()).expect("a balance case");
+    assert!(balance.model.is_some());
+    assert_eq!(sc.nmpc.p0_form, nmpc::PowerForm::Station, "the scenario's own form");
+    crate::control::Adjust { p0_form: balance.p0_form, ..Default::default() }.apply(&mut sc);
+    assert_eq!(sc.nmpc.p0_form, nmpc::PowerForm::SupplyBalance);
+    let rule = "label = \"rule-based (T0s = 75 °C)\"\n";
+    let err = error_with(rule, &format!("{rule}p0_form = \"supply_balance\"\n"));
+    assert!(err.contains("`p0_form` is for NMPC cases"), "{err}");
+    let err = error_with("p0_form = \"supply_balance\"", "p0_form = \"loads\"");
+    assert!(err.contains("unknown variant `loads`"), "{err}");
     let err = error_with("max_epochs = 60", "max_epochs = 0");
     assert!(err.contains("grid entry `gru_424`: `max_epochs` must be at least 1"), "{err}");
     let err = error_with("max_epochs = 60", "max_epochs = -1");

@@ -31,8 +31,10 @@ mod tests;
 
 use rnn_core::Tangents;
 
-use crate::config::{NmpcConfig, SignalMap};
-use crate::problem::{ETA_T0R, ETA_TS, StepData, p0_grad, p0_mw, slack_weights};
+use crate::config::{NmpcConfig, PowerForm, SignalMap};
+use crate::problem::{
+    ETA_T0R, ETA_T0S, ETA_TS, StepData, eta_len, eta_qc, p0_grad, p0_mw, slack_weights,
+};
 use crate::qp::CondensedQp;
 
 /// The linearisation of the shooting problem at one iterate (filled by the SQP).
@@ -40,7 +42,7 @@ use crate::qp::CondensedQp;
 pub(crate) struct Linearisation {
     /// Defects d_k = f(x_k, u_k) − x_{k+1}, row-major N × n_x.
     pub(crate) defect: Vec<f64>,
-    /// η_k = [T0s, T0r, q0, Ts_1..] at the iterate, row-major N × (3 + n).
+    /// η_k at the iterate (`crate::problem`), row-major N × `eta_len(n)`.
     pub(crate) eta: Vec<f64>,
 }
 
@@ -143,23 +145,40 @@ impl Condenser {
             dst[w..].fill(0.0);
             dst[0] += dr;
         }
-        // σ = [T0r, P0, Ts_i]: rows of dy (T0r, q0, Ts_i) and P0 by the product rule:
-        // ∂P0 = p_T0s ∂T0s + p_T0r ∂T0r + p_q0 ∂q0, with ∂T0s = e_j.
+        // σ = [T0r, P0, Ts_i]: rows of dy (T0r, q0, Ts_i) and P0 by the product rule, with
+        // ∂T0s = e_j. Station form: ∂P0 = p_T0s ∂T0s + p_T0r ∂T0r + p_q0 ∂q0. Supply balance:
+        // ∂P0 = c_w Σ_i [qc_i (∂T0s − ∂Ts_i) + (T0s − Ts_i) ∂qc_i].
         let dy = |row: usize| &self.dy[row * w..(row + 1) * w];
-        let pg = p0_grad(cfg.c_w_j_kgk, eta);
         let sig = &mut self.sig[k * n_sel * ncol..(k + 1) * n_sel * ncol];
         sig.fill(0.0);
-        for (c, (&t0r, &q0)) in dy(map.y_t0r).iter().zip(dy(map.y_q0)).enumerate() {
-            sig[c] = t0r;
-            sig[ncol + c] = pg[1] * t0r + pg[2] * q0;
-        }
+        sig[..w].copy_from_slice(dy(map.y_t0r));
         for (i, &row) in map.y_ts.iter().enumerate() {
             sig[(2 + i) * ncol..(2 + i) * ncol + w].copy_from_slice(dy(row));
         }
-        sig[ncol + 1 + j] += pg[0];
+        match cfg.p0_form {
+            PowerForm::Station => {
+                let pg = p0_grad(cfg.c_w_j_kgk, eta);
+                for (c, (&t0r, &q0)) in dy(map.y_t0r).iter().zip(dy(map.y_q0)).enumerate() {
+                    sig[ncol + c] = pg[1] * t0r + pg[2] * q0;
+                }
+                sig[ncol + 1 + j] += pg[0];
+            }
+            PowerForm::SupplyBalance => {
+                let s = cfg.c_w_j_kgk * 1e-6;
+                let qc = &eta[eta_qc(n)..eta_len(n)];
+                let p0 = &mut sig[ncol..ncol + w];
+                for (i, (&ts_row, &qc_row)) in map.y_ts.iter().zip(&map.y_qc).enumerate() {
+                    let (a, b) = (-s * qc[i], s * (eta[ETA_T0S] - eta[ETA_TS + i]));
+                    for ((p, &dts), &dqc) in p0.iter_mut().zip(dy(ts_row)).zip(dy(qc_row)) {
+                        *p += a * dts + b * dqc;
+                    }
+                }
+                sig[ncol + 1 + j] += s * qc.iter().sum::<f64>();
+            }
+        }
         let sig0 = &mut self.sig0[k * n_sel..(k + 1) * n_sel];
         sig0[0] = eta[ETA_T0R];
-        sig0[1] = p0_mw(cfg.c_w_j_kgk, eta);
+        sig0[1] = p0_mw(eta);
         sig0[2..2 + n].copy_from_slice(&eta[ETA_TS..ETA_TS + n]);
     }
 

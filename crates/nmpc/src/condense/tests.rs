@@ -10,8 +10,8 @@ use rnn_core::{SequenceModel, StepJacobians};
 
 use super::soft_bounds;
 use crate::bench_models::stacked_gru;
-use crate::config::{NmpcConfig, SignalMap};
-use crate::problem::{SolveInput, p0_grad, slack_weights};
+use crate::config::{NmpcConfig, PowerForm, SignalMap};
+use crate::problem::{SolveInput, slack_weights};
 use crate::qp::{QpOutcome, QpSolver};
 use crate::sqp::Workspace;
 
@@ -76,7 +76,7 @@ fn solve_sparse(ws: &Workspace, jacs: &[StepJacobians], reg: f64) -> (Vec<f64>, 
     let nb = cfg.n_blocks();
     let n = map.n_loads();
     let nss = 2 + n;
-    let ne = 3 + n;
+    let ne = crate::problem::eta_len(n);
     let ns = n_steps * nss;
     let ox = nb;
     let os = nb + n_steps * nx;
@@ -88,8 +88,11 @@ fn solve_sparse(ws: &Workspace, jacs: &[StepJacobians], reg: f64) -> (Vec<f64>, 
     for k in 0..n_steps {
         let jac = &jacs[k];
         let eta = &ws.lin.eta[k * ne..(k + 1) * ne];
-        let sel: Vec<usize> =
-            [map.y_t0r, map.y_q0].into_iter().chain(map.y_ts.iter().copied()).collect();
+        let sel: Vec<usize> = [map.y_t0r, map.y_q0]
+            .into_iter()
+            .chain(map.y_ts.iter().copied())
+            .chain(map.y_qc.iter().copied())
+            .collect();
         let mut rows = vec![vec![0.0; nv]; sel.len()];
         for (r, &yr) in sel.iter().enumerate() {
             if k >= 1 {
@@ -99,18 +102,40 @@ fn solve_sparse(ws: &Workspace, jacs: &[StepJacobians], reg: f64) -> (Vec<f64>, 
             }
             rows[r][blk(k)] += jac.d[(yr, map.u_t0s)];
         }
-        let pg = p0_grad(cfg.c_w_j_kgk, eta);
+        // The outputs at the linearisation point (written by `linearise`).
+        let y = &ws.ys[k * d.n_y..(k + 1) * d.n_y];
+        let (t0s, t0r, q0) = (ws.v[blk(k)], y[map.y_t0r], y[map.y_q0]);
+        let cw = cfg.c_w_j_kgk * 1e-6;
         sig_rows[k][0] = rows[0].clone();
         let mut p0 = vec![0.0; nv];
-        for c in 0..nv {
-            p0[c] = pg[1] * rows[0][c] + pg[2] * rows[1][c];
-        }
-        p0[blk(k)] += pg[0];
+        let p0_value = match cfg.p0_form {
+            PowerForm::Station => {
+                for c in 0..nv {
+                    p0[c] = -cw * q0 * rows[0][c] + cw * (t0s - t0r) * rows[1][c];
+                }
+                p0[blk(k)] += cw * q0;
+                cw * q0 * (t0s - t0r)
+            }
+            PowerForm::SupplyBalance => {
+                let demand: f64 = ws.steps.demand_sum_kw[k];
+                let mut value = demand * 1e-3;
+                for i in 0..n {
+                    let (ts, qc) = (y[map.y_ts[i]], y[map.y_qc[i]]);
+                    value += cw * qc * (t0s - ts);
+                    for c in 0..nv {
+                        p0[c] += cw * ((t0s - ts) * rows[2 + n + i][c] - qc * rows[2 + i][c]);
+                    }
+                    p0[blk(k)] += cw * qc;
+                }
+                value
+            }
+        };
         sig_rows[k][1] = p0;
         sig_rows[k][2..2 + n].clone_from_slice(&rows[2..2 + n]);
-        sig0[k][0] = eta[1];
-        sig0[k][1] = crate::problem::p0_mw(cfg.c_w_j_kgk, eta);
-        sig0[k][2..2 + n].copy_from_slice(&eta[3..3 + n]);
+        sig0[k][0] = t0r;
+        sig0[k][1] = p0_value;
+        sig0[k][2..2 + n].copy_from_slice(&eta[crate::problem::ETA_TS..][..n]);
+        assert!((eta[crate::problem::ETA_P0] - p0_value).abs() < 1e-12, "step {k}: P0 in η");
     }
     // Objective.
     let mut p = vec![0.0; nv * nv];
@@ -224,6 +249,15 @@ fn solve_sparse(ws: &Workspace, jacs: &[StepJacobians], reg: f64) -> (Vec<f64>, 
 /// a horizon not divisible by N_b and tight soft bounds (so that slacks are active), condensed
 /// with regulariser `reg`; with the dense step Jacobians at its nodes.
 fn random_condensed(seed: u64, reg: f64) -> (Workspace, Vec<StepJacobians>) {
+    random_condensed_with(seed, reg, PowerForm::Station)
+}
+
+/// [`random_condensed`] with P0 in the form `p0_form`.
+fn random_condensed_with(
+    seed: u64,
+    reg: f64,
+    p0_form: PowerForm,
+) -> (Workspace, Vec<StepJacobians>) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let model = stacked_gru(4, 2, 2, seed + 10);
     let dims = model.dims();
@@ -232,6 +266,7 @@ fn random_condensed(seed: u64, reg: f64) -> (Workspace, Vec<StepJacobians>) {
         block_steps: 3,
         ts_max_c: 79.0,
         t0r_max_c: 42.0,
+        p0_form,
         ..NmpcConfig::default()
     };
     let map = SignalMap::contract(2);
@@ -273,9 +308,12 @@ fn random_condensed(seed: u64, reg: f64) -> (Workspace, Vec<StepJacobians>) {
 // are active.
 #[test]
 fn condensed_qp_equals_sparse_multiple_shooting_qp() {
-    for seed in 0..4u64 {
+    for (seed, form) in (0..4u64)
+        .map(|s| (s, PowerForm::Station))
+        .chain((4..8).map(|s| (s, PowerForm::SupplyBalance)))
+    {
         let reg = 0.3;
-        let (ws, jacs) = random_condensed(seed, reg);
+        let (ws, jacs) = random_condensed_with(seed, reg, form);
         let cfg = &ws.cfg;
         let zeta = solve_condensed(&ws);
         let nb = cfg.n_blocks();

@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use rnn_core::{ModelDims, SequenceModel};
 
-use crate::config::{NmpcConfig, SignalMap, SqpSettings};
+use crate::config::{NmpcConfig, PowerForm, SignalMap, SqpSettings};
 use crate::error::NmpcError;
 use crate::problem::{ObjectiveParts, SolveInput};
 use crate::qp::QpStats;
@@ -80,6 +80,13 @@ impl Controller {
         config.validate()?;
         let dims = model.dims();
         signals.validate(dims.n_u, dims.n_y)?;
+        if config.p0_form == PowerForm::SupplyBalance && signals.y_qc.is_empty() {
+            return Err(NmpcError::InvalidConfig {
+                field: "p0_form",
+                reason: "`supply_balance` needs the model's load flows qc_<id> among its outputs"
+                    .into(),
+            });
+        }
         if dims.n_x == 0 {
             return Err(NmpcError::DimensionMismatch {
                 what: "model states (n_x >= 1)",

@@ -12,7 +12,7 @@ use rnn_core::SequenceModel;
 use super::{Controller, Fallback};
 use crate::bench_models::BenchModel;
 use crate::condense::soft_bounds;
-use crate::config::{DayNightBound, NmpcConfig, SignalMap, SqpSettings};
+use crate::config::{DayNightBound, NmpcConfig, PowerForm, SignalMap, SqpSettings};
 use crate::error::NmpcError;
 use crate::problem::{
     ObjectiveParts, SolveInput, StepData, add_step_objective, gather_eta, slack_weights,
@@ -324,14 +324,25 @@ fn objective_of(
     let mut xn = vec![0.0; d.n_x];
     let mut y = vec![0.0; d.n_y];
     let mut scratch = vec![0.0; model.scratch_len()];
-    let mut eta = vec![0.0; 8];
+    let mut eta = vec![0.0; crate::problem::eta_len(5)];
     let mut viol = vec![0.0; 7];
     let mut parts = ObjectiveParts::default();
     for k in 0..cfg.horizon_steps {
         let mut u = steps.u_base[k * d.n_u..(k + 1) * d.n_u].to_vec();
         u[0] = v[k / cfg.block_steps];
         model.step(&x, &u, &mut xn, &mut y, &mut scratch);
-        gather_eta(&map, u[0], &y, &mut eta);
+        let demand: f64 = input.demand_kw[k * 5..(k + 1) * 5].iter().sum();
+        gather_eta(cfg, &map, demand, u[0], &y, &mut eta);
+        // P0 from the outputs (layout `[T0r, q0, (Ts_i, Tc_i, qc_i)]`), by the formula.
+        let cw = cfg.c_w_j_kgk * 1e-6;
+        let p0 = match cfg.p0_form {
+            PowerForm::Station => cw * y[1] * (u[0] - y[0]),
+            PowerForm::SupplyBalance => {
+                demand * 1e-3
+                    + (0..5).map(|i| cw * y[4 + 3 * i] * (u[0] - y[2 + 3 * i])).sum::<f64>()
+            }
+        };
+        assert!((eta[crate::problem::ETA_P0] - p0).abs() < 1e-12, "P0 {p0} vs η {eta:?}");
         add_step_objective(cfg, &steps, k, &eta, 5, &mut viol, &mut parts);
         x.copy_from_slice(&xn);
     }
@@ -346,9 +357,14 @@ fn objective_of(
 // isolated block at its lower (upper) bound has dJ/dv >= 0 (<= 0).
 #[test]
 fn kkt_residual_small_and_solution_stationary() {
-    for which in [BenchModel::PiGru30, BenchModel::Gru54] {
+    for (which, p0_form) in [
+        (BenchModel::PiGru30, PowerForm::Station),
+        (BenchModel::Gru54, PowerForm::Station),
+        (BenchModel::PiGru30, PowerForm::SupplyBalance),
+        (BenchModel::Gru54, PowerForm::SupplyBalance),
+    ] {
         let model = which.build();
-        let cfg = NmpcConfig { horizon_steps: 36, ..NmpcConfig::default() };
+        let cfg = NmpcConfig { horizon_steps: 36, p0_form, ..NmpcConfig::default() };
         let sc = SyntheticScenario::new(36, 5, model.dims().n_x, 3);
         let input = SolveInput {
             x0: &sc.x0,
@@ -359,7 +375,7 @@ fn kkt_residual_small_and_solution_stationary() {
         };
         let mut ctl = Controller::new(&model, cfg.clone(), SignalMap::contract(5)).expect("valid");
         let rep = ctl.solve(&model, &input).expect("valid");
-        assert_eq!(rep.status, SolveStatus::Converged, "{which:?}");
+        assert_eq!(rep.status, SolveStatus::Converged, "{which:?} {p0_form:?}");
         let k = rep.kkt;
         let tol = cfg.sqp.kkt_tol * k.scale;
         assert!(
@@ -400,7 +416,13 @@ fn kkt_residual_small_and_solution_stationary() {
             dir[j..end].fill(1.0);
             if free {
                 let g = dd(&dir);
-                assert!(g.abs() < 1e-3, "{which:?}: blocks {j}..{end} free but dJ = {g}");
+                // Along m unit block directions, |dJ| is at most m times the stationarity
+                // residual (the KKT tolerance), plus the difference's error.
+                let bound = (end - j) as f64 * tol + 1e-4;
+                assert!(
+                    g.abs() < bound,
+                    "{which:?} {p0_form:?}: blocks {j}..{end} free but dJ = {g} (bound {bound})"
+                );
                 checked += 1;
             } else if end == j + 1 && !rate_active(j) && (j + 1 == nb || !rate_active(j + 1)) {
                 let g = dd(&dir);

@@ -35,8 +35,8 @@ use crate::blocking::Blocking;
 use crate::condense::{Condenser, Linearisation, assemble};
 use crate::config::{NmpcConfig, SignalMap};
 use crate::problem::{
-    ETA_T0R, ETA_TS, ObjectiveParts, SolveInput, StepData, add_step_objective, gather_eta, p0_mw,
-    violations,
+    ETA_T0R, ETA_TS, ObjectiveParts, SolveInput, StepData, add_step_objective, eta_len, gather_eta,
+    p0_mw, violations,
 };
 use crate::qp::{CondensedQp, QpLayout, QpOutcome, QpSolver};
 
@@ -281,7 +281,7 @@ impl Workspace {
             ys: vec![0.0; n_steps * ny],
             lin: Linearisation {
                 defect: vec![0.0; n_steps * nx],
-                eta: vec![0.0; n_steps * (3 + n)],
+                eta: vec![0.0; n_steps * eta_len(n)],
             },
             cond: Condenser::new(dims, nb, n, n_steps),
             v_trial: vec![0.0; nb],
@@ -291,7 +291,7 @@ impl Workspace {
             dx: vec![0.0; (n_steps + 1) * nx],
             u: vec![0.0; nu],
             fx: vec![0.0; nx],
-            eta: vec![0.0; 3 + n],
+            eta: vec![0.0; eta_len(n)],
             viol: vec![0.0; 2 + n],
             zeta0: vec![0.0; layout.n_var()],
             resid: vec![0.0; layout.n_var()],
@@ -427,7 +427,8 @@ impl Workspace {
                 pv.defect_l1 += d;
                 pv.defect_inf = pv.defect_inf.max(d);
             }
-            gather_eta(&self.map, t0s, y, &mut self.eta);
+            let dsum = self.steps.demand_sum_kw[k];
+            gather_eta(&self.cfg, &self.map, dsum, t0s, y, &mut self.eta);
             add_step_objective(
                 &self.cfg,
                 &self.steps,
@@ -454,7 +455,7 @@ impl Workspace {
     /// (defects, η) and the condensing's sensitivities ([`Condenser`]).
     pub(crate) fn linearise<M: SequenceModel + ?Sized>(&mut self, model: &M) {
         let (nx, ny) = (self.dims.n_x, self.dims.n_y);
-        let ne = 3 + self.map.n_loads();
+        let ne = eta_len(self.map.n_loads());
         self.cond.gg[..nx * (1 + self.cfg.n_blocks())].fill(0.0);
         for k in 0..self.cfg.horizon_steps {
             let j = self.blocking.block_of(k);
@@ -475,7 +476,7 @@ impl Workspace {
                 *di = a - b;
             }
             let eta = &mut self.lin.eta[k * ne..(k + 1) * ne];
-            gather_eta(&self.map, t0s, y, eta);
+            gather_eta(&self.cfg, &self.map, self.steps.demand_sum_kw[k], t0s, y, eta);
             self.cond.finish_step(&self.cfg, &self.map, (k, j), eta, d);
         }
     }
@@ -553,7 +554,7 @@ impl Workspace {
     fn kkt(&mut self) -> KktResidual {
         let nb = self.qp.layout.n_blocks;
         let n = self.map.n_loads();
-        let ne = 3 + n;
+        let ne = eta_len(n);
         let nss = self.qp.layout.slacks_per_step();
         self.zeta0[..nb].fill(0.0);
         for k in 0..self.cfg.horizon_steps {
@@ -585,18 +586,18 @@ impl Workspace {
         let layout = self.qp.layout;
         let (nb, n) = (layout.n_blocks, layout.n_loads);
         let (ny, n_sel, ncol, nsr) = (self.dims.n_y, 2 + n, 1 + nb, layout.soft_rows_per_step());
-        let c_w = self.cfg.c_w_j_kgk;
         let mut emax = 0.0f64;
         for k in 0..layout.n_steps {
             let t0s = self.v_trial[self.blocking.block_of(k)];
-            gather_eta(&self.map, t0s, &self.ys_trial[k * ny..(k + 1) * ny], &mut self.eta);
+            let (y, dsum) = (&self.ys_trial[k * ny..(k + 1) * ny], self.steps.demand_sum_kw[k]);
+            gather_eta(&self.cfg, &self.map, dsum, t0s, y, &mut self.eta);
             let sig = &self.cond.sig[k * n_sel * ncol..(k + 1) * n_sel * ncol];
             let sig0 = &self.cond.sig0[k * n_sel..(k + 1) * n_sel];
             for r in 0..nsr {
                 let (sg, lower) = layout.signal_of_soft_row(r);
                 let trial = match sg {
                     0 => self.eta[ETA_T0R],
-                    1 => p0_mw(c_w, &self.eta),
+                    1 => p0_mw(&self.eta),
                     _ => self.eta[ETA_TS + sg - 2],
                 };
                 let row = &sig[sg * ncol..(sg + 1) * ncol];
