@@ -646,6 +646,22 @@ fn signal_map_from_names() {
         SignalMap::from_names(&inputs, &outputs[..5]),
         Err(NmpcError::MissingSignal { name: "Ts_2".into() })
     );
+    assert_eq!(m.y_qc, vec![7, 4], "the flows in the order of the supply temperatures");
+    // Without every load's flow the map has none, and the supply balance is refused.
+    let no_qc = ["T0r", "q0", "Ts_1", "Tc_1", "qc_1", "Ts_2", "Tc_2", "x"];
+    let m = SignalMap::from_names(&inputs, &no_qc).expect("valid without flows");
+    assert!(m.y_qc.is_empty());
+    let model = linear_network();
+    let balance = NmpcConfig { p0_form: PowerForm::SupplyBalance, ..NmpcConfig::default() };
+    assert!(Controller::new(&model, NmpcConfig::default(), m.clone()).is_ok());
+    let err = Controller::new(&model, balance.clone(), m).expect_err("no flows");
+    assert!(matches!(err, NmpcError::InvalidConfig { field: "p0_form", .. }), "{err}");
+    assert!(Controller::new(&model, balance, SignalMap::contract(2)).is_ok());
+    let bad = SignalMap { y_qc: vec![4], ..SignalMap::contract(2) };
+    assert!(matches!(bad.validate(3, 8), Err(NmpcError::DimensionMismatch { .. })));
+    let form: NmpcConfig = toml::from_str("p0_form = \"supply_balance\"").expect("valid");
+    assert_eq!(form.p0_form, PowerForm::SupplyBalance);
+    assert!(toml::from_str::<NmpcConfig>("p0_form = \"loads\"").is_err());
 }
 
 // The TOML form: omitted fields take the defaults, unknown fields are rejected.
