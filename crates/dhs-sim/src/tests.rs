@@ -891,3 +891,41 @@ fn a_row_holds_its_inputs_and_the_outputs_at_the_end_of_its_interval() {
 }
 
 mod fidelity;
+
+/// The supply network's energy balance behind the NMPC's `p0_form = "supply_balance"`: in a
+/// steady state the station flow is the sum of the load flows, c_w Σ_i qc_i (T0s − Ts_i) is
+/// the supply pipes' heat loss (non-negative, growing with T0s), and the rest of the ground
+/// loss, the return pipes', hardly moves with T0s, so the supply term carries the station
+/// power's whole dependence on T0s at a fixed demand.
+#[test]
+fn supply_term_carries_the_station_powers_slope_in_the_supply_temperature() {
+    let options = dhs_graph::import::ImportOptions { name: "balance".into(), ..Default::default() };
+    let cfg = dhs_graph::generate::DistrictConfig { loads: 40, loops: 2, seed: 3, options };
+    let net = dhs_graph::generate::district(&cfg).expect("valid district").network;
+    let c_w = net.fluid().specific_heat_j_kgk * 1e-3;
+    let demand: Vec<f64> = net.loads().map(|(_, s)| 0.5 * s.design_power_kw).collect();
+    let mut sim = Simulator::new(&net, SimConfig::default()).unwrap();
+    let mut rows = Vec::new();
+    for t0s in [72.0, 76.0, 80.0] {
+        let out = sim.init_steady(t0s, &demand).unwrap();
+        let flow: f64 = out.qc_kg_s.iter().sum();
+        assert!((out.q0_kg_s - flow).abs() <= 1e-9 * flow, "q0 {} vs Σ qc {flow}", out.q0_kg_s);
+        assert!(out.mean_unmet_kw.abs() < 1e-9, "the demand is met");
+        let supply: f64 =
+            out.qc_kg_s.iter().zip(&out.ts_c).map(|(q, ts)| c_w * q * (t0s - ts)).sum();
+        let delivered: f64 = demand.iter().sum();
+        // The steady balance P0 = delivered + ground loss, and the supply share of the loss.
+        assert!((out.p0_kw - delivered - out.p_loss_kw).abs() < 1e-6 * out.p0_kw);
+        assert!(
+            supply > 0.0 && supply < out.p_loss_kw,
+            "supply loss {supply} of {}",
+            out.p_loss_kw
+        );
+        rows.push((out.p0_kw, supply, out.p_loss_kw - supply));
+    }
+    let (p0_slope, supply_slope) = ((rows[2].0 - rows[0].0) / 8.0, (rows[2].1 - rows[0].1) / 8.0);
+    assert!(supply_slope > 0.0 && rows[1].1 > rows[0].1, "hotter supply, more loss: {rows:?}");
+    let return_change = (rows[2].2 - rows[0].2).abs();
+    assert!(return_change < 0.1 * (rows[2].1 - rows[0].1), "return loss moved: {rows:?}");
+    assert!((p0_slope - supply_slope).abs() < 0.1 * supply_slope, "{p0_slope} vs {supply_slope}");
+}
