@@ -164,11 +164,51 @@ pub(crate) fn format_dataset(ds: &Dataset) -> String {
         for v in &row[1..] {
             // Avoid "-0.0000" for tiny negative values.
             let v = if v.abs() < 5e-5 { 0.0 } else { *v };
-            let _ = write!(out, ",{v:.4}");
+            out.push(',');
+            push_fixed4(&mut out, v);
         }
         out.push('\n');
     }
     out
+}
+
+/// Appends `v` as `format!("{v:.4}")` does, byte for byte, without its general algorithm.
+///
+/// A finite f64 is m · 2^e exactly (m < 2^53), so v · 10⁴ = m · 10⁴ · 2^e with m · 10⁴ below
+/// 2^67: a u128 holds it, and a shift by −e with the remainder compared against half rounds it
+/// exactly, ties to even, as `core::fmt` rounds the exact decimal expansion. Values of
+/// magnitude 2^49 or more, and non-finite ones, go through `format!`.
+pub(crate) fn push_fixed4(out: &mut String, v: f64) {
+    const SCALE: u128 = 10_000;
+    if !v.is_finite() || v.abs() >= (1u64 << 49) as f64 {
+        let _ = write!(out, "{v:.4}");
+        return;
+    }
+    let bits = v.to_bits();
+    let biased = ((bits >> 52) & 0x7ff) as i32;
+    let frac = bits & ((1u64 << 52) - 1);
+    // v = m · 2^e; subnormals have no implicit bit and the exponent of the smallest normal.
+    let (m, e) =
+        if biased == 0 { (frac, -1074) } else { (frac | (1u64 << 52), biased - 1075) };
+    let prod = u128::from(m) * SCALE;
+    let n: u128 = if e >= 0 {
+        prod << e
+    } else {
+        let s = (-e) as u32;
+        if s >= 127 {
+            0 // prod < 2^67, so v · 10⁴ < 2^-60: rounds to zero
+        } else {
+            let q = prod >> s;
+            let r = prod - (q << s);
+            let half = 1u128 << (s - 1);
+            if r > half || (r == half && q & 1 == 1) { q + 1 } else { q }
+        }
+    };
+    if v.is_sign_negative() {
+        out.push('-');
+    }
+    let (int, dec) = ((n / SCALE) as u64, (n % SCALE) as u32);
+    let _ = write!(out, "{int}.{dec:04}");
 }
 
 /// Mean, standard deviation (population), minimum and maximum of every column.

@@ -175,3 +175,40 @@ fn unmet_summary_names_the_worst_load() {
     ds.unmet_kwh = 2.5;
     assert_eq!(unmet_summary(&net, &ds), "2.500 kWh unmet (worst: load 2, 2.000 kWh)");
 }
+
+/// The fixed-point writer of the data CSV agrees with `format!("{:.4}")` byte for byte: on
+/// ties of every kind (k/32 and its neighbours, half-way cases to even and odd), signed zeros,
+/// subnormals, the edges of the fast range, non-finite values and random values over many
+/// magnitudes.
+#[test]
+fn fixed4_matches_core_fmt() {
+    use rand::{Rng, SeedableRng};
+    let check = |v: f64| {
+        let mut fast = String::new();
+        super::push_fixed4(&mut fast, v);
+        assert_eq!(fast, format!("{v:.4}"), "{v:e} ({:#x})", v.to_bits());
+    };
+    let edge = (1u64 << 49) as f64;
+    for v in [
+        0.0, -0.0, 5e-5, -5e-5, 4.9999e-5, 0.00005000000000000001, 0.03125, 0.09375, 1.00005,
+        0.00015, 2.5e-5, f64::MIN_POSITIVE, -f64::MIN_POSITIVE, 5e-324, 1e-300, 9.99995,
+        99999.99995, edge, -edge, edge - 1.0, edge * 0.999, 1e15, f64::MAX, f64::NAN,
+        f64::INFINITY, f64::NEG_INFINITY,
+    ] {
+        check(v);
+    }
+    // Exact ties: (2j + 1) / 20000 is a tie when representable, i.e. odd multiples of 1/32.
+    for j in 0..20_000u32 {
+        let tie = f64::from(2 * j + 1) / 32.0;
+        for v in [tie, -tie, tie.next_up(), tie.next_down()] {
+            check(v);
+        }
+    }
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    for _ in 0..200_000 {
+        let exp = rng.random_range(-20..52);
+        let v = rng.random_range(-1.0..1.0) * 2f64.powi(exp);
+        check(v);
+        check(f64::from_bits(rng.random::<u64>()));
+    }
+}
