@@ -188,8 +188,7 @@ pub(crate) fn push_fixed4(out: &mut String, v: f64) {
     let biased = ((bits >> 52) & 0x7ff) as i32;
     let frac = bits & ((1u64 << 52) - 1);
     // v = m · 2^e; subnormals have no implicit bit and the exponent of the smallest normal.
-    let (m, e) =
-        if biased == 0 { (frac, -1074) } else { (frac | (1u64 << 52), biased - 1075) };
+    let (m, e) = if biased == 0 { (frac, -1074) } else { (frac | (1u64 << 52), biased - 1075) };
     let prod = u128::from(m) * SCALE;
     let n: u128 = if e >= 0 {
         prod << e

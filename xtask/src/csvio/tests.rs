@@ -190,10 +190,32 @@ fn fixed4_matches_core_fmt() {
     };
     let edge = (1u64 << 49) as f64;
     for v in [
-        0.0, -0.0, 5e-5, -5e-5, 4.9999e-5, 0.00005000000000000001, 0.03125, 0.09375, 1.00005,
-        0.00015, 2.5e-5, f64::MIN_POSITIVE, -f64::MIN_POSITIVE, 5e-324, 1e-300, 9.99995,
-        99999.99995, edge, -edge, edge - 1.0, edge * 0.999, 1e15, f64::MAX, f64::NAN,
-        f64::INFINITY, f64::NEG_INFINITY,
+        0.0,
+        -0.0,
+        5e-5,
+        -5e-5,
+        4.9999e-5,
+        0.00005000000000000001,
+        0.03125,
+        0.09375,
+        1.00005,
+        0.00015,
+        2.5e-5,
+        f64::MIN_POSITIVE,
+        -f64::MIN_POSITIVE,
+        5e-324,
+        1e-300,
+        9.99995,
+        99999.99995,
+        edge,
+        -edge,
+        edge - 1.0,
+        edge * 0.999,
+        1e15,
+        f64::MAX,
+        f64::NAN,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
     ] {
         check(v);
     }
