@@ -19,7 +19,8 @@
 //!       T0s(k) = v_{⌊k/N_b⌋}                                   input blocking [N = 72, N_b = 6: 12 blocks]
 //!       T0s_min <= v_j <= T0s_max                               hard [65, 85] °C
 //!       |v_j − v_{j−1}| <= ΔT,  |v_0 − T0s_applied| <= ΔT       hard [5 K]
-//!       P0(k) = c_w q0(k) (T0s(k) − T0r(k))                     [c_w = 4186 J/(kg K)]
+//!       P0(k) = c_w q0(k) (T0s(k) − T0r(k))                     [c_w = 4186 J/(kg K)]; or
+//!       P0(k) = Σ_i P_i(k) + c_w Σ_i qc_i(k) (T0s(k) − Ts_i(k))   [`PowerForm::SupplyBalance`]
 //!       T0r_min − s_1 <= T0r(k) <= T0r_max + s_1               soft [40, 70] °C
 //!       P0_min − s_2 <= P0(k) <= P0_max + s_2                   soft [0.1, 10] MW
 //!       Ts_min(k) − s_2+i <= Ts_i(k) <= Ts_max + s_2+i          soft [70 °C on day steps 84..=228, else 65; 85]
