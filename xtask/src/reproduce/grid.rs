@@ -51,6 +51,14 @@ pub(crate) struct GridBudget {
     pub(crate) patience: Option<usize>,
 }
 
+impl GridBudget {
+    /// This budget with at most `max_epochs` epochs (a grid entry's `max_epochs`).
+    pub(crate) fn capped(&self, max_epochs: Option<usize>) -> GridBudget {
+        let epochs = max_epochs.map_or(self.epochs, |m| m.min(self.epochs));
+        GridBudget { epochs, ..self.clone() }
+    }
+}
+
 /// One trained unit of the grid.
 pub(crate) struct GridResult {
     /// Position of its entry in the study's grid.
@@ -190,14 +198,6 @@ pub(crate) struct TrainJob<'a> {
     pub(crate) max_epochs: Option<usize>,
 }
 
-impl TrainJob<'_> {
-    /// The stage's budget with this job's epoch cap applied.
-    fn budget(&self, stage: &GridBudget) -> GridBudget {
-        let epochs = self.max_epochs.map_or(stage.epochs, |m| m.min(stage.epochs));
-        GridBudget { epochs, ..stage.clone() }
-    }
-}
-
 /// Trains (or finds done) every job in parallel with rayon (one single-threaded trainer per
 /// unit), on the data set `data_csv` with the budget `budget`, behind one progress bar named
 /// `stage`; returns the units in job order.
@@ -209,7 +209,7 @@ pub(crate) fn train_units(
     data_csv: &Path,
     jobs: &[TrainJob<'_>],
 ) -> anyhow::Result<Vec<Unit<GridSummary>>> {
-    let total: usize = jobs.iter().map(|j| j.budget(budget).epochs).sum();
+    let total: usize = jobs.iter().map(|j| budget.capped(j.max_epochs).epochs).sum();
     let bar = ProgressBar::new(total as u64);
     bar.set_style(
         ProgressStyle::with_template(&format!(
@@ -221,7 +221,7 @@ pub(crate) fn train_units(
         .par_iter()
         .map(|job| {
             let seed = job.seed;
-            let budget = &job.budget(budget);
+            let budget = &budget.capped(job.max_epochs);
             let unit = run_unit(out, &job.unit, job.key, force, |dir| {
                 let on_epoch = |_seed: u64, r: &rnn_core::EpochRecord| {
                     bar.inc(1);

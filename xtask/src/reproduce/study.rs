@@ -420,8 +420,7 @@ pub(crate) struct GridEntry {
 impl GridEntry {
     /// The profile's budget with this entry's epoch cap applied.
     pub(crate) fn budget(&self, profile: &GridBudget) -> GridBudget {
-        let epochs = self.max_epochs.map_or(profile.epochs, |m| m.min(profile.epochs));
-        GridBudget { epochs, ..profile.clone() }
+        profile.capped(self.max_epochs)
     }
 }
 
