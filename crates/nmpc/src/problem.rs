@@ -2,8 +2,9 @@
 //! on a predicted trajectory.
 //!
 //! Signals of one step are gathered in the vector η = [T0s, T0r, q0, P0, Ts_1..Ts_n,
-//! qc_1..qc_n] (°C, °C, kg/s, MW, °C, kg/s; qc zero when the model has none); the
-//! soft-constrained signals are σ = [T0r, P0, Ts_1..Ts_n] with P0 in MW.
+//! qc_1..qc_n] (°C, °C, kg/s, MW, °C, kg/s; the flows gathered for the supply balance only,
+//! the one form that reads them); the soft-constrained signals are σ = [T0r, P0, Ts_1..Ts_n]
+//! with P0 in MW.
 
 use crate::config::{NmpcConfig, PowerForm, SignalMap};
 use crate::error::NmpcError;
@@ -148,17 +149,13 @@ pub(crate) fn gather_eta(
     for (i, &j) in map.y_ts.iter().enumerate() {
         eta[ETA_TS + i] = y[j];
     }
-    let qc = &mut eta[eta_qc(n)..eta_len(n)];
-    if map.y_qc.is_empty() {
-        qc.fill(0.0);
-    } else {
-        for (e, &j) in qc.iter_mut().zip(&map.y_qc) {
-            *e = y[j];
-        }
-    }
     eta[ETA_P0] = match cfg.p0_form {
         PowerForm::Station => cfg.c_w_j_kgk * eta[ETA_Q0] * (eta[ETA_T0S] - eta[ETA_T0R]) * 1e-6,
         PowerForm::SupplyBalance => {
+            // The controller checked that the map has every load's flow.
+            for (e, &j) in eta[eta_qc(n)..eta_len(n)].iter_mut().zip(&map.y_qc) {
+                *e = y[j];
+            }
             let (ts, qc) = (&eta[ETA_TS..ETA_TS + n], &eta[eta_qc(n)..eta_len(n)]);
             let drop: f64 = ts.iter().zip(qc).map(|(t, q)| q * (t0s - t)).sum();
             demand_sum_kw * 1e-3 + cfg.c_w_j_kgk * drop * 1e-6
