@@ -206,9 +206,54 @@ pub(crate) fn gemm_nn_hand(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usi
     }
 }
 
+/// For a product `a · b` that [`use_fma`] leaves to faer but [`matmul_add`] splits: which
+/// entries faer sums in the destination itself, or `None` if a piece of the split is a
+/// single entry. The pieces of one row (1 × c, c ≥ 2) go to faer's column-major
+/// matrix-vector product (of the transposed problem), which runs each entry's chain in the
+/// destination, `c = fma(a, b, c)` over the depth; the other pieces go to `nano-gemm`, which
+/// sums from −0 and adds the sum to the destination. [`fma::gemm_nn_direct`] runs both.
+fn nn_direct_entries(m: usize, n: usize, k: usize) -> Option<Vec<bool>> {
+    /// Marks the pieces of the split of the block at (r0, c0) of size rows × cols.
+    fn mark(
+        (rows, cols, k): (usize, usize, usize),
+        (r0, c0, n): (usize, usize, usize),
+        direct: &mut [bool],
+    ) -> bool {
+        if rows * cols * k <= NANO_GEMM_MAX_MNK || rows * cols == 1 {
+            if rows * cols == 1 {
+                return false;
+            }
+            if rows == 1 {
+                direct[r0 * n + c0..r0 * n + c0 + cols].fill(true);
+            }
+            return true;
+        }
+        if rows >= cols {
+            let h = rows / 2;
+            mark((h, cols, k), (r0, c0, n), direct)
+                && mark((rows - h, cols, k), (r0 + h, c0, n), direct)
+        } else {
+            let h = cols / 2;
+            mark((rows, h, k), (r0, c0, n), direct)
+                && mark((rows, cols - h, k), (r0, c0 + h, n), direct)
+        }
+    }
+    if k < 2 || m * n * k <= NANO_GEMM_MAX_MNK {
+        return None;
+    }
+    let mut direct = vec![false; m * n];
+    mark((m, n, k), (0, 0, n), &mut direct).then_some(direct)
+}
+
 /// `c[m×n] += a[m×k] · b[k×n]`.
 pub(crate) fn gemm_nn(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize) {
-    if use_fma(m, n, k) && fma::gemm_nn(c, a, b, m, n, k) {
+    if use_fma(m, n, k) {
+        if fma::gemm_nn(c, a, b, m, n, k) {
+            return;
+        }
+    } else if let Some(direct) = nn_direct_entries(m, n, k)
+        && fma::gemm_nn_direct(c, a, b, (m, n, k), &direct)
+    {
         return;
     }
     matmul_add(

@@ -12,7 +12,9 @@
 //! from −0 (the additive identity, so that a chain of zero products keeps its sign), several
 //! entries per register and whole rows per call. A test compares them bit for bit with the
 //! faer path on every form and on shapes with remainders, several depth blocks and signed
-//! zeros; [`super::use_fma`] leaves to faer the products it sums another way.
+//! zeros; [`super::use_fma`] leaves to faer the products it sums another way. One family of
+//! those, `a · b` split into pieces of one row (faer's matrix-vector product, whose chains run
+//! in the destination) and others, has its own kernel, [`gemm_nn_direct`], tested the same way.
 //!
 //! They run on x86-64 with AVX2 and FMA (`pulp::x86::V3`); elsewhere the callers keep
 //! [`super::matmul_add`].
@@ -31,6 +33,9 @@ enum Form {
     Tn,
     /// `c[m×n] += a[m×k] · b[n×k]ᵀ`.
     Nt,
+    /// `c[m×n] += a[m×k] · b[k×n]` with the chains of the entries marked `direct` run in the
+    /// destination itself, as faer's column-major matrix-vector product runs them.
+    NnDirect,
 }
 
 /// One product `c += op(a) · op(b)`: `c` is m × n, k the depth.
@@ -42,21 +47,39 @@ struct Product<'a> {
     m: usize,
     n: usize,
     k: usize,
+    /// For [`Form::NnDirect`]: `m × n` flags, true where the entry's chain starts from the
+    /// destination's value.
+    direct: &'a [bool],
 }
 
 /// `c[m×n] += a[m×k] · b[k×n]`; `false` if the machine lacks AVX2/FMA (nothing written).
 pub(super) fn gemm_nn(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize) -> bool {
-    run(Product { form: Form::Nn, c, a, b, m, n, k })
+    run(Product { form: Form::Nn, c, a, b, m, n, k, direct: &[] })
+}
+
+/// `c[m×n] += a[m×k] · b[k×n]`, each entry one fused multiply-add chain over the depth in
+/// ascending order: where `direct` (`m × n`, row-major) is true the chain starts from the
+/// entry's value (`c = fma(a, b, c)` at every depth), elsewhere from −0 and the destination is
+/// added at the end. `false` if the machine lacks AVX2/FMA.
+pub(super) fn gemm_nn_direct(
+    c: &mut [f64],
+    a: &[f64],
+    b: &[f64],
+    (m, n, k): (usize, usize, usize),
+    direct: &[bool],
+) -> bool {
+    assert_eq!(direct.len(), m * n, "one flag per entry");
+    run(Product { form: Form::NnDirect, c, a, b, m, n, k, direct })
 }
 
 /// `c[m×n] += a[k×m]ᵀ · b[k×n]`; `false` if the machine lacks AVX2/FMA.
 pub(super) fn gemm_tn(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize) -> bool {
-    run(Product { form: Form::Tn, c, a, b, m, n, k })
+    run(Product { form: Form::Tn, c, a, b, m, n, k, direct: &[] })
 }
 
 /// `c[m×n] += a[m×k] · b[n×k]ᵀ`; `false` if the machine lacks AVX2/FMA.
 pub(super) fn gemm_nt(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize) -> bool {
-    run(Product { form: Form::Nt, c, a, b, m, n, k })
+    run(Product { form: Form::Nt, c, a, b, m, n, k, direct: &[] })
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -81,9 +104,10 @@ impl WithSimd for Product<'_> {
     #[inline(always)]
     fn with_simd<S: Simd>(self, simd: S) {
         assert_eq!(S::F64_LANES, LANES, "four f64 lanes (AVX2)");
-        let Product { form, c, a, b, m, n, k } = self;
+        let Product { form, c, a, b, m, n, k, direct } = self;
         match form {
             Form::Nn => nn(simd, c, a, b, m, n, k),
+            Form::NnDirect => nn_direct(simd, c, a, b, (m, n, k), direct),
             Form::Tn => tn(simd, c, a, b, m, n, k),
             Form::Nt => nt(simd, c, a, b, m, n, k),
         }
@@ -111,6 +135,67 @@ fn nn<S: Simd>(simd: S, c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize,
             }
             for (r, acc_r) in acc.iter().enumerate().take(rows) {
                 add_into(simd, &mut c[(i0 + r) * n + j..(i0 + r) * n + j + w], acc_r);
+            }
+        }
+    }
+}
+
+/// As [`nn`], each chain starting from the destination's value where `direct` says so.
+#[inline(always)]
+fn nn_direct<S: Simd>(
+    simd: S,
+    c: &mut [f64],
+    a: &[f64],
+    b: &[f64],
+    (m, n, k): (usize, usize, usize),
+    direct: &[bool],
+) {
+    for i0 in (0..m).step_by(4) {
+        let rows = (m - i0).min(4);
+        for j in (0..n).step_by(2 * LANES) {
+            let w = (n - j).min(2 * LANES);
+            // The chains' starting values, lane by lane.
+            let mut acc = [[simd.splat_f64s(-0.0); 2]; 4];
+            for (r, acc_r) in acc.iter_mut().enumerate().take(rows) {
+                let row = (i0 + r) * n + j;
+                let mut lanes = [-0.0; 2 * LANES];
+                for (l, v) in lanes.iter_mut().enumerate().take(w) {
+                    if direct[row + l] {
+                        *v = c[row + l];
+                    }
+                }
+                let (lo, hi) = lanes.split_at(LANES);
+                *acc_r = [S::as_simd_f64s(lo).0[0], S::as_simd_f64s(hi).0[0]];
+            }
+            if rows == 4 && w == 2 * LANES {
+                // A whole block: fixed bounds keep the accumulators in registers.
+                for p in 0..k {
+                    let (v0, v1) = load_pair(simd, &b[p * n + j..p * n + j + w]);
+                    for (r, acc_r) in acc.iter_mut().enumerate() {
+                        let s = simd.splat_f64s(a[(i0 + r) * k + p]);
+                        acc_r[0] = simd.mul_add_e_f64s(s, v0, acc_r[0]);
+                        acc_r[1] = simd.mul_add_e_f64s(s, v1, acc_r[1]);
+                    }
+                }
+            } else {
+                for p in 0..k {
+                    let (v0, v1) = load_pair(simd, &b[p * n + j..p * n + j + w]);
+                    for (r, acc_r) in acc.iter_mut().enumerate().take(rows) {
+                        let s = simd.splat_f64s(a[(i0 + r) * k + p]);
+                        acc_r[0] = simd.mul_add_e_f64s(s, v0, acc_r[0]);
+                        acc_r[1] = simd.mul_add_e_f64s(s, v1, acc_r[1]);
+                    }
+                }
+            }
+            for (r, acc_r) in acc.iter().enumerate().take(rows) {
+                let row = (i0 + r) * n + j;
+                let mut lanes = [0.0; 2 * LANES];
+                let (lo, hi) = lanes.split_at_mut(LANES);
+                S::as_mut_simd_f64s(lo).0[0] = acc_r[0];
+                S::as_mut_simd_f64s(hi).0[0] = acc_r[1];
+                for (l, &v) in lanes.iter().enumerate().take(w) {
+                    c[row + l] = if direct[row + l] { v } else { v + c[row + l] };
+                }
             }
         }
     }
@@ -159,10 +244,24 @@ fn nt<S: Simd>(simd: S, c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize,
             for j in (0..n).step_by(COLS) {
                 let w = (n - j).min(COLS);
                 let mut acc = [start; COLS];
-                for (dp, &ap) in cols.iter().enumerate().take(depth) {
-                    for (r, acc_r) in acc.iter_mut().enumerate().take(w) {
-                        let s = simd.splat_f64s(b[(j + r) * k + p0 + dp]);
-                        *acc_r = simd.mul_add_e_f64s(ap, s, *acc_r);
+                if w == COLS {
+                    // A whole block: fixed bounds keep the accumulators in registers.
+                    let b_rows: [&[f64]; COLS] = std::array::from_fn(|r| {
+                        let at = (j + r) * k + p0;
+                        &b[at..at + depth]
+                    });
+                    for (dp, &ap) in cols[..depth].iter().enumerate() {
+                        for (acc_r, b_row) in acc.iter_mut().zip(&b_rows) {
+                            let s = simd.splat_f64s(b_row[dp]);
+                            *acc_r = simd.mul_add_e_f64s(ap, s, *acc_r);
+                        }
+                    }
+                } else {
+                    for (dp, &ap) in cols.iter().enumerate().take(depth) {
+                        for (r, acc_r) in acc.iter_mut().enumerate().take(w) {
+                            let s = simd.splat_f64s(b[(j + r) * k + p0 + dp]);
+                            *acc_r = simd.mul_add_e_f64s(ap, s, *acc_r);
+                        }
                     }
                 }
                 // c = acc + c for the four rows of each column j + r.
@@ -307,6 +406,58 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// The products [`super::super::use_fma`] leaves to faer whose split has pieces of one
+    /// row (faer's matrix-vector path) or one column, as the backward `dY · W` of a GRU of
+    /// more than 341 units: [`super::gemm_nn_direct`] gives faer's bits.
+    #[test]
+    fn direct_chains_match_the_faer_path_bitwise() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let shapes = [
+            (4, 424, 1272),
+            (4, 151, 1272),
+            (3, 424, 1272),
+            (16, 37, 1300),
+            (2, 9, 2100),
+            (1, 424, 1272),
+            (5, 6, 4000),
+        ];
+        let mut ran_any = false;
+        for (m, n, k) in shapes {
+            assert!(!super::super::use_fma(m, n, k), "{m}x{n}x{k} stays with faer");
+            let Some(direct) = super::super::nn_direct_entries(m, n, k) else {
+                continue;
+            };
+            let a = values(m * k, &mut rng);
+            let b = values(n * k, &mut rng);
+            let c0 = values(m * n, &mut rng);
+            let (mut want, mut got) = (c0.clone(), c0.clone());
+            super::super::matmul_add(
+                MatMut::from_row_major_slice_mut(&mut want, m, n),
+                MatRef::from_row_major_slice(&a, m, k),
+                MatRef::from_row_major_slice(&b, k, n),
+            );
+            if !super::gemm_nn_direct(&mut got, &a, &b, (m, n, k), &direct) {
+                assert_eq!(got, c0, "nothing written without AVX2/FMA");
+                continue;
+            }
+            ran_any = true;
+            for (idx, (g, w)) in got.iter().zip(&want).enumerate() {
+                assert_eq!(
+                    g.to_bits(),
+                    w.to_bits(),
+                    "{m}x{n}x{k}: entry {idx} (direct {}): {g:e} against {w:e}",
+                    direct[idx]
+                );
+            }
+        }
+        #[cfg(target_arch = "x86_64")]
+        assert!(
+            ran_any || pulp::x86::V3::try_new().is_none(),
+            "the shapes of a wide GRU take the kernel"
+        );
+        let _ = ran_any;
     }
 
     /// Products whose split has a one-row or one-column piece, or a depth of one, stay with
