@@ -211,7 +211,8 @@ pub(crate) fn gemm_nn_hand(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usi
 /// single entry. The pieces of one row (1 × c, c ≥ 2) go to faer's column-major
 /// matrix-vector product (of the transposed problem), which runs each entry's chain in the
 /// destination, `c = fma(a, b, c)` over the depth; the other pieces go to `nano-gemm`, which
-/// sums from −0 and adds the sum to the destination. [`fma::gemm_nn_direct`] runs both.
+/// sums from −0 and adds the sum to the destination. `None` as well for a product of one
+/// column (`n = 1`), which faer sums by dot products. [`fma::gemm_nn_direct`] runs both.
 fn nn_direct_entries(m: usize, n: usize, k: usize) -> Option<Vec<bool>> {
     /// Marks the pieces of the split of the block at (r0, c0) of size rows × cols.
     fn mark(
@@ -238,7 +239,9 @@ fn nn_direct_entries(m: usize, n: usize, k: usize) -> Option<Vec<bool>> {
                 && mark((rows, cols - h, k), (r0, c0 + h, n), direct)
         }
     }
-    if k < 2 || m * n * k <= NANO_GEMM_MAX_MNK {
+    // A product of one column is faer's row-major matrix-vector product (dot products, summed
+    // in another order), whole or in pieces.
+    if k < 2 || n < 2 || m * n * k <= NANO_GEMM_MAX_MNK {
         return None;
     }
     let mut direct = vec![false; m * n];

@@ -423,6 +423,9 @@ mod tests {
             (1, 424, 1272),
             (5, 6, 4000),
         ];
+        assert!(super::super::nn_direct_entries(4000, 1, 7).is_none(), "one column");
+        assert!(super::super::nn_direct_entries(1, 1, 9000).is_none(), "one entry");
+        assert!(super::super::nn_direct_entries(4, 8, 100).is_none(), "below the split");
         let mut ran_any = false;
         for (m, n, k) in shapes {
             assert!(!super::super::use_fma(m, n, k), "{m}x{n}x{k} stays with faer");
