@@ -27,15 +27,13 @@ const LANES: usize = 4;
 /// Which operands are transposed.
 #[derive(Clone, Copy)]
 enum Form {
-    /// `c[m×n] += a[m×k] · b[k×n]`.
+    /// `c[m×n] += a[m×k] · b[k×n]`, the chains of the entries marked in `direct` run in the
+    /// destination itself.
     Nn,
     /// `c[m×n] += a[k×m]ᵀ · b[k×n]`.
     Tn,
     /// `c[m×n] += a[m×k] · b[n×k]ᵀ`.
     Nt,
-    /// `c[m×n] += a[m×k] · b[k×n]` with the chains of the entries marked `direct` run in the
-    /// destination itself, as faer's column-major matrix-vector product runs them.
-    NnDirect,
 }
 
 /// One product `c += op(a) · op(b)`: `c` is m × n, k the depth.
@@ -47,8 +45,8 @@ struct Product<'a> {
     m: usize,
     n: usize,
     k: usize,
-    /// For [`Form::NnDirect`]: `m × n` flags, true where the entry's chain starts from the
-    /// destination's value.
+    /// For [`Form::Nn`]: `m × n` flags, true where the entry's chain starts from the
+    /// destination's value, or empty (nowhere).
     direct: &'a [bool],
 }
 
@@ -69,7 +67,7 @@ pub(super) fn gemm_nn_direct(
     direct: &[bool],
 ) -> bool {
     assert_eq!(direct.len(), m * n, "one flag per entry");
-    run(Product { form: Form::NnDirect, c, a, b, m, n, k, direct })
+    run(Product { form: Form::Nn, c, a, b, m, n, k, direct })
 }
 
 /// `c[m×n] += a[k×m]ᵀ · b[k×n]`; `false` if the machine lacks AVX2/FMA.
@@ -106,8 +104,7 @@ impl WithSimd for Product<'_> {
         assert_eq!(S::F64_LANES, LANES, "four f64 lanes (AVX2)");
         let Product { form, c, a, b, m, n, k, direct } = self;
         match form {
-            Form::Nn => nn(simd, c, a, b, m, n, k),
-            Form::NnDirect => nn_direct(simd, c, a, b, (m, n, k), direct),
+            Form::Nn => nn(simd, c, a, b, (m, n, k), direct),
             Form::Tn => tn(simd, c, a, b, m, n, k),
             Form::Nt => nt(simd, c, a, b, m, n, k),
         }
@@ -116,33 +113,10 @@ impl WithSimd for Product<'_> {
 
 /// Entry (i, j) = Σ_p a[i, p] b[p, j]: blocks of up to four rows of `c` by two registers of
 /// columns, so each register loaded from `b` serves four rows; a column remainder by partial
-/// loads (zero lanes, never stored).
+/// loads (zero lanes, never stored). Each chain starts from −0, or from the entry's value
+/// where `direct` (empty: nowhere) says so.
 #[inline(always)]
-fn nn<S: Simd>(simd: S, c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize) {
-    let start = simd.splat_f64s(-0.0);
-    for i0 in (0..m).step_by(4) {
-        let rows = (m - i0).min(4);
-        for j in (0..n).step_by(2 * LANES) {
-            let w = (n - j).min(2 * LANES);
-            let mut acc = [[start; 2]; 4];
-            for p in 0..k {
-                let (v0, v1) = load_pair(simd, &b[p * n + j..p * n + j + w]);
-                for (r, acc_r) in acc.iter_mut().enumerate().take(rows) {
-                    let s = simd.splat_f64s(a[(i0 + r) * k + p]);
-                    acc_r[0] = simd.mul_add_e_f64s(s, v0, acc_r[0]);
-                    acc_r[1] = simd.mul_add_e_f64s(s, v1, acc_r[1]);
-                }
-            }
-            for (r, acc_r) in acc.iter().enumerate().take(rows) {
-                add_into(simd, &mut c[(i0 + r) * n + j..(i0 + r) * n + j + w], acc_r);
-            }
-        }
-    }
-}
-
-/// As [`nn`], each chain starting from the destination's value where `direct` says so.
-#[inline(always)]
-fn nn_direct<S: Simd>(
+fn nn<S: Simd>(
     simd: S,
     c: &mut [f64],
     a: &[f64],
@@ -160,7 +134,7 @@ fn nn_direct<S: Simd>(
                 let row = (i0 + r) * n + j;
                 let mut lanes = [-0.0; 2 * LANES];
                 for (l, v) in lanes.iter_mut().enumerate().take(w) {
-                    if direct[row + l] {
+                    if direct.get(row + l) == Some(&true) {
                         *v = c[row + l];
                     }
                 }
@@ -194,7 +168,8 @@ fn nn_direct<S: Simd>(
                 S::as_mut_simd_f64s(lo).0[0] = acc_r[0];
                 S::as_mut_simd_f64s(hi).0[0] = acc_r[1];
                 for (l, &v) in lanes.iter().enumerate().take(w) {
-                    c[row + l] = if direct[row + l] { v } else { v + c[row + l] };
+                    c[row + l] =
+                        if direct.get(row + l) == Some(&true) { v } else { v + c[row + l] };
                 }
             }
         }
