@@ -191,7 +191,7 @@ pub struct DayRun {
 }
 
 impl DayRun {
-    /// The clarabel work summed over the day.
+    /// The QP work summed over the day.
     pub fn qp_totals(&self) -> QpStats {
         self.records.iter().fold(QpStats::default(), |a, r| QpStats {
             clarabel_solves: a.clarabel_solves + r.qp.clarabel_solves,
@@ -199,6 +199,8 @@ impl DayRun {
             interior_point_iterations: a.interior_point_iterations + r.qp.interior_point_iterations,
             solver_builds: a.solver_builds + r.qp.solver_builds,
             in_place_updates: a.in_place_updates + r.qp.in_place_updates,
+            structured_solves: a.structured_solves + r.qp.structured_solves,
+            structured_fallbacks: a.structured_fallbacks + r.qp.structured_fallbacks,
         })
     }
 }

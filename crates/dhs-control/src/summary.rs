@@ -80,7 +80,7 @@ pub struct DaySummary {
     pub sqp_iterations: usize,
     /// QP solves over the day.
     pub qp_solves: usize,
-    /// Interior-point iterations of clarabel over the day.
+    /// Interior-point iterations over the day (clarabel's and the structured method's).
     pub qp_ip_iterations: usize,
     /// Clarabel solver objects built.
     pub qp_solver_builds: usize,
@@ -88,8 +88,15 @@ pub struct DaySummary {
     pub qp_in_place_updates: usize,
     /// Clarabel solves (working-set rounds).
     pub qp_clarabel_solves: usize,
-    /// Mean soft rows per clarabel solve.
+    /// Mean soft rows per working-set solve.
     pub qp_mean_soft_rows: f64,
+    /// Working-set solves of the structured method (`[nmpc.sqp] qp_solver = "structured"`;
+    /// absent in summaries written before the method existed: 0).
+    #[serde(default)]
+    pub qp_structured_solves: usize,
+    /// Structured solves that failed and were solved again by clarabel.
+    #[serde(default)]
+    pub qp_structured_fallbacks: usize,
     /// Skipped EKF measurement updates.
     pub ekf_skipped_updates: usize,
     /// The model's prediction error along the applied trajectory (`null` for the rule; the
@@ -188,11 +195,9 @@ impl DaySummary {
             qp_solver_builds: qp.solver_builds,
             qp_in_place_updates: qp.in_place_updates,
             qp_clarabel_solves: qp.clarabel_solves,
-            qp_mean_soft_rows: if qp.clarabel_solves > 0 {
-                qp.soft_rows as f64 / qp.clarabel_solves as f64
-            } else {
-                0.0
-            },
+            qp_mean_soft_rows: qp.mean_soft_rows(),
+            qp_structured_solves: qp.structured_solves,
+            qp_structured_fallbacks: qp.structured_fallbacks,
             ekf_skipped_updates: run.ekf_skipped,
             prediction: run.prediction.as_ref().map(|p| p.summary()),
             steps: n,

@@ -12,6 +12,7 @@
 use criterion::measurement::WallTime;
 use criterion::{BatchSize, BenchmarkGroup, Criterion, criterion_group, criterion_main};
 use nmpc::test_support::BenchSetup;
+use nmpc::{QpMethod, SqpSettings};
 use rnn_core::SequenceModel;
 
 #[path = "../src/bench_models.rs"]
@@ -70,7 +71,8 @@ fn sqp_iteration(c: &mut Criterion) {
 
 /// City scale: the PI-GRU of a synthetic district of 150 loads (450 states, one sub-network
 /// per load) and of 1000 loads in 50 load clusters (452 states), soft T_s bounds on every
-/// load: one cold solve and the phases of one SQP iteration.
+/// load: one cold solve and the phases of one SQP iteration, and that iteration's QP solved
+/// by the structured method (`{name}/qp_structured`, `qp_solver = "structured"`).
 fn scale(c: &mut Criterion) {
     let mut group = c.benchmark_group("scale");
     group.sample_size(10);
@@ -81,6 +83,9 @@ fn scale(c: &mut Criterion) {
         setup.solve_cold();
         setup.prepare_phases();
         bench_phases(&mut group, name, &mut setup);
+        let structured = SqpSettings { qp_solver: QpMethod::Structured, ..SqpSettings::default() };
+        setup.controller.set_sqp_settings(structured).expect("valid settings");
+        group.bench_function(format!("{name}/qp_structured"), |b| b.iter(|| setup.phase_qp()));
     }
     group.finish();
 }

@@ -167,6 +167,24 @@ pub struct SqpSettings {
     /// result is the same QP minimiser (the crate doc explains why); clarabel's KKT system
     /// shrinks with the rows left out. Default true.
     pub qp_screening: bool,
+    /// The method that solves each (working-set) QP. Default [`QpMethod::Clarabel`].
+    pub qp_solver: QpMethod,
+}
+
+/// The method behind the SQP's QPs ([`SqpSettings::qp_solver`]). Both solve the same convex QP
+/// to the same tolerances; they differ in speed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum QpMethod {
+    /// Clarabel's interior-point method on the sparse KKT system of all rows and variables.
+    #[default]
+    Clarabel,
+    /// A primal-dual interior-point method (Mehrotra's predictor-corrector) that eliminates the
+    /// slacks, one per soft row, and solves a dense system in the blocked inputs only: each
+    /// iteration costs O(rows · n_b²) instead of a sparse factorisation that grows with the
+    /// working set. A QP it does not solve (the iteration limit, a system that is not positive
+    /// definite) is solved again by clarabel.
+    Structured,
 }
 
 impl Default for SqpSettings {
@@ -185,6 +203,7 @@ impl Default for SqpSettings {
             rollout_trial: true,
             second_order_correction: true,
             qp_screening: true,
+            qp_solver: QpMethod::Clarabel,
         }
     }
 }

@@ -105,6 +105,15 @@
 //! working-set sizes and QP times of the AROMA day are in `docs/nmpc.md`). The clarabel solver is updated in place while the working set
 //! stays the same (presolve off, so that `is_data_update_allowed()` holds) and rebuilt when it
 //! changes; with screening off it is built once and every later QP is an update.
+//!
+//! **The QP method** (`qp_solver`). Clarabel (the default) factors the sparse KKT system of
+//! the working set's rows and variables. `"structured"` uses the QP's structure instead: P is
+//! diagonal on the slacks and every row holds at most one slack, so a primal-dual
+//! interior-point iteration (Mehrotra's predictor-corrector) can eliminate the slacks and
+//! solve a dense n_b × n_b system, at O(rows · n_b²) per iteration. On a city network with
+//! thousands of soft rows near their bounds that is several times faster; both methods stop
+//! at the same tolerances, and a QP the structured method does not solve is handed to
+//! clarabel.
 //! Each solve starts from the previous plan and shooting states shifted by one step. If a solve
 //! fails or exceeds its time budget, the controller applies the previous plan shifted by one step,
 //! or the rule-based value (default 75 °C) when there is none, and reports the [`Fallback`].
@@ -167,7 +176,7 @@ mod tests;
 #[cfg(any(test, feature = "test-support"))]
 pub mod test_support;
 
-pub use config::{DayNightBound, NmpcConfig, PowerForm, SignalMap, SqpSettings};
+pub use config::{DayNightBound, NmpcConfig, PowerForm, QpMethod, SignalMap, SqpSettings};
 pub use controller::{Controller, Fallback, SolveReport};
 pub use error::NmpcError;
 pub use observer::{DisturbanceConfig, EkfConfig, Observer};

@@ -21,7 +21,13 @@
 //! stays the same, clarabel's solver object is updated in place with
 //! `update_P`/`update_q`/`update_A`/`update_b` (presolve off, structural zeros kept, so
 //! `is_data_update_allowed()` holds; the equilibration computed at its build is reused);
-//! otherwise it is rebuilt.
+//! otherwise it is rebuilt. With [`QpMethod::Structured`] the working-set QP goes to
+//! [`structured`] instead, and to clarabel only when that method fails.
+
+pub(crate) mod structured;
+
+use crate::config::QpMethod;
+use structured::{QpData, StructuredFailure, StructuredIp};
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -439,6 +445,13 @@ pub(crate) struct QpSolver {
     pub(crate) screening: bool,
     /// Screening margin in K of a step in every block.
     pub(crate) margin_k: f64,
+    /// The method of each working-set solve.
+    pub(crate) method: QpMethod,
+    structured: StructuredIp,
+    /// Whether the last working-set solution is the structured method's.
+    solved_by_structured: bool,
+    /// n_b of the QP being solved.
+    set_blocks: usize,
     set: WorkingSetQp,
     x: Vec<f64>,
     z: Vec<f64>,
@@ -451,15 +464,23 @@ pub(crate) struct QpSolver {
 pub struct QpStats {
     /// Clarabel solves: one per QP without screening, one per working-set round with it.
     pub clarabel_solves: usize,
-    /// Soft rows of the working sets, summed over those clarabel solves (divide by
-    /// `clarabel_solves` for the mean working-set size).
+    /// Soft rows of the working sets, summed over the working-set solves of either method
+    /// (divide by `clarabel_solves + structured_solves - structured_fallbacks` for the mean
+    /// working-set size).
     pub soft_rows: usize,
-    /// Interior-point iterations of clarabel, summed over those solves.
+    /// Interior-point iterations, summed over the solves of either method.
     pub interior_point_iterations: usize,
     /// Clarabel solver objects built (a change of the working set rebuilds it).
     pub solver_builds: usize,
     /// Clarabel solves that updated the existing solver object's data in place.
     pub in_place_updates: usize,
+    /// Working-set solves of the structured interior-point method
+    /// ([`crate::QpMethod::Structured`]); its iterations count in
+    /// `interior_point_iterations`, its working sets in `soft_rows`.
+    pub structured_solves: usize,
+    /// Structured solves that failed and were solved again by clarabel (also counted in
+    /// `clarabel_solves`).
+    pub structured_fallbacks: usize,
 }
 
 impl QpStats {
@@ -472,6 +493,21 @@ impl QpStats {
                 - before.interior_point_iterations,
             solver_builds: self.solver_builds - before.solver_builds,
             in_place_updates: self.in_place_updates - before.in_place_updates,
+            structured_solves: self.structured_solves - before.structured_solves,
+            structured_fallbacks: self.structured_fallbacks - before.structured_fallbacks,
+        }
+    }
+
+    /// Working-set solves, of either method (a fallback counts once).
+    pub fn working_set_solves(&self) -> usize {
+        self.clarabel_solves + self.structured_solves - self.structured_fallbacks
+    }
+
+    /// The mean number of soft rows per working-set solve (0 without solves).
+    pub fn mean_soft_rows(&self) -> f64 {
+        match self.working_set_solves() {
+            0 => 0.0,
+            k => self.soft_rows as f64 / k as f64,
         }
     }
 }
@@ -511,6 +547,10 @@ impl QpSolver {
             settings,
             screening,
             margin_k: 1.0,
+            method: QpMethod::Clarabel,
+            structured: StructuredIp::default(),
+            solved_by_structured: false,
+            set_blocks: 0,
             set: WorkingSetQp::default(),
             x: Vec::new(),
             z: Vec::new(),
@@ -518,10 +558,17 @@ impl QpSolver {
         }
     }
 
+    /// The same solver with the working-set QPs solved by `method`.
+    pub(crate) fn with_method(mut self, method: QpMethod) -> QpSolver {
+        self.method = method;
+        self
+    }
+
     /// Solves the QP within `time_limit_s` seconds.
     pub(crate) fn solve(&mut self, qp: &CondensedQp, time_limit_s: f64) -> QpOutcome {
         let start = std::time::Instant::now();
         let l = qp.layout;
+        self.set_blocks = l.n_blocks;
         self.set.resize(l);
         self.x.resize(l.n_var(), 0.0);
         self.z.resize(l.n_con(), 0.0);
@@ -551,8 +598,47 @@ impl QpSolver {
         QpOutcome::Solved
     }
 
-    /// One clarabel solve of the extracted working-set QP.
+    /// One solve of the extracted working-set QP by the configured method; a structured solve
+    /// that fails is done again by clarabel.
     fn solve_set(&mut self, time_limit_s: f64) -> QpOutcome {
+        if self.method == QpMethod::Structured {
+            let w = &self.set;
+            let data = QpData {
+                nb: self.set_blocks,
+                p_colptr: &w.p_colptr,
+                p_rowval: &w.p_rowval,
+                p_nz: &w.p_nz,
+                a_colptr: &w.a_colptr,
+                a_rowval: &w.a_rowval,
+                a_nz: &w.a_nz,
+                q: &w.q,
+                b: &w.b,
+            };
+            // No deadline for an unlimited (or unrepresentably long) time.
+            let deadline = std::time::Duration::try_from_secs_f64(time_limit_s.max(0.0))
+                .ok()
+                .and_then(|d| std::time::Instant::now().checked_add(d));
+            let result = self.structured.solve(&data, deadline);
+            self.stats.structured_solves += 1;
+            self.stats.interior_point_iterations += self.structured.iterations;
+            match result {
+                Ok(()) => {
+                    self.stats.soft_rows += self.set.soft_in.iter().filter(|&&f| f).count();
+                    self.solved_by_structured = true;
+                    return QpOutcome::Solved;
+                }
+                Err(StructuredFailure::TimeLimit) => return QpOutcome::TimeLimit,
+                Err(StructuredFailure::Structure | StructuredFailure::NotConverged) => {
+                    self.stats.structured_fallbacks += 1;
+                }
+            }
+        }
+        self.solved_by_structured = false;
+        self.solve_set_clarabel(time_limit_s)
+    }
+
+    /// One clarabel solve of the extracted working-set QP.
+    fn solve_set_clarabel(&mut self, time_limit_s: f64) -> QpOutcome {
         let mut settings = self.settings.clone();
         settings.time_limit = time_limit_s.max(1e-6);
         let w = &self.set;
@@ -608,13 +694,18 @@ impl QpSolver {
 
     /// The condensed QP's (x, z) from the working-set solution.
     fn scatter(&mut self, qp: &CondensedQp) {
-        let Some(s) = self.solver.as_ref() else { return };
+        let (x, z) = if self.solved_by_structured {
+            (&self.structured.x, &self.structured.z)
+        } else {
+            let Some(s) = self.solver.as_ref() else { return };
+            (&s.solution.x, &s.solution.z)
+        };
         let w = &self.set;
         for (xc, &cm) in self.x.iter_mut().zip(&w.col_map) {
-            *xc = if cm == OUT { 0.0 } else { s.solution.x[cm] };
+            *xc = if cm == OUT { 0.0 } else { x[cm] };
         }
         for (zr, &rm) in self.z.iter_mut().zip(&w.row_map) {
-            *zr = if rm == OUT { 0.0 } else { s.solution.z[rm] };
+            *zr = if rm == OUT { 0.0 } else { z[rm] };
         }
         // A left-out slack (s = 0, its soft rows out): stationarity q_t − z_sign = 0.
         let l = qp.layout;

@@ -5,6 +5,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rnn_core::{SequenceModel, StepJacobians};
 
+use crate::SqpSettings;
 use crate::bench_models::BenchModel;
 use crate::test_support::BenchSetup;
 
@@ -118,6 +119,10 @@ fn city_bench_bodies_run_at_a_small_size() {
         b.phase_jacobians();
         b.phase_condensing();
         assert!(b.phase_qp(), "{clusters:?}");
+        let structured =
+            SqpSettings { qp_solver: crate::QpMethod::Structured, ..SqpSettings::default() };
+        b.controller.set_sqp_settings(structured).expect("valid settings");
+        assert!(b.phase_qp(), "{clusters:?}, structured QP method without a time limit");
     }
 }
 

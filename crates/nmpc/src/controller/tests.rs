@@ -12,7 +12,7 @@ use rnn_core::SequenceModel;
 use super::{Controller, Fallback};
 use crate::bench_models::BenchModel;
 use crate::condense::soft_bounds;
-use crate::config::{DayNightBound, NmpcConfig, PowerForm, SignalMap, SqpSettings};
+use crate::config::{DayNightBound, NmpcConfig, PowerForm, QpMethod, SignalMap, SqpSettings};
 use crate::error::NmpcError;
 use crate::problem::{
     ObjectiveParts, SolveInput, StepData, add_step_objective, gather_eta, slack_weights,
@@ -574,6 +574,53 @@ fn warm_start_and_in_place_qp_updates() {
     }
     let diff = plans[0].iter().zip(&plans[1]).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
     assert!(diff < 1e-4, "screening changed the plan by {diff} K");
+}
+
+// The structured interior-point method solves the same QPs as clarabel: with and without
+// screening, cold and warm, the SQP converges to the same plan, and no QP falls back to
+// clarabel.
+#[test]
+fn structured_qp_method_gives_clarabel_plans() {
+    for screening in [false, true] {
+        let mut plans = Vec::new();
+        for method in [QpMethod::Clarabel, QpMethod::Structured] {
+            let mut b = crate::test_support::BenchSetup::new(BenchModel::PiGru30.build(), 24);
+            let sqp = SqpSettings {
+                qp_screening: screening,
+                qp_solver: method,
+                ..SqpSettings::default()
+            };
+            b.controller.set_sqp_settings(sqp).expect("valid settings");
+            let cold = b.solve_cold();
+            assert_eq!(cold.status, SolveStatus::Converged, "{method:?}");
+            let x1 = b.next_state(cold.applied_t0s_c);
+            let warm = b.solve_warm(&x1, cold.applied_t0s_c);
+            assert_eq!(warm.status, SolveStatus::Converged, "{method:?}");
+            for rep in [&cold, &warm] {
+                let q = rep.qp;
+                match method {
+                    QpMethod::Clarabel => assert_eq!(q.structured_solves, 0, "{q:?}"),
+                    QpMethod::Structured => {
+                        assert!(q.structured_solves >= rep.qp_solves, "{q:?}");
+                        assert_eq!(q.structured_fallbacks, 0, "{q:?}");
+                        assert_eq!(q.clarabel_solves, 0, "{q:?}");
+                        assert!(q.interior_point_iterations >= q.structured_solves, "{q:?}");
+                    }
+                }
+            }
+            plans.push((
+                b.controller.plan_t0s_c().to_vec(),
+                cold.objective.total(),
+                warm.objective.total(),
+            ));
+        }
+        let (a, b) = (&plans[0], &plans[1]);
+        let diff = a.0.iter().zip(&b.0).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+        assert!(diff < 1e-4, "screening {screening}: plans differ by {diff} K");
+        for (x, y) in [(a.1, b.1), (a.2, b.2)] {
+            assert!((x - y).abs() <= 1e-6 * x.abs().max(1.0), "objectives {x} and {y}");
+        }
+    }
 }
 
 // Invalid data is an error naming the input, and leaves the controller usable.

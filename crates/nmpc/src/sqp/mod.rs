@@ -304,7 +304,7 @@ impl Workspace {
             pending_pair: false,
             curv_tmp: vec![0.0; 3 * nb],
             qp,
-            qp_solver: QpSolver::new(cfg.sqp.qp_screening),
+            qp_solver: QpSolver::new(cfg.sqp.qp_screening).with_method(cfg.sqp.qp_solver),
             cfg,
             map,
             dims,
@@ -637,6 +637,7 @@ impl Workspace {
         let nx = self.dims.n_x;
         let mut timings = PhaseTimings::default();
         self.qp_solver.screening = s.qp_screening;
+        self.qp_solver.method = s.qp_solver;
         let remaining = |t: Instant| budget.saturating_sub(t.elapsed()).as_secs_f64();
         Self::project_hard(&self.cfg, self.last_t0s, &mut self.v);
         self.pending_pair = false;
