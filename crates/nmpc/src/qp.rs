@@ -27,7 +27,7 @@
 pub(crate) mod structured;
 
 use crate::config::QpMethod;
-use structured::{QpData, StructuredFailure, StructuredIp};
+use structured::{CscQp, StructuredFailure, StructuredIp};
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -271,14 +271,8 @@ struct WorkingSetQp {
     /// Condensed-QP row / column → working-set row / column, or [`OUT`].
     row_map: Vec<usize>,
     col_map: Vec<usize>,
-    p_colptr: Vec<usize>,
-    p_rowval: Vec<usize>,
-    p_nz: Vec<f64>,
-    a_colptr: Vec<usize>,
-    a_rowval: Vec<usize>,
-    a_nz: Vec<f64>,
-    q: Vec<f64>,
-    b: Vec<f64>,
+    /// The working-set QP.
+    qp: CscQp,
     /// Σ_j |A_rj| over the Δv columns, per condensed-QP row.
     row_abs: Vec<f64>,
     /// b − Aζ of the condensed QP at the working-set solution.
@@ -379,14 +373,14 @@ impl WorkingSetQp {
                 OUT
             };
         }
-        for v in [&mut self.p_colptr, &mut self.a_colptr] {
+        for v in [&mut self.qp.p_colptr, &mut self.qp.a_colptr] {
             v.clear();
             v.push(0);
         }
-        for v in [&mut self.p_rowval, &mut self.a_rowval] {
+        for v in [&mut self.qp.p_rowval, &mut self.qp.a_rowval] {
             v.clear();
         }
-        for v in [&mut self.p_nz, &mut self.a_nz, &mut self.q] {
+        for v in [&mut self.qp.p_nz, &mut self.qp.a_nz, &mut self.qp.q] {
             v.clear();
         }
         for c in 0..l.n_var() {
@@ -394,34 +388,34 @@ impl WorkingSetQp {
                 continue;
             }
             for idx in qp.p_colptr[c]..qp.p_colptr[c + 1] {
-                self.p_rowval.push(self.col_map[qp.p_rowval[idx]]);
-                self.p_nz.push(qp.p_nz[idx]);
+                self.qp.p_rowval.push(self.col_map[qp.p_rowval[idx]]);
+                self.qp.p_nz.push(qp.p_nz[idx]);
             }
-            self.p_colptr.push(self.p_rowval.len());
+            self.qp.p_colptr.push(self.qp.p_rowval.len());
             for idx in qp.a_colptr[c]..qp.a_colptr[c + 1] {
                 let r = self.row_map[qp.a_rowval[idx]];
                 if r != OUT {
-                    self.a_rowval.push(r);
-                    self.a_nz.push(qp.a_nz[idx]);
+                    self.qp.a_rowval.push(r);
+                    self.qp.a_nz.push(qp.a_nz[idx]);
                 }
             }
-            self.a_colptr.push(self.a_rowval.len());
-            self.q.push(qp.q[c]);
+            self.qp.a_colptr.push(self.qp.a_rowval.len());
+            self.qp.q.push(qp.q[c]);
         }
-        self.b.clear();
+        self.qp.b.clear();
         for (r, &rm) in self.row_map.iter().enumerate() {
             if rm != OUT {
-                self.b.push(qp.b[r]);
+                self.qp.b.push(qp.b[r]);
             }
         }
     }
 
     fn n_var(&self) -> usize {
-        self.q.len()
+        self.qp.q.len()
     }
 
     fn n_con(&self) -> usize {
-        self.b.len()
+        self.qp.b.len()
     }
 }
 
@@ -602,18 +596,7 @@ impl QpSolver {
     /// that fails is done again by clarabel.
     fn solve_set(&mut self, time_limit_s: f64) -> QpOutcome {
         if self.method == QpMethod::Structured {
-            let w = &self.set;
-            let data = QpData {
-                nb: self.set_blocks,
-                p_colptr: &w.p_colptr,
-                p_rowval: &w.p_rowval,
-                p_nz: &w.p_nz,
-                a_colptr: &w.a_colptr,
-                a_rowval: &w.a_rowval,
-                a_nz: &w.a_nz,
-                q: &w.q,
-                b: &w.b,
-            };
+            let data = self.set.qp.data(self.set_blocks);
             // No deadline for an unlimited (or unrepresentably long) time.
             let deadline = std::time::Duration::try_from_secs_f64(time_limit_s.max(0.0))
                 .ok()
@@ -647,10 +630,10 @@ impl QpSolver {
             Some(s) if same_set => {
                 s.update_settings(settings.clone()).is_ok()
                     && s.is_data_update_allowed()
-                    && s.update_P(&w.p_nz).is_ok()
-                    && s.update_q(&w.q).is_ok()
-                    && s.update_A(&w.a_nz).is_ok()
-                    && s.update_b(&w.b).is_ok()
+                    && s.update_P(&w.qp.p_nz).is_ok()
+                    && s.update_q(&w.qp.q).is_ok()
+                    && s.update_A(&w.qp.a_nz).is_ok()
+                    && s.update_b(&w.qp.b).is_ok()
             }
             _ => false,
         };
@@ -658,11 +641,23 @@ impl QpSolver {
             self.stats.in_place_updates += 1;
         } else {
             let (n, m) = (w.n_var(), w.n_con());
-            let p = CscMatrix::new(n, n, w.p_colptr.clone(), w.p_rowval.clone(), w.p_nz.clone());
-            let a = CscMatrix::new(m, n, w.a_colptr.clone(), w.a_rowval.clone(), w.a_nz.clone());
+            let p = CscMatrix::new(
+                n,
+                n,
+                w.qp.p_colptr.clone(),
+                w.qp.p_rowval.clone(),
+                w.qp.p_nz.clone(),
+            );
+            let a = CscMatrix::new(
+                m,
+                n,
+                w.qp.a_colptr.clone(),
+                w.qp.a_rowval.clone(),
+                w.qp.a_nz.clone(),
+            );
             let cones = [NonnegativeConeT(m)];
             self.solver = None;
-            match DefaultSolver::new(&p, &w.q, &a, &w.b, &cones, settings) {
+            match DefaultSolver::new(&p, &w.qp.q, &a, &w.qp.b, &cones, settings) {
                 Ok(s) => {
                     self.solver = Some(s);
                     self.set.built_for.clone_from(&self.set.soft_in);

@@ -14,8 +14,13 @@
 //! the way to the boundary. It stops when the primal and dual residuals and the
 //! complementarity `wᵀz` are below [`FEAS_TOL`] and [`GAP_TOL`] relative to the data, the
 //! tolerances of clarabel's defaults; it reports a failure (and the caller solves the same QP
-//! with clarabel) when it does not get there within [`MAX_ITERATIONS`], or a system is not
-//! positive definite.
+//! with clarabel) when it does not get there within [`MAX_ITERATIONS`], or the elimination
+//! meets a pivot that is not positive even with a small multiple of the identity added.
+//!
+//! Near the solution the weights z/w of the rows span many decades and the Schur complement
+//! loses digits, so every Newton direction is checked against the first block of the unreduced
+//! system, `P dζ + Aᵀdz = −r_d`, with the exact products, and refined with the same factor
+//! while that reduces its residual.
 //!
 //! The Schur complement is assembled without the cancellation of `D − D²a²/(…)` that the
 //! textbook elimination suffers when D grows large near the solution: for slack t with rows
@@ -27,6 +32,8 @@ pub(crate) const MAX_ITERATIONS: usize = 100;
 pub(crate) const FEAS_TOL: f64 = 1e-8;
 /// Relative tolerance on the complementarity wᵀz (relative to max(1, |objective|)).
 pub(crate) const GAP_TOL: f64 = 1e-8;
+/// Refinement steps of a Newton direction at most.
+const MAX_REFINEMENTS: usize = 3;
 /// Fraction of the step to the boundary of the positive orthant taken.
 const STEP_FRACTION: f64 = 0.99;
 
@@ -63,6 +70,36 @@ impl QpData<'_> {
     }
     fn m(&self) -> usize {
         self.b.len()
+    }
+}
+
+/// A QP `min ½ζᵀPζ + qᵀζ  s.t.  Aζ <= b` owned in CSC form (P upper triangle).
+#[derive(Debug, Clone, Default)]
+pub(crate) struct CscQp {
+    pub(crate) p_colptr: Vec<usize>,
+    pub(crate) p_rowval: Vec<usize>,
+    pub(crate) p_nz: Vec<f64>,
+    pub(crate) a_colptr: Vec<usize>,
+    pub(crate) a_rowval: Vec<usize>,
+    pub(crate) a_nz: Vec<f64>,
+    pub(crate) q: Vec<f64>,
+    pub(crate) b: Vec<f64>,
+}
+
+impl CscQp {
+    /// The borrowed form, with `nb` dense leading columns.
+    pub(crate) fn data(&self, nb: usize) -> QpData<'_> {
+        QpData {
+            nb,
+            p_colptr: &self.p_colptr,
+            p_rowval: &self.p_rowval,
+            p_nz: &self.p_nz,
+            a_colptr: &self.a_colptr,
+            a_rowval: &self.a_rowval,
+            a_nz: &self.a_nz,
+            q: &self.q,
+            b: &self.b,
+        }
     }
 }
 
@@ -115,11 +152,17 @@ pub(crate) struct StructuredIp {
     adx: Vec<f64>,
     dw_aff: Vec<f64>,
     dz_aff: Vec<f64>,
+    /// The refinement's residual and the direction before a refinement step.
+    res: Vec<f64>,
+    dx_prev: Vec<f64>,
+    dw_prev: Vec<f64>,
+    dz_prev: Vec<f64>,
     /// Per slack: the diagonal of the eliminated block and its coupling to Δv (n_b each).
     ss: Vec<f64>,
     vs: Vec<f64>,
     /// The Schur complement (n_b × n_b, row-major) and its Cholesky factor.
     schur: Vec<f64>,
+    schur_copy: Vec<f64>,
     /// Interior-point iterations of the last solve.
     pub(crate) iterations: usize,
 }
@@ -239,9 +282,14 @@ impl StructuredIp {
             adx: vec![0.0; m],
             dw_aff: vec![0.0; m],
             dz_aff: vec![0.0; m],
+            res: vec![0.0; n],
+            dx_prev: vec![0.0; n],
+            dw_prev: vec![0.0; m],
+            dz_prev: vec![0.0; m],
             ss: vec![0.0; ns],
             vs: vec![0.0; ns * nb],
             schur: vec![0.0; nb * nb],
+            schur_copy: vec![0.0; nb * nb],
             iterations: 0,
         };
         Ok(())
@@ -413,7 +461,25 @@ impl StructuredIp {
                 s[i * nb + j] = s[j * nb + i];
             }
         }
-        cholesky_in_place(&mut self.schur, nb)
+        self.schur_copy.copy_from_slice(&self.schur);
+        if cholesky_in_place(&mut self.schur, nb) {
+            return true;
+        }
+        // Not positive definite in floating point (weights of many decades): a small multiple
+        // of the identity, growing until the factorisation succeeds; the refinement of each
+        // direction works with the exact products.
+        let max_diag = (0..nb).fold(0.0_f64, |a, i| a.max(self.schur_copy[i * nb + i].abs()));
+        for k in 0..4 {
+            let delta = max_diag * 1e-14 * 100f64.powi(k);
+            self.schur.copy_from_slice(&self.schur_copy);
+            for i in 0..nb {
+                self.schur[i * nb + i] += delta;
+            }
+            if cholesky_in_place(&mut self.schur, nb) {
+                return true;
+            }
+        }
+        false
     }
 
     /// Solves `(P + AᵀDA) dx = rhs` with the factored system (`rhs` is overwritten).
@@ -437,7 +503,7 @@ impl StructuredIp {
     }
 
     /// The direction (dx, dw, dz) for the complementarity target `rc` (w∘z − target).
-    fn direction(&mut self, qp: &QpData<'_>) {
+    fn direction(&mut self, qp: &QpData<'_>, tol: f64) {
         for r in 0..self.m {
             self.t[r] = self.d[r] * self.rp[r] - self.rc[r] / self.w[r];
         }
@@ -451,6 +517,41 @@ impl StructuredIp {
         self.rhs = rhs;
         self.t = neg_t;
         self.solve_normal();
+        self.complete_direction();
+        // Iterative refinement: near the solution the weights z/w span many decades and the
+        // Schur complement loses digits; the first block of the Newton system,
+        // P dx + Aᵀdz = −r_d, is checked with the exact products and its residual (which equals
+        // (P + AᵀDA) dx − rhs) is solved for again with the same factor while that helps.
+        let mut norm = self.newton_residual(qp);
+        for _ in 0..MAX_REFINEMENTS {
+            if norm <= tol {
+                break;
+            }
+            for (o, &v) in self.rhs.iter_mut().zip(&self.res) {
+                *o = -v;
+            }
+            self.dx_prev.copy_from_slice(&self.dx);
+            self.solve_normal();
+            for (dx, &prev) in self.dx.iter_mut().zip(&self.dx_prev) {
+                *dx += prev;
+            }
+            self.dw_prev.copy_from_slice(&self.dw);
+            self.dz_prev.copy_from_slice(&self.dz);
+            self.complete_direction();
+            let refined = self.newton_residual(qp);
+            if refined < norm {
+                norm = refined;
+            } else {
+                self.dx.copy_from_slice(&self.dx_prev);
+                self.dw.copy_from_slice(&self.dw_prev);
+                self.dz.copy_from_slice(&self.dz_prev);
+                break;
+            }
+        }
+    }
+
+    /// dw and dz from dx (the Newton system's second and third blocks).
+    fn complete_direction(&mut self) {
         let mut adx = std::mem::take(&mut self.adx);
         self.a_times(&self.dx, &mut adx);
         for r in 0..self.m {
@@ -458,6 +559,20 @@ impl StructuredIp {
             self.dz[r] = (-self.rc[r] - self.z[r] * self.dw[r]) / self.w[r];
         }
         self.adx = adx;
+    }
+
+    /// `res = P dx + Aᵀdz + r_d`, the residual of the Newton system's first block; returns its
+    /// ∞-norm.
+    fn newton_residual(&mut self, qp: &QpData<'_>) -> f64 {
+        let mut res = std::mem::take(&mut self.res);
+        Self::p_times(qp, &self.dx, &mut res);
+        for (o, &v) in res.iter_mut().zip(&self.rd) {
+            *o += v;
+        }
+        self.at_times_add(qp, &self.dz, &mut res);
+        let norm = res.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+        self.res = res;
+        if norm.is_nan() { f64::INFINITY } else { norm }
     }
 
     /// Residuals r_p = Aζ + w − b, r_d = Pζ + q + Aᵀz at the iterate; returns their ∞-norms.
@@ -494,6 +609,8 @@ impl StructuredIp {
         let m = self.m;
         let inf = |v: &[f64]| v.iter().fold(0.0_f64, |a, x| a.max(x.abs()));
         let (b_inf, q_inf) = (inf(qp.b), inf(qp.q));
+        // A direction's first-block residual below this needs no refinement.
+        let refine_tol = 1e-3 * FEAS_TOL * (1.0 + q_inf);
         // Starting point: (P + AᵀA) ζ = Aᵀb − q, w̃ = b − Aζ, z̃ = −w̃, each shifted into the
         // interior (CVXOPT's coneqp).
         self.d.fill(1.0);
@@ -564,7 +681,7 @@ impl StructuredIp {
             for r in 0..m {
                 self.rc[r] = self.w[r] * self.z[r];
             }
-            self.direction(qp);
+            self.direction(qp, refine_tol);
             let alpha_aff = self.step_to_boundary().min(1.0);
             let mut mu_aff = 0.0;
             for r in 0..m {
@@ -579,7 +696,7 @@ impl StructuredIp {
             for r in 0..m {
                 self.rc[r] = self.w[r] * self.z[r] + self.dw_aff[r] * self.dz_aff[r] - sigma * mu;
             }
-            self.direction(qp);
+            self.direction(qp, refine_tol);
             let alpha = (STEP_FRACTION * self.step_to_boundary()).min(1.0);
             for (x, dx) in self.x.iter_mut().zip(&self.dx) {
                 *x += alpha * dx;

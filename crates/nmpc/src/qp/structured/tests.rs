@@ -7,36 +7,32 @@ use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, Nonnegat
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-/// A QP owned in CSC form.
+/// A QP of `nb` blocked inputs, owned in CSC form.
 struct Owned {
     nb: usize,
-    p_colptr: Vec<usize>,
-    p_rowval: Vec<usize>,
-    p_nz: Vec<f64>,
-    a_colptr: Vec<usize>,
-    a_rowval: Vec<usize>,
-    a_nz: Vec<f64>,
-    q: Vec<f64>,
-    b: Vec<f64>,
+    qp: CscQp,
+}
+
+impl std::ops::Deref for Owned {
+    type Target = CscQp;
+    fn deref(&self) -> &CscQp {
+        &self.qp
+    }
+}
+
+impl std::ops::DerefMut for Owned {
+    fn deref_mut(&mut self) -> &mut CscQp {
+        &mut self.qp
+    }
 }
 
 impl Owned {
     fn data(&self) -> QpData<'_> {
-        QpData {
-            nb: self.nb,
-            p_colptr: &self.p_colptr,
-            p_rowval: &self.p_rowval,
-            p_nz: &self.p_nz,
-            a_colptr: &self.a_colptr,
-            a_rowval: &self.a_rowval,
-            a_nz: &self.a_nz,
-            q: &self.q,
-            b: &self.b,
-        }
+        self.qp.data(self.nb)
     }
 
     fn n(&self) -> usize {
-        self.q.len()
+        self.qp.q.len()
     }
 
     fn objective(&self, x: &[f64]) -> f64 {
@@ -124,7 +120,7 @@ fn random_qp(rng: &mut ChaCha8Rng, nb: usize, ns: usize, quadratic: bool, ridge:
     }
     let mut q: Vec<f64> = (0..nb).map(|_| rng.random_range(-50.0..50.0)).collect();
     q.extend((0..ns).map(|_| rng.random_range(100.0..1000.0)));
-    Owned { nb, p_colptr, p_rowval, p_nz, a_colptr, a_rowval, a_nz, q, b }
+    Owned { nb, qp: CscQp { p_colptr, p_rowval, p_nz, a_colptr, a_rowval, a_nz, q, b } }
 }
 
 fn clarabel_solution(qp: &Owned) -> (Vec<f64>, f64) {
