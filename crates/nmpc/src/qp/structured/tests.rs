@@ -198,6 +198,69 @@ fn matches_clarabel_on_random_working_set_qps() {
     }
 }
 
+/// Relative perturbation of the copies of a base gradient in [`clustered_qp`].
+const PERTURB: f64 = 1e-13;
+/// Spread of their bounds, K.
+const SPREAD: f64 = 1e-3;
+
+/// Loads of one cluster have nearly the same sensitivities: `copies` soft rows per base
+/// gradient, perturbed by [`PERTURB`], their bounds within ±[`SPREAD`] of each other, so that
+/// many are active together (more active rows than blocks, nearly dependent).
+fn clustered_qp(rng: &mut ChaCha8Rng, nb: usize, bases: usize, copies: usize) -> Owned {
+    let mut qp = random_qp(rng, nb, bases * copies, true, 1e-3);
+    let base: Vec<Vec<f64>> = (0..bases)
+        .map(|_| (0..nb).map(|j| rng.random_range(0.05..0.3) / (1.0 + j as f64)).collect())
+        .collect();
+    let centres: Vec<f64> = (0..bases).map(|_| rng.random_range(0.5..1.5)).collect();
+    // Every slack's rows get its base's gradient (sign kept: lower rows negative).
+    let ns = bases * copies;
+    let mut row_base = vec![usize::MAX; qp.b.len()];
+    for t in 0..ns {
+        let c = nb + t;
+        for idx in qp.a_colptr[c]..qp.a_colptr[c + 1] {
+            row_base[qp.a_rowval[idx]] = t / copies;
+        }
+    }
+    for j in 0..nb {
+        for idx in qp.qp.a_colptr[j]..qp.qp.a_colptr[j + 1] {
+            let r = qp.qp.a_rowval[idx];
+            let k = row_base[r];
+            if k != usize::MAX {
+                let sign = qp.qp.a_nz[idx].signum();
+                let v = base[k][j] * (1.0 + PERTURB * rng.random_range(-1.0..1.0));
+                qp.qp.a_nz[idx] = if sign == 0.0 { 0.0 } else { sign * v };
+            }
+        }
+    }
+    for (r, &k) in row_base.iter().enumerate() {
+        let is_sign_row = qp.qp.b[r] == 0.0;
+        if k != usize::MAX && !is_sign_row {
+            qp.qp.b[r] = centres[k] + rng.random_range(-SPREAD..SPREAD);
+        }
+    }
+    qp
+}
+
+#[test]
+fn solves_nearly_dependent_active_rows_without_clarabel() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    for case in 0..30 {
+        let qp = clustered_qp(&mut rng, 12, 2 + case % 5, 200);
+        let mut ip = StructuredIp::default();
+        ip.solve(&qp.data(), None).unwrap_or_else(|e| panic!("case {case}: {e:?}"));
+        let (_, obj_c) = clarabel_solution(&qp);
+        let obj = qp.objective(&ip.x);
+        assert!(
+            (obj - obj_c).abs() <= 1e-7 * obj_c.abs().max(1.0),
+            "case {case}: {obj} vs {obj_c}"
+        );
+        let (stat, primal, _) = kkt(&qp, &ip.x, &ip.z);
+        let q_inf = qp.q.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+        assert!(stat <= 1e-7 * (1.0 + q_inf), "case {case}: stationarity {stat}");
+        assert!(primal <= 1e-7, "case {case}: infeasibility {primal}");
+    }
+}
+
 #[test]
 fn refuses_rows_with_two_slacks() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
