@@ -444,8 +444,6 @@ pub(crate) struct QpSolver {
     structured: StructuredIp,
     /// Whether the last working-set solution is the structured method's.
     solved_by_structured: bool,
-    /// n_b of the QP being solved.
-    set_blocks: usize,
     set: WorkingSetQp,
     x: Vec<f64>,
     z: Vec<f64>,
@@ -544,7 +542,6 @@ impl QpSolver {
             method: QpMethod::Clarabel,
             structured: StructuredIp::default(),
             solved_by_structured: false,
-            set_blocks: 0,
             set: WorkingSetQp::default(),
             x: Vec::new(),
             z: Vec::new(),
@@ -552,17 +549,10 @@ impl QpSolver {
         }
     }
 
-    /// The same solver with the working-set QPs solved by `method`.
-    pub(crate) fn with_method(mut self, method: QpMethod) -> QpSolver {
-        self.method = method;
-        self
-    }
-
     /// Solves the QP within `time_limit_s` seconds.
     pub(crate) fn solve(&mut self, qp: &CondensedQp, time_limit_s: f64) -> QpOutcome {
         let start = std::time::Instant::now();
         let l = qp.layout;
-        self.set_blocks = l.n_blocks;
         self.set.resize(l);
         self.x.resize(l.n_var(), 0.0);
         self.z.resize(l.n_con(), 0.0);
@@ -574,7 +564,7 @@ impl QpSolver {
         for round in 0..SCREEN_MAX_ROUNDS {
             self.set.extract(qp);
             let left = time_limit_s - start.elapsed().as_secs_f64();
-            let outcome = self.solve_set(left);
+            let outcome = self.solve_set(l.n_blocks, left);
             if outcome != QpOutcome::Solved {
                 return outcome;
             }
@@ -592,11 +582,11 @@ impl QpSolver {
         QpOutcome::Solved
     }
 
-    /// One solve of the extracted working-set QP by the configured method; a structured solve
-    /// that fails is done again by clarabel.
-    fn solve_set(&mut self, time_limit_s: f64) -> QpOutcome {
+    /// One solve of the extracted working-set QP (`nb` blocked inputs) by the configured
+    /// method; a structured solve that fails is done again by clarabel.
+    fn solve_set(&mut self, nb: usize, time_limit_s: f64) -> QpOutcome {
         if self.method == QpMethod::Structured {
-            let data = self.set.qp.data(self.set_blocks);
+            let data = self.set.qp.data(nb);
             // No deadline for an unlimited (or unrepresentably long) time.
             let deadline = std::time::Duration::try_from_secs_f64(time_limit_s.max(0.0))
                 .ok()

@@ -128,8 +128,6 @@ impl Controller {
     pub fn set_sqp_settings(&mut self, sqp: SqpSettings) -> Result<(), NmpcError> {
         let cfg = NmpcConfig { sqp, ..self.ws.cfg.clone() };
         cfg.validate()?;
-        self.ws.qp_solver.screening = cfg.sqp.qp_screening;
-        self.ws.qp_solver.method = cfg.sqp.qp_solver;
         self.ws.cfg = cfg;
         Ok(())
     }

@@ -575,8 +575,9 @@ impl StructuredIp {
         if norm.is_nan() { f64::INFINITY } else { norm }
     }
 
-    /// Residuals r_p = Aζ + w − b, r_d = Pζ + q + Aᵀz at the iterate; returns their ∞-norms.
-    fn residuals(&mut self, qp: &QpData<'_>) -> (f64, f64) {
+    /// Residuals r_p = Aζ + w − b, r_d = Pζ + q + Aᵀz at the iterate; returns their ∞-norms
+    /// and the objective ½ζᵀPζ + qᵀζ.
+    fn residuals(&mut self, qp: &QpData<'_>) -> (f64, f64, f64) {
         let mut rp = std::mem::take(&mut self.rp);
         self.a_times(&self.x, &mut rp);
         let mut rp_max = 0.0_f64;
@@ -587,13 +588,15 @@ impl StructuredIp {
         self.rp = rp;
         let mut rd = std::mem::take(&mut self.rd);
         Self::p_times(qp, &self.x, &mut rd);
+        let objective: f64 =
+            self.x.iter().zip(&rd).zip(qp.q).map(|((x, p), q)| x * (0.5 * p + q)).sum();
         for (o, &qi) in rd.iter_mut().zip(qp.q) {
             *o += qi;
         }
         self.at_times_add(qp, &self.z, &mut rd);
         let rd_max = rd.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
         self.rd = rd;
-        (rp_max, rd_max)
+        (rp_max, rd_max, objective)
     }
 
     /// Solves the QP from CVXOPT's starting point. On success the solution is in `x`, the
@@ -650,13 +653,8 @@ impl StructuredIp {
             if deadline.is_some_and(|d| std::time::Instant::now() >= d) {
                 return Err(StructuredFailure::TimeLimit);
             }
-            let (rp_inf, rd_inf) = self.residuals(qp);
+            let (rp_inf, rd_inf, objective) = self.residuals(qp);
             let gap: f64 = self.w.iter().zip(&self.z).map(|(a, b)| a * b).sum();
-            let mut px = std::mem::take(&mut self.rhs);
-            Self::p_times(qp, &self.x, &mut px);
-            let objective: f64 =
-                self.x.iter().zip(&px).zip(qp.q).map(|((x, p), q)| x * (0.5 * p + q)).sum();
-            self.rhs = px;
             if !(gap.is_finite() && rp_inf.is_finite() && rd_inf.is_finite()) {
                 return Err(StructuredFailure::NotConverged);
             }

@@ -304,7 +304,7 @@ impl Workspace {
             pending_pair: false,
             curv_tmp: vec![0.0; 3 * nb],
             qp,
-            qp_solver: QpSolver::new(cfg.sqp.qp_screening).with_method(cfg.sqp.qp_solver),
+            qp_solver: QpSolver::new(cfg.sqp.qp_screening),
             cfg,
             map,
             dims,
@@ -622,6 +622,8 @@ impl Workspace {
 
     /// One QP solve on the assembled data.
     pub(crate) fn solve_qp(&mut self, time_limit_s: f64) -> QpOutcome {
+        self.qp_solver.screening = self.cfg.sqp.qp_screening;
+        self.qp_solver.method = self.cfg.sqp.qp_solver;
         self.qp_solver.solve(&self.qp, time_limit_s)
     }
 
@@ -636,8 +638,6 @@ impl Workspace {
         let nb = self.qp.layout.n_blocks;
         let nx = self.dims.n_x;
         let mut timings = PhaseTimings::default();
-        self.qp_solver.screening = s.qp_screening;
-        self.qp_solver.method = s.qp_solver;
         let remaining = |t: Instant| budget.saturating_sub(t.elapsed()).as_secs_f64();
         Self::project_hard(&self.cfg, self.last_t0s, &mut self.v);
         self.pending_pair = false;
