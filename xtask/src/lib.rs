@@ -73,7 +73,8 @@ enum Command {
     ReproducePaper(reproduce::ReproduceArgs),
     /// Combines the results directories of `reproduce-paper --shard i/n` runs.
     Merge(reproduce::merge::MergeArgs),
-    /// Runs the checks of CI, cheapest first: fmt, clippy, tests, docs.
+    /// Runs the checks of CI (the command lines of `.ci/run`), cheapest first: fmt, clippy,
+    /// tests, docs, the library example, the quick profiles.
     Ci(ci::CiArgs),
 }
 

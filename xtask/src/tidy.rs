@@ -224,3 +224,14 @@ fn library_crates_deny_file_io_through_clippy() {
         );
     }
 }
+
+#[test]
+fn ci_script_runs_the_steps_of_cargo_xtask_ci() {
+    let path = workspace_root().join(".ci/run");
+    let script = std::fs::read_to_string(&path).expect(".ci/run is readable");
+    assert_eq!(
+        crate::ci::script_steps(&script),
+        crate::ci::STEPS,
+        ".ci/run and `cargo xtask ci` (xtask/src/ci.rs STEPS) must run the same command lines"
+    );
+}
