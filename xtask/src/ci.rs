@@ -35,6 +35,7 @@ pub(crate) const STEPS: &[&str] = &[
 
 /// The command lines of `.ci/run` that are steps of the gate: every line that is not blank,
 /// a comment, or the script's own set-up (`set`, `cd`, the temporary directory and its trap).
+#[cfg(test)]
 pub(crate) fn script_steps(script: &str) -> Vec<&str> {
     script
         .lines()
