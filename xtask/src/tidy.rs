@@ -4,7 +4,10 @@
 //! - library crates do no file I/O: each has the same `clippy.toml` (disallowed `std::fs`
 //!   functions and types) and the workspace denies the two clippy lints;
 //! - every `.rs` file starts with a `//!` doc comment;
-//! - no `#[should_panic]` and no `#[ignore]` without a FIXME on the line above.
+//! - no `#[should_panic]` and no `#[ignore]` without a FIXME on the line above;
+//! - library crates include no file from outside their directory (so each packages on its
+//!   own), the crates' copies of workspace files equal them, and the committed configs read
+//!   (the training configs) or equal the crates' presets (the AROMA MPRBS experiment).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -222,5 +225,91 @@ fn library_crates_deny_file_io_through_clippy() {
             "crates/{name}/clippy.toml differs from crates/{}/clippy.toml",
             INTERNAL[0]
         );
+    }
+}
+
+/// The library crates' own copies of workspace files, each byte-identical to the workspace
+/// file (the crate copy, the workspace file). `dhs-graph` bundles the AROMA description that
+/// users pass as `configs/aroma.toml`; `dhs-control`'s tests parse the committed control day
+/// and the tiny study's network.
+const CRATE_COPIES: [(&str, &str); 4] = [
+    ("crates/dhs-graph/src/aroma.toml", "configs/aroma.toml"),
+    ("crates/dhs-control/tests/fixtures/aroma_day.toml", "configs/control/aroma_day.toml"),
+    ("crates/dhs-control/tests/fixtures/day.csv", "configs/control/day.csv"),
+    ("crates/dhs-control/tests/fixtures/tiny_network.toml", "tests/fixtures/tiny/network.toml"),
+];
+
+#[test]
+fn crate_copies_of_workspace_files_are_identical() {
+    let root = workspace_root();
+    let read = |p: &str| std::fs::read(root.join(p)).unwrap_or_else(|e| panic!("{p}: {e}"));
+    for (copy, original) in CRATE_COPIES {
+        assert!(
+            read(copy) == read(original),
+            "{copy} differs from {original}: copy the workspace file into the crate (they are \
+             kept byte-identical)"
+        );
+    }
+    assert_eq!(dhs_graph::AROMA_TOML, String::from_utf8(read("configs/aroma.toml")).unwrap());
+}
+
+/// A library crate packages on its own (`cargo package`): no `include_str!`/`include_bytes!`
+/// of a file outside its directory. Benches that measure the workspace's data read it at run
+/// time instead.
+#[test]
+fn library_crates_include_no_file_outside_their_directory() {
+    let root = workspace_root();
+    let macros = [concat!("include_str", "!(\""), concat!("include_bytes", "!(\"")];
+    for dir in library_crate_dirs() {
+        let crate_dir = dir.canonicalize().expect("crate directory");
+        let mut files = Vec::new();
+        rust_files(&dir, &mut files);
+        for file in files {
+            let text = std::fs::read_to_string(&file).expect("readable");
+            for mac in macros {
+                for (at, _) in text.match_indices(mac) {
+                    let rest = &text[at + mac.len()..];
+                    let rel = &rest[..rest.find('"').expect("a closing quote")];
+                    let target = file.parent().expect("a directory").join(rel);
+                    let shown = file.strip_prefix(&root).unwrap_or(&file).display().to_string();
+                    let target =
+                        target.canonicalize().unwrap_or_else(|e| panic!("{shown}: {rel}: {e}"));
+                    assert!(
+                        target.starts_with(&crate_dir),
+                        "{shown} includes {rel}, outside its crate: keep a copy in the crate \
+                         (listed in CRATE_COPIES) or build the value in code"
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// The committed configs the crates' presets stand for: `MprbsConfig::aroma()` is
+/// `configs/data/aroma_mprbs.toml`, and every training config under `configs/train/` reads
+/// and validates as `cargo xtask train` reads it.
+#[test]
+fn committed_configs_read_and_equal_the_presets() {
+    let root = workspace_root();
+    let mprbs =
+        crate::generate_data::read_mprbs_config(&root.join("configs/data/aroma_mprbs.toml"))
+            .expect("the AROMA MPRBS config reads");
+    assert_eq!(dhs_sim::MprbsConfig::aroma(), mprbs);
+    dhs_sim::MprbsConfig::aroma().validate().expect("the preset validates");
+    let mut configs = Vec::new();
+    let mut dirs = vec![root.join("configs/train")];
+    while let Some(dir) = dirs.pop() {
+        for entry in std::fs::read_dir(&dir).expect("readable").flatten() {
+            let path = entry.path();
+            if path.is_dir() {
+                dirs.push(path);
+            } else if path.extension().is_some_and(|e| e == "toml") {
+                configs.push(path);
+            }
+        }
+    }
+    assert!(configs.len() >= 12, "training configs found: {configs:?}");
+    for path in configs {
+        crate::train::read_config(&path).unwrap_or_else(|e| panic!("{e:#}"));
     }
 }

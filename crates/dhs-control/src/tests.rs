@@ -11,8 +11,10 @@ use crate::prediction::{PredictionLog, prediction_error};
 use crate::wiring::PlantSignal;
 use crate::*;
 
-const SCENARIO: &str = include_str!("../../../configs/control/aroma_day.toml");
-const DAY: &str = include_str!("../../../configs/control/day.csv");
+/// The AROMA control day: the crate's copies of `configs/control/aroma_day.toml` and
+/// `configs/control/day.csv` (a tidy test of the workspace keeps them equal).
+const SCENARIO: &str = include_str!("../tests/fixtures/aroma_day.toml");
+const DAY: &str = include_str!("../tests/fixtures/day.csv");
 
 #[track_caller]
 fn check_close(what: &str, got: f64, want: f64, tol: f64) {
@@ -271,8 +273,9 @@ fn prediction_error_matches_the_models_own_trajectory() {
     }
 }
 
-/// The two-load network of the tiny end-to-end study.
-const TINY: &str = include_str!("../../../tests/fixtures/tiny/network.toml");
+/// The two-load network of the tiny end-to-end study (the crate's copy of
+/// `tests/fixtures/tiny/network.toml`, kept equal by a tidy test of the workspace).
+const TINY: &str = include_str!("../tests/fixtures/tiny_network.toml");
 
 fn tiny_day(price: impl Fn(usize) -> f64, f1: f64, f2: f64) -> DayProfile {
     let day = "hour,price_eur_mwh,demand_frac_1,demand_frac_2\n".to_string()

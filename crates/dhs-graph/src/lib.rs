@@ -15,6 +15,7 @@
 //!   assumed values (lengths, orientation, diameters, heat transfer) stated;
 //! - [`export`]: a network and a state of it as GeoJSON for GIS viewers;
 //! - [`generate`]: seeded random networks for tests and scale benchmarks;
+//! - [`aroma`] / [`AROMA_TOML`]: the paper's AROMA network, bundled with the crate;
 //!   `test_support` (feature `test-support`): proptest strategies.
 //!
 //! Library code does no file I/O: callers read the file and pass its text.
@@ -100,6 +101,7 @@
 //! assert_eq!(reduced.distance_m(NodeId(3)), Some(230.0));
 //! ```
 
+mod aroma;
 mod error;
 pub mod export;
 pub mod generate;
@@ -110,6 +112,7 @@ mod reduced;
 #[cfg(any(test, feature = "test-support"))]
 pub mod test_support;
 
+pub use aroma::{AROMA_TOML, aroma};
 pub use error::GraphError;
 pub use network::{
     Fluid, Ground, LoadSpec, Network, Node, NodeId, NodeKind, Pipe, PipeId, PipeWall, Position,

@@ -10,9 +10,9 @@
 use std::hint::black_box;
 
 use criterion::{BatchSize, BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use dhs_graph::Network;
 use dhs_graph::generate::DistrictConfig;
 use dhs_graph::import::ImportOptions;
+use dhs_graph::{Network, PipeWall};
 use dhs_sim::{MprbsGenerator, SimConfig, Simulator, workload};
 
 /// Samples per AROMA measurement: one day, and the whole 15690-sample data set.
@@ -38,14 +38,11 @@ fn describe(name: &str, net: &Network) {
 }
 
 /// AROMA as the paper's plant (`aroma_mprbs`) and with the heat capacity of its pipe walls
-/// (`aroma_walls_mprbs`, `configs/aroma_walls.toml`).
+/// (`aroma_walls_mprbs`: the default `PipeWall`, the walls of `configs/aroma_walls.toml`).
 fn aroma(c: &mut Criterion) {
-    let plants = [
-        ("aroma_mprbs", include_str!("../../../configs/aroma.toml")),
-        ("aroma_walls_mprbs", include_str!("../../../configs/aroma_walls.toml")),
-    ];
-    for (name, text) in plants {
-        let net = Network::from_toml_str(text).expect("valid");
+    let walled = dhs_graph::aroma().with_pipe_wall(Some(PipeWall::default())).expect("valid");
+    let plants = [("aroma_mprbs", dhs_graph::aroma()), ("aroma_walls_mprbs", walled)];
+    for (name, net) in plants {
         describe(name, &net);
         let mut group = c.benchmark_group(name);
         group.sample_size(10);

@@ -7,7 +7,7 @@ use proptest::prelude::*;
 use super::*;
 
 fn aroma() -> Network {
-    Network::from_toml_str(include_str!("../../../configs/aroma.toml")).unwrap()
+    dhs_graph::aroma()
 }
 
 /// AROMA with the load shares of the public source (0.11/0.38/0.34/0.08/0.08 of 1 MW),
@@ -566,14 +566,6 @@ proptest! {
         }
         prop_assert!((balance - (e1 - e0)).abs() <= 1e-8 * station.max(1.0));
     }
-}
-
-#[test]
-fn the_aroma_mprbs_preset_is_the_committed_config() {
-    let file: crate::MprbsConfig =
-        toml::from_str(include_str!("../../../configs/data/aroma_mprbs.toml")).unwrap();
-    assert_eq!(crate::MprbsConfig::aroma(), file);
-    crate::MprbsConfig::aroma().validate().unwrap();
 }
 
 /// The two-load looped network of the property test, with a junction.

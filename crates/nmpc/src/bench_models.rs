@@ -42,8 +42,7 @@ impl BenchModel {
     /// The model in physical units, inputs `[T0s, P_1..P_5]` and outputs
     /// `[T0r, q0, (Ts_i, Tc_i, qc_i)]` (`docs/formats.md` §5).
     pub(crate) fn build(self) -> Scaled<Model> {
-        let net = dhs_graph::Network::from_toml_str(include_str!("../../../configs/aroma.toml"))
-            .expect("configs/aroma.toml is valid");
+        let net = dhs_graph::aroma();
         let reduced = dhs_graph::reduce(&net);
         let (kind, hidden, layers) = match self {
             BenchModel::PiGru30 => {

@@ -16,10 +16,8 @@ use crate::{
     check_loads, free_run_metrics, model_file, rule_hidden, signal_names,
 };
 
-const AROMA: &str = include_str!("../../../configs/aroma.toml");
-
 pub(crate) fn aroma() -> (Network, ReducedGraph) {
-    let net = Network::from_toml_str(AROMA).expect("AROMA config parses");
+    let net = dhs_graph::aroma();
     let reduced = reduce(&net);
     (net, reduced)
 }
@@ -665,7 +663,7 @@ fn golden_pytorch_forward() {
 /// windows in one batch, then validation; one epoch runs and gives a finite loss and FIT.
 #[test]
 fn epoch_bench_body_runs_at_smallest_size() {
-    let aroma = include_str!("../../../configs/aroma.toml");
+    let aroma = dhs_graph::AROMA_TOML;
     let mut columns = vec!["time_s".to_string(), "T0s".into(), "T0r".into(), "q0".into()];
     for i in 1..=5 {
         columns.extend(["P", "Ts", "Tc", "qc"].map(|s| format!("{s}_{i}")));
@@ -950,37 +948,6 @@ fn old_hidden_forms_parse_to_the_enum() {
     assert!(parse_model(both).unwrap_err().contains("either `hidden` or `hidden_rule`"));
     assert!(parse_model("[model]\nkind = \"gru\"\n").unwrap_err().contains("`hidden`"));
     assert!(parse_model("[model]\nkind = \"gru\"\nhidden = 3\nwidth = 2\n").is_err());
-}
-
-/// Every committed training config's `[model]` still parses and validates.
-#[test]
-fn committed_training_configs_parse() {
-    #[derive(serde::Deserialize)]
-    struct Loose {
-        model: ModelConfig,
-        split: SplitConfig,
-    }
-    let files = [
-        include_str!("../../../configs/train/gru_30.toml"),
-        include_str!("../../../configs/train/gru_54.toml"),
-        include_str!("../../../configs/train/gru_54_half.toml"),
-        include_str!("../../../configs/train/gru_90.toml"),
-        include_str!("../../../configs/train/pi_gru_30.toml"),
-        include_str!("../../../configs/train/pi_gru_30_paper.toml"),
-        include_str!("../../../configs/train/pi_gru_54.toml"),
-        include_str!("../../../configs/train/pi_gru_54_half.toml"),
-        include_str!("../../../configs/train/pi_gru_90.toml"),
-        include_str!("../../../configs/train/arx.toml"),
-        include_str!("../../../configs/train/oe.toml"),
-        include_str!("../../../configs/train/ss.toml"),
-    ];
-    for text in files {
-        let mut table: toml::Table = toml::from_str(text).unwrap();
-        table.retain(|k, _| k == "model" || k == "split");
-        let cfg: Loose = table.try_into().unwrap();
-        cfg.model.validate().unwrap();
-        assert!(cfg.split.train > 0.0);
-    }
 }
 
 /// The supply/return pairs of the physics-informed loss come from the output names: one per

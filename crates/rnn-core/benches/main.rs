@@ -13,8 +13,17 @@ use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_m
 use rnn_core::bench_support::{EpochBench, EpochData, Kernel, StepBench, matmul_nt};
 use rnn_core::{Normalization, TrainConfig};
 
+/// A file of the workspace the bench runs in (path relative to its root), read when the bench
+/// starts: the benches measure the workspace's committed data set and training configs, which
+/// are not part of this crate.
+#[allow(clippy::disallowed_methods)] // the bench reads the workspace's files; the library does not
+fn workspace_file(path: &str) -> String {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    std::fs::read_to_string(root.join(path)).unwrap_or_else(|e| panic!("{path}: {e}"))
+}
+
 /// The data set `cargo xtask train` reads (3.2 MB).
-const DATA: &str = include_str!("../../../datasets/aroma/mprbs.csv");
+const DATA: &str = "datasets/aroma/mprbs.csv";
 
 /// A committed training config and its standard-GRU width.
 struct Config {
@@ -41,7 +50,8 @@ fn config(text: &str) -> Config {
 /// (inputs `T0s, P_<id>`; outputs `T0r, q0, Ts_<id>, Tc_<id>, qc_<id>`), split and
 /// normalised as `cargo xtask train` does (contiguous blocks, training-block statistics).
 fn aroma_data(split: (f64, f64)) -> (EpochData, usize) {
-    let mut reader = csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(DATA.as_bytes());
+    let text = workspace_file(DATA);
+    let mut reader = csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(text.as_bytes());
     let header: Vec<String> =
         reader.headers().expect("header").iter().map(str::to_string).collect();
     let rows: Vec<Vec<f64>> = reader
@@ -79,21 +89,21 @@ fn aroma_data(split: (f64, f64)) -> (EpochData, usize) {
 }
 
 /// The epoch bench of a committed config, seed 1 (the default of `cargo xtask train`).
-fn gru_bench(config_text: &str, seed: u64) -> EpochBench {
-    let cfg = config(config_text);
+fn gru_bench(config_path: &str, seed: u64) -> EpochBench {
+    let cfg = config(&workspace_file(config_path));
     let (data, n_loads) = aroma_data(cfg.split);
     let layers = cfg.layers.unwrap_or(n_loads + 1);
     EpochBench::new(data, cfg.hidden, layers, cfg.train, seed).expect("AROMA GRU epoch bench")
 }
 
-const GRU_54: &str = include_str!("../../../configs/train/gru_54.toml");
-const GRU_30: &str = include_str!("../../../configs/train/gru_30.toml");
+const GRU_54: &str = "configs/train/gru_54.toml";
+const GRU_30: &str = "configs/train/gru_30.toml";
 
 fn epoch(c: &mut Criterion) {
     let mut g = c.benchmark_group("epoch");
     g.sample_size(10);
-    for (name, text) in [("gru54", GRU_54), ("gru30", GRU_30)] {
-        let mut b = gru_bench(text, 1);
+    for (name, path) in [("gru54", GRU_54), ("gru30", GRU_30)] {
+        let mut b = gru_bench(path, 1);
         g.throughput(Throughput::Elements(b.steps_per_epoch() as u64));
         g.bench_function(name, |bench| bench.iter(|| black_box(b.run_epoch().expect("epoch"))));
     }

@@ -71,7 +71,7 @@ fn check_distance(reduced: &ReducedGraph, id: u32, expected_m: f64) {
 //   Kahn: 0; then 1, 2 ready -> 1; 3 ready -> 2 (lower rank); 3; 4; 5.
 #[test]
 fn aroma_matches_the_paper_and_the_hand_derivation() {
-    let net = Network::from_toml_str(include_str!("../../../../configs/aroma.toml")).unwrap();
+    let net = crate::aroma();
     let oriented = OrientedGraph::new(&net);
     let edges: Vec<_> = oriented.edges().iter().map(|edge| (edge.from, edge.to)).collect();
     let expected = [(0, 6), (1, 3), (2, 8), (3, 7), (6, 1), (6, 2), (7, 5), (7, 8), (8, 4), (8, 7)];

@@ -120,7 +120,7 @@ fn wall_step_response_matches_the_two_node_closed_form() {
 /// series give back the pipe's overall U, so the steady profile is the wall-less one.
 #[test]
 fn wall_steady_state_is_the_series_resistance_profile() {
-    let net = Network::from_toml_str(include_str!("../../../../configs/aroma.toml")).unwrap();
+    let net = dhs_graph::aroma();
     let walled = net.clone().with_pipe_wall(Some(PipeWall::default())).unwrap();
     let demand = [80.0, 120.0, 100.0, 250.0, 200.0];
     let mut a = Simulator::new(&net, SimConfig::default()).unwrap();
@@ -145,10 +145,7 @@ fn wall_steady_state_is_the_series_resistance_profile() {
 /// maximum principle too.
 #[test]
 fn walls_conserve_energy_over_an_mprbs_run() {
-    let net = Network::from_toml_str(include_str!("../../../../configs/aroma.toml"))
-        .unwrap()
-        .with_pipe_wall(Some(PipeWall::default()))
-        .unwrap();
+    let net = dhs_graph::aroma().with_pipe_wall(Some(PipeWall::default())).unwrap();
     let ds = super::check_energy_and_mass(&net, 400, 3);
     assert_eq!(ds.n_rows(), 400);
     let cfg = workload::bench_mprbs_config();
