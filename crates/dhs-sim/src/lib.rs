@@ -205,7 +205,6 @@ mod error;
 mod hydraulics;
 mod mprbs;
 mod sim;
-pub mod workload;
 
 pub use config::{InputInterpolation, SimConfig};
 pub use dataset::{
@@ -216,6 +215,9 @@ pub use error::SimError;
 pub use hydraulics::HydraulicStatus;
 pub use mprbs::{MprbsConfig, MprbsGenerator, Multilevel};
 pub use sim::{Outputs, Simulator, Snapshot};
+
+#[cfg(any(test, feature = "bench"))]
+pub mod workload;
 
 #[cfg(test)]
 mod tests;

@@ -10,7 +10,8 @@
 use std::hint::black_box;
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use pi_rnn::{ModelConfig, SplitConfig, Table, aroma_epoch_bench};
+use pi_rnn::bench_support::aroma_epoch_bench;
+use pi_rnn::{ModelConfig, SplitConfig, Table};
 use rnn_core::TrainConfig;
 
 /// A file of the workspace the bench runs in (path relative to its root), read when the bench

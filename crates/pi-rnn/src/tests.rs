@@ -687,7 +687,8 @@ fn epoch_bench_body_runs_at_smallest_size() {
     };
     let split = SplitConfig { samples: None, train: 0.7, val: 0.15 };
     let train = rnn_core::TrainConfig { batch_size: 4, ..Default::default() };
-    let mut bench = crate::aroma_epoch_bench(aroma, &model, &split, &train, &table, 1).unwrap();
+    let mut bench =
+        crate::bench_support::aroma_epoch_bench(aroma, &model, &split, &train, &table, 1).unwrap();
     assert_eq!(bench.windows_per_epoch(), 4);
     assert_eq!(bench.steps_per_epoch(), 4 * 300 + 315);
     let (loss, fit) = bench.run_epoch().unwrap();

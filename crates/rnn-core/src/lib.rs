@@ -131,6 +131,7 @@
 //! # Ok::<(), rnn_core::RnnError>(())
 //! ```
 
+#[cfg(any(test, feature = "bench"))]
 pub mod bench_support;
 mod cells;
 mod error;
