@@ -7,7 +7,8 @@
 //! - no `#[should_panic]` and no `#[ignore]` without a FIXME on the line above;
 //! - library crates include no file from outside their directory (so each packages on its
 //!   own), the crates' copies of workspace files equal them, and the committed configs read
-//!   (the training configs) or equal the crates' presets (the AROMA MPRBS experiment).
+//!   (the training configs) or equal the crates' presets (the AROMA MPRBS experiment);
+//! - `cargo package --list` of every library crate lists what its sources include.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -253,34 +254,74 @@ fn crate_copies_of_workspace_files_are_identical() {
     assert_eq!(dhs_graph::AROMA_TOML, String::from_utf8(read("configs/aroma.toml")).unwrap());
 }
 
+/// The files a library crate's sources include (`include_str!`/`include_bytes!`): the
+/// including file (relative to the workspace root), the path as written and the file it names.
+fn crate_includes(dir: &Path) -> Vec<(String, String, PathBuf)> {
+    let root = workspace_root();
+    let macros = [concat!("include_str", "!(\""), concat!("include_bytes", "!(\"")];
+    let mut files = Vec::new();
+    rust_files(dir, &mut files);
+    let mut out = Vec::new();
+    for file in files {
+        let text = std::fs::read_to_string(&file).expect("readable");
+        let shown = file.strip_prefix(&root).unwrap_or(&file).display().to_string();
+        for mac in macros {
+            for (at, _) in text.match_indices(mac) {
+                let rest = &text[at + mac.len()..];
+                let rel = &rest[..rest.find('"').expect("a closing quote")];
+                let target = file.parent().expect("a directory").join(rel);
+                let target =
+                    target.canonicalize().unwrap_or_else(|e| panic!("{shown}: {rel}: {e}"));
+                out.push((shown.clone(), rel.to_string(), target));
+            }
+        }
+    }
+    out
+}
+
 /// A library crate packages on its own (`cargo package`): no `include_str!`/`include_bytes!`
 /// of a file outside its directory. Benches that measure the workspace's data read it at run
 /// time instead.
 #[test]
 fn library_crates_include_no_file_outside_their_directory() {
-    let root = workspace_root();
-    let macros = [concat!("include_str", "!(\""), concat!("include_bytes", "!(\"")];
     for dir in library_crate_dirs() {
         let crate_dir = dir.canonicalize().expect("crate directory");
-        let mut files = Vec::new();
-        rust_files(&dir, &mut files);
-        for file in files {
-            let text = std::fs::read_to_string(&file).expect("readable");
-            for mac in macros {
-                for (at, _) in text.match_indices(mac) {
-                    let rest = &text[at + mac.len()..];
-                    let rel = &rest[..rest.find('"').expect("a closing quote")];
-                    let target = file.parent().expect("a directory").join(rel);
-                    let shown = file.strip_prefix(&root).unwrap_or(&file).display().to_string();
-                    let target =
-                        target.canonicalize().unwrap_or_else(|e| panic!("{shown}: {rel}: {e}"));
-                    assert!(
-                        target.starts_with(&crate_dir),
-                        "{shown} includes {rel}, outside its crate: keep a copy in the crate \
-                         (listed in CRATE_COPIES) or build the value in code"
-                    );
-                }
-            }
+        for (file, rel, target) in crate_includes(&dir) {
+            assert!(
+                target.starts_with(&crate_dir),
+                "{file} includes {rel}, outside its crate: keep a copy in the crate (listed in \
+                 CRATE_COPIES) or build the value in code"
+            );
+        }
+    }
+}
+
+/// `cargo package --list` of every library crate succeeds and lists its `src/lib.rs` and every
+/// file its sources include (a file the package leaves out would break its build from the
+/// `.crate`). A full `cargo package` also needs the internal dependencies on a registry.
+#[test]
+fn library_crates_package() {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_string());
+    for dir in library_crate_dirs() {
+        let name = dir.file_name().expect("a name").to_string_lossy().into_owned();
+        let out = Command::new(&cargo)
+            .args(["package", "--list", "--no-verify", "--allow-dirty", "--offline", "-p", &name])
+            .current_dir(workspace_root())
+            .output()
+            .expect("cargo package runs");
+        assert!(
+            out.status.success(),
+            "cargo package --list -p {name} failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let listed: BTreeSet<String> =
+            String::from_utf8_lossy(&out.stdout).lines().map(str::to_string).collect();
+        assert!(listed.contains("src/lib.rs"), "{name}: package without src/lib.rs: {listed:?}");
+        let crate_dir = dir.canonicalize().expect("crate directory");
+        for (file, rel, target) in crate_includes(&dir) {
+            let Ok(inside) = target.strip_prefix(&crate_dir) else { continue };
+            let inside = inside.to_string_lossy().replace('\\', "/");
+            assert!(listed.contains(&inside), "{file} includes {rel}, not in the {name} package");
         }
     }
 }
