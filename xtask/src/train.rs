@@ -16,11 +16,12 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, bail};
+use pi_rnn::{Architecture, ModelFile};
 use pi_rnn::{
     Identification, IdentifyConfig, Metrics, Model, ModelConfig, Split, SplitConfig, Table,
 };
 use rayon::prelude::*;
-use rnn_core::{EpochRecord, ModelFile, TrainConfig, TrainReport};
+use rnn_core::{EpochRecord, TrainConfig, TrainReport};
 use serde::Deserialize;
 
 use crate::csvio;
@@ -144,13 +145,12 @@ pub(crate) struct RunResult {
 
 /// The orders of a linear model file, for the summary lines.
 pub(crate) fn linear_orders(file: &ModelFile) -> Option<String> {
-    if let Some(o) = file.arx {
-        return Some(format!("na={} nb={} nk={}", o.na, o.nb, o.nk));
+    match file.architecture {
+        Architecture::Arx { arx: Some(o) } => Some(format!("na={} nb={} nk={}", o.na, o.nb, o.nk)),
+        Architecture::Oe { oe: o } => Some(format!("nb={} nf={} nk={}", o.nb, o.nf, o.nk)),
+        Architecture::Ss { ss: o } => Some(format!("order={}", o.order)),
+        _ => None,
     }
-    if let Some(o) = file.oe {
-        return Some(format!("nb={} nf={} nk={}", o.nb, o.nf, o.nk));
-    }
-    file.ss.map(|o| format!("order={}", o.order))
 }
 
 /// Trains one seed with the prepared trainer settings (their seed replaced by `seed`) and
@@ -229,7 +229,7 @@ pub(crate) fn run(args: TrainArgs) -> anyhow::Result<()> {
     };
     println!(
         "train: {:?} with {n_x} on {} (rows train {:?}, val {:?}, test {:?}), {} epochs max, seeds {}..{}",
-        prep.file.kind,
+        prep.file.kind(),
         args.data.display(),
         prep.split.train,
         prep.split.val,

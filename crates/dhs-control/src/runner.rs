@@ -86,15 +86,15 @@ impl ControlModel {
 }
 
 /// The `model.json` spelling of a model kind.
-fn kind_name(kind: rnn_core::ModelKind) -> &'static str {
+fn kind_name(kind: pi_rnn::ModelKind) -> &'static str {
     match kind {
-        rnn_core::ModelKind::Gru => "gru",
-        rnn_core::ModelKind::Lstm => "lstm",
-        rnn_core::ModelKind::PiGru => "pi_gru",
-        rnn_core::ModelKind::PiLstm => "pi_lstm",
-        rnn_core::ModelKind::Arx => "arx",
-        rnn_core::ModelKind::Oe => "oe",
-        rnn_core::ModelKind::Ss => "ss",
+        pi_rnn::ModelKind::Gru => "gru",
+        pi_rnn::ModelKind::Lstm => "lstm",
+        pi_rnn::ModelKind::PiGru => "pi_gru",
+        pi_rnn::ModelKind::PiLstm => "pi_lstm",
+        pi_rnn::ModelKind::Arx => "arx",
+        pi_rnn::ModelKind::Oe => "oe",
+        pi_rnn::ModelKind::Ss => "ss",
     }
 }
 

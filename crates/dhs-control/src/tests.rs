@@ -343,8 +343,8 @@ fn rule_day_on_a_tiny_network_closes_the_energy_balance() {
 }
 
 /// The `model.json` description of a 4-state GRU for the tiny network.
-fn tiny_file() -> rnn_core::ModelFile {
-    use rnn_core::{ModelFile, ModelKind};
+fn tiny_file() -> pi_rnn::ModelFile {
+    use pi_rnn::{Architecture, ModelFile};
     let inputs: Vec<String> = ["T0s", "P_1", "P_2"].map(String::from).to_vec();
     let outputs: Vec<String> =
         ["T0r", "q0", "Ts_1", "Tc_1", "qc_1", "Ts_2", "Tc_2", "qc_2"].map(String::from).to_vec();
@@ -362,18 +362,12 @@ fn tiny_file() -> rnn_core::ModelFile {
         ("qc_2", [0.9, 0.2]),
     ];
     ModelFile {
-        format: rnn_core::MODEL_FORMAT.to_string(),
-        kind: ModelKind::Gru,
+        format: pi_rnn::MODEL_FORMAT.to_string(),
         tau_s: 300.0,
         inputs,
         outputs,
         signals: stats.iter().map(|(n, s)| (n.to_string(), *s)).collect(),
-        subnets: Vec::new(),
-        hidden: Some(4),
-        layers: Some(1),
-        arx: None,
-        oe: None,
-        ss: None,
+        architecture: Architecture::Gru { hidden: 4, layers: 1 },
         seed: 11,
     }
 }
@@ -457,27 +451,26 @@ fn nmpc_day_respects_the_hard_bounds_with_every_observer() {
 /// A linear baseline (`arx`, `oe` or `ss`) of the tiny network from its files, with small
 /// deterministic parameters (lag coefficients of at most 0.05 in magnitude: stable), as
 /// `tiny_model` builds the GRU.
-fn tiny_linear_model(kind: rnn_core::ModelKind) -> ControlModel {
+fn tiny_linear_model(kind: pi_rnn::ModelKind) -> ControlModel {
+    use pi_rnn::{Architecture, ModelFile, ModelKind};
     use rnn_core::TrainableModel;
-    use rnn_core::{ArxOrders, LagModel, LinearSs, ModelFile, ModelKind, OeOrders, SsOrder};
+    use rnn_core::{ArxOrders, LagModel, LinearSs, OeOrders, SsOrder};
     let mut file: ModelFile = tiny_file();
-    file.kind = kind;
-    (file.hidden, file.layers) = (None, None);
     let (n_u, n_y) = (file.inputs.len(), file.outputs.len());
     let mut params = match kind {
         ModelKind::Arx => {
             let o = ArxOrders { na: 2, nb: 2, nk: 0 };
-            file.arx = Some(o);
+            file.architecture = Architecture::Arx { arx: Some(o) };
             LagModel::arx_zeros(n_u, n_y, o).expect("arx").params().clone()
         }
         ModelKind::Oe => {
             let o = OeOrders { nb: 2, nf: 2, nk: 0 };
-            file.oe = Some(o);
+            file.architecture = Architecture::Oe { oe: o };
             LagModel::oe_zeros(n_u, n_y, o).expect("oe").params().clone()
         }
         _ => {
             let o = SsOrder { order: 3 };
-            file.ss = Some(o);
+            file.architecture = Architecture::Ss { ss: o };
             LinearSs::zeros(n_u, n_y, o).expect("ss").params().clone()
         }
     };
@@ -493,7 +486,7 @@ fn tiny_linear_model(kind: rnn_core::ModelKind) -> ControlModel {
 /// per sample, the hard box and the rate limit on every applied T0s, the energy bookkeeping.
 #[test]
 fn nmpc_day_runs_on_linear_models() {
-    use rnn_core::ModelKind;
+    use pi_rnn::ModelKind;
     let net = Network::from_toml_str(TINY).expect("tiny network");
     let profile = tiny_day(|h| if h < 1 { 40.0 } else { 200.0 }, 0.7, 0.8);
     let text = short_day(6, 12);
@@ -537,8 +530,8 @@ fn nmpc_day_runs_on_a_clustered_pi_model() {
     };
     let mut file =
         pi_rnn::model_file(&net, &dhs_graph::reduce(&net), &cfg, 300.0, 11).expect("layout");
-    assert_eq!(file.subnets.len(), 2, "one cluster, then return");
-    assert_eq!(file.subnets[0].loads, [1, 2]);
+    assert_eq!(file.subnets().len(), 2, "one cluster, then return");
+    assert_eq!(file.subnets()[0].loads, [1, 2]);
     file.signals = tiny_file().signals;
     let model = Model::new(&file, 11).expect("model");
     let json = file.to_json_string().expect("json");

@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{PiRnnError, config_err};
-pub use rnn_core::ModelKind;
+use crate::model_file::ModelKind;
 use rnn_core::{ArxGrid, OeOrders, SsOrder};
 
 /// State sizes of the sub-networks (PI models) or of the standard model's layers.

@@ -5,10 +5,11 @@ use std::collections::BTreeMap;
 use std::ops::Range;
 
 use dhs_signals::Signal;
-use rnn_core::{ModelFile, Normalization, SequenceModel, fit, r2};
+use rnn_core::{Normalization, SequenceModel, fit, r2};
 use serde::{Deserialize, Deserializer, Serialize};
 
 use crate::error::PiRnnError;
+use crate::model_file::ModelFile;
 
 /// A numeric table: named columns, row-major values. Built from CSV text
 /// ([`Table::from_csv_str`]) or from owned parts ([`Table::new`], which takes the `columns`

@@ -7,9 +7,20 @@ use rnn_core::RnnError;
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum PiRnnError {
-    /// An error of the recurrent-network layer (shapes, parameters, safetensors, model.json).
+    /// An error of the recurrent-network layer (shapes, parameters, safetensors).
     #[error(transparent)]
     Rnn(#[from] RnnError),
+    /// `model.json` could not be parsed or written.
+    #[error("model.json: {0}")]
+    Json(#[from] serde_json::Error),
+    /// `model.json` parsed but a field is invalid.
+    #[error("model.json field `{field}`: {reason}")]
+    ModelFile {
+        /// Field name.
+        field: &'static str,
+        /// What is wrong.
+        reason: String,
+    },
     /// A model or split configuration field is invalid.
     #[error("invalid config field `{field}`: {reason}")]
     Config {

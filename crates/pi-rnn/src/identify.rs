@@ -4,14 +4,15 @@
 
 use dhs_graph::Network;
 use rnn_core::{
-    EpochRecord, LagModel, LinearSs, ModelFile, OrderPenalty, SeqData, StopReason, TrainConfig,
-    TrainReport, Trainer,
+    EpochRecord, LagModel, LinearSs, OrderPenalty, SeqData, StopReason, TrainConfig, TrainReport,
+    Trainer,
 };
 
 use crate::config::{HiddenSizes, LinearOrders, ModelConfig, Split, SplitConfig};
 use crate::data::{Metrics, Table, fill_signals, free_run_metrics, normalised_io};
 use crate::error::PiRnnError;
 use crate::model::Model;
+use crate::model_file::{Architecture, ModelFile};
 use crate::physics::SupplyReturnPairs;
 use crate::trained::TrainedModelFile;
 use crate::uncertainty::ErrorQuantiles;
@@ -177,7 +178,7 @@ impl Identification {
         let (model, report) = match &self.model.hidden {
             HiddenSizes::Linear(LinearOrders::Arx(grid)) => {
                 let (arx, trials) = rnn_core::identify_arx(&train, &val, grid, cfg.washout)?;
-                file.arx = Some(arx.arx_orders());
+                file.architecture = Architecture::Arx { arx: Some(arx.arx_orders()) };
                 let best_val_fit = rnn_core::free_run_fit(&arx, &val, cfg.washout)?;
                 arx_search = Some(trials);
                 let report = TrainReport {

@@ -10,7 +10,9 @@
 //! - [`LoadedModel::from_bytes`]: the one loader of a model directory (`model.json` text and
 //!   `model.safetensors` bytes, any kind) to the model in physical units with its names,
 //!   statistics and recorded split and washout.
-//! - [`model_file`]: from a [`dhs_graph::Network`], its [`dhs_graph::ReducedGraph`] and a
+//! - [`ModelFile`]: `model.json` (`docs/formats.md` §5), its model family and sizes an
+//!   [`Architecture`] tagged by `kind` (standard, PI, linear); [`model_file`]: from a
+//!   [`dhs_graph::Network`], its [`dhs_graph::ReducedGraph`] and a
 //!   [`ModelConfig`] to the `model.json` layout of `docs/formats.md` §5 (inputs `[T0s, P_<id>...]`,
 //!   outputs `[T0r, q0, Ts_<id>, Tc_<id>, qc_<id>, ...]`, and for PI models the sub-networks
 //!   in the reduced graph's evaluation order, one per load or per cluster of loads).
@@ -105,6 +107,7 @@ mod data;
 mod error;
 mod identify;
 mod model;
+mod model_file;
 mod physics;
 mod pirnn;
 mod trained;
@@ -112,13 +115,12 @@ mod uncertainty;
 mod wiring;
 
 pub use cluster::cluster_loads;
-pub use config::{
-    HiddenRule, HiddenSizes, LinearOrders, ModelConfig, ModelKind, Split, SplitConfig,
-};
+pub use config::{HiddenRule, HiddenSizes, LinearOrders, ModelConfig, Split, SplitConfig};
 pub use data::{Metrics, OutputMetrics, Table, fill_signals, free_run_metrics, normalised_io};
 pub use error::PiRnnError;
 pub use identify::{Identification, Identified, IdentifyConfig, identify};
 pub use model::Model;
+pub use model_file::{Architecture, MODEL_FORMAT, ModelFile, ModelKind, SubnetSpec};
 pub use physics::SupplyReturnPairs;
 pub use pirnn::PiRnn;
 pub use trained::{LoadedModel, TrainedModelFile};

@@ -2,12 +2,13 @@
 //! loaded from `model.json` + `model.safetensors` bytes.
 
 use rnn_core::{
-    CellKind, LagModel, LinearSs, ModelDims, ModelFile, ModelKind, NodeId, Normalization,
-    ParamStore, Scaled, SequenceModel, StackedDims, StackedRnn, StepJacobians, Tangents, Tape,
-    TrainableModel, WindowInputs,
+    CellKind, LagModel, LinearSs, ModelDims, NodeId, Normalization, ParamStore, Scaled,
+    SequenceModel, StackedDims, StackedRnn, StepJacobians, Tangents, Tape, TrainableModel,
+    WindowInputs,
 };
 
 use crate::error::PiRnnError;
+use crate::model_file::{Architecture, ModelFile, file_err};
 use crate::pirnn::PiRnn;
 
 /// A trainable model on normalised signals: the PI-RNN, the standard stacked GRU/LSTM, or a
@@ -24,28 +25,26 @@ pub enum Model {
     Ss(LinearSs),
 }
 
-/// A linear model of `file`'s kind and orders with zero parameters.
-fn linear_zeros(file: &ModelFile) -> Result<Model, PiRnnError> {
+/// The model of `file`'s family and sizes with zero parameters (PI models: their wiring).
+fn zeros(file: &ModelFile) -> Result<Model, PiRnnError> {
     let (n_u, n_y) = (file.inputs.len(), file.outputs.len());
-    let missing = |field| rnn_core::RnnError::ModelFile { field, reason: "missing".into() };
-    Ok(match file.kind {
-        ModelKind::Arx => {
-            Model::Lag(LagModel::arx_zeros(n_u, n_y, file.arx.ok_or_else(|| missing("arx"))?)?)
+    let stacked = |kind: CellKind, hidden: usize, layers: usize| -> Result<Model, PiRnnError> {
+        let dims = StackedDims { n_u, hidden, layers, n_y };
+        Ok(Model::Standard(StackedRnn::zeros(kind, dims)?))
+    };
+    Ok(match file.architecture {
+        Architecture::PiGru { .. } | Architecture::PiLstm { .. } => {
+            Model::Pi(PiRnn::from_file(file)?)
         }
-        ModelKind::Oe => {
-            Model::Lag(LagModel::oe_zeros(n_u, n_y, file.oe.ok_or_else(|| missing("oe"))?)?)
+        Architecture::Gru { hidden, layers } => stacked(CellKind::Gru, hidden, layers)?,
+        Architecture::Lstm { hidden, layers } => stacked(CellKind::Lstm, hidden, layers)?,
+        Architecture::Arx { arx } => {
+            let arx = arx.ok_or_else(|| file_err("arx", "missing"))?;
+            Model::Lag(LagModel::arx_zeros(n_u, n_y, arx)?)
         }
-        _ => Model::Ss(LinearSs::zeros(n_u, n_y, file.ss.ok_or_else(|| missing("ss"))?)?),
+        Architecture::Oe { oe } => Model::Lag(LagModel::oe_zeros(n_u, n_y, oe)?),
+        Architecture::Ss { ss } => Model::Ss(LinearSs::zeros(n_u, n_y, ss)?),
     })
-}
-
-fn standard_dims(file: &ModelFile) -> StackedDims {
-    StackedDims {
-        n_u: file.inputs.len(),
-        hidden: file.hidden.unwrap_or(0),
-        layers: file.layers.unwrap_or(0),
-        n_y: file.outputs.len(),
-    }
 }
 
 impl Model {
@@ -54,19 +53,22 @@ impl Model {
     /// zero parameters: its initial estimate comes from the data ([`crate::Identification`]).
     pub fn new(file: &ModelFile, seed: u64) -> Result<Model, PiRnnError> {
         file.validate()?;
-        Ok(match file.kind {
-            ModelKind::PiGru | ModelKind::PiLstm => {
+        let stacked = |kind: CellKind, hidden: usize, layers: usize| -> Result<Model, PiRnnError> {
+            let dims =
+                StackedDims { n_u: file.inputs.len(), hidden, layers, n_y: file.outputs.len() };
+            Ok(Model::Standard(StackedRnn::new(kind, dims, seed)?))
+        };
+        Ok(match file.architecture {
+            Architecture::PiGru { .. } | Architecture::PiLstm { .. } => {
                 let mut m = PiRnn::from_file(file)?;
                 m.init(seed);
                 Model::Pi(m)
             }
-            ModelKind::Gru => {
-                Model::Standard(StackedRnn::new(CellKind::Gru, standard_dims(file), seed)?)
+            Architecture::Gru { hidden, layers } => stacked(CellKind::Gru, hidden, layers)?,
+            Architecture::Lstm { hidden, layers } => stacked(CellKind::Lstm, hidden, layers)?,
+            Architecture::Arx { .. } | Architecture::Oe { .. } | Architecture::Ss { .. } => {
+                zeros(file)?
             }
-            ModelKind::Lstm => {
-                Model::Standard(StackedRnn::new(CellKind::Lstm, standard_dims(file), seed)?)
-            }
-            ModelKind::Arx | ModelKind::Oe | ModelKind::Ss => linear_zeros(file)?,
         })
     }
 
@@ -84,16 +86,7 @@ impl Model {
 
     /// The model of a (validated) description with the parameters of `safetensors`.
     pub(crate) fn from_parts(file: &ModelFile, safetensors: &[u8]) -> Result<Model, PiRnnError> {
-        let mut model = match file.kind {
-            ModelKind::PiGru | ModelKind::PiLstm => Model::Pi(PiRnn::from_file(file)?),
-            ModelKind::Gru => {
-                Model::Standard(StackedRnn::zeros(CellKind::Gru, standard_dims(file))?)
-            }
-            ModelKind::Lstm => {
-                Model::Standard(StackedRnn::zeros(CellKind::Lstm, standard_dims(file))?)
-            }
-            ModelKind::Arx | ModelKind::Oe | ModelKind::Ss => linear_zeros(file)?,
-        };
+        let mut model = zeros(file)?;
         model.params_mut().load_safetensors_bytes(safetensors)?;
         Ok(model)
     }

@@ -9,11 +9,12 @@ use dhs_signals::Signal;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rnn_core::{
-    Cell, CellKind, Linear, ModelDims, ModelFile, ModelKind, NodeId, ParamStore, RnnError,
-    SequenceModel, StepJacobians, Tangents, Tape, TrainableModel, WindowInputs, axpy, madd_rows,
+    Cell, CellKind, Linear, ModelDims, NodeId, ParamStore, RnnError, SequenceModel, StepJacobians,
+    Tangents, Tape, TrainableModel, WindowInputs, axpy, madd_rows,
 };
 
 use crate::error::PiRnnError;
+use crate::model_file::{ModelFile, ModelKind, file_err};
 
 /// Where one input of a sub-network comes from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -128,16 +129,10 @@ impl PiRnn {
     /// description, with zero parameters. The statistics in `signals` define the `Ptot`
     /// maps, so they must be final.
     pub fn from_file(file: &ModelFile) -> Result<PiRnn, PiRnnError> {
-        let kind = match file.kind {
+        let kind = match file.kind() {
             ModelKind::PiGru => CellKind::Gru,
             ModelKind::PiLstm => CellKind::Lstm,
-            other => {
-                return Err(RnnError::ModelFile {
-                    field: "kind",
-                    reason: format!("{other:?} is not a PI model"),
-                }
-                .into());
-            }
+            other => return Err(file_err("kind", format!("{other:?} is not a PI model"))),
         };
         file.validate()?;
         let n_u = file.inputs.len();
@@ -147,7 +142,7 @@ impl PiRnn {
             reason,
         };
         let producer = |name: &str| -> Option<(usize, usize)> {
-            file.subnets
+            file.subnets()
                 .iter()
                 .enumerate()
                 .find_map(|(t, sp)| sp.outputs.iter().position(|o| o == name).map(|c| (t, c)))
@@ -160,7 +155,7 @@ impl PiRnn {
         };
         // Every output is produced once.
         let mut seen: Vec<&str> = Vec::new();
-        for sp in &file.subnets {
+        for sp in file.subnets() {
             for o in &sp.outputs {
                 if seen.contains(&o.as_str()) || file.inputs.contains(o) {
                     return Err(wiring(&sp.prefix, o, "produced twice".into()));
@@ -195,13 +190,13 @@ impl PiRnn {
             }
         }
         let mut params = ParamStore::new();
-        let mut subnets = Vec::with_capacity(file.subnets.len());
+        let mut subnets = Vec::with_capacity(file.subnets().len());
         let mut ptot_names: Vec<String> = Vec::new();
         let mut ptot = Vec::new();
         let mut demand_std = vec![0.0; n_u];
         let mut delayed: Vec<(usize, usize)> = Vec::new();
         let (mut state_off, mut out_off) = (0, 0);
-        for (s, sp) in file.subnets.iter().enumerate() {
+        for (s, sp) in file.subnets().iter().enumerate() {
             for d in &sp.delayed_inputs {
                 if !sp.inputs.contains(d) {
                     return Err(wiring(&sp.prefix, d, "delayed but not an input".into()));

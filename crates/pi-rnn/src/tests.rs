@@ -9,11 +9,12 @@ use dhs_graph::{Network, NodeId, ReducedGraph, reduce};
 use faer::Mat;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rnn_core::{ModelFile, SequenceModel, StepJacobians, Tape, TrainableModel, WindowInputs};
+use rnn_core::{SequenceModel, StepJacobians, Tape, TrainableModel, WindowInputs};
 
 use crate::{
-    HiddenRule, HiddenSizes, Model, ModelConfig, ModelKind, PiRnn, PiRnnError, SplitConfig, Table,
-    check_loads, free_run_metrics, model_file, rule_hidden, signal_names,
+    HiddenRule, HiddenSizes, Model, ModelConfig, ModelFile, ModelKind, PiRnn, PiRnnError,
+    SplitConfig, SubnetSpec, Table, check_loads, free_run_metrics, model_file, rule_hidden,
+    signal_names,
 };
 
 pub(crate) fn aroma() -> (Network, ReducedGraph) {
@@ -30,6 +31,14 @@ pub(crate) fn pi_config(kind: ModelKind, hidden: HiddenSizes, total_power: bool)
         total_power_input: total_power,
         clusters: None,
         substation_hidden: None,
+    }
+}
+
+/// The sub-networks of a PI model file, to edit.
+pub(crate) fn subnets_mut(file: &mut ModelFile) -> &mut Vec<SubnetSpec> {
+    match &mut file.architecture {
+        crate::Architecture::PiGru { subnets } | crate::Architecture::PiLstm { subnets } => subnets,
+        other => panic!("not a PI model: {other:?}"),
     }
 }
 
@@ -72,9 +81,9 @@ fn aroma_wiring_follows_the_reduced_graph() {
     let (net, reduced) = aroma();
     let cfg = pi_config(ModelKind::PiGru, HiddenSizes::List(vec![6, 6, 6, 8, 12, 16]), true);
     let file = model_file(&net, &reduced, &cfg, 300.0, 1).unwrap();
-    let prefixes: Vec<&str> = file.subnets.iter().map(|s| s.prefix.as_str()).collect();
+    let prefixes: Vec<&str> = file.subnets().iter().map(|s| s.prefix.as_str()).collect();
     assert_eq!(prefixes, ["load1.", "load2.", "load3.", "load4.", "load5.", "return."]);
-    let inputs = |i: usize| file.subnets[i].inputs.clone();
+    let inputs = |i: usize| file.subnets()[i].inputs.clone();
     assert_eq!(inputs(0), ["T0s", "P_1", "Ptot_1"]);
     assert_eq!(inputs(1), ["T0s", "P_2", "Ptot_2"]);
     assert_eq!(inputs(2), ["Ts_1", "P_3", "Ptot_3"]);
@@ -84,11 +93,11 @@ fn aroma_wiring_follows_the_reduced_graph() {
         inputs(5),
         ["Tc_1", "qc_1", "Tc_2", "qc_2", "Tc_3", "qc_3", "Tc_4", "qc_4", "Tc_5", "qc_5"]
     );
-    assert_eq!(file.subnets[3].outputs, ["Ts_4", "Tc_4", "qc_4"]);
-    assert_eq!(file.subnets[5].outputs, ["T0r", "q0"]);
-    let hidden: Vec<usize> = file.subnets.iter().map(|s| s.hidden).collect();
+    assert_eq!(file.subnets()[3].outputs, ["Ts_4", "Tc_4", "qc_4"]);
+    assert_eq!(file.subnets()[5].outputs, ["T0r", "q0"]);
+    let hidden: Vec<usize> = file.subnets().iter().map(|s| s.hidden).collect();
     assert_eq!(hidden, [6, 6, 6, 8, 12, 16]);
-    assert!(file.subnets.iter().all(|s| s.delayed_inputs.is_empty()));
+    assert!(file.subnets().iter().all(|s| s.delayed_inputs.is_empty()));
     assert_eq!(file.inputs, ["T0s", "P_1", "P_2", "P_3", "P_4", "P_5"]);
     assert_eq!(file.outputs[..5], ["T0r", "q0", "Ts_1", "Tc_1", "qc_1"]);
     assert_eq!(file.outputs.len(), 17);
@@ -216,7 +225,7 @@ fn pi_jacobians_match_finite_differences() {
     let reduced = reduce(&net);
     for kind in [ModelKind::PiGru, ModelKind::PiLstm] {
         let file = layout(&net, &reduced, &pi_config(kind, HiddenSizes::Uniform(3), true));
-        assert!(file.subnets.iter().any(|s| !s.delayed_inputs.is_empty()));
+        assert!(file.subnets().iter().any(|s| !s.delayed_inputs.is_empty()));
         let model = Model::new(&file, 12).unwrap();
         let Model::Pi(pi) = &model else { unreachable!() };
         assert!(pi.n_delayed() > 0);
@@ -225,7 +234,7 @@ fn pi_jacobians_match_finite_differences() {
     // The standard GRU of the same layout.
     let (net, reduced) = aroma();
     let file = layout(&net, &reduced, &pi_config(ModelKind::Gru, HiddenSizes::Uniform(4), true));
-    assert_eq!(file.layers, Some(6));
+    assert_eq!(file.architecture.stacked(), Some((4, 6)));
     check_jacobians_fd(&Model::new(&file, 13).unwrap(), 5);
 }
 
@@ -269,7 +278,7 @@ fn jacobian_zeros_are_exactly_where_the_reduced_graph_has_no_path() {
         };
         let owner_of_output = |o: usize| {
             let name = &file.outputs[o];
-            file.subnets.iter().position(|s| s.outputs.contains(name)).unwrap()
+            file.subnets().iter().position(|s| s.outputs.contains(name)).unwrap()
         };
         for s_src in 0..model.n_subnets() {
             for col in model.state_range(s_src) {
@@ -557,14 +566,14 @@ fn typed_errors() {
     // A sub-network input that nothing produces, and one produced later but not delayed.
     let good = layout(&net, &reduced, &pi_config(ModelKind::PiGru, HiddenSizes::Uniform(3), true));
     let mut bad = good.clone();
-    bad.subnets[3].inputs[0] = "Ts_9".into();
+    subnets_mut(&mut bad)[3].inputs[0] = "Ts_9".into();
     let err = PiRnn::from_file(&bad).unwrap_err();
     assert!(
         matches!(&err, PiRnnError::Wiring { prefix, input, .. } if prefix == "load4." && input == "Ts_9")
     );
     assert!(err.to_string().contains("Ts_9"));
     let mut bad = good.clone();
-    bad.subnets[0].inputs[0] = "Ts_5".into();
+    subnets_mut(&mut bad)[0].inputs[0] = "Ts_5".into();
     assert!(matches!(PiRnn::from_file(&bad), Err(PiRnnError::Wiring { .. })));
     // Missing tensor in safetensors.
     let std_file =
@@ -631,8 +640,9 @@ fn golden_pytorch_forward() {
                 .unwrap();
             continue;
         }
-        // The committed model files are the ones this code builds.
+        // The committed model files are the ones this code builds, and writes byte for byte.
         let json = std::fs::read_to_string(d.join("model.json")).unwrap();
+        assert_eq!(json, file.to_json_string().unwrap(), "{name}: model.json bytes");
         let bytes = std::fs::read(d.join("model.safetensors")).unwrap();
         let (file2, model2) = Model::load(&json, &bytes).unwrap();
         assert_eq!(file2, file, "{name}: model.json");
@@ -951,6 +961,98 @@ fn old_hidden_forms_parse_to_the_enum() {
     assert!(parse_model("[model]\nkind = \"gru\"\nhidden = 3\nwidth = 2\n").is_err());
 }
 
+/// model.json (`docs/formats.md` §5): the written layout of every family (the common fields in
+/// the documented order, the family's own fields between `signals` and `seed`, nothing of the
+/// other families), the read-back, unknown fields ignored, and the errors naming the field.
+#[test]
+fn model_file_layout_of_every_family_and_errors() {
+    use crate::{Architecture, MODEL_FORMAT};
+    use rnn_core::{ArxOrders, Normalization, OeOrders, SsOrder};
+    let inputs = vec!["T0s".to_string(), "P_1".to_string()];
+    let outputs = vec!["T0r".to_string()];
+    let mut file = ModelFile {
+        format: MODEL_FORMAT.into(),
+        tau_s: 300.0,
+        inputs: inputs.clone(),
+        outputs: outputs.clone(),
+        signals: Default::default(),
+        architecture: Architecture::Gru { hidden: 3, layers: 2 },
+        seed: 8,
+    };
+    let un = Normalization::new(vec![75.0, 300.0], vec![5.0, 100.0]).unwrap();
+    let yn = Normalization::new(vec![45.0], vec![2.0]).unwrap();
+    file.set_signals(&inputs, &un).unwrap();
+    file.set_signals(&outputs, &yn).unwrap();
+    assert!(matches!(file.set_signals(&inputs, &yn), Err(PiRnnError::Rnn(_))));
+    let common = r#""tau_s":300.0,"inputs":["T0s","P_1"],"outputs":["T0r"],"signals":{"P_1":[300.0,100.0],"T0r":[45.0,2.0],"T0s":[75.0,5.0]},"#;
+    let sub = SubnetSpec {
+        prefix: "return.".into(),
+        inputs: inputs.clone(),
+        outputs: outputs.clone(),
+        hidden: 2,
+        layers: 1,
+        delayed_inputs: vec![],
+        loads: vec![],
+    };
+    let sub_json = r#""subnets":[{"prefix":"return.","inputs":["T0s","P_1"],"outputs":["T0r"],"hidden":2,"layers":1,"delayed_inputs":[]}],"#;
+    let cases = [
+        (Architecture::Gru { hidden: 3, layers: 2 }, "gru", r#""hidden":3,"layers":2,"#),
+        (Architecture::Lstm { hidden: 3, layers: 2 }, "lstm", r#""hidden":3,"layers":2,"#),
+        (Architecture::PiGru { subnets: vec![sub.clone()] }, "pi_gru", sub_json),
+        (Architecture::PiLstm { subnets: vec![sub] }, "pi_lstm", sub_json),
+        (
+            Architecture::Arx { arx: Some(ArxOrders { na: 1, nb: 2, nk: 0 }) },
+            "arx",
+            r#""arx":{"na":1,"nb":2,"nk":0},"#,
+        ),
+        (Architecture::Arx { arx: None }, "arx", ""),
+        (
+            Architecture::Oe { oe: OeOrders { nb: 2, nf: 1, nk: 0 } },
+            "oe",
+            r#""oe":{"nb":2,"nf":1,"nk":0},"#,
+        ),
+        (Architecture::Ss { ss: SsOrder { order: 3 } }, "ss", r#""ss":{"order":3},"#),
+    ];
+    for (architecture, kind, own) in cases {
+        let f = ModelFile { architecture, ..file.clone() };
+        let want = format!(r#"{{"format":"dhs-rnn/1","kind":"{kind}",{common}{own}"seed":8}}"#);
+        assert_eq!(serde_json::to_string(&f).unwrap(), want);
+        let back: ModelFile = serde_json::from_str(&want).unwrap();
+        assert_eq!(back, f, "{kind}");
+        assert_eq!(serde_json::to_value(back.kind()).unwrap(), kind);
+        if own.is_empty() {
+            // ARX before the identification has chosen its orders: readable, not valid.
+            assert!(matches!(f.validate(), Err(PiRnnError::ModelFile { field: "arx", .. })));
+            continue;
+        }
+        let text = f.to_json_string().unwrap();
+        assert_eq!(ModelFile::from_json_str(&text).unwrap(), f, "{kind}");
+        let extra = text.replacen('{', "{\n  \"comment\": [1, 2],", 1);
+        assert_eq!(ModelFile::from_json_str(&extra).unwrap(), f, "{kind}: unknown field");
+    }
+    let text = file.to_json_string().unwrap();
+    assert_eq!(ModelFile::from_json_str(&text).unwrap().normalization(&inputs).unwrap(), un);
+    let field = |text: &str| match ModelFile::from_json_str(text) {
+        Err(PiRnnError::ModelFile { field, .. }) => field,
+        other => panic!("{other:?}"),
+    };
+    assert_eq!(field(&text.replace("dhs-rnn/1", "dhs-rnn/2")), "format");
+    assert_eq!(field(&text.replace("\"P_1\": [", "\"P_9\": [")), "signals");
+    assert_eq!(field(&text.replace("\"hidden\": 3", "\"hidden\": 0")), "hidden/layers");
+    let json_err = |text: &str| match ModelFile::from_json_str(text) {
+        Err(PiRnnError::Json(e)) => e.to_string(),
+        other => panic!("{other:?}"),
+    };
+    json_err("{");
+    assert!(json_err(&text.replace("\"hidden\": 3,", "")).contains("hidden"));
+    assert!(json_err(&text.replace("\"gru\"", "\"tcn\"")).contains("tcn"));
+    assert!(json_err(&text.replace("\"kind\": \"gru\",", "")).contains("kind"));
+    let pi = text.replace("\"gru\"", "\"pi_gru\"");
+    assert!(json_err(&pi).contains("subnets"));
+    let no_subnets = pi.replacen("\"hidden\": 3,", "\"subnets\": [],", 1);
+    assert_eq!(field(&no_subnets), "subnets");
+}
+
 /// The supply/return pairs of the physics-informed loss come from the output names: one per
 /// load (ascending id, whatever the output order), typed errors for a lone temperature or
 /// no pair, and the violation share counts rows where any load has `Tc > Ts`.
@@ -1025,7 +1127,7 @@ fn linear_kinds_identify_save_and_load() {
         cfg.model = parse_model(text).unwrap();
         let mut epochs = 0;
         let out = crate::identify(&net, &table, &cfg, 3, &mut |_| epochs += 1).unwrap();
-        assert_eq!(out.file.file.kind, kind);
+        assert_eq!(out.file.file.kind(), kind);
         let json = out.model_json().unwrap();
         let loaded = crate::LoadedModel::from_bytes(&json, &out.safetensors().unwrap()).unwrap();
         assert_eq!(loaded.trained_file(), &out.file, "{kind:?}");
@@ -1041,18 +1143,27 @@ fn linear_kinds_identify_save_and_load() {
                 assert_eq!(trials.len(), 4);
                 let best = trials.iter().map(|t| t.val_fit).fold(f64::NEG_INFINITY, f64::max);
                 assert_eq!(out.report.best_val_fit, best);
-                let chosen = out.file.file.arx.unwrap();
+                let crate::Architecture::Arx { arx: Some(chosen) } = out.file.file.architecture
+                else {
+                    panic!("an ARX file with its orders")
+                };
                 let t = trials.iter().find(|t| t.val_fit == best).unwrap();
                 assert_eq!((chosen.na, chosen.nb, chosen.nk), (t.na, t.nb, t.nk));
                 assert_eq!((epochs, out.report.best_epoch), (0, 0));
                 assert!(json.contains("\"arx_search\""));
             }
             ModelKind::Oe => {
-                assert_eq!(out.file.file.oe.map(|o| (o.nb, o.nf, o.nk)), Some((2, 1, 0)));
+                let crate::Architecture::Oe { oe: o } = out.file.file.architecture else {
+                    panic!("OE")
+                };
+                assert_eq!((o.nb, o.nf, o.nk), (2, 1, 0));
                 assert_eq!(epochs, cfg.train.epochs);
             }
             _ => {
-                assert_eq!(out.file.file.ss.map(|o| o.order), Some(3));
+                assert_eq!(
+                    out.file.file.architecture,
+                    crate::Architecture::Ss { ss: rnn_core::SsOrder { order: 3 } }
+                );
                 assert_eq!(SequenceModel::dims(loaded.normalised()).n_x, 3);
                 assert_eq!(epochs, cfg.train.epochs);
             }

@@ -4,13 +4,14 @@
 
 use std::collections::BTreeMap;
 
-use rnn_core::{ArxTrial, ModelFile, ModelKind, Normalization, Scaled};
+use rnn_core::{ArxTrial, Normalization, Scaled};
 use serde::{Deserialize, Serialize};
 
 use crate::config::Split;
 use crate::data::{Metrics, Table, normalised_io};
 use crate::error::PiRnnError;
 use crate::model::Model;
+use crate::model_file::{ModelFile, ModelKind};
 use crate::uncertainty::ErrorQuantiles;
 
 /// `model.json` of a trained model: the model description of `docs/formats.md` §5 and, when written
@@ -65,8 +66,7 @@ impl TrainedModelFile {
 
     /// Parses `model.json` text; the model description must validate.
     pub fn from_json_str(text: &str) -> Result<TrainedModelFile, PiRnnError> {
-        let trained: TrainedModelFile =
-            serde_json::from_str(text).map_err(rnn_core::RnnError::from)?;
+        let trained: TrainedModelFile = serde_json::from_str(text)?;
         trained.file.validate()?;
         if let Some(q) = &trained.validation_error {
             q.validate()?;
@@ -79,8 +79,8 @@ impl TrainedModelFile {
         self.file.validate()?;
         // Through a `serde_json::Value`, whose maps sort their keys: the layout of every
         // model.json written so far.
-        let value = serde_json::to_value(self).map_err(rnn_core::RnnError::from)?;
-        Ok(serde_json::to_string_pretty(&value).map_err(rnn_core::RnnError::from)? + "\n")
+        let value = serde_json::to_value(self)?;
+        Ok(serde_json::to_string_pretty(&value)? + "\n")
     }
 }
 
@@ -144,12 +144,12 @@ impl LoadedModel {
 
     /// The statistics of the named signals, in order.
     pub fn normalization(&self, names: &[String]) -> Result<Normalization, PiRnnError> {
-        Ok(self.trained.file.normalization(names)?)
+        self.trained.file.normalization(names)
     }
 
     /// Model family.
     pub fn kind(&self) -> ModelKind {
-        self.trained.file.kind
+        self.trained.file.kind()
     }
 
     /// Sample time, s.

@@ -115,7 +115,7 @@ impl ErrorQuantiles {
     /// them.
     pub fn for_file<M: SequenceModel + ?Sized>(
         model: &M,
-        file: &rnn_core::ModelFile,
+        file: &crate::ModelFile,
         u: &[f64],
         y: &[f64],
         washout: usize,

@@ -5,11 +5,11 @@ use std::collections::BTreeMap;
 
 use dhs_graph::{Network, NodeId, ReducedGraph};
 use dhs_signals::Signal;
-use rnn_core::{MODEL_FORMAT, ModelFile, ModelKind, SubnetSpec};
 
 use crate::cluster::{cluster_distances, cluster_loads, cluster_order};
 use crate::config::{HiddenRule, HiddenSizes, LinearOrders, ModelConfig};
 use crate::error::{PiRnnError, config_err};
+use crate::model_file::{Architecture, MODEL_FORMAT, ModelFile, ModelKind, SubnetSpec};
 
 /// Model input names `[T0s, P_<id>...]`, loads ascending.
 pub fn model_inputs(net: &Network) -> Vec<String> {
@@ -71,37 +71,30 @@ pub fn model_file(
     if loads.is_empty() {
         return Err(config_err("network", "has no loads"));
     }
-    let mut file = ModelFile {
-        format: MODEL_FORMAT.to_string(),
-        kind: cfg.kind,
-        tau_s,
-        inputs: model_inputs(net),
-        outputs: model_outputs(net),
-        signals: BTreeMap::new(),
-        subnets: Vec::new(),
-        hidden: None,
-        layers: None,
-        arx: None,
-        oe: None,
-        ss: None,
-        seed,
-    };
-    match cfg.kind {
+    let architecture = match cfg.kind {
         ModelKind::Gru | ModelKind::Lstm => {
-            let HiddenSizes::Uniform(h) = cfg.hidden else {
+            let HiddenSizes::Uniform(hidden) = cfg.hidden else {
                 return Err(config_err("hidden", "a standard model takes one width"));
             };
-            file.hidden = Some(h);
-            file.layers = Some(cfg.layers.unwrap_or(loads.len() + 1));
+            let layers = cfg.layers.unwrap_or(loads.len() + 1);
+            if cfg.kind == ModelKind::Gru {
+                Architecture::Gru { hidden, layers }
+            } else {
+                Architecture::Lstm { hidden, layers }
+            }
         }
-        ModelKind::Arx | ModelKind::Oe | ModelKind::Ss => match &cfg.hidden {
-            HiddenSizes::Linear(LinearOrders::Arx(g)) => {
+        ModelKind::Arx | ModelKind::Oe | ModelKind::Ss => match (cfg.kind, &cfg.hidden) {
+            (ModelKind::Arx, HiddenSizes::Linear(LinearOrders::Arx(g))) => {
                 // Fixed orders are known now; a grid's are chosen by the identification.
                 let orders = g.orders();
-                file.arx = (orders.len() == 1).then(|| orders[0]);
+                Architecture::Arx { arx: (orders.len() == 1).then(|| orders[0]) }
             }
-            HiddenSizes::Linear(LinearOrders::Oe(o)) => file.oe = Some(*o),
-            HiddenSizes::Linear(LinearOrders::Ss(o)) => file.ss = Some(*o),
+            (ModelKind::Oe, HiddenSizes::Linear(LinearOrders::Oe(o))) => {
+                Architecture::Oe { oe: *o }
+            }
+            (ModelKind::Ss, HiddenSizes::Linear(LinearOrders::Ss(o))) => {
+                Architecture::Ss { ss: *o }
+            }
             _ => return Err(config_err("kind", "a linear model needs its orders")),
         },
         ModelKind::PiGru | ModelKind::PiLstm if cfg.clusters.is_some() => {
@@ -127,14 +120,17 @@ pub fn model_file(
                     ),
                 ));
             }
-            file.subnets = cluster_subnets(
-                net,
-                reduced,
-                &clusters,
-                &sizes,
-                cfg.total_power_input,
-                cfg.substation_hidden,
-            )?;
+            pi(
+                cfg.kind,
+                cluster_subnets(
+                    net,
+                    reduced,
+                    &clusters,
+                    &sizes,
+                    cfg.total_power_input,
+                    cfg.substation_hidden,
+                )?,
+            )
         }
         ModelKind::PiGru | ModelKind::PiLstm => {
             let sizes = match &cfg.hidden {
@@ -155,10 +151,27 @@ pub fn model_file(
                     ),
                 ));
             }
-            file.subnets = pi_subnets(net, reduced, &sizes, cfg.total_power_input)?;
+            pi(cfg.kind, pi_subnets(net, reduced, &sizes, cfg.total_power_input)?)
         }
+    };
+    Ok(ModelFile {
+        format: MODEL_FORMAT.to_string(),
+        tau_s,
+        inputs: model_inputs(net),
+        outputs: model_outputs(net),
+        signals: BTreeMap::new(),
+        architecture,
+        seed,
+    })
+}
+
+/// The PI architecture of `kind` (pi_gru or pi_lstm) with `subnets`.
+fn pi(kind: ModelKind, subnets: Vec<SubnetSpec>) -> Architecture {
+    if kind == ModelKind::PiLstm {
+        Architecture::PiLstm { subnets }
+    } else {
+        Architecture::PiGru { subnets }
     }
-    Ok(file)
 }
 
 /// The sub-networks of a PI model in evaluation order: one per load (in the reduced graph's
@@ -332,7 +345,7 @@ pub fn signal_names(file: &ModelFile) -> Vec<String> {
         .inputs
         .iter()
         .chain(&file.outputs)
-        .chain(file.subnets.iter().flat_map(|s| s.inputs.iter().chain(&s.outputs)));
+        .chain(file.subnets().iter().flat_map(|s| s.inputs.iter().chain(&s.outputs)));
     for n in all {
         if !names.contains(n) {
             names.push(n.clone());

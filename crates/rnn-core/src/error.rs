@@ -1,6 +1,6 @@
 //! The error type of `rnn-core`.
 
-/// Errors of `rnn-core`: bad shapes, bad data, bad configurations and bad model files.
+/// Errors of `rnn-core`: bad shapes, bad data, bad configurations and bad parameter files.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum RnnError {
@@ -53,17 +53,6 @@ pub enum RnnError {
     /// The safetensors container could not be read or written.
     #[error("safetensors: {0}")]
     SafeTensors(#[from] safetensors::SafeTensorError),
-    /// `model.json` could not be parsed or written.
-    #[error("model.json: {0}")]
-    Json(#[from] serde_json::Error),
-    /// `model.json` parsed but a field is invalid.
-    #[error("model.json field `{field}`: {reason}")]
-    ModelFile {
-        /// Field name.
-        field: &'static str,
-        /// What is wrong.
-        reason: String,
-    },
 }
 
 /// Builds a [`RnnError::ShapeMismatch`].

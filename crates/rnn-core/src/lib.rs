@@ -18,7 +18,8 @@
 //! - [`SequenceModel`]: the controller's view, `x(k+1) = f(x, u)`, `y = g(x, u)` with
 //!   Jacobians [`StepJacobians`]; [`Scaled`] exposes a normalised model in physical units.
 //! - [`StackedRnn`]: the standard stacked GRU/LSTM + linear head, implementing both traits.
-//! - [`ModelFile`] (`model.json`), [`Normalization`], [`fit`] and [`r2`].
+//! - [`Normalization`], [`fit`] and [`r2`] (the `model.json` description of a model is
+//!   `pi-rnn`'s, which builds every model kind from it).
 //! - The linear baselines of the paper's comparison (`sec:results`): [`LagModel`] (ARX
 //!   fitted by least squares, [`fit_arx`], with the order search [`identify_arx`]; OE from
 //!   its equation-error estimate [`LagModel::oe_init`]) and [`LinearSs`] ([`LinearSs::init`]);
@@ -139,7 +140,6 @@ mod kernels;
 mod linear;
 mod metrics;
 mod model;
-mod model_file;
 mod norm;
 mod params;
 mod stacked;
@@ -156,7 +156,6 @@ pub use metrics::{fit, r2};
 pub use model::{
     ModelDims, SequenceModel, StepJacobians, Tangents, axpy, madd_rows, tangent_mismatch,
 };
-pub use model_file::{MODEL_FORMAT, ModelFile, ModelKind, SubnetSpec};
 pub use norm::{Normalization, Scaled};
 pub use params::{ParamId, ParamStore};
 pub use stacked::{StackedDims, StackedRnn};

@@ -276,52 +276,15 @@ fn normalization_from_data() {
     ));
 }
 
-/// model.json: write/read round trip, the fields of `docs/formats.md` §5, and validation errors; the
-/// safetensors bytes rebuild a model identical to the original.
+/// The safetensors bytes rebuild a model identical to the original.
 #[test]
-fn model_file_and_safetensors_round_trip() {
+fn safetensors_round_trip() {
     let model =
         StackedRnn::new(CellKind::Gru, StackedDims { n_u: 2, hidden: 3, layers: 2, n_y: 1 }, 8)
             .unwrap();
-    let inputs = vec!["T0s".to_string(), "P_1".to_string()];
-    let outputs = vec!["T0r".to_string()];
-    let mut file = ModelFile {
-        format: MODEL_FORMAT.into(),
-        kind: ModelKind::Gru,
-        tau_s: 300.0,
-        inputs: inputs.clone(),
-        outputs: outputs.clone(),
-        signals: Default::default(),
-        subnets: vec![],
-        hidden: Some(3),
-        layers: Some(2),
-        arx: None,
-        oe: None,
-        ss: None,
-        seed: 8,
-    };
-    let un = Normalization::new(vec![75.0, 300.0], vec![5.0, 100.0]).unwrap();
-    let yn = Normalization::new(vec![45.0], vec![2.0]).unwrap();
-    file.set_signals(&inputs, &un).unwrap();
-    file.set_signals(&outputs, &yn).unwrap();
-    let text = file.to_json_string().unwrap();
-    assert!(text.contains("\"format\": \"dhs-rnn/1\"") && text.contains("\"kind\": \"gru\""));
-    assert_eq!(ModelFile::from_json_str(&text).unwrap(), file);
     let mut loaded = StackedRnn::zeros(CellKind::Gru, model.stacked_dims()).unwrap();
     loaded.load_safetensors_bytes(&model.to_safetensors_bytes().unwrap()).unwrap();
     assert_eq!(loaded, model);
-    assert_eq!(ModelFile::from_json_str(&text).unwrap().normalization(&inputs).unwrap(), un);
-    let bad = text.replace("dhs-rnn/1", "dhs-rnn/2");
-    assert!(matches!(
-        ModelFile::from_json_str(&bad),
-        Err(RnnError::ModelFile { field: "format", .. })
-    ));
-    let no_stats = text.replace("\"P_1\": [", "\"P_9\": [");
-    assert!(matches!(
-        ModelFile::from_json_str(&no_stats),
-        Err(RnnError::ModelFile { field: "signals", .. })
-    ));
-    assert!(matches!(ModelFile::from_json_str("{"), Err(RnnError::Json(_))));
 }
 
 /// The benchmark workloads at their smallest size: a training epoch (two windows, one

@@ -314,11 +314,12 @@ fn grid_stat(
 /// evaluation order) or one per layer (standard models).
 fn model_sizes(dir: &Path) -> Option<String> {
     let text = std::fs::read_to_string(dir.join("model.json")).ok()?;
-    let file = rnn_core::ModelFile::from_json_str(&text).ok()?;
-    let sizes: Vec<usize> = if file.subnets.is_empty() {
-        vec![file.hidden?; file.layers?]
+    let file = pi_rnn::ModelFile::from_json_str(&text).ok()?;
+    let sizes: Vec<usize> = if file.subnets().is_empty() {
+        let (hidden, layers) = file.architecture.stacked()?;
+        vec![hidden; layers]
     } else {
-        file.subnets.iter().map(|n| n.hidden).collect()
+        file.subnets().iter().map(|n| n.hidden).collect()
     };
     if sizes.len() > MAX_LISTED_SIZES {
         // Runs of equal sizes as `size×count`, then the total.

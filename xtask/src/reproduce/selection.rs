@@ -227,11 +227,11 @@ fn shape_text(results: &[SelectionResult], m: usize, shape: &ModelShape) -> Stri
     let Ok(text) = std::fs::read_to_string(r.dir.join("model.json")) else {
         return "-".to_string();
     };
-    let Ok(file) = rnn_core::ModelFile::from_json_str(&text) else { return "-".to_string() };
-    if file.subnets.is_empty() {
-        format!("{} × {}", shape.layers, file.hidden.unwrap_or(0))
+    let Ok(file) = pi_rnn::ModelFile::from_json_str(&text) else { return "-".to_string() };
+    if file.subnets().is_empty() {
+        format!("{} × {}", shape.layers, file.architecture.stacked().map_or(0, |(h, _)| h))
     } else {
-        let v: Vec<String> = file.subnets.iter().map(|s| s.hidden.to_string()).collect();
+        let v: Vec<String> = file.subnets().iter().map(|s| s.hidden.to_string()).collect();
         format!("[{}]", v.join(","))
     }
 }

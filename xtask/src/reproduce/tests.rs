@@ -342,8 +342,8 @@ fn the_city1000_scenario_and_config_match_their_district() {
         crate::train::read_config(&root().join("configs/train/city1000/pi_gru_k50.toml")).unwrap();
     let reduced = dhs_graph::reduce(&net);
     let file = pi_rnn::model_file(&net, &reduced, train.model(), 300.0, 1).unwrap();
-    assert_eq!(file.subnets.len(), 51, "50 clusters and the return network");
-    assert_eq!(file.subnets.iter().map(|n| n.hidden).sum::<usize>(), 493);
+    assert_eq!(file.subnets().len(), 51, "50 clusters and the return network");
+    assert_eq!(file.subnets().iter().map(|n| n.hidden).sum::<usize>(), 493);
 }
 
 #[test]
@@ -372,10 +372,9 @@ fn the_city_study_reads_and_its_day_follows_its_rule() {
         let cfg = crate::train::read_config(&e.config).unwrap();
         let reduced = dhs_graph::reduce(&net);
         let file = pi_rnn::model_file(&net, &reduced, cfg.model(), 300.0, 1).unwrap();
-        if file.subnets.is_empty() {
-            file.hidden.unwrap() * file.layers.unwrap()
-        } else {
-            file.subnets.iter().map(|n| n.hidden).sum()
+        match file.architecture.stacked() {
+            Some((hidden, layers)) => hidden * layers,
+            None => file.subnets().iter().map(|n| n.hidden).sum(),
         }
     };
     assert_eq!(states("gru"), states("pi_gru_k12"));

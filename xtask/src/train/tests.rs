@@ -136,7 +136,7 @@ fn clustered_pi_gru_trains_evaluates_and_predicts() {
     train::run(train_args(&config, &data, &out)).unwrap();
     let model = read_model(&out).unwrap();
     assert_eq!(model.outputs().len(), 17);
-    let subnets = &model.file().subnets;
+    let subnets = model.file().subnets();
     assert_eq!(subnets.len(), 3, "two clusters, then return");
     let members: usize = subnets[..2].iter().map(|s| s.outputs.len() / 3).sum();
     assert_eq!(members, 5);

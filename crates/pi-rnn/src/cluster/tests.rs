@@ -6,15 +6,15 @@ use std::collections::BTreeSet;
 
 use dhs_graph::generate::{GenConfig, random_network, scale_network};
 use dhs_graph::{Fluid, Ground, Network, Node, NodeId, Pipe, ReducedGraph, reduce};
-use rnn_core::{ModelFile, SequenceModel, SubnetSpec, TrainableModel};
+use rnn_core::{SequenceModel, TrainableModel};
 
 use super::cluster_loads;
 use crate::tests::{
     aroma, check_jacobians_fd, check_tape_matches_step, cyclic_network, layout, pi_config,
 };
 use crate::{
-    HiddenRule, HiddenSizes, Model, ModelConfig, ModelKind, PiRnn, PiRnnError, free_run_metrics,
-    model_file, model_outputs,
+    HiddenRule, HiddenSizes, Model, ModelConfig, ModelFile, ModelKind, PiRnn, PiRnnError,
+    SubnetSpec, free_run_metrics, model_file, model_outputs,
 };
 
 fn clustered(kind: ModelKind, hidden: HiddenSizes, k: usize) -> ModelConfig {
@@ -109,16 +109,16 @@ fn two_branches_by_hand() {
         ),
         two_branches_return(7),
     ];
-    assert_eq!(file.subnets, want);
+    assert_eq!(file.subnets(), want);
     assert_eq!(file.outputs, model_outputs(&net));
     // K = 3: the one-load clusters are the unclustered load sub-networks; load 4 is fed by
     // load 3 (a separate cluster, earlier in the order).
     let cfg = clustered(ModelKind::PiGru, HiddenSizes::Uniform(4), 3);
     let file = model_file(&net, &reduced, &cfg, 300.0, 1).unwrap();
-    let prefixes: Vec<&str> = file.subnets.iter().map(|s| s.prefix.as_str()).collect();
+    let prefixes: Vec<&str> = file.subnets().iter().map(|s| s.prefix.as_str()).collect();
     assert_eq!(prefixes, ["cluster1.", "load3.", "load4.", "return."]);
-    assert_eq!(file.subnets[2].inputs, strings(&["Ts_3", "P_4", "Ptot_4"]));
-    assert!(file.subnets[2].loads.is_empty());
+    assert_eq!(file.subnets()[2].inputs, strings(&["Ts_3", "P_4", "Ptot_4"]));
+    assert!(file.subnets()[2].loads.is_empty());
 }
 
 /// With `substation_hidden`, the clusters of [`two_branches_by_hand`] predict their members'
@@ -148,7 +148,7 @@ fn substation_sub_networks_by_hand() {
         station(4),
         two_branches_return(7),
     ];
-    assert_eq!(file.subnets, want);
+    assert_eq!(file.subnets(), want);
     assert_eq!(file.outputs, model_outputs(&net));
     let file = layout(&net, &reduced, &cfg);
     let model = Model::new(&file, 3).unwrap();
@@ -262,14 +262,14 @@ fn clustered_wiring_keeps_the_outputs_and_takes_the_inlets() {
     let clusters = cluster_loads(&net, &reduced, k).unwrap();
     let file = layout(&net, &reduced, &clustered(ModelKind::PiGru, HiddenSizes::Uniform(8), k));
     assert_eq!(file.outputs, model_outputs(&net));
-    assert_eq!(file.subnets.len(), k + 1);
-    let mut produced: Vec<&String> = file.subnets[..k].iter().flat_map(|s| &s.outputs).collect();
+    assert_eq!(file.subnets().len(), k + 1);
+    let mut produced: Vec<&String> = file.subnets()[..k].iter().flat_map(|s| &s.outputs).collect();
     produced.sort();
     let mut want: Vec<&String> = file.outputs[2..].iter().collect();
     want.sort();
     assert_eq!(produced, want);
     let mut seen_clusters = Vec::new();
-    for (s, sp) in file.subnets[..k].iter().enumerate() {
+    for (s, sp) in file.subnets()[..k].iter().enumerate() {
         let members: Vec<NodeId> = if sp.loads.is_empty() {
             vec![NodeId(
                 sp.prefix.trim_start_matches("load").trim_end_matches('.').parse().unwrap(),
@@ -299,7 +299,7 @@ fn clustered_wiring_keeps_the_outputs_and_takes_the_inlets() {
         assert_eq!(sp.inputs, expect, "inputs of {}", sp.prefix);
         // Delayed exactly when the producer runs later.
         for name in &inlets {
-            let later = file.subnets[s + 1..].iter().any(|t| t.outputs.contains(name));
+            let later = file.subnets()[s + 1..].iter().any(|t| t.outputs.contains(name));
             assert_eq!(sp.delayed_inputs.contains(name), later, "{} {name}", sp.prefix);
         }
     }
@@ -326,7 +326,7 @@ fn cluster_sizes_follow_the_distance_rule() {
         layout(&net, &reduced, &clustered(ModelKind::PiGru, HiddenSizes::DistanceRule(rule), k));
     let size_of = |c: &Vec<NodeId>| {
         let first = format!("Ts_{}", c[0]);
-        file.subnets.iter().find(|s| s.outputs.contains(&first)).unwrap().hidden
+        file.subnets().iter().find(|s| s.outputs.contains(&first)).unwrap().hidden
     };
     let sizes: Vec<usize> = clusters.iter().map(size_of).collect();
     assert_eq!(*sizes.iter().min().unwrap(), 3);
@@ -338,7 +338,7 @@ fn cluster_sizes_follow_the_distance_rule() {
             }
         }
     }
-    assert_eq!(file.subnets[k].hidden, 7);
+    assert_eq!(file.subnets()[k].hidden, 7);
     // An explicit list: one size per cluster by lowest load id, then return.
     let list: Vec<usize> = (1..=k + 1).collect();
     let file = layout(&net, &reduced, &clustered(ModelKind::PiGru, HiddenSizes::List(list), k));
@@ -346,7 +346,7 @@ fn cluster_sizes_follow_the_distance_rule() {
         .iter()
         .map(|c| {
             let first = format!("Ts_{}", c[0]);
-            file.subnets.iter().find(|s| s.outputs.contains(&first)).unwrap().hidden
+            file.subnets().iter().find(|s| s.outputs.contains(&first)).unwrap().hidden
         })
         .collect();
     assert_eq!(sizes, (1..=k).collect::<Vec<_>>());
@@ -365,8 +365,8 @@ fn cyclic_clustered(kind: ModelKind) -> (Network, ModelFile) {
         let reduced = reduce(&net);
         for k in 2..9 {
             let file = layout(&net, &reduced, &clustered(kind, HiddenSizes::Uniform(3), k));
-            let multi = file.subnets.iter().any(|s| !s.loads.is_empty());
-            if multi && file.subnets.iter().any(|s| !s.delayed_inputs.is_empty()) {
+            let multi = file.subnets().iter().any(|s| !s.loads.is_empty());
+            if multi && file.subnets().iter().any(|s| !s.delayed_inputs.is_empty()) {
                 return (net, file);
             }
         }
@@ -433,7 +433,7 @@ fn clustered_save_and_load_round_trip() {
     assert_eq!(file2, file);
     assert_eq!(model2, model);
     let p = model.params();
-    let cluster = file.subnets.iter().find(|s| s.prefix.starts_with("cluster")).unwrap();
+    let cluster = file.subnets().iter().find(|s| s.prefix.starts_with("cluster")).unwrap();
     let w = p.id(&format!("{}gru.weight_ih_l0", cluster.prefix)).expect("PyTorch-like name");
     assert_eq!(p.shape(w), (9, cluster.inputs.len()));
     let head = p.id(&format!("{}head.weight", cluster.prefix)).unwrap();
@@ -453,7 +453,7 @@ fn clustered_save_and_load_round_trip() {
         Model::load(&sfile.to_json_string().unwrap(), &smodel.to_safetensors_bytes().unwrap())
             .unwrap();
     assert_eq!((sfile2, smodel2), (sfile.clone(), smodel));
-    let station = sfile.subnets.iter().find(|s| s.prefix.starts_with("substation")).unwrap();
+    let station = sfile.subnets().iter().find(|s| s.prefix.starts_with("substation")).unwrap();
     let w = p.id(&format!("{}gru.weight_hh_l0", cluster.prefix)).unwrap();
     assert_eq!(p.shape(w), (9, 3));
     let sp = Model::new(&sfile, 7).unwrap();
@@ -462,11 +462,11 @@ fn clustered_save_and_load_round_trip() {
     assert_eq!(sp.shape(w), (3, 2));
     // `loads` that do not match the outputs are a wiring error naming the sub-network.
     let mut bad = file.clone();
-    let s = bad.subnets.iter().position(|s| !s.loads.is_empty()).unwrap();
-    bad.subnets[s].loads.reverse();
+    let s = bad.subnets().iter().position(|s| !s.loads.is_empty()).unwrap();
+    crate::tests::subnets_mut(&mut bad)[s].loads.reverse();
     let err = PiRnn::from_file(&bad).unwrap_err();
     assert!(
-        matches!(&err, PiRnnError::Wiring { prefix, input, .. } if *prefix == file.subnets[s].prefix && input == "loads"),
+        matches!(&err, PiRnnError::Wiring { prefix, input, .. } if *prefix == file.subnets()[s].prefix && input == "loads"),
         "{err}"
     );
 }
@@ -550,8 +550,8 @@ fn identify_a_clustered_model_end_to_end() {
     assert!(out.test.fit_mean.is_finite());
     let file = &out.file.file;
     assert_eq!(file.outputs, teacher_outputs, "the same outputs as the unclustered model");
-    assert_eq!(file.subnets.len(), 4);
-    assert!(file.subnets.iter().any(|s| !s.loads.is_empty()));
+    assert_eq!(file.subnets().len(), 4);
+    assert!(file.subnets().iter().any(|s| !s.loads.is_empty()));
     assert_eq!(out.model.dims().n_x, 4 * 4);
 
     let loaded =
