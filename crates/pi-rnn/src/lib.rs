@@ -10,7 +10,9 @@
 //! - [`LoadedModel::from_bytes`]: the one loader of a model directory (`model.json` text and
 //!   `model.safetensors` bytes, any kind) to the model in physical units with its names,
 //!   statistics and recorded split and washout.
-//! - [`model_file`]: from a [`dhs_graph::Network`], its [`dhs_graph::ReducedGraph`] and a
+//! - [`ModelFile`]: `model.json` (`docs/formats.md` §5), its model family and sizes an
+//!   [`Architecture`] tagged by `kind` (standard, PI, linear); [`model_file`]: from a
+//!   [`dhs_graph::Network`], its [`dhs_graph::ReducedGraph`] and a
 //!   [`ModelConfig`] to the `model.json` layout of `docs/formats.md` §5 (inputs `[T0s, P_<id>...]`,
 //!   outputs `[T0r, q0, Ts_<id>, Tc_<id>, qc_<id>, ...]`, and for PI models the sub-networks
 //!   in the reduced graph's evaluation order, one per load or per cluster of loads).
@@ -97,12 +99,15 @@
 //! # Ok::<(), pi_rnn::PiRnnError>(())
 //! ```
 
+#[cfg(any(test, feature = "bench"))]
+pub mod bench_support;
 mod cluster;
 mod config;
 mod data;
 mod error;
 mod identify;
 mod model;
+mod model_file;
 mod physics;
 mod pirnn;
 mod trained;
@@ -110,13 +115,12 @@ mod uncertainty;
 mod wiring;
 
 pub use cluster::cluster_loads;
-pub use config::{
-    HiddenRule, HiddenSizes, LinearOrders, ModelConfig, ModelKind, Split, SplitConfig,
-};
+pub use config::{HiddenRule, HiddenSizes, LinearOrders, ModelConfig, Split, SplitConfig};
 pub use data::{Metrics, OutputMetrics, Table, fill_signals, free_run_metrics, normalised_io};
 pub use error::PiRnnError;
 pub use identify::{Identification, Identified, IdentifyConfig, identify};
 pub use model::Model;
+pub use model_file::{Architecture, MODEL_FORMAT, ModelFile, ModelKind, SubnetSpec};
 pub use physics::SupplyReturnPairs;
 pub use pirnn::PiRnn;
 pub use trained::{LoadedModel, TrainedModelFile};
@@ -128,36 +132,3 @@ pub use wiring::{
 
 #[cfg(test)]
 mod tests;
-
-/// The training-epoch benchmark (`benches/main.rs`) of a training config on a data table:
-/// the model of `model` on the network of `network_toml`, the contiguous split of `split`,
-/// normalisation on the training block and model seed `seed`, as `cargo xtask train --seed`
-/// prepares them, then [`rnn_core::bench_support::EpochBench`] with `train` (whose seed
-/// becomes `seed`). A plain function so that a unit test runs it at its smallest size.
-pub fn aroma_epoch_bench(
-    network_toml: &str,
-    model: &ModelConfig,
-    split: &SplitConfig,
-    train: &rnn_core::TrainConfig,
-    table: &Table,
-    seed: u64,
-) -> Result<rnn_core::bench_support::EpochBench<Model>, PiRnnError> {
-    let net = dhs_graph::Network::from_toml_str(network_toml)
-        .map_err(|e| error::config_err("network", e.to_string()))?;
-    let cfg = IdentifyConfig {
-        model: model.clone(),
-        split: *split,
-        train: rnn_core::TrainConfig { seed, ..train.clone() },
-    };
-    // The preparation of `identify` (loads, sample time, split, statistics, normalised blocks).
-    let id = Identification::prepare(&net, table, &cfg)?;
-    let [(train_u, train_y), (val_u, val_y), _] = id.normalised_blocks().clone();
-    let file = id.file();
-    let (n_u, n_y) = (file.inputs.len(), file.outputs.len());
-    let data = rnn_core::bench_support::EpochData { n_u, n_y, train_u, train_y, val_u, val_y };
-    Ok(rnn_core::bench_support::EpochBench::with_model(
-        Model::new(file, seed)?,
-        data,
-        id.train_config().clone(),
-    )?)
-}
