@@ -17,6 +17,10 @@ const INTERNAL: [&str; 7] =
 /// may depend on it, in any kind of dependency: it sits above every layer.
 const RUNNER: &str = "xtask";
 
+/// The runner-level crates under `crates/`: they read and write files (no `clippy.toml`), and
+/// only the runner depends on them.
+const RUNNER_CRATES: [&str; 1] = ["study-runner"];
+
 /// The allowed internal normal dependencies of each library crate (the layer diagram).
 fn allowed_deps(krate: &str) -> &'static [&'static str] {
     match krate {
@@ -68,7 +72,8 @@ fn internal_deps() -> BTreeMap<(String, String), BTreeSet<String>> {
         let name = pkg["name"].as_str().expect("name").to_string();
         for dep in pkg["dependencies"].as_array().expect("dependencies") {
             let dep_name = dep["name"].as_str().expect("dep name");
-            if !INTERNAL.contains(&dep_name) && dep_name != RUNNER {
+            if !INTERNAL.contains(&dep_name) && dep_name != RUNNER && !RUNNER_CRATES.contains(&dep_name)
+            {
                 continue;
             }
             let kind = dep["kind"].as_str().unwrap_or("normal").to_string();
@@ -94,6 +99,13 @@ fn layer_dependencies_follow_the_architecture() {
             }
         }
         let dev = deps.get(&(krate.to_string(), "dev".to_string())).cloned().unwrap_or_default();
+        for runner in RUNNER_CRATES.iter().chain([&RUNNER]) {
+            assert!(
+                !dev.contains(*runner),
+                "Architecture invariant broken: `{krate}` has a dev-dependency on the runner-level \
+                 `{runner}`"
+            );
+        }
         assert!(
             !dev.contains(RUNNER),
             "Architecture invariant broken: `{krate}` has a dev-dependency on the runner `{RUNNER}`"
@@ -169,14 +181,34 @@ fn no_should_panic_or_ignore_without_fixme() {
     }
 }
 
+/// Only xtask depends on the runner-level crates, and they depend on no crate of the
+/// workspace: the study engine is generic.
+#[test]
+fn runner_crates_sit_beside_the_runner() {
+    let deps = internal_deps();
+    for ((krate, kind), names) in &deps {
+        for runner in RUNNER_CRATES {
+            assert!(
+                !names.contains(runner) || krate == RUNNER,
+                "Architecture invariant broken: `{krate}` has a {kind} dependency on the \
+                 runner-level `{runner}`; only `{RUNNER}` may"
+            );
+        }
+        if RUNNER_CRATES.contains(&krate.as_str()) {
+            panic!("Architecture invariant broken: `{krate}` depends on {names:?}");
+        }
+    }
+}
+
 /// The library crates: every directory under `crates/` with a `Cargo.toml` (so a new crate is
-/// covered without being listed here).
+/// covered without being listed here), except the runner-level ones.
 fn library_crate_dirs() -> Vec<PathBuf> {
     let mut dirs: Vec<PathBuf> = std::fs::read_dir(workspace_root().join("crates"))
         .expect("crates/ is readable")
         .flatten()
         .map(|e| e.path())
         .filter(|p| p.join("Cargo.toml").is_file())
+        .filter(|p| !p.file_name().is_some_and(|n| RUNNER_CRATES.iter().any(|r| n == *r)))
         .collect();
     dirs.sort();
     dirs
