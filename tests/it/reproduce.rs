@@ -12,7 +12,12 @@
 //!   two CSVs; the control days close their energy balance; the figures (FIT curves,
 //!   prediction traces, the control day and its inputs) are SVG documents;
 //! - a run killed (SIGKILL) in the middle of the grid and then resumed gives the same results
-//!   as an uninterrupted run: every number except wall times, and the same weight bytes.
+//!   as an uninterrupted run: every number except wall times, and the same weight bytes;
+//! - the shards `--shard 0/2` and `1/2` compute every training unit of the plan exactly once
+//!   between them; `merge` refuses a shard whose unit summary is truncated, naming the file,
+//!   and combines the valid ones so that the run after it trains nothing; a unit whose recorded
+//!   code fingerprint is not this build's (or that records none) is stale: refused, flagged
+//!   in the manifest and the document, or recomputed, as `--stale` says.
 //!
 //! Nothing here asserts a timing.
 
@@ -41,6 +46,24 @@ fn run_tiny(dir: &Path) {
     args.docs = Some(dir.join("docs"));
     args.criterion = Some(dir.join("criterion"));
     xtask::reproduce_paper(args).expect("reproduce-paper on the tiny study");
+}
+
+/// The quick profile of the tiny study into `results` and `docs`, with a shard and a policy
+/// for stale units.
+fn run_tiny_with(
+    results: &Path,
+    docs: &Path,
+    shard: Option<xtask::Shard>,
+    stale: xtask::StalePolicy,
+) -> Result<(), String> {
+    let mut args = xtask::ReproduceArgs::new(true);
+    args.study = study();
+    args.out = Some(results.to_path_buf());
+    args.docs = Some(docs.to_path_buf());
+    args.criterion = Some(results.join("no-criterion"));
+    args.shard = shard;
+    args.stale = stale;
+    xtask::reproduce_paper(args).map_err(|e| format!("{e:#}"))
 }
 
 /// One benchmark result as criterion 0.8 writes it (`<dir>/new/`, times in ns).
@@ -186,6 +209,14 @@ fn tiny_study_runs_every_stage_with_consistent_artefacts() {
         );
         assert_eq!(u["cached"], false, "a fresh directory computes everything");
     }
+    // The plan listed every unit before any ran, and the run ran exactly those.
+    let plan = json(&results.join("plan.json"));
+    let mut planned: Vec<&str> =
+        plan.as_array().unwrap().iter().map(|u| u["unit"].as_str().unwrap()).collect();
+    let mut ran: Vec<&str> = listed.iter().map(|u| u["unit"].as_str().unwrap()).collect();
+    planned.sort_unstable();
+    ran.sort_unstable();
+    assert_eq!(planned, ran, "the run's units are the plan's");
     let stages: Vec<&str> = found.keys().map(String::as_str).collect();
     assert_eq!(
         stages,
@@ -724,4 +755,129 @@ fn compare_unit(name: &str, da: &Path, db: &Path, a_results: &Path, b_results: &
             panic!("{name}/{f}: a file kind this test does not compare");
         }
     }
+}
+
+/// The units a run trains whatever the shard: every training of the grid, of the selection
+/// (the GRU with Adam is the grid's) and of the plant-fidelity stage.
+const SHARDED: [&str; 8] = [
+    "fidelity-gru-seed1",
+    "fidelity-pi_gru-seed1",
+    "grid-gru-seed1",
+    "grid-pi_gru-seed1",
+    "grid-pi_gru_half-seed1",
+    "selection-gru-rmsprop-seed1",
+    "selection-lstm-adam-seed1",
+    "selection-lstm-rmsprop-seed1",
+];
+
+#[test]
+fn shards_cover_the_plan_once_merge_checks_summaries_and_stale_units_are_handled() {
+    let tmp = scratch("reproduce-shards");
+    let dir = tmp.path();
+    let docs = dir.join("docs");
+    let shard_dirs = [dir.join("s0"), dir.join("s1")];
+    for (i, out) in shard_dirs.iter().enumerate() {
+        let shard = xtask::Shard { index: i, count: 2 };
+        run_tiny_with(out, &docs, Some(shard), xtask::StalePolicy::Redo).expect("a shard runs");
+        assert!(out.join(format!("manifest-shard{i}of2.json")).is_file());
+        assert!(!out.join("manifest.json").exists(), "a shard writes no run manifest");
+    }
+    // Every training unit in exactly one shard; the shared inputs in both; nothing else.
+    let (u0, u1) = (units(&shard_dirs[0]), units(&shard_dirs[1]));
+    for shared in ["network", "data", "fidelity-data"] {
+        assert!(u0.contains_key(shared) && u1.contains_key(shared), "{shared} in both shards");
+    }
+    let trained = |u: &BTreeMap<String, PathBuf>| -> Vec<String> {
+        u.keys()
+            .filter(|k| !["network", "data", "fidelity-data"].contains(&k.as_str()))
+            .cloned()
+            .collect()
+    };
+    let (t0, t1) = (trained(&u0), trained(&u1));
+    assert!(!t0.is_empty() && !t1.is_empty(), "both shards train: {t0:?} {t1:?}");
+    assert!(t0.iter().all(|k| !t1.contains(k)), "disjoint: {t0:?} {t1:?}");
+    let mut all: Vec<String> = t0.iter().chain(&t1).cloned().collect();
+    all.sort();
+    assert_eq!(all, SHARDED, "the shards together train the plan's training units");
+
+    // A truncated summary in a shard: merge names the file and copies nothing.
+    let bad = dir.join("bad");
+    let victim = &u1[&t1[0]];
+    let copy = bad.join(victim.file_name().unwrap());
+    std::fs::create_dir_all(&copy).unwrap();
+    let text = read(&victim.join("summary.json"));
+    std::fs::write(copy.join("summary.json"), &text[..text.len() / 2]).unwrap();
+    let refused = dir.join("refused");
+    let err = xtask::merge_results(&refused, &[shard_dirs[0].clone(), bad.clone()])
+        .expect_err("a truncated summary is refused");
+    let err = format!("{err:#}");
+    assert!(err.contains(&copy.join("summary.json").display().to_string()), "{err}");
+    assert!(!refused.exists() || units(&refused).is_empty(), "nothing copied");
+    // A summary that parses as JSON but not as its stage's summary is refused too.
+    let mut record: Value = serde_json::from_str(&text).unwrap();
+    record["summary"].as_object_mut().unwrap().remove("fit");
+    std::fs::write(copy.join("summary.json"), record.to_string()).unwrap();
+    let err = xtask::merge_results(&refused, &[bad]).expect_err("a summary without `fit`");
+    assert!(format!("{err:#}").contains("missing field `fit`"), "{err:#}");
+
+    // The valid shards merge; the run after the merge trains nothing.
+    let merged = dir.join("merged");
+    xtask::merge_results(&merged, &shard_dirs).expect("the shards merge");
+    run_tiny_with(&merged, &docs, None, xtask::StalePolicy::Redo).expect("the run after merge");
+    let manifest = json(&merged.join("manifest.json"));
+    let listed = manifest["units"].as_array().unwrap();
+    for name in SHARDED {
+        let u = listed
+            .iter()
+            .find(|u| u["unit"].as_str().unwrap().starts_with(&format!("{name}-")))
+            .unwrap_or_else(|| panic!("{name} in the manifest"));
+        assert_eq!(u["cached"], true, "{name} comes from a shard");
+        assert_eq!(u["stale"], false, "{name}");
+        let p = &u["provenance"];
+        assert_eq!(p["git_revision"], manifest["git_revision"], "{name}");
+        let stage = name.split('-').next().unwrap();
+        assert_eq!(p["fingerprint"], manifest["fingerprints"][stage], "{name}");
+    }
+    let doc = read(&docs.join("results.md"));
+    let rev = manifest["git_revision"].as_str().unwrap();
+    let short = &rev[..rev.len().min(12)];
+    assert!(doc.contains(&format!("*Computed at git `{short}")), "per-section revisions");
+
+    // Another code fingerprint on the network unit, no provenance on the data unit: both
+    // stale. `refuse` stops naming the unit; `flag` keeps them, marked; `redo` recomputes.
+    let u = units(&merged);
+    let network_summary = u["network"].join("summary.json");
+    let mut record = json(&network_summary);
+    record["provenance"]["fingerprint"]["sources"] = Value::String("0".repeat(64));
+    std::fs::write(&network_summary, record.to_string()).unwrap();
+    let data_summary = u["data"].join("summary.json");
+    let mut record = json(&data_summary);
+    record.as_object_mut().unwrap().remove("provenance");
+    std::fs::write(&data_summary, record.to_string()).unwrap();
+    let err = run_tiny_with(&merged, &docs, None, xtask::StalePolicy::Refuse)
+        .expect_err("stale units are refused");
+    let err = format!("{err:#}");
+    assert!(err.contains("computed by code other than this build"), "{err}");
+    assert!(err.contains(&network_summary.display().to_string()), "{err}");
+    run_tiny_with(&merged, &docs, None, xtask::StalePolicy::Flag).expect("flagged");
+    let manifest = json(&merged.join("manifest.json"));
+    let stale: Vec<&str> = manifest["units"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|u| u["stale"] == true)
+        .map(|u| u["stage"].as_str().unwrap())
+        .collect();
+    assert_eq!(stale, ["network", "data"]);
+    let doc = read(&docs.join("results.md"));
+    let flagged = doc.matches("computed by code other than this build").count();
+    assert!(flagged >= 2, "sections 1 and 2 flag their units:\n{doc}");
+    run_tiny_with(&merged, &docs, None, xtask::StalePolicy::Redo).expect("redone");
+    let manifest = json(&merged.join("manifest.json"));
+    for u in manifest["units"].as_array().unwrap() {
+        let recomputed = ["network", "data"].contains(&u["stage"].as_str().unwrap());
+        assert_eq!(u["cached"], !recomputed, "{}", u["unit"]);
+        assert_eq!(u["stale"], false, "{}", u["unit"]);
+    }
+    assert!(!read(&docs.join("results.md")).contains("computed by code other than this build"));
 }

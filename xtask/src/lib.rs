@@ -31,7 +31,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-pub use reproduce::{ReproduceArgs, Shard, reproduce_paper};
+pub use reproduce::{ReproduceArgs, Shard, StalePolicy, merge_results, reproduce_paper};
 
 /// District heating: network graphs, plant simulation, PI-RNN identification and NMPC.
 #[derive(Parser)]

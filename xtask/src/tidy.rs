@@ -72,7 +72,9 @@ fn internal_deps() -> BTreeMap<(String, String), BTreeSet<String>> {
         let name = pkg["name"].as_str().expect("name").to_string();
         for dep in pkg["dependencies"].as_array().expect("dependencies") {
             let dep_name = dep["name"].as_str().expect("dep name");
-            if !INTERNAL.contains(&dep_name) && dep_name != RUNNER && !RUNNER_CRATES.contains(&dep_name)
+            if !INTERNAL.contains(&dep_name)
+                && dep_name != RUNNER
+                && !RUNNER_CRATES.contains(&dep_name)
             {
                 continue;
             }

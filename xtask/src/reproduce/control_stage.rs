@@ -12,7 +12,10 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use dhs_graph::Network;
 
-use super::grid::{GridResult, first_seed};
+use serde::Serialize;
+
+use super::code::{Stage, key, text_hash};
+use super::grid::Planned;
 use super::stages::csv_columns;
 use super::study::{self, PaperControl, Study};
 use super::{Inputs, Run, shown};
@@ -24,6 +27,54 @@ use dhs_control::Scenario;
 /// A control day's `summary.json`: the typed summary of the `dhs-control` library (every key
 /// must be present; `prediction` may be `null`), read by the store like every unit summary.
 pub(crate) type ControlSummary = dhs_control::DaySummary;
+
+/// The inputs of a closed-loop day (a control case, or a robustness day): content hashes of
+/// the network, scenario and day texts, the grid unit of the NMPC's model (its directory
+/// name: stage, seed and key, so a moved results directory keeps its days), the profile's
+/// steps and the case's or variant's settings.
+#[derive(Serialize)]
+pub(crate) struct DaySpec<'a> {
+    pub(crate) profile: &'a str,
+    pub(crate) network: String,
+    pub(crate) scenario: String,
+    pub(crate) day: String,
+    pub(crate) model_unit: Option<String>,
+    pub(crate) steps: Option<usize>,
+    pub(crate) case: Option<CaseSpec>,
+    pub(crate) variant: Option<&'a super::study::RobustnessVariant>,
+}
+
+/// A control case's settings in a [`DaySpec`].
+#[derive(Serialize)]
+pub(crate) struct CaseSpec {
+    label: String,
+    observer: Option<dhs_control::ObserverKind>,
+    rule_t0s_c: Option<f64>,
+    p0_form: Option<nmpc::PowerForm>,
+}
+
+impl<'a> DaySpec<'a> {
+    /// The day of the study's scenario (texts `scenario_text`, `day_text`) with the model of
+    /// the grid unit of directory name `model_unit` (none: the rule-based policy).
+    pub(crate) fn new(
+        study: &'a Study,
+        scenario_text: &str,
+        day_text: &str,
+        model_unit: Option<String>,
+        steps: Option<usize>,
+    ) -> DaySpec<'a> {
+        DaySpec {
+            profile: study.profile.name,
+            network: text_hash(&study.network_text),
+            scenario: text_hash(scenario_text),
+            day: text_hash(day_text),
+            model_unit,
+            steps,
+            case: None,
+            variant: None,
+        }
+    }
+}
 
 /// One controller of the control day and its summary.
 pub(crate) struct ControlRun {
@@ -42,12 +93,52 @@ pub(crate) fn read_scenario(study: &Study, network: &Network) -> anyhow::Result<
     Ok(files)
 }
 
-/// Checks the control scenario and its day against the network before any stage runs, so
-/// that a bad scenario fails in seconds, not after the grid: the same checks as
-/// `cargo xtask control` (fields, one demand column per load, a day of `nmpc.steps_per_day`
-/// samples).
-pub(crate) fn check_scenario(study: &Study, network: &Network) -> anyhow::Result<()> {
-    read_scenario(study, network).map(|_| ())
+/// One planned control case: its position in the study, its unit and the grid unit of its
+/// model (none: the rule-based policy).
+pub(crate) struct ControlJob {
+    pub(crate) case: usize,
+    pub(crate) unit: String,
+    pub(crate) key: u64,
+    pub(crate) model: Option<Planned>,
+}
+
+/// The units of stage 4: every control case whose model the grid plans (its first seed's
+/// unit), with the scenario's and day's texts `texts`.
+pub(crate) fn plan(study: &Study, texts: &[String; 2], grid: &[Planned]) -> Vec<ControlJob> {
+    let steps = study.profile.control_steps;
+    let mut jobs = Vec::new();
+    for (c, case) in study.control.iter().enumerate() {
+        let model = match &case.model {
+            Some(name) => {
+                let first = study
+                    .entry(name)
+                    .and_then(|m| grid.iter().filter(|p| p.model == m).min_by_key(|p| p.seed));
+                match first {
+                    Some(p) => Some(p.clone()),
+                    None => continue,
+                }
+            }
+            None => None,
+        };
+        let spec = DaySpec {
+            case: Some(CaseSpec {
+                label: case.label.clone(),
+                observer: study.control_observer,
+                rule_t0s_c: case.t0s_c,
+                p0_form: case.p0_form,
+            }),
+            ..DaySpec::new(
+                study,
+                &texts[0],
+                &texts[1],
+                model.as_ref().map(Planned::dir_name),
+                steps,
+            )
+        };
+        let unit = format!("control-{}", case.model.as_deref().unwrap_or("rule"));
+        jobs.push(ControlJob { case: c, unit, key: key(Stage::Control, &spec), model });
+    }
+    jobs
 }
 
 /// Stage 4: the control day: the study's control cases (for AROMA: NMPC with PI-GRU30, NMPC
@@ -57,53 +148,22 @@ pub(crate) fn stage_control(
     run: &mut Run,
     study: &Study,
     inputs: &Inputs,
-    grid: &[GridResult],
+    planned: &[ControlJob],
     docs: &Path,
 ) -> anyhow::Result<Vec<ControlRun>> {
-    let ScenarioFiles { scenario: sc, profile, texts: [scenario_text, day_text], .. } =
-        read_scenario(study, &inputs.network)?;
+    let ScenarioFiles { scenario: sc, profile, .. } = read_scenario(study, &inputs.network)?;
     let steps = study.profile.control_steps;
     let mut runs = Vec::new();
-    for case in &study.control {
-        let unit_dir = match &case.model {
-            Some(name) => match study.entry(name).and_then(|m| first_seed(grid, m)) {
-                Some(u) => Some(u.unit.dir.clone()),
-                None => continue,
-            },
-            None => None,
-        };
-        let mut key = study.profile.key();
-        // "control/4": the model is named by its grid unit's directory name (stage, seed and
-        // the unit's own key), not its absolute path, so a moved results directory keeps its
-        // control days. The key holds inputs, not code: bump the version when a change of the
-        // NMPC or of the plant changes the day's results.
-        key.str("control/4")
-            .str(&study.network_text)
-            .str(&scenario_text)
-            .str(&day_text)
-            .str(&case.label);
-        if let Some(dir) = &unit_dir {
-            key.str(&dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default());
-        }
-        if let Some(n) = steps {
-            key.str(&format!("steps {n}"));
-        }
-        if let Some(kind) = study.control_observer {
-            key.str(&format!("observer {}", kind.name()));
-        }
-        if let Some(t) = case.t0s_c {
-            key.str(&format!("rule t0s {t}"));
-        }
-        if let Some(f) = case.p0_form {
-            key.str(&format!("p0_form {f:?}"));
-        }
-        let stage = format!("control-{}", case.model.as_deref().unwrap_or("rule"));
+    for job in planned {
+        let case = &study.control[job.case];
+        let unit_dir = job.model.as_ref().map(|p| run.store.dir(&p.unit, p.key));
+        let stage = &job.unit;
         let controller = if case.model.is_some() {
             crate::control::ControllerKind::Nmpc
         } else {
             crate::control::ControllerKind::Rule
         };
-        let unit = run.unit(&stage, key.finish(), |dir| {
+        let unit = run.unit(Stage::Control, stage, job.key, |dir| {
             let adjust = crate::control::Adjust {
                 steps,
                 observer: study.control_observer,

@@ -15,8 +15,8 @@
 //! text, the MPRBS config, samples, seed and stage 2's key. `fidelity-<entry>-seed<K>` trains
 //! the entry's config with the grid's budget on that data set for each of the profile's
 //! first `fidelity_seeds` seeds, keyed like a grid unit plus the fidelity network text and
-//! the fidelity data key. Trainings run in parallel with the grid's helper and join `--shard`
-//! after the grid's and the selection's units.
+//! the fidelity data key. Trainings run in parallel with the grid's helper; a `--shard` takes
+//! its share by their position in the study's plan (`super::plan`).
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -24,14 +24,17 @@ use std::path::Path;
 use anyhow::{Context, bail};
 use dhs_graph::Network;
 
-use super::grid::{GridBudget, GridResult, Shard, TrainJob, check_entry, train_units};
+use super::code::{Stage, key, text_hash};
+use super::grid::{GridBudget, GridResult, Planned, TrainJob, TrainSpec, check_entry, train_units};
+use super::stages::DataSpec;
 use super::stages::write_data_set;
-use super::store::Unit;
 use super::study::{Profile, Study};
 use super::summary::{ColumnDifference, FidelityDataSummary};
 use super::{Inputs, Run, shown};
-use crate::hash::KeyHasher;
 use crate::train::{mean_std, read_table};
+use serde::Serialize;
+use study_runner::Shard;
+use study_runner::Unit;
 
 /// What stage 3d produced: its data unit and one trained unit per (entry, seed).
 pub(crate) struct FidelityRun {
@@ -119,24 +122,26 @@ pub(crate) fn check(study: &Study, data_rows: usize) -> anyhow::Result<Option<Ne
     Ok(Some(net))
 }
 
-/// The key of the fidelity data unit (pinned by a test, like [`super::grid::grid_key`]): the
-/// fidelity network text, the MPRBS config, samples and seed, and stage 2's key (the data set
-/// the differences are taken against).
+/// The inputs of the fidelity data unit: the data spec of stage 2 on the fidelity network,
+/// and stage 2's key (the data set the differences are taken against).
+#[derive(Serialize)]
+struct FidelityDataSpec<'a> {
+    data: DataSpec<'a>,
+    reference: String,
+}
+
+/// The key of the fidelity data unit (pinned by a test, like [`super::grid::grid_key`]).
 pub(crate) fn fidelity_data_key(
     profile: &Profile,
     fidelity_network_text: &str,
     mprbs_text: &str,
     data_key: u64,
 ) -> u64 {
-    profile
-        .key()
-        .str("fidelity-data/1")
-        .str(fidelity_network_text)
-        .str(mprbs_text)
-        .str(&profile.data_samples.to_string())
-        .str(&profile.data_seed.to_string())
-        .str(&format!("{data_key:016x}"))
-        .finish()
+    let spec = FidelityDataSpec {
+        data: DataSpec::new(profile, fidelity_network_text, mprbs_text),
+        reference: format!("{data_key:016x}"),
+    };
+    key(Stage::FidelityData, &spec)
 }
 
 /// The key of one fidelity training unit: the fields of a grid unit's key (entry name, config
@@ -151,16 +156,12 @@ pub(crate) fn fidelity_key(
     seed: u64,
     budget: &GridBudget,
 ) -> u64 {
-    KeyHasher::new("fidelity/1")
-        .str(name)
-        .str(config_text)
-        .str(network_text)
-        .str(fidelity_network_text)
-        .str(&format!("{fidelity_data_key:016x}"))
-        .str(&seed.to_string())
-        .str(&budget.epochs.to_string())
-        .str(&format!("{:?}", budget.patience))
-        .finish()
+    let spec = TrainSpec {
+        entry: Some(name.to_string()),
+        plant_network: Some(text_hash(fidelity_network_text)),
+        ..TrainSpec::new(config_text, network_text, fidelity_data_key, seed, budget)
+    };
+    key(Stage::Fidelity, &spec)
 }
 
 /// Mean and largest absolute difference of every column of `names` between two data sets of
@@ -185,22 +186,49 @@ fn differences(
         .collect()
 }
 
-/// Stage 3d (module doc). `data_csv`: stage 2's data set, whose key is `data_key`.
-#[allow(clippy::too_many_arguments)]
+/// The units of stage 3d: the fidelity data unit's key and every (entry, fidelity seed)
+/// training, entry by entry (study order of `[fidelity] entries`) then seed; `None` without
+/// a `[fidelity]`.
+pub(crate) fn plan(study: &Study, data_key: u64) -> Option<(u64, Vec<Planned>)> {
+    let f = study.fidelity.as_ref()?;
+    let profile = &study.profile;
+    let dkey = fidelity_data_key(profile, &f.network_text, &study.mprbs_text, data_key);
+    let mut units = Vec::new();
+    for m in f.entries.iter().filter_map(|name| study.entry(name)) {
+        let entry = &study.grid[m];
+        for &seed in &profile.fidelity_seeds {
+            units.push(Planned {
+                model: m,
+                seed,
+                unit: format!("fidelity-{}-seed{seed}", entry.name),
+                key: fidelity_key(
+                    &entry.name,
+                    &entry.config_text,
+                    &study.network_text,
+                    &f.network_text,
+                    dkey,
+                    seed,
+                    &entry.budget(&profile.grid),
+                ),
+            });
+        }
+    }
+    Some((dkey, units))
+}
+
+/// Stage 3d (module doc): the data unit `dkey` and the planned trainings this run (or
+/// shard) runs. `data_csv`: stage 2's data set.
 pub(crate) fn stage_fidelity(
     run: &mut Run,
     study: &Study,
     inputs: &Inputs,
-    data_key: u64,
+    (dkey, planned): (u64, &[Planned]),
     data_csv: &Path,
-    data_rows: usize,
     shard: Option<Shard>,
 ) -> anyhow::Result<Option<FidelityRun>> {
-    let Some(net) = check(study, data_rows)? else { return Ok(None) };
+    let Some(net) = check(study, study.profile.data_samples)? else { return Ok(None) };
     let Some(f) = &study.fidelity else { return Ok(None) };
-    let profile = &study.profile;
-    let dkey = fidelity_data_key(profile, &f.network_text, &study.mprbs_text, data_key);
-    let data = run.unit("fidelity-data", dkey, |dir| {
+    let data = run.unit(Stage::FidelityData, "fidelity-data", dkey, |dir| {
         let summary = write_data_set(dir, study, inputs, &net, &f.network_path, None)?;
         let loads: Vec<u32> = inputs.network.load_ids().iter().map(|id| id.0).collect();
         let mut names = dhs_signals::model_inputs(&loads);
@@ -214,49 +242,31 @@ pub(crate) fn stage_fidelity(
             difference,
         })
     })?;
-    let offset = super::selection::shard_positions(study);
-    let combos = f
-        .entries
-        .iter()
-        .filter_map(|name| study.entry(name))
-        .flat_map(|m| profile.fidelity_seeds.iter().map(move |&s| (m, s)));
-    let picked: Vec<(usize, u64)> = combos
-        .enumerate()
-        .filter(|(idx, _)| shard.is_none_or(|sh| (offset + idx) % sh.count == sh.index))
-        .map(|(_, job)| job)
-        .collect();
-    let budget = &profile.grid;
+    let picked: Vec<&Planned> = planned.iter().filter(|p| run.runs(&p.unit, shard)).collect();
     let jobs: Vec<TrainJob<'_>> = picked
         .iter()
-        .map(|&(m, seed)| {
-            let entry = &study.grid[m];
+        .map(|p| {
+            let entry = &study.grid[p.model];
             TrainJob {
-                unit: format!("fidelity-{}-seed{seed}", entry.name),
-                key: fidelity_key(
-                    &entry.name,
-                    &entry.config_text,
-                    &study.network_text,
-                    &f.network_text,
-                    dkey,
-                    seed,
-                    &entry.budget(budget),
-                ),
+                unit: p.unit.clone(),
+                key: p.key,
                 name: entry.name.clone(),
                 config: &entry.config,
                 optimizer: None,
-                seed,
+                seed: p.seed,
                 max_epochs: entry.max_epochs,
             }
         })
         .collect();
     let fidelity_csv = data.dir.join("mprbs.csv");
-    let units = train_units(&run.out, run.force, "fidelity", budget, &fidelity_csv, &jobs)?;
+    let units = train_units(run, Stage::Fidelity, &study.profile.grid, &fidelity_csv, &jobs)?;
     let mut results = Vec::with_capacity(units.len());
-    for ((model, seed), unit) in picked.into_iter().zip(units) {
+    for (p, unit) in picked.into_iter().zip(units) {
+        let (model, seed) = (p.model, p.seed);
         eprintln!(
             "[fidelity] {} seed {seed}: {} in {:.1} s, test FIT {:.2} %",
             study.grid[model].name,
-            if unit.cached { "up to date" } else { "done" },
+            super::outcome(&unit),
             unit.seconds,
             unit.summary.fit
         );

@@ -6,42 +6,18 @@
 //! network text, the data set's key, the seed and the profile's epoch budget. Units run in parallel
 //! with rayon (one single-threaded trainer per unit, the faster choice on 2 cores, see
 //! `rnn-core`; [`train_units`], which the selection and fidelity stages use too). `--shard i/n`
-//! keeps the units whose position in the grid is `i` modulo `n`.
+//! takes its share of them by their position in the study's plan (`super::plan`).
 
 use std::path::Path;
 
-use super::store::{Unit, run_unit};
+use super::Run;
+use super::code::{Stage, key, text_hash};
 use super::study::{DataShare, GridEntry, Study};
 use super::summary::{GridSummary, OutputFit};
-use crate::hash::KeyHasher;
 use crate::train::{TrainFile, prepare, read_config, train_one};
 use anyhow::{Context, bail};
-use indicatif::{ProgressBar, ProgressStyle};
-use rayon::prelude::*;
-
-/// A deterministic share of the grid: units whose index is `index` modulo `count`
-/// (`--shard index/count`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Shard {
-    /// This share, `0 <= index < count`.
-    pub index: usize,
-    /// Number of shares.
-    pub count: usize,
-}
-
-impl std::str::FromStr for Shard {
-    type Err = String;
-
-    fn from_str(s: &str) -> Result<Shard, String> {
-        let (i, n) = s.split_once('/').ok_or_else(|| format!("`{s}`: expected i/n, e.g. 0/4"))?;
-        let index: usize = i.trim().parse().map_err(|_| format!("`{s}`: i is not a number"))?;
-        let count: usize = n.trim().parse().map_err(|_| format!("`{s}`: n is not a number"))?;
-        if count == 0 || index >= count {
-            return Err(format!("`{s}`: need 0 <= i < n"));
-        }
-        Ok(Shard { index, count })
-    }
-}
+use serde::Serialize;
+use study_runner::{Progress, Shard, Unit, execute};
 
 /// The training budget of a profile.
 #[derive(Debug, Clone)]
@@ -51,7 +27,19 @@ pub(crate) struct GridBudget {
     pub(crate) patience: Option<usize>,
 }
 
+/// The part of a budget a training unit's key holds.
+#[derive(Serialize)]
+pub(crate) struct Epochs {
+    pub(crate) epochs: usize,
+    pub(crate) patience: Option<usize>,
+}
+
 impl GridBudget {
+    /// The epochs and patience of this budget (a unit's seed is keyed on its own).
+    pub(crate) fn epochs(&self) -> Epochs {
+        Epochs { epochs: self.epochs, patience: self.patience }
+    }
+
     /// This budget with at most `max_epochs` epochs (a grid entry's `max_epochs`).
     pub(crate) fn capped(&self, max_epochs: Option<usize>) -> GridBudget {
         let epochs = max_epochs.map_or(self.epochs, |m| m.min(self.epochs));
@@ -72,6 +60,52 @@ pub(crate) fn first_seed(grid: &[GridResult], m: usize) -> Option<&GridResult> {
     grid.iter().filter(|r| r.model == m).min_by_key(|r| r.seed)
 }
 
+/// The inputs of one training unit (grid, selection, physics-informed loss, plant fidelity):
+/// content hashes of the texts it reads, the upstream data unit's key, seed and budget.
+#[derive(Serialize)]
+pub(crate) struct TrainSpec {
+    /// The grid entry trained (grid and fidelity units).
+    pub(crate) entry: Option<String>,
+    /// Hash of the train config text.
+    pub(crate) config: String,
+    /// The optimizer instead of the config's (selection units).
+    pub(crate) optimizer: Option<rnn_core::OptimizerConfig>,
+    /// Hash of the study's network text (the model's wiring).
+    pub(crate) network: String,
+    /// Hash of the network text the data was simulated on, when it is another (fidelity).
+    pub(crate) plant_network: Option<String>,
+    /// Key of the data unit trained on, 16 hex digits.
+    pub(crate) data: String,
+    pub(crate) seed: u64,
+    pub(crate) budget: Epochs,
+    /// The grid unit this one is compared with (physics units), its directory name.
+    pub(crate) baseline: Option<String>,
+}
+
+impl TrainSpec {
+    /// The spec of config `config_text` trained on the data unit `data_key` of the study's
+    /// network.
+    pub(crate) fn new(
+        config_text: &str,
+        network_text: &str,
+        data_key: u64,
+        seed: u64,
+        budget: &GridBudget,
+    ) -> TrainSpec {
+        TrainSpec {
+            entry: None,
+            config: text_hash(config_text),
+            optimizer: None,
+            network: text_hash(network_text),
+            plant_network: None,
+            data: format!("{data_key:016x}"),
+            seed,
+            budget: budget.epochs(),
+            baseline: None,
+        }
+    }
+}
+
 /// The key of one grid unit: the entry name, its config text, the network text, the data
 /// set's key, the seed and the epoch budget. Pinned by a test: the cached units of earlier
 /// runs stay valid as long as these inputs do not change.
@@ -83,15 +117,11 @@ pub(crate) fn grid_key(
     seed: u64,
     budget: &GridBudget,
 ) -> u64 {
-    KeyHasher::new("grid/1")
-        .str(name)
-        .str(config_text)
-        .str(network_text)
-        .str(&format!("{data_key:016x}"))
-        .str(&seed.to_string())
-        .str(&budget.epochs.to_string())
-        .str(&format!("{:?}", budget.patience))
-        .finish()
+    let spec = TrainSpec {
+        entry: Some(name.to_string()),
+        ..TrainSpec::new(config_text, network_text, data_key, seed, budget)
+    };
+    key(Stage::Grid, &spec)
 }
 
 /// Checks a grid entry's train config against the study: it trains on the study's network
@@ -198,89 +228,76 @@ pub(crate) struct TrainJob<'a> {
     pub(crate) max_epochs: Option<usize>,
 }
 
-/// Trains (or finds done) every job in parallel with rayon (one single-threaded trainer per
-/// unit), on the data set `data_csv` with the budget `budget`, behind one progress bar named
-/// `stage`; returns the units in job order.
+/// Trains (or finds done) every job of `stage` in parallel (one single-threaded trainer per
+/// unit), on the data set `data_csv` with the budget `budget`, behind one progress bar;
+/// returns the units in job order.
 pub(crate) fn train_units(
-    out: &Path,
-    force: bool,
-    stage: &str,
+    run: &Run,
+    stage: Stage,
     budget: &GridBudget,
     data_csv: &Path,
     jobs: &[TrainJob<'_>],
 ) -> anyhow::Result<Vec<Unit<GridSummary>>> {
     let total: usize = jobs.iter().map(|j| budget.capped(j.max_epochs).epochs).sum();
-    let bar = ProgressBar::new(total as u64);
-    bar.set_style(
-        ProgressStyle::with_template(&format!(
-            "[{stage}] {{bar:30}} {{pos}}/{{len}} epochs, {{elapsed}} elapsed, eta {{eta}} {{msg}}"
-        ))
-        .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    let units: Vec<anyhow::Result<Unit<GridSummary>>> = jobs
-        .par_iter()
-        .map(|job| {
-            let seed = job.seed;
-            let budget = &budget.capped(job.max_epochs);
-            let unit = run_unit(out, &job.unit, job.key, force, |dir| {
-                let on_epoch = |_seed: u64, r: &rnn_core::EpochRecord| {
-                    bar.inc(1);
-                    if r.epoch.is_multiple_of(10) {
-                        bar.set_message(format!(
-                            "{} seed {seed}: val FIT {:.1} %",
-                            job.name, r.val_fit
-                        ));
-                    }
-                };
-                let (summary, epochs_run) = train_summary(
-                    &job.name,
-                    job.config,
-                    job.optimizer,
-                    budget,
-                    data_csv,
-                    seed,
-                    dir,
-                    &on_epoch,
-                )?;
-                // Epochs cut by early stopping still count as done on the bar.
-                bar.inc((budget.epochs - epochs_run.min(budget.epochs)) as u64);
-                Ok(summary)
-            })?;
-            if unit.cached {
-                bar.inc(budget.epochs as u64);
-            }
-            Ok(unit)
-        })
-        .collect();
-    bar.finish_and_clear();
-    units.into_iter().collect()
+    let bar = Progress::new(stage.name(), total as u64, "epochs");
+    let fp = run.fingerprint(stage);
+    execute(jobs, |job| {
+        let seed = job.seed;
+        let budget = &budget.capped(job.max_epochs);
+        let unit = run.store.run(&job.unit, job.key, fp, |dir| {
+            let on_epoch = |_seed: u64, r: &rnn_core::EpochRecord| {
+                bar.inc(1);
+                if r.epoch.is_multiple_of(10) {
+                    bar.message(format!("{} seed {seed}: val FIT {:.1} %", job.name, r.val_fit));
+                }
+            };
+            let (summary, epochs_run) = train_summary(
+                &job.name,
+                job.config,
+                job.optimizer,
+                budget,
+                data_csv,
+                seed,
+                dir,
+                &on_epoch,
+            )?;
+            // Epochs cut by early stopping still count as done on the bar.
+            bar.inc((budget.epochs - epochs_run.min(budget.epochs)) as u64);
+            Ok(summary)
+        })?;
+        if unit.cached {
+            bar.inc(budget.epochs as u64);
+        }
+        Ok(unit)
+    })
 }
 
-/// Trains every unit of the grid (or of the shard) that is not yet done.
-pub(crate) fn run_grid(
-    out: &Path,
-    force: bool,
-    study: &Study,
-    data_key: u64,
-    data_csv: &Path,
-    data_rows: usize,
-    shard: Option<Shard>,
-) -> anyhow::Result<Vec<GridResult>> {
-    let budget = &study.profile.grid;
-    for entry in &study.grid {
-        check_entry(entry, study, data_rows)?;
+/// One planned unit of a training stage: which model (index in its stage's list) and seed,
+/// its unit name and key.
+#[derive(Clone, Debug)]
+pub(crate) struct Planned {
+    pub(crate) model: usize,
+    pub(crate) seed: u64,
+    pub(crate) unit: String,
+    pub(crate) key: u64,
+}
+
+impl Planned {
+    /// The unit's directory name, `<unit>-<key>`.
+    pub(crate) fn dir_name(&self) -> String {
+        format!("{}-{:016x}", self.unit, self.key)
     }
-    let picked: Vec<(usize, u64)> = (0..study.grid.len())
-        .flat_map(|m| budget.seeds.iter().map(move |&s| (m, s)))
-        .enumerate()
-        .filter(|(idx, _)| shard.is_none_or(|sh| idx % sh.count == sh.index))
-        .map(|(_, job)| job)
-        .collect();
-    let jobs: Vec<TrainJob<'_>> = picked
-        .iter()
-        .map(|&(m, seed)| {
-            let entry = &study.grid[m];
-            TrainJob {
+}
+
+/// Every unit of the grid, entry by entry then seed by seed (the plan's order).
+pub(crate) fn plan(study: &Study, data_key: u64) -> Vec<Planned> {
+    let budget = &study.profile.grid;
+    let mut units = Vec::new();
+    for (m, entry) in study.grid.iter().enumerate() {
+        for &seed in &budget.seeds {
+            units.push(Planned {
+                model: m,
+                seed,
                 unit: format!("grid-{}-seed{seed}", entry.name),
                 key: grid_key(
                     &entry.name,
@@ -290,18 +307,45 @@ pub(crate) fn run_grid(
                     seed,
                     &entry.budget(budget),
                 ),
+            });
+        }
+    }
+    units
+}
+
+/// The planned grid unit of entry `m` and `seed`.
+pub(crate) fn planned(grid: &[Planned], m: usize, seed: u64) -> Option<&Planned> {
+    grid.iter().find(|p| p.model == m && p.seed == seed)
+}
+
+/// Trains every unit of the grid that this run (or shard) runs and that is not yet done.
+pub(crate) fn run_grid(
+    run: &Run,
+    study: &Study,
+    planned: &[Planned],
+    data_csv: &Path,
+    shard: Option<Shard>,
+) -> anyhow::Result<Vec<GridResult>> {
+    let picked: Vec<&Planned> = planned.iter().filter(|p| run.runs(&p.unit, shard)).collect();
+    let jobs: Vec<TrainJob<'_>> = picked
+        .iter()
+        .map(|p| {
+            let entry = &study.grid[p.model];
+            TrainJob {
+                unit: p.unit.clone(),
+                key: p.key,
                 name: entry.name.clone(),
                 config: &entry.config,
                 optimizer: None,
-                seed,
+                seed: p.seed,
                 max_epochs: entry.max_epochs,
             }
         })
         .collect();
-    let units = train_units(out, force, "grid", budget, data_csv, &jobs)?;
+    let units = train_units(run, Stage::Grid, &study.profile.grid, data_csv, &jobs)?;
     Ok(picked
         .into_iter()
         .zip(units)
-        .map(|((model, seed), unit)| GridResult { model, seed, unit })
+        .map(|(p, unit)| GridResult { model: p.model, seed: p.seed, unit })
         .collect())
 }

@@ -17,11 +17,12 @@ use anyhow::{Context, bail};
 use serde::{Deserialize, Serialize};
 
 use super::Run;
+use super::code::{Stage, text_hash};
+use super::grid::TrainSpec;
 use super::grid::{GridResult, first_seed};
-use super::store::Unit;
 use super::study::{LinearEntry, Study};
-use crate::hash::KeyHasher;
 use crate::train::{linear_orders, prepare, read_config, train_one};
+use study_runner::Unit;
 
 /// One identified linear model.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -69,18 +70,24 @@ pub(crate) fn check_entries(study: &Study) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn key(study: &Study, data_key: u64, seed: u64) -> u64 {
-    let budget = &study.profile.grid;
-    let mut h = KeyHasher::new("linear/1");
-    for e in &study.linear {
-        h.str(&e.name).str(&e.label).str(&e.config_text);
-    }
-    h.str(&study.network_text)
-        .str(&format!("{data_key:016x}"))
-        .str(&seed.to_string())
-        .str(&budget.epochs.to_string())
-        .str(&format!("{:?}", budget.patience))
-        .finish()
+/// The inputs of the linear unit: every entry (name, label, config text's hash) and the
+/// training inputs of the first seed.
+#[derive(Serialize)]
+struct LinearSpec {
+    entries: Vec<[String; 3]>,
+    train: TrainSpec,
+}
+
+/// The key of the linear unit (on the profile's first seed).
+pub(crate) fn key(study: &Study, data_key: u64, seed: u64) -> u64 {
+    let entries =
+        study.linear.iter().map(|e| [e.name.clone(), e.label.clone(), text_hash(&e.config_text)]);
+    let spec = LinearSpec {
+        entries: entries.collect(),
+        // The entries' configs are in `entries`; the train spec's config is none of them.
+        train: TrainSpec::new("", &study.network_text, data_key, seed, &study.profile.grid),
+    };
+    super::code::key(Stage::Linear, &spec)
 }
 
 fn identify(
@@ -112,26 +119,22 @@ fn identify(
     })
 }
 
-/// Identifies every linear entry of the study (one unit); `None` when the study has none.
+/// Identifies every linear entry of the study (one unit of key `key`).
 pub(crate) fn stage_linear(
     run: &mut Run,
     study: &Study,
-    data_key: u64,
+    key: u64,
     data_csv: &Path,
-) -> anyhow::Result<Option<Unit<LinearSummary>>> {
-    if study.linear.is_empty() {
-        return Ok(None);
-    }
+) -> anyhow::Result<Unit<LinearSummary>> {
     let seed = study.profile.grid.seeds[0];
-    let unit = run.unit("linear", key(study, data_key, seed), |dir| {
+    run.unit(Stage::Linear, "linear", key, |dir| {
         let rows = study
             .linear
             .iter()
             .map(|e| identify(e, study, data_csv, seed, dir))
             .collect::<anyhow::Result<Vec<_>>>()?;
         Ok(LinearSummary { seed, rows })
-    })?;
-    Ok(Some(unit))
+    })
 }
 
 /// The section of `results.md`.

@@ -1,26 +1,19 @@
-//! The manifest of a `reproduce-paper` run: git revision, host, config hashes, seeds, timings.
-
-use std::process::Command;
+//! The manifest of a `reproduce-paper` run: git revision, host, code fingerprints, config
+//! hashes, seeds, and every unit with its timing and provenance.
 
 use serde::Serialize;
-
-/// One unit of work as the manifest records it.
-#[derive(Serialize)]
-pub(crate) struct UnitRecord {
-    pub(crate) stage: String,
-    pub(crate) unit: String,
-    pub(crate) dir: String,
-    pub(crate) cached: bool,
-    pub(crate) seconds: f64,
-}
+use study_runner::{Fingerprint, UnitRecord};
 
 /// The manifest written to `OUT/manifest.json` at the end of every run.
 #[derive(Serialize)]
 pub(crate) struct Manifest {
     pub(crate) format: &'static str,
     pub(crate) profile: String,
+    /// The revision of this build (each unit records the one that computed it).
     pub(crate) git_revision: String,
     pub(crate) git_dirty: bool,
+    /// Stage name -> its code fingerprint in this build.
+    pub(crate) fingerprints: std::collections::BTreeMap<String, Fingerprint>,
     pub(crate) host: Host,
     /// Config file (path relative to the workspace) -> content hash.
     pub(crate) config_hashes: std::collections::BTreeMap<String, String>,
@@ -53,23 +46,4 @@ impl Host {
             cpus: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
         }
     }
-}
-
-/// `git rev-parse HEAD` and whether the work tree differs from it (changed, staged or
-/// untracked files that `.gitignore` does not exclude); "unknown" outside a checkout.
-pub(crate) fn git_state() -> (String, bool) {
-    let rev = Command::new("git")
-        .args(["rev-parse", "HEAD"])
-        .output()
-        .ok()
-        .filter(|o| o.status.success())
-        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-        .unwrap_or_else(|| "unknown".to_string());
-    let dirty = Command::new("git")
-        .args(["status", "--porcelain", "--untracked-files=normal"])
-        .output()
-        .ok()
-        .filter(|o| o.status.success())
-        .is_some_and(|o| !o.stdout.is_empty());
-    (rev, dirty)
 }

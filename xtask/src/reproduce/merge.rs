@@ -1,15 +1,25 @@
 //! `cargo xtask merge --out DIR SHARD_DIR...`: combines the result directories of
-//! `reproduce-paper --shard i/n` runs.
+//! `reproduce-paper --shard i/n` runs (`study_runner::merge`).
 //!
-//! Every unit of the artefact store is a directory named by its inputs' hash, so merging is
-//! copying the finished unit directories (those with a `summary.json`) into one results
-//! directory; a following `cargo xtask reproduce-paper --out DIR` finds them done and only
-//! computes what no shard did (the control day) and the results document. A unit present in
-//! several shards (the cheap network and data stages every shard runs) is copied once.
+//! Every unit of the store is a directory named by its inputs' key, so merging is copying
+//! the finished unit directories into one results directory; a following `cargo xtask
+//! reproduce-paper --out DIR` finds them done and only computes what no shard did (the
+//! stages after the trainings) and the results document. A unit present in several shards
+//! (the data sets every shard computes) is copied once. Every unit's `summary.json` is parsed
+//! as its stage's typed summary first: a truncated or invalid one is an error naming the
+//! file, and nothing is copied.
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, bail};
+use anyhow::Context;
+use study_runner::{Record, read_record};
+
+use super::code::Stage;
+use super::control_stage::ControlSummary;
+use super::linear::LinearSummary;
+use super::summary::{
+    DataSummary, FidelityDataSummary, GridSummary, NetworkSummary, PhysicsSummary,
+};
 
 /// Options of `cargo xtask merge`.
 #[derive(clap::Args)]
@@ -22,57 +32,36 @@ pub(crate) struct MergeArgs {
     shards: Vec<PathBuf>,
 }
 
-fn copy_dir(from: &Path, to: &Path) -> anyhow::Result<()> {
-    std::fs::create_dir_all(to).with_context(|| format!("{}: cannot create", to.display()))?;
-    for entry in std::fs::read_dir(from).with_context(|| format!("{}", from.display()))? {
-        let entry = entry?;
-        let target = to.join(entry.file_name());
-        if entry.file_type()?.is_dir() {
-            copy_dir(&entry.path(), &target)?;
-        } else {
-            std::fs::copy(entry.path(), &target)
-                .with_context(|| format!("{}: cannot copy", entry.path().display()))?;
-        }
+/// Parses the `summary.json` of unit `name` as its stage's typed summary.
+pub(crate) fn validate(name: &str, path: &Path) -> anyhow::Result<()> {
+    fn parse<S: serde::de::DeserializeOwned>(path: &Path) -> anyhow::Result<()> {
+        read_record::<S>(path).map(|_: Record<S>| ())
     }
-    Ok(())
+    match Stage::of_unit(name).with_context(|| format!("`{name}`: not a unit of a stage"))? {
+        Stage::Network => parse::<NetworkSummary>(path),
+        Stage::Data => parse::<DataSummary>(path),
+        Stage::Grid | Stage::Selection | Stage::Fidelity => parse::<GridSummary>(path),
+        Stage::Physics => parse::<PhysicsSummary>(path),
+        Stage::Linear => parse::<LinearSummary>(path),
+        Stage::FidelityData => parse::<FidelityDataSummary>(path),
+        Stage::Control | Stage::Robustness => parse::<ControlSummary>(path),
+    }
 }
 
 pub(crate) fn run(args: MergeArgs) -> anyhow::Result<()> {
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("{}: cannot create", args.out.display()))?;
-    let (mut copied, mut present) = (0, 0);
-    for shard in &args.shards {
-        if !shard.is_dir() {
-            bail!("{}: not a results directory", shard.display());
-        }
-        for entry in std::fs::read_dir(shard).with_context(|| format!("{}", shard.display()))? {
-            let entry = entry?;
-            let name = entry.file_name();
-            let is_unit = entry.file_type()?.is_dir()
-                && !name.to_string_lossy().starts_with('.')
-                && entry.path().join("summary.json").is_file();
-            if !is_unit {
-                continue;
-            }
-            let target = args.out.join(&name);
-            if target.join("summary.json").is_file() {
-                present += 1;
-                continue;
-            }
-            // Copy next to the target, then rename: a reader never sees half a unit.
-            let tmp = args.out.join(format!(".{}.merging", name.to_string_lossy()));
-            if tmp.exists() {
-                std::fs::remove_dir_all(&tmp)?;
-            }
-            copy_dir(&entry.path(), &tmp)?;
-            std::fs::rename(&tmp, &target)
-                .with_context(|| format!("{}: cannot move into place", target.display()))?;
-            copied += 1;
-        }
-    }
+    merge_results(&args.out, &args.shards)
+}
+
+/// `cargo xtask merge --out OUT SHARDS...`: the units of the shards' results directories,
+/// each summary checked, copied into `out`.
+pub fn merge_results(out: &Path, shards: &[PathBuf]) -> anyhow::Result<()> {
+    let args = MergeArgs { out: out.to_path_buf(), shards: shards.to_vec() };
+    let report = study_runner::merge(&args.out, &args.shards, &validate)?;
     eprintln!(
-        "merge: {copied} unit(s) copied, {present} already present in {}; now run \
+        "merge: {} unit(s) copied, {} already present in {}; now run \
          `cargo xtask reproduce-paper --out {}`",
+        report.copied,
+        report.present,
         args.out.display(),
         args.out.display()
     );

@@ -1,4 +1,5 @@
-//! `cargo xtask reproduce-paper [--quick] [--study FILE] [--out DIR] [--docs DIR] [--force]`:
+//! `cargo xtask reproduce-paper [--quick] [--study FILE] [--out DIR] [--docs DIR] [--force]
+//! [--shard i/n] [--stale refuse|flag|redo]`:
 //! the paper's experiments from one command, with `results.md` and `figures/*.svg`.
 //!
 //! What runs is a study (`configs/reproduce/aroma.toml` by default, [`study`]): the network,
@@ -12,30 +13,36 @@
 //! 4. the control day
 //! ([`control_stage`]), 4b. the robustness of the supply-temperature bound over every seed
 //! and observer ([`robustness`]), 5. speed (the criterion benchmarks found on disk and the run's own
-//! timings, [`speed`]). Each stage is a unit of the artefact store ([`store`]): keyed by a
-//! hash of its inputs (config texts, profile, upstream keys), built in a temporary directory
-//! and moved into place when complete, with a typed summary ([`summary`]). A re-run skips done
-//! units, `--force` redoes them, an interrupt loses at most the running unit. The manifest
-//! (`OUT/manifest.json`) records git revision, host, config hashes, seeds and timings;
-//! [`report`] writes `results.md`.
+//! timings, [`speed`]). The [`plan`] lists every unit of every stage before any runs; each
+//! unit lives in the store of the study engine (`study_runner::Store`): keyed by the canonical
+//! JSON of its job spec (content hashes of config texts, profile, upstream keys), built in a
+//! temporary directory and moved into place when complete, with a typed summary ([`summary`])
+//! and its provenance (git revision, dirty work tree, the stage's code fingerprint, [`code`]).
+//! A re-run skips units done by the current code, `--stale` decides about units of other
+//! code, `--force` redoes them, an interrupt loses at most the running units. The manifest
+//! (`OUT/manifest.json`) records git revision, host, code fingerprints, config hashes, seeds,
+//! and every unit's timing and provenance; [`report`] writes `results.md`, stating under every
+//! section the revisions its numbers come from.
 //!
 //! The full profile writes `docs/results.md` and `docs/figures/`; the quick profile writes
 //! them into `OUT/docs/` (default `results/quick/docs/`), so a quick run leaves the committed
 //! documents alone. `--docs DIR` chooses the directory for either.
 
+mod code;
 mod control_stage;
 mod fidelity;
 mod grid;
 mod linear;
 mod manifest;
 pub(crate) mod merge;
+mod plan;
+pub use merge::merge_results;
 mod physics;
 mod report;
 mod robustness;
 mod selection;
 mod speed;
 mod stages;
-mod store;
 mod study;
 mod summary;
 
@@ -43,17 +50,18 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::Context;
+use anyhow::{Context, bail};
 use dhs_graph::Network;
 use dhs_sim::MprbsConfig;
 
 use crate::fsutil::{read_text, write_atomic};
 use crate::generate_data::read_mprbs_config;
-pub use grid::Shard;
+use code::Stage;
 use grid::run_grid;
-use manifest::{Host, Manifest, UnitRecord, git_state};
-use store::{Unit, run_unit};
+use manifest::{Host, Manifest};
 use study::Study;
+use study_runner::{Fingerprint, GitState, Plan, Store, Unit, UnitRecord, UnitState};
+pub use study_runner::{Shard, StalePolicy};
 
 /// Options of `cargo xtask reproduce-paper`.
 #[derive(clap::Args, Debug, Clone, PartialEq)]
@@ -82,6 +90,11 @@ pub struct ReproduceArgs {
     /// `cargo xtask merge` combines the shards' results.
     #[arg(long)]
     pub shard: Option<Shard>,
+    /// What to do with a done unit computed by code other than this build (another code
+    /// fingerprint of its stage, or none recorded): `redo` computes it again, `flag` uses it
+    /// and marks it in the manifest and the document, `refuse` stops with an error naming it.
+    #[arg(long, default_value = "redo")]
+    pub stale: StalePolicy,
 }
 
 impl ReproduceArgs {
@@ -96,6 +109,7 @@ impl ReproduceArgs {
             criterion: None,
             force: false,
             shard: None,
+            stale: StalePolicy::Redo,
         }
     }
 }
@@ -131,48 +145,84 @@ pub(crate) struct Inputs {
 
 /// What one run collects for the manifest and the results document.
 pub(crate) struct Run {
-    out: PathBuf,
-    force: bool,
+    pub(crate) store: Store,
+    fingerprints: BTreeMap<Stage, Fingerprint>,
+    plan: Plan,
     units: Vec<UnitRecord>,
 }
 
 impl Run {
-    /// Runs (or finds done) the unit `stage`/`key` and records it for the manifest.
+    /// Whether this run (with `shard`) runs the planned unit `name`.
+    pub(crate) fn runs(&self, name: &str, shard: Option<Shard>) -> bool {
+        self.plan.runs(name, shard)
+    }
+
+    /// With `--stale refuse`: an error naming every unit this run would run that is done by
+    /// other code, before any unit runs.
+    fn refuse_stale(&self, shard: Option<Shard>) -> anyhow::Result<()> {
+        let mut stale = Vec::new();
+        for u in self.plan.selected(shard) {
+            let stage = Stage::of_unit(&u.name).context("a planned unit of no stage")?;
+            if self.store.state(&u.name, u.key, self.fingerprint(stage))? == UnitState::Stale {
+                stale.push(self.store.dir(&u.name, u.key).join("summary.json"));
+            }
+        }
+        let Some(first) = stale.first() else { return Ok(()) };
+        bail!(
+            "{}: computed by code other than this build{}; rerun with `--stale redo` to compute \
+             the stale units again or `--stale flag` to use them",
+            first.display(),
+            if stale.len() > 1 {
+                format!(" (and {} more units)", stale.len() - 1)
+            } else {
+                String::new()
+            }
+        )
+    }
+
+    /// The code fingerprint of `stage` in this build.
+    pub(crate) fn fingerprint(&self, stage: Stage) -> &Fingerprint {
+        &self.fingerprints[&stage]
+    }
+
+    /// Runs (or finds done) the unit `name`/`key` of `stage` and records it for the manifest.
     pub(crate) fn unit<S: serde::Serialize + serde::de::DeserializeOwned>(
         &mut self,
-        stage: &str,
+        stage: Stage,
+        name: &str,
         key: u64,
         work: impl FnOnce(&Path) -> anyhow::Result<S>,
     ) -> anyhow::Result<Unit<S>> {
-        let unit = run_unit(&self.out, stage, key, self.force, work)?;
-        self.report(stage, &unit);
+        let unit = self.store.run(name, key, &self.fingerprints[&stage], work)?;
+        self.report(name, &unit);
         Ok(unit)
     }
 
     /// Prints a unit's outcome and records it for the manifest.
     fn report<S>(&mut self, stage: &str, unit: &Unit<S>) {
-        eprintln!(
-            "[{stage}] {} in {:.1} s -> {}",
-            if unit.cached { "up to date" } else { "done" },
-            unit.seconds,
-            unit.dir.display()
-        );
+        eprintln!("[{stage}] {} in {:.1} s -> {}", outcome(unit), unit.seconds, unit.dir.display());
         self.record(stage, unit);
     }
 
     /// Adds a unit to the manifest's list.
     fn record<S>(&mut self, stage: &str, unit: &Unit<S>) {
-        self.units.push(UnitRecord {
-            stage: stage.to_string(),
-            unit: unit
-                .dir
-                .file_name()
-                .map(|n| n.to_string_lossy().into_owned())
-                .unwrap_or_default(),
-            dir: unit.dir.display().to_string(),
-            cached: unit.cached,
-            seconds: unit.seconds,
-        });
+        // Every unit a stage runs is one of the plan (the plan and the stages share the
+        // stages' `plan` functions; a unit outside it would escape the shards).
+        let name = unit.dir_name();
+        debug_assert!(
+            self.plan.units().iter().any(|u| u.dir_name() == name),
+            "unit {name} is not in the plan"
+        );
+        self.units.push(unit.record(stage));
+    }
+}
+
+/// How a unit was had, as the progress lines say it.
+pub(crate) fn outcome<S>(unit: &Unit<S>) -> &'static str {
+    match (unit.cached, unit.stale) {
+        (false, _) => "done",
+        (true, false) => "up to date",
+        (true, true) => "STALE (computed by other code, kept by --stale flag)",
     }
 }
 
@@ -181,7 +231,8 @@ impl Run {
 pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
     let started = Instant::now();
     // Before any stage writes: the state of the sources this run used.
-    let (git_revision, git_dirty) = git_state();
+    let git = GitState::current();
+    let fingerprints = code::fingerprints()?;
     let study = Study::read(&args.study, args.quick)?;
     let profile = &study.profile;
     let network = Network::from_toml_str(&study.network_text)
@@ -195,10 +246,10 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
     physics::check(&study, profile.data_samples)?;
     let selection_shapes = selection::check(&study, profile.data_samples)?;
     fidelity::check(&study, profile.data_samples)?;
-    if args.shard.is_none() {
-        control_stage::check_scenario(&study, &network)?;
-        linear::check_entries(&study)?;
-    }
+    let scenario = control_stage::read_scenario(&study, &network)?;
+    linear::check_entries(&study)?;
+    // Every unit of every stage, before any runs.
+    let plan = plan::plan(&study, &selection_shapes, &scenario.texts)?;
     // The default study's results in `results/<profile>`, another study's in
     // `results/<slug>/<profile>`, so that two studies never share a manifest.
     let out = args.out.clone().unwrap_or_else(|| {
@@ -232,26 +283,37 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
         b.patience.map_or(String::new(), |p| format!(" (patience {p})"))
     );
     let inputs = Inputs { network, mprbs };
-    let mut run = Run { out: out.clone(), force: args.force, units: Vec::new() };
+    let store = Store { out: out.clone(), force: args.force, stale: args.stale, git: git.clone() };
+    let units = plan.all.units();
+    eprintln!(
+        "reproduce-paper: plan of {} units ({} trainings to share among shards){}",
+        units.len(),
+        units.iter().filter(|u| u.placement == study_runner::Placement::Sharded).count(),
+        args.shard.map_or(String::new(), |sh| format!(
+            ", shard {}/{} runs {} of them",
+            sh.index,
+            sh.count,
+            plan.all.selected(Some(sh)).len()
+        ))
+    );
+    write_atomic(&out.join("plan.json"), (plan::plan_json(&plan.all)? + "\n").as_bytes())?;
+    let mut run = Run { store, fingerprints, plan: plan.all.clone(), units: Vec::new() };
+    if args.stale == StalePolicy::Refuse {
+        run.refuse_stale(args.shard)?;
+    }
+    let shard = args.shard;
 
     // Stages 1-3.
-    let network_unit = stages::stage_network(&mut run, &study, &inputs, &docs)?;
-    let (data_unit, data_key) = stages::stage_data(&mut run, &study, &inputs, &docs)?;
-    let grid_results = run_grid(
-        &out,
-        args.force,
-        &study,
-        data_key,
-        &data_unit.dir.join("mprbs.csv"),
-        data_unit.summary.samples,
-        args.shard,
-    )?;
+    let network_unit = stages::stage_network(&mut run, &study, &inputs, plan.network, &docs)?;
+    let data_unit = stages::stage_data(&mut run, &study, &inputs, plan.data, &docs)?;
+    let data_csv = data_unit.dir.join("mprbs.csv");
+    let grid_results = run_grid(&run, &study, &plan.grid, &data_csv, shard)?;
     for r in &grid_results {
         eprintln!(
             "[grid] {} seed {}: {} in {:.1} s, test FIT {:.2} %",
             study.grid[r.model].name,
             r.seed,
-            if r.unit.cached { "up to date" } else { "done" },
+            outcome(&r.unit),
             r.unit.seconds,
             r.unit.summary.fit
         );
@@ -260,42 +322,31 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
     let selection = selection::stage_selection(
         &mut run,
         &study,
-        data_key,
-        &data_unit.dir.join("mprbs.csv"),
-        data_unit.summary.samples,
-        &grid_results,
-        args.shard,
-    )?;
-    let data_csv = data_unit.dir.join("mprbs.csv");
-    let fidelity = fidelity::stage_fidelity(
-        &mut run,
-        &study,
-        &inputs,
-        data_key,
+        &plan.selection,
         &data_csv,
-        data_unit.summary.samples,
-        args.shard,
+        &grid_results,
+        shard,
     )?;
-    // Stages 3b, 3c, 4 and 5 (not for a shard).
-    let linear_unit = match args.shard {
-        None => linear::stage_linear(&mut run, &study, data_key, &data_csv)?,
-        Some(_) => None,
+    let fidelity = match &plan.fidelity {
+        Some((dkey, units)) => {
+            fidelity::stage_fidelity(&mut run, &study, &inputs, (*dkey, units), &data_csv, shard)?
+        }
+        None => None,
     };
-    let (grid_figures, physics, control, speed) = if args.shard.is_none() {
+    // Stages 3b, 3c, 4 and 5 (not for a shard).
+    let linear_unit = match (shard, plan.linear) {
+        (None, Some(key)) => Some(linear::stage_linear(&mut run, &study, key, &data_csv)?),
+        _ => None,
+    };
+    let (grid_figures, physics, control, speed) = if shard.is_none() {
         let mut figures = stages::grid_figures(&study, &grid_results, &docs)?;
         figures.extend(stages::trace_figure(&study, &grid_results, &data_csv, &docs)?);
-        let physics = physics::stage_physics(
-            &mut run,
-            &study,
-            data_key,
-            &data_csv,
-            data_unit.summary.samples,
-            &grid_results,
-        )?;
+        let physics =
+            physics::stage_physics(&mut run, &study, &plan.physics, &data_csv, &grid_results)?;
         let control =
-            control_stage::stage_control(&mut run, &study, &inputs, &grid_results, &docs)?;
+            control_stage::stage_control(&mut run, &study, &inputs, &plan.control, &docs)?;
         let robustness =
-            robustness::stage_robustness(&mut run, &study, &inputs, &grid_results, &data_csv)?;
+            robustness::stage_robustness(&mut run, &study, &plan.robustness, &data_csv)?;
         let criterion = args.criterion.clone().unwrap_or_else(speed::default_criterion_dir);
         let measured = speed::measured(&study, &data_unit, &grid_results, &control);
         let report = speed::stage_speed(&criterion, measured, &docs, &study.slug())?;
@@ -331,16 +382,18 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
     if let Some(f) = &study.fidelity {
         hash_file(&f.network_path, &f.network_text);
     }
-    if args.shard.is_none() {
-        let sc = control_stage::read_scenario(&study, &inputs.network)?;
-        hash_file(&study.scenario_path, &sc.texts[0]);
-        hash_file(&sc.day_path, &sc.texts[1]);
-    }
+    hash_file(&study.scenario_path, &scenario.texts[0]);
+    hash_file(&scenario.day_path, &scenario.texts[1]);
     let manifest = Manifest {
         format: "dhs-reproduce/1",
         profile: profile.name.to_string(),
-        git_revision,
-        git_dirty,
+        git_revision: git.revision.clone(),
+        git_dirty: git.dirty,
+        fingerprints: run
+            .fingerprints
+            .iter()
+            .map(|(s, f)| (s.name().to_string(), f.clone()))
+            .collect(),
         host: Host::current(),
         config_hashes,
         seeds: std::iter::once(profile.data_seed)

@@ -16,14 +16,14 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::{Context, bail};
-use rayon::prelude::*;
+use study_runner::execute;
 
 use super::Run;
+use super::code::Stage;
 use super::grid::GridResult;
-use super::store::run_unit;
+use super::grid::{Planned, TrainSpec, planned};
 use super::study::Study;
 use super::summary::{PhysicsEval, PhysicsSummary};
-use crate::hash::KeyHasher;
 use crate::train::{prepare, read_config, read_table, train_one};
 
 /// Checks the study's `[physics_loss]` (if any): its config trains on the study's network,
@@ -86,68 +86,77 @@ fn evaluate(
     ))
 }
 
-/// Stage 3b: one unit per seed of the grid's budget (module doc).
+/// The units of stage 3b: one per seed of the grid's budget, each against the planned grid
+/// unit of the baseline with that seed (its directory name is in the key).
+pub(crate) fn plan(study: &Study, data_key: u64, grid: &[Planned]) -> Vec<Planned> {
+    let Some(p) = &study.physics_loss else { return Vec::new() };
+    let Some(m) = study.entry(&p.baseline) else { return Vec::new() };
+    let budget = &study.profile.grid;
+    let mut units = Vec::new();
+    for &seed in &budget.seeds {
+        let Some(base) = planned(grid, m, seed) else { continue };
+        let spec = TrainSpec {
+            baseline: Some(base.dir_name()),
+            ..TrainSpec::new(&p.config_text, &study.network_text, data_key, seed, budget)
+        };
+        let key = super::code::key(Stage::Physics, &spec);
+        units.push(Planned {
+            model: m,
+            seed,
+            unit: format!("physics-{}-seed{seed}", p.baseline),
+            key,
+        });
+    }
+    units
+}
+
+/// Stage 3b: the planned units (module doc), against the grid's units of this run.
 pub(crate) fn stage_physics(
     run: &mut Run,
     study: &Study,
-    data_key: u64,
+    planned: &[Planned],
     data_csv: &Path,
-    data_rows: usize,
     grid: &[GridResult],
 ) -> anyhow::Result<Vec<PhysicsSummary>> {
-    let Some(weight) = check(study, data_rows)? else { return Ok(Vec::new()) };
+    let Some(weight) = check(study, study.profile.data_samples)? else { return Ok(Vec::new()) };
     let Some(p) = &study.physics_loss else { return Ok(Vec::new()) };
-    let m = study.entry(&p.baseline).context("physics_loss baseline")?;
     let budget = &study.profile.grid;
     let mut jobs = Vec::new();
-    for &seed in &budget.seeds {
-        let Some(base) = grid.iter().find(|r| r.model == m && r.seed == seed) else {
+    for unit in planned {
+        let seed = unit.seed;
+        let Some(base) = grid.iter().find(|r| r.model == unit.model && r.seed == seed) else {
             bail!("`[physics_loss]`: no grid unit of `{}` with seed {seed}", p.baseline);
         };
-        let base_unit = base.unit.dir.file_name().map(|n| n.to_string_lossy().into_owned());
-        let key = KeyHasher::new("physics/1")
-            .str(&p.config_text)
-            .str(&study.network_text)
-            .str(&format!("{data_key:016x}"))
-            .str(&seed.to_string())
-            .str(&budget.epochs.to_string())
-            .str(&format!("{:?}", budget.patience))
-            .str(&base_unit.unwrap_or_default())
-            .finish();
-        jobs.push((seed, base, format!("physics-{}-seed{seed}", p.baseline), key));
+        jobs.push((seed, base, unit.unit.clone(), unit.key));
     }
-    let (out, force) = (run.out.clone(), run.force);
-    let units: Vec<anyhow::Result<_>> = jobs
-        .par_iter()
-        .map(|(seed, base, stage, key)| {
-            run_unit(&out, stage, *key, force, |dir| {
-                let mut cfg = read_config(&p.config)?;
-                cfg.train.epochs = budget.epochs;
-                cfg.train.patience = budget.patience;
-                cfg.train.validate()?;
-                let prep = prepare(&p.config, &cfg, data_csv, *seed)?;
-                let res = train_one(&prep, *seed, dir, &|_, _| {})?;
-                let table = read_table(data_csv)?;
-                let (with, [data_violation_pct, data_max_violation_k]) =
-                    evaluate(dir, &table, res.report.best_epoch)?;
-                let (without, _) = evaluate(&base.unit.dir, &table, base.unit.summary.best_epoch)?;
-                Ok(PhysicsSummary {
-                    seed: *seed,
-                    baseline: p.baseline.clone(),
-                    config: p.config.display().to_string(),
-                    weight,
-                    without,
-                    with,
-                    data_violation_pct,
-                    data_max_violation_k,
-                    train_s: res.wall_s,
-                })
+    let fp = run.fingerprint(Stage::Physics);
+    let units = execute(&jobs, |(seed, base, stage, key)| {
+        run.store.run(stage, *key, fp, |dir| {
+            let mut cfg = read_config(&p.config)?;
+            cfg.train.epochs = budget.epochs;
+            cfg.train.patience = budget.patience;
+            cfg.train.validate()?;
+            let prep = prepare(&p.config, &cfg, data_csv, *seed)?;
+            let res = train_one(&prep, *seed, dir, &|_, _| {})?;
+            let table = read_table(data_csv)?;
+            let (with, [data_violation_pct, data_max_violation_k]) =
+                evaluate(dir, &table, res.report.best_epoch)?;
+            let (without, _) = evaluate(&base.unit.dir, &table, base.unit.summary.best_epoch)?;
+            Ok(PhysicsSummary {
+                seed: *seed,
+                baseline: p.baseline.clone(),
+                config: p.config.display().to_string(),
+                weight,
+                without,
+                with,
+                data_violation_pct,
+                data_max_violation_k,
+                train_s: res.wall_s,
             })
         })
-        .collect();
+    })?;
     let mut runs = Vec::with_capacity(jobs.len());
     for ((_, _, stage, _), unit) in jobs.iter().zip(units) {
-        let unit = unit?;
         run.report(stage, &unit);
         runs.push(unit.summary);
     }

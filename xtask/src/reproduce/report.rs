@@ -6,9 +6,11 @@
 //! ([`super::speed::SpeedReport::section`]). The paper's numbers come from the
 //! study's `[paper]` section; one the study lacks shows as "–".
 
+use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
 
+use super::code::Stage;
 use super::control_stage::{ControlRun, control_section};
 use super::grid::{GridResult, first_seed};
 use super::manifest::Manifest;
@@ -16,6 +18,7 @@ use super::shown;
 use super::speed::SpeedReport;
 use super::study::{self, Study};
 use super::summary::{DataSummary, GridSummary, NetworkSummary};
+use study_runner::UnitRecord;
 
 /// Everything the results document shows.
 pub(crate) struct Results<'a> {
@@ -101,11 +104,92 @@ pub(crate) fn results_md(
     if let Some(speed) = r.speed {
         speed.section(&mut s, study);
     }
-    let _ = writeln!(s, "## Timings\n\n| unit | cached | seconds |\n|---|---|---|");
+    let _ = writeln!(
+        s,
+        "## Timings\n\n| unit | cached | seconds | computed at | code |\n|---|---|---|---|---|"
+    );
     for unit in &manifest.units {
-        let _ = writeln!(s, "| {} | {} | {:.2} |", unit.unit, unit.cached, unit.seconds);
+        let (rev, code) = unit.provenance.as_ref().map_or(("unknown".into(), "none".into()), |p| {
+            (p.git().short(), p.fingerprint.short())
+        });
+        let stale = if unit.stale { " (stale)" } else { "" };
+        let _ = writeln!(
+            s,
+            "| {} | {} | {:.2} | `{rev}` | `{code}`{stale} |",
+            unit.unit, unit.cached, unit.seconds
+        );
     }
-    s
+    with_provenance(&s, manifest)
+}
+
+/// The stages whose units a section of the document shows, by the section's number.
+fn section_stages(number: &str) -> &'static [Stage] {
+    match number {
+        "1" => &[Stage::Network],
+        "2" => &[Stage::Data],
+        "3" => &[Stage::Grid],
+        "3a" => &[Stage::Selection, Stage::Grid],
+        "3b" => &[Stage::Physics, Stage::Grid],
+        "3c" => &[Stage::Linear],
+        "3d" => &[Stage::FidelityData, Stage::Fidelity],
+        "4" => &[Stage::Control],
+        "4b" => &[Stage::Robustness],
+        "5" => &[Stage::Data, Stage::Grid, Stage::Control],
+        _ => &[],
+    }
+}
+
+/// The document with, below the heading of every numbered section, the revisions its
+/// numbers come from: the git revision (and a dirty work tree) that computed each of the
+/// section's units, and the units computed by code other than this build.
+pub(crate) fn with_provenance(doc: &str, manifest: &Manifest) -> String {
+    let mut out = String::with_capacity(doc.len() + 4096);
+    for line in doc.split_inclusive('\n') {
+        out.push_str(line);
+        let Some(number) =
+            line.strip_prefix("## ").and_then(|h| h.split_once(". ")).map(|(n, _)| n)
+        else {
+            continue;
+        };
+        let stages = section_stages(number);
+        let units: Vec<&UnitRecord> = manifest
+            .units
+            .iter()
+            .filter(|u| Stage::of_unit(&u.unit).is_some_and(|s| stages.contains(&s)))
+            .collect();
+        if units.is_empty() {
+            continue;
+        }
+        // Revision -> units computed at it.
+        let mut revisions: BTreeMap<String, usize> = BTreeMap::new();
+        for u in &units {
+            let rev = u
+                .provenance
+                .as_ref()
+                .map_or("unknown revision".into(), |p| format!("`{}`", p.git().short()));
+            *revisions.entry(rev).or_default() += 1;
+        }
+        let list: Vec<String> =
+            revisions.iter().map(|(rev, n)| format!("{rev} ({n} unit{})", plural(*n))).collect();
+        let _ = writeln!(out, "\n*Computed at git {}.*", list.join(", "));
+        let stale: Vec<&str> = units.iter().filter(|u| u.stale).map(|u| u.unit.as_str()).collect();
+        if !stale.is_empty() {
+            let _ = writeln!(
+                out,
+                "\n**{} unit{} of this section {} computed by code other than this build** \
+                 (kept by `--stale flag`): {}.",
+                stale.len(),
+                plural(stale.len()),
+                if stale.len() == 1 { "was" } else { "were" },
+                stale.iter().map(|u| format!("`{u}`")).collect::<Vec<_>>().join(", ")
+            );
+        }
+    }
+    out
+}
+
+fn plural(n: usize) -> &'static str {
+    if n == 1 { "" } else { "s" }
 }
 
 fn network_section(s: &mut String, study: &Study, network: &NetworkSummary) {

@@ -10,14 +10,16 @@
 
 use std::fmt::Write as _;
 
-use rayon::prelude::*;
+use study_runner::execute;
 
 use super::Run;
-use super::control_stage::{ControlSummary, observer_label, read_scenario};
-use super::grid::GridResult;
-use super::store::{Unit, run_unit};
+use super::code::{Stage, key};
+use super::control_stage::DaySpec;
+use super::control_stage::{ControlSummary, observer_label};
+use super::grid::Planned;
 use super::study::{RobustnessVariant, Study};
 use crate::control::Adjust;
+use study_runner::Unit;
 
 /// One day of the robustness study.
 pub(crate) struct RobustnessRun {
@@ -45,89 +47,79 @@ fn adjust<'a>(v: &RobustnessVariant, steps: Option<usize>, data: &'a pi_rnn::Tab
     }
 }
 
-/// The variant's part of a unit key: every field, the quantile back-off appended only when
-/// set (the days of variants without it keep their keys).
-fn variant_key(v: &RobustnessVariant) -> String {
-    let RobustnessVariant {
-        label,
-        observer,
-        forecast_relative_std,
-        noise,
-        backoff_ts_min_k,
-        backoff_model_quantile,
-    } = v;
-    let mut key = format!(
-        "RobustnessVariant {{ label: {label:?}, observer: {observer:?}, forecast_relative_std: \
-         {forecast_relative_std:?}, noise: {noise:?}, backoff_ts_min_k: {backoff_ts_min_k:?} }}"
-    );
-    if let Some(p) = backoff_model_quantile {
-        let _ = write!(key, " backoff_model_quantile {p:?}");
-    }
-    key
-}
-
 /// Stage 4b: every (model, seed, variant) day of the study's `[robustness]`, in parallel
 /// (rayon, one day per thread; each day is single-threaded).
 pub(crate) fn stage_robustness(
     run: &mut Run,
     study: &Study,
-    inputs: &super::Inputs,
-    grid: &[GridResult],
+    planned: &[RobustnessJob],
     data_csv: &std::path::Path,
 ) -> anyhow::Result<Vec<RobustnessRun>> {
     let Some(rob) = &study.robustness else { return Ok(Vec::new()) };
     let data = crate::train::read_table(data_csv)?;
-    let files = read_scenario(study, &inputs.network)?;
-    let [scenario_text, day_text] = &files.texts;
     let steps = study.profile.robustness_steps;
-    // (model, grid unit, variant, stage name, key) of every day, in table order.
+    let fp = run.fingerprint(Stage::Robustness);
+    let dirs: Vec<std::path::PathBuf> =
+        planned.iter().map(|j| run.store.dir(&j.model.unit, j.model.key)).collect();
+    let jobs: Vec<(&RobustnessJob, &std::path::PathBuf)> = planned.iter().zip(&dirs).collect();
+    let units = execute(&jobs, |(job, model_dir)| {
+        let adjust = adjust(&rob.variant[job.variant], steps, &data);
+        run.store.run(&job.unit, job.key, fp, |dir| {
+            crate::control::control_day(
+                &study.network_path,
+                &study.scenario_path,
+                crate::control::ControllerKind::Nmpc,
+                Some(model_dir.as_path()),
+                &adjust,
+                dir,
+            )
+        })
+    })?;
+    let mut runs = Vec::with_capacity(planned.len());
+    for (job, unit) in planned.iter().zip(units) {
+        let unit: Unit<ControlSummary> = unit;
+        run.report(&job.unit, &unit);
+        let (model, seed, variant) = (job.model.model, job.model.seed, job.variant);
+        runs.push(RobustnessRun { model, seed, variant, summary: unit.summary });
+    }
+    Ok(runs)
+}
+
+/// One planned robustness day: the grid unit of its model and seed, the variant's position,
+/// its unit name and key.
+pub(crate) struct RobustnessJob {
+    pub(crate) model: Planned,
+    pub(crate) variant: usize,
+    pub(crate) unit: String,
+    pub(crate) key: u64,
+}
+
+/// The units of stage 4b: every `[robustness]` model x seed (the grid's planned units, by
+/// seed) x variant, in table order, with the scenario's and day's texts `texts`.
+pub(crate) fn plan(study: &Study, texts: &[String; 2], grid: &[Planned]) -> Vec<RobustnessJob> {
+    let Some(rob) = &study.robustness else { return Vec::new() };
+    let steps = study.profile.robustness_steps;
     let mut jobs = Vec::new();
     for name in &rob.models {
         let Some(m) = study.entry(name) else { continue };
-        let mut units: Vec<&GridResult> = grid.iter().filter(|r| r.model == m).collect();
-        units.sort_by_key(|r| r.seed);
+        let mut units: Vec<&Planned> = grid.iter().filter(|p| p.model == m).collect();
+        units.sort_by_key(|p| p.seed);
         for g in units {
             for (vi, v) in rob.variant.iter().enumerate() {
-                let unit_name = g.unit.dir.file_name().map(|n| n.to_string_lossy().into_owned());
-                let mut key = study.profile.key();
-                key.str("robustness/2")
-                    .str(&study.network_text)
-                    .str(scenario_text)
-                    .str(day_text)
-                    .str(&variant_key(v))
-                    .str(&unit_name.unwrap_or_default());
-                if let Some(n) = steps {
-                    key.str(&format!("steps {n}"));
-                }
-                let stage = format!("robustness-{name}-seed{}-v{}", g.seed, vi + 1);
-                jobs.push((m, g, vi, stage, key.finish()));
+                let spec = DaySpec {
+                    variant: Some(v),
+                    ..DaySpec::new(study, &texts[0], &texts[1], Some(g.dir_name()), steps)
+                };
+                jobs.push(RobustnessJob {
+                    model: g.clone(),
+                    variant: vi,
+                    unit: format!("robustness-{name}-seed{}-v{}", g.seed, vi + 1),
+                    key: key(Stage::Robustness, &spec),
+                });
             }
         }
     }
-    let (out, force) = (run.out.clone(), run.force);
-    let units: Vec<anyhow::Result<_>> = jobs
-        .par_iter()
-        .map(|(_, g, vi, stage, key)| {
-            let adjust = adjust(&rob.variant[*vi], steps, &data);
-            run_unit(&out, stage, *key, force, |dir| {
-                crate::control::control_day(
-                    &study.network_path,
-                    &study.scenario_path,
-                    crate::control::ControllerKind::Nmpc,
-                    Some(&g.unit.dir),
-                    &adjust,
-                    dir,
-                )
-            })
-        })
-        .collect();
-    let mut runs = Vec::with_capacity(jobs.len());
-    for ((m, g, vi, stage, _), unit) in jobs.iter().zip(units) {
-        let unit: Unit<ControlSummary> = unit?;
-        run.report(stage, &unit);
-        runs.push(RobustnessRun { model: *m, seed: g.seed, variant: *vi, summary: unit.summary });
-    }
-    Ok(runs)
+    jobs
 }
 
 /// Mean, minimum and maximum.

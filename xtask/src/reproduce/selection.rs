@@ -11,8 +11,8 @@
 //! split. One (model, optimizer, seed) is one unit of the artefact store, keyed by the config
 //! text, the optimizer, the network text, the data set's key, the seed and the budget. A
 //! combination that is a grid entry with its own optimizer (same config text) is not trained
-//! again: the grid's unit of that seed is its result. Units run in parallel with rayon and
-//! join `--shard` after the grid's.
+//! again: the grid's unit of that seed is its result. Units run in parallel with rayon; a
+//! `--shard` takes its share by their position in the study's plan (`super::plan`).
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -20,12 +20,13 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use pi_rnn::ModelKind;
 
-use super::grid::{GridResult, Shard, TrainJob, check_entry, train_units};
+use super::code::Stage;
+use super::grid::{GridResult, TrainJob, TrainSpec, check_entry, train_units};
 use super::study::{DataShare, GridEntry, Study};
 use super::summary::GridSummary;
 use super::{Run, shown};
-use crate::hash::KeyHasher;
 use crate::train::mean_std;
+use study_runner::Shard;
 
 /// One trained (or grid-reused) combination.
 pub(crate) struct SelectionResult {
@@ -92,17 +93,12 @@ fn key(
     study: &Study,
     data_key: u64,
     seed: u64,
-) -> anyhow::Result<u64> {
-    let budget = &study.profile.grid;
-    Ok(KeyHasher::new("selection/1")
-        .str(config_text)
-        .str(&serde_json::to_string(optimizer)?)
-        .str(&study.network_text)
-        .str(&format!("{data_key:016x}"))
-        .str(&seed.to_string())
-        .str(&budget.epochs.to_string())
-        .str(&format!("{:?}", budget.patience))
-        .finish())
+) -> u64 {
+    let spec = TrainSpec {
+        optimizer: Some(*optimizer),
+        ..TrainSpec::new(config_text, &study.network_text, data_key, seed, &study.profile.grid)
+    };
+    super::code::key(Stage::Selection, &spec)
 }
 
 /// The grid entry that is this (model, optimizer): the same config text and the config's own
@@ -121,61 +117,84 @@ fn grid_twin<'s>(
     study.grid.iter().enumerate().find(|(_, e)| e.config_text == *text)
 }
 
-/// Units of the grid and of the selection (reused grid units included) in the order of
-/// `--shard`: the position the stages after them count from.
-pub(crate) fn shard_positions(study: &Study) -> usize {
-    let per_seed = study.selection.as_ref().map_or(0, |s| s.models.len() * s.optimizers.len());
-    study.grid.len() * study.profile.grid.seeds.len()
-        + per_seed * study.profile.selection_seeds.len()
+/// One planned (model, optimizer, seed) of the selection.
+pub(crate) struct SelectionJob {
+    pub(crate) model: usize,
+    pub(crate) optimizer: usize,
+    pub(crate) seed: u64,
+    pub(crate) source: Source,
 }
 
-/// Stage 3a (module doc). `grid` holds the grid's units of this run (or shard); `shard`
-/// keeps the units whose position, counted after the grid's, falls in it.
-#[allow(clippy::too_many_arguments)]
+/// Where a selection result comes from.
+pub(crate) enum Source {
+    /// The grid's unit of this entry (its position) and seed: not trained again.
+    Grid(usize),
+    /// A unit of the selection stage: its name and key.
+    Unit(String, u64),
+}
+
+/// Every (model, optimizer, seed) of the study's `[selection]`, in plan order (model, then
+/// optimizer, then seed); `shapes` from [`check`].
+pub(crate) fn plan(study: &Study, data_key: u64, shapes: &[ModelShape]) -> Vec<SelectionJob> {
+    let Some(sel) = &study.selection else { return Vec::new() };
+    let mut jobs = Vec::new();
+    for m in 0..sel.models.len() {
+        for o in 0..sel.optimizers.len() {
+            for &seed in &study.profile.selection_seeds {
+                let opt = &sel.optimizers[o].optimizer;
+                let source = match grid_twin(study, m, opt, shapes) {
+                    Some((g, _)) => Source::Grid(g),
+                    None => Source::Unit(
+                        format!(
+                            "selection-{}-{}-seed{seed}",
+                            sel.models[m].name, sel.optimizers[o].name
+                        ),
+                        key(&sel.models[m].config_text, opt, study, data_key, seed),
+                    ),
+                };
+                jobs.push(SelectionJob { model: m, optimizer: o, seed, source });
+            }
+        }
+    }
+    jobs
+}
+
+/// Stage 3a (module doc): the planned jobs this run (or shard) runs. `grid` holds the grid's
+/// units of this run (or shard); a shard without the grid unit a job reuses leaves it out.
 pub(crate) fn stage_selection(
     run: &mut Run,
     study: &Study,
-    data_key: u64,
+    planned: &[SelectionJob],
     data_csv: &Path,
-    data_rows: usize,
     grid: &[GridResult],
     shard: Option<Shard>,
 ) -> anyhow::Result<Vec<SelectionResult>> {
     let Some(sel) = &study.selection else { return Ok(Vec::new()) };
-    let shapes = check(study, data_rows)?;
-    let budget = &study.profile.grid;
-    let seeds = &study.profile.selection_seeds;
     let mut results = Vec::new();
     let mut jobs = Vec::new();
-    let offset = study.grid.len() * budget.seeds.len();
-    let combos = (0..sel.models.len())
-        .flat_map(|m| (0..sel.optimizers.len()).map(move |o| (m, o)))
-        .flat_map(|(m, o)| seeds.iter().map(move |&s| (m, o, s)));
-    for (idx, (m, o, seed)) in combos.enumerate() {
-        let opt = &sel.optimizers[o].optimizer;
-        if let Some((g, entry)) = grid_twin(study, m, opt, &shapes) {
-            // The grid trains it; a shard without that grid unit leaves it to its shard.
-            match grid.iter().find(|r| r.model == g && r.seed == seed) {
+    for job in planned {
+        let (m, o, seed) = (job.model, job.optimizer, job.seed);
+        match &job.source {
+            Source::Grid(g) => match grid.iter().find(|r| r.model == *g && r.seed == seed) {
                 Some(r) => results.push(SelectionResult {
                     model: m,
                     optimizer: o,
                     seed,
                     summary: r.unit.summary.clone(),
                     dir: r.unit.dir.clone(),
-                    from_grid: Some(entry.name.clone()),
+                    from_grid: Some(study.grid[*g].name.clone()),
                 }),
                 None if shard.is_some() => {}
-                None => bail!("`[selection]`: no grid unit of `{}` with seed {seed}", entry.name),
+                None => bail!(
+                    "`[selection]`: no grid unit of `{}` with seed {seed}",
+                    study.grid[*g].name
+                ),
+            },
+            Source::Unit(unit, k) if run.runs(unit, shard) => {
+                jobs.push((m, o, seed, unit.clone(), *k));
             }
-            continue;
+            Source::Unit(..) => {}
         }
-        if shard.is_some_and(|sh| (offset + idx) % sh.count != sh.index) {
-            continue;
-        }
-        let k = key(&sel.models[m].config_text, opt, study, data_key, seed)?;
-        let stage =
-            format!("selection-{}-{}-seed{seed}", sel.models[m].name, sel.optimizers[o].name);
-        jobs.push((m, o, seed, stage, k));
     }
     let train: Vec<TrainJob<'_>> = jobs
         .iter()
@@ -189,7 +208,7 @@ pub(crate) fn stage_selection(
             max_epochs: None,
         })
         .collect();
-    let units = train_units(&run.out, run.force, "selection", budget, data_csv, &train)?;
+    let units = train_units(run, Stage::Selection, &study.profile.grid, data_csv, &train)?;
     for ((m, o, seed, stage, _), unit) in jobs.iter().zip(units) {
         run.report(stage, &unit);
         results.push(SelectionResult {

@@ -17,10 +17,10 @@ use super::control_stage::ControlRun;
 use super::grid::{GridResult, first_seed};
 use super::shown;
 use super::stages::csv_columns;
-use super::store::Unit;
 use super::study::Study;
 use super::summary::DataSummary;
 use crate::fsutil::{read_text, write_atomic};
+use study_runner::Unit;
 
 /// The commands that produce the criterion results this stage reads.
 pub(crate) const BENCH_COMMANDS: [&str; 5] = [

@@ -10,9 +10,11 @@ use std::path::Path;
 use anyhow::Context;
 use dhs_graph::{OrientedGraph, ReducedGraph};
 use dhs_sim::{Dataset, generate_mprbs};
+use serde::Serialize;
+use study_runner::Unit;
 
+use super::code::{Stage, key, text_hash};
 use super::grid::{GridResult, first_seed};
-use super::store::Unit;
 use super::study::{Profile, Study};
 use super::summary::{DataSummary, NetworkSummary};
 use super::{Inputs, Run};
@@ -25,11 +27,11 @@ pub(crate) fn stage_network(
     run: &mut Run,
     study: &Study,
     inputs: &Inputs,
+    key: u64,
     docs: &Path,
 ) -> anyhow::Result<Unit<NetworkSummary>> {
-    let key = network_key(&study.profile, &study.network_text);
     let net = &inputs.network;
-    let unit = run.unit("network", key, |dir| {
+    let unit = run.unit(Stage::Network, "network", key, |dir| {
         let oriented = OrientedGraph::new(net);
         let reduced = ReducedGraph::from_oriented(net, &oriented);
         write_atomic(
@@ -61,21 +63,50 @@ pub(crate) fn stage_network(
     Ok(unit)
 }
 
-/// The key of the network stage.
+/// The inputs of the network unit.
+#[derive(Serialize)]
+struct NetworkSpec<'a> {
+    profile: &'a str,
+    network: String,
+}
+
+/// The key of the network stage: the profile and the network text's hash.
 pub(crate) fn network_key(profile: &Profile, network_text: &str) -> u64 {
-    profile.key().str("network/1").str(network_text).finish()
+    key(Stage::Network, &NetworkSpec { profile: profile.name, network: text_hash(network_text) })
+}
+
+/// The inputs of a data unit (stage 2, and the fidelity stage's data on its own network).
+#[derive(Serialize)]
+pub(crate) struct DataSpec<'a> {
+    pub(crate) profile: &'a str,
+    /// Hash of the network text simulated.
+    pub(crate) network: String,
+    /// Hash of the MPRBS config text.
+    pub(crate) mprbs: String,
+    pub(crate) samples: usize,
+    pub(crate) seed: u64,
+}
+
+impl DataSpec<'_> {
+    /// The spec of the study's MPRBS experiment on the network of text `network_text`.
+    pub(crate) fn new<'a>(
+        profile: &'a Profile,
+        network_text: &str,
+        mprbs_text: &str,
+    ) -> DataSpec<'a> {
+        DataSpec {
+            profile: profile.name,
+            network: text_hash(network_text),
+            mprbs: text_hash(mprbs_text),
+            samples: profile.data_samples,
+            seed: profile.data_seed,
+        }
+    }
 }
 
 /// The key of the data stage (pinned by a test, like [`super::grid::grid_key`]).
 pub(crate) fn data_key(profile: &Profile, network_text: &str, mprbs_text: &str) -> u64 {
-    profile
-        .key()
-        .str("data/2")
-        .str(network_text)
-        .str(mprbs_text)
-        .str(&profile.data_samples.to_string())
-        .str(&profile.data_seed.to_string())
-        .finish()
+    key(Stage::Data, &DataSpec::new(profile, network_text, mprbs_text))
 }
 
 /// Stage 2: the MPRBS identification data set (paper Section 5.1, data collection), its
@@ -84,10 +115,10 @@ pub(crate) fn stage_data(
     run: &mut Run,
     study: &Study,
     inputs: &Inputs,
+    key: u64,
     docs: &Path,
-) -> anyhow::Result<(Unit<DataSummary>, u64)> {
-    let key = data_key(&study.profile, &study.network_text, &study.mprbs_text);
-    let unit = run.unit("data", key, |dir| {
+) -> anyhow::Result<Unit<DataSummary>> {
+    let unit = run.unit(Stage::Data, "data", key, |dir| {
         write_data_set(
             dir,
             study,
@@ -102,7 +133,7 @@ pub(crate) fn stage_data(
         &docs.join("figures").join(format!("{}_mprbs.svg", study.slug())),
         svg.as_bytes(),
     )?;
-    Ok((unit, key))
+    Ok(unit)
 }
 
 /// The study's MPRBS experiment (its config, the profile's samples and data seed) simulated

@@ -12,7 +12,6 @@ use anyhow::{Context, bail};
 use serde::Deserialize;
 
 use super::grid::GridBudget;
-use crate::hash::KeyHasher;
 
 /// The default study: the paper's experiments on AROMA.
 pub(crate) const DEFAULT_STUDY: &str = "configs/reproduce/aroma.toml";
@@ -213,7 +212,7 @@ pub(crate) struct Robustness {
 
 /// One variant of the robustness study: the scenario with another observer, forecast error
 /// or measurement noise.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct RobustnessVariant {
     /// Row label (also part of the unit key).
@@ -445,15 +444,6 @@ pub(crate) struct Profile {
     pub(crate) fidelity_seeds: Vec<u64>,
     /// Expected duration printed at the start, minutes.
     pub(crate) expected_minutes: Option<f64>,
-}
-
-impl Profile {
-    /// The hasher every stage key starts from.
-    pub(crate) fn key(&self) -> KeyHasher {
-        let mut h = KeyHasher::new("reproduce-paper/1");
-        h.str(self.name);
-        h
-    }
 }
 
 /// A study, read and checked, with the texts every stage keys on.

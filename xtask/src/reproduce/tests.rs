@@ -27,29 +27,36 @@ fn quick_profile() -> Profile {
     }
 }
 
-/// The key derivation is pinned on synthetic texts (SHA-256 over the length-prefixed fields of
-/// `crate::hash`, first 8 bytes): a change here re-trains every cached unit of earlier runs, so
-/// change the fields or bump the namespaces on purpose, never by accident.
+/// The key derivation is pinned on synthetic texts (SHA-256 of the stage name and the
+/// canonical JSON of the unit's job spec, `study_runner::unit_key`, first 8 bytes): a change
+/// here re-trains every cached unit of earlier runs, so change the spec fields on purpose,
+/// never by accident.
 #[test]
 fn unit_keys_are_pinned() {
     let (net, mprbs, cfg) = ("network text", "mprbs text", "config text");
     let quick = quick_profile();
-    assert_eq!(format!("{:016x}", network_key(&quick, net)), "9d4d4cc658b78ddb");
+    // What a grid unit's key holds: the texts' hashes, the data key, seed and budget.
+    let spec = super::grid::TrainSpec::new(cfg, net, 0xabc, 1, &quick.grid);
+    let json = study_runner::canonical_json(&spec).unwrap();
+    assert!(json.starts_with(r#"{"baseline":null,"budget":{"epochs":150,"patience":null},"#));
+    assert!(json.contains(r#""data":"0000000000000abc","#) && json.ends_with(r#""seed":1}"#));
+    assert!(json.contains(&format!(r#""network":"{}""#, super::code::text_hash(net))));
+    assert_eq!(format!("{:016x}", network_key(&quick, net)), "90876c817a7e3674");
     let dk = data_key(&quick, net, mprbs);
-    assert_eq!(format!("{dk:016x}"), "cfd06418dae7be7e");
+    assert_eq!(format!("{dk:016x}"), "061427b61be2ba52");
     let k = grid_key("pi_gru_54", cfg, net, dk, 1, &quick.grid);
-    assert_eq!(format!("{k:016x}"), "a00dfd1d8808acd3");
+    assert_eq!(format!("{k:016x}"), "66dde02b3a887758");
     let full = GridBudget { seeds: vec![1, 2, 3], epochs: 1000, patience: Some(200) };
     let k = grid_key("pi_gru_54", cfg, net, dk, 3, &full);
-    assert_eq!(format!("{k:016x}"), "7b09b367ba4f7c49");
+    assert_eq!(format!("{k:016x}"), "9744b5ea99fd6b7e");
     // Stage 3d: the fidelity data set and one of its trainings.
     let walls = "walls network text";
     let fk = fidelity_data_key(&quick, walls, mprbs, dk);
-    assert_eq!(format!("{fk:016x}"), "fe28f4eb689648af");
+    assert_eq!(format!("{fk:016x}"), "dafea02f6504898b");
     let k = fidelity_key("pi_gru_54", cfg, net, walls, fk, 1, &quick.grid);
-    assert_eq!(format!("{k:016x}"), "b907bf9998d33ab1");
+    assert_eq!(format!("{k:016x}"), "43b30f82ff97b6fc");
     let k = fidelity_key("pi_gru_54", cfg, net, walls, fk, 3, &full);
-    assert_eq!(format!("{k:016x}"), "5e588018523c8dca");
+    assert_eq!(format!("{k:016x}"), "8c7fff92d3809b67");
 }
 
 /// The default study reads the paper's files and budgets: network `configs/aroma.toml`, MPRBS
@@ -97,7 +104,7 @@ fn the_default_study_is_the_papers_grid() {
         assert_eq!(study.paper_model("pi_gru_54").unwrap().sizes_text(), "[6,6,6,8,12,16]");
         assert_eq!(study.paper_control(None).and_then(|p| p.cost_eur), Some(936.8));
         let net = dhs_graph::Network::from_toml_str(&study.network_text).unwrap();
-        super::control_stage::check_scenario(&study, &net).unwrap();
+        super::control_stage::read_scenario(&study, &net).unwrap();
         // The model selection: eight models of 54 states (the 6-layer LSTM 60), the 6-layer
         // GRU and the PI-GRU being grid configs, with Adam and RMSProp.
         let shapes = super::selection::check(&study, 15690).unwrap();
@@ -358,7 +365,7 @@ fn the_city_study_reads_and_its_day_follows_its_rule() {
         for e in &study.grid {
             super::grid::check_entry(e, &study, study.profile.data_samples).unwrap();
         }
-        super::control_stage::check_scenario(&study, &net).unwrap();
+        super::control_stage::read_scenario(&study, &net).unwrap();
     }
     let aroma = Study::read(&root().join(super::study::DEFAULT_STUDY), true).unwrap();
     assert_eq!(aroma.document, "results.md");
@@ -445,4 +452,73 @@ fn the_city_study_reads_and_its_day_follows_its_rule() {
     assert!(err.contains("grid entry `gru_424`: `max_epochs` must be at least 1"), "{err}");
     let err = error_with("max_epochs = 60", "max_epochs = -1");
     assert!(err.contains("(line ") && err.contains("expected usize"), "{err}");
+}
+
+/// The plan of the tiny study lists every unit of every stage in stage order, and any number
+/// of shards deals its trainings out exactly once while each shard computes the shared data
+/// units and none the stages after the merge.
+#[test]
+fn the_plan_lists_every_unit_and_shards_partition_its_trainings() {
+    let path = root().join("tests/fixtures/tiny/study.toml");
+    let study = Study::read(&path, true).unwrap();
+    let net = dhs_graph::Network::from_toml_str(&study.network_text).unwrap();
+    let shapes = super::selection::check(&study, study.profile.data_samples).unwrap();
+    let scenario = super::control_stage::read_scenario(&study, &net).unwrap();
+    let plan = super::plan::plan(&study, &shapes, &scenario.texts).unwrap();
+    let names: Vec<&str> = plan.all.units().iter().map(|u| u.name.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "network",
+            "data",
+            "grid-pi_gru-seed1",
+            "grid-gru-seed1",
+            "grid-pi_gru_half-seed1",
+            "selection-gru-rmsprop-seed1",
+            "selection-lstm-adam-seed1",
+            "selection-lstm-rmsprop-seed1",
+            "physics-gru-seed1",
+            "linear",
+            "fidelity-data",
+            "fidelity-pi_gru-seed1",
+            "fidelity-gru-seed1",
+            "control-pi_gru",
+            "control-gru",
+            "control-rule",
+            "robustness-pi_gru-seed1-v1",
+            "robustness-pi_gru-seed1-v2",
+            "robustness-pi_gru-seed1-v3",
+        ]
+    );
+    // Downstream keys name the planned upstream units: the physics unit's baseline and the
+    // control day's model are the grid's planned units.
+    let gru = plan.grid.iter().find(|p| p.unit == "grid-gru-seed1").unwrap();
+    assert_eq!(plan.physics[0].model, gru.model);
+    let control = plan.control.iter().find(|j| j.unit == "control-gru").unwrap();
+    assert_eq!(control.model.as_ref().unwrap().key, gru.key);
+    let is_training = |u: &str| {
+        u.starts_with("grid-") || u.starts_with("selection-") || u.starts_with("fidelity-")
+    };
+    let trainings: Vec<&str> =
+        names.iter().copied().filter(|u| is_training(u) && *u != "fidelity-data").collect();
+    assert_eq!(trainings.len(), 8);
+    for count in 1..=5 {
+        let mut seen: std::collections::BTreeMap<&str, usize> = Default::default();
+        for index in 0..count {
+            let shard = Some(study_runner::Shard { index, count });
+            for name in ["network", "data", "fidelity-data"] {
+                assert!(plan.all.runs(name, shard), "{name} in shard {index}/{count}");
+            }
+            for name in ["physics-gru-seed1", "linear", "control-rule"] {
+                assert!(!plan.all.runs(name, shard), "{name} not in a shard");
+            }
+            for name in &trainings {
+                if plan.all.runs(name, shard) {
+                    *seen.entry(name).or_insert(0) += 1;
+                }
+            }
+        }
+        assert_eq!(seen.len(), trainings.len(), "{count} shards: {seen:?}");
+        assert!(seen.values().all(|&n| n == 1), "{count} shards: {seen:?}");
+    }
 }
