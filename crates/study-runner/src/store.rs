@@ -322,7 +322,7 @@ mod tests {
         record["summary"] = serde_json::json!({});
         std::fs::write(&path, record.to_string()).unwrap();
         let err = s.run::<Value>("stage", 42, &fp(1), |_| anyhow::bail!("not run"));
-        let err = format!("{:#}", err.err().expect("a parse error"));
+        let err = format!("{:#}", err.expect_err("a parse error"));
         assert!(err.contains("summary.json") && err.contains("missing field `value`"), "{err}");
     }
 
