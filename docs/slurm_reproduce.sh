@@ -4,10 +4,11 @@
 #   sbatch --array=0-7 docs/slurm_reproduce.sh        # 8 shards of the grid, 2 cores each
 #   sbatch --dependency=afterok:<array job id> --export=MERGE=1 docs/slurm_reproduce.sh
 #
-# Each array task trains a deterministic share of the grid (`--shard i/n`: the grid's units
-# whose index is i modulo n) into its own results directory. The merge job copies every
-# finished unit into results/full and runs reproduce-paper there, which finds the grid done,
-# runs the control day and writes docs/results.md and docs/figures/.
+# Each array task trains a deterministic share of the plan's trainings (`--shard i/n`: the
+# grid, selection and fidelity units at positions i, i + n, ... of OUT/plan.json) into its own
+# results directory. The merge job checks and copies every finished unit into results/full
+# and runs reproduce-paper there, which finds the trainings done, runs the stages after them
+# and writes docs/results.md and docs/figures/.
 #SBATCH --job-name=dhs-reproduce
 #SBATCH --cpus-per-task=2
 #SBATCH --mem=4G
