@@ -272,6 +272,8 @@ fn ci_script_runs_the_steps_of_cargo_xtask_ci() {
         crate::ci::STEPS,
         ".ci/run and `cargo xtask ci` (xtask/src/ci.rs STEPS) must run the same command lines"
     );
+}
+
 /// The library crates' own copies of workspace files, each byte-identical to the workspace
 /// file (the crate copy, the workspace file). `dhs-graph` bundles the AROMA description that
 /// users pass as `configs/aroma.toml`; `dhs-control`'s tests parse the committed control day
