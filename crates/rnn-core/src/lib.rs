@@ -77,8 +77,9 @@
 //! An arena `Vec<Node>` indexed by [`NodeId`] (`u32`), one flat value buffer and one flat
 //! gradient buffer; a closed `Op` enum (matmul, matmul by a transpose, linear, add/sub/mul with
 //! row broadcasting, one-minus, sigmoid, tanh, relu, concat, slice, sum, masked MSE, and fused
-//! GRU and LSTM steps with hand-written backward); all adjoint rules in one `match` in
-//! [`Tape::backward`], each with its derivative in a comment. Parameters are leaves `0..n`
+//! GRU and LSTM steps with hand-written backward); each op's adjoint rule beside its forward,
+//! in the tape's module of its family, with its derivative in its doc, and
+//! [`Tape::backward`] one `match` that dispatches on the op. Parameters are leaves `0..n`
 //! ([`Tape::begin`]), so the parameter gradient is one contiguous slice in the
 //! [`ParamStore`]'s layout ([`Tape::param_grads`]). Values a fused op saves for its backward
 //! pass live in a separate arena, so zeroing gradients touches values only. [`Tape::reset`]
