@@ -158,6 +158,7 @@
 #![allow(clippy::needless_range_loop)]
 
 mod blocking;
+mod cholesky;
 mod condense;
 mod config;
 mod controller;

@@ -68,13 +68,12 @@
 //! - [`Observer::offset_free_ekf`] runs the EKF of the first section on `[x; d]`, with
 //!   `A_a = diag(A, I)`, `C_a = [C  I]`, `Q_a = diag(q² I, q_i)`, `P_a(0) = diag(p0² I, p(0))`.
 
-use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
-use faer::linalg::cholesky::llt;
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, Par};
 use rnn_core::{ModelDims, SequenceModel, StepJacobians};
 use serde::{Deserialize, Serialize};
 
+use crate::cholesky::Cholesky;
 use crate::config::positive;
 use crate::error::NmpcError;
 
@@ -208,7 +207,7 @@ struct Ekf {
     tmp: Mat<f64>,
     /// K R, n_a × m.
     kr: Mat<f64>,
-    chol: CholScratch,
+    chol: Cholesky,
     /// The buffers of the information form, when it is used (`m > n_a`; then `s`, `kt`,
     /// `ikc`, `kr` and `chol` are empty).
     info: Option<Box<InfoUpdate>>,
@@ -231,7 +230,7 @@ struct InfoUpdate {
     t: Mat<f64>,
     /// R^(−1/2), m.
     inv_sqrt_r: Vec<f64>,
-    chol: CholScratch,
+    chol: Cholesky,
 }
 
 impl InfoUpdate {
@@ -243,7 +242,7 @@ impl InfoUpdate {
             x: Mat::zeros(n, n),
             t: Mat::zeros(n, 1),
             inv_sqrt_r: vec![0.0; m],
-            chol: CholScratch::new(n, 1),
+            chol: Cholesky::new(n, 1),
         }
     }
 
@@ -267,7 +266,7 @@ impl InfoUpdate {
             *s = 1.0 / ri.sqrt();
         }
         self.l.copy_from(p.as_ref());
-        if !cholesky(self.l.as_mut(), &mut self.chol) {
+        if !self.chol.factor(self.l.as_mut()) {
             return false;
         }
         for j in 1..n {
@@ -294,7 +293,7 @@ impl InfoUpdate {
         for i in 0..n {
             self.g[(i, i)] += 1.0;
         }
-        if !cholesky(self.g.as_mut(), &mut self.chol) {
+        if !self.chol.factor(self.g.as_mut()) {
             return false;
         }
         // x̂ += L M⁻¹ Wᵀ R^(−1/2) e.
@@ -303,12 +302,7 @@ impl InfoUpdate {
                 .map(|j| self.wt[(i, j)] * self.inv_sqrt_r[j] * (y_meas[j] - y[j]))
                 .sum::<f64>();
         }
-        llt::solve::solve_in_place(
-            self.g.as_ref(),
-            self.t.as_mut(),
-            Par::Seq,
-            MemStack::new(&mut self.chol.mem),
-        );
+        self.chol.solve(self.g.as_ref(), self.t.as_mut());
         for (i, xi) in x.iter_mut().enumerate() {
             *xi += (0..=i).map(|j| self.l[(i, j)] * self.t[(j, 0)]).sum::<f64>();
         }
@@ -566,7 +560,7 @@ impl Ekf {
             ikc: Mat::zeros(nc, nc),
             tmp: Mat::zeros(n, n),
             kr: Mat::zeros(nc, mc),
-            chol: CholScratch::new(mc, nc),
+            chol: Cholesky::new(mc, nc),
             info: information.then(|| Box::new(InfoUpdate::new(n, m))),
             skipped: 0,
         }
@@ -583,7 +577,7 @@ impl Ekf {
         self.kt = Mat::zeros(m, n);
         self.ikc = Mat::zeros(n, n);
         self.kr = Mat::zeros(n, m);
-        self.chol = CholScratch::new(m, n);
+        self.chol = Cholesky::new(m, n);
     }
 
     /// x̂(k|k) from x̂(k|k−1) and y_meas (x updated in place).
@@ -621,7 +615,7 @@ impl Ekf {
         for (i, r) in self.r.iter().enumerate() {
             self.s[(i, i)] += r;
         }
-        if !cholesky(self.s.as_mut(), &mut self.chol) {
+        if !self.chol.factor(self.s.as_mut()) {
             self.skipped += 1;
             return;
         }
@@ -631,8 +625,7 @@ impl Ekf {
                 self.kt[(i, j)] = self.pct[(j, i)];
             }
         }
-        let stack = MemStack::new(&mut self.chol.mem);
-        llt::solve::solve_in_place(self.s.as_ref(), self.kt.as_mut(), Par::Seq, stack);
+        self.chol.solve(self.s.as_ref(), self.kt.as_mut());
         for (i, xi) in x.iter_mut().enumerate() {
             *xi += (0..m).map(|j| self.kt[(j, i)] * (y_meas[j] - y[j])).sum::<f64>();
         }
@@ -695,43 +688,5 @@ impl Ekf {
             }
             self.p[(i, i)] += self.q[i];
         }
-    }
-}
-
-/// The lower Cholesky factor of `a` in place (faer's, without regularisation); false when `a`
-/// is not positive definite.
-fn cholesky(a: faer::MatMut<'_, f64>, chol: &mut CholScratch) -> bool {
-    let stack = MemStack::new(&mut chol.mem);
-    llt::factor::cholesky_in_place(a, Default::default(), Par::Seq, stack, Default::default())
-        .is_ok()
-}
-
-/// faer's scratch for the Cholesky factorisation of the m × m innovation covariance and the
-/// solve with n right-hand sides (a `MemBuffer`, which is neither `Clone` nor `Debug`; a clone
-/// gets a fresh buffer of the same size).
-struct CholScratch {
-    req: StackReq,
-    mem: MemBuffer,
-}
-
-impl CholScratch {
-    fn new(m: usize, n: usize) -> CholScratch {
-        let req = StackReq::any_of(&[
-            llt::factor::cholesky_in_place_scratch::<f64>(m, Par::Seq, Default::default()),
-            llt::solve::solve_in_place_scratch::<f64>(m, n, Par::Seq),
-        ]);
-        CholScratch { req, mem: MemBuffer::new(req) }
-    }
-}
-
-impl Clone for CholScratch {
-    fn clone(&self) -> CholScratch {
-        CholScratch { req: self.req, mem: MemBuffer::new(self.req) }
-    }
-}
-
-impl std::fmt::Debug for CholScratch {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("CholScratch").field("req", &self.req).finish()
     }
 }

@@ -27,7 +27,7 @@
 pub(crate) mod structured;
 
 use crate::config::QpMethod;
-use structured::{CscQp, StructuredFailure, StructuredIp};
+use structured::{StructuredFailure, StructuredIp};
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -95,18 +95,34 @@ impl QpLayout {
     }
 }
 
+/// A QP `min ½ζᵀPζ + qᵀζ  s.t.  Aζ <= b` with P (upper triangle) and A in clarabel's CSC type,
+/// the crate's one sparse matrix form: the working-set QP handed to either method.
+#[derive(Debug, Clone)]
+pub(crate) struct CscQp {
+    pub(crate) p: CscMatrix<f64>,
+    pub(crate) a: CscMatrix<f64>,
+    pub(crate) q: Vec<f64>,
+    pub(crate) b: Vec<f64>,
+}
+
+impl Default for CscQp {
+    fn default() -> CscQp {
+        CscQp {
+            p: CscMatrix::zeros((0, 0)),
+            a: CscMatrix::zeros((0, 0)),
+            q: Vec::new(),
+            b: Vec::new(),
+        }
+    }
+}
+
 /// The condensed QP `min ½ζᵀPζ + qᵀζ + c  s.t.  Aζ <= b` with fixed sparsity.
 #[derive(Debug, Clone)]
 pub(crate) struct CondensedQp {
     pub(crate) layout: QpLayout,
-    /// P, upper triangle, CSC.
-    pub(crate) p_colptr: Vec<usize>,
-    pub(crate) p_rowval: Vec<usize>,
-    pub(crate) p_nz: Vec<f64>,
-    /// A, CSC.
-    pub(crate) a_colptr: Vec<usize>,
-    pub(crate) a_rowval: Vec<usize>,
-    pub(crate) a_nz: Vec<f64>,
+    /// P, upper triangle.
+    pub(crate) p: CscMatrix<f64>,
+    pub(crate) a: CscMatrix<f64>,
     pub(crate) q: Vec<f64>,
     pub(crate) b: Vec<f64>,
     /// Constant of the objective model (value of the model at ζ = 0 with zero slacks).
@@ -156,24 +172,21 @@ impl CondensedQp {
         }
         let p_nnz = p_rowval.len();
         let a_nnz = a_rowval.len();
+        let (n, m) = (layout.n_var(), layout.n_con());
         CondensedQp {
             layout,
-            p_colptr,
-            p_rowval,
-            p_nz: vec![0.0; p_nnz],
-            a_colptr,
-            a_rowval,
-            a_nz: vec![0.0; a_nnz],
+            p: CscMatrix::new(n, n, p_colptr, p_rowval, vec![0.0; p_nnz]),
+            a: CscMatrix::new(m, n, a_colptr, a_rowval, vec![0.0; a_nnz]),
             q: vec![0.0; layout.n_var()],
             b: vec![0.0; layout.n_con()],
             constant: 0.0,
         }
     }
 
-    /// Index of P(i, j), i <= j <= n_b, in `p_nz` for the Δv block.
+    /// Index of P(i, j), i <= j <= n_b, in `p.nzval` for the Δv block.
     pub(crate) fn p_vv_index(&self, i: usize, j: usize) -> usize {
         debug_assert!(i <= j && j < self.layout.n_blocks);
-        self.p_colptr[j] + i
+        self.p.colptr[j] + i
     }
 
     /// The objective model ½ζᵀPζ + qᵀζ + c at ζ.
@@ -181,9 +194,9 @@ impl CondensedQp {
         let mut v = self.constant;
         for (j, &zj) in zeta.iter().enumerate() {
             v += self.q[j] * zj;
-            for idx in self.p_colptr[j]..self.p_colptr[j + 1] {
-                let i = self.p_rowval[idx];
-                let w = self.p_nz[idx] * zeta[i] * zj;
+            for idx in self.p.colptr[j]..self.p.colptr[j + 1] {
+                let i = self.p.rowval[idx];
+                let w = self.p.nzval[idx] * zeta[i] * zj;
                 v += if i == j { 0.5 * w } else { w };
             }
         }
@@ -198,15 +211,15 @@ impl CondensedQp {
     pub(crate) fn stationarity(&self, zeta: &[f64], z: &[f64], out: &mut [f64]) {
         out.copy_from_slice(&self.q);
         for j in 0..zeta.len() {
-            for idx in self.p_colptr[j]..self.p_colptr[j + 1] {
-                let i = self.p_rowval[idx];
-                out[i] += self.p_nz[idx] * zeta[j];
+            for idx in self.p.colptr[j]..self.p.colptr[j + 1] {
+                let i = self.p.rowval[idx];
+                out[i] += self.p.nzval[idx] * zeta[j];
                 if i != j {
-                    out[j] += self.p_nz[idx] * zeta[i];
+                    out[j] += self.p.nzval[idx] * zeta[i];
                 }
             }
-            let range = self.a_colptr[j]..self.a_colptr[j + 1];
-            for (&a, &row) in self.a_nz[range.clone()].iter().zip(&self.a_rowval[range]) {
+            let range = self.a.colptr[j]..self.a.colptr[j + 1];
+            for (&a, &row) in self.a.nzval[range.clone()].iter().zip(&self.a.rowval[range]) {
                 let zr = z[row];
                 if zr != 0.0 {
                     out[j] += a * zr;
@@ -223,8 +236,8 @@ impl CondensedQp {
             if zj == 0.0 {
                 continue;
             }
-            for idx in self.a_colptr[j]..self.a_colptr[j + 1] {
-                out[self.a_rowval[idx]] -= self.a_nz[idx] * zj;
+            for idx in self.a.colptr[j]..self.a.colptr[j + 1] {
+                out[self.a.rowval[idx]] -= self.a.nzval[idx] * zj;
             }
         }
     }
@@ -301,8 +314,8 @@ impl WorkingSetQp {
         let l = qp.layout;
         self.row_abs.fill(0.0);
         for j in 0..l.n_blocks {
-            for idx in qp.a_colptr[j]..qp.a_colptr[j + 1] {
-                self.row_abs[qp.a_rowval[idx]] += qp.a_nz[idx].abs();
+            for idx in qp.a.colptr[j]..qp.a.colptr[j + 1] {
+                self.row_abs[qp.a.rowval[idx]] += qp.a.nzval[idx].abs();
             }
         }
         let soft0 = l.soft_row0();
@@ -373,33 +386,33 @@ impl WorkingSetQp {
                 OUT
             };
         }
-        for v in [&mut self.qp.p_colptr, &mut self.qp.a_colptr] {
+        for v in [&mut self.qp.p.colptr, &mut self.qp.a.colptr] {
             v.clear();
             v.push(0);
         }
-        for v in [&mut self.qp.p_rowval, &mut self.qp.a_rowval] {
+        for v in [&mut self.qp.p.rowval, &mut self.qp.a.rowval] {
             v.clear();
         }
-        for v in [&mut self.qp.p_nz, &mut self.qp.a_nz, &mut self.qp.q] {
+        for v in [&mut self.qp.p.nzval, &mut self.qp.a.nzval, &mut self.qp.q] {
             v.clear();
         }
         for c in 0..l.n_var() {
             if self.col_map[c] == OUT {
                 continue;
             }
-            for idx in qp.p_colptr[c]..qp.p_colptr[c + 1] {
-                self.qp.p_rowval.push(self.col_map[qp.p_rowval[idx]]);
-                self.qp.p_nz.push(qp.p_nz[idx]);
+            for idx in qp.p.colptr[c]..qp.p.colptr[c + 1] {
+                self.qp.p.rowval.push(self.col_map[qp.p.rowval[idx]]);
+                self.qp.p.nzval.push(qp.p.nzval[idx]);
             }
-            self.qp.p_colptr.push(self.qp.p_rowval.len());
-            for idx in qp.a_colptr[c]..qp.a_colptr[c + 1] {
-                let r = self.row_map[qp.a_rowval[idx]];
+            self.qp.p.colptr.push(self.qp.p.rowval.len());
+            for idx in qp.a.colptr[c]..qp.a.colptr[c + 1] {
+                let r = self.row_map[qp.a.rowval[idx]];
                 if r != OUT {
-                    self.qp.a_rowval.push(r);
-                    self.qp.a_nz.push(qp.a_nz[idx]);
+                    self.qp.a.rowval.push(r);
+                    self.qp.a.nzval.push(qp.a.nzval[idx]);
                 }
             }
-            self.qp.a_colptr.push(self.qp.a_rowval.len());
+            self.qp.a.colptr.push(self.qp.a.rowval.len());
             self.qp.q.push(qp.q[c]);
         }
         self.qp.b.clear();
@@ -408,10 +421,8 @@ impl WorkingSetQp {
                 self.qp.b.push(qp.b[r]);
             }
         }
-    }
-
-    fn n_var(&self) -> usize {
-        self.qp.q.len()
+        (self.qp.p.m, self.qp.p.n) = (n, n);
+        (self.qp.a.m, self.qp.a.n) = (m, n);
     }
 
     fn n_con(&self) -> usize {
@@ -620,9 +631,9 @@ impl QpSolver {
             Some(s) if same_set => {
                 s.update_settings(settings.clone()).is_ok()
                     && s.is_data_update_allowed()
-                    && s.update_P(&w.qp.p_nz).is_ok()
+                    && s.update_P(&w.qp.p.nzval).is_ok()
                     && s.update_q(&w.qp.q).is_ok()
-                    && s.update_A(&w.qp.a_nz).is_ok()
+                    && s.update_A(&w.qp.a.nzval).is_ok()
                     && s.update_b(&w.qp.b).is_ok()
             }
             _ => false,
@@ -630,24 +641,9 @@ impl QpSolver {
         if updated {
             self.stats.in_place_updates += 1;
         } else {
-            let (n, m) = (w.n_var(), w.n_con());
-            let p = CscMatrix::new(
-                n,
-                n,
-                w.qp.p_colptr.clone(),
-                w.qp.p_rowval.clone(),
-                w.qp.p_nz.clone(),
-            );
-            let a = CscMatrix::new(
-                m,
-                n,
-                w.qp.a_colptr.clone(),
-                w.qp.a_rowval.clone(),
-                w.qp.a_nz.clone(),
-            );
-            let cones = [NonnegativeConeT(m)];
+            let cones = [NonnegativeConeT(w.n_con())];
             self.solver = None;
-            match DefaultSolver::new(&p, &w.qp.q, &a, &w.qp.b, &cones, settings) {
+            match DefaultSolver::new(&w.qp.p, &w.qp.q, &w.qp.a, &w.qp.b, &cones, settings) {
                 Ok(s) => {
                     self.solver = Some(s);
                     self.set.built_for.clone_from(&self.set.soft_in);

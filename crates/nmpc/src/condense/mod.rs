@@ -212,7 +212,7 @@ pub(crate) fn assemble(
     let nsr = layout.soft_rows_per_step();
     let nss = layout.slacks_per_step();
     let n_steps = layout.n_steps;
-    qp.p_nz.fill(0.0);
+    qp.p.nzval.fill(0.0);
     qp.q.fill(0.0);
     qp.constant = 0.0;
     // Economic term (linear).
@@ -236,35 +236,35 @@ pub(crate) fn assemble(
             qp.q[jj] += 2.0 * ct * r0 * row[1 + jj];
             for ii in 0..=jj {
                 let idx = qp.p_vv_index(ii, jj);
-                qp.p_nz[idx] += 2.0 * ct * row[1 + ii] * row[1 + jj];
+                qp.p.nzval[idx] += 2.0 * ct * row[1 + ii] * row[1 + jj];
             }
         }
     }
     for j in 0..nb {
         let idx = qp.p_vv_index(j, j);
-        qp.p_nz[idx] += reg;
+        qp.p.nzval[idx] += reg;
     }
     // Slack penalties: w1 s + w2 s² = ½ (2 w2) s² + w1 s.
-    let p_slack0 = qp.p_colptr[nb];
+    let p_slack0 = qp.p.colptr[nb];
     for k in 0..n_steps {
         for t in 0..nss {
             let (w1, w2) = slack_weights(cfg, t);
             let col = nb + k * nss + t;
             qp.q[col] = w1;
-            qp.p_nz[p_slack0 + (col - nb)] = 2.0 * w2;
+            qp.p.nzval[p_slack0 + (col - nb)] = 2.0 * w2;
         }
     }
     // A values, column by column in the pattern's order.
     let mut idx = 0;
     for j in 0..nb {
-        qp.a_nz[idx] = 1.0;
-        qp.a_nz[idx + 1] = -1.0;
-        qp.a_nz[idx + 2] = 1.0;
-        qp.a_nz[idx + 3] = -1.0;
+        qp.a.nzval[idx] = 1.0;
+        qp.a.nzval[idx + 1] = -1.0;
+        qp.a.nzval[idx + 2] = 1.0;
+        qp.a.nzval[idx + 3] = -1.0;
         idx += 4;
         if j + 1 < nb {
-            qp.a_nz[idx] = -1.0;
-            qp.a_nz[idx + 1] = 1.0;
+            qp.a.nzval[idx] = -1.0;
+            qp.a.nzval[idx + 1] = 1.0;
             idx += 2;
         }
         for k in j * layout.block_steps..n_steps {
@@ -272,12 +272,12 @@ pub(crate) fn assemble(
             for r in 0..nsr {
                 let (s, lower) = layout.signal_of_soft_row(r);
                 let g = sig[s * ncol + 1 + j];
-                qp.a_nz[idx] = if lower { -g } else { g };
+                qp.a.nzval[idx] = if lower { -g } else { g };
                 idx += 1;
             }
         }
     }
-    for a in &mut qp.a_nz[idx..] {
+    for a in &mut qp.a.nzval[idx..] {
         *a = -1.0;
     }
     // b.

@@ -50,11 +50,9 @@ fn tight_settings() -> clarabel::solver::DefaultSettings<f64> {
 /// Solves the workspace's condensed QP with [`tight_settings`]; returns ζ = (Δv, s).
 fn solve_condensed(ws: &Workspace) -> Vec<f64> {
     let qp = &ws.qp;
-    let (n, m) = (qp.layout.n_var(), qp.layout.n_con());
-    let p = CscMatrix::new(n, n, qp.p_colptr.clone(), qp.p_rowval.clone(), qp.p_nz.clone());
-    let a = CscMatrix::new(m, n, qp.a_colptr.clone(), qp.a_rowval.clone(), qp.a_nz.clone());
+    let m = qp.layout.n_con();
     let mut solver =
-        DefaultSolver::new(&p, &qp.q, &a, &qp.b, &[NonnegativeConeT(m)], tight_settings())
+        DefaultSolver::new(&qp.p, &qp.q, &qp.a, &qp.b, &[NonnegativeConeT(m)], tight_settings())
             .expect("condensed QP");
     solver.solve();
     assert_eq!(solver.solution.status, SolverStatus::Solved);

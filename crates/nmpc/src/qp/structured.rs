@@ -26,6 +26,12 @@
 //! textbook elimination suffers when D grows large near the solution: for slack t with rows
 //! R_t, `P_tt + Σ_{k∈R_t} D_k a_k²` is summed without row r for row r's diagonal weight.
 
+use clarabel::algebra::CscMatrix;
+use faer::{MatMut, MatRef};
+
+use super::CscQp;
+use crate::cholesky::Cholesky;
+
 /// Interior-point iterations before the solve is given up.
 pub(crate) const MAX_ITERATIONS: usize = 100;
 /// Relative tolerance on the primal and dual residuals.
@@ -49,17 +55,14 @@ pub(crate) enum StructuredFailure {
     TimeLimit,
 }
 
-/// The QP `min ½ζᵀPζ + qᵀζ  s.t.  Aζ <= b` in CSC form (P upper triangle), its first `nb`
+/// The QP `min ½ζᵀPζ + qᵀζ  s.t.  Aζ <= b` of a [`CscQp`] as the method sees it: its first `nb`
 /// columns dense.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct QpData<'a> {
     pub(crate) nb: usize,
-    pub(crate) p_colptr: &'a [usize],
-    pub(crate) p_rowval: &'a [usize],
-    pub(crate) p_nz: &'a [f64],
-    pub(crate) a_colptr: &'a [usize],
-    pub(crate) a_rowval: &'a [usize],
-    pub(crate) a_nz: &'a [f64],
+    /// P, upper triangle.
+    pub(crate) p: &'a CscMatrix<f64>,
+    pub(crate) a: &'a CscMatrix<f64>,
     pub(crate) q: &'a [f64],
     pub(crate) b: &'a [f64],
 }
@@ -73,33 +76,10 @@ impl QpData<'_> {
     }
 }
 
-/// A QP `min ½ζᵀPζ + qᵀζ  s.t.  Aζ <= b` owned in CSC form (P upper triangle).
-#[derive(Debug, Clone, Default)]
-pub(crate) struct CscQp {
-    pub(crate) p_colptr: Vec<usize>,
-    pub(crate) p_rowval: Vec<usize>,
-    pub(crate) p_nz: Vec<f64>,
-    pub(crate) a_colptr: Vec<usize>,
-    pub(crate) a_rowval: Vec<usize>,
-    pub(crate) a_nz: Vec<f64>,
-    pub(crate) q: Vec<f64>,
-    pub(crate) b: Vec<f64>,
-}
-
 impl CscQp {
-    /// The borrowed form, with `nb` dense leading columns.
+    /// The structured method's view, with `nb` dense leading columns.
     pub(crate) fn data(&self, nb: usize) -> QpData<'_> {
-        QpData {
-            nb,
-            p_colptr: &self.p_colptr,
-            p_rowval: &self.p_rowval,
-            p_nz: &self.p_nz,
-            a_colptr: &self.a_colptr,
-            a_rowval: &self.a_rowval,
-            a_nz: &self.a_nz,
-            q: &self.q,
-            b: &self.b,
-        }
+        QpData { nb, p: &self.p, a: &self.a, q: &self.q, b: &self.b }
     }
 }
 
@@ -132,10 +112,10 @@ pub(crate) struct StructuredIp {
     /// Per row: the weight of g gᵀ in the Schur complement (g the row's Δv part).
     omega: Vec<f64>,
     /// The pattern the maps were built for.
-    a_colptr: Vec<usize>,
-    a_rowval: Vec<usize>,
-    p_colptr: Vec<usize>,
-    p_rowval: Vec<usize>,
+    seen_a_colptr: Vec<usize>,
+    seen_a_rowval: Vec<usize>,
+    seen_p_colptr: Vec<usize>,
+    seen_p_rowval: Vec<usize>,
     /// Iterate: variables, row slacks b − Aζ, multipliers.
     pub(crate) x: Vec<f64>,
     pub(crate) w: Vec<f64>,
@@ -160,9 +140,11 @@ pub(crate) struct StructuredIp {
     /// Per slack: the diagonal of the eliminated block and its coupling to Δv (n_b each).
     ss: Vec<f64>,
     vs: Vec<f64>,
-    /// The Schur complement (n_b × n_b, row-major) and its Cholesky factor.
+    /// The Schur complement (n_b × n_b, row-major) and its Cholesky factor (lower triangle),
+    /// and the factorisation's scratch.
     schur: Vec<f64>,
     schur_copy: Vec<f64>,
+    chol: Cholesky,
     /// Interior-point iterations of the last solve.
     pub(crate) iterations: usize,
 }
@@ -170,32 +152,32 @@ pub(crate) struct StructuredIp {
 impl StructuredIp {
     /// Prepares the index maps for the pattern of `qp` (kept while the pattern is the same).
     fn prepare(&mut self, qp: &QpData<'_>) -> Result<(), StructuredFailure> {
-        let same = self.a_colptr == qp.a_colptr
-            && self.a_rowval == qp.a_rowval
-            && self.p_colptr == qp.p_colptr
-            && self.p_rowval == qp.p_rowval
+        let same = self.seen_a_colptr == qp.a.colptr
+            && self.seen_a_rowval == qp.a.rowval
+            && self.seen_p_colptr == qp.p.colptr
+            && self.seen_p_rowval == qp.p.rowval
             && self.nb == qp.nb;
         if same && self.n == qp.n() && self.m == qp.m() {
             return Ok(());
         }
         let (nb, n, m) = (qp.nb, qp.n(), qp.m());
-        if qp.a_colptr.len() != n + 1 || qp.p_colptr.len() != n + 1 || nb > n {
+        if qp.a.colptr.len() != n + 1 || qp.p.colptr.len() != n + 1 || nb > n {
             return Err(StructuredFailure::Structure);
         }
         let ns = n - nb;
         // P: every slack column holds at most its diagonal.
         let mut p_diag = vec![NONE; ns];
         for j in nb..n {
-            for idx in qp.p_colptr[j]..qp.p_colptr[j + 1] {
-                if qp.p_rowval[idx] != j {
+            for idx in qp.p.colptr[j]..qp.p.colptr[j + 1] {
+                if qp.p.rowval[idx] != j {
                     return Err(StructuredFailure::Structure);
                 }
                 p_diag[j - nb] = idx;
             }
         }
         for j in 0..nb {
-            for idx in qp.p_colptr[j]..qp.p_colptr[j + 1] {
-                if qp.p_rowval[idx] > j {
+            for idx in qp.p.colptr[j]..qp.p.colptr[j + 1] {
+                if qp.p.rowval[idx] > j {
                     return Err(StructuredFailure::Structure);
                 }
             }
@@ -205,8 +187,8 @@ impl StructuredIp {
         let mut rs_slack = vec![NONE; m];
         let mut rs_idx = vec![NONE; m];
         for j in 0..n {
-            for idx in qp.a_colptr[j]..qp.a_colptr[j + 1] {
-                let r = qp.a_rowval[idx];
+            for idx in qp.a.colptr[j]..qp.a.colptr[j + 1] {
+                let r = qp.a.rowval[idx];
                 if r >= m {
                     return Err(StructuredFailure::Structure);
                 }
@@ -228,8 +210,8 @@ impl StructuredIp {
         let nnz = rv_start[m];
         let (mut rv_col, mut rv_idx) = (vec![0; nnz], vec![0; nnz]);
         for j in 0..nb {
-            for idx in qp.a_colptr[j]..qp.a_colptr[j + 1] {
-                let r = qp.a_rowval[idx];
+            for idx in qp.a.colptr[j]..qp.a.colptr[j + 1] {
+                let r = qp.a.rowval[idx];
                 rv_col[fill[r]] = j;
                 rv_idx[fill[r]] = idx;
                 fill[r] += 1;
@@ -239,8 +221,8 @@ impl StructuredIp {
         let (mut sr_row, mut sr_idx) = (Vec::new(), Vec::new());
         for t in 0..ns {
             let j = nb + t;
-            for idx in qp.a_colptr[j]..qp.a_colptr[j + 1] {
-                sr_row.push(qp.a_rowval[idx]);
+            for idx in qp.a.colptr[j]..qp.a.colptr[j + 1] {
+                sr_row.push(qp.a.rowval[idx]);
                 sr_idx.push(idx);
             }
             sr_start[t + 1] = sr_row.len();
@@ -263,10 +245,10 @@ impl StructuredIp {
             rs_val: vec![0.0; m],
             sr_val: vec![0.0; sr_len],
             omega: vec![0.0; m],
-            a_colptr: qp.a_colptr.to_vec(),
-            a_rowval: qp.a_rowval.to_vec(),
-            p_colptr: qp.p_colptr.to_vec(),
-            p_rowval: qp.p_rowval.to_vec(),
+            seen_a_colptr: qp.a.colptr.to_vec(),
+            seen_a_rowval: qp.a.rowval.to_vec(),
+            seen_p_colptr: qp.p.colptr.to_vec(),
+            seen_p_rowval: qp.p.rowval.to_vec(),
             x: vec![0.0; n],
             w: vec![0.0; m],
             z: vec![0.0; m],
@@ -290,6 +272,7 @@ impl StructuredIp {
             vs: vec![0.0; ns * nb],
             schur: vec![0.0; nb * nb],
             schur_copy: vec![0.0; nb * nb],
+            chol: Cholesky::new(nb, 1),
             iterations: 0,
         };
         Ok(())
@@ -329,8 +312,8 @@ impl StructuredIp {
     fn at_times_add(&self, qp: &QpData<'_>, y: &[f64], out: &mut [f64]) {
         for (j, o) in out.iter_mut().enumerate() {
             let mut s = 0.0;
-            for idx in qp.a_colptr[j]..qp.a_colptr[j + 1] {
-                s += qp.a_nz[idx] * y[qp.a_rowval[idx]];
+            for idx in qp.a.colptr[j]..qp.a.colptr[j + 1] {
+                s += qp.a.nzval[idx] * y[qp.a.rowval[idx]];
             }
             *o += s;
         }
@@ -340,11 +323,11 @@ impl StructuredIp {
     fn p_times(qp: &QpData<'_>, x: &[f64], out: &mut [f64]) {
         out.fill(0.0);
         for j in 0..qp.n() {
-            for idx in qp.p_colptr[j]..qp.p_colptr[j + 1] {
-                let i = qp.p_rowval[idx];
-                out[i] += qp.p_nz[idx] * x[j];
+            for idx in qp.p.colptr[j]..qp.p.colptr[j + 1] {
+                let i = qp.p.rowval[idx];
+                out[i] += qp.p.nzval[idx] * x[j];
                 if i != j {
-                    out[j] += qp.p_nz[idx] * x[i];
+                    out[j] += qp.p.nzval[idx] * x[i];
                 }
             }
         }
@@ -361,7 +344,7 @@ impl StructuredIp {
         for t in 0..self.ss.len() {
             let p_tt = match self.p_diag[t] {
                 NONE => 0.0,
-                idx => qp.p_nz[idx],
+                idx => qp.p.nzval[idx],
             };
             let rows = self.sr_start[t]..self.sr_start[t + 1];
             let mut ss = p_tt;
@@ -398,9 +381,9 @@ impl StructuredIp {
         let s = &mut self.schur;
         s.fill(0.0);
         for j in 0..nb {
-            for idx in qp.p_colptr[j]..qp.p_colptr[j + 1] {
+            for idx in qp.p.colptr[j]..qp.p.colptr[j + 1] {
                 // Upper triangle: row index <= column index.
-                s[qp.p_rowval[idx] * nb + j] += qp.p_nz[idx];
+                s[qp.p.rowval[idx] * nb + j] += qp.p.nzval[idx];
             }
         }
         // Σ_r ω_r g_r g_rᵀ, upper triangle (the columns of a row ascend).
@@ -462,7 +445,7 @@ impl StructuredIp {
             }
         }
         self.schur_copy.copy_from_slice(&self.schur);
-        if cholesky_in_place(&mut self.schur, nb) {
+        if self.chol.factor(MatMut::from_row_major_slice_mut(&mut self.schur, nb, nb)) {
             return true;
         }
         // Not positive definite in floating point (weights of many decades): a small multiple
@@ -475,7 +458,7 @@ impl StructuredIp {
             for i in 0..nb {
                 self.schur[i * nb + i] += delta;
             }
-            if cholesky_in_place(&mut self.schur, nb) {
+            if self.chol.factor(MatMut::from_row_major_slice_mut(&mut self.schur, nb, nb)) {
                 return true;
             }
         }
@@ -493,7 +476,8 @@ impl StructuredIp {
                 *r -= v * f;
             }
         }
-        cholesky_solve(&self.schur, nb, rv);
+        let l = MatRef::from_row_major_slice(&self.schur, nb, nb);
+        self.chol.solve(l, MatMut::from_column_major_slice_mut(rv, nb, 1));
         self.dx[..nb].copy_from_slice(rv);
         for t in 0..ns {
             let vs = &self.vs[t * nb..(t + 1) * nb];
@@ -607,7 +591,7 @@ impl StructuredIp {
         deadline: Option<std::time::Instant>,
     ) -> Result<(), StructuredFailure> {
         self.prepare(qp)?;
-        self.gather(qp.a_nz);
+        self.gather(&qp.a.nzval);
         self.iterations = 0;
         let m = self.m;
         let inf = |v: &[f64]| v.iter().fold(0.0_f64, |a, x| a.max(x.abs()));
@@ -719,48 +703,6 @@ impl StructuredIp {
             }
         }
         alpha
-    }
-}
-
-/// In-place Cholesky factorisation `S = L Lᵀ` of a dense n × n row-major matrix (lower
-/// triangle of the result holds L). False when a pivot is not positive.
-fn cholesky_in_place(s: &mut [f64], n: usize) -> bool {
-    for j in 0..n {
-        let mut d = s[j * n + j];
-        for k in 0..j {
-            d -= s[j * n + k] * s[j * n + k];
-        }
-        if !(d > 0.0 && d.is_finite()) {
-            return false;
-        }
-        let ljj = d.sqrt();
-        s[j * n + j] = ljj;
-        for i in j + 1..n {
-            let mut v = s[i * n + j];
-            for k in 0..j {
-                v -= s[i * n + k] * s[j * n + k];
-            }
-            s[i * n + j] = v / ljj;
-        }
-    }
-    true
-}
-
-/// Solves `L Lᵀ x = b` in place with the factor of [`cholesky_in_place`].
-fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
-    for i in 0..n {
-        let mut v = b[i];
-        for k in 0..i {
-            v -= l[i * n + k] * b[k];
-        }
-        b[i] = v / l[i * n + i];
-    }
-    for i in (0..n).rev() {
-        let mut v = b[i];
-        for k in i + 1..n {
-            v -= l[k * n + i] * b[k];
-        }
-        b[i] = v / l[i * n + i];
     }
 }
 

@@ -32,6 +32,7 @@ use std::time::{Duration, Instant};
 use rnn_core::{ModelDims, SequenceModel};
 
 use crate::blocking::Blocking;
+use crate::cholesky::Cholesky;
 use crate::condense::{Condenser, Linearisation, assemble};
 use crate::config::{NmpcConfig, SignalMap};
 use crate::problem::{
@@ -186,10 +187,9 @@ pub(crate) fn damped_bfgs(
     // therefore undone and skipped; round-off at the level of δ is covered by the
     // regulariser ρ >= `hessian_reg_min` that the QP adds.
     let delta = 1e-8 * m.iter().fold(1.0f64, |a, v| a.max(v.abs()));
-    let factorable =
-        faer::Mat::<f64>::from_fn(n, n, |i, j| m[i * n + j] + if i == j { delta } else { 0.0 })
-            .llt(faer::Side::Lower)
-            .is_ok();
+    let mut shifted =
+        faer::Mat::<f64>::from_fn(n, n, |i, j| m[i * n + j] + if i == j { delta } else { 0.0 });
+    let factorable = Cholesky::new(n, 0).factor(shifted.as_mut());
     if !factorable {
         m.copy_from_slice(&before);
         return false;
@@ -494,7 +494,7 @@ impl Workspace {
             for j in 0..nb {
                 for i in 0..=j {
                     let idx = self.qp.p_vv_index(i, j);
-                    self.qp.p_nz[idx] += self.curv[i * nb + j];
+                    self.qp.p.nzval[idx] += self.curv[i * nb + j];
                 }
             }
         }
@@ -533,7 +533,8 @@ impl Workspace {
         hs.fill(0.0);
         for j in 0..nb {
             for i in 0..=j {
-                let pij = self.qp.p_nz[self.qp.p_vv_index(i, j)] - if i == j { reg } else { 0.0 };
+                let pij =
+                    self.qp.p.nzval[self.qp.p_vv_index(i, j)] - if i == j { reg } else { 0.0 };
                 hs[i] += pij * self.step_v[j];
                 if i != j {
                     hs[j] += pij * self.step_v[i];

@@ -2,6 +2,7 @@
 //! random QPs of the working-set structure.
 
 use super::*;
+use crate::qp::CscQp;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT};
 use rand::{Rng, SeedableRng};
@@ -120,15 +121,17 @@ fn random_qp(rng: &mut ChaCha8Rng, nb: usize, ns: usize, quadratic: bool, ridge:
     }
     let mut q: Vec<f64> = (0..nb).map(|_| rng.random_range(-50.0..50.0)).collect();
     q.extend((0..ns).map(|_| rng.random_range(100.0..1000.0)));
-    Owned { nb, qp: CscQp { p_colptr, p_rowval, p_nz, a_colptr, a_rowval, a_nz, q, b } }
+    let m = b.len();
+    let p = CscMatrix::new(n, n, p_colptr, p_rowval, p_nz);
+    let a = CscMatrix::new(m, n, a_colptr, a_rowval, a_nz);
+    Owned { nb, qp: CscQp { p, a, q, b } }
 }
 
 fn clarabel_solution(qp: &Owned) -> (Vec<f64>, f64) {
-    let (n, m) = (qp.n(), qp.b.len());
-    let p = CscMatrix::new(n, n, qp.p_colptr.clone(), qp.p_rowval.clone(), qp.p_nz.clone());
-    let a = CscMatrix::new(m, n, qp.a_colptr.clone(), qp.a_rowval.clone(), qp.a_nz.clone());
+    let m = qp.b.len();
     let settings = DefaultSettingsBuilder::default().verbose(false).build().unwrap();
-    let mut s = DefaultSolver::new(&p, &qp.q, &a, &qp.b, &[NonnegativeConeT(m)], settings).unwrap();
+    let mut s =
+        DefaultSolver::new(&qp.p, &qp.q, &qp.a, &qp.b, &[NonnegativeConeT(m)], settings).unwrap();
     s.solve();
     assert!(
         matches!(s.solution.status, clarabel::solver::SolverStatus::Solved),
@@ -146,7 +149,7 @@ fn kkt(qp: &Owned, x: &[f64], z: &[f64]) -> (f64, f64, f64) {
     let data = qp.data();
     let mut ip = StructuredIp::default();
     ip.prepare(&data).unwrap();
-    ip.gather(&qp.a_nz);
+    ip.gather(&qp.a.nzval);
     let mut st = vec![0.0; qp.n()];
     StructuredIp::p_times(&data, x, &mut st);
     for (s, q) in st.iter_mut().zip(&qp.q) {
@@ -217,18 +220,18 @@ fn clustered_qp(rng: &mut ChaCha8Rng, nb: usize, bases: usize, copies: usize) ->
     let mut row_base = vec![usize::MAX; qp.b.len()];
     for t in 0..ns {
         let c = nb + t;
-        for idx in qp.a_colptr[c]..qp.a_colptr[c + 1] {
-            row_base[qp.a_rowval[idx]] = t / copies;
+        for idx in qp.a.colptr[c]..qp.a.colptr[c + 1] {
+            row_base[qp.a.rowval[idx]] = t / copies;
         }
     }
     for j in 0..nb {
-        for idx in qp.qp.a_colptr[j]..qp.qp.a_colptr[j + 1] {
-            let r = qp.qp.a_rowval[idx];
+        for idx in qp.qp.a.colptr[j]..qp.qp.a.colptr[j + 1] {
+            let r = qp.qp.a.rowval[idx];
             let k = row_base[r];
             if k != usize::MAX {
-                let sign = qp.qp.a_nz[idx].signum();
+                let sign = qp.qp.a.nzval[idx].signum();
                 let v = base[k][j] * (1.0 + PERTURB * rng.random_range(-1.0..1.0));
-                qp.qp.a_nz[idx] = if sign == 0.0 { 0.0 } else { sign * v };
+                qp.qp.a.nzval[idx] = if sign == 0.0 { 0.0 } else { sign * v };
             }
         }
     }
@@ -266,11 +269,11 @@ fn refuses_rows_with_two_slacks() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let mut qp = random_qp(&mut rng, 2, 2, true, 0.1);
     // Put slack 1 into the first soft row (which holds slack 0): column 3 gets row of column 2.
-    let first_soft = qp.a_rowval[qp.a_colptr[2]];
-    let c3 = qp.a_colptr[3];
-    qp.a_rowval.insert(c3, first_soft);
-    qp.a_nz.insert(c3, -1.0);
-    for p in &mut qp.a_colptr[4..] {
+    let first_soft = qp.a.rowval[qp.a.colptr[2]];
+    let c3 = qp.a.colptr[3];
+    qp.a.rowval.insert(c3, first_soft);
+    qp.a.nzval.insert(c3, -1.0);
+    for p in &mut qp.a.colptr[4..] {
         *p += 1;
     }
     let mut ip = StructuredIp::default();
