@@ -24,6 +24,7 @@
 //! shortened one, and by 100 when the line search fails (the iteration gives up at
 //! `hessian_reg_max`).
 
+mod line_search;
 #[cfg(test)]
 mod tests;
 
@@ -36,10 +37,10 @@ use crate::cholesky::Cholesky;
 use crate::condense::{Condenser, Linearisation, assemble};
 use crate::config::{NmpcConfig, SignalMap};
 use crate::problem::{
-    ETA_T0R, ETA_TS, ObjectiveParts, SolveInput, StepData, add_step_objective, eta_len, gather_eta,
-    p0_mw, violations,
+    ObjectiveParts, SolveInput, StepData, add_step_objective, eta_len, gather_eta, violations,
 };
 use crate::qp::{CondensedQp, QpLayout, QpOutcome, QpSolver};
+use line_search::Deadline;
 
 /// How an SQP run ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -579,42 +580,6 @@ impl Workspace {
         KktResidual { stationarity, feasibility, complementarity, scale }
     }
 
-    /// Second-order correction of the soft rows (Nocedal & Wright, 18.3): after the full step
-    /// `dv` was rejected with the trial's outputs in `ys_trial`, shifts each soft row's bound
-    /// by the nonlinearity e = σ(trial) − σ_lin(dv) of its signal, so that the corrected QP
-    /// sees the curvature of the signal along the step; returns the largest |e|.
-    fn correct_soft_rows(&mut self) -> f64 {
-        let layout = self.qp.layout;
-        let (nb, n) = (layout.n_blocks, layout.n_loads);
-        let (ny, n_sel, ncol, nsr) = (self.dims.n_y, 2 + n, 1 + nb, layout.soft_rows_per_step());
-        let mut emax = 0.0f64;
-        for k in 0..layout.n_steps {
-            let t0s = self.v_trial[self.blocking.block_of(k)];
-            let (y, dsum) = (&self.ys_trial[k * ny..(k + 1) * ny], self.steps.demand_sum_kw[k]);
-            gather_eta(&self.cfg, &self.map, dsum, t0s, y, &mut self.eta);
-            let sig = &self.cond.sig[k * n_sel * ncol..(k + 1) * n_sel * ncol];
-            let sig0 = &self.cond.sig0[k * n_sel..(k + 1) * n_sel];
-            for r in 0..nsr {
-                let (sg, lower) = layout.signal_of_soft_row(r);
-                let trial = match sg {
-                    0 => self.eta[ETA_T0R],
-                    1 => p0_mw(&self.eta),
-                    _ => self.eta[ETA_TS + sg - 2],
-                };
-                let row = &sig[sg * ncol..(sg + 1) * ncol];
-                let mut lin = sig0[sg] + row[0];
-                for j in 0..nb {
-                    lin += row[1 + j] * self.dv[j];
-                }
-                let e = trial - lin;
-                emax = emax.max(e.abs());
-                let b = &mut self.qp.b[layout.soft_row0() + k * nsr + r];
-                *b += if lower { e } else { -e };
-            }
-        }
-        emax
-    }
-
     /// The full-space step Δx from Δv: Δx_k = g_k + G_k Δv (Δx_0 = 0), the linearised
     /// shooting constraints Δx_{k+1} = A_k Δx_k + b_k Δv_{j(k)} + d_k solved by the condensing.
     fn expand_step(&mut self) {
@@ -628,6 +593,25 @@ impl Workspace {
         self.qp_solver.solve(&self.qp, time_limit_s)
     }
 
+    /// The convergence test: the KKT residual at the iterate with the last QP's multipliers,
+    /// and whether it is within the tolerances.
+    fn convergence_test(&mut self) -> (KktResidual, bool) {
+        let kkt = self.kkt();
+        let s = &self.cfg.sqp;
+        let tol = s.kkt_tol * kkt.scale;
+        let converged =
+            kkt.stationarity <= tol && kkt.complementarity <= tol && kkt.feasibility <= s.feas_tol;
+        (kkt, converged)
+    }
+
+    /// Keeps the reduced Lagrangian gradient at the iterate with the new QP's multipliers for
+    /// the next curvature update.
+    fn keep_lagrangian_gradient(&mut self) {
+        let nb = self.qp.layout.n_blocks;
+        self.lagrangian_gradient();
+        self.grad_old.copy_from_slice(&self.resid[..nb]);
+    }
+
     /// Runs the SQP from the current iterate (v, xs) until a status is reached.
     pub(crate) fn run<M: SequenceModel + ?Sized>(
         &mut self,
@@ -635,11 +619,9 @@ impl Workspace {
         start: Instant,
     ) -> SqpResult {
         let s = self.cfg.sqp.clone();
-        let budget = Duration::from_secs_f64(s.time_budget_s);
+        let deadline = Deadline::new(start, Duration::from_secs_f64(s.time_budget_s));
         let nb = self.qp.layout.n_blocks;
-        let nx = self.dims.n_x;
         let mut timings = PhaseTimings::default();
-        let remaining = |t: Instant| budget.saturating_sub(t.elapsed()).as_secs_f64();
         Self::project_hard(&self.cfg, self.last_t0s, &mut self.v);
         self.pending_pair = false;
         let t = Instant::now();
@@ -653,7 +635,7 @@ impl Workspace {
         let mut have_multipliers = false;
         let mut soc_solves = 0usize;
         while iterations < s.max_iterations {
-            if start.elapsed() > budget {
+            if deadline.passed() {
                 status = SolveStatus::TimeBudget;
                 break;
             }
@@ -666,114 +648,36 @@ impl Workspace {
             // After a full step the previous QP's multipliers estimate those at the new
             // iterate; if they already satisfy the KKT conditions, no further QP is needed.
             if have_multipliers {
-                kkt = self.kkt();
-                let tol = s.kkt_tol * kkt.scale;
-                if kkt.stationarity <= tol
-                    && kkt.complementarity <= tol
-                    && kkt.feasibility <= s.feas_tol
-                {
+                let converged;
+                (kkt, converged) = self.convergence_test();
+                if converged {
                     status = SolveStatus::Converged;
                     break;
                 }
             }
             let t = Instant::now();
-            let outcome = self.solve_qp(remaining(start));
+            let outcome = self.solve_qp(deadline.remaining_s());
             timings.qp_s += t.elapsed().as_secs_f64();
             iterations += 1;
-            match outcome {
-                QpOutcome::Solved => {}
-                QpOutcome::Infeasible => {
-                    status = SolveStatus::Infeasible;
-                    break;
-                }
-                QpOutcome::TimeLimit => {
-                    status = SolveStatus::TimeBudget;
-                    break;
-                }
-                QpOutcome::Failed => {
-                    status = SolveStatus::QpFailed;
-                    break;
-                }
+            if let Some(failed) = outcome.failure() {
+                status = failed;
+                break;
             }
-            kkt = self.kkt();
-            let tol = s.kkt_tol * kkt.scale;
-            if kkt.stationarity <= tol
-                && kkt.complementarity <= tol
-                && kkt.feasibility <= s.feas_tol
-            {
+            let converged;
+            (kkt, converged) = self.convergence_test();
+            if converged {
                 status = SolveStatus::Converged;
                 break;
             }
             if s.quasi_newton {
-                self.lagrangian_gradient();
-                self.grad_old.copy_from_slice(&self.resid[..nb]);
+                self.keep_lagrangian_gradient();
             }
-            // Step and line search.
-            let zeta = self.qp_solver.x();
-            self.dv.copy_from_slice(&zeta[..nb]);
-            let dm = self.qp.model_value(zeta) - cur.objective.total();
-            if !s.rollout_trial {
-                self.expand_step();
-            }
-            if cur.defect_l1 > 0.0 {
-                mu = mu.max(dm / (0.5 * cur.defect_l1));
-            }
-            let pred = (-dm + mu * cur.defect_l1).max(0.0);
-            let phi0 = cur.objective.total() + mu * cur.defect_l1;
-            let mut alpha = 1.0;
+            let merit = self.step_merit(&cur, &mut mu);
             let t = Instant::now();
-            let accepted = loop {
-                for j in 0..nb {
-                    self.v_trial[j] = self.v[j] + alpha * self.dv[j];
-                }
-                Self::project_hard(&self.cfg, self.last_t0s, &mut self.v_trial);
-                let pv = if s.rollout_trial {
-                    self.xs_trial[..nx].copy_from_slice(&self.xs[..nx]);
-                    self.evaluate_trial(model, Some(1.0 - alpha))
-                } else {
-                    for (xt, (x, d)) in self.xs_trial.iter_mut().zip(self.xs.iter().zip(&self.dx)) {
-                        *xt = x + alpha * d;
-                    }
-                    self.evaluate_trial(model, None)
-                };
-                let phi = pv.objective.total() + mu * pv.defect_l1;
-                if phi.is_finite() && phi <= phi0 - s.armijo * alpha * pred {
-                    break Some(pv);
-                }
-                if alpha == 1.0 && s.second_order_correction && pv.objective.slack_eur > 0.0 {
-                    // The full step violates soft bounds that the linearisation kept: try the
-                    // step of the QP corrected for the signals' curvature (same P, q, A).
-                    self.correct_soft_rows();
-                    let t_qp = Instant::now();
-                    let outcome = self.solve_qp(remaining(start));
-                    timings.qp_s += t_qp.elapsed().as_secs_f64();
-                    soc_solves += 1;
-                    if outcome == QpOutcome::Solved {
-                        if s.quasi_newton {
-                            self.lagrangian_gradient();
-                            self.grad_old.copy_from_slice(&self.resid[..nb]);
-                        }
-                        let zeta = self.qp_solver.x();
-                        for j in 0..nb {
-                            self.v_trial[j] = self.v[j] + zeta[j];
-                        }
-                        Self::project_hard(&self.cfg, self.last_t0s, &mut self.v_trial);
-                        self.xs_trial[..nx].copy_from_slice(&self.xs[..nx]);
-                        let pc = self.evaluate_trial(model, Some(0.0));
-                        let phi_c = pc.objective.total() + mu * pc.defect_l1;
-                        if phi_c.is_finite() && phi_c <= phi0 - s.armijo * pred {
-                            break Some(pc);
-                        }
-                    }
-                }
-                alpha *= s.backtrack;
-                if alpha < s.min_step || start.elapsed() > budget {
-                    break None;
-                }
-            };
+            let accepted = self.line_search(model, merit, &deadline, &mut timings, &mut soc_solves);
             timings.simulation_s += t.elapsed().as_secs_f64();
             match accepted {
-                Some(pv) => {
+                Some((pv, alpha)) => {
                     std::mem::swap(&mut self.v, &mut self.v_trial);
                     std::mem::swap(&mut self.xs, &mut self.xs_trial);
                     std::mem::swap(&mut self.ys, &mut self.ys_trial);
@@ -791,7 +695,7 @@ impl Workspace {
                 }
                 None => {
                     have_multipliers = false;
-                    if start.elapsed() > budget {
+                    if deadline.passed() {
                         status = SolveStatus::TimeBudget;
                         break;
                     }
@@ -810,6 +714,18 @@ impl Workspace {
             kkt,
             objective: cur.objective,
             timings,
+        }
+    }
+}
+
+impl QpOutcome {
+    /// The SQP status a failed QP ends the run with (`None` when solved).
+    fn failure(self) -> Option<SolveStatus> {
+        match self {
+            QpOutcome::Solved => None,
+            QpOutcome::Infeasible => Some(SolveStatus::Infeasible),
+            QpOutcome::TimeLimit => Some(SolveStatus::TimeBudget),
+            QpOutcome::Failed => Some(SolveStatus::QpFailed),
         }
     }
 }
