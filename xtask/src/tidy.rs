@@ -17,6 +17,10 @@ const INTERNAL: [&str; 7] =
 /// may depend on it, in any kind of dependency: it sits above every layer.
 const RUNNER: &str = "xtask";
 
+/// The Python bindings: runner level too, beside the runner; no library crate may depend on
+/// them, and they do not depend on the runner.
+const PYTHON: &str = "dhs-py";
+
 /// The allowed internal normal dependencies of each library crate (the layer diagram).
 fn allowed_deps(krate: &str) -> &'static [&'static str] {
     match krate {
@@ -68,7 +72,7 @@ fn internal_deps() -> BTreeMap<(String, String), BTreeSet<String>> {
         let name = pkg["name"].as_str().expect("name").to_string();
         for dep in pkg["dependencies"].as_array().expect("dependencies") {
             let dep_name = dep["name"].as_str().expect("dep name");
-            if !INTERNAL.contains(&dep_name) && dep_name != RUNNER {
+            if !INTERNAL.contains(&dep_name) && dep_name != RUNNER && dep_name != PYTHON {
                 continue;
             }
             let kind = dep["kind"].as_str().unwrap_or("normal").to_string();
@@ -93,6 +97,13 @@ fn layer_dependencies_follow_the_architecture() {
                 );
             }
         }
+        for kind in ["normal", "build", "dev"] {
+            let got = deps.get(&(krate.to_string(), kind.to_string())).cloned().unwrap_or_default();
+            assert!(
+                !got.contains(PYTHON),
+                "Architecture invariant broken: `{krate}` has a {kind} dependency on `{PYTHON}`"
+            );
+        }
         let dev = deps.get(&(krate.to_string(), "dev".to_string())).cloned().unwrap_or_default();
         assert!(
             !dev.contains(RUNNER),
@@ -105,6 +116,22 @@ fn layer_dependencies_follow_the_architecture() {
             );
         }
     }
+}
+
+#[test]
+fn the_python_bindings_do_not_depend_on_the_runner() {
+    let deps = internal_deps();
+    for kind in ["normal", "build", "dev"] {
+        let got = deps.get(&(PYTHON.to_string(), kind.to_string())).cloned().unwrap_or_default();
+        assert!(
+            !got.contains(RUNNER),
+            "Architecture invariant broken: `{PYTHON}` has a {kind} dependency on `{RUNNER}`"
+        );
+    }
+    assert!(
+        deps.contains_key(&(PYTHON.to_string(), "normal".to_string())),
+        "`{PYTHON}` is a workspace member wrapping the library crates"
+    );
 }
 
 fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
