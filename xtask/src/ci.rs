@@ -1,5 +1,6 @@
-//! `cargo xtask ci`: the CI gate, cheapest checks first (fmt, clippy, tests, the library
-//! example, the doc check, then the two quick profiles).
+//! `cargo xtask ci`: the CI gate, cheapest checks first (fmt, clippy, tests, the doc check, the
+//! Python package in a fresh virtual environment, the library example, then the two quick
+//! profiles).
 //!
 //! The steps are [`STEPS`], the same command lines as `.ci/run` runs (a tidy test checks that
 //! the two lists are equal), so that CI and a developer's `cargo xtask ci` run the same checks.
@@ -25,6 +26,11 @@ pub(crate) const STEPS: &[&str] = &[
     "cargo clippy --workspace --all-targets -- -D warnings",
     "cargo test --workspace",
     "RUSTDOCFLAGS=\"-D warnings\" cargo doc --workspace --no-deps",
+    "python3 -m venv \"$tmp/venv\"",
+    "\"$tmp/venv/bin/pip\" install --quiet . pytest mypy",
+    "\"$tmp/venv/bin/mypy\"",
+    "\"$tmp/venv/bin/pytest\" -q python/tests",
+    "\"$tmp/venv/bin/python\" python/examples/quickstart.py --epochs 20",
     "cargo run --release -p dhs-control --example quickstart",
     "cargo xtask reproduce-paper --quick --out \"$tmp/results\" --docs \"$tmp/docs\"",
     "test -s \"$tmp/docs/results.md\"",

@@ -24,6 +24,9 @@ const RUNNER: &str = "xtask";
 /// The runner-level crates under `crates/`: they read and write files (no `clippy.toml`), and
 /// only the runner depends on them.
 const RUNNER_CRATES: [&str; 1] = ["study-runner"];
+/// The Python bindings: runner level too, beside the runner; no library crate may depend on
+/// them, and they do not depend on the runner.
+const PYTHON: &str = "dhs-py";
 
 /// The allowed internal normal dependencies of each library crate (the layer diagram).
 fn allowed_deps(krate: &str) -> &'static [&'static str] {
@@ -79,6 +82,7 @@ fn internal_deps() -> BTreeMap<(String, String), BTreeSet<String>> {
             if !INTERNAL.contains(&dep_name)
                 && dep_name != RUNNER
                 && !RUNNER_CRATES.contains(&dep_name)
+                && dep_name != PYTHON
             {
                 continue;
             }
@@ -104,6 +108,13 @@ fn layer_dependencies_follow_the_architecture() {
                 );
             }
         }
+        for kind in ["normal", "build", "dev"] {
+            let got = deps.get(&(krate.to_string(), kind.to_string())).cloned().unwrap_or_default();
+            assert!(
+                !got.contains(PYTHON),
+                "Architecture invariant broken: `{krate}` has a {kind} dependency on `{PYTHON}`"
+            );
+        }
         let dev = deps.get(&(krate.to_string(), "dev".to_string())).cloned().unwrap_or_default();
         for runner in RUNNER_CRATES.iter().chain([&RUNNER]) {
             assert!(
@@ -123,6 +134,22 @@ fn layer_dependencies_follow_the_architecture() {
             );
         }
     }
+}
+
+#[test]
+fn the_python_bindings_do_not_depend_on_the_runner() {
+    let deps = internal_deps();
+    for kind in ["normal", "build", "dev"] {
+        let got = deps.get(&(PYTHON.to_string(), kind.to_string())).cloned().unwrap_or_default();
+        assert!(
+            !got.contains(RUNNER),
+            "Architecture invariant broken: `{PYTHON}` has a {kind} dependency on `{RUNNER}`"
+        );
+    }
+    assert!(
+        deps.contains_key(&(PYTHON.to_string(), "normal".to_string())),
+        "`{PYTHON}` is a workspace member wrapping the library crates"
+    );
 }
 
 fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
