@@ -100,6 +100,7 @@
 //! assert_eq!(reduced.distance_m(NodeId(3)), Some(230.0));
 //! ```
 
+mod catalogue;
 mod error;
 pub mod export;
 pub mod generate;

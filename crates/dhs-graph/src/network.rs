@@ -310,11 +310,12 @@ impl Pipe {
         }
     }
 
-    /// The steel wall thickness, m: `wall_thickness_m` if given, else the wall of the EN 253
-    /// size ([`crate::import::DN_SERIES`]) whose inner diameter is nearest to `diameter_m`.
+    /// The steel wall thickness, m: `wall_thickness_m` if given, else the wall of the size of
+    /// the pipe catalogue (the EN 253 series, `dhs_graph::import::DN_SERIES`) whose inner
+    /// diameter is nearest to `diameter_m`.
     pub fn wall_thickness_or_default_m(&self) -> f64 {
         self.wall_thickness_m
-            .unwrap_or_else(|| crate::import::nearest_size(self.diameter_m).wall_mm * 1e-3)
+            .unwrap_or_else(|| crate::catalogue::nearest_size(self.diameter_m).wall_mm * 1e-3)
     }
 
     /// The heat transfer coefficient per m² of inner wall, W/(m² K), of this pipe with a
@@ -327,7 +328,7 @@ impl Pipe {
     pub fn insulated_u_w_m2k(&self, thickness_m: f64, conductivity_w_mk: f64) -> f64 {
         let ds = self.diameter_m + 2.0 * self.wall_thickness_or_default_m();
         let dc = ds + 2.0 * thickness_m;
-        crate::import::buried_loss_w_mk(ds, dc, conductivity_w_mk)
+        crate::catalogue::buried_loss_w_mk(ds, dc, conductivity_w_mk)
             / (std::f64::consts::PI * self.diameter_m)
     }
 
@@ -801,7 +802,7 @@ impl RawPipe {
                         other: "insulation_thickness_m",
                     });
                 }
-                let lambda = lambda.unwrap_or(crate::import::LAMBDA_PUR);
+                let lambda = lambda.unwrap_or(crate::catalogue::LAMBDA_PUR);
                 positive(thickness, entry, "insulation_thickness_m")?;
                 positive(lambda, entry, "insulation_conductivity_w_mk")?;
                 // The geometry must be valid before it enters the logarithms.

@@ -410,7 +410,7 @@ fn minimum_flow_of_a_load() {
 #[test]
 fn pipe_wall_and_insulation_fields() {
     use crate::PipeWall;
-    use crate::import::DN_SERIES;
+    use crate::catalogue::DN_SERIES;
     let dn100 = DN_SERIES.iter().find(|s| s.dn == 100).unwrap();
     let d = dn100.inner_m();
     let thickness = (dn100.casing_mm - dn100.outer_mm) / 2.0 * 1e-3;
