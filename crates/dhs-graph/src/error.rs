@@ -77,7 +77,7 @@ pub enum GraphError {
         field: &'static str,
     },
     /// A numeric field is out of its range (non-positive length, NaN, ...).
-    #[error("{entry}: field `{field}` = {value} is invalid: {expected}")]
+    #[error("{entry}: field `{field}` = {value:?} is invalid: {expected}")]
     InvalidValue {
         /// The entry, e.g. `node 3`, `pipe 2 (1 -> 3)`, `[fluid]`.
         entry: String,

@@ -84,9 +84,9 @@ pub enum ImportError {
     /// Not exactly one producer / station.
     #[error("{0}")]
     Station(String),
-    /// The network as built does not validate.
+    /// The network as built does not validate (an error that names no node or pipe).
     #[error("the imported network: {0}")]
-    Network(#[from] crate::GraphError),
+    Network(crate::GraphError),
 }
 
 fn source_err(place: impl Into<String>, reason: impl Into<String>) -> ImportError {
@@ -140,21 +140,22 @@ impl Default for ImportOptions {
 
 impl ImportOptions {
     fn validate(&self) -> Result<(), ImportError> {
-        for (field, v) in [
-            ("design_delta_t_k", self.design_delta_t_k),
-            ("max_velocity_m_s", self.max_velocity_m_s),
-            ("max_pressure_gradient_pa_m", self.max_pressure_gradient_pa_m),
-            ("snap_tolerance_m", self.snap_tolerance_m),
+        for (field, v, max) in [
+            ("design_delta_t_k", self.design_delta_t_k, crate::limits::DELTA_T_K),
+            ("max_velocity_m_s", self.max_velocity_m_s, crate::limits::CAPACITY_VELOCITY_M_S),
+            ("max_pressure_gradient_pa_m", self.max_pressure_gradient_pa_m, 10_000.0),
+            ("snap_tolerance_m", self.snap_tolerance_m, 10_000.0),
         ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(source_err(
-                    "options",
-                    format!("{field} = {v}: must be finite and > 0"),
-                ));
+            if !(v.is_finite() && v > 0.0 && v <= max) {
+                return Err(source_err("options", format!("{field} = {v}: must be in (0, {max}]")));
             }
         }
-        if !self.return_setpoint_c.is_finite() {
-            return Err(source_err("options", "return_setpoint_c must be finite"));
+        let t = self.return_setpoint_c;
+        if !crate::limits::is_water_temperature(t) {
+            return Err(source_err(
+                "options",
+                format!("return_setpoint_c = {t}: must be a water temperature in [0, 200] °C"),
+            ));
         }
         Ok(())
     }
@@ -167,6 +168,9 @@ pub struct Imported {
     /// The network, as parsed back from [`Imported::toml`].
     pub network: Network,
     toml: String,
+    /// What the import decided for the whole file (e.g. how it read the coordinates, and
+    /// why), one line each.
+    pub notes: Vec<String>,
 }
 
 impl Imported {
@@ -186,6 +190,9 @@ pub(crate) enum Kind {
 #[derive(Debug, Clone)]
 pub(crate) struct RawNode {
     pub(crate) key: String,
+    /// Where the source defines the node (`consumers.csv row 3`, `feature 7`); empty for
+    /// generated nodes, which are named by `key`.
+    pub(crate) place: String,
     pub(crate) kind: Kind,
     /// (x or longitude, y or latitude).
     pub(crate) pos: Option<[f64; 2]>,
@@ -303,14 +310,30 @@ pub fn from_dhnx(t: &DhnxTables<'_>, opts: &ImportOptions) -> Result<Imported, I
         let tab = Table::parse(file, text)?;
         let id = tab.required(&["id", "node_id"])?;
         let (lat, lon) = (tab.col(&["lat"]), tab.col(&["lon"]));
+        match (lat, lon) {
+            (Some(_), None) => {
+                return Err(source_err(format!("{file} header"), "`lat` without `lon`"));
+            }
+            (None, Some(_)) => {
+                return Err(source_err(format!("{file} header"), "`lon` without `lat`"));
+            }
+            _ => {}
+        }
         let power = if kind == Kind::Load { Some(tab.required(&["P_heat_max"])?) } else { None };
         for r in 0..tab.rows.len() {
             let key = format!("{prefix}-{}", tab.rows[r][id]);
             let place = format!("{file} row {}", r + 1);
             let pos = match (lat, lon) {
                 (Some(a), Some(o)) => match (tab.number(r, o)?, tab.number(r, a)?) {
-                    (Some(x), Some(y)) => Some([x, y]),
-                    _ => None,
+                    (Some(x), Some(y)) if x.abs() <= 180.0 && y.abs() <= 90.0 => Some([x, y]),
+                    (Some(x), Some(y)) => {
+                        return Err(source_err(
+                            &place,
+                            format!("lon = {x}, lat = {y}: outside ±180 / ±90 degrees"),
+                        ));
+                    }
+                    (None, None) => None,
+                    _ => return Err(source_err(&place, "only one of `lat` and `lon` is given")),
                 },
                 _ => None,
             };
@@ -323,7 +346,7 @@ pub fn from_dhnx(t: &DhnxTables<'_>, opts: &ImportOptions) -> Result<Imported, I
             if index.insert(key.clone(), nodes.len()).is_some() {
                 return Err(source_err(place, format!("duplicate id `{key}`")));
             }
-            nodes.push(RawNode { key, kind, pos, power_kw, load_fields: Vec::new() });
+            nodes.push(RawNode { key, place, kind, pos, power_kw, load_fields: Vec::new() });
         }
     }
     let tab = Table::parse("pipes.csv", t.pipes)?;
@@ -364,23 +387,15 @@ pub fn from_dhnx(t: &DhnxTables<'_>, opts: &ImportOptions) -> Result<Imported, I
 /// Imports a GeoJSON FeatureCollection (module doc).
 pub fn from_geojson(text: &str, opts: &ImportOptions) -> Result<Imported, ImportError> {
     opts.validate()?;
+    // A byte-order mark is accepted, as by every other reader.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let root: serde_json::Value =
         serde_json::from_str(text).map_err(|e| source_err("GeoJSON", e.to_string()))?;
     let features = root
         .get("features")
         .and_then(|f| f.as_array())
         .ok_or_else(|| source_err("GeoJSON", "not a FeatureCollection (no `features` array)"))?;
-    let lonlat = match opts.coordinates {
-        Coordinates::LonLat => true,
-        Coordinates::Planar => false,
-        Coordinates::Auto => {
-            let mut all = Vec::new();
-            for f in features {
-                collect_coords(&f["geometry"]["coordinates"], &mut all);
-            }
-            all.iter().all(|[x, y]| x.abs() <= 180.0 && y.abs() <= 90.0)
-        }
-    };
+    let (lonlat, coordinates_note) = detect_coordinates(features, opts.coordinates)?;
     let dist = |p: [f64; 2], q: [f64; 2]| {
         if lonlat {
             haversine(p, q)
@@ -446,7 +461,7 @@ pub fn from_geojson(text: &str, opts: &ImportOptions) -> Result<Imported, Import
                 if index.insert(key.clone(), nodes.len()).is_some() {
                     return Err(source_err(place, format!("duplicate id `{key}`")));
                 }
-                nodes.push(RawNode { key, kind, pos: Some(c), power_kw, load_fields });
+                nodes.push(RawNode { key, place, kind, pos: Some(c), power_kw, load_fields });
             }
             Some("LineString") => lines.push(i),
             other => {
@@ -508,7 +523,66 @@ pub fn from_geojson(text: &str, opts: &ImportOptions) -> Result<Imported, Import
             roughness_m: None,
         });
     }
-    build(nodes, pipes, opts, "a GeoJSON FeatureCollection", lonlat)
+    let mut imported = build(nodes, pipes, opts, "a GeoJSON FeatureCollection", lonlat)?;
+    imported.notes.push(coordinates_note);
+    Ok(imported)
+}
+
+/// How the coordinates of `features` are read, and why (module doc, [`Coordinates`]).
+///
+/// `Auto` decides per file: longitude/latitude when every coordinate lies within ±180 / ±90,
+/// projected metres when at least half of the features have a coordinate outside, and an
+/// error naming the first feature outside when fewer do (a mixed file: most likely a typo in
+/// a longitude/latitude file). Given longitude/latitude, a coordinate outside is an error.
+fn detect_coordinates(
+    features: &[serde_json::Value],
+    given: Coordinates,
+) -> Result<(bool, String), ImportError> {
+    let inside = |[x, y]: [f64; 2]| x.abs() <= 180.0 && y.abs() <= 90.0;
+    let mut outside = Vec::new();
+    let mut n = 0usize;
+    for (i, f) in features.iter().enumerate() {
+        let mut coords = Vec::new();
+        collect_coords(&f["geometry"]["coordinates"], &mut coords);
+        if coords.is_empty() {
+            continue;
+        }
+        n += 1;
+        if let Some(&c) = coords.iter().find(|&&c| !inside(c)) {
+            outside.push((i, c));
+        }
+    }
+    let first = |what: &str| -> ImportError {
+        let (i, [x, y]) = outside[0];
+        source_err(
+            format!("feature {i}"),
+            format!(
+                "coordinate [{x}, {y}] is outside ±180 / ±90 degrees ({} of {n} features), {what}",
+                outside.len()
+            ),
+        )
+    };
+    match given {
+        Coordinates::Planar => Ok((false, "coordinates: projected metres (as given)".into())),
+        Coordinates::LonLat if outside.is_empty() => {
+            Ok((true, "coordinates: longitude/latitude (as given)".into()))
+        }
+        Coordinates::LonLat => Err(first("but longitude/latitude was given")),
+        Coordinates::Auto if outside.is_empty() => Ok((
+            true,
+            format!("coordinates: longitude/latitude (all {n} features within ±180 / ±90)"),
+        )),
+        Coordinates::Auto if 2 * outside.len() >= n => Ok((
+            false,
+            format!(
+                "coordinates: projected metres ({} of {n} features outside ±180 / ±90)",
+                outside.len()
+            ),
+        )),
+        Coordinates::Auto => Err(first(
+            "the others within: a mixed file (give the coordinates explicitly to read it anyway)",
+        )),
+    }
 }
 
 fn id_string(v: &serde_json::Value) -> Option<String> {
@@ -686,8 +760,48 @@ pub(crate) fn build(
         }
     }
     let text = write_toml(&nodes, &ids, &out, opts, source, lonlat);
-    let network = Network::from_toml_str(&text)?;
-    Ok(Imported { network, toml: text })
+    let network = Network::from_toml_str(&text).map_err(|e| at_source(&e, &nodes, &ids, &pipes))?;
+    Ok(Imported { network, toml: text, notes: Vec::new() })
+}
+
+/// A validation error of the built network, re-addressed from the ids the import assigned
+/// (`node 5`, `pipe 3 (1 -> 4)`) to the source's row or feature.
+fn at_source(
+    e: &crate::GraphError,
+    nodes: &[RawNode],
+    ids: &[u32],
+    pipes: &[RawPipe],
+) -> ImportError {
+    let msg = e.to_string();
+    let number = |rest: &str| -> Option<(usize, usize)> {
+        let digits = rest.chars().take_while(char::is_ascii_digit).count();
+        rest[..digits].parse().ok().map(|k| (k, digits))
+    };
+    if let Some(rest) = msg.strip_prefix("node ")
+        && let Some((id, len)) = number(rest)
+        && let Some(v) = ids.iter().position(|&i| i as usize == id)
+    {
+        let nd = &nodes[v];
+        let place = if nd.place.is_empty() {
+            format!("node `{}`", nd.key)
+        } else {
+            format!("{} (`{}`)", nd.place, nd.key)
+        };
+        let reason = rest[len..].trim_start_matches(':').trim_start();
+        return source_err(place, reason);
+    }
+    if let Some(rest) = msg.strip_prefix("pipe ")
+        && let Some((k, len)) = number(rest)
+        && let Some(p) = pipes.get(k)
+    {
+        let rest = &rest[len..];
+        let rest = match rest.strip_prefix(" (") {
+            Some(r) => r.split_once(')').map_or(r, |(_, after)| after),
+            None => rest,
+        };
+        return source_err(&p.place, rest.trim_start_matches(':').trim_start());
+    }
+    ImportError::Network(e.clone())
 }
 
 /// Roughness assumed for sizing, m.
@@ -720,31 +834,47 @@ fn sized(flow_kg_s: f64, fluid: &Fluid, opts: &ImportOptions) -> (PipeSize, bool
         .map_or((DN_SERIES[DN_SERIES.len() - 1], false), |s| (s, true))
 }
 
-/// Shortest distances from `source` and the tree edge into each node.
+/// Shortest distances from `source` and the tree edge into each node: Dijkstra with a binary
+/// heap, O((n + m) log n). Nodes are settled in the order of (distance, index), so ties
+/// resolve to the lower index.
 fn dijkstra(
     adj: &[Vec<(usize, usize)>],
     lengths: &[(f64, Option<String>)],
     source: usize,
 ) -> (Vec<f64>, Vec<Option<usize>>) {
+    use std::cmp::Reverse;
+    use std::collections::BinaryHeap;
+    /// A heap entry ordered by distance, then index (lengths are finite and positive).
+    #[derive(PartialEq)]
+    struct Key(f64, usize);
+    impl Eq for Key {}
+    impl PartialOrd for Key {
+        fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+            Some(self.cmp(other))
+        }
+    }
+    impl Ord for Key {
+        fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+            self.0.total_cmp(&other.0).then(self.1.cmp(&other.1))
+        }
+    }
     let n = adj.len();
     let mut dist = vec![f64::INFINITY; n];
     let mut parent = vec![None; n];
     let mut done = vec![false; n];
     dist[source] = 0.0;
-    // O(n²) selection: networks of thousands of nodes import in milliseconds.
-    for _ in 0..n {
-        let Some(u) = (0..n)
-            .filter(|&v| !done[v] && dist[v].is_finite())
-            .min_by(|&a, &b| dist[a].total_cmp(&dist[b]).then(a.cmp(&b)))
-        else {
-            break;
-        };
+    let mut heap = BinaryHeap::from([Reverse(Key(0.0, source))]);
+    while let Some(Reverse(Key(d_u, u))) = heap.pop() {
+        if done[u] || d_u > dist[u] {
+            continue;
+        }
         done[u] = true;
         for &(w, e) in &adj[u] {
             let d = dist[u] + lengths[e].0;
             if d < dist[w] {
                 dist[w] = d;
                 parent[w] = Some(e);
+                heap.push(Reverse(Key(d, w)));
             }
         }
     }

@@ -105,6 +105,7 @@ mod error;
 pub mod export;
 pub mod generate;
 pub mod import;
+pub mod limits;
 mod network;
 mod oriented;
 mod reduced;

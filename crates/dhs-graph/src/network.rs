@@ -19,7 +19,7 @@ use std::fmt;
 
 use serde::Deserialize;
 
-use crate::GraphError;
+use crate::{GraphError, limits};
 
 /// Identifier of a node, as written in the `id` field of a `[[node]]` entry.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -402,6 +402,7 @@ impl Network {
             pipe_wall: None,
         };
         network.check_reachability()?;
+        check_design_capacity(&network)?;
         Ok(network)
     }
 
@@ -503,6 +504,23 @@ impl Network {
     }
 
     /// Every load must be reachable from the station along supply-direction pipes.
+    /// The largest heat each load (ascending id) can draw, kW: the capacity of its widest
+    /// pipe ([`limits::pipe_capacity_kw`]). A demand above it cannot be delivered.
+    pub fn demand_limits_kw(&self) -> Vec<f64> {
+        let mut widest = vec![0.0f64; self.nodes.len()];
+        for p in &self.pipes {
+            for id in [p.from, p.to] {
+                if let Some(&i) = self.index_of.get(&id) {
+                    widest[i] = widest[i].max(p.diameter_m);
+                }
+            }
+        }
+        let (rho, cp) = (self.fluid.density_kg_m3, self.fluid.specific_heat_j_kgk);
+        self.loads()
+            .map(|(id, _)| limits::pipe_capacity_kw(widest[self.index_of[&id]], rho, cp))
+            .collect()
+    }
+
     fn check_reachability(&self) -> Result<(), GraphError> {
         let n = self.nodes.len();
         let mut out: Vec<Vec<usize>> = vec![Vec::new(); n];
@@ -571,52 +589,80 @@ fn positive(
     check(value.is_finite() && value > 0.0, entry, field, value, "must be finite and > 0")
 }
 
-fn non_negative(
+/// `value` within `[lo, hi]` (finite); `expected` states the range and unit.
+fn within(
     value: f64,
+    [lo, hi]: [f64; 2],
     entry: impl FnOnce() -> String,
     field: &'static str,
+    expected: &'static str,
 ) -> Result<(), GraphError> {
-    check(value.is_finite() && value >= 0.0, entry, field, value, "must be finite and >= 0")
+    check(value.is_finite() && value >= lo && value <= hi, entry, field, value, expected)
 }
+
+/// `value` within `(0, hi]`; `expected` states the range and unit.
+fn positive_up_to(
+    value: f64,
+    hi: f64,
+    entry: impl FnOnce() -> String,
+    field: &'static str,
+    expected: &'static str,
+) -> Result<(), GraphError> {
+    check(value.is_finite() && value > 0.0 && value <= hi, entry, field, value, expected)
+}
+
+const WATER: [f64; 2] = [limits::WATER_MIN_C, limits::WATER_MAX_C];
+const WATER_RANGE: &str = "must be a water temperature in [0, 200] °C (liquid at 16 bar)";
 
 fn validate_fluid(fluid: &Fluid, ground: &Ground) -> Result<(), GraphError> {
     let entry = || "[fluid]".to_string();
-    positive(fluid.density_kg_m3, entry, "density_kg_m3")?;
-    positive(fluid.specific_heat_j_kgk, entry, "specific_heat_j_kgk")?;
-    positive(fluid.viscosity_pa_s, entry, "viscosity_pa_s")?;
+    let (rho, cp, mu) = (fluid.density_kg_m3, fluid.specific_heat_j_kgk, fluid.viscosity_pa_s);
+    within(rho, limits::DENSITY_KG_M3, entry, "density_kg_m3", "must be in [800, 1100] kg/m³")?;
+    let cp_range = "must be in [3000, 5000] J/(kg K)";
+    within(cp, limits::SPECIFIC_HEAT_J_KGK, entry, "specific_heat_j_kgk", cp_range)?;
+    within(mu, limits::VISCOSITY_PA_S, entry, "viscosity_pa_s", "must be in [1e-4, 5e-3] Pa s")?;
     let t = ground.temperature_c;
-    check(t.is_finite(), || "[ground]".to_string(), "temperature_c", t, "must be finite")
+    within(
+        t,
+        limits::GROUND_C,
+        || "[ground]".to_string(),
+        "temperature_c",
+        "must be in [-50, 60] °C",
+    )
 }
 
 fn validate_load(id: NodeId, spec: &LoadSpec) -> Result<(), GraphError> {
     let entry = || format!("node {id}");
-    positive(spec.design_power_kw, entry, "design_power_kw")?;
+    let p = spec.design_power_kw;
+    positive_up_to(p, limits::DESIGN_POWER_KW, entry, "design_power_kw", "must be in (0, 1e6] kW")?;
+    let flow_range = "must be in (0, 1e4] kg/s";
     if let Some(q) = spec.max_flow_kg_s {
-        positive(q, entry, "max_flow_kg_s")?;
+        positive_up_to(q, limits::FLOW_KG_S, entry, "max_flow_kg_s", flow_range)?;
     }
     if let Some(q) = spec.min_flow_kg_s {
-        non_negative(q, entry, "min_flow_kg_s")?;
+        within(q, [0.0, limits::FLOW_KG_S], entry, "min_flow_kg_s", "must be in [0, 1e4] kg/s")?;
         if let Some(max) = spec.max_flow_kg_s {
             check(q <= max, entry, "min_flow_kg_s", q, "must be <= max_flow_kg_s")?;
         }
     }
     match spec.substation {
         Substation::ReturnControl { setpoint_c: t } => {
-            check(t.is_finite(), entry, "return_setpoint_c", t, "must be finite")?;
+            within(t, WATER, entry, "return_setpoint_c", WATER_RANGE)?;
         }
-        Substation::FixedDeltaT { delta_t_k } => positive(delta_t_k, entry, "delta_t_k")?,
+        Substation::FixedDeltaT { delta_t_k } => positive_up_to(
+            delta_t_k,
+            limits::DELTA_T_K,
+            entry,
+            "delta_t_k",
+            "must be in (0, 200] K",
+        )?,
         Substation::HeatExchanger { secondary_supply_c, secondary_return_c, ua_kw_k } => {
             let (ts, tr) = (secondary_supply_c, secondary_return_c);
-            check(ts.is_finite(), entry, "secondary_supply_c", ts, "must be finite")?;
-            check(
-                tr.is_finite() && tr < ts,
-                entry,
-                "secondary_return_c",
-                tr,
-                "must be finite and below secondary_supply_c",
-            )?;
+            within(ts, WATER, entry, "secondary_supply_c", WATER_RANGE)?;
+            within(tr, WATER, entry, "secondary_return_c", WATER_RANGE)?;
+            check(tr < ts, entry, "secondary_return_c", tr, "must be below secondary_supply_c")?;
             if let Some(ua) = ua_kw_k {
-                positive(ua, entry, "ua_kw_k")?;
+                positive_up_to(ua, limits::UA_KW_K, entry, "ua_kw_k", "must be in (0, 1e5] kW/K")?;
             }
         }
     }
@@ -637,12 +683,32 @@ fn validate_pipe(
         return Err(GraphError::SelfLoop { pipe: pipe_idx, node: pipe.from });
     }
     let entry = || format!("pipe {pipe_idx} ({} -> {})", pipe.from, pipe.to);
-    positive(pipe.length_m, entry, "length_m")?;
-    positive(pipe.diameter_m, entry, "diameter_m")?;
-    non_negative(pipe.roughness_m, entry, "roughness_m")?;
-    non_negative(pipe.u_w_m2k, entry, "u_w_m2k")?;
+    let (l, d) = (pipe.length_m, pipe.diameter_m);
+    positive_up_to(l, limits::PIPE_LENGTH_M, entry, "length_m", "must be in (0, 100000] m")?;
+    within(d, limits::PIPE_DIAMETER_M, entry, "diameter_m", "must be in [0.005, 2] m")?;
+    let e = pipe.roughness_m;
+    within(e, [0.0, limits::ROUGHNESS_M], entry, "roughness_m", "must be in [0, 0.01] m")?;
+    check(e < d, entry, "roughness_m", e, "must be below diameter_m")?;
+    within(pipe.u_w_m2k, [0.0, limits::U_W_M2K], entry, "u_w_m2k", "must be in [0, 100] W/(m² K)")?;
     if let Some(s) = pipe.wall_thickness_m {
-        positive(s, entry, "wall_thickness_m")?;
+        let range = "must be in (0, 0.1] m";
+        positive_up_to(s, limits::WALL_THICKNESS_M, entry, "wall_thickness_m", range)?;
+    }
+    Ok(())
+}
+
+/// Every load's design power at most what its widest pipe carries
+/// ([`limits::pipe_capacity_kw`]).
+fn check_design_capacity(net: &Network) -> Result<(), GraphError> {
+    let capacity = net.demand_limits_kw();
+    for ((id, spec), cap) in net.loads().zip(capacity) {
+        check(
+            spec.design_power_kw <= cap,
+            || format!("node {id}"),
+            "design_power_kw",
+            spec.design_power_kw,
+            "must be at most what the load's widest pipe carries (10 m/s, 200 K cooling)",
+        )?;
     }
     Ok(())
 }

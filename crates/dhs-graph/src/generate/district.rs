@@ -26,7 +26,7 @@ use crate::import::{ImportError, ImportOptions, Imported, Kind, RawNode, RawPipe
 /// What [`district`] builds.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DistrictConfig {
-    /// Number of buildings (loads), at least 1.
+    /// Number of buildings (loads), in [1, [`crate::limits::MAX_GENERATED_LOADS`]].
     pub loads: usize,
     /// Ring closures between neighbouring branches (at most the number of neighbouring pairs).
     pub loops: usize,
@@ -41,10 +41,15 @@ const PER_BRANCH: usize = 12;
 
 /// A synthetic district (module doc), with its TOML text.
 pub fn district(cfg: &DistrictConfig) -> Result<Imported, ImportError> {
-    if cfg.loads == 0 {
+    if cfg.loads == 0 || cfg.loads > crate::limits::MAX_GENERATED_LOADS {
         return Err(ImportError::Source {
             place: "district".into(),
-            reason: "needs at least one load".into(),
+            reason: format!(
+                "{} loads: must be in [1, {}] (about 0.9 kB of network description and 17 kB \
+                 of memory per load while it is built)",
+                cfg.loads,
+                crate::limits::MAX_GENERATED_LOADS
+            ),
         });
     }
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
@@ -53,6 +58,7 @@ pub fn district(cfg: &DistrictConfig) -> Result<Imported, ImportError> {
     let n_trunk = n_branches.div_ceil(2);
     let mut nodes = vec![RawNode {
         key: "station".into(),
+        place: String::new(),
         kind: Kind::Station,
         pos: Some([0.0, 0.0]),
         power_kw: None,
@@ -81,6 +87,7 @@ pub fn district(cfg: &DistrictConfig) -> Result<Imported, ImportError> {
         x += (rng.random_range(1200.0..2500.0f64)).round() / 10.0;
         nodes.push(RawNode {
             key: format!("trunk-{t}"),
+            place: String::new(),
             kind: Kind::Junction,
             pos: Some([x, 0.0]),
             power_kw: None,
@@ -107,6 +114,7 @@ pub fn district(cfg: &DistrictConfig) -> Result<Imported, ImportError> {
             y += (rng.random_range(300.0..700.0f64)).round() / 10.0;
             nodes.push(RawNode {
                 key: format!("street-{b}-{k}"),
+                place: String::new(),
                 kind: Kind::Junction,
                 pos: Some([base[0], side * y]),
                 power_kw: None,
@@ -119,6 +127,7 @@ pub fn district(cfg: &DistrictConfig) -> Result<Imported, ImportError> {
             let east = if k % 2 == 0 { 1.0 } else { -1.0 };
             nodes.push(RawNode {
                 key: format!("building-{b}-{k}"),
+                place: String::new(),
                 kind: Kind::Load,
                 pos: Some([base[0] + east * service, side * y]),
                 power_kw: Some(kw),
@@ -131,6 +140,10 @@ pub fn district(cfg: &DistrictConfig) -> Result<Imported, ImportError> {
         branch_ends.push((side, prev));
     }
     // Loops between neighbouring branches on the same side.
+    let mut on_trunk = vec![false; nodes.len()];
+    for &t in &trunk {
+        on_trunk[t] = true;
+    }
     let mut pairs = Vec::new();
     for side in [1.0, -1.0] {
         let ends: Vec<usize> = branch_ends
@@ -139,7 +152,7 @@ pub fn district(cfg: &DistrictConfig) -> Result<Imported, ImportError> {
             .map(|(_, e)| *e)
             .collect();
         for w in ends.windows(2) {
-            if !trunk.contains(&w[0]) && !trunk.contains(&w[1]) {
+            if !on_trunk[w[0]] && !on_trunk[w[1]] {
                 pairs.push((w[0], w[1]));
             }
         }

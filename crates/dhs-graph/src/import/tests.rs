@@ -204,3 +204,87 @@ fn sizing_hydraulics() {
     let colebrook = x * f.density_kg_m3 * v * v / (2.0 * d);
     assert!((g / colebrook - 1.0).abs() < 0.02, "{g} vs {colebrook}");
 }
+
+/// A point in longitude/latitude degrees, for the coordinate tests below.
+fn lonlat_collection(lat_of_b1: f64, power: f64) -> String {
+    format!(
+        r#"{{"type": "FeatureCollection", "features": [
+        {{"type": "Feature", "geometry": {{"type": "Point", "coordinates": [12.370, 51.343]}},
+          "properties": {{"id": "s", "kind": "station"}}}},
+        {{"type": "Feature", "geometry": {{"type": "Point", "coordinates": [12.373, {lat_of_b1}]}},
+          "properties": {{"id": "b1", "kind": "building", "design_power_kw": {power}}}}},
+        {{"type": "Feature", "geometry": {{"type": "LineString",
+          "coordinates": [[12.370, 51.343], [12.373, 51.344]]}}, "properties": {{"from": "s", "to": "b1"}}}}]}}"#
+    )
+}
+
+/// Coordinates are decided per file with the reason noted: all within ±180/±90 is
+/// longitude/latitude, a majority outside projected metres (the planar collection above), a
+/// few outside a mixed file refused at the first feature outside; given `lonlat`, one
+/// outside is refused too.
+#[test]
+fn coordinates_are_decided_per_file_or_refused_when_mixed() {
+    let opts = ImportOptions::default();
+    let imp = from_geojson(&lonlat_collection(51.344, 120.0), &opts).expect("lon/lat");
+    assert_eq!(imp.notes, ["coordinates: longitude/latitude (all 3 features within ±180 / ±90)"]);
+    let planar = geojson(
+        r#"{"type": "Feature", "geometry": {"type": "LineString", "coordinates": [[0, 0], [300, 400]]},
+            "properties": {"from": "plant", "to": 7}},
+           {"type": "Feature", "geometry": {"type": "LineString", "coordinates": [[300, 400], [300, 1000]]},
+            "properties": {"from": 7, "to": "b1"}}"#,
+    );
+    let imp = from_geojson(&planar, &opts).expect("planar");
+    assert!(
+        imp.notes[0].starts_with("coordinates: projected metres (4 of 5 features"),
+        "{:?}",
+        imp.notes
+    );
+    let e = from_geojson(&lonlat_collection(95.0, 120.0), &opts).unwrap_err().to_string();
+    assert!(e.starts_with("feature 1: coordinate [12.373, 95] is outside"), "{e}");
+    assert!(e.contains("mixed file"), "{e}");
+    let lonlat = ImportOptions { coordinates: Coordinates::LonLat, ..opts.clone() };
+    let e = from_geojson(&lonlat_collection(95.0, 120.0), &lonlat).unwrap_err().to_string();
+    assert!(e.starts_with("feature 1:") && e.contains("longitude/latitude was given"), "{e}");
+}
+
+/// A byte-order mark is accepted and gives the same network; a value out of range is
+/// reported at the source feature or row, once, not at the id the import assigned.
+#[test]
+fn errors_name_the_source_and_a_bom_is_accepted() {
+    let opts = ImportOptions::default();
+    let plain = from_geojson(&lonlat_collection(51.344, 120.0), &opts).unwrap();
+    let bom = from_geojson(&format!("\u{feff}{}", lonlat_collection(51.344, 120.0)), &opts);
+    assert_eq!(bom.unwrap().toml(), plain.toml());
+    let e = from_geojson(&lonlat_collection(51.344, -120.0), &opts).unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "feature 1 (`b1`): field `design_power_kw` = -120.0 is invalid: must be in (0, 1e6] kW"
+    );
+    let mut t = dhnx();
+    t.pipes = "id,from_node,to_node,length,diameter\n0,producers-0,forks-0,1e300,125\n\
+               1,forks-0,forks-1,,\n2,forks-2,forks-0,100,\n3,forks-1,forks-2,100,\n\
+               4,consumers-0,forks-1,,\n5,forks-2,consumers-1,100,40\n";
+    let e = from_dhnx(&t, &ImportOptions::default()).unwrap_err().to_string();
+    assert!(e.starts_with("pipes.csv row 1: field `length_m` = 1e300 is invalid"), "{e}");
+    let mut t = dhnx();
+    t.producers = "id,lon\n0,12.37\n";
+    let e = from_dhnx(&t, &ImportOptions::default()).unwrap_err().to_string();
+    assert_eq!(e, "producers.csv header: `lon` without `lat`");
+}
+
+/// The binary-heap Dijkstra settles nodes as the quadratic selection did: by (distance,
+/// index), so equal distances resolve to the lower index (two equal paths to node 3).
+#[test]
+fn dijkstra_ties_resolve_to_the_lower_index() {
+    let edges = [(0, 1, 1.0), (0, 2, 1.0), (1, 3, 1.0), (2, 3, 1.0), (3, 4, 2.0)];
+    let mut adj = vec![Vec::new(); 5];
+    let mut lengths = Vec::new();
+    for (e, &(a, b, l)) in edges.iter().enumerate() {
+        adj[a].push((b, e));
+        adj[b].push((a, e));
+        lengths.push((l, None));
+    }
+    let (dist, parent) = dijkstra(&adj, &lengths, 0);
+    assert_eq!(dist, [0.0, 1.0, 1.0, 2.0, 4.0]);
+    assert_eq!(parent, [None, Some(0), Some(1), Some(2), Some(4)]);
+}

@@ -456,3 +456,87 @@ fn pipe_wall_and_insulation_fields() {
         &["density"],
     );
 }
+
+/// Values outside the physical ranges of `docs/formats.md` §2 (`crate::limits`): each is an
+/// `InvalidValue` naming the entry, the field and the range; the bounds themselves are valid.
+#[test]
+fn values_outside_the_physical_ranges() {
+    let base = text("", "", "", "");
+    for (old, new, entry, field, range) in [
+        ("length_m = 50.0", "length_m = 1e300", "pipe 1", "length_m", "(0, 100000] m"),
+        ("length_m = 50.0", "length_m = 1e12", "pipe 1", "length_m", "(0, 100000] m"),
+        ("diameter_m = 0.1", "diameter_m = 1e300", "pipe 0", "diameter_m", "[0.005, 2] m"),
+        ("diameter_m = 0.1", "diameter_m = 1e-300", "pipe 0", "diameter_m", "[0.005, 2] m"),
+        (
+            "return_setpoint_c = 45.0",
+            "return_setpoint_c = -300.0",
+            "node 1",
+            "return_setpoint_c",
+            "[0, 200]",
+        ),
+        (
+            "return_setpoint_c = 45.0",
+            "return_setpoint_c = 250.0",
+            "node 1",
+            "return_setpoint_c",
+            "[0, 200]",
+        ),
+        (
+            "design_power_kw = 100.0",
+            "design_power_kw = 1e300",
+            "node 1",
+            "design_power_kw",
+            "(0, 1e6] kW",
+        ),
+        (
+            "name = \"t\"",
+            "name = \"t\"\n[ground]\ntemperature_c = 1e308",
+            "[ground]",
+            "temperature_c",
+            "[-50, 60]",
+        ),
+        ("diameter_m = 0.1", "diameter_m = 0.1\nu_w_m2k = 1e9", "pipe 0", "u_w_m2k", "[0, 100]"),
+        (
+            "diameter_m = 0.1",
+            "diameter_m = 0.1\nroughness_m = 0.5",
+            "pipe 0",
+            "roughness_m",
+            "[0, 0.01] m",
+        ),
+    ] {
+        assert!(base.contains(old), "{old}");
+        let text = base.replacen(old, new, 1);
+        let err = Network::from_toml_str(&text).expect_err(new);
+        let msg = err.to_string();
+        assert!(matches!(err, GraphError::InvalidValue { .. }), "{msg}");
+        for part in [entry, field, range] {
+            assert!(msg.contains(part), "`{msg}` does not name `{part}`");
+        }
+    }
+    for (old, new) in [
+        ("length_m = 50.0", "length_m = 100000.0"),
+        ("diameter_m = 0.08", "diameter_m = 2.0"),
+        ("return_setpoint_c = 45.0", "return_setpoint_c = 0.0"),
+        ("name = \"t\"", "name = \"t\"\n[ground]\ntemperature_c = -50.0"),
+    ] {
+        Network::from_toml_str(&base.replacen(old, new, 1)).expect(new);
+    }
+}
+
+/// A load's design power is at most what its widest pipe carries,
+/// ρ (π d² / 4) · 10 m/s · c_w · 200 K: for d = 0.08 m and the default fluid,
+/// 983 · 5.0265e-3 · 10 · 4186 · 200 W = 41.37 MW.
+#[test]
+fn design_power_is_bounded_by_the_pipe_capacity() {
+    let net = Network::from_toml_str(&text("", "", "", "")).unwrap();
+    let cap = net.demand_limits_kw()[0];
+    let expected = 983.0 * std::f64::consts::PI * 0.08 * 0.08 / 4.0 * 10.0 * 4186.0 * 200.0 / 1e3;
+    assert!((cap - expected).abs() < 1e-9 * expected, "{cap} vs {expected}");
+    assert!((cap - 41_370.0).abs() < 10.0, "{cap}");
+    let over = text("", "", "", "").replace("design_power_kw = 100.0", "design_power_kw = 5e4");
+    check(
+        &over,
+        |e| matches!(e, GraphError::InvalidValue { field: "design_power_kw", .. }),
+        &["node 1", "widest pipe"],
+    );
+}
