@@ -110,17 +110,29 @@ fn check(
     if ok { Ok(()) } else { Err(SimError::InvalidConfig { field, value, expected }) }
 }
 
-fn positive(value: f64, field: &'static str) -> Result<(), SimError> {
-    check(value.is_finite() && value > 0.0, field, value, "must be finite and > 0")
+/// `value` in `(lo, hi]` when `lo` is 0, else in `[lo, hi]`.
+fn within(
+    value: f64,
+    lo: f64,
+    hi: f64,
+    field: &'static str,
+    expected: &'static str,
+) -> Result<(), SimError> {
+    let above = if lo == 0.0 { value > lo } else { value >= lo };
+    check(value.is_finite() && above && value <= hi, field, value, expected)
 }
 
 impl SimConfig {
-    /// Checks every field's range; the error names the first bad field.
+    /// Checks every field's range (`docs/formats.md` §8); the error names the first bad field.
     pub fn validate(&self) -> Result<(), SimError> {
-        positive(self.tau_s, "tau_s")?;
-        positive(self.internal_step_s, "internal_step_s")?;
-        positive(self.cell_length_m, "cell_length_m")?;
-        positive(self.controller_time_constant_s, "controller_time_constant_s")?;
+        let water = "must be a water temperature in [0, 200] C";
+        within(self.tau_s, 0.0, 86_400.0, "tau_s", "must be in (0, 86400] s")?;
+        let dt = self.internal_step_s;
+        within(dt, 1e-3, 86_400.0, "internal_step_s", "must be in [1e-3, 86400] s")?;
+        let dx = self.cell_length_m;
+        within(dx, 0.01, 10_000.0, "cell_length_m", "must be in [0.01, 10000] m")?;
+        let tc = self.controller_time_constant_s;
+        within(tc, 0.0, 1e6, "controller_time_constant_s", "must be in (0, 1e6] s")?;
         let f = self.min_flow_fraction;
         check(
             f.is_finite() && (0.0..=1.0).contains(&f),
@@ -128,13 +140,20 @@ impl SimConfig {
             f,
             "must be in [0, 1]",
         )?;
-        positive(self.unlimited_flow_factor, "unlimited_flow_factor")?;
-        positive(self.design_delta_t_k, "design_delta_t_k")?;
+        let u = self.unlimited_flow_factor;
+        within(u, 0.0, 1000.0, "unlimited_flow_factor", "must be in (0, 1000]")?;
+        within(self.design_delta_t_k, 0.0, 200.0, "design_delta_t_k", "must be in (0, 200] K")?;
         let t = self.min_outlet_c;
-        check(t.is_finite(), "min_outlet_c", t, "must be finite")?;
-        positive(self.controller_min_delta_k, "controller_min_delta_k")?;
+        check(dhs_graph::limits::is_water_temperature(t), "min_outlet_c", t, water)?;
+        let d = self.controller_min_delta_k;
+        within(d, 0.0, 200.0, "controller_min_delta_k", "must be in (0, 200] K")?;
         let p = self.min_substation_dp_pa;
-        check(p.is_finite() && p >= 0.0, "min_substation_dp_pa", p, "must be finite and >= 0")?;
+        check(
+            p.is_finite() && (0.0..=1.6e6).contains(&p),
+            "min_substation_dp_pa",
+            p,
+            "must be in [0, 1.6e6] Pa (16 bar)",
+        )?;
         let tol = self.newton_tolerance;
         check(
             tol.is_finite() && tol > 0.0 && tol < 1e-2,
@@ -143,7 +162,12 @@ impl SimConfig {
             "must be in (0, 1e-2)",
         )?;
         let it = f64::from(self.newton_max_iterations);
-        check(self.newton_max_iterations >= 1, "newton_max_iterations", it, "must be >= 1")
+        check(
+            (1..=10_000).contains(&self.newton_max_iterations),
+            "newton_max_iterations",
+            it,
+            "must be in [1, 10000]",
+        )
     }
 
     /// Number of internal steps for a sample of `duration_s` seconds.

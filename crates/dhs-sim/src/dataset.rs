@@ -316,6 +316,8 @@ pub fn simulate_table_with(
     if t0s_c.len() != n || demand_kw.len() != n * n_loads {
         return Err(SimError::DemandCount { expected: n * n_loads, got: demand_kw.len() });
     }
+    crate::limits::check_values(n, output_columns_for(network, selection).len())?;
+    crate::limits::check_table(network, &config, times_s)?;
     let mut rec = Recorder::new(network, &sim, n, selection);
     if n == 0 {
         return Ok(rec.finish());
@@ -384,6 +386,8 @@ pub fn generate_mprbs_with(
     selection: OutputSelection,
 ) -> Result<Dataset, SimError> {
     config.validate()?;
+    crate::limits::check_samples(n_samples.saturating_add(config.warmup_samples as usize))?;
+    crate::limits::check_values(n_samples, output_columns_for(network, selection).len())?;
     let mut sim = Simulator::new(network, config.sim)?;
     let design: Vec<f64> = network.loads().map(|(_, s)| s.design_power_kw).collect();
     let mut generator = MprbsGenerator::new(config, &design, seed)?;

@@ -10,7 +10,7 @@ use dhs_graph::NodeId;
 #[non_exhaustive]
 pub enum SimError {
     /// A configuration field is out of its range.
-    #[error("config field `{field}` = {value} is invalid: {expected}")]
+    #[error("config field `{field}` = {value:?} is invalid: {expected}")]
     InvalidConfig {
         /// The field name (as in the TOML schema).
         field: &'static str,
@@ -39,16 +39,18 @@ pub enum SimError {
         /// Number of demands given.
         got: usize,
     },
-    /// A load demand is NaN, infinite or negative.
-    #[error("demand of load {load} = {value} kW is invalid: must be finite and >= 0")]
+    /// A load demand is NaN, infinite, negative or above `limits::MAX_DEMAND_KW`.
+    #[error("demand of load {load} = {value:?} kW is invalid: must be in [0, 1e7] kW")]
     InvalidDemand {
         /// The load.
         load: NodeId,
         /// The value given.
         value: f64,
     },
-    /// The supply temperature is NaN or infinite.
-    #[error("supply temperature T0s = {value} C is invalid: must be finite")]
+    /// The supply temperature is not a water temperature (`dhs_graph::limits`).
+    #[error(
+        "supply temperature T0s = {value:?} C is invalid: must be a water temperature in [0, 200] C"
+    )]
     InvalidSupplyTemperature {
         /// The value given.
         value: f64,
@@ -80,6 +82,18 @@ pub enum SimError {
         load: NodeId,
         /// What is wrong.
         reason: String,
+    },
+    /// A size that determines memory or time is above its limit (`dhs_sim::limits`).
+    #[error("{what}: {needed:.4e} needed, the limit is {limit:.4e} ({hint})")]
+    TooLarge {
+        /// What is counted.
+        what: &'static str,
+        /// How many the input would need.
+        needed: f64,
+        /// The limit.
+        limit: f64,
+        /// How the count arises and what lowers it.
+        hint: &'static str,
     },
     /// A snapshot does not belong to this simulator (different sizes).
     #[error("snapshot does not match this simulator ({what})")]

@@ -203,6 +203,7 @@ mod config;
 mod dataset;
 mod error;
 mod hydraulics;
+pub mod limits;
 mod mprbs;
 mod sim;
 pub mod workload;

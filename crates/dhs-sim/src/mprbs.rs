@@ -129,6 +129,21 @@ impl MprbsConfig {
         if self.demand_fraction.min < 0.0 {
             return Err(invalid("demand_fraction.min", self.demand_fraction.min, "must be >= 0"));
         }
+        if self.demand_fraction.max > 10.0 {
+            return Err(invalid("demand_fraction.max", self.demand_fraction.max, "must be <= 10"));
+        }
+        let water = "must be a water temperature in [0, 200] C";
+        let t = self.supply_temperature_c;
+        for (name, v) in [("supply_temperature_c.min", t.min), ("supply_temperature_c.max", t.max)]
+        {
+            if !dhs_graph::limits::is_water_temperature(v) {
+                return Err(invalid(name, v, water));
+            }
+        }
+        if self.warmup_samples > crate::limits::MAX_SAMPLES as u32 {
+            let w = f64::from(self.warmup_samples);
+            return Err(invalid("warmup_samples", w, "must be at most 1e7 samples"));
+        }
         if !self.sim.input_interpolation.is_hold() {
             return Err(SimError::HeldInputsOnly { context: "the MPRBS data set" });
         }

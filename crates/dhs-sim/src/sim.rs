@@ -389,6 +389,7 @@ impl Simulator {
     /// [`Simulator::init_steady`] to start from a steady state instead.
     pub fn new(network: &Network, config: SimConfig) -> Result<Simulator, SimError> {
         config.validate()?;
+        crate::limits::check_size(network, &config)?;
         let fluid = network.fluid();
         let c_w = fluid.specific_heat_j_kgk;
         let t_ground = network.ground().temperature_c;
@@ -622,6 +623,7 @@ impl Simulator {
 
     /// Checks one input (supply temperature and demands) without applying it.
     pub(crate) fn validate_input(&self, t0s_c: f64, demand_kw: &[f64]) -> Result<(), SimError> {
+        crate::limits::check_input(t0s_c, demand_kw, &self.load_ids)?;
         if !t0s_c.is_finite() {
             return Err(SimError::InvalidSupplyTemperature { value: t0s_c });
         }
