@@ -115,12 +115,21 @@ impl DayProfile {
                 ));
             }
             let p = num(c_price, "price_eur_mwh")?;
+            if p.abs() > 1e5 {
+                return Err(day_err(
+                    Some(row),
+                    format!("`price_eur_mwh` = {p}: must be within ±1e5 EUR/MWh"),
+                ));
+            }
             let mut fr = Vec::with_capacity(n);
             for (i, &c) in c_load.iter().enumerate() {
                 let name = format!("demand_frac_{}", load_ids[i]);
                 let f = num(c, &name)?;
-                if f < 0.0 {
-                    return Err(day_err(Some(row), format!("`{name}` = {f} is negative")));
+                if !(0.0..=10.0).contains(&f) {
+                    return Err(day_err(
+                        Some(row),
+                        format!("`{name}` = {f}: must be in [0, 10] (times the design power)"),
+                    ));
                 }
                 fr.push(f * design_kw[i]);
             }

@@ -263,6 +263,25 @@ impl Scenario {
         if self.steps == 0 {
             return Err(field_err("steps", "must be >= 1"));
         }
+        // Sizes that set memory and time (`docs/formats.md` §8): every step records a plant
+        // row and, for the NMPC, solves an OCP.
+        for (field, n) in [("steps", self.steps), ("prerun.steps", self.prerun.steps)] {
+            if n > MAX_STEPS {
+                return Err(field_err(
+                    field,
+                    format!("{n} samples is above the limit {MAX_STEPS} (one plant step each)"),
+                ));
+            }
+        }
+        let water = |field: &'static str, t: f64| {
+            if dhs_graph::limits::is_water_temperature(t) {
+                Ok(())
+            } else {
+                Err(field_err(field, format!("{t} C: must be a water temperature in [0, 200] C")))
+            }
+        };
+        water("prerun.t0s_c", self.prerun.t0s_c)?;
+        water("rule.t0s_c", self.rule.t0s_c)?;
         if !(self.tau_s.is_finite() && self.tau_s > 0.0) {
             return Err(field_err("tau_s", format!("must be finite and > 0, got {}", self.tau_s)));
         }
@@ -291,12 +310,6 @@ impl Scenario {
                 "must be `hold`: the closed loop holds T0s and the demands over every sample",
             ));
         }
-        if !self.prerun.t0s_c.is_finite() {
-            return Err(field_err("prerun.t0s_c", "must be finite"));
-        }
-        if !self.rule.t0s_c.is_finite() {
-            return Err(field_err("rule.t0s_c", "must be finite"));
-        }
         let f = &self.forecast;
         if !(f.relative_std.is_finite() && (0.0..1.0).contains(&f.relative_std)) {
             return Err(field_err(
@@ -320,8 +333,8 @@ impl Scenario {
             other => field_err("observer", other.to_string()),
         })?;
         let b = self.backoff.ts_min_k;
-        if !(b.is_finite() && b >= 0.0) {
-            return Err(field_err("backoff.ts_min_k", format!("must be finite and >= 0, got {b}")));
+        if !(b.is_finite() && (0.0..=MAX_BACKOFF_K).contains(&b)) {
+            return Err(field_err("backoff.ts_min_k", format!("must be in [0, 50] K, got {b}")));
         }
         if let Some(p) = self.backoff.model_quantile
             && !(p > 0.0 && p < 1.0)
@@ -329,13 +342,13 @@ impl Scenario {
             return Err(field_err("backoff.model_quantile", format!("must be in (0, 1), got {p}")));
         }
         let n = &self.noise;
-        for (field, v) in [
-            ("noise.temperature_std_k", n.temperature_std_k),
-            ("noise.flow_std_kg_s", n.flow_std_kg_s),
-            ("noise.power_std_kw", n.power_std_kw),
+        for (field, v, max, unit) in [
+            ("noise.temperature_std_k", n.temperature_std_k, 10.0, "K"),
+            ("noise.flow_std_kg_s", n.flow_std_kg_s, 10.0, "kg/s"),
+            ("noise.power_std_kw", n.power_std_kw, 1000.0, "kW"),
         ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(field_err(field, format!("must be finite and >= 0, got {v}")));
+            if !(v.is_finite() && (0.0..=max).contains(&v)) {
+                return Err(field_err(field, format!("must be in [0, {max}] {unit}, got {v}")));
             }
         }
         Ok(())
@@ -346,6 +359,11 @@ impl Scenario {
         (3600.0 / self.tau_s).round() as usize
     }
 }
+
+/// Most samples of a closed loop or of its pre-run (a year at 300 s is 105 120).
+pub(crate) const MAX_STEPS: usize = 200_000;
+/// Largest back-off of the supply temperature bound, K.
+pub(crate) const MAX_BACKOFF_K: f64 = 50.0;
 
 /// A controller config error as a scenario field error under `table`.
 fn nested(table: &str, e: nmpc::NmpcError) -> ControlError {

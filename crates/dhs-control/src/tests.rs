@@ -165,7 +165,11 @@ fn day_profile_errors_name_column_or_row() {
     let e = err("hour,price_eur_mwh,demand_frac_1,demand_frac_2,demand_frac_9\n0,1,0.5,0.5,0.5\n");
     assert!(e.contains("demand_frac_9"), "{e}");
     let e = err("hour,price_eur_mwh,demand_frac_1,demand_frac_2\n0,1,-0.5,0.5\n");
-    assert!(e.contains("negative"), "{e}");
+    assert!(e.contains("row 1") && e.contains("must be in [0, 10]"), "{e}");
+    let e = err("hour,price_eur_mwh,demand_frac_1,demand_frac_2\n0,1,0.5,1e300\n");
+    assert!(e.contains("demand_frac_2") && e.contains("must be in [0, 10]"), "{e}");
+    let e = err("hour,price_eur_mwh,demand_frac_1,demand_frac_2\n0,1e300,0.5,0.5\n");
+    assert!(e.contains("price_eur_mwh"), "{e}");
     assert!(DayProfile::new(vec![1.0; 3], vec![1.0; 5], 2).is_err());
     assert!(DayProfile::new(vec![1.0], vec![-1.0], 1).is_err());
 }

@@ -5,6 +5,13 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::NmpcError;
 
+/// Longest prediction horizon, samples (a week at 300 s is 2016).
+pub(crate) const MAX_HORIZON_STEPS: usize = 4032;
+/// The water temperatures every temperature of the controller lies in, °C: liquid between
+/// freezing and boiling at 16 bar (the range of `dhs_graph::limits`, which is not a
+/// dependency of this crate).
+const WATER_C: [f64; 2] = [0.0, 200.0];
+
 /// Parameters of the economic NMPC problem (`eq:mpc`) and of its solver.
 ///
 /// The problem's defaults are the paper's values (Table 5, `tab:NMPC_param`: horizon,
@@ -250,6 +257,37 @@ impl NmpcConfig {
                 reason: "must be >= 1".into(),
             });
         }
+        if self.horizon_steps > MAX_HORIZON_STEPS {
+            return Err(NmpcError::InvalidConfig {
+                field: "horizon_steps",
+                reason: format!(
+                    "{} is above the limit {MAX_HORIZON_STEPS} (the condensed QP is dense in the \
+                     horizon: memory grows with its square)",
+                    self.horizon_steps
+                ),
+            });
+        }
+        for (field, t) in [
+            ("t0s_min_c", self.t0s_min_c),
+            ("t0s_max_c", self.t0s_max_c),
+            ("t0r_min_c", self.t0r_min_c),
+            ("t0r_max_c", self.t0r_max_c),
+            ("ts_max_c", self.ts_max_c),
+            ("fallback_t0s_c", self.fallback_t0s_c),
+        ] {
+            if !(WATER_C[0]..=WATER_C[1]).contains(&t) {
+                return Err(NmpcError::InvalidConfig {
+                    field,
+                    reason: format!("{t} C: must be a water temperature in [0, 200] C"),
+                });
+            }
+        }
+        if self.sqp.max_iterations > 10_000 {
+            return Err(NmpcError::InvalidConfig {
+                field: "sqp.max_iterations",
+                reason: format!("{} is above the limit 10000", self.sqp.max_iterations),
+            });
+        }
         if self.block_steps == 0 || self.block_steps > self.horizon_steps {
             return Err(NmpcError::InvalidConfig {
                 field: "block_steps",
@@ -366,6 +404,22 @@ impl DayNightBound {
     pub fn validate(&self, ts_max_c: f64) -> Result<(), NmpcError> {
         ordered("ts_min_day_c/ts_max_c", self.ts_min_day_c, ts_max_c)?;
         ordered("ts_min_night_c/ts_max_c", self.ts_min_night_c, ts_max_c)?;
+        if self.steps_per_day > 86_400 {
+            return Err(NmpcError::InvalidConfig {
+                field: "steps_per_day",
+                reason: format!("{} is above the limit 86400 (1 s samples)", self.steps_per_day),
+            });
+        }
+        for (field, t) in
+            [("ts_min_day_c", self.ts_min_day_c), ("ts_min_night_c", self.ts_min_night_c)]
+        {
+            if !(WATER_C[0]..=WATER_C[1]).contains(&t) {
+                return Err(NmpcError::InvalidConfig {
+                    field,
+                    reason: format!("{t} C: must be a water temperature in [0, 200] C"),
+                });
+            }
+        }
         if self.steps_per_day == 0 {
             return Err(NmpcError::InvalidConfig {
                 field: "steps_per_day",

@@ -92,11 +92,49 @@ pub struct ModelConfig {
 }
 
 /// The TOML form of `hidden`: one width or a list.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(untagged)]
 enum HiddenDto {
     Uniform(usize),
     List(Vec<usize>),
+}
+
+/// `hidden` is a positive integer or a list of them; anything else is an error that says so
+/// (an untagged enum would only say that no variant matched).
+impl<'de> Deserialize<'de> for HiddenDto {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<HiddenDto, D::Error> {
+        struct V;
+        const WHAT: &str = "a positive integer or a list of positive integers";
+        fn size<E: serde::de::Error>(v: i64) -> Result<usize, E> {
+            usize::try_from(v)
+                .ok()
+                .filter(|&h| h > 0)
+                .ok_or_else(|| E::custom(format!("hidden size {v}: must be a positive integer")))
+        }
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = HiddenDto;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str(WHAT)
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<HiddenDto, E> {
+                size(v).map(HiddenDto::Uniform)
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<HiddenDto, E> {
+                size(i64::try_from(v).unwrap_or(i64::MAX)).map(HiddenDto::Uniform)
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                mut seq: A,
+            ) -> Result<HiddenDto, A::Error> {
+                let mut sizes = Vec::new();
+                while let Some(v) = seq.next_element::<i64>()? {
+                    sizes.push(size(v)?);
+                }
+                Ok(HiddenDto::List(sizes))
+            }
+        }
+        d.deserialize_any(V)
+    }
 }
 
 /// One order or a list of candidates (`na = 2` or `na = [1, 2, 3]`).
@@ -277,19 +315,19 @@ impl ModelConfig {
                 if g.na.contains(&0) || g.nb.contains(&0) {
                     return Err(config_err("arx", "na and nb must be positive"));
                 }
-                return Ok(());
+                return self.check_sizes();
             }
             (ModelKind::Oe, HiddenSizes::Linear(LinearOrders::Oe(o))) => {
                 if o.nb == 0 || o.nf == 0 {
                     return Err(config_err("oe", "nb and nf must be positive"));
                 }
-                return Ok(());
+                return self.check_sizes();
             }
             (ModelKind::Ss, HiddenSizes::Linear(LinearOrders::Ss(o))) => {
                 if o.order == 0 {
                     return Err(config_err("ss", "order must be positive"));
                 }
-                return Ok(());
+                return self.check_sizes();
             }
             (k, _) if is_linear(k) => {
                 return Err(config_err("kind", "the orders do not match the linear kind"));
@@ -321,8 +359,59 @@ impl ModelConfig {
         if self.layers == Some(0) {
             return Err(config_err("layers", "must be positive"));
         }
+        self.check_sizes()?;
         if pi && self.layers.is_some_and(|l| l != 1) {
             return Err(config_err("layers", "PI sub-networks have one layer"));
+        }
+        Ok(())
+    }
+
+    /// The sizes that set memory and time within [`crate::limits`], checked before anything
+    /// is allocated; the error states what the size would need.
+    fn check_sizes(&self) -> Result<(), PiRnnError> {
+        use crate::limits::{MAX_CLUSTERS, MAX_HIDDEN, MAX_LAYERS, MAX_LINEAR_ORDER, MAX_SS_ORDER};
+        let hidden = |field: &'static str, h: usize| {
+            crate::limits::at_most(
+                field,
+                h,
+                MAX_HIDDEN,
+                "a GRU layer of width h holds 6 h² + 3 h weights",
+            )
+        };
+        match &self.hidden {
+            HiddenSizes::Uniform(h) => hidden("hidden", *h)?,
+            HiddenSizes::List(l) => l.iter().try_for_each(|&h| hidden("hidden", h))?,
+            HiddenSizes::DistanceRule(r) => {
+                hidden("hidden_rule.max", r.max)?;
+                hidden("hidden_rule.return_hidden", r.return_hidden)?;
+            }
+            HiddenSizes::Linear(LinearOrders::Arx(g)) => {
+                for (field, v) in [("arx.na", &g.na), ("arx.nb", &g.nb), ("arx.nk", &g.nk)] {
+                    let lags = "lags per signal in the regressor";
+                    v.iter().try_for_each(|&o| {
+                        crate::limits::at_most(field, o, MAX_LINEAR_ORDER, lags)
+                    })?;
+                }
+            }
+            HiddenSizes::Linear(LinearOrders::Oe(o)) => {
+                let lags = "lags per signal";
+                for (field, v) in [("oe.nb", o.nb), ("oe.nf", o.nf), ("oe.nk", o.nk)] {
+                    crate::limits::at_most(field, v, MAX_LINEAR_ORDER, lags)?;
+                }
+            }
+            HiddenSizes::Linear(LinearOrders::Ss(o)) => {
+                let why = "the subspace fit holds matrices of order² entries per block row";
+                crate::limits::at_most("ss.order", o.order, MAX_SS_ORDER, why)?;
+            }
+        }
+        if let Some(l) = self.layers {
+            crate::limits::at_most("layers", l, MAX_LAYERS, "one GRU per layer")?;
+        }
+        if let Some(c) = self.clusters {
+            crate::limits::at_most("clusters", c, MAX_CLUSTERS, "one sub-network per cluster")?;
+        }
+        if let Some(h) = self.substation_hidden {
+            hidden("substation_hidden", h)?;
         }
         Ok(())
     }

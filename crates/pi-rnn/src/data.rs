@@ -57,6 +57,9 @@ impl Table {
             .iter()
             .map(str::to_string)
             .collect();
+        let ranges: Vec<ColumnRange> = columns.iter().map(|c| ColumnRange::of(c)).collect();
+        let time_col = columns.iter().position(|c| *c == Signal::Time.to_string());
+        let mut prev_time = None;
         let mut data = Vec::new();
         for (row, record) in reader.records().enumerate() {
             let row = row + 1;
@@ -65,9 +68,27 @@ impl Table {
                 let reason = format!("{} fields, header has {}", record.len(), columns.len());
                 return Err(csv_err(row, None, reason));
             }
-            for (field, name) in record.iter().zip(&columns) {
+            for (c, (field, name)) in record.iter().zip(&columns).enumerate() {
                 match field.parse::<f64>() {
-                    Ok(v) if v.is_finite() => data.push(v),
+                    Ok(v) if v.is_finite() => {
+                        if let Some(expected) = ranges[c].check(v) {
+                            let reason = format!("{v:?} is out of range: {expected}");
+                            return Err(csv_err(row, Some(name), reason));
+                        }
+                        if time_col == Some(c) {
+                            if let Some(p) = prev_time
+                                && v <= p
+                            {
+                                let reason = format!(
+                                    "{v:?} is not larger than the previous row's {p:?} (time \
+                                     must increase strictly)"
+                                );
+                                return Err(csv_err(row, Some(name), reason));
+                            }
+                            prev_time = Some(v);
+                        }
+                        data.push(v);
+                    }
                     _ => {
                         let reason = format!("`{field}` is not a finite number");
                         return Err(csv_err(row, Some(name), reason));
@@ -272,4 +293,47 @@ pub fn free_run_metrics<M: SequenceModel>(
     let r2_min = r2s.iter().copied().fold(f64::INFINITY, f64::min);
     let r2_max = r2s.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     Ok((Metrics { fit_mean, r2_min, r2_max, per_output }, pred))
+}
+
+/// The physical range of a time-series column, from its name (`docs/formats.md` §4): water
+/// temperatures (`T0s`, `T0r`, `Ts_<id>`, `Tc_<id>`) in [0, 200] °C, load demands (`P_<id>`)
+/// in [0, 1e7] kW, `time_s` any finite value, every other column within ±1e12.
+#[derive(Debug, Clone, Copy)]
+enum ColumnRange {
+    Water,
+    Demand,
+    Time,
+    Other,
+}
+
+impl ColumnRange {
+    fn of(name: &str) -> ColumnRange {
+        let id_after = |prefix: &str| {
+            name.strip_prefix(prefix)
+                .is_some_and(|id| !id.is_empty() && id.bytes().all(|b| b.is_ascii_digit()))
+        };
+        if name == Signal::Time.to_string() {
+            ColumnRange::Time
+        } else if name == "T0s" || name == "T0r" || id_after("Ts_") || id_after("Tc_") {
+            ColumnRange::Water
+        } else if id_after("P_") {
+            ColumnRange::Demand
+        } else {
+            ColumnRange::Other
+        }
+    }
+
+    /// `None` if `v` is in range, else the range.
+    fn check(self, v: f64) -> Option<&'static str> {
+        match self {
+            ColumnRange::Water if !(0.0..=200.0).contains(&v) => {
+                Some("a water temperature must be in [0, 200] °C (liquid at 16 bar)")
+            }
+            ColumnRange::Demand if !(0.0..=1e7).contains(&v) => {
+                Some("a load's demand must be in [0, 1e7] kW")
+            }
+            ColumnRange::Other if v.abs() > 1e12 => Some("values must be within ±1e12"),
+            _ => None,
+        }
+    }
 }

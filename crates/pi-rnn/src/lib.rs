@@ -102,6 +102,7 @@ mod config;
 mod data;
 mod error;
 mod identify;
+pub mod limits;
 mod model;
 mod physics;
 mod pirnn;

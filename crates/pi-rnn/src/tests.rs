@@ -905,6 +905,13 @@ fn csv_tables_and_their_errors_name_the_row() {
         ("time_s,T0s\n0,70\n300,71\n600\n", "row 3: "),
         ("time_s,T0s\n", "row 1: no data rows"),
         ("time_s,time_s\n0,1\n", "column `time_s` appears twice"),
+        // Physical ranges (`docs/formats.md` §4) and a strictly increasing time.
+        ("time_s,T0s\n0,70\n300,-500\n", "row 2: column `T0s`: -500.0 is out of range"),
+        ("time_s,Ts_3\n0,1e300\n", "row 1: column `Ts_3`: 1e300 is out of range"),
+        ("time_s,P_1\n0,1\n300,-2\n", "row 2: column `P_1`: -2.0 is out of range"),
+        ("time_s,T0r,q0\n0,50,1\n300,50,1e300\n", "row 2: column `q0`: 1e300 is out of range"),
+        ("time_s,T0s\n0,70\n300,70\n300,70\n", "row 3: column `time_s`: 300.0 is not larger"),
+        ("time_s,T0s\n0,70\n300,70\n200,70\n", "row 3: column `time_s`: 200.0 is not larger"),
     ];
     for (text, want) in cases {
         let err = Table::from_csv_str(text).unwrap_err().to_string();
@@ -923,6 +930,27 @@ struct ModelTable {
 
 fn parse_model(text: &str) -> Result<ModelConfig, String> {
     toml::from_str::<ModelTable>(text).map(|t| t.model).map_err(|e| e.to_string())
+}
+
+/// Sizes that set memory are bounded before allocation, and a negative size says so (not
+/// "did not match any variant").
+#[test]
+fn model_sizes_are_bounded_and_negative_sizes_named() {
+    let gru = |hidden: &str| {
+        let text = format!("[model]\nkind = \"gru\"\nhidden = {hidden}\nlayers = 1\n");
+        parse_model(&text).and_then(|m| m.validate().map_err(|e| e.to_string()))
+    };
+    assert!(gru("1024").is_ok());
+    let e = gru("3000000").unwrap_err();
+    assert!(e.contains("hidden") && e.contains("above the limit 1024"), "{e}");
+    let e = gru("-3").unwrap_err();
+    assert!(e.contains("hidden size -3: must be a positive integer"), "{e}");
+    let pi = "[model]\nkind = \"pi_gru\"\nhidden = [4, -1, 3]\n";
+    let e = parse_model(pi).unwrap_err();
+    assert!(e.contains("hidden size -1"), "{e}");
+    let ss = parse_model("[model]\nkind = \"ss\"\n[model.ss]\norder = 1000000\n").unwrap();
+    let e = ss.validate().unwrap_err().to_string();
+    assert!(e.contains("ss.order") && e.contains("above the limit 200"), "{e}");
 }
 
 #[test]

@@ -420,6 +420,15 @@ impl OrderPenalty {
     }
 }
 
+/// Most epochs of one training run.
+const MAX_EPOCHS: usize = 1_000_000;
+/// Longest training window, samples (one tape per window).
+const MAX_WINDOW_LEN: usize = 100_000;
+/// Most windows per epoch (their start indexes are drawn at once).
+const MAX_WINDOWS_PER_EPOCH: usize = 1_000_000;
+/// Largest batch of windows.
+const MAX_BATCH_SIZE: usize = 100_000;
+
 /// Hyperparameters of [`train`]. Defaults are the paper's and the anchor's values.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -486,6 +495,18 @@ impl TrainConfig {
         }
         if self.windows_per_epoch == Some(0) {
             return bad("windows_per_epoch", "must be positive".into());
+        }
+        // Sizes that set memory and time (`docs/formats.md` §5): the windows of an epoch are
+        // drawn and held at once, a window's tape grows with its length.
+        for (field, value, limit) in [
+            ("epochs", self.epochs, MAX_EPOCHS),
+            ("window_len", self.window_len, MAX_WINDOW_LEN),
+            ("windows_per_epoch", self.windows_per_epoch.unwrap_or(0), MAX_WINDOWS_PER_EPOCH),
+            ("batch_size", self.batch_size, MAX_BATCH_SIZE),
+        ] {
+            if value > limit {
+                return bad(field, format!("{value} is above the limit {limit}"));
+            }
         }
         if let Some(c) = self.grad_clip_norm
             && !(c > 0.0 && c.is_finite())
