@@ -115,6 +115,7 @@ pub(crate) fn parse_inputs(text: &str, network: &Network) -> anyhow::Result<Inpu
         }
     }
     let n_loads = expected.len() - 2;
+    let capacity_kw = network.demand_limits_kw();
     let mut table = InputTable { times_s: Vec::new(), t0s_c: Vec::new(), demand_kw: Vec::new() };
     for (row, record) in reader.records().enumerate() {
         let row = row + 1;
@@ -130,6 +131,19 @@ pub(crate) fn parse_inputs(text: &str, network: &Network) -> anyhow::Result<Inpu
             }
             if k >= 2 && v < 0.0 {
                 bail!("row {row}: column `{name}`: negative demand {v} kW");
+            }
+            if k >= 2 && v > capacity_kw[k - 2] {
+                bail!(
+                    "row {row}: column `{name}`: demand {v:?} kW is more than the load's widest pipe \
+                     carries ({:.0} kW at 10 m/s and 200 K cooling)",
+                    capacity_kw[k - 2]
+                );
+            }
+            if k == 1 && !dhs_graph::limits::is_water_temperature(v) {
+                bail!(
+                    "row {row}: column `{name}`: {v:?} °C is not a water temperature (must be in \
+                     [0, 200] °C, liquid at 16 bar)"
+                );
             }
             values[k] = v;
         }
@@ -208,6 +222,16 @@ pub(crate) fn push_fixed4(out: &mut String, v: f64) {
     }
     let (int, dec) = ((n / SCALE) as u64, (n % SCALE) as u32);
     let _ = write!(out, "{int}.{dec:04}");
+}
+
+/// Refuses a data set with a value that is not finite; the error names `out`, the row and
+/// the column.
+pub(crate) fn check_dataset_finite(ds: &Dataset, out: &Path) -> anyhow::Result<()> {
+    let n = ds.columns.len().max(1);
+    crate::fsutil::check_finite(
+        |k| format!("{}: row {}, column `{}`", out.display(), k / n + 1, ds.columns[k % n]),
+        &ds.values,
+    )
 }
 
 /// Mean, standard deviation (population), minimum and maximum of every column.

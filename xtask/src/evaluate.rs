@@ -48,9 +48,11 @@ pub(crate) fn read_model(dir: &Path) -> anyhow::Result<LoadedModel> {
 }
 
 pub(crate) fn run(args: EvaluateArgs) -> anyhow::Result<()> {
+    // The data first: a bad data file is reported whatever the model directory holds.
+    let table = read_table(&args.data)?;
     let model = read_model(&args.model)?;
     if args.record_validation_error {
-        return record_validation_error(&args, model);
+        return record_validation_error(&args, model, &table);
     }
     let washout = args.washout.or(model.washout()).with_context(|| {
         format!(
@@ -58,7 +60,6 @@ pub(crate) fn run(args: EvaluateArgs) -> anyhow::Result<()> {
             args.model.display()
         )
     })?;
-    let table = read_table(&args.data)?;
     let ctx = || format!("{}", args.data.display());
     pi_rnn::check_model_loads(model.file(), table.columns()).with_context(ctx)?;
     let rows = if args.split == "all" {
@@ -78,16 +79,25 @@ pub(crate) fn run(args: EvaluateArgs) -> anyhow::Result<()> {
     let (metrics, _) =
         pi_rnn::free_run_metrics(model.normalised(), model.outputs(), &u, &y, washout)
             .with_context(ctx)?;
+    let mut values = vec![("fit_mean", metrics.fit_mean), ("r2_min", metrics.r2_min)];
+    values.push(("r2_max", metrics.r2_max));
+    crate::fsutil::check_finite(
+        |k| format!("{}: metric `{}`", args.data.display(), values[k].0),
+        values.iter().map(|(_, v)| v),
+    )?;
     println!("{}", serde_json::to_string(&metrics)?);
     Ok(())
 }
 
 /// `--record-validation-error`: the quantiles from the data, written into `model.json`.
-fn record_validation_error(args: &EvaluateArgs, model: LoadedModel) -> anyhow::Result<()> {
-    let table = read_table(&args.data)?;
+fn record_validation_error(
+    args: &EvaluateArgs,
+    model: LoadedModel,
+    table: &pi_rnn::Table,
+) -> anyhow::Result<()> {
     let ctx = || format!("{}", args.data.display());
     pi_rnn::check_model_loads(model.file(), table.columns()).with_context(ctx)?;
-    let quantiles = model.compute_validation_error(&table).with_context(ctx)?;
+    let quantiles = model.compute_validation_error(table).with_context(ctx)?;
     let mut trained = model.trained_file().clone();
     trained.validation_error = Some(quantiles);
     let path = args.model.join("model.json");

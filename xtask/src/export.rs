@@ -33,6 +33,9 @@ pub(crate) struct ExportArgs {
 }
 
 pub(crate) fn run(args: ExportArgs) -> anyhow::Result<()> {
+    let mut inputs = vec![args.network.as_path()];
+    inputs.extend(args.config.as_deref());
+    crate::fsutil::check_outputs(std::slice::from_ref(&args.geojson), &inputs)?;
     let net = crate::csvio::read_network(&args.network)?;
     let mut state = State::default();
     if let Some(t0s) = args.steady {

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::Context;
+use anyhow::{Context, bail};
 use dhs_graph::Network;
 use dhs_sim::{Dataset, MprbsConfig, generate_mprbs_with};
 use serde_json::json;
@@ -52,13 +52,26 @@ fn meta_path(out: &Path) -> PathBuf {
 }
 
 pub(crate) fn run(args: GenerateDataArgs) -> anyhow::Result<()> {
-    let network = csvio::read_network(&args.network)?;
     let config_path = args.config.clone().unwrap_or_else(default_config);
+    crate::fsutil::check_outputs(
+        &[args.out.clone(), meta_path(&args.out)],
+        &[&args.network, &config_path],
+    )?;
+    let max = dhs_sim::limits::MAX_SAMPLES;
+    if !(2..=max).contains(&args.samples) {
+        bail!(
+            "--samples {}: must be in [2, {max}] (a data set needs two rows for its sample time)",
+            args.samples
+        );
+    }
+    let network = csvio::read_network(&args.network)?;
     let config = read_mprbs_config(&config_path)?;
     let start = Instant::now();
     let ds =
-        generate_mprbs_with(&network, &config, args.samples, args.seed, args.outputs.selection())?;
+        generate_mprbs_with(&network, &config, args.samples, args.seed, args.outputs.selection())
+            .with_context(|| format!("{} with {}", args.network.display(), config_path.display()))?;
     let wall = start.elapsed().as_secs_f64();
+    csvio::check_dataset_finite(&ds, &args.out)?;
     let stats = csvio::column_stats(&ds);
 
     println!(

@@ -29,6 +29,7 @@ pub(crate) struct GenerateNetworkArgs {
 }
 
 pub(crate) fn run(args: GenerateNetworkArgs) -> anyhow::Result<()> {
+    crate::fsutil::check_outputs(std::slice::from_ref(&args.out), &[])?;
     let options = ImportOptions {
         name: format!("district-{}-loads-seed{}", args.loads, args.seed),
         ..ImportOptions::default()

@@ -55,6 +55,7 @@ pub(crate) struct ImportArgs {
 
 pub(crate) fn run(args: ImportArgs) -> anyhow::Result<()> {
     let src = &args.src;
+    crate::fsutil::check_outputs(std::slice::from_ref(&args.out), &[src])?;
     let stem = src.file_stem().map(|s| s.to_string_lossy().into_owned());
     let opts = ImportOptions {
         name: args.name.clone().or(stem).unwrap_or_else(|| "imported".into()),
@@ -93,6 +94,9 @@ pub(crate) fn run(args: ImportArgs) -> anyhow::Result<()> {
         bail!("{}: expected a DHNx CSV folder or a *.geojson file", src.display());
     };
     write_atomic(&args.out, imported.toml().as_bytes())?;
+    for note in &imported.notes {
+        println!("{}: {note}", src.display());
+    }
     let net = &imported.network;
     println!(
         "{}: {} nodes ({} loads), {} pipes ({} bidirectional), {:.0} m of pipe -> {}",

@@ -99,9 +99,7 @@ pub fn cli_main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {
-            // One line: the causes joined, outermost first.
-            let msg = err.chain().map(|c| c.to_string()).collect::<Vec<_>>().join(": ");
-            eprintln!("error: {msg}");
+            eprintln!("error: {}", fsutil::error_line(&err));
             ExitCode::FAILURE
         }
     }

@@ -28,8 +28,10 @@ pub(crate) struct PredictArgs {
 }
 
 pub(crate) fn run(args: PredictArgs) -> anyhow::Result<()> {
-    let loaded = read_model(&args.model)?;
+    crate::fsutil::check_outputs(std::slice::from_ref(&args.out), &[&args.model, &args.inputs])?;
+    // The inputs first: a bad input file is reported whatever the model directory holds.
     let table = read_table(&args.inputs)?;
+    let loaded = read_model(&args.model)?;
     let ctx = || format!("{}", args.inputs.display());
     pi_rnn::check_model_loads(loaded.file(), table.columns()).with_context(ctx)?;
     let rows = 0..table.n_rows();
@@ -39,6 +41,14 @@ pub(crate) fn run(args: PredictArgs) -> anyhow::Result<()> {
     let d = model.dims();
     let mut y = vec![0.0; table.n_rows() * d.n_y];
     model.simulate(&vec![0.0; d.n_x], &u, &mut y, &mut vec![0.0; d.n_x]);
+    let names = loaded.outputs();
+    crate::fsutil::check_finite(
+        |k| {
+            let n = d.n_y.max(1);
+            format!("{}: row {}, output `{}`", args.out.display(), k / n + 1, names[k % n])
+        },
+        &y,
+    )?;
     let mut out = String::new();
     if time.is_some() {
         let _ = write!(out, "{},", Signal::Time);

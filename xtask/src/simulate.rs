@@ -53,6 +53,9 @@ pub(crate) fn read_sim_config(path: &Path) -> anyhow::Result<SimConfig> {
 }
 
 pub(crate) fn run(args: SimulateArgs) -> anyhow::Result<()> {
+    let mut inputs = vec![args.network.as_path(), args.inputs.as_path()];
+    inputs.extend(args.config.as_deref());
+    crate::fsutil::check_outputs(std::slice::from_ref(&args.out), &inputs)?;
     let network = csvio::read_network(&args.network)?;
     let config = match &args.config {
         Some(path) => read_sim_config(path)?,
@@ -71,8 +74,23 @@ pub(crate) fn run(args: SimulateArgs) -> anyhow::Result<()> {
         &table.t0s_c,
         &table.demand_kw,
     )
-    .with_context(|| format!("{}", args.inputs.display()))?;
+    .map_err(|e| match e {
+        // The library counts data rows from 0, the CSV messages from 1.
+        dhs_sim::SimError::Row { row, source } => {
+            anyhow::anyhow!("{}: row {}: {source}", args.inputs.display(), row + 1)
+        }
+        // Sizes follow from the network and the simulator parameters.
+        e @ dhs_sim::SimError::TooLarge { .. } => {
+            let config = args.config.as_ref().map_or_else(
+                || "the default [sim]".to_string(),
+                |p| format!("[sim] of {}", p.display()),
+            );
+            anyhow::anyhow!("{} with {config}: {e}", args.network.display())
+        }
+        e => anyhow::anyhow!("{}: {e}", args.inputs.display()),
+    })?;
     let wall = start.elapsed().as_secs_f64();
+    csvio::check_dataset_finite(&ds, &args.out)?;
     csvio::write_atomic(&args.out, csvio::format_dataset(&ds).as_bytes())?;
     eprintln!(
         "simulated {} rows ({:.1} h) in {wall:.3} s: {} cells, {} internal steps, {} -> {}",

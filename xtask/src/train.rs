@@ -153,6 +153,9 @@ pub(crate) fn linear_orders(file: &ModelFile) -> Option<String> {
     file.ss.map(|o| format!("order={}", o.order))
 }
 
+/// The files [`train_one`] writes into its directory.
+pub(crate) const OUTPUT_FILES: [&str; 3] = ["model.safetensors", "model.json", "history.csv"];
+
 /// Trains one seed with the prepared trainer settings (their seed replaced by `seed`) and
 /// writes `model.safetensors`, `model.json` and `history.csv` into `dir`, each atomically.
 pub(crate) fn train_one(
@@ -218,9 +221,17 @@ pub(crate) fn run(args: TrainArgs) -> anyhow::Result<()> {
         cfg.train.epochs = e;
     }
     cfg.train.validate().context("--epochs")?;
-    if args.seeds == 0 {
-        bail!("--seeds must be positive");
+    if !(1..=1000).contains(&args.seeds) || args.seed.checked_add(args.seeds).is_none() {
+        bail!("--seeds {}: must be in [1, 1000] (one trainer each)", args.seeds);
     }
+    let seeds: Vec<u64> = (args.seed..args.seed + args.seeds).collect();
+    let dir_of = |s: u64| {
+        if args.seeds == 1 { args.out.clone() } else { args.out.join(format!("seed_{s}")) }
+    };
+    let net_path = args.config.parent().unwrap_or(Path::new(".")).join(&cfg.network);
+    let outputs: Vec<PathBuf> =
+        seeds.iter().flat_map(|&s| OUTPUT_FILES.map(|f| dir_of(s).join(f))).collect();
+    crate::fsutil::check_outputs(&outputs, &[&args.config, &args.data, &net_path])?;
     let prep = prepare(&args.config, &cfg, &args.data, args.seed)?;
     // An ARX grid's orders, and so its state, are chosen by the identification.
     let n_x = match Model::new(&prep.file, 0) {
@@ -247,15 +258,8 @@ pub(crate) fn run(args: TrainArgs) -> anyhow::Result<()> {
             );
         }
     };
-    let seeds: Vec<u64> = (args.seed..args.seed + args.seeds).collect();
-    let results: Vec<anyhow::Result<RunResult>> = seeds
-        .par_iter()
-        .map(|&s| {
-            let dir =
-                if args.seeds == 1 { args.out.clone() } else { args.out.join(format!("seed_{s}")) };
-            train_one(&prep, s, &dir, &log)
-        })
-        .collect();
+    let results: Vec<anyhow::Result<RunResult>> =
+        seeds.par_iter().map(|&s| train_one(&prep, s, &dir_of(s), &log)).collect();
     let results: Vec<RunResult> = results.into_iter().collect::<anyhow::Result<_>>()?;
     for r in &results {
         if let Some(o) = &r.orders {

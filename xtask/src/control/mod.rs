@@ -213,6 +213,10 @@ pub(crate) fn control_day(
 ) -> anyhow::Result<DaySummary> {
     let network = crate::csvio::read_network(network_path)?;
     let mut files = read_scenario(scenario_path, &network)?;
+    let outputs = [out.join("trajectory.csv"), out.join("summary.json")];
+    let mut inputs = vec![network_path, scenario_path, files.day_path.as_path()];
+    inputs.extend(model_dir);
+    crate::fsutil::check_outputs(&outputs, &inputs)?;
     adjust.apply(&mut files.scenario);
     files.scenario.validate().with_context(|| format!("{}", scenario_path.display()))?;
     let model = match (model_dir, controller) {
@@ -243,6 +247,16 @@ pub(crate) fn control_day(
     let [sc_text, day_text] = &files.texts;
     let hash = crate::hash::hash_hex(&[sc_text.as_bytes(), day_text.as_bytes()]);
     let summary = DaySummary::new(&run, sc, policy, &hash);
+    let values = [
+        ("cost_eur", summary.cost_eur),
+        ("mean_loss_kw", summary.mean_loss_kw),
+        ("violation_kh", summary.violation_kh),
+        ("heat_mwh", summary.heat_mwh),
+    ];
+    crate::fsutil::check_finite(
+        |k| format!("{}: `{}`", out.join("summary.json").display(), values[k].0),
+        values.iter().map(|(_, v)| v),
+    )?;
     let text = serde_json::to_string_pretty(&summary)? + "\n";
     write_atomic(&out.join("trajectory.csv"), trajectory_csv(&network, &run, sc.tau_s).as_bytes())?;
     write_atomic(&out.join("summary.json"), text.as_bytes())?;
