@@ -1,6 +1,7 @@
 //! The one integration binary of the top-level `tests/` crate.
 
 mod aroma_config;
+mod bad_inputs;
 mod closed_loop;
 mod pi_rnn_train;
 mod reproduce;

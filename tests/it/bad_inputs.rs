@@ -1,0 +1,367 @@
+//! The bad-input corpus: the real command line (`xtask::cli_main` in its own process, the
+//! `cli` binary of this crate) on bad or hostile inputs of every command, by class (outputs
+//! that would destroy an input, sizes that would exhaust memory or time, values outside
+//! their physical range, unclear messages).
+//!
+//! Asserted for every refused input: a non-zero exit code; exactly one line on stderr, which
+//! starts with `error:` and names the file (or argument) and the field or row; no panic
+//! text; the working directory byte for byte as before (no output appeared, no input
+//! changed); and a refusal well within the time a run would take. For valid edge cases
+//! (CRLF line ends, a byte-order mark, reordered columns) the outputs are identical to those
+//! of the plain file.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+/// The two-load network of the tiny study (station -> 1 -> 2, 400 m and 300 m).
+const NET: &str = include_str!("../fixtures/tiny/network.toml");
+const MPRBS: &str = include_str!("../fixtures/tiny/mprbs.toml");
+const SCENARIO: &str = include_str!("../fixtures/tiny/control/scenario.toml");
+const DAY: &str = include_str!("../fixtures/tiny/control/day.csv");
+const GRU: &str = include_str!("../fixtures/tiny/train/gru.toml");
+const SS: &str = include_str!("../fixtures/tiny/train/ss.toml");
+/// A valid input table of the tiny network.
+const INPUTS: &str = "time_s,T0s,P_1,P_2\n0,75,50,60\n300,75,50,60\n600,76,55,65\n900,74,40,70\n";
+/// A GeoJSON of a station and one building, joined by a line, in longitude/latitude.
+const GEOJSON: &str = r#"{"type": "FeatureCollection", "features": [
+ {"type": "Feature", "geometry": {"type": "Point", "coordinates": [12.370, 51.343]},
+  "properties": {"id": "s", "kind": "station"}},
+ {"type": "Feature", "geometry": {"type": "Point", "coordinates": [12.373, 51.344]},
+  "properties": {"id": "b1", "kind": "building", "design_power_kw": 120}},
+ {"type": "Feature", "geometry": {"type": "LineString",
+  "coordinates": [[12.370, 51.343], [12.373, 51.344]]}, "properties": {"from": "s", "to": "b1"}}
+]}"#;
+
+/// Every file below `dir` with its bytes (symlinks as their target).
+fn snapshot(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
+    let mut out = BTreeMap::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for entry in std::fs::read_dir(&d).unwrap().flatten() {
+            let path = entry.path();
+            let ft = entry.file_type().unwrap();
+            if ft.is_dir() {
+                stack.push(path);
+            } else if ft.is_symlink() {
+                let target = std::fs::read_link(&path).unwrap();
+                out.insert(path, target.to_string_lossy().as_bytes().to_vec());
+            } else if ft.is_file() {
+                out.insert(path.clone(), std::fs::read(&path).unwrap());
+            } else {
+                out.insert(path, b"<special>".to_vec());
+            }
+        }
+    }
+    out
+}
+
+/// A scratch directory with the files `files` (name, text).
+fn setup(files: &[(&str, &str)]) -> tempfile::TempDir {
+    let tmp = tempfile::tempdir().unwrap();
+    for (name, text) in files {
+        let path = tmp.path().join(name);
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        std::fs::write(path, text).unwrap();
+    }
+    tmp
+}
+
+/// Runs the CLI in `dir` with `args`; returns (exit code, stdout, stderr, wall time).
+fn run(dir: &Path, args: &[&str]) -> (Option<i32>, String, String, Duration) {
+    let start = Instant::now();
+    let out = Command::new(env!("CARGO_BIN_EXE_cli"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("the cli binary runs");
+    let wall = start.elapsed();
+    let text = |b: &[u8]| String::from_utf8_lossy(b).into_owned();
+    (out.status.code(), text(&out.stdout), text(&out.stderr), wall)
+}
+
+/// Asserts that `args` in a directory holding `files` is refused as the module doc says,
+/// with every string of `expect` in the error line.
+#[track_caller]
+fn check_refused(files: &[(&str, &str)], args: &[&str], expect: &[&str]) {
+    let tmp = setup(files);
+    check_refused_in(tmp.path(), args, expect);
+}
+
+#[track_caller]
+fn check_refused_in(dir: &Path, args: &[&str], expect: &[&str]) {
+    let before = snapshot(dir);
+    let (code, _stdout, stderr, wall) = run(dir, args);
+    let case = args.join(" ");
+    assert!(code.is_some_and(|c| c != 0), "{case}: exit code {code:?}, stderr {stderr}");
+    assert!(!stderr.contains("panicked") && !stderr.contains("RUST_BACKTRACE"), "{case}: {stderr}");
+    let lines: Vec<&str> = stderr.lines().collect();
+    assert_eq!(lines.len(), 1, "{case}: one line on stderr expected, got {stderr}");
+    assert!(lines[0].starts_with("error: "), "{case}: {stderr}");
+    for e in expect {
+        assert!(lines[0].contains(e), "{case}: `{e}` missing from {stderr}");
+    }
+    assert!(snapshot(dir) == before, "{case}: the directory changed");
+    assert!(wall < Duration::from_secs(20), "{case}: refused after {wall:?}");
+}
+
+fn with(text: &str, old: &str, new: &str) -> String {
+    assert!(text.contains(old), "`{old}` not in the fixture");
+    text.replacen(old, new, 1)
+}
+
+/// Outputs that are an input (by another name, a hard link), a symlink or a FIFO.
+#[test]
+fn outputs_never_destroy_inputs() {
+    let base = [("net.toml", NET), ("in.csv", INPUTS), ("mprbs.toml", MPRBS)];
+    let same = "same file as the input";
+    let sim = ["simulate", "--network", "net.toml", "--inputs", "in.csv", "--out"];
+    check_refused(&base, &[&sim[..], &["in.csv"]].concat(), &["in.csv", same]);
+    check_refused(&base, &[&sim[..], &["./in.csv"]].concat(), &[same]);
+    check_refused(&base, &[&sim[..], &["net.toml"]].concat(), &["net.toml", same]);
+    check_refused(
+        &base,
+        &["predict", "--model", "model", "--inputs", "in.csv", "--out", "in.csv"],
+        &["in.csv", same],
+    );
+    check_refused(
+        &base,
+        &["generate-data", "--network", "net.toml", "--config", "mprbs.toml", "--out", "net.toml"],
+        &["net.toml", same],
+    );
+    check_refused(&base, &["export", "--network", "net.toml", "--geojson", "net.toml"], &[same]);
+    check_refused(
+        &[("s.geojson", GEOJSON)],
+        &["import", "s.geojson", "--out", "s.geojson"],
+        &["s.geojson", same],
+    );
+    let tmp = setup(&base);
+    std::fs::hard_link(tmp.path().join("in.csv"), tmp.path().join("linked.csv")).unwrap();
+    check_refused_in(tmp.path(), &[&sim[..], &["linked.csv"]].concat(), &[same]);
+    #[cfg(unix)]
+    {
+        std::os::unix::fs::symlink("elsewhere.csv", tmp.path().join("sym.csv")).unwrap();
+        check_refused_in(tmp.path(), &[&sim[..], &["sym.csv"]].concat(), &["symbolic link"]);
+        let fifo = tmp.path().join("fifo.csv");
+        let made = Command::new("mkfifo").arg(&fifo).status().is_ok_and(|s| s.success());
+        if made {
+            check_refused_in(tmp.path(), &[&sim[..], &["fifo.csv"]].concat(), &["a FIFO"]);
+        }
+        check_refused_in(
+            tmp.path(),
+            &["generate-network", "--loads", "3", "--out", "sym.csv"],
+            &["sym.csv", "symbolic link"],
+        );
+    }
+}
+
+/// Sizes that would exhaust memory or time are refused before anything is allocated.
+#[test]
+fn resources_are_bounded() {
+    let sim = ["simulate", "--network", "net.toml", "--inputs", "in.csv", "--out", "out.csv"];
+    let long = with(NET, "length_m = 400.0", "length_m = 1e300");
+    check_refused(&[("net.toml", &long), ("in.csv", INPUTS)], &sim, &["net.toml", "length_m"]);
+    let long = with(NET, "length_m = 400.0", "length_m = 1e12");
+    check_refused(&[("net.toml", &long), ("in.csv", INPUTS)], &sim, &["net.toml", "length_m"]);
+    let base = [("net.toml", NET), ("in.csv", INPUTS)];
+    let with_config = |cfg: &'static str| [&sim[..], &["--config", cfg]].concat();
+    for (table, field) in [
+        ("[sim]\ncell_length_m = 1e-9\n", "cell_length_m"),
+        ("[sim]\ninternal_step_s = 1e-9\n", "internal_step_s"),
+        ("[sim]\ntau_s = 1e12\n", "tau_s"),
+        ("[sim]\ncell_length_m = 0.01\ninternal_step_s = 0.01\n", "cell updates"),
+    ] {
+        let files = [base[0], base[1], ("sim.toml", table)];
+        check_refused(&files, &with_config("sim.toml"), &["sim.toml", field]);
+    }
+    let far = "time_s,T0s,P_1,P_2\n0,75,50,60\n1e12,75,50,60\n";
+    check_refused(
+        &[("net.toml", NET), ("in.csv", far)],
+        &sim,
+        &["in.csv", "row 1", "internal steps"],
+    );
+    check_refused(
+        &[],
+        &["generate-network", "--loads", "99999999999", "--out", "n.toml"],
+        &["generate-network", "loads"],
+    );
+    let data = ["generate-data", "--network", "net.toml", "--config", "mprbs.toml"];
+    let files = [("net.toml", NET), ("mprbs.toml", MPRBS)];
+    for n in ["99999999999", "0"] {
+        check_refused(
+            &files,
+            &[&data[..], &["--samples", n, "--out", "d.csv"]].concat(),
+            &["--samples"],
+        );
+    }
+    let train = ["train", "--config", "train/c.toml", "--data", "d.csv", "--out", "m"];
+    for (cfg, field) in [
+        (with(GRU, "hidden = 4", "hidden = [3000000]"), "hidden"),
+        (with(GRU, "hidden = 4", "hidden = -3"), "hidden size -3"),
+        (
+            with(GRU, "window_len = 32", "window_len = 32\nwindows_per_epoch = 1000000000"),
+            "windows_per_epoch",
+        ),
+        (with(SS, "order = 4", "order = 1000000"), "ss.order"),
+    ] {
+        let files = [("network.toml", NET), ("train/c.toml", cfg.as_str()), ("d.csv", INPUTS)];
+        check_refused(&files, &train, &["train/c.toml", field]);
+    }
+    let control = [
+        "control",
+        "--network",
+        "net.toml",
+        "--scenario",
+        "sc.toml",
+        "--controller",
+        "rule",
+        "--out",
+        "run",
+    ];
+    for (sc, field) in [
+        (with(SCENARIO, "steps = 12\ntau_s", "steps = 99999999999\ntau_s"), "steps"),
+        (with(SCENARIO, "[prerun]\nsteps = 12", "[prerun]\nsteps = 4000000000"), "prerun.steps"),
+    ] {
+        let files = [("net.toml", NET), ("sc.toml", sc.as_str()), ("day.csv", DAY)];
+        check_refused(&files, &control, &["sc.toml", field]);
+    }
+}
+
+/// Values outside their physical range are refused on read, naming the file, the entry or
+/// row and the field.
+#[test]
+fn values_outside_their_physical_range_are_refused() {
+    let sim = ["simulate", "--network", "net.toml", "--inputs", "in.csv", "--out", "out.csv"];
+    for (old, new, field) in [
+        ("diameter_m = 0.08", "diameter_m = 1e300", "diameter_m"),
+        ("diameter_m = 0.08", "diameter_m = 1e-300", "diameter_m"),
+        ("return_setpoint_c = 45.0", "return_setpoint_c = -300.0", "return_setpoint_c"),
+        ("name = \"tiny\"", "name = \"tiny\"\n[ground]\ntemperature_c = 1e308", "temperature_c"),
+        ("design_power_kw = 100.0", "design_power_kw = 1e300", "design_power_kw"),
+    ] {
+        let net = with(NET, old, new);
+        check_refused(&[("net.toml", &net), ("in.csv", INPUTS)], &sim, &["net.toml", field]);
+    }
+    for (csv, expect) in [
+        ("time_s,T0s,P_1,P_2\n0,75,50,60\n300,-500,50,60\n", ["row 2", "T0s"]),
+        ("time_s,T0s,P_1,P_2\n0,1e300,50,60\n", ["row 1", "T0s"]),
+        ("time_s,T0s,P_1,P_2\n0,75,50,60\n300,75,1e300,60\n", ["row 2", "P_1"]),
+    ] {
+        check_refused(
+            &[("net.toml", NET), ("in.csv", csv)],
+            &sim,
+            &["in.csv", expect[0], expect[1]],
+        );
+    }
+    // The model readers: the table is read (and refused) before the model directory.
+    let predict = ["predict", "--model", "model", "--inputs", "in.csv", "--out", "out.csv"];
+    let evaluate = ["evaluate", "--model", "model", "--data", "in.csv"];
+    for (csv, expect) in [
+        ("time_s,T0s,P_1,P_2\n0,75,50,60\n300,75,50,60\n200,75,50,60\n", ["row 3", "time_s"]),
+        ("time_s,T0s,P_1,P_2\n0,75,50,60\n0,75,50,60\n", ["row 2", "time_s"]),
+        ("time_s,T0s,P_1,P_2\n0,75,-5,60\n", ["row 1", "P_1"]),
+        ("time_s,T0s,P_1,P_2,T0r\n0,75,5,60,1e300\n", ["row 1", "T0r"]),
+    ] {
+        for args in [&predict[..], &evaluate[..]] {
+            check_refused(&[("in.csv", csv)], args, &["in.csv", expect[0], expect[1]]);
+        }
+    }
+    let control = [
+        "control",
+        "--network",
+        "net.toml",
+        "--scenario",
+        "sc.toml",
+        "--controller",
+        "rule",
+        "--out",
+        "run",
+    ];
+    for (sc, field) in [
+        (format!("{SCENARIO}\n[backoff]\nts_min_k = 1e300\n"), "backoff.ts_min_k"),
+        (format!("{SCENARIO}\n[noise]\ntemperature_std_k = 1e300\n"), "noise.temperature_std_k"),
+        (with(SCENARIO, "[rule]\nt0s_c = 75.0", "[rule]\nt0s_c = -500.0"), "rule.t0s_c"),
+    ] {
+        let files = [("net.toml", NET), ("sc.toml", sc.as_str()), ("day.csv", DAY)];
+        check_refused(&files, &control, &["sc.toml", field]);
+    }
+}
+
+/// Import errors name the source file and the row or feature; a mixed coordinate file is
+/// refused with the feature at fault.
+#[test]
+fn import_messages_point_at_the_source() {
+    let bad_lat = with(GEOJSON, "[12.373, 51.344]},", "[12.373, 95.0]},");
+    check_refused(
+        &[("s.geojson", &bad_lat)],
+        &["import", "s.geojson", "--out", "n.toml"],
+        &["s.geojson", "feature 1", "95"],
+    );
+    let negative = with(GEOJSON, "\"design_power_kw\": 120", "\"design_power_kw\": -120");
+    check_refused(
+        &[("s.geojson", &negative)],
+        &["import", "s.geojson", "--out", "n.toml"],
+        &["s.geojson", "feature 1", "design_power_kw"],
+    );
+    let files = [
+        ("d/producers.csv", "id,lon\n0,12.37\n"),
+        ("d/consumers.csv", "id,lat,lon,P_heat_max\n0,51.347,12.389,150\n"),
+        ("d/pipes.csv", "id,from_node,to_node\n0,producers-0,consumers-0\n"),
+    ];
+    check_refused(
+        &files,
+        &["import", "d", "--out", "n.toml"],
+        &["producers.csv", "`lon` without `lat`"],
+    );
+}
+
+/// Runs `args` in `dir`, asserting success, and returns the bytes of `out`.
+#[track_caller]
+fn ok_output(dir: &Path, args: &[&str], out: &str) -> Vec<u8> {
+    let (code, _, stderr, _) = run(dir, args);
+    assert_eq!(code, Some(0), "{}: {stderr}", args.join(" "));
+    std::fs::read(dir.join(out)).unwrap()
+}
+
+/// CRLF line ends, a byte-order mark and reordered columns give the same output as the plain
+/// file; a GeoJSON with a byte-order mark imports like the plain one.
+#[test]
+fn valid_edge_cases_give_identical_results() {
+    let crlf = INPUTS.replace('\n', "\r\n");
+    let bom = format!("\u{feff}{INPUTS}");
+    let reordered: String = INPUTS
+        .lines()
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            format!("{},{},{},{}\n", f[3], f[0], f[2], f[1])
+        })
+        .collect();
+    let net_crlf = NET.replace('\n', "\r\n");
+    let tmp = setup(&[
+        ("net.toml", NET),
+        ("net_crlf.toml", &net_crlf),
+        ("plain.csv", INPUTS),
+        ("crlf.csv", &crlf),
+        ("bom.csv", &bom),
+        ("reordered.csv", &reordered),
+    ]);
+    let sim = |net: &str, input: &str, out: &str| {
+        ok_output(tmp.path(), &["simulate", "--network", net, "--inputs", input, "--out", out], out)
+    };
+    let plain = sim("net.toml", "plain.csv", "o_plain.csv");
+    assert!(!plain.is_empty());
+    assert_eq!(sim("net.toml", "crlf.csv", "o_crlf.csv"), plain);
+    assert_eq!(sim("net.toml", "bom.csv", "o_bom.csv"), plain);
+    assert_eq!(sim("net.toml", "reordered.csv", "o_reordered.csv"), plain);
+    assert_eq!(sim("net_crlf.toml", "plain.csv", "o_net_crlf.csv"), plain);
+
+    let geo_bom = format!("\u{feff}{GEOJSON}");
+    let tmp = setup(&[("plain.geojson", GEOJSON), ("bom.geojson", &geo_bom)]);
+    let import = |src: &str, out: &str| {
+        let text = ok_output(tmp.path(), &["import", src, "--out", out, "--name", "n"], out);
+        String::from_utf8(text).unwrap()
+    };
+    let plain = import("plain.geojson", "plain.toml");
+    assert_eq!(import("bom.geojson", "bom.toml").replace("bom.geojson", "plain.geojson"), plain);
+}
