@@ -173,13 +173,13 @@ mod tests {
         std::fs::hard_link(&input, &link).unwrap();
         assert!(check_outputs(&[link], &[&input]).is_err());
         // An input directory: its files are inputs too.
-        assert!(check_outputs(&[input.clone()], &[tmp.path()]).is_err());
+        assert!(check_outputs(std::slice::from_ref(&input), &[tmp.path()]).is_err());
         assert!(check_outputs(&[tmp.path().join("new.csv"), other.clone()], &[&input]).is_ok());
         #[cfg(unix)]
         {
             let sym = tmp.path().join("sym.csv");
             std::os::unix::fs::symlink(&other, &sym).unwrap();
-            let err = check_outputs(&[sym.clone()], &[&input]).unwrap_err().to_string();
+            let err = check_outputs(std::slice::from_ref(&sym), &[&input]).unwrap_err().to_string();
             assert!(err.contains("symbolic link"), "{err}");
             assert!(write_atomic(&sym, b"z").is_err());
             assert_eq!(std::fs::read_to_string(&other).unwrap(), "y\n");
