@@ -102,10 +102,12 @@
 //! ```
 
 mod aroma;
+mod catalogue;
 mod error;
 pub mod export;
 pub mod generate;
 pub mod import;
+pub mod limits;
 mod network;
 mod oriented;
 mod reduced;

@@ -106,6 +106,7 @@ mod config;
 mod data;
 mod error;
 mod identify;
+pub mod limits;
 mod model;
 mod model_file;
 mod physics;
