@@ -105,22 +105,22 @@ pub enum Coordinates {
     Planar,
 }
 
-/// The assumptions of an import (defaults in brackets).
+/// The assumptions of an import (each with its default).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ImportOptions {
-    /// The network's `name` ["imported"].
+    /// The network's `name` (default "imported").
     pub name: String,
-    /// Return set-point of every load, °C [45].
+    /// Return set-point of every load, °C (default 45).
     pub return_setpoint_c: f64,
-    /// Design temperature difference supply − return, K [30].
+    /// Design temperature difference supply − return, K (default 30).
     pub design_delta_t_k: f64,
-    /// Velocity limit at the design flow, m/s [2.5].
+    /// Velocity limit at the design flow, m/s (default 2.5).
     pub max_velocity_m_s: f64,
-    /// Limit of the friction pressure gradient at the design flow, Pa/m [150].
+    /// Limit of the friction pressure gradient at the design flow, Pa/m (default 150).
     pub max_pressure_gradient_pa_m: f64,
-    /// Largest distance at which a GeoJSON line end snaps to a Point, m [1].
+    /// Largest distance at which a GeoJSON line end snaps to a Point, m (default 1).
     pub snap_tolerance_m: f64,
-    /// How GeoJSON coordinates are read [auto].
+    /// How GeoJSON coordinates are read (default auto).
     pub coordinates: Coordinates,
 }
 

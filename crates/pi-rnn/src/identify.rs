@@ -146,6 +146,7 @@ impl Identification {
     }
 
     /// Normalised (inputs, outputs) of the training, validation and test blocks, row-major.
+    #[cfg_attr(not(any(test, feature = "bench")), allow(dead_code))] // used by the bench workloads only
     pub(crate) fn normalised_blocks(&self) -> &[(Vec<f64>, Vec<f64>); 3] {
         &self.io
     }

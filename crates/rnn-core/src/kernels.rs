@@ -57,6 +57,7 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     s
 }
 
+#[cfg_attr(not(any(test, feature = "bench")), allow(dead_code))] // used by the bench workloads only
 #[inline]
 fn axpy(y: &mut [f64], alpha: f64, x: &[f64]) {
     for (yi, xi) in y.iter_mut().zip(x) {
@@ -173,6 +174,7 @@ fn matmul_add(dst: MatMut<'_, f64>, lhs: MatRef<'_, f64>, rhs: MatRef<'_, f64>) 
 
 /// `c[m×n] += a[m×k] · b[k×n]`, hand loop: four rows of `c` at a time, inner loop along a
 /// row of `b` (contiguous, vectorised), so each row of `b` is loaded once per four rows.
+#[cfg_attr(not(any(test, feature = "bench")), allow(dead_code))] // used by the bench workloads only
 pub(crate) fn gemm_nn_hand(c: &mut [f64], a: &[f64], b: &[f64], m: usize, n: usize, k: usize) {
     let (c, a, b) = (&mut c[..m * n], &a[..m * k], &b[..k * n]);
     let mut blocks = c.chunks_exact_mut(4 * n);
