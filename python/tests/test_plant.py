@@ -146,3 +146,13 @@ def test_nan_and_negative_inputs_raise_with_the_row(tiny_network: dp.Network) ->
     time_s2[3] = time_s2[2]
     with pytest.raises(dp.DhsError, match="row"):
         dp.simulate(tiny_network, time_s2, t0s2, demand2)
+
+
+def test_to_dataframe_holds_the_columns_in_order(tiny_network: dp.Network) -> None:
+    pd = pytest.importorskip("pandas")
+    data = dp.generate_mprbs(tiny_network, 20, 3)
+    frame = dp.to_dataframe(data)
+    assert isinstance(frame, pd.DataFrame)
+    assert list(frame.columns) == list(data)
+    for name, values in data.items():
+        np.testing.assert_array_equal(frame[name].to_numpy(), values)
