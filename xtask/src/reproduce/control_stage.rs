@@ -135,7 +135,12 @@ pub(crate) fn plan(study: &Study, texts: &[String; 2], grid: &[Planned]) -> Vec<
                 steps,
             )
         };
-        let unit = format!("control-{}", case.model.as_deref().unwrap_or("rule"));
+        // Named by the model (or "rule"); a second case of the same model (another P0 form
+        // or rule temperature) gets its position in the study, so every unit name is unique.
+        let mut unit = format!("control-{}", case.model.as_deref().unwrap_or("rule"));
+        if jobs.iter().any(|j: &ControlJob| j.unit == unit) {
+            unit = format!("{unit}-case{c}");
+        }
         jobs.push(ControlJob { case: c, unit, key: key(Stage::Control, &spec), model });
     }
     jobs

@@ -521,3 +521,20 @@ fn the_plan_lists_every_unit_and_shards_partition_its_trainings() {
         assert!(seen.values().all(|&n| n == 1), "{count} shards: {seen:?}");
     }
 }
+
+/// Every committed study plans in both profiles: unit names are unique (a study may hold
+/// several control cases of one model, as city150's two P0 forms and two rule temperatures).
+#[test]
+fn the_committed_studies_plan_in_both_profiles() {
+    for file in ["configs/reproduce/aroma.toml", "configs/reproduce/city150.toml"] {
+        for quick in [true, false] {
+            let study = Study::read(&root().join(file), quick).unwrap();
+            let net = dhs_graph::Network::from_toml_str(&study.network_text).unwrap();
+            let shapes = super::selection::check(&study, study.profile.data_samples).unwrap();
+            let scenario = super::control_stage::read_scenario(&study, &net).unwrap();
+            let plan = super::plan::plan(&study, &shapes, &scenario.texts)
+                .unwrap_or_else(|e| panic!("{file} (quick {quick}): {e:#}"));
+            assert!(plan.all.units().len() > 3, "{file}");
+        }
+    }
+}
