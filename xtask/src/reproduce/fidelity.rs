@@ -25,7 +25,9 @@ use anyhow::{Context, bail};
 use dhs_graph::Network;
 
 use super::code::{Stage, key, text_hash};
-use super::grid::{GridBudget, GridResult, Planned, TrainJob, TrainSpec, check_entry, train_units};
+use super::grid::{
+    GridBudget, GridResult, Planned, TrainSpec, check_entry, grid_train_jobs, train_units,
+};
 use super::stages::DataSpec;
 use super::stages::write_data_set;
 use super::study::{Profile, Study};
@@ -243,21 +245,7 @@ pub(crate) fn stage_fidelity(
         })
     })?;
     let picked: Vec<&Planned> = planned.iter().filter(|p| run.runs(&p.unit, shard)).collect();
-    let jobs: Vec<TrainJob<'_>> = picked
-        .iter()
-        .map(|p| {
-            let entry = &study.grid[p.model];
-            TrainJob {
-                unit: p.unit.clone(),
-                key: p.key,
-                name: entry.name.clone(),
-                config: &entry.config,
-                optimizer: None,
-                seed: p.seed,
-                max_epochs: entry.max_epochs,
-            }
-        })
-        .collect();
+    let jobs = grid_train_jobs(study, &picked);
     let fidelity_csv = data.dir.join("mprbs.csv");
     let units = train_units(run, Stage::Fidelity, &study.profile.grid, &fidelity_csv, &jobs)?;
     let mut results = Vec::with_capacity(units.len());

@@ -327,7 +327,19 @@ pub(crate) fn run_grid(
     shard: Option<Shard>,
 ) -> anyhow::Result<Vec<GridResult>> {
     let picked: Vec<&Planned> = planned.iter().filter(|p| run.runs(&p.unit, shard)).collect();
-    let jobs: Vec<TrainJob<'_>> = picked
+    let jobs = grid_train_jobs(study, &picked);
+    let units = train_units(run, Stage::Grid, &study.profile.grid, data_csv, &jobs)?;
+    Ok(picked
+        .into_iter()
+        .zip(units)
+        .map(|(p, unit)| GridResult { model: p.model, seed: p.seed, unit })
+        .collect())
+}
+
+/// The training jobs of planned units of grid entries: the grid's and the fidelity stage's
+/// (same configs and seeds, other data).
+pub(crate) fn grid_train_jobs<'a>(study: &'a Study, picked: &[&Planned]) -> Vec<TrainJob<'a>> {
+    picked
         .iter()
         .map(|p| {
             let entry = &study.grid[p.model];
@@ -341,11 +353,5 @@ pub(crate) fn run_grid(
                 max_epochs: entry.max_epochs,
             }
         })
-        .collect();
-    let units = train_units(run, Stage::Grid, &study.profile.grid, data_csv, &jobs)?;
-    Ok(picked
-        .into_iter()
-        .zip(units)
-        .map(|(p, unit)| GridResult { model: p.model, seed: p.seed, unit })
-        .collect())
+        .collect()
 }
