@@ -56,6 +56,20 @@ pub enum ControlError {
         /// The controller's error.
         source: nmpc::NmpcError,
     },
+    /// A policy's decision cannot be applied.
+    #[error("policy at sample {sample}: {reason}")]
+    Policy {
+        /// 0-based sample of the test day.
+        sample: usize,
+        /// What is wrong with the decision.
+        reason: String,
+    },
+    /// A saved controller state does not fit the controller (`ControllerState`).
+    #[error("controller state: {reason}")]
+    State {
+        /// What does not fit.
+        reason: String,
+    },
     /// The model directory could not be read.
     #[error("model file: {0}")]
     ModelFile(#[from] pi_rnn::PiRnnError),

@@ -16,6 +16,12 @@
 //!   ([`ControlModel::from_model_files`] for a model directory's two files).
 //! - [`run_day`]: the pre-run and the test day, one typed [`StepRecord`] per sample, the
 //!   [`DayMetrics`] and the model's prediction error along the applied trajectory.
+//! - [`StepPolicy`]: a supervisory policy driven one sample at a time (`decide` with the
+//!   forecasts over its horizon, `observe` with the measurements), implemented by the rule
+//!   ([`RulePolicy`]), the NMPC with its observer and back-off ([`NmpcController`], whose
+//!   whole state is a serialisable [`ControllerState`]) and by a user's own policy;
+//!   [`run_day_with`] runs a day with any of them, and [`run_day`] is that loop for the
+//!   built-in [`Policy`].
 //! - [`DaySummary::new`] and [`trajectory_csv`]: the `summary.json` and `trajectory.csv` of
 //!   `docs/formats.md` §6.
 //!
@@ -80,6 +86,7 @@ mod prediction;
 mod profile;
 mod runner;
 mod scenario;
+mod step;
 mod summary;
 mod wiring;
 
@@ -94,10 +101,15 @@ pub use prediction::{
     prediction_error,
 };
 pub use profile::DayProfile;
-pub use runner::{ControlModel, DayRun, Policy, StepRecord, StepStatus, run_day, ts_backoff};
+pub use runner::{
+    ControlModel, DayRun, Policy, StepRecord, StepStatus, run_day, run_day_with, ts_backoff,
+};
 pub use scenario::{
     Backoff, ForecastConfig, ForecastKind, MeasurementNoise, ObserverConfig, ObserverKind, Prerun,
     RuleConfig, Scenario,
+};
+pub use step::{
+    ControllerState, Decision, NmpcController, Observation, RulePolicy, StepInput, StepPolicy,
 };
 pub use summary::{CostSplit, DaySummary, trajectory_csv};
 pub use wiring::ModelWiring;

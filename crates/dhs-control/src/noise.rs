@@ -43,6 +43,16 @@ impl NoiseSource {
     }
 
     /// Adds one draw to every output of `y` (model order).
+    /// Words drawn from the generator so far (its position in its stream).
+    pub(crate) fn words_drawn(&self) -> u128 {
+        self.rng.get_word_pos()
+    }
+
+    /// Moves the generator to `words` words into its stream.
+    pub(crate) fn set_words_drawn(&mut self, words: u128) {
+        self.rng.set_word_pos(words);
+    }
+
     pub(crate) fn apply(&mut self, y: &mut [f64]) {
         for (v, s) in y.iter_mut().zip(&self.std) {
             let e: f64 = StandardNormal.sample(&mut self.rng);

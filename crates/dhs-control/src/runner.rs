@@ -4,16 +4,16 @@ use std::time::Instant;
 
 use dhs_graph::Network;
 use dhs_sim::{Outputs, Simulator};
-use nmpc::{Controller, Fallback, Observer, OutputOffset, QpStats, SolveInput, SolveStatus};
+use nmpc::{Fallback, QpStats, SolveStatus};
 use rnn_core::SequenceModel;
 
 use crate::error::{ControlError, field_err};
 use crate::forecast::DemandForecast;
 use crate::metrics::{DayMetrics, MetricParams, StepSample, day_metrics};
-use crate::noise::NoiseSource;
-use crate::prediction::{PredictionError, PredictionLog, prediction_error};
+use crate::prediction::PredictionError;
 use crate::profile::DayProfile;
 use crate::scenario::{ObserverKind, Scenario};
+use crate::step::{NmpcController, Observation, RulePolicy, StepInput, StepPolicy};
 use crate::wiring::ModelWiring;
 
 /// A model for the NMPC in physical units, with the names of its signals (`docs/formats.md`
@@ -205,37 +205,6 @@ impl DayRun {
     }
 }
 
-/// The NMPC's parts during a day.
-struct NmpcParts<'a> {
-    m: &'a ControlModel,
-    wiring: ModelWiring,
-    ctl: Controller,
-    obs: Observer,
-    noise: Option<NoiseSource>,
-    /// The observer's measurement: the true outputs plus the scenario's noise.
-    y_meas: Vec<f64>,
-    /// Back-off of each load's lower Ts bound, K, in the controller's order (`y_ts`).
-    ts_backoff: Vec<f64>,
-}
-
-impl NmpcParts<'_> {
-    /// The model's input `u` and the plant's true outputs `y` (model order) of a sample.
-    fn sample(&self, t0s: f64, demand: &[f64], out: &Outputs, u: &mut [f64], y: &mut [f64]) {
-        self.wiring.input(t0s, demand, u);
-        self.wiring.measured(out, y);
-    }
-
-    /// The observer's update with the applied input and the true outputs, measured with the
-    /// scenario's noise, if any.
-    fn observe(&mut self, u: &[f64], y: &[f64]) -> Result<(), nmpc::NmpcError> {
-        self.y_meas.copy_from_slice(y);
-        if let Some(n) = self.noise.as_mut() {
-            n.apply(&mut self.y_meas);
-        }
-        self.obs.update(self.m.model.as_ref(), u, &self.y_meas)
-    }
-}
-
 /// The back-off of each load's lower Ts bound in the controller's order (`y_ts` of the signal
 /// map), K: `backoff.ts_min_k` plus, with `backoff.model_quantile = p`, `max(0, Q_p)` of the
 /// model's validation error for that output ([`pi_rnn::ErrorQuantiles`]): the free-run
@@ -275,21 +244,6 @@ pub fn ts_backoff(
         .collect()
 }
 
-/// The observer of the scenario for `m`.
-fn observer(sc: &Scenario, m: &ControlModel) -> Result<Observer, nmpc::NmpcError> {
-    let (model, scale, o) = (m.model.as_ref(), &m.output_std, &sc.observer);
-    match o.kind {
-        ObserverKind::OpenLoop => Ok(Observer::open_loop(model)),
-        ObserverKind::Ekf => Observer::ekf(model, scale, &o.ekf),
-        ObserverKind::OffsetFree => {
-            Observer::offset_free(model, scale, o.ekf.measurement_std, &o.disturbance)
-        }
-        ObserverKind::EkfOffsetFree => {
-            Observer::offset_free_ekf(model, scale, &o.ekf, &o.disturbance)
-        }
-    }
-}
-
 /// Runs the pre-run and the test day of `scenario` on the plant of `network`.
 ///
 /// 1. Pre-run: the plant starts in the steady state of the day's first sample and is driven
@@ -317,6 +271,31 @@ pub fn run_day(
     progress: &mut dyn FnMut(usize, f64),
 ) -> Result<DayRun, ControlError> {
     let start = Instant::now();
+    let load_ids = check_day(network, sc, profile)?;
+    let mut run = match policy {
+        Policy::Rule => {
+            run_day_with(network, sc, profile, &mut RulePolicy { t0s_c: sc.rule.t0s_c }, progress)?
+        }
+        Policy::Nmpc(m) => {
+            let mut c = NmpcController::new(m, sc, &load_ids)?.with_prediction_log();
+            let mut run = run_day_with(network, sc, profile, &mut c, progress)?;
+            run.ekf_skipped = c.observer().skipped_updates();
+            run.prediction = c.prediction_error();
+            run.ts_backoff_by_load = c.ts_backoff_by_load();
+            run
+        }
+    };
+    run.wall_s = start.elapsed().as_secs_f64();
+    Ok(run)
+}
+
+/// Checks the scenario and that the day fits the network and the scenario's clock; the
+/// network's load ids (ascending).
+fn check_day(
+    network: &Network,
+    sc: &Scenario,
+    profile: &DayProfile,
+) -> Result<Vec<u32>, ControlError> {
     sc.validate()?;
     let load_ids: Vec<u32> = network.load_ids().iter().map(|id| id.0).collect();
     if profile.n_loads() != load_ids.len() {
@@ -336,37 +315,26 @@ pub fn run_day(
             format!("{steps_per_day}, but the day has {} samples of {} s", profile.len(), sc.tau_s),
         ));
     }
+    Ok(load_ids)
+}
+
+/// [`run_day`] with any [`StepPolicy`]: the pre-run, observed by the policy, then the test
+/// day, decided by it sample by sample. The policy gets the price, the scenario's demand
+/// forecast and the bound schedule over [`StepPolicy::horizon_steps`] samples (wrapping past
+/// the day's end), and the sample's outdoor temperature when the day has one. `DayRun`'s
+/// NMPC diagnostics (`prediction`, `ts_backoff_by_load`, `ekf_skipped`) are left empty: they
+/// are the [`NmpcController`]'s to give.
+pub fn run_day_with(
+    network: &Network,
+    sc: &Scenario,
+    profile: &DayProfile,
+    policy: &mut dyn StepPolicy,
+    progress: &mut dyn FnMut(usize, f64),
+) -> Result<DayRun, ControlError> {
+    let start = Instant::now();
+    let load_ids = check_day(network, sc, profile)?;
+    let steps_per_day = sc.ts_min.steps_per_day;
     let mut sim = Simulator::new(network, sc.sim).map_err(ControlError::PlantSetup)?;
-    let nmpc_err = |sample: Option<usize>| move |source| ControlError::Nmpc { sample, source };
-    let mut parts = match policy {
-        Policy::Rule => None,
-        Policy::Nmpc(m) => {
-            if (m.tau_s - sc.tau_s).abs() > 1e-9 {
-                return Err(ControlError::Model {
-                    reason: format!(
-                        "tau_s = {} s differs from the scenario's {} s",
-                        m.tau_s, sc.tau_s
-                    ),
-                });
-            }
-            let wiring = ModelWiring::new(&m.inputs, &m.outputs, &load_ids)?;
-            let ctl =
-                Controller::new(m.model.as_ref(), sc.nmpc.clone(), wiring.signal_map().clone())
-                    .map_err(nmpc_err(None))?;
-            let obs = observer(sc, m).map_err(nmpc_err(None))?;
-            let noise = NoiseSource::new(&sc.noise, &wiring, sc.seed);
-            let y_meas = vec![0.0; m.model.dims().n_y];
-            let ts_backoff = ts_backoff(sc, m, &wiring)?;
-            Some(NmpcParts { m, wiring, ctl, obs, noise, y_meas, ts_backoff })
-        }
-    };
-    let (n_u, n_y) = parts.as_ref().map_or((0, 0), |p| {
-        let d = p.m.model.dims();
-        (d.n_u, d.n_y)
-    });
-    let mut u = vec![0.0; n_u];
-    let mut y = vec![0.0; n_y];
-    let zero_offset = vec![0.0; n_y];
     // Pre-run.
     let t_pre = sc.prerun.t0s_c;
     sim.init_steady(t_pre, profile.demand(0)).map_err(ControlError::PlantSetup)?;
@@ -377,94 +345,67 @@ pub fn run_day(
             sample: k,
             source,
         })?;
-        if let Some(p) = parts.as_mut() {
-            p.sample(t_pre, d, out, &mut u, &mut y);
-            p.observe(&u, &y).map_err(nmpc_err(None))?;
-        }
+        policy.observe(&Observation { sample: None, t0s_c: t_pre, outputs: out, demand_kw: d })?;
     }
     let stored_start_kj = sim.outputs().stored_heat_kj;
     // Test day.
-    let horizon = sc.nmpc.horizon_steps;
+    let horizon = policy.horizon_steps();
     let n_loads = load_ids.len();
+    let plant_order: Vec<usize> = (0..n_loads).collect();
     let mut forecast = DemandForecast::new(sc.forecast, sc.seed);
     let mut price_h = vec![0.0; horizon];
     let mut demand_h = vec![0.0; horizon * n_loads];
     let mut ts_min_h = vec![0.0; horizon];
-    let mut ts_min_loads = vec![0.0; horizon * n_loads];
-    let mut last_t0s = t_pre;
     let mut records = Vec::with_capacity(sc.steps);
-    let mut pred_log = parts
-        .as_ref()
-        .map(|p| {
-            let d = p.m.model.dims();
-            PredictionLog::new(d.n_x, d.n_u, d.n_y)
-        })
-        .unwrap_or_default();
     let mut samples = Vec::with_capacity(sc.steps);
     let mut cost_so_far = 0.0;
     for k in 0..sc.steps {
         let day_step = k % steps_per_day;
-        let mut rec = StepRecord {
-            out: Outputs::default(),
-            price_eur_mwh: profile.price(k),
-            ts_min_c: sc.ts_min.at(day_step),
-            t0s_c: sc.rule.t0s_c,
-            plan_blocks_t0s_c: Vec::new(),
-            status: StepStatus::Rule,
-            fallback: None,
-            iterations: 0,
-            qp_solves: 0,
-            qp: QpStats::default(),
-            solve_s: 0.0,
-            ts_disturbance_k: Vec::new(),
+        for (j, v) in price_h.iter_mut().enumerate() {
+            *v = profile.price(k + j);
+        }
+        forecast.fill(profile, k, horizon, &plant_order, &mut demand_h);
+        sc.ts_min.fill(day_step, &mut ts_min_h);
+        let input = StepInput {
+            sample: k,
+            price_eur_mwh: &price_h,
+            demand_kw: &demand_h,
+            ts_min_c: &ts_min_h,
+            t_out_c: None,
         };
-        if let Some(p) = parts.as_mut() {
-            for (j, v) in price_h.iter_mut().enumerate() {
-                *v = profile.price(k + j);
-            }
-            forecast.fill(profile, k, horizon, p.wiring.demand_loads(), &mut demand_h);
-            sc.ts_min.fill(day_step, &mut ts_min_h);
-            for (row, &lo) in ts_min_loads.chunks_exact_mut(n_loads).zip(&ts_min_h) {
-                for (v, b) in row.iter_mut().zip(&p.ts_backoff) {
-                    *v = lo + b;
-                }
-            }
-            let input = SolveInput {
-                x0: p.obs.state(),
-                last_t0s_c: last_t0s,
-                price_eur_mwh: &price_h,
-                demand_kw: &demand_h,
-                ts_min_c: &ts_min_loads,
-            };
-            let offset = p.obs.disturbance().unwrap_or(&zero_offset);
-            let pred = OutputOffset::new(p.m.model.as_ref(), offset).map_err(nmpc_err(Some(k)))?;
-            let rep = p.ctl.solve(&pred, &input).map_err(nmpc_err(Some(k)))?;
-            if let Some(dist) = p.obs.disturbance() {
-                rec.ts_disturbance_k = p.wiring.ts_by_load(dist);
-            }
-            rec.t0s_c = rep.applied_t0s_c;
-            rec.status = StepStatus::Solver(rep.status);
-            rec.fallback = rep.fallback;
-            rec.iterations = rep.iterations;
-            rec.qp_solves = rep.qp_solves;
-            rec.qp = rep.qp;
-            rec.solve_s = rep.solve_time_s;
-            rec.plan_blocks_t0s_c = rep.plan_blocks_t0s_c;
+        let dec = policy.decide(&input)?;
+        if !dec.t0s_c.is_finite() {
+            return Err(ControlError::Policy {
+                sample: k,
+                reason: format!("`{}` chose T0s = {:?}", policy.name(), dec.t0s_c),
+            });
         }
         let d = profile.demand(k);
-        let out = sim.step(rec.t0s_c, d).map_err(|source| ControlError::Plant {
+        let out = sim.step(dec.t0s_c, d).map_err(|source| ControlError::Plant {
             phase: "test-day",
             sample: k,
             source,
         })?;
-        if let Some(p) = parts.as_mut() {
-            // The log holds x̂(k|k−1) and d̂ as the NMPC got them and the plant's true outputs.
-            p.sample(rec.t0s_c, d, out, &mut u, &mut y);
-            pred_log.push(p.obs.state(), p.obs.disturbance().unwrap_or(&zero_offset), &u, &y);
-            p.observe(&u, &y).map_err(nmpc_err(Some(k)))?;
-        }
-        last_t0s = rec.t0s_c;
-        rec.out = out.clone();
+        policy.observe(&Observation {
+            sample: Some(k),
+            t0s_c: dec.t0s_c,
+            outputs: out,
+            demand_kw: d,
+        })?;
+        let rec = StepRecord {
+            out: out.clone(),
+            price_eur_mwh: profile.price(k),
+            ts_min_c: sc.ts_min.at(day_step),
+            t0s_c: dec.t0s_c,
+            plan_blocks_t0s_c: dec.plan_blocks_t0s_c,
+            status: dec.status,
+            fallback: dec.fallback,
+            iterations: dec.iterations,
+            qp_solves: dec.qp_solves,
+            qp: dec.qp,
+            solve_s: dec.solve_s,
+            ts_disturbance_k: dec.ts_disturbance_k,
+        };
         let s = StepSample {
             price_eur_mwh: rec.price_eur_mwh,
             p0_kw: out.mean_p0_kw,
@@ -491,26 +432,14 @@ pub fn run_day(
     };
     let stored_end_kj = sim.outputs().stored_heat_kj;
     let metrics = day_metrics(&samples, &params, stored_start_kj, stored_end_kj);
-    let ekf_skipped = parts.as_ref().map_or(0, |p| p.obs.skipped_updates());
-    let prediction = parts.as_ref().map(|p| {
-        let map = p.wiring.signal_map();
-        prediction_error(p.m.model.as_ref(), &pred_log, horizon, &map.y_ts, map.y_t0r)
-    });
-    let ts_backoff_by_load = parts.as_ref().map_or_else(Vec::new, |p| {
-        let mut by_output = vec![f64::NAN; n_y];
-        for (&j, &b) in p.wiring.signal_map().y_ts.iter().zip(&p.ts_backoff) {
-            by_output[j] = b;
-        }
-        p.wiring.ts_by_load(&by_output)
-    });
     Ok(DayRun {
         records,
         stored_start_kj,
         stored_end_kj,
         metrics,
-        ekf_skipped,
-        prediction,
+        ekf_skipped: 0,
+        prediction: None,
         wall_s: start.elapsed().as_secs_f64(),
-        ts_backoff_by_load,
+        ts_backoff_by_load: Vec::new(),
     })
 }

@@ -279,9 +279,9 @@ fn prediction_error_matches_the_models_own_trajectory() {
 
 /// The two-load network of the tiny end-to-end study (the crate's copy of
 /// `tests/fixtures/tiny/network.toml`, kept equal by a tidy test of the workspace).
-const TINY: &str = include_str!("../tests/fixtures/tiny_network.toml");
+pub(crate) const TINY: &str = include_str!("../tests/fixtures/tiny_network.toml");
 
-fn tiny_day(price: impl Fn(usize) -> f64, f1: f64, f2: f64) -> DayProfile {
+pub(crate) fn tiny_day(price: impl Fn(usize) -> f64, f1: f64, f2: f64) -> DayProfile {
     let day = "hour,price_eur_mwh,demand_frac_1,demand_frac_2\n".to_string()
         + &(0..24).map(|h| format!("{h},{},{f1},{f2}\n", price(h))).collect::<String>();
     DayProfile::from_csv_str(&day, &[1, 2], &[100.0, 150.0], 12).expect("day")
@@ -378,7 +378,7 @@ fn tiny_file() -> pi_rnn::ModelFile {
 
 /// The committed scenario cut to a short test day of `steps` samples after a `prerun`-sample
 /// pre-run, with a 12-step horizon in blocks of 3.
-fn short_day(steps: usize, prerun: usize) -> String {
+pub(crate) fn short_day(steps: usize, prerun: usize) -> String {
     SCENARIO
         .replacen("steps = 288\n", &format!("steps = {steps}\n"), 1)
         .replacen("[prerun]\nsteps = 288", &format!("[prerun]\nsteps = {prerun}"), 1)
@@ -387,7 +387,7 @@ fn short_day(steps: usize, prerun: usize) -> String {
 }
 
 /// A seeded, untrained 4-state GRU for the tiny network, as model-directory bytes.
-fn tiny_model() -> ControlModel {
+pub(crate) fn tiny_model() -> ControlModel {
     use rnn_core::{CellKind, StackedDims, StackedRnn};
     let dims = StackedDims { n_u: 3, hidden: 4, layers: 1, n_y: 8 };
     let model = StackedRnn::new(CellKind::Gru, dims, 11).expect("model");

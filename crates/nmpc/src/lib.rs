@@ -178,9 +178,9 @@ mod tests;
 pub mod test_support;
 
 pub use config::{DayNightBound, NmpcConfig, PowerForm, QpMethod, SignalMap, SqpSettings};
-pub use controller::{Controller, Fallback, SolveReport};
+pub use controller::{Controller, Fallback, SolveReport, WarmStart};
 pub use error::NmpcError;
-pub use observer::{DisturbanceConfig, EkfConfig, Observer};
+pub use observer::{DisturbanceConfig, EkfConfig, Observer, ObserverState};
 pub use offset::OutputOffset;
 pub use problem::{ObjectiveParts, SolveInput};
 pub use qp::QpStats;

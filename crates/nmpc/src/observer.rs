@@ -144,6 +144,24 @@ impl DisturbanceConfig {
     }
 }
 
+/// What an [`Observer`] carries from one sample to the next: the estimate (model state, then
+/// the disturbances), its variances and the count of skipped updates. Taken with
+/// [`Observer::snapshot`] and put back with [`Observer::restore`] into an observer of the same
+/// kind and model, the estimate continues exactly. It serialises with serde.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObserverState {
+    /// `open_loop`, `ekf` or `disturbance` (the scalar filters of the offset-free observer).
+    pub kind: String,
+    /// The estimate x̂(k|k−1): n_x model states, then n_d disturbances.
+    pub estimate: Vec<f64>,
+    /// The EKF's covariance (n_a × n_a, row-major), the scalar filters' prior variances (one
+    /// per output), or empty for the open-loop observer.
+    pub variance: Vec<f64>,
+    /// Skipped EKF measurement updates.
+    pub skipped_updates: usize,
+}
+
 /// A state estimator for the controller's `x0` and, for the offset-free observers, of the
 /// output disturbances the prediction adds ([`Observer::disturbance`]).
 #[derive(Debug, Clone)]
@@ -434,6 +452,65 @@ impl Observer {
             Mode::Ekf(e) => Some(e.p.as_ref()),
             _ => None,
         }
+    }
+
+    /// The estimate and its variances ([`ObserverState`]).
+    pub fn snapshot(&self) -> ObserverState {
+        let (kind, variance, skipped_updates) = match &self.mode {
+            Mode::OpenLoop => ("open_loop", Vec::new(), 0),
+            Mode::Disturbance(f) => ("disturbance", f.p.clone(), 0),
+            Mode::Ekf(e) => {
+                let n = e.p.nrows();
+                let p = (0..n * n).map(|i| e.p[(i / n, i % n)]).collect();
+                ("ekf", p, e.skipped)
+            }
+        };
+        ObserverState { kind: kind.into(), estimate: self.x.clone(), variance, skipped_updates }
+    }
+
+    /// Continues from an [`ObserverState`] of an observer of the same kind and sizes; another
+    /// kind or size, or a non-finite value, is an error and changes nothing.
+    pub fn restore(&mut self, state: &ObserverState) -> Result<(), NmpcError> {
+        let (kind, n_var) = match &self.mode {
+            Mode::OpenLoop => ("open_loop", 0),
+            Mode::Disturbance(f) => ("disturbance", f.p.len()),
+            Mode::Ekf(e) => ("ekf", e.p.nrows() * e.p.nrows()),
+        };
+        if state.kind != kind {
+            return Err(NmpcError::InvalidConfig {
+                field: "observer state kind",
+                reason: format!("`{}`, the observer is `{kind}`", state.kind),
+            });
+        }
+        for (what, expected, got) in [
+            ("observer state estimate", self.x.len(), state.estimate.len()),
+            ("observer state variances", n_var, state.variance.len()),
+        ] {
+            if expected != got {
+                return Err(NmpcError::DimensionMismatch { what, expected, got });
+            }
+        }
+        for (what, vals) in [
+            ("observer state estimate", &state.estimate),
+            ("observer state variances", &state.variance),
+        ] {
+            if let Some(index) = vals.iter().position(|v| !v.is_finite()) {
+                return Err(NmpcError::NonFinite { what, index });
+            }
+        }
+        self.x.copy_from_slice(&state.estimate);
+        match &mut self.mode {
+            Mode::OpenLoop => {}
+            Mode::Disturbance(f) => f.p.copy_from_slice(&state.variance),
+            Mode::Ekf(e) => {
+                let n = e.p.nrows();
+                for (i, &v) in state.variance.iter().enumerate() {
+                    e.p[(i / n, i % n)] = v;
+                }
+                e.skipped = state.skipped_updates;
+            }
+        }
+        Ok(())
     }
 
     /// Number of skipped EKF measurement updates (0 for the other observers).

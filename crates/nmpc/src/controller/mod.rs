@@ -13,7 +13,7 @@ use crate::config::{NmpcConfig, PowerForm, SignalMap, SqpSettings};
 use crate::error::NmpcError;
 use crate::problem::{ObjectiveParts, SolveInput};
 use crate::qp::QpStats;
-use crate::sqp::{KktResidual, PhaseTimings, SolveStatus, Workspace, clamp_last};
+use crate::sqp::{KktResidual, PhaseTimings, SolveStatus, WarmParts, Workspace, clamp_last};
 
 /// What the controller applied instead of the solution.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -51,6 +51,22 @@ pub struct SolveReport {
     /// The plan's block values of T0s in °C (the solution; after a fallback, the plan that was
     /// applied, or empty when there is none).
     pub plan_blocks_t0s_c: Vec<f64>,
+}
+
+/// What a [`Controller`] carries from one solve to the next: its plan, the last iterate's
+/// block values and shooting states, and the curvature correction. Saved with
+/// [`Controller::warm_start`] and put back with [`Controller::restore_warm_start`], a
+/// controller continues exactly where it stopped (the clarabel solver object is rebuilt at
+/// the next solve; it holds no state between QPs). It serialises with serde (every value a
+/// finite `f64`, read back exactly by a float-roundtrip JSON reader).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WarmStart {
+    /// The per-step plan of the last solve (length N).
+    plan: Vec<f64>,
+    has_plan: bool,
+    warm_states: bool,
+    workspace: WarmParts,
 }
 
 /// The economic NMPC controller over models of `dims`.
@@ -136,6 +152,55 @@ impl Controller {
     pub fn reset(&mut self) {
         self.has_plan = false;
         self.warm_states = false;
+    }
+
+    /// The state a later solve starts from ([`WarmStart`]).
+    pub fn warm_start(&self) -> WarmStart {
+        WarmStart {
+            plan: self.plan.clone(),
+            has_plan: self.has_plan,
+            warm_states: self.warm_states,
+            workspace: self.ws.warm_parts(),
+        }
+    }
+
+    /// Continues from a [`WarmStart`] of a controller of the same horizon, blocking and model
+    /// dimensions; a state of another shape, or with a non-finite value, is an error and
+    /// changes nothing.
+    pub fn restore_warm_start(&mut self, w: &WarmStart) -> Result<(), NmpcError> {
+        let (n, nb) = (self.ws.cfg.horizon_steps, self.ws.cfg.n_blocks());
+        let (nx, ny) = (self.ws.dims.n_x, self.ws.dims.n_y);
+        let p = &w.workspace;
+        for (what, expected, got) in [
+            ("warm start plan (horizon steps)", n, w.plan.len()),
+            ("warm start block values", nb, p.v.len()),
+            ("warm start shooting states ((N + 1) n_x)", (n + 1) * nx, p.xs.len()),
+            ("warm start outputs (N n_y)", n * ny, p.ys.len()),
+            ("warm start curvature (n_b²)", nb * nb, p.curv.len()),
+        ] {
+            if expected != got {
+                return Err(NmpcError::DimensionMismatch { what, expected, got });
+            }
+        }
+        for (what, vals) in [
+            ("warm start plan", &w.plan),
+            ("warm start block values", &p.v),
+            ("warm start shooting states", &p.xs),
+            ("warm start outputs", &p.ys),
+            ("warm start curvature", &p.curv),
+        ] {
+            if let Some(index) = vals.iter().position(|v| !v.is_finite()) {
+                return Err(NmpcError::NonFinite { what, index });
+            }
+        }
+        if !p.last_t0s.is_finite() {
+            return Err(NmpcError::NonFinite { what: "warm start last T0s", index: 0 });
+        }
+        self.plan.copy_from_slice(&w.plan);
+        self.has_plan = w.has_plan;
+        self.warm_states = w.warm_states;
+        self.ws.restore_warm_parts(p);
+        Ok(())
     }
 
     /// The per-step T0s plan (°C, length N) whose first value was applied last; empty before
@@ -268,13 +333,13 @@ impl Controller {
     }
 }
 
-/// `out[k] = plan[k + 1]`, the last value repeated.
 /// The scratch the SQP needs from `model` with `n_blocks` blocks: its steps and its
 /// directional derivatives along g and the blocks.
 fn sqp_scratch_len<M: SequenceModel + ?Sized>(model: &M, n_blocks: usize) -> usize {
     model.scratch_len().max(model.tangent_scratch_len(1 + n_blocks))
 }
 
+/// `out[k] = plan[k + 1]`, the last value repeated.
 fn shift_one(plan: &[f64], out: &mut [f64]) {
     let n = plan.len();
     out[..n - 1].copy_from_slice(&plan[1..]);

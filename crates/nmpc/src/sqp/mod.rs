@@ -205,6 +205,19 @@ pub(crate) fn clamp_last(cfg: &NmpcConfig, last: f64) -> f64 {
     last.clamp(cfg.t0s_min_c - cfg.dt0s_max_k, cfg.t0s_max_c + cfg.dt0s_max_k)
 }
 
+/// The workspace values that carry from one solve to the next: the last applied input, the
+/// block values, the shooting states and outputs of the last iterate, and the curvature
+/// correction. Everything else of the workspace is rebuilt by every solve.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub(crate) struct WarmParts {
+    pub(crate) last_t0s: f64,
+    pub(crate) v: Vec<f64>,
+    pub(crate) xs: Vec<f64>,
+    pub(crate) ys: Vec<f64>,
+    pub(crate) curv: Vec<f64>,
+    pub(crate) curv_set: bool,
+}
+
 /// Everything one SQP run needs, allocated once per (model dimensions, config).
 pub(crate) struct Workspace {
     pub(crate) cfg: NmpcConfig,
@@ -502,6 +515,29 @@ impl Workspace {
     }
 
     /// Forgets the curvature correction (M = 0), for a cold start.
+    /// The parts of the workspace a later solve starts from (the warm start of
+    /// [`crate::Controller::warm_start`]).
+    pub(crate) fn warm_parts(&self) -> WarmParts {
+        WarmParts {
+            last_t0s: self.last_t0s,
+            v: self.v.clone(),
+            xs: self.xs.clone(),
+            ys: self.ys.clone(),
+            curv: self.curv.clone(),
+            curv_set: self.curv_set,
+        }
+    }
+
+    /// Restores [`Workspace::warm_parts`] (lengths checked by the caller).
+    pub(crate) fn restore_warm_parts(&mut self, w: &WarmParts) {
+        self.last_t0s = w.last_t0s;
+        self.v.copy_from_slice(&w.v);
+        self.xs.copy_from_slice(&w.xs);
+        self.ys.copy_from_slice(&w.ys);
+        self.curv.copy_from_slice(&w.curv);
+        self.curv_set = w.curv_set;
+    }
+
     pub(crate) fn reset_curvature(&mut self) {
         self.curv.fill(0.0);
         self.curv_set = false;
