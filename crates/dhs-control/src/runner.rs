@@ -371,7 +371,7 @@ pub fn run_day_with(
             price_eur_mwh: &price_h,
             demand_kw: &demand_h,
             ts_min_c: &ts_min_h,
-            t_out_c: None,
+            t_out_c: profile.t_out_c(k),
         };
         let dec = policy.decide(&input)?;
         if !dec.t0s_c.is_finite() {
