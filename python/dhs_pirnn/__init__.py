@@ -254,7 +254,8 @@ def run_day(
     progress: Optional[Callable[[int, float], object]] = None,
 ) -> DayRun:
     """The closed-loop day (``cargo xtask control``): ``policy`` is ``"nmpc"`` (with
-    ``model``) or ``"rule"``. ``progress(samples_done, cost_eur)`` is called after every
+    ``model``), ``"rule"`` or ``"heating_curve"`` (the scenario's ``[heating_curve]`` on the
+    profile's ``T_out``). ``progress(samples_done, cost_eur)`` is called after every
     sample; Ctrl-C stops the day."""
     return DayRun(
         *_native.run_day(network, scenario, profile, policy, model=model, progress=progress)

@@ -80,6 +80,7 @@
 
 mod error;
 mod forecast;
+mod heating_curve;
 pub mod metrics;
 mod noise;
 mod prediction;
@@ -95,6 +96,9 @@ mod tests;
 
 pub use error::ControlError;
 pub use forecast::DemandForecast;
+pub use heating_curve::{
+    HeatingCurve, HeatingCurveConfig, MAX_SHIFT_K, Tuning, TuningTarget, TuningTrial, tune_shift,
+};
 pub use metrics::{DayMetrics, MetricParams, StepSample, day_metrics};
 pub use prediction::{
     HorizonError, PredictionError, PredictionLog, PredictionSummary, REPORTED_STEPS,

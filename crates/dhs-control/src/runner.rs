@@ -9,6 +9,7 @@ use rnn_core::SequenceModel;
 
 use crate::error::{ControlError, field_err};
 use crate::forecast::DemandForecast;
+use crate::heating_curve::HeatingCurve;
 use crate::metrics::{DayMetrics, MetricParams, StepSample, day_metrics};
 use crate::prediction::PredictionError;
 use crate::profile::DayProfile;
@@ -103,15 +104,18 @@ fn kind_name(kind: pi_rnn::ModelKind) -> &'static str {
 pub enum Policy<'a> {
     /// The rule-based policy: the scenario's constant T0s.
     Rule,
+    /// The scenario's heating curve ([`crate::HeatingCurve`]).
+    HeatingCurve,
     /// The economic NMPC on a model.
     Nmpc(&'a ControlModel),
 }
 
 impl Policy<'_> {
-    /// `rule` or `nmpc`.
+    /// `rule`, `heating_curve` or `nmpc`.
     pub fn name(&self) -> &'static str {
         match self {
             Policy::Rule => "rule",
+            Policy::HeatingCurve => "heating_curve",
             Policy::Nmpc(_) => "nmpc",
         }
     }
@@ -122,15 +126,18 @@ impl Policy<'_> {
 pub enum StepStatus {
     /// The rule-based policy.
     Rule,
+    /// The heating curve.
+    HeatingCurve,
     /// The NMPC's solve ended with this status.
     Solver(SolveStatus),
 }
 
 impl StepStatus {
-    /// `rule`, or the solver status's name (`Converged`, `MaxIterations`, ...).
+    /// `rule`, `heating_curve`, or the solver status's name (`Converged`, `MaxIterations`, ...).
     pub fn label(&self) -> String {
         match self {
             StepStatus::Rule => "rule".to_string(),
+            StepStatus::HeatingCurve => "heating_curve".to_string(),
             StepStatus::Solver(s) => format!("{s:?}"),
         }
     }
@@ -276,6 +283,9 @@ pub fn run_day(
         Policy::Rule => {
             run_day_with(network, sc, profile, &mut RulePolicy { t0s_c: sc.rule.t0s_c }, progress)?
         }
+        Policy::HeatingCurve => {
+            run_day_with(network, sc, profile, &mut HeatingCurve::from_scenario(sc)?, progress)?
+        }
         Policy::Nmpc(m) => {
             let mut c = NmpcController::new(m, sc, &load_ids)?.with_prediction_log();
             let mut run = run_day_with(network, sc, profile, &mut c, progress)?;
@@ -309,10 +319,15 @@ fn check_day(
         });
     }
     let steps_per_day = sc.ts_min.steps_per_day;
-    if profile.len() != steps_per_day {
+    if profile.days(steps_per_day).is_none() {
         return Err(field_err(
             "nmpc.steps_per_day",
-            format!("{steps_per_day}, but the day has {} samples of {} s", profile.len(), sc.tau_s),
+            format!(
+                "{steps_per_day}, but the profile has {} samples of {} s, not a whole number \
+                 of days",
+                profile.len(),
+                sc.tau_s
+            ),
         ));
     }
     Ok(load_ids)

@@ -11,6 +11,7 @@ use nmpc::{DayNightBound, DisturbanceConfig, EkfConfig, NmpcConfig};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ControlError, field_err};
+use crate::heating_curve::HeatingCurveConfig;
 
 /// A closed-loop scenario: the day, the pre-run, the forecast, the observer, both policies and
 /// the plant's numerical parameters. Build it with [`Scenario::from_toml_str`] or in code
@@ -38,6 +39,8 @@ pub struct Scenario {
     pub noise: MeasurementNoise,
     /// The rule-based policy.
     pub rule: RuleConfig,
+    /// The heating-curve policy (`[heating_curve]`, optional).
+    pub heating_curve: Option<HeatingCurveConfig>,
     /// The NMPC problem and solver.
     pub nmpc: NmpcConfig,
     /// Schedule of the lower bound of every load supply temperature, per sample of the day; the
@@ -181,6 +184,8 @@ struct ScenarioFile {
     #[serde(default)]
     noise: MeasurementNoise,
     rule: RuleConfig,
+    #[serde(default)]
+    heating_curve: Option<HeatingCurveConfig>,
     nmpc: toml::Table,
     #[serde(default)]
     sim: SimConfig,
@@ -250,6 +255,7 @@ impl Scenario {
             backoff: file.backoff,
             noise: file.noise,
             rule: file.rule,
+            heating_curve: file.heating_curve,
             nmpc,
             ts_min,
             sim: file.sim,
@@ -282,6 +288,9 @@ impl Scenario {
         };
         water("prerun.t0s_c", self.prerun.t0s_c)?;
         water("rule.t0s_c", self.rule.t0s_c)?;
+        if let Some(h) = &self.heating_curve {
+            h.validate()?;
+        }
         if !(self.tau_s.is_finite() && self.tau_s > 0.0) {
             return Err(field_err("tau_s", format!("must be finite and > 0, got {}", self.tau_s)));
         }

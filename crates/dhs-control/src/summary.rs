@@ -165,7 +165,7 @@ impl DaySummary {
             heat_mwh: m.heat_mwh,
             controller: policy.name().to_string(),
             model: match policy {
-                Policy::Rule => "none".to_string(),
+                Policy::Rule | Policy::HeatingCurve => "none".to_string(),
                 Policy::Nmpc(cm) => cm.description.clone(),
             },
             mean_ground_loss_kw: m.mean_ground_loss_kw,

@@ -268,16 +268,17 @@ pub(crate) fn run_day<'py>(
     let control_model = match (policy, model) {
         ("nmpc", Some(m)) => Some(ControlModel::from_loaded(m.loaded.clone()).map_err(dhs_err)?),
         ("nmpc", None) => return Err(DhsError::new_err("policy `nmpc` needs a model")),
-        ("rule", _) => None,
+        ("rule" | "heating_curve", _) => None,
         (other, _) => {
             return Err(DhsError::new_err(format!(
-                "policy = `{other}`: expected `nmpc` or `rule`"
+                "policy = `{other}`: expected `nmpc`, `rule` or `heating_curve`"
             )));
         }
     };
-    let pol = match &control_model {
-        Some(m) => Policy::Nmpc(m),
-        None => Policy::Rule,
+    let pol = match (&control_model, policy) {
+        (Some(m), _) => Policy::Nmpc(m),
+        (None, "heating_curve") => Policy::HeatingCurve,
+        (None, _) => Policy::Rule,
     };
     let (net, sc, day) = (&network.inner, &scenario.inner, &profile.inner);
     let mut hook = Progress::new(progress);

@@ -24,6 +24,8 @@ pub(crate) enum ControllerKind {
     Nmpc,
     /// Constant supply temperature `rule.t0s_c`.
     Rule,
+    /// The scenario's `[heating_curve]` on the profile's outdoor temperature `T_out`.
+    HeatingCurve,
 }
 
 /// Options of `cargo xtask control`.
@@ -47,6 +49,11 @@ pub(crate) struct ControlArgs {
     /// Observer, instead of the scenario's `observer.kind` (the paper's is `open-loop`).
     #[arg(long, value_enum)]
     observer: Option<ObserverArg>,
+    /// With `--controller heating-curve`: first commission the curve, the lowest parallel
+    /// shift in [-20, 30] K (to 0.05 K) whose run of the scenario keeps every load's lower
+    /// supply-temperature bound, written to `heating_curve_tuning.json`; then run with it.
+    #[arg(long)]
+    tune: bool,
 }
 
 /// `--observer`: the scenario's `observer.kind` values.
@@ -88,6 +95,8 @@ pub(crate) struct Adjust<'a> {
     pub(crate) rule_t0s_c: Option<f64>,
     /// The NMPC's form of P0, instead of the scenario's `nmpc.p0_form`.
     pub(crate) p0_form: Option<nmpc::PowerForm>,
+    /// Commission the heating curve's shift before the day (`--tune`).
+    pub(crate) tune_heating_curve: bool,
     /// The model's identification data: its validation-error quantiles are computed from
     /// them when its `model.json` does not record them.
     pub(crate) validation_data: Option<&'a pi_rnn::Table>,
@@ -175,9 +184,10 @@ pub(crate) fn read_scenario(path: &Path, network: &Network) -> anyhow::Result<Sc
     let day_text = read_text(&day_path).context("scenario field `day`")?;
     let profile = DayProfile::from_csv_for_network(&day_text, network, scenario.steps_per_hour())
         .map_err(|e| anyhow::anyhow!("{}: {e}", day_path.display()))?;
-    if profile.len() != scenario.ts_min.steps_per_day {
+    if profile.days(scenario.ts_min.steps_per_day).is_none() {
         bail!(
-            "{}: the day has {} samples of {} s but `nmpc.steps_per_day` = {}",
+            "{}: the profile has {} samples of {} s, not a whole number of days of \
+             `nmpc.steps_per_day` = {}",
             path.display(),
             profile.len(),
             scenario.tau_s,
@@ -188,7 +198,14 @@ pub(crate) fn read_scenario(path: &Path, network: &Network) -> anyhow::Result<Sc
 }
 
 pub(crate) fn run(args: ControlArgs) -> anyhow::Result<()> {
-    let adjust = Adjust { observer: args.observer.map(ObserverKind::from), ..Adjust::default() };
+    if args.tune && args.controller != ControllerKind::HeatingCurve {
+        bail!("--tune commissions the heating curve: it needs --controller heating-curve");
+    }
+    let adjust = Adjust {
+        observer: args.observer.map(ObserverKind::from),
+        tune_heating_curve: args.tune,
+        ..Adjust::default()
+    };
     control_day(
         &args.network,
         &args.scenario,
@@ -213,7 +230,11 @@ pub(crate) fn control_day(
 ) -> anyhow::Result<DaySummary> {
     let network = crate::csvio::read_network(network_path)?;
     let mut files = read_scenario(scenario_path, &network)?;
-    let outputs = [out.join("trajectory.csv"), out.join("summary.json")];
+    let tuning_path = out.join("heating_curve_tuning.json");
+    let mut outputs = vec![out.join("trajectory.csv"), out.join("summary.json")];
+    if adjust.tune_heating_curve {
+        outputs.push(tuning_path.clone());
+    }
     let mut inputs = vec![network_path, scenario_path, files.day_path.as_path()];
     inputs.extend(model_dir);
     crate::fsutil::check_outputs(&outputs, &inputs)?;
@@ -222,12 +243,33 @@ pub(crate) fn control_day(
     let model = match (model_dir, controller) {
         (Some(dir), ControllerKind::Nmpc) => Some(load_model(dir, adjust.validation_data)?),
         (None, ControllerKind::Nmpc) => bail!("--controller nmpc needs --model DIR"),
-        (_, ControllerKind::Rule) => None,
+        (_, ControllerKind::Rule | ControllerKind::HeatingCurve) => None,
     };
-    let policy = match &model {
-        Some(m) => Policy::Nmpc(m),
-        None => Policy::Rule,
+    let policy = match (&model, controller) {
+        (Some(m), _) => Policy::Nmpc(m),
+        (None, ControllerKind::HeatingCurve) => Policy::HeatingCurve,
+        (None, _) => Policy::Rule,
     };
+    if adjust.tune_heating_curve {
+        let t = dhs_control::tune_shift(
+            &network,
+            &files.scenario,
+            &files.profile,
+            dhs_control::TuningTarget::default(),
+        )
+        .with_context(|| format!("{}: tuning the heating curve", scenario_path.display()))?;
+        let text = serde_json::to_string_pretty(&t)? + "\n";
+        write_atomic(&tuning_path, text.as_bytes())?;
+        eprintln!(
+            "heating curve: lowest shift {:+.2} K holding every bound ({} runs) -> {}",
+            t.shift_k,
+            t.trials.len(),
+            tuning_path.display()
+        );
+        if let Some(h) = files.scenario.heating_curve.as_mut() {
+            h.shift_k = t.shift_k;
+        }
+    }
     let sc = &files.scenario;
     let bar = indicatif::ProgressBar::new(sc.steps as u64);
     bar.set_style(

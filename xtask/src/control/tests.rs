@@ -93,3 +93,51 @@ fn control_day_writes_its_files_and_errors_name_the_file() {
     assert!(e.contains("bad.toml") && e.contains("`steps`"), "{e}");
     assert!(!e.contains('\n'), "one line: {e}");
 }
+
+/// The heating curve through the command's function on a two-day profile with an outdoor
+/// temperature: `--tune` writes the tuning record, the day runs with the shift found (its
+/// violation of the lower bound is zero), and the summary names the policy.
+#[test]
+fn heating_curve_day_with_tuning() {
+    let tmp = tempfile::tempdir().expect("temporary directory");
+    let net = root().join("tests/fixtures/tiny/network.toml");
+    let text = std::fs::read_to_string(root().join("tests/fixtures/tiny/control/scenario.toml"))
+        .expect("scenario")
+        .replacen("steps = 12\n", "steps = 576\n", 1)
+        .replacen(
+            "[nmpc]",
+            "[heating_curve]\npoints = [[-10.0, 90.0], [15.0, 66.0]]\nt_out_filter_h = 2.0\n\n[nmpc]",
+            1,
+        );
+    let sc = tmp.path().join("scenario.toml");
+    std::fs::write(&sc, text).expect("write scenario");
+    let day = "hour,price_eur_mwh,demand_frac_1,demand_frac_2,T_out\n".to_string()
+        + &(0..48)
+            .map(|h| format!("{h},{},0.6,0.7,{}\n", 60 + h % 24, 12.0 - (h % 24) as f64 / 4.0))
+            .collect::<String>();
+    std::fs::write(tmp.path().join("day.csv"), day).expect("write day");
+    let out = tmp.path().join("hc");
+    let adjust = Adjust { tune_heating_curve: true, ..Adjust::default() };
+    let s = control_day(&net, &sc, ControllerKind::HeatingCurve, None, &adjust, &out)
+        .expect("heating-curve days");
+    assert_eq!((s.steps, s.controller.as_str()), (576, "heating_curve"));
+    assert_eq!(s.violation_ts_low_kh, 0.0);
+    let t: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("heating_curve_tuning.json")).expect("tuning file"),
+    )
+    .expect("json");
+    let shift = t["shift_k"].as_f64().expect("shift_k");
+    assert!((-20.0..=30.0).contains(&shift), "{shift}");
+    assert!(t["trials"].as_array().expect("trials").len() >= 2);
+    let plain = tmp.path().join("plain");
+    let e = control_day(
+        &net,
+        &root().join("tests/fixtures/tiny/control/scenario.toml"),
+        ControllerKind::HeatingCurve,
+        None,
+        &Adjust::default(),
+        &plain,
+    )
+    .expect_err("no [heating_curve]");
+    assert!(format!("{e:#}").contains("[heating_curve]"), "{e:#}");
+}

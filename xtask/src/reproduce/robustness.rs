@@ -43,6 +43,7 @@ fn adjust<'a>(v: &RobustnessVariant, steps: Option<usize>, data: &'a pi_rnn::Tab
         backoff_model_quantile: v.backoff_model_quantile,
         rule_t0s_c: None,
         p0_form: None,
+        tune_heating_curve: false,
         validation_data: Some(data),
     }
 }
