@@ -115,5 +115,5 @@ pub use scenario::{
 pub use step::{
     ControllerState, Decision, NmpcController, Observation, RulePolicy, StepInput, StepPolicy,
 };
-pub use summary::{CostSplit, DaySummary, trajectory_csv};
+pub use summary::{CostSplit, DayRow, DaySummary, trajectory_csv};
 pub use wiring::ModelWiring;

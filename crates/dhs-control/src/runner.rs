@@ -184,8 +184,12 @@ pub struct DayRun {
     pub stored_start_kj: f64,
     /// Plant stored heat at its end, kJ.
     pub stored_end_kj: f64,
-    /// The day's indexes, computed on the plant.
+    /// The day's indexes, computed on the plant (over every sample of a run of several
+    /// days).
     pub metrics: DayMetrics,
+    /// For a run of more than one day (`steps > nmpc.steps_per_day`): the indexes of each day
+    /// (the last one possibly partial), the storage correction at that day's mean price.
+    pub days: Vec<DayMetrics>,
     /// Skipped EKF measurement updates (pre-run and test day).
     pub ekf_skipped: usize,
     /// The model's prediction error along the applied trajectory (NMPC only).
@@ -355,11 +359,11 @@ pub fn run_day_with(
     sim.init_steady(t_pre, profile.demand(0)).map_err(ControlError::PlantSetup)?;
     for k in 0..sc.prerun.steps {
         let d = profile.demand(k);
-        let out = sim.step(t_pre, d).map_err(|source| ControlError::Plant {
-            phase: "pre-run",
-            sample: k,
-            source,
-        })?;
+        let plant_err = |source| ControlError::Plant { phase: "pre-run", sample: k, source };
+        if let Some(t) = profile.t_ground_c(k) {
+            sim.set_ground_temperature_c(t).map_err(plant_err)?;
+        }
+        let out = sim.step(t_pre, d).map_err(plant_err)?;
         policy.observe(&Observation { sample: None, t0s_c: t_pre, outputs: out, demand_kw: d })?;
     }
     let stored_start_kj = sim.outputs().stored_heat_kj;
@@ -374,8 +378,12 @@ pub fn run_day_with(
     let mut records = Vec::with_capacity(sc.steps);
     let mut samples = Vec::with_capacity(sc.steps);
     let mut cost_so_far = 0.0;
+    let mut stored_at_day_start = vec![stored_start_kj];
     for k in 0..sc.steps {
         let day_step = k % steps_per_day;
+        if k > 0 && day_step == 0 {
+            stored_at_day_start.push(sim.outputs().stored_heat_kj);
+        }
         for (j, v) in price_h.iter_mut().enumerate() {
             *v = profile.price(k + j);
         }
@@ -396,11 +404,11 @@ pub fn run_day_with(
             });
         }
         let d = profile.demand(k);
-        let out = sim.step(dec.t0s_c, d).map_err(|source| ControlError::Plant {
-            phase: "test-day",
-            sample: k,
-            source,
-        })?;
+        let plant_err = |source| ControlError::Plant { phase: "test-day", sample: k, source };
+        if let Some(t) = profile.t_ground_c(k) {
+            sim.set_ground_temperature_c(t).map_err(plant_err)?;
+        }
+        let out = sim.step(dec.t0s_c, d).map_err(plant_err)?;
         policy.observe(&Observation {
             sample: Some(k),
             t0s_c: dec.t0s_c,
@@ -447,7 +455,20 @@ pub fn run_day_with(
     };
     let stored_end_kj = sim.outputs().stored_heat_kj;
     let metrics = day_metrics(&samples, &params, stored_start_kj, stored_end_kj);
+    // Per day of a run longer than a day: each day's indexes with its own mean price.
+    let mut days = Vec::new();
+    if sc.steps > steps_per_day {
+        stored_at_day_start.push(stored_end_kj);
+        for (d, chunk) in samples.chunks(steps_per_day).enumerate() {
+            let first = d * steps_per_day;
+            let mean_price = (first..first + chunk.len()).map(|k| profile.price(k)).sum::<f64>()
+                / chunk.len() as f64;
+            let p = MetricParams { mean_price_eur_mwh: mean_price, ..params };
+            days.push(day_metrics(chunk, &p, stored_at_day_start[d], stored_at_day_start[d + 1]));
+        }
+    }
     Ok(DayRun {
+        days,
         records,
         stored_start_kj,
         stored_end_kj,

@@ -132,6 +132,94 @@ pub struct DaySummary {
     /// disturbance estimate, K (`null` for the other observers and the rule).
     #[serde(default)]
     pub mean_ts_disturbance_k: Option<f64>,
+    /// Per day of a run of several days (absent for one day): the day's indexes
+    /// ([`DayRow`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub days: Vec<DayRow>,
+}
+
+/// One day of a run of several days (`summary.json`'s `days`, `days.csv`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DayRow {
+    /// Day of the run, from 0.
+    pub day: usize,
+    /// Samples of the day (the last day of a run may be partial).
+    pub steps: usize,
+    /// Electricity cost, €.
+    pub cost_eur: f64,
+    /// Cost with the day's change of stored heat valued at its mean price, €.
+    pub cost_corrected_eur: f64,
+    /// Heat supplied by the station, MWh.
+    pub heat_mwh: f64,
+    /// Change of the network's stored heat over the day, MWh.
+    pub stored_heat_change_mwh: f64,
+    /// Violation of every plant constraint, K·h.
+    pub violation_kh: f64,
+    /// Violation of the loads' lower supply-temperature bound, K·h.
+    pub violation_ts_low_kh: f64,
+    /// Largest shortfall of a load's supply temperature below its bound, K.
+    pub max_ts_shortfall_k: f64,
+    /// Mean and largest solve time of the day, s.
+    pub mean_solve_s: f64,
+    /// Largest solve time, s.
+    pub max_solve_s: f64,
+    /// Samples whose solve fell back to the shifted plan or the rule.
+    pub fallbacks: usize,
+}
+
+impl DayRow {
+    /// The header of `days.csv`.
+    pub const CSV_HEADER: &'static str = "day,steps,cost_eur,cost_corrected_eur,heat_mwh,\
+        stored_heat_change_mwh,violation_kh,violation_ts_low_kh,max_ts_shortfall_k,\
+        mean_solve_s,max_solve_s,fallbacks";
+
+    /// The rows of `run`'s days of `steps_per_day` samples (empty for a run of one day).
+    pub fn of_run(run: &DayRun, steps_per_day: usize) -> Vec<DayRow> {
+        run.days
+            .iter()
+            .zip(run.records.chunks(steps_per_day.max(1)))
+            .enumerate()
+            .map(|(day, (m, recs))| DayRow {
+                day,
+                steps: recs.len(),
+                cost_eur: m.cost_eur,
+                cost_corrected_eur: m.cost_corrected_eur,
+                heat_mwh: m.heat_mwh,
+                stored_heat_change_mwh: m.stored_heat_change_mwh,
+                violation_kh: m.violation_kh,
+                violation_ts_low_kh: m.violation_ts_low_kh,
+                max_ts_shortfall_k: m.max_ts_shortfall_k,
+                mean_solve_s: recs.iter().map(|r| r.solve_s).sum::<f64>() / recs.len() as f64,
+                max_solve_s: recs.iter().map(|r| r.solve_s).fold(0.0, f64::max),
+                fallbacks: recs.iter().filter(|r| r.fallback.is_some()).count(),
+            })
+            .collect()
+    }
+
+    /// `days.csv`: [`DayRow::CSV_HEADER`] and a row per day.
+    pub fn csv(rows: &[DayRow]) -> String {
+        let mut out = String::from(DayRow::CSV_HEADER) + "\n";
+        for r in rows {
+            let _ = writeln!(
+                out,
+                "{},{},{},{},{},{},{},{},{},{},{},{}",
+                r.day,
+                r.steps,
+                r.cost_eur,
+                r.cost_corrected_eur,
+                r.heat_mwh,
+                r.stored_heat_change_mwh,
+                r.violation_kh,
+                r.violation_ts_low_kh,
+                r.max_ts_shortfall_k,
+                r.mean_solve_s,
+                r.max_solve_s,
+                r.fallbacks
+            );
+        }
+        out
+    }
 }
 
 /// An optional value whose key must be present: `null` is `None`, a missing key an error.
@@ -223,6 +311,7 @@ impl DaySummary {
                     .collect();
                 (!d.is_empty()).then(|| d.iter().sum::<f64>() / d.len() as f64)
             },
+            days: DayRow::of_run(run, sc.ts_min.steps_per_day),
         }
     }
 }

@@ -55,6 +55,12 @@ pub enum SimError {
         /// The value given.
         value: f64,
     },
+    /// A ground temperature is outside `dhs_graph::limits::GROUND_C`.
+    #[error("ground temperature {value:?} C is invalid: must be in [-50, 60] C")]
+    InvalidGroundTemperature {
+        /// The value given.
+        value: f64,
+    },
     /// A sample duration is not positive and finite.
     #[error("sample duration {value} s is invalid: must be finite and > 0")]
     InvalidDuration {

@@ -329,6 +329,27 @@ impl Simulator {
         self.t_ground
     }
 
+    /// Sets the undisturbed ground temperature for the samples from now on (a season's
+    /// ground temperature changes slowly; the network's `[ground]` value is the start). The
+    /// water and walls keep their temperatures, and the stored heat is counted from 0 °C, so
+    /// the energy balance holds across the change. An error, changing nothing, outside
+    /// `dhs_graph::limits::GROUND_C`.
+    pub fn set_ground_temperature_c(&mut self, t_ground_c: f64) -> Result<(), SimError> {
+        let [lo, hi] = dhs_graph::limits::GROUND_C;
+        if !(t_ground_c.is_finite() && (lo..=hi).contains(&t_ground_c)) {
+            return Err(SimError::InvalidGroundTemperature { value: t_ground_c });
+        }
+        // Between samples no return sweep is pending (a sample's last step is never deferred),
+        // so every loss computed so far used the old value.
+        debug_assert!(self.pending.is_none());
+        if t_ground_c.to_bits() != self.t_ground.to_bits() {
+            self.t_ground = t_ground_c;
+            // The wall coefficients hold the ground temperature: rebuilt at the next step.
+            self.wall_coef_inv_dt = f64::NAN;
+        }
+        Ok(())
+    }
+
     /// The outputs of the last step (or of the initialisation).
     pub fn outputs(&self) -> &Outputs {
         &self.out

@@ -883,6 +883,7 @@ fn a_row_holds_its_inputs_and_the_outputs_at_the_end_of_its_interval() {
 }
 
 mod fidelity;
+mod ground;
 
 /// The supply network's energy balance behind the NMPC's `p0_form = "supply_balance"`: in a
 /// steady state the station flow is the sum of the load flows, c_w Σ_i qc_i (T0s − Ts_i) is

@@ -231,7 +231,8 @@ pub(crate) fn control_day(
     let network = crate::csvio::read_network(network_path)?;
     let mut files = read_scenario(scenario_path, &network)?;
     let tuning_path = out.join("heating_curve_tuning.json");
-    let mut outputs = vec![out.join("trajectory.csv"), out.join("summary.json")];
+    let mut outputs =
+        vec![out.join("trajectory.csv"), out.join("summary.json"), out.join("days.csv")];
     if adjust.tune_heating_curve {
         outputs.push(tuning_path.clone());
     }
@@ -302,6 +303,9 @@ pub(crate) fn control_day(
     let text = serde_json::to_string_pretty(&summary)? + "\n";
     write_atomic(&out.join("trajectory.csv"), trajectory_csv(&network, &run, sc.tau_s).as_bytes())?;
     write_atomic(&out.join("summary.json"), text.as_bytes())?;
+    if !summary.days.is_empty() {
+        write_atomic(&out.join("days.csv"), dhs_control::DayRow::csv(&summary.days).as_bytes())?;
+    }
     let m = &run.metrics;
     eprintln!(
         "{}: cost {:.2} EUR (corrected for storage {:.2} EUR), stored heat {:+.3} MWh, \

@@ -131,3 +131,80 @@ fn tuning_finds_the_lowest_shift_that_holds_the_bound() {
     let e = tune_shift(&net, &capped, &profile, target).expect_err("capped").to_string();
     assert!(e.contains("misses the bound"), "{e}");
 }
+
+/// A run of two days on a two-day profile is one loop: the plant, the curve's filter and rate
+/// limit carry across midnight, so day 0 of the two-day run is the one-day run to the bit,
+/// and the days' costs, heat, stored heat and violations add up to the run's. The profile's
+/// ground temperature reaches the plant (a colder ground, a larger loss).
+#[test]
+fn a_run_of_two_days_is_one_chained_loop() {
+    let net = Network::from_toml_str(TINY).expect("tiny network");
+    let text = |ground: bool| {
+        let head = if ground { ",T_ground" } else { "" };
+        format!("hour,price_eur_mwh,demand_frac_1,demand_frac_2,T_out{head}\n")
+            + &(0..48)
+                .map(|h| {
+                    let g =
+                        if ground { format!(",{}", 8.0 - h as f64 / 12.0) } else { String::new() };
+                    format!(
+                        "{h},{},0.6,0.7,{}{g}\n",
+                        50 + 5 * (h % 24),
+                        10.0 - (h % 24) as f64 / 3.0
+                    )
+                })
+                .collect::<String>()
+    };
+    let profile = |ground: bool| {
+        DayProfile::from_csv_str(&text(ground), &[1, 2], &[100.0, 150.0], 12).expect("profile")
+    };
+    let two = scenario("t_out_filter_h = 3.0", 576, 288);
+    let run = run_day(&net, &two, &profile(true), Policy::HeatingCurve, &mut |_, _| {})
+        .expect("two days");
+    assert_eq!(run.days.len(), 2);
+    let sum = |f: fn(&DayMetrics) -> f64| run.days.iter().map(f).sum::<f64>();
+    let m = &run.metrics;
+    for (what, total, parts) in [
+        ("cost", m.cost_eur, sum(|d| d.cost_eur)),
+        ("heat", m.heat_mwh, sum(|d| d.heat_mwh)),
+        ("stored", m.stored_heat_change_mwh, sum(|d| d.stored_heat_change_mwh)),
+        ("violation", m.violation_kh, sum(|d| d.violation_kh)),
+        ("ground loss", m.ground_loss_mwh, sum(|d| d.ground_loss_mwh)),
+    ] {
+        assert!(
+            (total - parts).abs() <= 1e-9 * total.abs().max(1e-9),
+            "{what}: {total} vs {parts}"
+        );
+    }
+    for d in &run.days {
+        assert!(d.energy_residual_mwh.abs() <= 1e-9 * d.heat_mwh, "{d:?}");
+    }
+    let one = run_day(
+        &net,
+        &scenario("t_out_filter_h = 3.0", 288, 288),
+        &profile(true),
+        Policy::HeatingCurve,
+        &mut |_, _| {},
+    )
+    .expect("one day");
+    assert_eq!(one.days.len(), 0);
+    assert_eq!(one.metrics.cost_eur.to_bits(), run.days[0].cost_eur.to_bits());
+    assert_eq!(one.metrics.heat_mwh.to_bits(), run.days[0].heat_mwh.to_bits());
+    for (a, b) in one.records.iter().zip(&run.records) {
+        assert_eq!(a.t0s_c.to_bits(), b.t0s_c.to_bits());
+    }
+    // The summary's rows and days.csv.
+    let s = DaySummary::new(&run, &two, Policy::HeatingCurve, "h");
+    assert_eq!(s.days.len(), 2);
+    assert_eq!((s.days[1].day, s.days[1].steps), (1, 288));
+    assert_eq!(s.days[1].cost_eur, run.days[1].cost_eur);
+    let csv = DayRow::csv(&s.days);
+    assert_eq!(csv.lines().count(), 3);
+    assert!(csv.starts_with("day,steps,cost_eur,"));
+    let one_summary = DaySummary::new(&one, &two, Policy::HeatingCurve, "h");
+    assert!(!serde_json::to_string(&one_summary).expect("json").contains("\"days\""));
+    // Without the ground column the plant keeps the network's 10 °C ground: less loss than
+    // on the ground of the profile, which falls from 8 °C to 4 °C.
+    let warm = run_day(&net, &two, &profile(false), Policy::HeatingCurve, &mut |_, _| {})
+        .expect("constant ground");
+    assert!(warm.metrics.ground_loss_mwh < run.metrics.ground_loss_mwh);
+}

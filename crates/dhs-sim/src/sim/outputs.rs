@@ -98,6 +98,7 @@ pub struct Snapshot {
     qc: Vec<f64>,
     loop_flows: Vec<f64>,
     time_s: f64,
+    t_ground: f64,
     outputs: Outputs,
 }
 
@@ -196,6 +197,7 @@ impl Simulator {
             qc: self.qc.clone(),
             loop_flows: self.hyd.x.clone(),
             time_s: self.time_s,
+            t_ground: self.t_ground,
             outputs: self.out.clone(),
         }
     }
@@ -212,6 +214,7 @@ impl Simulator {
         snap.qc.clone_from(&self.qc);
         snap.loop_flows.clone_from(&self.hyd.x);
         snap.time_s = self.time_s;
+        snap.t_ground = self.t_ground;
         snap.outputs.clone_from(&self.out);
     }
 
@@ -242,6 +245,7 @@ impl Simulator {
         self.qc.copy_from_slice(&snap.qc);
         self.hyd.x.copy_from_slice(&snap.loop_flows);
         self.time_s = snap.time_s;
+        self.set_ground_temperature_c(snap.t_ground)?;
         self.out.clone_from(&snap.outputs);
         self.order_valid = false;
         Ok(())
