@@ -110,7 +110,7 @@ pub use runner::{
 };
 pub use scenario::{
     Backoff, ForecastConfig, ForecastKind, MeasurementNoise, ObserverConfig, ObserverKind, Prerun,
-    RuleConfig, Scenario,
+    RuleConfig, Scenario, days_between, month_day,
 };
 pub use step::{
     ControllerState, Decision, NmpcController, Observation, RulePolicy, StepInput, StepPolicy,

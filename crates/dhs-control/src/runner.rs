@@ -323,7 +323,7 @@ fn check_day(
         });
     }
     let steps_per_day = sc.ts_min.steps_per_day;
-    if profile.days(steps_per_day).is_none() {
+    let Some(days) = profile.days(steps_per_day) else {
         return Err(field_err(
             "nmpc.steps_per_day",
             format!(
@@ -333,6 +333,24 @@ fn check_day(
                 sc.tau_s
             ),
         ));
+    };
+    // A profile of several days is a period: the run must stay inside it (a one-day profile
+    // repeats).
+    let needed = sc.first_day + sc.steps.div_ceil(steps_per_day);
+    if days > 1 && needed > days {
+        return Err(field_err(
+            "steps",
+            format!(
+                "{} samples from day {} need days {}..{} of the profile, which has {days} days",
+                sc.steps,
+                sc.first_day,
+                sc.first_day,
+                needed - 1
+            ),
+        ));
+    }
+    if days == 1 && sc.first_day > 0 {
+        return Err(field_err("first_day", "a profile of one day has only day 0"));
     }
     Ok(load_ids)
 }
@@ -356,11 +374,19 @@ pub fn run_day_with(
     let mut sim = Simulator::new(network, sc.sim).map_err(ControlError::PlantSetup)?;
     // Pre-run.
     let t_pre = sc.prerun.t0s_c;
-    sim.init_steady(t_pre, profile.demand(0)).map_err(ControlError::PlantSetup)?;
+    // The test starts at sample k0 of the profile; the pre-run runs over the samples before
+    // it (from the profile's start, over its first samples: the day before a one-day profile
+    // is that day).
+    let k0 = sc.first_day * steps_per_day;
+    let pre_start = if k0 == 0 { 0 } else { k0 + profile.len() - sc.prerun.steps % profile.len() };
+    if let Some(t) = profile.t_ground_c(pre_start) {
+        sim.set_ground_temperature_c(t).map_err(ControlError::PlantSetup)?;
+    }
+    sim.init_steady(t_pre, profile.demand(pre_start)).map_err(ControlError::PlantSetup)?;
     for k in 0..sc.prerun.steps {
-        let d = profile.demand(k);
+        let d = profile.demand(pre_start + k);
         let plant_err = |source| ControlError::Plant { phase: "pre-run", sample: k, source };
-        if let Some(t) = profile.t_ground_c(k) {
+        if let Some(t) = profile.t_ground_c(pre_start + k) {
             sim.set_ground_temperature_c(t).map_err(plant_err)?;
         }
         let out = sim.step(t_pre, d).map_err(plant_err)?;
@@ -385,16 +411,16 @@ pub fn run_day_with(
             stored_at_day_start.push(sim.outputs().stored_heat_kj);
         }
         for (j, v) in price_h.iter_mut().enumerate() {
-            *v = profile.price(k + j);
+            *v = profile.price(k0 + k + j);
         }
-        forecast.fill(profile, k, horizon, &plant_order, &mut demand_h);
+        forecast.fill(profile, k0 + k, horizon, &plant_order, &mut demand_h);
         sc.ts_min.fill(day_step, &mut ts_min_h);
         let input = StepInput {
             sample: k,
             price_eur_mwh: &price_h,
             demand_kw: &demand_h,
             ts_min_c: &ts_min_h,
-            t_out_c: profile.t_out_c(k),
+            t_out_c: profile.t_out_c(k0 + k),
         };
         let dec = policy.decide(&input)?;
         if !dec.t0s_c.is_finite() {
@@ -403,9 +429,9 @@ pub fn run_day_with(
                 reason: format!("`{}` chose T0s = {:?}", policy.name(), dec.t0s_c),
             });
         }
-        let d = profile.demand(k);
+        let d = profile.demand(k0 + k);
         let plant_err = |source| ControlError::Plant { phase: "test-day", sample: k, source };
-        if let Some(t) = profile.t_ground_c(k) {
+        if let Some(t) = profile.t_ground_c(k0 + k) {
             sim.set_ground_temperature_c(t).map_err(plant_err)?;
         }
         let out = sim.step(dec.t0s_c, d).map_err(plant_err)?;
@@ -417,7 +443,7 @@ pub fn run_day_with(
         })?;
         let rec = StepRecord {
             out: out.clone(),
-            price_eur_mwh: profile.price(k),
+            price_eur_mwh: profile.price(k0 + k),
             ts_min_c: sc.ts_min.at(day_step),
             t0s_c: dec.t0s_c,
             plan_blocks_t0s_c: dec.plan_blocks_t0s_c,
@@ -451,7 +477,13 @@ pub fn run_day_with(
         ts_max_c: sc.nmpc.ts_max_c,
         t0r_min_c: sc.nmpc.t0r_min_c,
         t0r_max_c: sc.nmpc.t0r_max_c,
-        mean_price_eur_mwh: profile.mean_price(),
+        // The storage correction's price: the day's mean for a one-day profile, the mean over
+        // the samples run for a period.
+        mean_price_eur_mwh: if profile.len() == steps_per_day {
+            profile.mean_price()
+        } else {
+            (k0..k0 + sc.steps).map(|k| profile.price(k)).sum::<f64>() / sc.steps as f64
+        },
     };
     let stored_end_kj = sim.outputs().stored_heat_kj;
     let metrics = day_metrics(&samples, &params, stored_start_kj, stored_end_kj);
@@ -460,7 +492,7 @@ pub fn run_day_with(
     if sc.steps > steps_per_day {
         stored_at_day_start.push(stored_end_kj);
         for (d, chunk) in samples.chunks(steps_per_day).enumerate() {
-            let first = d * steps_per_day;
+            let first = k0 + d * steps_per_day;
             let mean_price = (first..first + chunk.len()).map(|k| profile.price(k)).sum::<f64>()
                 / chunk.len() as f64;
             let p = MetricParams { mean_price_eur_mwh: mean_price, ..params };

@@ -23,6 +23,12 @@ pub struct Scenario {
     pub day: String,
     /// Closed-loop samples of the test day.
     pub steps: usize,
+    /// Calendar day (`MM-DD`) of the profile's first day, for `control --start`; `None` when
+    /// the profile is not tied to dates.
+    pub start: Option<String>,
+    /// Day of the profile the test starts on (0: its first); the pre-run runs over the
+    /// samples before it.
+    pub first_day: usize,
     /// Sample time, s (plant, model and controller).
     pub tau_s: f64,
     /// Seed of every random choice (the forecast error, the measurement noise).
@@ -174,6 +180,10 @@ pub struct RuleConfig {
 struct ScenarioFile {
     day: String,
     steps: usize,
+    #[serde(default)]
+    start: Option<String>,
+    #[serde(default)]
+    first_day: usize,
     tau_s: f64,
     seed: u64,
     prerun: Prerun,
@@ -236,6 +246,8 @@ impl Scenario {
         let sc = Scenario {
             day: file.day,
             steps: file.steps,
+            start: file.start,
+            first_day: file.first_day,
             tau_s: file.tau_s,
             seed: file.seed,
             prerun: file.prerun,
@@ -286,6 +298,14 @@ impl Scenario {
                 Err(field_err(field, format!("{t} C: must be a water temperature in [0, 200] C")))
             }
         };
+        if let Some(d) = &self.start {
+            month_day(d).ok_or_else(|| {
+                field_err("start", format!("{d:?}: expected a calendar day MM-DD, e.g. \"10-01\""))
+            })?;
+        }
+        if self.first_day > MAX_STEPS {
+            return Err(field_err("first_day", format!("{} is above {MAX_STEPS}", self.first_day)));
+        }
         water("prerun.t0s_c", self.prerun.t0s_c)?;
         water("rule.t0s_c", self.rule.t0s_c)?;
         if let Some(h) = &self.heating_curve {
@@ -367,6 +387,29 @@ impl Scenario {
     pub fn steps_per_hour(&self) -> usize {
         (3600.0 / self.tau_s).round() as usize
     }
+}
+
+/// Days of each month of the 365-day calendar the profiles of `cargo xtask demand` follow.
+const MONTH_DAYS: [usize; 12] = [31, 28, 31, 30, 31, 30, 31, 31, 30, 31, 30, 31];
+
+/// The day of the year (0-based, 365-day calendar) of `MM-DD`; `None` when it is no such day.
+pub fn month_day(text: &str) -> Option<usize> {
+    let (m, d) = text.split_once('-')?;
+    if m.len() != 2 || d.len() != 2 {
+        return None;
+    }
+    let (m, d): (usize, usize) = (m.parse().ok()?, d.parse().ok()?);
+    if !(1..=12).contains(&m) || d == 0 || d > MONTH_DAYS[m - 1] {
+        return None;
+    }
+    Some(MONTH_DAYS[..m - 1].iter().sum::<usize>() + d - 1)
+}
+
+/// Days from `from` to `to` (both `MM-DD`), forward over the new year: `10-01` to `01-15` is
+/// 106.
+pub fn days_between(from: &str, to: &str) -> Option<usize> {
+    let (a, b) = (month_day(from)?, month_day(to)?);
+    Some(if b >= a { b - a } else { b + 365 - a })
 }
 
 /// Most samples of a closed loop or of its pre-run (a year at 300 s is 105 120).

@@ -54,6 +54,14 @@ pub(crate) struct ControlArgs {
     /// supply-temperature bound, written to `heating_curve_tuning.json`; then run with it.
     #[arg(long)]
     tune: bool,
+    /// Runs a part of a period scenario: from this calendar day (MM-DD; the scenario's
+    /// `start` names the profile's first day), after the scenario's rule-based pre-run over
+    /// the samples before it. With `--days`.
+    #[arg(long, requires = "days")]
+    start: Option<String>,
+    /// Days of the part run by `--start`.
+    #[arg(long, requires = "start")]
+    days: Option<usize>,
 }
 
 /// `--observer`: the scenario's `observer.kind` values.
@@ -97,6 +105,8 @@ pub(crate) struct Adjust<'a> {
     pub(crate) p0_form: Option<nmpc::PowerForm>,
     /// Commission the heating curve's shift before the day (`--tune`).
     pub(crate) tune_heating_curve: bool,
+    /// A part of a period scenario: its first calendar day (MM-DD) and its days.
+    pub(crate) part: Option<(&'a str, usize)>,
     /// The model's identification data: its validation-error quantiles are computed from
     /// them when its `model.json` does not record them.
     pub(crate) validation_data: Option<&'a pi_rnn::Table>,
@@ -204,6 +214,7 @@ pub(crate) fn run(args: ControlArgs) -> anyhow::Result<()> {
     let adjust = Adjust {
         observer: args.observer.map(ObserverKind::from),
         tune_heating_curve: args.tune,
+        part: args.start.as_deref().zip(args.days),
         ..Adjust::default()
     };
     control_day(
@@ -240,6 +251,22 @@ pub(crate) fn control_day(
     inputs.extend(model_dir);
     crate::fsutil::check_outputs(&outputs, &inputs)?;
     adjust.apply(&mut files.scenario);
+    if let Some((from, days)) = adjust.part {
+        let sc = &mut files.scenario;
+        let Some(start) = &sc.start else {
+            bail!(
+                "{}: --start needs the scenario's `start`, the calendar day of its profile's \
+                 first day",
+                scenario_path.display()
+            );
+        };
+        sc.first_day = dhs_control::days_between(start, from)
+            .with_context(|| format!("--start {from:?}: expected a calendar day MM-DD"))?;
+        if days == 0 {
+            bail!("--days 0: a part has at least one day");
+        }
+        sc.steps = days.saturating_mul(sc.ts_min.steps_per_day);
+    }
     files.scenario.validate().with_context(|| format!("{}", scenario_path.display()))?;
     let model = match (model_dir, controller) {
         (Some(dir), ControllerKind::Nmpc) => Some(load_model(dir, adjust.validation_data)?),

@@ -103,7 +103,7 @@ fn heating_curve_day_with_tuning() {
     let net = root().join("tests/fixtures/tiny/network.toml");
     let text = std::fs::read_to_string(root().join("tests/fixtures/tiny/control/scenario.toml"))
         .expect("scenario")
-        .replacen("steps = 12\n", "steps = 576\n", 1)
+        .replacen("steps = 12\n", "steps = 576\nstart = \"12-31\"\n", 1)
         .replacen(
             "[nmpc]",
             "[heating_curve]\npoints = [[-10.0, 90.0], [15.0, 66.0]]\nt_out_filter_h = 2.0\n\n[nmpc]",
@@ -129,6 +129,23 @@ fn heating_curve_day_with_tuning() {
     let shift = t["shift_k"].as_f64().expect("shift_k");
     assert!((-20.0..=30.0).contains(&shift), "{shift}");
     assert!(t["trials"].as_array().expect("trials").len() >= 2);
+    // A part: the second day of the period (01-01 after 12-31; the fixture's days are 4 h,
+    // 48 samples), after the rule-based pre-run over the samples before it; a part past the
+    // period's end (12 days) is an error.
+    let part = tmp.path().join("part");
+    let adjust = Adjust { part: Some(("01-01", 1)), ..Adjust::default() };
+    let p =
+        control_day(&net, &sc, ControllerKind::HeatingCurve, None, &adjust, &part).expect("part");
+    assert_eq!(p.steps, 48);
+    let rows = std::fs::read_to_string(part.join("trajectory.csv")).expect("trajectory");
+    let price_col = rows.lines().next().unwrap().split(',').position(|c| c == "price_eur_mwh");
+    let first_price: f64 =
+        rows.lines().nth(1).unwrap().split(',').nth(price_col.unwrap()).unwrap().parse().unwrap();
+    assert_eq!(first_price, 64.0, "hour 4 of the profile");
+    let adjust = Adjust { part: Some(("12-31", 13)), ..Adjust::default() };
+    let e = control_day(&net, &sc, ControllerKind::HeatingCurve, None, &adjust, &part)
+        .expect_err("past the end");
+    assert!(format!("{e:#}").contains("`steps`"), "{e:#}");
     let plain = tmp.path().join("plain");
     let e = control_day(
         &net,

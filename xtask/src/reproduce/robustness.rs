@@ -44,6 +44,7 @@ fn adjust<'a>(v: &RobustnessVariant, steps: Option<usize>, data: &'a pi_rnn::Tab
         rule_t0s_c: None,
         p0_form: None,
         tune_heating_curve: false,
+        part: None,
         validation_data: Some(data),
     }
 }
