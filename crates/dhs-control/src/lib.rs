@@ -74,6 +74,7 @@
 
 mod error;
 mod forecast;
+mod margins;
 pub mod metrics;
 mod noise;
 mod prediction;
@@ -88,6 +89,7 @@ mod tests;
 
 pub use error::ControlError;
 pub use forecast::DemandForecast;
+pub use margins::{MarginSummary, ts_margins};
 pub use metrics::{DayMetrics, MetricParams, StepSample, day_metrics};
 pub use prediction::{
     HorizonError, PredictionError, PredictionLog, PredictionSummary, REPORTED_STEPS,

@@ -4,11 +4,14 @@ use std::time::Instant;
 
 use dhs_graph::Network;
 use dhs_sim::{Outputs, Simulator};
-use nmpc::{Controller, Fallback, Observer, OutputOffset, QpStats, SolveInput, SolveStatus};
+use nmpc::{
+    Controller, Fallback, Observer, OutputOffset, QpStats, SolveInput, SolveStatus, TsMargins,
+};
 use rnn_core::SequenceModel;
 
 use crate::error::{ControlError, field_err};
 use crate::forecast::DemandForecast;
+use crate::margins::{MarginSummary, margin_summary, ts_margins};
 use crate::metrics::{DayMetrics, MetricParams, StepSample, day_metrics};
 use crate::noise::NoiseSource;
 use crate::prediction::{PredictionError, PredictionLog, prediction_error};
@@ -188,6 +191,9 @@ pub struct DayRun {
     /// The back-off of each load's lower Ts bound, K, by load (ascending id; empty for the
     /// rule-based policy).
     pub ts_backoff_by_load: Vec<f64>,
+    /// The adaptive margins added to that back-off (`None` without `backoff.adaptive` and
+    /// for the rule-based policy).
+    pub ts_margins: Option<MarginSummary>,
 }
 
 impl DayRun {
@@ -214,8 +220,8 @@ struct NmpcParts<'a> {
     noise: Option<NoiseSource>,
     /// The observer's measurement: the true outputs plus the scenario's noise.
     y_meas: Vec<f64>,
-    /// Back-off of each load's lower Ts bound, K, in the controller's order (`y_ts`).
-    ts_backoff: Vec<f64>,
+    /// Back-off of each load's lower Ts bound per horizon step, K ([`ts_margins`]).
+    margins: TsMargins,
 }
 
 impl NmpcParts<'_> {
@@ -232,6 +238,8 @@ impl NmpcParts<'_> {
         if let Some(n) = self.noise.as_mut() {
             n.apply(&mut self.y_meas);
         }
+        let (model, obs) = (self.m.model.as_ref(), &self.obs);
+        self.margins.observe(model, obs.state(), obs.disturbance(), u, &self.y_meas)?;
         self.obs.update(self.m.model.as_ref(), u, &self.y_meas)
     }
 }
@@ -301,9 +309,13 @@ fn observer(sc: &Scenario, m: &ControlModel) -> Result<Observer, nmpc::NmpcError
 ///    rule-based policy returns its constant). With an offset-free observer the NMPC predicts
 ///    on the model plus the estimated output disturbances ([`nmpc::OutputOffset`]); with any
 ///    observer the bound it gets for each load is the schedule plus that load's back-off
-///    ([`ts_backoff`]). The plant runs sample k with T0s(k) and the true demands; the
+///    ([`ts_backoff`]) and, with `backoff.adaptive`, its adaptive margin at each horizon
+///    step ([`ts_margins`]). The plant runs sample k with T0s(k) and the true demands; the
 ///    observer is updated with the applied input, the measured demands and the measured
-///    outputs (with the scenario's measurement noise, if any).
+///    outputs (with the scenario's measurement noise, if any). Before each observer update
+///    (pre-run and test day) the adaptive margins compare their lead predictions with the
+///    measurement and adapt ([`nmpc::TsMargins::observe`]); their miss counts restart with
+///    the test day.
 /// 3. The indexes of [`crate::metrics`] on the plant's samples, and (NMPC) the model's
 ///    prediction error along the applied trajectory.
 ///
@@ -356,8 +368,8 @@ pub fn run_day(
             let obs = observer(sc, m).map_err(nmpc_err(None))?;
             let noise = NoiseSource::new(&sc.noise, &wiring, sc.seed);
             let y_meas = vec![0.0; m.model.dims().n_y];
-            let ts_backoff = ts_backoff(sc, m, &wiring)?;
-            Some(NmpcParts { m, wiring, ctl, obs, noise, y_meas, ts_backoff })
+            let margins = ts_margins(sc, m, &wiring)?;
+            Some(NmpcParts { m, wiring, ctl, obs, noise, y_meas, margins })
         }
     };
     let (n_u, n_y) = parts.as_ref().map_or((0, 0), |p| {
@@ -383,6 +395,9 @@ pub fn run_day(
         }
     }
     let stored_start_kj = sim.outputs().stored_heat_kj;
+    if let Some(p) = parts.as_mut() {
+        p.margins.reset_counts();
+    }
     // Test day.
     let horizon = sc.nmpc.horizon_steps;
     let n_loads = load_ids.len();
@@ -424,11 +439,7 @@ pub fn run_day(
             }
             forecast.fill(profile, k, horizon, p.wiring.demand_loads(), &mut demand_h);
             sc.ts_min.fill(day_step, &mut ts_min_h);
-            for (row, &lo) in ts_min_loads.chunks_exact_mut(n_loads).zip(&ts_min_h) {
-                for (v, b) in row.iter_mut().zip(&p.ts_backoff) {
-                    *v = lo + b;
-                }
-            }
+            p.margins.tighten(&ts_min_h, &mut ts_min_loads).map_err(nmpc_err(Some(k)))?;
             let input = SolveInput {
                 x0: p.obs.state(),
                 last_t0s_c: last_t0s,
@@ -498,11 +509,15 @@ pub fn run_day(
     });
     let ts_backoff_by_load = parts.as_ref().map_or_else(Vec::new, |p| {
         let mut by_output = vec![f64::NAN; n_y];
-        for (&j, &b) in p.wiring.signal_map().y_ts.iter().zip(&p.ts_backoff) {
+        for (&j, &b) in p.wiring.signal_map().y_ts.iter().zip(&p.margins.state().fixed_k) {
             by_output[j] = b;
         }
         p.wiring.ts_by_load(&by_output)
     });
+    let ts_margins = match &parts {
+        Some(p) => margin_summary(sc, p.m, &p.wiring, &p.margins)?,
+        None => None,
+    };
     Ok(DayRun {
         records,
         stored_start_kj,
@@ -512,5 +527,6 @@ pub fn run_day(
         prediction,
         wall_s: start.elapsed().as_secs_f64(),
         ts_backoff_by_load,
+        ts_margins,
     })
 }

@@ -7,7 +7,7 @@
 //! The controller takes that bound as an input of every solve; the scenario owns the clock.
 
 use dhs_sim::SimConfig;
-use nmpc::{DayNightBound, DisturbanceConfig, EkfConfig, NmpcConfig};
+use nmpc::{AdaptiveConfig, DayNightBound, DisturbanceConfig, EkfConfig, NmpcConfig};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ControlError, field_err};
@@ -125,6 +125,9 @@ pub struct ObserverConfig {
 /// A margin for the model's prediction error that the observer does not remove:
 /// `b_i = ts_min_k + max(0, Q_p,i)` with `Q_p,i` the p-quantile (`model_quantile`) of the
 /// model's recorded validation error for `Ts_i` ([`crate::ts_backoff`]), or `ts_min_k` alone.
+/// With `adaptive`, `ts_min_k` plus a margin per load and lead bin of the horizon that adapts
+/// online to the prediction errors the closed loop observes ([`nmpc::TsMargins`],
+/// [`crate::ts_margins`]).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Backoff {
@@ -134,6 +137,12 @@ pub struct Backoff {
     /// levels `model.json` records, `pi_rnn::QUANTILE_LEVELS`); absent: none.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub model_quantile: Option<f64>,
+    /// Adaptive margins (`adaptive = { level = 0.95, ... }`, every key optional): each starts
+    /// at the model's validation-error quantile at the recorded level nearest `level` (or at
+    /// `initial_k` when the model records none) and tracks the `level` quantile of the
+    /// closed loop's own prediction errors; absent: none. Not with `model_quantile`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub adaptive: Option<AdaptiveConfig>,
 }
 
 /// Gaussian noise on the plant's outputs as the observer measures them (the demands are
@@ -340,6 +349,16 @@ impl Scenario {
             && !(p > 0.0 && p < 1.0)
         {
             return Err(field_err("backoff.model_quantile", format!("must be in (0, 1), got {p}")));
+        }
+        if let Some(a) = &self.backoff.adaptive {
+            if self.backoff.model_quantile.is_some() {
+                return Err(field_err(
+                    "backoff.model_quantile",
+                    "not with `backoff.adaptive`, whose margins start from the model's quantile \
+                     at the level nearest `adaptive.level`",
+                ));
+            }
+            a.validate().map_err(|e| nested("backoff.adaptive", e))?;
         }
         let n = &self.noise;
         for (field, v, max, unit) in [

@@ -7,6 +7,7 @@ use std::fmt::Write as _;
 use dhs_graph::Network;
 use serde::{Deserialize, Serialize};
 
+use crate::margins::MarginSummary;
 use crate::prediction::PredictionSummary;
 use crate::runner::{DayRun, Policy};
 use crate::scenario::{ForecastKind, MeasurementNoise, Scenario};
@@ -125,6 +126,10 @@ pub struct DaySummary {
     /// the rule-based policy).
     #[serde(default)]
     pub backoff_ts_by_load_k: Vec<f64>,
+    /// The adaptive margins on top of that back-off (`backoff.adaptive`; `null` or absent
+    /// without them).
+    #[serde(default)]
+    pub ts_margins: Option<MarginSummary>,
     /// Measurement noise on the observer's outputs (zero when absent).
     #[serde(default)]
     pub noise: MeasurementNoise,
@@ -214,6 +219,7 @@ impl DaySummary {
             backoff_ts_min_k: sc.backoff.ts_min_k,
             backoff_model_quantile: sc.backoff.model_quantile,
             backoff_ts_by_load_k: run.ts_backoff_by_load.clone(),
+            ts_margins: run.ts_margins.clone(),
             noise: sc.noise,
             mean_ts_disturbance_k: {
                 let d: Vec<f64> = run

@@ -694,6 +694,71 @@ fn model_quantile_backoff_per_load() {
     assert!(e.contains("backoff.model_quantile"), "{e}");
 }
 
+/// `backoff.adaptive`: the table parses with defaults for the keys it omits, its ranges are
+/// errors naming `backoff.adaptive.<field>`, and it excludes `model_quantile`. On the tiny
+/// network the margins start from the model's horizon quantile at the recorded level nearest
+/// `level` (0.95 for 0.9; 3 and 4 K), or from `initial_k` when the model records none; they
+/// adapt over the pre-run and the day, the plant's bound stays the schedule, and the day's
+/// summary reports them by load and lead bin and survives a JSON round trip.
+#[test]
+fn adaptive_margins_parse_start_from_the_model_and_are_reported() {
+    let with =
+        |table: &str| SCENARIO.replacen("ts_min_k = 0.0", &format!("ts_min_k = 0.0\n{table}"), 1);
+    let sc = Scenario::from_toml_str(&with("adaptive = { level = 0.9, gain = 0.3 }")).expect("sc");
+    let a = sc.backoff.adaptive.expect("adaptive");
+    assert_eq!((a.level, a.gain, a.max_k), (0.9, 0.3, nmpc::AdaptiveConfig::default().max_k));
+    for (table, needle) in [
+        ("adaptive = { level = 1.5 }", "backoff.adaptive.level"),
+        ("adaptive = { gain = -1.0 }", "backoff.adaptive.gain"),
+        ("adaptive = { min_k = 2.0, max_k = 1.0 }", "backoff.adaptive.min_k"),
+        ("adaptive = { bogus = 1.0 }", "bogus"),
+        ("model_quantile = 0.9\nadaptive = {}", "backoff.model_quantile"),
+    ] {
+        let e = Scenario::from_toml_str(&with(table)).expect_err(needle).to_string();
+        assert!(e.contains(needle), "{needle}: {e}");
+    }
+    let mut model = tiny_model();
+    let net = Network::from_toml_str(TINY).expect("tiny network");
+    let profile = tiny_day(|h| if h < 1 { 40.0 } else { 200.0 }, 0.7, 0.8);
+    let text = short_day(5, 8).replacen(
+        "ts_min_k = 0.0",
+        "ts_min_k = 0.25\nadaptive = { level = 0.9, initial_k = 2.0 }",
+        1,
+    );
+    let sc = Scenario::from_toml_str(&text).expect("scenario");
+    let day = |m: &ControlModel| {
+        run_day(&net, &sc, &profile, Policy::Nmpc(m), &mut |_, _| {}).expect("nmpc day")
+    };
+    let plain = day(&model);
+    let s = plain.ts_margins.as_ref().expect("adaptive margins reported");
+    assert_eq!((s.initial_level, s.initial_k_by_load.as_slice()), (None, &[2.0, 2.0][..]));
+    let q = |a: f64, b: f64| vec![0.0, a, b];
+    model.validation_error = Some(pi_rnn::ErrorQuantiles {
+        levels: vec![0.05, 0.5, 0.95],
+        horizon_steps: 12,
+        free_run: [("Ts_1".to_string(), q(0.1, 2.0)), ("Ts_2".to_string(), q(-0.5, -0.2))].into(),
+        horizon: [("Ts_1".to_string(), q(0.0, 3.0)), ("Ts_2".to_string(), q(0.0, 4.0))].into(),
+    });
+    let run = day(&model);
+    let s = run.ts_margins.as_ref().expect("adaptive margins reported");
+    assert_eq!((s.level, s.initial_level), (0.9, Some(0.95)));
+    assert_eq!(s.initial_k_by_load, [3.0, 4.0]);
+    assert_eq!(s.lead_bins, [[1, 1], [2, 3], [4, 6], [7, 12]]);
+    assert_eq!(run.ts_backoff_by_load, [0.25, 0.25], "the fixed part");
+    assert_eq!((s.final_k_by_load.len(), s.final_k_by_load[0].len()), (2, 4));
+    assert_eq!((s.mean_k_by_bin.len(), s.miss_rate_by_bin.len()), (4, 4));
+    assert!(s.miss_rate_by_bin.iter().all(|r| r.is_some_and(|r| (0.0..=1.0).contains(&r))));
+    assert_ne!(s.final_k_by_load[0], [3.0; 4], "the margins adapted");
+    for (r, p) in run.records.iter().zip(&plain.records) {
+        assert_eq!(r.ts_min_c, p.ts_min_c, "the plant's bound is the schedule");
+    }
+    let summary = DaySummary::new(&run, &sc, Policy::Nmpc(&model), "hash");
+    let json = serde_json::to_string(&summary).expect("json");
+    let back: DaySummary = serde_json::from_str(&json).expect("parse");
+    assert_eq!(back.ts_margins, summary.ts_margins);
+    assert_eq!(back.ts_margins.as_ref(), Some(s));
+}
+
 /// The time stamp convention, the same as `simulate`'s and `generate-data`'s
 /// (`docs/formats.md` §4): record k and `trajectory.csv` row k have `time_s = k τs`, the T0s
 /// and the demands applied from k τs to (k + 1) τs and the plant outputs at (k + 1) τs. The

@@ -185,6 +185,11 @@ pub struct AdaptiveState {
     pub observed: Vec<u64>,
     /// Of those, the residuals above the margin (misses).
     pub missed: Vec<u64>,
+    /// Sum of each margin over the samples since the last count reset (the margins in effect
+    /// at each sample, before its update), K.
+    pub margin_sum_k: Vec<f64>,
+    /// Samples since the last count reset.
+    pub samples: u64,
 }
 
 /// Everything that determines a [`TsMargins`]' future; serialise it with the controller's
@@ -237,17 +242,17 @@ fn check_len(what: &'static str, expected: usize, got: usize) -> Result<(), Nmpc
 
 fn check_fixed(fixed_k: &[f64]) -> Result<(), NmpcError> {
     check_finite("fixed back-off", fixed_k)?;
-    if let Some(v) = fixed_k.iter().find(|v| !(0.0..=MAX_MARGIN_K).contains(*v)) {
+    if let Some(v) = fixed_k.iter().find(|v| **v < 0.0) {
         return Err(NmpcError::InvalidConfig {
             field: "ts_backoff",
-            reason: format!("{v} K: every back-off must be in [0, {MAX_MARGIN_K}] K"),
+            reason: format!("{v} K: every back-off must be >= 0"),
         });
     }
     Ok(())
 }
 
 impl TsMargins {
-    /// A fixed back-off `fixed_k[i]` of load i (controller order, K, each in [0, 50]).
+    /// A fixed back-off `fixed_k[i]` of load i (controller order, K, each finite and >= 0).
     pub fn fixed(fixed_k: Vec<f64>) -> Result<TsMargins, NmpcError> {
         check_fixed(&fixed_k)?;
         Ok(TsMargins {
@@ -293,6 +298,8 @@ impl TsMargins {
             branches: VecDeque::with_capacity(horizon),
             observed: vec![0; bins.len() * n],
             missed: vec![0; bins.len() * n],
+            margin_sum_k: vec![0.0; bins.len() * n],
+            samples: 0,
         };
         TsMargins::from_state(MarginState { fixed_k, adaptive: Some(adaptive) })
     }
@@ -320,6 +327,7 @@ impl TsMargins {
             check_len("margins (bins × loads)", cells, a.margin_k.len())?;
             check_len("margin counts (bins × loads)", cells, a.observed.len())?;
             check_len("margin counts (bins × loads)", cells, a.missed.len())?;
+            check_len("margin sums (bins × loads)", cells, a.margin_sum_k.len())?;
             check_finite("margins", &a.margin_k)?;
             if a.branches.len() > a.horizon {
                 return Err(NmpcError::DimensionMismatch {
@@ -392,11 +400,25 @@ impl TsMargins {
         &self.scratch.residuals
     }
 
-    /// Restarts the miss counts (the margins and branches are kept).
+    /// Mean of each adaptive margin over the samples since construction or the last
+    /// [`TsMargins::reset_counts`], K, bin-major; empty for a fixed back-off or before the
+    /// first sample.
+    pub fn mean_margins_k(&self) -> Vec<f64> {
+        match &self.state.adaptive {
+            Some(a) if a.samples > 0 => {
+                a.margin_sum_k.iter().map(|s| s / a.samples as f64).collect()
+            }
+            _ => Vec::new(),
+        }
+    }
+
+    /// Restarts the miss counts and the margins' means (the margins and branches are kept).
     pub fn reset_counts(&mut self) {
         if let Some(a) = &mut self.state.adaptive {
             a.observed.fill(0);
             a.missed.fill(0);
+            a.margin_sum_k.fill(0.0);
+            a.samples = 0;
         }
     }
 
@@ -495,6 +517,10 @@ impl TsMargins {
         }
         let c = a.config;
         let alpha = c.alpha();
+        a.samples += 1;
+        for (sum, m) in a.margin_sum_k.iter_mut().zip(&a.margin_k) {
+            *sum += m;
+        }
         for cell in 0..a.margin_k.len() {
             let seen = s.seen[cell];
             if seen == 0 {

@@ -66,13 +66,11 @@ fn adaptive_margin_reaches_its_coverage_on_known_distributions() {
     }
     m.reset_counts();
     let start = m.margins_k().to_vec();
-    let (mut sum, t) = ([0.0; 2], 18_000);
+    let t = 18_000;
     for _ in 0..t {
         feed(&mut m, draw(&mut rng));
-        for (s, v) in sum.iter_mut().zip(m.margins_k()) {
-            *s += v;
-        }
     }
+    let mean = m.mean_margins_k();
     let a = m.state().adaptive.as_ref().expect("adaptive");
     let quantile = [sigma * 1.2815515655446004, b * 5f64.ln()];
     for i in 0..2 {
@@ -81,8 +79,7 @@ fn adaptive_margin_reaches_its_coverage_on_known_distributions() {
         let identity = (a.margin_k[i] / start[i]).ln() / (cfg.gain * t as f64);
         assert!((rate - 0.1 - identity).abs() < 1e-9, "load {i}: rate {rate}, identity {identity}");
         assert!((rate - 0.1).abs() <= 0.01, "load {i}: miss rate {rate}");
-        let mean = sum[i] / t as f64;
-        assert!((mean / quantile[i] - 1.0).abs() < 0.03, "load {i}: mean margin {mean}");
+        assert!((mean[i] / quantile[i] - 1.0).abs() < 0.03, "load {i}: mean margin {}", mean[i]);
     }
     assert_eq!(m.miss_counts(), [(2 * t as u64, a.missed[0] + a.missed[1])]);
 }
