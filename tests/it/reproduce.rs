@@ -237,6 +237,7 @@ fn tiny_study_runs_every_stage_with_consistent_artefacts() {
             "robustness-pi_gru-seed1-v1",
             "robustness-pi_gru-seed1-v2",
             "robustness-pi_gru-seed1-v3",
+            "robustness-pi_gru-seed1-v4",
             "selection-gru-rmsprop-seed1",
             "selection-lstm-adam-seed1",
             "selection-lstm-rmsprop-seed1",
@@ -526,6 +527,21 @@ fn tiny_study_runs_every_stage_with_consistent_artefacts() {
     assert!(by_load.iter().any(|&b| b > 0.0), "{by_load:?}");
     assert_eq!(backed["backoff_model_quantile"], 0.9);
     assert!(doc.contains("- offset-free, validation-error back-off: met on"), "goal line");
+    // The adaptive margins start from the same model's horizon quantile at 0.9 and report
+    // their state by load and lead bin.
+    let adaptive =
+        json(&found["robustness-pi_gru-seed1-v4"].join("summary.json"))["summary"].clone();
+    let m = &adaptive["ts_margins"];
+    assert_eq!((m["level"].as_f64(), m["initial_level"].as_f64()), (Some(0.9), Some(0.9)));
+    for (i, id) in ids.iter().enumerate() {
+        let qv = q["horizon"][format!("Ts_{id}")][level].as_f64().unwrap();
+        let initial = m["initial_k_by_load"][i].as_f64().unwrap();
+        assert_eq!(initial, qv.max(0.0), "load {id}");
+    }
+    let rates = m["miss_rate_by_bin"].as_array().unwrap();
+    assert_eq!(rates.len(), m["lead_bins"].as_array().unwrap().len());
+    assert!(rates.iter().all(|r| r.as_f64().is_some_and(|r| (0.0..=1.0).contains(&r))), "{m}");
+    assert!(doc.contains("| PI-GRU 10 (full data) | offset-free, adaptive margins |"));
     for (variant, s) in [("open loop", &open), ("offset-free, noise", &noisy)] {
         let row = doc
             .lines()

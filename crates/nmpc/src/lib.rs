@@ -3,7 +3,9 @@
 //! multiple-shooting SQP with input blocking whose QPs are condensed and solved by clarabel.
 //! Entry type: [`Controller`]; its state estimate comes from an [`Observer`] (the paper's
 //! open-loop observer, an EKF, or the offset-free observers that also estimate output
-//! disturbances, module [`observer`]; the prediction then runs on [`OutputOffset`]). It never depends on the simulator:
+//! disturbances, module [`observer`]; the prediction then runs on [`OutputOffset`]), and the
+//! back-off of its lower supply-temperature bounds per load and lead step from a [`TsMargins`]
+//! (fixed, or adapted online from the closed loop's prediction errors, module [`margin`]). It never depends on the simulator:
 //! closed loops are assembled in the `dhs-control` crate.
 //!
 //! # The optimal-control problem

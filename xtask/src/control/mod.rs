@@ -84,6 +84,8 @@ pub(crate) struct Adjust<'a> {
     pub(crate) noise: Option<MeasurementNoise>,
     pub(crate) backoff_ts_min_k: Option<f64>,
     pub(crate) backoff_model_quantile: Option<f64>,
+    /// Adaptive margins, instead of the scenario's `backoff.adaptive`.
+    pub(crate) backoff_adaptive: Option<nmpc::AdaptiveConfig>,
     /// The rule-based policy's supply temperature, instead of the scenario's `rule.t0s_c`.
     pub(crate) rule_t0s_c: Option<f64>,
     /// The NMPC's form of P0, instead of the scenario's `nmpc.p0_form`.
@@ -112,6 +114,9 @@ impl Adjust<'_> {
         }
         if let Some(p) = self.backoff_model_quantile {
             sc.backoff.model_quantile = Some(p);
+        }
+        if let Some(a) = self.backoff_adaptive {
+            sc.backoff.adaptive = Some(a);
         }
         if let Some(t) = self.rule_t0s_c {
             sc.rule.t0s_c = t;

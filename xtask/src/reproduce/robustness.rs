@@ -41,6 +41,7 @@ fn adjust<'a>(v: &RobustnessVariant, steps: Option<usize>, data: &'a pi_rnn::Tab
         noise: v.noise,
         backoff_ts_min_k: v.backoff_ts_min_k,
         backoff_model_quantile: v.backoff_model_quantile,
+        backoff_adaptive: v.backoff_adaptive,
         rule_t0s_c: None,
         p0_form: None,
         validation_data: Some(data),
@@ -183,6 +184,7 @@ pub(crate) fn robustness_section(s: &mut String, study: &Study, runs: &[Robustne
             && v.noise.is_none()
             && v.backoff_ts_min_k.is_none_or(|b| b == 0.0)
             && v.backoff_model_quantile.is_none()
+            && v.backoff_adaptive.is_none()
     });
     // Per offset-free, noise-free variant: days checked, and per model the seeds that miss.
     let mut goals: Vec<GoalCheck> = Vec::new();

@@ -233,6 +233,10 @@ pub(crate) struct RobustnessVariant {
     /// the scenario's `backoff.model_quantile`).
     #[serde(default)]
     pub(crate) backoff_model_quantile: Option<f64>,
+    /// Adaptive margins of the lower T_s bounds (the scenario's `backoff.adaptive` table;
+    /// absent: the scenario's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub(crate) backoff_adaptive: Option<nmpc::AdaptiveConfig>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -755,6 +759,23 @@ impl Study {
                 bail!("{}: `[robustness]` field `models`: `{bad}` is not a grid entry", ctx());
             }
             for v in &r.variant {
+                if let Some(a) = &v.backoff_adaptive {
+                    if v.backoff_model_quantile.is_some() {
+                        bail!(
+                            "{}: `[[robustness.variant]]` `{}`: backoff_adaptive and \
+                             backoff_model_quantile exclude each other",
+                            ctx(),
+                            v.label
+                        );
+                    }
+                    if let Err(e) = a.validate() {
+                        bail!(
+                            "{}: `[[robustness.variant]]` `{}`: backoff_adaptive: {e}",
+                            ctx(),
+                            v.label
+                        );
+                    }
+                }
                 if let Some(b) = v.backoff_ts_min_k
                     && !(b.is_finite() && b >= 0.0)
                 {

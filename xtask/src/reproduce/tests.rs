@@ -487,6 +487,7 @@ fn the_plan_lists_every_unit_and_shards_partition_its_trainings() {
             "robustness-pi_gru-seed1-v1",
             "robustness-pi_gru-seed1-v2",
             "robustness-pi_gru-seed1-v3",
+            "robustness-pi_gru-seed1-v4",
         ]
     );
     // Downstream keys name the planned upstream units: the physics unit's baseline and the
