@@ -361,7 +361,8 @@ impl TsMargins {
         &self.bins
     }
 
-    /// The whole back-off of load `i` at lead `lead` (1 = horizon step 0), K.
+    /// The whole back-off of load `load` at lead `lead` (1 = horizon step 0), K. Panics if
+    /// `load >= n_loads()` (a dimension misuse).
     pub fn backoff_k(&self, load: usize, lead: usize) -> f64 {
         let fixed = self.state.fixed_k[load];
         match &self.state.adaptive {
