@@ -218,6 +218,8 @@ struct Scratch {
     seen: Vec<u32>,
     /// Residuals of the last sample, K, lead-major (`[lead − 1][load]`).
     residuals: Vec<f64>,
+    /// The branch dropped last, reused for the next one (no allocation per sample).
+    spare: Option<Branch>,
 }
 
 /// The back-off of each load's lower supply-temperature bound at every horizon step (module
@@ -480,11 +482,15 @@ impl TsMargins {
         s.seen.resize(self.bins.len() * n, 0);
         s.residuals.clear();
         // The branch of sample k.
-        let ts_offset = a.ts_rows.iter().map(|&r| offset.map_or(0.0, |o| o[r])).collect();
         if a.branches.len() == a.horizon {
-            a.branches.pop_front();
+            s.spare = a.branches.pop_front();
         }
-        a.branches.push_back(Branch { x: x_hat.to_vec(), ts_offset });
+        let mut fresh = s.spare.take().unwrap_or_else(|| Branch { x: vec![], ts_offset: vec![] });
+        fresh.x.clear();
+        fresh.x.extend_from_slice(x_hat);
+        fresh.ts_offset.clear();
+        fresh.ts_offset.extend(a.ts_rows.iter().map(|&r| offset.map_or(0.0, |o| o[r])));
+        a.branches.push_back(fresh);
         let live = a.branches.len();
         s.residuals.resize(live * n, 0.0);
         let mut have_last = false;
@@ -514,7 +520,7 @@ impl TsMargins {
         }
         // Branches at lead N have made their last prediction.
         if a.branches.len() == a.horizon {
-            a.branches.pop_front();
+            s.spare = a.branches.pop_front();
         }
         let c = a.config;
         let alpha = c.alpha();
