@@ -81,6 +81,7 @@
 mod error;
 mod forecast;
 mod heating_curve;
+mod margins;
 pub mod metrics;
 mod noise;
 mod prediction;
@@ -99,6 +100,7 @@ pub use forecast::DemandForecast;
 pub use heating_curve::{
     HeatingCurve, HeatingCurveConfig, MAX_SHIFT_K, Tuning, TuningTarget, TuningTrial, tune_shift,
 };
+pub use margins::{MarginSummary, ts_margins};
 pub use metrics::{DayMetrics, MetricParams, StepSample, day_metrics};
 pub use prediction::{
     HorizonError, PredictionError, PredictionLog, PredictionSummary, REPORTED_STEPS,

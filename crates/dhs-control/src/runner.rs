@@ -10,6 +10,7 @@ use rnn_core::SequenceModel;
 use crate::error::{ControlError, field_err};
 use crate::forecast::DemandForecast;
 use crate::heating_curve::HeatingCurve;
+use crate::margins::{MarginSummary, margin_summary};
 use crate::metrics::{DayMetrics, MetricParams, StepSample, day_metrics};
 use crate::prediction::PredictionError;
 use crate::profile::DayProfile;
@@ -199,6 +200,9 @@ pub struct DayRun {
     /// The back-off of each load's lower Ts bound, K, by load (ascending id; empty for the
     /// rule-based policy).
     pub ts_backoff_by_load: Vec<f64>,
+    /// The adaptive margins added to that back-off (`None` without `backoff.adaptive` and
+    /// for the rule-based policy).
+    pub ts_margins: Option<MarginSummary>,
 }
 
 impl DayRun {
@@ -255,20 +259,26 @@ pub fn ts_backoff(
         .collect()
 }
 
-/// Runs the pre-run and the test day of `scenario` on the plant of `network`.
+/// Runs the pre-run and the test day of `scenario` on the plant of `network` with a built-in
+/// policy ([`run_day_with`] and, for the NMPC, an [`NmpcController`] with its diagnostics).
 ///
-/// 1. Pre-run: the plant starts in the steady state of the day's first sample and is driven
-///    for `prerun.steps` samples at `prerun.t0s_c` over the day profile; the observer follows
-///    (washout of the model state from zero).
+/// 1. Pre-run: the plant starts in the steady state of the pre-run's first sample and is
+///    driven for `prerun.steps` samples at `prerun.t0s_c` over the profile; the observer
+///    follows (washout of the model state from zero).
 /// 2. Test day, for k = 0..steps: the NMPC gets the observer's x̂(k|k−1), the last applied T0s,
 ///    the price, the demand forecast and the lower bound of the load supply temperatures
-///    over its horizon (samples k..k+N−1 of the day, wrapping) and returns T0s(k) (the
-///    rule-based policy returns its constant). With an offset-free observer the NMPC predicts
+///    over its horizon (samples k..k+N−1 of the profile, wrapping) and returns T0s(k) (the
+///    rule-based policy returns its constant, the heating curve its value at the outdoor
+///    temperature). With an offset-free observer the NMPC predicts
 ///    on the model plus the estimated output disturbances ([`nmpc::OutputOffset`]); with any
 ///    observer the bound it gets for each load is the schedule plus that load's back-off
-///    ([`ts_backoff`]). The plant runs sample k with T0s(k) and the true demands; the
+///    ([`ts_backoff`]) and, with `backoff.adaptive`, its adaptive margin at each horizon
+///    step ([`crate::ts_margins`]). The plant runs sample k with T0s(k) and the true demands; the
 ///    observer is updated with the applied input, the measured demands and the measured
-///    outputs (with the scenario's measurement noise, if any).
+///    outputs (with the scenario's measurement noise, if any). Before each observer update
+///    (pre-run and test day) the adaptive margins compare their lead predictions with the
+///    measurement and adapt ([`nmpc::TsMargins::observe`]); their miss counts restart with
+///    the test day.
 /// 3. The indexes of [`crate::metrics`] on the plant's samples, and (NMPC) the model's
 ///    prediction error along the applied trajectory.
 ///
@@ -296,6 +306,7 @@ pub fn run_day(
             run.ekf_skipped = c.observer().skipped_updates();
             run.prediction = c.prediction_error();
             run.ts_backoff_by_load = c.ts_backoff_by_load();
+            run.ts_margins = margin_summary(sc, m, c.wiring(), c.margins())?;
             run
         }
     };
@@ -509,5 +520,6 @@ pub fn run_day_with(
         prediction: None,
         wall_s: start.elapsed().as_secs_f64(),
         ts_backoff_by_load: Vec::new(),
+        ts_margins: None,
     })
 }

@@ -10,14 +10,16 @@
 
 use dhs_sim::Outputs;
 use nmpc::{
-    Controller, Fallback, Observer, ObserverState, OutputOffset, QpStats, SolveInput, WarmStart,
+    Controller, Fallback, MarginState, Observer, ObserverState, OutputOffset, QpStats, SolveInput,
+    TsMargins, WarmStart,
 };
 use serde::{Deserialize, Serialize};
 
 use crate::error::ControlError;
 use crate::noise::NoiseSource;
 use crate::prediction::{PredictionError, PredictionLog, prediction_error};
-use crate::runner::{ControlModel, StepStatus, ts_backoff};
+use crate::margins::ts_margins;
+use crate::runner::{ControlModel, StepStatus};
 use crate::scenario::{ObserverKind, Scenario};
 use crate::wiring::ModelWiring;
 
@@ -144,8 +146,10 @@ pub struct NmpcController<'a> {
     /// The scenario's measurement noise on the outputs the observer sees (simulated
     /// sensors; none beside a real plant).
     noise: Option<NoiseSource>,
-    /// Back-off of each load's lower Ts bound, K, in the controller's order (`y_ts`).
-    ts_backoff: Vec<f64>,
+    /// Back-off of each load's lower Ts bound per horizon step, K ([`ts_margins`]).
+    margins: TsMargins,
+    /// Whether the test has started (the margins' miss counts restart with it).
+    test_started: bool,
     last_t0s_c: f64,
     u: Vec<f64>,
     y: Vec<f64>,
@@ -190,8 +194,10 @@ pub struct ControllerState {
     pub observer: ObserverState,
     /// The SQP's warm start.
     pub warm_start: WarmStart,
-    /// Back-off of each load's lower Ts bound, K, in the controller's order.
-    pub ts_backoff_k: Vec<f64>,
+    /// The back-off of the loads' lower Ts bounds: fixed, or with the adaptive margins.
+    pub margins: MarginState,
+    /// Whether the test had started (decisions made).
+    pub test_started: bool,
     /// Words drawn from the measurement-noise generator, in decimal (`None` without noise).
     pub noise_words: Option<String>,
 }
@@ -223,7 +229,7 @@ impl<'a> NmpcController<'a> {
             .map_err(nmpc_err)?;
         let obs = observer(sc, m).map_err(nmpc_err)?;
         let noise = NoiseSource::new(&sc.noise, &wiring, sc.seed);
-        let ts_backoff = ts_backoff(sc, m, &wiring)?;
+        let margins = ts_margins(sc, m, &wiring)?;
         let d = m.model.dims();
         let (horizon, n) = (sc.nmpc.horizon_steps, load_ids.len());
         Ok(NmpcController {
@@ -232,7 +238,8 @@ impl<'a> NmpcController<'a> {
             ctl,
             obs,
             noise,
-            ts_backoff,
+            margins,
+            test_started: false,
             last_t0s_c: sc.prerun.t0s_c,
             u: vec![0.0; d.n_u],
             y: vec![0.0; d.n_y],
@@ -265,10 +272,40 @@ impl<'a> NmpcController<'a> {
     /// The back-off of each load's lower Ts bound, K, by load (ascending id).
     pub fn ts_backoff_by_load(&self) -> Vec<f64> {
         let mut by_output = vec![f64::NAN; self.y.len()];
-        for (&j, &b) in self.wiring.signal_map().y_ts.iter().zip(&self.ts_backoff) {
+        for (&j, &b) in self.wiring.signal_map().y_ts.iter().zip(&self.margins.state().fixed_k) {
             by_output[j] = b;
         }
         self.wiring.ts_by_load(&by_output)
+    }
+
+    /// The back-off of the loads' lower Ts bounds (fixed, or with the adaptive margins).
+    pub fn margins(&self) -> &TsMargins {
+        &self.margins
+    }
+
+    /// Saved margins rebuilt, when they are of this controller's kind: the same loads, and
+    /// adaptive (with the same model dimensions, supply-temperature rows and horizon) exactly
+    /// when this controller's are.
+    fn restored_margins(&self, saved: &MarginState) -> Result<TsMargins, ControlError> {
+        let now = self.margins.state();
+        let same = saved.fixed_k.len() == now.fixed_k.len()
+            && match (&saved.adaptive, &now.adaptive) {
+                (None, None) => true,
+                (Some(a), Some(b)) => {
+                    a.dims == b.dims && a.ts_rows == b.ts_rows && a.horizon == b.horizon
+                }
+                _ => false,
+            };
+        if !same {
+            return Err(state_err(format!(
+                "`margins` are of another controller ({} loads, {}; this one: {} loads, {})",
+                saved.fixed_k.len(),
+                if saved.adaptive.is_some() { "adaptive" } else { "fixed" },
+                now.fixed_k.len(),
+                if now.adaptive.is_some() { "adaptive" } else { "fixed" },
+            )));
+        }
+        TsMargins::from_state(saved.clone()).map_err(|e| state_err(format!("margins: {e}")))
     }
 
     /// The model's prediction error along the logged samples ([`crate::prediction_error`]);
@@ -291,7 +328,8 @@ impl<'a> NmpcController<'a> {
             last_t0s_c: self.last_t0s_c,
             observer: self.obs.snapshot(),
             warm_start: self.ctl.warm_start(),
-            ts_backoff_k: self.ts_backoff.clone(),
+            margins: self.margins.state().clone(),
+            test_started: self.test_started,
             noise_words: self.noise.as_ref().map(|n| n.words_drawn().to_string()),
         }
     }
@@ -328,14 +366,7 @@ impl<'a> NmpcController<'a> {
         if !s.last_t0s_c.is_finite() {
             return Err(state_err("`last_t0s_c` is not finite"));
         }
-        if s.ts_backoff_k.len() != self.ts_backoff.len()
-            || s.ts_backoff_k.iter().any(|b| !(b.is_finite() && *b >= 0.0))
-        {
-            return Err(state_err(format!(
-                "`ts_backoff_k` needs {} finite values >= 0",
-                self.ts_backoff.len()
-            )));
-        }
+        let margins = self.restored_margins(&s.margins)?;
         let words = match (&s.noise_words, &self.noise) {
             (None, None) => None,
             (Some(w), Some(_)) => Some(w.parse::<u128>().map_err(|_| {
@@ -352,7 +383,8 @@ impl<'a> NmpcController<'a> {
             .map_err(|e| state_err(format!("solver: {e}")))?;
         self.obs = obs;
         self.last_t0s_c = s.last_t0s_c;
-        self.ts_backoff.copy_from_slice(&s.ts_backoff_k);
+        self.margins = margins;
+        self.test_started = s.test_started;
         if let (Some(n), Some(w)) = (self.noise.as_mut(), words) {
             n.set_words_drawn(w);
         }
@@ -399,11 +431,11 @@ impl StepPolicy for NmpcController<'_> {
                 self.demand_h[j * n + slot] = plant[i];
             }
         }
-        for (row, &lo) in self.ts_min_loads.chunks_exact_mut(n).zip(input.ts_min_c) {
-            for (v, b) in row.iter_mut().zip(&self.ts_backoff) {
-                *v = lo + b;
-            }
+        if !self.test_started {
+            self.margins.reset_counts();
+            self.test_started = true;
         }
+        self.margins.tighten(input.ts_min_c, &mut self.ts_min_loads).map_err(nmpc_err)?;
         let solve_input = SolveInput {
             x0: self.obs.state(),
             last_t0s_c: self.last_t0s_c,
@@ -450,9 +482,12 @@ impl StepPolicy for NmpcController<'_> {
         if let Some(n) = self.noise.as_mut() {
             n.apply(&mut self.y_meas);
         }
-        self.obs
-            .update(self.m.model.as_ref(), &self.u, &self.y_meas)
-            .map_err(|source| ControlError::Nmpc { sample: o.sample, source })?;
+        let nmpc_err = |source| ControlError::Nmpc { sample: o.sample, source };
+        let (model, obs) = (self.m.model.as_ref(), &self.obs);
+        self.margins
+            .observe(model, obs.state(), obs.disturbance(), &self.u, &self.y_meas)
+            .map_err(nmpc_err)?;
+        self.obs.update(model, &self.u, &self.y_meas).map_err(nmpc_err)?;
         self.last_t0s_c = o.t0s_c;
         Ok(())
     }

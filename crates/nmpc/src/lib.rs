@@ -3,7 +3,9 @@
 //! multiple-shooting SQP with input blocking whose QPs are condensed and solved by clarabel.
 //! Entry type: [`Controller`]; its state estimate comes from an [`Observer`] (the paper's
 //! open-loop observer, an EKF, or the offset-free observers that also estimate output
-//! disturbances, module [`observer`]; the prediction then runs on [`OutputOffset`]). It never depends on the simulator:
+//! disturbances, module [`observer`]; the prediction then runs on [`OutputOffset`]), and the
+//! back-off of its lower supply-temperature bounds per load and lead step from a [`TsMargins`]
+//! (fixed, or adapted online from the closed loop's prediction errors, module [`margin`]). It never depends on the simulator:
 //! closed loops are assembled in the `dhs-control` crate.
 //!
 //! # The optimal-control problem
@@ -163,6 +165,7 @@ mod condense;
 mod config;
 mod controller;
 mod error;
+pub mod margin;
 pub mod observer;
 mod offset;
 mod problem;
@@ -180,6 +183,7 @@ pub mod test_support;
 pub use config::{DayNightBound, NmpcConfig, PowerForm, QpMethod, SignalMap, SqpSettings};
 pub use controller::{Controller, Fallback, SolveReport, WarmStart};
 pub use error::NmpcError;
+pub use margin::{AdaptiveConfig, MarginState, TsMargins};
 pub use observer::{DisturbanceConfig, EkfConfig, Observer, ObserverState};
 pub use offset::OutputOffset;
 pub use problem::{ObjectiveParts, SolveInput};

@@ -61,8 +61,17 @@ fn a_restored_controller_continues_the_day() {
     let base = short_day(10, 6)
         .replacen("temperature_std_k = 0.0", "temperature_std_k = 0.3", 1)
         .replacen("flow_std_kg_s = 0.0", "flow_std_kg_s = 0.02", 1);
-    for observer in ["open_loop", "offset_free", "ekf", "ekf_offset_free"] {
-        let text = base.replacen("kind = \"offset_free\"", &format!("kind = \"{observer}\""), 1);
+    let adaptive = "ekf_offset_free+adaptive margins";
+    for observer in ["open_loop", "offset_free", "ekf", "ekf_offset_free", adaptive] {
+        let text = if observer == adaptive {
+            base.replacen("kind = \"offset_free\"", "kind = \"ekf_offset_free\"", 1).replacen(
+                "ts_min_k = 0.0",
+                "ts_min_k = 0.0\nadaptive = { level = 0.9, initial_k = 0.5 }",
+                1,
+            )
+        } else {
+            base.replacen("kind = \"offset_free\"", &format!("kind = \"{observer}\""), 1)
+        };
         let sc = Scenario::from_toml_str(&text).expect("scenario");
         let whole =
             run_day(&net, &sc, &profile, Policy::Nmpc(&model), &mut |_, _| {}).expect("day");
@@ -75,6 +84,10 @@ fn a_restored_controller_continues_the_day() {
         };
         let parts = run_day_with(&net, &sc, &profile, &mut policy, &mut |_, _| {}).expect("day");
         assert_eq!(policy.restarts, 4, "{observer}");
+        if observer == adaptive {
+            let m = policy.inner.margins().state().adaptive.as_ref().expect("adaptive");
+            assert!(!m.branches.is_empty(), "the margins' branches were restored");
+        }
         let mut worst = 0.0f64;
         for (k, (a, b)) in whole.records.iter().zip(&parts.records).enumerate() {
             let d = (a.t0s_c - b.t0s_c).abs();
@@ -126,7 +139,7 @@ fn a_state_of_another_model_or_a_damaged_one_is_refused() {
     refused(&|s| s.outputs.pop().map(|_| ()).unwrap_or(()), "saved for the model");
     refused(&|s| s.format = 2, "format 2");
     refused(&|s| s.last_t0s_c = f64::NAN, "last_t0s_c");
-    refused(&|s| s.ts_backoff_k.push(1.0), "ts_backoff_k");
+    refused(&|s| s.margins.fixed_k.push(1.0), "margins");
     refused(&|s| s.observer.kind = "ekf".into(), "observer");
     refused(&|s| s.observer.estimate.push(0.0), "observer");
     refused(&|s| s.noise_words = Some("12".into()), "measurement noise");
