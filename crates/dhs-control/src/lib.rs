@@ -93,7 +93,7 @@ pub use prediction::{
     HorizonError, PredictionError, PredictionLog, PredictionSummary, REPORTED_STEPS,
     prediction_error,
 };
-pub use profile::DayProfile;
+pub use profile::{DayProfile, T_GROUND_RANGE_C, T_OUT_RANGE_C};
 pub use runner::{ControlModel, DayRun, Policy, StepRecord, StepStatus, run_day, ts_backoff};
 pub use scenario::{
     Backoff, ForecastConfig, ForecastKind, MeasurementNoise, ObserverConfig, ObserverKind, Prerun,

@@ -1,16 +1,25 @@
-//! [`DayProfile`]: the control day (hourly price and per-load demand) expanded to one value per
-//! sample, from the `day.csv` text of a scenario or from vectors.
+//! [`DayProfile`]: the control day, or several days (hourly price, per-load demand and optionally
+//! the outdoor and ground temperatures) expanded to one value per sample, from the `day.csv`
+//! text of a scenario or from vectors.
 
 use crate::error::ControlError;
 
-/// The control day: price and per-load demand of every sample. Samples past the end wrap to
-/// the day's start (a horizon reaching beyond midnight sees the same day again).
+/// The control day (or days): price and per-load demand of every sample, and optionally the
+/// outdoor and ground temperature of every sample. Samples past the end wrap to the start (a
+/// horizon reaching beyond midnight of a one-day profile sees the same day again).
 #[derive(Debug, Clone, PartialEq)]
 pub struct DayProfile {
     price_eur_mwh: Vec<f64>,
     demand_kw: Vec<f64>,
     n_loads: usize,
+    t_out_c: Option<Vec<f64>>,
+    t_ground_c: Option<Vec<f64>>,
 }
+
+/// Valid range of the optional `T_out` column, °C (the weather format's range).
+pub const T_OUT_RANGE_C: (f64, f64) = (-60.0, 60.0);
+/// Valid range of the optional `T_ground` column, °C.
+pub const T_GROUND_RANGE_C: (f64, f64) = (-30.0, 50.0);
 
 fn day_err(row: Option<usize>, reason: impl Into<String>) -> ControlError {
     ControlError::Day { row, reason: reason.into() }
@@ -47,12 +56,29 @@ impl DayProfile {
                 ),
             ));
         }
-        Ok(DayProfile { price_eur_mwh, demand_kw, n_loads })
+        Ok(DayProfile { price_eur_mwh, demand_kw, n_loads, t_out_c: None, t_ground_c: None })
     }
 
-    /// Parses `day.csv` (`hour, price_eur_mwh, demand_frac_<id>` for every load; hours
-    /// 0, 1, ... in order; other columns are errors) and scales the fractions by the design
-    /// powers. `load_ids` and `design_kw` are in ascending id order; each hour is held
+    /// This profile with an outdoor temperature per sample (°C, one per sample, within
+    /// [`T_OUT_RANGE_C`]).
+    pub fn with_t_out(mut self, t_out_c: Vec<f64>) -> Result<DayProfile, ControlError> {
+        check_temperature_series(&t_out_c, self.len(), "T_out", T_OUT_RANGE_C)?;
+        self.t_out_c = Some(t_out_c);
+        Ok(self)
+    }
+
+    /// This profile with a ground temperature per sample (°C, one per sample, within
+    /// [`T_GROUND_RANGE_C`]).
+    pub fn with_t_ground(mut self, t_ground_c: Vec<f64>) -> Result<DayProfile, ControlError> {
+        check_temperature_series(&t_ground_c, self.len(), "T_ground", T_GROUND_RANGE_C)?;
+        self.t_ground_c = Some(t_ground_c);
+        Ok(self)
+    }
+
+    /// Parses `day.csv` (`hour, price_eur_mwh, demand_frac_<id>` for every load, optionally
+    /// `T_out` and `T_ground` in °C; hours 0, 1, ... in order, as many as the profile has
+    /// hours, e.g. 0 … 24·D − 1 for D days; a `demand_frac_` column of no load is an error) and
+    /// scales the fractions by the design powers. `load_ids` and `design_kw` are in ascending id order; each hour is held
     /// `steps_per_hour` samples. Errors name the column or the data row (1-based).
     pub fn from_csv_str(
         text: &str,
@@ -90,9 +116,13 @@ impl DayProfile {
                 return Err(day_err(None, format!("column `{h}`: not a load of the network")));
             }
         }
+        let c_t_out = header.iter().position(|h| h == "T_out");
+        let c_t_ground = header.iter().position(|h| h == "T_ground");
         let n = load_ids.len();
         let mut price = Vec::new();
         let mut demand = Vec::new();
+        let mut t_out = Vec::new();
+        let mut t_ground = Vec::new();
         for (r, rec) in reader.records().enumerate() {
             let row = r + 1;
             let rec = rec.map_err(|e| day_err(Some(row), e.to_string()))?;
@@ -133,15 +163,39 @@ impl DayProfile {
                 }
                 fr.push(f * design_kw[i]);
             }
+            let temperature = |c: Option<usize>, what: &str, (lo, hi): (f64, f64)| {
+                c.map(|c| {
+                    let v = num(c, what)?;
+                    if !(lo..=hi).contains(&v) {
+                        return Err(day_err(
+                            Some(row),
+                            format!("`{what}` = {v}: must be in [{lo}, {hi}] °C"),
+                        ));
+                    }
+                    Ok(v)
+                })
+                .transpose()
+            };
+            let to = temperature(c_t_out, "T_out", T_OUT_RANGE_C)?;
+            let tg = temperature(c_t_ground, "T_ground", T_GROUND_RANGE_C)?;
             for _ in 0..steps_per_hour {
                 price.push(p);
                 demand.extend_from_slice(&fr);
+                t_out.extend(to);
+                t_ground.extend(tg);
             }
         }
         if price.is_empty() {
             return Err(day_err(None, "no data rows"));
         }
-        DayProfile::new(price, demand, n)
+        let mut profile = DayProfile::new(price, demand, n)?;
+        if c_t_out.is_some() {
+            profile = profile.with_t_out(t_out)?;
+        }
+        if c_t_ground.is_some() {
+            profile = profile.with_t_ground(t_ground)?;
+        }
+        Ok(profile)
     }
 
     /// [`DayProfile::from_csv_str`] for the loads of `network` (ids and design powers in
@@ -182,8 +236,62 @@ impl DayProfile {
         &self.demand_kw[k * self.n_loads..(k + 1) * self.n_loads]
     }
 
+    /// Outdoor temperature of sample `k` (wrapping like [`DayProfile::price`]), °C; `None`
+    /// when the profile has no `T_out`.
+    pub fn t_out_c(&self, k: usize) -> Option<f64> {
+        self.t_out_c.as_ref().map(|t| t[k % t.len()])
+    }
+
+    /// Ground temperature of sample `k` (wrapping), °C; `None` when the profile has no
+    /// `T_ground`.
+    pub fn t_ground_c(&self, k: usize) -> Option<f64> {
+        self.t_ground_c.as_ref().map(|t| t[k % t.len()])
+    }
+
+    /// Whole days of `steps_per_day` samples in the profile; `None` when its length is not a
+    /// positive multiple of `steps_per_day`.
+    pub fn days(&self, steps_per_day: usize) -> Option<usize> {
+        (steps_per_day > 0 && self.len().is_multiple_of(steps_per_day))
+            .then(|| self.len() / steps_per_day)
+    }
+
+    /// Day `d` (0-based) of a profile of whole days of `steps_per_day` samples, as a profile
+    /// of its own (with its temperatures, if any); `None` when there is no such day.
+    pub fn day(&self, d: usize, steps_per_day: usize) -> Option<DayProfile> {
+        if d >= self.days(steps_per_day)? {
+            return None;
+        }
+        let r = d * steps_per_day..(d + 1) * steps_per_day;
+        let n = self.n_loads;
+        Some(DayProfile {
+            price_eur_mwh: self.price_eur_mwh[r.clone()].to_vec(),
+            demand_kw: self.demand_kw[r.start * n..r.end * n].to_vec(),
+            n_loads: n,
+            t_out_c: self.t_out_c.as_ref().map(|t| t[r.clone()].to_vec()),
+            t_ground_c: self.t_ground_c.as_ref().map(|t| t[r.clone()].to_vec()),
+        })
+    }
+
     /// Mean price over the day, €/MWh.
     pub fn mean_price(&self) -> f64 {
         self.price_eur_mwh.iter().sum::<f64>() / self.len() as f64
     }
+}
+
+fn check_temperature_series(
+    t: &[f64],
+    n: usize,
+    what: &str,
+    (lo, hi): (f64, f64),
+) -> Result<(), ControlError> {
+    if t.len() != n {
+        return Err(day_err(None, format!("{} `{what}` values for {n} samples", t.len())));
+    }
+    if let Some(k) = t.iter().position(|v| !(lo..=hi).contains(v)) {
+        return Err(day_err(
+            None,
+            format!("`{what}` of sample {k} = {}: must be in [{lo}, {hi}] °C", t[k]),
+        ));
+    }
+    Ok(())
 }

@@ -732,3 +732,50 @@ fn trajectory_rows_hold_the_sample_inputs_and_the_outputs_at_its_end() {
     let err = Scenario::from_toml_str(&text).expect_err("linear is not for the closed loop");
     assert!(err.to_string().contains("sim.input_interpolation"), "{err}");
 }
+
+/// A profile of several days with `T_out` and `T_ground`: hours beyond 23 parse, the
+/// temperatures are held per hour and wrap like the price, days split out whole; a profile
+/// without the columns has none; out-of-range temperatures name row and column.
+#[test]
+fn day_profile_reads_several_days_and_temperatures() {
+    let ids = [1];
+    let design = [200.0];
+    let mut text = String::from("hour,price_eur_mwh,demand_frac_1,T_out,T_ground\n");
+    for h in 0..48 {
+        text.push_str(&format!("{h},{},{},{},{}\n", 50 + h, 0.5, -5.0 + h as f64 * 0.25, 8.0));
+    }
+    let p = DayProfile::from_csv_str(&text, &ids, &design, 2).expect("two days parse");
+    assert_eq!(p.len(), 96);
+    assert_eq!(p.days(48), Some(2));
+    assert_eq!(p.days(50), None);
+    assert_eq!(p.t_out_c(0), Some(-5.0));
+    assert_eq!(p.t_out_c(1), Some(-5.0), "held for the hour");
+    assert_eq!(p.t_out_c(2), Some(-4.75));
+    assert_eq!(p.t_out_c(95), Some(-5.0 + 47.0 * 0.25));
+    assert_eq!(p.t_out_c(96), Some(-5.0), "wraps like the price");
+    assert_eq!(p.t_ground_c(7), Some(8.0));
+    let d1 = p.day(1, 48).expect("second day");
+    assert_eq!(d1.len(), 48);
+    assert_eq!(d1.price(0), 74.0);
+    assert_eq!(d1.t_out_c(0), Some(-5.0 + 24.0 * 0.25));
+    assert_eq!(d1.demand(3), p.demand(51));
+    assert!(p.day(2, 48).is_none());
+
+    let plain = DayProfile::from_csv_str(DAY, &[1, 2, 3, 4, 5], &[1.0; 5], 12).expect("day");
+    assert_eq!(plain.t_out_c(0), None);
+    assert_eq!(plain.t_ground_c(0), None);
+
+    let err = |text: &str| {
+        DayProfile::from_csv_str(text, &ids, &design, 1).expect_err("must fail").to_string()
+    };
+    let e = err("hour,price_eur_mwh,demand_frac_1,T_out\n0,1,0.5,-3\n1,1,0.5,75\n");
+    assert!(e.contains("row 2") && e.contains("T_out"), "{e}");
+    let e = err("hour,price_eur_mwh,demand_frac_1,T_out\n0,1,0.5,NaN\n");
+    assert!(e.contains("row 1") && e.contains("T_out"), "{e}");
+    let e = err("hour,price_eur_mwh,demand_frac_1,T_ground\n0,1,0.5,-40\n");
+    assert!(e.contains("row 1") && e.contains("T_ground"), "{e}");
+    let day = DayProfile::new(vec![1.0; 2], vec![1.0; 2], 1).expect("day");
+    assert!(day.clone().with_t_out(vec![1.0]).is_err(), "one value per sample");
+    assert!(day.clone().with_t_out(vec![1.0, 61.0]).is_err());
+    assert_eq!(day.with_t_out(vec![1.0, 2.0]).expect("valid").t_out_c(3), Some(2.0));
+}
