@@ -31,6 +31,15 @@
 //! assert_eq!("qc_2".parse::<Signal>(), Ok(Signal::Qc(2)));
 //! assert_eq!(model_outputs(&[2, 1])[..5], ["T0r", "q0", "Ts_1", "Tc_1", "qc_1"]);
 //! ```
+//!
+//! The exogenous signals that drive a network over a heating season live here too, parsed
+//! from text (no file I/O): [`weather`] (the hourly weather CSV, `docs/formats.md` §14),
+//! [`ground`] (the ground temperature over the year by Kusuda–Achenbach) and [`demand`] (the
+//! heat demand of buildings from the outdoor temperature by the BDEW standard load profiles).
+
+pub mod demand;
+pub mod ground;
+pub mod weather;
 
 use std::fmt;
 use std::str::FromStr;
@@ -208,3 +217,6 @@ pub fn demand_ids<S: AsRef<str>>(columns: &[S]) -> Vec<u32> {
 
 #[cfg(test)]
 mod tests;
+
+#[cfg(test)]
+mod exogenous_tests;
