@@ -98,6 +98,16 @@ pub enum GraphError {
         /// The value given.
         substation: String,
     },
+    /// A `building_class` that is not a BDEW profile type.
+    #[error(
+        "node {id}: unknown building_class `{class}` (expected one of EFH, MFH, GHD, GMF, GKO, GBD, GHA, GBH, GGA, GBA, GWA, GGB, GMK, GPD)"
+    )]
+    UnknownBuildingClass {
+        /// The load.
+        id: NodeId,
+        /// The value given.
+        class: String,
+    },
     /// A load field that its substation type does not take.
     #[error("node {id}: field `{field}` does not apply to substation = \"{substation}\"")]
     SubstationField {

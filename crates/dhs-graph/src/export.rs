@@ -97,6 +97,12 @@ pub fn to_geojson(network: &Network, state: &State) -> Result<String, ExportErro
                     }
                 }
             }
+            if let Some(b) = spec.building {
+                props.insert("building_class".into(), json!(b.profile));
+                if let Some(a) = b.age_class {
+                    props.insert("building_age_class".into(), json!(a));
+                }
+            }
             if let Some(q) = spec.max_flow_kg_s {
                 props.insert("max_flow_kg_s".into(), json!(q));
             }
@@ -135,7 +141,7 @@ pub fn to_geojson(network: &Network, state: &State) -> Result<String, ExportErro
 mod tests {
     use super::*;
     use crate::import::{DhnxTables, ImportOptions, from_dhnx, from_geojson};
-    use crate::{LoadSpec, NodeKind};
+    use crate::{LoadBuilding, LoadSpec, NodeKind};
 
     /// Export then import: the same nodes (kinds, design powers, positions) and pipes (ends,
     /// lengths, diameters) come back; state values appear as properties; a node without a
@@ -158,6 +164,7 @@ mod tests {
                 max_flow_kg_s: Some(2.0),
                 min_flow_kg_s: Some(0.05),
                 substation: Substation::FixedDeltaT { delta_t_k: 25.0 },
+                building: Some(LoadBuilding { profile: "EFH", age_class: Some(3) }),
             },
             LoadSpec {
                 design_power_kw: 250.0,
@@ -168,6 +175,7 @@ mod tests {
                     secondary_return_c: 40.0,
                     ua_kw_k: Some(12.5),
                 },
+                building: Some(LoadBuilding { profile: "GHD", age_class: None }),
             },
         ];
         let mut k = 0;

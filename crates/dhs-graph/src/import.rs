@@ -12,7 +12,8 @@
 //! - [`from_geojson`]: a GeoJSON FeatureCollection. Point features with the properties `id`
 //!   (string or number), `kind` (`station`; `building` or `load`; `junction`) and, for loads,
 //!   `design_power_kw` (and optionally the load fields of the network TOML that `export`
-//!   writes: `substation`, `return_setpoint_c`, `delta_t_k`, `secondary_supply_c`,
+//!   writes: `substation`, `building_class`, `building_age_class`, `return_setpoint_c`,
+//!   `delta_t_k`, `secondary_supply_c`,
 //!   `secondary_return_c`, `ua_kw_k`, `max_flow_kg_s`, `min_flow_kg_s`, taken over as given);
 //!   LineString features for pipes, with `from` and `to` naming Point ids
 //!   (without them the line's end points snap to the nearest Point within
@@ -204,9 +205,11 @@ pub(crate) struct RawNode {
 
 /// The load properties a GeoJSON Point may carry besides `design_power_kw` (those `export`
 /// writes), taken over into the TOML as they are (`docs/formats.md` §2 validates them):
-/// `substation` is a string, the others numbers.
-pub(crate) const LOAD_PROPERTIES: [&str; 8] = [
+/// `substation` and `building_class` are strings, the others numbers.
+pub(crate) const LOAD_PROPERTIES: [&str; 10] = [
     "substation",
+    "building_class",
+    "building_age_class",
     "return_setpoint_c",
     "delta_t_k",
     "secondary_supply_c",
@@ -442,15 +445,17 @@ pub fn from_geojson(text: &str, opts: &ImportOptions) -> Result<Imported, Import
                         if value.is_null() {
                             continue;
                         }
+                        let is_str = name == "substation" || name == "building_class";
                         let text = match (name, value.as_str(), value.as_f64()) {
-                            ("substation", Some(s), _) => toml_str(s),
-                            (_, None, Some(x)) if name != "substation" => format!("{x:?}"),
+                            (_, Some(s), _) if is_str => toml_str(s),
+                            ("building_age_class", None, Some(_)) => value.to_string(),
+                            (_, None, Some(x)) if !is_str => format!("{x:?}"),
                             _ => {
                                 return Err(source_err(
                                     &place,
                                     format!(
                                         "property `{name}` is not a {}",
-                                        if name == "substation" { "string" } else { "number" }
+                                        if is_str { "string" } else { "number" }
                                     ),
                                 ));
                             }

@@ -117,8 +117,8 @@ pub mod test_support;
 pub use aroma::{AROMA_TOML, aroma};
 pub use error::GraphError;
 pub use network::{
-    Fluid, Ground, LoadSpec, Network, Node, NodeId, NodeKind, Pipe, PipeId, PipeWall, Position,
-    Substation,
+    Fluid, Ground, LoadBuilding, LoadSpec, Network, Node, NodeId, NodeKind, Pipe, PipeId, PipeWall,
+    Position, Substation,
 };
 pub use oriented::{Edge, OrientedGraph};
 pub use reduced::{ReducedGraph, reduce};

@@ -5,7 +5,8 @@
 //! same validation, so a `Network` value is always valid:
 //!
 //! - exactly one station, unique node ids, every pipe joins two different known nodes;
-//! - every load has a positive `design_power_kw` and a finite `return_setpoint_c`;
+//! - every load has a positive `design_power_kw` and a finite `return_setpoint_c`, and its
+//!   optional `building_class` is a BDEW profile type ([`LoadBuilding`]);
 //! - lengths and diameters are positive, roughness and heat transfer coefficients are
 //!   non-negative, fluid properties are positive, all numbers are finite;
 //! - every load is reachable from the station along supply-direction pipes (a
@@ -92,6 +93,40 @@ pub struct LoadSpec {
     pub min_flow_kg_s: Option<f64>,
     /// How the substation sets its flow and its outlet temperature.
     pub substation: Substation,
+    /// The building's class for demand profiles (`building_class`, `building_age_class`);
+    /// `None`: not given, [`LoadBuilding::DEFAULT`] applies.
+    pub building: Option<LoadBuilding>,
+}
+
+/// The BDEW standard-load-profile class of a load's building (`building_class`, and for the
+/// residential types `building_age_class` 1–11), read by `cargo xtask demand`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct LoadBuilding {
+    /// The profile type, one of [`LoadBuilding::PROFILES`].
+    pub profile: &'static str,
+    /// The age class 1–11 of an `EFH` or `MFH` (`None`: the demand model's default, 11);
+    /// always `None` for the commercial types.
+    pub age_class: Option<u8>,
+}
+
+impl LoadBuilding {
+    /// The BDEW profile types: `EFH`, `MFH` (single- and multi-family houses) and the
+    /// commercial ones (`GHD` their mean; `docs/formats.md` §2).
+    pub const PROFILES: [&'static str; 14] = [
+        "EFH", "MFH", "GHD", "GMF", "GKO", "GBD", "GHA", "GBH", "GGA", "GBA", "GWA", "GGB", "GMK",
+        "GPD",
+    ];
+
+    /// The class of a load without `building_class`: a multi-family house of the default age
+    /// class.
+    pub const DEFAULT: LoadBuilding = LoadBuilding { profile: "MFH", age_class: None };
+}
+
+impl LoadSpec {
+    /// The load's building class, [`LoadBuilding::DEFAULT`] when not given.
+    pub fn building(&self) -> LoadBuilding {
+        self.building.unwrap_or(LoadBuilding::DEFAULT)
+    }
 }
 
 impl LoadSpec {
@@ -219,6 +254,7 @@ impl Node {
                 max_flow_kg_s: None,
                 min_flow_kg_s: None,
                 substation: Substation::ReturnControl { setpoint_c: return_setpoint_c },
+                building: None,
             }),
             name: None,
             position: None,
@@ -809,6 +845,8 @@ struct RawNode {
     max_flow_kg_s: Option<f64>,
     min_flow_kg_s: Option<f64>,
     substation: Option<String>,
+    building_class: Option<String>,
+    building_age_class: Option<i64>,
     delta_t_k: Option<f64>,
     secondary_supply_c: Option<f64>,
     secondary_return_c: Option<f64>,
@@ -927,6 +965,41 @@ impl RawNode {
         })
     }
 
+    /// `building_class` (a BDEW profile type) and `building_age_class` (1–11, EFH and MFH
+    /// only, and only with a `building_class`).
+    fn parse_building(&self, id: NodeId) -> Result<Option<LoadBuilding>, GraphError> {
+        let Some(name) = self.building_class.as_deref() else {
+            if self.building_age_class.is_some() {
+                return Err(GraphError::MissingField { id, field: "building_class" });
+            }
+            return Ok(None);
+        };
+        let profile = LoadBuilding::PROFILES
+            .iter()
+            .find(|p| **p == name)
+            .ok_or_else(|| GraphError::UnknownBuildingClass { id, class: name.to_string() })?;
+        let age_class = match self.building_age_class {
+            None => None,
+            Some(a) => {
+                let residential = *profile == "EFH" || *profile == "MFH";
+                if !residential || !(1..=11).contains(&a) {
+                    return Err(GraphError::InvalidValue {
+                        entry: format!("node {id}"),
+                        field: "building_age_class",
+                        value: a as f64,
+                        expected: if residential {
+                            "must be an integer in 1..=11"
+                        } else {
+                            "applies to building_class EFH and MFH only"
+                        },
+                    });
+                }
+                Some(a as u8)
+            }
+        };
+        Ok(Some(LoadBuilding { profile, age_class }))
+    }
+
     fn into_node(self) -> Result<Node, GraphError> {
         let id = NodeId(self.id);
         let kind = match self.kind.as_str() {
@@ -935,11 +1008,13 @@ impl RawNode {
                     .design_power_kw
                     .ok_or(GraphError::MissingField { id, field: "design_power_kw" })?;
                 let substation = self.parse_substation(id)?;
+                let building = self.parse_building(id)?;
                 NodeKind::Load(LoadSpec {
                     design_power_kw,
                     max_flow_kg_s: self.max_flow_kg_s,
                     min_flow_kg_s: self.min_flow_kg_s,
                     substation,
+                    building,
                 })
             }
             "station" | "junction" => {
@@ -951,6 +1026,8 @@ impl RawNode {
                     ("max_flow_kg_s", self.max_flow_kg_s.is_some()),
                     ("min_flow_kg_s", self.min_flow_kg_s.is_some()),
                     ("substation", self.substation.is_some()),
+                    ("building_class", self.building_class.is_some()),
+                    ("building_age_class", self.building_age_class.is_some()),
                     ("delta_t_k", self.delta_t_k.is_some()),
                     ("secondary_supply_c", self.secondary_supply_c.is_some()),
                     ("secondary_return_c", self.secondary_return_c.is_some()),

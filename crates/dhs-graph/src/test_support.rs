@@ -132,6 +132,12 @@ pub fn toml_text(name: &str, nodes: &[Node], pipes: &[Pipe]) -> String {
                     }
                 }
             }
+            if let Some(b) = spec.building {
+                let _ = writeln!(s, "building_class = {:?}", b.profile);
+                if let Some(a) = b.age_class {
+                    let _ = writeln!(s, "building_age_class = {a}");
+                }
+            }
             if let Some(q) = spec.min_flow_kg_s {
                 let _ = writeln!(s, "min_flow_kg_s = {q:?}");
             }

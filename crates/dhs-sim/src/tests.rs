@@ -41,6 +41,7 @@ fn load_with(id: u32, power: f64, max_flow: f64, substation: Substation) -> Node
             max_flow_kg_s: Some(max_flow),
             min_flow_kg_s: None,
             substation,
+            building: None,
         }),
         name: None,
         position: None,

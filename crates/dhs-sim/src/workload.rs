@@ -32,6 +32,7 @@ pub fn generated_network(n_loads: usize, seed: u64) -> Network {
                 max_flow_kg_s: Some(design_flow),
                 min_flow_kg_s: None,
                 substation: Substation::ReturnControl { setpoint_c: 45.0 },
+                building: None,
             }),
             name: None,
             position: None,

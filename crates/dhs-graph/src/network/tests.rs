@@ -540,3 +540,49 @@ fn design_power_is_bounded_by_the_pipe_capacity() {
         &["node 1", "widest pipe"],
     );
 }
+
+#[test]
+fn building_class_of_loads() {
+    use crate::LoadBuilding;
+    let net = Network::from_toml_str(&text("", "", "", "")).unwrap();
+    let spec = net.loads().next().unwrap().1;
+    assert_eq!(spec.building, None);
+    assert_eq!(spec.building(), LoadBuilding::DEFAULT);
+    assert_eq!(LoadBuilding::DEFAULT.profile, "MFH");
+    let efh = text("", "building_class = \"EFH\"\nbuilding_age_class = 4", "", "");
+    let spec = *Network::from_toml_str(&efh).unwrap().loads().next().unwrap().1;
+    assert_eq!(spec.building(), LoadBuilding { profile: "EFH", age_class: Some(4) });
+    let ghd = text("", "building_class = \"GHD\"", "", "");
+    let spec = *Network::from_toml_str(&ghd).unwrap().loads().next().unwrap().1;
+    assert_eq!(spec.building, Some(LoadBuilding { profile: "GHD", age_class: None }));
+    check(
+        &text("", "building_class = \"mfh\"", "", ""),
+        |e| matches!(e, GraphError::UnknownBuildingClass { .. }),
+        &["node 1", "building_class", "mfh"],
+    );
+    check(
+        &text("", "building_class = \"MFH\"\nbuilding_age_class = 12", "", ""),
+        |e| matches!(e, GraphError::InvalidValue { field: "building_age_class", .. }),
+        &["node 1", "building_age_class"],
+    );
+    check(
+        &text("", "building_class = \"GHD\"\nbuilding_age_class = 2", "", ""),
+        |e| matches!(e, GraphError::InvalidValue { field: "building_age_class", .. }),
+        &["node 1", "building_age_class", "EFH and MFH"],
+    );
+    check(
+        &text("", "building_age_class = 2", "", ""),
+        |e| matches!(e, GraphError::MissingField { field: "building_class", .. }),
+        &["node 1", "building_class"],
+    );
+    let on_station = text("", "", "", "").replacen(
+        "kind = \"station\"",
+        "kind = \"station\"\nbuilding_class = \"MFH\"",
+        1,
+    );
+    check(
+        &on_station,
+        |e| matches!(e, GraphError::FieldNotAllowed { field: "building_class", .. }),
+        &["node 0", "building_class"],
+    );
+}
