@@ -11,6 +11,7 @@
 mod ci;
 mod control;
 mod csvio;
+mod demand;
 mod evaluate;
 mod export;
 mod figures;
@@ -57,6 +58,9 @@ enum Command {
     /// A synthetic district network (trunk, streets, service pipes, rings), sized by design
     /// flow (`docs/formats.md` §3).
     GenerateNetwork(generate_network::GenerateNetworkArgs),
+    /// Hourly heat demand of every load over days of a weather file (BDEW standard load
+    /// profiles), as a multi-day profile with `T_out` and `T_ground`, and `<out>.meta.json`.
+    Demand(demand::DemandArgs),
     /// MPRBS identification data set, its summary and `<out>.meta.json`.
     GenerateData(generate_data::GenerateDataArgs),
     /// Trains a PI-GRU/PI-LSTM or a standard GRU/LSTM (`docs/formats.md` §3, §5); several seeds in
@@ -88,6 +92,7 @@ pub fn cli_main() -> ExitCode {
         Command::Export(args) => export::run(args),
         Command::Control(args) => control::run(args),
         Command::Simulate(args) => simulate::run(args),
+        Command::Demand(args) => demand::run(args),
         Command::GenerateData(args) => generate_data::run(args),
         Command::GenerateNetwork(args) => generate_network::run(args),
         Command::Train(args) => train::run(args),
