@@ -365,3 +365,101 @@ fn valid_edge_cases_give_identical_results() {
     let plain = import("plain.geojson", "plain.toml");
     assert_eq!(import("bom.geojson", "bom.toml").replace("bom.geojson", "plain.geojson"), plain);
 }
+
+/// Six days of hourly weather from Monday 2010-01-04 00:00 (+01:00), −10 … 5 °C.
+fn weather_text() -> String {
+    let mut s = String::from("time,T_out\n");
+    for k in 0..6 * 24 {
+        let (day, hour) = (4 + k / 24, k % 24);
+        s.push_str(&format!(
+            "2010-01-{day:02}T{hour:02}:00+01:00,{:.1}\n",
+            -10.0 + (k % 16) as f64
+        ));
+    }
+    s
+}
+
+/// Weather files with a gap, a time going back, an unknown column, a value out of range, and
+/// the `demand` command's other arguments: each refused, naming the file and row or argument.
+#[test]
+fn bad_weather_and_demand_arguments_are_refused() {
+    let good = weather_text();
+    let demand = |w: &'static str| {
+        vec![
+            "demand",
+            "--network",
+            "net.toml",
+            "--weather",
+            w,
+            "--start",
+            "01-07",
+            "--days",
+            "2",
+            "--seed",
+            "1",
+            "--out",
+            "d.csv",
+        ]
+    };
+    let files = |w: &str| vec![("net.toml", NET.to_string()), ("w.csv", w.to_string())];
+    let refuse = |w: &str, args: &[&str], expect: &[&str]| {
+        let f = files(w);
+        let f: Vec<(&str, &str)> = f.iter().map(|(a, b)| (*a, b.as_str())).collect();
+        check_refused(&f, args, expect);
+    };
+    let args = demand("w.csv");
+    // a gap: the hour 2010-01-04T03:00 is missing (data row 4 jumps to 04:00)
+    let gap = good.replacen("2010-01-04T03:00+01:00,-7.0\n", "", 1);
+    refuse(&gap, &args, &["w.csv", "row 4", "`time`", "1 missing hour"]);
+    // non-monotone: data row 3 goes back to 00:00 (and a swap of rows 3 and 4 is a gap first)
+    let back = good.replacen("2010-01-04T02:00", "2010-01-04T00:00", 1);
+    refuse(&back, &args, &["w.csv", "row 3", "`time`", "not after"]);
+    let unknown = good.replacen("time,T_out\n", "time,T_out,wind_m_s\n", 1).replace(",-", ",3,-");
+    refuse(&unknown, &args, &["w.csv", "`wind_m_s`", "unknown column"]);
+    refuse(&good.replacen(",-9.0\n", ",NaN\n", 1), &args, &["w.csv", "row 2", "`T_out`"]);
+    refuse(&good.replacen(",-9.0\n", ",75\n", 1), &args, &["w.csv", "row 2", "`T_out`", "outside"]);
+    refuse(
+        &good.replacen("2010-01-04T01:00+01:00", "2010-01-04T01:00+02:00", 1),
+        &args,
+        &["w.csv", "row 2", "offset"],
+    );
+    refuse(&good.replacen("2010-01-04T01:00", "04.01.2010 01:00", 1), &args, &["w.csv", "row 2"]);
+    // the period and the other arguments
+    let with_arg = |flag: &str, value: &str, expect: &[&str]| {
+        let mut a: Vec<String> = args.iter().map(|s| s.to_string()).collect();
+        let i = a.iter().position(|x| x == flag).unwrap();
+        a[i + 1] = value.to_string();
+        let a: Vec<&str> = a.iter().map(String::as_str).collect();
+        refuse(&good, &a, expect);
+    };
+    with_arg("--start", "01-04", &["w.csv", "three days before"]);
+    with_arg("--start", "02-01", &["w.csv", "no day 02-01"]);
+    with_arg("--start", "13-01", &["--start"]);
+    with_arg("--start", "1-7", &["--start", "MM-DD"]);
+    with_arg("--days", "4", &["w.csv", "ends after"]);
+    with_arg("--days", "0", &["--days"]);
+    with_arg("--out", "w.csv", &["w.csv", "same file as the input"]);
+    with_arg("--out", "net.toml", &["net.toml", "same file as the input"]);
+    refuse(&good, &[&args[..], &["--variation", "0.9"]].concat(), &["--variation", "[0, 0.5]"]);
+    refuse(&good, &[&args[..], &["--design-t-out", "-90"]].concat(), &["--design-t-out"]);
+    refuse(
+        &good,
+        &[&args[..], &["--design-t-out", "25"]].concat(),
+        &["net.toml", "node 1", "[0, 10]"],
+    );
+    let short_price = "hour,price_eur_mwh\n0,50\n1,60\n";
+    let f = [("net.toml", NET), ("w.csv", good.as_str()), ("p.csv", short_price)];
+    check_refused(&f, &[&args[..], &["--price", "p.csv"]].concat(), &["p.csv", "24 hours"]);
+    let bad_price = "hour,price_eur_mwh\n0,x\n";
+    let f = [("net.toml", NET), ("w.csv", good.as_str()), ("p.csv", bad_price)];
+    check_refused(
+        &f,
+        &[&args[..], &["--price", "p.csv"]].concat(),
+        &["p.csv", "row 1", "`price_eur_mwh`"],
+    );
+    let net = with(NET, "max_flow_kg_s = 0.8\n", "max_flow_kg_s = 0.8\nbuilding_class = \"ABC\"\n");
+    let f = [("net.toml", net.as_str()), ("w.csv", good.as_str())];
+    check_refused(&f, &args, &["net.toml", "node 1", "building_class", "ABC"]);
+    let noon = good.replacen("2010-01-04T00:00+01:00,-10.0\n", "", 1);
+    refuse(&noon, &args, &["w.csv", "local midnight"]);
+}

@@ -3,5 +3,6 @@
 mod aroma_config;
 mod bad_inputs;
 mod closed_loop;
+mod demand;
 mod pi_rnn_train;
 mod reproduce;

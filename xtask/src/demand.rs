@@ -1,7 +1,8 @@
 //! `cargo xtask demand`: the hourly heat demand of every load of a network over a period of a
 //! weather file, by the BDEW standard load profiles (`dhs_signals::demand`), written as a
 //! multi-day profile (`docs/formats.md` §10: `hour, price_eur_mwh, demand_frac_<id>, T_out,
-//! T_ground`) with `<stem>.meta.json` beside it (seed, design temperature, classes).
+//! T_ground`; `T_ground`, by Kusuda–Achenbach fitted to the file's year, only from a file of
+//! at least 365 days) with `<stem>.meta.json` beside it (seed, design temperature, classes).
 //!
 //! The period starts at local midnight of `--start` (MM-DD) in the weather file and has
 //! `--days` days. A weather file of exactly one year from 1 January (a typical year such as a
@@ -230,9 +231,23 @@ pub(crate) fn run(args: DemandArgs) -> anyhow::Result<()> {
         None => coldest_weighted_temperature(&weather)
             .with_context(|| format!("{}", args.weather.display()))?,
     };
-    let ground = KusudaAchenbach::fit(&daily, args.ground_depth_m, args.soil_diffusivity_m2_s)
-        .with_context(|| format!("{}: ground temperature", args.weather.display()))
-        .map_err(|e| anyhow::anyhow!("{e:#}"))?;
+    // the ground temperature needs a year of weather for its annual wave
+    let ground = if daily.len() >= 365 {
+        Some(
+            KusudaAchenbach::fit(&daily, args.ground_depth_m, args.soil_diffusivity_m2_s)
+                .with_context(|| format!("{}: ground temperature", args.weather.display()))?,
+        )
+    } else {
+        dhs_signals::ground::KusudaAchenbach::new(
+            0.0,
+            0.0,
+            0.0,
+            args.ground_depth_m,
+            args.soil_diffusivity_m2_s,
+        )
+        .with_context(|| format!("{}: ground temperature", args.weather.display()))?;
+        None
+    };
 
     let tables = BdewTables::builtin();
     let mut fracs: Vec<Vec<f64>> = Vec::with_capacity(classes.len());
@@ -252,8 +267,9 @@ pub(crate) fn run(args: DemandArgs) -> anyhow::Result<()> {
         let frac: Vec<f64> = kw.iter().map(|p| p / design_kw).collect();
         if let Some((k, f)) = frac.iter().enumerate().find(|(_, f)| !(0.0..=10.0).contains(*f)) {
             bail!(
-                "node {id}: hour {k}: demand {f} times the design power, outside the day \
-                 profile's [0, 10] (is --design-t-out far above the weather's temperatures?)"
+                "{}: node {id}: hour {k}: demand {f} times the design power, outside the day \
+                 profile's [0, 10] (is --design-t-out far above the weather's temperatures?)",
+                args.network.display()
             );
         }
         fracs.push(frac);
@@ -263,17 +279,21 @@ pub(crate) fn run(args: DemandArgs) -> anyhow::Result<()> {
     for (id, _, _) in &classes {
         csv.push_str(&format!(",demand_frac_{id}"));
     }
-    csv.push_str(",T_out,T_ground\n");
+    csv.push_str(if ground.is_some() { ",T_out,T_ground\n" } else { ",T_out\n" });
     let mut t_ground = Vec::with_capacity(hours.len());
     for (k, &w) in hours.iter().enumerate() {
-        let lh = weather.local_hour(w);
-        let tg = ground.temperature_c(f64::from(lh.day_of_year()) + f64::from(lh.hour) / 24.0);
-        t_ground.push(tg);
         csv.push_str(&format!("{k},{}", prices[k % 24]));
         for f in &fracs {
             csv.push_str(&format!(",{:.6}", f[k]));
         }
-        csv.push_str(&format!(",{},{tg:.3}\n", weather.t_out_c()[w]));
+        csv.push_str(&format!(",{}", weather.t_out_c()[w]));
+        if let Some(g) = &ground {
+            let lh = weather.local_hour(w);
+            let tg = g.temperature_c(f64::from(lh.day_of_year()) + f64::from(lh.hour) / 24.0);
+            t_ground.push(tg);
+            csv.push_str(&format!(",{tg:.3}"));
+        }
+        csv.push('\n');
     }
     fsutil::check_finite(|k| format!("{}: T_ground of hour {k}", args.out.display()), &t_ground)?;
 
@@ -295,9 +315,9 @@ pub(crate) fn run(args: DemandArgs) -> anyhow::Result<()> {
         "windy": args.windy,
         "design_t_out_c": t_design,
         "design_t_out_default": args.design_t_out.is_none(),
-        "ground": {"model": "kusuda_achenbach", "mean_c": ground.mean_c,
-            "amplitude_k": ground.amplitude_k, "phase_day": ground.phase_day,
-            "depth_m": ground.depth_m, "diffusivity_m2_s": ground.diffusivity_m2_s},
+        "ground": ground.map(|g| json!({"model": "kusuda_achenbach", "mean_c": g.mean_c,
+            "amplitude_k": g.amplitude_k, "phase_day": g.phase_day,
+            "depth_m": g.depth_m, "diffusivity_m2_s": g.diffusivity_m2_s})),
         "loads": classes.iter().zip(&fracs).map(|((id, design_kw, class), f)| json!({
             "id": id, "design_power_kw": design_kw, "building_class": class.profile(),
             "building_age_class": class.age_class(),
@@ -319,6 +339,12 @@ pub(crate) fn run(args: DemandArgs) -> anyhow::Result<()> {
         args.seed,
         args.variation
     );
+    if ground.is_none() {
+        println!(
+            "no T_ground column: the ground temperature's annual wave needs a weather file of \
+             at least 365 days"
+        );
+    }
     println!("wrote {} and {}", args.out.display(), meta_file.display());
     Ok(())
 }
