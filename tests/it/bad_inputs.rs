@@ -460,6 +460,20 @@ fn bad_weather_and_demand_arguments_are_refused() {
     let net = with(NET, "max_flow_kg_s = 0.8\n", "max_flow_kg_s = 0.8\nbuilding_class = \"ABC\"\n");
     let f = [("net.toml", net.as_str()), ("w.csv", good.as_str())];
     check_refused(&f, &args, &["net.toml", "node 1", "building_class", "ABC"]);
+    // generate-data with a demand profile that does not fit the network
+    let profile = "hour,price_eur_mwh,demand_frac_1\n0,50,0.5\n";
+    let f = [("net.toml", NET), ("mprbs.toml", MPRBS), ("p.csv", profile)];
+    let gd = ["generate-data", "--network", "net.toml", "--config", "mprbs.toml"];
+    check_refused(
+        &f,
+        &[&gd[..], &["--demand", "p.csv", "--out", "d.csv"]].concat(),
+        &["p.csv", "demand_frac_2"],
+    );
+    check_refused(
+        &f,
+        &[&gd[..], &["--demand", "p.csv", "--out", "p.csv"]].concat(),
+        &["p.csv", "same file as the input"],
+    );
     let noon = good.replacen("2010-01-04T00:00+01:00,-10.0\n", "", 1);
     refuse(&noon, &args, &["w.csv", "local midnight"]);
 }

@@ -2,7 +2,8 @@
 //! writes reads back as a `DayProfile` of several days with `T_out` and `T_ground`; at a
 //! constant outdoor temperature equal to the design temperature each load's daily mean is its
 //! design power; the per-building variation is reproducible from the seed, which the meta
-//! JSON records; a one-year weather file is read across its year end.
+//! JSON records; `generate-data --demand` drives the loads with it; a one-year weather file is
+//! read across its year end.
 
 use std::path::Path;
 use std::process::Command;
@@ -99,6 +100,26 @@ fn demand_writes_a_profile_of_days_scaled_to_the_design_power() {
     let ratio = |k: usize, i: usize| a.demand(k)[i] / z.demand(k)[i];
     assert!((0..48).any(|k| (ratio(k, 0) - ratio(k, 1)).abs() > 1e-3), "loads vary apart");
     assert!((0..48).all(|k| (ratio(k, 0) - 1.0).abs() < 0.4));
+
+    // generate-data driven by the profile: each row's demands are the profile's hour
+    let mprbs = include_str!("../fixtures/tiny/mprbs.toml");
+    std::fs::write(dir.join("mprbs.toml"), mprbs).unwrap();
+    let gd = ["generate-data", "--network", "net.toml", "--config", "mprbs.toml"];
+    cli(dir, &[&gd[..], &["--samples", "30", "--demand", "a.csv", "--out", "gd.csv"]].concat());
+    let data = read("gd.csv");
+    let mut rows = data.lines();
+    let cols: Vec<&str> = rows.next().unwrap().split(',').collect();
+    let (c1, c2) = (
+        cols.iter().position(|c| *c == "P_1").unwrap(),
+        cols.iter().position(|c| *c == "P_2").unwrap(),
+    );
+    let a12 = DayProfile::from_csv_for_network(&read("a.csv"), &net, 12).unwrap();
+    for (r, line) in rows.enumerate() {
+        let f: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+        assert!((f[c1] - a12.demand(r)[0]).abs() < 1e-4, "row {r}");
+        assert!((f[c2] - a12.demand(r)[1]).abs() < 1e-4, "row {r}");
+    }
+    assert!(read("gd.meta.json").contains("\"demand_file\": \"a.csv\""));
 
     // a committed one-year file read across its year end: 31 December, then 1 January
     let mannheim = workspace().join("datasets/weather/try2010_12_mannheim.csv");

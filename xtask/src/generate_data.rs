@@ -5,8 +5,9 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, bail};
+use dhs_control::DayProfile;
 use dhs_graph::Network;
-use dhs_sim::{Dataset, MprbsConfig, generate_mprbs_with};
+use dhs_sim::{Dataset, MprbsConfig, generate_mprbs_with, generate_mprbs_with_demand};
 use serde_json::json;
 
 use crate::csvio;
@@ -33,6 +34,12 @@ pub(crate) struct GenerateDataArgs {
     /// §4).
     #[arg(long, value_enum, default_value_t = csvio::OutputsArg::Standard)]
     outputs: csvio::OutputsArg,
+    /// Demand profile (`docs/formats.md` §10, e.g. written by `cargo xtask demand`): the
+    /// loads' demands follow it (each hour held, row k of the data set at sample k of the
+    /// profile, wrapping past its end) instead of the MPRBS demand levels; T0s stays the
+    /// MPRBS sequence of the seed.
+    #[arg(long)]
+    demand: Option<PathBuf>,
 }
 
 fn default_config() -> PathBuf {
@@ -46,6 +53,21 @@ pub(crate) fn read_mprbs_config(path: &Path) -> anyhow::Result<MprbsConfig> {
     Ok(cfg)
 }
 
+/// The per-sample demands (kW, samples × loads) of a demand profile at sample time `tau_s`.
+fn read_demand(path: &Path, network: &Network, tau_s: f64) -> anyhow::Result<Vec<f64>> {
+    let per_hour = 3600.0 / tau_s;
+    if per_hour.fract() != 0.0 || per_hour < 1.0 {
+        bail!(
+            "{}: an hourly demand profile needs a sample time that divides 3600 s, not {tau_s} s",
+            path.display()
+        );
+    }
+    let text = crate::fsutil::read_text(path)?;
+    let profile = DayProfile::from_csv_for_network(&text, network, per_hour as usize)
+        .with_context(|| format!("{}", path.display()))?;
+    Ok((0..profile.len()).flat_map(|k| profile.demand(k).to_vec()).collect())
+}
+
 fn meta_path(out: &Path) -> PathBuf {
     let stem = out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
     out.with_file_name(format!("{stem}.meta.json"))
@@ -53,10 +75,11 @@ fn meta_path(out: &Path) -> PathBuf {
 
 pub(crate) fn run(args: GenerateDataArgs) -> anyhow::Result<()> {
     let config_path = args.config.clone().unwrap_or_else(default_config);
-    crate::fsutil::check_outputs(
-        &[args.out.clone(), meta_path(&args.out)],
-        &[&args.network, &config_path],
-    )?;
+    let mut inputs: Vec<&Path> = vec![&args.network, &config_path];
+    if let Some(d) = &args.demand {
+        inputs.push(d);
+    }
+    crate::fsutil::check_outputs(&[args.out.clone(), meta_path(&args.out)], &inputs)?;
     let max = dhs_sim::limits::MAX_SAMPLES;
     if !(2..=max).contains(&args.samples) {
         bail!(
@@ -66,10 +89,24 @@ pub(crate) fn run(args: GenerateDataArgs) -> anyhow::Result<()> {
     }
     let network = csvio::read_network(&args.network)?;
     let config = read_mprbs_config(&config_path)?;
+    let given = match &args.demand {
+        Some(path) => Some(read_demand(path, &network, config.sim.tau_s)?),
+        None => None,
+    };
     let start = Instant::now();
-    let ds =
-        generate_mprbs_with(&network, &config, args.samples, args.seed, args.outputs.selection())
-            .with_context(|| format!("{} with {}", args.network.display(), config_path.display()))?;
+    let selection = args.outputs.selection();
+    let ds = match &given {
+        None => generate_mprbs_with(&network, &config, args.samples, args.seed, selection),
+        Some(series) => generate_mprbs_with_demand(
+            &network,
+            &config,
+            args.samples,
+            args.seed,
+            selection,
+            series,
+        ),
+    }
+    .with_context(|| format!("{} with {}", args.network.display(), config_path.display()))?;
     let wall = start.elapsed().as_secs_f64();
     csvio::check_dataset_finite(&ds, &args.out)?;
     let stats = csvio::column_stats(&ds);
@@ -145,7 +182,7 @@ pub(crate) fn run(args: GenerateDataArgs) -> anyhow::Result<()> {
         .config
         .as_ref()
         .map_or_else(|| "configs/data/aroma_mprbs.toml".to_string(), |p| p.display().to_string());
-    let meta = meta_json(
+    let mut meta = meta_json(
         &network,
         &ds,
         &args.network.display().to_string(),
@@ -153,6 +190,9 @@ pub(crate) fn run(args: GenerateDataArgs) -> anyhow::Result<()> {
         &config,
         args.seed,
     );
+    if let (Some(path), Some(obj)) = (&args.demand, meta.as_object_mut()) {
+        obj.insert("demand_file".into(), json!(path.display().to_string()));
+    }
     let csv = csvio::format_dataset(&ds);
     let meta_text = serde_json::to_string_pretty(&meta)? + "\n";
     csvio::write_atomic(&args.out, csv.as_bytes())?;

@@ -385,6 +385,46 @@ pub fn generate_mprbs_with(
     seed: u64,
     selection: OutputSelection,
 ) -> Result<Dataset, SimError> {
+    generate_mprbs_inner(network, config, n_samples, seed, selection, None)
+}
+
+/// [`generate_mprbs_with`] with the loads' demands given instead of drawn: `demand_kw` holds
+/// one demand per load (ascending id) for each of its samples, row-major; recorded row r
+/// takes sample r (wrapping past the end), the steady-state initialisation and the warm-up
+/// take sample 0. T0s is the same MPRBS sequence as [`generate_mprbs_with`] gives for the
+/// seed (the demand channels are still drawn, and discarded).
+pub fn generate_mprbs_with_demand(
+    network: &Network,
+    config: &MprbsConfig,
+    n_samples: usize,
+    seed: u64,
+    selection: OutputSelection,
+    demand_kw: &[f64],
+) -> Result<Dataset, SimError> {
+    let n_loads = network.load_ids().len();
+    if n_loads == 0 {
+        return Err(SimError::NoLoads);
+    }
+    if demand_kw.is_empty() || demand_kw.len() % n_loads != 0 {
+        return Err(SimError::DemandCount { expected: n_loads, got: demand_kw.len() });
+    }
+    let ids = network.load_ids();
+    for (i, &p) in demand_kw.iter().enumerate() {
+        if !(p.is_finite() && (0.0..=crate::limits::MAX_DEMAND_KW).contains(&p)) {
+            return Err(SimError::InvalidDemand { load: ids[i % n_loads], value: p });
+        }
+    }
+    generate_mprbs_inner(network, config, n_samples, seed, selection, Some(demand_kw))
+}
+
+fn generate_mprbs_inner(
+    network: &Network,
+    config: &MprbsConfig,
+    n_samples: usize,
+    seed: u64,
+    selection: OutputSelection,
+    given: Option<&[f64]>,
+) -> Result<Dataset, SimError> {
     config.validate()?;
     crate::limits::check_samples(n_samples.saturating_add(config.warmup_samples as usize))?;
     crate::limits::check_values(n_samples, output_columns_for(network, selection).len())?;
@@ -394,12 +434,23 @@ pub fn generate_mprbs_with(
     let mut demand = vec![0.0; design.len()];
     let tau = config.sim.tau_s;
     let mut rec = Recorder::new(network, &sim, n_samples, selection);
+    let n_loads = design.len();
+    let warmup = config.warmup_samples as usize;
+    // the given demands of sample k of the run (warm-up included), when given
+    let take = |k: usize, demand: &mut [f64]| {
+        if let Some(series) = given {
+            let s = k.saturating_sub(warmup) % (series.len() / n_loads);
+            demand.copy_from_slice(&series[s * n_loads..(s + 1) * n_loads]);
+        }
+    };
     let mut t0s = generator.next_sample(&mut demand);
+    take(0, &mut demand);
     sim.init_steady(t0s, &demand)?;
-    let total = config.warmup_samples as usize + n_samples;
+    let total = warmup + n_samples;
     for k in 0..total {
         if k > 0 {
             t0s = generator.next_sample(&mut demand);
+            take(k, &mut demand);
         }
         let out = sim.step(t0s, &demand)?;
         rec.count(out, tau);

@@ -210,7 +210,8 @@ mod sim;
 pub use config::{InputInterpolation, SimConfig};
 pub use dataset::{
     Dataset, OutputSelection, full_output_columns, generate_mprbs, generate_mprbs_with,
-    input_columns, output_columns, output_columns_for, simulate_table, simulate_table_with,
+    generate_mprbs_with_demand, input_columns, output_columns, output_columns_for, simulate_table,
+    simulate_table_with,
 };
 pub use error::SimError;
 pub use hydraulics::HydraulicStatus;

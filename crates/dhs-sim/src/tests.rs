@@ -922,3 +922,37 @@ fn supply_term_carries_the_station_powers_slope_in_the_supply_temperature() {
     assert!(return_change < 0.1 * (rows[2].1 - rows[0].1), "return loss moved: {rows:?}");
     assert!((p0_slope - supply_slope).abs() < 0.1 * supply_slope, "{p0_slope} vs {supply_slope}");
 }
+
+/// Given demands replace the drawn ones and wrap past their end, T0s stays the MPRBS sequence
+/// of the seed bit for bit, and bad series are refused.
+#[test]
+fn given_demands_replace_the_drawn_ones() {
+    let net = loop2();
+    let cfg = MprbsConfig { warmup_samples: 2, ..workload::bench_mprbs_config() };
+    let drawn = generate_mprbs(&net, &cfg, 12, 5).unwrap();
+    // two loads (ids 2, 3), five samples
+    let series = [10.0, 20.0, 11.0, 21.0, 12.0, 22.0, 13.0, 23.0, 14.0, 24.0];
+    let given =
+        generate_mprbs_with_demand(&net, &cfg, 12, 5, OutputSelection::Standard, &series).unwrap();
+    assert_eq!(given.columns, drawn.columns);
+    let col = |ds: &crate::Dataset, name: &str| -> Vec<f64> {
+        ds.column(ds.column_index(name).unwrap()).collect()
+    };
+    assert_eq!(col(&given, "T0s"), col(&drawn, "T0s"), "the same T0s sequence");
+    let p2 = col(&given, "P_2");
+    let p3 = col(&given, "P_3");
+    for r in 0..12 {
+        assert_eq!(p2[r], series[2 * (r % 5)], "row {r}");
+        assert_eq!(p3[r], series[2 * (r % 5) + 1], "row {r}");
+    }
+    assert_ne!(col(&given, "P_2"), col(&drawn, "P_2"));
+    let sel = OutputSelection::Standard;
+    assert!(matches!(
+        generate_mprbs_with_demand(&net, &cfg, 12, 5, sel, &series[..3]),
+        Err(SimError::DemandCount { .. })
+    ));
+    assert!(matches!(
+        generate_mprbs_with_demand(&net, &cfg, 12, 5, sel, &[1.0, f64::NAN]),
+        Err(SimError::InvalidDemand { .. })
+    ));
+}
