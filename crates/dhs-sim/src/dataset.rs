@@ -405,7 +405,7 @@ pub fn generate_mprbs_with_demand(
     if n_loads == 0 {
         return Err(SimError::NoLoads);
     }
-    if demand_kw.is_empty() || demand_kw.len() % n_loads != 0 {
+    if demand_kw.is_empty() || !demand_kw.len().is_multiple_of(n_loads) {
         return Err(SimError::DemandCount { expected: n_loads, got: demand_kw.len() });
     }
     let ids = network.load_ids();
