@@ -28,7 +28,7 @@ def read_try(path):
     """(month, day, hour 1..24, T) rows of a TRY 2010 `.dat` file, after its `***` line."""
     rows = []
     started = False
-    with open(path, encoding="latin-1") as f:
+    with open(path, encoding="utf-8") as f:
         for line in f:
             if line.startswith("***"):
                 started = True
@@ -42,7 +42,7 @@ def read_try(path):
 
 
 def header_lines(path):
-    with open(path, encoding="latin-1") as f:
+    with open(path, encoding="utf-8") as f:
         return [next(f).rstrip() for _ in range(3)]
 
 
