@@ -348,3 +348,31 @@ pub(crate) fn run(args: DemandArgs) -> anyhow::Result<()> {
     println!("wrote {} and {}", args.out.display(), meta_file.display());
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The network's list of building classes is the demand model's: every name the network
+    /// accepts has its tables, and the default is a valid class.
+    #[test]
+    fn network_building_classes_are_the_demand_models() {
+        assert_eq!(dhs_graph::LoadBuilding::PROFILES, dhs_signals::demand::BDEW_PROFILES);
+        let d = dhs_graph::LoadBuilding::DEFAULT;
+        let class = BuildingClass::new(d.profile, d.age_class).expect("the default is valid");
+        assert_eq!((class.profile(), class.age_class()), ("MFH", 11));
+        for p in dhs_graph::LoadBuilding::PROFILES {
+            let c = BuildingClass::new(p, None).expect("every network class is a BDEW class");
+            assert!(BdewTables::builtin().sigmoid_of(c, false).is_ok());
+        }
+    }
+
+    #[test]
+    fn month_day_arguments() {
+        assert_eq!(parse_month_day("10-01").unwrap(), (10, 1));
+        assert_eq!(parse_month_day("02-29").unwrap(), (2, 29));
+        for bad in ["2-29", "02-30", "13-01", "00-10", "10-1", "ab-cd", "1001"] {
+            assert!(parse_month_day(bad).is_err(), "{bad}");
+        }
+    }
+}
