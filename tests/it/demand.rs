@@ -2,8 +2,8 @@
 //! writes reads back as a `DayProfile` of several days with `T_out` and `T_ground`; at a
 //! constant outdoor temperature equal to the design temperature each load's daily mean is its
 //! design power; the per-building variation is reproducible from the seed, which the meta
-//! JSON records; `generate-data --demand` drives the loads with it; a one-year weather file is
-//! read across its year end.
+//! JSON records; `generate-data --demand` drives the loads with it and `control` runs a day of
+//! it; a one-year weather file is read across its year end.
 
 use std::path::Path;
 use std::process::Command;
@@ -120,6 +120,19 @@ fn demand_writes_a_profile_of_days_scaled_to_the_design_power() {
         assert!((f[c2] - a12.demand(r)[1]).abs() < 1e-4, "row {r}");
     }
     assert!(read("gd.meta.json").contains("\"demand_file\": \"a.csv\""));
+
+    // control runs one day of it (the rule: no model needed)
+    demand(dir, "w.csv", "01-07", "1", &[], "day.csv");
+    let scenario = include_str!("../fixtures/tiny/control/scenario.toml").replacen(
+        "steps_per_day = 48",
+        "steps_per_day = 288",
+        1,
+    );
+    assert!(scenario.contains("steps_per_day = 288"));
+    std::fs::write(dir.join("scenario.toml"), scenario).unwrap();
+    let ctl = ["control", "--network", "net.toml", "--scenario", "scenario.toml"];
+    cli(dir, &[&ctl[..], &["--controller", "rule", "--out", "ctl"]].concat());
+    assert!(read("ctl/summary.json").contains("cost"));
 
     // a committed one-year file read across its year end: 31 December, then 1 January
     let mannheim = workspace().join("datasets/weather/try2010_12_mannheim.csv");
