@@ -325,7 +325,8 @@ fn ok_output(dir: &Path, args: &[&str], out: &str) -> Vec<u8> {
 }
 
 /// CRLF line ends, a byte-order mark and reordered columns give the same output as the plain
-/// file; a GeoJSON with a byte-order mark imports like the plain one.
+/// file (an input table, a weather file); a GeoJSON with a byte-order mark imports like the
+/// plain one.
 #[test]
 fn valid_edge_cases_give_identical_results() {
     let crlf = INPUTS.replace('\n', "\r\n");
@@ -364,6 +365,34 @@ fn valid_edge_cases_give_identical_results() {
     };
     let plain = import("plain.geojson", "plain.toml");
     assert_eq!(import("bom.geojson", "bom.toml").replace("bom.geojson", "plain.geojson"), plain);
+
+    // weather: CRLF, a byte-order mark, the columns swapped
+    let w = weather_text();
+    let w_crlf = w.replace('\n', "\r\n");
+    let w_bom = format!("\u{feff}{w}");
+    let w_swapped: String = w
+        .lines()
+        .map(|l| {
+            let (a, b) = l.split_once(',').unwrap();
+            format!("{b},{a}\n")
+        })
+        .collect();
+    let tmp = setup(&[
+        ("net.toml", NET),
+        ("w.csv", &w),
+        ("w_crlf.csv", &w_crlf),
+        ("w_bom.csv", &w_bom),
+        ("w_swapped.csv", &w_swapped),
+    ]);
+    let demand = |weather: &str, out: &str| {
+        let args = ["demand", "--network", "net.toml", "--weather", weather, "--start", "01-07"];
+        ok_output(tmp.path(), &[&args[..], &["--days", "2", "--out", out]].concat(), out)
+    };
+    let plain = demand("w.csv", "d.csv");
+    assert!(!plain.is_empty());
+    assert_eq!(demand("w_crlf.csv", "d_crlf.csv"), plain);
+    assert_eq!(demand("w_bom.csv", "d_bom.csv"), plain);
+    assert_eq!(demand("w_swapped.csv", "d_swapped.csv"), plain);
 }
 
 /// Six days of hourly weather from Monday 2010-01-04 00:00 (+01:00), −10 … 5 °C.

@@ -140,9 +140,10 @@ pub struct Weather {
 }
 
 impl Weather {
-    /// Parses the weather CSV text (`docs/formats.md` §14). Fields are trimmed; empty lines
-    /// are skipped.
+    /// Parses the weather CSV text (`docs/formats.md` §14). Fields are trimmed (so CRLF line
+    /// ends read as LF); empty lines and a leading byte-order mark are skipped.
     pub fn from_csv_str(text: &str) -> Result<Weather, WeatherError> {
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
         let Some((_, header)) = lines.next() else {
             return Err(WeatherError::Empty);
