@@ -473,6 +473,16 @@ fn bad_weather_and_demand_arguments_are_refused() {
     refuse(&good, &[&args[..], &["--design-t-out", "-90"]].concat(), &["--design-t-out"]);
     refuse(
         &good,
+        &[&args[..], &["--ground-depth-m", "-1"]].concat(),
+        &["--ground-depth-m", "depth_m"],
+    );
+    refuse(
+        &good,
+        &[&args[..], &["--soil-diffusivity-m2-s", "0"]].concat(),
+        &["--soil-diffusivity-m2-s", "diffusivity_m2_s"],
+    );
+    refuse(
+        &good,
         &[&args[..], &["--design-t-out", "25"]].concat(),
         &["net.toml", "node 1", "[0, 10]"],
     );

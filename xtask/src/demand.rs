@@ -64,7 +64,7 @@ pub(crate) struct DemandArgs {
     #[arg(long)]
     windy: bool,
     /// Depth of the ground temperature (`T_ground`, Kusuda-Achenbach), m.
-    #[arg(long, default_value_t = DEFAULT_DEPTH_M)]
+    #[arg(long, default_value_t = DEFAULT_DEPTH_M, allow_hyphen_values = true)]
     ground_depth_m: f64,
     /// Soil thermal diffusivity of the ground temperature, m²/s.
     #[arg(long, default_value_t = DEFAULT_DIFFUSIVITY_M2_S)]
@@ -219,6 +219,8 @@ pub(crate) fn run(args: DemandArgs) -> anyhow::Result<()> {
     {
         bail!("--design-t-out {t}: must be in [-60, 30] °C");
     }
+    KusudaAchenbach::new(0.0, 0.0, 0.0, args.ground_depth_m, args.soil_diffusivity_m2_s)
+        .context("--ground-depth-m, --soil-diffusivity-m2-s")?;
     let network = csvio::read_network(&args.network)?;
     let classes = load_classes(&network, &args.network)?;
     let weather = Weather::from_csv_str(&fsutil::read_text(&args.weather)?)
@@ -238,14 +240,6 @@ pub(crate) fn run(args: DemandArgs) -> anyhow::Result<()> {
                 .with_context(|| format!("{}: ground temperature", args.weather.display()))?,
         )
     } else {
-        dhs_signals::ground::KusudaAchenbach::new(
-            0.0,
-            0.0,
-            0.0,
-            args.ground_depth_m,
-            args.soil_diffusivity_m2_s,
-        )
-        .with_context(|| format!("{}: ground temperature", args.weather.display()))?;
         None
     };
 
