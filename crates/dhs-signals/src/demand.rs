@@ -532,3 +532,6 @@ impl Variation {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests;

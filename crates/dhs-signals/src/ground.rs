@@ -138,3 +138,6 @@ impl KusudaAchenbach {
                 * (w * (t_day - self.phase_day - self.lag_days())).cos()
     }
 }
+
+#[cfg(test)]
+mod tests;

@@ -217,6 +217,3 @@ pub fn demand_ids<S: AsRef<str>>(columns: &[S]) -> Vec<u32> {
 
 #[cfg(test)]
 mod tests;
-
-#[cfg(test)]
-mod exogenous_tests;

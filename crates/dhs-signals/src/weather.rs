@@ -406,3 +406,6 @@ pub fn civil_from_days(z: i64) -> (i32, u32, u32) {
 pub fn weekday(days: i64) -> u32 {
     ((days + 3).rem_euclid(7) + 1) as u32
 }
+
+#[cfg(test)]
+mod tests;
