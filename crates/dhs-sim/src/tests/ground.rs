@@ -37,10 +37,12 @@ fn stagnant_water_relaxes_towards_the_new_ground_temperature() {
 /// hour, with and without pipe walls.
 #[test]
 fn the_energy_balance_closes_across_ground_changes() {
+    // AROMA with steel pipe walls (the `[pipe_wall]` defaults).
     let with_walls = {
-        let text = include_str!("../../../../configs/aroma_walls.toml");
-        Network::from_toml_str(text).unwrap()
+        let text = dhs_graph::AROMA_TOML.replacen("[ground]", "[pipe_wall]\n\n[ground]", 1);
+        Network::from_toml_str(&text).unwrap()
     };
+    assert!(with_walls.pipe_wall().is_some(), "the network has walls");
     for net in [aroma(), with_walls] {
         let mut sim = Simulator::new(&net, SimConfig::default()).unwrap();
         sim.init_steady(75.0, &DESIGN).unwrap();
