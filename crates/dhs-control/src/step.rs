@@ -16,9 +16,9 @@ use nmpc::{
 use serde::{Deserialize, Serialize};
 
 use crate::error::ControlError;
+use crate::margins::ts_margins;
 use crate::noise::NoiseSource;
 use crate::prediction::{PredictionError, PredictionLog, prediction_error};
-use crate::margins::ts_margins;
 use crate::runner::{ControlModel, StepStatus};
 use crate::scenario::{ObserverKind, Scenario};
 use crate::wiring::ModelWiring;
