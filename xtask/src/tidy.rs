@@ -14,8 +14,16 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-const INTERNAL: [&str; 7] =
-    ["dhs-signals", "dhs-graph", "dhs-sim", "rnn-core", "pi-rnn", "nmpc", "dhs-control"];
+const INTERNAL: [&str; 8] = [
+    "dhs-signals",
+    "dhs-graph",
+    "dhs-sim",
+    "rnn-core",
+    "pi-rnn",
+    "nmpc",
+    "dhs-control",
+    "dhs-runtime",
+];
 
 /// The runner: a library too (for the end-to-end tests of `tests/`), but no library crate
 /// may depend on it, in any kind of dependency: it sits above every layer.
@@ -38,6 +46,7 @@ fn allowed_deps(krate: &str) -> &'static [&'static str] {
         "pi-rnn" => &["dhs-signals", "dhs-graph", "rnn-core"],
         "nmpc" => &["dhs-signals", "rnn-core"],
         "dhs-control" => &["dhs-signals", "dhs-graph", "dhs-sim", "rnn-core", "pi-rnn", "nmpc"],
+        "dhs-runtime" => &["dhs-signals", "dhs-graph", "dhs-sim", "dhs-control"],
         _ => unreachable!("not a library crate: {krate}"),
     }
 }
@@ -45,13 +54,20 @@ fn allowed_deps(krate: &str) -> &'static [&'static str] {
 /// Internal crates a library crate must never reach, even as a dev-dependency.
 fn forbidden_dev_deps(krate: &str) -> &'static [&'static str] {
     match krate {
-        "dhs-signals" => &["dhs-graph", "dhs-sim", "rnn-core", "pi-rnn", "nmpc", "dhs-control"],
-        "dhs-graph" => &["dhs-signals", "dhs-sim", "rnn-core", "pi-rnn", "nmpc", "dhs-control"],
-        "dhs-sim" => &["rnn-core", "pi-rnn", "nmpc", "dhs-control"],
-        "rnn-core" => &["dhs-signals", "dhs-graph", "dhs-sim", "pi-rnn", "nmpc", "dhs-control"],
-        "pi-rnn" => &["dhs-sim", "nmpc", "dhs-control"],
-        "nmpc" => &["dhs-sim", "dhs-control"],
-        "dhs-control" => &[],
+        "dhs-signals" => {
+            &["dhs-graph", "dhs-sim", "rnn-core", "pi-rnn", "nmpc", "dhs-control", "dhs-runtime"]
+        }
+        "dhs-graph" => {
+            &["dhs-signals", "dhs-sim", "rnn-core", "pi-rnn", "nmpc", "dhs-control", "dhs-runtime"]
+        }
+        "dhs-sim" => &["rnn-core", "pi-rnn", "nmpc", "dhs-control", "dhs-runtime"],
+        "rnn-core" => {
+            &["dhs-signals", "dhs-graph", "dhs-sim", "pi-rnn", "nmpc", "dhs-control", "dhs-runtime"]
+        }
+        "pi-rnn" => &["dhs-sim", "nmpc", "dhs-control", "dhs-runtime"],
+        "nmpc" => &["dhs-sim", "dhs-control", "dhs-runtime"],
+        "dhs-control" => &["dhs-runtime"],
+        "dhs-runtime" => &[],
         _ => unreachable!("not a library crate: {krate}"),
     }
 }
@@ -305,11 +321,13 @@ fn ci_script_runs_the_steps_of_cargo_xtask_ci() {
 /// file (the crate copy, the workspace file). `dhs-graph` bundles the AROMA description that
 /// users pass as `configs/aroma.toml`; `dhs-control`'s tests parse the committed control day
 /// and the tiny study's network.
-const CRATE_COPIES: [(&str, &str); 4] = [
+const CRATE_COPIES: [(&str, &str); 6] = [
     ("crates/dhs-graph/src/aroma.toml", "configs/aroma.toml"),
     ("crates/dhs-control/tests/fixtures/aroma_day.toml", "configs/control/aroma_day.toml"),
     ("crates/dhs-control/tests/fixtures/day.csv", "configs/control/day.csv"),
     ("crates/dhs-control/tests/fixtures/tiny_network.toml", "tests/fixtures/tiny/network.toml"),
+    ("crates/dhs-runtime/tests/fixtures/aroma_day.toml", "configs/control/aroma_day.toml"),
+    ("crates/dhs-runtime/tests/fixtures/tiny_network.toml", "tests/fixtures/tiny/network.toml"),
 ];
 
 #[test]

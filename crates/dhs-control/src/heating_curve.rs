@@ -202,6 +202,29 @@ impl HeatingCurve {
         (self.config.curve_c(t_out_c) + self.config.shift_k).clamp(self.t0s_min_c, self.t0s_max_c)
     }
 
+    /// The state the curve carries between samples: the filtered outdoor temperature (`None`
+    /// before the first decision) and the last applied set-point, °C.
+    pub fn state(&self) -> (Option<f64>, f64) {
+        (self.filtered_t_out_c, self.last_t0s_c)
+    }
+
+    /// Continues from a [`HeatingCurve::state`] (a restart); non-finite values are refused
+    /// and change nothing.
+    pub fn restore_state(
+        &mut self,
+        filtered_t_out_c: Option<f64>,
+        last_t0s_c: f64,
+    ) -> Result<(), ControlError> {
+        if !last_t0s_c.is_finite() || filtered_t_out_c.is_some_and(|t| !t.is_finite()) {
+            return Err(ControlError::State {
+                reason: "the heating curve's state is not finite".into(),
+            });
+        }
+        self.filtered_t_out_c = filtered_t_out_c;
+        self.last_t0s_c = last_t0s_c;
+        Ok(())
+    }
+
     fn filter(&mut self, t_out_c: f64) -> f64 {
         let f = match self.filtered_t_out_c {
             Some(prev) => prev + self.alpha * (t_out_c - prev),
