@@ -22,6 +22,7 @@ mod hash;
 mod import;
 mod predict;
 mod reproduce;
+mod runtime_day;
 mod simulate;
 #[cfg(test)]
 mod tidy;
@@ -71,6 +72,9 @@ enum Command {
     /// Every experiment of the paper, its results document and figures (resumable; the full
     /// profile writes `docs/`, the quick one `OUT/docs/`).
     ReproducePaper(reproduce::ReproduceArgs),
+    /// The runtime beside a SCADA in lock-step with the in-memory plant emulator, with
+    /// injected faults or the built-in fault matrix (docs/runtime.md).
+    RuntimeDay(runtime_day::RuntimeDayArgs),
     /// Combines the results directories of `reproduce-paper --shard i/n` runs.
     Merge(reproduce::merge::MergeArgs),
     /// Runs the checks of CI (the command lines of `.ci/run`), cheapest first: fmt, clippy,
@@ -95,6 +99,7 @@ pub fn cli_main() -> ExitCode {
         Command::Predict(args) => predict::run(args),
         Command::ReproducePaper(args) => reproduce::reproduce_paper(args),
         Command::Merge(args) => reproduce::merge::run(args),
+        Command::RuntimeDay(args) => runtime_day::run(args),
         Command::Ci(args) => ci::run(args),
     };
     match result {

@@ -29,8 +29,8 @@ pub enum Check {
     /// Changed by more than the kind's `max_jump` since the previous cycle's value, when that
     /// one passed its checks (a step is refused once, a spike only on its way up).
     Jump,
-    /// Exactly unchanged for `checks.stuck_cycles` cycles while the set-point moved (and
-    /// stuck until the value changes).
+    /// Exactly unchanged for `checks.stuck_cycles` cycles after the set-point moved by
+    /// `checks.stuck_min_move_k` (and stuck until the value changes).
     Stuck,
 }
 
@@ -64,15 +64,21 @@ pub(crate) struct TagHistory {
     pub stuck: bool,
     /// The previous cycle's value if it passed every check.
     pub last_ok: Option<f64>,
+    /// The set-point in effect when the value last changed, °C.
+    pub run_setpoint_c: Option<f64>,
+    /// The first cycle since then at which the set-point in effect differed from
+    /// `run_setpoint_c` by at least `stuck_min_move_k`.
+    pub moved_at: Option<u64>,
 }
 
-/// Checks one reading of a tag of kind `kind` at clock time `now_s`; `setpoint_moved` tells
-/// whether the written set-point moved over the stuck window. Updates the history.
+/// Checks one reading of a tag of kind `kind` in cycle `cycle` at clock time `now_s`;
+/// `setpoint_c` is the set-point in effect over the sample the reading ends. Updates the
+/// history.
 pub(crate) fn check(
     v: Option<&TagValue>,
     kind: Kind,
-    now_s: f64,
-    setpoint_moved: bool,
+    (cycle, now_s): (u64, f64),
+    setpoint_c: Option<f64>,
     cfg: &Checks,
     h: &mut TagHistory,
 ) -> Check {
@@ -86,6 +92,15 @@ pub(crate) fn check(
         h.unchanged = if previous == Some(x) { h.unchanged + 1 } else { 0 };
         h.stuck &= h.unchanged > 0;
         h.last = Some(x);
+        if h.unchanged == 0 {
+            h.run_setpoint_c = setpoint_c;
+            h.moved_at = None;
+        } else if h.moved_at.is_none()
+            && let (Some(a), Some(b)) = (h.run_setpoint_c, setpoint_c)
+            && (a - b).abs() >= cfg.stuck_min_move_k
+        {
+            h.moved_at = Some(cycle);
+        }
     }
     match v.quality {
         Quality::Good => {}
@@ -114,7 +129,8 @@ pub(crate) fn check(
         return Check::Jump;
     }
     let stuck_kind = matches!(kind, Kind::Temperature | Kind::Flow);
-    if stuck_kind && cfg.stuck_cycles > 0 && h.unchanged >= cfg.stuck_cycles && setpoint_moved {
+    let n = cfg.stuck_cycles as u64;
+    if stuck_kind && n > 0 && h.moved_at.is_some_and(|m| cycle >= m + n) {
         h.stuck = true;
     }
     if h.stuck {

@@ -79,11 +79,12 @@ pub struct Checks {
     /// cycles of 300 s).
     pub stale_s: f64,
     /// A measured plant output (temperature or flow) that keeps exactly the same value for
-    /// this many cycles while the set-point moved by at least `stuck_min_move_k` is stuck
-    /// until its value changes (0: not checked). Default 6. Demands and the outdoor temperature are not checked
-    /// (they are often held constant by the source).
+    /// this many cycles after the set-point in effect moved by at least `stuck_min_move_k`
+    /// is stuck until its value changes (0: not checked); it must exceed the network's
+    /// longest transport delay in cycles. Default 6. Demands and the outdoor temperature are
+    /// not checked (the source often holds them constant).
     pub stuck_cycles: usize,
-    /// Least movement of the written set-point over the stuck window, K. Default 0.5.
+    /// Least movement of the set-point that a measured output must answer, K. Default 0.5.
     pub stuck_min_move_k: f64,
     /// Temperatures (`T0r`, `Ts_<id>`, `Tc_<id>`), °C. Default [0, 150], jump 15 K.
     pub temperature_c: Range,

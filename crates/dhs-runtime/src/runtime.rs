@@ -108,8 +108,6 @@ pub struct RuntimeState {
     pub applied_sample: Option<usize>,
     /// The NMPC's last set-point, °C.
     pub last_good_t0s_c: Option<f64>,
-    /// The set-points in effect over the last `stuck_cycles + 1` cycles, °C.
-    pub recent_setpoints_c: Vec<f64>,
     /// The sensor checks' history by signal.
     pub(crate) tags: BTreeMap<String, TagHistory>,
     /// The heating curve's filtered outdoor temperature and last set-point.
@@ -300,7 +298,6 @@ impl<'a, T: Transport, S: StateStore> Runtime<'a, T, S> {
             applied_t0s_c: None,
             applied_sample: None,
             last_good_t0s_c: None,
-            recent_setpoints_c: Vec::new(),
             tags: BTreeMap::new(),
             heating_curve: curve.as_ref().map(|c| c.state()),
             controller: nmpc.save_state(),
@@ -422,11 +419,6 @@ impl<'a, T: Transport, S: StateStore> Runtime<'a, T, S> {
         } else {
             self.transport.read(&self.node_ids)
         };
-        let window = &self.st.recent_setpoints_c;
-        let moved = window.len() > self.cfg.checks.stuck_cycles
-            && window.iter().copied().fold(f64::NEG_INFINITY, f64::max)
-                - window.iter().copied().fold(f64::INFINITY, f64::min)
-                >= self.cfg.checks.stuck_min_move_k;
         let mut checks = BTreeMap::new();
         let mut measurements = BTreeMap::new();
         let mut values = vec![f64::NAN; self.names.len()];
@@ -443,7 +435,9 @@ impl<'a, T: Transport, S: StateStore> Runtime<'a, T, S> {
                 for (i, name) in self.names.iter().enumerate() {
                     let v = vals.get(i).copied().flatten();
                     let h = self.st.tags.entry(name.clone()).or_default();
-                    let r = check(v.as_ref(), self.kinds[i], now, moved, &self.cfg.checks, h);
+                    let applied = self.st.applied_t0s_c;
+                    let r =
+                        check(v.as_ref(), self.kinds[i], (c, now), applied, &self.cfg.checks, h);
                     values[i] = v.map_or(f64::NAN, |v| v.value);
                     ok[i] = r == Check::Ok;
                     if r != Check::Ok && i < self.n_required {
@@ -577,14 +571,6 @@ impl<'a, T: Transport, S: StateStore> Runtime<'a, T, S> {
         if written {
             self.st.applied_t0s_c = Some(setpoint);
             self.st.applied_sample = sample;
-        }
-        if let Some(sp) = self.st.applied_t0s_c {
-            self.st.recent_setpoints_c.push(sp);
-            let keep = self.cfg.checks.stuck_cycles + 1;
-            let len = self.st.recent_setpoints_c.len();
-            if len > keep {
-                self.st.recent_setpoints_c.drain(..len - keep);
-            }
         }
         if !warmup {
             self.st.next_sample += 1;

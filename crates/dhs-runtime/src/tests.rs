@@ -367,11 +367,13 @@ fn a_frozen_sensor_is_stuck_and_a_late_solve_falls_back() {
     let mut cfg = s.cfg.clone();
     cfg.checks.stuck_cycles = 2;
     let s2 = Setup { cfg, ..setup(&|t| t) };
-    // The NMPC moves the set-point from 75 C to 65 C over the first two samples: the
-    // frozen value is the same twice by cycle PRERUN + 3, when the set-point moved 5 K.
+    // The NMPC moves the set-point from 75 C to 70 C and 65 C in cycles PRERUN and
+    // PRERUN + 1. Frozen from cycle PRERUN + 1 on (at the value of the sample at 70 C), Ts_1
+    // has not answered the move to 65 C in effect from cycle PRERUN + 2 on two cycles
+    // later.
     let (recs, _) = run(&s2, &fault("freeze", "Ts_1", PRERUN + 1, 20, None), PRERUN + STEPS);
     let first = recs.iter().position(|r| r.checks["Ts_1"] == Check::Stuck).expect("stuck");
-    assert_eq!(first, PRERUN + 3, "{:?}", modes(&recs));
+    assert_eq!(first, PRERUN + 4, "{:?}", modes(&recs));
     assert!(recs[first..].iter().all(|r| r.mode != Mode::Nmpc && r.checks["Ts_1"] == Check::Stuck));
     // Unfrozen, the plant's values are never stuck with the default window of six cycles.
     let (recs, _) = run(&s, "", PRERUN + STEPS);

@@ -1,0 +1,112 @@
+//! Tests of the runtime-day command's files (the runtime itself is tested in `dhs-runtime`):
+//! a short day on the tiny fixture writes one log line per cycle, the state and the summary;
+//! an injected fault shows in the log; a bad runtime TOML is an error naming the file.
+
+use std::path::{Path, PathBuf};
+
+use super::*;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_path_buf()
+}
+
+const CONFIG: &str = r#"
+[opcua]
+endpoint = "opc.tcp://127.0.0.1:4840"
+security_mode = "none"
+[tags]
+T0r = "ns=2;s=T0r"
+q0 = "ns=2;s=q0"
+Ts_1 = "ns=2;s=Ts_1"
+Tc_1 = "ns=2;s=Tc_1"
+qc_1 = "ns=2;s=qc_1"
+Ts_2 = "ns=2;s=Ts_2"
+Tc_2 = "ns=2;s=Tc_2"
+qc_2 = "ns=2;s=qc_2"
+P_1 = "ns=2;s=P_1"
+P_2 = "ns=2;s=P_2"
+[write]
+setpoint = "ns=2;s=T0s_setpoint"
+heartbeat = "ns=2;s=heartbeat"
+mode = "ns=2;s=mode"
+[modes]
+fallback = "fixed"
+fallback_t0s_c = 75.0
+"#;
+
+fn write_model(dir: &Path) {
+    use pi_rnn::{Architecture, ModelFile};
+    use rnn_core::{CellKind, StackedDims, StackedRnn};
+    let inputs: Vec<String> = ["T0s", "P_1", "P_2"].map(String::from).to_vec();
+    let outputs: Vec<String> =
+        ["T0r", "q0", "Ts_1", "Tc_1", "qc_1", "Ts_2", "Tc_2", "qc_2"].map(String::from).to_vec();
+    let names = inputs.iter().chain(&outputs);
+    let dims = StackedDims { n_u: 3, hidden: 4, layers: 1, n_y: 8 };
+    let model = StackedRnn::new(CellKind::Gru, dims, 11).expect("model");
+    let file = ModelFile {
+        format: pi_rnn::MODEL_FORMAT.to_string(),
+        tau_s: 300.0,
+        inputs: inputs.clone(),
+        outputs: outputs.clone(),
+        signals: names.map(|n| (n.clone(), [50.0, 10.0])).collect(),
+        architecture: Architecture::Gru { hidden: 4, layers: 1 },
+        seed: 11,
+    };
+    write_atomic(&dir.join("model.json"), file.to_json_string().expect("json").as_bytes())
+        .expect("write json");
+    write_atomic(&dir.join("model.safetensors"), &model.to_safetensors_bytes().expect("st"))
+        .expect("write weights");
+}
+
+#[test]
+fn a_short_day_writes_its_log_state_and_summary() {
+    let tmp = tempfile::tempdir().expect("temporary directory");
+    let model = tmp.path().join("model");
+    write_model(&model);
+    let config = tmp.path().join("runtime.toml");
+    std::fs::write(&config, CONFIG).expect("config");
+    let faults = tmp.path().join("faults.toml");
+    std::fs::write(
+        &faults,
+        "[[fault]]\nkind = \"nan\"\ntag = \"Ts_2\"\nfrom_cycle = 13\ncycles = 1\n",
+    )
+    .expect("faults");
+    let args = |out: &Path, config: &Path| RuntimeDayArgs {
+        config: config.to_path_buf(),
+        network: root().join("tests/fixtures/tiny/network.toml"),
+        scenario: root().join("tests/fixtures/tiny/control/scenario.toml"),
+        model: model.clone(),
+        faults: Some(faults.clone()),
+        cycles: Some(4),
+        matrix: false,
+        out: out.to_path_buf(),
+    };
+    let out = tmp.path().join("day");
+    run(args(&out, &config)).expect("runtime day");
+    let log = std::fs::read_to_string(out.join("log.jsonl")).expect("log");
+    let lines: Vec<serde_json::Value> =
+        log.lines().map(|l| serde_json::from_str(l).expect("json line")).collect();
+    // The scenario's pre-run of 12 samples is the warm-up.
+    assert_eq!(lines.len(), 12 + 4);
+    assert_eq!(lines[12]["mode"], "nmpc");
+    assert_eq!(lines[13]["mode"], "hold");
+    assert_eq!(lines[13]["checks"]["Ts_2"], "not_finite");
+    let state: dhs_runtime::RuntimeState =
+        serde_json::from_str(&std::fs::read_to_string(out.join("state.json")).expect("state"))
+            .expect("typed state");
+    assert_eq!(state.cycle, 16);
+    let summary: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("runtime_summary.json")).expect("summary"),
+    )
+    .expect("json");
+    assert_eq!(summary["cycles"], 16);
+    let faulty: Vec<&serde_json::Value> = lines.iter().filter(|l| l["status"] == "fault").collect();
+    assert_eq!(summary["fault_cycles"], faulty.len(), "{faulty:?}");
+    assert_eq!(faulty.len(), 1, "{faulty:?}");
+    // A bad runtime TOML names the file and the field.
+    let bad = tmp.path().join("bad.toml");
+    std::fs::write(&bad, CONFIG.replacen("fallback = \"fixed\"", "fallback = \"pid\"", 1))
+        .expect("bad config");
+    let e = format!("{:#}", run(args(&tmp.path().join("bad"), &bad)).expect_err("bad config"));
+    assert!(e.contains("bad.toml") && e.contains("line"), "{e}");
+}
