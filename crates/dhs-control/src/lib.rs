@@ -80,6 +80,7 @@
 
 mod error;
 mod forecast;
+pub mod forecaster;
 mod heating_curve;
 pub mod metrics;
 mod noise;
