@@ -15,6 +15,7 @@ mod demand;
 mod evaluate;
 mod export;
 mod figures;
+mod forecast;
 mod fsutil;
 mod generate_data;
 mod generate_network;
@@ -61,6 +62,10 @@ enum Command {
     /// Hourly heat demand of every load over days of a weather file (BDEW standard load
     /// profiles), as a multi-day profile with `T_out` and `T_ground`, and `<out>.meta.json`.
     Demand(demand::DemandArgs),
+    /// Backtest of the day-ahead demand forecaster on an hourly history (or a `demand`
+    /// profile): MAPE of the network total per lead hour and per load, with and without
+    /// weather input (`docs/formats.md` §15).
+    Forecast(forecast::ForecastArgs),
     /// MPRBS identification data set, its summary and `<out>.meta.json`.
     GenerateData(generate_data::GenerateDataArgs),
     /// Trains a PI-GRU/PI-LSTM or a standard GRU/LSTM (`docs/formats.md` §3, §5); several seeds in
@@ -93,6 +98,7 @@ pub fn cli_main() -> ExitCode {
         Command::Control(args) => control::run(args),
         Command::Simulate(args) => simulate::run(args),
         Command::Demand(args) => demand::run(args),
+        Command::Forecast(args) => forecast::run(args),
         Command::GenerateData(args) => generate_data::run(args),
         Command::GenerateNetwork(args) => generate_network::run(args),
         Command::Train(args) => train::run(args),

@@ -19,16 +19,19 @@
 //!
 //! x holds, for the target hour: 168 hour-of-week indicators (a public holiday takes the
 //! Sunday's hours), and with weather input the outdoor temperature T, its exponential
-//! smoothings with time constants 24 h and 72 h (buildings respond with inertia; BDEW's
-//! weighted 4-day temperature is of this kind), the mean of T over the target's calendar day,
-//! heating-degree hinges max(0, 15 °C − ·) of all four and max(0, 5 °C − ·) of the day mean and
-//! the 72 h smoothing (the heating curve of a building is convex, the hinges follow it), and
-//! the 24 hour-of-day indicators times the day mean's 15 °C hinge (the hour profile of the
-//! heat scales with the day's heat). Without weather input x is the 168 indicators alone.
+//! smoothings with time constants 24 h and 72 h (buildings respond with inertia), the mean
+//! of T over the target's calendar day and the weighted temperature of that day and the three
+//! before it, T_geo = (T_D + T_{D−1}/2 + T_{D−2}/4 + T_{D−3}/8) / 1.875 of daily means (the
+//! temperature of the German standard load profiles, SigLinDe); heating-degree hinges
+//! max(0, 15 °C − ·) of all five, max(0, 5 °C − ·) of the day mean, the 72 h smoothing and
+//! T_geo, and max(0, −5 °C − ·) of T_geo (a building's heat is a convex, saturating function
+//! of the temperature, the hinges follow it); and the 24 hour-of-day indicators times the
+//! 15 °C hinge of T_geo (the hour profile of the heat scales with the day's heat). Without
+//! weather input x is the 168 indicators alone (p = 168; with weather p = 206).
 //! Past hours use the observed T, future hours the weather forecast.
 //!
 //! β solves the ridge normal equations (XᵀX + λ diag(XᵀX)) β = XᵀY for all series at once
-//! (one Cholesky factor of the p × p Gram matrix, p ≤ 202, with faer; λ = 1e-6 is a numerical
+//! (one Cholesky factor of the p × p Gram matrix with faer; λ = 1e-6 is a numerical
 //! guard, not a prior); the Gram matrix is accumulated over chunks of rows, so memory is
 //! O(p² + p·series) beyond the history itself. a_ℓ, b_ℓ are the 2 × 2 least squares of
 //! r(t+ℓ) on (r(t), r̄₂₄(t)) over the training origins. Linear least squares was chosen over
@@ -91,7 +94,8 @@ pub const MAX_LOAD_KW: f64 = 1e7;
 pub const LOOKBACK_H: usize = 336;
 
 const N_CAL: usize = 168;
-const N_WEATHER: usize = 10 + 24;
+const N_WEATHER_SCALAR: usize = 14;
+const N_WEATHER: usize = N_WEATHER_SCALAR + 24;
 const TAU_1_H: f64 = 24.0;
 const TAU_2_H: f64 = 72.0;
 const RIDGE: f64 = 1e-6;
@@ -537,6 +541,7 @@ struct Derived {
     e1: Vec<f64>,
     e2: Vec<f64>,
     day: Vec<f64>,
+    geo: Vec<f64>,
 }
 
 impl Derived {
@@ -545,25 +550,34 @@ impl Derived {
         let (a1, a2) = (1.0 - (-1.0 / TAU_1_H).exp(), 1.0 - (-1.0 / TAU_2_H).exp());
         let mut e1 = Vec::with_capacity(t.len());
         let mut e2 = Vec::with_capacity(t.len());
-        let (mut s1, mut s2) =
-            (t.first().copied().unwrap_or(0.0), t.first().copied().unwrap_or(0.0));
+        let first = t.first().copied().unwrap_or(0.0);
+        let (mut s1, mut s2) = (first, first);
         for &x in t {
             s1 += a1 * (x - s1);
             s2 += a2 * (x - s2);
             e1.push(s1);
             e2.push(s2);
         }
-        // mean of each calendar day (over the window's hours of it)
+        // the mean of each calendar day (over the window's hours of it) and the weighted
+        // temperature of the day and the three before it (the window's first day stands in
+        // for days before the window)
         let mut day = vec![0.0; t.len()];
+        let mut geo = vec![0.0; t.len()];
+        let mut means: Vec<f64> = Vec::new();
         let mut k0 = 0;
         while k0 < t.len() {
             let to_midnight = 24 - (start.hour as usize + k0) % 24;
             let k1 = (k0 + to_midnight).min(t.len());
             let mean = t[k0..k1].iter().sum::<f64>() / (k1 - k0) as f64;
+            means.push(mean);
+            let d = means.len() - 1;
+            let back = |i: usize| means[d.saturating_sub(i)];
+            let g = (back(0) + 0.5 * back(1) + 0.25 * back(2) + 0.125 * back(3)) / 1.875;
             day[k0..k1].fill(mean);
+            geo[k0..k1].fill(g);
             k0 = k1;
         }
-        Derived { t: t.to_vec(), e1, e2, day }
+        Derived { t: t.to_vec(), e1, e2, day, geo }
     }
 
     /// Writes the features of window hour `k` (local hour `h`) into `x`.
@@ -572,21 +586,25 @@ impl Derived {
         x[hour_of_week(h, cfg.holidays)] = 1.0;
         if cfg.weather_input {
             let hinge = |b: f64, v: f64| (b - v).max(0.0);
-            let (t, e1, e2, d) = (self.t[k], self.e1[k], self.e2[k], self.day[k]);
+            let (t, e1, e2, d, g) = (self.t[k], self.e1[k], self.e2[k], self.day[k], self.geo[k]);
             let w = &mut x[N_CAL..];
-            w[..10].copy_from_slice(&[
+            w[..N_WEATHER_SCALAR].copy_from_slice(&[
                 t,
                 e1,
                 e2,
                 d,
+                g,
                 hinge(15.0, t),
                 hinge(15.0, e1),
                 hinge(15.0, e2),
                 hinge(15.0, d),
+                hinge(15.0, g),
                 hinge(5.0, d),
                 hinge(5.0, e2),
+                hinge(5.0, g),
+                hinge(-5.0, g),
             ]);
-            w[10 + h.hour as usize] = hinge(15.0, d);
+            w[N_WEATHER_SCALAR + h.hour as usize] = hinge(15.0, g);
         }
     }
 }
@@ -742,10 +760,10 @@ impl DayAheadForecaster {
         &self.names
     }
 
-    /// The static regression's coefficient of feature `j` for series `s` (features: the
-    /// 168 hour-of-week indicators, then with weather input T, the 24 h and 72 h smoothings,
-    /// the day mean, their 15 °C hinges, the 5 °C hinges of the day mean and the 72 h
-    /// smoothing, and the 24 hour-of-day × 15 °C day-mean hinge terms).
+    /// The static regression's coefficient of feature `j` for series `s` (features in the
+    /// order of the module documentation: the 168 hour-of-week indicators, then with weather
+    /// input T, the 24 h and 72 h smoothings, the day mean, T_geo, their hinges, and the 24
+    /// hour-of-day terms).
     pub fn coefficient(&self, j: usize, s: usize) -> f64 {
         self.beta[(j, s)]
     }

@@ -53,11 +53,12 @@ fn check(got: f64, want: f64, tol: f64, what: &str) {
 }
 
 /// Data from the known relation plus white noise of σ = 2 kW. With the true weather as the
-/// forecast, the forecast error is the noise plus the estimation error of p = 202
-/// coefficients from n ≈ 2700 hours, whose RMS is about σ √(p/n) ≈ 0.55 kW: the RMSE of
+/// forecast, the forecast error is the noise plus the estimation error of p
+/// coefficients from n ≈ 2700 hours, whose RMS is about σ √(p/n) ≈ 0.55 kW (p = 206): the RMSE of
 /// the total lies within [σ, 1.15 σ] (√(1 + p/n) ≈ 1.04 and the AR terms fit no more than
 /// noise), and the static model reproduces the noise-free relation on the test period to
-/// RMS 3 σ √(p/n). The residual is white, so the AR coefficients are within 4/√n of zero.
+/// RMS 3 σ √(p/n). The residual is white, so the AR coefficients are zero within four
+/// standard errors: 1/√n for a, √(24/n) for b (r̄₂₄ has a 24th of the variance of r).
 #[test]
 fn recovers_a_known_weather_load_relation() {
     let n = 24 * 150;
@@ -79,7 +80,7 @@ fn recovers_a_known_weather_load_relation() {
     for lead in [1, 12, 24] {
         let [a, b] = f.ar_coefficients(lead, 1);
         assert!(
-            a.abs() < 4.0 / n_fit.sqrt() && b.abs() < 8.0 / n_fit.sqrt(),
+            a.abs() < 4.0 / n_fit.sqrt() && b.abs() < 4.0 * (24.0 / n_fit).sqrt(),
             "lead {lead}: {a} {b}"
         );
     }
