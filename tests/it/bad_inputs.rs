@@ -477,3 +477,102 @@ fn bad_weather_and_demand_arguments_are_refused() {
     let noon = good.replacen("2010-01-04T00:00+01:00,-10.0\n", "", 1);
     refuse(&noon, &args, &["w.csv", "local midnight"]);
 }
+
+/// Thirty days of hourly history from 2010-01-04 00:00 (+01:00): a daily and a slower
+/// temperature swing and two loads with a heating-degree part and a morning peak.
+fn history_text() -> String {
+    let mut s = String::from("time,T_out,P_1,P_2\n");
+    for k in 0..30 * 24 {
+        let (day, hour) = (k / 24, k % 24);
+        let (y, m, d) = if day < 28 { (2010, 1, 4 + day) } else { (2010, 2, day - 27) };
+        let x = k as f64;
+        let t = 2.0 + 6.0 * (x / 100.0).sin() + 3.0 * (std::f64::consts::TAU * x / 24.0).sin();
+        let peak = if (6..9).contains(&hour) { 20.0 } else { 0.0 };
+        let p1 = 80.0 + peak + 6.0 * (15.0 - t).max(0.0);
+        let p2 = 40.0 + 3.0 * (15.0 - t).max(0.0);
+        s.push_str(&format!("{y}-{m:02}-{d:02}T{hour:02}:00+01:00,{t:.2},{p1:.3},{p2:.3}\n"));
+    }
+    s
+}
+
+/// `forecast` end to end on a small history: the report's fields, the loads' names, the
+/// weather input helping on a load that follows the weather, and the same bytes from the
+/// same seed.
+#[test]
+fn forecast_backtests_a_small_history() {
+    let h = history_text();
+    let tmp = setup(&[("h.csv", &h)]);
+    let args = ["forecast", "--history", "h.csv", "--split", "2010-01-29T00:00", "--seed", "3"];
+    let a = ok_output(tmp.path(), &[&args[..], &["--out", "a.json"]].concat(), "a.json");
+    let b = ok_output(tmp.path(), &[&args[..], &["--out", "b.json"]].concat(), "b.json");
+    assert_eq!(a, b, "the same seed gives the same report");
+    let r: serde_json::Value = serde_json::from_slice(&a).unwrap();
+    assert_eq!(r["seed"], 3);
+    assert_eq!(r["horizon_h"], 24);
+    assert_eq!(r["split"], "2010-01-29T00:00+01:00");
+    assert_eq!(r["fit_hours"], 25 * 24);
+    // origins from the split's previous hour to the last whose 24 h lie in the history
+    assert_eq!(r["test_origins"], 5 * 24 - 24 + 1);
+    assert_eq!(r["mape_pct_by_lead"].as_array().unwrap().len(), 24);
+    let loads: Vec<&String> = r["mape_pct_by_load"].as_object().unwrap().keys().collect();
+    assert_eq!(loads, ["P_1", "P_2", "P_total"]);
+    let with = r["mape_pct"].as_f64().unwrap();
+    let without = r["without_weather"]["mape_pct"].as_f64().unwrap();
+    assert!(with < without, "with weather {with} %, without {without} %");
+    assert!(with > 0.0 && with < 10.0, "{with}");
+    assert_eq!(r["mape_pct"], r["mape_pct_by_load"]["P_total"]);
+}
+
+/// Histories with missing hours, a time going back, an unknown column, a value that is not
+/// a finite number, a split outside the data, too little history, and the command's other
+/// arguments: each refused, naming the file and row, column or argument, nothing written.
+#[test]
+fn bad_histories_are_refused() {
+    let good = history_text();
+    let args = ["forecast", "--history", "h.csv", "--split", "2010-01-29T00:00", "--out", "r.json"];
+    let refuse = |h: &str, args: &[&str], expect: &[&str]| {
+        check_refused(&[("h.csv", h)], args, expect);
+    };
+    // missing hours: 03:00 and 04:00 of the first day (data row 4 jumps to 05:00)
+    let gap = good
+        .lines()
+        .filter(|l| !l.starts_with("2010-01-04T03:00") && !l.starts_with("2010-01-04T04:00"))
+        .map(|l| format!("{l}\n"))
+        .collect::<String>();
+    refuse(&gap, &args, &["h.csv", "row 4", "`time`", "2 missing hour"]);
+    let back = good.replacen("2010-01-04T02:00", "2010-01-04T00:00", 1);
+    refuse(&back, &args, &["h.csv", "row 3", "`time`", "not after"]);
+    let unknown = good.replacen("time,T_out,P_1,P_2\n", "time,T_out,P_1,wind\n", 1);
+    refuse(&unknown, &args, &["h.csv", "`wind`", "unknown column"]);
+    let row2 = good.lines().nth(2).unwrap().to_string();
+    let nan = good.replacen(&row2, &format!("{},NaN", row2.rsplit_once(',').unwrap().0), 1);
+    refuse(&nan, &args, &["h.csv", "row 2", "`P_2`", "not a finite number"]);
+    let neg = good.replacen(&row2, &format!("{},-4", row2.rsplit_once(',').unwrap().0), 1);
+    refuse(&neg, &args, &["h.csv", "row 2", "`P_2`", "outside"]);
+    refuse(
+        &good.replacen(&row2, "2010-01-04T01:00+01:00,1", 1),
+        &args,
+        &["h.csv", "row 2", "fields"],
+    );
+    let with_arg = |flag: &str, value: &str, expect: &[&str]| {
+        let mut a: Vec<String> = args.iter().map(|s| s.to_string()).collect();
+        let i = a.iter().position(|x| x == flag).unwrap();
+        a[i + 1] = value.to_string();
+        let a: Vec<&str> = a.iter().map(String::as_str).collect();
+        refuse(&good, &a, expect);
+    };
+    with_arg("--split", "2009-12-01T00:00", &["--split", "outside the history", "h.csv"]);
+    with_arg("--split", "2010-03-01T00:00", &["--split", "outside the history"]);
+    with_arg("--split", "2010-01-29T00:30", &["--split", "on the hour"]);
+    with_arg("--split", "2010-01-29T00:00Z", &["--split", "offset"]);
+    with_arg("--split", "2010-01-10T00:00", &["h.csv", "too little history", "hours to fit"]);
+    with_arg("--split", "2010-02-02T12:00", &["h.csv", "too little history", "after the split"]);
+    refuse(&good, &[&args[..], &["--horizon-h", "0"]].concat(), &["--horizon-h"]);
+    with_arg("--out", "h.csv", &["h.csv", "same file as the input"]);
+    refuse(&good, &[&args[..], &["--sigma-24h-k", "0.1"]].concat(), &["sigma_24h_k"]);
+    // a demand profile without its meta JSON
+    let profile = "hour,price_eur_mwh,demand_frac_1,T_out\n0,50,0.5,1\n";
+    let pargs =
+        ["forecast", "--profile", "p.csv", "--split", "2010-01-29T00:00", "--out", "r.json"];
+    check_refused(&[("p.csv", profile)], &pargs, &["p.meta.json"]);
+}

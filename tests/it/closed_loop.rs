@@ -134,7 +134,9 @@ fn nmpc_closed_loop_on_a_tiny_network() {
         .iter()
         .map(|r| match r.status {
             StepStatus::Solver(s) => s,
-            StepStatus::Rule => panic!("the NMPC day has a rule-based sample"),
+            StepStatus::Rule | StepStatus::HeatingCurve => {
+                panic!("the NMPC day has a rule-based sample")
+            }
         })
         .collect();
     let (mn, mr) = (&nmpc.metrics, &rule.metrics);
