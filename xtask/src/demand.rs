@@ -64,7 +64,7 @@ pub(crate) struct DemandArgs {
     #[arg(long)]
     windy: bool,
     /// Depth of the ground temperature (`T_ground`, Kusuda-Achenbach), m.
-    #[arg(long, default_value_t = DEFAULT_DEPTH_M)]
+    #[arg(long, default_value_t = DEFAULT_DEPTH_M, allow_hyphen_values = true)]
     ground_depth_m: f64,
     /// Soil thermal diffusivity of the ground temperature, m²/s.
     #[arg(long, default_value_t = DEFAULT_DIFFUSIVITY_M2_S)]
@@ -219,6 +219,8 @@ pub(crate) fn run(args: DemandArgs) -> anyhow::Result<()> {
     {
         bail!("--design-t-out {t}: must be in [-60, 30] °C");
     }
+    KusudaAchenbach::new(0.0, 0.0, 0.0, args.ground_depth_m, args.soil_diffusivity_m2_s)
+        .context("--ground-depth-m, --soil-diffusivity-m2-s")?;
     let network = csvio::read_network(&args.network)?;
     let classes = load_classes(&network, &args.network)?;
     let weather = Weather::from_csv_str(&fsutil::read_text(&args.weather)?)
@@ -238,14 +240,6 @@ pub(crate) fn run(args: DemandArgs) -> anyhow::Result<()> {
                 .with_context(|| format!("{}: ground temperature", args.weather.display()))?,
         )
     } else {
-        dhs_signals::ground::KusudaAchenbach::new(
-            0.0,
-            0.0,
-            0.0,
-            args.ground_depth_m,
-            args.soil_diffusivity_m2_s,
-        )
-        .with_context(|| format!("{}: ground temperature", args.weather.display()))?;
         None
     };
 
@@ -347,4 +341,32 @@ pub(crate) fn run(args: DemandArgs) -> anyhow::Result<()> {
     }
     println!("wrote {} and {}", args.out.display(), meta_file.display());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The network's list of building classes is the demand model's: every name the network
+    /// accepts has its tables, and the default is a valid class.
+    #[test]
+    fn network_building_classes_are_the_demand_models() {
+        assert_eq!(dhs_graph::LoadBuilding::PROFILES, dhs_signals::demand::BDEW_PROFILES);
+        let d = dhs_graph::LoadBuilding::DEFAULT;
+        let class = BuildingClass::new(d.profile, d.age_class).expect("the default is valid");
+        assert_eq!((class.profile(), class.age_class()), ("MFH", 11));
+        for p in dhs_graph::LoadBuilding::PROFILES {
+            let c = BuildingClass::new(p, None).expect("every network class is a BDEW class");
+            assert!(BdewTables::builtin().sigmoid_of(c, false).is_ok());
+        }
+    }
+
+    #[test]
+    fn month_day_arguments() {
+        assert_eq!(parse_month_day("10-01").unwrap(), (10, 1));
+        assert_eq!(parse_month_day("02-29").unwrap(), (2, 29));
+        for bad in ["2-29", "02-30", "13-01", "00-10", "10-1", "ab-cd", "1001"] {
+            assert!(parse_month_day(bad).is_err(), "{bad}");
+        }
+    }
 }

@@ -140,9 +140,10 @@ pub struct Weather {
 }
 
 impl Weather {
-    /// Parses the weather CSV text (`docs/formats.md` §14). Fields are trimmed; empty lines
-    /// are skipped.
+    /// Parses the weather CSV text (`docs/formats.md` §14). Fields are trimmed (so CRLF line
+    /// ends read as LF); empty lines and a leading byte-order mark are skipped.
     pub fn from_csv_str(text: &str) -> Result<Weather, WeatherError> {
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
         let Some((_, header)) = lines.next() else {
             return Err(WeatherError::Empty);
@@ -405,3 +406,6 @@ pub fn civil_from_days(z: i64) -> (i32, u32, u32) {
 pub fn weekday(days: i64) -> u32 {
     ((days + 3).rem_euclid(7) + 1) as u32
 }
+
+#[cfg(test)]
+mod tests;
