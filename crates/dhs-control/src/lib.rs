@@ -22,6 +22,9 @@
 //!   whole state is a serialisable [`ControllerState`]) and by a user's own policy;
 //!   [`run_day_with`] runs a day with any of them, and [`run_day`] is that loop for the
 //!   built-in [`Policy`].
+//! - [`forecaster`]: the day-ahead demand forecaster fitted on an hourly history
+//!   ([`forecaster::DayAheadForecaster`], [`forecaster::backtest`]) and its forecasts over
+//!   the NMPC's horizon ([`forecaster::ModelDemandForecast`]).
 //! - [`DaySummary::new`] and [`trajectory_csv`]: the `summary.json` and `trajectory.csv` of
 //!   `docs/formats.md` §6.
 //!
