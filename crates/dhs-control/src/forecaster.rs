@@ -4,7 +4,8 @@
 //! load and for the network total; the seeded weather-forecast error model
 //! ([`WeatherErrorModel`]); the backtest of the `forecast` command ([`backtest`]); and the
 //! closed-loop hook ([`ModelDemandForecast`], filling the NMPC's horizon like
-//! [`crate::DemandForecast::fill`]).
+//! [`crate::DemandForecast::fill`], and [`WithDemandForecast`], a policy wrapper that gives any
+//! [`StepPolicy`] these forecasts inside [`crate::run_day_with`]).
 //!
 //! # Method
 //!
@@ -73,7 +74,9 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
+use crate::error::ControlError;
 use crate::profile::DayProfile;
+use crate::step::{Decision, Observation, StepInput, StepPolicy};
 
 /// Hours at the start of a fitted history that only warm up the smoothed temperatures.
 pub const BURN_IN_H: usize = 168;
@@ -1154,5 +1157,58 @@ impl ModelDemandForecast {
             &fc_t,
             &mut self.cache,
         )
+    }
+}
+
+/// A [`StepPolicy`] that gives `inner` the forecaster's demands over its horizon in place of
+/// the scenario's forecast, so that [`crate::run_day_with`] runs a day on the forecaster
+/// without any change to the runner: `decide` fills the horizon from
+/// [`ModelDemandForecast::fill`] on the day's profile (the profile the day runs on) and hands
+/// `inner` the same [`StepInput`] with these demands; everything else is `inner`'s.
+pub struct WithDemandForecast<'a, P> {
+    inner: P,
+    hook: ModelDemandForecast,
+    profile: &'a DayProfile,
+    slots: Vec<usize>,
+    demand_kw: Vec<f64>,
+}
+
+impl<'a, P: StepPolicy> WithDemandForecast<'a, P> {
+    /// `inner` driven by `hook`'s forecasts of `profile`'s demands.
+    pub fn new(inner: P, hook: ModelDemandForecast, profile: &'a DayProfile) -> Self {
+        let slots = (0..profile.n_loads()).collect();
+        WithDemandForecast { inner, hook, profile, slots, demand_kw: Vec::new() }
+    }
+
+    /// The wrapped policy.
+    pub fn inner(&self) -> &P {
+        &self.inner
+    }
+}
+
+impl<P: StepPolicy> StepPolicy for WithDemandForecast<'_, P> {
+    fn name(&self) -> &str {
+        self.inner.name()
+    }
+
+    fn horizon_steps(&self) -> usize {
+        self.inner.horizon_steps()
+    }
+
+    fn decide(&mut self, input: &StepInput<'_>) -> Result<Decision, ControlError> {
+        let horizon = self.inner.horizon_steps();
+        self.demand_kw.resize(horizon * self.slots.len(), 0.0);
+        self.hook
+            .fill(self.profile, input.sample, horizon, &self.slots, &mut self.demand_kw)
+            .map_err(|e| ControlError::Policy {
+                sample: input.sample,
+                reason: format!("demand forecaster: {e}"),
+            })?;
+        let forecast = StepInput { demand_kw: &self.demand_kw, ..*input };
+        self.inner.decide(&forecast)
+    }
+
+    fn observe(&mut self, obs: &Observation<'_>) -> Result<(), ControlError> {
+        self.inner.observe(obs)
     }
 }

@@ -296,3 +296,71 @@ fn closed_loop_hook_equals_a_direct_forecast() {
     }
     assert!(ModelDemandForecast::new(f, START, &[3, 8], 300.0, errors, 9).is_err());
 }
+
+/// A policy that records the demand forecasts it is given.
+struct Recorder {
+    seen: Vec<Vec<f64>>,
+}
+
+impl StepPolicy for Recorder {
+    fn name(&self) -> &str {
+        "recorder"
+    }
+
+    fn horizon_steps(&self) -> usize {
+        12
+    }
+
+    fn decide(&mut self, input: &StepInput<'_>) -> Result<Decision, ControlError> {
+        self.seen.push(input.demand_kw.to_vec());
+        Ok(Decision::direct(75.0, crate::StepStatus::Rule))
+    }
+}
+
+/// `run_day_with` on the wrapper hands the policy the forecaster's demands (those of a
+/// fresh hook on the same profile), not the scenario's perfect forecast.
+#[test]
+fn wrapped_policy_runs_the_day_on_the_forecasters_demands() {
+    let n = 24 * 40;
+    let t = temperatures(n, 2);
+    let y = relation(&t);
+    let f = DayAheadForecaster::fit(
+        &history(&t, &y),
+        n,
+        ForecasterConfig { horizon_h: 24, weather_input: true, holidays: true },
+    )
+    .unwrap();
+    let net = dhs_graph::Network::from_toml_str(
+        "name = \"one\"\n[[node]]\nid = 0\nkind = \"station\"\n[[node]]\nid = 1\nkind = \"load\"\n\
+         design_power_kw = 400.0\nreturn_setpoint_c = 45.0\n[[pipe]]\nfrom = 0\nto = 1\n\
+         length_m = 300.0\ndiameter_m = 0.1\n",
+    )
+    .unwrap();
+    let sc = crate::Scenario::from_toml_str(
+        "day = \"day.csv\"\nsteps = 24\ntau_s = 300.0\nseed = 1\n[prerun]\nsteps = 12\n\
+         t0s_c = 75.0\n[forecast]\nkind = \"perfect\"\n[observer]\nkind = \"open_loop\"\n\
+         [rule]\nt0s_c = 75.0\n[nmpc]\nhorizon_steps = 12\nblock_steps = 3\n\
+         day_first_step = 4\nday_last_step = 8\nsteps_per_day = 24\n",
+    )
+    .unwrap();
+    // two hours of the history, from its hour 500, at 12 samples per hour
+    let h0 = 500;
+    let demand: Vec<f64> = (h0..h0 + 2).flat_map(|h| [y[h]; 12]).collect();
+    let t_out: Vec<f64> = (h0..h0 + 2).flat_map(|h| [t[h]; 12]).collect();
+    let profile = DayProfile::new(vec![50.0; 24], demand, 1).unwrap().with_t_out(t_out).unwrap();
+    let start = hour_after(START, h0);
+    let errors = WeatherErrorModel::default();
+    let hook = ModelDemandForecast::new(f.clone(), start, &[1], 300.0, errors, 4).unwrap();
+    let mut policy = WithDemandForecast::new(Recorder { seen: Vec::new() }, hook, &profile);
+    crate::run_day_with(&net, &sc, &profile, &mut policy, &mut |_, _| {}).unwrap();
+    let seen = &policy.inner().seen;
+    assert_eq!(seen.len(), 24);
+    let mut fresh = ModelDemandForecast::new(f, start, &[1], 300.0, errors, 4).unwrap();
+    let mut want = vec![0.0; 12];
+    for (k, got) in seen.iter().enumerate() {
+        fresh.fill(&profile, k, 12, &[0], &mut want).unwrap();
+        assert_eq!(got, &want, "sample {k}");
+    }
+    let truth: Vec<f64> = (0..12).map(|j| profile.demand(13 + j)[0]).collect();
+    assert_ne!(seen[13], truth, "the forecast is not the truth");
+}
