@@ -158,3 +158,19 @@ fn heating_curve_day_with_tuning() {
     .expect_err("no [heating_curve]");
     assert!(format!("{e:#}").contains("[heating_curve]"), "{e:#}");
 }
+
+/// The committed season scenarios read with their profiles: 212 days from 1 October, the
+/// heating curve and the outdoor and ground temperatures present.
+#[test]
+fn the_committed_season_scenarios_read() {
+    let net = crate::csvio::read_network(&root().join("configs/aroma.toml")).expect("aroma");
+    for name in ["season_hof.toml", "season_mannheim.toml"] {
+        let files =
+            read_scenario(&root().join("configs/control").join(name), &net).expect("season");
+        let (sc, p) = (&files.scenario, &files.profile);
+        assert_eq!(p.days(288), Some(212), "{name}");
+        assert_eq!((sc.steps, sc.start.as_deref()), (212 * 288, Some("10-01")), "{name}");
+        assert!(sc.heating_curve.is_some(), "{name}");
+        assert!(p.t_out_c(0).is_some() && p.t_ground_c(0).is_some(), "{name}");
+    }
+}
