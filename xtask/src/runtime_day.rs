@@ -370,46 +370,27 @@ fn matrix(inp: &Inputs, cycles: usize, out: &Path) -> anyhow::Result<()> {
     ));
     // Model mismatch and a state too old at start.
     if let Some(state) = baseline_state {
-        let mut v: serde_json::Value = serde_json::from_str(&state)?;
-        v["controller"]["model"] = serde_json::json!("another model");
-        let (recs, plant, start) = run_once(
-            inp,
-            &inp.sc,
-            FaultFile { fault: Vec::new() },
-            cycles,
-            &mut |_| Ok(()),
-            Some(v.to_string()),
-            &mut |_| {},
-        )?;
-        table.push(row(
-            "state of another model at start",
-            &recs,
-            0,
-            0,
-            shortfall(&inp.sc, &plant),
-            baseline,
-            &start,
-        ));
-        let mut v: serde_json::Value = serde_json::from_str(&state)?;
-        v["saved_at_s"] = serde_json::json!(-1.0e6);
-        let (recs, plant, start) = run_once(
-            inp,
-            &inp.sc,
-            FaultFile { fault: Vec::new() },
-            cycles,
-            &mut |_| Ok(()),
-            Some(v.to_string()),
-            &mut |_| {},
-        )?;
-        table.push(row(
-            "state file too old at start",
-            &recs,
-            0,
-            0,
-            shortfall(&inp.sc, &plant),
-            baseline,
-            &start,
-        ));
+        type Edit = fn(&mut serde_json::Value);
+        let edits: [(&str, Edit); 2] = [
+            ("state of another model at start", |v| {
+                v["controller"]["model"] = serde_json::json!("another model")
+            }),
+            ("state file too old at start", |v| v["saved_at_s"] = serde_json::json!(-1.0e6)),
+        ];
+        for (label, edit) in edits {
+            let mut v: serde_json::Value = serde_json::from_str(&state)?;
+            edit(&mut v);
+            let (recs, plant, start) = run_once(
+                inp,
+                &inp.sc,
+                FaultFile { fault: Vec::new() },
+                cycles,
+                &mut |_| Ok(()),
+                Some(v.to_string()),
+                &mut |_| {},
+            )?;
+            table.push(row(label, &recs, 0, 0, shortfall(&inp.sc, &plant), baseline, &start));
+        }
     }
     let json = serde_json::to_string_pretty(&table)? + "\n";
     write_atomic(&out.join("fault_matrix.json"), json.as_bytes())?;

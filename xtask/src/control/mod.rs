@@ -4,7 +4,7 @@
 //! and writes `summary.json` and `trajectory.csv` atomically.
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;
 
 use std::path::{Path, PathBuf};
 

@@ -13,7 +13,7 @@ fn root() -> PathBuf {
 
 /// Writes a seeded, untrained 4-state GRU for the tiny network as a model directory
 /// (`docs/formats.md` §5) in `dir`.
-fn write_tiny_model(dir: &Path) {
+pub(crate) fn write_tiny_model(dir: &Path) {
     use pi_rnn::{Architecture, ModelFile};
     use rnn_core::{CellKind, StackedDims, StackedRnn};
     let inputs: Vec<String> = ["T0s", "P_1", "P_2"].map(String::from).to_vec();
