@@ -108,8 +108,14 @@ def test_ctrl_c_stops_the_day_with_keyboard_interrupt(
         if k == 2:
             signal.raise_signal(signal.SIGINT)
 
-    with pytest.raises(KeyboardInterrupt):
-        dp.run_day(tiny_network, sc, day, "rule", progress=progress)
+    # Python's own Ctrl-C handler, whatever the disposition this process inherited (a job
+    # started in the background by a non-interactive shell ignores SIGINT).
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            dp.run_day(tiny_network, sc, day, "rule", progress=progress)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert done == [1, 2]
 
 
