@@ -346,13 +346,8 @@ fn zero_demand_cools_towards_ground_and_recovers() {
         sim.step(80.0, &zero).unwrap();
     }
     // Return pipe 7 -> 5 (pipe 6), middle cell: 288 samples of 20 internal steps of 15 s.
-    let pipe = &net.pipes()[6];
-    let g_over_c = 4.0 * pipe.u_w_m2k / (983.0 * 4186.0 * pipe.diameter_m);
-    let factor = (1.0 + g_over_c * 15.0_f64).powi(-(288 * 20));
-    let offset: usize = net.pipes()[..6].iter().map(|p| (p.length_m / 10.0).round() as usize).sum();
-    let k = offset + 20;
+    let (k, g_over_c, expected) = stagnant_return_cell(&net, 288, &before, 10.0);
     let after = sim.cell_temperatures().1[k];
-    let expected = 10.0 + (before[k] - 10.0) * factor;
     assert!((after - expected).abs() <= 1e-9, "{after} vs {expected}");
     let continuous = 10.0 + (before[k] - 10.0) * (-g_over_c * 86400.0).exp();
     assert!((after - continuous).abs() <= 1e-3 * (before[k] - 10.0));
@@ -370,6 +365,24 @@ fn zero_demand_cools_towards_ground_and_recovers() {
                 && (dynamic.ts_c[i] - steady.ts_c[i]).abs() < 1e-3
         );
     }
+}
+
+/// The middle cell of AROMA's return pipe 7 -> 5 (pipe 6) after `samples` samples of 20
+/// internal steps of 15 s of stagnant water, from `before` (the return cells) towards the
+/// ground at `t_g`: its index, g / C = 4 U / (rho c_w D), and the discrete law
+/// T_g + (T - T_g) (1 + g dt / C)^-n.
+fn stagnant_return_cell(
+    net: &Network,
+    samples: i32,
+    before: &[f64],
+    t_g: f64,
+) -> (usize, f64, f64) {
+    let pipe = &net.pipes()[6];
+    let g_over_c = 4.0 * pipe.u_w_m2k / (983.0 * 4186.0 * pipe.diameter_m);
+    let factor = (1.0 + g_over_c * 15.0_f64).powi(-(samples * 20));
+    let offset: usize = net.pipes()[..6].iter().map(|p| (p.length_m / 10.0).round() as usize).sum();
+    let k = offset + 20;
+    (k, g_over_c, t_g + (before[k] - t_g) * factor)
 }
 
 /// Fully stagnant water without ground contact (U = 0, no minimum flow, P = 0): the steady

@@ -21,14 +21,8 @@ fn stagnant_water_relaxes_towards_the_new_ground_temperature() {
     for _ in 0..144 {
         sim.step(80.0, &zero).unwrap();
     }
-    // Return pipe 6, middle cell: 144 samples of 20 internal steps of 15 s, factor
-    // (1 + g dt / C)^-n towards the new ground temperature.
-    let pipe = &net.pipes()[6];
-    let g_over_c = 4.0 * pipe.u_w_m2k / (983.0 * 4186.0 * pipe.diameter_m);
-    let factor = (1.0 + g_over_c * 15.0_f64).powi(-(144 * 20));
-    let offset: usize = net.pipes()[..6].iter().map(|p| (p.length_m / 10.0).round() as usize).sum();
-    let k = offset + 20;
-    let expected = t_g + (before[k] - t_g) * factor;
+    // Return pipe 6, middle cell, 144 samples: the discrete law towards the new ground.
+    let (k, _, expected) = stagnant_return_cell(&net, 144, &before, t_g);
     let after = sim.cell_temperatures().1[k];
     assert!((after - expected).abs() <= 1e-9, "{after} vs {expected}");
 }
