@@ -13,7 +13,15 @@ use crate::*;
 
 /// The AROMA control day: the crate's copies of `configs/control/aroma_day.toml` and
 /// `configs/control/day.csv` (a tidy test of the workspace keeps them equal).
-const SCENARIO: &str = include_str!("../tests/fixtures/aroma_day.toml");
+const COMMITTED_SCENARIO: &str = include_str!("../tests/fixtures/aroma_day.toml");
+/// The committed scenario's adaptive margins, which [`scenario`] removes.
+const COMMITTED_MARGINS: &str = "\nadaptive = { level = 0.95 }";
+
+/// The committed scenario without its adaptive margins: each test adds the back-off it tests.
+pub(crate) fn scenario() -> String {
+    assert!(COMMITTED_SCENARIO.contains(COMMITTED_MARGINS), "the committed margins moved");
+    COMMITTED_SCENARIO.replacen(COMMITTED_MARGINS, "", 1)
+}
 const DAY: &str = include_str!("../tests/fixtures/day.csv");
 
 #[track_caller]
@@ -91,7 +99,7 @@ fn metrics_match_a_hand_computation() {
 
 #[test]
 fn committed_scenario_has_the_papers_numbers() {
-    let sc = Scenario::from_toml_str(SCENARIO).expect("valid scenario");
+    let sc = Scenario::from_toml_str(&scenario()).expect("valid scenario");
     assert_eq!((sc.steps, sc.tau_s, sc.prerun.steps, sc.prerun.t0s_c), (288, 300.0, 288, 75.0));
     assert_eq!(sc.rule.t0s_c, 75.0);
     assert_eq!(sc.forecast.kind, ForecastKind::Perfect);
@@ -109,8 +117,8 @@ fn committed_scenario_has_the_papers_numbers() {
 
 #[track_caller]
 fn check_scenario_error(edit: (&str, &str), needle: &str) {
-    let text = SCENARIO.replacen(edit.0, edit.1, 1);
-    assert_ne!(text, SCENARIO, "the edit {edit:?} must change the scenario");
+    let text = scenario().replacen(edit.0, edit.1, 1);
+    assert_ne!(text, scenario(), "the edit {edit:?} must change the scenario");
     let msg = Scenario::from_toml_str(&text).expect_err("must fail").to_string();
     assert!(msg.contains(needle), "message {msg:?} lacks {needle:?}");
     assert!(!msg.contains('\n'), "one line: {msg:?}");
@@ -294,7 +302,7 @@ pub(crate) fn tiny_day(price: impl Fn(usize) -> f64, f1: f64, f2: f64) -> DayPro
 #[test]
 fn rule_day_on_a_tiny_network_closes_the_energy_balance() {
     let net = Network::from_toml_str(TINY).expect("tiny network");
-    let text = SCENARIO.replacen("steps = 288\n", "steps = 48\n", 1).replacen(
+    let text = scenario().replacen("steps = 288\n", "steps = 48\n", 1).replacen(
         "[prerun]\nsteps = 288",
         "[prerun]\nsteps = 24",
         1,
@@ -379,7 +387,7 @@ fn tiny_file() -> pi_rnn::ModelFile {
 /// The committed scenario cut to a short test day of `steps` samples after a `prerun`-sample
 /// pre-run, with a 12-step horizon in blocks of 3.
 pub(crate) fn short_day(steps: usize, prerun: usize) -> String {
-    SCENARIO
+    scenario()
         .replacen("steps = 288\n", &format!("steps = {steps}\n"), 1)
         .replacen("[prerun]\nsteps = 288", &format!("[prerun]\nsteps = {prerun}"), 1)
         .replacen("horizon_steps = 72", "horizon_steps = 12", 1)
@@ -561,7 +569,7 @@ fn nmpc_day_runs_on_a_clustered_pi_model() {
 #[test]
 fn mismatched_models_are_errors() {
     let net = Network::from_toml_str(TINY).expect("tiny network");
-    let sc = Scenario::from_toml_str(&SCENARIO.replacen("steps = 288\n", "steps = 2\n", 1))
+    let sc = Scenario::from_toml_str(&scenario().replacen("steps = 288\n", "steps = 2\n", 1))
         .expect("scenario");
     let profile = tiny_day(|_| 100.0, 0.6, 0.8);
     let mut model = tiny_model();
@@ -580,16 +588,21 @@ fn mismatched_models_are_errors() {
 /// none, and out-of-range values are errors naming the field.
 #[test]
 fn backoff_noise_and_disturbance_fields() {
-    let sc = Scenario::from_toml_str(SCENARIO).expect("scenario");
+    let committed = Scenario::from_toml_str(COMMITTED_SCENARIO).expect("committed scenario");
+    let margins = committed.backoff.adaptive.expect("the committed scenario's adaptive margins");
+    assert_eq!((margins.level, committed.backoff.model_quantile), (0.95, None));
+    let base = scenario();
+    let sc = Scenario::from_toml_str(&base).expect("scenario");
     assert_eq!(sc.backoff.ts_min_k, 0.0);
+    assert!(sc.backoff.adaptive.is_none());
     assert!(sc.noise.is_zero());
     assert_eq!(sc.observer.kind, crate::ObserverKind::OffsetFree);
-    let start = SCENARIO.find("[backoff]").expect("a [backoff] table");
-    let end = SCENARIO.find("[rule]").expect("a [rule] table");
-    let bare = Scenario::from_toml_str(&format!("{}{}", &SCENARIO[..start], &SCENARIO[end..]))
+    let start = base.find("[backoff]").expect("a [backoff] table");
+    let end = base.find("[rule]").expect("a [rule] table");
+    let bare = Scenario::from_toml_str(&format!("{}{}", &base[..start], &base[end..]))
         .expect("scenario without the optional tables");
     assert_eq!((bare.backoff, bare.noise), (sc.backoff, sc.noise));
-    let text = SCENARIO
+    let text = scenario()
         .replacen("ts_min_k = 0.0", "ts_min_k = 0.2", 1)
         .replacen("temperature_std_k = 0.0", "temperature_std_k = 0.1", 1)
         .replacen("flow_std_kg_s = 0.0", "flow_std_kg_s = 0.01", 1);
@@ -606,10 +619,10 @@ fn backoff_noise_and_disturbance_fields() {
             "observer.disturbance_initial_std",
         ),
     ] {
-        let e = Scenario::from_toml_str(&SCENARIO.replacen(from, to, 1)).expect_err(field);
+        let e = Scenario::from_toml_str(&scenario().replacen(from, to, 1)).expect_err(field);
         assert!(e.to_string().contains(field), "{field}: {e}");
     }
-    let e = Scenario::from_toml_str(&SCENARIO.replacen("power_std_kw", "bogus", 1))
+    let e = Scenario::from_toml_str(&scenario().replacen("power_std_kw", "bogus", 1))
         .expect_err("unknown field");
     assert!(e.to_string().contains("bogus"), "{e}");
 }
@@ -703,7 +716,7 @@ fn model_quantile_backoff_per_load() {
 #[test]
 fn adaptive_margins_parse_start_from_the_model_and_are_reported() {
     let with =
-        |table: &str| SCENARIO.replacen("ts_min_k = 0.0", &format!("ts_min_k = 0.0\n{table}"), 1);
+        |table: &str| scenario().replacen("ts_min_k = 0.0", &format!("ts_min_k = 0.0\n{table}"), 1);
     let sc = Scenario::from_toml_str(&with("adaptive = { level = 0.9, gain = 0.3 }")).expect("sc");
     let a = sc.backoff.adaptive.expect("adaptive");
     assert_eq!((a.level, a.gain, a.max_k), (0.9, 0.3, nmpc::AdaptiveConfig::default().max_k));
@@ -767,7 +780,7 @@ fn adaptive_margins_parse_start_from_the_model_and_are_reported() {
 #[test]
 fn trajectory_rows_hold_the_sample_inputs_and_the_outputs_at_its_end() {
     let net = Network::from_toml_str(TINY).expect("tiny network");
-    let text = SCENARIO.replacen("steps = 288\n", "steps = 6\n", 1).replacen(
+    let text = scenario().replacen("steps = 288\n", "steps = 6\n", 1).replacen(
         "[prerun]\nsteps = 288",
         "[prerun]\nsteps = 3",
         1,

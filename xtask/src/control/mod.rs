@@ -62,6 +62,10 @@ pub(crate) struct ControlArgs {
     /// Days of the part run by `--start`.
     #[arg(long, requires = "start")]
     days: Option<usize>,
+    /// Drops the scenario's back-off of the lower supply-temperature bounds (fixed and
+    /// adaptive margins): with `--observer open-loop`, the paper's NMPC.
+    #[arg(long)]
+    no_margin: bool,
 }
 
 /// `--observer`: the scenario's `observer.kind` values.
@@ -97,9 +101,10 @@ pub(crate) struct Adjust<'a> {
     pub(crate) observer: Option<ObserverKind>,
     pub(crate) forecast_relative_std: Option<f64>,
     pub(crate) noise: Option<MeasurementNoise>,
+    /// The back-off of the loads' lower T_s bounds: when any of these three is set, they
+    /// replace the scenario's whole `[backoff]` (an unset one is 0 or absent).
     pub(crate) backoff_ts_min_k: Option<f64>,
     pub(crate) backoff_model_quantile: Option<f64>,
-    /// Adaptive margins, instead of the scenario's `backoff.adaptive`.
     pub(crate) backoff_adaptive: Option<nmpc::AdaptiveConfig>,
     /// The rule-based policy's supply temperature, instead of the scenario's `rule.t0s_c`.
     pub(crate) rule_t0s_c: Option<f64>,
@@ -128,14 +133,16 @@ impl Adjust<'_> {
         if let Some(noise) = self.noise {
             sc.noise = noise;
         }
-        if let Some(b) = self.backoff_ts_min_k {
-            sc.backoff.ts_min_k = b;
-        }
-        if let Some(p) = self.backoff_model_quantile {
-            sc.backoff.model_quantile = Some(p);
-        }
-        if let Some(a) = self.backoff_adaptive {
-            sc.backoff.adaptive = Some(a);
+        // Any back-off change replaces the scenario's whole back-off (fixed, model quantile
+        // and adaptive margins), so that a fixed margin never stacks on the scenario's
+        // adaptive ones; `backoff_ts_min_k = Some(0.0)` alone is no margin at all.
+        if self.backoff_ts_min_k.is_some()
+            || self.backoff_model_quantile.is_some()
+            || self.backoff_adaptive.is_some()
+        {
+            sc.backoff.ts_min_k = self.backoff_ts_min_k.unwrap_or(0.0);
+            sc.backoff.model_quantile = self.backoff_model_quantile;
+            sc.backoff.adaptive = self.backoff_adaptive;
         }
         if let Some(t) = self.rule_t0s_c {
             sc.rule.t0s_c = t;
@@ -220,6 +227,7 @@ pub(crate) fn run(args: ControlArgs) -> anyhow::Result<()> {
         observer: args.observer.map(ObserverKind::from),
         tune_heating_curve: args.tune,
         part: args.start.as_deref().zip(args.days),
+        backoff_ts_min_k: args.no_margin.then_some(0.0),
         ..Adjust::default()
     };
     control_day(

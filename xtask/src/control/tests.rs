@@ -174,3 +174,30 @@ fn the_committed_season_scenarios_read() {
         assert!(p.t_out_c(0).is_some() && p.t_ground_c(0).is_some(), "{name}");
     }
 }
+
+/// A back-off change replaces the scenario's whole back-off: the committed scenario's adaptive
+/// margins are kept without one, dropped by `--no-margin` (`backoff_ts_min_k = 0`), and
+/// replaced (not stacked) by a fixed margin or the model quantile.
+#[test]
+fn a_backoff_change_replaces_the_scenarios_whole_backoff() {
+    let text = std::fs::read_to_string(root().join("configs/control/aroma_day.toml"))
+        .expect("committed scenario");
+    let committed = dhs_control::Scenario::from_toml_str(&text).expect("scenario");
+    let level = committed.backoff.adaptive.map(|a| a.level);
+    assert_eq!(level, Some(0.95), "the committed scenario's adaptive margins");
+    let adjusted = |adjust: Adjust<'_>| {
+        let mut sc = committed.clone();
+        adjust.apply(&mut sc);
+        (sc.backoff.ts_min_k, sc.backoff.model_quantile, sc.backoff.adaptive.map(|a| a.level))
+    };
+    assert_eq!(adjusted(Adjust::default()), (0.0, None, Some(0.95)));
+    let none = Adjust { backoff_ts_min_k: Some(0.0), ..Adjust::default() };
+    assert_eq!(adjusted(none), (0.0, None, None));
+    let fixed = Adjust { backoff_ts_min_k: Some(0.5), ..Adjust::default() };
+    assert_eq!(adjusted(fixed), (0.5, None, None));
+    let quantile = Adjust { backoff_model_quantile: Some(0.9), ..Adjust::default() };
+    assert_eq!(adjusted(quantile), (0.0, Some(0.9), None));
+    let other = nmpc::AdaptiveConfig { level: 0.9, ..committed.backoff.adaptive.expect("margins") };
+    let adaptive = Adjust { backoff_adaptive: Some(other), ..Adjust::default() };
+    assert_eq!(adjusted(adaptive), (0.0, None, Some(0.9)));
+}

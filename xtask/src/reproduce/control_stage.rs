@@ -51,6 +51,9 @@ pub(crate) struct CaseSpec {
     observer: Option<dhs_control::ObserverKind>,
     rule_t0s_c: Option<f64>,
     p0_form: Option<nmpc::PowerForm>,
+    /// The scenario's back-off dropped (`control_no_margin`); absent from the key when false.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    no_margin: bool,
 }
 
 impl<'a> DaySpec<'a> {
@@ -126,6 +129,7 @@ pub(crate) fn plan(study: &Study, texts: &[String; 2], grid: &[Planned]) -> Vec<
                 observer: study.control_observer,
                 rule_t0s_c: case.t0s_c,
                 p0_form: case.p0_form,
+                no_margin: study.control_no_margin,
             }),
             ..DaySpec::new(
                 study,
@@ -174,6 +178,7 @@ pub(crate) fn stage_control(
                 observer: study.control_observer,
                 rule_t0s_c: case.t0s_c,
                 p0_form: case.p0_form,
+                backoff_ts_min_k: study.control_no_margin.then_some(0.0),
                 ..Default::default()
             };
             crate::control::control_day(

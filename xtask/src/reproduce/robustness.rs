@@ -168,11 +168,13 @@ pub(crate) fn robustness_section(s: &mut String, study: &Study, runs: &[Robustne
         "The control day of section 4 ({steps} samples) for every seed of the grid's models \
          ({} seed(s): {}), under each variant: the observer that gives the NMPC its state, and \
          for the offset-free observer a demand forecast error or noise on the measured \
-         outputs. The bounds on T_s are soft and enforced on the model's prediction; the \
-         offset-free observer adds an integrating disturbance per model output (nmpc crate, \
-         module `observer`), so a model's bias is cancelled in the bound. Per model and \
-         variant: mean over seeds (min–max). Costs relative to the open-loop variant of the \
-         same model and seed, after correcting for storage.\n",
+         outputs, and the margin on the loads' lower T_s bounds (none, fixed, the model's \
+         validation-error quantile, or adaptive). The bounds on T_s are soft and enforced on \
+         the model's prediction; the offset-free observer adds an integrating disturbance per \
+         model output (nmpc crate, module `observer`), so a model's bias is cancelled in the \
+         bound. Per model and variant: mean over seeds (min–max). Costs relative to the \
+         open-loop NMPC without a margin of the same model and seed, under the same forecast \
+         error and noise where the study has that variant, after correcting for storage.\n",
         seeds.len(),
         seeds.iter().map(u64::to_string).collect::<Vec<_>>().join(", ")
     );
@@ -180,14 +182,24 @@ pub(crate) fn robustness_section(s: &mut String, study: &Study, runs: &[Robustne
         s,
         "| model | variant | violation [K·h] | max T_s shortfall [K] | C_p [€] | C_p corrected [€] | corrected vs open loop [%] | mean solve [ms] |\n|---|---|---|---|---|---|---|---|"
     );
-    let base = rob.variant.iter().position(|v| {
+    // The reference of each variant's cost: the open-loop NMPC without a margin under the
+    // same forecast error and noise when the study has that variant, else the plain one.
+    let open_loop = |v: &RobustnessVariant| {
         v.observer == dhs_control::ObserverKind::OpenLoop
-            && v.forecast_relative_std.is_none()
-            && v.noise.is_none()
-            && v.backoff_ts_min_k.is_none_or(|b| b == 0.0)
+            && v.backoff_ts_min_k.is_some_and(|b| b == 0.0)
             && v.backoff_model_quantile.is_none()
             && v.backoff_adaptive.is_none()
-    });
+    };
+    let reference = |v: &RobustnessVariant| {
+        let same = |o: &RobustnessVariant| {
+            o.forecast_relative_std == v.forecast_relative_std && o.noise == v.noise
+        };
+        let plain = |o: &RobustnessVariant| o.forecast_relative_std.is_none() && o.noise.is_none();
+        rob.variant
+            .iter()
+            .position(|o| open_loop(o) && same(o))
+            .or_else(|| rob.variant.iter().position(|o| open_loop(o) && plain(o)))
+    };
     // Per offset-free, noise-free variant: days checked, and per model the seeds that miss.
     let mut goals: Vec<GoalCheck> = Vec::new();
     for name in &rob.models {
@@ -201,6 +213,7 @@ pub(crate) fn robustness_section(s: &mut String, study: &Study, runs: &[Robustne
             let get = |f: fn(&ControlSummary) -> f64| {
                 rows.iter().map(|r| f(&r.summary)).collect::<Vec<_>>()
             };
+            let base = reference(v);
             let rel_of: Vec<Option<f64>> = rows
                 .iter()
                 .map(|r| {

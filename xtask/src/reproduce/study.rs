@@ -29,6 +29,8 @@ struct StudyFile {
     #[serde(default)]
     control_observer: Option<dhs_control::ObserverKind>,
     #[serde(default)]
+    control_no_margin: bool,
+    #[serde(default)]
     committed_data: Option<PathBuf>,
     #[serde(default)]
     paper: Option<PaperRef>,
@@ -471,6 +473,8 @@ pub(crate) struct Study {
     pub(crate) scenario_path: PathBuf,
     /// The observer of the control days instead of the scenario's (`control_observer`).
     pub(crate) control_observer: Option<dhs_control::ObserverKind>,
+    /// The control days without the scenario's back-off (`control_no_margin`).
+    pub(crate) control_no_margin: bool,
     pub(crate) committed_data: Option<PathBuf>,
     pub(crate) grid: Vec<GridEntry>,
     pub(crate) figures: Vec<FigureSpec>,
@@ -866,6 +870,7 @@ impl Study {
             mprbs_text,
             scenario_path,
             control_observer: file.control_observer,
+            control_no_margin: file.control_no_margin,
             committed_data: file.committed_data.as_deref().map(resolve),
             grid,
             figures: file.figure,
