@@ -576,9 +576,21 @@ fn tiny_study_runs_every_stage_with_consistent_artefacts() {
         "control_day.svg",
         "control_inputs.svg",
         "tiny_traces.svg",
+        "robustness_tradeoff.svg",
     ] {
         assert!(doc.contains(&format!("figures/{f}")), "results.md shows {f}");
     }
+    // The trade-off figure: the model's panel with the quantile and adaptive margins (one
+    // level each here, a single marked point) against the open-loop reference.
+    let tradeoff = read(&docs.join("figures/robustness_tradeoff.svg"));
+    for text in [
+        "PI-GRU 10 (full data): violation against cost",
+        "adaptive margins",
+        "validation-error quantile",
+    ] {
+        assert!(tradeoff.contains(text), "trade-off figure lacks {text}");
+    }
+    assert!(tradeoff.contains("<circle"), "the points are marked");
 
     // The trace figure has one panel per signal and model, signals outermost.
     let traces = read(&docs.join("figures/tiny_traces.svg"));

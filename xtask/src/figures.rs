@@ -213,6 +213,16 @@ const PALETTE: [RGBColor; 8] = [
 
 /// Panels stacked vertically, each a line chart with a legend. Empty panels are skipped.
 pub(crate) fn timeseries_svg(panels: &[Panel]) -> anyhow::Result<String> {
+    line_panels_svg(panels, false)
+}
+
+/// As [`timeseries_svg`], with a marker on every point: trade-off curves over a few settings,
+/// where a series may be a single point.
+pub(crate) fn curves_svg(panels: &[Panel]) -> anyhow::Result<String> {
+    line_panels_svg(panels, true)
+}
+
+fn line_panels_svg(panels: &[Panel], markers: bool) -> anyhow::Result<String> {
     let panels: Vec<&Panel> =
         panels.iter().filter(|p| p.series.iter().any(|s| !s.points.is_empty())).collect();
     let (w, h_panel) = (1000u32, 260u32);
@@ -233,6 +243,13 @@ pub(crate) fn timeseries_svg(panels: &[Panel]) -> anyhow::Result<String> {
             }
             let pad = ((y1 - y0) * 0.05).max(1e-6);
             let (y0, y1) = (y0 - pad, y1 + pad);
+            // Markers at the edges stay inside the plot.
+            let (x0, x1) = if markers {
+                let pad = (x1 - x0) * 0.04;
+                (x0 - pad, x1 + pad)
+            } else {
+                (x0, x1)
+            };
             let mut chart = ChartBuilder::on(area)
                 .caption(&panel.title, ("sans-serif", 16))
                 .margin(8)
@@ -256,9 +273,9 @@ pub(crate) fn timeseries_svg(panels: &[Panel]) -> anyhow::Result<String> {
                     color_idx += 1;
                     c.stroke_width(2)
                 };
-                let drawn = chart
-                    .draw_series(LineSeries::new(series.points.iter().copied(), style))
-                    .map_err(plot_err)?;
+                let size = if markers { 4 } else { 0 };
+                let line = LineSeries::new(series.points.iter().copied(), style).point_size(size);
+                let drawn = chart.draw_series(line).map_err(plot_err)?;
                 // Unnamed series (a second bound line) stay out of the legend.
                 if !series.name.is_empty() {
                     drawn

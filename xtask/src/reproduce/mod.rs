@@ -346,7 +346,7 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
         let control =
             control_stage::stage_control(&mut run, &study, &inputs, &plan.control, &docs)?;
         let robustness =
-            robustness::stage_robustness(&mut run, &study, &plan.robustness, &data_csv)?;
+            robustness::stage_robustness(&mut run, &study, &plan.robustness, &data_csv, &docs)?;
         let criterion = args.criterion.clone().unwrap_or_else(speed::default_criterion_dir);
         let measured = speed::measured(&study, &data_unit, &grid_results, &control);
         let report = speed::stage_speed(&criterion, measured, &docs, &study.slug())?;

@@ -17,8 +17,9 @@ use super::code::{Stage, key};
 use super::control_stage::DaySpec;
 use super::control_stage::{ControlSummary, observer_label};
 use super::grid::Planned;
-use super::study::{RobustnessVariant, Study};
+use super::study::{Robustness, RobustnessVariant, Study};
 use crate::control::Adjust;
+use crate::figures::{Panel, Series};
 use study_runner::Unit;
 
 /// One day of the robustness study.
@@ -57,6 +58,7 @@ pub(crate) fn stage_robustness(
     study: &Study,
     planned: &[RobustnessJob],
     data_csv: &std::path::Path,
+    docs: &std::path::Path,
 ) -> anyhow::Result<Vec<RobustnessRun>> {
     let Some(rob) = &study.robustness else { return Ok(Vec::new()) };
     let data = crate::train::read_table(data_csv)?;
@@ -85,8 +87,16 @@ pub(crate) fn stage_robustness(
         let (model, seed, variant) = (job.model.model, job.model.seed, job.variant);
         runs.push(RobustnessRun { model, seed, variant, summary: unit.summary });
     }
+    let panels = tradeoff_panels(study, &runs);
+    if !panels.is_empty() {
+        let path = docs.join("figures").join(study.figure_file(TRADEOFF_FIGURE));
+        crate::fsutil::write_atomic(&path, crate::figures::curves_svg(&panels)?.as_bytes())?;
+    }
     Ok(runs)
 }
+
+/// The file name (before [`Study::figure_file`]) of [`tradeoff_panels`]' figure.
+const TRADEOFF_FIGURE: &str = "robustness_tradeoff.svg";
 
 /// One planned robustness day: the grid unit of its model and seed, the variant's position,
 /// its unit name and key.
@@ -154,6 +164,113 @@ struct GoalCheck {
     misses: Vec<(usize, String)>,
 }
 
+/// The reference of a variant's cost: the open-loop NMPC without a margin (as its days
+/// ran: the scenario's back-off with the variant's changes) under the same forecast error
+/// and noise when the study has that variant, else the one without either.
+fn reference_variant(
+    rob: &Robustness,
+    runs: &[RobustnessRun],
+    v: &RobustnessVariant,
+) -> Option<usize> {
+    let open_loop = |vi: usize| {
+        let mut days = runs.iter().filter(|r| r.variant == vi).peekable();
+        rob.variant[vi].observer == dhs_control::ObserverKind::OpenLoop
+            && days.peek().is_some()
+            && days.all(|r| {
+                let x = &r.summary;
+                x.backoff_ts_min_k == 0.0
+                    && x.backoff_model_quantile.is_none()
+                    && x.ts_margins.is_none()
+            })
+    };
+    let same = |o: &RobustnessVariant| {
+        o.forecast_relative_std == v.forecast_relative_std && o.noise == v.noise
+    };
+    let plain = |o: &RobustnessVariant| o.forecast_relative_std.is_none() && o.noise.is_none();
+    let find = |f: &dyn Fn(&RobustnessVariant) -> bool| {
+        (0..rob.variant.len()).find(|&vi| f(&rob.variant[vi]) && open_loop(vi))
+    };
+    find(&same).or_else(|| find(&plain))
+}
+
+/// Storage-corrected cost of each of `rows` (one model and variant) against its reference's
+/// day of the same model and seed, %; `None` where that day is missing.
+fn relative_costs(
+    rob: &Robustness,
+    runs: &[RobustnessRun],
+    rows: &[&RobustnessRun],
+) -> Vec<Option<f64>> {
+    rows.iter()
+        .map(|r| {
+            let base = reference_variant(rob, runs, &rob.variant[r.variant])?;
+            let b = runs
+                .iter()
+                .find(|o| o.variant == base && o.model == r.model && o.seed == r.seed)?;
+            Some(100.0 * (r.summary.cost_corrected_eur / b.summary.cost_corrected_eur - 1.0))
+        })
+        .collect()
+}
+
+/// `figures/robustness_tradeoff.svg`: per model, the mean over seeds of the day's violation
+/// against its corrected cost relative to the open-loop NMPC, for the offset-free NMPC
+/// without forecast error or noise: no margin, a fixed margin, the validation-error quantile
+/// over its levels and the adaptive margins over theirs (each a curve in its level).
+pub(crate) fn tradeoff_panels(study: &Study, runs: &[RobustnessRun]) -> Vec<Panel> {
+    let Some(rob) = &study.robustness else { return Vec::new() };
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let mut panels = Vec::new();
+    for name in &rob.models {
+        let Some(m) = study.entry(name) else { continue };
+        // (family, level, cost %, violation K·h)
+        let mut points: Vec<(String, f64, f64, f64)> = Vec::new();
+        for (vi, v) in rob.variant.iter().enumerate() {
+            let offset_free = v.observer == dhs_control::ObserverKind::OffsetFree;
+            if !offset_free || v.forecast_relative_std.is_some() || v.noise.is_some() {
+                continue;
+            }
+            let rows: Vec<&RobustnessRun> =
+                runs.iter().filter(|r| r.model == m && r.variant == vi).collect();
+            let rel: Vec<f64> = relative_costs(rob, runs, &rows).into_iter().flatten().collect();
+            let Some(first) = rows.first() else { continue };
+            if rel.len() != rows.len() {
+                continue;
+            }
+            let x = &first.summary;
+            let (family, level) = match (&x.ts_margins, x.backoff_model_quantile) {
+                (Some(a), _) => ("adaptive margins (level 0.9-0.98)".to_string(), a.level),
+                (None, Some(p)) => ("validation-error quantile (p 0.75-0.95)".to_string(), p),
+                (None, None) if x.backoff_ts_min_k > 0.0 => {
+                    (format!("fixed {} K", x.backoff_ts_min_k), 0.0)
+                }
+                (None, None) => ("no margin".to_string(), 0.0),
+            };
+            let violation: Vec<f64> = rows.iter().map(|r| r.summary.violation_kh).collect();
+            points.push((family, level, mean(&rel), mean(&violation)));
+        }
+        points.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+        let mut series: Vec<Series> = Vec::new();
+        for (family, _, cost, violation) in points {
+            match series.last_mut() {
+                Some(last) if last.name == family => last.points.push((cost, violation)),
+                _ => series.push(Series {
+                    name: family,
+                    points: vec![(cost, violation)],
+                    bound: false,
+                }),
+            }
+        }
+        if !series.is_empty() {
+            panels.push(Panel {
+                title: format!("{}: violation against cost, mean over seeds", study.grid[m].label),
+                x_label: "corrected cost vs open-loop NMPC [%]".to_string(),
+                y_label: "violation [K·h]".to_string(),
+                series,
+            });
+        }
+    }
+    panels
+}
+
 /// Section 4b of `results.md`.
 pub(crate) fn robustness_section(s: &mut String, study: &Study, runs: &[RobustnessRun]) {
     let Some(rob) = &study.robustness else { return };
@@ -182,25 +299,7 @@ pub(crate) fn robustness_section(s: &mut String, study: &Study, runs: &[Robustne
         s,
         "| model | variant | violation [K·h] | max T_s shortfall [K] | C_p [€] | C_p corrected [€] | corrected vs open loop [%] | mean solve [ms] |\n|---|---|---|---|---|---|---|---|"
     );
-    // The reference of each variant's cost: the open-loop NMPC without a margin under the
-    // same forecast error and noise when the study has that variant, else the plain one.
-    let open_loop = |v: &RobustnessVariant| {
-        v.observer == dhs_control::ObserverKind::OpenLoop
-            && v.backoff_ts_min_k.is_some_and(|b| b == 0.0)
-            && v.backoff_model_quantile.is_none()
-            && v.backoff_adaptive.is_none()
-    };
-    let reference = |v: &RobustnessVariant| {
-        let same = |o: &RobustnessVariant| {
-            o.forecast_relative_std == v.forecast_relative_std && o.noise == v.noise
-        };
-        let plain = |o: &RobustnessVariant| o.forecast_relative_std.is_none() && o.noise.is_none();
-        rob.variant
-            .iter()
-            .position(|o| open_loop(o) && same(o))
-            .or_else(|| rob.variant.iter().position(|o| open_loop(o) && plain(o)))
-    };
-    // Per offset-free, noise-free variant: days checked, and per model the seeds that miss.
+    // Per offset-free variant: days checked, and per model the seeds that miss.
     let mut goals: Vec<GoalCheck> = Vec::new();
     for name in &rob.models {
         let Some(m) = study.entry(name) else { continue };
@@ -213,18 +312,7 @@ pub(crate) fn robustness_section(s: &mut String, study: &Study, runs: &[Robustne
             let get = |f: fn(&ControlSummary) -> f64| {
                 rows.iter().map(|r| f(&r.summary)).collect::<Vec<_>>()
             };
-            let base = reference(v);
-            let rel_of: Vec<Option<f64>> = rows
-                .iter()
-                .map(|r| {
-                    let b = runs
-                        .iter()
-                        .find(|o| Some(o.variant) == base && o.model == m && o.seed == r.seed)?;
-                    Some(
-                        100.0 * (r.summary.cost_corrected_eur / b.summary.cost_corrected_eur - 1.0),
-                    )
-                })
-                .collect();
+            let rel_of = relative_costs(rob, runs, &rows);
             let rel: Vec<f64> = rel_of.iter().flatten().copied().collect();
             let violation = get(|x| x.violation_kh);
             let shortfall = get(|x| x.max_ts_shortfall_k);
@@ -244,7 +332,7 @@ pub(crate) fn robustness_section(s: &mut String, study: &Study, runs: &[Robustne
                 v.observer,
                 dhs_control::ObserverKind::OffsetFree | dhs_control::ObserverKind::EkfOffsetFree
             );
-            if offset_free && v.noise.is_none() {
+            if offset_free {
                 let entry = match goals.iter_mut().find(|g| g.variant == vi) {
                     Some(g) => g,
                     None => {
@@ -287,9 +375,17 @@ pub(crate) fn robustness_section(s: &mut String, study: &Study, runs: &[Robustne
         }
     }
     let _ = writeln!(s);
+    if !tradeoff_panels(study, runs).is_empty() {
+        let _ = writeln!(
+            s,
+            "Violation against cost per model (offset-free NMPC, no forecast error or noise): \
+             each margin family over its levels.\n\n![robustness trade-off](figures/{})\n",
+            study.figure_file(TRADEOFF_FIGURE)
+        );
+    }
     let _ = writeln!(
         s,
-        "Goal of the offset-free NMPC (without measurement noise): on every day, at most \
+        "Goal of the offset-free NMPC: on every day, at most \
          {GOAL_SHORTFALL_K} K of largest shortfall and {GOAL_VIOLATION_KH} K·h of violation, at a \
          corrected cost at most {GOAL_COST_PCT} % above the open-loop day's.\n"
     );
