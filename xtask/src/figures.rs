@@ -216,8 +216,9 @@ pub(crate) fn timeseries_svg(panels: &[Panel]) -> anyhow::Result<String> {
     line_panels_svg(panels, false)
 }
 
-/// As [`timeseries_svg`], with a marker on every point: trade-off curves over a few settings,
-/// where a series may be a single point.
+/// As [`timeseries_svg`], with a marker on every point and the y axis from zero (at least 0.1
+/// high): trade-off curves of non-negative quantities over a few settings, where a series may
+/// be a single point.
 pub(crate) fn curves_svg(panels: &[Panel]) -> anyhow::Result<String> {
     line_panels_svg(panels, true)
 }
@@ -240,6 +241,11 @@ fn line_panels_svg(panels: &[Panel], markers: bool) -> anyhow::Result<String> {
             }
             if x1 <= x0 {
                 x1 = x0 + 1.0;
+            }
+            if markers {
+                // Trade-off curves of non-negative quantities: the axis from zero, not
+                // collapsed when every point is on it.
+                (y0, y1) = (y0.min(0.0), y1.max(y0.min(0.0) + 0.1));
             }
             let pad = ((y1 - y0) * 0.05).max(1e-6);
             let (y0, y1) = (y0 - pad, y1 + pad);
@@ -273,7 +279,7 @@ fn line_panels_svg(panels: &[Panel], markers: bool) -> anyhow::Result<String> {
                     color_idx += 1;
                     c.stroke_width(2)
                 };
-                let size = if markers { 4 } else { 0 };
+                let size = if markers && !series.bound { 4 } else { 0 };
                 let line = LineSeries::new(series.points.iter().copied(), style).point_size(size);
                 let drawn = chart.draw_series(line).map_err(plot_err)?;
                 // Unnamed series (a second bound line) stay out of the legend.

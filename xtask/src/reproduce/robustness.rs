@@ -153,8 +153,8 @@ fn cell(v: &[f64], d: usize) -> String {
 /// violation of every model at most these (K, K·h), at a storage-corrected cost at most this
 /// much above the open-loop day's (%).
 const GOAL_SHORTFALL_K: f64 = 0.1;
-const GOAL_VIOLATION_KH: f64 = 0.1;
-const GOAL_COST_PCT: f64 = 0.5;
+const GOAL_VIOLATION_KH: f64 = 0.05;
+const GOAL_COST_PCT: f64 = 0.2;
 
 /// The goal check of one offset-free variant: days checked, and per model the number of days
 /// that miss with a description.
@@ -237,8 +237,8 @@ pub(crate) fn tradeoff_panels(study: &Study, runs: &[RobustnessRun]) -> Vec<Pane
             }
             let x = &first.summary;
             let (family, level) = match (&x.ts_margins, x.backoff_model_quantile) {
-                (Some(a), _) => ("adaptive margins (level 0.9-0.98)".to_string(), a.level),
-                (None, Some(p)) => ("validation-error quantile (p 0.75-0.95)".to_string(), p),
+                (Some(a), _) => ("adaptive margins, level".to_string(), a.level),
+                (None, Some(p)) => ("validation-error quantile, p".to_string(), p),
                 (None, None) if x.backoff_ts_min_k > 0.0 => {
                     (format!("fixed {} K", x.backoff_ts_min_k), 0.0)
                 }
@@ -248,18 +248,45 @@ pub(crate) fn tradeoff_panels(study: &Study, runs: &[RobustnessRun]) -> Vec<Pane
             points.push((family, level, mean(&rel), mean(&violation)));
         }
         points.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+        // One series per family, named with its levels ("adaptive margins, level 0.9, 0.95").
         let mut series: Vec<Series> = Vec::new();
-        for (family, _, cost, violation) in points {
+        let mut levels: Vec<Vec<f64>> = Vec::new();
+        for (family, level, cost, violation) in points {
             match series.last_mut() {
-                Some(last) if last.name == family => last.points.push((cost, violation)),
-                _ => series.push(Series {
-                    name: family,
-                    points: vec![(cost, violation)],
-                    bound: false,
-                }),
+                Some(last) if last.name == family => {
+                    last.points.push((cost, violation));
+                    levels.last_mut().expect("one per series").push(level);
+                }
+                _ => {
+                    series.push(Series {
+                        name: family,
+                        points: vec![(cost, violation)],
+                        bound: false,
+                    });
+                    levels.push(vec![level]);
+                }
+            }
+        }
+        for (s, levels) in series.iter_mut().zip(&levels) {
+            if s.name.ends_with(", level") || s.name.ends_with(", p") {
+                let shown: Vec<String> = levels.iter().map(|l| l.to_string()).collect();
+                s.name = format!("{} {}", s.name, shown.join(", "));
             }
         }
         if !series.is_empty() {
+            // The goal's corner: the violation and cost limits as bound lines.
+            let xs = series.iter().flat_map(|s| s.points.iter().map(|p| p.0));
+            let lo = xs.fold(GOAL_COST_PCT, f64::min);
+            series.push(Series {
+                name: format!("goal: {GOAL_VIOLATION_KH} K·h, +{GOAL_COST_PCT} %"),
+                points: vec![(lo, GOAL_VIOLATION_KH), (GOAL_COST_PCT, GOAL_VIOLATION_KH)],
+                bound: true,
+            });
+            series.push(Series {
+                name: String::new(),
+                points: vec![(GOAL_COST_PCT, 0.0), (GOAL_COST_PCT, GOAL_VIOLATION_KH)],
+                bound: true,
+            });
             panels.push(Panel {
                 title: format!("{}: violation against cost, mean over seeds", study.grid[m].label),
                 x_label: "corrected cost vs open-loop NMPC [%]".to_string(),
