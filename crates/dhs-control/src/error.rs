@@ -70,6 +70,10 @@ pub enum ControlError {
         /// What does not fit.
         reason: String,
     },
+    /// The demand forecaster of `forecast.kind = "model"` could not be fitted or issue a
+    /// forecast.
+    #[error("demand forecaster: {0}")]
+    Forecast(#[from] crate::forecaster::ForecastError),
     /// The model directory could not be read.
     #[error("model file: {0}")]
     ModelFile(#[from] pi_rnn::PiRnnError),

@@ -8,7 +8,7 @@ use nmpc::{Fallback, QpStats, SolveStatus};
 use rnn_core::SequenceModel;
 
 use crate::error::{ControlError, field_err};
-use crate::forecast::DemandForecast;
+use crate::forecast::HorizonForecast;
 use crate::heating_curve::HeatingCurve;
 use crate::margins::{MarginSummary, margin_summary};
 use crate::metrics::{DayMetrics, MetricParams, StepSample, day_metrics};
@@ -408,7 +408,7 @@ pub fn run_day_with(
     let horizon = policy.horizon_steps();
     let n_loads = load_ids.len();
     let plant_order: Vec<usize> = (0..n_loads).collect();
-    let mut forecast = DemandForecast::new(sc.forecast, sc.seed);
+    let mut forecast = HorizonForecast::new(sc, profile, &load_ids)?;
     let mut price_h = vec![0.0; horizon];
     let mut demand_h = vec![0.0; horizon * n_loads];
     let mut ts_min_h = vec![0.0; horizon];
@@ -424,7 +424,9 @@ pub fn run_day_with(
         for (j, v) in price_h.iter_mut().enumerate() {
             *v = profile.price(k0 + k + j);
         }
-        forecast.fill(profile, k0 + k, horizon, &plant_order, &mut demand_h);
+        forecast
+            .fill(profile, k0 + k, horizon, &plant_order, &mut demand_h)
+            .map_err(|e| ControlError::Policy { sample: k, reason: e.to_string() })?;
         sc.ts_min.fill(day_step, &mut ts_min_h);
         let input = StepInput {
             sample: k,

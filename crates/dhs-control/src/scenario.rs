@@ -11,6 +11,7 @@ use nmpc::{AdaptiveConfig, DayNightBound, DisturbanceConfig, EkfConfig, NmpcConf
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ControlError, field_err};
+use crate::forecaster::{MAX_HORIZON_H, MIN_FIT_HOURS, WeatherErrorModel};
 use crate::heating_curve::HeatingCurveConfig;
 
 /// A closed-loop scenario: the day, the pre-run, the forecast, the observer, both policies and
@@ -76,18 +77,161 @@ pub enum ForecastKind {
     /// True demand times `1 + e`, `e ~ N(0, relative_std²)`, drawn independently for every
     /// solve, horizon step and load.
     Multiplicative,
+    /// The day-ahead forecaster ([`crate::forecaster`]) fitted on the profile's first
+    /// `fit_days` days, driven by the profile's outdoor temperature plus the seeded
+    /// weather-forecast error ([`crate::forecaster::ModelDemandForecast`]).
+    Model,
 }
 
-/// The demand forecast.
+/// The demand forecast. The fields after `relative_std` belong to `kind = "model"` and are
+/// errors with the other kinds.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ForecastConfig {
-    /// Perfect or multiplicative error.
+    /// Perfect, multiplicative error or the forecaster.
     pub kind: ForecastKind,
     /// Standard deviation of the relative error (multiplicative only), in [0, 1).
     #[serde(default)]
     pub relative_std: f64,
+    /// The forecaster's history: the profile's days `0 .. fit_days` (hourly means of its
+    /// demands and its `T_out`), at least 21 (the forecaster's week of warm-up and two weeks); required with `kind = "model"`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fit_days: Option<usize>,
+    /// Calendar year of the profile's first day (the scenario's `start` gives month and day):
+    /// the forecaster's weekdays and public holidays; required with `kind = "model"`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub year: Option<i32>,
+    /// Seed of the weather-forecast error (default: the scenario's `seed`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weather_seed: Option<u64>,
+    /// The weather-forecast error model (default: [`WeatherErrorModel::default`], σ 0.5 K at
+    /// 1 h to 1.8 K at 24 h, correlation 0.9 between leads).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weather_error: Option<WeatherErrorModel>,
+    /// Hours ahead the forecaster forecasts (default 24; samples beyond take its last lead).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub horizon_h: Option<usize>,
+    /// German public holidays take the Sunday's hours (default true).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub holidays: Option<bool>,
 }
+
+impl ForecastConfig {
+    /// The true demands.
+    pub fn perfect() -> ForecastConfig {
+        ForecastConfig::multiplicative(0.0).with_kind(ForecastKind::Perfect)
+    }
+
+    /// The true demands times `1 + e`, `e ~ N(0, relative_std²)`.
+    pub fn multiplicative(relative_std: f64) -> ForecastConfig {
+        ForecastConfig {
+            kind: ForecastKind::Multiplicative,
+            relative_std,
+            fit_days: None,
+            year: None,
+            weather_seed: None,
+            weather_error: None,
+            horizon_h: None,
+            holidays: None,
+        }
+    }
+
+    fn with_kind(self, kind: ForecastKind) -> ForecastConfig {
+        ForecastConfig { kind, ..self }
+    }
+
+    /// The forecaster fitted on the profile's first `fit_days` days, whose first day is in
+    /// `year`, with the default weather error, horizon and holidays.
+    pub fn model(fit_days: usize, year: i32) -> ForecastConfig {
+        ForecastConfig {
+            fit_days: Some(fit_days),
+            year: Some(year),
+            ..ForecastConfig::perfect().with_kind(ForecastKind::Model)
+        }
+    }
+
+    /// The forecaster's horizon, hours.
+    pub fn model_horizon_h(&self) -> usize {
+        self.horizon_h.unwrap_or(DEFAULT_FORECAST_HORIZON_H)
+    }
+
+    /// The weather-forecast error model.
+    pub fn model_weather_error(&self) -> WeatherErrorModel {
+        self.weather_error.unwrap_or_default()
+    }
+
+    fn validate(&self, start: Option<&str>) -> Result<(), ControlError> {
+        if !(self.relative_std.is_finite() && (0.0..1.0).contains(&self.relative_std)) {
+            return Err(field_err(
+                "forecast.relative_std",
+                format!("must be in [0, 1), got {}", self.relative_std),
+            ));
+        }
+        let model_fields = [
+            ("fit_days", self.fit_days.is_some()),
+            ("year", self.year.is_some()),
+            ("weather_seed", self.weather_seed.is_some()),
+            ("weather_error", self.weather_error.is_some()),
+            ("horizon_h", self.horizon_h.is_some()),
+            ("holidays", self.holidays.is_some()),
+        ];
+        if self.kind != ForecastKind::Model {
+            if let Some((name, _)) = model_fields.iter().find(|(_, set)| *set) {
+                return Err(field_err(
+                    format!("forecast.{name}"),
+                    "only with `kind = \"model\"` (the forecaster)",
+                ));
+            }
+            return Ok(());
+        }
+        if self.relative_std != 0.0 {
+            return Err(field_err(
+                "forecast.relative_std",
+                "only with `kind = \"multiplicative\"`; the forecaster's error is its own",
+            ));
+        }
+        match self.fit_days {
+            None => return Err(field_err("forecast.fit_days", "required with `kind = \"model\"`")),
+            Some(d) if d < MIN_FIT_DAYS => {
+                return Err(field_err(
+                    "forecast.fit_days",
+                    format!("{d}: the forecaster needs at least {MIN_FIT_DAYS} days"),
+                ));
+            }
+            Some(_) => {}
+        }
+        match self.year {
+            None => return Err(field_err("forecast.year", "required with `kind = \"model\"`")),
+            Some(y) if !(1900..=2200).contains(&y) => {
+                return Err(field_err("forecast.year", format!("{y}: must be in 1900..=2200")));
+            }
+            Some(_) => {}
+        }
+        if start.is_none() {
+            return Err(field_err(
+                "start",
+                "required with `forecast.kind = \"model\"`: the calendar day of the profile's \
+                 first day",
+            ));
+        }
+        let h = self.model_horizon_h();
+        if !(1..=MAX_HORIZON_H).contains(&h) {
+            return Err(field_err(
+                "forecast.horizon_h",
+                format!("{h}: must be in [1, {MAX_HORIZON_H}]"),
+            ));
+        }
+        self.model_weather_error()
+            .validate()
+            .map_err(|e| field_err("forecast.weather_error", e.to_string()))
+    }
+}
+
+/// Default horizon of the forecaster in the closed loop, hours.
+pub(crate) const DEFAULT_FORECAST_HORIZON_H: usize = 24;
+/// Fewest days the forecaster of `kind = "model"` is fitted on (the forecaster's
+/// `MIN_FIT_HOURS` rounded up to days).
+pub(crate) const MIN_FIT_DAYS: usize = MIN_FIT_HOURS.div_ceil(24);
 
 /// Kind of state observer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -348,13 +492,7 @@ impl Scenario {
                 "must be `hold`: the closed loop holds T0s and the demands over every sample",
             ));
         }
-        let f = &self.forecast;
-        if !(f.relative_std.is_finite() && (0.0..1.0).contains(&f.relative_std)) {
-            return Err(field_err(
-                "forecast.relative_std",
-                format!("must be in [0, 1), got {}", f.relative_std),
-            ));
-        }
+        self.forecast.validate(self.start.as_deref())?;
         self.observer.ekf.validate().map_err(|e| match e {
             nmpc::NmpcError::InvalidConfig { field, reason } => {
                 field_err(format!("observer.ekf_{field}"), reason)

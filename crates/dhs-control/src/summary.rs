@@ -303,6 +303,18 @@ impl DaySummary {
                 ForecastKind::Multiplicative => {
                     format!("multiplicative({})", sc.forecast.relative_std)
                 }
+                ForecastKind::Model => {
+                    let f = &sc.forecast;
+                    let e = f.model_weather_error();
+                    format!(
+                        "model(fit_days={}, weather_seed={}, sigma_k={}..{}, correlation={})",
+                        f.fit_days.unwrap_or_default(),
+                        f.weather_seed.unwrap_or(sc.seed),
+                        e.sigma_1h_k,
+                        e.sigma_24h_k,
+                        e.correlation
+                    )
+                }
             },
             backoff_ts_min_k: sc.backoff.ts_min_k,
             backoff_model_quantile: sc.backoff.model_quantile,

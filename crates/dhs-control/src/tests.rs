@@ -189,11 +189,11 @@ fn forecast_is_the_truth_or_seeded_gaussian_noise() {
     .expect("day");
     let slot_load = [1, 0];
     let mut out = vec![0.0; 3 * 2];
-    let perfect = ForecastConfig { kind: ForecastKind::Perfect, relative_std: 0.0 };
+    let perfect = ForecastConfig::perfect();
     DemandForecast::new(perfect, 1).fill(&day, 3, 3, &slot_load, &mut out);
     assert_eq!(out, vec![800.0, 700.0, 200.0, 100.0, 400.0, 300.0], "wrapping, slots swapped");
     let sigma = 0.1;
-    let noisy = ForecastConfig { kind: ForecastKind::Multiplicative, relative_std: sigma };
+    let noisy = ForecastConfig::multiplicative(sigma);
     let mut f = DemandForecast::new(noisy, 7);
     let mut e = Vec::new();
     let mut buf = vec![0.0; 4 * 2];

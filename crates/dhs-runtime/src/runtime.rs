@@ -248,6 +248,13 @@ impl<'a, T: Transport, S: StateStore> Runtime<'a, T, S> {
     ) -> Result<(Runtime<'a, T, S>, Start), RuntimeError> {
         cfg.validate()?;
         sc.validate()?;
+        if sc.forecast.kind == ForecastKind::Model {
+            return Err(field_err(
+                "forecast.kind",
+                "`model` (the day-ahead forecaster) runs in `control`; the runtime takes \
+                 `perfect` or `multiplicative`",
+            ));
+        }
         let budget = sc.nmpc.sqp.time_budget_s;
         if !(budget > 0.0 && budget < sc.tau_s) {
             return Err(field_err(

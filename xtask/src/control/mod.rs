@@ -10,8 +10,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 use dhs_control::{
-    ControlModel, DayProfile, DaySummary, ForecastConfig, ForecastKind, MeasurementNoise,
-    ObserverKind, Policy, Scenario, run_day, trajectory_csv,
+    ControlModel, DayProfile, DaySummary, ForecastConfig, MeasurementNoise, ObserverKind, Policy,
+    Scenario, run_day, trajectory_csv,
 };
 use dhs_graph::Network;
 
@@ -123,7 +123,7 @@ impl Adjust<'_> {
             sc.observer.kind = kind;
         }
         if let Some(relative_std) = self.forecast_relative_std {
-            sc.forecast = ForecastConfig { kind: ForecastKind::Multiplicative, relative_std };
+            sc.forecast = ForecastConfig::multiplicative(relative_std);
         }
         if let Some(noise) = self.noise {
             sc.noise = noise;

@@ -377,6 +377,7 @@ pub(crate) fn control_section(s: &mut String, study: &Study, runs: &[ControlRun]
                 match sc.forecast.kind {
                     dhs_control::ForecastKind::Perfect => "perfect",
                     dhs_control::ForecastKind::Multiplicative => "multiplicative-error",
+                    dhs_control::ForecastKind::Model => "day-ahead forecaster",
                 },
                 if has_paper {
                     " The paper's numbers in brackets (Table 6) come from its own plant and day, \
