@@ -8,7 +8,8 @@
 //! `--days` days. A weather file of exactly one year from 1 January (a typical year such as a
 //! test reference year) is read cyclically: a period past 31 December continues at 1 January,
 //! so a heating season October to April is one period. The price of each hour is the hour of
-//! the day's price of `--price` (a day profile of 24 hours), repeated every day.
+//! the day's price of `--price` (a day profile of 24 hours), repeated every day, or with
+//! `--price-series` the price of the same calendar hour in an hourly series of a year.
 
 use std::path::{Path, PathBuf};
 
@@ -46,8 +47,14 @@ pub(crate) struct DemandArgs {
     out: PathBuf,
     /// Day profile whose `price_eur_mwh` (24 hours) repeats every day. Default:
     /// configs/control/day.csv of the workspace.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "price_series")]
     price: Option<PathBuf>,
+    /// Hourly price series of a year (`time` ISO 8601, `price_eur_mwh` in EUR/MWh; e.g.
+    /// datasets/prices/smard_2018_de_day_ahead.csv): each hour of the period takes the price
+    /// of the series' hour of the same month, day and hour of the day (the weather file's
+    /// local time), instead of a repeated day.
+    #[arg(long)]
+    price_series: Option<PathBuf>,
     /// Design outdoor temperature, °C: each load's `design_power_kw` is its mean demand on a
     /// day whose 4-day weighted temperature is this. Default: the coldest weighted day of the
     /// whole weather file.
@@ -94,6 +101,76 @@ fn parse_month_day(s: &str) -> anyhow::Result<(u32, u32)> {
         bail!("--start {s}: no such day");
     }
     Ok((m, d))
+}
+
+/// An hourly price series (`time`, `price_eur_mwh`; consecutive hours by the weather CSV's
+/// rules, finite prices within ±1e5 €/MWh) as the price of each (month, day, hour) of the
+/// 365-day calendar, index `day · 24 + hour` (day 0: 1 January) (a 29 February is not used).
+/// Errors name the file and the row; a calendar hour the series lacks is an error naming it.
+fn read_price_series(path: &Path) -> anyhow::Result<Vec<f64>> {
+    let text = fsutil::read_text(path)?;
+    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
+    let header: Vec<&str> = lines
+        .next()
+        .unwrap_or_default()
+        .trim_start_matches('\u{feff}')
+        .split(',')
+        .map(str::trim)
+        .collect();
+    if header != ["time", "price_eur_mwh"] {
+        bail!("{}: header {:?}, expected `time,price_eur_mwh`", path.display(), header.join(","));
+    }
+    let mut times = String::from("time,T_out\n");
+    let mut prices = Vec::new();
+    for (r, line) in lines.enumerate() {
+        let row = r + 1;
+        let Some((t, p)) = line.split_once(',') else {
+            bail!("{}: row {row}: expected two fields", path.display());
+        };
+        let p: f64 = p.trim().parse().ok().filter(|p: &f64| p.is_finite() && p.abs() <= 1e5).with_context(
+            || format!("{}: row {row}, column `price_eur_mwh`: {p:?} is not a price within ±1e5 EUR/MWh", path.display()),
+        )?;
+        times.push_str(t.trim());
+        times.push_str(",0\n");
+        prices.push(p);
+    }
+    let clock = Weather::from_csv_str(&times).with_context(|| format!("{}", path.display()))?;
+    let mut by_hour = vec![None; 365 * 24];
+    for (k, &p) in prices.iter().enumerate() {
+        let lh = clock.local_hour(k);
+        if lh.month == 2 && lh.day == 29 {
+            continue;
+        }
+        let leap_shift =
+            u32::from(lh.month > 2 && dhs_signals::weather::days_in_month(lh.year, 2) == 29);
+        let doy = lh.day_of_year() - leap_shift;
+        by_hour[doy as usize * 24 + lh.hour as usize] = Some(p);
+    }
+    by_hour
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            p.with_context(|| {
+                let (m, d) = month_day_of(i / 24);
+                format!(
+                    "{}: no price for {m:02}-{d:02} {:02}:00; the series must cover a whole year",
+                    path.display(),
+                    i % 24
+                )
+            })
+        })
+        .collect()
+}
+
+/// Month and day of the 0-based day of the 365-day calendar.
+fn month_day_of(mut doy: usize) -> (usize, usize) {
+    const MONTH_DAYS: [usize; 12] = [31, 28, 31, 30, 31, 30, 31, 31, 30, 31, 30, 31];
+    let mut month = 0;
+    while doy >= MONTH_DAYS[month] {
+        doy -= MONTH_DAYS[month];
+        month += 1;
+    }
+    (month + 1, doy + 1)
 }
 
 /// The 24 hourly prices of a day profile's `price_eur_mwh` (hours 0 … 23, finite, within
@@ -201,7 +278,8 @@ fn period_hours(
 }
 
 pub(crate) fn run(args: DemandArgs) -> anyhow::Result<()> {
-    let price_path = args.price.clone().unwrap_or_else(default_price);
+    let price_path =
+        args.price_series.clone().or_else(|| args.price.clone()).unwrap_or_else(default_price);
     let meta_file = meta_path(&args.out);
     fsutil::check_outputs(
         &[args.out.clone(), meta_file.clone()],
@@ -226,8 +304,24 @@ pub(crate) fn run(args: DemandArgs) -> anyhow::Result<()> {
     let weather = Weather::from_csv_str(&fsutil::read_text(&args.weather)?)
         .with_context(|| format!("{}", args.weather.display()))?;
     let daily = daily_means(&weather).with_context(|| format!("{}", args.weather.display()))?;
-    let prices = read_day_prices(&price_path)?;
     let hours = period_hours(&weather, &args.weather, month_day, args.days)?;
+    let prices: Vec<f64> = if args.price_series.is_some() {
+        let by_hour = read_price_series(&price_path)?;
+        hours
+            .iter()
+            .map(|&w| {
+                let lh = weather.local_hour(w);
+                let leap = u32::from(
+                    lh.month > 2 && dhs_signals::weather::days_in_month(lh.year, 2) == 29,
+                );
+                let doy = (lh.day_of_year() - leap) as usize;
+                by_hour[(doy % 365) * 24 + lh.hour as usize]
+            })
+            .collect()
+    } else {
+        let day = read_day_prices(&price_path)?;
+        (0..hours.len()).map(|k| day[k % 24]).collect()
+    };
     let t_design = match args.design_t_out {
         Some(t) => t,
         None => coldest_weighted_temperature(&weather)
@@ -276,7 +370,7 @@ pub(crate) fn run(args: DemandArgs) -> anyhow::Result<()> {
     csv.push_str(if ground.is_some() { ",T_out,T_ground\n" } else { ",T_out\n" });
     let mut t_ground = Vec::with_capacity(hours.len());
     for (k, &w) in hours.iter().enumerate() {
-        csv.push_str(&format!("{k},{}", prices[k % 24]));
+        csv.push_str(&format!("{k},{}", prices[k]));
         for f in &fracs {
             csv.push_str(&format!(",{:.6}", f[k]));
         }
@@ -297,8 +391,10 @@ pub(crate) fn run(args: DemandArgs) -> anyhow::Result<()> {
         "network": network.name(),
         "network_file": args.network.display().to_string(),
         "weather_file": args.weather.display().to_string(),
-        "price_file": args.price.as_ref().map_or_else(
-            || "configs/control/day.csv".to_string(), |p| p.display().to_string()),
+        "price_file": match (&args.price_series, &args.price) {
+            (Some(p), _) | (None, Some(p)) => p.display().to_string(),
+            (None, None) => "configs/control/day.csv".to_string(),
+        },
         "start": format!("{:02}-{:02}", first.month, first.day),
         "first_hour": weather.time_string(hours[0]),
         "days": args.days,
@@ -359,6 +455,45 @@ mod tests {
             let c = BuildingClass::new(p, None).expect("every network class is a BDEW class");
             assert!(BdewTables::builtin().sigmoid_of(c, false).is_ok());
         }
+    }
+
+    /// A series whose price is its hour's index in the 365-day calendar: read back as
+    /// exactly that, from a leap year too (its 29 February is skipped, 1 March is day 59);
+    /// half a year names the first calendar hour it lacks, a bad price its row.
+    #[test]
+    fn price_series_by_calendar_hour() {
+        let tmp = tempfile::tempdir().expect("temporary directory");
+        let write = |name: &str, year: i32, hours: usize, bad_row: Option<usize>| {
+            let start = dhs_signals::weather::days_from_civil(year, 1, 1);
+            let mut text = String::from("time,price_eur_mwh\n");
+            let mut calendar = 0;
+            for k in 0..hours {
+                let (y, m, d) = dhs_signals::weather::civil_from_days(start + (k / 24) as i64);
+                let price =
+                    if bad_row == Some(k + 1) { "NaN".to_string() } else { calendar.to_string() };
+                text.push_str(&format!("{y}-{m:02}-{d:02}T{:02}:00+01:00,{price}\n", k % 24));
+                if !(m == 2 && d == 29) {
+                    calendar += 1;
+                }
+            }
+            let path = tmp.path().join(name);
+            std::fs::write(&path, text).expect("write");
+            path
+        };
+        for (year, hours) in [(2018, 8760), (2020, 8784)] {
+            let v = read_price_series(&write("year.csv", year, hours, None)).expect("series");
+            assert_eq!(v.len(), 8760);
+            assert!(v.iter().enumerate().all(|(i, &p)| p == i as f64), "{year}");
+        }
+        let half = write("half.csv", 2018, 181 * 24, None);
+        let e = read_price_series(&half).expect_err("half a year").to_string();
+        assert!(e.contains("half.csv: no price for 07-01 00:00"), "{e}");
+        let bad = write("bad.csv", 2018, 8760, Some(30));
+        let e = format!("{:#}", read_price_series(&bad).expect_err("NaN"));
+        assert!(e.contains("bad.csv: row 30, column `price_eur_mwh`"), "{e}");
+        assert_eq!(month_day_of(0), (1, 1));
+        assert_eq!(month_day_of(364), (12, 31));
+        assert_eq!(month_day_of(59), (3, 1));
     }
 
     #[test]

@@ -212,6 +212,51 @@ pub(crate) fn read_scenario(path: &Path, network: &Network) -> anyhow::Result<Sc
     Ok(ScenarioFiles { scenario, profile, texts: [text, day_text], day_path })
 }
 
+/// The calendar day (`MM-DD`, 365-day calendar) `days` after `start`.
+fn calendar_day(start: &str, days: usize) -> String {
+    const MONTH_DAYS: [usize; 12] = [31, 28, 31, 30, 31, 30, 31, 31, 30, 31, 30, 31];
+    let mut doy = (dhs_control::month_day(start).unwrap_or_default() + days) % 365;
+    let mut month = 0;
+    while doy >= MONTH_DAYS[month] {
+        doy -= MONTH_DAYS[month];
+        month += 1;
+    }
+    format!("{:02}-{:02}", month + 1, doy + 1)
+}
+
+/// A profile of several days is a period: the run (its test days from `first_day`) must lie
+/// inside it. Otherwise an error naming the profile file, the days it covers and the first
+/// day of the run it lacks (calendar days when the scenario has `start`), before anything
+/// runs or is written.
+fn check_covered(files: &ScenarioFiles, scenario_path: &Path, part: bool) -> anyhow::Result<()> {
+    let sc = &files.scenario;
+    let per_day = sc.ts_min.steps_per_day;
+    let days = files.profile.days(per_day).unwrap_or(0);
+    let needed = sc.first_day + sc.steps.div_ceil(per_day);
+    if days <= 1 || needed <= days {
+        return Ok(());
+    }
+    let name = |d: usize| match &sc.start {
+        Some(start) => calendar_day(start, d),
+        None => format!("day {d}"),
+    };
+    let asked = if part {
+        format!("`--start {} --days {}`", name(sc.first_day), needed - sc.first_day)
+    } else {
+        format!("`steps` = {} of {}", sc.steps, scenario_path.display())
+    };
+    let first_missing = sc.first_day.max(days);
+    bail!(
+        "{}: the profile covers {} … {} ({days} days); {asked} runs {} … {}, and {} is not in it",
+        files.day_path.display(),
+        name(0),
+        name(days - 1),
+        name(sc.first_day),
+        name(needed - 1),
+        name(first_missing)
+    );
+}
+
 pub(crate) fn run(args: ControlArgs) -> anyhow::Result<()> {
     if args.tune && args.controller != ControllerKind::HeatingCurve {
         bail!("--tune commissions the heating curve: it needs --controller heating-curve");
@@ -273,6 +318,7 @@ pub(crate) fn control_day(
         sc.steps = days.saturating_mul(sc.ts_min.steps_per_day);
     }
     files.scenario.validate().with_context(|| format!("{}", scenario_path.display()))?;
+    check_covered(&files, scenario_path, adjust.part.is_some())?;
     let model = match (model_dir, controller) {
         (Some(dir), ControllerKind::Nmpc) => Some(load_model(dir, adjust.validation_data)?),
         (None, ControllerKind::Nmpc) => bail!("--controller nmpc needs --model DIR"),

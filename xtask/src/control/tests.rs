@@ -145,7 +145,8 @@ fn heating_curve_day_with_tuning() {
     let adjust = Adjust { part: Some(("12-31", 13)), ..Adjust::default() };
     let e = control_day(&net, &sc, ControllerKind::HeatingCurve, None, &adjust, &part)
         .expect_err("past the end");
-    assert!(format!("{e:#}").contains("`steps`"), "{e:#}");
+    assert!(format!("{e:#}").contains("day.csv: the profile covers 12-31"), "{e:#}");
+    assert!(format!("{e:#}").contains("01-12 is not in it"), "{e:#}");
     let plain = tmp.path().join("plain");
     let e = control_day(
         &net,
@@ -173,4 +174,38 @@ fn the_committed_season_scenarios_read() {
         assert!(sc.heating_curve.is_some(), "{name}");
         assert!(p.t_out_c(0).is_some() && p.t_ground_c(0).is_some(), "{name}");
     }
+}
+
+/// A season scenario whose profile does not cover the run: `--start` after the season's
+/// end, a part running past it, one before its start, and `steps` longer than the profile.
+/// Each is one error naming the profile file and the first calendar day it lacks, and
+/// nothing is written.
+#[test]
+fn a_run_outside_its_profile_names_the_file_and_the_day() {
+    let tmp = tempfile::tempdir().expect("temporary directory");
+    let net = root().join("configs/aroma.toml");
+    let sc = root().join("configs/control/season_hof.toml");
+    let out = tmp.path().join("out");
+    for (from, days, want) in [
+        ("04-25", 10, "`--start 04-25 --days 10` runs 04-25 … 05-04, and 05-01 is not in it"),
+        ("05-03", 1, "`--start 05-03 --days 1` runs 05-03 … 05-03, and 05-03 is not in it"),
+        ("09-20", 2, "runs 09-20 … 09-21, and 09-20 is not in it"),
+    ] {
+        let adjust = Adjust { part: Some((from, days)), ..Adjust::default() };
+        let e = control_day(&net, &sc, ControllerKind::Rule, None, &adjust, &out)
+            .expect_err(from)
+            .to_string();
+        assert!(
+            e.contains("season_hof_aroma.csv: the profile covers 10-01 … 04-30 (212 days)"),
+            "{e}"
+        );
+        assert!(e.contains(want), "{e}");
+        assert!(!out.exists(), "{from}: something was written");
+    }
+    let adjust = Adjust { steps: Some(213 * 288), ..Adjust::default() };
+    let e = control_day(&net, &sc, ControllerKind::Rule, None, &adjust, &out)
+        .expect_err("too many steps")
+        .to_string();
+    assert!(e.contains("`steps` = 61344 of") && e.contains("05-01 is not in it"), "{e}");
+    assert!(!out.exists());
 }
