@@ -62,6 +62,10 @@ pub(crate) struct ControlArgs {
     /// Days of the part run by `--start`.
     #[arg(long, requires = "start")]
     days: Option<usize>,
+    /// The NMPC gets the true demands (`forecast.kind = "perfect"`) instead of the scenario's
+    /// forecast, e.g. the day-ahead forecaster of a season scenario.
+    #[arg(long)]
+    perfect_forecast: bool,
 }
 
 /// `--observer`: the scenario's `observer.kind` values.
@@ -105,6 +109,8 @@ pub(crate) struct Adjust<'a> {
     pub(crate) rule_t0s_c: Option<f64>,
     /// The NMPC's form of P0, instead of the scenario's `nmpc.p0_form`.
     pub(crate) p0_form: Option<nmpc::PowerForm>,
+    /// The true demands as the forecast, instead of the scenario's `[forecast]`.
+    pub(crate) perfect_forecast: bool,
     /// Commission the heating curve's shift before the day (`--tune`).
     pub(crate) tune_heating_curve: bool,
     /// A part of a period scenario: its first calendar day (MM-DD) and its days.
@@ -121,6 +127,9 @@ impl Adjust<'_> {
         }
         if let Some(kind) = self.observer {
             sc.observer.kind = kind;
+        }
+        if self.perfect_forecast {
+            sc.forecast = ForecastConfig::perfect();
         }
         if let Some(relative_std) = self.forecast_relative_std {
             sc.forecast = ForecastConfig::multiplicative(relative_std);
@@ -264,6 +273,7 @@ pub(crate) fn run(args: ControlArgs) -> anyhow::Result<()> {
     let adjust = Adjust {
         observer: args.observer.map(ObserverKind::from),
         tune_heating_curve: args.tune,
+        perfect_forecast: args.perfect_forecast,
         part: args.start.as_deref().zip(args.days),
         ..Adjust::default()
     };

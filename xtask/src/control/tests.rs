@@ -161,7 +161,8 @@ fn heating_curve_day_with_tuning() {
 }
 
 /// The committed season scenarios read with their profiles: 212 days from 1 October, the
-/// heating curve and the outdoor and ground temperatures present.
+/// heating curve and the outdoor and ground temperatures present, the forecaster, the
+/// market price.
 #[test]
 fn the_committed_season_scenarios_read() {
     let net = crate::csvio::read_network(&root().join("configs/aroma.toml")).expect("aroma");
@@ -173,6 +174,11 @@ fn the_committed_season_scenarios_read() {
         assert_eq!((sc.steps, sc.start.as_deref()), (212 * 288, Some("10-01")), "{name}");
         assert!(sc.heating_curve.is_some(), "{name}");
         assert!(p.t_out_c(0).is_some() && p.t_ground_c(0).is_some(), "{name}");
+        // the day-ahead forecaster, and the market price of 2018 by calendar hour: 1 October
+        // 00:00 and 1 January 00:00 (+01:00) of datasets/prices/smard_2018_de_day_ahead.csv
+        assert_eq!(sc.forecast.kind, dhs_control::ForecastKind::Model, "{name}");
+        assert_eq!((sc.forecast.fit_days, sc.forecast.year), (Some(61), Some(2010)), "{name}");
+        assert_eq!((p.price(0), p.price(92 * 288)), (56.1, -5.27), "{name}");
     }
 }
 

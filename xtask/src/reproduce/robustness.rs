@@ -45,6 +45,7 @@ fn adjust<'a>(v: &RobustnessVariant, steps: Option<usize>, data: &'a pi_rnn::Tab
         rule_t0s_c: None,
         p0_form: None,
         tune_heating_curve: false,
+        perfect_forecast: false,
         part: None,
         validation_data: Some(data),
     }
