@@ -145,7 +145,8 @@ fn heating_curve_day_with_tuning() {
     let adjust = Adjust { part: Some(("12-31", 13)), ..Adjust::default() };
     let e = control_day(&net, &sc, ControllerKind::HeatingCurve, None, &adjust, &part)
         .expect_err("past the end");
-    assert!(format!("{e:#}").contains("`steps`"), "{e:#}");
+    assert!(format!("{e:#}").contains("day.csv: the profile covers 12-31"), "{e:#}");
+    assert!(format!("{e:#}").contains("01-12 is not in it"), "{e:#}");
     let plain = tmp.path().join("plain");
     let e = control_day(
         &net,
@@ -160,7 +161,8 @@ fn heating_curve_day_with_tuning() {
 }
 
 /// The committed season scenarios read with their profiles: 212 days from 1 October, the
-/// heating curve and the outdoor and ground temperatures present.
+/// heating curve and the outdoor and ground temperatures present, the forecaster, the
+/// market price.
 #[test]
 fn the_committed_season_scenarios_read() {
     let net = crate::csvio::read_network(&root().join("configs/aroma.toml")).expect("aroma");
@@ -172,6 +174,11 @@ fn the_committed_season_scenarios_read() {
         assert_eq!((sc.steps, sc.start.as_deref()), (212 * 288, Some("10-01")), "{name}");
         assert!(sc.heating_curve.is_some(), "{name}");
         assert!(p.t_out_c(0).is_some() && p.t_ground_c(0).is_some(), "{name}");
+        // the day-ahead forecaster, and the market price of 2018 by calendar hour: 1 October
+        // 00:00 and 1 January 00:00 (+01:00) of datasets/prices/smard_2018_de_day_ahead.csv
+        assert_eq!(sc.forecast.kind, dhs_control::ForecastKind::Model, "{name}");
+        assert_eq!((sc.forecast.fit_days, sc.forecast.year), (Some(61), Some(2010)), "{name}");
+        assert_eq!((p.price(0), p.price(92 * 288)), (56.1, -5.27), "{name}");
     }
 }
 
@@ -200,4 +207,38 @@ fn a_backoff_change_replaces_the_scenarios_whole_backoff() {
     let other = nmpc::AdaptiveConfig { level: 0.9, ..committed.backoff.adaptive.expect("margins") };
     let adaptive = Adjust { backoff_adaptive: Some(other), ..Adjust::default() };
     assert_eq!(adjusted(adaptive), (0.0, None, Some(0.9)));
+}
+
+/// A season scenario whose profile does not cover the run: `--start` after the season's
+/// end, a part running past it, one before its start, and `steps` longer than the profile.
+/// Each is one error naming the profile file and the first calendar day it lacks, and
+/// nothing is written.
+#[test]
+fn a_run_outside_its_profile_names_the_file_and_the_day() {
+    let tmp = tempfile::tempdir().expect("temporary directory");
+    let net = root().join("configs/aroma.toml");
+    let sc = root().join("configs/control/season_hof.toml");
+    let out = tmp.path().join("out");
+    for (from, days, want) in [
+        ("04-25", 10, "`--start 04-25 --days 10` runs 04-25 … 05-04, and 05-01 is not in it"),
+        ("05-03", 1, "`--start 05-03 --days 1` runs 05-03 … 05-03, and 05-03 is not in it"),
+        ("09-20", 2, "runs 09-20 … 09-21, and 09-20 is not in it"),
+    ] {
+        let adjust = Adjust { part: Some((from, days)), ..Adjust::default() };
+        let e = control_day(&net, &sc, ControllerKind::Rule, None, &adjust, &out)
+            .expect_err(from)
+            .to_string();
+        assert!(
+            e.contains("season_hof_aroma.csv: the profile covers 10-01 … 04-30 (212 days)"),
+            "{e}"
+        );
+        assert!(e.contains(want), "{e}");
+        assert!(!out.exists(), "{from}: something was written");
+    }
+    let adjust = Adjust { steps: Some(213 * 288), ..Adjust::default() };
+    let e = control_day(&net, &sc, ControllerKind::Rule, None, &adjust, &out)
+        .expect_err("too many steps")
+        .to_string();
+    assert!(e.contains("`steps` = 61344 of") && e.contains("05-01 is not in it"), "{e}");
+    assert!(!out.exists());
 }
