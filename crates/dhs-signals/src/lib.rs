@@ -39,6 +39,7 @@
 
 pub mod demand;
 pub mod ground;
+pub mod history;
 pub mod weather;
 
 use std::fmt;
