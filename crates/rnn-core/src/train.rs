@@ -10,6 +10,13 @@
 //! FIT after the washout. The parameters of the best validation FIT are kept; training stops
 //! after `patience` epochs without improvement.
 //!
+//! Data with gaps carry a mask of their valid samples ([`SeqData::with_valid`]): the window
+//! starts are drawn among those whose whole window is valid ([`SeqData::window_starts`]; a
+//! window over a missing sample is refused, never trained on), and validation runs free on
+//! each run of valid samples longer than the washout from a zero state, its samples after
+//! the washout stacked into one MSE and one FIT. Without a mask, or with an all-valid one,
+//! training is the same as before, draw for draw.
+//!
 //! An optional physics-informed term (Karpatne et al., the remark after the paper's
 //! "Sensitivity analysis") penalises outputs that break a known order: for pairs
 //! `(upper, lower)` of outputs that must satisfy `y_upper ≥ y_lower` in physical units, with
@@ -129,13 +136,16 @@ impl<'a> WindowInputs<'a> {
 }
 
 /// A sequence of input and output samples, row-major (`u: T × n_u`, `y: T × n_y`), checked
-/// for shape and finiteness.
+/// for shape and finiteness; optionally with a mask of the valid samples
+/// ([`SeqData::with_valid`]), for data with gaps.
 #[derive(Debug, Clone, Copy)]
 pub struct SeqData<'a> {
     u: &'a [f64],
     y: &'a [f64],
     n_u: usize,
     n_y: usize,
+    /// `valid[k]`: sample k may enter a window or a metric (`None`: every sample).
+    valid: Option<&'a [bool]>,
 }
 
 impl<'a> SeqData<'a> {
@@ -160,7 +170,103 @@ impl<'a> SeqData<'a> {
                 return Err(RnnError::NonFinite { what, row: i / cols, col: i % cols });
             }
         }
-        Ok(SeqData { u, y, n_u, n_y })
+        Ok(SeqData { u, y, n_u, n_y, valid: None })
+    }
+
+    /// Data with gaps: `valid[k]` is false for a sample with a missing value, whose inputs
+    /// and outputs may hold anything (NaN is best: a leak would show); the valid samples are
+    /// checked as by [`SeqData::new`]. The trainer draws only windows of valid samples and
+    /// validates on the runs of valid samples ([`SeqData::segments`]).
+    pub fn with_valid(
+        what: &'static str,
+        u: &'a [f64],
+        y: &'a [f64],
+        n_u: usize,
+        n_y: usize,
+        valid: &'a [bool],
+    ) -> Result<SeqData<'a>, RnnError> {
+        if n_u == 0 || n_y == 0 || !u.len().is_multiple_of(n_u) {
+            return Err(shape_err(what, format!("a multiple of n_u = {n_u} inputs"), u.len()));
+        }
+        let t = u.len() / n_u;
+        if y.len() != t * n_y {
+            return Err(shape_err(what, format!("{t} x {n_y} outputs"), y.len()));
+        }
+        if valid.len() != t {
+            return Err(shape_err(what, format!("a validity flag per sample ({t})"), valid.len()));
+        }
+        for (data, cols) in [(u, n_u), (y, n_y)] {
+            if let Some(i) =
+                data.iter().enumerate().position(|(i, v)| valid[i / cols] && !v.is_finite())
+            {
+                return Err(RnnError::NonFinite { what, row: i / cols, col: i % cols });
+            }
+        }
+        Ok(SeqData { u, y, n_u, n_y, valid: Some(valid) })
+    }
+
+    /// The validity mask, `None` when every sample is valid.
+    pub fn valid(&self) -> Option<&'a [bool]> {
+        self.valid
+    }
+
+    /// Whether sample `k` is valid.
+    pub fn is_valid(&self, k: usize) -> bool {
+        self.valid.is_none_or(|v| v[k])
+    }
+
+    /// The maximal runs of valid samples, in order (`[0..T]` without a mask).
+    pub fn segments(&self) -> Vec<std::ops::Range<usize>> {
+        let t = self.len();
+        let Some(valid) = self.valid else {
+            return if t == 0 { Vec::new() } else { std::iter::once(0..t).collect() };
+        };
+        let mut out = Vec::new();
+        let mut k = 0;
+        while k < t {
+            if !valid[k] {
+                k += 1;
+                continue;
+            }
+            let start = k;
+            while k < t && valid[k] {
+                k += 1;
+            }
+            out.push(start..k);
+        }
+        out
+    }
+
+    /// The starts `s` in `0..T − len` (the range the trainer draws from) whose window
+    /// `s..s + len` holds valid samples only, ascending.
+    pub fn window_starts(&self, len: usize) -> Vec<usize> {
+        let end = self.len().saturating_sub(len);
+        let Some(valid) = self.valid else {
+            return (0..end).collect();
+        };
+        // Count of invalid samples in valid[s..s + len], slid along.
+        let mut bad = valid[..len.min(valid.len())].iter().filter(|v| !**v).count();
+        let mut out = Vec::new();
+        for s in 0..end {
+            if bad == 0 {
+                out.push(s);
+            }
+            bad -= usize::from(!valid[s]);
+            bad += usize::from(!valid[s + len]);
+        }
+        out
+    }
+
+    /// The samples `range` as data of their own, without a mask (a run of
+    /// [`SeqData::segments`]).
+    pub fn slice(&self, range: std::ops::Range<usize>) -> SeqData<'a> {
+        SeqData {
+            u: &self.u[range.start * self.n_u..range.end * self.n_u],
+            y: &self.y[range.start * self.n_y..range.end * self.n_y],
+            n_u: self.n_u,
+            n_y: self.n_y,
+            valid: None,
+        }
     }
 
     /// Number of samples T.
@@ -667,6 +773,12 @@ impl Trainer {
                         needed: s + t,
                     });
                 }
+                if !data.is_valid(s + k) {
+                    return Err(RnnError::InvalidConfig {
+                        field: "window start",
+                        reason: format!("the window from {s} holds the missing sample {}", s + k),
+                    });
+                }
                 self.u_buf.extend_from_slice(&data.u()[(s + k) * n_u..(s + k + 1) * n_u]);
                 if k >= cfg.washout {
                     self.y_buf.extend_from_slice(&data.y()[(s + k) * n_y..(s + k + 1) * n_y]);
@@ -729,6 +841,9 @@ impl Trainer {
     ) -> Result<(f64, f64), RnnError> {
         check_dims(model, data)?;
         let n_y = model.n_outputs();
+        if data.valid().is_some() {
+            return self.evaluate_segments(model, data, washout, pred);
+        }
         if data.len() <= washout {
             return Err(RnnError::TooShort {
                 what: "validation data",
@@ -749,6 +864,49 @@ impl Trainer {
         let (p, y) = (&pred[washout * n_y..], &data.y()[washout * n_y..]);
         let mse = p.iter().zip(y).map(|(a, b)| (a - b) * (a - b)).sum::<f64>() / p.len() as f64;
         Ok((mse, fit(y, p, n_y)?))
+    }
+
+    /// [`Trainer::evaluate`] on data with a mask: every run of valid samples longer than
+    /// `washout` ([`SeqData::segments`]) runs free from a zero state; the MSE and the FIT are
+    /// those of every run's samples after its washout, stacked. `pred` is `T × n_y` with NaN
+    /// where nothing was predicted.
+    fn evaluate_segments<M: TrainableModel>(
+        &mut self,
+        model: &M,
+        data: &SeqData<'_>,
+        washout: usize,
+        pred: &mut Vec<f64>,
+    ) -> Result<(f64, f64), RnnError> {
+        let n_y = model.n_outputs();
+        pred.clear();
+        pred.resize(data.y().len(), f64::NAN);
+        let (mut ys, mut ps) = (Vec::new(), Vec::new());
+        let mut seg_pred = Vec::new();
+        for r in data.segments().into_iter().filter(|r| r.len() > washout) {
+            let part = data.slice(r.clone());
+            let window = WindowInputs::new(part.u(), 1, part.len(), model.n_inputs())?;
+            self.tape.begin(model.params());
+            model.forward_window(&mut self.tape, &window, &mut self.outputs)?;
+            seg_pred.clear();
+            for &o in &self.outputs {
+                seg_pred.extend_from_slice(self.tape.value(o));
+            }
+            if seg_pred.len() != part.y().len() {
+                return Err(shape_err("forward_window outputs", part.y().len(), seg_pred.len()));
+            }
+            pred[r.start * n_y..r.end * n_y].copy_from_slice(&seg_pred);
+            ys.extend_from_slice(&part.y()[washout * n_y..]);
+            ps.extend_from_slice(&seg_pred[washout * n_y..]);
+        }
+        if ys.is_empty() {
+            return Err(RnnError::TooShort {
+                what: "validation data without a missing sample (run)",
+                len: data.segments().iter().map(|r| r.len()).max().unwrap_or(0),
+                needed: washout + 1,
+            });
+        }
+        let mse = ps.iter().zip(&ys).map(|(a, b)| (a - b) * (a - b)).sum::<f64>() / ps.len() as f64;
+        Ok((mse, fit(&ys, &ps, n_y)?))
     }
 
     /// Trains `model` on `train`, validating on `val` each epoch; see the module doc.
@@ -773,11 +931,21 @@ impl Trainer {
                 needed: cfg.window_len + 1,
             });
         }
-        if val.len() <= cfg.washout {
+        if val.valid().is_none() && val.len() <= cfg.washout {
             return Err(RnnError::TooShort {
                 what: "validation data",
                 len: val.len(),
                 needed: cfg.washout + 1,
+            });
+        }
+        // Windows of valid samples only: without a mask these are all of 0..T - window_len,
+        // and index i of the list is start i (the draws of unmasked data are unchanged).
+        let admissible = train.window_starts(cfg.window_len);
+        if admissible.is_empty() {
+            return Err(RnnError::TooShort {
+                what: "training data without a missing sample (window)",
+                len: train.segments().iter().map(|r| r.len()).max().unwrap_or(0),
+                needed: cfg.window_len + 1,
             });
         }
         let n_windows = cfg.windows_per_epoch.unwrap_or(train.len() / cfg.window_len).max(1);
@@ -794,7 +962,7 @@ impl Trainer {
             let mut starts = std::mem::take(&mut self.starts);
             starts.clear();
             starts
-                .extend((0..n_windows).map(|_| rng.random_range(0..train.len() - cfg.window_len)));
+                .extend((0..n_windows).map(|_| admissible[rng.random_range(0..admissible.len())]));
             let (mut loss_sum, mut weight) = (0.0, 0usize);
             for chunk in starts.chunks(cfg.batch_size) {
                 let l = self.train_batch(model, &mut optimizer, train, chunk, cfg)?;
@@ -857,3 +1025,6 @@ fn check_dims<M: TrainableModel>(model: &M, data: &SeqData<'_>) -> Result<(), Rn
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod mask_tests;
