@@ -54,7 +54,7 @@ fn window_starts_avoid_every_missing_sample() {
     // No mask: every start of the trainer's range.
     let plain = SeqData::new("d", &u, &y, 2, 2).unwrap();
     assert_eq!(plain.window_starts(4), (0..26).collect::<Vec<_>>());
-    assert_eq!(plain.segments(), [0..30]);
+    assert_eq!(plain.segments(), std::iter::once(0..30).collect::<Vec<_>>());
 }
 
 /// Missing samples contribute nothing: the same data with the gap holding NaN or holding
@@ -64,7 +64,7 @@ fn window_starts_avoid_every_missing_sample() {
 #[test]
 fn masked_samples_contribute_nothing_to_loss_or_validation() {
     let (u, y) = series(200);
-    let mut valid = vec![true; 200];
+    let mut valid = [true; 200];
     valid[60..75].iter_mut().for_each(|v| *v = false);
     valid[130] = false;
     let with_gap = |fill: f64| {
@@ -109,7 +109,7 @@ fn train_model(m: &mut StackedRnn, train: &SeqData<'_>, val: &SeqData<'_>) -> Tr
 #[test]
 fn all_valid_mask_is_bit_identical_to_no_mask() {
     let (u, y) = series(150);
-    let valid = vec![true; 150];
+    let valid = [true; 150];
     let run = |masked: bool| {
         let (tu, ty, vu, vy) = (&u[..200], &y[..200], &u[200..], &y[200..]);
         let (train, val) = if masked {
