@@ -42,6 +42,33 @@ impl Table {
         Ok(Table { columns, data })
     }
 
+    /// A table with missing values, marked NaN (a resampled history,
+    /// `dhs_signals::history::Resampled`): as [`Table::new`], but NaN is allowed in every
+    /// column except `time_s` (infinities are not). The rows a model may use are those
+    /// without NaN in its signals (`crate::mask`).
+    pub fn with_missing(columns: Vec<String>, data: Vec<f64>) -> Result<Table, PiRnnError> {
+        let n = columns.len();
+        let time = Signal::Time.to_string();
+        let bad = data.iter().enumerate().position(|(i, v)| {
+            v.is_infinite() || (v.is_nan() && columns.get(i % n.max(1)) == Some(&time))
+        });
+        if let Some(i) = bad {
+            return Err(PiRnnError::Data {
+                reason: format!("row {}: column `{}` is not finite", i / n + 1, columns[i % n]),
+            });
+        }
+        // Table::new's checks on finite placeholders.
+        let placeholders: Vec<f64> =
+            data.iter().map(|v| if v.is_nan() { 0.0 } else { *v }).collect();
+        Table::new(columns.clone(), placeholders)?;
+        Ok(Table { columns, data })
+    }
+
+    /// Whether some value is missing (NaN; only a [`Table::with_missing`] has any).
+    pub fn has_missing(&self) -> bool {
+        self.data.iter().any(|v| v.is_nan())
+    }
+
     /// Parses a numeric CSV text (a header, then one row per sample; fields trimmed). Errors
     /// name the data row (1-based below the header) and the column.
     pub fn from_csv_str(text: &str) -> Result<Table, PiRnnError> {
@@ -191,7 +218,18 @@ pub fn fill_signals(
     table: &Table,
     rows: Range<usize>,
 ) -> Result<(), PiRnnError> {
-    let data = table.select(names, rows)?;
+    let mut data = table.select(names, rows)?;
+    if table.has_missing() {
+        // The statistics of the rows the model may use (every named signal present).
+        let n = names.len().max(1);
+        data =
+            data.chunks(n).filter(|r| r.iter().all(|v| v.is_finite())).flatten().copied().collect();
+        if data.is_empty() {
+            return Err(PiRnnError::Data {
+                reason: "the training block has no row without a missing value".into(),
+            });
+        }
+    }
     let norm = Normalization::from_data(&data, names.len())?;
     file.set_signals(names, &norm)?;
     Ok(())
@@ -240,6 +278,9 @@ pub struct Metrics {
     pub r2_max: f64,
     /// Per-output FIT and R².
     pub per_output: BTreeMap<String, OutputMetrics>,
+    /// Data with gaps only: how much of the block the gaps left out (`crate::mask`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub masked: Option<crate::mask::MaskReport>,
 }
 
 /// The free run of `model` from a zero state over `u` (row-major `T × n_u`), after checking
@@ -293,7 +334,7 @@ pub fn free_run_metrics<M: SequenceModel>(
     }
     let r2_min = r2s.iter().copied().fold(f64::INFINITY, f64::min);
     let r2_max = r2s.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    Ok((Metrics { fit_mean, r2_min, r2_max, per_output }, pred))
+    Ok((Metrics { fit_mean, r2_min, r2_max, per_output, masked: None }, pred))
 }
 
 /// The physical range of a time-series column, from its name (`docs/formats.md` §4): water

@@ -11,6 +11,10 @@ use rnn_core::{
 use crate::config::{HiddenSizes, LinearOrders, ModelConfig, Split, SplitConfig};
 use crate::data::{Metrics, Table, fill_signals, free_run_metrics, normalised_io};
 use crate::error::PiRnnError;
+use crate::mask::{
+    SplitMasks, free_run_metrics_masked, longest_run, metrics_report, model_signals,
+    training_report, valid_rows,
+};
 use crate::model::Model;
 use crate::model_file::{Architecture, ModelFile};
 use crate::physics::SupplyReturnPairs;
@@ -41,6 +45,15 @@ pub struct Identification {
     model: ModelConfig,
     /// Normalised (inputs, outputs) of the training, validation and test blocks.
     io: [(Vec<f64>, Vec<f64>); 3],
+    /// Data with gaps: the valid rows of the three blocks (`crate::mask`) and their reports.
+    masks: Option<Box<BlockMasks>>,
+}
+
+/// The valid rows of the three blocks of data with gaps, and what they leave out.
+#[derive(Debug, Clone)]
+struct BlockMasks {
+    valid: [Vec<bool>; 3],
+    report: SplitMasks,
 }
 
 /// A trained model and everything the identification records about it.
@@ -104,6 +117,11 @@ impl Identification {
             normalised_io(&file, table, rows(split.val))?,
             normalised_io(&file, table, rows(split.test))?,
         ];
+        let masks = if table.has_missing() {
+            Some(Box::new(block_masks(&file, table, &split, cfg)?))
+        } else {
+            None
+        };
         let penalty = match cfg.train.physics_loss {
             Some(p) if p.weight != 0.0 => {
                 if matches!(cfg.model.hidden, HiddenSizes::Linear(_)) {
@@ -126,6 +144,7 @@ impl Identification {
             penalty,
             model: cfg.model.clone(),
             io,
+            masks,
         })
     }
 
@@ -173,8 +192,16 @@ impl Identification {
         let cfg = TrainConfig { seed, ..self.train.clone() };
         let [tr, va, te] = &self.io;
         let (n_u, n_y) = (file.inputs.len(), file.outputs.len());
-        let train = SeqData::new("train", &tr.0, &tr.1, n_u, n_y)?;
-        let val = SeqData::new("val", &va.0, &va.1, n_u, n_y)?;
+        let (train, val) = match &self.masks {
+            None => (
+                SeqData::new("train", &tr.0, &tr.1, n_u, n_y)?,
+                SeqData::new("val", &va.0, &va.1, n_u, n_y)?,
+            ),
+            Some(m) => (
+                SeqData::with_valid("train", &tr.0, &tr.1, n_u, n_y, &m.valid[0])?,
+                SeqData::with_valid("val", &va.0, &va.1, n_u, n_y, &m.valid[1])?,
+            ),
+        };
         let mut arx_search = None;
         let (model, report) = match &self.model.hidden {
             HiddenSizes::Linear(LinearOrders::Arx(grid)) => {
@@ -210,8 +237,27 @@ impl Identification {
                 (model, report)
             }
         };
-        let (test, _) = free_run_metrics(&model, &file.outputs, &te.0, &te.1, cfg.washout)?;
-        let validation_error = ErrorQuantiles::for_file(&model, &file, &va.0, &va.1, cfg.washout)?;
+        let (test, validation_error) = match &self.masks {
+            None => (
+                free_run_metrics(&model, &file.outputs, &te.0, &te.1, cfg.washout)?.0,
+                ErrorQuantiles::for_file(&model, &file, &va.0, &va.1, cfg.washout)?,
+            ),
+            Some(m) => {
+                let test = free_run_metrics_masked(
+                    &model,
+                    &file.outputs,
+                    &te.0,
+                    &te.1,
+                    &m.valid[2],
+                    cfg.washout,
+                )?
+                .0;
+                // The quantiles need one uninterrupted free run: the longest of the block.
+                let r = longest_run(&m.valid[1]).unwrap_or(0..0);
+                let (u, y) = (&va.0[r.start * n_u..r.end * n_u], &va.1[r.start * n_y..r.end * n_y]);
+                (test, ErrorQuantiles::for_file(&model, &file, u, y, cfg.washout)?)
+            }
+        };
         let trained = TrainedModelFile {
             file,
             split: Some(self.split.clone()),
@@ -222,6 +268,7 @@ impl Identification {
             test: Some(test.clone()),
             validation_error: Some(validation_error),
             arx_search,
+            masked: self.masks.as_ref().map(|m| m.report),
         };
         Ok(Identified {
             model,
@@ -232,6 +279,54 @@ impl Identification {
             washout: cfg.washout,
         })
     }
+}
+
+/// The valid rows of the three blocks for the model's signals, after checking that the
+/// training block has a gap-free window and the validation and test blocks a gap-free run
+/// longer than the washout + 1, and that the kind trains on gaps (not the linear kinds).
+fn block_masks(
+    file: &ModelFile,
+    table: &Table,
+    split: &Split,
+    cfg: &IdentifyConfig,
+) -> Result<BlockMasks, PiRnnError> {
+    if matches!(cfg.model.hidden, HiddenSizes::Linear(_)) {
+        return Err(PiRnnError::Config {
+            field: "model.kind",
+            reason: "the linear kinds (arx, oe, ss) are identified on data without gaps; these \
+                     data have missing values"
+                .into(),
+        });
+    }
+    let names = model_signals(file);
+    let (w, washout) = (cfg.train.window_len, cfg.train.washout);
+    let mut valid: [Vec<bool>; 3] = Default::default();
+    for (i, (name, [a, b])) in
+        [("training", split.train), ("validation", split.val), ("test", split.test)]
+            .into_iter()
+            .enumerate()
+    {
+        valid[i] = valid_rows(table, &names, a..b)?;
+        let longest = longest_run(&valid[i]).map_or(0, |r| r.len());
+        let needed = if i == 0 { w + 1 } else { washout + 2 };
+        if longest < needed {
+            return Err(PiRnnError::Data {
+                reason: format!(
+                    "the {name} block (rows {a}..{b}) has no run of {needed} samples without a \
+                     missing value (the longest has {longest}; {} of its {} rows miss a value \
+                     of the model's signals)",
+                    valid[i].iter().filter(|v| !**v).count(),
+                    b - a
+                ),
+            });
+        }
+    }
+    let report = SplitMasks {
+        train: training_report(&valid[0], w),
+        val: metrics_report(&valid[1], washout, washout),
+        test: metrics_report(&valid[2], washout, washout + 1),
+    };
+    Ok(BlockMasks { valid, report })
 }
 
 /// Identifies one model: [`Identification::prepare`] then [`Identification::train`] with

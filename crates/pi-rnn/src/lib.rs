@@ -107,6 +107,7 @@ mod data;
 mod error;
 mod identify;
 pub mod limits;
+mod mask;
 mod model;
 mod model_file;
 mod physics;
@@ -120,6 +121,7 @@ pub use config::{HiddenRule, HiddenSizes, LinearOrders, ModelConfig, Split, Spli
 pub use data::{Metrics, OutputMetrics, Table, fill_signals, free_run_metrics, normalised_io};
 pub use error::PiRnnError;
 pub use identify::{Identification, Identified, IdentifyConfig, identify};
+pub use mask::{MaskReport, SplitMasks, free_run_metrics_masked, valid_rows};
 pub use model::Model;
 pub use model_file::{Architecture, MODEL_FORMAT, ModelFile, ModelKind, SubnetSpec};
 pub use physics::SupplyReturnPairs;

@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 use crate::config::Split;
 use crate::data::{Metrics, Table, normalised_io};
 use crate::error::PiRnnError;
+use crate::mask::SplitMasks;
 use crate::model::Model;
 use crate::model_file::{ModelFile, ModelKind};
 use crate::uncertainty::ErrorQuantiles;
@@ -46,6 +47,9 @@ pub struct TrainedModelFile {
     /// ARX only: every order of the grid with its free-run validation FIT, in grid order.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub arx_search: Option<Vec<ArxTrial>>,
+    /// Identification data with gaps only: how much of each block they left out.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub masked: Option<SplitMasks>,
 }
 
 impl TrainedModelFile {
@@ -61,6 +65,7 @@ impl TrainedModelFile {
             test: None,
             validation_error: None,
             arx_search: None,
+            masked: None,
         }
     }
 
@@ -200,6 +205,7 @@ impl LoadedModel {
             });
         }
         let file = self.file();
+        let rows = crate::mask::quantile_rows(file, table, rows)?;
         let (u, y) = normalised_io(file, table, rows)?;
         ErrorQuantiles::for_file(self.normalised(), file, &u, &y, washout)
     }
