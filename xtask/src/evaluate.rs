@@ -31,6 +31,9 @@ pub(crate) struct EvaluateArgs {
     /// records) and write them into the model's `model.json` (for a file without them).
     #[arg(long, conflicts_with_all = ["split", "washout"])]
     pub(crate) record_validation_error: bool,
+    /// History data (`docs/formats.md` "History CSV"), resampled to the model's sample time.
+    #[command(flatten)]
+    pub(crate) history: crate::history::HistoryArgs,
 }
 
 /// Reads a model directory through `pi_rnn::LoadedModel::from_bytes`; errors name the file.
@@ -48,9 +51,19 @@ pub(crate) fn read_model(dir: &Path) -> anyhow::Result<LoadedModel> {
 }
 
 pub(crate) fn run(args: EvaluateArgs) -> anyhow::Result<()> {
-    // The data first: a bad data file is reported whatever the model directory holds.
-    let table = read_table(&args.data)?;
-    let model = read_model(&args.model)?;
+    // The data first: a bad data file is reported whatever the model directory holds (a
+    // history is resampled to the model's sample time, so it needs the model first).
+    let (table, model, resampled) = if crate::history::is_history_file(&args.data)? {
+        let model = read_model(&args.model)?;
+        let data = crate::history::read_data(&args.data, model.tau_s(), args.history)?;
+        (data.table, model, data.resampled)
+    } else {
+        let table = read_table(&args.data)?;
+        (table, read_model(&args.model)?, None)
+    };
+    if let Some(r) = &resampled {
+        eprintln!("{}", crate::history::describe(&args.data, model.tau_s(), args.history, r));
+    }
     if args.record_validation_error {
         return record_validation_error(&args, model, &table);
     }
@@ -75,17 +88,43 @@ pub(crate) fn run(args: EvaluateArgs) -> anyhow::Result<()> {
     if rows.end > table.n_rows() {
         bail!("{}: {} rows, the split needs {}", args.data.display(), table.n_rows(), rows.end);
     }
-    let (u, y) = pi_rnn::normalised_io(model.file(), &table, rows).with_context(ctx)?;
-    let (metrics, _) =
+    let (u, y) = pi_rnn::normalised_io(model.file(), &table, rows.clone()).with_context(ctx)?;
+    let (metrics, _) = if table.has_missing() {
+        let names: Vec<String> = model.inputs().iter().chain(model.outputs()).cloned().collect();
+        let valid = pi_rnn::valid_rows(&table, &names, rows).with_context(ctx)?;
+        pi_rnn::free_run_metrics_masked(
+            model.normalised(),
+            model.outputs(),
+            &u,
+            &y,
+            &valid,
+            washout,
+        )
+        .with_context(ctx)?
+    } else {
         pi_rnn::free_run_metrics(model.normalised(), model.outputs(), &u, &y, washout)
-            .with_context(ctx)?;
+            .with_context(ctx)?
+    };
+    if let Some(m) = &metrics.masked {
+        eprintln!("{}", crate::history::describe_mask(&format!("masked {}", args.split), m));
+    }
     let mut values = vec![("fit_mean", metrics.fit_mean), ("r2_min", metrics.r2_min)];
     values.push(("r2_max", metrics.r2_max));
     crate::fsutil::check_finite(
         |k| format!("{}: metric `{}`", args.data.display(), values[k].0),
         values.iter().map(|(_, v)| v),
     )?;
-    println!("{}", serde_json::to_string(&metrics)?);
+    match &resampled {
+        None => println!("{}", serde_json::to_string(&metrics)?),
+        Some(r) => {
+            let mut value = serde_json::to_value(&metrics)?;
+            if let Some(obj) = value.as_object_mut() {
+                let report = crate::history::report_json(r, model.tau_s(), args.history);
+                obj.insert("history".into(), report);
+            }
+            println!("{}", serde_json::to_string(&value)?);
+        }
+    }
     Ok(())
 }
 

@@ -21,6 +21,7 @@ mod generate_data;
 mod generate_network;
 mod graph;
 mod hash;
+mod history;
 mod import;
 mod predict;
 mod reproduce;

@@ -4,7 +4,8 @@
 //! the model, the contiguous train/validation/test split and the trainer settings; the
 //! identification itself is `pi_rnn::Identification` (this command reads the files, calls it
 //! and writes the results). The data need a uniformly spaced `time_s` column (the sample
-//! time). Each seed
+//! time), or are a history CSV resampled to `--tau-s` (`crate::history`; windows over a
+//! missing sample are masked, the masked amount printed and recorded). Each seed
 //! K seeds both the initialisation and the trainer's window draws (`train.seed` is replaced
 //! by K). Several seeds run in parallel with rayon (one single-threaded trainer per seed).
 //! The model of the best validation epoch is written to `DIR` (one seed) or `DIR/seed_K`
@@ -50,6 +51,9 @@ pub(crate) struct TrainArgs {
     /// Print a progress line every this many epochs (0: never).
     #[arg(long, default_value_t = 10)]
     pub(crate) log_every: usize,
+    /// History data (`docs/formats.md` "History CSV"): resampling and gaps.
+    #[command(flatten)]
+    pub(crate) history: crate::history::TrainDataArgs,
 }
 
 /// A training config file.
@@ -141,6 +145,8 @@ pub(crate) struct RunResult {
     pub(crate) dir: PathBuf,
     /// Linear models: their orders as written in `model.json` (`na=2 nb=4 nk=0`, ...).
     pub(crate) orders: Option<String>,
+    /// Data with gaps: what the masks left out of each block.
+    pub(crate) masked: Option<pi_rnn::SplitMasks>,
 }
 
 /// The orders of a linear model file, for the summary lines.
@@ -171,7 +177,9 @@ pub(crate) fn train_one(
     csvio::write_atomic(&dir.join("model.json"), out.model_json()?.as_bytes())?;
     csvio::write_atomic(&dir.join("history.csv"), out.report.history_csv().as_bytes())?;
     let orders = linear_orders(&out.file.file);
+    let masked = out.file.masked;
     Ok(RunResult {
+        masked,
         seed,
         report: out.report,
         test: out.test,
@@ -190,15 +198,26 @@ pub(crate) fn prepare(
     data_path: &Path,
     seed: u64,
 ) -> anyhow::Result<Prepared> {
+    prepare_table(config_path, cfg, &read_table(data_path)?, data_path, seed)
+}
+
+/// [`prepare`] on a table already read from `data_path` (a regular data CSV or a resampled
+/// history, `crate::history`).
+pub(crate) fn prepare_table(
+    config_path: &Path,
+    cfg: &TrainFile,
+    table: &Table,
+    data_path: &Path,
+    seed: u64,
+) -> anyhow::Result<Prepared> {
     let net_path = config_path.parent().unwrap_or(Path::new(".")).join(&cfg.network);
     let network = csvio::read_network(&net_path)?;
-    let table = read_table(data_path)?;
     let icfg = IdentifyConfig {
         model: cfg.model.clone(),
         split: cfg.split,
         train: TrainConfig { seed, ..cfg.train.clone() },
     };
-    let ident = Identification::prepare(&network, &table, &icfg).with_context(|| {
+    let ident = Identification::prepare(&network, table, &icfg).with_context(|| {
         format!("{} with {} and {}", data_path.display(), config_path.display(), net_path.display())
     })?;
     Ok(Prepared { file: ident.file().clone(), split: ident.split().clone(), ident })
@@ -232,7 +251,14 @@ pub(crate) fn run(args: TrainArgs) -> anyhow::Result<()> {
     let outputs: Vec<PathBuf> =
         seeds.iter().flat_map(|&s| OUTPUT_FILES.map(|f| dir_of(s).join(f))).collect();
     crate::fsutil::check_outputs(&outputs, &[&args.config, &args.data, &net_path])?;
-    let prep = prepare(&args.config, &cfg, &args.data, args.seed)?;
+    let data = crate::history::read_data(&args.data, args.history.tau_s, args.history.gaps)?;
+    if let Some(r) = &data.resampled {
+        println!(
+            "{}",
+            crate::history::describe(&args.data, args.history.tau_s, args.history.gaps, r)
+        );
+    }
+    let prep = prepare_table(&args.config, &cfg, &data.table, &args.data, args.seed)?;
     // An ARX grid's orders, and so its state, are chosen by the identification.
     let n_x = match Model::new(&prep.file, 0) {
         Ok(m) => format!("{} states", rnn_core::SequenceModel::dims(&m).n_x),
@@ -264,6 +290,13 @@ pub(crate) fn run(args: TrainArgs) -> anyhow::Result<()> {
     for r in &results {
         if let Some(o) = &r.orders {
             println!("seed {}: orders {o}", r.seed);
+        }
+        if let Some(m) = &r.masked {
+            for (what, b) in [("train", &m.train), ("val", &m.val), ("test", &m.test)] {
+                let line =
+                    crate::history::describe_mask(&format!("seed {} masked {what}", r.seed), b);
+                println!("{line}");
+            }
         }
         println!(
             "seed {}: best epoch {} of {} (val FIT {:.2} %), test FIT {:.2} %, R2 min {:.2} %, max {:.2} %, {:.1} s -> {}",

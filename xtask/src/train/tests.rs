@@ -52,6 +52,7 @@ fn train_args(config: &Path, data: &Path, out: &Path) -> TrainArgs {
         seeds: 1,
         epochs: None,
         log_every: 0,
+        history: Default::default(),
     }
 }
 
@@ -92,6 +93,7 @@ fn train_evaluate_predict_round_trip() {
             split: "test".into(),
             washout: None,
             record_validation_error: false,
+            history: Default::default(),
         })
         .unwrap();
         // `--record-validation-error` writes back what `train` recorded, into a file without it.
@@ -106,12 +108,18 @@ fn train_evaluate_predict_round_trip() {
             split: "test".into(),
             washout: None,
             record_validation_error: true,
+            history: Default::default(),
         })
         .unwrap();
         assert_eq!(std::fs::read_to_string(&json_path).unwrap(), trained, "{kind}");
         let pred = dir.join(format!("{kind}_pred.csv"));
-        predict::run(PredictArgs { model: out.clone(), inputs: data.clone(), out: pred.clone() })
-            .unwrap();
+        predict::run(PredictArgs {
+            model: out.clone(),
+            inputs: data.clone(),
+            out: pred.clone(),
+            history: Default::default(),
+        })
+        .unwrap();
         let t = read_table(&pred).unwrap();
         assert_eq!(t.n_rows(), 400);
         assert_eq!(t.columns()[..3], ["time_s", "T0r", "q0"]);
@@ -147,10 +155,17 @@ fn clustered_pi_gru_trains_evaluates_and_predicts() {
         split: "test".into(),
         washout: None,
         record_validation_error: false,
+        history: Default::default(),
     })
     .unwrap();
     let pred = dir.join("clustered_pred.csv");
-    predict::run(PredictArgs { model: out, inputs: data, out: pred.clone() }).unwrap();
+    predict::run(PredictArgs {
+        model: out,
+        inputs: data,
+        out: pred.clone(),
+        history: Default::default(),
+    })
+    .unwrap();
     assert_eq!(read_table(&pred).unwrap().n_rows(), 400);
 }
 
@@ -190,6 +205,7 @@ fn errors_are_one_clear_line() {
             split: "test".into(),
             washout: None,
             record_validation_error: false,
+            history: Default::default(),
         })
     };
     let msg = err_line(eval(dir.join("nowhere"), &data));
@@ -222,6 +238,7 @@ fn errors_are_one_clear_line() {
         split: "test".into(),
         washout: Some(10),
         record_validation_error: false,
+        history: Default::default(),
     })
     .unwrap();
     // Data without `time_s`: the sample time is not guessed.
