@@ -1,5 +1,6 @@
 //! `cargo xtask generate-data`: the MPRBS identification data set (`docs/formats.md` §3, §4), its
-//! summary and a metadata JSON beside the CSV.
+//! summary and a metadata JSON beside the CSV; with `--operation`, the operating-data
+//! experiments of `operation.rs` (a history CSV).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -11,6 +12,8 @@ use dhs_sim::{Dataset, MprbsConfig, generate_mprbs_with, generate_mprbs_with_dem
 use serde_json::json;
 
 use crate::csvio;
+
+mod operation;
 
 /// Options of `cargo xtask generate-data`.
 #[derive(clap::Args)]
@@ -40,6 +43,9 @@ pub(crate) struct GenerateDataArgs {
     /// MPRBS sequence of the seed.
     #[arg(long)]
     demand: Option<PathBuf>,
+    /// Operating-data experiments (heating curve, mild excitation).
+    #[command(flatten)]
+    operation: operation::OperationArgs,
 }
 
 fn default_config() -> PathBuf {
@@ -74,6 +80,15 @@ fn meta_path(out: &Path) -> PathBuf {
 }
 
 pub(crate) fn run(args: GenerateDataArgs) -> anyhow::Result<()> {
+    if args.operation.operation.is_some() {
+        return operation::run(
+            &args.network,
+            args.seed,
+            &args.out,
+            &meta_path(&args.out),
+            &args.operation,
+        );
+    }
     let config_path = args.config.clone().unwrap_or_else(default_config);
     let mut inputs: Vec<&Path> = vec![&args.network, &config_path];
     if let Some(d) = &args.demand {

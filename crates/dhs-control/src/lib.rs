@@ -82,6 +82,7 @@
 //! ```
 
 mod error;
+mod excitation;
 mod forecast;
 pub mod forecaster;
 mod heating_curve;
@@ -100,6 +101,7 @@ mod wiring;
 mod tests;
 
 pub use error::ControlError;
+pub use excitation::{PrbsConfig, PrbsExcitation};
 pub use forecast::DemandForecast;
 pub use heating_curve::{
     HeatingCurve, HeatingCurveConfig, MAX_SHIFT_K, Tuning, TuningTarget, TuningTrial, tune_shift,
