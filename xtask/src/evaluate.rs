@@ -31,7 +31,7 @@ pub(crate) struct EvaluateArgs {
     /// records) and write them into the model's `model.json` (for a file without them).
     #[arg(long, conflicts_with_all = ["split", "washout"])]
     pub(crate) record_validation_error: bool,
-    /// History data (`docs/formats.md` "History CSV"), resampled to the model's sample time.
+    /// History data (`docs/formats.md` §16), resampled to the model's sample time.
     #[command(flatten)]
     pub(crate) history: crate::history::HistoryArgs,
 }

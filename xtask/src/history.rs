@@ -1,6 +1,6 @@
 //! Reading the data of `train`, `evaluate` and `predict`: the regular data CSV of
 //! `docs/formats.md` §4 as before, or a history CSV (ISO 8601 `time` or `time_s`, irregular
-//! stamps, gaps, empty cells; `docs/formats.md` "History CSV") resampled onto the model's
+//! stamps, gaps, empty cells; `docs/formats.md` §16) resampled onto the model's
 //! sample time by `dhs_signals::history` into a `pi_rnn::Table` with missing values, which
 //! `pi-rnn` masks.
 

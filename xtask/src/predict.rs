@@ -25,7 +25,7 @@ pub(crate) struct PredictArgs {
     /// Output CSV.
     #[arg(long)]
     pub(crate) out: PathBuf,
-    /// History inputs (`docs/formats.md` "History CSV"), resampled to the model's sample
+    /// History inputs (`docs/formats.md` §16), resampled to the model's sample
     /// time; the model restarts from a zero state after every gap, and the rows with a
     /// missing input have empty outputs.
     #[command(flatten)]

@@ -51,7 +51,7 @@ pub(crate) struct TrainArgs {
     /// Print a progress line every this many epochs (0: never).
     #[arg(long, default_value_t = 10)]
     pub(crate) log_every: usize,
-    /// History data (`docs/formats.md` "History CSV"): resampling and gaps.
+    /// History data (`docs/formats.md` §16): resampling and gaps.
     #[command(flatten)]
     pub(crate) history: crate::history::TrainDataArgs,
 }

@@ -1,5 +1,5 @@
 //! Historian data: a time-series CSV as a utility's historian exports it (`docs/formats.md`
-//! §4, "History CSV"), with ISO 8601 `time` stamps or `time_s` seconds, irregular sampling,
+//! §16, the operating history CSV), with ISO 8601 `time` stamps or `time_s` seconds, irregular sampling,
 //! missing rows and empty cells, parsed from text ([`History::from_csv_str`]) and resampled
 //! onto the uniform grid of a model's sample time τ ([`History::resample`]). No file I/O.
 //!

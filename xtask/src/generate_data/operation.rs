@@ -4,7 +4,7 @@
 //! optionally with a mild PRBS excitation of ±`--excite-k` on the curve over the first
 //! `--excite-days` days (`dhs_control::PrbsExcitation`; the customers' demand untouched),
 //! measured with Gaussian sensor noise and with a share `--missing` of empty cells, written
-//! as a history CSV (`docs/formats.md`, "History CSV") with ISO 8601 time stamps, and a
+//! as a history CSV (`docs/formats.md` §16) with ISO 8601 time stamps, and a
 //! metadata JSON beside it with the seed and every setting.
 
 use std::fmt::Write as _;
