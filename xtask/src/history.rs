@@ -67,6 +67,7 @@ pub(crate) fn read_data(path: &Path, tau_s: f64, args: HistoryArgs) -> anyhow::R
     let r = h.resample(tau_s, args.max_gap_s).with_context(|| format!("{}", path.display()))?;
     let table =
         Table::with_missing(r.columns, r.values).with_context(|| format!("{}", path.display()))?;
+    table.check_ranges().with_context(|| format!("{}: resampled to {tau_s} s", path.display()))?;
     Ok(Data { table, resampled: Some(r.report) })
 }
 

@@ -64,6 +64,24 @@ impl Table {
         Ok(Table { columns, data })
     }
 
+    /// Checks the physical ranges of the data CSV (`docs/formats.md` §4, as
+    /// [`Table::from_csv_str`] does) on every value present; the error names the row and the
+    /// column (for a resampled history, the resampled row).
+    pub fn check_ranges(&self) -> Result<(), PiRnnError> {
+        let n = self.columns.len();
+        let ranges: Vec<ColumnRange> = self.columns.iter().map(|c| ColumnRange::of(c)).collect();
+        for (i, v) in self.data.iter().enumerate().filter(|(_, v)| !v.is_nan()) {
+            if let Some(expected) = ranges[i % n].check(*v) {
+                return Err(PiRnnError::Csv {
+                    row: i / n + 1,
+                    column: Some(self.columns[i % n].clone()),
+                    reason: format!("{v:?} is out of range: {expected}"),
+                });
+            }
+        }
+        Ok(())
+    }
+
     /// Whether some value is missing (NaN; only a [`Table::with_missing`] has any).
     pub fn has_missing(&self) -> bool {
         self.data.iter().any(|v| v.is_nan())

@@ -47,6 +47,11 @@ fn valid_rows_need_every_model_signal_including_ptot() {
     assert!(!v[4], "Ptot of another load sums the missing demand");
     assert_eq!(valid_rows(&gap, &[format!("P_{}", ids[0])], 0..20).unwrap(), vec![true; 20]);
     assert!(gap.has_missing() && !table.has_missing());
+    // Values out of the data CSV's physical ranges are refused, naming row and column.
+    let cols = vec!["time_s".to_string(), "T0s".into(), "P_1".into()];
+    let t = Table::with_missing(cols, vec![0.0, 75.0, f64::NAN, 300.0, -500.0, 1.0]).unwrap();
+    let e = t.check_ranges().unwrap_err().to_string();
+    assert!(e.contains("row 2: column `T0s`") && e.contains("out of range"), "{e}");
     // time_s may not be missing.
     let (columns, mut data) = table.clone().into_parts();
     data[0] = f64::NAN;
