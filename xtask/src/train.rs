@@ -10,7 +10,9 @@
 //! The model of the best validation epoch is written to `DIR` (one seed) or `DIR/seed_K`
 //! (several): `model.safetensors`, `model.json` (`docs/formats.md` §5 plus `split`, `washout`,
 //! `best_epoch`, `best_val_fit`, `epochs_run`, `test`: `pi_rnn::TrainedModelFile`),
-//! `history.csv`, each atomically.
+//! `history.csv`, each atomically. `--init-from MODEL_DIR` starts a PI model from an old
+//! one of a possibly changed network (module `init`, `docs/adaptation.md`); `--epochs 0`
+//! writes the initial model untrained.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -50,6 +52,13 @@ pub(crate) struct TrainArgs {
     /// Print a progress line every this many epochs (0: never).
     #[arg(long, default_value_t = 10)]
     pub(crate) log_every: usize,
+    /// Start from this PI model of a (possibly changed) network: its matching sub-networks
+    /// start from their weights, the others fresh (`docs/adaptation.md`).
+    #[arg(long)]
+    pub(crate) init_from: Option<PathBuf>,
+    /// With `--init-from`: hold the matched sub-networks at their old weights.
+    #[arg(long, requires = "init_from")]
+    pub(crate) freeze_matched: bool,
 }
 
 /// A training config file.
@@ -130,6 +139,8 @@ pub(crate) struct Prepared {
     pub(crate) file: ModelFile,
     pub(crate) split: Split,
     ident: Identification,
+    /// Write the initial model without training (`--epochs 0`).
+    untrained: bool,
 }
 
 /// One trained seed.
@@ -165,7 +176,11 @@ pub(crate) fn train_one(
     on_epoch: &(dyn Fn(u64, &EpochRecord) + Sync),
 ) -> anyhow::Result<RunResult> {
     let start = Instant::now();
-    let out = prep.ident.train(seed, &mut |r| on_epoch(seed, r))?;
+    let out = if prep.untrained {
+        prep.ident.untrained(seed)?
+    } else {
+        prep.ident.train(seed, &mut |r| on_epoch(seed, r))?
+    };
     let wall_s = start.elapsed().as_secs_f64();
     csvio::write_atomic(&dir.join("model.safetensors"), &out.safetensors()?)?;
     csvio::write_atomic(&dir.join("model.json"), out.model_json()?.as_bytes())?;
@@ -201,7 +216,12 @@ pub(crate) fn prepare(
     let ident = Identification::prepare(&network, &table, &icfg).with_context(|| {
         format!("{} with {} and {}", data_path.display(), config_path.display(), net_path.display())
     })?;
-    Ok(Prepared { file: ident.file().clone(), split: ident.split().clone(), ident })
+    Ok(Prepared {
+        file: ident.file().clone(),
+        split: ident.split().clone(),
+        ident,
+        untrained: false,
+    })
 }
 
 pub(crate) fn mean_std(v: &[f64]) -> (f64, f64) {
@@ -217,7 +237,7 @@ pub(crate) fn mean_std(v: &[f64]) -> (f64, f64) {
 
 pub(crate) fn run(args: TrainArgs) -> anyhow::Result<()> {
     let mut cfg = read_config(&args.config)?;
-    if let Some(e) = args.epochs {
+    if let Some(e) = args.epochs.filter(|&e| e > 0) {
         cfg.train.epochs = e;
     }
     cfg.train.validate().context("--epochs")?;
@@ -231,8 +251,17 @@ pub(crate) fn run(args: TrainArgs) -> anyhow::Result<()> {
     let net_path = args.config.parent().unwrap_or(Path::new(".")).join(&cfg.network);
     let outputs: Vec<PathBuf> =
         seeds.iter().flat_map(|&s| OUTPUT_FILES.map(|f| dir_of(s).join(f))).collect();
-    crate::fsutil::check_outputs(&outputs, &[&args.config, &args.data, &net_path])?;
-    let prep = prepare(&args.config, &cfg, &args.data, args.seed)?;
+    let init_files: Vec<PathBuf> =
+        args.init_from.iter().flat_map(|d| OUTPUT_FILES.map(|f| d.join(f))).collect();
+    let mut inputs: Vec<&Path> = vec![&args.config, &args.data, &net_path];
+    inputs.extend(init_files.iter().map(PathBuf::as_path));
+    crate::fsutil::check_outputs(&outputs, &inputs)?;
+    let init = args.init_from.as_deref().map(|d| init::read(d, args.freeze_matched)).transpose()?;
+    let mut prep = prepare(&args.config, &cfg, &args.data, args.seed)?;
+    prep.untrained = args.epochs == Some(0);
+    if let (Some(init), Some(dir)) = (&init, &args.init_from) {
+        prep = init::adapt(prep, &args.data, dir, init)?;
+    }
     // An ARX grid's orders, and so its state, are chosen by the identification.
     let n_x = match Model::new(&prep.file, 0) {
         Ok(m) => format!("{} states", rnn_core::SequenceModel::dims(&m).n_x),
@@ -245,7 +274,7 @@ pub(crate) fn run(args: TrainArgs) -> anyhow::Result<()> {
         prep.split.train,
         prep.split.val,
         prep.split.test,
-        cfg.train.epochs,
+        if prep.untrained { 0 } else { cfg.train.epochs },
         args.seed,
         args.seed + args.seeds - 1
     );
@@ -289,5 +318,6 @@ pub(crate) fn run(args: TrainArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+mod init;
 #[cfg(test)]
 mod tests;

@@ -60,6 +60,13 @@ pub enum PiRnnError {
         /// Load ids found in the data columns (`P_<id>`), ascending.
         data: Vec<u32>,
     },
+    /// `train --init-from`: the old model cannot start the new one (its kind, or nothing
+    /// matches; `adapt` module doc).
+    #[error("--init-from: {reason}")]
+    Adapt {
+        /// Why.
+        reason: String,
+    },
     /// A sub-network input of `model.json` cannot be resolved.
     #[error("model.json subnet `{prefix}`, input `{input}`: {reason}")]
     Wiring {

@@ -8,6 +8,7 @@ use rnn_core::{
     Trainer,
 };
 
+use crate::adapt::{AdaptationReport, InitFrom, NetworkRecord};
 use crate::config::{HiddenSizes, LinearOrders, ModelConfig, Split, SplitConfig};
 use crate::data::{Metrics, Table, fill_signals, free_run_metrics, normalised_io};
 use crate::error::PiRnnError;
@@ -33,14 +34,18 @@ pub struct IdentifyConfig {
 /// and the normalised data of the three blocks, ready to train any number of seeds.
 #[derive(Debug, Clone)]
 pub struct Identification {
-    file: ModelFile,
-    split: Split,
+    pub(crate) file: ModelFile,
+    pub(crate) split: Split,
     train: TrainConfig,
     /// The physics-informed penalty when `train.physics_loss` has a positive weight.
-    penalty: Option<OrderPenalty>,
+    pub(crate) penalty: Option<OrderPenalty>,
     model: ModelConfig,
     /// Normalised (inputs, outputs) of the training, validation and test blocks.
-    io: [(Vec<f64>, Vec<f64>); 3],
+    pub(crate) io: [(Vec<f64>, Vec<f64>); 3],
+    /// The network, as `model.json` records it.
+    pub(crate) record: NetworkRecord,
+    /// The old model and its matching ([`Identification::init_from`]).
+    pub(crate) init: Option<(InitFrom, AdaptationReport)>,
 }
 
 /// A trained model and everything the identification records about it.
@@ -126,6 +131,8 @@ impl Identification {
             penalty,
             model: cfg.model.clone(),
             io,
+            record: NetworkRecord::new(network),
+            init: None,
         })
     }
 
@@ -171,7 +178,7 @@ impl Identification {
         let mut file = self.file.clone();
         file.seed = seed;
         let cfg = TrainConfig { seed, ..self.train.clone() };
-        let [tr, va, te] = &self.io;
+        let [tr, va, _] = &self.io;
         let (n_u, n_y) = (file.inputs.len(), file.outputs.len());
         let train = SeqData::new("train", &tr.0, &tr.1, n_u, n_y)?;
         let val = SeqData::new("val", &va.0, &va.1, n_u, n_y)?;
@@ -201,15 +208,65 @@ impl Identification {
                 (Model::Ss(ss), report)
             }
             _ => {
-                let mut model = Model::new(&file, seed)?;
-                let mut trainer = match &self.penalty {
+                let (mut model, frozen) = self.initial_model(&file, seed)?;
+                let trainer = match &self.penalty {
                     Some(p) => Trainer::with_order_penalty(p.clone()),
                     None => Trainer::new(),
                 };
-                let report = trainer.train(&mut model, &train, &val, &cfg, on_epoch)?;
+                let report =
+                    trainer.with_frozen(frozen).train(&mut model, &train, &val, &cfg, on_epoch)?;
                 (model, report)
             }
         };
+        self.finish(file, model, report, arx_search)
+    }
+
+    /// The initial model of [`Identification::train`] with `seed` (the old model's weights
+    /// where [`Identification::init_from`] matched) and its frozen mask (empty: none).
+    fn initial_model(&self, file: &ModelFile, seed: u64) -> Result<(Model, Vec<bool>), PiRnnError> {
+        match &self.init {
+            Some((init, plan)) => init.initial_model(plan, file, seed),
+            None => Ok((Model::new(file, seed)?, Vec::new())),
+        }
+    }
+
+    /// The initial model of [`Identification::train`] with `seed`, untrained, with the
+    /// metrics and `model.json` of a trained one (`best_epoch` 0, no epochs run): with
+    /// [`Identification::init_from`] on the unchanged network, the old model itself. RNN
+    /// kinds only.
+    pub fn untrained(&self, seed: u64) -> Result<Identified, PiRnnError> {
+        if matches!(self.model.hidden, HiddenSizes::Linear(_)) {
+            return Err(PiRnnError::Config {
+                field: "train.epochs",
+                reason: "a linear model has no initial model to keep: at least one epoch".into(),
+            });
+        }
+        let mut file = self.file.clone();
+        file.seed = seed;
+        let (model, _) = self.initial_model(&file, seed)?;
+        let va = &self.io[1];
+        let val = SeqData::new("val", &va.0, &va.1, file.inputs.len(), file.outputs.len())?;
+        let best_val_fit = rnn_core::free_run_fit(&model, &val, self.train.washout)?;
+        let report = TrainReport {
+            history: Vec::new(),
+            best_epoch: 0,
+            best_val_fit,
+            stop: StopReason::MaxEpochs,
+        };
+        self.finish(file, model, report, None)
+    }
+
+    /// Test metrics, validation error quantiles and `model.json` of a model (washout of the
+    /// trainer's settings).
+    fn finish(
+        &self,
+        file: ModelFile,
+        model: Model,
+        report: TrainReport,
+        arx_search: Option<Vec<rnn_core::ArxTrial>>,
+    ) -> Result<Identified, PiRnnError> {
+        let cfg = &self.train;
+        let [_, va, te] = &self.io;
         let (test, _) = free_run_metrics(&model, &file.outputs, &te.0, &te.1, cfg.washout)?;
         let validation_error = ErrorQuantiles::for_file(&model, &file, &va.0, &va.1, cfg.washout)?;
         let trained = TrainedModelFile {
@@ -222,6 +279,8 @@ impl Identification {
             test: Some(test.clone()),
             validation_error: Some(validation_error),
             arx_search,
+            network: Some(self.record.clone()),
+            adaptation: self.adaptation().cloned(),
         };
         Ok(Identified {
             model,

@@ -24,6 +24,9 @@
 //!   The linear kinds (`[model] kind = "arx" | "oe" | "ss"`, [`LinearOrders`]) use the same
 //!   data, split, statistics, outputs and free-run metrics as the RNNs; their equations are
 //!   in the `rnn-core` crate doc.
+//! - [`InitFrom`] and [`Identification::init_from`]: training on a changed network from an
+//!   old PI model, its unchanged sub-networks starting from (and optionally frozen at) their
+//!   old weights; the matching rule is in the module `adapt` ([`AdaptationReport`]).
 //! - [`Table`] (from CSV text or owned columns and values), [`fill_signals`],
 //!   [`normalised_io`], [`free_run_metrics`] ([`Metrics`], the JSON of `docs/formats.md` §6),
 //!   [`SplitConfig`], [`HiddenSizes`].
@@ -99,6 +102,7 @@
 //! # Ok::<(), pi_rnn::PiRnnError>(())
 //! ```
 
+mod adapt;
 #[cfg(any(test, feature = "bench"))]
 pub mod bench_support;
 mod cluster;
@@ -115,6 +119,10 @@ mod trained;
 mod uncertainty;
 mod wiring;
 
+pub use adapt::{
+    AdaptationReport, InitFrom, LoadRecord, MATCH_REL_TOL, NetworkRecord, PipeRecord,
+    SubnetAdaptation, SubnetStart,
+};
 pub use cluster::cluster_loads;
 pub use config::{HiddenRule, HiddenSizes, LinearOrders, ModelConfig, Split, SplitConfig};
 pub use data::{Metrics, OutputMetrics, Table, fill_signals, free_run_metrics, normalised_io};

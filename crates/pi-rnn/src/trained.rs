@@ -7,6 +7,7 @@ use std::collections::BTreeMap;
 use rnn_core::{ArxTrial, Normalization, Scaled};
 use serde::{Deserialize, Serialize};
 
+use crate::adapt::{AdaptationReport, NetworkRecord};
 use crate::config::Split;
 use crate::data::{Metrics, Table, normalised_io};
 use crate::error::PiRnnError;
@@ -46,6 +47,12 @@ pub struct TrainedModelFile {
     /// ARX only: every order of the grid with its free-run validation FIT, in grid order.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub arx_search: Option<Vec<ArxTrial>>,
+    /// The network the model was trained on (`train --init-from` matches against it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub network: Option<NetworkRecord>,
+    /// `train --init-from`: how each sub-network started ([`AdaptationReport`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub adaptation: Option<AdaptationReport>,
 }
 
 impl TrainedModelFile {
@@ -61,6 +68,8 @@ impl TrainedModelFile {
             test: None,
             validation_error: None,
             arx_search: None,
+            network: None,
+            adaptation: None,
         }
     }
 

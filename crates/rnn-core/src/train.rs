@@ -30,6 +30,12 @@
 //! `weight = 0`) the trainer builds no penalty node and the loss is the plain MSE, bit for bit.
 //! Validation and the best-epoch choice stay on the free-run FIT.
 //!
+//! Frozen parameters ([`Trainer::with_frozen`], a mask over the flat parameter vector) get a
+//! zero gradient before the clipping and the optimizer step. Adam's and RMSProp's moments of
+//! a parameter whose gradient has always been zero stay zero and its step is `0 / eps = 0`,
+//! so a frozen parameter keeps its value to the bit, and the clipped norm is that of the
+//! trained parameters alone.
+//!
 //! The trainer is single-threaded: on 2 cores the per-step work (a 16 × 9 by 9 × 27 product)
 //! is far too small to split, so parallelism belongs to the caller, across seeds or models
 //! (see the crate doc for the measurement).
@@ -591,6 +597,8 @@ pub struct Trainer {
     penalty: Option<OrderPenalty>,
     hinges: Vec<NodeId>,
     zeros: Vec<f64>,
+    /// Parameters (flat positions) held at their value; empty: all are trained.
+    frozen: Vec<bool>,
 }
 
 impl Trainer {
@@ -603,6 +611,21 @@ impl Trainer {
     /// applied when the [`TrainConfig`] sets a positive `physics_loss.weight`.
     pub fn with_order_penalty(penalty: OrderPenalty) -> Trainer {
         Trainer { penalty: Some(penalty), ..Trainer::default() }
+    }
+
+    /// The same trainer with the parameters at the `true` positions of `mask` (one entry per
+    /// value of the model's [`ParamStore`], flat storage order) frozen: they keep their
+    /// value (module doc). A mask of another length is an error at training time.
+    pub fn with_frozen(self, mask: Vec<bool>) -> Trainer {
+        Trainer { frozen: mask, ..self }
+    }
+
+    /// An error when a frozen mask is set and its length is not the model's parameter count.
+    fn check_frozen(&self, n_values: usize) -> Result<(), RnnError> {
+        if !self.frozen.is_empty() && self.frozen.len() != n_values {
+            return Err(shape_err("frozen parameter mask", n_values, self.frozen.len()));
+        }
+        Ok(())
     }
 
     /// The penalty and its weight when `cfg` switches it on; an error when it does but the
@@ -637,6 +660,10 @@ impl Trainer {
         self.tape.backward(loss)?;
         self.grads.clear();
         self.grads.extend_from_slice(self.tape.param_grads());
+        self.check_frozen(self.grads.len())?;
+        for (g, _) in self.grads.iter_mut().zip(&self.frozen).filter(|(_, f)| **f) {
+            *g = 0.0;
+        }
         if let Some(c) = cfg.grad_clip_norm {
             clip_grad_norm(&mut self.grads, c);
         }
@@ -766,6 +793,7 @@ impl Trainer {
         check_dims(model, train)?;
         check_dims(model, val)?;
         self.active_penalty(cfg, model.n_outputs())?;
+        self.check_frozen(model.params().n_values())?;
         if train.len() <= cfg.window_len {
             return Err(RnnError::TooShort {
                 what: "training data",
@@ -857,3 +885,6 @@ fn check_dims<M: TrainableModel>(model: &M, data: &SeqData<'_>) -> Result<(), Rn
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod frozen_tests;

@@ -52,6 +52,8 @@ fn train_args(config: &Path, data: &Path, out: &Path) -> TrainArgs {
         seeds: 1,
         epochs: None,
         log_every: 0,
+        init_from: None,
+        freeze_matched: false,
     }
 }
 
