@@ -858,6 +858,9 @@ fn trained_model_json_keeps_the_file_layout() {
     obj.insert("test".into(), serde_json::to_value(&out.test).unwrap());
     let q = out.file.validation_error.as_ref().expect("the identification records it");
     obj.insert("validation_error".into(), serde_json::to_value(q).unwrap());
+    // The one addition since: the network record that `--init-from` matches against.
+    let network = out.file.network.as_ref().expect("the identification records it");
+    obj.insert("network".into(), serde_json::to_value(network).unwrap());
     let former = serde_json::to_string_pretty(&v).unwrap() + "\n";
     assert_eq!(out.model_json().unwrap(), former);
     // A bare model description (no extras) loads too, without split and washout.
