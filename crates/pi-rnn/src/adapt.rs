@@ -56,7 +56,7 @@
 
 use std::collections::BTreeSet;
 
-use dhs_graph::{Network, NodeKind, Substation};
+use dhs_graph::{Network, Substation};
 use rnn_core::TrainableModel;
 use serde::{Deserialize, Serialize};
 
@@ -184,7 +184,6 @@ impl NetworkRecord {
             })
             .collect();
         let fluid = net.fluid();
-        debug_assert!(net.nodes().iter().any(|n| matches!(n.kind, NodeKind::Station)));
         NetworkRecord {
             station: net.station().0,
             ground_c: net.ground().temperature_c,

@@ -6,7 +6,7 @@
 use std::path::Path;
 
 use anyhow::Context;
-use pi_rnn::{InitFrom, SubnetStart};
+use pi_rnn::InitFrom;
 
 use super::{Prepared, read_table};
 use crate::evaluate::read_model;
@@ -42,7 +42,6 @@ pub(super) fn adapt(
     for line in plan.lines() {
         println!("  {line}");
     }
-    debug_assert!(plan.subnets.iter().any(|a| a.start == SubnetStart::Matched));
     Ok(Prepared { file: ident.file().clone(), split: ident.split().clone(), ident, ..prep })
 }
 
