@@ -7,6 +7,7 @@ use std::collections::BTreeMap;
 use rnn_core::{ArxTrial, Normalization, Scaled};
 use serde::{Deserialize, Serialize};
 
+use crate::adapt::{AdaptationReport, NetworkRecord};
 use crate::config::Split;
 use crate::data::{Metrics, Table, normalised_io};
 use crate::error::PiRnnError;
@@ -50,6 +51,12 @@ pub struct TrainedModelFile {
     /// Identification data with gaps only: how much of each block they left out.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub masked: Option<SplitMasks>,
+    /// The network the model was trained on (`train --init-from` matches against it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub network: Option<NetworkRecord>,
+    /// `train --init-from`: how each sub-network started ([`AdaptationReport`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub adaptation: Option<AdaptationReport>,
 }
 
 impl TrainedModelFile {
@@ -66,6 +73,8 @@ impl TrainedModelFile {
             validation_error: None,
             arx_search: None,
             masked: None,
+            network: None,
+            adaptation: None,
         }
     }
 

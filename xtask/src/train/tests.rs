@@ -53,6 +53,8 @@ fn train_args(config: &Path, data: &Path, out: &Path) -> TrainArgs {
         epochs: None,
         log_every: 0,
         history: Default::default(),
+        init_from: None,
+        freeze_matched: false,
     }
 }
 

@@ -120,6 +120,8 @@ fn heating_curve_history_with_excitation_noise_and_gaps() {
         epochs: None,
         log_every: 0,
         history: Default::default(),
+        init_from: None,
+        freeze_matched: false,
     })
     .unwrap();
     assert!(model.join("model.json").exists());
