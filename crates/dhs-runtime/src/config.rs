@@ -36,13 +36,44 @@ pub struct RuntimeConfig {
 }
 
 /// Where the control system is and how the session is secured.
-#[derive(Debug, Clone, PartialEq, Eq, Deserialize, Serialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Endpoint {
     /// `opc.tcp://host:port/path`.
     pub endpoint: String,
     /// The message security mode.
     pub security_mode: SecurityMode,
+    /// Node id of the control system's clock (a `DateTime` variable): the time the stale
+    /// checks and the state's age are measured against, and the cycles' schedule. Default
+    /// `i=2258`, the server's `Server_ServerStatus_CurrentTime`.
+    #[serde(default = "default_clock")]
+    pub clock: String,
+    /// Time-out of one request (connect, read, write), s. Default 2.
+    #[serde(default = "default_timeout")]
+    pub timeout_s: f64,
+    /// The first wait before a reconnect after a lost connection, s; doubled after every
+    /// failed attempt up to `reconnect_max_s`. Default 1.
+    #[serde(default = "default_reconnect_initial")]
+    pub reconnect_initial_s: f64,
+    /// The longest wait between two reconnect attempts, s. Default 30.
+    #[serde(default = "default_reconnect_max")]
+    pub reconnect_max_s: f64,
+}
+
+fn default_clock() -> String {
+    "i=2258".to_string()
+}
+
+fn default_timeout() -> f64 {
+    2.0
+}
+
+fn default_reconnect_initial() -> f64 {
+    1.0
+}
+
+fn default_reconnect_max() -> f64 {
+    30.0
 }
 
 /// OPC UA message security modes.
@@ -201,6 +232,22 @@ impl RuntimeConfig {
     pub fn validate(&self) -> Result<(), RuntimeError> {
         if !self.opcua.endpoint.starts_with("opc.tcp://") {
             return Err(field_err("opcua.endpoint", "must start with `opc.tcp://`"));
+        }
+        let o = &self.opcua;
+        for (field, v) in [
+            ("opcua.timeout_s", o.timeout_s),
+            ("opcua.reconnect_initial_s", o.reconnect_initial_s),
+            ("opcua.reconnect_max_s", o.reconnect_max_s),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(field_err(field, "must be a positive number of seconds"));
+            }
+        }
+        if o.reconnect_max_s < o.reconnect_initial_s {
+            return Err(field_err("opcua.reconnect_max_s", "must be >= reconnect_initial_s"));
+        }
+        if o.clock.trim().is_empty() {
+            return Err(field_err("opcua.clock", "empty node id"));
         }
         for (name, node) in &self.tags {
             if kind_of(name).is_none() {

@@ -172,6 +172,16 @@ impl PlantEmulator {
         self.samples.len() as u64
     }
 
+    /// The set-point the plant runs its next sample with, °C.
+    pub fn setpoint_c(&self) -> f64 {
+        self.setpoint_c
+    }
+
+    /// The sample time, s.
+    pub fn tau_s(&self) -> f64 {
+        self.tau_s
+    }
+
     /// Runs one sample with the last written set-point.
     pub fn advance(&mut self) -> Result<(), RuntimeError> {
         let i = self.samples.len();
@@ -225,7 +235,8 @@ impl PlantEmulator {
         self.samples.len() as u64
     }
 
-    fn disconnected(&self) -> bool {
+    /// Whether a `disconnect` fault is active now.
+    pub fn disconnected(&self) -> bool {
         let c = self.now_cycle();
         self.faults.iter().any(|f| f.kind == FaultKind::Disconnect && f.active(c))
     }

@@ -17,7 +17,8 @@
 //! ([`MemoryStore`] here; the command line's store writes a file atomically), the log line
 //! is returned ([`CycleRecord::to_json_line`]). [`PlantEmulator`] is the `dhs-sim` plant behind
 //! the same tag map, an in-memory [`Transport`] with fault injection; [`http`] serves
-//! `/health` and `/metrics` on `std::net`.
+//! `/health` and `/metrics` on `std::net`. With the feature `opcua`, [`OpcUaClient`] is the
+//! OPC UA transport and [`OpcUaServer`] serves the emulator over OPC UA.
 
 mod checks;
 mod config;
@@ -26,6 +27,8 @@ mod error;
 pub mod http;
 mod runtime;
 mod transport;
+#[cfg(feature = "opcua")]
+mod ua;
 
 #[cfg(test)]
 mod tests;
@@ -40,3 +43,5 @@ pub use runtime::{
     CycleRecord, Health, MemoryStore, Runtime, RuntimeState, STATE_FORMAT, Start, StateStore,
 };
 pub use transport::{Command, Mode, Quality, TagValue, Transport, TransportError, WriteTags};
+#[cfg(feature = "opcua")]
+pub use ua::{NAMESPACE_URI, OpcUaClient, OpcUaServer, PlantRecord, ServeOptions};

@@ -114,6 +114,11 @@ pub struct RuntimeState {
     pub heating_curve: Option<(Option<f64>, f64)>,
     /// The NMPC.
     pub controller: ControllerState,
+    /// The command of the last cycle, saved before it was written: a runtime restarted from
+    /// this state writes it again before its first cycle (the process may have been killed
+    /// between its save and its write). `None` when the last write failed.
+    #[serde(default)]
+    pub pending: Option<Command>,
 }
 
 /// How the runtime started.
@@ -216,6 +221,8 @@ pub struct Runtime<'a, T: Transport, S: StateStore> {
     n_required: usize,
     st: RuntimeState,
     reconnect: bool,
+    /// A resumed state's pending command, until it is written again.
+    resend: Option<Command>,
     health: Health,
     price_h: Vec<f64>,
     demand_h: Vec<f64>,
@@ -301,6 +308,7 @@ impl<'a, T: Transport, S: StateStore> Runtime<'a, T, S> {
             tags: BTreeMap::new(),
             heating_curve: curve.as_ref().map(|c| c.state()),
             controller: nmpc.save_state(),
+            pending: None,
         };
         let now = transport.clock_s();
         let mut rt = Runtime {
@@ -320,6 +328,7 @@ impl<'a, T: Transport, S: StateStore> Runtime<'a, T, S> {
             n_required,
             st: clean,
             reconnect: false,
+            resend: None,
             health: Health::default(),
             price_h: vec![0.0; horizon],
             demand_h: vec![0.0; horizon * n],
@@ -340,6 +349,10 @@ impl<'a, T: Transport, S: StateStore> Runtime<'a, T, S> {
                 Err(reason) => Start::Clean { reason },
             },
         };
+        if matches!(start, Start::Resumed { .. }) {
+            rt.resend = rt.st.pending;
+            rt.write_resend();
+        }
         rt.health.start = match &start {
             Start::Resumed { cycle } => format!("resumed at cycle {cycle}"),
             Start::Clean { reason } => format!("clean: {reason}"),
@@ -385,6 +398,22 @@ impl<'a, T: Transport, S: StateStore> Runtime<'a, T, S> {
         Ok(())
     }
 
+    /// Writes a resumed state's pending command again (a repeated command is harmless: the
+    /// same set-point, the same heartbeat). A failure leaves it for the next cycle.
+    fn write_resend(&mut self) -> Option<String> {
+        let cmd = self.resend?;
+        match self.transport.write(&self.cfg.write, &cmd) {
+            Ok(()) => {
+                self.resend = None;
+                None
+            }
+            Err(e) => {
+                self.reconnect = true;
+                Some(format!("write: the pending command of cycle {}: {e}", cmd.cycle))
+            }
+        }
+    }
+
     /// The state as the store keeps it.
     pub fn state(&self) -> &RuntimeState {
         &self.st
@@ -412,6 +441,9 @@ impl<'a, T: Transport, S: StateStore> Runtime<'a, T, S> {
                 Ok(()) => self.reconnect = false,
                 Err(e) => faults.push(format!("connection: {e}")),
             }
+        }
+        if !self.reconnect {
+            faults.extend(self.write_resend());
         }
         let now = self.transport.clock_s();
         let read = if self.reconnect {
@@ -556,22 +588,16 @@ impl<'a, T: Transport, S: StateStore> Runtime<'a, T, S> {
                 _ => (Mode::Fallback, fallback_sp),
             }
         };
-        // Write.
+        // Persist, then write: the state saved holds the command as written and pending, so
+        // that a process killed between the two writes it again when it restarts.
         let command = Command { cycle: c, setpoint_c: setpoint, mode };
-        let written = !self.reconnect
-            && match self.transport.write(&self.cfg.write, &command) {
-                Ok(()) => true,
-                Err(e) => {
-                    self.reconnect = true;
-                    faults.push(format!("write: {e}"));
-                    false
-                }
-            };
-        let latency_s = (t_read.elapsed().as_secs_f64() - solve_s).max(0.0);
-        if written {
+        let before = (self.st.applied_t0s_c, self.st.applied_sample);
+        let attempt = !self.reconnect;
+        if attempt {
             self.st.applied_t0s_c = Some(setpoint);
             self.st.applied_sample = sample;
         }
+        self.st.pending = attempt.then_some(command);
         if !warmup {
             self.st.next_sample += 1;
         }
@@ -583,6 +609,24 @@ impl<'a, T: Transport, S: StateStore> Runtime<'a, T, S> {
         let text = serde_json::to_string(&self.st)
             .map_err(|e| RuntimeError::Store { reason: e.to_string() })?;
         self.store.save(&text).map_err(|reason| RuntimeError::Store { reason })?;
+        let written = attempt
+            && match self.transport.write(&self.cfg.write, &command) {
+                Ok(()) => true,
+                Err(e) => {
+                    self.reconnect = true;
+                    faults.push(format!("write: {e}"));
+                    false
+                }
+            };
+        if attempt && !written {
+            // The plant keeps its last set-point: the state says so.
+            (self.st.applied_t0s_c, self.st.applied_sample) = before;
+            self.st.pending = None;
+            let text = serde_json::to_string(&self.st)
+                .map_err(|e| RuntimeError::Store { reason: e.to_string() })?;
+            self.store.save(&text).map_err(|reason| RuntimeError::Store { reason })?;
+        }
+        let latency_s = (t_read.elapsed().as_secs_f64() - solve_s).max(0.0);
         let status = if faults.is_empty() { "ok" } else { "fault" };
         let h = &mut self.health;
         h.cycles += 1;

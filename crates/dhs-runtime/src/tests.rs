@@ -55,8 +55,8 @@ fallback_t0s_c = 75.0
 /// tolerance: the rebuilt QP solver's equilibration).
 const RESTART_TOL_K: f64 = 1e-6;
 
-const PRERUN: usize = 6;
-const STEPS: usize = 14;
+pub(crate) const PRERUN: usize = 6;
+pub(crate) const STEPS: usize = 14;
 
 fn scenario(edit: &dyn Fn(String) -> String) -> Scenario {
     let text = SCENARIO
@@ -109,15 +109,15 @@ fn model() -> ControlModel {
     ControlModel::from_model_files(&json, &bytes).expect("model files load")
 }
 
-struct Setup {
-    net: Network,
-    sc: Scenario,
-    profile: DayProfile,
-    model: ControlModel,
-    cfg: RuntimeConfig,
+pub(crate) struct Setup {
+    pub(crate) net: Network,
+    pub(crate) sc: Scenario,
+    pub(crate) profile: DayProfile,
+    pub(crate) model: ControlModel,
+    pub(crate) cfg: RuntimeConfig,
 }
 
-fn setup(edit: &dyn Fn(String) -> String) -> Setup {
+pub(crate) fn setup(edit: &dyn Fn(String) -> String) -> Setup {
     Setup {
         net: Network::from_toml_str(TINY).expect("network"),
         sc: scenario(edit),
@@ -127,7 +127,7 @@ fn setup(edit: &dyn Fn(String) -> String) -> Setup {
     }
 }
 
-type Plant = Rc<RefCell<PlantEmulator>>;
+pub(crate) type Plant = Rc<RefCell<PlantEmulator>>;
 
 fn plant(s: &Setup, faults: &str) -> Plant {
     let faults = FaultFile::from_toml_str(faults).expect("faults");
@@ -146,7 +146,7 @@ fn start<'a>(
 }
 
 /// Runs `cycles` cycles, one plant sample after each; the records.
-fn run(s: &Setup, faults: &str, cycles: usize) -> (Vec<CycleRecord>, Plant) {
+pub(crate) fn run(s: &Setup, faults: &str, cycles: usize) -> (Vec<CycleRecord>, Plant) {
     let p = plant(s, faults);
     let store = MemoryStore::default();
     let (mut rt, st) = start(s, &p, &store);
@@ -209,11 +209,12 @@ fn without_faults_the_runtime_applies_the_set_points_of_run_day() {
     assert_eq!(line["checks"]["Ts_1"], "ok");
 }
 
-/// Killed at random cycles and restarted from the saved state: between two cycles, or after
-/// its write and before its save (the cycle is then run again from the previous state and
-/// writes the same heartbeat again, before the plant's next sample). The plant's day equals
-/// the uninterrupted one within the restart tolerance; every heartbeat reaches the plant in
-/// order, none is skipped, and only a killed cycle's is written twice, within one sample.
+/// Killed at random cycles and restarted from the saved state: between two cycles, inside a
+/// cycle before its save (nothing of the cycle was written; it is run again from the previous
+/// state), or after its save (its command may or may not have reached the plant; the restart
+/// writes it again before the plant's next sample). The plant's day equals the uninterrupted
+/// one within the restart tolerance; every heartbeat reaches the plant in order, none is
+/// skipped, and a heartbeat repeats only when a restart wrote its pending command again.
 #[test]
 fn a_runtime_killed_at_random_cycles_continues_the_day() {
     let s = setup(&|t| t);
@@ -222,34 +223,46 @@ fn a_runtime_killed_at_random_cycles_continues_the_day() {
     let p = plant(&s, "");
     let store = MemoryStore::default();
     let (mut rt, _) = start(&s, &p, &store);
-    let (mut kills, mut in_cycle) = (0, 0);
+    let (mut kills, mut before_save, mut after_save, mut resumed) = (0, 0, 0, 0);
+    let mut restart = |rt, c: u64| {
+        drop(rt);
+        let (again, st) = start(&s, &p, &store);
+        match st {
+            Start::Resumed { cycle } => {
+                assert_eq!(cycle, c);
+                resumed += 1;
+            }
+            Start::Clean { .. } => assert_eq!(c, 0, "{st:?}"),
+        }
+        again
+    };
     for (c, expected_rec) in whole.iter().enumerate() {
+        let c = c as u64;
         if rng.random_bool(0.3) {
-            // Killed inside the cycle: after the write, before the save.
+            // Killed inside the cycle, before its save.
             store.fail_next_save();
             assert!(rt.cycle().is_err());
-            drop(rt);
-            let (again, st) = start(&s, &p, &store);
-            assert!(
-                c == 0 || matches!(st, Start::Resumed { cycle } if cycle == c as u64),
-                "{st:?}"
-            );
-            rt = again;
-            in_cycle += 1;
+            rt = restart(rt, c);
+            before_save += 1;
         }
         let r = rt.cycle().expect("cycle");
-        assert_eq!(r.cycle, c as u64);
+        assert_eq!(r.cycle, c);
         assert_eq!(r.mode, expected_rec.mode, "cycle {c}");
+        if rng.random_bool(0.2) {
+            // Killed after its save, before the plant's next sample.
+            rt = restart(rt, c + 1);
+            after_save += 1;
+        }
         p.borrow_mut().advance().expect("plant");
         if rng.random_bool(0.3) {
-            drop(rt);
-            let (again, st) = start(&s, &p, &store);
-            assert_eq!(st, Start::Resumed { cycle: c as u64 + 1 });
-            rt = again;
+            rt = restart(rt, c + 1);
             kills += 1;
         }
     }
-    assert!(kills >= 3 && in_cycle >= 3, "{kills} kills between cycles, {in_cycle} inside");
+    assert!(
+        kills >= 3 && before_save >= 3 && after_save >= 2,
+        "{kills} kills between cycles, {before_save} before a save, {after_save} after one"
+    );
     let (p, wp) = (p.borrow(), wp.borrow());
     assert_eq!(p.samples.len(), wp.samples.len());
     for (k, (a, b)) in p.samples.iter().zip(&wp.samples).enumerate() {
@@ -263,20 +276,16 @@ fn a_runtime_killed_at_random_cycles_continues_the_day() {
             assert!((x - y).abs() <= RESTART_TOL_K, "Ts at sample {k}");
         }
     }
-    // Heartbeats: 0, 1, 2, ... with a repeat only for a cycle killed before its save.
+    // Heartbeats: 0, 1, 2, ... with a repeat only where a restart wrote its pending command.
     let beats: Vec<u64> = p.writes.iter().map(|w| w.cycle).collect();
-    let mut expected = 0;
     let mut repeats = 0;
     for w in beats.windows(2) {
         assert!(w[1] == w[0] + 1 || w[1] == w[0], "heartbeats {beats:?}");
         repeats += usize::from(w[1] == w[0]);
     }
-    for b in &beats {
-        assert!(*b <= expected);
-        expected = b + 1;
-    }
-    assert_eq!(expected as usize, PRERUN + STEPS);
-    assert_eq!(repeats, in_cycle);
+    assert_eq!(beats.first(), Some(&0));
+    assert_eq!(beats.last(), Some(&(PRERUN as u64 + STEPS as u64 - 1)));
+    assert_eq!(repeats, resumed);
 }
 
 /// One fault each, starting at the third NMPC cycle; the mode sequence of the documented

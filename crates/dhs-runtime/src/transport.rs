@@ -52,6 +52,13 @@ impl Mode {
         }
     }
 
+    /// The mode of a code ([`Mode::code`]), `None` for another number.
+    pub fn from_code(code: u32) -> Option<Mode> {
+        [Mode::Warmup, Mode::Nmpc, Mode::Hold, Mode::Fallback]
+            .into_iter()
+            .find(|m| m.code() == code)
+    }
+
     /// `warmup`, `nmpc`, `hold` or `fallback`.
     pub fn name(self) -> &'static str {
         match self {
