@@ -6,3 +6,4 @@ mod closed_loop;
 mod demand;
 mod pi_rnn_train;
 mod reproduce;
+mod runtime_restart;

@@ -25,6 +25,7 @@ mod import;
 mod predict;
 mod reproduce;
 mod runtime_day;
+mod serve;
 mod simulate;
 #[cfg(test)]
 mod tidy;
@@ -84,6 +85,12 @@ enum Command {
     /// The runtime beside a SCADA in lock-step with the in-memory plant emulator, with
     /// injected faults or the built-in fault matrix (docs/runtime.md).
     RuntimeDay(runtime_day::RuntimeDayArgs),
+    /// The runtime as a long-running process: OPC UA client, JSON-lines log, state file,
+    /// `/health` and `/metrics` (docs/runtime.md).
+    Serve(serve::ServeArgs),
+    /// The plant as an OPC UA server with the runtime's tag map, faster than real time, with
+    /// injected faults (docs/runtime.md).
+    Emulate(serve::EmulateArgs),
     /// Combines the results directories of `reproduce-paper --shard i/n` runs.
     Merge(reproduce::merge::MergeArgs),
     /// Runs the checks of CI (the command lines of `.ci/run`), cheapest first: fmt, clippy,
@@ -111,6 +118,8 @@ pub fn cli_main() -> ExitCode {
         Command::ReproducePaper(args) => reproduce::reproduce_paper(args),
         Command::Merge(args) => reproduce::merge::run(args),
         Command::RuntimeDay(args) => runtime_day::run(args),
+        Command::Serve(args) => serve::run_serve(args),
+        Command::Emulate(args) => serve::run_emulate(args),
         Command::Ci(args) => ci::run(args),
     };
     match result {

@@ -49,6 +49,14 @@ pub(crate) struct RuntimeDayArgs {
     /// faults start at the fourth cycle after the warm-up.
     #[arg(long)]
     matrix: bool,
+    /// Run the day over OPC UA instead: `serve` processes against the emulator in lock-step,
+    /// each killed with SIGKILL at one of this many random cycles and restarted (0: no
+    /// kill), compared with the in-memory day; writes `kill_test.json`.
+    #[arg(long)]
+    kill_test: Option<usize>,
+    /// Seed of the kill cycles.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
     /// Output directory.
     #[arg(long)]
     out: PathBuf,
@@ -218,6 +226,37 @@ pub(crate) fn run(args: RuntimeDayArgs) -> anyhow::Result<()> {
     let mut inputs = vec![args.config.as_path(), args.network.as_path(), args.scenario.as_path()];
     inputs.push(args.model.as_path());
     inputs.extend(args.faults.as_deref());
+    if let Some(kills) = args.kill_test {
+        if args.matrix || args.faults.is_some() {
+            bail!("--kill-test runs the day without faults: it takes no --matrix or --faults");
+        }
+        let (_, plant, _) = run_once(
+            &inp,
+            &inp.sc,
+            FaultFile { fault: Vec::new() },
+            cycles,
+            &mut |_| Ok(()),
+            None,
+            &mut |_| {},
+        )?;
+        let exe = std::env::current_exe().context("the executable's path")?;
+        let files = [args.network.as_path(), args.scenario.as_path(), args.model.as_path()];
+        let report = crate::serve::kill_test(
+            &exe,
+            &inp.cfg,
+            files,
+            Some(cycles),
+            &plant.samples,
+            inp.sc.tau_s,
+            kills,
+            args.seed,
+            &args.out,
+        )?;
+        let text = serde_json::to_string_pretty(&report)? + "\n";
+        write_atomic(&args.out.join("kill_test.json"), text.as_bytes())?;
+        eprintln!("{text}");
+        return Ok(());
+    }
     if args.matrix {
         let outs = [args.out.join("fault_matrix.json"), args.out.join("fault_matrix.md")];
         crate::fsutil::check_outputs(&outs, &inputs)?;

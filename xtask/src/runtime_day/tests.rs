@@ -55,6 +55,8 @@ fn a_short_day_writes_its_log_state_and_summary() {
         faults: Some(faults.clone()),
         cycles: Some(4),
         matrix: false,
+        kill_test: None,
+        seed: 1,
         out: out.to_path_buf(),
     };
     let out = tmp.path().join("day");

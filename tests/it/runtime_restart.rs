@@ -1,0 +1,103 @@
+//! The runtime as a real process over OPC UA, killed and restarted: `cli runtime-day
+//! --kill-test 3` runs the tiny network's day with `cli serve` processes (this crate's
+//! command-line binary) against the emulator's OPC UA server in lock-step, kills the serving
+//! process with SIGKILL at three random cycles and restarts it from its state file.
+//!
+//! Asserted (from `kill_test.json`): the three kills happened; the plant's set-points and
+//! supply temperatures equal those of the in-memory day within the restart tolerance of
+//! `dhs-control` (1e-6 K); the plant took the heartbeats 0, 1, ..., n - 1 in order, one per
+//! sample (no cycle lost, none applied twice); a restarted process wrote its pending command
+//! again at most once per kill.
+
+use std::path::Path;
+use std::process::Command;
+
+const CONFIG: &str = r#"
+[opcua]
+endpoint = "opc.tcp://127.0.0.1:4840/"
+security_mode = "none"
+clock = "ns=2;s=clock"
+timeout_s = 5.0
+[tags]
+T0r = "ns=2;s=T0r"
+q0 = "ns=2;s=q0"
+Ts_1 = "ns=2;s=Ts_1"
+Tc_1 = "ns=2;s=Tc_1"
+qc_1 = "ns=2;s=qc_1"
+Ts_2 = "ns=2;s=Ts_2"
+Tc_2 = "ns=2;s=Tc_2"
+qc_2 = "ns=2;s=qc_2"
+P_1 = "ns=2;s=P_1"
+P_2 = "ns=2;s=P_2"
+[write]
+setpoint = "ns=2;s=T0s_setpoint"
+heartbeat = "ns=2;s=heartbeat"
+mode = "ns=2;s=mode"
+[modes]
+fallback = "fixed"
+fallback_t0s_c = 75.0
+"#;
+
+/// A seeded, untrained 4-state GRU of the tiny network as a model directory.
+fn write_tiny_model(dir: &Path) {
+    use pi_rnn::{Architecture, ModelFile};
+    use rnn_core::{CellKind, StackedDims, StackedRnn};
+    let inputs: Vec<String> = ["T0s", "P_1", "P_2"].map(String::from).to_vec();
+    let outputs: Vec<String> =
+        ["T0r", "q0", "Ts_1", "Tc_1", "qc_1", "Ts_2", "Tc_2", "qc_2"].map(String::from).to_vec();
+    let names = inputs.iter().chain(&outputs);
+    let dims = StackedDims { n_u: 3, hidden: 4, layers: 1, n_y: 8 };
+    let model = StackedRnn::new(CellKind::Gru, dims, 11).expect("model");
+    let file = ModelFile {
+        format: pi_rnn::MODEL_FORMAT.to_string(),
+        tau_s: 300.0,
+        inputs: inputs.clone(),
+        outputs: outputs.clone(),
+        signals: names.map(|n| (n.clone(), [50.0, 10.0])).collect(),
+        architecture: Architecture::Gru { hidden: 4, layers: 1 },
+        seed: 11,
+    };
+    std::fs::create_dir_all(dir).expect("model directory");
+    std::fs::write(dir.join("model.json"), file.to_json_string().expect("json")).expect("json");
+    std::fs::write(dir.join("model.safetensors"), model.to_safetensors_bytes().expect("st"))
+        .expect("weights");
+}
+
+#[test]
+fn a_serving_process_killed_with_sigkill_continues_the_day() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root");
+    let tmp = tempfile::tempdir().expect("temporary directory");
+    let model = tmp.path().join("model");
+    write_tiny_model(&model);
+    let config = tmp.path().join("runtime.toml");
+    std::fs::write(&config, CONFIG).expect("config");
+    let out = tmp.path().join("kill");
+    let res = Command::new(env!("CARGO_BIN_EXE_cli"))
+        .args(["runtime-day", "--kill-test", "3", "--seed", "5", "--cycles", "8", "--config"])
+        .arg(&config)
+        .arg("--network")
+        .arg(root.join("tests/fixtures/tiny/network.toml"))
+        .arg("--scenario")
+        .arg(root.join("tests/fixtures/tiny/control/scenario.toml"))
+        .arg("--model")
+        .arg(&model)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .expect("cli runs");
+    let stderr = String::from_utf8_lossy(&res.stderr);
+    let serve_err = std::fs::read_to_string(out.join("serve.stderr")).unwrap_or_default();
+    assert!(res.status.success(), "{stderr}\nserve:\n{serve_err}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("kill_test.json")).expect("json"))
+            .expect("report");
+    let samples = report["samples"].as_u64().expect("samples");
+    assert_eq!(samples, 12 + 8);
+    assert_eq!(report["killed_at"].as_array().expect("kills").len(), 3, "{report}");
+    assert!(report["max_setpoint_diff_k"].as_f64().expect("diff") <= 1e-6, "{report}");
+    assert!(report["max_ts_diff_k"].as_f64().expect("diff") <= 1e-6, "{report}");
+    assert_eq!(report["heartbeats_in_order"], true, "{report}");
+    assert!(report["repeated_heartbeats"].as_u64().expect("repeats") <= 3, "{report}");
+    // Each restart said how it started.
+    assert_eq!(serve_err.matches("start: Resumed").count(), 3, "{serve_err}");
+}
