@@ -207,8 +207,8 @@ pub(crate) fn start_emulator(
     Ok((server, samples))
 }
 
-/// `plant.csv`: every sample's applied set-point, the heartbeat of the command it ran with,
-/// and the plant's outputs.
+/// `plant.csv`: every sample's applied set-point, the heartbeat of the last command taken
+/// before it ran (empty: none yet), and the plant's outputs.
 pub(crate) fn plant_csv(record: &PlantRecord) -> String {
     let mut s = String::from("sample,prerun,T0s,heartbeat,T0r,q0");
     let n = record.samples.first().map_or(0, |p| p.outputs.ts_c.len());
@@ -217,7 +217,8 @@ pub(crate) fn plant_csv(record: &PlantRecord) -> String {
     }
     s.push('\n');
     for (k, p) in record.samples.iter().enumerate() {
-        let hb = record.writes.get(k).map_or(String::new(), |w| w.cycle.to_string());
+        let hb =
+            record.heartbeats.get(k).copied().flatten().map_or(String::new(), |h| h.to_string());
         s += &format!(
             "{k},{},{},{hb},{},{}",
             u8::from(p.prerun),
@@ -256,8 +257,10 @@ pub(crate) fn run_emulate(args: EmulateArgs) -> anyhow::Result<()> {
     eprintln!("emulating {samples} samples on {} at {}x", cfg.opcua.endpoint, args.speed);
     let t = Instant::now();
     server.wait()?;
-    let record = server.finish()?;
     let wall = t.elapsed().as_secs_f64();
+    // The answers to the last requests (the write that ended the day) still go out.
+    std::thread::sleep(Duration::from_millis(500));
+    let record = server.finish()?;
     write_atomic(&args.out.join("plant.csv"), plant_csv(&record).as_bytes())?;
     eprintln!(
         "{} samples in {wall:.1} s wall; {} commands taken, {} repeated heartbeats",

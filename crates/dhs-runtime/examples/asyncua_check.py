@@ -100,7 +100,7 @@ async def client_part(args, tmp):
     out = os.path.join(tmp, "emulate")
     emu = subprocess.Popen(cargo(
         "emulate", "--config", cfg_path, "--network", args.network, "--scenario",
-        args.scenario, "--speed", "1e9", "--lockstep", "--cycles", "2", "--out", out))
+        args.scenario, "--speed", "inf", "--lockstep", "--cycles", "2", "--out", out))
     await wait_port(port)
     url = f"opc.tcp://127.0.0.1:{port}/"
     tags = cfg["tags"]
@@ -121,16 +121,18 @@ async def client_part(args, tmp):
                     v = dv.Value.Value
                     check(dv.Value.VariantType == ua.VariantType.Double and math.isfinite(v),
                           f"sample {k}: {name} = {v} is a finite Double")
-                    check(dv.StatusCode_.is_good(), f"sample {k}: {name} status Good")
+                    check(dv.StatusCode.is_good(), f"sample {k}: {name} status Good")
                     check(dv.SourceTimestamp == now,
                           f"sample {k}: {name} source time stamp {dv.SourceTimestamp} = clock {now}")
             t0r_read.append(dvs["T0r"].Value.Value)
             setpoint = 70.0 + 0.25 * (k % 8)
             await sp.write_value(ua.DataValue(ua.Variant(setpoint, ua.VariantType.Double)))
+            if k in (0, samples - 1):
+                check(await sp.read_value() == setpoint, f"sample {k}: set-point {setpoint} reads back")
             await mode.write_value(ua.DataValue(ua.Variant(1, ua.VariantType.UInt32)))
+            # The heartbeat last: the emulator takes the command with it.
             await hb.write_value(ua.DataValue(ua.Variant(k, ua.VariantType.UInt32)))
             written.append(setpoint)
-            check(await sp.read_value() == setpoint, f"sample {k}: set-point {setpoint} reads back") if k in (0, samples - 1) else None
             if k + 1 < samples:
                 t = time.time()
                 while await clock.read_value() < now + timedelta(seconds=TAU_S):
@@ -198,16 +200,18 @@ async def server_part(args, tmp):
             "--model", args.model, "--out", out, "--until-cycle", str(cycles), "--poll-ms", "5"))
         last = None
         t = time.time()
-        while proc.returncode is None and time.time() - t < 900:
+        done = False
+        while not done and time.time() - t < 900:
+            # One more look at the written tags after serve has exited (its last write).
+            done = proc.returncode is not None
             hb = await written["heartbeat"].read_value()
             sp = await written["setpoint"].read_value()
             md = await written["mode"].read_value()
-            if received or sp != 0.0:
-                if hb != last:
-                    received.append((hb, sp, md))
-                    last = hb
-                    now = now + timedelta(seconds=TAU_S)
-                    await publish(now, len(received))
+            if (received or sp != 0.0) and hb != last:
+                received.append((hb, sp, md))
+                last = hb
+                now = now + timedelta(seconds=TAU_S)
+                await publish(now, len(received))
             try:
                 await asyncio.wait_for(proc.wait(), 0.005)
             except asyncio.TimeoutError:

@@ -2,9 +2,10 @@
 //!
 //! One [`Runtime::cycle`] per sample time: read every measurement tag → check each
 //! ([`crate::Check`]) → observe the sample that just ended (good data only) → decide (the
-//! NMPC within its deadline, or the held set-point, or the fallback) → write set-point,
-//! heartbeat and mode → persist the whole state through the [`StateStore`] → return the
-//! cycle's [`CycleRecord`] (the JSON log line).
+//! NMPC within its deadline, or the held set-point, or the fallback) → persist the whole
+//! state through the [`StateStore`], the cycle's command pending → write set-point,
+//! heartbeat and mode → return the cycle's [`CycleRecord`] (the JSON log line). A runtime
+//! resumed from a state with a pending command writes it again first.
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -53,8 +54,8 @@ impl MemoryStore {
         *self.text.borrow_mut() = text;
     }
 
-    /// Makes the next save fail (a process killed after its write, before its state was
-    /// saved).
+    /// Makes the next save fail (a process killed inside its cycle before its state was
+    /// saved: nothing of the cycle was written).
     pub fn fail_next_save(&self) {
         self.fail_at.set(Some(self.saves.get()));
     }

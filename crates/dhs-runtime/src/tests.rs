@@ -1,7 +1,7 @@
 //! Tests of the runtime against the in-memory plant emulator on the two-load network with a
 //! seeded untrained GRU: without faults the runtime applies the set-points of `run_day` to
-//! the bit; killed at random cycles (between cycles, or after its write and before its state
-//! was saved) and restarted from its state it continues the same day (within the restart
+//! the bit; killed at random cycles (between cycles, inside a cycle before its save, or after
+//! its save) and restarted from its state it continues the same day (within the restart
 //! tolerance of `NmpcController`), losing no cycle and applying none twice; injected faults
 //! each lead to their documented mode; a stale, foreign or damaged state starts clean; and
 //! `/health` and `/metrics` answer over HTTP.

@@ -48,6 +48,8 @@ struct Plant {
     setpoint_c: f64,
     mode: u32,
     last_heartbeat: Option<u32>,
+    /// The last heartbeat taken before each sample ran.
+    sample_heartbeats: Vec<Option<u64>>,
     new_command: bool,
     /// Heartbeats written again with their value unchanged.
     repeats: u64,
@@ -68,6 +70,8 @@ pub struct PlantRecord {
     pub samples: Vec<PlantSample>,
     /// Every command taken (a new heartbeat), in order.
     pub writes: Vec<Command>,
+    /// The heartbeat of the last command taken before each sample ran (`None`: none yet).
+    pub heartbeats: Vec<Option<u64>>,
     /// Heartbeats written again with their value unchanged (a restarted runtime writing its
     /// pending command again), not taken twice.
     pub repeats: u64,
@@ -130,6 +134,7 @@ impl OpcUaServer {
                 setpoint_c,
                 mode: 0,
                 last_heartbeat: None,
+                sample_heartbeats: Vec::new(),
                 new_command: false,
                 repeats: 0,
                 epoch_s: opts.epoch_s,
@@ -219,6 +224,7 @@ impl OpcUaServer {
         let record = PlantRecord {
             samples: std::mem::take(&mut p.emu.samples),
             writes: std::mem::take(&mut p.emu.writes),
+            heartbeats: std::mem::take(&mut p.sample_heartbeats),
             repeats: p.repeats,
         };
         drop(p);
@@ -258,6 +264,8 @@ fn run_plant(shared: &Shared, tau_s: f64, opts: ServeOptions, cut: &watch::Sende
             p = g;
         }
         p.new_command = false;
+        let hb = p.last_heartbeat.map(u64::from);
+        p.sample_heartbeats.push(hb);
         if let Err(e) = p.emu.advance() {
             p.error = Some(e.to_string());
             return;

@@ -76,6 +76,8 @@ fn over_opc_ua_the_runtime_applies_the_set_points_of_the_in_memory_loop() {
     // Every sample ran with the command of its own cycle, taken once.
     let beats: Vec<u64> = day.record.writes.iter().map(|w| w.cycle).collect();
     assert_eq!(beats, (0..(PRERUN + STEPS) as u64).collect::<Vec<_>>());
+    let per_sample: Vec<Option<u64>> = beats.iter().copied().map(Some).collect();
+    assert_eq!(day.record.heartbeats, per_sample);
     assert_eq!(day.record.repeats, 0);
     assert_eq!(day.connections, 1);
 }
