@@ -174,6 +174,8 @@ pub(crate) fn run_serve(args: ServeArgs) -> anyhow::Result<()> {
 /// The plant an emulator serves: its files and how long it runs.
 #[derive(Clone, Copy)]
 pub(crate) struct PlantFiles<'a> {
+    /// The runtime TOML (named in the errors about its tag map).
+    pub(crate) config: &'a Path,
     pub(crate) network: &'a Path,
     pub(crate) scenario: &'a Path,
     pub(crate) faults: Option<&'a Path>,
@@ -189,7 +191,7 @@ pub(crate) fn start_emulator(
     pki: PathBuf,
     (speed, lockstep): (f64, bool),
 ) -> anyhow::Result<(OpcUaServer, usize)> {
-    let PlantFiles { network, scenario, faults, cycles } = *plant;
+    let PlantFiles { config, network, scenario, faults, cycles } = *plant;
     let network = crate::csvio::read_network(network)?;
     let files = read_scenario(scenario, &network)?;
     let faults = match faults {
@@ -197,13 +199,15 @@ pub(crate) fn start_emulator(
             .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?,
         None => FaultFile { fault: Vec::new() },
     };
-    let emu = PlantEmulator::new(&network, &files.scenario, &files.profile, cfg, faults)?;
+    let in_config = |e: dhs_runtime::RuntimeError| anyhow::anyhow!("{}: {e}", config.display());
+    let emu = PlantEmulator::new(&network, &files.scenario, &files.profile, cfg, faults)
+        .map_err(in_config)?;
     let samples = files.scenario.prerun.steps + cycles.unwrap_or(files.scenario.steps);
     let epoch_s = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0.0, |d| d.as_secs() as f64);
     let opts = ServeOptions { speed, lockstep, samples, epoch_s };
-    let server = OpcUaServer::start(emu, cfg, listener, pki, opts)?;
+    let server = OpcUaServer::start(emu, cfg, listener, pki, opts).map_err(in_config)?;
     Ok((server, samples))
 }
 
@@ -247,6 +251,7 @@ pub(crate) fn run_emulate(args: EmulateArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("{}: cannot create directory", args.out.display()))?;
     let plant = PlantFiles {
+        config: &args.config,
         network: &args.network,
         scenario: &args.scenario,
         faults: args.faults.as_deref(),
@@ -346,7 +351,7 @@ pub(crate) fn kill_test(
     cfg.opcua.endpoint = format!("opc.tcp://127.0.0.1:{port}/");
     let cfg_path = out.join("runtime.toml");
     write_atomic(&cfg_path, toml::to_string(&cfg)?.as_bytes())?;
-    let plant = PlantFiles { network, scenario, faults: None, cycles };
+    let plant = PlantFiles { config: &cfg_path, network, scenario, faults: None, cycles };
     let (mut server, samples) =
         start_emulator(&cfg, &plant, listener, out.join("pki-emulator"), (f64::INFINITY, true))?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
