@@ -3,6 +3,9 @@
 //! dates, the history parser's errors, and the closed-loop hook against a direct forecast.
 
 use super::*;
+use crate::error::ControlError;
+use crate::profile::DayProfile;
+use crate::step::{Decision, StepInput, StepPolicy};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
