@@ -352,5 +352,25 @@ pub(crate) fn run(args: TrainArgs) -> anyhow::Result<()> {
 }
 
 mod init;
+
+/// The arguments of a default `train` run of `config` on `data` into `out` (seed 1, one seed,
+/// the config's epochs, no history options, no `--init-from`): the tests' starting point.
+#[cfg(test)]
+impl TrainArgs {
+    pub(crate) fn for_test(config: &Path, data: &Path, out: &Path) -> TrainArgs {
+        TrainArgs {
+            config: config.to_path_buf(),
+            data: data.to_path_buf(),
+            out: out.to_path_buf(),
+            seed: 1,
+            seeds: 1,
+            epochs: None,
+            log_every: 0,
+            history: Default::default(),
+            init_from: None,
+            freeze_matched: false,
+        }
+    }
+}
 #[cfg(test)]
 mod tests;

@@ -44,18 +44,7 @@ fn setup(dir: &Path, kind: &str, body: &str) -> (PathBuf, PathBuf) {
 }
 
 fn train_args(config: &Path, data: &Path, out: &Path) -> TrainArgs {
-    TrainArgs {
-        config: config.to_path_buf(),
-        data: data.to_path_buf(),
-        out: out.to_path_buf(),
-        seed: 1,
-        seeds: 1,
-        epochs: None,
-        log_every: 0,
-        history: Default::default(),
-        init_from: None,
-        freeze_matched: false,
-    }
+    TrainArgs::for_test(config, data, out)
 }
 
 fn err_line(r: anyhow::Result<()>) -> String {

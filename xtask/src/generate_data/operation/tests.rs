@@ -111,18 +111,7 @@ fn heating_curve_history_with_excitation_noise_and_gaps() {
     )
     .unwrap();
     let model = dir.join("model");
-    crate::train::run(crate::train::TrainArgs {
-        config,
-        data: dir.join("noisy.csv"),
-        out: model.clone(),
-        seed: 1,
-        seeds: 1,
-        epochs: None,
-        log_every: 0,
-        history: Default::default(),
-        init_from: None,
-        freeze_matched: false,
-    })
-    .unwrap();
+    crate::train::run(crate::train::TrainArgs::for_test(&config, &dir.join("noisy.csv"), &model))
+        .unwrap();
     assert!(model.join("model.json").exists());
 }

@@ -46,16 +46,10 @@ fn args(
     epochs: Option<usize>,
 ) -> TrainArgs {
     TrainArgs {
-        config: config.to_path_buf(),
-        data: data.to_path_buf(),
-        out: out.to_path_buf(),
-        seed: 1,
-        seeds: 1,
         epochs,
-        log_every: 0,
         init_from: init.map(Path::to_path_buf),
         freeze_matched: init.is_some(),
-        history: Default::default(),
+        ..TrainArgs::for_test(config, data, out)
     }
 }
 
