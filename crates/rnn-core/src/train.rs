@@ -437,6 +437,19 @@ impl Trainer {
                 needed: washout + 1,
             });
         }
+        self.free_run(model, data, pred)?;
+        let (p, y) = (&pred[washout * n_y..], &data.y()[washout * n_y..]);
+        Ok((mse(p, y), fit(y, p, n_y)?))
+    }
+
+    /// One free run of `model` from a zero state over the whole of `data`: the predictions
+    /// (row-major `T × n_y`) replace the contents of `pred`.
+    fn free_run<M: TrainableModel>(
+        &mut self,
+        model: &M,
+        data: &SeqData<'_>,
+        pred: &mut Vec<f64>,
+    ) -> Result<(), RnnError> {
         let window = WindowInputs::new(data.u(), 1, data.len(), model.n_inputs())?;
         self.tape.begin(model.params());
         model.forward_window(&mut self.tape, &window, &mut self.outputs)?;
@@ -447,9 +460,7 @@ impl Trainer {
         if pred.len() != data.y().len() {
             return Err(shape_err("forward_window outputs", data.y().len(), pred.len()));
         }
-        let (p, y) = (&pred[washout * n_y..], &data.y()[washout * n_y..]);
-        let mse = p.iter().zip(y).map(|(a, b)| (a - b) * (a - b)).sum::<f64>() / p.len() as f64;
-        Ok((mse, fit(y, p, n_y)?))
+        Ok(())
     }
 
     /// [`Trainer::evaluate`] on data with a mask: every run of valid samples longer than
@@ -470,16 +481,7 @@ impl Trainer {
         let mut seg_pred = Vec::new();
         for r in data.segments().into_iter().filter(|r| r.len() > washout) {
             let part = data.slice(r.clone());
-            let window = WindowInputs::new(part.u(), 1, part.len(), model.n_inputs())?;
-            self.tape.begin(model.params());
-            model.forward_window(&mut self.tape, &window, &mut self.outputs)?;
-            seg_pred.clear();
-            for &o in &self.outputs {
-                seg_pred.extend_from_slice(self.tape.value(o));
-            }
-            if seg_pred.len() != part.y().len() {
-                return Err(shape_err("forward_window outputs", part.y().len(), seg_pred.len()));
-            }
+            self.free_run(model, &part, &mut seg_pred)?;
             pred[r.start * n_y..r.end * n_y].copy_from_slice(&seg_pred);
             ys.extend_from_slice(&part.y()[washout * n_y..]);
             ps.extend_from_slice(&seg_pred[washout * n_y..]);
@@ -491,8 +493,7 @@ impl Trainer {
                 needed: washout + 1,
             });
         }
-        let mse = ps.iter().zip(&ys).map(|(a, b)| (a - b) * (a - b)).sum::<f64>() / ps.len() as f64;
-        Ok((mse, fit(&ys, &ps, n_y)?))
+        Ok((mse(&ps, &ys), fit(&ys, &ps, n_y)?))
     }
 
     /// Trains `model` on `train`, validating on `val` each epoch; see the module doc.
@@ -601,6 +602,11 @@ pub fn train<M: TrainableModel>(
     progress: &mut dyn FnMut(&EpochRecord),
 ) -> Result<TrainReport, RnnError> {
     Trainer::new().train(model, train, val, cfg, progress)
+}
+
+/// The mean squared difference of the predictions `p` and the targets `y` (same length).
+fn mse(p: &[f64], y: &[f64]) -> f64 {
+    p.iter().zip(y).map(|(a, b)| (a - b) * (a - b)).sum::<f64>() / p.len() as f64
 }
 
 fn check_dims<M: TrainableModel>(model: &M, data: &SeqData<'_>) -> Result<(), RnnError> {

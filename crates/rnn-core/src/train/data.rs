@@ -84,18 +84,8 @@ impl<'a> SeqData<'a> {
         n_u: usize,
         n_y: usize,
     ) -> Result<SeqData<'a>, RnnError> {
-        if n_u == 0 || n_y == 0 || !u.len().is_multiple_of(n_u) {
-            return Err(shape_err(what, format!("a multiple of n_u = {n_u} inputs"), u.len()));
-        }
-        let t = u.len() / n_u;
-        if y.len() != t * n_y {
-            return Err(shape_err(what, format!("{t} x {n_y} outputs"), y.len()));
-        }
-        for (data, cols) in [(u, n_u), (y, n_y)] {
-            if let Some(i) = data.iter().position(|v| !v.is_finite()) {
-                return Err(RnnError::NonFinite { what, row: i / cols, col: i % cols });
-            }
-        }
+        samples(what, u, y, n_u, n_y)?;
+        check_finite(what, u, y, n_u, n_y, |_| true)?;
         Ok(SeqData { u, y, n_u, n_y, valid: None })
     }
 
@@ -111,23 +101,11 @@ impl<'a> SeqData<'a> {
         n_y: usize,
         valid: &'a [bool],
     ) -> Result<SeqData<'a>, RnnError> {
-        if n_u == 0 || n_y == 0 || !u.len().is_multiple_of(n_u) {
-            return Err(shape_err(what, format!("a multiple of n_u = {n_u} inputs"), u.len()));
-        }
-        let t = u.len() / n_u;
-        if y.len() != t * n_y {
-            return Err(shape_err(what, format!("{t} x {n_y} outputs"), y.len()));
-        }
+        let t = samples(what, u, y, n_u, n_y)?;
         if valid.len() != t {
             return Err(shape_err(what, format!("a validity flag per sample ({t})"), valid.len()));
         }
-        for (data, cols) in [(u, n_u), (y, n_y)] {
-            if let Some(i) =
-                data.iter().enumerate().position(|(i, v)| valid[i / cols] && !v.is_finite())
-            {
-                return Err(RnnError::NonFinite { what, row: i / cols, col: i % cols });
-            }
-        }
+        check_finite(what, u, y, n_u, n_y, |k| valid[k])?;
         Ok(SeqData { u, y, n_u, n_y, valid: Some(valid) })
     }
 
@@ -224,4 +202,41 @@ impl<'a> SeqData<'a> {
     pub fn y(&self) -> &'a [f64] {
         self.y
     }
+}
+
+/// The number of samples of the row-major `u` (`T × n_u`) and `y` (`T × n_y`), checked.
+fn samples(
+    what: &'static str,
+    u: &[f64],
+    y: &[f64],
+    n_u: usize,
+    n_y: usize,
+) -> Result<usize, RnnError> {
+    if n_u == 0 || n_y == 0 || !u.len().is_multiple_of(n_u) {
+        return Err(shape_err(what, format!("a multiple of n_u = {n_u} inputs"), u.len()));
+    }
+    let t = u.len() / n_u;
+    if y.len() != t * n_y {
+        return Err(shape_err(what, format!("{t} x {n_y} outputs"), y.len()));
+    }
+    Ok(t)
+}
+
+/// The first non-finite value of `u`, then of `y`, among the samples `k` with `checked(k)`.
+fn check_finite(
+    what: &'static str,
+    u: &[f64],
+    y: &[f64],
+    n_u: usize,
+    n_y: usize,
+    checked: impl Fn(usize) -> bool,
+) -> Result<(), RnnError> {
+    for (data, cols) in [(u, n_u), (y, n_y)] {
+        if let Some(i) =
+            data.iter().enumerate().position(|(i, v)| checked(i / cols) && !v.is_finite())
+        {
+            return Err(RnnError::NonFinite { what, row: i / cols, col: i % cols });
+        }
+    }
+    Ok(())
 }
