@@ -341,18 +341,25 @@ pub fn free_run_metrics<M: SequenceModel>(
         return Err(PiRnnError::Data { reason: "inputs/outputs do not match the model".into() });
     }
     let pred = free_run(model, u, y, washout)?;
-    let (yt, pt) = (&y[washout * d.n_y..], &pred[washout * d.n_y..]);
-    let fit_mean = fit(yt, pt, d.n_y)?;
-    let r2s = r2(yt, pt, d.n_y)?;
+    let metrics = metrics(names, &y[washout * d.n_y..], &pred[washout * d.n_y..])?;
+    Ok((metrics, pred))
+}
+
+/// The metrics of the predictions `pt` against the targets `yt` (row-major, one column per
+/// name), without a mask report.
+pub(crate) fn metrics(names: &[String], yt: &[f64], pt: &[f64]) -> Result<Metrics, PiRnnError> {
+    let n_y = names.len();
+    let fit_mean = fit(yt, pt, n_y)?;
+    let r2s = r2(yt, pt, n_y)?;
     let mut per_output = BTreeMap::new();
     for (j, name) in names.iter().enumerate() {
-        let yj: Vec<f64> = yt.iter().skip(j).step_by(d.n_y).copied().collect();
-        let pj: Vec<f64> = pt.iter().skip(j).step_by(d.n_y).copied().collect();
+        let yj: Vec<f64> = yt.iter().skip(j).step_by(n_y).copied().collect();
+        let pj: Vec<f64> = pt.iter().skip(j).step_by(n_y).copied().collect();
         per_output.insert(name.clone(), OutputMetrics { fit: fit(&yj, &pj, 1)?, r2: r2s[j] });
     }
     let r2_min = r2s.iter().copied().fold(f64::INFINITY, f64::min);
     let r2_max = r2s.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    Ok((Metrics { fit_mean, r2_min, r2_max, per_output, masked: None }, pred))
+    Ok(Metrics { fit_mean, r2_min, r2_max, per_output, masked: None })
 }
 
 /// The physical range of a time-series column, from its name (`docs/formats.md` §4): water

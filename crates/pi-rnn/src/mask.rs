@@ -11,13 +11,12 @@
 //! (`dhs_signals::history`) fills only its bounded short gaps. [`MaskReport`] says how much
 //! was left out; a table without a missing value gives the results of the unmasked path.
 
-use std::collections::BTreeMap;
 use std::ops::Range;
 
-use rnn_core::{SequenceModel, fit, r2};
+use rnn_core::SequenceModel;
 use serde::{Deserialize, Serialize};
 
-use crate::data::{Metrics, OutputMetrics, Table, free_run};
+use crate::data::{Metrics, Table, free_run, metrics};
 use crate::error::PiRnnError;
 use crate::model_file::ModelFile;
 
@@ -149,18 +148,9 @@ pub fn free_run_metrics_masked<M: SequenceModel>(
             ),
         });
     }
-    let fit_mean = fit(&yt, &pt, d.n_y)?;
-    let r2s = r2(&yt, &pt, d.n_y)?;
-    let mut per_output = BTreeMap::new();
-    for (j, name) in names.iter().enumerate() {
-        let yj: Vec<f64> = yt.iter().skip(j).step_by(d.n_y).copied().collect();
-        let pj: Vec<f64> = pt.iter().skip(j).step_by(d.n_y).copied().collect();
-        per_output.insert(name.clone(), OutputMetrics { fit: fit(&yj, &pj, 1)?, r2: r2s[j] });
-    }
-    let r2_min = r2s.iter().copied().fold(f64::INFINITY, f64::min);
-    let r2_max = r2s.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    let report = metrics_report(valid, washout, washout + 1);
-    Ok((Metrics { fit_mean, r2_min, r2_max, per_output, masked: Some(report) }, pred))
+    let mut metrics = metrics(names, &yt, &pt)?;
+    metrics.masked = Some(metrics_report(valid, washout, washout + 1));
+    Ok((metrics, pred))
 }
 
 /// The longest run of valid rows (the first of equal length).

@@ -356,6 +356,30 @@ impl PiRnn {
         }
     }
 
+    /// One step of sub-network `s` on its gathered inputs `uin`: its cell from its slice of
+    /// `x` into its slice of `x_next`, and its head from the new hidden state into its slice
+    /// of the step's outputs `outs`.
+    fn step_subnet(
+        &self,
+        s: usize,
+        uin: &[f64],
+        x: &[f64],
+        x_next: &mut [f64],
+        outs: &mut [f64],
+        scratch: &mut [f64],
+    ) {
+        let sub = &self.subnets[s];
+        let r = self.state_range(s);
+        sub.cell.step(&self.params, uin, &x[r.clone()], &mut x_next[r.clone()], scratch);
+        let h = sub.cell.hidden_size();
+        let n_out = sub.head.output_size();
+        sub.head.forward(
+            &self.params,
+            &x_next[r.start..r.start + h],
+            &mut outs[sub.out_off..sub.out_off + n_out],
+        );
+    }
+
     /// The extended inputs [u, Ptot...] of the f64 paths (the shared-sum form of [`Ptot`]).
     fn fill_ext(&self, u: &[f64], ext: &mut [f64]) {
         ext[..self.n_u].copy_from_slice(u);
@@ -389,15 +413,7 @@ impl PiRnn {
         for (s, sub) in self.subnets.iter().enumerate() {
             let mut uin = vec![0.0; sub.sources.len()];
             self.gather(s, &ext, &outs, x, &mut uin);
-            let r = self.state_range(s);
-            sub.cell.step(&self.params, &uin, &x[r.clone()], &mut x_next[r.clone()], &mut scratch);
-            let h = sub.cell.hidden_size();
-            let n_out = sub.head.output_size();
-            sub.head.forward(
-                &self.params,
-                &x_next[r.start..r.start + h],
-                &mut outs[sub.out_off..sub.out_off + n_out],
-            );
+            self.step_subnet(s, &uin, x, &mut x_next, &mut outs, &mut scratch);
             res.push(uin);
         }
         res
@@ -540,15 +556,7 @@ impl SequenceModel for PiRnn {
         for (s, sub) in self.subnets.iter().enumerate() {
             let uin = &mut uin[..sub.sources.len()];
             self.gather(s, ext, outs, x, uin);
-            let r = self.state_range(s);
-            sub.cell.step(&self.params, uin, &x[r.clone()], &mut x_next[r.clone()], cs);
-            let h = sub.cell.hidden_size();
-            let n_out = sub.head.output_size();
-            sub.head.forward(
-                &self.params,
-                &x_next[r.start..r.start + h],
-                &mut outs[sub.out_off..sub.out_off + n_out],
-            );
+            self.step_subnet(s, uin, x, x_next, outs, cs);
         }
         for (slot, &(sub, col)) in self.delayed.iter().enumerate() {
             x_next[self.n_cell_x + slot] = outs[self.subnets[sub].out_off + col];
