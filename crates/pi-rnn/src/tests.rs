@@ -136,40 +136,6 @@ fn aroma_load4_sees_ts2_ts3_p4_and_the_other_demands() {
     }
 }
 
-fn fd_jacobians(model: &dyn SequenceModel, x: &[f64], u: &[f64]) -> StepJacobians {
-    let d = model.dims();
-    let mut jac = StepJacobians::zeros(d);
-    let mut scratch = vec![0.0; model.scratch_len()];
-    let h = 1e-6;
-    let eval = |x: &[f64], u: &[f64], scratch: &mut [f64]| {
-        let (mut xn, mut y) = (vec![0.0; d.n_x], vec![0.0; d.n_y]);
-        model.step(x, u, &mut xn, &mut y, scratch);
-        (xn, y)
-    };
-    for j in 0..d.n_x + d.n_u {
-        let (mut xp, mut up) = (x.to_vec(), u.to_vec());
-        let (mut xm, mut um) = (x.to_vec(), u.to_vec());
-        if j < d.n_x {
-            xp[j] += h;
-            xm[j] -= h;
-        } else {
-            up[j - d.n_x] += h;
-            um[j - d.n_x] -= h;
-        }
-        let (xnp, yp) = eval(&xp, &up, &mut scratch);
-        let (xnm, ym) = eval(&xm, &um, &mut scratch);
-        for i in 0..d.n_x {
-            let v = (xnp[i] - xnm[i]) / (2.0 * h);
-            if j < d.n_x { jac.a[(i, j)] = v } else { jac.b[(i, j - d.n_x)] = v }
-        }
-        for i in 0..d.n_y {
-            let v = (yp[i] - ym[i]) / (2.0 * h);
-            if j < d.n_x { jac.c[(i, j)] = v } else { jac.d[(i, j - d.n_x)] = v }
-        }
-    }
-    jac
-}
-
 pub(crate) fn exact_jacobians(model: &dyn SequenceModel, x: &[f64], u: &[f64]) -> StepJacobians {
     let d = model.dims();
     let mut jac = StepJacobians::zeros(d);
@@ -198,7 +164,8 @@ pub(crate) fn check_jacobians_fd(model: &dyn SequenceModel, seed: u64) {
     let d = model.dims();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let (x, u) = (random(d.n_x, &mut rng, 0.7), random(d.n_u, &mut rng, 1.5));
-    let (ex, fd) = (exact_jacobians(model, &x, &u), fd_jacobians(model, &x, &u));
+    let (ex, fd) =
+        (exact_jacobians(model, &x, &u), StepJacobians::central_difference(model, &x, &u, 1e-6));
     check_close("A", &ex.a, &fd.a);
     check_close("B", &ex.b, &fd.b);
     check_close("C", &ex.c, &fd.c);

@@ -47,6 +47,47 @@ impl StepJacobians {
             d: Mat::zeros(dims.n_y, dims.n_u),
         }
     }
+
+    /// The step Jacobians of `model` at `(x, u)` by central differences of
+    /// [`SequenceModel::step`], `(f(v + h) - f(v - h)) / 2h` in each coordinate: a check of
+    /// a model's analytic [`SequenceModel::step_jacobians`]. The truncation error is `O(h²)`
+    /// and the rounding error `O(ε / h)`; `h = 1e-6` balances them for values of order one.
+    /// `x` and `u` must have the model's `n_x` and `n_u` entries.
+    pub fn central_difference(
+        model: &dyn SequenceModel,
+        x: &[f64],
+        u: &[f64],
+        h: f64,
+    ) -> StepJacobians {
+        let d = model.dims();
+        let mut jac = StepJacobians::zeros(d);
+        let mut scratch = vec![0.0; model.scratch_len()];
+        let mut eval = |x: &[f64], u: &[f64]| {
+            let (mut xn, mut y) = (vec![0.0; d.n_x], vec![0.0; d.n_y]);
+            model.step(x, u, &mut xn, &mut y, &mut scratch);
+            (xn, y)
+        };
+        for j in 0..d.n_x + d.n_u {
+            let (mut xp, mut up, mut xm, mut um) = (x.to_vec(), u.to_vec(), x.to_vec(), u.to_vec());
+            if j < d.n_x {
+                xp[j] += h;
+                xm[j] -= h;
+            } else {
+                up[j - d.n_x] += h;
+                um[j - d.n_x] -= h;
+            }
+            let ((xnp, yp), (xnm, ym)) = (eval(&xp, &up), eval(&xm, &um));
+            for i in 0..d.n_x {
+                let v = (xnp[i] - xnm[i]) / (2.0 * h);
+                if j < d.n_x { jac.a[(i, j)] = v } else { jac.b[(i, j - d.n_x)] = v }
+            }
+            for i in 0..d.n_y {
+                let v = (yp[i] - ym[i]) / (2.0 * h);
+                if j < d.n_x { jac.c[(i, j)] = v } else { jac.d[(i, j - d.n_x)] = v }
+            }
+        }
+        jac
+    }
 }
 
 /// The directions of [`SequenceModel::step_tangents`]: `width` tangent columns, every

@@ -16,37 +16,9 @@ fn random(n: usize, rng: &mut ChaCha8Rng, scale: f64) -> Vec<f64> {
     (0..n).map(|_| scale * rng.random_range(-1.0..1.0)).collect()
 }
 
-/// Central-difference Jacobians of `model.step` at (x, u).
+/// Central-difference Jacobians of `model.step` at (x, u), `h = 1e-6` (module doc).
 pub(crate) fn fd_jacobians(model: &dyn SequenceModel, x: &[f64], u: &[f64]) -> StepJacobians {
-    let d = model.dims();
-    let mut jac = StepJacobians::zeros(d);
-    let mut scratch = vec![0.0; model.scratch_len()];
-    let h = 1e-6;
-    let mut eval = |x: &[f64], u: &[f64]| {
-        let (mut xn, mut y) = (vec![0.0; d.n_x], vec![0.0; d.n_y]);
-        model.step(x, u, &mut xn, &mut y, &mut scratch);
-        (xn, y)
-    };
-    for j in 0..d.n_x + d.n_u {
-        let (mut xp, mut up, mut xm, mut um) = (x.to_vec(), u.to_vec(), x.to_vec(), u.to_vec());
-        if j < d.n_x {
-            xp[j] += h;
-            xm[j] -= h;
-        } else {
-            up[j - d.n_x] += h;
-            um[j - d.n_x] -= h;
-        }
-        let ((xnp, yp), (xnm, ym)) = (eval(&xp, &up), eval(&xm, &um));
-        for i in 0..d.n_x {
-            let v = (xnp[i] - xnm[i]) / (2.0 * h);
-            if j < d.n_x { jac.a[(i, j)] = v } else { jac.b[(i, j - d.n_x)] = v }
-        }
-        for i in 0..d.n_y {
-            let v = (yp[i] - ym[i]) / (2.0 * h);
-            if j < d.n_x { jac.c[(i, j)] = v } else { jac.d[(i, j - d.n_x)] = v }
-        }
-    }
-    jac
+    StepJacobians::central_difference(model, x, u, 1e-6)
 }
 
 #[track_caller]
