@@ -1,36 +1,28 @@
 //! `cargo xtask`: the single orchestrator of the workspace (`docs/formats.md` §3).
 //!
-//! Only this crate reads and writes files; the library crates take text and data and return
-//! values. Each command lives in its own module with a `run` function. On bad input a
-//! command returns an error; [`cli_main`] prints it as one `error: …` line and exits with
-//! code 1. The binary (`main.rs`) only calls [`cli_main`]; the library exists so that the
-//! end-to-end tests of `tests/` can run [`reproduce_paper`] on their own study.
+//! Only the runner level reads and writes files; the library crates take text and data and
+//! return values. Each user command lives in its own module of `dhs_cli` with its options and
+//! a `run` function; the runtime commands, the paper's study (`reproduce-paper`, `merge`) and
+//! `ci` are this crate's. On bad input a command returns an error; [`cli_main`] prints it as
+//! one `error: …` line and exits with code 1. The binary (`main.rs`) only calls
+//! [`cli_main`]; the library exists so that the end-to-end tests of `tests/` can run
+//! [`reproduce_paper`] on their own study.
 
 #![allow(clippy::print_stdout)]
 
 mod ci;
-mod control;
-mod csvio;
-mod demand;
-mod evaluate;
-mod export;
-mod figures;
-mod forecast;
-mod fsutil;
-mod generate_data;
-mod generate_network;
-mod graph;
-mod hash;
-mod history;
-mod import;
-mod predict;
 mod reproduce;
 mod runtime_day;
 mod serve;
-mod simulate;
 #[cfg(test)]
 mod tidy;
-mod train;
+
+// The user commands and their file helpers are `dhs_cli`'s; imported under their module
+// names, they are `crate::csvio`, `crate::control`, … to the study and the runtime commands.
+use dhs_cli::{
+    control, csvio, demand, evaluate, export, figures, forecast, fsutil, generate_data,
+    generate_network, graph, hash, import, predict, simulate, train,
+};
 
 use std::process::ExitCode;
 

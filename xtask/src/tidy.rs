@@ -5,10 +5,10 @@
 //!   functions and types) and the workspace denies the two clippy lints;
 //! - every `.rs` file starts with a `//!` doc comment;
 //! - no `#[should_panic]` and no `#[ignore]` without a FIXME on the line above;
-//! - library crates include no file from outside their directory (so each packages on its
-//!   own), the crates' copies of workspace files equal them, and the committed configs read
-//!   (the training configs) or equal the crates' presets (the AROMA MPRBS experiment);
-//! - `cargo package --list` of every library crate lists what its sources include.
+//! - the crates under `crates/` include no file from outside their directory (so each packages
+//!   on its own), the crates' copies of workspace files equal them, and the committed configs
+//!   read (the training configs) or equal the crates' presets (the AROMA MPRBS experiment);
+//! - `cargo package --list` of every crate under `crates/` lists what its sources include.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -30,8 +30,30 @@ const INTERNAL: [&str; 8] = [
 const RUNNER: &str = "xtask";
 
 /// The runner-level crates under `crates/`: they read and write files (no `clippy.toml`), and
-/// only the runner depends on them.
-const RUNNER_CRATES: [&str; 1] = ["study-runner"];
+/// only the runner and the crates of [`runner_crate_users`] depend on them.
+const RUNNER_CRATES: [&str; 2] = ["study-runner", "dhs-cli"];
+
+/// The crates that may depend on a runner-level crate (besides the runner itself): the study
+/// engine serves the user commands' crate too (its content hash), and the end-to-end tests
+/// may call the user commands.
+fn runner_crate_users(krate: &str) -> &'static [&'static str] {
+    match krate {
+        "study-runner" => &["dhs-cli"],
+        "dhs-cli" => &["tests"],
+        _ => unreachable!("not a runner-level crate: {krate}"),
+    }
+}
+
+/// The internal crates a runner-level crate may depend on: the study engine is generic (none);
+/// the user commands sit on the library crates and the study engine, never on the runner or
+/// the Python bindings.
+fn runner_crate_deps(krate: &str) -> Vec<&'static str> {
+    match krate {
+        "study-runner" => Vec::new(),
+        "dhs-cli" => INTERNAL.iter().copied().chain(["study-runner"]).collect(),
+        _ => unreachable!("not a runner-level crate: {krate}"),
+    }
+}
 /// The Python bindings: runner level too, beside the runner; no library crate may depend on
 /// them, and they do not depend on the runner.
 const PYTHON: &str = "dhs-py";
@@ -230,37 +252,60 @@ fn no_should_panic_or_ignore_without_fixme() {
     }
 }
 
-/// Only xtask depends on the runner-level crates, and they depend on no crate of the
-/// workspace: the study engine is generic.
+/// Only xtask (and the crates of [`runner_crate_users`]) depends on the runner-level crates,
+/// and they depend only on the crates of [`runner_crate_deps`]: the study engine is generic,
+/// the user commands sit on the library crates.
 #[test]
 fn runner_crates_sit_beside_the_runner() {
     let deps = internal_deps();
     for ((krate, kind), names) in &deps {
         for runner in RUNNER_CRATES {
             assert!(
-                !names.contains(runner) || krate == RUNNER,
+                !names.contains(runner)
+                    || krate == RUNNER
+                    || runner_crate_users(runner).contains(&krate.as_str()),
                 "Architecture invariant broken: `{krate}` has a {kind} dependency on the \
-                 runner-level `{runner}`; only `{RUNNER}` may"
+                 runner-level `{runner}`; only `{RUNNER}` and {:?} may",
+                runner_crate_users(runner)
             );
         }
         if RUNNER_CRATES.contains(&krate.as_str()) {
-            panic!("Architecture invariant broken: `{krate}` depends on {names:?}");
+            let allowed = runner_crate_deps(krate);
+            for dep in names {
+                assert!(
+                    allowed.contains(&dep.as_str()),
+                    "Architecture invariant broken: `{krate}` has a {kind} dependency on `{dep}`; \
+                     allowed: {allowed:?}"
+                );
+            }
         }
     }
+    assert!(
+        deps.get(&("dhs-cli".to_string(), "normal".to_string()))
+            .is_some_and(|d| d.contains("dhs-graph")),
+        "`dhs-cli` is a workspace member on the library crates"
+    );
 }
 
-/// The library crates: every directory under `crates/` with a `Cargo.toml` (so a new crate is
-/// covered without being listed here), except the runner-level ones.
-fn library_crate_dirs() -> Vec<PathBuf> {
+/// Every directory under `crates/` with a `Cargo.toml` (so a new crate is covered without
+/// being listed here): the library crates and the runner-level ones.
+fn crate_dirs() -> Vec<PathBuf> {
     let mut dirs: Vec<PathBuf> = std::fs::read_dir(workspace_root().join("crates"))
         .expect("crates/ is readable")
         .flatten()
         .map(|e| e.path())
         .filter(|p| p.join("Cargo.toml").is_file())
-        .filter(|p| !p.file_name().is_some_and(|n| RUNNER_CRATES.iter().any(|r| n == *r)))
         .collect();
     dirs.sort();
     dirs
+}
+
+/// The library crates: the crates of [`crate_dirs`] except the runner-level ones.
+fn library_crate_dirs() -> Vec<PathBuf> {
+    crate_dirs()
+        .into_iter()
+        .filter(|p| !p.file_name().is_some_and(|n| RUNNER_CRATES.iter().any(|r| n == *r)))
+        .collect()
 }
 
 /// Library crates do no file I/O, enforced by clippy: every library crate directory holds the
@@ -369,12 +414,12 @@ fn crate_includes(dir: &Path) -> Vec<(String, String, PathBuf)> {
     out
 }
 
-/// A library crate packages on its own (`cargo package`): no `include_str!`/`include_bytes!`
-/// of a file outside its directory. Benches that measure the workspace's data read it at run
-/// time instead.
+/// A crate under `crates/` (library or runner-level) packages on its own (`cargo package`): no
+/// `include_str!`/`include_bytes!` of a file outside its directory. Benches and tests that
+/// use the workspace's data read it at run time instead.
 #[test]
-fn library_crates_include_no_file_outside_their_directory() {
-    for dir in library_crate_dirs() {
+fn crates_include_no_file_outside_their_directory() {
+    for dir in crate_dirs() {
         let crate_dir = dir.canonicalize().expect("crate directory");
         for (file, rel, target) in crate_includes(&dir) {
             assert!(
@@ -386,13 +431,14 @@ fn library_crates_include_no_file_outside_their_directory() {
     }
 }
 
-/// `cargo package --list` of every library crate succeeds and lists its `src/lib.rs` and every
-/// file its sources include (a file the package leaves out would break its build from the
-/// `.crate`). A full `cargo package` also needs the internal dependencies on a registry.
+/// `cargo package --list` of every crate under `crates/` (library or runner-level) succeeds
+/// and lists its `src/lib.rs` and every file its sources include (a file the package leaves
+/// out would break its build from the `.crate`). A full `cargo package` also needs the
+/// internal dependencies on a registry.
 #[test]
-fn library_crates_package() {
+fn crates_package() {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_string());
-    for dir in library_crate_dirs() {
+    for dir in crate_dirs() {
         let name = dir.file_name().expect("a name").to_string_lossy().into_owned();
         let out = Command::new(&cargo)
             .args(["package", "--list", "--no-verify", "--allow-dirty", "--offline", "-p", &name])

@@ -29,18 +29,26 @@ pub(crate) enum Stage {
 const GRAPH: &[&str] = &[
     "Cargo.lock",
     "crates/dhs-graph/",
-    "xtask/src/graph.rs",
-    "xtask/src/figures.rs",
+    "crates/dhs-cli/src/graph.rs",
+    "crates/dhs-cli/src/figures.rs",
     "xtask/src/reproduce/stages.rs",
 ];
-const SIM: &[&str] =
-    &["crates/dhs-signals/", "crates/dhs-sim/", "xtask/src/csvio.rs", "xtask/src/generate_data.rs"];
-const TRAIN: &[&str] =
-    &["crates/rnn-core/", "crates/pi-rnn/", "xtask/src/train", "xtask/src/reproduce/grid.rs"];
+const SIM: &[&str] = &[
+    "crates/dhs-signals/",
+    "crates/dhs-sim/",
+    "crates/dhs-cli/src/csvio.rs",
+    "crates/dhs-cli/src/generate_data.rs",
+];
+const TRAIN: &[&str] = &[
+    "crates/rnn-core/",
+    "crates/pi-rnn/",
+    "crates/dhs-cli/src/train",
+    "xtask/src/reproduce/grid.rs",
+];
 const CONTROL: &[&str] = &[
     "crates/nmpc/",
     "crates/dhs-control/",
-    "xtask/src/control/",
+    "crates/dhs-cli/src/control/",
     "xtask/src/reproduce/control_stage.rs",
 ];
 

@@ -38,7 +38,7 @@ fallback_t0s_c = 75.0
 fn a_short_day_writes_its_log_state_and_summary() {
     let tmp = tempfile::tempdir().expect("temporary directory");
     let model = tmp.path().join("model");
-    crate::control::tests::write_tiny_model(&model);
+    dhs_cli::test_support::write_tiny_model(&model);
     let config = tmp.path().join("runtime.toml");
     std::fs::write(&config, CONFIG).expect("config");
     let faults = tmp.path().join("faults.toml");

@@ -8,7 +8,7 @@ use crate::train::{TrainArgs, read_table};
 use crate::{csvio, evaluate, predict, train};
 
 fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
 /// A fresh scratch directory, removed when the returned guard drops.

@@ -24,7 +24,7 @@ pub(crate) enum CoordinatesArg {
 
 /// Options of `cargo xtask import`.
 #[derive(clap::Args)]
-pub(crate) struct ImportArgs {
+pub struct ImportArgs {
     /// A DHNx CSV folder or a GeoJSON file.
     pub(crate) src: PathBuf,
     /// The network TOML to write (`docs/formats.md` §2).
@@ -53,7 +53,8 @@ pub(crate) struct ImportArgs {
     pub(crate) coordinates: CoordinatesArg,
 }
 
-pub(crate) fn run(args: ImportArgs) -> anyhow::Result<()> {
+/// Runs `cargo xtask import`.
+pub fn run(args: ImportArgs) -> anyhow::Result<()> {
     let src = &args.src;
     crate::fsutil::check_outputs(std::slice::from_ref(&args.out), &[src])?;
     let stem = src.file_stem().map(|s| s.to_string_lossy().into_owned());

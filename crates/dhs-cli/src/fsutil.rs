@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 
 /// Reads a UTF-8 file; the error names the path.
-pub(crate) fn read_text(path: &Path) -> anyhow::Result<String> {
+pub fn read_text(path: &Path) -> anyhow::Result<String> {
     std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))
 }
 
@@ -80,7 +80,7 @@ fn identity(path: &Path) -> Option<PathBuf> {
 /// Refuses any of `outputs` that exists and is not a regular file, or that is the same file as
 /// one of `inputs` (by identity; inputs that are directories are compared with every file
 /// directly inside them). Call before any work is done.
-pub(crate) fn check_outputs(outputs: &[PathBuf], inputs: &[&Path]) -> anyhow::Result<()> {
+pub fn check_outputs(outputs: &[PathBuf], inputs: &[&Path]) -> anyhow::Result<()> {
     let mut ids = Vec::new();
     for input in inputs {
         if input.is_dir() {
@@ -125,7 +125,7 @@ pub(crate) fn check_finite<'a>(
 /// An error as the one line `cli_main` prints: the causes joined by `: `, outermost first,
 /// each cause once (a cause whose text the previous one already contains is left out, as
 /// errors that print their source would repeat it), line breaks folded.
-pub(crate) fn error_line(err: &anyhow::Error) -> String {
+pub fn error_line(err: &anyhow::Error) -> String {
     let mut parts: Vec<String> = Vec::new();
     for cause in err.chain() {
         let text = cause.to_string().split_whitespace().collect::<Vec<_>>().join(" ");
@@ -140,7 +140,7 @@ pub(crate) fn error_line(err: &anyhow::Error) -> String {
 /// Writes `bytes` to `path` atomically: a temporary file in the same directory, then rename.
 /// Parent directories are created. A reader never sees a half-written file. An existing `path`
 /// that is not a regular file (a symbolic link, a device, a FIFO) is refused.
-pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     check_file_type(path)?;
     if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent)

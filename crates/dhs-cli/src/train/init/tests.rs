@@ -8,7 +8,7 @@ use crate::train::{TrainArgs, run};
 use crate::{csvio, evaluate};
 
 fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
 /// A data set of `samples` rows on `network` (a `configs/` file) and a 2-epoch config of

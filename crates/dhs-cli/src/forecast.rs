@@ -21,7 +21,7 @@ use crate::fsutil;
 /// Options of `cargo xtask forecast`.
 #[derive(clap::Args)]
 #[command(group(clap::ArgGroup::new("input").required(true).args(["history", "profile"])))]
-pub(crate) struct ForecastArgs {
+pub struct ForecastArgs {
     /// History CSV: `time` (ISO 8601, consecutive hours), `T_out` (°C), `P_<id>` and/or
     /// `P_total` (kW).
     #[arg(long)]
@@ -139,7 +139,8 @@ fn history_from_profile(path: &Path, meta_file: &Path) -> anyhow::Result<History
     History::from_loads(weather, names, &loads).with_context(|| format!("{}", path.display()))
 }
 
-pub(crate) fn run(args: ForecastArgs) -> anyhow::Result<()> {
+/// Runs `cargo xtask forecast`.
+pub fn run(args: ForecastArgs) -> anyhow::Result<()> {
     let (input, meta) = match (&args.history, &args.profile) {
         (Some(h), _) => (h.clone(), None),
         (None, Some(p)) => (p.clone(), Some(meta_path(p))),

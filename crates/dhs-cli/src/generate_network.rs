@@ -13,7 +13,7 @@ use crate::fsutil::write_atomic;
 
 /// Options of `cargo xtask generate-network`.
 #[derive(clap::Args)]
-pub(crate) struct GenerateNetworkArgs {
+pub struct GenerateNetworkArgs {
     /// Number of buildings (loads).
     #[arg(long)]
     pub(crate) loads: usize,
@@ -28,7 +28,8 @@ pub(crate) struct GenerateNetworkArgs {
     pub(crate) out: PathBuf,
 }
 
-pub(crate) fn run(args: GenerateNetworkArgs) -> anyhow::Result<()> {
+/// Runs `cargo xtask generate-network`.
+pub fn run(args: GenerateNetworkArgs) -> anyhow::Result<()> {
     crate::fsutil::check_outputs(std::slice::from_ref(&args.out), &[])?;
     let options = ImportOptions {
         name: format!("district-{}-loads-seed{}", args.loads, args.seed),

@@ -123,7 +123,7 @@ fn arrow(area: &Area<'_>, a: (i32, i32), b: (i32, i32), r: f64, color: RGBColor,
 
 /// Two panels: the network in supply direction (pipes labelled with their length) and the
 /// reduced graph of `eq:reducededge` on the same positions (delayed edges in red).
-pub(crate) fn graphs_svg(net: &Network, reduced: &ReducedGraph) -> anyhow::Result<String> {
+pub fn graphs_svg(net: &Network, reduced: &ReducedGraph) -> anyhow::Result<String> {
     let pos = layout(net, reduced);
     let (w, h) = (1200u32, 520u32);
     let mut svg = String::new();
@@ -185,19 +185,25 @@ pub(crate) fn graphs_svg(net: &Network, reduced: &ReducedGraph) -> anyhow::Resul
 }
 
 /// One named line of a time-series panel: (x, y) points.
-pub(crate) struct Series {
-    pub(crate) name: String,
-    pub(crate) points: Vec<(f64, f64)>,
+pub struct Series {
+    /// The legend entry.
+    pub name: String,
+    /// The (x, y) points.
+    pub points: Vec<(f64, f64)>,
     /// Draw as a thin black bound line instead of a coloured series.
-    pub(crate) bound: bool,
+    pub bound: bool,
 }
 
 /// One panel of [`timeseries_svg`]: a title, axis labels and its series.
-pub(crate) struct Panel {
-    pub(crate) title: String,
-    pub(crate) x_label: String,
-    pub(crate) y_label: String,
-    pub(crate) series: Vec<Series>,
+pub struct Panel {
+    /// The panel title.
+    pub title: String,
+    /// The x axis label.
+    pub x_label: String,
+    /// The y axis label.
+    pub y_label: String,
+    /// The lines of the panel.
+    pub series: Vec<Series>,
 }
 
 const PALETTE: [RGBColor; 8] = [
@@ -212,14 +218,14 @@ const PALETTE: [RGBColor; 8] = [
 ];
 
 /// Panels stacked vertically, each a line chart with a legend. Empty panels are skipped.
-pub(crate) fn timeseries_svg(panels: &[Panel]) -> anyhow::Result<String> {
+pub fn timeseries_svg(panels: &[Panel]) -> anyhow::Result<String> {
     line_panels_svg(panels, false)
 }
 
 /// As [`timeseries_svg`], with a marker on every point and the y axis from zero (at least 0.1
 /// high): trade-off curves of non-negative quantities over a few settings, where a series may
 /// be a single point.
-pub(crate) fn curves_svg(panels: &[Panel]) -> anyhow::Result<String> {
+pub fn curves_svg(panels: &[Panel]) -> anyhow::Result<String> {
     line_panels_svg(panels, true)
 }
 
@@ -303,16 +309,20 @@ fn line_panels_svg(panels: &[Panel], markers: bool) -> anyhow::Result<String> {
 }
 
 /// One bar of [`bars_svg`]: a value with an interval (e.g. a mean and its confidence interval).
-pub(crate) struct Bar {
-    pub(crate) name: String,
-    pub(crate) value: f64,
-    pub(crate) lower: f64,
-    pub(crate) upper: f64,
+pub struct Bar {
+    /// The row label.
+    pub name: String,
+    /// The value (positive).
+    pub value: f64,
+    /// The lower end of the interval (positive).
+    pub lower: f64,
+    /// The upper end of the interval (positive).
+    pub upper: f64,
 }
 
 /// Horizontal bars on a logarithmic value axis (times spanning nanoseconds to seconds), one
 /// row per bar with its name, the interval drawn as a whisker. Values must be positive.
-pub(crate) fn bars_svg(title: &str, x_label: &str, bars: &[Bar]) -> anyhow::Result<String> {
+pub fn bars_svg(title: &str, x_label: &str, bars: &[Bar]) -> anyhow::Result<String> {
     if let Some(b) = bars.iter().find(|b| !(b.lower > 0.0 && b.value > 0.0 && b.upper > 0.0)) {
         return Err(anyhow!("bar `{}`: values must be positive for a log axis", b.name));
     }

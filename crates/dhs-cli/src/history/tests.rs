@@ -10,7 +10,7 @@ use crate::train::TrainArgs;
 use crate::{csvio, evaluate, predict, train};
 
 fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
 /// The AROMA MPRBS data set of 400 samples as a history: `time` in ISO 8601 at +01:00 from

@@ -3,7 +3,7 @@
 use super::*;
 
 fn aroma() -> Network {
-    Network::from_toml_str(include_str!("../../../configs/aroma.toml")).unwrap()
+    Network::from_toml_str(dhs_graph::AROMA_TOML).unwrap()
 }
 
 const HEADER: &str = "time_s,T0s,P_1,P_2,P_3,P_4,P_5";
@@ -78,9 +78,7 @@ fn toml_errors_are_one_line_with_the_line_number() {
 #[test]
 fn generated_csv_is_byte_identical_for_a_seed() {
     let net = aroma();
-    let cfg: dhs_sim::MprbsConfig =
-        toml::from_str(include_str!("../../../configs/data/aroma_mprbs.toml")).unwrap();
-    let cfg = dhs_sim::MprbsConfig { warmup_samples: 5, ..cfg };
+    let cfg = dhs_sim::MprbsConfig { warmup_samples: 5, ..dhs_sim::MprbsConfig::aroma() };
     let text = |seed| format_dataset(&dhs_sim::generate_mprbs(&net, &cfg, 40, seed).unwrap());
     assert_eq!(text(3), text(3));
     assert_ne!(text(3), text(4));
@@ -98,14 +96,16 @@ fn atomic_write_replaces_the_file() {
     assert_eq!(entries.len(), 1);
 }
 
-/// Runs `cargo xtask simulate` with `args` (after the subcommand).
+/// Runs `cargo xtask simulate` with `args` (after the subcommand): its options parsed as the
+/// command line parses them.
 fn simulate_cli(args: &[&str]) -> anyhow::Result<()> {
-    use clap::Parser;
-    let cli = crate::Cli::try_parse_from(["xtask", "simulate"].iter().chain(args))?;
-    match cli.command {
-        crate::Command::Simulate(a) => crate::simulate::run(a),
-        _ => unreachable!("parsed as simulate"),
+    #[derive(clap::Parser)]
+    struct Simulate {
+        #[command(flatten)]
+        args: crate::simulate::SimulateArgs,
     }
+    let cli = <Simulate as clap::Parser>::try_parse_from(["simulate"].iter().chain(args))?;
+    crate::simulate::run(cli.args)
 }
 
 /// `simulate` writes the library's standard table by default, the same table as the first
@@ -114,7 +114,8 @@ fn simulate_cli(args: &[&str]) -> anyhow::Result<()> {
 fn simulate_outputs_standard_by_default_and_full_on_request() {
     let dir = tempfile::tempdir().unwrap();
     let path = |name: &str| dir.path().join(name).display().to_string();
-    let net_text = include_str!("../../../tests/fixtures/tiny/network.toml");
+    let tiny = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/fixtures/tiny/network.toml");
+    let net_text = &std::fs::read_to_string(tiny).unwrap();
     std::fs::write(path("net.toml"), net_text).unwrap();
     let inputs = "time_s,T0s,P_1,P_2\n0,75,60,90\n300,70,100,150\n600,80,20,150\n900,72,50,40\n";
     std::fs::write(path("in.csv"), inputs).unwrap();

@@ -12,7 +12,7 @@ use crate::train::read_table;
 
 /// Options of `cargo xtask evaluate`.
 #[derive(clap::Args)]
-pub(crate) struct EvaluateArgs {
+pub struct EvaluateArgs {
     /// Model directory (`model.json` + `model.safetensors`).
     #[arg(long)]
     pub(crate) model: PathBuf,
@@ -37,7 +37,7 @@ pub(crate) struct EvaluateArgs {
 }
 
 /// Reads a model directory through `pi_rnn::LoadedModel::from_bytes`; errors name the file.
-pub(crate) fn read_model(dir: &Path) -> anyhow::Result<LoadedModel> {
+pub fn read_model(dir: &Path) -> anyhow::Result<LoadedModel> {
     if !dir.is_dir() {
         bail!("{}: not a model directory", dir.display());
     }
@@ -50,7 +50,8 @@ pub(crate) fn read_model(dir: &Path) -> anyhow::Result<LoadedModel> {
         .with_context(|| format!("{} + {}", json_path.display(), st_path.display()))
 }
 
-pub(crate) fn run(args: EvaluateArgs) -> anyhow::Result<()> {
+/// Runs `cargo xtask evaluate`.
+pub fn run(args: EvaluateArgs) -> anyhow::Result<()> {
     // The data first: a bad data file is reported whatever the model directory holds (a
     // history is resampled to the model's sample time, so it needs the model first).
     let (table, model, resampled) = if crate::history::is_history_file(&args.data)? {

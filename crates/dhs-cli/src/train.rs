@@ -31,7 +31,7 @@ use crate::csvio;
 
 /// Options of `cargo xtask train`.
 #[derive(clap::Args)]
-pub(crate) struct TrainArgs {
+pub struct TrainArgs {
     /// Training config (TOML, `configs/train/*.toml`).
     #[arg(long)]
     pub(crate) config: PathBuf,
@@ -68,23 +68,24 @@ pub(crate) struct TrainArgs {
 /// A training config file.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub(crate) struct TrainFile {
+pub struct TrainFile {
     /// Network description, relative to the config file.
     network: PathBuf,
     model: ModelConfig,
     split: SplitConfig,
-    pub(crate) train: TrainConfig,
+    /// The `[train]` table.
+    pub train: TrainConfig,
 }
 
 impl TrainFile {
     /// The network path as written (relative to the config file).
-    pub(crate) fn network_path(&self) -> &Path {
+    pub fn network_path(&self) -> &Path {
         &self.network
     }
 
     /// Whether `other` trains the same model on the same network and split with the same
     /// settings, `train.physics_loss` aside.
-    pub(crate) fn same_but_physics_loss(&self, other: &TrainFile) -> bool {
+    pub fn same_but_physics_loss(&self, other: &TrainFile) -> bool {
         let plain = |t: &TrainConfig| TrainConfig { physics_loss: None, ..t.clone() };
         self.network == other.network
             && self.model == other.model
@@ -93,44 +94,45 @@ impl TrainFile {
     }
 
     /// True for the linear kinds `arx`, `oe`, `ss`.
-    /// The model kind.
     /// The `[model]` table.
-    #[cfg(test)]
-    pub(crate) fn model(&self) -> &ModelConfig {
+    pub fn model(&self) -> &ModelConfig {
         &self.model
     }
 
-    pub(crate) fn model_kind(&self) -> pi_rnn::ModelKind {
+    /// The model kind.
+    pub fn model_kind(&self) -> pi_rnn::ModelKind {
         self.model.kind
     }
 
     /// Standard models: `model.layers` as written (absent: loads + 1).
-    pub(crate) fn model_layers(&self) -> Option<usize> {
+    pub fn model_layers(&self) -> Option<usize> {
         self.model.layers
     }
 
     /// The optimizer of `[train]`.
-    pub(crate) fn train_optimizer(&self) -> rnn_core::OptimizerConfig {
+    pub fn train_optimizer(&self) -> rnn_core::OptimizerConfig {
         self.train.optimizer
     }
 
-    pub(crate) fn is_linear(&self) -> bool {
+    /// Whether the model is a linear baseline (ARX, OE or state space).
+    pub fn is_linear(&self) -> bool {
         matches!(self.model.hidden, pi_rnn::HiddenSizes::Linear(_))
     }
 
     /// `split.samples`: the first rows the split uses (all rows if `None`).
-    pub(crate) fn split_samples(&self) -> Option<usize> {
+    pub fn split_samples(&self) -> Option<usize> {
         self.split.samples
     }
 }
 
 /// Reads a numeric CSV into a [`Table`]; errors name the file, row and column.
-pub(crate) fn read_table(path: &Path) -> anyhow::Result<Table> {
+pub fn read_table(path: &Path) -> anyhow::Result<Table> {
     let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
     Table::from_csv_str(&text).with_context(|| format!("{}", path.display()))
 }
 
-pub(crate) fn read_config(path: &Path) -> anyhow::Result<TrainFile> {
+/// Reads and validates a training config TOML; errors name the file and table.
+pub fn read_config(path: &Path) -> anyhow::Result<TrainFile> {
     let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
     let cfg: TrainFile = csvio::parse_toml(path, &text)?;
     cfg.model.validate().with_context(|| format!("{}: [model]", path.display()))?;
@@ -139,20 +141,25 @@ pub(crate) fn read_config(path: &Path) -> anyhow::Result<TrainFile> {
 }
 
 /// A prepared identification ([`Identification`]) with its model description and split.
-pub(crate) struct Prepared {
-    pub(crate) file: ModelFile,
-    pub(crate) split: Split,
+pub struct Prepared {
+    /// The model description (`model.json`).
+    pub file: ModelFile,
+    /// The data split.
+    pub split: Split,
     ident: Identification,
     /// Write the initial model without training (`--epochs 0`).
     untrained: bool,
 }
 
 /// One trained seed.
-pub(crate) struct RunResult {
+pub struct RunResult {
     pub(crate) seed: u64,
-    pub(crate) report: TrainReport,
-    pub(crate) test: Metrics,
-    pub(crate) wall_s: f64,
+    /// The training report.
+    pub report: TrainReport,
+    /// The free-run metrics on the test split.
+    pub test: Metrics,
+    /// Wall time of the training, s.
+    pub wall_s: f64,
     pub(crate) dir: PathBuf,
     /// Linear models: their orders as written in `model.json` (`na=2 nb=4 nk=0`, ...).
     pub(crate) orders: Option<String>,
@@ -161,7 +168,7 @@ pub(crate) struct RunResult {
 }
 
 /// The orders of a linear model file, for the summary lines.
-pub(crate) fn linear_orders(file: &ModelFile) -> Option<String> {
+pub fn linear_orders(file: &ModelFile) -> Option<String> {
     match file.architecture {
         Architecture::Arx { arx: Some(o) } => Some(format!("na={} nb={} nk={}", o.na, o.nb, o.nk)),
         Architecture::Oe { oe: o } => Some(format!("nb={} nf={} nk={}", o.nb, o.nf, o.nk)),
@@ -175,7 +182,7 @@ pub(crate) const OUTPUT_FILES: [&str; 3] = ["model.safetensors", "model.json", "
 
 /// Trains one seed with the prepared trainer settings (their seed replaced by `seed`) and
 /// writes `model.safetensors`, `model.json` and `history.csv` into `dir`, each atomically.
-pub(crate) fn train_one(
+pub fn train_one(
     prep: &Prepared,
     seed: u64,
     dir: &Path,
@@ -207,7 +214,7 @@ pub(crate) fn train_one(
 /// Reads the network and the data of a training config and prepares the identification
 /// ([`Identification::prepare`]: loads match, sample time from `time_s`, split, statistics
 /// of the training block).
-pub(crate) fn prepare(
+pub fn prepare(
     config_path: &Path,
     cfg: &TrainFile,
     data_path: &Path,
@@ -243,7 +250,8 @@ pub(crate) fn prepare_table(
     })
 }
 
-pub(crate) fn mean_std(v: &[f64]) -> (f64, f64) {
+/// The mean and the sample standard deviation (0 for fewer than two values).
+pub fn mean_std(v: &[f64]) -> (f64, f64) {
     let n = v.len() as f64;
     let m = v.iter().sum::<f64>() / n;
     let s = if v.len() > 1 {
@@ -254,7 +262,8 @@ pub(crate) fn mean_std(v: &[f64]) -> (f64, f64) {
     (m, s)
 }
 
-pub(crate) fn run(args: TrainArgs) -> anyhow::Result<()> {
+/// Runs `cargo xtask train`.
+pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let mut cfg = read_config(&args.config)?;
     if let Some(e) = args.epochs.filter(|&e| e > 0) {
         cfg.train.epochs = e;

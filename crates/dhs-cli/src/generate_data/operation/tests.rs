@@ -9,7 +9,7 @@ use dhs_signals::history::History;
 use super::{OperationArgs, OperationKind, run};
 
 fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
 fn args(excite_days: usize, noise: bool, missing: f64) -> OperationArgs {

@@ -26,7 +26,7 @@ use crate::{csvio, fsutil};
 
 /// Options of `cargo xtask demand`.
 #[derive(clap::Args)]
-pub(crate) struct DemandArgs {
+pub struct DemandArgs {
     /// Network description (TOML, `docs/formats.md` §2); each load's `building_class`.
     #[arg(long)]
     network: PathBuf,
@@ -81,7 +81,7 @@ pub(crate) struct DemandArgs {
 const MAX_DAYS: usize = 3660;
 
 fn default_price() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/control/day.csv")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/control/day.csv")
 }
 
 fn meta_path(out: &Path) -> PathBuf {
@@ -277,7 +277,8 @@ fn period_hours(
     Ok((0..days * 24).map(|k| (first * 24 + k) % weather.len()).collect())
 }
 
-pub(crate) fn run(args: DemandArgs) -> anyhow::Result<()> {
+/// Runs `cargo xtask demand`.
+pub fn run(args: DemandArgs) -> anyhow::Result<()> {
     let price_path =
         args.price_series.clone().or_else(|| args.price.clone()).unwrap_or_else(default_price);
     let meta_file = meta_path(&args.out);

@@ -15,7 +15,7 @@ use crate::train::read_table;
 
 /// Options of `cargo xtask predict`.
 #[derive(clap::Args)]
-pub(crate) struct PredictArgs {
+pub struct PredictArgs {
     /// Model directory (`model.json` + `model.safetensors`).
     #[arg(long)]
     pub(crate) model: PathBuf,
@@ -32,7 +32,8 @@ pub(crate) struct PredictArgs {
     pub(crate) history: crate::history::HistoryArgs,
 }
 
-pub(crate) fn run(args: PredictArgs) -> anyhow::Result<()> {
+/// Runs `cargo xtask predict`.
+pub fn run(args: PredictArgs) -> anyhow::Result<()> {
     crate::fsutil::check_outputs(std::slice::from_ref(&args.out), &[&args.model, &args.inputs])?;
     // The inputs first: a bad input file is reported whatever the model directory holds (a
     // history is resampled to the model's sample time, so it needs the model first).

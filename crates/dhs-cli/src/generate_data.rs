@@ -17,7 +17,7 @@ mod operation;
 
 /// Options of `cargo xtask generate-data`.
 #[derive(clap::Args)]
-pub(crate) struct GenerateDataArgs {
+pub struct GenerateDataArgs {
     /// Network description (TOML, `docs/formats.md` §2).
     #[arg(long)]
     network: PathBuf,
@@ -49,10 +49,11 @@ pub(crate) struct GenerateDataArgs {
 }
 
 fn default_config() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/data/aroma_mprbs.toml")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/data/aroma_mprbs.toml")
 }
 
-pub(crate) fn read_mprbs_config(path: &Path) -> anyhow::Result<MprbsConfig> {
+/// Reads and validates an MPRBS experiment TOML; errors name the file.
+pub fn read_mprbs_config(path: &Path) -> anyhow::Result<MprbsConfig> {
     let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
     let cfg: MprbsConfig = csvio::parse_toml(path, &text)?;
     cfg.validate().with_context(|| format!("{}", path.display()))?;
@@ -79,7 +80,8 @@ fn meta_path(out: &Path) -> PathBuf {
     out.with_file_name(format!("{stem}.meta.json"))
 }
 
-pub(crate) fn run(args: GenerateDataArgs) -> anyhow::Result<()> {
+/// Runs `cargo xtask generate-data`.
+pub fn run(args: GenerateDataArgs) -> anyhow::Result<()> {
     if args.operation.operation.is_some() {
         return operation::run(
             &args.network,
@@ -219,7 +221,7 @@ pub(crate) fn run(args: GenerateDataArgs) -> anyhow::Result<()> {
 
 /// The metadata JSON written beside a generated data set: seed, configs, column statistics,
 /// per-pipe reversal fractions and flow ranges, valve saturation, pump head, unmet heat.
-pub(crate) fn meta_json(
+pub fn meta_json(
     network: &Network,
     ds: &Dataset,
     network_file: &str,

@@ -49,7 +49,7 @@ pub(crate) fn unmet_summary(network: &Network, ds: &Dataset) -> String {
 }
 
 /// Reads and validates a network description.
-pub(crate) fn read_network(path: &Path) -> anyhow::Result<Network> {
+pub fn read_network(path: &Path) -> anyhow::Result<Network> {
     let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
     Network::from_toml_str(&text)
         .map_err(|e| anyhow::anyhow!("{}: {}", path.display(), one_line(&e.to_string())))
@@ -67,10 +67,7 @@ pub(crate) fn one_line(message: &str) -> String {
 }
 
 /// Parses a TOML config; the error is one line with the file, line and column.
-pub(crate) fn parse_toml<T: serde::de::DeserializeOwned>(
-    path: &Path,
-    text: &str,
-) -> anyhow::Result<T> {
+pub fn parse_toml<T: serde::de::DeserializeOwned>(path: &Path, text: &str) -> anyhow::Result<T> {
     toml::from_str(text).map_err(|e: toml::de::Error| {
         let at = e.span().map_or(String::new(), |span| {
             let line = text[..span.start].matches('\n').count() + 1;
@@ -167,7 +164,7 @@ pub(crate) fn parse_inputs(text: &str, network: &Network) -> anyhow::Result<Inpu
 
 /// The CSV text of a data set: `time_s` with its shortest exact representation, every other
 /// value with 4 decimals (0.1 mK, 0.1 W, 0.1 g/s). Deterministic.
-pub(crate) fn format_dataset(ds: &Dataset) -> String {
+pub fn format_dataset(ds: &Dataset) -> String {
     let n = ds.columns.len();
     let mut out = String::with_capacity(ds.n_rows() * n * 10 + 256);
     out.push_str(&ds.columns.join(","));
@@ -235,7 +232,7 @@ pub(crate) fn check_dataset_finite(ds: &Dataset, out: &Path) -> anyhow::Result<(
 }
 
 /// Mean, standard deviation (population), minimum and maximum of every column.
-pub(crate) fn column_stats(ds: &Dataset) -> Vec<(String, [f64; 4])> {
+pub fn column_stats(ds: &Dataset) -> Vec<(String, [f64; 4])> {
     ds.columns
         .iter()
         .enumerate()

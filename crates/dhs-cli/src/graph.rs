@@ -18,7 +18,7 @@ use serde_json::json;
 
 /// Options of `cargo xtask graph`.
 #[derive(clap::Args)]
-pub(crate) struct GraphArgs {
+pub struct GraphArgs {
     /// The network description (TOML, `docs/formats.md` §2).
     network: PathBuf,
     /// Print the JSON object of `docs/formats.md` §3 instead of the text summary.
@@ -29,7 +29,8 @@ pub(crate) struct GraphArgs {
     dot: bool,
 }
 
-pub(crate) fn run(args: GraphArgs) -> anyhow::Result<()> {
+/// Runs `cargo xtask graph`.
+pub fn run(args: GraphArgs) -> anyhow::Result<()> {
     let file = args.network.display().to_string();
     let text = std::fs::read_to_string(&args.network).with_context(|| file.clone())?;
     let net = Network::from_toml_str(&text).with_context(|| file.clone())?;
@@ -51,7 +52,7 @@ fn pair(&(i, j): &(NodeId, NodeId)) -> [u32; 2] {
 }
 
 /// The JSON object of `docs/formats.md` §3, keys in the contract's order, one key per line.
-pub(crate) fn to_json(net: &Network, oriented: &OrientedGraph, reduced: &ReducedGraph) -> String {
+pub fn to_json(net: &Network, oriented: &OrientedGraph, reduced: &ReducedGraph) -> String {
     let ids = |list: &[NodeId]| list.iter().map(|id| id.0).collect::<Vec<_>>();
     let nodes: Vec<String> = net
         .nodes()
@@ -109,7 +110,8 @@ fn distance(reduced: &ReducedGraph, id: NodeId) -> String {
     reduced.distance_m(id).map_or("unreachable".to_string(), |d| format!("{d:.1} m"))
 }
 
-pub(crate) fn to_text(net: &Network, oriented: &OrientedGraph, reduced: &ReducedGraph) -> String {
+/// The default text summary of `graph`.
+pub fn to_text(net: &Network, oriented: &OrientedGraph, reduced: &ReducedGraph) -> String {
     let n_loads = net.load_ids().len();
     let n_bidirectional = net.pipes().iter().filter(|p| p.bidirectional).count();
     let mut s = String::new();
@@ -202,7 +204,8 @@ fn node_style(net: &Network, id: NodeId) -> &'static str {
     }
 }
 
-pub(crate) fn to_dot(net: &Network, reduced: &ReducedGraph) -> String {
+/// The Graphviz digraph of `graph --dot`.
+pub fn to_dot(net: &Network, reduced: &ReducedGraph) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "digraph {} {{", quote(net.name()));
     let _ =

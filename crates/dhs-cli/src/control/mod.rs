@@ -4,7 +4,7 @@
 //! and writes `summary.json` and `trajectory.csv` atomically.
 
 #[cfg(test)]
-pub(crate) mod tests;
+mod tests;
 
 use std::path::{Path, PathBuf};
 
@@ -19,7 +19,7 @@ use crate::fsutil::{read_text, write_atomic};
 
 /// Which controller runs the day.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub(crate) enum ControllerKind {
+pub enum ControllerKind {
     /// Economic NMPC on the identified model (`--model`).
     Nmpc,
     /// Constant supply temperature `rule.t0s_c`.
@@ -30,7 +30,7 @@ pub(crate) enum ControllerKind {
 
 /// Options of `cargo xtask control`.
 #[derive(clap::Args)]
-pub(crate) struct ControlArgs {
+pub struct ControlArgs {
     /// Network description (TOML, docs/formats.md §2).
     #[arg(long)]
     network: PathBuf,
@@ -100,33 +100,41 @@ impl From<ObserverArg> for ObserverKind {
 /// samples, another observer, a multiplicative demand forecast error, measurement noise, a
 /// back-off of the T_s lower bound, the rule's set-point, the NMPC's form of P0.
 #[derive(Debug, Clone, Copy, Default)]
-pub(crate) struct Adjust<'a> {
-    pub(crate) steps: Option<usize>,
-    pub(crate) observer: Option<ObserverKind>,
-    pub(crate) forecast_relative_std: Option<f64>,
-    pub(crate) noise: Option<MeasurementNoise>,
+pub struct Adjust<'a> {
+    /// The number of control steps, instead of the scenario's `steps`.
+    pub steps: Option<usize>,
+    /// The state observer, instead of the scenario's `[observer] kind`.
+    pub observer: Option<ObserverKind>,
+    /// A multiplicative demand forecast error of this relative standard deviation.
+    pub forecast_relative_std: Option<f64>,
+    /// The measurement noise, instead of the scenario's.
+    pub noise: Option<MeasurementNoise>,
     /// The back-off of the loads' lower T_s bounds: when any of these three is set, they
     /// replace the scenario's whole `[backoff]` (an unset one is 0 or absent).
-    pub(crate) backoff_ts_min_k: Option<f64>,
-    pub(crate) backoff_model_quantile: Option<f64>,
-    pub(crate) backoff_adaptive: Option<nmpc::AdaptiveConfig>,
+    pub backoff_ts_min_k: Option<f64>,
+    /// `backoff.model_quantile`: the quantile of the model's validation error added to the
+    /// fixed back-off (see `backoff_ts_min_k`).
+    pub backoff_model_quantile: Option<f64>,
+    /// `backoff.adaptive`: adaptive back-off margins (see `backoff_ts_min_k`).
+    pub backoff_adaptive: Option<nmpc::AdaptiveConfig>,
     /// The rule-based policy's supply temperature, instead of the scenario's `rule.t0s_c`.
-    pub(crate) rule_t0s_c: Option<f64>,
+    pub rule_t0s_c: Option<f64>,
     /// The NMPC's form of P0, instead of the scenario's `nmpc.p0_form`.
-    pub(crate) p0_form: Option<nmpc::PowerForm>,
+    pub p0_form: Option<nmpc::PowerForm>,
     /// The true demands as the forecast, instead of the scenario's `[forecast]`.
-    pub(crate) perfect_forecast: bool,
+    pub perfect_forecast: bool,
     /// Commission the heating curve's shift before the day (`--tune`).
-    pub(crate) tune_heating_curve: bool,
+    pub tune_heating_curve: bool,
     /// A part of a period scenario: its first calendar day (MM-DD) and its days.
-    pub(crate) part: Option<(&'a str, usize)>,
+    pub part: Option<(&'a str, usize)>,
     /// The model's identification data: its validation-error quantiles are computed from
     /// them when its `model.json` does not record them.
-    pub(crate) validation_data: Option<&'a pi_rnn::Table>,
+    pub validation_data: Option<&'a pi_rnn::Table>,
 }
 
 impl Adjust<'_> {
-    pub(crate) fn apply(&self, sc: &mut Scenario) {
+    /// Applies the changes to a scenario.
+    pub fn apply(&self, sc: &mut Scenario) {
         if let Some(n) = self.steps {
             sc.steps = n;
         }
@@ -165,7 +173,7 @@ impl Adjust<'_> {
 /// Reads `DIR/model.json` and `DIR/model.safetensors` into a model in physical units; errors
 /// name the file. Without recorded validation-error quantiles and with `validation_data`,
 /// computes them from those data (the model's recorded split and washout).
-pub(crate) fn load_model(
+pub fn load_model(
     dir: &Path,
     validation_data: Option<&pi_rnn::Table>,
 ) -> anyhow::Result<ControlModel> {
@@ -194,20 +202,20 @@ pub(crate) fn load_model(
 }
 
 /// A scenario file with its day profile, read and checked against the network.
-pub(crate) struct ScenarioFiles {
+pub struct ScenarioFiles {
     /// The parsed scenario.
-    pub(crate) scenario: Scenario,
+    pub scenario: Scenario,
     /// The day profile, one value per sample.
-    pub(crate) profile: DayProfile,
+    pub profile: DayProfile,
     /// The scenario's text and the day's (for the content hash).
-    pub(crate) texts: [String; 2],
+    pub texts: [String; 2],
     /// Where the day profile was read from.
-    pub(crate) day_path: PathBuf,
+    pub day_path: PathBuf,
 }
 
 /// Reads the scenario at `path` and its day profile (path relative to the scenario); errors
 /// name the file and the field or row.
-pub(crate) fn read_scenario(path: &Path, network: &Network) -> anyhow::Result<ScenarioFiles> {
+pub fn read_scenario(path: &Path, network: &Network) -> anyhow::Result<ScenarioFiles> {
     let text = read_text(path)?;
     let scenario =
         Scenario::from_toml_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
@@ -273,7 +281,8 @@ fn check_covered(files: &ScenarioFiles, scenario_path: &Path, part: bool) -> any
     );
 }
 
-pub(crate) fn run(args: ControlArgs) -> anyhow::Result<()> {
+/// Runs `cargo xtask control`.
+pub fn run(args: ControlArgs) -> anyhow::Result<()> {
     if args.tune && args.controller != ControllerKind::HeatingCurve {
         bail!("--tune commissions the heating curve: it needs --controller heating-curve");
     }
@@ -299,7 +308,7 @@ pub(crate) fn run(args: ControlArgs) -> anyhow::Result<()> {
 /// One closed-loop day: reads the network, scenario and model, runs the day (with
 /// `steps` test-day samples instead of the scenario's when given) and writes
 /// `out/summary.json` and `out/trajectory.csv`. Returns the summary.
-pub(crate) fn control_day(
+pub fn control_day(
     network_path: &Path,
     scenario_path: &Path,
     controller: ControllerKind,

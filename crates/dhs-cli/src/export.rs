@@ -14,7 +14,7 @@ use crate::fsutil::write_atomic;
 
 /// Options of `cargo xtask export`.
 #[derive(clap::Args)]
-pub(crate) struct ExportArgs {
+pub struct ExportArgs {
     /// Network description (TOML, `docs/formats.md` §2) whose nodes have positions.
     #[arg(long)]
     pub(crate) network: PathBuf,
@@ -32,7 +32,8 @@ pub(crate) struct ExportArgs {
     pub(crate) config: Option<PathBuf>,
 }
 
-pub(crate) fn run(args: ExportArgs) -> anyhow::Result<()> {
+/// Runs `cargo xtask export`.
+pub fn run(args: ExportArgs) -> anyhow::Result<()> {
     let mut inputs = vec![args.network.as_path()];
     inputs.extend(args.config.as_deref());
     crate::fsutil::check_outputs(std::slice::from_ref(&args.geojson), &inputs)?;

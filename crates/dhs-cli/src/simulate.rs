@@ -11,7 +11,7 @@ use crate::csvio;
 
 /// Options of `cargo xtask simulate`.
 #[derive(clap::Args)]
-pub(crate) struct SimulateArgs {
+pub struct SimulateArgs {
     /// Network description (TOML, `docs/formats.md` §2).
     #[arg(long)]
     network: PathBuf,
@@ -52,7 +52,8 @@ pub(crate) fn read_sim_config(path: &Path) -> anyhow::Result<SimConfig> {
     Ok(table.sim)
 }
 
-pub(crate) fn run(args: SimulateArgs) -> anyhow::Result<()> {
+/// Runs `cargo xtask simulate`.
+pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
     let mut inputs = vec![args.network.as_path(), args.inputs.as_path()];
     inputs.extend(args.config.as_deref());
     crate::fsutil::check_outputs(std::slice::from_ref(&args.out), &inputs)?;
