@@ -24,6 +24,9 @@ pub(crate) enum Stage {
     Fidelity,
     Control,
     Robustness,
+    SeasonData,
+    SeasonModel,
+    SeasonControl,
 }
 
 const GRAPH: &[&str] = &[
@@ -51,10 +54,12 @@ const CONTROL: &[&str] = &[
     "crates/dhs-cli/src/control/",
     "xtask/src/reproduce/control_stage.rs",
 ];
+/// The season study's units: its runner (not its document, `season/report.rs`).
+const SEASON: &[&str] = &["xtask/src/reproduce/season.rs"];
 
 impl Stage {
     /// Every stage, in plan order.
-    pub(crate) const ALL: [Stage; 10] = [
+    pub(crate) const ALL: [Stage; 13] = [
         Stage::Network,
         Stage::Data,
         Stage::Grid,
@@ -65,6 +70,9 @@ impl Stage {
         Stage::Fidelity,
         Stage::Control,
         Stage::Robustness,
+        Stage::SeasonData,
+        Stage::SeasonModel,
+        Stage::SeasonControl,
     ];
 
     /// The stage's name: the first part of its units' names.
@@ -80,6 +88,9 @@ impl Stage {
             Stage::Fidelity => "fidelity",
             Stage::Control => "control",
             Stage::Robustness => "robustness",
+            Stage::SeasonData => "season-data",
+            Stage::SeasonModel => "season-model",
+            Stage::SeasonControl => "season-control",
         }
     }
 
@@ -110,12 +121,16 @@ impl Stage {
             Stage::Fidelity => &["xtask/src/reproduce/fidelity.rs"],
             Stage::Control => CONTROL,
             Stage::Robustness => &["xtask/src/reproduce/robustness.rs"],
+            Stage::SeasonData | Stage::SeasonModel | Stage::SeasonControl => SEASON,
         };
         let upstream: &[&[&str]] = match self {
             Stage::Network | Stage::Data | Stage::FidelityData | Stage::Grid => &[],
             Stage::Selection | Stage::Physics | Stage::Linear | Stage::Fidelity => &[TRAIN],
             Stage::Control => &[TRAIN],
             Stage::Robustness => &[TRAIN, CONTROL],
+            Stage::SeasonData => &[],
+            Stage::SeasonModel => &[TRAIN],
+            Stage::SeasonControl => &[TRAIN, CONTROL],
         };
         let mut code = GRAPH.to_vec();
         code.extend(SIM);

@@ -40,6 +40,7 @@ pub use merge::merge_results;
 mod physics;
 mod report;
 mod robustness;
+mod season;
 mod selection;
 mod speed;
 mod stages;
@@ -229,6 +230,10 @@ pub(crate) fn outcome<S>(unit: &Unit<S>) -> &'static str {
 /// Runs `cargo xtask reproduce-paper` with these options: every stage of the study, the
 /// manifest and the results document (or, with a shard, that share of the grid only).
 pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
+    // A season study (`kind = "season"`) has stages of its own.
+    if season::is_season_study(&args.study) {
+        return season::run(&args);
+    }
     let started = Instant::now();
     // Before any stage writes: the state of the sources this run used.
     let git = GitState::current();

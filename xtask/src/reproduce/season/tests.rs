@@ -1,0 +1,1 @@
+//! The season study's plan on a tiny study (no numerics run).
