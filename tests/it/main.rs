@@ -7,3 +7,4 @@ mod demand;
 mod pi_rnn_train;
 mod reproduce;
 mod runtime_restart;
+mod season_study;

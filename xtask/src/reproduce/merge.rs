@@ -44,9 +44,7 @@ pub(crate) fn validate(name: &str, path: &Path) -> anyhow::Result<()> {
         Stage::Physics => parse::<PhysicsSummary>(path),
         Stage::Linear => parse::<LinearSummary>(path),
         Stage::FidelityData => parse::<FidelityDataSummary>(path),
-        Stage::Control | Stage::Robustness | Stage::SeasonControl => {
-            parse::<ControlSummary>(path)
-        }
+        Stage::Control | Stage::Robustness | Stage::SeasonControl => parse::<ControlSummary>(path),
         Stage::SeasonData => parse::<super::season::DataSummary>(path),
         Stage::SeasonModel => parse::<GridSummary>(path),
     }

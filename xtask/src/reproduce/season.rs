@@ -229,15 +229,18 @@ impl SeasonStudy {
         }
         let dir = path.parent().unwrap_or(Path::new("."));
         let resolve = |p: &Path| normalise(&dir.join(p));
-        let read = |p: &Path, field: &str| {
-            read_text(p).with_context(|| format!("{ctx}: field `{field}`"))
-        };
+        let read =
+            |p: &Path, field: &str| read_text(p).with_context(|| format!("{ctx}: field `{field}`"));
         let network_path = resolve(&file.network);
         let network_text = read(&network_path, "network")?;
         let network = dhs_graph::Network::from_toml_str(&network_text)
             .with_context(|| network_path.display().to_string())?;
         if !network.load_ids().iter().any(|id| id.0 == file.far_load) {
-            bail!("{ctx}: field `far_load`: {} is not a load of {}", file.far_load, network_path.display());
+            bail!(
+                "{ctx}: field `far_load`: {} is not a load of {}",
+                file.far_load,
+                network_path.display()
+            );
         }
         let mprbs_path = resolve(&file.mprbs);
         let mprbs_text = read(&mprbs_path, "mprbs")?;
@@ -343,9 +346,9 @@ impl SeasonStudy {
             });
         }
         if let Some(only) = &p.weeks
-            && let Some(bad) = only.iter().find(|s| {
-                !file.week.iter().any(|w| **s == format!("{}:{}", w.climate, w.start))
-            })
+            && let Some(bad) = only
+                .iter()
+                .find(|s| !file.week.iter().any(|w| **s == format!("{}:{}", w.climate, w.start)))
         {
             bail!("{}: `{bad}` is not a `[[week]]` (climate:MM-DD)", field("weeks"));
         }
@@ -574,7 +577,9 @@ fn write_data(study: &SeasonStudy, dir: &Path) -> anyhow::Result<DataSummary> {
         dhs_sim::OutputSelection::Standard,
         &series,
     )
-    .with_context(|| format!("{} with {}", study.network_path.display(), study.demand_path.display()))?;
+    .with_context(|| {
+        format!("{} with {}", study.network_path.display(), study.demand_path.display())
+    })?;
     let csv = crate::csvio::format_dataset(&ds);
     write_atomic(&dir.join("data.csv"), csv.as_bytes())?;
     let design: Vec<f64> = net.loads().map(|(_, l)| l.design_power_kw).collect();
@@ -648,7 +653,8 @@ pub(crate) fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
         plan.all.units().len(),
         out.display(),
         docs.display(),
-        p.expected_minutes.map_or(String::new(), |m| format!(", expected about {m:.0} min on 2 cores"))
+        p.expected_minutes
+            .map_or(String::new(), |m| format!(", expected about {m:.0} min on 2 cores"))
     );
     write_atomic(&out.join("plan.json"), (super::plan::plan_json(&plan.all)? + "\n").as_bytes())?;
     let store = Store { out: out.clone(), force: args.force, stale: args.stale, git: git.clone() };
@@ -656,7 +662,8 @@ pub(crate) fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
     if args.stale == study_runner::StalePolicy::Refuse {
         run.refuse_stale(None)?;
     }
-    let data = run.unit(Stage::SeasonData, "season-data", plan.data, |dir| write_data(&study, dir))?;
+    let data =
+        run.unit(Stage::SeasonData, "season-data", plan.data, |dir| write_data(&study, dir))?;
     let data_csv = data.dir.join("data.csv");
     let model = run.unit(Stage::SeasonModel, MODEL_UNIT, plan.model, |dir| {
         let on_epoch = |_: u64, _: &rnn_core::EpochRecord| {};
@@ -672,7 +679,10 @@ pub(crate) fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
         )?;
         Ok(summary)
     })?;
-    eprintln!("[season-model] test FIT {:.2} %, best epoch {}", model.summary.fit, model.summary.best_epoch);
+    eprintln!(
+        "[season-model] test FIT {:.2} %, best epoch {}",
+        model.summary.fit, model.summary.best_epoch
+    );
     let table = crate::train::read_table(&data_csv)?;
     let model_dir = model.dir.clone();
     let controller = |p: Policy| match p {
@@ -727,7 +737,11 @@ pub(crate) fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
         profile: p.name.to_string(),
         git_revision: git.revision.clone(),
         git_dirty: git.dirty,
-        fingerprints: run.fingerprints.iter().map(|(s, f)| (s.name().to_string(), f.clone())).collect(),
+        fingerprints: run
+            .fingerprints
+            .iter()
+            .map(|(s, f)| (s.name().to_string(), f.clone()))
+            .collect(),
         host: Host::current(),
         config_hashes,
         seeds: vec![p.data_seed, p.seed],

@@ -143,7 +143,7 @@ fn eur(v: f64) -> String {
         }
         out.push(*c);
     }
-    format!("{}{out}.{frac}", if neg { "−" } else { "" })
+    format!("{}{out}.{frac}", if neg { "-" } else { "" })
 }
 
 /// Per-load violations as `load 5: 0.235 (0.23)`, loads with none omitted (`0` when none).
@@ -367,7 +367,13 @@ pub(crate) fn document(
             let Some(r) = base_of(policy) else { continue };
             let off = w_first - first_day(study, r);
             let [cost, corr] = week_cost(r, off);
-            let sp = span(study, r, off * per_day..(off + p.week_days) * per_day, &sc, &study_far(study))?;
+            let sp = span(
+                study,
+                r,
+                off * per_day..(off + p.week_days) * per_day,
+                &sc,
+                &study_far(study),
+            )?;
             let _ = writeln!(
                 s,
                 "| {head} | {} | {} | {} | {} | {} | {:.2} | {:.2} | | | | {} |",
@@ -522,17 +528,26 @@ fn week_figure(
     let nm = &sc.nmpc;
     let series = |f: &dyn Fn(&Span) -> &Vec<f64>| -> Vec<(String, Vec<(f64, f64)>)> {
         runs.iter()
-            .map(|(l, s)| (l.to_string(), f(s).iter().enumerate().map(|(k, v)| (day(k), *v)).collect()))
+            .map(|(l, s)| {
+                (l.to_string(), f(s).iter().enumerate().map(|(k, v)| (day(k), *v)).collect())
+            })
             .collect()
     };
-    let bound = |v: &dyn Fn(usize) -> f64| -> Vec<(f64, f64)> { (0..n).map(|k| (day(k), v(k))).collect() };
+    let bound =
+        |v: &dyn Fn(usize) -> f64| -> Vec<(f64, f64)> { (0..n).map(|k| (day(k), v(k))).collect() };
     type Lines = Vec<(String, Vec<(f64, f64)>)>;
     let panels: Vec<(String, &str, Lines, Lines)> = vec![
         (
             format!("{title}: station supply temperature T0s"),
             "°C",
             series(&|s| &s.t0s),
-            vec![(format!("limits {} / {} °C", nm.t0s_min_c, nm.t0s_max_c), bound(&|_| nm.t0s_min_c)), (String::new(), bound(&|_| nm.t0s_max_c))],
+            vec![
+                (
+                    format!("limits {} / {} °C", nm.t0s_min_c, nm.t0s_max_c),
+                    bound(&|_| nm.t0s_min_c),
+                ),
+                (String::new(), bound(&|_| nm.t0s_max_c)),
+            ],
         ),
         (
             format!("supply temperature of load {far}"),
@@ -543,15 +558,26 @@ fn week_figure(
                 bound(&|k| sc.ts_min.at(k)),
             )],
         ),
-        ("day-ahead electricity price".into(), "€/MWh", series(&|s| &s.price)[..1].to_vec(), vec![]),
+        (
+            "day-ahead electricity price".into(),
+            "€/MWh",
+            series(&|s| &s.price)
+                .into_iter()
+                .take(1)
+                .map(|(_, p)| ("price".to_string(), p))
+                .collect(),
+            vec![],
+        ),
     ];
     let (w, h) = (1000u32, 300u32);
     let mut svg = String::new();
     {
-        let root = SVGBackend::with_string(&mut svg, (w, h * panels.len() as u32)).into_drawing_area();
+        let root =
+            SVGBackend::with_string(&mut svg, (w, h * panels.len() as u32)).into_drawing_area();
         root.fill(&WHITE).map_err(plot_err)?;
         let areas = root.split_evenly((panels.len(), 1));
-        let colors = [RGBColor(0x1f, 0x77, 0xb4), RGBColor(0xd6, 0x27, 0x28), RGBColor(0x2c, 0xa0, 0x2c)];
+        let colors =
+            [RGBColor(0x1f, 0x77, 0xb4), RGBColor(0xd6, 0x27, 0x28), RGBColor(0x2c, 0xa0, 0x2c)];
         for ((ptitle, unit, lines, bounds), area) in panels.iter().zip(areas.iter()) {
             let (mut y0, mut y1) = (f64::MAX, f64::MIN);
             for (_, pts) in lines.iter().chain(bounds) {
@@ -581,7 +607,7 @@ fn week_figure(
                 .draw()
                 .map_err(plot_err)?;
             for (i, (name, pts)) in lines.iter().enumerate() {
-                let style = colors[i % colors.len()].stroke_width(if i == 0 { 2 } else { 1 });
+                let style = colors[i % colors.len()].stroke_width(2);
                 chart
                     .draw_series(LineSeries::new(pts.iter().copied(), style))
                     .map_err(plot_err)?
@@ -590,9 +616,13 @@ fn week_figure(
             }
             for (name, pts) in bounds {
                 let style = BLACK.stroke_width(1);
-                let drawn = chart.draw_series(LineSeries::new(pts.iter().copied(), style)).map_err(plot_err)?;
+                let drawn = chart
+                    .draw_series(LineSeries::new(pts.iter().copied(), style))
+                    .map_err(plot_err)?;
                 if !name.is_empty() {
-                    drawn.label(name.as_str()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], style));
+                    drawn
+                        .label(name.as_str())
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], style));
                 }
             }
             chart
