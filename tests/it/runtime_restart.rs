@@ -12,32 +12,6 @@
 use std::path::Path;
 use std::process::Command;
 
-const CONFIG: &str = r#"
-[opcua]
-endpoint = "opc.tcp://127.0.0.1:4840/"
-security_mode = "none"
-clock = "ns=2;s=clock"
-timeout_s = 5.0
-[tags]
-T0r = "ns=2;s=T0r"
-q0 = "ns=2;s=q0"
-Ts_1 = "ns=2;s=Ts_1"
-Tc_1 = "ns=2;s=Tc_1"
-qc_1 = "ns=2;s=qc_1"
-Ts_2 = "ns=2;s=Ts_2"
-Tc_2 = "ns=2;s=Tc_2"
-qc_2 = "ns=2;s=qc_2"
-P_1 = "ns=2;s=P_1"
-P_2 = "ns=2;s=P_2"
-[write]
-setpoint = "ns=2;s=T0s_setpoint"
-heartbeat = "ns=2;s=heartbeat"
-mode = "ns=2;s=mode"
-[modes]
-fallback = "fixed"
-fallback_t0s_c = 75.0
-"#;
-
 /// A seeded, untrained 4-state GRU of the tiny network as a model directory.
 fn write_tiny_model(dir: &Path) {
     use pi_rnn::{Architecture, ModelFile};
@@ -69,8 +43,7 @@ fn a_serving_process_killed_with_sigkill_continues_the_day() {
     let tmp = tempfile::tempdir().expect("temporary directory");
     let model = tmp.path().join("model");
     write_tiny_model(&model);
-    let config = tmp.path().join("runtime.toml");
-    std::fs::write(&config, CONFIG).expect("config");
+    let config = root.join("crates/dhs-runtime/tests/fixtures/tiny_runtime.toml");
     let out = tmp.path().join("kill");
     let res = Command::new(env!("CARGO_BIN_EXE_cli"))
         .args(["runtime-day", "--kill-test", "3", "--seed", "5", "--cycles", "8", "--config"])

@@ -19,37 +19,7 @@ const TINY: &str = include_str!("../tests/fixtures/tiny_network.toml");
 const SCENARIO: &str = include_str!("../tests/fixtures/aroma_day.toml");
 
 /// The tag map of the two-load network (node ids of the emulator's namespace).
-const CONFIG: &str = r#"
-[opcua]
-endpoint = "opc.tcp://127.0.0.1:4840"
-security_mode = "none"
-
-[tags]
-T0r = "ns=2;s=T0r"
-q0 = "ns=2;s=q0"
-Ts_1 = "ns=2;s=Ts_1"
-Tc_1 = "ns=2;s=Tc_1"
-qc_1 = "ns=2;s=qc_1"
-Ts_2 = "ns=2;s=Ts_2"
-Tc_2 = "ns=2;s=Tc_2"
-qc_2 = "ns=2;s=qc_2"
-P_1 = "ns=2;s=P_1"
-P_2 = "ns=2;s=P_2"
-
-[write]
-setpoint = "ns=2;s=T0s_setpoint"
-heartbeat = "ns=2;s=heartbeat"
-mode = "ns=2;s=mode"
-
-[checks]
-stale_s = 600.0
-
-[modes]
-hold_cycles = 2
-recover_cycles = 3
-fallback = "fixed"
-fallback_t0s_c = 75.0
-"#;
+const CONFIG: &str = include_str!("../tests/fixtures/tiny_runtime.toml");
 
 /// How far a restarted day may drift from the uninterrupted one, K (`dhs-control`'s restart
 /// tolerance: the rebuilt QP solver's equilibration).

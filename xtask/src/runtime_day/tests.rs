@@ -10,29 +10,11 @@ fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_path_buf()
 }
 
-const CONFIG: &str = r#"
-[opcua]
-endpoint = "opc.tcp://127.0.0.1:4840"
-security_mode = "none"
-[tags]
-T0r = "ns=2;s=T0r"
-q0 = "ns=2;s=q0"
-Ts_1 = "ns=2;s=Ts_1"
-Tc_1 = "ns=2;s=Tc_1"
-qc_1 = "ns=2;s=qc_1"
-Ts_2 = "ns=2;s=Ts_2"
-Tc_2 = "ns=2;s=Tc_2"
-qc_2 = "ns=2;s=qc_2"
-P_1 = "ns=2;s=P_1"
-P_2 = "ns=2;s=P_2"
-[write]
-setpoint = "ns=2;s=T0s_setpoint"
-heartbeat = "ns=2;s=heartbeat"
-mode = "ns=2;s=mode"
-[modes]
-fallback = "fixed"
-fallback_t0s_c = 75.0
-"#;
+/// The tag map of the two-load network.
+fn config_text() -> String {
+    std::fs::read_to_string(root().join("crates/dhs-runtime/tests/fixtures/tiny_runtime.toml"))
+        .expect("the runtime fixture")
+}
 
 #[test]
 fn a_short_day_writes_its_log_state_and_summary() {
@@ -40,7 +22,7 @@ fn a_short_day_writes_its_log_state_and_summary() {
     let model = tmp.path().join("model");
     dhs_cli::test_support::write_tiny_model(&model);
     let config = tmp.path().join("runtime.toml");
-    std::fs::write(&config, CONFIG).expect("config");
+    std::fs::write(&config, config_text()).expect("config");
     let faults = tmp.path().join("faults.toml");
     std::fs::write(
         &faults,
@@ -83,7 +65,7 @@ fn a_short_day_writes_its_log_state_and_summary() {
     assert_eq!(faulty.len(), 1, "{faulty:?}");
     // A bad runtime TOML names the file and the field.
     let bad = tmp.path().join("bad.toml");
-    std::fs::write(&bad, CONFIG.replacen("fallback = \"fixed\"", "fallback = \"pid\"", 1))
+    std::fs::write(&bad, config_text().replacen("fallback = \"fixed\"", "fallback = \"pid\"", 1))
         .expect("bad config");
     let e = format!("{:#}", run(args(&tmp.path().join("bad"), &bad)).expect_err("bad config"));
     assert!(e.contains("bad.toml") && e.contains("line"), "{e}");
