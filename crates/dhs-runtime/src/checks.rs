@@ -29,6 +29,9 @@ pub enum Check {
     /// Changed by more than the kind's `max_jump` since the previous cycle's value, when that
     /// one passed its checks (a step is refused once, a spike only on its way up).
     Jump,
+    /// A temperature more than `checks.above_setpoint_k` above every set-point in effect
+    /// over the last `checks.setpoint_window_cycles` samples.
+    AboveSetpoint,
     /// Exactly unchanged for `checks.stuck_cycles` cycles after the set-point moved by
     /// `checks.stuck_min_move_k` (and stuck until the value changes).
     Stuck,
@@ -47,6 +50,7 @@ impl Check {
             Check::OutOfRange => "out_of_range",
             Check::Stale => "stale",
             Check::Jump => "jump",
+            Check::AboveSetpoint => "above_setpoint",
             Check::Stuck => "stuck",
         }
     }
@@ -72,13 +76,14 @@ pub(crate) struct TagHistory {
 }
 
 /// Checks one reading of a tag of kind `kind` in cycle `cycle` at clock time `now_s`;
-/// `setpoint_c` is the set-point in effect over the sample the reading ends. Updates the
-/// history.
+/// `setpoint_c` is the set-point in effect over the sample the reading ends, `supply_max_c`
+/// the largest over the window of `checks.setpoint_window_cycles` (`None`: not yet known).
+/// Updates the history.
 pub(crate) fn check(
     v: Option<&TagValue>,
     kind: Kind,
     (cycle, now_s): (u64, f64),
-    setpoint_c: Option<f64>,
+    (setpoint_c, supply_max_c): (Option<f64>, Option<f64>),
     cfg: &Checks,
     h: &mut TagHistory,
 ) -> Check {
@@ -127,6 +132,9 @@ pub(crate) fn check(
         && (x - p).abs() > j
     {
         return Check::Jump;
+    }
+    if kind == Kind::Temperature && supply_max_c.is_some_and(|m| x > m + cfg.above_setpoint_k) {
+        return Check::AboveSetpoint;
     }
     let stuck_kind = matches!(kind, Kind::Temperature | Kind::Flow);
     let n = cfg.stuck_cycles as u64;

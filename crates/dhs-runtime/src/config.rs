@@ -14,6 +14,9 @@ use crate::transport::WriteTags;
 /// The outdoor-temperature tag's signal name (the heating curve's input).
 pub const T_OUT: &str = "T_out";
 
+/// The largest `checks.setpoint_window_cycles`: a week of 300 s samples.
+pub const MAX_SETPOINT_WINDOW: usize = 2016;
+
 /// The runtime TOML.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
@@ -117,6 +120,18 @@ pub struct Checks {
     pub stuck_cycles: usize,
     /// Least movement of the set-point that a measured output must answer, K. Default 0.5.
     pub stuck_min_move_k: f64,
+    /// A measured temperature (`T0r`, `Ts_<id>`, `Tc_<id>`) more than this above every
+    /// set-point in effect over the last `setpoint_window_cycles` samples is refused
+    /// (`above_setpoint`): without a heat source in the network no water is warmer than the
+    /// station sent it, so such a reading is a sensor's error (a calibration offset, a
+    /// frozen value above a lowered set-point), K, >= 0. Default 2.
+    pub above_setpoint_k: f64,
+    /// The samples whose set-points bound the temperatures, in cycles (0: `above_setpoint`
+    /// off); it must exceed the time a set-point takes to pass through the network to the
+    /// farthest load and back (transport delay and mixing, longest at low flow). Checked once
+    /// this many set-points are known; at most [`MAX_SETPOINT_WINDOW`] (the state file keeps
+    /// them). Default 0.
+    pub setpoint_window_cycles: usize,
     /// Temperatures (`T0r`, `Ts_<id>`, `Tc_<id>`), °C. Default [0, 150], jump 15 K.
     pub temperature_c: Range,
     /// Flows (`q0`, `qc_<id>`), kg/s. Default [0, 10 000], jump not checked.
@@ -133,6 +148,8 @@ impl Default for Checks {
             stale_s: 900.0,
             stuck_cycles: 6,
             stuck_min_move_k: 0.5,
+            above_setpoint_k: 2.0,
+            setpoint_window_cycles: 0,
             temperature_c: Range { min: 0.0, max: 150.0, max_jump: Some(15.0) },
             flow_kg_s: Range { min: 0.0, max: 10_000.0, max_jump: None },
             power_kw: Range { min: 0.0, max: 1.0e6, max_jump: None },
@@ -276,6 +293,15 @@ impl RuntimeConfig {
         }
         if !(c.stuck_min_move_k.is_finite() && c.stuck_min_move_k >= 0.0) {
             return Err(field_err("checks.stuck_min_move_k", "must be >= 0"));
+        }
+        if !(c.above_setpoint_k.is_finite() && c.above_setpoint_k >= 0.0) {
+            return Err(field_err("checks.above_setpoint_k", "must be >= 0"));
+        }
+        if c.setpoint_window_cycles > MAX_SETPOINT_WINDOW {
+            return Err(field_err(
+                "checks.setpoint_window_cycles",
+                format!("must be at most {MAX_SETPOINT_WINDOW}"),
+            ));
         }
         for (field, r) in [
             ("checks.temperature_c", c.temperature_c),

@@ -120,6 +120,10 @@ pub struct RuntimeState {
     /// between its save and its write). `None` when the last write failed.
     #[serde(default)]
     pub pending: Option<Command>,
+    /// The set-points in effect over the last `checks.setpoint_window_cycles` samples, the
+    /// latest last, °C (absent in older files).
+    #[serde(default)]
+    pub recent_setpoints_c: Vec<f64>,
 }
 
 /// How the runtime started.
@@ -317,6 +321,7 @@ impl<'a, T: Transport, S: StateStore> Runtime<'a, T, S> {
             heating_curve: curve.as_ref().map(|c| c.state()),
             controller: nmpc.save_state(),
             pending: None,
+            recent_setpoints_c: Vec::new(),
         };
         let now = transport.clock_s();
         let mut rt = Runtime {
@@ -437,6 +442,14 @@ impl<'a, T: Transport, S: StateStore> Runtime<'a, T, S> {
         &mut self.transport
     }
 
+    /// The largest set-point in effect over the last `checks.setpoint_window_cycles` samples,
+    /// once that many are known.
+    fn supply_max(&self) -> Option<f64> {
+        let w = &self.st.recent_setpoints_c;
+        let n = self.cfg.checks.setpoint_window_cycles;
+        (n > 0 && w.len() >= n).then(|| w.iter().copied().fold(f64::NEG_INFINITY, f64::max))
+    }
+
     /// One cycle: read, check, observe, decide, write, persist. Faults of the data, the
     /// solve or the connection are the record's; an error (the state could not be saved)
     /// stops the runtime.
@@ -454,6 +467,14 @@ impl<'a, T: Transport, S: StateStore> Runtime<'a, T, S> {
             faults.extend(self.write_resend());
         }
         let now = self.transport.clock_s();
+        if let Some(applied) = self.st.applied_t0s_c {
+            let w = &mut self.st.recent_setpoints_c;
+            w.push(applied);
+            let n = self.cfg.checks.setpoint_window_cycles;
+            if w.len() > n {
+                w.drain(..w.len() - n);
+            }
+        }
         let read = if self.reconnect {
             Err(crate::TransportError("not connected".into()))
         } else {
@@ -472,12 +493,12 @@ impl<'a, T: Transport, S: StateStore> Runtime<'a, T, S> {
                 }
             }
             Ok(vals) => {
+                let supply_max = self.supply_max();
                 for (i, name) in self.names.iter().enumerate() {
                     let v = vals.get(i).copied().flatten();
                     let h = self.st.tags.entry(name.clone()).or_default();
-                    let applied = self.st.applied_t0s_c;
-                    let r =
-                        check(v.as_ref(), self.kinds[i], (c, now), applied, &self.cfg.checks, h);
+                    let sp = (self.st.applied_t0s_c, supply_max);
+                    let r = check(v.as_ref(), self.kinds[i], (c, now), sp, &self.cfg.checks, h);
                     values[i] = v.map_or(f64::NAN, |v| v.value);
                     ok[i] = r == Check::Ok;
                     if r != Check::Ok && i < self.n_required {

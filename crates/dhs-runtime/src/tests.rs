@@ -286,8 +286,17 @@ fn injected_faults_lead_to_their_documented_modes() {
         // A spike fails the jump check on its way up only (the way down starts from a
         // refused value).
         ("jump", fault("offset", "Ts_1", at, 1, Some(40.0)), w.clone() + "nnhhfnnnnnnnnn", "jump"),
-        // A step that stays fails once.
-        ("step", fault("offset", "Ts_1", at, 20, Some(20.0)), w.clone() + "nnhhfnnnnnnnnn", "jump"),
+        // A step that stays fails once as a jump, and then, from the cycle the window of
+        // `setpoint_window_cycles` (12) set-points is known, as long as it lasts as a supply
+        // temperature above every recent set-point.
+        ("step", fault("offset", "Ts_1", at, 20, Some(20.0)), w.clone() + "nnhhfnhhffffff", "jump"),
+        // A step down stays below the set-point: refused once, then accepted.
+        (
+            "step down",
+            fault("offset", "Ts_1", at, 20, Some(-20.0)),
+            w.clone() + "nnhhfnnnnnnnnn",
+            "jump",
+        ),
         // Stale after stale_s = 600 s: the third frozen time stamp is 900 s old.
         ("stale", fault("stale", "T0r", at, 5, None), w.clone() + "nnnnnhhffnnnnn", "ok"),
         (
@@ -430,6 +439,13 @@ fn a_stale_foreign_or_damaged_state_starts_clean() {
     let e = RuntimeConfig::from_toml_str(&CONFIG.replacen("[modes]", "[modes]\nhold = 3", 1))
         .expect_err("unknown field");
     assert!(e.to_string().contains("hold"), "{e}");
+    let e = RuntimeConfig::from_toml_str(&CONFIG.replacen(
+        "[checks]",
+        "[checks]\nabove_setpoint_k = -1.0",
+        1,
+    ))
+    .expect_err("negative tolerance");
+    assert!(e.to_string().contains("checks.above_setpoint_k"), "{e}");
 }
 
 /// The heating curve as the fallback: it follows the `T_out` tag, and a bad `T_out` falls
@@ -491,4 +507,35 @@ fn health_and_metrics_answer_over_http() {
     assert_eq!(body["status"], "ok");
     assert_eq!(body["mode"], "nmpc");
     assert!(get("/nothing").starts_with("HTTP/1.1 404"));
+}
+
+/// `above_setpoint` on its own: a temperature more than `above_setpoint_k` above the largest
+/// recent set-point is refused, one within it or below it passes, and so does any value
+/// while the window is not yet known; flows and powers are not checked against it.
+#[test]
+fn a_temperature_above_every_recent_set_point_is_refused() {
+    use crate::checks::{TagHistory, check};
+    use crate::config::Kind;
+    let cfg = Checks { above_setpoint_k: 2.0, setpoint_window_cycles: 12, ..Checks::default() };
+    let read = |value: f64, kind: Kind, supply_max: Option<f64>| {
+        let v = TagValue { value, quality: Quality::Good, source_time_s: 1000.0 };
+        let mut h = TagHistory::default();
+        check(Some(&v), kind, (20, 1000.0), (Some(70.0), supply_max), &cfg, &mut h)
+    };
+    // The largest set-point of the window 72 °C: 74 is the limit.
+    assert_eq!(read(74.5, Kind::Temperature, Some(72.0)), Check::AboveSetpoint);
+    assert_eq!(read(92.0, Kind::Temperature, Some(72.0)), Check::AboveSetpoint);
+    assert_eq!(read(73.9, Kind::Temperature, Some(72.0)), Check::Ok);
+    assert_eq!(read(45.0, Kind::Temperature, Some(72.0)), Check::Ok);
+    // Not yet known, or not a temperature: not checked.
+    assert_eq!(read(92.0, Kind::Temperature, None), Check::Ok);
+    assert_eq!(read(92.0, Kind::Flow, Some(72.0)), Check::Ok);
+    // Over the range the range check names it first.
+    assert_eq!(read(500.0, Kind::Temperature, Some(72.0)), Check::OutOfRange);
+    // The window's bound on the config.
+    let too_long = format!("setpoint_window_cycles = {}", MAX_SETPOINT_WINDOW + 1);
+    let e =
+        RuntimeConfig::from_toml_str(&CONFIG.replacen("setpoint_window_cycles = 12", &too_long, 1))
+            .expect_err("window too long");
+    assert!(e.to_string().contains("checks.setpoint_window_cycles"), "{e}");
 }
