@@ -23,19 +23,21 @@ pub(crate) struct ServeArgs {
     /// Runtime TOML: endpoint, security mode, clock tag, tag map, checks, modes.
     #[arg(long)]
     pub(crate) config: PathBuf,
-    /// Network description (TOML): the loads.
+    /// Network description (TOML): the loads (default the runtime TOML's `files.network`).
     #[arg(long)]
-    pub(crate) network: PathBuf,
-    /// Scenario TOML: the day profile (forecasts), pre-run (warm-up), NMPC and deadline.
+    pub(crate) network: Option<PathBuf>,
+    /// Scenario TOML: the day profile (forecasts), pre-run (warm-up), NMPC and deadline
+    /// (default `files.scenario`).
     #[arg(long)]
-    pub(crate) scenario: PathBuf,
-    /// Model directory (`model.json` + `model.safetensors`).
+    pub(crate) scenario: Option<PathBuf>,
+    /// Model directory (`model.json` + `model.safetensors`; default `files.model`).
     #[arg(long)]
-    pub(crate) model: PathBuf,
+    pub(crate) model: Option<PathBuf>,
     /// Directory of the state file (`state.json`, resumed from at start), the log
-    /// (`log.jsonl`, appended) and the OPC UA certificates (`pki/`).
+    /// (`log.jsonl`, appended) and the OPC UA certificates (`pki/`) (default `files.out`;
+    /// `files.state` and `files.log` name the two files elsewhere, unless this flag is given).
     #[arg(long)]
-    pub(crate) out: PathBuf,
+    pub(crate) out: Option<PathBuf>,
     /// Serve `/health` and `/metrics` on this address (e.g. `127.0.0.1:9184`).
     #[arg(long)]
     pub(crate) http: Option<String>,
@@ -116,21 +118,65 @@ fn read_config(path: &Path) -> anyhow::Result<RuntimeConfig> {
         .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
 }
 
+/// The files of a serving process: the flags, else the runtime TOML's `[files]` (relative
+/// to its directory).
+pub(crate) struct ServeFiles {
+    pub(crate) network: PathBuf,
+    pub(crate) scenario: PathBuf,
+    pub(crate) model: PathBuf,
+    pub(crate) out: PathBuf,
+    pub(crate) state: PathBuf,
+    pub(crate) log: PathBuf,
+}
+
+pub(crate) fn serve_files(args: &ServeArgs, cfg: &RuntimeConfig) -> anyhow::Result<ServeFiles> {
+    let dir = args.config.parent().unwrap_or(Path::new(""));
+    let f = &cfg.files;
+    let pick = |flag: &Option<PathBuf>, field: &Option<String>, name: &str| match (flag, field) {
+        (Some(p), _) => Ok(p.clone()),
+        (None, Some(p)) => Ok(dir.join(p)),
+        (None, None) => Err(anyhow::anyhow!(
+            "{}: files.{name}: not given (nor --{name})",
+            args.config.display()
+        )),
+    };
+    let out = pick(&args.out, &f.out, "out")?;
+    let in_out = |field: &Option<String>, default: &str| match (&args.out, field) {
+        (None, Some(p)) => dir.join(p),
+        _ => out.join(default),
+    };
+    Ok(ServeFiles {
+        network: pick(&args.network, &f.network, "network")?,
+        scenario: pick(&args.scenario, &f.scenario, "scenario")?,
+        model: pick(&args.model, &f.model, "model")?,
+        state: in_out(&f.state, "state.json"),
+        log: in_out(&f.log, "log.jsonl"),
+        out,
+    })
+}
+
 pub(crate) fn run_serve(args: ServeArgs) -> anyhow::Result<()> {
     let cfg = read_config(&args.config)?;
-    let network = crate::csvio::read_network(&args.network)?;
-    let files = read_scenario(&args.scenario, &network)?;
-    let model = load_model(&args.model, None)?;
+    let paths = serve_files(&args, &cfg)?;
+    let network = crate::csvio::read_network(&paths.network)?;
+    let files = read_scenario(&paths.scenario, &network)?;
+    let model = load_model(&paths.model, None)?;
     let load_ids: Vec<u32> = network.load_ids().iter().map(|id| id.0).collect();
     if !(args.clock_rate.is_finite() && args.clock_rate > 0.0) {
         bail!("--clock-rate: must be a positive number");
     }
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("{}: cannot create directory", args.out.display()))?;
-    let mut client = OpcUaClient::new(&cfg.opcua, args.out.join("pki"))
+    for dir in [Some(paths.out.as_path()), paths.state.parent(), paths.log.parent()]
+        .into_iter()
+        .flatten()
+        .filter(|d| !d.as_os_str().is_empty())
+    {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("{}: cannot create directory", dir.display()))?;
+    }
+    let mut client = OpcUaClient::new(&cfg.opcua, paths.out.join("pki"))
         .map_err(|e| anyhow::anyhow!("{}: opcua: {e}", args.config.display()))?;
     client.set_clock_rate(args.clock_rate);
-    let store = FileStore { path: args.out.join("state.json") };
+    let store = FileStore { path: paths.state.clone() };
     let sc = &files.scenario;
     let (mut rt, start) = Runtime::start(cfg, sc, &files.profile, &model, &load_ids, client, store)
         .map_err(|e| anyhow::anyhow!("{}: {e}", args.config.display()))?;
@@ -142,7 +188,7 @@ pub(crate) fn run_serve(args: ServeArgs) -> anyhow::Result<()> {
         let h = health.clone();
         std::thread::spawn(move || dhs_runtime::http::serve(listener, h));
     }
-    let log_path = args.out.join("log.jsonl");
+    let log_path = paths.log;
     let mut log = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
@@ -349,6 +395,8 @@ pub(crate) fn kill_test(
     let port = listener.local_addr()?.port();
     let mut cfg = cfg.clone();
     cfg.opcua.endpoint = format!("opc.tcp://127.0.0.1:{port}/");
+    // The copy's files are the flags below.
+    cfg.files = dhs_runtime::Files::default();
     let cfg_path = out.join("runtime.toml");
     write_atomic(&cfg_path, toml::to_string(&cfg)?.as_bytes())?;
     let plant = PlantFiles { config: &cfg_path, network, scenario, faults: None, cycles };

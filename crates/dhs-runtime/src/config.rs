@@ -36,6 +36,42 @@ pub struct RuntimeConfig {
     /// The state file's recency.
     #[serde(default)]
     pub state: StateConfig,
+    /// The files a serving process reads and writes (`cargo xtask serve --config` alone);
+    /// each optional, the command line's flags override them.
+    #[serde(default, skip_serializing_if = "Files::is_empty")]
+    pub files: Files,
+}
+
+/// The `[files]` table: paths relative to the runtime TOML's directory (the command line
+/// resolves them; the library reads no file).
+#[derive(Debug, Clone, PartialEq, Eq, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Files {
+    /// The network description (TOML).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub network: Option<String>,
+    /// The scenario TOML.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scenario: Option<String>,
+    /// The model directory (`model.json` + `model.safetensors`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model: Option<String>,
+    /// The output directory: the state file, the log and the certificates (`pki/`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub out: Option<String>,
+    /// The state file (default `<out>/state.json`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub state: Option<String>,
+    /// The JSON-lines log, appended (default `<out>/log.jsonl`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub log: Option<String>,
+}
+
+impl Files {
+    /// No file named.
+    pub fn is_empty(&self) -> bool {
+        *self == Files::default()
+    }
 }
 
 /// Where the control system is and how the session is secured.
@@ -322,6 +358,19 @@ impl RuntimeConfig {
         }
         if m.recover_cycles == 0 {
             return Err(field_err("modes.recover_cycles", "must be at least 1"));
+        }
+        let f = &self.files;
+        for (field, v) in [
+            ("files.network", &f.network),
+            ("files.scenario", &f.scenario),
+            ("files.model", &f.model),
+            ("files.out", &f.out),
+            ("files.state", &f.state),
+            ("files.log", &f.log),
+        ] {
+            if v.as_ref().is_some_and(|p| p.trim().is_empty()) {
+                return Err(field_err(field, "empty path"));
+            }
         }
         if !(self.state.max_age_s.is_finite() && self.state.max_age_s > 0.0) {
             return Err(field_err("state.max_age_s", "must be a positive number of seconds"));

@@ -35,8 +35,8 @@ mod tests;
 
 pub use checks::Check;
 pub use config::{
-    Checks, Endpoint, FallbackKind, MAX_SETPOINT_WINDOW, Modes, Range, RuntimeConfig, SecurityMode,
-    StateConfig, T_OUT,
+    Checks, Endpoint, FallbackKind, Files, MAX_SETPOINT_WINDOW, Modes, Range, RuntimeConfig,
+    SecurityMode, StateConfig, T_OUT,
 };
 pub use emulator::{FaultFile, FaultKind, FaultSpec, PlantEmulator, PlantSample};
 pub use error::RuntimeError;

@@ -446,6 +446,9 @@ fn a_stale_foreign_or_damaged_state_starts_clean() {
     ))
     .expect_err("negative tolerance");
     assert!(e.to_string().contains("checks.above_setpoint_k"), "{e}");
+    let e = RuntimeConfig::from_toml_str(&(CONFIG.to_string() + "[files]\nmodel = \"\"\n"))
+        .expect_err("empty path");
+    assert!(e.to_string().contains("files.model"), "{e}");
 }
 
 /// The heating curve as the fallback: it follows the `T_out` tag, and a bad `T_out` falls

@@ -70,3 +70,59 @@ fn a_short_day_writes_its_log_state_and_summary() {
     let e = format!("{:#}", run(args(&tmp.path().join("bad"), &bad)).expect_err("bad config"));
     assert!(e.contains("bad.toml") && e.contains("line"), "{e}");
 }
+
+#[test]
+fn serve_takes_its_files_from_the_runtime_toml_unless_a_flag_names_them() {
+    use crate::serve::{ServeArgs, serve_files};
+    let files = "\n[files]\nnetwork = \"../aroma.toml\"\nscenario = \"day.toml\"\n\
+                 model = \"/models/m\"\nout = \"site\"\nlog = \"logs/runtime.jsonl\"\n";
+    let cfg = RuntimeConfig::from_toml_str(&(config_text() + files)).expect("config");
+    let args = |network: Option<&str>, out: Option<&str>| ServeArgs {
+        config: PathBuf::from("etc/runtime/site.toml"),
+        network: network.map(PathBuf::from),
+        scenario: None,
+        model: None,
+        out: out.map(PathBuf::from),
+        http: None,
+        until_cycle: None,
+        poll_ms: 100,
+        clock_rate: 1.0,
+    };
+    let f = serve_files(&args(None, None), &cfg).expect("files");
+    assert_eq!(f.network, Path::new("etc/runtime/../aroma.toml"));
+    assert_eq!(f.scenario, Path::new("etc/runtime/day.toml"));
+    assert_eq!(f.model, Path::new("/models/m"));
+    assert_eq!(f.out, Path::new("etc/runtime/site"));
+    assert_eq!(f.state, Path::new("etc/runtime/site/state.json"));
+    assert_eq!(f.log, Path::new("etc/runtime/logs/runtime.jsonl"));
+    // The flags override; with --out the state and the log are in it.
+    let f = serve_files(&args(Some("net.toml"), Some("run")), &cfg).expect("files");
+    assert_eq!(f.network, Path::new("net.toml"));
+    assert_eq!((f.state, f.log), ("run/state.json".into(), "run/log.jsonl".into()));
+    // Neither names the network: the error names the field and the flag.
+    let bare = RuntimeConfig::from_toml_str(&config_text()).expect("config");
+    let e = serve_files(&args(None, Some("run")), &bare).err().expect("no network").to_string();
+    assert!(e.contains("site.toml") && e.contains("files.network"), "{e}");
+    // An unknown field of [files] is an error.
+    let e = RuntimeConfig::from_toml_str(&(config_text() + files + "pki = \"x\"\n"))
+        .expect_err("unknown field")
+        .to_string();
+    assert!(e.contains("pki"), "{e}");
+    // The committed site configs parse; AROMA's names its network and scenario, which exist.
+    for name in ["aroma", "city150"] {
+        let path = root().join(format!("configs/runtime/{name}.toml"));
+        let text = std::fs::read_to_string(&path).expect("site config");
+        let cfg = RuntimeConfig::from_toml_str(&text).expect("site config parses");
+        if name == "aroma" {
+            let a = ServeArgs { config: path.clone(), ..args(None, None) };
+            let f = serve_files(&a, &cfg).expect("AROMA's files");
+            assert!(
+                f.network.is_file() && f.scenario.is_file(),
+                "{:?} {:?}",
+                f.network,
+                f.scenario
+            );
+            assert_eq!(f.state, root().join("configs/runtime/../../runtime/site/state.json"));
+        }
+    }
+}
