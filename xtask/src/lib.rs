@@ -11,7 +11,6 @@
 #![allow(clippy::print_stdout)]
 
 mod ci;
-mod reproduce;
 mod runtime_day;
 mod serve;
 #[cfg(test)]
@@ -20,15 +19,16 @@ mod tidy;
 // The user commands and their file helpers are `dhs_cli`'s; imported under their module
 // names, they are `crate::csvio`, `crate::control`, … to the study and the runtime commands.
 use dhs_cli::{
-    control, csvio, demand, evaluate, export, figures, forecast, fsutil, generate_data,
-    generate_network, graph, hash, import, predict, simulate, train,
+    control, csvio, demand, evaluate, export, forecast, fsutil, generate_data, generate_network,
+    graph, import, predict, simulate, train,
 };
 
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-pub use reproduce::{ReproduceArgs, Shard, StalePolicy, merge_results, reproduce_paper};
+use dhs_study as reproduce;
+pub use dhs_study::{ReproduceArgs, Shard, StalePolicy, merge_results, reproduce_paper};
 
 /// District heating: network graphs, plant simulation, PI-RNN identification and NMPC.
 #[derive(Parser)]

@@ -31,26 +31,29 @@ const RUNNER: &str = "xtask";
 
 /// The runner-level crates under `crates/`: they read and write files (no `clippy.toml`), and
 /// only the runner and the crates of [`runner_crate_users`] depend on them.
-const RUNNER_CRATES: [&str; 2] = ["study-runner", "dhs-cli"];
+const RUNNER_CRATES: [&str; 3] = ["study-runner", "dhs-cli", "dhs-study"];
 
 /// The crates that may depend on a runner-level crate (besides the runner itself): the study
-/// engine serves the user commands' crate too (its content hash), and the end-to-end tests
-/// may call the user commands.
+/// engine serves the studies and the user commands' crate too (its content hash), the studies
+/// run the user commands, and the end-to-end tests may call the user commands.
 fn runner_crate_users(krate: &str) -> &'static [&'static str] {
     match krate {
-        "study-runner" => &["dhs-cli"],
-        "dhs-cli" => &["tests"],
+        "study-runner" => &["dhs-cli", "dhs-study"],
+        "dhs-cli" => &["tests", "dhs-study"],
+        "dhs-study" => &[],
         _ => unreachable!("not a runner-level crate: {krate}"),
     }
 }
 
 /// The internal crates a runner-level crate may depend on: the study engine is generic (none);
-/// the user commands sit on the library crates and the study engine, never on the runner or
-/// the Python bindings.
+/// the user commands sit on the library crates and the study engine, the studies on those and
+/// the user commands; none on the runner, the runtime or the Python bindings.
 fn runner_crate_deps(krate: &str) -> Vec<&'static str> {
+    let libraries = INTERNAL.iter().copied().filter(|c| *c != "dhs-runtime");
     match krate {
         "study-runner" => Vec::new(),
-        "dhs-cli" => INTERNAL.iter().copied().chain(["study-runner"]).collect(),
+        "dhs-cli" => libraries.chain(["study-runner"]).collect(),
+        "dhs-study" => libraries.chain(["study-runner", "dhs-cli"]).collect(),
         _ => unreachable!("not a runner-level crate: {krate}"),
     }
 }

@@ -8,7 +8,10 @@ use super::report::calendar;
 use super::{Policy, SeasonStudy, is_season_study, plan};
 
 fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("xtask is inside the workspace")
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .ancestors()
+        .nth(2)
+        .expect("the crate is inside the workspace")
 }
 
 fn tiny() -> PathBuf {

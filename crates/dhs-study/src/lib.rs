@@ -34,7 +34,7 @@ mod fidelity;
 mod grid;
 mod linear;
 mod manifest;
-pub(crate) mod merge;
+pub mod merge;
 mod plan;
 pub use merge::merge_results;
 mod physics;
@@ -54,6 +54,10 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use dhs_graph::Network;
 use dhs_sim::MprbsConfig;
+
+// The user commands' modules (`dhs_cli`), imported under their names: `crate::control`,
+// `crate::train`, … to the stages.
+use dhs_cli::{control, csvio, evaluate, figures, fsutil, generate_data, graph, hash, train};
 
 use crate::fsutil::{read_text, write_atomic};
 use crate::generate_data::read_mprbs_config;
@@ -128,7 +132,7 @@ fn docs_dir(args: &ReproduceArgs, out: &Path) -> PathBuf {
 /// A path as the documents show it: relative to the workspace root (or to the working
 /// directory) when it lies inside, else as given.
 pub(crate) fn shown(path: &Path) -> String {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().map(Path::to_path_buf);
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).ancestors().nth(2).map(Path::to_path_buf);
     let bases = [root, std::env::current_dir().ok()];
     for base in bases.iter().flatten() {
         if let Ok(rel) = path.strip_prefix(base) {

@@ -23,7 +23,7 @@ use super::summary::{
 
 /// Options of `cargo xtask merge`.
 #[derive(clap::Args)]
-pub(crate) struct MergeArgs {
+pub struct MergeArgs {
     /// The combined results directory.
     #[arg(long)]
     out: PathBuf,
@@ -50,7 +50,8 @@ pub(crate) fn validate(name: &str, path: &Path) -> anyhow::Result<()> {
     }
 }
 
-pub(crate) fn run(args: MergeArgs) -> anyhow::Result<()> {
+/// `cargo xtask merge --out DIR SHARD_DIR...`: [`merge_results`] of the options.
+pub fn run(args: MergeArgs) -> anyhow::Result<()> {
     merge_results(&args.out, &args.shards)
 }
 

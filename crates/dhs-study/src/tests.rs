@@ -8,9 +8,12 @@ use super::grid::{GridBudget, grid_key};
 use super::stages::{data_key, network_key};
 use super::study::{DataShare, GridEntry, Profile, Study, normalise};
 
-/// The workspace root (tests run in `xtask/`).
+/// The workspace root (tests run in `crates/dhs-study/`).
 fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("xtask is inside the workspace")
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .ancestors()
+        .nth(2)
+        .expect("the crate is inside the workspace")
 }
 
 fn quick_profile() -> Profile {

@@ -1,4 +1,4 @@
-//! Build script of xtask: the table of source files the study's code fingerprints hash.
+//! Build script of dhs-study: the table of source files the study's code fingerprints hash.
 //!
 //! Writes `$OUT_DIR/sources.rs`, a constant `SOURCES: &[(&str, &str)]` of (path relative to
 //! the workspace, SHA-256 of the file's bytes) for every `.rs` and `Cargo.toml` file under
@@ -27,11 +27,13 @@ fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
 
 fn main() {
     let manifest_dir = PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").expect("set by cargo"));
-    let root = manifest_dir.parent().expect("xtask is inside the workspace").to_path_buf();
+    let root =
+        manifest_dir.ancestors().nth(2).expect("the crate is inside the workspace").to_path_buf();
+    let xtask = root.join("xtask");
     let mut files = Vec::new();
     let crates = root.join("crates");
     println!("cargo::rerun-if-changed={}", crates.display());
-    println!("cargo::rerun-if-changed={}", manifest_dir.join("src").display());
+    println!("cargo::rerun-if-changed={}", xtask.join("src").display());
     println!("cargo::rerun-if-changed={}", root.join("Cargo.lock").display());
     if let Ok(entries) = std::fs::read_dir(&crates) {
         for entry in entries.flatten() {
@@ -42,8 +44,8 @@ fn main() {
             }
         }
     }
-    files.push(manifest_dir.join("Cargo.toml"));
-    walk(&manifest_dir.join("src"), &mut files);
+    files.push(xtask.join("Cargo.toml"));
+    walk(&xtask.join("src"), &mut files);
     files.push(root.join("Cargo.lock"));
     let mut table: Vec<(String, String)> = files
         .iter()

@@ -1,7 +1,7 @@
 //! The code fingerprint of every stage of the study: its version and the hash of the sources
 //! it runs (`study_runner::Fingerprint`).
 //!
-//! The source table is generated at build time by `xtask/build.rs` (every `.rs` file of the
+//! The source table is generated at build time by `crates/dhs-study/build.rs` (every `.rs` file of the
 //! workspace's crates and of xtask, their `Cargo.toml` and `Cargo.lock`). A stage's code is
 //! the library crates it calls and the runner files that drive them, including those of the
 //! stages upstream of it: a grid unit is as stale as the simulator that made its data. A
@@ -34,7 +34,7 @@ const GRAPH: &[&str] = &[
     "crates/dhs-graph/",
     "crates/dhs-cli/src/graph.rs",
     "crates/dhs-cli/src/figures.rs",
-    "xtask/src/reproduce/stages.rs",
+    "crates/dhs-study/src/stages.rs",
 ];
 const SIM: &[&str] = &[
     "crates/dhs-signals/",
@@ -46,16 +46,16 @@ const TRAIN: &[&str] = &[
     "crates/rnn-core/",
     "crates/pi-rnn/",
     "crates/dhs-cli/src/train",
-    "xtask/src/reproduce/grid.rs",
+    "crates/dhs-study/src/grid.rs",
 ];
 const CONTROL: &[&str] = &[
     "crates/nmpc/",
     "crates/dhs-control/",
     "crates/dhs-cli/src/control/",
-    "xtask/src/reproduce/control_stage.rs",
+    "crates/dhs-study/src/control_stage.rs",
 ];
 /// The season study's units: its runner (not its document, `season/report.rs`).
-const SEASON: &[&str] = &["xtask/src/reproduce/season.rs"];
+const SEASON: &[&str] = &["crates/dhs-study/src/season.rs"];
 
 impl Stage {
     /// Every stage, in plan order.
@@ -114,13 +114,13 @@ impl Stage {
             Stage::Network => return GRAPH.to_vec(),
             Stage::Data => &[],
             Stage::Grid => TRAIN,
-            Stage::Selection => &["xtask/src/reproduce/selection.rs"],
-            Stage::Physics => &["xtask/src/reproduce/physics.rs"],
-            Stage::Linear => &["xtask/src/reproduce/linear.rs"],
-            Stage::FidelityData => &["xtask/src/reproduce/fidelity.rs"],
-            Stage::Fidelity => &["xtask/src/reproduce/fidelity.rs"],
+            Stage::Selection => &["crates/dhs-study/src/selection.rs"],
+            Stage::Physics => &["crates/dhs-study/src/physics.rs"],
+            Stage::Linear => &["crates/dhs-study/src/linear.rs"],
+            Stage::FidelityData => &["crates/dhs-study/src/fidelity.rs"],
+            Stage::Fidelity => &["crates/dhs-study/src/fidelity.rs"],
             Stage::Control => CONTROL,
-            Stage::Robustness => &["xtask/src/reproduce/robustness.rs"],
+            Stage::Robustness => &["crates/dhs-study/src/robustness.rs"],
             Stage::SeasonData | Stage::SeasonModel | Stage::SeasonControl => SEASON,
         };
         let upstream: &[&[&str]] = match self {
@@ -173,7 +173,7 @@ mod tests {
         let fps = fingerprints().unwrap();
         assert_eq!(fps.len(), Stage::ALL.len());
         assert!(SOURCES.iter().any(|(p, _)| *p == "crates/dhs-sim/src/lib.rs"));
-        assert!(SOURCES.iter().any(|(p, _)| *p == "xtask/src/reproduce/code.rs"));
+        assert!(SOURCES.iter().any(|(p, _)| *p == "crates/dhs-study/src/code.rs"));
         // A downstream stage covers the code upstream of it.
         let (grid, control) = (&fps[&Stage::Grid], &fps[&Stage::Control]);
         assert!(control.files > grid.files && grid.files > fps[&Stage::Data].files);
