@@ -2,11 +2,11 @@
 //!
 //! Only the runner level reads and writes files; the library crates take text and data and
 //! return values. Each user command lives in its own module of `dhs_cli` with its options and
-//! a `run` function; the runtime commands, the paper's study (`reproduce-paper`, `merge`) and
-//! `ci` are this crate's. On bad input a command returns an error; [`cli_main`] prints it as
+//! a `run` function, the studies (`reproduce-paper`, `merge`) are `dhs_study`'s; the runtime
+//! commands and `ci` are this crate's. On bad input a command returns an error; [`cli_main`] prints it as
 //! one `error: …` line and exits with code 1. The binary (`main.rs`) only calls
-//! [`cli_main`]; the library exists so that the end-to-end tests of `tests/` can run
-//! [`reproduce_paper`] on their own study.
+//! [`cli_main`]; the library exists so that the end-to-end tests of `tests/` can run the
+//! command line and [`reproduce_paper`] on their own study.
 
 #![allow(clippy::print_stdout)]
 
