@@ -6,5 +6,6 @@ mod closed_loop;
 mod demand;
 mod pi_rnn_train;
 mod reproduce;
+mod reproduce_resume;
 mod runtime_restart;
 mod season_study;
