@@ -1,6 +1,6 @@
 //! `cargo xtask ci`: the CI gate, cheapest checks first (fmt, clippy, tests, the doc check, the
-//! Python package in a fresh virtual environment, the library example, then the two quick
-//! profiles).
+//! Python package in a fresh virtual environment, the library example, then the three quick
+//! profiles: the paper's, the city-scale and the season study).
 //!
 //! The steps are [`STEPS`], the same command lines as `.ci/run` runs (a tidy test checks that
 //! the two lists are equal), so that CI and a developer's `cargo xtask ci` run the same checks.
@@ -37,6 +37,8 @@ pub(crate) const STEPS: &[&str] = &[
     "test -s \"$tmp/results/manifest.json\"",
     "cargo xtask reproduce-paper --quick --study configs/reproduce/city150.toml --out \"$tmp/city\" --docs \"$tmp/city/docs\"",
     "test -s \"$tmp/city/docs/scale_study.md\"",
+    "cargo xtask reproduce-paper --quick --study configs/reproduce/season.toml --out \"$tmp/season\" --docs \"$tmp/season/docs\"",
+    "test -s \"$tmp/season/docs/season_study.md\"",
 ];
 
 /// The command lines of `.ci/run` that are steps of the gate: every line that is not blank,
