@@ -12,37 +12,12 @@
 use std::path::Path;
 use std::process::Command;
 
-/// A seeded, untrained 4-state GRU of the tiny network as a model directory.
-fn write_tiny_model(dir: &Path) {
-    use pi_rnn::{Architecture, ModelFile};
-    use rnn_core::{CellKind, StackedDims, StackedRnn};
-    let inputs: Vec<String> = ["T0s", "P_1", "P_2"].map(String::from).to_vec();
-    let outputs: Vec<String> =
-        ["T0r", "q0", "Ts_1", "Tc_1", "qc_1", "Ts_2", "Tc_2", "qc_2"].map(String::from).to_vec();
-    let names = inputs.iter().chain(&outputs);
-    let dims = StackedDims { n_u: 3, hidden: 4, layers: 1, n_y: 8 };
-    let model = StackedRnn::new(CellKind::Gru, dims, 11).expect("model");
-    let file = ModelFile {
-        format: pi_rnn::MODEL_FORMAT.to_string(),
-        tau_s: 300.0,
-        inputs: inputs.clone(),
-        outputs: outputs.clone(),
-        signals: names.map(|n| (n.clone(), [50.0, 10.0])).collect(),
-        architecture: Architecture::Gru { hidden: 4, layers: 1 },
-        seed: 11,
-    };
-    std::fs::create_dir_all(dir).expect("model directory");
-    std::fs::write(dir.join("model.json"), file.to_json_string().expect("json")).expect("json");
-    std::fs::write(dir.join("model.safetensors"), model.to_safetensors_bytes().expect("st"))
-        .expect("weights");
-}
-
 #[test]
 fn a_serving_process_killed_with_sigkill_continues_the_day() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root");
     let tmp = tempfile::tempdir().expect("temporary directory");
     let model = tmp.path().join("model");
-    write_tiny_model(&model);
+    dhs_cli::test_support::write_tiny_model(&model);
     let config = root.join("crates/dhs-runtime/tests/fixtures/tiny_runtime.toml");
     let out = tmp.path().join("kill");
     let res = Command::new(env!("CARGO_BIN_EXE_cli"))

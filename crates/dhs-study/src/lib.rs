@@ -63,7 +63,7 @@ use crate::fsutil::{read_text, write_atomic};
 use crate::generate_data::read_mprbs_config;
 use code::Stage;
 use grid::run_grid;
-use manifest::{Host, Manifest};
+use manifest::Manifest;
 use study::Study;
 use study_runner::{Fingerprint, GitState, Plan, Store, Unit, UnitRecord, UnitState};
 pub use study_runner::{Shard, StalePolicy};
@@ -393,24 +393,14 @@ pub fn reproduce_paper(args: ReproduceArgs) -> anyhow::Result<()> {
     }
     hash_file(&study.scenario_path, &scenario.texts[0]);
     hash_file(&scenario.day_path, &scenario.texts[1]);
-    let manifest = Manifest {
-        format: "dhs-reproduce/1",
-        profile: profile.name.to_string(),
-        git_revision: git.revision.clone(),
-        git_dirty: git.dirty,
-        fingerprints: run
-            .fingerprints
-            .iter()
-            .map(|(s, f)| (s.name().to_string(), f.clone()))
-            .collect(),
-        host: Host::current(),
+    let manifest = Manifest::of_run(
+        profile.name,
+        &git,
+        run,
         config_hashes,
-        seeds: std::iter::once(profile.data_seed)
-            .chain(profile.grid.seeds.iter().copied())
-            .collect(),
-        units: run.units,
-        total_seconds: started.elapsed().as_secs_f64(),
-    };
+        std::iter::once(profile.data_seed).chain(profile.grid.seeds.iter().copied()).collect(),
+        started.elapsed().as_secs_f64(),
+    );
     let manifest_json = serde_json::to_string_pretty(&manifest)?;
     if let Some(shard) = args.shard {
         let name = format!("manifest-shard{}of{}.json", shard.index, shard.count);

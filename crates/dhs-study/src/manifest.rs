@@ -2,7 +2,9 @@
 //! hashes, seeds, and every unit with its timing and provenance.
 
 use serde::Serialize;
-use study_runner::{Fingerprint, UnitRecord};
+use study_runner::{Fingerprint, GitState, UnitRecord};
+
+use super::Run;
 
 /// The manifest written to `OUT/manifest.json` at the end of every run.
 #[derive(Serialize)]
@@ -20,6 +22,36 @@ pub(crate) struct Manifest {
     pub(crate) seeds: Vec<u64>,
     pub(crate) units: Vec<UnitRecord>,
     pub(crate) total_seconds: f64,
+}
+
+impl Manifest {
+    /// The manifest of a finished `run` of `profile` on this host, with the config hashes and
+    /// seeds the study names.
+    pub(crate) fn of_run(
+        profile: &str,
+        git: &GitState,
+        run: Run,
+        config_hashes: std::collections::BTreeMap<String, String>,
+        seeds: Vec<u64>,
+        total_seconds: f64,
+    ) -> Manifest {
+        Manifest {
+            format: "dhs-reproduce/1",
+            profile: profile.to_string(),
+            git_revision: git.revision.clone(),
+            git_dirty: git.dirty,
+            fingerprints: run
+                .fingerprints
+                .iter()
+                .map(|(s, f)| (s.name().to_string(), f.clone()))
+                .collect(),
+            host: Host::current(),
+            config_hashes,
+            seeds,
+            units: run.units,
+            total_seconds,
+        }
+    }
 }
 
 /// The machine a run happened on.

@@ -32,7 +32,7 @@ use study_runner::{GitState, Placement, Plan, Store, Unit};
 
 use super::code::{Stage, key, text_hash};
 use super::grid::GridBudget;
-use super::manifest::{Host, Manifest};
+use super::manifest::Manifest;
 use super::study::normalise;
 use super::summary::GridSummary;
 use super::{ReproduceArgs, Run, docs_dir, shown};
@@ -732,22 +732,14 @@ pub(crate) fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
     for c in &study.climates {
         hash(&c.scenario, &c.texts[0]);
     }
-    let manifest = Manifest {
-        format: "dhs-reproduce/1",
-        profile: p.name.to_string(),
-        git_revision: git.revision.clone(),
-        git_dirty: git.dirty,
-        fingerprints: run
-            .fingerprints
-            .iter()
-            .map(|(s, f)| (s.name().to_string(), f.clone()))
-            .collect(),
-        host: Host::current(),
+    let manifest = Manifest::of_run(
+        p.name,
+        &git,
+        run,
         config_hashes,
-        seeds: vec![p.data_seed, p.seed],
-        units: run.units,
-        total_seconds: started.elapsed().as_secs_f64(),
-    };
+        vec![p.data_seed, p.seed],
+        started.elapsed().as_secs_f64(),
+    );
     write_atomic(&out.join("manifest.json"), serde_json::to_string_pretty(&manifest)?.as_bytes())?;
     let results = Results { data: &data, model: &model, baselines: &baselines, nmpc: &nmpc };
     let doc = report::document(&study, &manifest, &results, &docs)?;
