@@ -2,26 +2,26 @@
 //! [--shard i/n] [--stale refuse|flag|redo]`:
 //! the paper's experiments from one command, with `results.md` and `figures/*.svg`.
 //!
-//! What runs is a study (`configs/reproduce/aroma.toml` by default, [`study`]): the network,
+//! What runs is a study (`configs/reproduce/aroma.toml` by default, `study`): the network,
 //! the MPRBS experiment, the identification grid, the control scenario, the budgets of the
 //! quick and full profiles and the paper's reference numbers. The run is a sequence of stages
 //! (paper order): 1. the network and its reduced graph, 2. the identification data sets
-//! ([`stages`]), 3. the identification grid ([`grid`]), 3a. the model selection
-//! ([`selection`]), 3b. the physics-informed loss against the grid's model without it
-//! ([`physics`]), 3c. the linear baselines ([`linear`]), 3d. plant fidelity: grid entries
-//! identified on the data of a higher-fidelity plant of the same topology ([`fidelity`]),
+//! (`stages`), 3. the identification grid (`grid`), 3a. the model selection
+//! (`selection`), 3b. the physics-informed loss against the grid's model without it
+//! (`physics`), 3c. the linear baselines (`linear`), 3d. plant fidelity: grid entries
+//! identified on the data of a higher-fidelity plant of the same topology (`fidelity`),
 //! 4. the control day
-//! ([`control_stage`]), 4b. the robustness of the supply-temperature bound over every seed
-//! and observer ([`robustness`]), 5. speed (the criterion benchmarks found on disk and the run's own
-//! timings, [`speed`]). The [`plan`] lists every unit of every stage before any runs; each
+//! (`control_stage`), 4b. the robustness of the supply-temperature bound over every seed
+//! and observer (`robustness`), 5. speed (the criterion benchmarks found on disk and the run's own
+//! timings, `speed`). The `plan` lists every unit of every stage before any runs; each
 //! unit lives in the store of the study engine (`study_runner::Store`): keyed by the canonical
 //! JSON of its job spec (content hashes of config texts, profile, upstream keys), built in a
-//! temporary directory and moved into place when complete, with a typed summary ([`summary`])
-//! and its provenance (git revision, dirty work tree, the stage's code fingerprint, [`code`]).
+//! temporary directory and moved into place when complete, with a typed summary (`summary`)
+//! and its provenance (git revision, dirty work tree, the stage's code fingerprint, `code`).
 //! A re-run skips units done by the current code, `--stale` decides about units of other
 //! code, `--force` redoes them, an interrupt loses at most the running units. The manifest
 //! (`OUT/manifest.json`) records git revision, host, code fingerprints, config hashes, seeds,
-//! and every unit's timing and provenance; [`report`] writes `results.md`, stating under every
+//! and every unit's timing and provenance; `report` writes `results.md`, stating under every
 //! section the revisions its numbers come from.
 //!
 //! The full profile writes `docs/results.md` and `docs/figures/`; the quick profile writes
